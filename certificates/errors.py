@@ -1,0 +1,31 @@
+"""Exceptions raised by :mod:`certificates`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["CertificateError", "ClaimInputError", "ReplayError", "UnknownClaim"]
+
+
+class CertificateError(Exception):
+    """Root of every exception raised on purpose by :mod:`certificates`."""
+
+    def __init__(self, message: str, *, field: str | None = None, **details: Any) -> None:
+        super().__init__(message)
+        self.field = field
+        self.details = details
+
+
+class UnknownClaim(CertificateError, KeyError):
+    """A claim id that is not registered; the message suggests the nearest ids."""
+
+    def __str__(self) -> str:  # KeyError would repr() the message
+        return str(self.args[0])
+
+
+class ClaimInputError(CertificateError, TypeError):
+    """The input given to a claim is not of the kind the claim takes."""
+
+
+class ReplayError(CertificateError, ValueError):
+    """A certificate's serialized input cannot be decoded and re-checked."""

@@ -1,0 +1,1 @@
+"""Subcommands of the ``onnverify`` CLI, one module each (see :mod:`onnverify.cli`)."""
