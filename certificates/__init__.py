@@ -1,0 +1,66 @@
+"""Certificates: every claim of the ONN+ORTSF paper checked on the user's own input.
+
+``check(claim_id, input)`` returns a :class:`Certificate` whose verdict (HOLDS, REFUTED,
+ASSUMPTIONS_UNMET, INCONCLUSIVE) comes from computation on that input, never from a table.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from certificates.claim import Claim, Evidence, band_for, check, claim, claims, register, replay
+from certificates.core import (
+    Assumption,
+    Certificate,
+    Decision,
+    Quantity,
+    Rigor,
+    SolveRecord,
+    Verdict,
+    decide,
+)
+
+# Names defined by modules that import heavier dependencies; loaded on first use.
+_LAZY: dict[str, str] = {
+    "CertificateSet": "certificates.certify",
+    "certify": "certificates.certify",
+    "search": "certificates.search",
+    "audit": "certificates.audit",
+    "write_report": "certificates.report",
+    "render_json": "certificates.report",
+    "render_markdown": "certificates.report",
+    "render_html": "certificates.report",
+}
+
+__all__ = sorted(
+    [
+        "Assumption",
+        "Certificate",
+        "Claim",
+        "Decision",
+        "Evidence",
+        "Quantity",
+        "Rigor",
+        "SolveRecord",
+        "Verdict",
+        "band_for",
+        "check",
+        "claim",
+        "claims",
+        "decide",
+        "register",
+        "replay",
+        *_LAZY,
+    ]
+)
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module_name = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'certificates' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module_name), name)
+    globals()[name] = value
+    return value

@@ -1,0 +1,342 @@
+"""The data a certificate is made of, and the rules that turn numbers into a verdict.
+
+A :class:`Claim` computes, on one concrete input, every quantity its statement mentions and
+hands them to :func:`decide`, which applies the project's verdict rules (DESIGN.md):
+
+1. an assumption that is false gives ``ASSUMPTIONS_UNMET`` (with its witness);
+2. a solve that failed or is inaccurate by our own residuals, an assumption that could not be
+   decided, or a quantity that is not a finite number gives ``INCONCLUSIVE``;
+3. a margin inside the tolerance band gives ``INCONCLUSIVE``;
+4. a violation outside the band is ``REFUTED`` only after it is re-checked at the highest rigor
+   the input allows (the claim's ``recheck``); a recheck that does not confirm it gives
+   ``INCONCLUSIVE``;
+5. otherwise ``HOLDS``, with the slack (bound minus measured, positive when the claim holds).
+
+Everything here is a frozen dataclass; a certificate keeps its serialized input so that
+:func:`certificates.replay` can recompute it.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+__all__ = [
+    "Assumption",
+    "Certificate",
+    "Decision",
+    "Quantity",
+    "Rigor",
+    "SolveRecord",
+    "Verdict",
+    "decide",
+]
+
+
+class Verdict(str, enum.Enum):
+    """What a certificate concludes about a claim on one input."""
+
+    HOLDS = "HOLDS"
+    REFUTED = "REFUTED"
+    ASSUMPTIONS_UNMET = "ASSUMPTIONS_UNMET"
+    INCONCLUSIVE = "INCONCLUSIVE"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+class Rigor(str, enum.Enum):
+    """How much the numbers behind a verdict can be trusted, strongest first.
+
+    ``exact``: rational or interval arithmetic. ``verified-float``: floating point with a
+    rounding-error bound. ``numerical``: floating point within stated tolerances.
+    ``empirical``: sampled, for claims about all inputs of a class.
+    """
+
+    EXACT = "exact"
+    VERIFIED_FLOAT = "verified-float"
+    NUMERICAL = "numerical"
+    EMPIRICAL = "empirical"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One computed number with its unit (``"1"`` for dimensionless) and where it came from."""
+
+    name: str
+    value: float | None
+    unit: str = "1"
+    description: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "value": _json_number(self.value),
+            "unit": self.unit,
+            "description": self.description,
+        }
+
+
+@dataclass(frozen=True)
+class Assumption:
+    """One assumption of a claim, checked on the input.
+
+    ``holds`` is ``None`` when it could not be decided (which makes the verdict INCONCLUSIVE).
+    ``witness`` says what was computed (``"lambda_min(P) = 0.31 > 0"``); ``margin`` is how far
+    from failing it is, in ``unit``, where that is a number.
+    """
+
+    name: str
+    statement: str
+    holds: bool | None
+    witness: str = ""
+    margin: float | None = None
+    unit: str = "1"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "statement": self.statement,
+            "holds": self.holds,
+            "witness": self.witness,
+            "margin": _json_number(self.margin),
+            "unit": self.unit,
+        }
+
+
+@dataclass(frozen=True)
+class SolveRecord:
+    """A solve a verdict rests on: backend, our status, the native status and our residuals.
+
+    ``accurate`` is decided from residuals recomputed by :mod:`solvers` (or, for a structured
+    method of our own, by the method's own residual check), never from the backend's flag.
+    """
+
+    label: str
+    backend: str
+    status: str
+    native_status: str
+    accurate: bool
+    residuals: Mapping[str, float] = field(default_factory=dict)
+    iterations: int | None = None
+    solve_time_s: float | None = None
+
+    @classmethod
+    def from_solution(cls, label: str, solution: Any, *, tolerance: Any = "default") -> SolveRecord:
+        """Record a :class:`solvers.Solution`; accuracy is ``solution.is_accurate(tolerance)``."""
+        residuals = getattr(solution, "residuals", None)
+        as_dict: dict[str, float] = {}
+        if residuals is not None:
+            source = residuals.to_dict() if hasattr(residuals, "to_dict") else vars(residuals)
+            as_dict = {k: float(v) for k, v in source.items() if _is_number(v)}
+        try:
+            accurate = bool(solution.is_accurate(tolerance))
+        except Exception:  # noqa: BLE001 - an unjudgeable solution is not accurate
+            accurate = False
+        status = getattr(solution, "status", "ERROR")
+        return cls(
+            label=label,
+            backend=str(getattr(solution, "backend", "unknown")),
+            status=getattr(status, "name", str(status)),
+            native_status=str(getattr(solution, "native_status", "")),
+            accurate=accurate,
+            residuals=as_dict,
+            iterations=getattr(solution, "iterations", None),
+            solve_time_s=getattr(solution, "solve_time_s", None),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "label": self.label,
+            "backend": self.backend,
+            "status": self.status,
+            "native_status": self.native_status,
+            "accurate": self.accurate,
+            "residuals": {k: _json_number(v) for k, v in self.residuals.items()},
+            "iterations": self.iterations,
+            "solve_time_s": _json_number(self.solve_time_s),
+        }
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The outcome of :func:`decide`: verdict, rigor, slack and the reason in words."""
+
+    verdict: Verdict
+    rigor: Rigor
+    slack: float | None
+    reason: str
+
+
+Sense = Literal["<=", ">=", "=="]
+
+
+def decide(
+    *,
+    measured: float | None,
+    bound: float | None,
+    sense: Sense = "<=",
+    band: float,
+    rigor: Rigor,
+    assumptions: Sequence[Assumption] = (),
+    solutions: Sequence[SolveRecord] = (),
+    recheck: Callable[[], tuple[bool | None, Rigor]] | None = None,
+) -> Decision:
+    """Apply the verdict rules to ``measured (sense) bound``.
+
+    ``band`` is the absolute tolerance band around the bound (in the bound's unit): an
+    inequality whose margin is within it is INCONCLUSIVE, an equality within it HOLDS.
+    ``recheck`` is called only for an apparent violation; it recomputes the comparison at the
+    highest rigor the input allows and returns ``(violation_confirmed, rigor_used)``, with
+    ``None`` for "could not recheck". Without a ``recheck`` a violation outside the band is
+    REFUTED at the float ``rigor`` given, never stronger.
+    """
+    if not math.isfinite(band) or band < 0:
+        raise ValueError(f"band={band!r}: expected a finite number >= 0")
+    failed = [a for a in assumptions if a.holds is False]
+    if failed:
+        names = ", ".join(f"{a.name} ({a.witness})" if a.witness else a.name for a in failed)
+        return Decision(Verdict.ASSUMPTIONS_UNMET, rigor, None, f"assumption not met: {names}")
+    bad_solves = [s for s in solutions if not s.accurate]
+    if bad_solves:
+        names = ", ".join(f"{s.label} [{s.backend}: {s.status}]" for s in bad_solves)
+        return Decision(
+            Verdict.INCONCLUSIVE, rigor, None, f"rests on a failed or inaccurate solve: {names}"
+        )
+    undecided = [a for a in assumptions if a.holds is None]
+    if undecided:
+        names = ", ".join(a.name for a in undecided)
+        return Decision(Verdict.INCONCLUSIVE, rigor, None, f"assumption undecided: {names}")
+    if not (_is_number(measured) and _is_number(bound)):
+        return Decision(
+            Verdict.INCONCLUSIVE,
+            rigor,
+            None,
+            f"not a finite number: measured={measured!r}, bound={bound!r}",
+        )
+    assert measured is not None and bound is not None
+    if sense == "<=":
+        slack = bound - measured
+    elif sense == ">=":
+        slack = measured - bound
+    elif sense == "==":
+        slack = -abs(measured - bound)
+    else:
+        raise ValueError(f"sense={sense!r}: expected '<=', '>=' or '=='")
+
+    if sense == "==":
+        if -slack <= band:
+            return Decision(Verdict.HOLDS, rigor, slack, f"|measured - bound| = {-slack:.3g} <= {band:.3g}")
+    elif slack > band:
+        return Decision(Verdict.HOLDS, rigor, slack, f"slack {slack:.6g} > tolerance band {band:.3g}")
+    elif slack >= -band:
+        return Decision(
+            Verdict.INCONCLUSIVE, rigor, slack, f"slack {slack:.3g} inside the tolerance band ±{band:.3g}"
+        )
+
+    # An apparent violation: confirm it at the highest rigor available before saying REFUTED.
+    if recheck is None:
+        return Decision(
+            Verdict.REFUTED, rigor, slack, f"violated by {-slack:.6g} (> band {band:.3g}); no exact recheck for this input"
+        )
+    confirmed, recheck_rigor = recheck()
+    if confirmed is True:
+        return Decision(
+            Verdict.REFUTED, recheck_rigor, slack, f"violated by {-slack:.6g}; confirmed at rigor {recheck_rigor}"
+        )
+    if confirmed is False:
+        return Decision(
+            Verdict.INCONCLUSIVE,
+            recheck_rigor,
+            slack,
+            f"float computation says violated by {-slack:.3g} but the {recheck_rigor} recheck does not confirm it",
+        )
+    return Decision(
+        Verdict.REFUTED, rigor, slack, f"violated by {-slack:.6g}; the recheck was not possible on this input"
+    )
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A claim checked on one input: the verdict and everything it rests on.
+
+    ``input`` is the serialized input (``{"kind": ..., "data": ...}``, JSON-compatible) from which
+    :func:`certificates.replay` recomputes the certificate. ``artifacts`` holds plot data
+    (JSON-compatible arrays as lists) that reports draw from; ``counterexample`` is set for REFUTED.
+    """
+
+    claim: str
+    source: str
+    statement: str
+    reading: str
+    verdict: Verdict
+    rigor: Rigor
+    bound: float | None
+    measured: float | None
+    units: str
+    slack: float | None
+    reason: str
+    assumptions: tuple[Assumption, ...] = ()
+    quantities: tuple[Quantity, ...] = ()
+    solutions: tuple[SolveRecord, ...] = ()
+    input: Mapping[str, Any] = field(default_factory=dict)
+    tolerances: Mapping[str, Any] = field(default_factory=dict)
+    versions: Mapping[str, str] = field(default_factory=dict)
+    elapsed_s: float = 0.0
+    counterexample: Mapping[str, Any] | None = None
+    artifacts: Mapping[str, Any] = field(default_factory=dict)
+
+    def quantity(self, name: str) -> Quantity:
+        """The computed quantity called ``name`` (KeyError naming the ones there are)."""
+        for q in self.quantities:
+            if q.name == name:
+                return q
+        raise KeyError(f"{name!r}: this certificate has {[q.name for q in self.quantities]}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form used in ``report.json`` (stable keys, schema ``onnverify.report/1``)."""
+        return {
+            "claim": self.claim,
+            "source": self.source,
+            "statement": self.statement,
+            "reading": self.reading,
+            "verdict": self.verdict.value,
+            "rigor": self.rigor.value,
+            "bound": _json_number(self.bound),
+            "measured": _json_number(self.measured),
+            "units": self.units,
+            "slack": _json_number(self.slack),
+            "reason": self.reason,
+            "assumptions": [a.to_dict() for a in self.assumptions],
+            "quantities": [q.to_dict() for q in self.quantities],
+            "solutions": [s.to_dict() for s in self.solutions],
+            "input": dict(self.input),
+            "tolerances": dict(self.tolerances),
+            "versions": dict(self.versions),
+            "elapsed_s": self.elapsed_s,
+            "counterexample": None if self.counterexample is None else dict(self.counterexample),
+            "artifacts": dict(self.artifacts),
+        }
+
+
+def _is_number(value: Any) -> bool:
+    try:
+        return value is not None and not isinstance(value, bool) and math.isfinite(float(value))
+    except (TypeError, ValueError):
+        return False
+
+
+def _json_number(value: Any) -> float | str | None:
+    """Finite floats as floats; inf/nan as the strings JSON lacks a literal for."""
+    if value is None:
+        return None
+    value = float(value)
+    if math.isfinite(value):
+        return value
+    return "inf" if value > 0 else ("-inf" if value < 0 else "nan")
