@@ -1,0 +1,50 @@
+"""One QP interface over several backends, with residuals computed from the problem data.
+
+``solve(QP(P, q, A, b, G, h, lb, ub), backend="osqp")`` returns a :class:`Solution` whose
+status is decided by :mod:`solvers` from residuals it recomputes, never by the backend's flag.
+"""
+
+from __future__ import annotations
+
+from solvers import errors
+from solvers.interface import solve
+from solvers.problem import QP
+from solvers.registry import (
+    BackendSpec,
+    Capabilities,
+    all_backends,
+    available_backends,
+    backend_table,
+    get_backend,
+)
+from solvers.residuals import Residuals, compute_residuals
+from solvers.solution import Solution, Status
+from solvers.tolerance import TIERS, Tolerance
+
+__all__ = [
+    "QP",
+    "TIERS",
+    "BackendSpec",
+    "Capabilities",
+    "Residuals",
+    "Solution",
+    "Status",
+    "Tolerance",
+    "all_backends",
+    "available_backends",
+    "backend_table",
+    "compute_residuals",
+    "direct",
+    "errors",
+    "get_backend",
+    "solve",
+]
+
+
+def __getattr__(name: str):
+    # ``solvers.direct`` is imported on first use so that ``import solvers`` stays cheap.
+    if name == "direct":
+        import importlib
+
+        return importlib.import_module("solvers.direct")
+    raise AttributeError(f"module 'solvers' has no attribute {name!r}")

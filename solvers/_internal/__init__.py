@@ -1,0 +1,1 @@
+"""Private helpers of :mod:`solvers`; nothing here is public API."""

@@ -1,0 +1,319 @@
+"""The quadratic program every backend solves.
+
+.. math::
+
+    \\min_x \\tfrac12 x^\\top P x + q^\\top x
+    \\quad \\text{s.t.} \\quad A x = b,\\; G x \\le h,\\; lb \\le x \\le ub
+
+Matrices are stored as ``scipy.sparse.csc_matrix`` (``P`` in full symmetric form), vectors
+as read-only 1-D float arrays. Missing constraints are stored as empty matrices (``A`` of
+shape ``(0, n)``) and missing bounds as infinities, so a backend never tests for ``None``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from solvers.errors import (
+    BoundsError,
+    MissingDataError,
+    NonFiniteError,
+    NotConvexError,
+    NotSymmetricError,
+    ProblemError,
+    ShapeError,
+)
+
+__all__ = ["QP"]
+
+# Dense eigenvalue check of P only below this size; above it the cheap checks only.
+_DENSE_PSD_CHECK_MAX_N = 400
+
+
+def _as_csc(value: Any, field: str) -> sp.csc_matrix:
+    if sp.issparse(value):
+        mat = sp.csc_matrix(value, dtype=float, copy=True)
+    else:
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise ProblemError(
+                f"{field}: expected a 2-D numeric array or scipy.sparse matrix, got "
+                f"{type(value).__name__}",
+                field=field,
+            ) from err
+        if arr.ndim == 1 and field != "P":
+            # A single constraint row given as a vector.
+            arr = arr.reshape(1, -1)
+        if arr.ndim != 2:
+            raise ShapeError(
+                f"{field}: expected a 2-D matrix, got an array of shape {arr.shape}", field=field
+            )
+        mat = sp.csc_matrix(arr)
+    mat.sum_duplicates()
+    if not np.all(np.isfinite(mat.data)):
+        bad = int(np.count_nonzero(~np.isfinite(mat.data)))
+        raise NonFiniteError(
+            f"{field}: expected finite entries, found {bad} NaN or infinite entries", field=field
+        )
+    mat.eliminate_zeros()
+    return mat
+
+
+def _as_vector(value: Any, field: str, length: int) -> np.ndarray:
+    if sp.issparse(value):
+        value = value.toarray()
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ProblemError(
+            f"{field}: expected a numeric vector, got {type(value).__name__}", field=field
+        ) from err
+    if arr.ndim == 2 and 1 in arr.shape:
+        arr = arr.reshape(-1)
+    if arr.ndim == 0 and length == 1:
+        arr = arr.reshape(1)
+    if arr.shape != (length,):
+        raise ShapeError(
+            f"{field}: expected a vector of length {length}, got shape {arr.shape}", field=field
+        )
+    if np.any(np.isnan(arr)):
+        raise NonFiniteError(
+            f"{field}: expected no NaN, found NaN at indices {np.flatnonzero(np.isnan(arr))[:10].tolist()}",
+            field=field,
+        )
+    arr.setflags(write=False)
+    return arr
+
+
+def _readonly(arr: np.ndarray) -> np.ndarray:
+    arr.setflags(write=False)
+    return arr
+
+
+def _check_psd(P: sp.csc_matrix) -> None:
+    n = P.shape[0]
+    diag = P.diagonal()
+    scale = max(1.0, float(np.abs(P.data).max(initial=0.0)))
+    neg = np.flatnonzero(diag < -1e-12 * scale)
+    if neg.size:
+        i = int(neg[0])
+        raise NotConvexError(
+            f"P: expected positive semidefinite, found a negative diagonal entry "
+            f"P[{i},{i}] = {diag[i]:.6g}",
+            field="P",
+        )
+    coo = P.tocoo()
+    # Every 2x2 principal minor of a PSD matrix is >= 0: P_ij^2 <= P_ii P_jj.
+    off = coo.row != coo.col
+    r, c, v = coo.row[off], coo.col[off], coo.data[off]
+    viol = v * v > diag[r] * diag[c] * (1 + 1e-9) + 1e-12 * scale * scale
+    if np.any(viol):
+        k = int(np.flatnonzero(viol)[0])
+        i, j = int(r[k]), int(c[k])
+        raise NotConvexError(
+            f"P: expected positive semidefinite, found the 2x2 principal minor at rows "
+            f"({i}, {j}) negative: P[{i},{j}]^2 = {v[k] ** 2:.6g} > P[{i},{i}] P[{j},{j}] = "
+            f"{diag[i] * diag[j]:.6g}",
+            field="P",
+        )
+    if 0 < n <= _DENSE_PSD_CHECK_MAX_N:
+        lam_min = float(np.linalg.eigvalsh(P.toarray())[0])
+        if lam_min < -1e-9 * scale:
+            raise NotConvexError(
+                f"P: expected positive semidefinite, found smallest eigenvalue {lam_min:.6g}",
+                field="P",
+            )
+
+
+@dataclass(frozen=True, eq=False, init=False)
+class QP:
+    """``min 1/2 x'Px + q'x  s.t.  Ax = b, Gx <= h, lb <= x <= ub``, validated on construction.
+
+    Args:
+        P: ``(n, n)`` symmetric positive semidefinite matrix, dense or any scipy.sparse format.
+        q: length-``n`` linear cost.
+        A, b: equality constraints ``A x = b`` (``A`` of shape ``(m, n)``); both or neither.
+        G, h: inequality constraints ``G x <= h`` (``G`` of shape ``(p, n)``); both or
+            neither. ``h`` may hold ``+inf`` (that row is inactive), never ``-inf``.
+        lb, ub: bounds; ``-inf``/``+inf`` (or ``None``) where a variable is unbounded.
+
+    Raises:
+        solvers.errors.ProblemError: a subclass naming the field: ``ShapeError``,
+            ``NonFiniteError``, ``NotSymmetricError``, ``NotConvexError``, ``BoundsError``,
+            ``MissingDataError``.
+    """
+
+    P: sp.csc_matrix
+    q: np.ndarray
+    A: sp.csc_matrix
+    b: np.ndarray
+    G: sp.csc_matrix
+    h: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+
+    def __init__(
+        self,
+        P: Any,
+        q: Any,
+        A: Any = None,
+        b: Any = None,
+        G: Any = None,
+        h: Any = None,
+        lb: Any = None,
+        ub: Any = None,
+    ) -> None:
+        if P is None:
+            raise MissingDataError("P: expected an (n, n) matrix, got None", field="P")
+        Pm = _as_csc(P, "P")
+        if Pm.shape[0] != Pm.shape[1]:
+            raise ShapeError(f"P: expected a square matrix, got shape {Pm.shape}", field="P")
+        n = Pm.shape[0]
+        if n == 0:
+            raise ShapeError("P: expected at least one variable, got shape (0, 0)", field="P")
+        asym = abs(Pm - Pm.T)
+        scale = max(1.0, float(np.abs(Pm.data).max(initial=0.0)))
+        if asym.nnz and asym.max() > 1e-10 * scale:
+            raise NotSymmetricError(
+                f"P: expected a symmetric matrix (full, not one triangle), found "
+                f"max |P - P'| = {asym.max():.3g}; pass (P + P.T) / 2 or P + P.T - diag(P) "
+                "for a triangle",
+                field="P",
+            )
+        Pm = ((Pm + Pm.T) * 0.5).tocsc()
+        _check_psd(Pm)
+        qv = _as_vector(q, "q", n)
+        if not np.all(np.isfinite(qv)):
+            raise NonFiniteError("q: expected finite entries, found inf", field="q")
+        Am, bv = self._pair(A, b, "A", "b", n)
+        if not np.all(np.isfinite(bv)):
+            raise NonFiniteError("b: expected finite entries, found inf", field="b")
+        Gm, hv = self._pair(G, h, "G", "h", n)
+        if np.any(hv == -np.inf):
+            i = int(np.flatnonzero(hv == -np.inf)[0])
+            raise NonFiniteError(
+                f"h: expected finite entries or +inf, found h[{i}] = -inf (G x <= -inf is "
+                "infeasible)",
+                field="h",
+            )
+        lbv = _readonly(np.full(n, -np.inf)) if lb is None else _as_vector(lb, "lb", n)
+        ubv = _readonly(np.full(n, np.inf)) if ub is None else _as_vector(ub, "ub", n)
+        if np.any(lbv == np.inf):
+            i = int(np.flatnonzero(lbv == np.inf)[0])
+            raise BoundsError(f"lb: expected finite or -inf, found lb[{i}] = +inf", field="lb")
+        if np.any(ubv == -np.inf):
+            i = int(np.flatnonzero(ubv == -np.inf)[0])
+            raise BoundsError(f"ub: expected finite or +inf, found ub[{i}] = -inf", field="ub")
+        if np.any(lbv > ubv):
+            i = int(np.flatnonzero(lbv > ubv)[0])
+            raise BoundsError(
+                f"lb, ub: expected lb <= ub, found lb[{i}] = {lbv[i]:.6g} > ub[{i}] = {ubv[i]:.6g}",
+                field="lb",
+            )
+        for name, value in (("P", Pm), ("q", qv), ("A", Am), ("b", bv), ("G", Gm), ("h", hv),
+                            ("lb", lbv), ("ub", ubv)):
+            object.__setattr__(self, name, value)
+
+    @staticmethod
+    def _pair(M: Any, v: Any, mname: str, vname: str, n: int) -> tuple[sp.csc_matrix, np.ndarray]:
+        if M is None and v is None:
+            return sp.csc_matrix((0, n)), _readonly(np.zeros(0))
+        if M is None or v is None:
+            given, missing = (mname, vname) if v is None else (vname, mname)
+            raise MissingDataError(
+                f"{missing}: expected it since {given} is given ({mname} and {vname} come in pairs)",
+                field=missing,
+            )
+        Mm = _as_csc(M, mname)
+        if Mm.shape[1] != n:
+            raise ShapeError(
+                f"{mname}: expected {n} columns (the size of P), got shape {Mm.shape}",
+                field=mname,
+            )
+        return Mm, _as_vector(v, vname, Mm.shape[0])
+
+    # ------------------------------------------------------------------ views
+    @property
+    def n(self) -> int:
+        """Number of variables."""
+        return self.P.shape[0]
+
+    @property
+    def n_eq(self) -> int:
+        """Number of equality rows of ``A``."""
+        return self.A.shape[0]
+
+    @property
+    def n_ineq(self) -> int:
+        """Number of inequality rows of ``G``."""
+        return self.G.shape[0]
+
+    @property
+    def has_equalities(self) -> bool:
+        """Whether ``A x = b`` has at least one row."""
+        return self.n_eq > 0
+
+    @property
+    def has_inequalities(self) -> bool:
+        """Whether ``G x <= h`` has at least one row."""
+        return self.n_ineq > 0
+
+    @property
+    def has_bounds(self) -> bool:
+        """Whether some bound ``lb_i`` or ``ub_i`` is finite."""
+        return bool(np.isfinite(self.lb).any() or np.isfinite(self.ub).any())
+
+    @property
+    def is_equality_only(self) -> bool:
+        """Whether the problem has no inequalities and no finite bounds."""
+        return not (self.has_inequalities or self.has_bounds)
+
+    def objective(self, x: np.ndarray) -> float:
+        """The cost ``1/2 x'Px + q'x`` at ``x``."""
+        x = np.asarray(x, dtype=float)
+        return float(0.5 * x @ (self.P @ x) + self.q @ x)
+
+    def with_vectors(
+        self, *, q: Any = None, b: Any = None, h: Any = None, lb: Any = None, ub: Any = None
+    ) -> QP:
+        """A copy with some right-hand sides replaced; the matrices are shared, not re-checked.
+
+        The vectors are validated exactly as in the constructor.
+        """
+        new = object.__new__(QP)
+        for name, value in vars(self).items():
+            object.__setattr__(new, name, value)
+        n = self.n
+        if q is not None:
+            qv = _as_vector(q, "q", n)
+            if not np.all(np.isfinite(qv)):
+                raise NonFiniteError("q: expected finite entries, found inf", field="q")
+            object.__setattr__(new, "q", qv)
+        if b is not None:
+            bv = _as_vector(b, "b", self.n_eq)
+            if not np.all(np.isfinite(bv)):
+                raise NonFiniteError("b: expected finite entries, found inf", field="b")
+            object.__setattr__(new, "b", bv)
+        if h is not None:
+            hv = _as_vector(h, "h", self.n_ineq)
+            if np.any(hv == -np.inf):
+                raise NonFiniteError("h: expected finite entries or +inf, found -inf", field="h")
+            object.__setattr__(new, "h", hv)
+        if lb is not None:
+            object.__setattr__(new, "lb", _as_vector(lb, "lb", n))
+        if ub is not None:
+            object.__setattr__(new, "ub", _as_vector(ub, "ub", n))
+        if np.any(new.lb == np.inf) or np.any(new.ub == -np.inf) or np.any(new.lb > new.ub):
+            raise BoundsError("lb, ub: expected -inf <= lb <= ub <= +inf", field="lb")
+        return new
+
+    def __repr__(self) -> str:
+        return (
+            f"QP(n={self.n}, n_eq={self.n_eq}, n_ineq={self.n_ineq}, "
+            f"bounds={self.has_bounds}, nnz(P)={self.P.nnz})"
+        )

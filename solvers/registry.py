@@ -1,0 +1,200 @@
+"""The table of backends: names, capability flags, and deferred imports.
+
+A backend is a module under :mod:`solvers.backends` (or :mod:`solvers.direct`) with a
+function ``solve_qp(qp, spec, *, tolerance, warm_start, max_iter, time_limit_s, options)``
+returning a :class:`solvers.Solution`. Its third-party package is probed with
+``importlib.util.find_spec`` and only imported when the backend runs, so that listing the
+backends never imports osqp, casadi or cvxpy.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import importlib.util
+from dataclasses import dataclass, fields
+from types import ModuleType
+
+from solvers.errors import BackendNotInstalled, UnknownBackend
+
+__all__ = [
+    "BackendSpec",
+    "Capabilities",
+    "all_backends",
+    "available_backends",
+    "backend_table",
+    "get_backend",
+    "is_installed",
+    "load_backend",
+]
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a backend can do. A problem that needs a missing flag raises ``UnsupportedProblem``.
+
+    Attributes:
+        inequalities: handles ``G x <= h``.
+        bounds: handles ``lb <= x <= ub``.
+        warm_start: uses ``warm_start=`` (a previous Solution or a primal guess).
+        sparse: works on sparse data without densifying it.
+        duals: returns multipliers ``y, z, z_box``.
+        infeasibility_detection: reports PRIMAL_/DUAL_INFEASIBLE (else it may return ERROR,
+            MAX_ITER or INACCURATE on such problems).
+        rank_deficient_equalities: solves problems whose ``A`` has redundant consistent rows.
+        time_limit: honours ``time_limit_s=``.
+    """
+
+    inequalities: bool
+    bounds: bool
+    warm_start: bool
+    sparse: bool
+    duals: bool
+    infeasibility_detection: bool
+    rank_deficient_equalities: bool
+    time_limit: bool
+
+
+@dataclass(frozen=True)
+class BackendSpec:
+    """One registered backend: ``name`` (``"casadi:qpoases"``), its module, the package it
+    needs (``package`` for ``find_spec``, ``pip`` for the install hint), the native solver
+    variant it selects (``variant``), and its :class:`Capabilities`."""
+
+    name: str
+    module: str
+    package: str | None
+    pip: str | None
+    variant: str | None
+    capabilities: Capabilities
+    description: str
+
+
+def _caps(**kw: bool) -> Capabilities:
+    return Capabilities(**kw)
+
+
+_ITERATIVE = dict(
+    inequalities=True, bounds=True, sparse=True, duals=True, rank_deficient_equalities=True
+)
+
+_SPECS: list[BackendSpec] = [
+    BackendSpec(
+        "direct", "solvers.direct", None, None, "splu",
+        _caps(inequalities=False, bounds=False, warm_start=False, sparse=True, duals=True,
+              infeasibility_detection=False, rank_deficient_equalities=False, time_limit=False),
+        "sparse LU of the KKT matrix (SuperLU); equality-constrained problems only; the reference",
+    ),
+    BackendSpec(
+        "osqp", "solvers.backends.osqp_", "osqp", "osqp", None,
+        _caps(warm_start=True, infeasibility_detection=True, time_limit=True, **_ITERATIVE),
+        "OSQP (ADMM), polished",
+    ),
+    BackendSpec(
+        "proxsuite", "solvers.backends.proxsuite_", "proxsuite", "proxsuite", "sparse",
+        _caps(warm_start=True, infeasibility_detection=True, time_limit=False, **_ITERATIVE),
+        "ProxQP (proximal augmented Lagrangian), sparse backend",
+    ),
+    BackendSpec(
+        "proxsuite:dense", "solvers.backends.proxsuite_", "proxsuite", "proxsuite", "dense",
+        _caps(inequalities=True, bounds=True, sparse=False, duals=True,
+              rank_deficient_equalities=True, warm_start=True, infeasibility_detection=True,
+              time_limit=False),
+        "ProxQP (proximal augmented Lagrangian), dense backend",
+    ),
+    BackendSpec(
+        "cvxpy", "solvers.backends.cvxpy_", "cvxpy", "cvxpy", "CLARABEL",
+        _caps(warm_start=False, infeasibility_detection=True, time_limit=True, **_ITERATIVE),
+        "CVXPY modelling layer, Clarabel interior point",
+    ),
+    BackendSpec(
+        "cvxpy:osqp", "solvers.backends.cvxpy_", "cvxpy", "cvxpy", "OSQP",
+        _caps(warm_start=False, infeasibility_detection=True, time_limit=True, **_ITERATIVE),
+        "CVXPY modelling layer, OSQP (polished, our eps)",
+    ),
+]
+
+_CASADI_PLUGINS = {
+    # plugin: (sparse, infeasibility_detection, rank_deficient_equalities, description)
+    "qpoases": (False, True, True, "qpOASES active set"),
+    "osqp": (True, True, True, "OSQP through casadi"),
+    "proxqp": (False, True, True, "ProxQP (dense) through casadi"),
+    "highs": (True, True, True, "HiGHS QP (active set)"),
+    "daqp": (False, True, True, "DAQP dual active set"),
+    "qrqp": (True, False, True, "casadi's own active-set qrqp"),
+}
+for _plugin, (_sparse, _infeas, _rank, _desc) in _CASADI_PLUGINS.items():
+    _SPECS.append(
+        BackendSpec(
+            f"casadi:{_plugin}", "solvers.backends.casadi_", "casadi", "casadi", _plugin,
+            _caps(inequalities=True, bounds=True, warm_start=False, sparse=_sparse, duals=True,
+                  infeasibility_detection=_infeas, rank_deficient_equalities=_rank,
+                  time_limit=False),
+            f"casadi conic, plugin {_plugin}: {_desc}",
+        )
+    )
+
+_REGISTRY: dict[str, BackendSpec] = {spec.name: spec for spec in _SPECS}
+# Short aliases: the default variant of a family.
+_ALIASES = {"casadi": "casadi:qpoases", "cvxpy:clarabel": "cvxpy", "proxsuite:sparse": "proxsuite",
+            "proxqp": "proxsuite"}
+
+
+def all_backends() -> list[str]:
+    """Names of every registered backend, installed or not, sorted."""
+    return sorted(_REGISTRY)
+
+
+def is_installed(name: str) -> bool:
+    """Whether the package backend ``name`` needs can be imported (probed, not imported)."""
+    spec = get_backend(name)
+    return spec.package is None or importlib.util.find_spec(spec.package) is not None
+
+
+def available_backends() -> list[str]:
+    """Names of the registered backends whose package is installed, sorted."""
+    return [name for name in all_backends() if is_installed(name)]
+
+
+def get_backend(name: str) -> BackendSpec:
+    """The :class:`BackendSpec` registered as ``name`` (an alias resolves to its target).
+
+    Raises:
+        UnknownBackend: no such name; the message suggests the nearest ones.
+    """
+    if not isinstance(name, str):
+        raise UnknownBackend(repr(name), all_backends(), [])
+    key = _ALIASES.get(name.lower(), name.lower())
+    try:
+        return _REGISTRY[key]
+    except KeyError:
+        pass
+    candidates = all_backends() + sorted(_ALIASES)
+    suggestions = difflib.get_close_matches(name.lower(), candidates, n=3, cutoff=0.5)
+    raise UnknownBackend(name, all_backends(), suggestions)
+
+
+def load_backend(name: str) -> tuple[BackendSpec, ModuleType]:
+    """The spec and the imported backend module for ``name``.
+
+    Raises:
+        UnknownBackend: no such name.
+        BackendNotInstalled: its package is missing (lists the installed backends).
+    """
+    spec = get_backend(name)
+    if spec.package is not None and importlib.util.find_spec(spec.package) is None:
+        raise BackendNotInstalled(spec.name, spec.pip or spec.package, available_backends())
+    return spec, importlib.import_module(spec.module)
+
+
+def backend_table() -> list[dict[str, object]]:
+    """One printable row per registered backend: name, installed, and the capability flags."""
+    rows = []
+    for name in all_backends():
+        spec = _REGISTRY[name]
+        row: dict[str, object] = {"name": name, "installed": is_installed(name)}
+        for f in fields(Capabilities):
+            row[f.name] = getattr(spec.capabilities, f.name)
+        row["description"] = spec.description
+        rows.append(row)
+    return rows

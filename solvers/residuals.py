@@ -1,0 +1,186 @@
+"""KKT residuals of a candidate solution, computed from the QP data alone.
+
+With multipliers ``y`` (equalities), ``z >= 0`` (inequalities) and ``z_box`` (bounds,
+``z_box = z_u - z_l`` with ``z_u, z_l >= 0``) the KKT conditions of
+``min 1/2 x'Px + q'x  s.t.  Ax = b, Gx <= h, lb <= x <= ub`` are, in the one sign convention
+of this package,
+
+* primal feasibility: ``Ax = b``, ``Gx <= h``, ``lb <= x <= ub``;
+* stationarity: ``Px + q + A'y + G'z + z_box = 0``;
+* dual sign: ``z >= 0``; ``z_box_i <= 0`` allowed only where ``lb_i`` is finite (an active
+  lower bound), ``z_box_i >= 0`` only where ``ub_i`` is finite;
+* complementarity: ``z_i (h - Gx)_i = 0``, ``z_u,i (ub - x)_i = 0``, ``z_l,i (x - lb)_i = 0``;
+* duality gap: primal cost minus the Lagrangian dual value,
+  ``gap = x'Px + q'x + b'y + h'z + ub'z_u - lb'z_l``.
+
+Every residual is an infinity norm, reported absolute and relative: the relative value
+divides by ``max(1, scale)`` where ``scale`` is the largest norm of the terms that make up
+the residual (as OSQP and qpbenchmark do), so a tolerance is relative for large data and
+absolute for small data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from solvers.problem import QP
+from solvers.tolerance import Tolerance, ToleranceLike, resolve_tolerance
+
+__all__ = ["Residuals", "compute_residuals"]
+
+
+def _inf(v: np.ndarray) -> float:
+    return float(np.max(np.abs(v), initial=0.0))
+
+
+def _max(*values: float) -> float:
+    # builtin max() drops a NaN depending on argument order; np.max propagates it.
+    return float(np.max(np.array(values, dtype=float)))
+
+
+@dataclass(frozen=True)
+class Residuals:
+    """Absolute and relative KKT residuals (infinity norms) of one candidate solution.
+
+    ``*_abs`` are the raw norms, ``*_rel`` divide them by ``max(1, data scale)``.
+    """
+
+    primal_abs: float
+    primal_rel: float
+    stationarity_abs: float
+    stationarity_rel: float
+    dual_sign_abs: float
+    dual_sign_rel: float
+    complementarity_abs: float
+    complementarity_rel: float
+    gap_abs: float
+    gap_rel: float
+
+    def is_accurate(self, tolerance: ToleranceLike = "default") -> bool:
+        """Whether every relative residual meets ``tolerance`` (a tier name or Tolerance).
+
+        Primal feasibility against ``tolerance.primal``; stationarity and dual sign against
+        ``tolerance.dual``; complementarity and gap against ``tolerance.gap``. NaN fails.
+        """
+        tol = resolve_tolerance(tolerance)
+        return bool(
+            self.primal_rel <= tol.primal
+            and self.stationarity_rel <= tol.dual
+            and self.dual_sign_rel <= tol.dual
+            and self.complementarity_rel <= tol.gap
+            and self.gap_rel <= tol.gap
+        )
+
+    def worst(self, tolerance: ToleranceLike = "default") -> tuple[str, float]:
+        """The residual furthest above its bound, as ``(name, ratio residual/bound)``."""
+        tol = resolve_tolerance(tolerance)
+        ratios = {
+            "primal": self.primal_rel / tol.primal,
+            "stationarity": self.stationarity_rel / tol.dual,
+            "dual_sign": self.dual_sign_rel / tol.dual,
+            "complementarity": self.complementarity_rel / tol.gap,
+            "gap": self.gap_rel / tol.gap,
+        }
+        name = max(ratios, key=lambda k: (np.nan_to_num(ratios[k], nan=np.inf)))
+        return name, ratios[name]
+
+    def summary(self) -> str:
+        """One line with the five relative residuals."""
+        return (
+            f"primal={self.primal_rel:.2e} stationarity={self.stationarity_rel:.2e} "
+            f"dual_sign={self.dual_sign_rel:.2e} complementarity={self.complementarity_rel:.2e} "
+            f"gap={self.gap_rel:.2e}"
+        )
+
+
+def compute_residuals(
+    qp: QP,
+    x: np.ndarray,
+    y: np.ndarray | None = None,
+    z: np.ndarray | None = None,
+    z_box: np.ndarray | None = None,
+) -> Residuals:
+    """Compute the KKT residuals of ``(x, y, z, z_box)`` for ``qp`` from scratch.
+
+    Missing multipliers count as zero (so a backend without duals fails stationarity
+    unless the problem is unconstrained at ``x``). Non-finite entries give NaN or inf
+    residuals, which fail every tolerance.
+    """
+    x = np.asarray(x, dtype=float).reshape(-1)
+    y = np.zeros(qp.n_eq) if y is None else np.asarray(y, dtype=float).reshape(-1)
+    z = np.zeros(qp.n_ineq) if z is None else np.asarray(z, dtype=float).reshape(-1)
+    z_box = np.zeros(qp.n) if z_box is None else np.asarray(z_box, dtype=float).reshape(-1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        Px = qp.P @ x
+        Ax = qp.A @ x
+        Gx = qp.G @ x
+        ATy = qp.A.T @ y
+        GTz = qp.G.T @ z
+
+        # primal feasibility
+        h_fin = np.isfinite(qp.h)
+        lb_fin = np.isfinite(qp.lb)
+        ub_fin = np.isfinite(qp.ub)
+        r_eq = Ax - qp.b
+        r_in = np.maximum(Gx - qp.h, 0.0)
+        r_box = np.maximum(qp.lb - x, 0.0) + np.maximum(x - qp.ub, 0.0)
+        primal_abs = _max(_inf(r_eq), _inf(r_in), _inf(r_box))
+        primal_scale = _max(
+            _inf(Ax), _inf(qp.b), _inf(Gx[h_fin]), _inf(qp.h[h_fin]), _inf(x),
+        )
+
+        # stationarity
+        s = Px + qp.q + ATy + GTz + z_box
+        stat_abs = _inf(s)
+        stat_scale = _max(_inf(Px), _inf(qp.q), _inf(ATy), _inf(GTz), _inf(z_box))
+
+        # dual sign
+        z_u = np.maximum(z_box, 0.0)
+        z_l = np.maximum(-z_box, 0.0)
+        sign_abs = _max(
+            _inf(np.minimum(z, 0.0)),
+            _inf(z[~h_fin]),
+            _inf(z_u[~ub_fin]),
+            _inf(z_l[~lb_fin]),
+        )
+        sign_scale = _max(_inf(z), _inf(z_box))
+
+        # complementarity (only the sign-feasible parts of the multipliers; the rest is a
+        # dual-sign violation, already counted, and would give inf * 0 here)
+        zp = np.maximum(z, 0.0)
+        comp_abs = _max(
+            _inf(zp[h_fin] * (qp.h[h_fin] - Gx[h_fin])),
+            _inf(z_u[ub_fin] * (qp.ub[ub_fin] - x[ub_fin])),
+            _inf(z_l[lb_fin] * (x[lb_fin] - qp.lb[lb_fin])),
+        )
+
+        # duality gap: cost minus the Lagrangian dual value at (x, y, z, z_box)
+        xPx = float(x @ Px)
+        qx = float(qp.q @ x)
+        by = float(qp.b @ y)
+        hz = float(qp.h[h_fin] @ z[h_fin])
+        uz = float(qp.ub[ub_fin] @ z_u[ub_fin])
+        lz = float(qp.lb[lb_fin] @ z_l[lb_fin])
+        gap_abs = abs(xPx + qx + by + hz + uz - lz)
+        gap_scale = _max(abs(xPx), abs(qx), abs(by), abs(hz), abs(uz), abs(lz))
+        comp_scale = gap_scale
+
+    def rel(value: float, scale: float) -> float:
+        if not np.isfinite(value):
+            return float("nan") if np.isnan(value) else float("inf")
+        return float(value / max(1.0, scale)) if np.isfinite(scale) else float("nan")
+
+    return Residuals(
+        primal_abs=primal_abs,
+        primal_rel=rel(primal_abs, primal_scale),
+        stationarity_abs=stat_abs,
+        stationarity_rel=rel(stat_abs, stat_scale),
+        dual_sign_abs=sign_abs,
+        dual_sign_rel=rel(sign_abs, sign_scale),
+        complementarity_abs=comp_abs,
+        complementarity_rel=rel(comp_abs, comp_scale),
+        gap_abs=gap_abs,
+        gap_rel=rel(gap_abs, gap_scale),
+    )

@@ -1,0 +1,188 @@
+"""The result of one solve: the point, its multipliers, and residuals we computed ourselves."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from solvers.errors import BackendFailed, NotOptimal
+from solvers.problem import QP
+from solvers.residuals import Residuals, compute_residuals
+from solvers.tolerance import Tolerance, ToleranceLike, resolve_tolerance
+
+__all__ = ["Solution", "Status", "make_solution"]
+
+
+class Status(enum.Enum):
+    """Outcome of a solve, decided by :mod:`solvers` (never copied from a backend's flag).
+
+    OPTIMAL: the recomputed residuals meet the requested tolerance.
+    INACCURATE: the backend claims a solution but the residuals miss the tolerance.
+    PRIMAL_INFEASIBLE / DUAL_INFEASIBLE: the backend reports an infeasibility certificate
+    (the problem has no feasible point / the cost is unbounded below).
+    MAX_ITER / TIME_LIMIT: the backend stopped on its budget (residuals still reported).
+    ERROR: anything else, including a native status we do not know.
+    """
+
+    OPTIMAL = "optimal"
+    INACCURATE = "inaccurate"
+    PRIMAL_INFEASIBLE = "primal_infeasible"
+    DUAL_INFEASIBLE = "dual_infeasible"
+    MAX_ITER = "max_iter"
+    TIME_LIMIT = "time_limit"
+    ERROR = "error"
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """A backend's answer to ``qp``, judged by residuals computed from the QP data.
+
+    Attributes:
+        qp: the problem this solves.
+        x: primal point, or ``None`` when the backend returned none (infeasible, error).
+        y: equality multipliers (length ``qp.n_eq``).
+        z: inequality multipliers, ``>= 0`` at a KKT point (length ``qp.n_ineq``).
+        z_box: bound multipliers: negative at an active lower bound, positive at an active
+            upper bound (length ``qp.n``).
+        status: :class:`Status` decided from the residuals and the native status.
+        native_status: the backend's own status, verbatim.
+        backend: the backend name (``"osqp"``, ``"casadi:qpoases"``...).
+        iterations: iterations the backend reports (``None`` if it reports none).
+        setup_time_s: time to build and factorize, in seconds.
+        solve_time_s: time of the solve proper, in seconds.
+        residuals: :class:`Residuals` of ``(x, y, z, z_box)``; present whenever ``x`` is.
+        tolerance: the tolerance the status was judged against.
+        info: backend-specific extras (never used to judge the status).
+
+    Sign convention: ``P x + q + A'y + G'z + z_box = 0``.
+    """
+
+    qp: QP
+    x: np.ndarray | None
+    y: np.ndarray | None
+    z: np.ndarray | None
+    z_box: np.ndarray | None
+    status: Status
+    native_status: Any
+    backend: str
+    iterations: int | None
+    setup_time_s: float
+    solve_time_s: float
+    residuals: Residuals | None
+    tolerance: Tolerance
+    info: dict[str, Any]
+
+    @property
+    def objective(self) -> float | None:
+        """``1/2 x'Px + q'x`` at ``x``, or ``None`` without ``x``."""
+        return None if self.x is None else self.qp.objective(self.x)
+
+    @property
+    def is_optimal(self) -> bool:
+        """Whether ``status`` is OPTIMAL."""
+        return self.status is Status.OPTIMAL
+
+    def is_accurate(self, tolerance: ToleranceLike | None = None) -> bool:
+        """Whether ``x`` exists and the residuals meet ``tolerance`` (default: the solve's)."""
+        if self.residuals is None:
+            return False
+        return self.residuals.is_accurate(self.tolerance if tolerance is None else tolerance)
+
+    def check_optimal(self) -> Solution:
+        """Return ``self`` if OPTIMAL, else raise :class:`solvers.errors.NotOptimal`."""
+        if self.status is not Status.OPTIMAL:
+            raise NotOptimal(self)
+        return self
+
+    def __repr__(self) -> str:
+        res = "none" if self.residuals is None else self.residuals.summary()
+        return (
+            f"Solution(backend={self.backend!r}, status={self.status.name}, "
+            f"native_status={self.native_status!r}, iterations={self.iterations}, "
+            f"setup_time_s={self.setup_time_s:.3g}, solve_time_s={self.solve_time_s:.3g}, "
+            f"residuals: {res})"
+        )
+
+
+def _vector(value: Any, length: int, name: str, backend: str) -> np.ndarray | None:
+    if value is None:
+        return None
+    arr = np.array(value, dtype=float).reshape(-1)
+    if arr.shape != (length,):
+        raise BackendFailed(
+            backend, ValueError(f"{name}: backend returned length {arr.size}, expected {length}")
+        )
+    arr.setflags(write=False)
+    return arr
+
+
+def make_solution(
+    qp: QP,
+    *,
+    backend: str,
+    claimed: Status,
+    native_status: Any,
+    tolerance: ToleranceLike,
+    x: Any = None,
+    y: Any = None,
+    z: Any = None,
+    z_box: Any = None,
+    iterations: int | None = None,
+    setup_time_s: float = 0.0,
+    solve_time_s: float = 0.0,
+    info: dict[str, Any] | None = None,
+) -> Solution:
+    """Build a :class:`Solution`, computing residuals and deciding the status.
+
+    ``claimed`` is the backend's native status mapped onto :class:`Status`. A claim of
+    OPTIMAL (or INACCURATE, for "solved inaccurate") becomes OPTIMAL only if the residuals
+    meet ``tolerance`` and INACCURATE otherwise; a claim with no ``x`` becomes ERROR unless
+    it is an infeasibility. Missing multiplier vectors are taken as zero.
+    """
+    tol = resolve_tolerance(tolerance)
+    xv = _vector(x, qp.n, "x", backend)
+    residuals = None
+    yv = zv = zbv = None
+    if xv is not None:
+        yv = _vector(y, qp.n_eq, "y", backend)
+        zv = _vector(z, qp.n_ineq, "z", backend)
+        zbv = _vector(z_box, qp.n, "z_box", backend)
+        yv = _readonly_zeros(qp.n_eq) if yv is None else yv
+        zv = _readonly_zeros(qp.n_ineq) if zv is None else zv
+        zbv = _readonly_zeros(qp.n) if zbv is None else zbv
+        residuals = compute_residuals(qp, xv, yv, zv, zbv)
+    status = claimed
+    if claimed in (Status.OPTIMAL, Status.INACCURATE):
+        if residuals is None:
+            status = Status.ERROR
+        elif residuals.is_accurate(tol):
+            status = Status.OPTIMAL
+        else:
+            status = Status.INACCURATE
+    elif claimed in (Status.MAX_ITER, Status.TIME_LIMIT, Status.ERROR):
+        status = claimed
+    return Solution(
+        qp=qp,
+        x=xv,
+        y=yv,
+        z=zv,
+        z_box=zbv,
+        status=status,
+        native_status=native_status,
+        backend=backend,
+        iterations=None if iterations is None else int(iterations),
+        setup_time_s=float(setup_time_s),
+        solve_time_s=float(solve_time_s),
+        residuals=residuals,
+        tolerance=tol,
+        info=dict(info or {}),
+    )
+
+
+def _readonly_zeros(k: int) -> np.ndarray:
+    arr = np.zeros(k)
+    arr.setflags(write=False)
+    return arr
