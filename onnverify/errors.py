@@ -26,11 +26,13 @@ __all__ = [
     "OntologyError",
     "OverBudgetError",
     "RuleSyntaxError",
-    "SceneFileError",
     "SceneError",
+    "SceneFileError",
+    "SchedulerError",
     "ShapeError",
     "SingularSystemError",
     "StepSizeError",
+    "TaskFailedError",
     "UnstableLoopError",
 ]
 
@@ -118,3 +120,35 @@ class OntologyError(OnnverifyError, ValueError):
 
 class RuleSyntaxError(OntologyError):
     """A rule file is malformed; ``details['line']`` gives the line number."""
+
+
+class SchedulerError(OnnverifyError, ConnectionError):
+    """A Dask scheduler address is malformed or cannot be reached within the timeout.
+
+    ``details['address']`` is the address tried and ``details['timeout_s']`` the wait.
+    """
+
+
+class TaskFailedError(OnnverifyError, RuntimeError):
+    """One task of a campaign (:func:`onnverify.campaign.map_tasks`) raised.
+
+    ``index`` is the task's position in the input, ``item`` the input itself, and the task's
+    own exception is chained as ``__cause__`` (and kept as ``error``).
+    """
+
+    def __init__(self, index: int, item: Any, error: BaseException) -> None:
+        text = repr(item)
+        if len(text) > 200:
+            text = text[:197] + "..."
+        super().__init__(
+            f"task {index} (item={text}) failed: {type(error).__name__}: {error}",
+            field="items",
+            index=index,
+        )
+        self.index = index
+        self.item = item
+        self.error = error
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Tasks run in other processes; rebuild from the constructor's own arguments.
+        return (type(self), (self.index, self.item, self.error))
