@@ -1,0 +1,235 @@
+"""Campaigns: one picklable function over many inputs, serially, on a process pool, or on Dask.
+
+The sweeps behind ``onnverify bench``, ``certify`` over many scenes and phase-margin maps are
+independent tasks. :func:`map_tasks` runs them where the caller says and hands back the
+results in input order, so that what a campaign returns does not depend on where it ran:
+
+* serially in this process when ``max_workers == 1`` or there is at most one item;
+* on a local :class:`concurrent.futures.ProcessPoolExecutor` by default;
+* on a Dask cluster when ``client=`` (a ``distributed.Client``) or ``scheduler="tcp://HOST:PORT"``
+  is given. The task function must then be importable on the workers (an installed package).
+
+No home-made distribution: the process pool and Dask do the scheduling.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import os
+import re
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any, TypeVar
+
+from onnverify.errors import InvalidValueError, SchedulerError, TaskFailedError
+
+__all__ = ["DEFAULT_CONNECT_TIMEOUT_S", "default_workers", "map_tasks"]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: How long :func:`map_tasks` waits for a Dask scheduler before raising ``SchedulerError``.
+DEFAULT_CONNECT_TIMEOUT_S = 10.0
+
+# host is a name, an IPv4 address, or a bracketed IPv6 address; the port is mandatory so that
+# a typo like "tcp://host" fails here instead of after a connection timeout.
+_ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):(\d{1,5})$")
+
+
+def default_workers() -> int:
+    """The number of CPU cores this process may run on (its affinity mask where known)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - macOS and Windows have no affinity mask
+        return max(1, os.cpu_count() or 1)
+
+
+def _check_address(scheduler: Any) -> str:
+    match = _ADDRESS.match(scheduler) if isinstance(scheduler, str) else None
+    if match is None:
+        raise SchedulerError(
+            f"scheduler={scheduler!r}: expected an address 'tcp://HOST:PORT' (or 'tls://HOST:PORT')",
+            field="scheduler",
+            address=scheduler,
+        )
+    port = int(match.group(3))
+    if not 0 < port < 65536:
+        raise SchedulerError(
+            f"scheduler={scheduler!r}: expected a port in 1..65535, got {port}",
+            field="scheduler",
+            address=scheduler,
+        )
+    return scheduler
+
+
+@contextmanager
+def _progress(description: str | None, total: int) -> Iterator[Callable[[], None]]:
+    """Yield ``advance()``; draws a rich progress bar on stderr when it is a terminal."""
+    if description is None:
+        yield lambda: None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    bar = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        disable=not console.is_terminal,
+        transient=False,
+    )
+    with bar:
+        task = bar.add_task(description, total=total)
+        yield lambda: bar.advance(task)
+
+
+def _run_serial(fn: Callable[[T], R], items: Sequence[T], advance: Callable[[], None]) -> list[R]:
+    results = []
+    for index, item in enumerate(items):
+        try:
+            results.append(fn(item))
+        except Exception as err:
+            raise TaskFailedError(index, item, err) from err
+        advance()
+    return results
+
+
+def _run_pool(
+    fn: Callable[[T], R], items: Sequence[T], workers: int, advance: Callable[[], None]
+) -> list[R]:
+    results: list[Any] = [None] * len(items)
+    executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+    try:
+        futures = {executor.submit(fn, item): index for index, item in enumerate(items)}
+        pending = set(futures)
+        while pending:
+            done, pending = concurrent.futures.wait(
+                pending, return_when=concurrent.futures.FIRST_EXCEPTION
+            )
+            # Report the failure of the earliest item so that the error does not depend on
+            # which worker happened to finish first.
+            failed = sorted((futures[f] for f in done if f.exception() is not None))
+            if failed:
+                index = failed[0]
+                err = next(f for f in done if futures[f] == index).exception()
+                raise TaskFailedError(index, items[index], err) from err
+            for future in done:
+                results[futures[future]] = future.result()
+                advance()
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)
+    return results
+
+
+def _run_dask(fn: Callable[[T], R], items: Sequence[T], client: Any, advance: Callable[[], None]) -> list[R]:
+    from distributed import as_completed
+
+    # pure=False: two equal items are still two tasks (a timing run must not be deduplicated).
+    futures = client.map(fn, list(items), pure=False)
+    index_of = {future.key: index for index, future in enumerate(futures)}
+    try:
+        for future in as_completed(futures, loop=client.loop):
+            if future.status == "error":
+                index = index_of[future.key]
+                err = future.exception()
+                raise TaskFailedError(index, items[index], err) from err
+            advance()
+        return client.gather(futures)
+    finally:
+        client.cancel([f for f in futures if not f.done()])
+
+
+def _connect(scheduler: str, timeout_s: float) -> Any:
+    try:
+        from distributed import Client
+    except ImportError as err:  # pragma: no cover - dask[distributed] is a dependency
+        raise SchedulerError(
+            "scheduler= needs dask.distributed; install it with `pip install 'dask[distributed]'`",
+            field="scheduler",
+            address=scheduler,
+        ) from err
+    try:
+        return Client(scheduler, timeout=timeout_s, set_as_default=False)
+    except (OSError, TimeoutError) as err:
+        raise SchedulerError(
+            f"scheduler={scheduler!r}: could not connect within {timeout_s:g} s ({err}); "
+            "check that `dask scheduler` runs there and that the port is reachable",
+            field="scheduler",
+            address=scheduler,
+            timeout_s=timeout_s,
+        ) from err
+
+
+def map_tasks(
+    fn: Callable[[T], R],
+    items: Iterable[T],
+    *,
+    scheduler: str | None = None,
+    client: Any = None,
+    max_workers: int | None = None,
+    progress: str | None = None,
+    connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S,
+) -> list[R]:
+    """Return ``[fn(item) for item in items]``, computed where the caller says.
+
+    Args:
+        fn: a picklable top-level function of one argument; it must be deterministic for
+            the results not to depend on the executor.
+        items: the inputs (each picklable).
+        scheduler: address ``"tcp://HOST:PORT"`` of a running Dask scheduler.
+        client: a ``distributed.Client`` to run on (not closed here).
+        max_workers: processes of the local pool (default: the usable CPU cores, at most
+            ``len(items)``); ``1`` runs serially in this process. Ignored on Dask.
+        progress: description for a progress bar on stderr (drawn only on a terminal);
+            ``None`` for none.
+        connect_timeout_s: how long to wait for ``scheduler`` before raising.
+
+    Returns:
+        The results, in the order of ``items``.
+
+    Raises:
+        onnverify.errors.TaskFailedError: a task raised; it names the item's index and value
+            and chains the task's own exception.
+        onnverify.errors.SchedulerError: ``scheduler`` is malformed or unreachable within
+            ``connect_timeout_s``.
+        onnverify.errors.InvalidValueError: ``fn`` is not callable, ``max_workers`` is not a
+            positive integer, or both ``client`` and ``scheduler`` are given.
+    """
+    if not callable(fn):
+        raise InvalidValueError(f"fn: expected a callable, got {type(fn).__name__}", field="fn")
+    if max_workers is not None and (
+        isinstance(max_workers, bool) or not isinstance(max_workers, int) or max_workers < 1
+    ):
+        raise InvalidValueError(
+            f"max_workers={max_workers!r}: expected a positive integer or None", field="max_workers"
+        )
+    if client is not None and scheduler is not None:
+        raise InvalidValueError(
+            "client= and scheduler= are both given: pass one (a Client already knows its scheduler)",
+            field="scheduler",
+        )
+    if not (isinstance(connect_timeout_s, (int, float)) and connect_timeout_s > 0):
+        raise InvalidValueError(
+            f"connect_timeout_s={connect_timeout_s!r}: expected a positive number of seconds",
+            field="connect_timeout_s",
+        )
+    items = list(items)
+    if scheduler is not None:
+        _check_address(scheduler)
+    with _progress(progress, len(items)) as advance:
+        if scheduler is not None:
+            own_client = _connect(scheduler, float(connect_timeout_s))
+            try:
+                return _run_dask(fn, items, own_client, advance)
+            finally:
+                own_client.close()
+        if client is not None:
+            return _run_dask(fn, items, client, advance)
+        workers = default_workers() if max_workers is None else max_workers
+        workers = min(workers, len(items))
+        if workers <= 1:
+            return _run_serial(fn, items, advance)
+        return _run_pool(fn, items, workers, advance)

@@ -1,0 +1,64 @@
+"""map_tasks on a Dask LocalCluster of two worker processes gives the rows a local run gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from onnverify.campaign import map_tasks
+from onnverify.errors import TaskFailedError
+
+distributed = pytest.importorskip("distributed")
+
+
+def _seeded_draw(seed: int) -> tuple[int, float]:
+    rng = np.random.default_rng(seed)
+    return seed, float(rng.standard_normal(50) @ rng.standard_normal(50))
+
+
+def _fail_on_two(item: int) -> int:
+    if item == 2:
+        raise KeyError(f"no entry {item}")
+    return item
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(
+        n_workers=2,
+        processes=True,
+        threads_per_worker=1,
+        dashboard_address=None,
+        silence_logs=40,
+    ) as local:
+        yield local
+
+
+@pytest.fixture(scope="module")
+def client(cluster):
+    with distributed.Client(cluster, set_as_default=False) as dask_client:
+        yield dask_client
+
+
+def test_dask_client_gives_the_same_results_as_serial(client):
+    seeds = list(range(10))
+    # Equal items must stay separate tasks (pure=False), not be deduplicated.
+    seeds += [3, 3]
+    assert map_tasks(_seeded_draw, seeds, client=client) == map_tasks(
+        _seeded_draw, seeds, max_workers=1
+    )
+
+
+def test_dask_scheduler_address_gives_the_same_results_as_the_pool(cluster):
+    seeds = list(range(6))
+    assert map_tasks(_seeded_draw, seeds, scheduler=cluster.scheduler_address) == map_tasks(
+        _seeded_draw, seeds, max_workers=2
+    )
+
+
+def test_dask_task_error_names_the_item(client):
+    with pytest.raises(TaskFailedError, match=r"task 2 \(item=2\) failed: KeyError") as info:
+        map_tasks(_fail_on_two, range(4), client=client)
+    assert isinstance(info.value.__cause__, KeyError)
+    # The client stays usable after a failed campaign.
+    assert map_tasks(_fail_on_two, [0, 1], client=client) == [0, 1]
