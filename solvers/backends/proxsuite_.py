@@ -1,0 +1,128 @@
+"""The ``proxsuite`` and ``proxsuite:dense`` backends: ProxQP, sparse or dense.
+
+ProxQP takes ``min 1/2 x'Hx + g'x  s.t.  Ax = b, l <= Cx <= u`` (dense also ``l_box <= x <=
+u_box``) with stationarity ``Hx + g + A'y + C'z (+ z_box) = 0`` and ``z`` positive at an active
+upper side: the same signs as ours, so the multipliers map block for block.
+
+Tolerance mapping: ProxQP's default ``eps_abs = 1e-3`` does not even meet our "default" tier;
+we set ``eps_abs = eps_rel = tightest / 10`` and switch on its duality-gap test with the same
+bound, then re-judge with our residuals. Infinite bounds are passed as ``+-1e20`` (ProxQP's
+own convention for "no bound").
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from solvers.problem import QP
+from solvers.registry import BackendSpec
+from solvers.solution import Solution, Status, make_solution
+from solvers.tolerance import Tolerance
+from solvers._internal.native import native_call
+from solvers._internal.options import WarmStart
+from solvers._internal.stacking import two_sided
+from solvers._internal.timing import stopwatch
+
+__all__ = ["solve_qp"]
+
+_BIG = 1e20
+_STATUS = {
+    "PROXQP_SOLVED": Status.OPTIMAL,
+    "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE": Status.INACCURATE,
+    "PROXQP_MAX_ITER_REACHED": Status.MAX_ITER,
+    "PROXQP_PRIMAL_INFEASIBLE": Status.PRIMAL_INFEASIBLE,
+    "PROXQP_DUAL_INFEASIBLE": Status.DUAL_INFEASIBLE,
+}
+
+
+def _finite(v: np.ndarray) -> np.ndarray:
+    return np.clip(v, -_BIG, _BIG)
+
+
+def _configure(settings: Any, proxqp: Any, tolerance: Tolerance, max_iter: int | None,
+               warm: bool, options: dict[str, Any]) -> None:
+    eps = tolerance.tightest / 10
+    settings.verbose = False
+    settings.eps_abs = eps
+    settings.eps_rel = eps
+    settings.check_duality_gap = True
+    settings.eps_duality_gap_abs = eps
+    settings.eps_duality_gap_rel = eps
+    settings.max_iter = max_iter if max_iter is not None else 10000
+    settings.initial_guess = (
+        proxqp.InitialGuess.WARM_START if warm
+        else proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+    )
+    for key, value in options.items():
+        if not hasattr(settings, key):
+            from solvers.errors import InvalidOptionError
+
+            raise InvalidOptionError(
+                f"options[{key!r}]: not a ProxQP setting", field="options"
+            )
+        setattr(settings, key, value)
+
+
+def solve_qp(
+    qp: QP,
+    spec: BackendSpec,
+    *,
+    tolerance: Tolerance,
+    warm_start: WarmStart | None,
+    max_iter: int | None,
+    time_limit_s: float | None,
+    options: dict[str, Any],
+) -> Solution:
+    """Solve ``qp`` with ProxQP (``spec.variant`` is ``"sparse"`` or ``"dense"``)."""
+    import proxsuite
+
+    proxqp = proxsuite.proxqp
+    dense = spec.variant == "dense"
+    # Dense ProxQP takes bounds natively (box_constraints); sparse ProxQP only as rows of C.
+    ts = two_sided(qp, bounds_as_rows=not dense)
+    p = qp.n_ineq + ts.bounded.size
+    C = ts.C[qp.n_eq:]
+    l, u = _finite(ts.l[qp.n_eq:]), _finite(ts.u[qp.n_eq:])
+    with stopwatch() as t_setup:
+        if dense:
+            solver = proxqp.dense.QP(qp.n, qp.n_eq, p, box_constraints=True)
+            _configure(solver.settings, proxqp, tolerance, max_iter, warm_start is not None,
+                       options)
+            native_call(
+                spec.name, solver.init, qp.P.toarray(), qp.q, qp.A.toarray(), qp.b,
+                C.toarray(), l, u, _finite(qp.lb), _finite(qp.ub),
+            )
+        else:
+            solver = proxqp.sparse.QP(qp.n, qp.n_eq, p)
+            _configure(solver.settings, proxqp, tolerance, max_iter, warm_start is not None,
+                       options)
+            native_call(spec.name, solver.init, qp.P, qp.q, qp.A, qp.b, C, l, u)
+    with stopwatch() as t_solve:
+        if warm_start is not None:
+            y0 = warm_start.y if warm_start.y is not None else np.zeros(qp.n_eq)
+            # Dense ProxQP's warm start takes the multipliers of C only, not of the box.
+            w = ts.stack(None, warm_start.z, warm_start.z_box)[qp.n_eq:]
+            native_call(spec.name, solver.solve, warm_start.x, y0, w)
+        else:
+            native_call(spec.name, solver.solve)
+    res = solver.results
+    native = res.info.status.name
+    claimed = _STATUS.get(native, Status.ERROR)
+    has_x = claimed in (Status.OPTIMAL, Status.INACCURATE, Status.MAX_ITER)
+    x = y = z = z_box = None
+    if has_x:
+        x = np.array(res.x)
+        y = np.array(res.y)
+        zz = np.array(res.z)
+        if dense:
+            z = zz[: qp.n_ineq]
+            z_box = zz[qp.n_ineq:]
+        else:
+            _, z, z_box = ts.split(np.concatenate([y, zz]))
+    return make_solution(
+        qp, backend=spec.name, claimed=claimed, native_status=native, tolerance=tolerance,
+        x=x, y=y, z=z, z_box=z_box, iterations=res.info.iter,
+        setup_time_s=t_setup[0], solve_time_s=t_solve[0],
+    )
