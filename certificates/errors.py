@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["CertificateError", "ClaimInputError", "ReplayError", "UnknownClaim"]
+__all__ = ["CertificateError", "ClaimInputError", "ExactArithmeticError", "ReplayError", "UnknownClaim"]
 
 
 class CertificateError(Exception):
@@ -29,3 +29,8 @@ class ClaimInputError(CertificateError, TypeError):
 
 class ReplayError(CertificateError, ValueError):
     """A certificate's serialized input cannot be decoded and re-checked."""
+
+
+class ExactArithmeticError(CertificateError, ArithmeticError):
+    """An exact recheck cannot be carried out: a non-finite value has no exact rational
+    value, an exact system is singular, or a ball enclosure is too wide to decide."""
