@@ -1,0 +1,415 @@
+"""JSON scene files: the schema, its validation (messages give the JSON path of the bad
+field, ``edges[3].transform: expected 3x3, got 3x2``), and the round trip
+``Scene -> dict -> Scene`` that certificates use to replay their inputs.
+
+The schema is documented field by field in ``docs/readme/scenes.md``. Documents carry
+``"format": "onnverify-scene"`` and ``"version": 1``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from onnverify.errors import OnnverifyError, SceneFileError
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "read_scene",
+    "scene_from_dict",
+    "scene_to_dict",
+    "write_scene",
+]
+
+FORMAT = "onnverify-scene"
+VERSION = 1
+
+_TOP_KEYS = {
+    "format", "version", "name", "state_dim", "state_blocks", "nodes", "edges",
+    "constraints", "anchors", "levels", "metadata",
+}
+_NODE_KEYS = {"id", "label", "state", "weight"}
+_EDGE_KEYS = {"id", "source", "target", "relation", "weight", "signal", "transform", "offset"}
+
+
+class _Ctx:
+    def __init__(self, source: str | None) -> None:
+        self.source = source
+
+    def fail(self, path: str, message: str) -> SceneFileError:
+        where = f"{self.source}: " if self.source else ""
+        return SceneFileError(f"{where}{path}: {message}", field=path, path=self.source)
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {value!r:.40}"
+    if isinstance(value, list):
+        return f"a list of length {len(value)}"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+def _number(ctx: _Ctx, value: Any, path: str, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ctx.fail(path, f"expected a number, got {_kind(value)}")
+    if not math.isfinite(value):
+        raise ctx.fail(path, f"expected a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ctx.fail(path, f"expected a number > 0, got {value!r}")
+    return float(value)
+
+
+def _vector(ctx: _Ctx, value: Any, path: str, length: int | None) -> list[float]:
+    if not isinstance(value, list):
+        raise ctx.fail(path, f"expected a list of numbers, got {_kind(value)}")
+    if length is not None and len(value) != length:
+        raise ctx.fail(path, f"expected {length} numbers, got {len(value)}")
+    return [_number(ctx, v, f"{path}[{i}]") for i, v in enumerate(value)]
+
+
+def _matrix(ctx: _Ctx, value: Any, path: str, rows: int, cols: int) -> list[list[float]]:
+    shape_ok = isinstance(value, list) and all(isinstance(r, list) for r in value)
+    if not shape_ok:
+        raise ctx.fail(path, f"expected a {rows}x{cols} matrix (list of rows), got {_kind(value)}")
+    got_cols = {len(r) for r in value}
+    if len(value) != rows or got_cols != {cols}:
+        shown = f"{len(value)}x{got_cols.pop()}" if len(got_cols) == 1 else f"{len(value)} rows of lengths {sorted(got_cols)}"
+        raise ctx.fail(path, f"expected {rows}x{cols}, got {shown}")
+    return [[_number(ctx, v, f"{path}[{i}][{j}]") for j, v in enumerate(r)] for i, r in enumerate(value)]
+
+
+def _string(ctx: _Ctx, value: Any, path: str) -> str:
+    if not isinstance(value, str) or not value:
+        raise ctx.fail(path, f"expected a non-empty string, got {_kind(value)}")
+    return value
+
+
+def _object(ctx: _Ctx, value: Any, path: str, allowed: set[str]) -> dict:
+    if not isinstance(value, dict):
+        raise ctx.fail(path, f"expected an object, got {_kind(value)}")
+    extra = sorted(set(value) - allowed)
+    if extra:
+        raise ctx.fail(
+            f"{path}.{extra[0]}" if path else extra[0],
+            f"unknown key; allowed keys: {', '.join(sorted(allowed))}",
+        )
+    return value
+
+
+def _terms(ctx: _Ctx, value: Any, path: str, n_cols: int) -> tuple[list[int], list[float]]:
+    if not isinstance(value, list):
+        raise ctx.fail(path, f"expected a list of [index, coefficient] pairs, got {_kind(value)}")
+    cols, vals = [], []
+    for k, pair in enumerate(value):
+        p = f"{path}[{k}]"
+        if not (isinstance(pair, list) and len(pair) == 2):
+            raise ctx.fail(p, f"expected an [index, coefficient] pair, got {_kind(pair)}")
+        idx, coef = pair
+        if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < n_cols:
+            raise ctx.fail(f"{p}[0]", f"expected an index in [0, {n_cols}), got {_kind(idx)}")
+        cols.append(idx)
+        vals.append(_number(ctx, coef, f"{p}[1]"))
+    return cols, vals
+
+
+def _rows_matrix(ctx: _Ctx, rows: Any, path: str, n_cols: int, rhs_key: str):
+    if not isinstance(rows, list):
+        raise ctx.fail(path, f"expected a list of rows, got {_kind(rows)}")
+    r_idx, c_idx, vals, rhs = [], [], [], []
+    for i, row in enumerate(rows):
+        p = f"{path}[{i}]"
+        row = _object(ctx, row, p, {"terms", rhs_key})
+        if "terms" not in row or rhs_key not in row:
+            missing = "terms" if "terms" not in row else rhs_key
+            raise ctx.fail(f"{p}.{missing}", "missing required key")
+        cols, v = _terms(ctx, row["terms"], f"{p}.terms", n_cols)
+        r_idx += [i] * len(cols)
+        c_idx += cols
+        vals += v
+        rhs.append(_number(ctx, row[rhs_key], f"{p}.{rhs_key}"))
+    M = sp.csr_array((vals, (r_idx, c_idx)), shape=(len(rows), n_cols))
+    return M, np.array(rhs)
+
+
+# Python field names raised by Scene -> JSON paths in the document.
+_FIELD_MAP = [
+    (re.compile(r"^states\[(\d+)\]"), r"nodes[\1].state"),
+    (re.compile(r"^states$"), "nodes[*].state"),
+    (re.compile(r"^node_weights\[(\d+)\]"), r"nodes[\1].weight"),
+    (re.compile(r"^node_ids\[(\d+)\]"), r"nodes[\1].id"),
+    (re.compile(r"^transforms\[(\d+)\]"), r"edges[\1].transform"),
+    (re.compile(r"^offsets\[(\d+)\]"), r"edges[\1].offset"),
+    (re.compile(r"^x_hat\[(\d+)\]"), r"edges[\1].signal"),
+    (re.compile(r"^edge_weights\[(\d+)\]"), r"edges[\1].weight"),
+    (re.compile(r"^tau"), "constraints.tau"),
+    (re.compile(r"^C$"), "constraints.rows"),
+    (re.compile(r"^anchors"), "anchors"),
+    (re.compile(r"^state_blocks.*"), "state_blocks"),
+]
+
+
+def _json_path(field: str | None) -> str | None:
+    if field is None:
+        return None
+    for pattern, repl in _FIELD_MAP:
+        if pattern.search(field):
+            return pattern.sub(repl, field)
+    return field
+
+
+def scene_from_dict(data: Any, *, source: str | None = None):
+    """Validate a scene document and build the :class:`~onnverify.Scene` it describes.
+
+    Raises :class:`~onnverify.errors.SceneFileError` whose ``field`` is the JSON path of the
+    first bad value.
+    """
+    from onnverify.scene import Scene
+
+    ctx = _Ctx(source)
+    doc = _object(ctx, data, "", _TOP_KEYS) if isinstance(data, dict) else None
+    if doc is None:
+        raise ctx.fail("$", f"expected a JSON object at the top level, got {_kind(data)}")
+    if doc.get("format", FORMAT) != FORMAT:
+        raise ctx.fail("format", f"expected {FORMAT!r}, got {_kind(doc['format'])}")
+    if doc.get("version", VERSION) != VERSION:
+        raise ctx.fail("version", f"expected {VERSION}, got {_kind(doc['version'])}")
+    for key in ("nodes", "edges"):
+        if key not in doc:
+            raise ctx.fail(key, "missing required key")
+        if not isinstance(doc[key], list):
+            raise ctx.fail(key, f"expected a list, got {_kind(doc[key])}")
+    if not doc["nodes"]:
+        raise ctx.fail("nodes", "expected at least one node, got an empty list")
+    nodes = [_object(ctx, v, f"nodes[{i}]", _NODE_KEYS) for i, v in enumerate(doc["nodes"])]
+    edges = [_object(ctx, v, f"edges[{k}]", _EDGE_KEYS) for k, v in enumerate(doc["edges"])]
+    ids = []
+    for i, node in enumerate(nodes):
+        if "id" not in node:
+            raise ctx.fail(f"nodes[{i}].id", "missing required key")
+        ids.append(_string(ctx, node["id"], f"nodes[{i}].id"))
+    d = doc.get("state_dim")
+    if d is not None and (isinstance(d, bool) or not isinstance(d, int) or d < 1):
+        raise ctx.fail("state_dim", f"expected an integer >= 1, got {_kind(d)}")
+    if d is None:
+        first = next((n["state"] for n in nodes if "state" in n), None)
+        if first is None:
+            first_t = next((e["transform"] for e in edges if "transform" in e), None)
+            d = len(first_t) if isinstance(first_t, list) and first_t else 1
+        else:
+            d = len(first) if isinstance(first, list) and first else 1
+    states = [
+        _vector(ctx, n["state"], f"nodes[{i}].state", d) if "state" in n else [0.0] * d
+        for i, n in enumerate(nodes)
+    ]
+    labels = [
+        _string(ctx, n["label"], f"nodes[{i}].label") if "label" in n else "object"
+        for i, n in enumerate(nodes)
+    ]
+    nweights = [
+        _number(ctx, n["weight"], f"nodes[{i}].weight", positive=True) if "weight" in n else 1.0
+        for i, n in enumerate(nodes)
+    ]
+    pairs, relations, eweights, signal = [], [], [], []
+    for k, e in enumerate(edges):
+        for end in ("source", "target"):
+            if end not in e:
+                raise ctx.fail(f"edges[{k}].{end}", "missing required key")
+        pairs.append((_string(ctx, e["source"], f"edges[{k}].source"),
+                      _string(ctx, e["target"], f"edges[{k}].target")))
+        relations.append(_string(ctx, e["relation"], f"edges[{k}].relation") if "relation" in e else "related")
+        eweights.append(_number(ctx, e["weight"], f"edges[{k}].weight", positive=True) if "weight" in e else 1.0)
+        signal.append(_number(ctx, e["signal"], f"edges[{k}].signal") if "signal" in e else 0.0)
+    has_t = [("transform" in e) for e in edges]
+    transforms = None
+    if any(has_t):
+        if not all(has_t):
+            k = has_t.index(False)
+            raise ctx.fail(f"edges[{k}].transform", "missing: when one edge has a transform, every edge needs one")
+        transforms = [_matrix(ctx, e["transform"], f"edges[{k}].transform", d, d) for k, e in enumerate(edges)]
+    has_r = [("offset" in e) for e in edges]
+    offsets = None
+    if any(has_r):
+        if not all(has_r):
+            k = has_r.index(False)
+            raise ctx.fail(f"edges[{k}].offset", "missing: when one edge has an offset, every edge needs one")
+        offsets = [_vector(ctx, e["offset"], f"edges[{k}].offset", d) for e in edges]
+    blocks = None
+    if "state_blocks" in doc:
+        raw = doc["state_blocks"]
+        if not isinstance(raw, list):
+            raise ctx.fail("state_blocks", f"expected a list of {{name, size}} objects, got {_kind(raw)}")
+        blocks = []
+        for i, b in enumerate(raw):
+            b = _object(ctx, b, f"state_blocks[{i}]", {"name", "size"})
+            size = b.get("size")
+            if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+                raise ctx.fail(f"state_blocks[{i}].size", f"expected an integer >= 1, got {_kind(size)}")
+            blocks.append((_string(ctx, b.get("name"), f"state_blocks[{i}].name"), size))
+        if sum(s for _, s in blocks) != d:
+            raise ctx.fail("state_blocks", f"block sizes sum to {sum(s for _, s in blocks)}, expected state_dim {d}")
+    m, n = len(edges), len(nodes)
+    C = tau = None
+    kind = None
+    if "constraints" in doc:
+        cons = _object(ctx, doc["constraints"], "constraints", {"kind", "tau", "rows", "closing_edges"})
+        kind = cons.get("kind", "fundamental")
+        if kind == "fundamental":
+            if "rows" in cons:
+                raise ctx.fail("constraints.rows", "not allowed with kind 'fundamental' (use kind 'explicit')")
+            tau = _vector(ctx, cons["tau"], "constraints.tau", None) if "tau" in cons else None
+        elif kind == "explicit":
+            if "rows" not in cons:
+                raise ctx.fail("constraints.rows", "missing required key for kind 'explicit'")
+            C, tau = _rows_matrix(ctx, cons["rows"], "constraints.rows", m, "tau")
+        else:
+            raise ctx.fail("constraints.kind", f"expected 'fundamental' or 'explicit', got {_kind(kind)}")
+    anchors = None
+    if "anchors" in doc:
+        anc = _object(ctx, doc["anchors"], "anchors", {"kind", "nodes", "rows"})
+        akind = anc.get("kind", "nodes")
+        if akind == "nodes":
+            names = anc.get("nodes")
+            if not isinstance(names, list) or not names:
+                raise ctx.fail("anchors.nodes", f"expected a non-empty list of node ids, got {_kind(names)}")
+            r_idx, c_idx = [], []
+            vals = []
+            for j, name in enumerate(names):
+                if name not in ids:
+                    raise ctx.fail(f"anchors.nodes[{j}]", f"unknown node id {name!r}")
+                i = ids.index(name)
+                r_idx += list(range(j * d, (j + 1) * d))
+                c_idx += list(range(i * d, (i + 1) * d))
+                vals += states[i]
+            A = sp.csr_array((np.ones(len(r_idx)), (r_idx, c_idx)), shape=(len(names) * d, n * d))
+            anchors = (A, np.array(vals))
+        elif akind == "explicit":
+            if "rows" not in anc:
+                raise ctx.fail("anchors.rows", "missing required key for kind 'explicit'")
+            anchors = _rows_matrix(ctx, anc["rows"], "anchors.rows", n * d, "value")
+        else:
+            raise ctx.fail("anchors.kind", f"expected 'nodes' or 'explicit', got {_kind(akind)}")
+    levels = doc.get("levels", [])
+    if not isinstance(levels, list):
+        raise ctx.fail("levels", f"expected a list of level names, got {_kind(levels)}")
+    levels = [_string(ctx, v, f"levels[{i}]") for i, v in enumerate(levels)]
+    name = _string(ctx, doc["name"], "name") if "name" in doc else "scene"
+    metadata = doc.get("metadata", {})
+    if not isinstance(metadata, dict):
+        raise ctx.fail("metadata", f"expected an object, got {_kind(metadata)}")
+    try:
+        return Scene(
+            node_ids=tuple(ids), edges=pairs, states=np.array(states).reshape(n, d),
+            node_labels=tuple(labels), node_weights=nweights, relations=tuple(relations),
+            edge_weights=eweights, transforms=transforms, offsets=offsets, x_hat=signal,
+            C=C, tau=tau, anchors=anchors, levels=tuple(levels), state_blocks=blocks,
+            name=name, constraints_kind=kind if C is not None else None,
+            anchors_kind="explicit" if anchors is not None else None, metadata=metadata,
+        )
+    except SceneFileError:
+        raise
+    except OnnverifyError as err:
+        path = _json_path(err.field) or "$"
+        text = str(err)
+        if err.field and text.startswith(err.field):
+            text = text[len(err.field):].lstrip(": ")
+        if path == "constraints.tau" and "expected shape" in text:
+            q = (C.shape[0] if C is not None else None)
+            text = f"{text} (one value per {'row' if q is not None else 'fundamental cycle'})"
+        raise ctx.fail(path, text) from err
+
+
+def scene_to_dict(scene) -> dict[str, Any]:
+    """Return the scene as a JSON-serializable document (``scene_from_dict`` inverts it)."""
+    nodes = []
+    for i, nid in enumerate(scene.node_ids):
+        nodes.append({
+            "id": nid, "label": scene.node_labels[i],
+            "state": [float(v) for v in scene.states[i]], "weight": float(scene.node_weights[i]),
+        })
+    edges = []
+    for e, (s, t) in enumerate(scene.edges):
+        item: dict[str, Any] = {
+            "source": scene.node_ids[s], "target": scene.node_ids[t],
+            "relation": scene.relations[e], "weight": float(scene.edge_weights[e]),
+            "signal": float(scene.x_hat[e]),
+        }
+        if scene.transforms is not None:
+            item["transform"] = scene.transforms[e].tolist()
+        if scene.offsets is not None:
+            item["offset"] = scene.offsets[e].tolist()
+        edges.append(item)
+    doc: dict[str, Any] = {
+        "format": FORMAT, "version": VERSION, "name": scene.name,
+        "state_dim": scene.state_dim, "nodes": nodes, "edges": edges,
+    }
+    if scene.state_blocks:
+        doc["state_blocks"] = [{"name": b, "size": stop - start} for b, start, stop in scene.state_blocks]
+    if scene.constraints_kind == "fundamental":
+        doc["constraints"] = {
+            "kind": "fundamental", "tau": [float(v) for v in scene.tau],
+            "closing_edges": [int(e) for e in scene.forest.nontree_edges],
+        }
+    else:
+        doc["constraints"] = {"kind": "explicit", "rows": _sparse_rows(scene.C, scene.tau, "tau")}
+    if scene.anchors_kind != "default":
+        A, a = scene.anchors
+        doc["anchors"] = {"kind": "explicit", "rows": _sparse_rows(A, a, "value")}
+    if scene.levels:
+        doc["levels"] = list(scene.levels)
+    if scene.metadata:
+        doc["metadata"] = scene.metadata
+    return doc
+
+
+def _sparse_rows(M, rhs, key: str) -> list[dict[str, Any]]:
+    M = sp.csr_array(M)
+    rows = []
+    for i in range(M.shape[0]):
+        lo, hi = M.indptr[i], M.indptr[i + 1]
+        rows.append({
+            "terms": [[int(c), float(v)] for c, v in zip(M.indices[lo:hi], M.data[lo:hi])],
+            key: float(rhs[i]),
+        })
+    return rows
+
+
+def read_scene(path: str | Path):
+    """Read and validate a JSON scene file; errors name the file and the JSON path."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneFileError(f"{path}: no such scene file", field="$", path=str(path)) from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise SceneFileError(f"{path}: cannot read: {err}", field="$", path=str(path)) from err
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        hint = " (the file looks truncated)" if err.pos >= len(text.rstrip()) else ""
+        raise SceneFileError(
+            f"{path}: not valid JSON at line {err.lineno} column {err.colno}: {err.msg}{hint}",
+            field="$", path=str(path),
+        ) from err
+    return scene_from_dict(data, source=str(path))
+
+
+def write_scene(scene, path: str | Path) -> Path:
+    """Write ``scene`` as an indented JSON scene file and return the path."""
+    path = Path(path)
+    path.write_text(json.dumps(scene_to_dict(scene), indent=2) + "\n", encoding="utf-8")
+    return path
