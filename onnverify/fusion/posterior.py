@@ -41,7 +41,8 @@ def fuse_posteriors(posteriors: np.ndarray, *, weights: np.ndarray | None = None
         logQ = np.log(Q)
     # A zero weight must not let a zero probability veto a class: 0 * log 0 is taken as 0.
     wshape = (-1,) + (1,) * (Q.ndim - 1)
-    terms = np.where(w.reshape(wshape) > 0, w.reshape(wshape) * logQ, 0.0)
+    with np.errstate(invalid="ignore"):
+        terms = np.where(w.reshape(wshape) > 0, w.reshape(wshape) * logQ, 0.0)
     log_mean = terms.sum(axis=0)
     top = log_mean.max(axis=-1, keepdims=True)
     if np.any(~np.isfinite(top)):
