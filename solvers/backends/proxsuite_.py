@@ -102,9 +102,13 @@ def solve_qp(
     with stopwatch() as t_solve:
         if warm_start is not None:
             y0 = warm_start.y if warm_start.y is not None else np.zeros(qp.n_eq)
-            # Dense ProxQP's warm start takes the multipliers of C only, not of the box.
             w = ts.stack(None, warm_start.z, warm_start.z_box)[qp.n_eq:]
-            native_call(spec.name, solver.solve, warm_start.x, y0, w)
+            if dense:
+                # ProxQP 0.8 dense with box constraints diverges to NaN when z is warm-started
+                # (it takes only C's multipliers and loses the box's); warm-start x and y only.
+                native_call(spec.name, solver.solve, warm_start.x, y0, None)
+            else:
+                native_call(spec.name, solver.solve, warm_start.x, y0, w)
         else:
             native_call(spec.name, solver.solve)
     res = solver.results
