@@ -24,6 +24,7 @@ __all__ = [
     "MIMOError",
     "OnnverifyError",
     "OntologyError",
+    "OntologyWarning",
     "OverBudgetError",
     "RuleSyntaxError",
     "SceneError",
@@ -120,6 +121,10 @@ class OntologyError(OnnverifyError, ValueError):
 
 class RuleSyntaxError(OntologyError):
     """A rule file is malformed; ``details['line']`` gives the line number."""
+
+
+class OntologyWarning(UserWarning):
+    """A rule names a class or relation that no scene node has and no rule derives (it never fires)."""
 
 
 class SchedulerError(OnnverifyError, ConnectionError):
