@@ -62,3 +62,32 @@ def test_dask_task_error_names_the_item(client):
     assert isinstance(info.value.__cause__, KeyError)
     # The client stays usable after a failed campaign.
     assert map_tasks(_fail_on_two, [0, 1], client=client) == [0, 1]
+
+
+_TIMING_FIELDS = {"setup_time_s", "solve_time_s", "overhead_s"}
+
+
+def _without_timings(runs):
+    return [
+        tuple((k, v) for k, v in vars(r).items() if k not in _TIMING_FIELDS and v == v)
+        for r in runs
+    ]
+
+
+@pytest.mark.backend("osqp")
+def test_compare_rows_are_the_same_locally_on_a_pool_and_on_dask(client):
+    import solvers
+    from solvers.compare import compare
+
+    rng = np.random.default_rng(5)
+    problems = {}
+    for i in range(3):
+        M = rng.standard_normal((10, 10))
+        problems[f"p{i}"] = solvers.QP(M @ M.T + np.eye(10), rng.standard_normal(10),
+                                       rng.standard_normal((3, 10)), rng.standard_normal(3))
+    kwargs = {"backends": ["direct", "osqp"], "tolerance": ["default", "high"]}
+    serial = compare(problems, **kwargs)
+    pooled = compare(problems, max_workers=2, **kwargs)
+    on_dask = compare(problems, client=client, **kwargs)
+    assert _without_timings(serial.runs) == _without_timings(pooled.runs)
+    assert _without_timings(serial.runs) == _without_timings(on_dask.runs)
