@@ -1,0 +1,1 @@
+"""Private helpers of :mod:`onnverify.topology` (input validation, exact matchers)."""

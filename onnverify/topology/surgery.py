@@ -1,0 +1,171 @@
+"""Discrete topological neck surgery (alg:neck_surgery), with every choice the paper leaves open.
+
+Phase 1, neck detection: the 1-cycles of ``G_C(t)`` with ``pers(gamma) = death - birth < eps_neck``.
+A cycle of the bare graph never dies (no 2-simplices), so persistence is computed on the
+**clique complex up to dimension 2** of the filtration ``f_t`` (eq:filtration_function, vertex
+convention ``"zero"``): a cycle dies when triangles fill it. Only finite, non-zero bars can be
+unstable. The cycle ``gamma`` of a bar is represented by its birth edge (gudhi's persistence
+pair) plus a shortest path between its ends in the sublevel graph just before that edge: a
+cycle born at that edge.
+
+Phase 2, curvature validation, exactly as written: ``gamma`` is validated when
+``mean_{e in gamma} |Ric_F(e)| > mean_E Ric_F + 2 sigma_Ric`` (``sigma_Ric`` the population
+standard deviation over all edges). Note that the left side takes absolute values and the right
+side does not.
+
+Phase 3, surgical correction. "Minimum cut edges ``E_cut`` of ``E_gamma``": removing one edge
+breaks a cycle, so ``E_cut`` is one edge, the one of largest ``|Ric_F|`` on ``gamma`` (it is on a
+cycle, so never a bridge: connectivity is kept). A cycle that an earlier cut already broke is
+skipped. ``E_new`` is empty (the paper does not say what to add). "Update edge weights to
+minimize curvature variance": with ``reweight=True`` the remaining edge weights are moved
+within ``[w / weight_ratio, w * weight_ratio]`` by L-BFGS-B on ``L_ricci-internal`` from the
+current weights (it never ends above its start).
+
+The theorem's three properties (thm:neck_surgery) are claims, not guarantees of this code;
+:mod:`certificates` measures them (claim ``NS.surgery``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from onnverify.errors import InvalidValueError
+from onnverify.topology._internal.graph_input import resolve_graph
+from onnverify.topology.curvature import forman_ricci, ricci_internal_loss
+from onnverify.topology.filtration import edge_filtration
+from onnverify.topology.persistence import simplex_tree
+
+__all__ = ["NeckCycle", "SurgeryResult", "neck_surgery"]
+
+
+@dataclass(frozen=True)
+class NeckCycle:
+    """One short-lived 1-cycle: its bar, its edges (indices into the input), the curvature test."""
+
+    birth: float
+    death: float
+    persistence: float
+    birth_edge: int
+    edge_indices: tuple[int, ...]
+    ric_avg: float
+    validated: bool
+    cut_edge: int | None  # the edge removed for it, None if validated but already broken / not validated
+
+
+@dataclass(frozen=True)
+class SurgeryResult:
+    """The corrected graph ``G'`` and what changed.
+
+    ``edges``/``edge_weights``/``node_weights``/``n_nodes``/``states`` describe ``G'`` (scene-like,
+    so every topology function accepts it); ``removed`` are indices into the input edges;
+    ``kept`` maps each edge of ``G'`` to its input index.
+    """
+
+    edges: np.ndarray
+    edge_weights: np.ndarray
+    node_weights: np.ndarray
+    n_nodes: int
+    states: np.ndarray
+    removed: tuple[int, ...]
+    kept: np.ndarray
+    cycles: tuple[NeckCycle, ...]
+    threshold: float
+    eps_neck: float
+    reweighted: bool
+    optimizer_success: bool | None
+    loss_before: float
+    loss_after: float
+    source: Any = None
+
+
+def _reweight(edges: np.ndarray, w: np.ndarray, node_w: np.ndarray, n: int, ratio: float) -> tuple[np.ndarray, bool]:
+    from scipy.optimize import minimize
+
+    if edges.shape[0] == 0:
+        return w, True
+    log_w0 = np.log(w)
+
+    def loss(z: np.ndarray) -> float:
+        return ricci_internal_loss(forman_ricci(edges, np.exp(z), node_w, n_nodes=n))
+
+    bounds = [(lw - np.log(ratio), lw + np.log(ratio)) for lw in log_w0]
+    res = minimize(loss, log_w0, method="L-BFGS-B", bounds=bounds, options={"maxiter": 200})
+    if not np.all(np.isfinite(res.x)) or loss(res.x) > loss(log_w0):
+        return w, False  # never return weights worse than the start
+    return np.exp(res.x), bool(res.success)
+
+
+def neck_surgery(edges: Any, states: Any = None, *, eps_neck: float, alpha: float = 1.0, beta: float = 1.0,
+                 edge_weight: Any = None, node_weight: Any = None, n_nodes: int | None = None,
+                 reweight: bool = True, weight_ratio: float = 4.0) -> SurgeryResult:
+    """Run alg:neck_surgery on the graph (arrays or a scene) and return the corrected graph.
+
+    Args:
+        edges: ``(m, 2)`` edges or a scene-like object.
+        states: ``(n, d)`` node states for ``f_t`` (from the scene when omitted).
+        eps_neck: the persistence threshold ``eps_neck > 0``.
+        alpha, beta: the coefficients of eq:filtration_function.
+        reweight: whether to do the weight update of Phase 3.
+        weight_ratio: how far (multiplicatively) the weight update may move each weight.
+    """
+    if not (isinstance(eps_neck, (int, float, np.floating)) and np.isfinite(eps_neck) and eps_neck > 0):
+        raise InvalidValueError(f"eps_neck={eps_neck!r}: expected a finite threshold > 0", field="eps_neck")
+    if not (np.isfinite(weight_ratio) and weight_ratio >= 1):
+        raise InvalidValueError(f"weight_ratio={weight_ratio!r}: expected a number >= 1", field="weight_ratio")
+    g = resolve_graph(edges, edge_weight, node_weight, n_nodes=n_nodes)
+    f = edge_filtration(g.edges, states if states is not None else getattr(edges, "states", None), alpha=alpha,
+                        beta=beta, edge_weight=g.edge_weight, node_weight=g.node_weight, n_nodes=g.n_nodes)
+    ric = f.curvature
+    assert ric is not None
+    st = simplex_tree(f, 2)
+    st.compute_persistence(persistence_dim_max=True)
+    key = {(min(a, b), max(a, b)): k for k, (a, b) in enumerate(g.edges.tolist())}
+    order = np.lexsort((np.arange(g.n_edges), f.values))
+    position = np.empty(g.n_edges, dtype=np.int64)
+    position[order] = np.arange(g.n_edges)
+    threshold = float(ric.mean() + 2.0 * ric.std()) if ric.size else 0.0
+    found: list[tuple[float, float, int, tuple[int, ...], float, bool]] = []
+    for birth_s, death_s in st.persistence_pairs():
+        if len(birth_s) != 2 or len(death_s) != 3:
+            continue
+        b, d = st.filtration(birth_s), st.filtration(death_s)
+        if not (0 < d - b < eps_neck):
+            continue
+        e0 = key[(min(birth_s), max(birth_s))]
+        sub = nx.Graph()
+        sub.add_nodes_from(range(g.n_nodes))
+        before = order[: position[e0]]
+        sub.add_edges_from(g.edges[before].tolist())
+        try:
+            path = nx.shortest_path(sub, int(g.edges[e0, 0]), int(g.edges[e0, 1]))
+        except nx.NetworkXNoPath:  # pragma: no cover - a birth edge always closes a cycle
+            continue
+        cyc = tuple(sorted({e0, *(key[(min(u, v), max(u, v))] for u, v in zip(path[:-1], path[1:]))}))
+        ric_avg = float(np.abs(ric[list(cyc)]).mean())
+        found.append((float(b), float(d), e0, cyc, ric_avg, ric_avg > threshold))
+    found.sort(key=lambda c: (c[0], c[2]))
+    removed: list[int] = []
+    cycles: list[NeckCycle] = []
+    for b, d, e0, cyc, ric_avg, ok in found:
+        cut = None
+        if ok and not set(cyc) & set(removed):
+            cut = max(cyc, key=lambda k: (abs(ric[k]), -k))
+            removed.append(cut)
+        cycles.append(NeckCycle(b, d, d - b, e0, cyc, ric_avg, ok, cut))
+    kept = np.setdiff1d(np.arange(g.n_edges), np.array(removed, dtype=np.int64))
+    new_edges = g.edges[kept]
+    new_w = g.edge_weight[kept]
+    optimizer_success: bool | None = None
+    if reweight and removed:
+        new_w, optimizer_success = _reweight(new_edges, new_w, g.node_weight, g.n_nodes, weight_ratio)
+    loss_after = ricci_internal_loss(forman_ricci(new_edges, new_w, g.node_weight, n_nodes=g.n_nodes))
+    s = np.asarray(states if states is not None else getattr(edges, "states"), dtype=np.float64)
+    return SurgeryResult(edges=new_edges, edge_weights=new_w, node_weights=g.node_weight, n_nodes=g.n_nodes,
+                         states=s, removed=tuple(sorted(removed)), kept=kept, cycles=tuple(cycles),
+                         threshold=threshold, eps_neck=float(eps_neck), reweighted=bool(reweight and removed),
+                         optimizer_success=optimizer_success, loss_before=ricci_internal_loss(ric),
+                         loss_after=loss_after, source=g.source)
