@@ -9,7 +9,7 @@ rules read):
   ``node:i onn:<relation> node:j`` per edge, and the facts inferred earlier by
   :func:`onnverify.ontology.apply_rules` (kept in ``scene.metadata["ontology"]``);
 * node data: ``onn:nodeIndex``, ``onn:nodeId``, ``onn:label`` (the node's own label, so that
-  inferred types are not mistaken for it), ``onn:weight`` (xsd:double), ``onn:state`` (JSON);
+  inferred types are not mistaken for it), ``onn:weight`` (the double's repr as text, exact), ``onn:state`` (JSON);
 * edge data, on a reified ``edge:k a onn:Edge``: ``onn:edgeIndex``, ``onn:source``,
   ``onn:target``, ``onn:relation``, ``onn:weight``, ``onn:signal``, ``onn:transform`` and
   ``onn:offset`` (JSON, when the scene has them);
@@ -25,7 +25,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from rdflib import RDF, XSD, Graph, Literal, URIRef
+from rdflib import RDF, Graph, Literal, URIRef
 
 from onnverify.errors import OntologyError
 from onnverify.ontology.namespace import EDGE, ONN, class_iri, node_iri
@@ -34,12 +34,12 @@ from onnverify.scene import Scene
 __all__ = ["SCENE_IRI", "graph_to_scene", "inferred_facts", "read_rdf", "scene_to_graph", "write_rdf"]
 
 SCENE_IRI = ONN.thisScene
-_FLOAT_EXACT = XSD.double
 
 
 def _dbl(x: float) -> Literal:
-    # repr() is the shortest string that round-trips a double exactly.
-    return Literal(repr(float(x)), datatype=_FLOAT_EXACT)
+    # repr() is the shortest string that round-trips a double exactly. A typed xsd:double would
+    # be reformatted (rounded) by rdflib's Turtle serializer, so the number is kept as text.
+    return Literal(repr(float(x)))
 
 
 def _json(value: Any) -> Literal:
@@ -156,7 +156,7 @@ def graph_to_scene(graph: Graph) -> Scene:
 def write_rdf(scene: Scene, path: str | Path, *, format: str = "turtle") -> Path:
     """Serialize ``scene_to_graph(scene)`` to ``path`` (any rdflib format: turtle, xml, nt, json-ld)."""
     p = Path(path)
-    scene_to_graph(scene).serialize(destination=str(p), format=format)
+    scene_to_graph(scene).serialize(destination=str(p), format=format, encoding="utf-8")
     return p
 
 
