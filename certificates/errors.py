@@ -4,7 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["CertificateError", "ClaimInputError", "ExactArithmeticError", "ReplayError", "UnknownClaim"]
+__all__ = [
+    "CertificateError",
+    "ClaimInputError",
+    "ExactArithmeticError",
+    "ReplayError",
+    "ReportError",
+    "SearchError",
+    "UnknownClaim",
+]
 
 
 class CertificateError(Exception):
@@ -34,3 +42,13 @@ class ReplayError(CertificateError, ValueError):
 class ExactArithmeticError(CertificateError, ArithmeticError):
     """An exact recheck cannot be carried out: a non-finite value has no exact rational
     value, an exact system is singular, or a ball enclosure is too wide to decide."""
+
+
+class SearchError(CertificateError, RuntimeError):
+    """A counterexample search could not run: bad arguments, or a strategy that generates
+    no valid input."""
+
+
+class ReportError(CertificateError, ValueError):
+    """Report data is malformed: a plot of an unknown type or with a missing or ragged field,
+    or a report directory that cannot be written."""

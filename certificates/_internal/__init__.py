@@ -1,0 +1,1 @@
+"""Private helpers of :mod:`certificates` (no public API here)."""

@@ -1,0 +1,270 @@
+"""Every applicable claim of the paper certified on a user's scene and loop design.
+
+:func:`certify` asks each registered claim for its input built from the user's
+:class:`onnverify.Scene` and/or :class:`onnverify.ortsf.LoopDesign` (``Claim.from_user``),
+checks every claim that applies, in parallel across processes (or on a Dask cluster) through
+:func:`onnverify.campaign.map_tasks`, and returns a frozen :class:`CertificateSet`: the
+certificates, in claim-id order, with the provenance of the inputs and a count by verdict.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import os
+import time
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from certificates.core import Certificate, Verdict
+from certificates.errors import CertificateError, ClaimInputError
+
+__all__ = ["FAIL_ON", "REPORT_SCHEMA", "CertificateSet", "certify"]
+
+#: The schema tag of ``report.json`` (see :meth:`CertificateSet.to_dict`).
+REPORT_SCHEMA = "onnverify.report/1"
+
+#: ``--fail-on`` levels: the verdicts that make a run fail at each level.
+FAIL_ON: Mapping[str, frozenset[Verdict]] = {
+    "refuted": frozenset({Verdict.REFUTED}),
+    "inconclusive": frozenset({Verdict.REFUTED, Verdict.INCONCLUSIVE}),
+}
+
+
+@dataclass(frozen=True)
+class CertificateSet:
+    """Certificates of one run (``certify``, ``audit`` or ``search``) and where their inputs came from.
+
+    Attributes:
+        certificates: one per claim checked, sorted by claim id.
+        kind: ``"certify"``, ``"audit"`` or ``"search"``.
+        provenance: the inputs' origin: ``scene_file``/``design_file`` (paths, ``None`` for an
+            in-memory object) with their SHA-256, scene and design names, the backend,
+            tolerance, and the UTC time of the run.
+        not_applicable: ids of registered claims whose ``from_user`` returned ``None``.
+        elapsed_s: wall-clock time of the whole run, in seconds.
+        explanation: an optional explainability trace (``onnverify.explain``) the report renders.
+    """
+
+    certificates: tuple[Certificate, ...]
+    kind: str = "certify"
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+    not_applicable: tuple[str, ...] = ()
+    elapsed_s: float = 0.0
+    explanation: Mapping[str, Any] | None = None
+
+    def __iter__(self) -> Iterator[Certificate]:
+        return iter(self.certificates)
+
+    def __len__(self) -> int:
+        return len(self.certificates)
+
+    @property
+    def claim_ids(self) -> tuple[str, ...]:
+        """The ids of the certified claims, in order."""
+        return tuple(c.claim for c in self.certificates)
+
+    def certificate(self, claim_id: str) -> Certificate:
+        """The certificate of ``claim_id`` (KeyError naming the ids there are)."""
+        for cert in self.certificates:
+            if cert.claim == claim_id:
+                return cert
+        raise KeyError(f"{claim_id!r}: this set certifies {list(self.claim_ids)}")
+
+    @property
+    def summary(self) -> dict[str, int]:
+        """How many certificates have each verdict (every verdict listed, zeros included)."""
+        counts = {v.value: 0 for v in Verdict}
+        for cert in self.certificates:
+            counts[cert.verdict.value] += 1
+        return counts
+
+    def failing(self, fail_on: str | None) -> tuple[Certificate, ...]:
+        """The certificates that fail a run at level ``fail_on`` (see :data:`FAIL_ON`):
+        ``"refuted"`` fails on REFUTED, ``"inconclusive"`` on REFUTED or INCONCLUSIVE."""
+        if fail_on is None:
+            return ()
+        try:
+            verdicts = FAIL_ON[fail_on]
+        except KeyError:
+            raise CertificateError(
+                f"fail_on={fail_on!r}: expected one of {sorted(FAIL_ON)} or None", field="fail_on"
+            ) from None
+        return tuple(c for c in self.certificates if c.verdict in verdicts)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form written to ``report.json`` (schema :data:`REPORT_SCHEMA`)."""
+        return {
+            "schema": REPORT_SCHEMA,
+            "kind": self.kind,
+            "provenance": dict(self.provenance),
+            "summary": self.summary,
+            "not_applicable": list(self.not_applicable),
+            "elapsed_s": self.elapsed_s,
+            "certificates": [c.to_dict() for c in self.certificates],
+            "explanation": None if self.explanation is None else dict(self.explanation),
+        }
+
+
+def _file_provenance(prefix: str, value: Any) -> dict[str, Any]:
+    if isinstance(value, (str, os.PathLike)):
+        path = Path(value)
+        return {
+            f"{prefix}_file": str(path),
+            f"{prefix}_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+        }
+    return {f"{prefix}_file": None, f"{prefix}_sha256": None}
+
+
+def _load_scene(scene: Any) -> Any:
+    if not isinstance(scene, (str, os.PathLike)):
+        return scene
+    from onnverify.scene import Scene
+
+    return Scene.from_file(scene)
+
+
+def _load_design(design: Any) -> Any:
+    if design is None or not isinstance(design, (str, os.PathLike)):
+        return design
+    from onnverify.ortsf import LoopDesign
+
+    return LoopDesign.from_file(design)
+
+
+def _name_of(value: Any) -> str | None:
+    name = getattr(value, "name", None)
+    return None if name is None else str(name)
+
+
+def _selected(claims: Iterable[str] | None) -> list[Any]:
+    from certificates.claim import claim as get_claim
+    from certificates.claim import claims as all_claims
+
+    if claims is None:
+        return all_claims()
+    if isinstance(claims, str):
+        raise ClaimInputError(
+            f"claims={claims!r}: expected a list of claim ids, got a single string (write [{claims!r}])",
+            field="claims",
+        )
+    chosen = [get_claim(cid) for cid in claims]  # UnknownClaim names the bad id
+    return sorted({c.id: c for c in chosen}.values(), key=lambda c: c.id)
+
+
+def run_tasks(
+    worker: Any,
+    tasks: Sequence[Any],
+    *,
+    description: str,
+    max_workers: int | None,
+    scheduler: str | None,
+    client: Any,
+    progress: bool,
+) -> list[Certificate]:
+    """Run ``worker`` over ``tasks`` with :func:`onnverify.campaign.map_tasks`."""
+    from onnverify.campaign import map_tasks
+
+    if not tasks:
+        return []
+    return map_tasks(
+        worker,
+        tasks,
+        scheduler=scheduler,
+        client=client,
+        max_workers=max_workers,
+        progress=description if progress else None,
+    )
+
+
+def certify(
+    scene: Any,
+    *,
+    design: Any = None,
+    claims: Iterable[str] | None = None,
+    backend: str = "direct",
+    tolerance: Any = "default",
+    max_workers: int | None = None,
+    scheduler: str | None = None,
+    client: Any = None,
+    progress: bool = True,
+) -> CertificateSet:
+    """Certify every claim that applies to ``scene`` (and ``design``), in parallel.
+
+    Args:
+        scene: an :class:`onnverify.Scene`, or the path of a JSON scene file; ``None`` when
+            only a design is certified.
+        design: an :class:`onnverify.ortsf.LoopDesign`, or the path of a JSON design file.
+        claims: the claim ids to consider (default: every registered claim).
+        backend: the QP backend the claims solve with (``"direct"``, ``"osqp"``, ...).
+        tolerance: a tier name (``"low"``, ``"default"``, ``"high"``) or a ``solvers.Tolerance``.
+        max_workers: processes of the local pool (``1``: serially in this process).
+        scheduler: address ``"tcp://HOST:PORT"`` of a Dask scheduler to run on instead.
+        client: a ``distributed.Client`` to run on instead.
+        progress: draw a progress bar on stderr (when it is a terminal).
+
+    Returns:
+        A :class:`CertificateSet` with one certificate per claim whose ``from_user(scene,
+        design)`` returned an input; the other ids are listed in ``not_applicable``. A claim
+        whose input cannot be built from the user's data or whose computation crashes gets an
+        INCONCLUSIVE certificate that says why (never HOLDS).
+    """
+    from certificates._internal.tasks import CertifyTask, inconclusive_certificate, run_certify_task
+    from certificates.claim import tolerance_value
+
+    if scene is None and design is None:
+        raise ClaimInputError("scene=None and design=None: give a scene, a loop design, or both", field="scene")
+    tolerance_value(tolerance)  # reject a bad tolerance before any work
+    start = time.perf_counter()
+    provenance = {**_file_provenance("scene", scene), **_file_provenance("design", design)}
+    scene_obj = _load_scene(scene)
+    design_obj = _load_design(design)
+    provenance.update(
+        scene_name=_name_of(scene_obj),
+        design_name=_name_of(design_obj),
+        backend=backend,
+        tolerance=tolerance if isinstance(tolerance, (str, int, float)) else repr(tolerance),
+        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    )
+
+    tasks: list[CertifyTask] = []
+    early: list[Certificate] = []
+    not_applicable: list[str] = []
+    for the_claim in _selected(claims):
+        try:
+            value = the_claim.from_user(scene=scene_obj, design=design_obj)
+            if value is None:
+                not_applicable.append(the_claim.id)
+                continue
+            encoded = the_claim.encode(value)
+        except Exception as err:  # noqa: BLE001 - reported as INCONCLUSIVE with the reason
+            early.append(
+                inconclusive_certificate(
+                    the_claim,
+                    f"its input could not be built from this scene/design: {type(err).__name__}: {err}",
+                    backend=backend,
+                    tolerance=tolerance,
+                )
+            )
+            continue
+        tasks.append(CertifyTask(the_claim.id, encoded, backend, tolerance))
+
+    done = run_tasks(
+        run_certify_task,
+        tasks,
+        description="certify",
+        max_workers=max_workers,
+        scheduler=scheduler,
+        client=client,
+        progress=progress,
+    )
+    certificates = tuple(sorted([*done, *early], key=lambda c: c.claim))
+    return CertificateSet(
+        certificates=certificates,
+        kind="certify",
+        provenance=provenance,
+        not_applicable=tuple(not_applicable),
+        elapsed_s=time.perf_counter() - start,
+    )

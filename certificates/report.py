@@ -1,0 +1,385 @@
+"""Reports of a :class:`~certificates.certify.CertificateSet`: JSON, Markdown and one HTML page.
+
+- :func:`render_json`: ``{"schema": "onnverify.report/1", "certificates": [...], ...}``, each
+  certificate as :meth:`certificates.Certificate.to_dict` (keys ``claim``, ``verdict``,
+  ``rigor``, ``reading``, ``bound``, ``measured``, ``slack``, ``units``, ``assumptions``,
+  ``input``, ``solutions``, ``elapsed_s``, ...); non-finite numbers become ``"inf"``,
+  ``"-inf"``, ``"nan"`` so that the file is strict JSON.
+- :func:`render_markdown`: a summary table, then one section per claim.
+- :func:`render_html`: a self-contained page (jinja2 with autoescaping, plots inline as
+  base64 PNG, a Content-Security-Policy that forbids every network request, no script).
+
+All text that comes from a claim or a user (ids, labels, readings, witnesses) is escaped.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from certificates.certify import REPORT_SCHEMA, CertificateSet
+from certificates.core import Certificate
+from certificates.errors import CertificateError, ReportError
+
+__all__ = ["as_certificate_set", "render_html", "render_json", "render_markdown", "write_report"]
+
+#: Background colours of the verdict badges (HTML) - colour-blind-distinguishable by lightness too.
+VERDICT_COLOURS: Mapping[str, str] = {
+    "HOLDS": "#1a7f37",
+    "REFUTED": "#cf222e",
+    "ASSUMPTIONS_UNMET": "#9a6700",
+    "INCONCLUSIVE": "#57606a",
+}
+
+_MAX_INLINE_JSON_CHARS = 6000
+
+
+def as_certificate_set(value: CertificateSet | Certificate | Iterable[Certificate], *, kind: str = "certify") -> CertificateSet:
+    """``value`` as a :class:`CertificateSet` (a single certificate or a list is wrapped)."""
+    if isinstance(value, CertificateSet):
+        return value
+    if isinstance(value, Certificate):
+        return CertificateSet(certificates=(value,), kind=kind)
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise ReportError(
+            f"report: expected a CertificateSet, a Certificate or a list of them, got {type(value).__name__}",
+            field="certificates",
+        ) from None
+    bad = [type(c).__name__ for c in items if not isinstance(c, Certificate)]
+    if bad:
+        raise ReportError(f"report: expected Certificates, got {sorted(set(bad))}", field="certificates")
+    return CertificateSet(certificates=items, kind=kind)
+
+
+def _jsonable(value: Any) -> Any:
+    """A strict-JSON copy of ``value`` (numpy to Python, non-finite floats to strings)."""
+    if value is None or isinstance(value, (bool, str, int)):
+        return value
+    if isinstance(value, enum.Enum):
+        return _jsonable(value.value)
+    if isinstance(value, (float, np.floating)):
+        number = float(value)
+        if math.isfinite(number):
+            return number
+        return "nan" if math.isnan(number) else ("inf" if number > 0 else "-inf")
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, set, frozenset)):
+        return [_jsonable(v) for v in value]
+    # A value a claim forgot to encode: keep the report, say what it was.
+    return repr(value)
+
+
+def report_dict(value: CertificateSet | Certificate | Iterable[Certificate]) -> dict[str, Any]:
+    """The JSON-compatible dict that :func:`render_json` writes."""
+    return _jsonable(as_certificate_set(value).to_dict())
+
+
+def render_json(value: CertificateSet | Certificate | Iterable[Certificate]) -> str:
+    """``report.json``: the certificates with schema ``onnverify.report/1`` (strict JSON)."""
+    return json.dumps(report_dict(value), indent=2, allow_nan=False) + "\n"
+
+
+# --------------------------------------------------------------------------- text helpers
+
+
+def fmt_number(value: Any) -> str:
+    """A number for humans: 6 significant digits, ``-`` for missing."""
+    if value is None:
+        return "-"
+    if isinstance(value, str):
+        return value
+    if isinstance(value, bool):
+        return str(value)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if math.isnan(number):
+        return "nan"
+    if math.isinf(number):
+        return "inf" if number > 0 else "-inf"
+    return f"{number:.6g}"
+
+
+_MD_SPECIAL = str.maketrans(
+    {
+        "\\": "\\\\",
+        "`": "\\`",
+        "*": "\\*",
+        "_": "\\_",
+        "[": "\\[",
+        "]": "\\]",
+        "|": "\\|",
+        "#": "\\#",
+        "<": "&lt;",
+        ">": "&gt;",
+        "&": "&amp;",
+        "\r": " ",
+    }
+)
+
+
+def md_escape(text: Any, *, cell: bool = False) -> str:
+    """``text`` as literal Markdown: markup characters backslash-escaped, HTML characters as
+    entities (so no raw HTML reaches a renderer); in a table ``cell`` newlines become spaces."""
+    out = str(text).translate(_MD_SPECIAL)
+    return out.replace("\n", " ") if cell else out
+
+
+def _holds_text(value: bool | None) -> str:
+    return {True: "yes", False: "NO", None: "undecided"}[value]
+
+
+def _residuals_text(residuals: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k}={fmt_number(v)}" for k, v in residuals.items()) or "-"
+
+
+def _compact_json(value: Any) -> str:
+    text = json.dumps(_jsonable(value), indent=1, allow_nan=False)
+    if len(text) > _MAX_INLINE_JSON_CHARS:
+        text = text[:_MAX_INLINE_JSON_CHARS] + f"\n... ({len(text) - _MAX_INLINE_JSON_CHARS} more characters in report.json)"
+    return text
+
+
+def _title(cset: CertificateSet) -> str:
+    return {"certify": "onnverify certify report", "audit": "onnverify audit of the paper's claims",
+            "search": "onnverify counterexample search"}.get(cset.kind, f"onnverify {cset.kind} report")
+
+
+def _provenance_lines(cset: CertificateSet) -> list[tuple[str, str]]:
+    p = cset.provenance
+    lines = []
+    for key, label in (("scene_file", "scene"), ("design_file", "design")):
+        if p.get(key):
+            digest = p.get(key.replace("_file", "_sha256"))
+            lines.append((label, f"{p[key]}" + (f" (sha256 {str(digest)[:12]}...)" if digest else "")))
+    for key, label in (("scene_name", "scene name"), ("design_name", "design name"), ("inputs", "inputs"),
+                       ("backend", "backend"), ("tolerance", "tolerance"), ("created_utc", "generated (UTC)")):
+        if p.get(key) is not None:
+            lines.append((label, str(p[key])))
+    lines.append(("elapsed", f"{cset.elapsed_s:.2f} s"))
+    return lines
+
+
+# --------------------------------------------------------------------------- Markdown
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(row) + " |" for row in rows]
+    return out
+
+
+def _md_certificate(cert: Certificate) -> list[str]:
+    e = md_escape
+    out = [f"## {e(cert.claim)}: {cert.verdict.value} ({cert.rigor.value})", ""]
+    out.append(f"- **Source:** {e(cert.source)}")
+    out.append(f"- **Statement (as the paper states it):** {e(cert.statement)}")
+    out.append(f"- **Reading checked:** {e(cert.reading)}")
+    out.append(f"- **Why this verdict:** {e(cert.reason)}")
+    out.append(
+        f"- **Numbers:** measured {e(fmt_number(cert.measured))}, bound {e(fmt_number(cert.bound))}, "
+        f"slack {e(fmt_number(cert.slack))} [{e(cert.units)}]; {cert.elapsed_s:.3g} s"
+    )
+    out.append("")
+    if cert.quantities:
+        out += _md_table(
+            ["quantity", "value", "unit", "description"],
+            [[e(q.name, cell=True), e(fmt_number(q.value), cell=True), e(q.unit, cell=True), e(q.description, cell=True)]
+             for q in cert.quantities],
+        )
+        out.append("")
+    if cert.assumptions:
+        out += _md_table(
+            ["assumption", "holds", "witness", "margin"],
+            [[e(f"{a.name}: {a.statement}", cell=True), _holds_text(a.holds), e(a.witness, cell=True),
+              e(fmt_number(a.margin), cell=True) + ("" if a.margin is None else f" {e(a.unit, cell=True)}")]
+             for a in cert.assumptions],
+        )
+        out.append("")
+    if cert.solutions:
+        out += _md_table(
+            ["solve", "backend", "status", "accurate", "residuals"],
+            [[e(s.label, cell=True), e(s.backend, cell=True), e(f"{s.status} ({s.native_status})", cell=True),
+              "yes" if s.accurate else "NO", e(_residuals_text(s.residuals), cell=True)] for s in cert.solutions],
+        )
+        out.append("")
+    search = cert.artifacts.get("search") if isinstance(cert.artifacts, Mapping) else None
+    if isinstance(search, Mapping):
+        out.append(
+            f"Search: seed {e(search.get('seed'))}, {e(search.get('evaluations'))} inputs certified "
+            f"({e(search.get('examples_tried'))} before the first counterexample), "
+            f"best slack {e(fmt_number(search.get('best_slack')))}."
+        )
+        out.append("")
+    if cert.counterexample is not None:
+        out += ["Counterexample (replay with `certificates.replay`):", "", "```json",
+                _compact_json(cert.counterexample).replace("```", "` ` `"), "```", ""]
+    plots = cert.artifacts.get("plots") if isinstance(cert.artifacts, Mapping) else None
+    if plots:
+        titles = ", ".join(e(p.get("title") or p.get("type")) for p in plots if isinstance(p, Mapping))
+        out += [f"Plots (in report.html): {titles}", ""]
+    return out
+
+
+def render_markdown(value: CertificateSet | Certificate | Iterable[Certificate]) -> str:
+    """``report.md``: provenance, the count by verdict, a summary table, a section per claim."""
+    cset = as_certificate_set(value)
+    e = md_escape
+    out = [f"# {_title(cset)}", ""]
+    out += [f"- {label}: {e(text)}" for label, text in _provenance_lines(cset)]
+    out.append("")
+    out.append(", ".join(f"**{count}** {verdict}" for verdict, count in cset.summary.items()))
+    out.append("")
+    out += _md_table(
+        ["claim", "verdict", "rigor", "measured", "bound", "slack", "units"],
+        [[e(c.claim, cell=True), f"**{c.verdict.value}**", c.rigor.value, e(fmt_number(c.measured), cell=True),
+          e(fmt_number(c.bound), cell=True), e(fmt_number(c.slack), cell=True), e(c.units, cell=True)]
+         for c in cset.certificates],
+    )
+    out.append("")
+    if cset.not_applicable:
+        out += [f"Not applicable to this input: {', '.join(e(i) for i in cset.not_applicable)}.", ""]
+    for cert in cset.certificates:
+        out += _md_certificate(cert)
+    if cset.explanation is not None:
+        out += ["## Explanation trace", "", "```json", _compact_json(cset.explanation).replace("```", "` ` `"), "```", ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+# --------------------------------------------------------------------------- HTML
+
+
+def _plot_views(cert: Certificate) -> list[dict[str, Any]]:
+    from certificates.plots import render_base64
+
+    plots = cert.artifacts.get("plots") if isinstance(cert.artifacts, Mapping) else None
+    views = []
+    for index, plot in enumerate(plots or []):
+        title = str(plot.get("title") or plot.get("type")) if isinstance(plot, Mapping) else f"plot {index}"
+        try:
+            views.append({"title": title, "png_base64": render_base64(plot), "error": None})
+        except CertificateError as err:
+            views.append({"title": title, "png_base64": None, "error": str(err)})
+        except Exception as err:  # noqa: BLE001 - a plot that matplotlib cannot draw must not lose the report
+            views.append({"title": title, "png_base64": None, "error": f"{type(err).__name__}: {err}"})
+    return views
+
+
+def _explanation_view(explanation: Mapping[str, Any] | None) -> list[dict[str, Any]]:
+    """Each entry of the trace as a table (a list of records) or as JSON text."""
+    if explanation is None:
+        return []
+    blocks = []
+    for key, value in explanation.items():
+        if isinstance(value, list) and value and all(isinstance(v, Mapping) for v in value):
+            columns = list(dict.fromkeys(k for row in value for k in row))
+            rows = [[fmt_number(row.get(c)) if isinstance(row.get(c), float) else
+                     (json.dumps(_jsonable(row.get(c))) if isinstance(row.get(c), (Mapping, list)) else str(row.get(c, "")))
+                     for c in columns] for row in value]
+            blocks.append({"title": str(key), "columns": [str(c) for c in columns], "rows": rows, "text": None})
+        else:
+            blocks.append({"title": str(key), "columns": None, "rows": None,
+                           "text": value if isinstance(value, str) else _compact_json(value)})
+    return blocks
+
+
+def _certificate_view(cert: Certificate, index: int) -> dict[str, Any]:
+    artifacts = cert.artifacts if isinstance(cert.artifacts, Mapping) else {}
+    other = {k: v for k, v in artifacts.items() if k not in ("plots", "search")}
+    return {
+        "anchor": f"claim-{index}",
+        "claim": cert.claim,
+        "source": cert.source,
+        "statement": cert.statement,
+        "reading": cert.reading,
+        "verdict": cert.verdict.value,
+        "colour": VERDICT_COLOURS[cert.verdict.value],
+        "rigor": cert.rigor.value,
+        "reason": cert.reason,
+        "measured": fmt_number(cert.measured),
+        "bound": fmt_number(cert.bound),
+        "slack": fmt_number(cert.slack),
+        "units": cert.units,
+        "elapsed_s": f"{cert.elapsed_s:.3g}",
+        "quantities": [{"name": q.name, "value": fmt_number(q.value), "unit": q.unit, "description": q.description}
+                       for q in cert.quantities],
+        "assumptions": [{"name": a.name, "statement": a.statement, "holds": _holds_text(a.holds),
+                         "ok": a.holds, "witness": a.witness,
+                         "margin": fmt_number(a.margin) + ("" if a.margin is None else f" {a.unit}")}
+                        for a in cert.assumptions],
+        "solutions": [{"label": s.label, "backend": s.backend, "status": s.status, "native_status": s.native_status,
+                       "accurate": s.accurate, "residuals": _residuals_text(s.residuals),
+                       "iterations": "-" if s.iterations is None else str(s.iterations)} for s in cert.solutions],
+        "tolerances": ", ".join(f"{k}={v}" for k, v in cert.tolerances.items()),
+        "counterexample": None if cert.counterexample is None else _compact_json(cert.counterexample),
+        "search": artifacts.get("search") if isinstance(artifacts.get("search"), Mapping) else None,
+        "plots": _plot_views(cert),
+        "other_artifacts": _compact_json(other) if other else None,
+    }
+
+
+def _environment() -> Any:
+    import jinja2
+
+    return jinja2.Environment(
+        loader=jinja2.PackageLoader("certificates", "templates"),
+        autoescape=True,  # every {{ }} is HTML-escaped; nothing in the template is marked safe
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+
+
+def render_html(value: CertificateSet | Certificate | Iterable[Certificate]) -> str:
+    """``report.html``: one self-contained page (inline CSS and PNG plots, no script, no network)."""
+    cset = as_certificate_set(value)
+    versions = next((c.versions for c in cset.certificates if c.versions), {})
+    template = _environment().get_template("report.html.j2")
+    return template.render(
+        title=_title(cset),
+        schema=REPORT_SCHEMA,
+        provenance=_provenance_lines(cset),
+        summary=[{"verdict": v, "count": n, "colour": VERDICT_COLOURS[v]} for v, n in cset.summary.items()],
+        certificates=[_certificate_view(c, i) for i, c in enumerate(cset.certificates)],
+        not_applicable=list(cset.not_applicable),
+        explanation=_explanation_view(cset.explanation),
+        versions=sorted(versions.items()),
+    )
+
+
+def write_report(
+    value: CertificateSet | Certificate | Iterable[Certificate],
+    directory: str | Path,
+) -> dict[str, Path]:
+    """Write ``report.json``, ``report.md`` and ``report.html`` into ``directory`` (created
+    if needed) and return their paths by format (``"json"``, ``"md"``, ``"html"``)."""
+    cset = as_certificate_set(value)
+    out_dir = Path(directory)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ReportError(f"directory={str(directory)!r}: cannot create it ({err})", field="directory") from err
+    if not out_dir.is_dir():
+        raise ReportError(f"directory={str(directory)!r}: exists and is not a directory", field="directory")
+    paths = {"json": out_dir / "report.json", "md": out_dir / "report.md", "html": out_dir / "report.html"}
+    texts = {"json": render_json(cset), "md": render_markdown(cset), "html": render_html(cset)}
+    for key, path in paths.items():
+        path.write_text(texts[key], encoding="utf-8")
+    return paths
+

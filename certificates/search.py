@@ -1,0 +1,151 @@
+"""Hypothesis-driven counterexample search for one claim.
+
+:func:`search` draws inputs from the claim's ``strategy()``, certifies each one, and lets
+hypothesis do what it does well: ``hypothesis.target(-slack)`` steers generation toward the
+largest violation, and a REFUTED certificate is raised as a failure so that hypothesis shrinks
+it to the simplest input that is still REFUTED. The run is deterministic for a given ``seed``
+(no example database, ``derandomize`` off, ``hypothesis.seed(seed)``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from certificates.core import Certificate, Verdict
+from certificates.errors import SearchError
+
+__all__ = ["search"]
+
+
+class _Counterexample(Exception):
+    """Raised inside the hypothesis test so that hypothesis shrinks the REFUTED input."""
+
+    def __init__(self, certificate: Certificate) -> None:
+        super().__init__(certificate.claim)
+        self.certificate = certificate
+
+
+@dataclass
+class _Tally:
+    # Mutable on purpose: it lives for one search only and is never handed out.
+    evaluations: int = 0
+    first_refuted_at: int | None = None
+    verdicts: dict[str, int] = field(default_factory=lambda: {v.value: 0 for v in Verdict})
+    best: Certificate | None = None
+    first: Certificate | None = None
+
+    def record(self, cert: Certificate) -> None:
+        self.evaluations += 1
+        self.verdicts[cert.verdict.value] += 1
+        if self.first is None:
+            self.first = cert
+        if cert.verdict is Verdict.REFUTED and self.first_refuted_at is None:
+            self.first_refuted_at = self.evaluations
+        if _finite(cert.slack) and (self.best is None or not _finite(self.best.slack) or cert.slack < self.best.slack):
+            self.best = cert
+
+
+def _finite(value: Any) -> bool:
+    return value is not None and math.isfinite(float(value))
+
+
+def _check_positive_int(name: str, value: Any, *, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise SearchError(f"{name}={value!r}: expected an integer >= {minimum}", field=name)
+    return value
+
+
+def search(
+    claim_id: str,
+    *,
+    max_examples: int = 200,
+    seed: int = 0,
+    target: bool = True,
+    backend: str = "direct",
+    tolerance: Any = "default",
+) -> Certificate:
+    """Search the inputs of ``claim_id``'s strategy for a counterexample.
+
+    Args:
+        claim_id: a registered claim id.
+        max_examples: how many valid inputs hypothesis generates (shrinking comes on top).
+        seed: the seed of the run; the same seed gives the same inputs and the same answer.
+        target: steer generation toward the largest violation (``hypothesis.target(-slack)``).
+        backend: the QP backend the claim solves with.
+        tolerance: a tier name or a ``solvers.Tolerance``.
+
+    Returns:
+        The REFUTED certificate of the simplest counterexample hypothesis shrank to (its
+        ``input``/``counterexample`` replay with :func:`certificates.replay`); or, when no
+        input refutes the claim, the certificate with the smallest slack seen. Either way
+        ``artifacts["search"]`` records the seed, ``max_examples``, how many inputs were
+        certified (``evaluations``, shrinking included; ``examples_tried`` before the first
+        counterexample), the count of each verdict, and the elapsed time.
+
+    Raises:
+        SearchError: bad ``max_examples``/``seed``, or a strategy that yields no valid input.
+        UnknownClaim: ``claim_id`` is not registered.
+    """
+    import hypothesis
+    from hypothesis import HealthCheck, Phase, Verbosity, given, settings
+    from hypothesis.errors import Unsatisfiable
+
+    from certificates.claim import check, claim, tolerance_value
+
+    the_claim = claim(claim_id)
+    _check_positive_int("max_examples", max_examples, minimum=1)
+    _check_positive_int("seed", seed, minimum=0)
+    tolerance_value(tolerance)
+    strategy = the_claim.strategy()
+    tally = _Tally()
+    start = time.perf_counter()
+
+    @settings(
+        database=None,
+        derandomize=False,
+        max_examples=max_examples,
+        deadline=None,
+        phases=(Phase.generate, Phase.target, Phase.shrink),
+        suppress_health_check=list(HealthCheck),
+        report_multiple_bugs=False,
+        print_blob=False,
+        verbosity=Verbosity.quiet,
+    )
+    @hypothesis.seed(seed)
+    @given(strategy)
+    def probe(value: Any) -> None:
+        cert = check(claim_id, value, backend=backend, tolerance=tolerance)
+        tally.record(cert)
+        if target and _finite(cert.slack):
+            hypothesis.target(-float(cert.slack), label="violation")
+        if cert.verdict is Verdict.REFUTED:
+            raise _Counterexample(cert)
+
+    found: Certificate | None = None
+    try:
+        probe()
+    except _Counterexample as counterexample:
+        found = counterexample.certificate
+    except Unsatisfiable as err:
+        raise SearchError(
+            f"claim {claim_id!r}: its strategy generated no valid input ({err})", field="claim_id"
+        ) from err
+
+    result = found or tally.best or tally.first
+    if result is None:
+        raise SearchError(f"claim {claim_id!r}: no input was certified", field="claim_id")
+    record = {
+        "seed": seed,
+        "max_examples": max_examples,
+        "target": target,
+        "evaluations": tally.evaluations,
+        "examples_tried": tally.first_refuted_at or tally.evaluations,
+        "verdicts": dict(tally.verdicts),
+        "found_counterexample": found is not None,
+        "best_slack": None if tally.best is None else float(tally.best.slack),
+        "elapsed_s": time.perf_counter() - start,
+    }
+    return replace(result, artifacts={**dict(result.artifacts), "search": record})
