@@ -1,0 +1,229 @@
+"""Helpers shared by the ONN-layer claims (Theorems 1, 2, 5, 6): scene encoding, dense views
+of a scene's cochain data, numerical rank with a stated gap, and exact (FLINT) rechecks.
+
+Private to :mod:`certificates.claims` (the registry skips modules starting with ``_``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from certificates.claim import tolerance_value
+from certificates.core import SolveRecord
+from certificates.errors import ClaimInputError
+
+__all__ = [
+    "DENSE_MAX",
+    "as_matrix",
+    "as_vector",
+    "check_scene",
+    "decode_scene",
+    "encode_scene",
+    "numerical_rank",
+    "orthonormal_null_basis",
+    "own_record",
+    "rank_record",
+    "solver_tolerance",
+]
+
+#: The ONN certificates use dense linear algebra (eigen/singular value decompositions are
+#: what makes their constants tight); above this size they refuse rather than hang.
+DENSE_MAX = 1500
+
+
+def check_scene(scene: Any, field: str = "scene") -> Any:
+    """``scene`` if it is an :class:`onnverify.Scene`, else :class:`ClaimInputError`."""
+    from onnverify.scene import Scene
+
+    if not isinstance(scene, Scene):
+        raise ClaimInputError(f"{field}: expected an onnverify.Scene, got {type(scene).__name__}", field=field)
+    return scene
+
+
+def encode_scene(scene: Any) -> dict[str, Any]:
+    """The JSON form of a scene (``Scene.to_dict``, which round-trips exactly)."""
+    return check_scene(scene).to_dict()
+
+
+def decode_scene(data: Mapping[str, Any]) -> Any:
+    """The inverse of :func:`encode_scene`."""
+    from onnverify.scene import Scene
+
+    return Scene.from_dict(dict(data))
+
+
+def dense(M: Any) -> np.ndarray:
+    """A dense float copy of a (sparse or dense) matrix."""
+    if hasattr(M, "toarray"):
+        M = M.toarray()
+    return np.array(M, dtype=float)
+
+
+def check_size(n: int, what: str) -> None:
+    """Raise :class:`onnverify.errors.OverBudgetError` above :data:`DENSE_MAX` unknowns."""
+    if n > DENSE_MAX:
+        from onnverify.errors import OverBudgetError
+
+        raise OverBudgetError(
+            f"{what}: {n} unknowns; the ONN certificates use dense decompositions up to {DENSE_MAX}",
+            field=what,
+        )
+
+
+def as_matrix(value: Any, field: str, *, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+    """A finite 2-D float array, or :class:`ClaimInputError` naming ``field``."""
+    try:
+        arr = dense(value)
+    except (TypeError, ValueError) as err:
+        raise ClaimInputError(f"{field}: expected a numeric matrix ({err})", field=field) from err
+    if arr.ndim == 1 and shape is not None and shape[0] == 1:
+        arr = arr.reshape(1, -1)
+    if arr.ndim != 2:
+        raise ClaimInputError(f"{field}: expected a 2-D matrix, got shape {arr.shape}", field=field)
+    if shape is not None:
+        for axis, want in enumerate(shape):
+            if want is not None and arr.shape[axis] != want:
+                raise ClaimInputError(f"{field}: expected shape {shape}, got {arr.shape}", field=field)
+    if not np.all(np.isfinite(arr)):
+        raise ClaimInputError(f"{field}: expected finite entries, found NaN or inf", field=field)
+    return arr
+
+
+def as_vector(value: Any, field: str, length: int | None = None) -> np.ndarray:
+    """A finite 1-D float array, or :class:`ClaimInputError` naming ``field``."""
+    try:
+        arr = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as err:
+        raise ClaimInputError(f"{field}: expected a numeric vector ({err})", field=field) from err
+    if length is not None and arr.size != length:
+        raise ClaimInputError(f"{field}: expected length {length}, got {arr.size}", field=field)
+    if not np.all(np.isfinite(arr)):
+        raise ClaimInputError(f"{field}: expected finite entries, found NaN or inf", field=field)
+    return arr
+
+
+def solver_tolerance(tolerance: Any) -> Any:
+    """The ``tolerance=`` to pass to :func:`solvers.solve` for a claim's tolerance argument."""
+    from solvers.tolerance import Tolerance
+
+    if isinstance(tolerance, str) or isinstance(tolerance, Tolerance):
+        return tolerance
+    t = tolerance_value(tolerance)
+    return Tolerance(t, t, t)
+
+
+def rank_tolerance(s: np.ndarray, shape: tuple[int, int]) -> float:
+    """numpy's default rank tolerance ``max(shape) * eps * sigma_max`` (stated in reports)."""
+    top = float(s[0]) if s.size else 0.0
+    return max(shape) * np.finfo(float).eps * max(top, 1.0)
+
+
+def numerical_rank(M: np.ndarray, *, gap: float = 1e3) -> dict[str, Any]:
+    """Numerical rank of ``M`` from its singular values, with a check that the decision is clear.
+
+    The rank counts singular values above ``tol = max(shape) eps max(1, sigma_max)``. The
+    decision is *clear* when no singular value lies in ``(tol, gap * tol]`` above the cut or in
+    ``[tol / gap, tol]`` below it... i.e. the nearest singular values on either side are at
+    least a factor ``gap`` from the cut. An unclear decision makes the dependent verdict
+    INCONCLUSIVE (through :func:`rank_record`).
+    """
+    M = np.asarray(M, dtype=float)
+    if M.size == 0:
+        return {"rank": 0, "tol": 0.0, "sigma": np.zeros(0), "clear": True, "sigma_above": math.inf,
+                "sigma_below": 0.0}
+    s = np.linalg.svd(M, compute_uv=False)
+    tol = rank_tolerance(s, M.shape)
+    r = int(np.sum(s > tol))
+    above = float(s[r - 1]) if r > 0 else math.inf
+    below = float(s[r]) if r < s.size else 0.0
+    clear = (above > gap * tol) and (below < tol / gap)
+    return {"rank": r, "tol": tol, "sigma": s, "clear": bool(clear), "sigma_above": above, "sigma_below": below}
+
+
+def rank_record(label: str, info: Mapping[str, Any]) -> SolveRecord:
+    """A :class:`SolveRecord` for a rank decision of our own: accurate iff the gap is clear."""
+    return SolveRecord(
+        label=label,
+        backend="numpy.linalg.svd",
+        status="OPTIMAL" if info["clear"] else "AMBIGUOUS_RANK",
+        native_status=f"rank {info['rank']} at tol {info['tol']:.3g}",
+        accurate=bool(info["clear"]),
+        residuals={
+            "rank_tol": float(info["tol"]),
+            "sigma_last_kept": float(info["sigma_above"]) if math.isfinite(info["sigma_above"]) else 0.0,
+            "sigma_first_dropped": float(info["sigma_below"]),
+        },
+    )
+
+
+def own_record(label: str, method: str, *, accurate: bool, residuals: Mapping[str, float],
+               iterations: int | None = None, status: str | None = None) -> SolveRecord:
+    """A :class:`SolveRecord` for a structured method of ours judged by its own residual check."""
+    return SolveRecord(
+        label=label,
+        backend=method,
+        status=status or ("OPTIMAL" if accurate else "INACCURATE"),
+        native_status="own residual check",
+        accurate=bool(accurate),
+        residuals={k: float(v) for k, v in residuals.items()},
+        iterations=iterations,
+    )
+
+
+def orthonormal_null_basis(C: np.ndarray, n: int) -> tuple[np.ndarray, dict[str, Any]]:
+    """An orthonormal basis ``Z`` (``n x (n - rank C)``) of ``ker C`` and the rank decision."""
+    if C.shape[0] == 0:
+        return np.eye(n), {"rank": 0, "tol": 0.0, "sigma": np.zeros(0), "clear": True,
+                           "sigma_above": math.inf, "sigma_below": 0.0}
+    info = numerical_rank(C)
+    _, _, Vt = np.linalg.svd(C, full_matrices=True)
+    return Vt[info["rank"]:].T.copy(), info
+
+
+def frac_vec(values: Sequence[Any]) -> np.ndarray:
+    """Exact Fractions of a vector (floats converted exactly)."""
+    from certificates.exact import to_fractions
+
+    return to_fractions(np.asarray(values, dtype=float).reshape(-1))
+
+
+def frac_dot(u: np.ndarray, v: np.ndarray) -> Any:
+    """Exact inner product of two Fraction vectors."""
+    from fractions import Fraction
+
+    total = Fraction(0)
+    for a, b in zip(u, v):
+        total += a * b
+    return total
+
+
+def exact_projector(C: np.ndarray) -> np.ndarray:
+    """The exact orthogonal projector ``I - C'(CC')^{-1}C`` onto ``ker C`` for full-row-rank ``C``."""
+    from certificates.exact import solve, to_fractions
+
+    n = C.shape[1]
+    Cf = to_fractions(C)
+    eye = np.empty((n, n), dtype=object)
+    from fractions import Fraction
+
+    for i in range(n):
+        for j in range(n):
+            eye[i, j] = Fraction(int(i == j))
+    if C.shape[0] == 0:
+        return eye
+    X = solve(Cf @ Cf.T, Cf)  # (CC')^{-1} C, exactly
+    return eye - Cf.T @ X
+
+
+def ball_eig_bounds(M: np.ndarray) -> tuple[Any, Any]:
+    """Certified enclosures (arb balls) of the smallest and largest eigenvalue of symmetric ``M``."""
+    from certificates.exact import eigvalsh
+
+    S = np.asarray(M, dtype=float)
+    S = np.triu(S) + np.triu(S, 1).T  # exactly symmetric copy (upper triangle mirrored)
+    values = eigvalsh(S)
+    return values[0], values[-1]
