@@ -1,0 +1,122 @@
+"""What ``onnverify certify``, ``search`` and ``audit`` share: options, the summary table,
+writing the report, and the ``--fail-on`` exit code."""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import sys
+from typing import Any
+
+__all__ = ["add_common_options", "add_parallel_options", "check_backend", "finish", "print_claims"]
+
+#: Exit code when ``--fail-on`` is triggered (2 is taken by errors, see onnverify.cli).
+EXIT_FAILED_CLAIMS = 1
+
+
+def add_common_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--report", metavar="DIR", help="write DIR/report.json, report.md and report.html")
+    parser.add_argument(
+        "--fail-on",
+        choices=("refuted", "inconclusive"),
+        default=None,
+        help="exit with code 1 if a certificate is REFUTED (refuted) or REFUTED/INCONCLUSIVE (inconclusive)",
+    )
+    parser.add_argument("--backend", default="direct", help="QP backend the claims solve with (default: direct)")
+    parser.add_argument(
+        "--tolerance", choices=("low", "default", "high"), default="default", help="accuracy tier (default: default)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="do not draw progress bars")
+
+
+def add_parallel_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--workers", type=int, default=None, metavar="N", help="processes to run claims on (default: all cores; 1: serial)"
+    )
+    parser.add_argument("--scheduler", default=None, metavar="ADDR", help="run on a Dask scheduler tcp://HOST:PORT")
+
+
+def check_backend(name: str) -> None:
+    """Refuse an unknown backend before any work (a typo would make every verdict INCONCLUSIVE)."""
+    from certificates.errors import CertificateError
+
+    try:
+        from solvers.registry import all_backends
+    except ImportError:  # pragma: no cover - solvers ships with onnverify
+        return
+    known = [*all_backends(), "structured"]
+    if name in known or name.split(":", 1)[0] in known:
+        return
+    near = difflib.get_close_matches(name, known, n=2)
+    hint = f"; did you mean {', '.join(map(repr, near))}?" if near else ""
+    raise CertificateError(f"--backend={name!r}: not a known backend (known: {', '.join(known)}){hint}", field="backend")
+
+
+def _console() -> Any:
+    from rich.console import Console
+
+    console = Console(highlight=False, soft_wrap=False)
+    if not console.is_terminal:  # a log file: do not squeeze ids and numbers into 80 columns
+        console = Console(highlight=False, soft_wrap=False, width=160)
+    return console
+
+
+def _summary_table(cset: Any) -> Any:
+    from rich.table import Table
+    from rich.text import Text
+
+    styles = {"HOLDS": "bold green", "REFUTED": "bold red", "ASSUMPTIONS_UNMET": "bold yellow", "INCONCLUSIVE": "bold"}
+    from certificates.report import fmt_number
+
+    table = Table(title=f"onnverify {cset.kind}: {len(cset)} certificates")
+    for column in ("claim", "verdict", "rigor", "measured", "bound", "slack", "units"):
+        table.add_column(column, justify="right" if column in ("measured", "bound", "slack") else "left")
+    for cert in cset.certificates:
+        # Text(...) so that user-supplied ids and units are never read as rich markup.
+        table.add_row(
+            Text(cert.claim),
+            Text(cert.verdict.value, style=styles[cert.verdict.value]),
+            Text(cert.rigor.value),
+            Text(fmt_number(cert.measured)),
+            Text(fmt_number(cert.bound)),
+            Text(fmt_number(cert.slack)),
+            Text(cert.units),
+        )
+    return table
+
+
+def finish(cset: Any, args: argparse.Namespace) -> int:
+    """Print the summary, write the report if asked, and return the exit code for ``--fail-on``."""
+    from rich.text import Text
+
+    from certificates.report import write_report
+
+    console = _console()
+    console.print(_summary_table(cset))
+    console.print(Text(", ".join(f"{n} {v}" for v, n in cset.summary.items()) + f" in {cset.elapsed_s:.1f} s"))
+    if args.report:
+        paths = write_report(cset, args.report)
+        console.print(Text("report: " + ", ".join(str(p) for p in paths.values())))
+    failing = cset.failing(args.fail_on)
+    if failing:
+        names = ", ".join(f"{c.claim} ({c.verdict.value})" for c in failing)
+        print(f"onnverify {cset.kind}: --fail-on {args.fail_on}: {names}", file=sys.stderr)
+        return EXIT_FAILED_CLAIMS
+    return 0
+
+
+def print_claims() -> int:
+    """``--list-claims``: every registered claim with its source and input kind."""
+    from rich.table import Table
+    from rich.text import Text
+
+    from certificates.claim import claims
+
+    table = Table(title="registered claims")
+    for column in ("id", "source", "input", "for all", "statement"):
+        table.add_column(column)
+    for c in claims():
+        statement = c.statement if len(c.statement) <= 90 else c.statement[:87] + "..."
+        table.add_row(Text(c.id), Text(c.source), Text(c.input_kind), Text("yes" if c.for_all else ""), Text(statement))
+    _console().print(table)
+    return 0

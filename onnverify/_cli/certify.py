@@ -1,0 +1,49 @@
+"""``onnverify certify SCENE.json [--design DESIGN.json] --report DIR``: every claim that applies
+to a user's scene and loop design, certified; ``--list-claims`` lists the registered claims."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "certify",
+        help="certify every applicable claim of the paper on your scene (and loop design)",
+        description="Check every claim of the ONN+ORTSF paper that applies to SCENE (and DESIGN), "
+        "and write a JSON, Markdown and HTML report.",
+    )
+    parser.add_argument("scene", nargs="?", metavar="SCENE.json", help="scene file (onnverify-scene JSON)")
+    parser.add_argument("--design", metavar="DESIGN.json", help="loop design file (ORTSF)")
+    parser.add_argument("--claims", nargs="+", metavar="ID", help="only these claim ids (default: all that apply)")
+    parser.add_argument("--list-claims", action="store_true", help="list the registered claims and exit")
+    from certificates._internal.cli import add_common_options, add_parallel_options
+
+    add_common_options(parser)
+    add_parallel_options(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from certificates._internal import cli as common
+
+    if args.list_claims:
+        return common.print_claims()
+    if args.scene is None and args.design is None:
+        from certificates.errors import CertificateError
+
+        raise CertificateError("give SCENE.json and/or --design DESIGN.json (or --list-claims)", field="scene")
+    common.check_backend(args.backend)
+    from certificates.certify import certify
+
+    cset = certify(
+        args.scene,
+        design=args.design,
+        claims=args.claims,
+        backend=args.backend,
+        tolerance=args.tolerance,
+        max_workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+    )
+    return common.finish(cset, args)
