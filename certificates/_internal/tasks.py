@@ -46,10 +46,10 @@ def inconclusive_certificate(
     elapsed_s: float = 0.0,
 ) -> Certificate:
     """An INCONCLUSIVE certificate for ``claim`` that says ``reason`` (no computation behind it)."""
-    from certificates import claim as claim_module
+    from certificates.claim import _versions, tolerance_value
 
     try:
-        tol_value: float | None = claim_module.tolerance_value(tolerance)
+        tol_value: float | None = tolerance_value(tolerance)
     except Exception:  # noqa: BLE001 - the reason already says what went wrong
         tol_value = None
     return Certificate(
@@ -70,7 +70,7 @@ def inconclusive_certificate(
             "value": tol_value,
             "backend": backend,
         },
-        versions=claim_module._versions(),
+        versions=_versions(),
         elapsed_s=elapsed_s,
     )
 
