@@ -171,38 +171,36 @@ class _Analysis:
                 return math.inf
         return best
 
-    # ------------------------------------------------------------------ the iteration
-    def iterate(self, x0: np.ndarray, x_ref: np.ndarray | None, *, eta: float | None = None,
-                tolerance: float, max_iter: int = 20000, steps: int | None = None) -> dict[str, Any]:
-        """Run x_{k+1} = T(x_k) (the Krasnosel'skii-Mann iteration of the theorem).
+    # ------------------------------------------------------------------ the layer
+    @cached_property
+    def program(self) -> Any:
+        """The scene's consensus program (onnverify.build_consensus)."""
+        from onnverify.programs.consensus import build_consensus
 
-        Stops after ``steps`` steps when given; otherwise when the a-posteriori bound
-        ``rho/(1 - rho) ||x_{k+1} - x_k||`` on the distance to the fixed point is below
-        ``tolerance * max(1, ||x_k||) / 10`` (converged) or after ``max_iter`` steps (not).
+        return build_consensus(self.inp.scene)
+
+    def iterate(self, x0: np.ndarray, *, eta: float | None = None, tolerance: float,
+                steps: int | None = None, max_iter: int = 20000) -> Any:
+        """The layer's iteration x_{k+1} = T(x_k) (onnverify.consensus_iteration) from ``x0``.
+
+        With ``steps`` it runs exactly that many steps; otherwise it stops when
+        ``||x_{k+1} - x_k|| <= t (1 + ||x||)`` with ``t = tol (1 - rho)/(20 rho)``, so that the
+        a-posteriori bound ``rho/(1 - rho) ||x_{k+1} - x_k||`` on the distance to the fixed
+        point is below ``tol/10 * max(1, ||x||)``; ``trace.converged`` says whether it did.
         """
+        from onnverify.programs.consensus import consensus_iteration
+
         eta = self.eta if eta is None else eta
+        if steps is not None:
+            return consensus_iteration(self.program, eta=eta, x0=x0, max_iter=steps, tol=0.0, store_iterates=False)
         rho = self.rho_true(eta)
-        x = np.array(x0, dtype=float)
-        errors = [] if x_ref is None else [float(np.linalg.norm(x - x_ref))]
-        converged = False
-        k = 0
-        limit = steps if steps is not None else max_iter
-        bound = math.inf
-        while k < limit:
-            x_new = self.apply_T(x, eta)
-            step = float(np.linalg.norm(x_new - x))
-            x = x_new
-            k += 1
-            if x_ref is not None and len(errors) < 2001:
-                errors.append(float(np.linalg.norm(x - x_ref)))
-            if not np.all(np.isfinite(x)):
-                break
-            if rho < 1:
-                bound = rho / (1.0 - rho) * step
-                if steps is None and bound <= 0.1 * tolerance * max(1.0, float(np.linalg.norm(x))):
-                    converged = True
-                    break
-        return {"x": x, "iterations": k, "converged": converged, "errors": errors, "error_bound": bound}
+        t = tolerance * (1.0 - rho) / (20.0 * max(rho, 1e-16))
+        return consensus_iteration(self.program, eta=eta, x0=x0, max_iter=max_iter, tol=t, store_iterates=False)
+
+    def can_iterate(self, eta: float | None = None) -> bool:
+        """Whether the layer accepts ``eta`` (it refuses steps outside (0, 2/(L + ||L1||)))."""
+        eta = self.eta if eta is None else eta
+        return 0 < eta < self.program.eta_max and self.rho_true(eta) < 1
 
     # ------------------------------------------------------------------ assumptions
     def assumptions(self, tolerance: float) -> list[Assumption]:
@@ -285,18 +283,18 @@ def _solve_qp(an: _Analysis, *, backend: str, tolerance: Any) -> tuple[np.ndarra
     """x* = argmin_{Cx = tau} E(x) through solvers: P = W + L1, q = -W x_hat, A = C, b = tau."""
     import solvers
 
-    qp = solvers.QP(an.H, -an.W @ an.x_hat, A=an.C if an.C.shape[0] else None,
-                    b=an.tau if an.C.shape[0] else None)
-    sol = solvers.solve(qp, backend=backend, tolerance=common.solver_tolerance(tolerance))
+    sol = solvers.solve(an.program.qp, backend=backend, tolerance=common.solver_tolerance(tolerance))
     return (None if sol.x is None else np.asarray(sol.x)), SolveRecord.from_solution(
         "consensus QP min_{Cx=tau} E", sol, tolerance=common.solver_tolerance(tolerance))
 
 
-def _iteration_record(run: Mapping[str, Any], label: str) -> SolveRecord:
-    return common.own_record(label, "projection-consensus iteration", accurate=run["converged"],
-                             residuals={"a_posteriori_error_bound": run["error_bound"]},
-                             iterations=run["iterations"],
-                             status="OPTIMAL" if run["converged"] else "MAX_ITER")
+def _iteration_record(trace: Any, rho: float, label: str) -> SolveRecord:
+    last_step = float(trace.steps[-1]) if trace.steps.size else 0.0
+    bound = rho / (1.0 - rho) * last_step if rho < 1 else math.inf
+    return common.own_record(label, "onnverify.consensus_iteration", accurate=bool(trace.converged),
+                             residuals={"a_posteriori_error_bound": bound, "last_step": last_step},
+                             iterations=int(trace.iterations),
+                             status="OPTIMAL" if trace.converged else "MAX_ITER")
 
 
 # ---------------------------------------------------------------------------- shared bits
@@ -406,18 +404,20 @@ class FixedPoint(_T1Base):
         quantities.append(Quantity("rho_true", rho, "1", "contraction factor of T on C"))
         measured = None
         artifacts: dict[str, Any] = {}
-        if x_qp is not None and rho < 1:
-            run = an.iterate(an.x_hat, x_qp, tolerance=tol)
-            solutions.append(_iteration_record(run, "iteration x_{k+1} = T(x_k) from x_hat"))
+        if x_qp is not None and an.can_iterate():
+            run = an.iterate(an.x_hat, tolerance=tol)
+            solutions.append(_iteration_record(run, rho, "iteration x_{k+1} = T(x_k) from x_hat"))
             scale = max(1.0, float(np.linalg.norm(x_qp)))
-            measured = float(np.linalg.norm(run["x"] - x_qp)) / scale
+            x_lim = np.asarray(run.x)
+            measured = float(np.linalg.norm(x_lim - x_qp)) / scale
             fp_res = float(np.linalg.norm(an.apply_T(x_qp) - x_qp)) / scale
             quantities += [
                 Quantity("distance_limit_to_qp", measured, "1", "||x_K - x_qp|| / max(1, ||x_qp||)"),
                 Quantity("fixed_point_residual_of_qp", fp_res, "1", "||T(x_qp) - x_qp|| / max(1, ||x_qp||)"),
-                Quantity("iterations", float(run["iterations"]), "1", "iterations to the stopping rule"),
+                Quantity("iterations", float(run.iterations), "1", "iterations to the stopping rule"),
             ]
-            artifacts["plots"] = [_convergence_plot(run["errors"], math.sqrt(max(an.rho_claimed_sq(), 0.0)), rho,
+            errors = list(run.errors)
+            artifacts["plots"] = [_convergence_plot(errors, math.sqrt(max(an.rho_claimed_sq(), 0.0)), rho,
                                                     "T1: ||x_k - x_qp|| from x_0 = x_hat")]
         band = band_for(tolerance, 1.0)
 
@@ -431,7 +431,7 @@ class FixedPoint(_T1Base):
                 Kf = to_fractions(K)
                 rhs = np.concatenate([to_fractions(an.W) @ to_fractions(an.x_hat), to_fractions(an.tau)])
                 x_star = solve(Kf, rhs)[:m]
-                diff = to_fractions(run["x"]) - x_star
+                diff = to_fractions(x_lim) - x_star
                 scale_f = max(1.0, float(np.linalg.norm(x_qp)))
                 return common.frac_dot(diff, diff), to_fractions(band * scale_f) ** 2
 
@@ -542,17 +542,20 @@ class Rate(_T1Base):
             Quantity("rho_class_tight", max(abs(1 - an.eta * an.mu), abs(1 - an.eta * an.L_total)), "1",
                      "max(|1 - eta mu|, |1 - eta(L+||L1||)|): tight worst case over the class"),
             Quantity("alpha_claimed", an.alpha_claimed(), "1", "(2 - eta(L + ||L1||))/2"),
+            Quantity("rho_claimed_with_task_mu", math.sqrt(max(0.0, 1 - 2 * an.alpha_claimed() * float(an.w.min())
+                                                               / an.L_total)), "1",
+                     "the claimed rho with mu = lambda_min(W), the modulus of the task energy L alone"),
         ]
         artifacts: dict[str, Any] = {}
-        if x_qp is not None and rho_true < 1 and an.Z.shape[1]:
+        if x_qp is not None and an.can_iterate() and an.Z.shape[1]:
             v = an.worst_direction()
             start = max(1.0, float(np.linalg.norm(an.x_hat - x_qp)))
-            steps = int(min(300, max(20, math.ceil(math.log(1e-12) / math.log(max(rho_true, 1e-3))))))
-            run = an.iterate(x_qp + start * v, x_qp, steps=steps, tolerance=tol)
-            errs = [e for e in run["errors"] if e > 0]
+            steps = int(min(300, max(20, math.ceil(math.log(1e-10) / math.log(max(rho_true, 1e-3))))))
+            run = an.iterate(x_qp + start * v, steps=steps, tolerance=tol)
+            errs = [float(e) for e in run.errors if e > 1e-12 * start]
             empirical = (errs[-1] / errs[0]) ** (1.0 / (len(errs) - 1)) if len(errs) > 1 else 0.0
-            run_hat = an.iterate(an.x_hat, x_qp, steps=steps, tolerance=tol)
-            e = np.asarray(run_hat["errors"])
+            run_hat = an.iterate(an.x_hat, steps=steps, tolerance=tol)
+            e = np.asarray(run_hat.errors)
             ratios = e[2:] / e[1:-1] if e.size > 2 else np.zeros(0)
             ok = np.isfinite(ratios) & (e[1:-1] > 1e-9 * start if e.size > 2 else np.zeros(0, bool))
             quantities += [
@@ -561,7 +564,7 @@ class Rate(_T1Base):
                 Quantity("rho_empirical_from_x_hat", float(ratios[ok].max()) if ok.any() else None, "1",
                          "largest per-step ratio ||x_{k+1}-x*||/||x_k-x*|| (k >= 1) from x_0 = x_hat"),
             ]
-            artifacts["plots"] = [_convergence_plot(run["errors"], rho_claimed, rho_true,
+            artifacts["plots"] = [_convergence_plot(list(run.errors), rho_claimed, rho_true,
                                                     "T1.rate: worst-case start vs the claimed rate")]
         band = band_for(tolerance, 1.0)
 
@@ -628,8 +631,9 @@ class StepRange(_T1Base):
             quantities.append(Quantity(f"rho_true_at_{f:g}", r, "1", f"rho_true at eta = {e:.6g}"))
         if x_qp is not None:
             for f, e in zip(_ETA_FRACTIONS, etas):
-                run = an.iterate(an.x_hat, x_qp, eta=e, steps=100, tolerance=tol)
-                errs = run["errors"]
+                if not an.can_iterate(e):
+                    continue
+                errs = an.iterate(an.x_hat, eta=e, steps=100, tolerance=tol).errors
                 quantities.append(Quantity(
                     f"error_ratio_100_steps_at_{f:g}", errs[-1] / errs[0] if errs[0] > 0 else 0.0, "1",
                     "||x_100 - x*|| / ||x_0 - x*|| from x_hat"))
