@@ -42,7 +42,11 @@ class CandidateReason:
 
 @dataclass(frozen=True)
 class ConstraintStatus:
-    """One equality row of the scene's program: a cycle constraint ``(C x)_k = tau_k`` or an anchor."""
+    """One equality of the scene's program: a cycle constraint ``(C x)_k = tau_k`` or a gauge anchor.
+
+    Anchors that pin coordinates of one node are reported as one entry (``rhs`` is then the
+    norm of the pinned values, ``index`` the first of their rows).
+    """
 
     kind: str
     index: int
@@ -175,10 +179,20 @@ def _constraints(scene: Scene, x: np.ndarray | None) -> list[ConstraintStatus]:
     A, a = scene.anchors
     A = sp.csr_array(A)
     d = scene.state_dim
+    pinned: dict[int, list[int]] = {}
     for k in range(A.shape[0]):
         lo, hi = A.indptr[k], A.indptr[k + 1]
+        if hi - lo == 1 and A.data[lo] == 1.0:
+            # The usual anchor f_i[c] = a_k: summarized per node below, one row per pinned node.
+            pinned.setdefault(int(A.indices[lo]) // d, []).append(k)
+            continue
         terms = " ".join(f"{v:+g} f[{scene.node_ids[c // d]}][{c % d}]" for c, v in zip(A.indices[lo:hi], A.data[lo:hi]))
         out.append(ConstraintStatus("anchor", k, terms, float(a[k]), None, None))
+    for node, rows in sorted(pinned.items()):
+        coords = sorted(int(A.indices[A.indptr[k]]) % d for k in rows)
+        what = "all coordinates" if coords == list(range(d)) else f"coordinates {coords}"
+        out.append(ConstraintStatus("anchor", rows[0], f"f[{scene.node_ids[node]}] pinned ({what})",
+                                    float(np.linalg.norm(a[rows])), None, None))
     return out
 
 

@@ -44,7 +44,7 @@ class RelationThresholds:
 
     near_m: float = 0.5
     on_height_m: float = 0.3
-    on_min_height_m: float = 0.03
+    on_min_height_m: float = 0.02
     on_radius_m: float = 0.3
     left_margin_m: float = 0.05
     up_axis: int = 2
