@@ -1,0 +1,124 @@
+"""Projection onto ``{x : C x = tau}`` and minimization of quadratics over it.
+
+Laplacian route (``C`` spans the cycle space): the feasible set is ``x0 + Im(B1)`` with
+``x0`` supported on the closing edges, ``x0[closing] = M^{-1} tau``. Writing
+``x = x0 + B1r phi`` (``B1r``: ``B1`` without the forest roots' columns, full column rank), a
+quadratic ``1/2 x'Px + c'x`` reduces to ``(B1r' P B1r) phi = -B1r'(P x0 + c)``; for the
+W-projection ``P = W`` this is one grounded weighted graph Laplacian solve. The multiplier of
+``Cx = tau`` follows from ``(C^T y)[closing] = M^T y = -(P x + c)[closing]``.
+
+Schur route (any full-row-rank ``C``): ``x = v - W^{-1} C^T y``, ``(C W^{-1} C^T) y = C v - tau``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from onnverify.errors import SingularSystemError
+
+
+class AffineSet:
+    """``{x : C x = tau}`` with the data needed to project onto it and to minimize over it."""
+
+    def __init__(self, scene, analysis) -> None:
+        self.scene = scene
+        self.analysis = analysis
+        self.C = sp.csr_array(scene.C)
+        self.tau = np.asarray(scene.tau, dtype=float)
+        self.m = scene.n_edges
+        self.laplacian = bool(analysis.spans_cycle_space)
+        if self.laplacian:
+            roots = scene.forest.roots
+            self.keep = np.setdiff1d(np.arange(scene.n_nodes), roots)
+            self.B1r = sp.csc_array(scene.B1[:, self.keep])
+            self.closing = analysis.closing_edges
+            self.x0 = np.zeros(self.m)
+            if self.closing.size:
+                self.x0[self.closing] = self._M_solve(self.tau)
+
+    # ---------------------------------------------------------------- closing-edge block M
+    def _M_solve(self, rhs: np.ndarray, *, trans: bool = False) -> np.ndarray:
+        lu = self.analysis.lu_M
+        if lu is None:
+            return np.array(rhs, dtype=float)
+        return lu.solve(np.asarray(rhs, dtype=float), trans="T" if trans else "N")
+
+    def multiplier(self, g: np.ndarray) -> np.ndarray:
+        """Return ``y`` with ``C^T y = -g`` for a ``g`` in the row space of ``C``."""
+        if self.laplacian:
+            return -self._M_solve(g[self.closing], trans=True)
+        y, *_ = spla.lsqr(self.C.T, -g, atol=1e-14, btol=1e-14, iter_lim=10 * self.m)[:1]
+        return y
+
+    # ---------------------------------------------------------------- minimization
+    def minimizer(self, P: sp.sparray, c: np.ndarray):
+        """Return ``(solve, factor)``: ``solve(c) -> (x, y)`` minimizes ``1/2 x'Px + c'x`` over the
+        set (``y``: multipliers of ``Cx = tau``, sign ``Px + c + C'y = 0``)."""
+        P = sp.csc_array(P)
+        if self.laplacian:
+            Z = self.B1r
+            H = sp.csc_array(Z.T @ (P @ Z))
+            try:
+                fac = spla.splu(H, permc_spec="MMD_AT_PLUS_A") if H.shape[0] else None
+            except RuntimeError as err:
+                raise SingularSystemError(
+                    "P: the reduced Hessian B1r' P B1r is singular; the energy is not strictly "
+                    "convex on the feasible set", field="P",
+                ) from err
+            Px0 = P @ self.x0
+
+            def solve(c_vec: np.ndarray):
+                rhs = -(Z.T @ (Px0 + c_vec))
+                phi = fac.solve(rhs) if fac is not None else np.zeros(0)
+                x = self.x0 + Z @ phi
+                y = self.multiplier(P @ x + c_vec)
+                return x, y
+
+            return solve
+        q = self.C.shape[0]
+        K = sp.bmat([[P, self.C.T], [self.C, None]], format="csc")
+        try:
+            fac = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
+        except RuntimeError as err:
+            raise SingularSystemError(
+                "the KKT matrix [[P, C'], [C, 0]] is singular", field="P"
+            ) from err
+
+        def solve_kkt(c_vec: np.ndarray):
+            sol = fac.solve(np.concatenate([-c_vec, self.tau]))
+            return sol[: self.m], sol[self.m: self.m + q]
+
+        return solve_kkt
+
+    def projector(self, weights: np.ndarray | None = None):
+        """Return ``project(v) -> (x, y)``: the ``W``-orthogonal projection onto the set
+        (``W = diag(weights)``, identity when ``None``) and its multiplier."""
+        w = np.ones(self.m) if weights is None else np.asarray(weights, dtype=float)
+        if self.laplacian:
+            Z = self.B1r
+            L0 = sp.csc_array(Z.T @ (sp.diags_array(w) @ Z))
+            fac = spla.factorized(L0) if L0.shape[0] else None
+
+            def project(v: np.ndarray):
+                rhs = Z.T @ (w * (v - self.x0))
+                phi = fac(rhs) if fac is not None else np.zeros(0)
+                x = self.x0 + Z @ phi
+                y = self.multiplier(w * (x - v))
+                return x, y
+
+            return project
+        winv = 1.0 / w
+        S = sp.csc_array(self.C @ (sp.diags_array(winv) @ self.C.T))
+        try:
+            fac = spla.splu(S, permc_spec="MMD_AT_PLUS_A")
+        except RuntimeError as err:
+            raise SingularSystemError("C W^-1 C' is singular (C is rank-deficient)", field="C") from err
+
+        def project_schur(v: np.ndarray):
+            y = fac.solve(self.C @ v - self.tau)
+            x = v - winv * (self.C.T @ y)
+            return x, y
+
+        return project_schur

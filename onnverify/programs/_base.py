@@ -1,0 +1,209 @@
+"""What every program shares: the quadratic task energy, the result type, and the rule that
+accuracy is decided from residuals recomputed from the program's own data."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from onnverify.errors import InvalidValueError, ShapeError
+
+__all__ = ["ProgramResult", "QuadraticTask", "residual_dict", "resolve_tolerance", "task_for"]
+
+
+def resolve_tolerance(tolerance: Any):
+    """Return the :class:`solvers.Tolerance` of a tier name (``"low"``, ``"default"``,
+    ``"high"``) or pass a ``solvers.Tolerance`` through."""
+    from solvers.tolerance import resolve_tolerance as _resolve
+
+    return _resolve(tolerance)
+
+
+@dataclass(frozen=True, eq=False)
+class QuadraticTask:
+    """The task energy ``L(x) = 1/2 x'Qx + c'x + const`` (def:energy_operator).
+
+    ``Q`` is symmetric positive definite for Theorem 1's ``mu > 0``. The default task of a scene
+    is ``L(x) = 1/2 ||x - x_hat||_W^2``: ``Q = W``, ``c = -W x_hat``, ``const = 1/2 x_hat'W x_hat``.
+    """
+
+    Q: sp.csr_array
+    c: np.ndarray
+    const: float = 0.0
+    name: str = "quadratic"
+
+    def __post_init__(self) -> None:
+        Q = sp.csr_array(self.Q, dtype=float)
+        n = Q.shape[0]
+        if Q.shape != (n, n):
+            raise ShapeError(f"task.Q: expected a square matrix, got {Q.shape}", field="task.Q")
+        c = np.asarray(self.c, dtype=float)
+        if c.shape != (n,):
+            raise ShapeError(f"task.c: expected shape ({n},), got {c.shape}", field="task.c")
+        if not (np.all(np.isfinite(Q.data)) and np.all(np.isfinite(c))):
+            raise InvalidValueError("task: Q and c must be finite", field="task")
+        object.__setattr__(self, "Q", Q)
+        object.__setattr__(self, "c", c)
+
+    def value(self, x: np.ndarray) -> float:
+        return float(0.5 * x @ (self.Q @ x) + self.c @ x + self.const)
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        return self.Q @ x + self.c
+
+    @property
+    def is_diagonal(self) -> bool:
+        Q = sp.coo_array(self.Q)
+        return bool(np.all(Q.row == Q.col))
+
+    def curvature(self) -> tuple[float, float, str]:
+        """Return ``(L, mu, method)``: the largest and smallest eigenvalue of ``Q``, i.e. the
+        smoothness and strong-convexity constants of the task (def:energy_operator)."""
+        n = self.Q.shape[0]
+        if self.is_diagonal:
+            d = self.Q.diagonal()
+            return float(d.max()), float(d.min()), "diagonal"
+        if n <= 1500:
+            ev = np.linalg.eigvalsh(self.Q.toarray())
+            return float(ev[-1]), float(ev[0]), "dense"
+        import scipy.sparse.linalg as spla
+
+        hi = spla.eigsh(self.Q, k=1, which="LA", return_eigenvectors=False, tol=1e-10)[0]
+        lo = spla.eigsh(self.Q, k=1, sigma=0, which="LM", return_eigenvectors=False, tol=1e-10)[0]
+        return float(hi), float(lo), "lanczos"
+
+
+def task_for(scene, task: QuadraticTask | None) -> QuadraticTask:
+    """Return ``task``, or the scene's default ``1/2 ||x - x_hat||_W^2``."""
+    if task is not None:
+        if task.Q.shape[0] != scene.n_edges:
+            raise ShapeError(
+                f"task.Q: expected {scene.n_edges}x{scene.n_edges} (one row per edge), got {task.Q.shape}",
+                field="task.Q",
+            )
+        return task
+    w = np.asarray(scene.edge_weights, dtype=float)
+    xh = np.asarray(scene.x_hat, dtype=float)
+    return QuadraticTask(
+        Q=sp.diags_array(w).tocsr(), c=-w * xh, const=float(0.5 * xh @ (w * xh)),
+        name="fidelity 1/2||x - x_hat||_W^2",
+    )
+
+
+def residual_dict(res) -> dict[str, float]:
+    """Flatten a :class:`solvers.Residuals` into a plain dict of floats."""
+    names = (
+        "primal_abs", "primal_rel", "stationarity_abs", "stationarity_rel", "dual_sign_abs",
+        "dual_sign_rel", "complementarity_abs", "complementarity_rel", "gap_abs", "gap_rel",
+    )
+    return {n: float(getattr(res, n)) for n in names}
+
+
+@dataclass(frozen=True, eq=False)
+class ProgramResult:
+    """The answer to one program.
+
+    Attributes:
+        program: the program solved (which knows its scene).
+        backend: ``"structured"`` (our own method) or the :mod:`solvers` backend name.
+        x: edge signal (``(m,)``) for edge programs, else ``None``.
+        f: node variables ``(n, d)`` for the connection program, else ``None``.
+        solution: the :class:`solvers.Solution`, or ``None`` for a structured method.
+        accurate: whether the residuals recomputed from the program's data meet ``tolerance``
+            (and, for a backend, whether its status is OPTIMAL); never the backend's flag alone.
+        residuals: the recomputed residuals by name (absolute and relative, infinity norms).
+        objective: the program's objective at the answer, in the paper's form.
+        tolerance: the :class:`solvers.Tolerance` judged against.
+        multipliers: multipliers of the program's equality constraints (``C x = tau`` or
+            ``A f = a``), sign ``grad + C'y = 0``.
+        solve_time_s: wall time of the solve in seconds.
+        details: program-specific extras (penalty ``nu``, hierarchy levels, ...).
+    """
+
+    program: Any
+    backend: str
+    x: np.ndarray | None
+    f: np.ndarray | None
+    solution: Any
+    accurate: bool
+    residuals: dict[str, float]
+    objective: float
+    tolerance: Any
+    multipliers: np.ndarray | None = None
+    solve_time_s: float = 0.0
+    details: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def status(self) -> str:
+        """``"accurate"`` or ``"inaccurate"``, plus the backend status when there is one."""
+        base = "accurate" if self.accurate else "inaccurate"
+        if self.solution is not None:
+            return f"{base} ({self.solution.status.name})"
+        return base
+
+    def __repr__(self) -> str:
+        worst = max(
+            (v for k, v in self.residuals.items() if k.endswith("_rel")), default=float("nan")
+        )
+        return (
+            f"ProgramResult(kind={getattr(self.program, 'kind', '?')!r}, backend={self.backend!r}, "
+            f"status={self.status!r}, objective={self.objective:.10g}, worst_rel_residual={worst:.3g})"
+        )
+
+
+def qp_result(program, backend: str, x, y, solution, tolerance, *, solve_time_s: float,
+              objective: float, f=None, details: dict | None = None, z=None, z_box=None,
+              vector=None) -> ProgramResult:
+    """Build a :class:`ProgramResult` whose residuals are recomputed on ``program.qp``."""
+    from solvers import Status, compute_residuals
+
+    tol = resolve_tolerance(tolerance)
+    if vector is None:
+        vector = x if f is None else np.asarray(f).reshape(-1)
+    vec = np.asarray(vector, dtype=float)
+    res = compute_residuals(program.qp, vec, y, z, z_box)
+    accurate = bool(res.is_accurate(tol)) and bool(np.all(np.isfinite(vec)))
+    if solution is not None:
+        accurate = accurate and solution.status is Status.OPTIMAL
+    return ProgramResult(
+        program=program, backend=backend, x=x, f=f, solution=solution, accurate=accurate,
+        residuals=residual_dict(res), objective=float(objective), tolerance=tol,
+        multipliers=None if y is None else np.asarray(y), solve_time_s=solve_time_s,
+        details=dict(details or {}),
+    )
+
+
+class EqualityProgramMixin:
+    """Shared by the projection and consensus programs: ``min 1/2 x'Px + c'x  s.t.  Cx = tau``.
+
+    Subclasses provide ``scene``, ``qp``, ``affine`` (an ``AffineSet``) and ``objective``.
+    """
+
+    def _structured(self, tolerance):
+        import time
+
+        t0 = time.perf_counter()
+        solve = self.affine.minimizer(self.qp.P, self.qp.q)
+        x, y = solve(np.asarray(self.qp.q))
+        elapsed = time.perf_counter() - t0
+        route = "laplacian" if self.affine.laplacian else "kkt"
+        return qp_result(self, "structured", x, y, None, tolerance, solve_time_s=elapsed,
+                         objective=self.objective(x), details={"route": route})
+
+    def _invert(self, solution, tolerance):
+        x = solution.x
+        if x is None:
+            from solvers.residuals import Residuals  # noqa: F401  (documented type)
+
+            tol = resolve_tolerance(tolerance)
+            return ProgramResult(
+                program=self, backend=solution.backend, x=None, f=None, solution=solution,
+                accurate=False, residuals={}, objective=float("nan"), tolerance=tol,
+                solve_time_s=solution.setup_time_s + solution.solve_time_s,
+            )
+        return qp_result(self, solution.backend, np.asarray(x), solution.y, solution, tolerance,
+                         solve_time_s=solution.setup_time_s + solution.solve_time_s,
+                         objective=self.objective(np.asarray(x)))
