@@ -116,19 +116,23 @@ def solver_tolerance(tolerance: Any) -> Any:
     return Tolerance(t, t, t)
 
 
+#: Relative rank cut: singular values below ``RANK_RTOL * max(1, sigma_max)`` count as zero.
+RANK_RTOL = 1e-9
+
+
 def rank_tolerance(s: np.ndarray, shape: tuple[int, int]) -> float:
-    """numpy's default rank tolerance ``max(shape) * eps * sigma_max`` (stated in reports)."""
+    """The rank cut ``RANK_RTOL * max(1, sigma_max)`` (stated in reports)."""
     top = float(s[0]) if s.size else 0.0
-    return max(shape) * np.finfo(float).eps * max(top, 1.0)
+    return RANK_RTOL * max(top, 1.0)
 
 
 def numerical_rank(M: np.ndarray, *, gap: float = 1e3) -> dict[str, Any]:
     """Numerical rank of ``M`` from its singular values, with a check that the decision is clear.
 
-    The rank counts singular values above ``tol = max(shape) eps max(1, sigma_max)``. The
-    decision is *clear* when no singular value lies in ``(tol, gap * tol]`` above the cut or in
-    ``[tol / gap, tol]`` below it... i.e. the nearest singular values on either side are at
-    least a factor ``gap`` from the cut. An unclear decision makes the dependent verdict
+    The rank counts singular values above ``tol = 1e-9 max(1, sigma_max)``. The decision is
+    *clear* when the nearest singular values on either side of the cut are at least a factor
+    ``gap`` from it (kept ones above ``gap tol``, dropped ones below ``tol / gap``, which a
+    computed zero, of order ``eps sigma_max``, always is). An unclear decision makes the dependent verdict
     INCONCLUSIVE (through :func:`rank_record`).
     """
     M = np.asarray(M, dtype=float)
