@@ -9,6 +9,9 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+# The subpackage of claim modules is imported first: importing it later would rebind the name
+# ``certificates.claims`` from the function below to the subpackage.
+import certificates.claims as _claim_modules  # noqa: F401  (isort: skip)
 from certificates.claim import Claim, Evidence, band_for, check, claim, claims, register, replay
 from certificates.core import (
     Assumption,
