@@ -129,7 +129,9 @@ def _load() -> None:
     global _LOADED
     if _LOADED:
         return
-    import certificates.claims as package
+    # importlib, not ``import certificates.claims as package``: that form reads the attribute
+    # ``certificates.claims``, which is the function claims(), not the subpackage.
+    package = importlib.import_module("certificates.claims")
 
     for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda i: i.name):
         if not info.name.startswith("_"):
