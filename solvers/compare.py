@@ -40,9 +40,11 @@ from solvers.tolerance import TIERS, Tolerance, ToleranceLike, resolve_tolerance
 
 __all__ = [
     "SHIFT_S",
+    "Answer",
     "BackendSummary",
     "BenchProblem",
     "Comparison",
+    "Judgement",
     "Run",
     "compare",
     "default_backends",
@@ -53,8 +55,64 @@ __all__ = [
 #: qpbenchmark's shift for run times, in seconds.
 SHIFT_S = 10.0
 
-#: A competitor of our own: ``runner(problem, tolerance, time_limit_s) -> Solution``.
-Runner = Callable[["BenchProblem", Tolerance, "float | None"], Solution]
+#: A competitor of our own: ``runner(problem, tolerance, time_limit_s) -> Solution | Answer``.
+Runner = Callable[["BenchProblem", Tolerance, "float | None"], "Solution | Answer"]
+
+
+@dataclass(frozen=True, eq=False)
+class Answer:
+    """What a runner of a problem without a QP form returns (a QP runner may return a Solution).
+
+    ``found`` is the runner's own claim that ``x`` solves the problem; it is never used to
+    judge success. ``status`` names why nothing was found (a :class:`solvers.Status` value such
+    as ``"max_iter"``), empty when unknown.
+    """
+
+    x: np.ndarray | None
+    found: bool
+    native_status: str
+    setup_time_s: float
+    solve_time_s: float
+    iterations: int | None = None
+    y: np.ndarray | None = None
+    z: np.ndarray | None = None
+    z_box: np.ndarray | None = None
+    status: str = ""
+
+    @classmethod
+    def from_solution(cls, solution: Solution) -> Answer:
+        """The answer a :class:`solvers.Solution` gives (found = the backend claimed a solution)."""
+        return cls(
+            x=solution.x, found=solution.status in _CLAIMS_FOUND and solution.x is not None,
+            native_status=str(solution.native_status), setup_time_s=solution.setup_time_s,
+            solve_time_s=solution.solve_time_s, iterations=solution.iterations, y=solution.y,
+            z=solution.z, z_box=solution.z_box, status=solution.status.value,
+        )
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """Relative residuals of an answer, recomputed from the problem data, and the verdict."""
+
+    primal: float
+    dual: float
+    gap: float
+    accurate: bool
+
+
+#: ``judge(problem, answer, tolerance) -> Judgement``, for problems without a QP form.
+Judge = Callable[["BenchProblem", Answer, Tolerance], Judgement]
+
+
+def judge_qp(problem: BenchProblem, answer: Answer, tolerance: Tolerance) -> Judgement:
+    """KKT residuals of ``answer`` on ``problem.qp`` (:func:`solvers.compute_residuals`)."""
+    res = compute_residuals(problem.qp, answer.x, answer.y, answer.z, answer.z_box)
+    return Judgement(
+        primal=res.primal_rel,
+        dual=float(np.max([res.stationarity_rel, res.dual_sign_rel])),
+        gap=float(np.max([res.complementarity_rel, res.gap_rel])),
+        accurate=res.is_accurate(tolerance),
+    )
 
 # Statuses by which a backend claims to have found a solution (INACCURATE is a claim of
 # "solved" whose residuals we found outside the tier).
@@ -67,35 +125,46 @@ class BenchProblem:
 
     Attributes:
         name: unique name (a row key of the results table).
-        qp: the QP every backend solves and every answer is judged on.
+        qp: the QP every backend solves and every answer is judged on; ``None`` for a
+            program with no QP form (then only ``runners`` compete and ``judge`` decides).
         program: the kind of program it came from (``"cpl"``, ``"consensus"``...; ``"qp"``).
         edges: size of the scene graph it came from (``None`` for a plain QP).
         reference_x: a reference solution (closed form or high-accuracy solve), or ``None``.
         runners: extra competitors by name, ``runner(problem, tolerance, time_limit_s)``
             returning a :class:`solvers.Solution` on ``qp``; picklable top-level functions.
         source: what the QP was built from (a program object), for the runners.
+        judge: how an answer is judged when there is no QP (a picklable top-level function
+            computing residuals from the problem data, the same for every competitor).
     """
 
     name: str
-    qp: QP
+    qp: QP | None
     program: str = "qp"
     edges: int | None = None
     reference_x: np.ndarray | None = None
     runners: Mapping[str, Runner] = field(default_factory=dict)
     source: Any = None
+    judge: Judge | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ProblemError(f"name: expected a non-empty string, got {self.name!r}", field="name")
-        if not isinstance(self.qp, QP):
+        if self.qp is None:
+            if self.judge is None or not self.runners:
+                raise ProblemError(
+                    f"{self.name}.qp: a problem without a QP needs runners= and a judge=",
+                    field="qp",
+                )
+        elif not isinstance(self.qp, QP):
             raise ProblemError(
                 f"{self.name}.qp: expected a solvers.QP, got {type(self.qp).__name__}", field="qp"
             )
         if self.reference_x is not None:
             ref = np.array(self.reference_x, dtype=float).reshape(-1)
-            if ref.shape != (self.qp.n,) or not np.all(np.isfinite(ref)):
+            size = None if self.qp is None else self.qp.n
+            if (size is not None and ref.shape != (size,)) or not np.all(np.isfinite(ref)):
                 raise ProblemError(
-                    f"{self.name}.reference_x: expected {self.qp.n} finite values, got shape "
+                    f"{self.name}.reference_x: expected {size} finite values, got shape "
                     f"{ref.shape}",
                     field="reference_x",
                 )
@@ -299,6 +368,19 @@ class Comparison:
         """:func:`performance_profile` of these runs at ``tolerance``."""
         return performance_profile(self.runs, tolerance=tolerance)
 
+    def subset(self, **where: Any) -> Comparison:
+        """The comparison restricted to the runs whose fields equal ``where``
+        (``subset(program="cpl", tolerance="high")``)."""
+        names = {f.name for f in fields(Run)}
+        unknown = sorted(set(where) - names)
+        if unknown:
+            raise InvalidOptionError(
+                f"subset: unknown Run fields {unknown}; expected some of {sorted(names)}",
+                field="where",
+            )
+        runs = tuple(r for r in self.runs if all(getattr(r, k) == v for k, v in where.items()))
+        return Comparison(runs, time_limit_s=self.time_limit_s, shift_s=self.shift_s)
+
     def to_markdown(self) -> str:
         """The summary as a Markdown table (success and flag-correct rates in percent)."""
         lines = [
@@ -439,15 +521,25 @@ def _tier_name(tol: Tolerance) -> str:
 
 
 def _solve_once(problem: BenchProblem, backend: str, tol: Tolerance,
-                time_limit_s: float | None) -> Solution:
+                time_limit_s: float | None) -> Answer:
     runner = problem.runners.get(backend)
     if runner is not None:
-        return runner(problem, tol, time_limit_s)
+        out = runner(problem, tol, time_limit_s)
+        return Answer.from_solution(out) if isinstance(out, Solution) else out
+    from solvers.errors import UnsupportedProblem
+    from solvers.registry import all_backends, get_backend
+
+    if problem.qp is None:
+        raise UnsupportedProblem(backend, f"program {problem.program!r} (it has no QP form)",
+                                 supported_by=sorted(problem.runners))
+    if backend not in all_backends():
+        # A runner that other problems bring (e.g. "structured") but this one does not.
+        raise UnsupportedProblem(backend, f"program {problem.program!r}",
+                                 supported_by=sorted(problem.runners) or None)
     from solvers.interface import solve
-    from solvers.registry import get_backend
 
     limit = time_limit_s if get_backend(backend).capabilities.time_limit else None
-    return solve(problem.qp, backend, tolerance=tol, time_limit_s=limit)
+    return Answer.from_solution(solve(problem.qp, backend, tolerance=tol, time_limit_s=limit))
 
 
 def _error_row(problem: BenchProblem, backend: str, tier: str, err: BaseException) -> Run:
@@ -458,6 +550,16 @@ def _error_row(problem: BenchProblem, backend: str, tier: str, err: BaseExceptio
                f"{type(err).__name__}: {err}")
 
 
+def _status(answer: Answer, found: bool, accurate: bool, in_time: bool) -> str:
+    # Our own verdict, in the words of solvers.Status: a claim checked against residuals.
+    if not in_time:
+        return Status.TIME_LIMIT.value
+    if not found:
+        return answer.status if answer.status not in ("", Status.OPTIMAL.value,
+                                                      Status.INACCURATE.value) else "not_found"
+    return Status.OPTIMAL.value if accurate else Status.INACCURATE.value
+
+
 def run_one(task: tuple[BenchProblem, str, Tolerance, int, float]) -> Run:
     """Run one (problem, backend, tier) ``repeats`` times and judge it; a campaign task.
 
@@ -466,11 +568,11 @@ def run_one(task: tuple[BenchProblem, str, Tolerance, int, float]) -> Run:
     problem, backend, tol, repeats, time_limit_s = task
     tier = _tier_name(tol)
     walls, setups, solves = [], [], []
-    solution = None
+    answer = None
     for _ in range(repeats):
         start = time.perf_counter()
         try:
-            solution = _solve_once(problem, backend, tol, time_limit_s)
+            answer = _solve_once(problem, backend, tol, time_limit_s)
         except SolverError as err:
             return _error_row(problem, backend, tier, err)
         except Exception as err:  # noqa: BLE001 - a competitor's bug is that competitor's failure
@@ -478,33 +580,31 @@ def run_one(task: tuple[BenchProblem, str, Tolerance, int, float]) -> Run:
                 raise
             return _error_row(problem, backend, tier, err)
         walls.append(time.perf_counter() - start)
-        setups.append(solution.setup_time_s)
-        solves.append(solution.solve_time_s)
-    assert solution is not None
+        setups.append(answer.setup_time_s)
+        solves.append(answer.solve_time_s)
+    assert answer is not None
     setup_s = statistics.median(setups)
     solve_s = statistics.median(solves)
     overhead_s = max(0.0, statistics.median(w - a - b for w, a, b in zip(walls, setups, solves)))
-    found = solution.status in _CLAIMS_FOUND and solution.x is not None
     nan = math.nan
     primal = dual = gap = err_ref = nan
     accurate = False
-    if solution.x is not None:
-        # Recomputed here from the QP data: a Solution built by anyone is judged the same way.
-        res = compute_residuals(problem.qp, solution.x, solution.y, solution.z, solution.z_box)
-        primal = res.primal_rel
-        dual = float(np.max([res.stationarity_rel, res.dual_sign_rel]))
-        gap = float(np.max([res.complementarity_rel, res.gap_rel]))
-        accurate = res.is_accurate(tol)
+    if answer.x is not None:
+        # Recomputed here from the problem data: an answer built by anyone is judged the same way.
+        judge = judge_qp if problem.qp is not None else problem.judge
+        verdict = judge(problem, answer, tol)
+        primal, dual, gap, accurate = verdict.primal, verdict.dual, verdict.gap, verdict.accurate
         if problem.reference_x is not None:
             ref = problem.reference_x
-            err_ref = float(np.max(np.abs(solution.x - ref)) / max(1.0, float(np.max(np.abs(ref)))))
+            x = np.asarray(answer.x, dtype=float)
+            err_ref = float(np.max(np.abs(x - ref)) / max(1.0, float(np.max(np.abs(ref)))))
+    found = bool(answer.found and answer.x is not None)
     in_time = setup_s + solve_s <= time_limit_s
     return Run(
         problem=problem.name, program=problem.program, edges=problem.edges, backend=backend,
-        tolerance=tier, status=solution.status.value if in_time else Status.TIME_LIMIT.value,
-        native_status=str(solution.native_status), found=found,
-        success=bool(found and accurate and in_time), setup_time_s=setup_s, solve_time_s=solve_s,
-        iterations=solution.iterations, primal_residual=primal, dual_residual=dual,
+        tolerance=tier, status=_status(answer, found, accurate, in_time), native_status=answer.native_status,
+        found=found, success=bool(found and accurate and in_time), setup_time_s=setup_s,
+        solve_time_s=solve_s, iterations=answer.iterations, primal_residual=primal, dual_residual=dual,
         duality_gap=gap, error_vs_reference=err_ref, overhead_s=overhead_s,
     )
 
@@ -581,14 +681,13 @@ def compare(
 
 
 def default_backends(problems: Sequence[BenchProblem]) -> list[str]:
-    """Installed backends whose capability flags cover every problem, plus every runner."""
-    from solvers.registry import available_backends, get_backend
+    """Every installed backend, then the problems' own runners not already named.
 
-    needs_ineq = any(p.qp.has_inequalities for p in problems)
-    needs_bounds = any(p.qp.has_bounds for p in problems)
-    chosen = []
-    for name in available_backends():
-        caps = get_backend(name).capabilities
-        if (caps.inequalities or not needs_ineq) and (caps.bounds or not needs_bounds):
-            chosen.append(name)
-    return chosen + sorted({name for p in problems for name in p.runners})
+    A backend that cannot handle a problem (its capability flags, or a program without a QP
+    form) gets a failed row marked ``unsupported``: a comparison on your problems counts it.
+    """
+    from solvers.registry import available_backends
+
+    chosen = list(available_backends())
+    runners = sorted({name for p in problems for name in p.runners})
+    return chosen + [name for name in runners if name not in chosen]

@@ -31,6 +31,11 @@ def check_supported(qp: QP, name: str) -> None:
                                  supported_by=_supporting("inequalities"))
     if qp.has_bounds and not caps.bounds:
         raise UnsupportedProblem(name, "bounds lb <= x <= ub", supported_by=_supporting("bounds"))
+    if caps.max_n is not None and qp.n > caps.max_n:
+        raise UnsupportedProblem(
+            name, f"problems with n = {qp.n} > {caps.max_n} variables (its cost grows like n^3)",
+            supported_by=[n for n in all_backends() if get_backend(n).capabilities.max_n is None],
+        )
 
 
 def solve(

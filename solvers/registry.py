@@ -43,6 +43,9 @@ class Capabilities:
             MAX_ITER or INACCURATE on such problems).
         rank_deficient_equalities: solves problems whose ``A`` has redundant consistent rows.
         time_limit: honours ``time_limit_s=``.
+        max_n: largest number of variables accepted (dense or active-set solvers whose cost
+            grows like ``n^3``), ``None`` for no limit; a larger problem raises
+            ``UnsupportedProblem`` instead of running for minutes.
     """
 
     inequalities: bool
@@ -53,6 +56,7 @@ class Capabilities:
     infeasibility_detection: bool
     rank_deficient_equalities: bool
     time_limit: bool
+    max_n: int | None = None
 
 
 @dataclass(frozen=True)
@@ -70,7 +74,7 @@ class BackendSpec:
     description: str
 
 
-def _caps(**kw: bool) -> Capabilities:
+def _caps(**kw: object) -> Capabilities:
     return Capabilities(**kw)
 
 
@@ -114,22 +118,24 @@ _SPECS: list[BackendSpec] = [
     ),
 ]
 
+# Measured on the conformance corpus: qpOASES (dense) needs ~200 s, HiGHS and DAQP ~4 s for
+# an equality-constrained n = 2000 problem that OSQP solves in 3 ms, hence max_n.
 _CASADI_PLUGINS = {
-    # plugin: (sparse, infeasibility_detection, rank_deficient_equalities, description)
-    "qpoases": (False, True, True, "qpOASES active set"),
-    "osqp": (True, True, True, "OSQP through casadi"),
-    "proxqp": (False, True, True, "ProxQP (dense) through casadi"),
-    "highs": (True, True, True, "HiGHS QP (active set)"),
-    "daqp": (False, True, True, "DAQP dual active set"),
-    "qrqp": (True, False, True, "casadi's own active-set qrqp"),
+    # plugin: (sparse, infeasibility_detection, rank_deficient_equalities, max_n, description)
+    "qpoases": (False, True, True, 500, "qpOASES active set (dense)"),
+    "osqp": (True, True, True, None, "OSQP through casadi"),
+    "proxqp": (True, False, True, None, "ProxQP (sparse, rebuilt every call) through casadi"),
+    "highs": (False, True, True, 1000, "HiGHS QP (active set, dense reduced Hessian)"),
+    "daqp": (False, False, False, 1000, "DAQP dual active set (dense, P must be PD)"),
+    "qrqp": (True, False, False, None, "casadi's own active-set qrqp"),
 }
-for _plugin, (_sparse, _infeas, _rank, _desc) in _CASADI_PLUGINS.items():
+for _plugin, (_sparse, _infeas, _rank, _max_n, _desc) in _CASADI_PLUGINS.items():
     _SPECS.append(
         BackendSpec(
             f"casadi:{_plugin}", "solvers.backends.casadi_", "casadi", "casadi", _plugin,
             _caps(inequalities=True, bounds=True, warm_start=False, sparse=_sparse, duals=True,
                   infeasibility_detection=_infeas, rank_deficient_equalities=_rank,
-                  time_limit=False),
+                  time_limit=False, max_n=_max_n),
             f"casadi conic, plugin {_plugin}: {_desc}",
         )
     )

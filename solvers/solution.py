@@ -134,6 +134,7 @@ def make_solution(
     setup_time_s: float = 0.0,
     solve_time_s: float = 0.0,
     info: dict[str, Any] | None = None,
+    certificate: Any = None,
 ) -> Solution:
     """Build a :class:`Solution`, computing residuals and deciding the status.
 
@@ -141,8 +142,19 @@ def make_solution(
     OPTIMAL (or INACCURATE, for "solved inaccurate") becomes OPTIMAL only if the residuals
     meet ``tolerance`` and INACCURATE otherwise; a claim with no ``x`` becomes ERROR unless
     it is an infeasibility. Missing multiplier vectors are taken as zero.
+
+    ``certificate`` backs an infeasibility claim: ``(y, z, z_box)`` for PRIMAL_INFEASIBLE,
+    a direction ``d`` for DUAL_INFEASIBLE. It is checked from the QP data; a certificate that
+    fails the check turns the claim into ERROR. Without a certificate (the backend gives
+    none) the claim stands and ``info["certificate_verified"]`` is ``None``.
     """
+    from solvers._internal.certificates import (
+        is_dual_infeasibility_certificate,
+        is_primal_infeasibility_certificate,
+    )
+
     tol = resolve_tolerance(tolerance)
+    info = dict(info or {})
     xv = _vector(x, qp.n, "x", backend)
     residuals = None
     yv = zv = zbv = None
@@ -162,8 +174,18 @@ def make_solution(
             status = Status.OPTIMAL
         else:
             status = Status.INACCURATE
-    elif claimed in (Status.MAX_ITER, Status.TIME_LIMIT, Status.ERROR):
-        status = claimed
+    elif claimed in (Status.PRIMAL_INFEASIBLE, Status.DUAL_INFEASIBLE):
+        verified = None
+        if certificate is not None:
+            if claimed is Status.PRIMAL_INFEASIBLE:
+                cy, cz, czb = (np.asarray(c, dtype=float).reshape(-1) for c in certificate)
+                verified = is_primal_infeasibility_certificate(qp, cy, cz, czb)
+            else:
+                verified = is_dual_infeasibility_certificate(
+                    qp, np.asarray(certificate, dtype=float).reshape(-1))
+            if not verified:
+                status = Status.ERROR
+        info["certificate_verified"] = verified
     return Solution(
         qp=qp,
         x=xv,
@@ -178,7 +200,7 @@ def make_solution(
         solve_time_s=float(solve_time_s),
         residuals=residuals,
         tolerance=tol,
-        info=dict(info or {}),
+        info=info,
     )
 
 

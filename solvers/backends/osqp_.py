@@ -15,7 +15,7 @@ from solvers.problem import QP
 from solvers.registry import BackendSpec
 from solvers.solution import Solution, Status, make_solution
 from solvers.tolerance import Tolerance
-from solvers._internal.native import native_call
+from solvers._internal.native import native_call, silenced_fds
 from solvers._internal.options import WarmStart
 from solvers._internal.stacking import two_sided
 from solvers._internal.timing import stopwatch
@@ -77,18 +77,23 @@ def solve_qp(
         if warm_start is not None:
             w = ts.stack(warm_start.y, warm_start.z, warm_start.z_box)
             native_call(spec.name, solver.warm_start, x=warm_start.x, y=w)
-    with stopwatch() as t_solve:
+    # OSQP prints "Polishing not needed" with printf even when verbose is off.
+    with silenced_fds(), stopwatch() as t_solve:
         result = native_call(spec.name, solver.solve, raise_error=False)
     native = osqp.SolverStatus(result.info.status_val).name
     claimed = _STATUS.get(native, Status.ERROR)
     has_x = claimed in (Status.OPTIMAL, Status.INACCURATE, Status.MAX_ITER, Status.TIME_LIMIT)
-    y = z = z_box = None
+    y = z = z_box = certificate = None
     if has_x:
         y, z, z_box = ts.split(result.y)
+    elif claimed is Status.PRIMAL_INFEASIBLE:
+        certificate = ts.split(result.prim_inf_cert)
+    elif claimed is Status.DUAL_INFEASIBLE:
+        certificate = result.dual_inf_cert
     return make_solution(
         qp, backend=spec.name, claimed=claimed, native_status=native, tolerance=tolerance,
         x=result.x if has_x else None, y=y, z=z, z_box=z_box,
-        iterations=result.info.iter, setup_time_s=t_setup[0], solve_time_s=t_solve[0],
+        certificate=certificate, iterations=result.info.iter, setup_time_s=t_setup[0], solve_time_s=t_solve[0],
         info={"status_polish": int(result.info.status_polish),
               "native_setup_time_s": result.info.setup_time,
               "native_solve_time_s": result.info.solve_time},

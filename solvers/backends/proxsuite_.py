@@ -50,6 +50,10 @@ def _configure(settings: Any, proxqp: Any, tolerance: Tolerance, max_iter: int |
     settings.check_duality_gap = True
     settings.eps_duality_gap_abs = eps
     settings.eps_duality_gap_rel = eps
+    # ProxQP's default infeasibility eps (1e-4) fires on merely ill-conditioned problems
+    # (a P eigenvalue of 1e-7 is read as a direction of no curvature).
+    settings.eps_primal_inf = min(1e-4, tolerance.tightest * 1e-3)
+    settings.eps_dual_inf = min(1e-4, tolerance.tightest * 1e-3)
     settings.max_iter = max_iter if max_iter is not None else 10000
     settings.initial_guess = (
         proxqp.InitialGuess.WARM_START if warm
@@ -115,7 +119,16 @@ def solve_qp(
     native = res.info.status.name
     claimed = _STATUS.get(native, Status.ERROR)
     has_x = claimed in (Status.OPTIMAL, Status.INACCURATE, Status.MAX_ITER)
-    x = y = z = z_box = None
+    x = y = z = z_box = certificate = None
+    if claimed is Status.PRIMAL_INFEASIBLE:
+        # ProxQP leaves the Farkas certificate in (y, z).
+        zz = np.array(res.z)
+        if dense:
+            certificate = (np.array(res.y), zz[: qp.n_ineq], zz[qp.n_ineq:])
+        else:
+            certificate = ts.split(np.concatenate([np.array(res.y), zz]))
+    elif claimed is Status.DUAL_INFEASIBLE:
+        certificate = np.array(res.x)  # the unbounded direction
     if has_x:
         x = np.array(res.x)
         y = np.array(res.y)
@@ -127,6 +140,6 @@ def solve_qp(
             _, z, z_box = ts.split(np.concatenate([y, zz]))
     return make_solution(
         qp, backend=spec.name, claimed=claimed, native_status=native, tolerance=tolerance,
-        x=x, y=y, z=z, z_box=z_box, iterations=res.info.iter,
+        x=x, y=y, z=z, z_box=z_box, iterations=res.info.iter, certificate=certificate,
         setup_time_s=t_setup[0], solve_time_s=t_solve[0],
     )
