@@ -26,7 +26,6 @@ def toys(monkeypatch):
     return install(monkeypatch)
 
 
-@pytest.mark.xfail(reason="lead fix pending (docs/lead-requests-certificates.md #1); remove this marker once it passes")
 def test_public_claims_function_survives_loading(toys):
     # Loading the registry imports the subpackage certificates.claims, which must not shadow
     # the public function of the same name.
