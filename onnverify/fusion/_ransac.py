@@ -60,17 +60,21 @@ def ransac_hypotheses(
     neighbours: int,
     max_hypotheses: int,
     n_best: int,
-) -> tuple[list[RigidTransform], int]:
-    """Best ``n_best`` transforms (best first) and the number of hypotheses scored."""
+) -> tuple[list[RigidTransform], int, str]:
+    """Best ``n_best`` transforms (best first), the number of hypotheses scored, and why none (if so)."""
     tol = 2.0 * eps  # two points each within eps of their true place change a distance by < 2 eps
     tris = _triangles(A, cKDTree(A), rng, n_samples, neighbours, tol)
     if not tris:
-        return [], 0
+        return [], 0, (
+            f"map_a has no well-spread triplet of neighbouring objects (sides and height > 4*eps = {2 * tol:g}); "
+            "the objects are nearly collinear or too close together"
+        )
+    none = "no label-consistent triplet of map_a matches a triplet of map_b within 2*eps"
     smin, smax = scale_range if scale else (1.0, 1.0)
     radius = max(t[3].max() for t in tris) * smax + tol
     pairs = tree_b.query_pairs(radius, output_type="ndarray")
     if pairs.size == 0:
-        return [], 0
+        return [], 0, none
     u = np.concatenate([pairs[:, 0], pairs[:, 1]])
     v = np.concatenate([pairs[:, 1], pairs[:, 0]])
     duv = np.linalg.norm(B[u] - B[v], axis=1)
@@ -106,7 +110,7 @@ def ransac_hypotheses(
         hyp_src.append(np.broadcast_to(A[[i, j, m]], (int(ok.sum()), 3, A.shape[1])))
         hyp_dst.append(np.stack([B[p[ok]], B[q[ok]], B[r[ok]]], axis=1))
     if not hyp_src:
-        return [], 0
+        return [], 0, none
     src = np.concatenate(hyp_src)
     dst = np.concatenate(hyp_dst)
     if src.shape[0] > max_hypotheses:
@@ -117,7 +121,7 @@ def ransac_hypotheses(
     good = np.max(np.linalg.norm(fit - dst, axis=2), axis=1) < tol
     R, t, s = R[good], t[good], s[good]
     if R.shape[0] == 0:
-        return [], 0
+        return [], 0, none
     subset = rng.choice(A.shape[0], size=min(A.shape[0], 128), replace=False)
     S = A[subset]
     moved = s[:, None, None] * np.einsum("hij,kj->hki", R, S) + t[:, None, :]
@@ -130,4 +134,4 @@ def ransac_hypotheses(
         eps * (S.shape[0] + 1)
     )
     best = np.argsort(-score, kind="stable")[:n_best]
-    return [RigidTransform(R[h], t[h], float(s[h])) for h in best], int(R.shape[0])
+    return [RigidTransform(R[h], t[h], float(s[h])) for h in best], int(R.shape[0]), ""

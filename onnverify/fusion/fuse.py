@@ -252,15 +252,14 @@ def fuse(
         starts, how = [RigidTransform.identity(map_a.dim)], "identity"
     else:
         rng = np.random.default_rng(seed)
-        starts, n_hyp = ransac_hypotheses(
+        starts, n_hyp, why = ransac_hypotheses(
             A, ca, B, cb, tree_b, eps=eps, scale=scale, scale_range=(smin, smax), rng=rng,
             n_samples=ransac_samples, neighbours=ransac_neighbours, max_hypotheses=max_hypotheses, n_best=3,
         )
         how = "ransac"
         if not starts:
             raise FusionError(
-                "no label-consistent triplet of map_a matches a triplet of map_b within 2*eps "
-                f"(eps={eps:g}); the maps may not overlap: pass init= with a rough transform",
+                f"{why} (eps={eps:g}); the maps may not overlap: pass init= with a rough transform",
                 field="map_a",
             )
     runs = [

@@ -114,3 +114,24 @@ def test_no_overlap_raises_without_init():
     b = SemanticMap(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.3]]), ("X", "Y", "Z"))
     with pytest.raises(FusionError, match="pass init="):
         fuse(a, b, eps=0.1, lam=1.0)
+
+
+def test_collinear_map_without_init_says_why():
+    a = SemanticMap(np.c_[np.arange(6.0), np.zeros(6)], ("A", "B", "C", "A", "B", "C"))
+    with pytest.raises(FusionError, match="nearly collinear"):
+        fuse(a, a, eps=0.1, lam=1.0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_similarity_recovered_from_ransac(dim):
+    rng = np.random.default_rng(dim)
+    P = rng.uniform(0, 5, (60, dim))
+    labels = tuple(f"C{k}" for k in rng.integers(0, 4, 60))
+    R = Rotation.from_rotvec([0.4, -1.1, 2.0]).as_matrix() if dim == 3 else np.array([[0.0, -1.0], [1.0, 0.0]])
+    T = RigidTransform(R, rng.normal(0, 5, dim), 1.7)
+    a = SemanticMap(P, labels)
+    b = SemanticMap(T.apply(P) + rng.normal(0, 0.005, P.shape), labels)
+    r = fuse(a, b, eps=0.1, lam=1.0, scale=True)
+    assert r.scale == pytest.approx(1.7, rel=1e-2)
+    np.testing.assert_allclose(r.rotation, R, atol=1e-2)
+    assert len(r.matches) == 60
