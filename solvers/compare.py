@@ -25,7 +25,8 @@ import csv
 import math
 import statistics
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -560,12 +561,34 @@ def _status(answer: Answer, found: bool, accurate: bool, in_time: bool) -> str:
     return Status.OPTIMAL.value if accurate else Status.INACCURATE.value
 
 
-def run_one(task: tuple[BenchProblem, str, Tolerance, int, float]) -> Run:
+def run_one(task: tuple[BenchProblem, str, Tolerance, int, float, int | None]) -> Run:
     """Run one (problem, backend, tier) ``repeats`` times and judge it; a campaign task.
 
     Public only so that a process pool or Dask worker can import it.
     """
-    problem, backend, tol, repeats, time_limit_s = task
+    problem, backend, tol, repeats, time_limit_s, blas_threads = task
+    with _blas_limit(blas_threads):
+        return _run_repeats(problem, backend, tol, repeats, time_limit_s)
+
+
+@contextmanager
+def _blas_limit(threads: int | None) -> Iterator[None]:
+    # On a loaded machine a multithreaded BLAS spin-waits: a 68x68 eigh took 0.1 s instead of
+    # 0.4 ms. Single-threaded BLAS is also what the QP backends themselves use.
+    if threads is None:
+        yield
+        return
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        yield
+        return
+    with threadpool_limits(limits=threads, user_api="blas"):
+        yield
+
+
+def _run_repeats(problem: BenchProblem, backend: str, tol: Tolerance, repeats: int,
+                 time_limit_s: float) -> Run:
     tier = _tier_name(tol)
     walls, setups, solves = [], [], []
     answer = None
@@ -621,6 +644,7 @@ def compare(
     scheduler: str | None = None,
     client: Any = None,
     progress: str | None = None,
+    blas_threads: int | None = 1,
 ) -> Comparison:
     """Run every backend on every problem at every tier and judge each run by its residuals.
 
@@ -636,6 +660,8 @@ def compare(
         shift_s: the shift of the shifted geometric mean (qpbenchmark: 10 s).
         max_workers, scheduler, client, progress: where to run, as in
             :func:`onnverify.campaign.map_tasks` (default: serially here, for clean timings).
+        blas_threads: BLAS threads during each run (default 1, as the QP backends are
+            single-threaded; ``None`` leaves the BLAS as it is).
 
     Returns:
         A :class:`Comparison`; rows in the order problems x backends x tiers.
@@ -661,6 +687,12 @@ def compare(
             f"time_limit_s={time_limit_s!r}: expected a positive finite number of seconds",
             field="time_limit_s",
         )
+    if blas_threads is not None and (isinstance(blas_threads, bool)
+                                     or not isinstance(blas_threads, int) or blas_threads < 1):
+        raise InvalidOptionError(
+            f"blas_threads={blas_threads!r}: expected a positive integer or None",
+            field="blas_threads",
+        )
     if backends is None:
         backends = default_backends(items)
     elif isinstance(backends, str):
@@ -669,7 +701,8 @@ def compare(
     if not names:
         raise InvalidOptionError("backends: expected at least one backend, got none",
                                  field="backends")
-    tasks = [(p, k, t, repeats, float(time_limit_s)) for p in items for k in names for t in tiers]
+    tasks = [(p, k, t, repeats, float(time_limit_s), blas_threads)
+             for p in items for k in names for t in tiers]
     if max_workers == 1 and scheduler is None and client is None and progress is None:
         runs = [run_one(task) for task in tasks]
     else:

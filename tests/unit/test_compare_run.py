@@ -77,12 +77,13 @@ def test_over_the_time_limit_is_a_failure():
     assert row.found and not row.success and row.status == "time_limit"
 
 
-def test_default_backends_skip_those_that_cannot_handle_the_problems():
+def test_default_backends_are_the_installed_ones_plus_runners():
     from solvers.compare import default_backends
 
-    chosen = default_backends([BenchProblem("q", _inequality_qp(1))])
-    assert "direct" not in chosen and "osqp" in chosen
-    assert "direct" in default_backends([BenchProblem("q", _equality_qp(1))])
+    problem = BenchProblem("q", _inequality_qp(1), runners={"honest": _honest_runner,
+                                                            "osqp": _honest_runner})
+    chosen = default_backends([problem])
+    assert chosen == solvers.available_backends() + ["honest"]
 
 
 @pytest.mark.parametrize(
