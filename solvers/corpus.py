@@ -30,7 +30,8 @@ class CorpusProblem:
         x: the unique minimizer (``None`` unless OPTIMAL).
         objective: the optimal cost (``None`` unless OPTIMAL).
         features: what the problem needs from a backend (capability names:
-            ``"inequalities"``, ``"bounds"``, ``"rank_deficient_equalities"``), so a backend
+            ``"inequalities"``, ``"bounds"``, ``"equalities_with_inequalities"``,
+            ``"rank_deficient_equalities"``), so a backend
             without one of them must refuse it.
         x_tol: how close ``x`` must be for an OPTIMAL solution at the default tier (looser
             for the ill-conditioned problem, whose ``x`` is sensitive to residuals).
@@ -51,6 +52,8 @@ def _features(qp: QP, extra: set[str] | None = None) -> frozenset[str]:
         out.add("inequalities")
     if qp.has_bounds:
         out.add("bounds")
+    if qp.has_equalities and qp.has_inequalities:
+        out.add("equalities_with_inequalities")
     return frozenset(out)
 
 

@@ -31,6 +31,11 @@ def check_supported(qp: QP, name: str) -> None:
                                  supported_by=_supporting("inequalities"))
     if qp.has_bounds and not caps.bounds:
         raise UnsupportedProblem(name, "bounds lb <= x <= ub", supported_by=_supporting("bounds"))
+    if qp.has_equalities and qp.has_inequalities and not caps.equalities_with_inequalities:
+        raise UnsupportedProblem(
+            name, "equality and inequality rows in one problem",
+            supported_by=_supporting("equalities_with_inequalities"),
+        )
     if caps.max_n is not None and qp.n > caps.max_n:
         raise UnsupportedProblem(
             name, f"problems with n = {qp.n} > {caps.max_n} variables (its cost grows like n^3)",

@@ -46,6 +46,7 @@ class Capabilities:
         max_n: largest number of variables accepted (dense or active-set solvers whose cost
             grows like ``n^3``), ``None`` for no limit; a larger problem raises
             ``UnsupportedProblem`` instead of running for minutes.
+        equalities_with_inequalities: handles ``A x = b`` and ``G x <= h`` in one problem.
     """
 
     inequalities: bool
@@ -57,6 +58,7 @@ class Capabilities:
     rank_deficient_equalities: bool
     time_limit: bool
     max_n: int | None = None
+    equalities_with_inequalities: bool = True
 
 
 @dataclass(frozen=True)
@@ -102,7 +104,7 @@ _SPECS: list[BackendSpec] = [
     BackendSpec(
         "proxsuite:dense", "solvers.backends.proxsuite_", "proxsuite", "proxsuite", "dense",
         _caps(inequalities=True, bounds=True, sparse=False, duals=True,
-              rank_deficient_equalities=True, warm_start=True, infeasibility_detection=True,
+              rank_deficient_equalities=True, warm_start=True, infeasibility_detection=False,
               time_limit=False),
         "ProxQP (proximal augmented Lagrangian), dense backend",
     ),
@@ -135,7 +137,8 @@ for _plugin, (_sparse, _infeas, _rank, _max_n, _desc) in _CASADI_PLUGINS.items()
             f"casadi:{_plugin}", "solvers.backends.casadi_", "casadi", "casadi", _plugin,
             _caps(inequalities=True, bounds=True, warm_start=False, sparse=_sparse, duals=True,
                   infeasibility_detection=_infeas, rank_deficient_equalities=_rank,
-                  time_limit=False, max_n=_max_n),
+                  time_limit=False, max_n=_max_n,
+                  equalities_with_inequalities=_plugin != "proxqp"),
             f"casadi conic, plugin {_plugin}: {_desc}",
         )
     )

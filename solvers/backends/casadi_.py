@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from solvers.errors import InvalidOptionError, UnsupportedProblem
+from solvers.errors import InvalidOptionError
 from solvers.problem import QP
 from solvers.registry import BackendSpec
 from solvers.solution import Solution, Status, make_solution
@@ -134,14 +134,10 @@ def solve_qp(
     import casadi as ca
 
     plugin = str(spec.variant)
-    if plugin == "proxqp" and qp.has_equalities and qp.has_inequalities:
-        # casadi 3.8's proxqp plugin copies ProxQP's z into lam_a by the row's index among
-        # *all* rows instead of among the inequality rows, so with both kinds of rows the
-        # multipliers it returns belong to other constraints.
-        raise UnsupportedProblem(
-            spec.name, "equality and inequality rows together (its lam_a mapping is wrong)",
-            supported_by=["casadi:qpoases", "casadi:osqp", "proxsuite"],
-        )
+    # casadi 3.8's proxqp plugin copies ProxQP's z into lam_a by the row's index among *all*
+    # rows instead of among the inequality rows, so with both kinds of rows its multipliers
+    # belong to other constraints: the registry flags it (equalities_with_inequalities=False)
+    # and solvers.solve refuses such problems before we get here.
     ts = two_sided(qp, bounds_as_rows=False)
     opts = _merge(plugin_options(plugin, tolerance, max_iter), options)
     H = ca.DM(qp.P)

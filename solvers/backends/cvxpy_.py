@@ -53,8 +53,7 @@ def _solver_options(solver: str, tolerance: Tolerance, max_iter: int | None,
         from solvers.backends.osqp_ import native_settings
 
         opts = native_settings(tolerance, max_iter, time_limit_s)
-        # CVXPY's OSQP interface spells polishing the pre-1.0 way and adds it itself.
-        opts["polish"] = opts.pop("polishing")
+        # CVXPY's own OSQP defaults are eps 1e-5 with polishing; ours replace them.
         opts.pop("verbose")
         return opts
     opts = {}
