@@ -1,0 +1,90 @@
+"""``onnverify solve SCENE.json --program P``: build one ONN program from a scene file, solve it,
+and print its status, residuals and objective. Exit code 0 iff the answer is accurate."""
+
+from __future__ import annotations
+
+import argparse
+
+PROGRAMS = ("projection", "consensus", "connection", "penalty", "hierarchy")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "solve", help="solve one ONN program (CPL, consensus, CCL, penalty, hierarchy) on a scene file",
+        description="Build an ONN program from a JSON scene file and solve it; exit 0 iff the "
+        "residuals recomputed from the program's data meet the tolerance.",
+    )
+    parser.add_argument("scene", metavar="SCENE.json", help="a JSON scene file (see `onnverify example`)")
+    parser.add_argument("--program", required=True, choices=PROGRAMS)
+    parser.add_argument("--backend", default="structured",
+                        help="'structured' (our own method; default) or a QP backend name from "
+                        "`onnverify backends` (direct, osqp, proxsuite, cvxpy, casadi:<plugin>)")
+    parser.add_argument("--tolerance", default="default",
+                        help="accuracy tier: low (1e-3), default (1e-6), high (1e-9)")
+    parser.add_argument("--rho", type=float, default=None,
+                        help="penalty weight for --program penalty (default: 2 rho*, or 10 when rho* is infinite)")
+    parser.add_argument("--norm", choices=("l2", "l1"), default="l2", help="penalty norm")
+    parser.add_argument("--json", metavar="OUT", default=None, help="also write the result as JSON to OUT")
+    parser.set_defaults(func=run)
+
+
+def _build(scene, args):
+    import math
+
+    import onnverify as ov
+
+    if args.program == "projection":
+        return ov.build_projection(scene)
+    if args.program == "consensus":
+        return ov.build_consensus(scene)
+    if args.program == "connection":
+        return ov.build_connection(scene)
+    if args.program == "penalty":
+        rho = args.rho
+        if rho is None:
+            star = ov.build_penalty(scene, 1.0, args.norm).rho_star
+            rho = 10.0 if not math.isfinite(star) or star == 0 else 2.0 * star
+        return ov.build_penalty(scene, rho, args.norm)
+    return ov.build_paper_hierarchy(scene)
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    import onnverify as ov
+    from onnverify.errors import InvalidValueError
+
+    if args.tolerance not in ("low", "default", "high"):
+        raise InvalidValueError(
+            f"--tolerance: expected low, default or high, got {args.tolerance!r}", field="tolerance"
+        )
+    if args.rho is not None and args.program != "penalty":
+        raise InvalidValueError("--rho: only used with --program penalty", field="rho")
+    scene = ov.Scene.from_file(args.scene)
+    program = _build(scene, args)
+    result = ov.solve(program, backend=args.backend, tolerance=args.tolerance)
+    print(f"scene:     {scene.name} ({scene.n_nodes} nodes, {scene.n_edges} edges, "
+          f"{scene.n_constraints} constraints, d = {scene.state_dim})")
+    print(f"program:   {args.program}" + (f" (rho = {program.rho:.6g}, norm {program.norm}, rho* = {program.rho_star:.6g})" if args.program == "penalty" else ""))
+    print(f"backend:   {result.backend}")
+    print(f"status:    {result.status} at tolerance {args.tolerance!r}")
+    print(f"objective: {result.objective:.12g}")
+    print("residuals:")
+    for name, value in result.residuals.items():
+        print(f"  {name:<22} {value:.3e}")
+    if args.program == "hierarchy":
+        for level in result.details["levels"]:
+            print(f"  level {level.name:<12} objective {level.objective:.6g}, null space left {level.nullspace_dim}")
+    if args.json:
+        doc = {
+            "scene": scene.name, "program": args.program, "backend": result.backend,
+            "accurate": result.accurate, "status": result.status, "tolerance": args.tolerance,
+            "objective": result.objective, "residuals": result.residuals,
+            "x": None if result.x is None else np.asarray(result.x).tolist(),
+            "f": None if result.f is None else np.asarray(result.f).tolist(),
+        }
+        Path(args.json).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    return 0 if result.accurate else 1
