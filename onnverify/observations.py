@@ -24,18 +24,29 @@ so consistent around every cycle, ``C x_hat = 0``). The rules are then applied t
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from onnverify.errors import InvalidValueError
-from onnverify.fusion import FusionResult, SemanticMap
+from onnverify.fusion import FusionResult, RigidTransform, SemanticMap, fuse, fuse_posteriors
 from onnverify.ontology import PAPER_RULES, InferenceSet, Rule, apply_rules
 from onnverify.scene import Scene
+from onnverify.sequence import SceneSequence
 
-__all__ = ["ObservedScene", "Relation", "RelationThresholds", "compute_relations", "scene_from_fusion", "scene_from_map"]
+__all__ = [
+    "ObservedScene",
+    "ObservedSequence",
+    "Relation",
+    "RelationThresholds",
+    "compute_relations",
+    "scene_from_fusion",
+    "scene_from_map",
+    "sequence_from_frames",
+]
 
 
 @dataclass(frozen=True)
@@ -132,6 +143,7 @@ def scene_from_map(
     signal: str = "distance",
     name: str | None = None,
     engine: str = "join",
+    known_classes: Iterable[str] = (),
 ) -> ObservedScene:
     """Build the Scene of ``smap`` (module docstring) and apply ``rules`` to a fixed point."""
     if not isinstance(smap, SemanticMap):
@@ -160,7 +172,7 @@ def scene_from_map(
         name=name or smap.name or "observed",
         metadata={"observation": {"map": smap.name, "signal": signal, "thresholds": thresholds.__dict__.copy()}},
     )
-    scene, inferences = apply_rules(scene, rules, engine=engine)
+    scene, inferences = apply_rules(scene, rules, engine=engine, known_classes=known_classes)
     return ObservedScene(scene, inferences, relations, smap, thresholds)
 
 
@@ -168,3 +180,104 @@ def scene_from_fusion(result: FusionResult, **kwargs) -> ObservedScene:
     """``scene_from_map(result.fused, **kwargs)``: the scene of a fused map (eq:fusion_obj)."""
     return scene_from_map(result.fused, **kwargs)
 
+
+
+@dataclass(frozen=True, eq=False)
+class ObservedSequence:
+    """Scenes from a sequence of observation frames: the ``sequence`` (a SceneSequence whose
+    node ids are track ids, so its transition maps phi_k follow the objects), each frame's
+    :class:`ObservedScene`, the fusion that registered frame k (``None`` for frame 0) and the
+    pose ``T_k`` (frame k -> world, the world being frame 0's coordinates)."""
+
+    sequence: SceneSequence
+    frames: tuple[ObservedScene, ...]
+    fusions: tuple[FusionResult | None, ...]
+    poses: tuple[RigidTransform, ...]
+
+    def explain(self, *, candidate_class: str = "CandidateForPickUp") -> Any:
+        """The explainability map over the frames (:func:`onnverify.explain.explain_frames`)."""
+        from onnverify.explain import explain_frames
+
+        return explain_frames(self.frames, times_s=self.sequence.times_s, candidate_class=candidate_class,
+                              fusions=self.fusions)
+
+
+def sequence_from_frames(
+    frames: Sequence[SemanticMap],
+    times_s: Sequence[float],
+    *,
+    eps: float,
+    lam: float,
+    thresholds: RelationThresholds = RelationThresholds(),
+    rules: Iterable[Rule] = PAPER_RULES,
+    scale: bool = False,
+    signal: str = "distance",
+    warm_start: bool = False,
+    seed: int = 0,
+) -> ObservedSequence:
+    """Track objects through observation frames and build one scene per frame.
+
+    Frame 0 defines the world coordinates and the first tracks (its object ids). Frame k is
+    fused (eq:fusion_obj) into the map of every track so far (each at its last world position);
+    a matched object continues its track (keeps the track's id), an unmatched one starts a new
+    track (its own id, suffixed ``@k`` if that id was used before). Frame k's scene holds the
+    objects seen in frame k at their world positions ``T_k(p)``; where every frame carries
+    posteriors over the same classes, a track's label is the argmax of the normalized
+    geometric mean of all its posteriors so far (appendix "Semantic Fusion Probability").
+    ``warm_start=True`` starts each fusion from the previous pose instead of RANSAC.
+    """
+    frames = tuple(frames)
+    if not frames:
+        raise InvalidValueError("frames: expected at least one SemanticMap", field="frames")
+    for k, f in enumerate(frames):
+        if not isinstance(f, SemanticMap):
+            raise InvalidValueError(f"frames[{k}]: expected a SemanticMap, got {type(f).__name__}", field=f"frames[{k}]")
+    rules = tuple(rules)
+    with_post = all(f.posteriors is not None for f in frames) and len({f.classes for f in frames}) == 1
+    classes = frames[0].classes if with_post else None
+    # A class seen in some frame is part of the ontology even in frames where it is absent.
+    seen_classes = {c for f in frames for c in f.labels} | set(classes or ())
+    # track id -> [last world position, label, posterior history]
+    tracks: dict[str, list] = {}
+    used: set[str] = set()
+    observed, fusions, poses = [], [], []
+    for k, f in enumerate(frames):
+        if k == 0:
+            T, result, track_of = RigidTransform.identity(f.dim), None, {}
+        else:
+            ref_ids = tuple(tracks)
+            ref = SemanticMap(np.array([tracks[t][0] for t in ref_ids]), tuple(tracks[t][1] for t in ref_ids),
+                              ids=ref_ids, name="tracks")
+            result = fuse(f, ref, eps=eps, lam=lam, scale=scale, init=poses[-1] if warm_start else None, seed=seed)
+            T = result.transform
+            track_of = {i: ref_ids[j] for i, j in result.matches.tolist()}
+        world = T.apply(f.positions)
+        ids, labels, posts = [], [], []
+        for i in range(len(f)):
+            tid = track_of.get(i)
+            if tid is None:
+                tid = f.ids[i] if f.ids[i] not in used else f"{f.ids[i]}@{k}"
+                n = 1
+                while tid in used:  # an id like "x@2" may itself be taken
+                    tid, n = f"{f.ids[i]}@{k}.{n}", n + 1
+                tracks[tid] = [None, None, []]
+                used.add(tid)
+            track = tracks[tid]
+            track[0] = world[i]
+            if with_post:
+                track[2].append(f.posteriors[i])
+                post = fuse_posteriors(np.array(track[2]))
+                track[1] = classes[int(np.argmax(post))]
+                posts.append(post)
+            else:
+                track[1] = f.labels[i]
+            ids.append(tid)
+            labels.append(track[1])
+        wmap = SemanticMap(world, tuple(labels), np.array(posts) if with_post else None, classes=classes,
+                           ids=tuple(ids), name=f.name or f"frame{k}")
+        observed.append(scene_from_map(wmap, thresholds=thresholds, rules=rules, signal=signal,
+                                       name=f.name or f"frame{k}", known_classes=seen_classes))
+        fusions.append(result)
+        poses.append(T)
+    seq = SceneSequence(tuple(o.scene for o in observed), tuple(times_s))
+    return ObservedSequence(seq, tuple(observed), tuple(fusions), tuple(poses))

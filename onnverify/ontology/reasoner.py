@@ -162,7 +162,7 @@ def _instantiate(atom: Atom, binding: dict[str, URIRef]) -> tuple[tuple, Fact]:
     return triple, (atom.predicate, *ids)
 
 
-def _check_vocabulary(graph: Graph, rules: Sequence[Rule]) -> tuple[str, ...]:
+def _check_vocabulary(graph: Graph, rules: Sequence[Rule], known: Iterable[str]) -> tuple[str, ...]:
     classes, relations = set(), set()
     onn = str(ONN)
     for o in graph.objects(None, RDF.type):
@@ -171,8 +171,9 @@ def _check_vocabulary(graph: Graph, rules: Sequence[Rule]) -> tuple[str, ...]:
     for p in graph.predicates():
         if str(p).startswith(onn):
             relations.add(local_name(p))
-    derived_c = {a.predicate for r in rules for a in r.head if a.is_class}
-    derived_r = {a.predicate for r in rules for a in r.head if not a.is_class}
+    known = set(known)
+    derived_c = {a.predicate for r in rules for a in r.head if a.is_class} | known
+    derived_r = {a.predicate for r in rules for a in r.head if not a.is_class} | known
     unknown = []
     for rule in rules:
         where = f"{rule.path}:{rule.line}" if rule.path else f"line {rule.line}"
@@ -196,14 +197,20 @@ def _check_vocabulary(graph: Graph, rules: Sequence[Rule]) -> tuple[str, ...]:
 
 
 def apply_rules_to_graph(
-    graph: Graph, rules: Iterable[Rule] = PAPER_RULES, *, engine: str = "join", max_rounds: int = 10_000
+    graph: Graph,
+    rules: Iterable[Rule] = PAPER_RULES,
+    *,
+    engine: str = "join",
+    known_classes: Iterable[str] = (),
+    max_rounds: int = 10_000,
 ) -> tuple[Graph, InferenceSet]:
     """Forward-chain ``rules`` over a copy of ``graph`` to the least fixed point.
 
     Returns the closed graph and the :class:`InferenceSet` (every new fact with the rule, the
     variable bindings and the body facts that produced it). ``graph`` is not changed. Rules
     naming classes or relations absent from the graph and from every rule head trigger an
-    :class:`~onnverify.errors.OntologyWarning` that names them.
+    :class:`~onnverify.errors.OntologyWarning` that names them; ``known_classes`` names classes
+    and relations of your ontology that are legitimately absent from this graph (no warning).
     """
     rules = tuple(rules)
     if not all(isinstance(r, Rule) for r in rules):
@@ -218,7 +225,7 @@ def apply_rules_to_graph(
     for prefix, ns in graph.namespaces():
         g.bind(prefix, ns)
     g += graph
-    unknown = _check_vocabulary(g, rules)
+    unknown = _check_vocabulary(g, rules, known_classes)
     found: list[Inference] = []
     for rnd in range(1, max_rounds + 1):
         new: dict[tuple, list[Inference]] = {}
@@ -247,7 +254,7 @@ def apply_rules_to_graph(
 
 
 def apply_rules(
-    scene: Scene, rules: Iterable[Rule] = PAPER_RULES, *, engine: str = "join"
+    scene: Scene, rules: Iterable[Rule] = PAPER_RULES, *, engine: str = "join", known_classes: Iterable[str] = ()
 ) -> tuple[Scene, InferenceSet]:
     """Apply ``rules`` to ``scene`` to a fixed point; the inferred facts come back onto a new scene.
 
@@ -255,10 +262,11 @@ def apply_rules(
     node id to its inferred classes, ``"facts"`` lists every inferred fact
     (``["CandidateForPickUp", "book1"]``) and ``"inferences"`` each derivation as
     ``{"fact", "rule", "source", "round", "bindings", "support"}``. Rules see the facts of
-    earlier applications, so applying twice adds nothing new.
+    earlier applications, so applying twice adds nothing new. ``known_classes``: as in
+    :func:`apply_rules_to_graph`.
     """
     graph = scene_to_graph(scene, full=False)
-    _, result = apply_rules_to_graph(graph, rules, engine=engine)
+    _, result = apply_rules_to_graph(graph, rules, engine=engine, known_classes=known_classes)
     prior = dict(scene.metadata.get("ontology", {})) if isinstance(scene.metadata, dict) else {}
     facts = [list(f) for f in prior.get("facts", [])]
     seen = {tuple(f) for f in facts}

@@ -125,3 +125,88 @@ def test_example_maps_fuse_to_the_true_pose():
     obs = scene_from_fusion(r, rules=PAPER_RULES)
     assert obs.inferences.members("CandidateForPickUp") == ("b_book1",)
     assert json.loads(json.dumps(obs.scene.to_dict()))["metadata"]["ontology"]["facts"]
+
+
+# -- sequences of observation frames ----------------------------------------------------------
+
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from onnverify.fusion import RigidTransform  # noqa: E402
+from onnverify.observations import sequence_from_frames  # noqa: E402
+
+WORLD = {
+    "table": ("Table", [0, 0, 0.7]), "book": ("Book", [0.25, 0.1, 0.75]), "cup": ("Cup", [-0.22, 0.18, 0.76]),
+    "remote": ("Remote", [0.05, -0.25, 0.735]), "box": ("Box", [0.1, -0.9, 0.2]), "chair": ("Chair", [-0.8, -0.5, 0.45]),
+}
+
+
+def _frames(drop_book_at=None, same_ids=False, posteriors=None):
+    rng = np.random.default_rng(0)
+    frames, truth = [], []
+    for k, yaw in enumerate([0, 40, 80]):
+        pose = RigidTransform(Rotation.from_euler("z", yaw, degrees=True).as_matrix(), [0.5 * k, 0, 0])
+        names = [n for n in WORLD if not (n == "book" and drop_book_at is not None and k >= drop_book_at)]
+        P = np.array([WORLD[n][1] for n in names])
+        ids = tuple(f"o{j}" for j in range(len(names))) if same_ids else tuple(f"f{k}_{n}" for n in names)
+        post = None if posteriors is None else np.array([posteriors(k, n) for n in names])
+        frames.append(SemanticMap(pose.inverse().apply(P) + rng.normal(0, 0.003, P.shape),
+                                  tuple(WORLD[n][0] for n in names), post,
+                                  classes=None if posteriors is None else ("Book", "Box", "Chair", "Cup", "Remote", "Table"),
+                                  ids=ids, name=f"frame{k}"))
+        truth.append(pose)
+    return frames, truth
+
+
+def test_sequence_tracks_objects_and_their_edges():
+    frames, truth = _frames(drop_book_at=2)
+    obs = sequence_from_frames(frames, [0.0, 0.1, 0.2], eps=0.05, lam=0.001)
+    seq = obs.sequence
+    # Tracks keep frame 0's ids; the book's track ends when it is picked up.
+    assert seq.scenes[0].node_ids == tuple(f"f0_{n}" for n in WORLD)
+    assert seq.scenes[1].node_ids == seq.scenes[0].node_ids
+    assert "f0_book" not in seq.scenes[2].node_ids
+    # Every edge survives frame 0 -> 1 with its orientation; the book's edges drop at 1 -> 2.
+    phi0, phi1 = seq.transitions
+    assert phi0.removed.size == 0 and phi0.added.size == 0 and np.all(phi0.signs == 1)
+    book = seq.scenes[1].node_index("f0_book")
+    book_edges = {e for e, (s, t) in enumerate(seq.scenes[1].edges) if book in (s, t)}
+    assert set(phi1.removed.tolist()) == book_edges
+    for pose, est in zip(truth, obs.poses):  # T_k maps frame k to the world (frame 0)
+        np.testing.assert_allclose(est.rotation, pose.rotation, atol=0.02)
+    trace = obs.explain()
+    assert [f.action for f in trace.frames] == [("f0_book",), ("f0_book",), ()]
+
+
+def test_sequence_gives_reused_ids_new_tracks():
+    frames, _ = _frames(same_ids=True, drop_book_at=1)
+    obs = sequence_from_frames(frames, [0.0, 1.0, 2.0], eps=0.05, lam=0.001)
+    ids1 = obs.sequence.scenes[1].node_ids
+    # Without the book, frame 1's "o1" is the cup, tracked as frame 0's cup "o2", not as "o1" (the book).
+    labels = dict(zip(ids1, obs.sequence.scenes[1].node_labels))
+    assert labels["o2"] == "Cup" and "o1" not in labels
+
+
+def test_sequence_fuses_posteriors_over_time():
+    def post(k, name):
+        p = np.full(6, 0.02)
+        if name == "book" and k == 1:
+            p[[0, 1]] = [0.40, 0.50]  # seen edge-on in frame 1: more Box than Book
+        else:
+            p[("Book", "Box", "Chair", "Cup", "Remote", "Table").index(WORLD[name][0])] = 0.9
+        return p / p.sum()
+
+    frames, _ = _frames(posteriors=post)
+    obs = sequence_from_frames(frames, [0.0, 0.1, 0.2], eps=0.05, lam=0.001)
+    s1 = obs.sequence.scenes[1]
+    assert s1.node_labels[s1.node_index("f0_book")] == "Book"  # geometric mean of frames 0 and 1
+    assert obs.frames[1].inferences.members("CandidateForPickUp") == ("f0_book",)
+
+
+def test_sequence_warm_start_and_bad_input():
+    frames, _ = _frames()
+    obs = sequence_from_frames(frames, [0.0, 0.1, 0.2], eps=0.05, lam=0.001, warm_start=True)
+    assert [f.initialization for f in obs.fusions[1:]] == ["given", "given"]
+    with pytest.raises(InvalidValueError, match="at least one"):
+        sequence_from_frames([], [], eps=0.05, lam=0.0)
+    with pytest.raises(InvalidValueError, match=r"frames\[1\]"):
+        sequence_from_frames([frames[0], "x"], [0.0, 1.0], eps=0.05, lam=0.0)
