@@ -11,12 +11,12 @@ matchings ``M``; ``L`` is the 0/1 label loss eq:label_loss. A pair can only be i
 and a label conflict is never matched once ``lam >= eps^2``.
 
 ``J`` is minimized by block-coordinate descent: the optimal matching for fixed ``T``
-(:func:`onnverify.fusion._assignment.assign`) alternates with the closed-form Umeyama
+(:func:`onnverify.fusion._internal.assignment.assign`) alternates with the closed-form Umeyama
 transform for fixed ``M``. Each step minimizes ``J`` over one block, so the recorded
 ``J(T_k) = min_M J(T_k, M)`` never increases. Descent stops at the first round that does not
 lower ``J`` by more than ``tolerance * max(J, eps^2)``; it reaches a local minimum, so the
 start matters: an ``init`` transform, or else label-consistent RANSAC over point triplets
-(:mod:`onnverify.fusion._ransac`), which recovers misalignments far larger than ``eps``.
+(:mod:`onnverify.fusion._internal.ransac`), which recovers misalignments far larger than ``eps``.
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from onnverify.errors import FusionError, InvalidValueError
-from onnverify.fusion._assignment import assign
-from onnverify.fusion._ransac import ransac_hypotheses
+from onnverify.fusion._internal.assignment import assign
+from onnverify.fusion._internal.ransac import ransac_hypotheses
 from onnverify.fusion.posterior import fuse_posteriors
 from onnverify.fusion.semantic_map import SemanticMap
 from onnverify.fusion.transform import RigidTransform, estimate_transform

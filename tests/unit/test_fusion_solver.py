@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from onnverify.errors import FusionError
 from onnverify.fusion import RigidTransform, SemanticMap, estimate_transform, fuse
-from onnverify.fusion._assignment import assign
+from onnverify.fusion._internal.assignment import assign
 
 
 def test_umeyama_recovers_exact_transform():

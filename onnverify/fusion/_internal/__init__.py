@@ -1,0 +1,1 @@
+"""Private helpers of :mod:`onnverify.fusion` (no stable API)."""
