@@ -258,9 +258,12 @@ def render_png(plot: Mapping[str, Any]) -> bytes:
     fig = Figure(figsize=size, dpi=_DPI)
     FigureCanvasAgg(fig)
     renderer(fig, plot)
-    if plot.get("title"):
+    titled = bool(plot.get("title"))
+    if titled:
         fig.suptitle(str(plot["title"]), fontsize=10, parse_math=False)
-    fig.tight_layout()
+    # Fixed margins, not tight_layout: that measures every tick label and doubles the cost.
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.13 if kind != "bode" else 0.09,
+                        top=0.88 if titled else 0.95, wspace=0.3, hspace=0.3)
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=_DPI)
     return buffer.getvalue()

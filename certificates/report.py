@@ -17,6 +17,7 @@ from __future__ import annotations
 import enum
 import json
 import math
+import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -185,6 +186,14 @@ def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
     return out
 
 
+def _fenced(text: str, info: str = "json") -> list[str]:
+    """A fenced code block whose fence is longer than any run of backticks in ``text`` (so
+    user text cannot close it); inside it Markdown renders the text literally."""
+    longest = max((len(run) for run in re.findall(r"`+", text)), default=0)
+    fence = "`" * max(3, longest + 1)
+    return [fence + info, text, fence]
+
+
 def _md_certificate(cert: Certificate) -> list[str]:
     e = md_escape
     out = [f"## {e(cert.claim)}: {cert.verdict.value} ({cert.rigor.value})", ""]
@@ -228,8 +237,7 @@ def _md_certificate(cert: Certificate) -> list[str]:
         )
         out.append("")
     if cert.counterexample is not None:
-        out += ["Counterexample (replay with `certificates.replay`):", "", "```json",
-                _compact_json(cert.counterexample).replace("```", "` ` `"), "```", ""]
+        out += ["Counterexample (replay with `certificates.replay`):", "", *_fenced(_compact_json(cert.counterexample)), ""]
     plots = cert.artifacts.get("plots") if isinstance(cert.artifacts, Mapping) else None
     if plots:
         titles = ", ".join(e(p.get("title") or p.get("type")) for p in plots if isinstance(p, Mapping))
@@ -258,7 +266,7 @@ def render_markdown(value: CertificateSet | Certificate | Iterable[Certificate])
     for cert in cset.certificates:
         out += _md_certificate(cert)
     if cset.explanation is not None:
-        out += ["## Explanation trace", "", "```json", _compact_json(cset.explanation).replace("```", "` ` `"), "```", ""]
+        out += ["## Explanation trace", "", *_fenced(_compact_json(cset.explanation)), ""]
     return "\n".join(out).rstrip() + "\n"
 
 
