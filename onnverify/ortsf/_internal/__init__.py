@@ -1,0 +1,1 @@
+"""Private helpers of :mod:`onnverify.ortsf` (polynomial algebra on the imaginary axis)."""

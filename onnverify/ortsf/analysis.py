@@ -1,0 +1,228 @@
+"""Exact analysis of a delayed SISO loop: crossovers, margins, delay margin, Nyquist stability.
+
+For ``L(s) = L0(s) e^{-s dt}`` with ``L0 = N/D`` rational (def:loop_gain_delay) the delay is
+kept exact as ``e^{-j w dt}``; no Pade substitute is used here (it is used only in
+:mod:`onnverify.ortsf.confirm`, as an independent check).
+
+- Gain crossovers ``w_i``: every positive real root of ``|N(jw)|^2 - |D(jw)|^2`` (polynomial
+  roots, refined by Newton's method and verified), not a frequency grid.
+- Phase margin at each, in degrees: ``PM_i = 180 + arg L0(j w_i) - w_i dt`` (eq:phase_margin with
+  ``360 f_c dt = w_c dt`` in degrees) with the *continuous* phase of ``L0`` (the sum of the
+  arguments of its factors; a negative gain counts as -180 degrees), not wrapped.
+- Delay margin: ``min_i ((arg L0(j w_i) + pi) mod 2 pi) / w_i`` over all gain crossovers, the
+  smallest delay at which a closed-loop root reaches the imaginary axis; 0 for a biproper loop
+  with ``|L(j inf)| >= 1``; infinite when ``|L| < 1`` at every frequency.
+- Stability at any delay: the number of closed-loop roots of ``D(s) + N(s) e^{-s dt}`` in the
+  closed right half plane by the argument principle (the Nyquist criterion with the open-loop
+  right-half-plane poles and integrators accounted for exactly).
+- Gain margin of the delayed loop: ``1/|L(j w_pc)|`` minimized over every phase crossover
+  (``arg L(j w_pc) = -180 mod 360``) with ``|L| < 1``.
+
+python-control's ``stability_margins`` is not used as the source of truth: it reports the
+crossover of smallest ``|PM|`` (not of smallest ``PM_i / w_i``), wraps PM and has no exact delay.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from onnverify.errors import ControlDesignError, UnstableLoopError
+from onnverify.ortsf._internal.loop import ScaledLoop
+from onnverify.ortsf.design import LoopDesign, check_delay
+
+__all__ = ["LoopAnalysis", "analyze_loop", "closed_loop_poles", "scaled_loop"]
+
+
+def _part_roots(design: LoopDesign) -> tuple[np.ndarray, np.ndarray]:
+    zeros, poles = [], []
+    for p in design.parts:
+        num = np.trim_zeros(np.asarray(p.num[0][0], dtype=float), "f")
+        den = np.trim_zeros(np.asarray(p.den[0][0], dtype=float), "f")
+        zeros.append(np.roots(num) if num.size > 1 else np.zeros(0, dtype=complex))
+        poles.append(np.roots(den) if den.size > 1 else np.zeros(0, dtype=complex))
+    return np.concatenate(zeros).astype(complex), np.concatenate(poles).astype(complex)
+
+
+def scaled_loop(design: LoopDesign) -> ScaledLoop:
+    """The frequency-scaled numerical core of ``design`` (cached on the design object)."""
+    cached = design.__dict__.get("_scaled_loop")
+    if cached is None:
+        cached = ScaledLoop.from_design(design.open_loop_num, design.open_loop_den, _part_roots(design))
+        design.__dict__["_scaled_loop"] = cached  # frozen dataclass: cache outside __setattr__
+    return cached
+
+
+def closed_loop_poles(design: LoopDesign) -> np.ndarray:
+    """Roots of ``D(s) + N(s)``: the closed-loop poles at zero delay (uncancelled, so hidden modes show)."""
+    num, den = design.open_loop_num, design.open_loop_den
+    char = np.polyadd(den, num)
+    return np.roots(np.trim_zeros(char, "f")) if np.trim_zeros(char, "f").size > 1 else np.zeros(0, dtype=complex)
+
+
+@dataclass(frozen=True)
+class LoopAnalysis:
+    """The exact analysis of ``design`` at ``delay_s`` (defaults to the design's delay).
+
+    Margins are ``None`` when the closed loop is unstable at zero delay (``stable_at_zero_delay``
+    False; only returned by ``analyze_loop(..., allow_unstable=True)``).
+    """
+
+    design: LoopDesign
+    delay_s: float
+    gain_crossovers_rad_s: tuple[float, ...]
+    design_phase_margins_deg: tuple[float, ...]  # at zero delay
+    phase_margins_deg: tuple[float, ...]  # at delay_s
+    delay_margin_s: float | None
+    critical_frequency_rad_s: float | None  # the crossover that attains the delay margin
+    phase_crossovers_rad_s: tuple[float, ...]  # of the delayed loop
+    gain_margin: float | None  # upward, of the delayed loop (inf if none)
+    lower_gain_margin: float | None  # downward (0 if none)
+    gain_margin_frequency_rad_s: float | None
+    stable_at_zero_delay: bool
+    closed_loop_poles_zero_delay: tuple[complex, ...]
+    open_loop_rhp_poles: int
+    open_loop_integrators: int
+    high_frequency_gain: float  # |L(j inf)|
+    stable: bool | None  # at delay_s, by the Nyquist count
+    _core: ScaledLoop = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
+
+    @property
+    def gain_margin_db(self) -> float | None:
+        return None if self.gain_margin is None else (math.inf if math.isinf(self.gain_margin) else 20 * math.log10(self.gain_margin))
+
+    @property
+    def phase_margin_deg(self) -> float:
+        """The smallest phase margin at ``delay_s`` over all gain crossovers (inf if none)."""
+        return min(self.phase_margins_deg, default=math.inf)
+
+    def effective_phase_margins_deg(self, delay_s: float) -> tuple[float, ...]:
+        """``PM_i(dt) = PM_i(0) - w_i dt (180/pi)`` at every crossover (eq:phase_margin)."""
+        dt = check_delay(delay_s)
+        return tuple(pm - math.degrees(w * dt) for pm, w in zip(self.design_phase_margins_deg, self.gain_crossovers_rad_s))
+
+    def effective_phase_margin_deg(self, delay_s: float) -> float:
+        """The smallest effective phase margin at ``delay_s`` (inf if there is no crossover)."""
+        return min(self.effective_phase_margins_deg(delay_s), default=math.inf)
+
+    def crossing_delays_s(self, *, max_per_crossover: int = 3) -> tuple[tuple[float, float], ...]:
+        """``(w_i, dt)`` pairs at which a closed-loop root sits at ``j w_i``: ``(lag_i + 2 pi k)/w_i``."""
+        out = []
+        for w, pm in zip(self.gain_crossovers_rad_s, self.design_phase_margins_deg):
+            lag = math.radians(pm) % (2 * math.pi)
+            out.extend((w, (lag + 2 * math.pi * k) / w) for k in range(max_per_crossover))
+        return tuple(sorted(out, key=lambda p: p[1]))
+
+    def rhp_root_count(self, delay_s: float) -> float:
+        """Closed-loop roots with Re s >= 0 at ``delay_s`` (inf for a neutral loop with |L(j inf)| >= 1;
+        0.5 flags a root on the imaginary axis)."""
+        dt = check_delay(delay_s)
+        core = self._core
+        return core.rhp_count(dt * core.w0, np.asarray(self.gain_crossovers_rad_s) / core.w0)
+
+    def is_stable(self, delay_s: float) -> bool:
+        """Closed-loop stability at ``delay_s`` by the Nyquist criterion with the exact delay."""
+        return self.rhp_root_count(delay_s) == 0
+
+
+def analyze_loop(design: LoopDesign, *, delay_s: float | None = None, allow_unstable: bool = False) -> LoopAnalysis:
+    """Analyse ``design`` exactly (see the module docstring); ``delay_s`` defaults to ``design.delay_s``.
+
+    Raises :class:`UnstableLoopError` when the closed loop is unstable at zero delay, unless
+    ``allow_unstable`` (then every margin is ``None``).
+    """
+    if not isinstance(design, LoopDesign):
+        raise ControlDesignError(f"design: expected a LoopDesign, got {type(design).__name__}", field="design")
+    dt = design.delay_s if delay_s is None else check_delay(delay_s)
+    core = scaled_loop(design)
+    w0 = core.w0
+    tau = dt * w0
+    wc = core.gain_crossovers()
+    phase0 = core.phase0(wc) if wc.size else np.zeros(0)
+    design_pm = np.degrees(phase0 + math.pi)
+    pm = design_pm - np.degrees(wc * tau)
+
+    poles = closed_loop_poles(design)
+    scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
+    stable0 = bool(np.all(poles.real < -1e-10 * scale)) if poles.size else True
+    nyquist0 = core.rhp_count(0.0, wc)
+    if stable0 != (nyquist0 == 0):
+        margin = float(np.max(poles.real)) if poles.size else 0.0
+        if abs(margin) > 1e-6 * scale:
+            raise ArithmeticError(
+                f"closed-loop poles (max Re = {margin:.3g}) and the Nyquist count ({nyquist0}) disagree at zero delay"
+            )
+        stable0 = False
+    open_poles = core.poles * w0
+    rhp = int(np.sum(open_poles.real > 0))
+    integrators = int(np.sum(core.poles == 0))
+    hf = core.high_frequency_gain
+
+    if not stable0 and not allow_unstable:
+        worst = poles[np.argmax(poles.real)] if poles.size else 0
+        raise UnstableLoopError(
+            f"closed loop unstable at zero delay (pole at {complex(worst):.6g}); margins are meaningless",
+            field="design",
+            poles=poles.tolist(),
+        )
+
+    delay_margin = critical = None
+    gm = lower = gm_freq = None
+    pc: tuple[float, ...] = ()
+    stable_at = None
+    if stable0:
+        if core.biproper and hf >= 1.0 - 1e-12:
+            delay_margin, critical = 0.0, math.inf
+        elif wc.size:
+            lag = np.mod(phase0 + math.pi, 2 * math.pi)
+            ratios = lag / wc
+            i = int(np.argmin(ratios))
+            delay_margin, critical = float(ratios[i] / w0), float(wc[i] * w0)
+        else:
+            delay_margin = math.inf
+        pc_scaled, gm, lower, gm_freq_s = _gain_margins(core, tau, wc)
+        pc = tuple(float(w * w0) for w in pc_scaled)
+        gm_freq = None if gm_freq_s is None else gm_freq_s * w0
+        stable_at = core.rhp_count(tau, wc) == 0
+    return LoopAnalysis(
+        design=design,
+        delay_s=dt,
+        gain_crossovers_rad_s=tuple(float(w * w0) for w in wc),
+        design_phase_margins_deg=tuple(float(x) for x in design_pm),
+        phase_margins_deg=tuple(float(x) for x in pm),
+        delay_margin_s=delay_margin,
+        critical_frequency_rad_s=critical,
+        phase_crossovers_rad_s=pc,
+        gain_margin=gm,
+        lower_gain_margin=lower,
+        gain_margin_frequency_rad_s=gm_freq,
+        stable_at_zero_delay=stable0,
+        closed_loop_poles_zero_delay=tuple(complex(p) for p in poles),
+        open_loop_rhp_poles=rhp,
+        open_loop_integrators=integrators,
+        high_frequency_gain=hf,
+        stable=stable_at,
+        _core=core,
+    )
+
+
+def _gain_margins(core: ScaledLoop, tau: float, wc: np.ndarray) -> tuple[list[float], float, float, float | None]:
+    """Phase crossovers of the delayed loop and the upward/downward gain margins (scaled units)."""
+    eps = 1e-9 / max(1.0, tau)
+    breakpoints = np.concatenate([core.phase_critical_points(tau), core.magnitude_critical_points(), wc])
+    top = max([eps * 10.0, *breakpoints.tolist()]) * 2.0
+    crossings = [w for w, _ in core.phase_crossings(tau, eps, top, breakpoints)]
+    tail = core.tail_crossing(tau, top)
+    if tail is not None:
+        crossings.append(tail)
+    mags = np.abs(core.L0(np.asarray(crossings))) if crossings else np.zeros(0)
+    below = [(1.0 / m, w) for m, w in zip(mags, crossings) if m < 1.0 and m > 0]
+    above = [1.0 / m for m in mags if m > 1.0]
+    if core.biproper and tau > 0 and 0 < core.high_frequency_gain < 1.0:
+        below.append((1.0 / core.high_frequency_gain, math.inf))  # infimum along the neutral tail
+    gm, freq = min(below, default=(math.inf, None))
+    lower = max(above, default=0.0)
+    return sorted(crossings), float(gm), float(lower), freq

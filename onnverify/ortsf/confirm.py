@@ -1,0 +1,212 @@
+"""Independent confirmation of a Nyquist verdict: Pade closed-loop poles and simulation.
+
+Neither method is used by :func:`onnverify.ortsf.analyze_loop`; they exist to confirm its
+verdicts by other means:
+
+- :func:`pade_closed_loop_poles`: the delay replaced by a cascade of ``m`` diagonal Pade blocks
+  ``R_k(s dt/m)^m`` (each block all-pass, so only the phase is approximated), closed-loop poles
+  from the eigenvalues of the balanced state matrix; ``m`` is doubled until two successive
+  orders give the same number of right-half-plane poles ("order chosen so the count is right").
+- :func:`simulate_loop`: the loop simulated in time with the delay as an exact delay line of
+  ``K`` samples (``h = dt / K``), the rational part discretized by first-order hold (exact for
+  piecewise-linear inputs, so it adds no half-sample lag), from a non-zero initial state; the
+  verdict is the sign of the fitted growth rate of the output envelope.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from onnverify.errors import ControlDesignError
+from onnverify.ortsf.analysis import scaled_loop
+from onnverify.ortsf.design import LoopDesign, check_delay
+
+__all__ = ["PadeConfirmation", "SimulationResult", "pade_closed_loop_poles", "simulate_loop"]
+
+
+@dataclass(frozen=True)
+class PadeConfirmation:
+    """Closed-loop poles of the Pade-approximated loop at ``delay_s``."""
+
+    design: LoopDesign
+    delay_s: float
+    blocks: int  # m, the number of cascaded Pade blocks
+    block_order: int  # k, the order of each block
+    poles: tuple[complex, ...]
+    rhp_count: int
+    converged: bool  # the count agreed between m and 2m
+
+    @property
+    def stable(self) -> bool:
+        return self.rhp_count == 0
+
+    @property
+    def order(self) -> int:
+        return self.blocks * self.block_order
+
+
+def _ss(num_desc: np.ndarray, den_desc: np.ndarray) -> tuple[np.ndarray, ...]:
+    A, B, C, D = scipy.signal.tf2ss(num_desc, den_desc)
+    return np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C), np.atleast_2d(D)
+
+
+def _pade_block(tau: float, k: int) -> tuple[np.ndarray, ...]:
+    from control import pade
+
+    num, den = pade(tau, k)
+    return _ss(np.asarray(num, dtype=float), np.asarray(den, dtype=float))
+
+
+def _series(first: tuple[np.ndarray, ...], second: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    A1, B1, C1, D1 = first
+    A2, B2, C2, D2 = second
+    n1, n2 = A1.shape[0], A2.shape[0]
+    A = np.block([[A1, np.zeros((n1, n2))], [B2 @ C1, A2]])
+    B = np.vstack([B1, B2 @ D1])
+    C = np.hstack([D2 @ C1, C2])
+    return A, B, C, D2 @ D1
+
+
+def _closed_loop_matrix(sys: tuple[np.ndarray, ...]) -> np.ndarray:
+    A, B, C, D = sys
+    if A.size == 0:
+        return A
+    return A - B @ np.linalg.solve(np.eye(D.shape[0]) + D, C)
+
+
+def _rhp(poles: np.ndarray) -> int:
+    scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
+    return int(np.sum(poles.real > -1e-10 * scale))
+
+
+def pade_closed_loop_poles(
+    design: LoopDesign, delay_s: float | None = None, *, block_order: int = 3, max_blocks: int = 256
+) -> PadeConfirmation:
+    """Closed-loop poles with ``e^{-s dt}`` replaced by ``m`` cascaded Pade(``block_order``) blocks.
+
+    ``m`` starts where each block sees ``w dt / m <= 0.5`` at the largest gain crossover and is
+    doubled until the right-half-plane count agrees for ``m`` and ``2m`` (``converged``).
+    """
+    dt = design.delay_s if delay_s is None else check_delay(delay_s)
+    if not isinstance(block_order, int) or not 1 <= block_order <= 6:
+        raise ControlDesignError(f"block_order={block_order!r}: expected an integer in [1, 6]", field="block_order")
+    core = scaled_loop(design)
+    tau = dt * core.w0
+    loop = _ss(core.num[::-1], core.den[::-1])
+    if tau == 0:
+        poles = scipy.linalg.eigvals(scipy.linalg.matrix_balance(_closed_loop_matrix(loop))[0]) * core.w0
+        return PadeConfirmation(design, dt, 0, block_order, tuple(complex(p) for p in poles), _rhp(poles), True)
+    wc = core.gain_crossovers()
+    w_top = max(float(wc.max()) if wc.size else 1.0, 1e-3)
+    m = max(1, math.ceil(2.0 * w_top * tau))
+
+    def count(m: int) -> tuple[np.ndarray, int]:
+        block = _pade_block(tau / m, block_order)
+        chain = block
+        for _ in range(m - 1):
+            chain = _series(chain, block)
+        A = _closed_loop_matrix(_series(chain, loop))
+        poles = scipy.linalg.eigvals(scipy.linalg.matrix_balance(A)[0])
+        return poles, _rhp(poles)
+
+    poles, z = count(m)
+    converged = False
+    while 2 * m <= max_blocks:
+        poles2, z2 = count(2 * m)
+        m *= 2
+        if z2 == z:
+            poles, converged = poles2, True
+            break
+        poles, z = poles2, z2
+    return PadeConfirmation(design, dt, m, block_order, tuple(complex(p * core.w0) for p in poles), z, converged)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A time-domain run of the closed loop from a non-zero initial state, reference zero."""
+
+    design: LoopDesign
+    delay_s: float
+    step_s: float
+    delay_samples: int
+    times_s: tuple[float, ...]  # downsampled to at most 2000 points
+    output: tuple[float, ...]
+    growth_rate_per_s: float  # fitted slope of log(envelope of |y|)
+    stable: bool
+
+
+def simulate_loop(
+    design: LoopDesign,
+    delay_s: float | None = None,
+    *,
+    periods: float = 80.0,
+    samples_per_delay: int | None = None,
+) -> SimulationResult:
+    """Simulate ``y = L0 (r - y(t - dt))`` with an exact delay line and decide stability.
+
+    The horizon is ``periods`` periods of the largest gain crossover frequency; the step is
+    ``h = dt / K`` with ``K`` (``samples_per_delay``) chosen so that ``h`` resolves both the
+    crossover and the fastest open-loop pole.
+    """
+    dt = design.delay_s if delay_s is None else check_delay(delay_s)
+    core = scaled_loop(design)
+    tau = dt * core.w0
+    A, B, C, D = _ss(core.num[::-1], core.den[::-1])
+    wc = core.gain_crossovers()
+    w_top = max(float(wc.max()) if wc.size else 1.0, 1e-3)
+    fastest = max([w_top, *np.abs(np.linalg.eigvals(A)).tolist()]) if A.size else w_top
+    h_max = min(0.02 / w_top, 0.1 / fastest)
+    if tau > 0:
+        k = samples_per_delay or min(20000, max(20, math.ceil(tau / h_max)))
+        h = tau / k
+    else:
+        k, h = 0, h_max
+    T = periods * 2 * math.pi / w_top
+    steps = int(math.ceil(T / h))
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B, C, D), h, method="foh")
+    d = float(Dd[0, 0])
+    x = np.ones(A.shape[0]) / math.sqrt(max(1, A.shape[0]))
+    y_hist = np.zeros(steps + 1)
+    buffer = np.zeros(k + 1)  # delay line: buffer[i] = y at step - k + i
+    Bv, Cv = Bd[:, 0], Cd[0, :]
+    for n in range(steps + 1):
+        if k > 0:
+            e = -buffer[0]
+            y = float(Cv @ x) + d * e
+            buffer[:-1] = buffer[1:]
+            buffer[-1] = y
+        else:
+            e = -float(Cv @ x) / (1.0 + d)
+            y = -e
+        y_hist[n] = y
+        if not math.isfinite(y) or abs(y) > 1e150:
+            y_hist = y_hist[: n + 1]
+            break
+        x = Ad @ x + Bv * e
+    t = np.arange(y_hist.size) * h
+    window = max(1, int(round(2 * (2 * math.pi / w_top) / h)))
+    n_win = y_hist.size // window
+    env = np.array([np.max(np.abs(y_hist[i * window:(i + 1) * window])) for i in range(n_win)])
+    env = np.maximum(env, 1e-300)
+    half = max(2, n_win // 2)
+    tw = (np.arange(n_win) + 0.5) * window * h
+    if n_win >= 4:
+        slope = float(np.polyfit(tw[-half:], np.log(env[-half:]), 1)[0])
+    else:  # diverged within a few windows
+        slope = math.inf
+    stride = max(1, y_hist.size // 2000)
+    return SimulationResult(
+        design=design,
+        delay_s=dt,
+        step_s=h / core.w0,
+        delay_samples=k,
+        times_s=tuple(float(v) for v in t[::stride] / core.w0),
+        output=tuple(float(v) for v in y_hist[::stride]),
+        growth_rate_per_s=slope * core.w0,
+        stable=bool(slope < 0),
+    )

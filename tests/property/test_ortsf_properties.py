@@ -1,0 +1,90 @@
+"""Property tests of the exact loop analysis over random stable loops (hypothesis)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from onnverify import strategies as ost
+from onnverify.ortsf import FiniteDifferencePredictor, analyze_loop, pade_closed_loop_poles
+
+
+@given(ost.loop_designs(max_order=6, with_compensator=None))
+def test_nyquist_verdict_flips_at_the_delay_margin(design):
+    a = analyze_loop(design)
+    dm = a.delay_margin_s
+    assert dm > 0
+    if math.isinf(dm):
+        assert a.is_stable(10.0)
+        return
+    assert a.is_stable(0.97 * dm)
+    assert not a.is_stable(1.03 * dm)
+
+
+@settings(max_examples=15)
+@given(ost.loop_designs(max_order=5, with_compensator=None))
+def test_pade_poles_agree_with_nyquist_across_the_margin(design):
+    a = analyze_loop(design)
+    dm = a.delay_margin_s
+    if math.isinf(dm):
+        return
+    for f in (0.5, 0.97, 1.03, 1.5):
+        assert pade_closed_loop_poles(design, f * dm).stable == a.is_stable(f * dm)
+
+
+@given(ost.loop_designs(max_order=6, with_compensator=None))
+def test_every_gain_crossover_is_found(design):
+    # independent check on a dense grid: each sign change of |L| - 1 lies next to a crossover
+    a = analyze_loop(design)
+    w = np.logspace(-4, 4, 20001)
+    g = np.log(np.abs(design.frequency_response(w, delay_s=0.0)))
+    changes = w[:-1][np.sign(g[:-1]) != np.sign(g[1:])]
+    found = np.asarray(a.gain_crossovers_rad_s)
+    for wc in changes:
+        assert found.size and np.min(np.abs(found / wc - 1)) < 2e-3
+    assert np.allclose(np.abs(design.frequency_response(found, delay_s=0.0)), 1.0, atol=1e-8)
+
+
+@given(
+    ost.loop_designs(max_order=6, with_compensator=None),
+    st.floats(min_value=0.0, max_value=0.9),
+)
+def test_effective_pm_at_a_single_crossover_is_design_minus_360_fc_dt(design, fraction):
+    a = analyze_loop(design)
+    if len(a.gain_crossovers_rad_s) != 1:
+        return
+    wc = a.gain_crossovers_rad_s[0]
+    dt = fraction * a.delay_margin_s
+    f_c = wc / (2 * math.pi)
+    expected = a.design_phase_margins_deg[0] - 360.0 * f_c * dt  # eq:phase_margin, f_c in Hz
+    # independent: unwrap the phase of the delayed frequency response from low frequency
+    w = np.concatenate([np.logspace(-6, math.log10(wc), 40000)])
+    phase = np.unwrap(np.angle(design.frequency_response(w, delay_s=dt)))
+    start = a._core.phase0(w[0] / a._core.w0)  # branch at the lowest frequency
+    phase = phase - phase[0] + float(start) - w[0] * dt
+    measured = 180.0 + math.degrees(phase[-1])
+    assert math.isclose(measured, expected, abs_tol=1e-6)
+    assert math.isclose(analyze_loop(design, delay_s=dt).phase_margins_deg[0], expected, abs_tol=1e-9)
+
+
+@given(
+    st.floats(min_value=0.0, max_value=1.0),
+    st.floats(min_value=1e-3, max_value=1.0),
+    st.sampled_from(["euclidean", "max", "current"]),
+    st.integers(min_value=1, max_value=6),
+    st.integers(min_value=0, max_value=2**31 - 1),
+)
+def test_predictor_lipschitz_constant_bounds_and_is_attained(horizon, history, norm, dim, seed):
+    p = FiniteDifferencePredictor(horizon, history)
+    L = p.lipschitz_constant(norm=norm)
+    rng = np.random.default_rng(seed)
+    x1, y1, x2 = rng.normal(size=(3, dim))
+    y2 = y1 if norm == "current" else rng.normal(size=dim)
+    d_in = p.history_distance((x1, y1), (x2, y2), norm=norm)
+    d_out = np.linalg.norm(p.predict(x1, y1) - p.predict(x2, y2))
+    assert d_out <= L * d_in * (1 + 1e-12) + 1e-15
+    h1, h2 = p.attaining_histories((dim,), norm=norm)
+    assert math.isclose(np.linalg.norm(p.predict(*h1) - p.predict(*h2)), L * p.history_distance(h1, h2, norm=norm), rel_tol=1e-12)
