@@ -400,7 +400,8 @@ def read_scene(path: str | Path):
     try:
         data = json.loads(text)
     except json.JSONDecodeError as err:
-        hint = " (the file looks truncated)" if err.pos >= len(text.rstrip()) else ""
+        at_end = err.pos >= len(text.rstrip()) - 1 or err.msg.startswith("Unterminated string")
+        hint = " (the file looks truncated)" if at_end else ""
         raise SceneFileError(
             f"{path}: not valid JSON at line {err.lineno} column {err.colno}: {err.msg}{hint}",
             field="$", path=str(path),
