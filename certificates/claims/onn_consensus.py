@@ -459,6 +459,12 @@ class Averaged(_T1Base):
                "gradient step (Combettes-Yamada), valid for every input of the class.")
     assumption_statements = ("C is not empty", "E is mu-strongly convex", "eta in (0, 2/(L + ||L1||))")
 
+    def canonical_input(self) -> ConsensusInput:
+        # At the default eta = 1/(L + ||L1||) the claimed alpha is 1/2, which P_C alone attains;
+        # audit checks a larger step, where the claimed alpha shrinks below the true one.
+        scene = canonical_scene()
+        return ConsensusInput(scene, eta=1.5 / (float(np.max(scene.edge_weights)) + scene.norm_L1.value))
+
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         an = consensus_analysis(input)
         tol = tolerance_value(tolerance)

@@ -1,0 +1,160 @@
+"""Theorem 1 certificates on inputs whose answers follow from closed forms computed here.
+
+The 4-cycle with unit weights: C has one row (the cycle), ker C = Im(B1), W = I commutes with
+the projector, and on Im(B1) the edge Laplacian has the nonzero node-Laplacian eigenvalues
+{2, 2, 4} of the cycle graph. So ||L1|| = 4, L = 1, L + ||L1|| = 5, mu = lambda_min(I + L1) = 1
+(the harmonic direction), lambda(Z'HZ) = {3, 3, 5}, and
+
+    rho_true(eta)    = max(|1 - 3 eta|, |1 - 5 eta|),
+    rho_claimed(eta) = sqrt(1 - 2 (1 - 5 eta/2) / 5) = sqrt(0.6 + eta),
+    alpha_tight(eta) = max(1/2, 5 eta / 2)   (R = I - Pi(I - eta H) is symmetric PSD),
+    alpha_claimed    = 1 - 5 eta / 2.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+
+import certificates
+from certificates import Verdict
+from certificates.claims.onn_consensus import ConsensusInput, consensus_analysis, consensus_inputs
+from certificates.errors import ClaimInputError
+from onnverify.scene import Scene
+
+
+def cycle4(**kw):
+    return Scene(node_ids=list("abcd"), edges=[("a", "b"), ("b", "c"), ("c", "d"), ("d", "a")],
+                 x_hat=[1.0, 2.0, 3.0, 4.0], tau=[1.0], **kw)
+
+
+def rho_true(eta):
+    return max(abs(1 - 3 * eta), abs(1 - 5 * eta))
+
+
+# Small steps: the claimed rate stays near sqrt(0.6) while the true one tends to 1.
+# (1 - 3 eta)^2 = 0.6 + eta  <=>  eta = (7 - sqrt(34.6)) / 18 ~ 0.0621.
+ETA_RATE_CROSS = (7 - math.sqrt(34.6)) / 18
+
+
+def test_closed_form_constants():
+    an = consensus_analysis(ConsensusInput(cycle4(), eta=0.1))
+    assert an.L == 1.0 and an.norm_L1 == pytest.approx(4.0) and an.mu == pytest.approx(1.0)
+    assert an.reduced_eigs == pytest.approx([3.0, 3.0, 5.0])
+
+
+@pytest.mark.parametrize("eta, verdict", [(ETA_RATE_CROSS - 0.01, Verdict.REFUTED),
+                                          (ETA_RATE_CROSS + 0.01, Verdict.HOLDS), (0.3, Verdict.HOLDS)])
+def test_rate_crosses_its_bound(eta, verdict):
+    cert = certificates.check("T1.rate", ConsensusInput(cycle4(), eta=eta))
+    assert cert.measured == pytest.approx(rho_true(eta), abs=1e-12)
+    assert cert.bound == pytest.approx(math.sqrt(0.6 + eta), abs=1e-12)
+    assert cert.verdict is verdict
+    if verdict is Verdict.REFUTED:
+        assert cert.rigor is certificates.Rigor.EXACT and cert.counterexample is not None
+    plot = cert.artifacts["plots"][0]
+    assert plot["type"] == "convergence" and plot["measured_rate"] == pytest.approx(rho_true(eta))
+    # The worst-case start contracts at exactly rho_true.
+    assert cert.quantity("rho_empirical_worst_start").value == pytest.approx(rho_true(eta), rel=1e-6)
+    assert cert.quantity("rho_class_tight").value >= cert.measured - 1e-12
+
+
+@pytest.mark.parametrize("eta, verdict", [(0.15, Verdict.HOLDS), (0.25, Verdict.REFUTED), (0.2, Verdict.INCONCLUSIVE)])
+def test_averaged_crosses_at_eta_one_over_L(eta, verdict):
+    cert = certificates.check("T1.averaged", ConsensusInput(cycle4(), eta=eta))
+    assert cert.measured == pytest.approx(max(0.5, 2.5 * eta), abs=1e-9)
+    assert cert.bound == pytest.approx(1 - 2.5 * eta, abs=1e-12)
+    assert cert.verdict is verdict
+    assert cert.quantity("alpha_sampled_max").value <= cert.measured + 1e-9
+
+
+@pytest.mark.parametrize("eta", [0.05, 0.2, 0.39])
+def test_fixed_point_matches_qp(eta):
+    cert = certificates.check("T1.fixed_point", ConsensusInput(cycle4(), eta=eta))
+    assert cert.verdict is Verdict.HOLDS
+    an = consensus_analysis(ConsensusInput(cycle4(), eta=eta))
+    # x* from the KKT system, independently.
+    K = np.block([[an.H, an.C.T], [an.C, np.zeros((1, 1))]])
+    x_star = np.linalg.solve(K, np.concatenate([an.x_hat, an.tau]))[:4]
+    assert np.linalg.norm(an.apply_T(x_star) - x_star) < 1e-12
+    assert cert.quantity("fixed_point_residual_of_qp").value < 1e-9
+
+
+def test_fixed_point_step_outside_range_is_assumptions_unmet():
+    inside = certificates.check("T1.fixed_point", ConsensusInput(cycle4(), eta=0.39))
+    outside = certificates.check("T1.fixed_point", ConsensusInput(cycle4(), eta=0.41))
+    assert inside.verdict is Verdict.HOLDS and outside.verdict is Verdict.ASSUMPTIONS_UNMET
+    assert any(a.name == "eta_in_range" and a.holds is False for a in outside.assumptions)
+
+
+def test_step_range_holds_and_invalid_constant_is_flagged():
+    cert = certificates.check("T1.step_range", ConsensusInput(cycle4()))
+    assert cert.verdict is Verdict.HOLDS
+    assert cert.measured == pytest.approx(rho_true(0.999 * 0.4), abs=1e-12)
+    bad = certificates.check("T1.step_range", ConsensusInput(cycle4(), L=0.5))  # lambda_max(W) = 1
+    assert bad.verdict is Verdict.ASSUMPTIONS_UNMET
+
+
+def test_invalid_user_mu_is_assumptions_unmet():
+    # lambda_min(I + L1) = 1 on the 4-cycle: mu = 2 is not a strong-convexity modulus.
+    cert = certificates.check("T1.rate", ConsensusInput(cycle4(), eta=0.1, mu=2.0))
+    assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
+
+
+@pytest.mark.parametrize("claim_id", ["T1.fixed_point", "T1.averaged", "T1.rate", "T1.step_range"])
+def test_replay_reproduces(claim_id):
+    claim = certificates.claim(claim_id)
+    cert = certificates.check(claim_id, claim.canonical_input())
+    again = certificates.replay(cert.to_dict())
+    assert again.verdict is cert.verdict and again.measured == cert.measured and again.bound == cert.bound
+
+
+@pytest.mark.parametrize("claim_id", ["T1.fixed_point", "T1.rate", "T1.step_range"])
+def test_inaccurate_solve_is_inconclusive(claim_id, monkeypatch):
+    import solvers
+    from solvers.solution import Status, make_solution
+
+    real = solvers.solve
+
+    def corrupted(qp, backend="direct", **kw):
+        sol = real(qp, backend, **kw)
+        return make_solution(qp, backend="corrupted", claimed=Status.OPTIMAL, native_status="solved",
+                             tolerance=kw.get("tolerance", "default"), x=np.asarray(sol.x) + 0.1, y=sol.y)
+
+    monkeypatch.setattr(solvers, "solve", corrupted)
+    cert = certificates.check(claim_id, ConsensusInput(cycle4(), eta=0.3))
+    assert cert.verdict is Verdict.INCONCLUSIVE
+    assert any(not s.accurate for s in cert.solutions)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"scene": "not a scene"}, "scene: expected an onnverify.Scene"),
+    ({"scene": cycle4(), "eta": float("nan")}, "eta=nan: expected a finite number"),
+    ({"scene": cycle4(), "L": "big"}, "L='big': expected a number"),
+])
+def test_bad_inputs(kwargs, match):
+    with pytest.raises(ClaimInputError, match=match):
+        ConsensusInput(**kwargs)
+
+
+def test_wrong_input_kind():
+    with pytest.raises(ClaimInputError, match="takes a consensus"):
+        certificates.check("T1.rate", object())
+
+
+@settings(max_examples=15)
+@given(consensus_inputs())
+def test_property_rate_is_the_layers_exact_rate_and_within_the_class_bound(inp):
+    from onnverify.programs import consensus_iteration
+
+    cert = certificates.check("T1.rate", inp)
+    trace = consensus_iteration(inp.scene, eta=inp.eta, max_iter=1, store_iterates=False)
+    assert cert.quantity("rho_true").value == pytest.approx(trace.exact_rate, abs=1e-9)
+    assert cert.quantity("rho_class_tight").value >= cert.quantity("rho_true").value - 1e-9
+    avg = certificates.check("T1.averaged", inp)
+    assert avg.quantity("alpha_sampled_max").value <= avg.quantity("alpha_tight").value + 1e-8
+    # The class bound of composed averaged operators is valid on every input.
+    assert avg.quantity("alpha_tight").value <= avg.quantity("alpha_class_bound").value + 1e-8
