@@ -12,7 +12,13 @@ residuals as every backend:
 * ``penalty``: the exact l2 penalty ``min L(x) + rho ||Cx - tau||_2`` (thm:exact_penalty), a
   second-order cone program with no QP form: the structured dual root against the conic route
   through cvxpy (Clarabel), both judged by the program's own optimality residuals
-  (stationarity and the subgradient condition, recomputed from the scene data).
+  (stationarity and the subgradient condition, recomputed from the scene data);
+* ``hierarchy``: the paper's lexicographic hierarchy (eq:onn_hierarchical: consensus, then
+  connection, then context, with ``C x = tau`` and the anchors as base constraints), solved
+  level by level with each backend solving the level QPs (dense: at most 3000 unknowns,
+  so about 10^3 edges). It has no single QP: an answer is judged by its base-constraint
+  violation and by the gap of every level value ``L_k(z)`` to the reference's (the closed-form
+  levels at the high tier), which a lexicographic optimum matches level by level.
 
 Scenes come from three generated graph families over a size sweep (``m`` from 10 to 10^5
 edges) or from the user's own scene files:
@@ -50,7 +56,7 @@ __all__ = [
 ]
 
 GRAPH_KINDS = ("geometric", "grid", "scale_free")
-PROGRAMS = ("cpl", "consensus", "ccl", "penalty", "penalty_l1")
+PROGRAMS = ("cpl", "consensus", "ccl", "penalty", "penalty_l1", "hierarchy")
 DEFAULT_PROGRAMS = ("cpl", "consensus", "ccl", "penalty", "penalty_l1")
 STRUCTURED = "structured"
 
@@ -213,6 +219,8 @@ def _build_program(scene, program: str, rho_factor: float):
         return P.build_consensus(scene)
     if program == "ccl":
         return P.build_connection(scene)
+    if program == "hierarchy":
+        return P.build_paper_hierarchy(scene)
     if program in ("penalty", "penalty_l1"):
         norm = "l2" if program == "penalty" else "l1"
         probe = P.build_penalty(scene, rho=1.0, norm=norm)
@@ -304,6 +312,58 @@ def penalty_judge(problem, answer, tolerance):
                      accurate=finite and res["primal_rel"] <= tolerance.primal and dual <= tolerance.dual)
 
 
+def hierarchy_runner(problem, tolerance, time_limit_s, *, backend: str):
+    """The paper hierarchy with ``backend`` solving each level's QP (``"structured"``: closed
+    form); the answer is the whole unknown ``z = (x, f)``."""
+    from onnverify.programs import solve as solve_program
+    from solvers.compare import Answer
+    from solvers.solution import Status
+
+    result = solve_program(_fresh(problem.source), backend=backend, tolerance=tolerance)
+    z = np.asarray(result.details["z"], dtype=float)
+    claims = [lv.solution.status in (Status.OPTIMAL, Status.INACCURATE)
+              for lv in result.details["levels"] if lv.solution is not None]
+    found = bool(np.all(np.isfinite(z))) and all(claims)
+    native = ",".join(str(lv.solution.native_status) for lv in result.details["levels"]
+                      if lv.solution is not None) or ("closed form" if backend == STRUCTURED else "")
+    return Answer(x=z, found=found, native_status=native, setup_time_s=0.0,
+                  solve_time_s=float(result.solve_time_s))
+
+
+def hierarchy_judge(problem, answer, tolerance):
+    """Base-constraint violation (``primal``) and the worst relative gap of a level value to the
+    reference's, ``|L_k(z) - L_k(z_ref)| / max(1, |L_k(z_ref)|)`` (``gap``); no dual residual."""
+    from solvers.compare import Judgement
+
+    program = problem.source
+    z = np.asarray(answer.x, dtype=float)
+    E, e = program.base
+    primal = float(np.abs(E @ z - e).max(initial=0.0)) / (1.0 + float(np.abs(e).max(initial=0.0)))
+    if problem.reference_x is None:
+        return Judgement(primal=primal, dual=math.nan, gap=math.nan, accurate=False)
+    mine = program.level_values(z)
+    ref = program.level_values(problem.reference_x)
+    gap = float(np.max(np.abs(mine - ref) / np.maximum(1.0, np.abs(ref)), initial=0.0))
+    ok = bool(np.all(np.isfinite(z))) and primal <= tolerance.primal and gap <= tolerance.gap
+    return Judgement(primal=primal, dual=math.nan, gap=gap, accurate=ok)
+
+
+def _hierarchy_problem(scene, built, name: str, reference: bool):
+    import functools
+
+    import solvers
+    from onnverify.programs import solve as solve_program
+    from solvers.compare import BenchProblem
+
+    names = [STRUCTURED] + [b for b in solvers.available_backends()]
+    runners = {b: functools.partial(hierarchy_runner, backend=b) for b in names}
+    ref = None
+    if reference:
+        ref = np.asarray(solve_program(built, backend=STRUCTURED, tolerance="high").details["z"])
+    return BenchProblem(name=name, qp=None, program="hierarchy", edges=scene.n_edges,
+                        reference_x=ref, runners=runners, source=built, judge=hierarchy_judge)
+
+
 def scene_problems(scene, spec: BenchSpec, *, label: str | None = None) -> list:
     """The :class:`solvers.compare.BenchProblem` of each program of ``spec`` on ``scene``."""
     from solvers.compare import BenchProblem
@@ -311,6 +371,10 @@ def scene_problems(scene, spec: BenchSpec, *, label: str | None = None) -> list:
     out = []
     for program in spec.programs:
         built = _build_program(scene, program, spec.penalty_rho_factor)
+        if program == "hierarchy":
+            out.append(_hierarchy_problem(scene, built, f"{program}/{label or scene.name}",
+                                          spec.reference))
+            continue
         qp = built.qp
         runners = {STRUCTURED: structured_runner} if program in _STRUCTURED_PROGRAMS else {}
         judge = None

@@ -645,6 +645,7 @@ def compare(
     client: Any = None,
     progress: str | None = None,
     blas_threads: int | None = 1,
+    connect_timeout_s: float = 10.0,
 ) -> Comparison:
     """Run every backend on every problem at every tier and judge each run by its residuals.
 
@@ -660,6 +661,7 @@ def compare(
         shift_s: the shift of the shifted geometric mean (qpbenchmark: 10 s).
         max_workers, scheduler, client, progress: where to run, as in
             :func:`onnverify.campaign.map_tasks` (default: serially here, for clean timings).
+        connect_timeout_s: how long to wait for ``scheduler`` before raising.
         blas_threads: BLAS threads during each run (default 1, as the QP backends are
             single-threaded; ``None`` leaves the BLAS as it is).
 
@@ -709,7 +711,8 @@ def compare(
         from onnverify.campaign import map_tasks
 
         runs = map_tasks(run_one, tasks, scheduler=scheduler, client=client,
-                         max_workers=max_workers, progress=progress)
+                         max_workers=max_workers, progress=progress,
+                         connect_timeout_s=connect_timeout_s)
     return Comparison(tuple(runs), time_limit_s=float(time_limit_s), shift_s=shift_s)
 
 

@@ -22,8 +22,8 @@ def _split(values: list[str] | None) -> list[str] | None:
 
 # Kept in step with onnverify.benchsets (checked by tests/integration/test_cli_bench.py);
 # not imported here so that `onnverify --help` does not import numpy.
-PROGRAMS = ("cpl", "consensus", "ccl", "penalty_l1", "hierarchy")
-DEFAULT_PROGRAMS = ("cpl", "consensus", "ccl", "penalty_l1")
+PROGRAMS = ("cpl", "consensus", "ccl", "penalty", "penalty_l1", "hierarchy")
+DEFAULT_PROGRAMS = ("cpl", "consensus", "ccl", "penalty", "penalty_l1")
 GRAPH_KINDS = ("geometric", "grid", "scale_free")
 
 
@@ -59,6 +59,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "cleanest timings)")
     parser.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                         help="run on the Dask cluster of this scheduler")
+    parser.add_argument("--connect-timeout-s", type=float, default=10.0, dest="connect_timeout_s",
+                        help="how long to wait for --scheduler (default 10)")
     parser.add_argument("--report", required=True, metavar="DIR", help="output directory")
     parser.set_defaults(func=run)
 
@@ -128,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
         max_workers=args.workers,
         scheduler=args.scheduler,
         progress="bench",
+        connect_timeout_s=args.connect_timeout_s,
     )
     paths = write_report(comparison, args.report, command=_command(args, spec, tiers))
     print(comparison.to_markdown())

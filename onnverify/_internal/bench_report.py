@@ -159,6 +159,13 @@ def _png(fig) -> str:
     return base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
+def _style(i: int) -> dict[str, Any]:
+    # More backends than one colour cycle: colour and dash pattern together stay distinct.
+    import matplotlib.pyplot as plt
+
+    return {"color": plt.get_cmap("tab20")(i % 20), "linestyle": ("-", "--", "-.", ":")[(i // 10) % 4]}
+
+
 def profile_figure(comparison: Comparison, tier: str) -> str:
     """Dolan-More performance profile at ``tier`` as a base64 PNG."""
     import matplotlib
@@ -169,8 +176,9 @@ def profile_figure(comparison: Comparison, tier: str) -> str:
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     profile = comparison.performance_profile(tolerance=tier)
     tau_max = max([taus[-1] for taus, _ in profile.values()] + [2.0]) * 1.5
-    for backend, (taus, rho) in profile.items():
-        ax.step(np.append(taus, tau_max), np.append(rho, rho[-1]), where="post", label=backend)
+    for i, (backend, (taus, rho)) in enumerate(profile.items()):
+        ax.step(np.append(taus, tau_max), np.append(rho, rho[-1]), where="post", label=backend,
+                **_style(i))
     ax.set_xscale("log", base=2)
     ax.set_xlim(1.0, tau_max)
     ax.set_ylim(-0.02, 1.02)
@@ -194,7 +202,7 @@ def size_figure(comparison: Comparison, tier: str) -> str:
     fig, axes = plt.subplots(1, len(programs), figsize=(4.2 * len(programs), 3.6), squeeze=False)
     for ax, program in zip(axes[0], programs):
         mine = [r for r in runs if r.program == program]
-        for backend in sorted({r.backend for r in mine}):
+        for i, backend in enumerate(sorted({r.backend for r in comparison.runs})):
             points = defaultdict(list)
             for r in mine:
                 if r.backend == backend and r.success:
@@ -204,7 +212,7 @@ def size_figure(comparison: Comparison, tier: str) -> str:
             xs = sorted(points)
             ys = [shifted_geometric_mean(points[x], 1e-12) if len(points[x]) > 1 else points[x][0]
                   for x in xs]
-            ax.plot(xs, ys, marker="o", ms=3, label=backend)
+            ax.plot(xs, ys, marker="o", ms=3, label=backend, **_style(i))
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("edges")
