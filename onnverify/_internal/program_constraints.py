@@ -80,16 +80,22 @@ def _dense_rank_check(C, tau, *, program: str, raise_on_fail: bool) -> bool:
             field="C",
         )
     Ct = C.toarray().T
-    _, R, piv = la.qr(Ct, mode="economic", pivoting=True)
-    diag = np.abs(np.diag(R))
-    tol = max(q, m) * np.finfo(float).eps * max(1.0, diag.max(initial=0.0)) * 10
-    rank = int(np.sum(diag > tol))
-    if rank == q:
+    # Unpivoted QR: |R_jj| is the part of row j not explained by rows 0..j-1, so the first
+    # small one names the first row that depends on earlier rows.
+    R = la.qr(Ct, mode="r")[0][:q, :q] if m >= q else la.qr(Ct, mode="r")[0]
+    diag = np.abs(np.diag(R)) if R.shape[0] >= q else np.concatenate([np.abs(np.diag(R)), np.zeros(q - R.shape[0])])
+    norms = np.linalg.norm(Ct, axis=0)
+    tol = max(q, m) * np.finfo(float).eps * 100
+    small = diag <= tol * np.maximum(norms, 1.0)
+    rank = int(q - small.sum())
+    if not small.any():
         return True
     if not raise_on_fail:
         return False
-    independent = piv[:rank]
-    dependent = int(piv[rank])
+    dependent = int(np.flatnonzero(small)[0])
+    piv = np.concatenate([np.flatnonzero(~small[:dependent]), [dependent]])
+    rank_before = piv.size - 1
+    independent = piv[:rank_before]
     coef, *_ = np.linalg.lstsq(Ct[:, independent], Ct[:, dependent], rcond=None)
     involved = [(int(independent[i]), float(c)) for i, c in enumerate(coef) if abs(c) > 1e-9]
     involved.sort()

@@ -169,12 +169,18 @@ def _gauge_error(program: ConnectionProgram, diag: ConnectionDiagnostics | None 
     )
 
 
-def build_connection(scene) -> ConnectionProgram:
+def build_connection(scene, *, check_anchors: bool = True) -> ConnectionProgram:
     """Build the CCL program of Theorem 2 from the scene's transforms (identities when the
     scene has none), offsets, edge weights and gauge anchors ``(A, a)``.
 
+    Args:
+        check_anchors: for explicit anchors on systems of at most 2000 unknowns, run the
+            diagnostics and raise :class:`GaugeError` (naming the free direction) when the
+            anchors leave the gauge free; pass ``False`` to inspect such a program anyway.
+
     Raises:
         ConnectivityError: the graph is disconnected (names the components).
+        GaugeError: the anchors do not remove the gauge freedom.
     """
     from solvers import QP
 
@@ -186,7 +192,14 @@ def build_connection(scene) -> ConnectionProgram:
     b = D.T @ (w * r)
     A, a = scene.anchors
     qp = QP(P=L, q=-b, A=A, b=a)
-    return ConnectionProgram(scene=scene, qp=qp, D=D, r=r, w=w, L_conn=L, b=b)
+    program = ConnectionProgram(scene=scene, qp=qp, D=D, r=r, w=w, L_conn=L, b=b)
+    # The default anchor pins a whole node, which fixes every gauge of a connected graph;
+    # explicit anchors are checked here when the check is cheap (else at solve time).
+    if check_anchors and scene.anchors_kind != "default" and L.shape[0] <= _DENSE_MAX:
+        diag = connection_diagnostics(program)
+        if not diag.kkt_invertible:
+            raise _gauge_error(program, diag)
+    return program
 
 
 def connection_diagnostics(program_or_scene, *, rank_tolerance: float = 1e-9) -> ConnectionDiagnostics:
@@ -197,7 +210,8 @@ def connection_diagnostics(program_or_scene, *, rank_tolerance: float = 1e-9) ->
     ``K``) and, if not, a direction left free; ``lambda_min(L_conn + A'A)``; the KKT condition
     number (dense below 2000 unknowns, 1-norm estimate above).
     """
-    program = program_or_scene if isinstance(program_or_scene, ConnectionProgram) else build_connection(program_or_scene)
+    program = (program_or_scene if isinstance(program_or_scene, ConnectionProgram)
+               else build_connection(program_or_scene, check_anchors=False))
     scene = program.scene
     basis, H, s, method = holonomy_kernel(scene, rank_tolerance=rank_tolerance)
     k = basis.shape[1]

@@ -215,7 +215,8 @@ class PenaltyProgram:
 
             def secular(nu: float) -> float:
                 # increasing in nu: ||lambda(nu)|| decreases monotonically
-                return 1.0 / np.linalg.norm(self._lambda(nu)) - 1.0 / self.rho
+                with np.errstate(over="ignore"):
+                    return 1.0 / np.linalg.norm(self._lambda(nu)) - 1.0 / self.rho
 
             hi = ghat_norm / self.rho  # ||lambda(hi)|| <= ||g|| / hi = rho
             # Inconsistent tau: ||lambda(nu)|| -> inf as nu -> 0+, so start just above 0.
