@@ -71,7 +71,7 @@ class _Analysis:
     def program(self) -> Any:
         from onnverify.programs.connection import build_connection
 
-        return build_connection(self.inp.scene)
+        return build_connection(self.inp.scene, check_anchors=False)
 
     @cached_property
     def diagnostics(self) -> Any:
@@ -441,7 +441,7 @@ class GaugeInvariance(_T2Base):
                                    assumptions=assumptions), 0.0, None, (), tuple(assumptions))
         phi = an.program.objective(f)
         scene_g, f_g = apply_gauge(input.scene, g, f)
-        phi_g = build_connection(scene_g).objective(f_g)
+        phi_g = build_connection(scene_g, check_anchors=False).objective(f_g)
         scale = max(1.0, abs(phi))
         measured = abs(phi_g - phi) / scale
         defect = float(max(np.linalg.norm(gi.T @ gi - np.eye(d)) for gi in g))
