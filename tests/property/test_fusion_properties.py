@@ -24,8 +24,9 @@ def map_pairs(draw):
     dim = draw(st.sampled_from([2, 3]))
     seed = draw(st.integers(0, 2**31 - 1))
     n = draw(st.integers(8, 40))
-    # Noise per coordinate below eps / (4 sqrt(d)) keeps true pairs inside the gate.
-    noise = draw(st.floats(0.0, EPS / (4 * np.sqrt(dim))))
+    # Noise std per coordinate <= eps / (8 sqrt(d)): a true pair's distance (std ~ sqrt(2 d) noise)
+    # then stays below 0.18 eps on average and inside the gate eps far into the tails.
+    noise = draw(st.floats(0.0, EPS / (8 * np.sqrt(dim))))
     rng = np.random.default_rng(seed)
     P = rng.uniform(0, 6, (n, dim))
     # Objects at least 4 eps apart so the true correspondence is the only one in the gate.
