@@ -91,7 +91,7 @@ class Relation:
     distance: float
 
 
-def compute_relations(smap: SemanticMap, thresholds: RelationThresholds = RelationThresholds()) -> tuple[Relation, ...]:
+def compute_relations(smap: SemanticMap, *, thresholds: RelationThresholds = RelationThresholds()) -> tuple[Relation, ...]:
     """The relations On, LeftOf, Near of the module docstring, one per object pair, sorted by (source, target)."""
     th = thresholds
     P = smap.positions
@@ -152,7 +152,7 @@ def scene_from_map(
         raise InvalidValueError(f"signal: expected 'distance' or 'height', got {signal!r}", field="signal")
     if signal == "height" and smap.dim != 3:
         raise InvalidValueError("signal: 'height' needs a 3-D map", field="signal")
-    relations = compute_relations(smap, thresholds)
+    relations = compute_relations(smap, thresholds=thresholds)
     P = smap.positions
     states = P if smap.posteriors is None else np.hstack([P, smap.posteriors])
     blocks = [("position", smap.dim)] + ([] if smap.posteriors is None else [("class_posterior", len(smap.classes))])

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _rels(m, th=RelationThresholds()):
-    return {(m.ids[r.source], r.relation, m.ids[r.target]) for r in compute_relations(m, th)}
+    return {(m.ids[r.source], r.relation, m.ids[r.target]) for r in compute_relations(m, thresholds=th)}
 
 
 def test_relation_thresholds_known_answers():

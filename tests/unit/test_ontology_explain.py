@@ -98,3 +98,15 @@ def test_custom_candidate_class_and_pair_input():
 def test_bad_inputs(call, error, match):
     with pytest.raises(error, match=match):
         call(_frame(True))
+
+
+def test_observed_scene_feeds_the_projection_layer():
+    import onnverify as ov
+
+    obs = _frame(True)
+    result = ov.solve(ov.build_projection(obs.scene), backend="structured")
+    assert result.accurate
+    e = explain(obs, x=result.x)
+    cycles = [c for c in e.constraints if c.kind == "cycle"]
+    assert cycles and max(c.residual_observed for c in cycles) > 1e-3  # distances are not cycle-consistent
+    assert max(c.residual_solution for c in cycles) < 1e-9  # the CPL projection makes them so
