@@ -77,3 +77,36 @@ def test_large_lambda_never_matches_label_conflicts(case, seed):
     r = fuse(a, b2, eps=EPS, lam=EPS**2, init=T)  # lam >= eps^2 makes a conflict dearer than no match
     assert all(a.labels[i] == flipped[j] for i, j in r.matches.tolist())
     assert r.label_conflicts == ()
+
+
+@given(st.integers(0, 2**31 - 1), st.integers(1, 5), st.integers(1, 4), st.floats(0.05, 1.0), st.floats(0.0, 0.5))
+def test_correspondence_step_is_the_exact_minimum(seed, n_a, n_b, eps, lam):
+    import itertools
+
+    from scipy.spatial import cKDTree
+
+    from onnverify.fusion._internal.assignment import assign
+
+    rng = np.random.default_rng(seed)
+    TA, B = rng.uniform(0, 1, (n_a, 2)), rng.uniform(0, 1, (n_b, 2))
+    ca, cb = rng.integers(0, 2, n_a), rng.integers(0, 2, n_b)
+    _, _, J = assign(TA, ca, cKDTree(B), cb, eps=eps, lam=lam)
+    best = eps * eps * n_a  # J(T, M) minimized over every one-to-one partial matching M
+    for k in range(1, min(n_a, n_b) + 1):
+        for rows in itertools.combinations(range(n_a), k):
+            for cols in itertools.permutations(range(n_b), k):
+                cost = sum(np.sum((TA[i] - B[j]) ** 2) + lam * (ca[i] != cb[j]) for i, j in zip(rows, cols))
+                best = min(best, cost + eps * eps * (n_a - k))
+    assert abs(J - best) <= 1e-12 * (1 + best)
+
+
+@given(st.integers(0, 2**31 - 1), st.integers(1, 5), st.integers(2, 6))
+def test_posterior_fusion_is_a_normalized_geometric_mean(seed, n_frames, n_classes):
+    from onnverify.fusion import fuse_posteriors
+
+    rng = np.random.default_rng(seed)
+    P = rng.dirichlet(np.ones(n_classes), size=n_frames)
+    out = fuse_posteriors(P)
+    g = np.prod(P, axis=0) ** (1.0 / n_frames)
+    np.testing.assert_allclose(out, g / g.sum(), rtol=1e-10)
+    np.testing.assert_allclose(fuse_posteriors(P[::-1]), out, rtol=1e-12)  # frame order is irrelevant
