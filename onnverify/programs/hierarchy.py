@@ -158,7 +158,12 @@ class HierarchyProgram:
             rank = int(np.sum(S > rt * max(smax, np.finfo(float).tiny))) if smax > 0 else 0
             sol = None
             z_ineq = None
-            if not inequality:
+            if p == 0 and not inequality:
+                qp_k, ok_status, res, u = None, True, None, np.zeros(0)
+            elif p == 0:
+                # x is already fixed: nothing to optimize, the slack is what it is.
+                qp_k, ok_status, res, u, sol = None, True, None, np.zeros(0), None
+            elif not inequality:
                 if rank == 0:
                     # A_k Z = 0: the level cannot move x; nothing to solve.
                     qp_k, ok_status, res, u = None, True, None, np.zeros(p)
