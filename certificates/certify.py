@@ -218,9 +218,10 @@ def certify(
         raise ClaimInputError("scene=None and design=None: give a scene, a loop design, or both", field="scene")
     tolerance_value(tolerance)  # reject a bad tolerance before any work
     start = time.perf_counter()
-    provenance = {**_file_provenance("scene", scene), **_file_provenance("design", design)}
+    # Load first: the loaders' errors name the file and the field; only then hash the files.
     scene_obj = _load_scene(scene)
     design_obj = _load_design(design)
+    provenance = {**_file_provenance("scene", scene), **_file_provenance("design", design)}
     provenance.update(
         scene_name=_name_of(scene_obj),
         design_name=_name_of(design_obj),

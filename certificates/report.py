@@ -125,7 +125,6 @@ _MD_SPECIAL = str.maketrans(
         "_": "\\_",
         "[": "\\[",
         "]": "\\]",
-        "|": "\\|",
         "#": "\\#",
         "<": "&lt;",
         ">": "&gt;",
@@ -137,9 +136,10 @@ _MD_SPECIAL = str.maketrans(
 
 def md_escape(text: Any, *, cell: bool = False) -> str:
     """``text`` as literal Markdown: markup characters backslash-escaped, HTML characters as
-    entities (so no raw HTML reaches a renderer); in a table ``cell`` newlines become spaces."""
+    entities (so no raw HTML reaches a renderer); in a table ``cell`` also the pipe, and
+    newlines become spaces."""
     out = str(text).translate(_MD_SPECIAL)
-    return out.replace("\n", " ") if cell else out
+    return out.replace("|", "\\|").replace("\n", " ") if cell else out
 
 
 def _holds_text(value: bool | None) -> str:

@@ -112,11 +112,15 @@ def test_json_of_a_single_certificate_and_a_list():
         render_json(3)
 
 
+def test_md_escape_in_a_table_cell():
+    assert md_escape("a|b\nc", cell=True) == "a\\|b c"
+    assert md_escape("a|b") == "a|b"
+
+
 @pytest.mark.parametrize(
     ("text", "expected"),
     [
         ("<script>", "&lt;script&gt;"),
-        ("a|b", "a\\|b"),
         ("x_k * y", "x\\_k \\* y"),
         ("[a](b)", "\\[a\\](b)"),
         ("`code`", "\\`code\\`"),

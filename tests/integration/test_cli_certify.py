@@ -1,0 +1,154 @@
+"""``onnverify certify | audit | search`` end to end, as a user runs them.
+
+The audit runs once per module (a module-scoped fixture); its report feeds the replay test
+(every certificate replays to the same verdict and numbers) and the ``--fail-on`` tests, whose
+expected exit codes follow from the verdicts in that report, never from a table.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from certificates.certify import FAIL_ON, REPORT_SCHEMA
+from certificates.claim import claims as registered_claims
+from certificates.claim import replay
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENE = ROOT / "examples" / "scenes" / "tabletop.json"
+DESIGN = ROOT / "examples" / "designs" / "servo_delay.json"
+
+
+def onnverify(*args: str, timeout_s: float = 600) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run(
+        [sys.executable, "-m", "onnverify", *args],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s, check=False,
+    )
+
+
+def _load(directory: Path) -> dict:
+    for name in ("report.json", "report.md", "report.html"):
+        assert (directory / name).is_file(), f"{name} missing in {directory}"
+    data = json.loads((directory / "report.json").read_text())
+    assert data["schema"] == REPORT_SCHEMA
+    return data
+
+
+def _expected_exit(verdicts: list[str], level: str) -> int:
+    return 1 if any(v in {f.value for f in FAIL_ON[level]} for v in verdicts) else 0
+
+
+@pytest.fixture(scope="module")
+def audit_report(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("audit")
+    done = onnverify("audit", "--report", str(out), "--workers", "2", "--no-progress")
+    assert done.returncode == 0, done.stderr[-3000:]  # without --fail-on, REFUTED is not an error
+    return _load(out)
+
+
+def test_audit_reports_every_registered_claim_once(audit_report):
+    ids = [c["claim"] for c in audit_report["certificates"]]
+    assert sorted(ids) == sorted(c.id for c in registered_claims())
+    assert len(ids) == len(set(ids))
+    assert audit_report["kind"] == "audit"
+    assert sum(audit_report["summary"].values()) == len(ids)
+
+
+def _same_number(a, b) -> bool:
+    if a is None or isinstance(a, str) or b is None or isinstance(b, str):
+        return a == b
+    return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+
+
+def test_every_audit_certificate_replays_to_the_same_verdict_and_numbers(audit_report):
+    for entry in audit_report["certificates"]:
+        if entry["input"]["data"] is None:
+            # Nothing to replay: the certificate must say why (never a silent HOLDS).
+            assert entry["verdict"] == "INCONCLUSIVE", entry["claim"]
+            assert "could not" in entry["reason"] or "raised" in entry["reason"], entry["reason"]
+            continue
+        again = replay(entry).to_dict()
+        assert (again["verdict"], again["rigor"]) == (entry["verdict"], entry["rigor"]), entry["claim"]
+        for key in ("measured", "bound", "slack"):
+            assert _same_number(again[key], entry[key]), (entry["claim"], key, again[key], entry[key])
+
+
+def _fastest(audit_report: dict, verdict: str) -> str | None:
+    entries = [c for c in audit_report["certificates"] if c["verdict"] == verdict]
+    return min(entries, key=lambda c: c["elapsed_s"])["claim"] if entries else None
+
+
+@pytest.mark.parametrize("verdict", ["HOLDS", "REFUTED", "INCONCLUSIVE"])
+@pytest.mark.parametrize("level", ["refuted", "inconclusive"])
+def test_fail_on_exit_codes(audit_report, tmp_path, verdict, level):
+    claim_id = _fastest(audit_report, verdict)
+    if claim_id is None:
+        pytest.skip(f"the audit has no {verdict} certificate to exercise --fail-on with")
+    done = onnverify("audit", "--claims", claim_id, "--fail-on", level, "--workers", "1", "--no-progress")
+    assert done.returncode == _expected_exit([verdict], level), done.stderr[-2000:]
+    if done.returncode:
+        assert f"--fail-on {level}: {claim_id} ({verdict})" in done.stderr
+
+
+@pytest.mark.parametrize("with_design", [False, True], ids=["scene", "scene+design"])
+def test_certify_the_example(tmp_path, with_design):
+    args = ["certify", str(SCENE), "--report", str(tmp_path), "--fail-on", "inconclusive", "--no-progress"]
+    if with_design:
+        assert DESIGN.is_file(), f"{DESIGN} is missing (the ORTSF example design)"
+        args[2:2] = ["--design", str(DESIGN)]
+    done = onnverify(*args)
+    data = _load(tmp_path)
+    verdicts = [c["verdict"] for c in data["certificates"]]
+    assert done.returncode == _expected_exit(verdicts, "inconclusive"), done.stderr[-3000:]
+    assert data["certificates"], "no claim applies to the example"
+    registered = {c.id for c in registered_claims()}
+    assert {c["claim"] for c in data["certificates"]} | set(data["not_applicable"]) == registered
+    assert data["provenance"]["scene_file"] == str(SCENE)
+    assert (data["provenance"]["design_file"] is not None) == with_design
+    html = (tmp_path / "report.html").read_text()
+    markdown = (tmp_path / "report.md").read_text()
+    for entry in data["certificates"]:
+        assert entry["claim"] in html
+        assert f"**{entry['verdict']}**" in markdown
+
+
+def test_search_cli_writes_a_replayable_report(audit_report, tmp_path):
+    claim_id = _fastest(audit_report, "HOLDS") or audit_report["certificates"][0]["claim"]
+    done = onnverify("search", claim_id, "--max-examples", "3", "--seed", "7", "--report", str(tmp_path))
+    assert done.returncode == 0, done.stderr[-3000:]
+    data = _load(tmp_path)
+    (entry,) = data["certificates"]
+    assert entry["claim"] == claim_id and data["kind"] == "search"
+    assert entry["artifacts"]["search"]["seed"] == 7
+    assert replay(entry).verdict.value == entry["verdict"]
+
+
+def test_list_claims_shows_every_id():
+    done = onnverify("certify", "--list-claims")
+    assert done.returncode == 0, done.stderr
+    for c in registered_claims():
+        assert c.id in done.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["audit", "--backend", "osqq"], "did you mean 'osqp'"),
+        (["search", "T1.rat"], "is not a registered claim"),
+        (["certify", "no/such/scene.json"], "no/such/scene.json"),
+        (["certify"], "give SCENE.json"),
+        (["search", "T1.rate", "--max-examples", "0"], "max_examples=0"),
+    ],
+)
+def test_cli_errors_are_clean_messages(args, message):
+    done = onnverify(*args)
+    assert done.returncode == 2, (done.returncode, done.stderr[-2000:])
+    assert message in done.stderr
+    assert "Traceback" not in done.stderr
