@@ -7,6 +7,7 @@ Private to :mod:`certificates.claims` (the registry skips modules starting with 
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -223,11 +224,61 @@ def exact_projector(C: np.ndarray) -> np.ndarray:
     return eye - Cf.T @ X
 
 
+def _frac_shift(S: np.ndarray, c: Fraction, sign: int) -> np.ndarray:
+    """``sign * (S - c I)`` as an exact Fraction matrix."""
+    out = to_fractions_matrix(S)
+    for i in range(out.shape[0]):
+        out[i, i] = out[i, i] - c
+    return out if sign > 0 else -out
+
+
+def to_fractions_matrix(S: np.ndarray) -> np.ndarray:
+    from certificates.exact import to_fractions
+
+    return to_fractions(np.asarray(S, dtype=object) if np.asarray(S).dtype == object else np.asarray(S, dtype=float))
+
+
+def exact_extreme_eigs(S: np.ndarray) -> tuple[tuple[Fraction, Fraction], tuple[Fraction, Fraction]]:
+    """Rigorous rational enclosures ``(lo, hi)`` of ``lambda_min`` and ``lambda_max`` of the
+    symmetric ``S`` (exactly symmetric floats, or Fractions).
+
+    The inner ends are Rayleigh quotients of the float eigenvectors, computed exactly; the outer
+    ends are the float eigenvalue moved out by a small margin and certified by an exact LDL'
+    positive-definiteness test of ``S - c I`` (or ``c I - S``). Works for repeated eigenvalues,
+    where ball eigensolvers give up.
+    """
+    from certificates.errors import ExactArithmeticError
+    from certificates.exact import is_positive_definite
+
+    Sf = np.asarray(S, dtype=float)
+    lam, V = np.linalg.eigh(Sf)
+    Sx = to_fractions_matrix(S)
+    out = []
+    for idx, sign in ((0, 1), (-1, -1)):
+        v = frac_vec(V[:, idx])
+        inner = frac_dot(v, Sx @ v) / frac_dot(v, v)
+        scale = max(1.0, abs(float(lam[idx])))
+        for k in range(8):
+            c = Fraction(float(lam[idx]) - sign * 10.0 ** (-10 + k) * scale)
+            if is_positive_definite(_frac_shift(S, c, sign)):
+                break
+        else:
+            raise ExactArithmeticError("matrix: could not certify an eigenvalue bound", field="matrix")
+        out.append((c, inner) if sign > 0 else (inner, c))
+    return out[0], out[1]
+
+
+def interval_ball(lo: Fraction, hi: Fraction) -> Any:
+    """An arb ball containing the rational interval ``[lo, hi]``."""
+    from flint import arb, fmpq
+
+    mid, rad = (lo + hi) / 2, (hi - lo) / 2
+    return arb(fmpq(mid.numerator, mid.denominator), fmpq(rad.numerator, rad.denominator))
+
+
 def ball_eig_bounds(M: np.ndarray) -> tuple[Any, Any]:
     """Certified enclosures (arb balls) of the smallest and largest eigenvalue of symmetric ``M``."""
-    from certificates.exact import eigvalsh
-
     S = np.asarray(M, dtype=float)
     S = np.triu(S) + np.triu(S, 1).T  # exactly symmetric copy (upper triangle mirrored)
-    values = eigvalsh(S)
-    return values[0], values[-1]
+    (lo0, hi0), (lo1, hi1) = exact_extreme_eigs(S)
+    return interval_ball(lo0, hi0), interval_ball(lo1, hi1)

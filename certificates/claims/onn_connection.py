@@ -373,18 +373,20 @@ class Sensitivity(_T2Base):
         band = band_for(tolerance, kappa, gain) * 10
 
         def recheck() -> tuple[bool | None, Rigor]:
-            from certificates.exact import ball, eigvalsh, recheck_violation, solve, to_fractions
+            from certificates.exact import recheck_violation, solve, to_fractions
 
             def compute() -> tuple[Any, Any]:
                 rhs = np.concatenate([db, np.zeros(an.K.shape[0] - an.N)])
                 dx = solve(to_fractions(an.K), to_fractions(rhs))[: an.N]
                 dbf = common.frac_vec(db)
                 ratio_sq = common.frac_dot(dx, dx) / common.frac_dot(dbf, dbf)
-                eigs = eigvalsh(an.K)
-                mags = [abs(e) for e in eigs]
-                smax = max(mags, key=lambda z: float(z.mid()))
-                smin = min(mags, key=lambda z: float(z.mid()))
-                return ratio_sq, (smax / smin) ** 2
+                # sigma(K)^2 are the eigenvalues of K'K: certified outer bounds give kappa^2 <= hi/lo.
+                (lo_min, _), (_, hi_max) = common.exact_extreme_eigs(to_fractions(an.K).T @ to_fractions(an.K))
+                if lo_min <= 0:
+                    from certificates.errors import ExactArithmeticError
+
+                    raise ExactArithmeticError("K: smallest singular value not certified > 0", field="K")
+                return ratio_sq, hi_max / lo_min
 
             return recheck_violation(compute, sense="<=")()
 
