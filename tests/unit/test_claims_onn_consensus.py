@@ -158,3 +158,29 @@ def test_property_rate_is_the_layers_exact_rate_and_within_the_class_bound(inp):
     assert avg.quantity("alpha_sampled_max").value <= avg.quantity("alpha_tight").value + 1e-8
     # The class bound of composed averaged operators is valid on every input.
     assert avg.quantity("alpha_tight").value <= avg.quantity("alpha_class_bound").value + 1e-8
+
+
+@settings(max_examples=15)
+@given(consensus_inputs())
+def test_property_alpha_tight_is_the_smallest_alpha_of_the_averagedness_inequality(inp):
+    # T is alpha-averaged iff alpha (R + R') - R'R is PSD (R = I - M): PSD at alpha_tight, not below.
+    an = consensus_analysis(inp)
+    alpha, _ = an.alpha_tight
+    R = np.eye(an.m) - an.linear_part()
+    scale = max(1.0, np.linalg.norm(R, 2) ** 2)
+    at = np.linalg.eigvalsh(alpha * (R + R.T) - R.T @ R)[0]
+    below = np.linalg.eigvalsh((alpha - 1e-4) * (R + R.T) - R.T @ R)[0]
+    assert at >= -1e-9 * scale
+    assert below < 0
+
+
+def test_alpha_tight_on_a_non_commuting_scene_exceeds_the_claim_at_the_default_step():
+    # Unequal weights: W no longer commutes with the projector onto ker C, and at eta = 1/(L + ||L1||)
+    # the claimed alpha = 1/2 is below the tight one (verified against the inequality above).
+    scene = cycle4(edge_weights=[1.0, 3.0, 1.0, 3.0])
+    cert = certificates.check("T1.averaged", ConsensusInput(scene))
+    assert cert.bound == pytest.approx(0.5)
+    an = consensus_analysis(ConsensusInput(scene))
+    R = np.eye(4) - an.linear_part()
+    assert np.linalg.eigvalsh(0.5 * (R + R.T) - R.T @ R)[0] < -1e-6  # not 1/2-averaged
+    assert cert.verdict is Verdict.REFUTED and cert.rigor is certificates.Rigor.EXACT
