@@ -47,6 +47,10 @@ def run(args: argparse.Namespace) -> int:
                     "backend": args.backend, "tolerance": args.tolerance},
         elapsed_s=float(info.get("elapsed_s", cert.elapsed_s)),
     )
-    found = "counterexample found" if info.get("found_counterexample") else "no counterexample found"
-    print(f"{found} after {info.get('evaluations')} inputs (seed {args.seed}): {cert.verdict.value}, {cert.reason}")
+    if info.get("found_counterexample"):
+        found = (f"counterexample found at input {info.get('examples_tried')}, shrunk to the simplest "
+                 f"({info.get('evaluations')} inputs certified in all)")
+    else:
+        found = f"no counterexample in {info.get('evaluations')} inputs; the smallest slack is shown"
+    print(f"{found} (seed {args.seed}): {cert.verdict.value}, {cert.reason}")
     return common.finish(cset, args)
