@@ -87,7 +87,7 @@ class LoopAnalysis:
     open_loop_rhp_poles: int
     open_loop_integrators: int
     high_frequency_gain: float  # |L(j inf)|
-    stable: bool | None  # at delay_s, by the Nyquist count
+    stable: bool  # at delay_s, by the Nyquist count
     _core: ScaledLoop = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
 
     @property
@@ -128,11 +128,19 @@ class LoopAnalysis:
         return self.rhp_root_count(delay_s) == 0
 
 
-def analyze_loop(design: LoopDesign, *, delay_s: float | None = None, allow_unstable: bool = False) -> LoopAnalysis:
+def analyze_loop(
+    design: LoopDesign,
+    *,
+    delay_s: float | None = None,
+    allow_unstable: bool = False,
+    gain_margin: bool = True,
+) -> LoopAnalysis:
     """Analyse ``design`` exactly (see the module docstring); ``delay_s`` defaults to ``design.delay_s``.
 
     Raises :class:`UnstableLoopError` when the closed loop is unstable at zero delay, unless
-    ``allow_unstable`` (then every margin is ``None``).
+    ``allow_unstable`` (then every margin is ``None``; ``stable`` at ``delay_s`` is still
+    decided, since a delay can stabilize a loop). ``gain_margin=False`` skips the phase
+    crossovers of the delayed loop (``gain_margin`` is then ``None``), for sweeps.
     """
     if not isinstance(design, LoopDesign):
         raise ControlDesignError(f"design: expected a LoopDesign, got {type(design).__name__}", field="design")
@@ -172,7 +180,6 @@ def analyze_loop(design: LoopDesign, *, delay_s: float | None = None, allow_unst
     delay_margin = critical = None
     gm = lower = gm_freq = None
     pc: tuple[float, ...] = ()
-    stable_at = None
     if stable0:
         if core.biproper and hf >= 1.0 - 1e-12:
             delay_margin, critical = 0.0, math.inf
@@ -183,10 +190,11 @@ def analyze_loop(design: LoopDesign, *, delay_s: float | None = None, allow_unst
             delay_margin, critical = float(ratios[i] / w0), float(wc[i] * w0)
         else:
             delay_margin = math.inf
-        pc_scaled, gm, lower, gm_freq_s = _gain_margins(core, tau, wc)
-        pc = tuple(float(w * w0) for w in pc_scaled)
-        gm_freq = None if gm_freq_s is None else gm_freq_s * w0
-        stable_at = core.rhp_count(tau, wc) == 0
+        if gain_margin:
+            pc_scaled, gm, lower, gm_freq_s = _gain_margins(core, tau, wc)
+            pc = tuple(float(w * w0) for w in pc_scaled)
+            gm_freq = None if gm_freq_s is None else gm_freq_s * w0
+    stable_at = core.rhp_count(tau, wc) == 0
     return LoopAnalysis(
         design=design,
         delay_s=dt,
