@@ -673,3 +673,92 @@ class StepRange(_T1Base):
         decision = decide(measured=measured, bound=1.0, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
                           assumptions=assumptions, solutions=solutions, recheck=recheck)
         return Evidence(decision, 1.0, measured, tuple(quantities), tuple(assumptions), tuple(solutions), artifacts)
+
+
+# ---------------------------------------------------------------------------- corrected forms
+
+
+@certificates.register
+class RateCorrected(Rate):
+    id = "T1.rate.corrected"
+    statement = ("Corrected T1.rate: ||x_k - x*|| <= rho^k ||x_0 - x*|| for x_0 in C with "
+                 "rho = max(|1 - eta mu|, |1 - eta(L + ||L1||)|), the tight rate of projected gradient over the "
+                 "class of mu-strongly convex, (L + ||L1||)-smooth energies.")
+    reading = ("rho_true = max_i |1 - eta lambda_i(Z'HZ)| <= max(|1 - eta mu|, |1 - eta(L + ||L1||)|), since every "
+               "lambda_i(Z'HZ) lies in [lambda_min(H), lambda_max(H)] (Cauchy interlacing) and "
+               "mu <= lambda_min(H), lambda_max(H) <= L + ||L1||. Equality (within the band) is INCONCLUSIVE.")
+    assumption_statements = ("C is not empty", "E is mu-strongly convex", "eta in (0, 2/(L + ||L1||))")
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        import dataclasses
+
+        evidence = super().evaluate(input, backend=backend, tolerance=tolerance)
+        an = consensus_analysis(input)
+        bound = max(abs(1 - an.eta * an.mu), abs(1 - an.eta * an.L_total))
+        assumptions = [a for a in evidence.assumptions if a.name != "claimed_rate_defined"]
+
+        def recheck() -> tuple[bool | None, Rigor]:
+            from certificates.exact import ball, recheck_violation
+
+            if an.Z.shape[1] == 0:
+                return None, Rigor.EXACT
+            direction = an.worst_direction()
+
+            def compute() -> tuple[Any, Any]:
+                M = an.exact_linear_part(an.eta)
+                x = common.exact_projector(an.C) @ common.frac_vec(direction)
+                Mx = M @ x
+                eta_b = ball(an.eta)
+                a, b = abs(1 - eta_b * an.ball_mu()), abs(1 - eta_b * an.ball_L_total())
+                return common.frac_dot(Mx, Mx) / common.frac_dot(x, x), a.max(b) ** 2
+
+            return recheck_violation(compute, sense="<=")()
+
+        decision = decide(measured=an.rho_true(), bound=bound, sense="<=", band=band_for(tolerance, 1.0),
+                          rigor=Rigor.NUMERICAL, assumptions=assumptions, solutions=evidence.solutions,
+                          recheck=recheck)
+        return dataclasses.replace(evidence, decision=decision, bound=bound, assumptions=tuple(assumptions))
+
+
+@certificates.register
+class AveragedCorrected(Averaged):
+    id = "T1.averaged.corrected"
+    statement = ("Corrected T1.averaged: T = P_C o (I - eta G) is alpha-averaged with alpha = 2/(4 - eta(L + ||L1||)) "
+                 "(P_C is 1/2-averaged, I - eta G is eta(L + ||L1||)/2-averaged, and averaged maps compose: "
+                 "Combettes-Yamada 2015).")
+    reading = "alpha_tight <= 2/(4 - eta(L + ||L1||)), alpha_tight as in T1.averaged."
+
+    def canonical_input(self) -> ConsensusInput:
+        return Averaged.canonical_input(self)
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        import dataclasses
+
+        evidence = super().evaluate(input, backend=backend, tolerance=tolerance)
+        an = consensus_analysis(input)
+        eL = an.eta * an.L_total
+        bound = 2.0 / (4.0 - eL)
+        alpha_tight, witness = an.alpha_tight
+
+        def recheck() -> tuple[bool | None, Rigor]:
+            from certificates.exact import ball, recheck_violation
+
+            if witness is None or not math.isfinite(alpha_tight):
+                return None, Rigor.EXACT
+
+            def compute() -> tuple[Any, Any]:
+                M = an.exact_linear_part(an.eta)
+                v = common.frac_vec(witness)
+                Rv = v - M @ v
+                den = 2 * common.frac_dot(Rv, v)
+                if den <= 0:
+                    from certificates.errors import ExactArithmeticError
+
+                    raise ExactArithmeticError("witness: <Rv, v> <= 0 exactly", field="witness")
+                return common.frac_dot(Rv, Rv) / den, 2 / (4 - ball(an.eta) * an.ball_L_total())
+
+            return recheck_violation(compute, sense="<=")()
+
+        decision = decide(measured=alpha_tight, bound=bound, sense="<=", band=band_for(tolerance, 1.0),
+                          rigor=Rigor.NUMERICAL, assumptions=evidence.assumptions, recheck=recheck)
+        return dataclasses.replace(evidence, decision=decision, bound=bound)

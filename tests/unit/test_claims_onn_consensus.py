@@ -184,3 +184,25 @@ def test_alpha_tight_on_a_non_commuting_scene_exceeds_the_claim_at_the_default_s
     R = np.eye(4) - an.linear_part()
     assert np.linalg.eigvalsh(0.5 * (R + R.T) - R.T @ R)[0] < -1e-6  # not 1/2-averaged
     assert cert.verdict is Verdict.REFUTED and cert.rigor is certificates.Rigor.EXACT
+
+
+@pytest.mark.parametrize("eta", [0.05, 0.15, 0.25])
+def test_corrected_rate_and_averagedness_closed_forms(eta):
+    rate = certificates.check("T1.rate.corrected", ConsensusInput(cycle4(), eta=eta))
+    assert rate.bound == pytest.approx(max(abs(1 - eta), abs(1 - 5 * eta)), abs=1e-12)
+    assert rate.measured == pytest.approx(rho_true(eta), abs=1e-12) and rate.verdict is Verdict.HOLDS
+    avg = certificates.check("T1.averaged.corrected", ConsensusInput(cycle4(), eta=eta))
+    assert avg.bound == pytest.approx(2 / (4 - 5 * eta)) and avg.verdict is Verdict.HOLDS
+    # An invalid user constant (mu above lambda_min(H) = 1) is caught, not certified.
+    assert certificates.check("T1.rate.corrected", ConsensusInput(cycle4(), eta=eta, mu=1.5)).verdict \
+        is Verdict.ASSUMPTIONS_UNMET
+
+
+@settings(max_examples=15)
+@given(consensus_inputs())
+def test_property_corrected_forms_are_never_refuted(inp):
+    for claim_id in ("T1.rate.corrected", "T1.averaged.corrected"):
+        cert = certificates.check(claim_id, inp)
+        assert cert.verdict in (Verdict.HOLDS, Verdict.INCONCLUSIVE, Verdict.ASSUMPTIONS_UNMET)
+        if cert.verdict is Verdict.HOLDS:
+            assert cert.measured <= cert.bound
