@@ -364,11 +364,15 @@ class Sensitivity(_T2Base):
             Quantity("worst_gain", gain, "1", "||(K^-1)_ff||_2 = sup ||df||/||db||"),
             Quantity("measured_gain", measured, "1", "||f(b*+db) - f(b*)|| / ||db|| from the two solves"),
             Quantity("norm_db", float(np.linalg.norm(db)), "1", "||db||"),
-            Quantity("relative_bound_lhs", None if f0 is None or measured is None or np.linalg.norm(f0) == 0
-                     else measured * float(np.linalg.norm(db)) / float(np.linalg.norm(f0)), "1",
-                     "||df||/||f*|| (for the scale-free bound kappa ||db||/||b||)"),
-            Quantity("relative_bound_rhs", kappa * float(np.linalg.norm(db)) / max(float(np.linalg.norm(
-                np.concatenate([b0, an.a]))), 1e-300), "1", "kappa ||db|| / ||(b*, a)||"),
+        ]
+        z0 = None if sol0.x is None or sol0.y is None else np.concatenate([np.asarray(sol0.x), np.asarray(sol0.y)])
+        z1 = None if sol1.x is None or sol1.y is None else np.concatenate([np.asarray(sol1.x), np.asarray(sol1.y)])
+        rel_lhs = None if z0 is None or z1 is None or not np.linalg.norm(z0) else float(
+            np.linalg.norm(z1 - z0) / np.linalg.norm(z0))
+        rel_rhs = kappa * float(np.linalg.norm(db)) / max(float(np.linalg.norm(np.concatenate([b0, an.a]))), 1e-300)
+        quantities += [
+            Quantity("relative_change", rel_lhs, "1", "||dz|| / ||z*||, z = (f, lambda) (the scale-free form)"),
+            Quantity("relative_bound", rel_rhs, "1", "kappa ||db|| / ||(b*, a)||"),
         ]
         band = band_for(tolerance, kappa, gain) * 10
 
@@ -484,3 +488,23 @@ class GaugeInvariance(_T2Base):
         decision = decide(measured=measured, bound=0.0, sense="==", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, recheck=recheck)
         return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions))
+
+
+@certificates.register
+class SensitivityCorrected(Sensitivity):
+    id = "T2.sensitivity.corrected"
+    statement = ("Corrected T2.sensitivity (scale-free): ||z - z*|| / ||z*|| <= kappa(K) ||b - b*|| / ||(b*, a)||, "
+                 "z = (f, lambda) the KKT solution of eq:augmented_system.")
+    reading = ("The standard relative perturbation bound for K z = (b, a) with only b perturbed, measured from the "
+               "same two solves as T2.sensitivity (db along the worst direction of (K^-1)_ff).")
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        import dataclasses
+
+        evidence = super().evaluate(input, backend=backend, tolerance=tolerance)
+        values = {q.name: q.value for q in evidence.quantities}
+        measured, bound = values.get("relative_change"), values.get("relative_bound")
+        band = band_for(tolerance, bound if bound is not None and math.isfinite(bound) else 1.0) * 10
+        decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                          assumptions=evidence.assumptions, solutions=evidence.solutions)
+        return dataclasses.replace(evidence, decision=decision, bound=bound, measured=measured)

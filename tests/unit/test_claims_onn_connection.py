@@ -143,3 +143,12 @@ def test_property_kernel_dim_agrees_with_layer_and_gauge_bounds_hold(inp):
     lo, hi = g.quantity("lower_bound").value, g.quantity("upper_bound").value
     val = g.quantity("Phi_g_gf").value
     assert lo * (1 - 1e-9) - 1e-12 <= val <= hi * (1 + 1e-9) + 1e-12
+
+
+@pytest.mark.parametrize("s", [1.0, 1e-2, 1e2])
+def test_sensitivity_corrected_is_scale_free(s):
+    A = sp.csr_array(np.array([[s, 0.0, 0.0]]))
+    cert = certificates.check("T2.sensitivity.corrected", ConnectionInput(line1d(weight=s, anchors=(A, [0.0]))))
+    assert cert.verdict is Verdict.HOLDS and cert.measured <= cert.bound
+    plain = certificates.check("T2.sensitivity", ConnectionInput(line1d(weight=s, anchors=(A, [0.0]))))
+    assert plain.verdict is (Verdict.REFUTED if s < 1 else Verdict.HOLDS)
