@@ -16,6 +16,7 @@ edge from y to x). Names are percent-encoded into IRIs, so any label survives th
 
 from __future__ import annotations
 
+from functools import lru_cache
 from urllib.parse import quote, unquote
 
 from rdflib import Namespace, URIRef
@@ -27,16 +28,19 @@ NODE = Namespace("https://w3id.org/onnverify/node/")
 EDGE = Namespace("https://w3id.org/onnverify/edge/")
 
 
+@lru_cache(maxsize=65536)
 def class_iri(name: str) -> URIRef:
     """``onn:<name>`` for a class or relation name (percent-encoded)."""
     return URIRef(str(ONN) + quote(name, safe=""))
 
 
+@lru_cache(maxsize=65536)
 def node_iri(node_id: str) -> URIRef:
     """``node:<id>`` for a scene node id (percent-encoded)."""
     return URIRef(str(NODE) + quote(node_id, safe=""))
 
 
+@lru_cache(maxsize=65536)
 def local_name(iri: URIRef) -> str:
     """The class or relation name of an ``onn:`` IRI."""
     text = str(iri)
@@ -45,6 +49,7 @@ def local_name(iri: URIRef) -> str:
     return unquote(text[len(str(ONN)) :])
 
 
+@lru_cache(maxsize=65536)
 def node_id(iri: URIRef) -> str:
     """The scene node id of a ``node:`` IRI."""
     text = str(iri)

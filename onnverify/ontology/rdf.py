@@ -56,7 +56,7 @@ def scene_to_graph(scene: Scene, *, full: bool = True) -> Graph:
     """The RDF graph of ``scene`` (triples listed in the module docstring); ``scene`` is not changed."""
     if not isinstance(scene, Scene):
         raise OntologyError(f"scene: expected an onnverify Scene, got {type(scene).__name__}", field="scene")
-    g = Graph()
+    g = Graph(store="SimpleMemory")  # no named graphs needed; faster to fill than "Memory"
     g.bind("onn", ONN)
     g.bind("node", str(node_iri("")))
     g.bind("edge", EDGE)
