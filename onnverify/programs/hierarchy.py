@@ -155,7 +155,8 @@ class HierarchyProgram:
             else:
                 S, Vt = np.zeros(0), np.eye(p)
             smax = S.max(initial=0.0)
-            rank = int(np.sum(S > rt * max(smax, np.finfo(float).tiny))) if smax > 0 else 0
+            # rank_tolerance is relative to max(1, sigma_max): entries far below unit scale are noise
+            rank = int(np.sum(S > rt * max(smax, 1.0)))
             sol = None
             z_ineq = None
             if p == 0 and not inequality:
@@ -277,7 +278,7 @@ def build_hierarchy(
         levels: :class:`HierarchyLevel` objects in priority order (or ``(name, A, b)`` tuples).
         constraints: base equalities ``(E, e)``: ``S_0 = {E x = e}`` (default: none).
         inequalities: base inequalities ``(G0, h0)``.
-        rank_tolerance: singular values of ``A_k Z`` below ``rank_tolerance * sigma_max`` count
+        rank_tolerance: singular values of ``A_k Z`` below ``rank_tolerance * max(1, sigma_max)`` count
             as zero when deciding the null space left after each level.
         blocks: names for slices of ``x`` (``{"x": slice(0, m), "f": slice(m, N)}``).
     """
