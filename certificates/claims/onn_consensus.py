@@ -528,6 +528,12 @@ class Rate(_T1Base):
     assumption_statements = ("C is not empty", "E is mu-strongly convex", "eta in (0, 2/(L + ||L1||))",
                              "the claimed rate is real: 1 - 2 alpha mu/(L + ||L1||) >= 0")
 
+    def canonical_input(self) -> ConsensusInput:
+        # The claim is over every eta in the range; at eta = 0.1/(L + ||L1||) the true rate is
+        # close to 1 while the claimed one stays near sqrt(1 - 2 mu/(L + ||L1||)).
+        scene = canonical_scene()
+        return ConsensusInput(scene, eta=0.1 / (float(np.max(scene.edge_weights)) + scene.norm_L1.value))
+
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         an = consensus_analysis(input)
         tol = tolerance_value(tolerance)
