@@ -247,7 +247,7 @@ def scene_from_dict(data: Any, *, source: str | None = None):
         if not all(has_r):
             k = has_r.index(False)
             raise ctx.fail(f"edges[{k}].offset", "missing: when one edge has an offset, every edge needs one")
-        offsets = [_vector(ctx, e["offset"], f"edges[{k}].offset", d) for e in edges]
+        offsets = [_vector(ctx, e["offset"], f"edges[{k}].offset", d) for k, e in enumerate(edges)]
     blocks = None
     if "state_blocks" in doc:
         raw = doc["state_blocks"]

@@ -42,16 +42,26 @@ def edit(path: str, value):
     return doc
 
 
+def with_offsets(bad: int, value):
+    doc = copy.deepcopy(DOC)
+    for k, e in enumerate(doc["edges"]):
+        e["offset"] = value if k == bad else [0.0, 0.0]
+    return doc
+
+
 def test_document_loads():
     s = Scene.from_dict(DOC)
     assert s.n_edges == 3 and s.tau.tolist() == [0.5]
     np.testing.assert_array_equal(s.x_hat, [1.0, 2.0, 3.0])
 
 
+
 BAD_DOCS = [
     (edit("edges.1.transform", [[1, 0, 0], [0, 1, 0]]), r"edges\[1\]\.transform: expected 2x2, got 2x3"),
     (edit("edges.2.transform", [[1, 0], [0]]), r"edges\[2\]\.transform: expected 2x2, got 2 rows of lengths \[1, 2\]"),
     (edit("edges.0.transform", KeyError), r"edges\[0\]\.transform: missing"),
+    (edit("edges.2.offset", [1.0, 2.0]), r"edges\[0\]\.offset: missing: when one edge has an offset"),
+    (with_offsets(2, [1.0, 2.0, 3.0]), r"edges\[2\]\.offset: expected 2 numbers, got 3"),
     (edit("edges.0.signal", "high"), r"edges\[0\]\.signal: expected a number, got the string 'high'"),
     (edit("edges.0.weight", -1), r"edges\[0\]\.weight: expected a number > 0"),
     (edit("edges.1.target", "zz"), r"edges\[1\]\.target: unknown node id 'zz'"),
