@@ -30,7 +30,8 @@ __all__ = ["CandidateReason", "ConstraintStatus", "FrameExplanation", "Reasoning
 
 @dataclass(frozen=True)
 class CandidateReason:
-    """Why ``node`` was inferred to be of class ``of_class``: ``rule`` fired on ``because``."""
+    """Why ``node`` was inferred to be of class ``of_class``: ``rule`` (from ``source``) fired
+    in ``round`` on the facts ``because``."""
 
     node: str
     of_class: str
@@ -43,6 +44,12 @@ class CandidateReason:
 @dataclass(frozen=True)
 class ConstraintStatus:
     """One equality of the scene's program: a cycle constraint ``(C x)_k = tau_k`` or a gauge anchor.
+
+    Attributes:
+        kind: ``"cycle"`` or ``"anchor"``; index: its row; terms: the row in words.
+        rhs: ``tau_k`` (or the anchor value).
+        residual_observed: ``|(C x_hat)_k - tau_k|``; residual_solution: the same at ``x``.
+        active: equality constraints are always active.
 
     Anchors that pin coordinates of one node are reported as one entry (``rhs`` is then the
     norm of the pinned values, ``index`` the first of their rows).
@@ -59,7 +66,18 @@ class ConstraintStatus:
 
 @dataclass(frozen=True)
 class FrameExplanation:
-    """``E(S_t) = (A_t, R_t)`` for one frame."""
+    """``E(S_t) = (A_t, R_t)`` for one frame.
+
+    Attributes:
+        frame, time_s, scene_name: which frame.
+        candidate_class: the class that defines the action set; action: A, its members.
+        fired: ``(rule, new facts)`` for rules that fired; silent: rules that did not.
+        candidates: why each member of A is one; inferred: every inferred fact, as text.
+        constraints: the equalities of the scene's layer with residuals.
+        unknown_vocabulary: classes/relations rules name that the scene lacks.
+        rounds: forward-chaining rounds to the fixed point.
+        fusion: summary of the fusion that produced the scene, or ``None``.
+    """
 
     frame: int
     time_s: float | None
@@ -226,6 +244,7 @@ def explain(
 ) -> FrameExplanation:
     """``E(S) = (A, R)`` for one frame: ``observed`` is an ObservedScene or ``(scene, inferences)``.
 
+    ``frame`` and ``time_s`` label the frame; ``candidate_class`` defines the action set.
     ``x`` is an edge signal from a solved layer (e.g. the CPL projection) whose constraint
     residuals are reported beside those of the observed ``x_hat``; ``fusion`` adds the fusion's
     outcome to the trace.
@@ -271,7 +290,8 @@ def explain_frames(
     candidate_class: str = "CandidateForPickUp",
     fusions: Sequence[FusionResult | None] | None = None,
 ) -> ReasoningTrace:
-    """The explainability map over a sequence of observed frames."""
+    """The explainability map over a sequence of observed ``frames``, with ``times_s`` and the
+    ``fusions`` that produced them (optional, one per frame) and ``candidate_class`` as in :func:`explain`."""
     n = len(frames)
     if times_s is not None and len(times_s) != n:
         raise ShapeError(f"times_s: expected {n} times (one per frame), got {len(times_s)}", field="times_s")

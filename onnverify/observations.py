@@ -51,7 +51,15 @@ __all__ = [
 
 @dataclass(frozen=True)
 class RelationThresholds:
-    """Thresholds of the geometric relations (module docstring); lengths in map units."""
+    """Thresholds of the geometric relations (module docstring); lengths in map units.
+
+    Attributes:
+        near_m: ``Near``/``LeftOf`` radius.
+        on_height_m, on_min_height_m: range of the height gap of ``On``.
+        on_radius_m: largest distance across the up axis for ``On``.
+        left_margin_m: lateral margin of ``LeftOf``.
+        up_axis, lateral_axis: coordinate indices of "up" and of "left to right".
+    """
 
     near_m: float = 0.5
     on_height_m: float = 0.3
@@ -92,7 +100,10 @@ class Relation:
 
 
 def compute_relations(smap: SemanticMap, *, thresholds: RelationThresholds = RelationThresholds()) -> tuple[Relation, ...]:
-    """The relations On, LeftOf, Near of the module docstring, one per object pair, sorted by (source, target)."""
+    """The relations On, LeftOf, Near between objects of ``smap``, one per pair, sorted by (source, target).
+
+    ``thresholds`` fixes the geometry (module docstring).
+    """
     th = thresholds
     P = smap.positions
     d = smap.dim
@@ -126,7 +137,8 @@ def compute_relations(smap: SemanticMap, *, thresholds: RelationThresholds = Rel
 @dataclass(frozen=True, eq=False)
 class ObservedScene:
     """A scene built from a semantic map: the ``scene`` (with inferred facts in its metadata),
-    the rule ``inferences``, the ``relations`` it was built from, and the source ``map``."""
+    the rule ``inferences``, the ``relations`` it was built from, the source ``map`` and the
+    ``thresholds`` used."""
 
     scene: Scene
     inferences: InferenceSet
@@ -145,7 +157,17 @@ def scene_from_map(
     engine: str = "join",
     known_classes: Iterable[str] = (),
 ) -> ObservedScene:
-    """Build the Scene of ``smap`` (module docstring) and apply ``rules`` to a fixed point."""
+    """Build the Scene of ``smap`` (module docstring) and apply ``rules`` to a fixed point.
+
+    Args:
+        smap: the (fused) semantic map.
+        thresholds: geometry of the relations.
+        rules: rules applied to the scene (default: the paper's two).
+        signal: edge signal ``x_hat``: ``"distance"`` or ``"height"`` (3-D maps).
+        name: scene name (default: the map's name).
+        engine: rule matcher, ``"join"`` or ``"sparql"``.
+        known_classes: classes of your ontology absent from this map (no warning).
+    """
     if not isinstance(smap, SemanticMap):
         raise InvalidValueError(f"smap: expected a SemanticMap, got {type(smap).__name__}", field="smap")
     if signal not in ("distance", "height"):
@@ -187,7 +209,13 @@ class ObservedSequence:
     """Scenes from a sequence of observation frames: the ``sequence`` (a SceneSequence whose
     node ids are track ids, so its transition maps phi_k follow the objects), each frame's
     :class:`ObservedScene`, the fusion that registered frame k (``None`` for frame 0) and the
-    pose ``T_k`` (frame k -> world, the world being frame 0's coordinates)."""
+    pose ``T_k`` (frame k -> world, the world being frame 0's coordinates).
+
+    Attributes:
+        sequence: the SceneSequence; frames: one ObservedScene per frame;
+        fusions: ``fusions[k]`` registered frame k (``None`` for frame 0);
+        poses: ``poses[k] = T_k``.
+    """
 
     sequence: SceneSequence
     frames: tuple[ObservedScene, ...]
@@ -195,7 +223,7 @@ class ObservedSequence:
     poses: tuple[RigidTransform, ...]
 
     def explain(self, *, candidate_class: str = "CandidateForPickUp") -> Any:
-        """The explainability map over the frames (:func:`onnverify.explain.explain_frames`)."""
+        """The explainability map over the frames (:func:`onnverify.explain.explain_frames`) for ``candidate_class``."""
         from onnverify.explain import explain_frames
 
         return explain_frames(self.frames, times_s=self.sequence.times_s, candidate_class=candidate_class,
@@ -224,7 +252,13 @@ def sequence_from_frames(
     objects seen in frame k at their world positions ``T_k(p)``; where every frame carries
     posteriors over the same classes, a track's label is the argmax of the normalized
     geometric mean of all its posteriors so far (appendix "Semantic Fusion Probability").
-    ``warm_start=True`` starts each fusion from the previous pose instead of RANSAC.
+    Args:
+        frames: the observation frames, each in its own (camera) coordinates.
+        times_s: start time of each frame in seconds, strictly increasing.
+        eps, lam, scale, seed: passed to :func:`onnverify.fusion.fuse`.
+        thresholds, rules, signal: passed to :func:`scene_from_map`.
+        warm_start: start each fusion from the previous pose instead of RANSAC (for small
+            motions between frames).
     """
     frames = tuple(frames)
     if not frames:

@@ -38,7 +38,15 @@ __all__ = ["FusionResult", "LabelConflict", "fuse"]
 
 @dataclass(frozen=True)
 class LabelConflict:
-    """A matched pair whose labels differ, and the label the fused map keeps."""
+    """A matched pair whose labels differ, and the label the fused map keeps.
+
+    Attributes:
+        index_a: object index in map A.
+        index_b: object index in map B.
+        label_a: its label in map A.
+        label_b: its label in map B.
+        fused_label: the label of the fused object (posterior argmax, or ``label_b``).
+    """
 
     index_a: int
     index_b: int
@@ -51,11 +59,21 @@ class LabelConflict:
 class FusionResult:
     """Result of :func:`fuse`: the transform ``T*`` (A's frame -> B's frame), correspondences, fused map.
 
-    ``matches`` is a (k, 2) array of index pairs ``(i, j)`` (object i of A, object j of B);
-    ``match_costs`` their ``||T p_i - q_j||^2 + lam L``. ``objective_history[k]`` is
-    ``J(T_k)`` after round k (round 0 is the initial transform). ``fused`` lists B's objects,
-    matched ones merged with their A partner, then A's unmatched objects moved into B's frame;
-    ``sources[f] = (i, j)`` gives where fused object f came from (-1: absent in that map).
+    Attributes:
+        map_a, map_b: the input maps (A is moved onto B).
+        eps: gating radius of eq:correspondence; lam: weight of eq:label_loss.
+        transform: ``T*``; ``rotation``, ``translation``, ``scale`` are its parts.
+        matches: (k, 2) read-only array of index pairs ``(i, j)`` (object i of A, object j of B).
+        match_costs: their ``||T p_i - q_j||^2 + lam L(c_i, c_j)``.
+        objective_history: ``J(T_k)`` after round k (round 0: the start); never increases.
+        label_conflicts: matched pairs whose labels differ (:class:`LabelConflict`).
+        fused: B's objects, matched ones merged with their A partner (mean position, fused
+            posterior), then A's unmatched objects moved into B's frame.
+        sources: ``sources[f] = (i, j)``, where fused object f came from (-1: absent there).
+        converged: descent stopped because ``J`` stopped decreasing (not at ``max_iter``).
+        n_iter: rounds of descent run.
+        initialization: ``"given"`` (``init=``), ``"ransac"`` or ``"identity"`` (tiny maps).
+        n_hypotheses: RANSAC hypotheses scored (0 unless ``initialization == "ransac"``).
     """
 
     map_a: SemanticMap
@@ -210,11 +228,22 @@ def fuse(
 ) -> FusionResult:
     """Fuse ``map_a`` into ``map_b``: ``T* = argmin_T J(T)`` (eq:fusion_obj, gate eq:correspondence).
 
-    ``eps`` is the gating radius (in map units), ``lam`` the weight of the label loss
-    eq:label_loss; ``scale=True`` fits a similarity instead of a rigid transform. Without
-    ``init`` the start is the best of the label-consistent RANSAC hypotheses (seeded by
-    ``seed``; ``scale_range`` bounds the scale a similarity hypothesis may have); each of the
-    best few is refined and the lowest ``J`` wins. Maps with fewer than 3 objects start from
+    Args:
+        map_a, map_b: the semantic maps (eq:maps), of the same dimension.
+        eps: gating radius in map units (> 0); an unmatched object of A costs ``eps^2``.
+        lam: weight (>= 0) of the label loss eq:label_loss; ``lam >= eps^2`` forbids conflicts.
+        scale: fit a similarity ``s R p + t`` instead of a rigid transform.
+        init: start transform; default: label-consistent RANSAC over point triplets.
+        max_iter: most rounds of descent per start.
+        tolerance: stop when a round lowers ``J`` by at most ``tolerance * max(J, eps^2)``.
+        seed: seed of the RANSAC sampler (results are deterministic for a seed).
+        ransac_samples: triplets of A sampled; ransac_neighbours: a triplet's other two
+            objects are among the first object's ``ransac_neighbours`` nearest neighbours.
+        max_hypotheses: most triplet matches scored (a random subset beyond it).
+        scale_range: ``(min, max)`` scale a similarity hypothesis may have.
+
+    Without ``init`` each of the three best RANSAC hypotheses is refined and the lowest ``J``
+    wins. Maps with fewer than 3 objects start from
     the identity. Posteriors of matched objects fuse by the normalized geometric mean.
     Raises ``FusionError`` for maps of different dimension, ``eps <= 0``, ``lam < 0``, or
     when no hypothesis aligns any label-consistent triplet (pass ``init``).
@@ -268,6 +297,8 @@ def fuse(
     ]
     (T, matches, costs, _J), history, converged = min(runs, key=lambda run: run[0][3])
     fused, sources, conflicts = _fuse_maps(map_a, map_b, T, matches)
+    matches.setflags(write=False)
+    costs.setflags(write=False)
     return FusionResult(
         map_a=map_a, map_b=map_b, eps=eps, lam=lam_f, transform=T, matches=matches, match_costs=costs,
         objective_history=tuple(history), label_conflicts=conflicts, fused=fused, sources=sources,

@@ -130,7 +130,16 @@ class SemanticMap:
         ids: Sequence[str] | None = None,
         name: str = "",
     ) -> SemanticMap:
-        """Build a map from numpy arrays (same validation as the constructor)."""
+        """Build a map from numpy arrays (same validation as the constructor).
+
+        Args:
+            positions: (n, d) object positions, d = 2 or 3.
+            labels: n class names.
+            posteriors: optional (n, K) class posteriors, rows summing to 1.
+            classes: names of the K posterior columns (default: sorted distinct labels).
+            ids: n distinct object ids (default ``o0, o1, ...``).
+            name: a label for reports.
+        """
         return cls(
             positions,
             tuple(labels),
@@ -160,7 +169,10 @@ class SemanticMap:
 
     @classmethod
     def from_dict(cls, data: Any, *, path: str | None = None) -> SemanticMap:
-        """Parse the JSON-ready dictionary; a bad field raises ``SceneFileError`` with its JSON path."""
+        """Parse ``data`` (the JSON-ready dictionary); a bad field raises ``SceneFileError`` with its JSON path.
+
+        ``path`` names the file in messages.
+        """
 
         def fail(field: str, msg: str) -> SceneFileError:
             where = f" in {path}" if path else ""
@@ -222,7 +234,7 @@ class SemanticMap:
 
     @classmethod
     def from_json(cls, path: str | Path) -> SemanticMap:
-        """Read a map from a JSON file (format in the module docstring)."""
+        """Read a map from the JSON file at ``path`` (format in the module docstring)."""
         p = str(path)
         try:
             text = Path(path).read_text(encoding="utf-8")

@@ -53,7 +53,10 @@ def inferred_facts(scene: Scene) -> tuple[tuple[str, ...], ...]:
 
 
 def scene_to_graph(scene: Scene, *, full: bool = True) -> Graph:
-    """The RDF graph of ``scene`` (triples listed in the module docstring); ``scene`` is not changed."""
+    """The RDF graph of ``scene`` (triples listed in the module docstring); ``scene`` is not changed.
+
+    ``full=False`` writes only the semantic view (types and relations) that rules read.
+    """
     if not isinstance(scene, Scene):
         raise OntologyError(f"scene: expected an onnverify Scene, got {type(scene).__name__}", field="scene")
     g = Graph(store="SimpleMemory")  # no named graphs needed; faster to fill than "Memory"
@@ -161,7 +164,9 @@ def write_rdf(scene: Scene, path: str | Path, *, format: str = "turtle") -> Path
 
 
 def read_rdf(path: str | Path, *, format: str | None = None) -> Scene:
-    """Parse an RDF file written by :func:`write_rdf` and rebuild its scene.
+    """Parse the RDF file at ``path`` (written by :func:`write_rdf`) and rebuild its scene.
+
+    ``format`` is an rdflib parser name; default: guessed from the file extension.
 
     Raises ``OntologyError`` naming the file and the parser's reason when it is not parseable.
     """

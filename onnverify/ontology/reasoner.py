@@ -32,7 +32,15 @@ Fact = tuple[str, ...]  # ("Graspable", "cup1") or ("On", "book1", "table1")
 
 @dataclass(frozen=True, order=True)
 class Inference:
-    """One derivation: ``fact`` added by ``rule`` in ``round`` because its body held for ``bindings``."""
+    """One derivation: ``fact`` added by ``rule`` in ``round`` because its body held for ``bindings``.
+
+    Attributes:
+        round: forward-chaining round (1 = derived from the scene's own facts).
+        fact: ``("Graspable", "cup1")`` or ``("On", "book1", "table1")``.
+        rule: name of the rule; source: the rule's ``[source]`` (``"eq:ont_rule_2"``).
+        bindings: ``(("?x", "table1"), ("?y", "book1"))``, sorted by variable.
+        support: the body atoms instantiated with ``bindings`` (the facts that held).
+    """
 
     round: int
     fact: Fact
@@ -54,7 +62,16 @@ def _fmt(fact: Fact) -> str:
 
 @dataclass(frozen=True)
 class InferenceSet:
-    """The inferences of one forward-chaining run to its fixed point (``rounds`` rounds, the last adds nothing)."""
+    """The inferences of one forward-chaining run to its least fixed point.
+
+    Attributes:
+        inferences: every derivation of a new fact, sorted (round, fact, rule); a fact derived
+            by two rules in the same round appears once per rule.
+        rules: the rules applied, in the order given.
+        rounds: rounds run (the last one adds nothing).
+        engine: ``"join"`` or ``"sparql"``.
+        unknown: classes and relations the rules name that the graph lacks (warned about).
+    """
 
     inferences: tuple[Inference, ...]
     rules: tuple[Rule, ...]
@@ -206,6 +223,9 @@ def apply_rules_to_graph(
 ) -> tuple[Graph, InferenceSet]:
     """Forward-chain ``rules`` over a copy of ``graph`` to the least fixed point.
 
+    ``engine`` picks the matcher (``"join"`` or ``"sparql"``, module docstring);
+    ``max_rounds`` guards the loop (a range-restricted rule set always stops earlier).
+
     Returns the closed graph and the :class:`InferenceSet` (every new fact with the rule, the
     variable bindings and the body facts that produced it). ``graph`` is not changed. Rules
     naming classes or relations absent from the graph and from every rule head trigger an
@@ -263,8 +283,8 @@ def apply_rules(
     node id to its inferred classes, ``"facts"`` lists every inferred fact
     (``["CandidateForPickUp", "book1"]``) and ``"inferences"`` each derivation as
     ``{"fact", "rule", "source", "round", "bindings", "support"}``. Rules see the facts of
-    earlier applications, so applying twice adds nothing new. ``known_classes``: as in
-    :func:`apply_rules_to_graph`.
+    earlier applications, so applying twice adds nothing new. ``engine`` and
+    ``known_classes``: as in :func:`apply_rules_to_graph`.
     """
     graph = scene_to_graph(scene, full=False)
     _, result = apply_rules_to_graph(graph, rules, engine=engine, known_classes=known_classes)

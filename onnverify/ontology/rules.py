@@ -66,7 +66,13 @@ class Atom:
 
 @dataclass(frozen=True)
 class Rule:
-    """A Horn rule ``body -> head`` (eq:ont_rule_1 and eq:ont_rule_2 are two)."""
+    """A Horn rule ``body -> head`` (eq:ont_rule_1 and eq:ont_rule_2 are two).
+
+    Attributes:
+        name: unique name; source: where it comes from (``"eq:ont_rule_1"``, free text).
+        body, head: conjunctions of atoms.
+        line, path: where it was read (0 and ``""`` for rules built in code).
+    """
 
     name: str
     body: tuple[Atom, ...]
@@ -187,7 +193,10 @@ def _atoms(line: _Line, stop: str | None) -> tuple[Atom, ...]:
 
 
 def parse_rules(text: str, *, path: str = "<rules>") -> tuple[Rule, ...]:
-    """Parse rules in the file format of the module docstring; raises ``RuleSyntaxError``."""
+    """Parse ``text`` in the rule file format of the module docstring; raises ``RuleSyntaxError``.
+
+    ``path`` names the source in messages and in each rule's ``path``.
+    """
     rules: list[Rule] = []
     names: dict[str, int] = {}
     for lineno, raw in enumerate(text.splitlines(), start=1):
@@ -218,7 +227,7 @@ def parse_rules(text: str, *, path: str = "<rules>") -> tuple[Rule, ...]:
 
 
 def load_rules(path: str | Path) -> tuple[Rule, ...]:
-    """Read and parse a rule file; raises ``RuleSyntaxError`` (file unreadable: ``line`` 0)."""
+    """Read and parse the rule file at ``path``; raises ``RuleSyntaxError`` (file unreadable: ``line`` 0)."""
     p = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
