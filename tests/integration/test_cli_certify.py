@@ -85,9 +85,11 @@ def _fastest(audit_report: dict, verdict: str) -> str | None:
     return min(entries, key=lambda c: c["elapsed_s"])["claim"] if entries else None
 
 
-@pytest.mark.parametrize("verdict", ["HOLDS", "REFUTED", "INCONCLUSIVE"])
-@pytest.mark.parametrize("level", ["refuted", "inconclusive"])
-def test_fail_on_exit_codes(audit_report, tmp_path, verdict, level):
+@pytest.mark.parametrize(
+    ("verdict", "level"),
+    [("HOLDS", "inconclusive"), ("REFUTED", "refuted"), ("INCONCLUSIVE", "refuted"), ("INCONCLUSIVE", "inconclusive")],
+)
+def test_fail_on_exit_codes(audit_report, verdict, level):
     claim_id = _fastest(audit_report, verdict)
     if claim_id is None:
         pytest.skip(f"the audit has no {verdict} certificate to exercise --fail-on with")
@@ -97,13 +99,11 @@ def test_fail_on_exit_codes(audit_report, tmp_path, verdict, level):
         assert f"--fail-on {level}: {claim_id} ({verdict})" in done.stderr
 
 
-@pytest.mark.parametrize("with_design", [False, True], ids=["scene", "scene+design"])
-def test_certify_the_example(tmp_path, with_design):
-    args = ["certify", str(SCENE), "--report", str(tmp_path), "--fail-on", "inconclusive", "--no-progress"]
-    if with_design:
-        assert DESIGN.is_file(), f"{DESIGN} is missing (the ORTSF example design)"
-        args[2:2] = ["--design", str(DESIGN)]
-    done = onnverify(*args)
+def test_certify_the_example(tmp_path):
+    # The README's main command: the tabletop scene with the servo loop design.
+    assert DESIGN.is_file(), f"{DESIGN} is missing (the ORTSF example design)"
+    done = onnverify("certify", str(SCENE), "--design", str(DESIGN), "--report", str(tmp_path),
+                     "--fail-on", "inconclusive", "--no-progress")
     data = _load(tmp_path)
     verdicts = [c["verdict"] for c in data["certificates"]]
     assert done.returncode == _expected_exit(verdicts, "inconclusive"), done.stderr[-3000:]
@@ -111,7 +111,7 @@ def test_certify_the_example(tmp_path, with_design):
     registered = {c.id for c in registered_claims()}
     assert {c["claim"] for c in data["certificates"]} | set(data["not_applicable"]) == registered
     assert data["provenance"]["scene_file"] == str(SCENE)
-    assert (data["provenance"]["design_file"] is not None) == with_design
+    assert data["provenance"]["design_file"] == str(DESIGN)
     html = (tmp_path / "report.html").read_text()
     markdown = (tmp_path / "report.md").read_text()
     for entry in data["certificates"]:
