@@ -32,6 +32,7 @@ import numpy as np
 
 from onnverify.errors import ControlDesignError, UnstableLoopError
 from onnverify.ortsf._internal.loop import ScaledLoop
+from onnverify.ortsf._internal.poly import trim
 from onnverify.ortsf.design import LoopDesign, check_delay
 
 __all__ = ["LoopAnalysis", "analyze_loop", "closed_loop_poles", "scaled_loop"]
@@ -40,8 +41,8 @@ __all__ = ["LoopAnalysis", "analyze_loop", "closed_loop_poles", "scaled_loop"]
 def _part_roots(design: LoopDesign) -> tuple[np.ndarray, np.ndarray]:
     zeros, poles = [], []
     for p in design.parts:
-        num = np.trim_zeros(np.asarray(p.num[0][0], dtype=float), "f")
-        den = np.trim_zeros(np.asarray(p.den[0][0], dtype=float), "f")
+        num = trim(np.asarray(p.num[0][0], dtype=float))
+        den = trim(np.asarray(p.den[0][0], dtype=float))
         zeros.append(np.roots(num) if num.size > 1 else np.zeros(0, dtype=complex))
         poles.append(np.roots(den) if den.size > 1 else np.zeros(0, dtype=complex))
     return np.concatenate(zeros).astype(complex), np.concatenate(poles).astype(complex)
@@ -59,8 +60,8 @@ def scaled_loop(design: LoopDesign) -> ScaledLoop:
 def closed_loop_poles(design: LoopDesign) -> np.ndarray:
     """Roots of ``D(s) + N(s)``: the closed-loop poles at zero delay (uncancelled, so hidden modes show)."""
     num, den = design.open_loop_num, design.open_loop_den
-    char = np.polyadd(den, num)
-    return np.roots(np.trim_zeros(char, "f")) if np.trim_zeros(char, "f").size > 1 else np.zeros(0, dtype=complex)
+    char = trim(np.polyadd(den, num))
+    return np.roots(char) if char.size > 1 else np.zeros(0, dtype=complex)
 
 
 @dataclass(frozen=True)
@@ -148,22 +149,12 @@ def analyze_loop(
     core = scaled_loop(design)
     w0 = core.w0
     tau = dt * w0
-    wc = core.gain_crossovers()
+    wc = core.gain_crossover_frequencies
     phase0 = core.phase0(wc) if wc.size else np.zeros(0)
     design_pm = np.degrees(phase0 + math.pi)
     pm = design_pm - np.degrees(wc * tau)
 
-    poles = closed_loop_poles(design)
-    scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
-    stable0 = bool(np.all(poles.real < -1e-10 * scale)) if poles.size else True
-    nyquist0 = core.rhp_count(0.0, wc)
-    if stable0 != (nyquist0 == 0):
-        margin = float(np.max(poles.real)) if poles.size else 0.0
-        if abs(margin) > 1e-6 * scale:
-            raise ArithmeticError(
-                f"closed-loop poles (max Re = {margin:.3g}) and the Nyquist count ({nyquist0}) disagree at zero delay"
-            )
-        stable0 = False
+    poles, stable0 = _zero_delay(design, core, wc)
     open_poles = core.poles * w0
     rhp = int(np.sum(open_poles.real > 0))
     integrators = int(np.sum(core.poles == 0))
@@ -215,6 +206,26 @@ def analyze_loop(
         stable=stable_at,
         _core=core,
     )
+
+
+def _zero_delay(design: LoopDesign, core: ScaledLoop, wc: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Closed-loop poles at zero delay and stability, cross-checked with the Nyquist count (cached)."""
+    cached = design.__dict__.get("_zero_delay")
+    if cached is not None:
+        return cached
+    poles = closed_loop_poles(design)
+    scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
+    stable0 = bool(np.all(poles.real < -1e-10 * scale)) if poles.size else True
+    nyquist0 = core.rhp_count(0.0, wc)
+    if stable0 != (nyquist0 == 0):
+        margin = float(np.max(poles.real)) if poles.size else 0.0
+        if abs(margin) > 1e-6 * scale:
+            raise ArithmeticError(
+                f"closed-loop poles (max Re = {margin:.3g}) and the Nyquist count ({nyquist0}) disagree at zero delay"
+            )
+        stable0 = False
+    design.__dict__["_zero_delay"] = (poles, stable0)
+    return poles, stable0
 
 
 def _gain_margins(core: ScaledLoop, tau: float, wc: np.ndarray) -> tuple[list[float], float, float, float | None]:

@@ -160,7 +160,7 @@ class LoopDesign:
         """Numerator N of ``L0 = N/D`` (descending), the uncancelled product of the parts' numerators."""
         out = np.ones(1)
         for p in self.parts:
-            out = np.polymul(out, _num_den(p)[0])
+            out = np.convolve(out, _num_den(p)[0])
         return trim(out)
 
     @cached_property
@@ -168,7 +168,7 @@ class LoopDesign:
         """Denominator D of ``L0 = N/D`` (descending), the uncancelled product of the parts' denominators."""
         out = np.ones(1)
         for p in self.parts:
-            out = np.polymul(out, _num_den(p)[1])
+            out = np.convolve(out, _num_den(p)[1])
         return trim(out)
 
     @property

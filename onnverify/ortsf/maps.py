@@ -100,8 +100,8 @@ def _gain_for_crossover(design: LoopDesign, w: float) -> float:
     return 1.0 / abs(complex(L))
 
 
-def _cell_exact(design: LoopDesign) -> tuple[float, bool]:
-    a = analyze_loop(design, allow_unstable=True, gain_margin=False)
+def _cell_exact(design: LoopDesign, delay_s: float | None = None) -> tuple[float, bool]:
+    a = analyze_loop(design, delay_s=delay_s, allow_unstable=True, gain_margin=False)
     if not a.stable_at_zero_delay:
         return (math.nan, bool(a.stable))
     return (a.phase_margin_deg, bool(a.stable))
@@ -130,10 +130,11 @@ def _row(task: tuple[dict[str, Any], str, str, float, tuple[float, ...], float, 
     else:
         gain, kc = 1.0, value
     controller = _scaled(design, gain)
+    direct = LoopDesign(design.plant, controller, None)  # one rational loop for the whole row
     out = []
     for dt in delays:
         if method == "direct":
-            out.append(_cell_exact(LoopDesign(design.plant, controller, None, delay_s=dt)))
+            out.append(_cell_exact(direct, dt))
         elif method == "ortsf":
             comp = ortsf_compensator(dt, kc).transfer_function if dt > 0 else None
             out.append(_cell_exact(LoopDesign(design.plant, controller, comp, delay_s=dt)))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.polynomial import polynomial as P
@@ -19,9 +20,13 @@ from scipy.optimize import brentq
 
 from onnverify.errors import ControlDesignError
 from onnverify.ortsf._internal.poly import (
+    _trim_high,
     abs2_on_axis,
     factor_phase,
     factor_phase_limit,
+    padd,
+    pder,
+    pval,
     positive_real_roots,
     re_derivative_product,
 )
@@ -82,7 +87,7 @@ class ScaledLoop:
     # -- evaluations ----------------------------------------------------------------------
     def L0(self, w: np.ndarray | float) -> np.ndarray:
         s = 1j * np.asarray(w, dtype=float)
-        return P.polyval(s, self.num) / P.polyval(s, self.den)
+        return pval(s, self.num) / pval(s, self.den)
 
     def L(self, w: np.ndarray | float, tau: float) -> np.ndarray:
         w = np.asarray(w, dtype=float)
@@ -117,11 +122,31 @@ class ScaledLoop:
         return abs(self.num[-1] / self.den[-1]) if self.biproper else 0.0
 
     # -- crossovers ------------------------------------------------------------------------
+    @cached_property
+    def _abs2(self) -> tuple[np.ndarray, np.ndarray]:
+        return abs2_on_axis(self.num), abs2_on_axis(self.den)
+
+    @cached_property
+    def _phase_poly(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(Q0, |N|^2 |D|^2)`` with ``phi'(w) |N|^2 |D|^2 = Q0(w) - tau |N|^2 |D|^2``."""
+        a, b = self._abs2
+        q0 = padd(np.convolve(re_derivative_product(self.num), b), -np.convolve(re_derivative_product(self.den), a))
+        return q0, np.convolve(a, b)
+
+    @cached_property
+    def _derivatives(self) -> tuple[np.ndarray, np.ndarray]:
+        return pder(self.num), pder(self.den)
+
+    @cached_property
+    def gain_crossover_frequencies(self) -> np.ndarray:
+        return self.gain_crossovers()
+
     def gain_crossovers(self) -> np.ndarray:
         """Every w > 0 with |N(jw)| = |D(jw)|, from the roots of |N|^2 - |D|^2 in x = w^2."""
-        m = P.polysub(abs2_on_axis(self.num), abs2_on_axis(self.den))
-        m = np.trim_zeros(m, "b")
-        scale = max(np.max(np.abs(abs2_on_axis(self.den))), 1e-300)
+        a, b = self._abs2
+        m = padd(a, -b)
+        m = _trim_high(m)
+        scale = max(np.max(np.abs(b)), 1e-300)
         if m.size == 0 or np.max(np.abs(m)) <= 1e-13 * scale:
             raise ControlDesignError("open loop: |L(jw)| = 1 at every frequency (an all-pass loop); margins are undefined", field="open_loop")
         even = m[0::2]  # |N|^2 - |D|^2 is even in w
@@ -138,39 +163,36 @@ class ScaledLoop:
 
     def _log_gain(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         s = 1j * w
-        n, d = P.polyval(s, self.num), P.polyval(s, self.den)
-        dn = P.polyval(s, P.polyder(self.num)) if self.num.size > 1 else np.zeros_like(s)
-        dd = P.polyval(s, P.polyder(self.den)) if self.den.size > 1 else np.zeros_like(s)
+        n, d = pval(s, self.num), pval(s, self.den)
+        pn, pd = self._derivatives
+        dn, dd = pval(s, pn), pval(s, pd)
         g = np.log(np.abs(n)) - np.log(np.abs(d))
         dg = -np.imag(dn / n) + np.imag(dd / d)
         return g, dg
 
     def phase_critical_points(self, tau: float) -> np.ndarray:
         """Roots of phi'(w) = 0 with phi(w) = arg L0(jw) - w tau: a polynomial equation."""
-        a, b = abs2_on_axis(self.num), abs2_on_axis(self.den)
-        q = P.polysub(P.polymul(re_derivative_product(self.num), b), P.polymul(re_derivative_product(self.den), a))
-        if tau > 0:
-            q = P.polysub(q, tau * P.polymul(a, b))
-        return self._refined_roots(q)
+        q0, ab = self._phase_poly
+        return self._refined_roots(padd(q0, -tau * ab) if tau > 0 else q0)
 
     def magnitude_critical_points(self) -> np.ndarray:
         """Roots of d/dw (|N|^2/|D|^2) = 0."""
-        a, b = abs2_on_axis(self.num), abs2_on_axis(self.den)
-        q = P.polysub(P.polymul(P.polyder(a), b), P.polymul(a, P.polyder(b))) if a.size > 1 or b.size > 1 else np.zeros(1)
+        a, b = self._abs2
+        q = padd(np.convolve(pder(a), b), -np.convolve(a, pder(b))) if a.size > 1 or b.size > 1 else np.zeros(1)
         return self._refined_roots(q)
 
     @staticmethod
     def _refined_roots(q: np.ndarray) -> np.ndarray:
-        q = np.trim_zeros(np.asarray(q, dtype=float), "b")
+        q = _trim_high(np.asarray(q, dtype=float))
         if q.size <= 1 or not np.any(q):
             return np.zeros(0)
         q = q / np.max(np.abs(q))
         w = positive_real_roots(q)
-        dq = P.polyder(q)
+        dq = pder(q)
         for _ in range(3):
-            d = P.polyval(w, dq)
+            d = pval(w, dq)
             ok = np.abs(d) > 1e-300
-            w = np.where(ok, w - P.polyval(w, q) / np.where(ok, d, 1.0), w)
+            w = np.where(ok, w - pval(w, q) / np.where(ok, d, 1.0), w)
         return _dedupe(w[np.isfinite(w) & (w > 0)])
 
     # -- phase crossovers of the delayed loop -------------------------------------------------
@@ -236,8 +258,8 @@ class ScaledLoop:
         """
         if self.biproper and tau > 0 and self.high_frequency_gain >= 1.0 - 1e-12:
             return math.inf
-        chi0 = P.polyval(0.0, self.den) + P.polyval(0.0, self.num)
-        if abs(chi0) <= 1e-13 * max(abs(P.polyval(0.0, self.num)), abs(P.polyval(0.0, self.den)), 1e-300) or chi0 == 0:
+        chi0 = pval(0.0, self.den) + pval(0.0, self.num)
+        if abs(chi0) <= 1e-13 * max(abs(pval(0.0, self.num)), abs(pval(0.0, self.den)), 1e-300) or chi0 == 0:
             return 0.5  # a closed-loop root at s = 0 for every delay
         eps = 1e-9 / max(1.0, tau)
         if crossovers.size and np.any(np.abs(np.mod(self.phase(crossovers, tau) + math.pi + math.pi, TWO_PI) - math.pi) < 1e-10):

@@ -13,7 +13,11 @@ import numpy as np
 from numpy.polynomial import polynomial as P
 
 __all__ = [
+    "_trim_high",
     "abs2_on_axis",
+    "padd",
+    "pder",
+    "pval",
     "ascending",
     "factor_phase",
     "factor_phase_limit",
@@ -22,6 +26,35 @@ __all__ = [
     "re_derivative_product",
     "trim",
 ]
+
+
+def _trim_high(a: np.ndarray) -> np.ndarray:
+    """Drop the highest-power zeros of an ascending array (cheaper than np.trim_zeros)."""
+    nz = np.flatnonzero(a)
+    return a[: nz[-1] + 1] if nz.size else a[:0]
+
+
+def pval(x: np.ndarray | float | complex, asc: np.ndarray) -> np.ndarray:
+    """Evaluate an ascending polynomial at ``x`` (vectorized; no Python-level Horner loop)."""
+    x = np.asarray(x)
+    if asc.size == 1:
+        return np.full(x.shape, asc[0], dtype=np.result_type(x, asc))
+    powers = x[..., None] ** np.arange(asc.size)
+    return powers @ asc
+
+
+def padd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Sum of two ascending coefficient arrays (numpy.polynomial's polyadd without its overhead)."""
+    if a.size < b.size:
+        a, b = b, a
+    out = a.copy()
+    out[: b.size] += b
+    return out
+
+
+def pder(a: np.ndarray) -> np.ndarray:
+    """Derivative of an ascending coefficient array."""
+    return a[1:] * np.arange(1, a.size) if a.size > 1 else np.zeros(1, dtype=a.dtype)
 
 
 def trim(coefficients: np.ndarray) -> np.ndarray:
@@ -44,7 +77,7 @@ def on_axis(asc: np.ndarray) -> np.ndarray:
 def abs2_on_axis(asc: np.ndarray) -> np.ndarray:
     """Ascending real coefficients (in w) of |p(j w)|^2 = p(jw) p(-jw)."""
     c = on_axis(asc)
-    return P.polymul(c, np.conj(c)).real
+    return np.convolve(c, np.conj(c)).real
 
 
 def re_derivative_product(asc: np.ndarray) -> np.ndarray:
@@ -53,8 +86,8 @@ def re_derivative_product(asc: np.ndarray) -> np.ndarray:
     ``d/dw arg p(jw) = Re(p'(jw) conj p(jw)) / |p(jw)|^2`` (because d/dw p(jw) = j p'(jw)).
     """
     c = on_axis(asc)
-    d = on_axis(P.polyder(asc)) if asc.size > 1 else np.zeros(1, dtype=complex)
-    return P.polymul(d, np.conj(c)).real
+    d = on_axis(pder(asc)) if asc.size > 1 else np.zeros(1, dtype=complex)
+    return np.convolve(d, np.conj(c)).real
 
 
 def positive_real_roots(asc: np.ndarray, *, imag_tol: float = 1e-6) -> np.ndarray:
@@ -63,7 +96,7 @@ def positive_real_roots(asc: np.ndarray, *, imag_tol: float = 1e-6) -> np.ndarra
     Near-real roots are kept (|Im| <= imag_tol * max(1, |root|)) so that a double root split
     by rounding into a complex pair is not lost; callers refine and verify each candidate.
     """
-    a = np.trim_zeros(np.asarray(asc, dtype=float), "b")
+    a = _trim_high(np.asarray(asc, dtype=float))
     if a.size <= 1:
         return np.zeros(0)
     a = a / np.max(np.abs(a))
