@@ -109,8 +109,9 @@ class FusionResult:
 
     @property
     def objective(self) -> float:
-        """Final value ``J(T*)``."""
-        return self.objective_history[-1]
+        """``J(T*)``: the smallest value of the history (the last one, unless rounding made the
+        final round's value larger by a few ulps; ``T*`` is the transform that attained it)."""
+        return min(self.objective_history)
 
 
 def _check_positive(name: str, value: float) -> float:
