@@ -14,7 +14,7 @@ import hashlib
 import os
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -93,6 +93,16 @@ class CertificateSet:
                 f"fail_on={fail_on!r}: expected one of {sorted(FAIL_ON)} or None", field="fail_on"
             ) from None
         return tuple(c for c in self.certificates if c.verdict in verdicts)
+
+    def with_explanation(self, trace: Any) -> CertificateSet:
+        """This set with an explainability trace attached (an ``onnverify.explain``
+        ``ReasoningTrace`` or ``FrameExplanation``, or its ``to_dict()``), which the reports render."""
+        data = trace.to_dict() if hasattr(trace, "to_dict") else trace
+        if not isinstance(data, Mapping):
+            raise CertificateError(
+                f"trace: expected an onnverify.explain trace or a mapping, got {type(trace).__name__}", field="trace"
+            )
+        return replace(self, explanation=dict(data))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form written to ``report.json`` (schema :data:`REPORT_SCHEMA`)."""

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from certificates._internal.explanation import explanation_blocks
 from certificates.certify import REPORT_SCHEMA, CertificateSet
 from certificates.core import Certificate
 from certificates.errors import CertificateError, ReportError
@@ -265,8 +266,17 @@ def render_markdown(value: CertificateSet | Certificate | Iterable[Certificate])
         out += [f"Not applicable to this input: {', '.join(e(i) for i in cset.not_applicable)}.", ""]
     for cert in cset.certificates:
         out += _md_certificate(cert)
-    if cset.explanation is not None:
-        out += ["## Explanation trace", "", *_fenced(_compact_json(cset.explanation)), ""]
+    blocks = explanation_blocks(_jsonable(cset.explanation) if cset.explanation is not None else None)
+    if blocks:
+        out += ["## Explanation trace", ""]
+        for block in blocks:
+            out += [f"### {e(block['title'])}", ""]
+            if block["columns"]:
+                out += _md_table([e(c, cell=True) for c in block["columns"]],
+                                 [[e(v, cell=True) for v in row] for row in block["rows"]])
+            else:
+                out.append(e(block["text"]))
+            out.append("")
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -287,24 +297,6 @@ def _plot_views(cert: Certificate) -> list[dict[str, Any]]:
         except Exception as err:  # noqa: BLE001 - a plot that matplotlib cannot draw must not lose the report
             views.append({"title": title, "png_base64": None, "error": f"{type(err).__name__}: {err}"})
     return views
-
-
-def _explanation_view(explanation: Mapping[str, Any] | None) -> list[dict[str, Any]]:
-    """Each entry of the trace as a table (a list of records) or as JSON text."""
-    if explanation is None:
-        return []
-    blocks = []
-    for key, value in explanation.items():
-        if isinstance(value, list) and value and all(isinstance(v, Mapping) for v in value):
-            columns = list(dict.fromkeys(k for row in value for k in row))
-            rows = [[fmt_number(row.get(c)) if isinstance(row.get(c), float) else
-                     (json.dumps(_jsonable(row.get(c))) if isinstance(row.get(c), (Mapping, list)) else str(row.get(c, "")))
-                     for c in columns] for row in value]
-            blocks.append({"title": str(key), "columns": [str(c) for c in columns], "rows": rows, "text": None})
-        else:
-            blocks.append({"title": str(key), "columns": None, "rows": None,
-                           "text": value if isinstance(value, str) else _compact_json(value)})
-    return blocks
 
 
 def _certificate_view(cert: Certificate, index: int) -> dict[str, Any]:
@@ -366,7 +358,7 @@ def render_html(value: CertificateSet | Certificate | Iterable[Certificate]) -> 
         summary=[{"verdict": v, "count": n, "colour": VERDICT_COLOURS[v]} for v, n in cset.summary.items()],
         certificates=[_certificate_view(c, i) for i, c in enumerate(cset.certificates)],
         not_applicable=list(cset.not_applicable),
-        explanation=_explanation_view(cset.explanation),
+        explanation=explanation_blocks(_jsonable(cset.explanation) if cset.explanation is not None else None),
         versions=sorted(versions.items()),
     )
 

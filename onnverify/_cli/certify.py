@@ -17,6 +17,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--design", metavar="DESIGN.json", help="loop design file (ORTSF)")
     parser.add_argument("--claims", nargs="+", metavar="ID", help="only these claim ids (default: all that apply)")
     parser.add_argument("--list-claims", action="store_true", help="list the registered claims and exit")
+    parser.add_argument(
+        "--explain",
+        action="store_true",
+        help="add the explainability trace E(S) = (A, R) of the scene (the paper's ontology rules) to the report",
+    )
     from certificates._internal.cli import add_common_options, add_parallel_options
 
     add_common_options(parser)
@@ -46,4 +51,14 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         progress=not args.no_progress,
     )
+    if args.explain:
+        if args.scene is None:
+            from certificates.errors import CertificateError
+
+            raise CertificateError("--explain needs SCENE.json (the trace is of the scene)", field="scene")
+        from onnverify.explain import explain
+        from onnverify.ontology import apply_rules
+        from onnverify.scene import Scene
+
+        cset = cset.with_explanation(explain(apply_rules(Scene.from_file(args.scene))))
     return common.finish(cset, args)

@@ -103,7 +103,7 @@ def test_certify_the_example(tmp_path):
     # The README's main command: the tabletop scene with the servo loop design.
     assert DESIGN.is_file(), f"{DESIGN} is missing (the ORTSF example design)"
     done = onnverify("certify", str(SCENE), "--design", str(DESIGN), "--report", str(tmp_path),
-                     "--fail-on", "inconclusive", "--no-progress")
+                     "--fail-on", "inconclusive", "--explain", "--no-progress")
     data = _load(tmp_path)
     verdicts = [c["verdict"] for c in data["certificates"]]
     assert done.returncode == _expected_exit(verdicts, "inconclusive"), done.stderr[-3000:]
@@ -117,6 +117,9 @@ def test_certify_the_example(tmp_path):
     for entry in data["certificates"]:
         assert entry["claim"] in html
         assert f"**{entry['verdict']}**" in markdown
+    # --explain: the ontology trace of the scene rides along in every format.
+    assert data["explanation"]["action"]["class"] == "CandidateForPickUp"
+    assert "Explanation trace" in html and "## Explanation trace" in markdown
 
 
 def test_search_cli_writes_a_replayable_report(audit_report, tmp_path):

@@ -13,7 +13,7 @@ import pytest
 
 from certificates import Assumption, Certificate, Quantity, Rigor, SolveRecord, Verdict
 from certificates.certify import REPORT_SCHEMA, CertificateSet
-from certificates.errors import ReportError
+from certificates.errors import CertificateError, ReportError
 from certificates.plots import PLOT_TYPES, render_png
 from certificates.report import md_escape, render_html, render_json, render_markdown, write_report
 
@@ -234,3 +234,24 @@ def test_plot_types_are_the_guides():
 def test_bad_plots(plot, match):
     with pytest.raises(ReportError, match=match):
         render_png(plot)
+
+
+def test_a_real_explanation_trace_is_rendered():
+    from onnverify.explain import explain
+    from onnverify.fusion import SemanticMap
+    from onnverify.observations import scene_from_map
+    from onnverify.ontology import PAPER_RULES
+
+    semantic_map = SemanticMap([[0, 0, 0.7], [0.05, 0.0, 0.76], [0.2, 0.1, 0.75]], ("Table", "Book", "Cup"),
+                               ids=("table", "book", "cup"))
+    trace = explain(scene_from_map(semantic_map, rules=PAPER_RULES), frame=2)
+    cset = CertificateSet(certificates=(make_certificate(artifacts={}),)).with_explanation(trace)
+    assert cset.explanation == trace.to_dict()
+    page, md = render_html(cset), render_markdown(cset)
+    for text in (page, md):
+        assert "Action set A (CandidateForPickUp): book" in text
+        assert "book\\_on\\_table\\_candidate" in text or "book_on_table_candidate" in text
+    assert "Why each object is in A" in page
+    assert json.loads(render_json(cset))["explanation"]["frame"] == 2
+    with pytest.raises(CertificateError, match="trace: expected"):
+        cset.with_explanation(3)
