@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -92,16 +92,21 @@ class ConnectionProgram:
     L_conn: sp.csc_array
     b: np.ndarray
     kind: str = "connection"
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def objective(self, f: np.ndarray) -> float:
         """``Phi(f) = 1/2 sum w_ij ||T_ij f_j - f_i - r_ij||^2``; ``f`` is ``(n, d)`` or flat."""
         res = self.D @ np.asarray(f, dtype=float).reshape(-1) - self.r
-        return float(0.5 * res @ (self.w * res))
+        return float(0.5 * np.sum(self.w * res * res))
 
     def kkt_matrix(self) -> sp.csc_array:
-        """``[[L_conn, A'], [A, 0]]`` (eq:augmented_system)."""
-        A = sp.csc_array(self.scene.anchors[0])
-        return sp.bmat([[self.L_conn, A.T], [A, None]], format="csc")
+        """``[[L_conn, A'], [A, 0]]`` (eq:augmented_system), assembled once per program."""
+        K = self._cache.get("kkt")
+        if K is None:
+            A = sp.csc_array(self.scene.anchors[0])
+            K = sp.bmat([[self.L_conn, A.T], [A, None]], format="csc")
+            self._cache["kkt"] = K
+        return K
 
     def diagnostics(self, *, rank_tolerance: float = 1e-9) -> ConnectionDiagnostics:
         """Compute :class:`ConnectionDiagnostics` (see :func:`connection_diagnostics`)."""

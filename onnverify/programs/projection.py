@@ -38,7 +38,7 @@ class ProjectionProgram(EqualityProgramMixin):
     def objective(self, x: np.ndarray) -> float:
         """``1/2 ||x - x_hat||_W^2``."""
         r = np.asarray(x) - self.scene.x_hat
-        return float(0.5 * r @ (self.weights * r))
+        return float(0.5 * np.sum(self.weights * r * r))
 
     def closed_form(self) -> np.ndarray:
         """``x_hat - W^-1 C'(C W^-1 C')^-1 (C x_hat - tau)``, densely (small scenes, tests)."""
