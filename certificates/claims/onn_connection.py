@@ -153,9 +153,16 @@ def canonical_connection_scene(*, angle_deg: float = 90.0) -> Any:
     )
 
 
+def sp_csr(A: np.ndarray) -> Any:
+    import scipy.sparse as sp
+
+    return sp.csr_array(A)
+
+
 def connection_inputs() -> Any:
-    """Hypothesis strategy: small connected scenes with d = 2 rotation (or scaled-rotation)
-    transforms, random offsets, default anchors, and a random gauge and f."""
+    """Hypothesis strategy: small connected scenes with d = 2 rotation transforms, random offsets,
+    weights 1 or 0.05, anchors pinning node 0 or tying node 0 to node 1 (full row rank, but
+    blind to a trivial-holonomy kernel), and a random gauge and f."""
     from hypothesis import strategies as st
 
     @st.composite
@@ -169,12 +176,25 @@ def connection_inputs() -> Any:
         extra = draw(st.lists(st.sampled_from(pairs), unique=True, max_size=2)) if pairs else []
         edges += [(ids[i], ids[j]) for i, j in extra]
         m = len(edges)
-        angles = draw(st.lists(st.sampled_from([0.0, 0.0, 30.0, 90.0, 180.0]), min_size=m, max_size=m))
-        T = [[[math.cos(math.radians(a)), -math.sin(math.radians(a))],
-              [math.sin(math.radians(a)), math.cos(math.radians(a))]] for a in angles]
+        angles = draw(st.lists(st.sampled_from([0.0, 0.0, 0.0, 30.0, 90.0, 180.0]), min_size=m, max_size=m))
+        # Rounded so that multiples of 90 degrees are exact (a trivial holonomy is then exactly I).
+        c_s = [(round(math.cos(math.radians(a)), 12), round(math.sin(math.radians(a)), 12)) for a in angles]
+        T = [[[c, -s], [s, c]] for c, s in c_s]
         num = st.floats(-2, 2, allow_nan=False, width=32)
         offsets = draw(st.lists(st.lists(num, min_size=2, max_size=2), min_size=m, max_size=m))
-        scene = Scene(node_ids=ids, edges=edges, transforms=T, offsets=offsets)
+        weight = draw(st.sampled_from([1.0, 1.0, 0.05]))
+        anchors = None
+        if draw(st.booleans()):
+            # f_0 - f_1 = 0: full row rank d, and it annihilates ker L_conn when the holonomy is trivial.
+            A = np.zeros((2, 2 * n))
+            A[:, :2], A[:, 2:4] = weight * np.eye(2), -weight * np.eye(2)
+            anchors = (sp_csr(A), np.zeros(2))
+        else:
+            A = np.zeros((2, 2 * n))
+            A[:, :2] = weight * np.eye(2)
+            anchors = (sp_csr(A), np.zeros(2))
+        scene = Scene(node_ids=ids, edges=edges, transforms=T, offsets=offsets, edge_weights=[weight] * m,
+                      anchors=anchors)
         g = draw(st.lists(st.lists(st.lists(st.floats(-2, 2, width=32), min_size=2, max_size=2),
                                    min_size=2, max_size=2), min_size=n, max_size=n))
         g = [np.array(gi) + 3 * np.eye(2) for gi in g]  # diagonally dominant: invertible

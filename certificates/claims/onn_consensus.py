@@ -340,9 +340,9 @@ def canonical_scene() -> Any:
     )
 
 
-def consensus_inputs(*, with_eta: bool = True) -> Any:
-    """Hypothesis strategy: small connected scenes with random weights and signals, and a step
-    anywhere in (0, 2/(L + ||L1||))."""
+def consensus_inputs(*, with_eta: bool = True, min_cycles: int = 0) -> Any:
+    """Hypothesis strategy: small connected scenes (at least ``min_cycles`` independent cycles)
+    with random weights and signals, and a step anywhere in (0, 2/(L + ||L1||))."""
     from hypothesis import strategies as st
 
     @st.composite
@@ -353,7 +353,8 @@ def consensus_inputs(*, with_eta: bool = True) -> Any:
         ids = [f"v{i}" for i in range(n)]
         edges = [(ids[i], ids[i + 1]) for i in range(n - 1)]
         pairs = [(i, j) for i in range(n) for j in range(i + 2, n)]
-        extra = draw(st.lists(st.sampled_from(pairs), unique=True, max_size=3)) if pairs else []
+        extra = draw(st.lists(st.sampled_from(pairs), unique=True, min_size=min(min_cycles, len(pairs)),
+                              max_size=3)) if pairs else []
         edges += [(ids[i], ids[j]) for i, j in extra]
         m = len(edges)
         num = st.floats(-3, 3, allow_nan=False, width=32)

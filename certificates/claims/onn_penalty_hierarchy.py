@@ -110,9 +110,9 @@ class _T5Base(Claim):
 
         from certificates.claims.onn_consensus import consensus_inputs
 
-        return st.builds(lambda c, r: PenaltyInput(c.scene, rho_star=r),
-                         consensus_inputs(with_eta=False).filter(lambda c: c.scene.n_constraints > 0),
-                         st.none() | st.floats(0.05, 20))
+        # The theorem's threshold is the tight one (rho_star=None): a user's guess below it would
+        # "refute" the guess, not the theorem.
+        return consensus_inputs(with_eta=False, min_cycles=1).map(lambda c: PenaltyInput(c.scene))
 
 
 @certificates.register
@@ -240,6 +240,25 @@ class Infeasible(_T5Base):
 
     def canonical_input(self) -> PenaltyInput:
         return PenaltyInput(inconsistent_scene())
+
+    def strategy(self) -> Any:
+        """Small scenes whose first fundamental cycle is constrained twice, to tau_0 and
+        tau_0 + offset (inconsistent unless offset = 0)."""
+        from hypothesis import strategies as st
+
+        from certificates.claims.onn_consensus import consensus_inputs
+
+        def duplicate(c: Any, offset: float) -> PenaltyInput:
+            scene = c.scene
+            C = common.dense(scene.C)
+            tau = np.asarray(scene.tau, dtype=float)
+            import scipy.sparse as sp
+
+            return PenaltyInput(scene.replace_constraints(sp.csr_array(np.vstack([C, C[:1]])),
+                                                          np.concatenate([tau, tau[:1] + offset])))
+
+        return st.builds(duplicate, consensus_inputs(with_eta=False, min_cycles=1),
+                         st.floats(0.1, 3.0) | st.floats(-3.0, -0.1))
 
     def from_user(self, scene: Any = None, design: Any = None) -> PenaltyInput | None:
         if scene is None or getattr(scene, "n_constraints", 0) == 0:

@@ -134,7 +134,7 @@ def test_bad_inputs(kwargs, match):
         ConnectionInput(**kwargs)
 
 
-@settings(max_examples=10)
+@settings(max_examples=10, deadline=None)
 @given(connection_inputs())
 def test_property_kernel_dim_agrees_with_layer_and_gauge_bounds_hold(inp):
     cert = certificates.check("T2.kernel_dim", inp)

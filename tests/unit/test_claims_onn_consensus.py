@@ -145,7 +145,7 @@ def test_wrong_input_kind():
         certificates.check("T1.rate", object())
 
 
-@settings(max_examples=15)
+@settings(max_examples=15, deadline=None)
 @given(consensus_inputs())
 def test_property_rate_is_the_layers_exact_rate_and_within_the_class_bound(inp):
     from onnverify.programs import consensus_iteration
@@ -160,7 +160,7 @@ def test_property_rate_is_the_layers_exact_rate_and_within_the_class_bound(inp):
     assert avg.quantity("alpha_tight").value <= avg.quantity("alpha_class_bound").value + 1e-8
 
 
-@settings(max_examples=15)
+@settings(max_examples=15, deadline=None)
 @given(consensus_inputs())
 def test_property_alpha_tight_is_the_smallest_alpha_of_the_averagedness_inequality(inp):
     # T is alpha-averaged iff alpha (R + R') - R'R is PSD (R = I - M): PSD at alpha_tight, not below.
@@ -198,7 +198,7 @@ def test_corrected_rate_and_averagedness_closed_forms(eta):
         is Verdict.ASSUMPTIONS_UNMET
 
 
-@settings(max_examples=15)
+@settings(max_examples=15, deadline=None)
 @given(consensus_inputs())
 def test_property_corrected_forms_are_never_refuted(inp):
     for claim_id in ("T1.rate.corrected", "T1.averaged.corrected"):

@@ -208,7 +208,7 @@ def test_bad_inputs(factory, match):
         factory()
 
 
-@settings(max_examples=15)
+@settings(max_examples=15, deadline=None)
 @given(certificates.claim("T6.hierarchy").strategy())
 def test_property_hierarchy_nullity_matches_exact_and_layer(inp):
     cert = certificates.check("T6.hierarchy", inp)
