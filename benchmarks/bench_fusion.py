@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from onnverify.errors import OntologyWarning
 from onnverify.fusion import RigidTransform, SemanticMap, fuse
-from onnverify.ontology import PAPER_RULES, apply_rules_to_graph, parse_rules, scene_to_graph
+from onnverify.ontology import PAPER_RULES, apply_rules, apply_rules_to_graph, parse_rules, scene_to_graph
 from onnverify.scene import Scene
 
 CHAINED = parse_rules(
@@ -100,6 +100,10 @@ def main() -> None:
             assert inf_s.inferences == inf.inferences
             rows.append((f"{name} to fixed point, {len(g):,} triples", t_join, "rdflib SPARQL engine, same rules", t_sparql,
                          f"{len(inf)} new facts, {inf.rounds} rounds"))
+        t_scene, (_, inf) = timed(lambda: apply_rules(scene, PAPER_RULES), args.repeat)
+        t_scene_s, _ = timed(lambda: apply_rules(scene, PAPER_RULES, engine="sparql"), 1)
+        rows.append(("apply_rules(scene), paper rules, end to end (RDF export + chaining + new scene)", t_scene,
+                     "the same with engine='sparql'", t_scene_s, f"{len(inf)} new facts"))
 
     print("\n| task | time (s) | reference | reference (s) | ratio | notes |")
     print("|---|---|---|---|---|---|")
