@@ -35,10 +35,10 @@ def _as_diagram(d: Any, field: str) -> np.ndarray:
         raise InvalidValueError(f"{field}[{k}]: NaN in a persistence diagram", field=field, index=k)
     if not np.isfinite(arr[:, 0]).all():
         k = int(np.flatnonzero(~np.isfinite(arr[:, 0]))[0])
-        raise InvalidValueError(f"{field}[{k}]: birth must be finite, got {arr[k, 0]!r}", field=field, index=k)
+        raise InvalidValueError(f"{field}[{k}]: birth must be finite, got {float(arr[k, 0])!r}", field=field, index=k)
     if (arr[:, 1] < arr[:, 0]).any() or (arr[:, 1] == -np.inf).any():
         k = int(np.flatnonzero(arr[:, 1] < arr[:, 0])[0])
-        raise InvalidValueError(f"{field}[{k}]: death {arr[k, 1]!r} < birth {arr[k, 0]!r}", field=field, index=k)
+        raise InvalidValueError(f"{field}[{k}]: death {float(arr[k, 1])!r} < birth {float(arr[k, 0])!r}", field=field, index=k)
     return arr[arr[:, 1] != arr[:, 0]]
 
 

@@ -9,6 +9,7 @@ Laplacian (one vertex removed), never with a dense pseudo-inverse.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -47,8 +48,8 @@ def algebraic_connectivity(edges: Any, edge_weight: Any = None, *, n_nodes: int 
                            tolerance: float = 1e-10) -> float:
     """``lambda_2(L)``, the algebraic connectivity; 0 for a disconnected graph or n < 2.
 
-    Dense ``eigvalsh`` up to 2000 vertices; above, LOBPCG on ``L`` deflated by the constant
-    vector, checked by its own residual ``||L v - lambda v||`` (an inaccurate answer raises).
+    Dense ``eigvalsh`` up to 2000 vertices; above, LOBPCG deflated by the constant vector, and
+    shift-invert Lanczos where LOBPCG does not reach the tolerance; checked by its own residual ``||L v - lambda v||`` (an inaccurate answer raises).
     """
     lap = laplacian(edges, edge_weight, n_nodes=n_nodes)
     n = lap.shape[0]
@@ -59,17 +60,29 @@ def algebraic_connectivity(edges: Any, edge_weight: Any = None, *, n_nodes: int 
         return 0.0
     if n <= _DENSE_LIMIT:
         return float(np.linalg.eigvalsh(lap.toarray())[1])
-    rng = np.random.default_rng(0)
-    x = rng.standard_normal((n, 1))
-    ones = np.ones((n, 1)) / np.sqrt(n)
-    vals, vecs = spla.lobpcg(lap, x, Y=ones, largest=False, tol=tolerance, maxiter=2000)
-    lam = float(vals[0])
-    v = vecs[:, 0]
-    res = np.linalg.norm(lap @ v - lam * v) / max(np.linalg.norm(v), 1e-300)
-    scale = spla.norm(lap, 1)
-    if not np.isfinite(lam) or res > 1e3 * tolerance * max(scale, 1.0):
-        raise SingularSystemError(f"algebraic_connectivity: LOBPCG did not converge (residual {res:.3g})",
-                                  field="edges", residual=res)
+    scale = float(np.abs(lap.diagonal()).max())
+
+    def residual(lam: float, v: np.ndarray) -> float:
+        return float(np.linalg.norm(lap @ v - lam * v) / max(np.linalg.norm(v), 1e-300))
+
+    # LOBPCG deflated by the constant vector is fast on well-connected graphs ...
+    x = np.random.default_rng(0).standard_normal((n, 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        vals, vecs = spla.lobpcg(lap, x, Y=np.ones((n, 1)), largest=False, tol=tolerance, maxiter=500)
+    lam, v = float(vals[0]), vecs[:, 0]
+    accurate = 1e3 * tolerance * max(scale, 1.0)
+    if np.isfinite(lam) and residual(lam, v) <= accurate and lam > 1e3 * accurate:
+        return lam
+    # ... and shift-invert Lanczos about a negative shift (L - sigma I is positive definite, the two
+    # eigenvalues nearest sigma are 0 and lambda_2) handles path-like graphs with tiny lambda_2.
+    vals, vecs = spla.eigsh(lap, k=2, sigma=-1e-3 * scale, which="LM", tol=tolerance)
+    k = int(np.argmax(vals))
+    lam, v = float(vals[k]), vecs[:, k]
+    res = residual(lam, v)
+    if not np.isfinite(lam) or res > accurate:
+        raise SingularSystemError(f"algebraic_connectivity: the sparse eigensolver did not converge "
+                                  f"(residual {res:.3g})", field="edges", residual=res)
     return lam
 
 

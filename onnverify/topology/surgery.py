@@ -5,8 +5,8 @@ A cycle of the bare graph never dies (no 2-simplices), so persistence is compute
 **clique complex up to dimension 2** of the filtration ``f_t`` (eq:filtration_function, vertex
 convention ``"zero"``): a cycle dies when triangles fill it. Only finite, non-zero bars can be
 unstable. The cycle ``gamma`` of a bar is represented by its birth edge (gudhi's persistence
-pair) plus a shortest path between its ends in the sublevel graph just before that edge: a
-cycle born at that edge.
+pair) plus a shortest path between its ends in the sublevel graph at its birth value without
+that edge: a cycle born at that value.
 
 Phase 2, curvature validation, exactly as written: ``gamma`` is validated when
 ``mean_{e in gamma} |Ric_F(e)| > mean_E Ric_F + 2 sigma_Ric`` (``sigma_Ric`` the population
@@ -124,9 +124,6 @@ def neck_surgery(edges: Any, states: Any = None, *, eps_neck: float, alpha: floa
     st = simplex_tree(f, 2)
     st.compute_persistence(persistence_dim_max=True)
     key = {(min(a, b), max(a, b)): k for k, (a, b) in enumerate(g.edges.tolist())}
-    order = np.lexsort((np.arange(g.n_edges), f.values))
-    position = np.empty(g.n_edges, dtype=np.int64)
-    position[order] = np.arange(g.n_edges)
     threshold = float(ric.mean() + 2.0 * ric.std()) if ric.size else 0.0
     found: list[tuple[float, float, int, tuple[int, ...], float, bool]] = []
     for birth_s, death_s in st.persistence_pairs():
@@ -138,8 +135,9 @@ def neck_surgery(edges: Any, states: Any = None, *, eps_neck: float, alpha: floa
         e0 = key[(min(birth_s), max(birth_s))]
         sub = nx.Graph()
         sub.add_nodes_from(range(g.n_nodes))
-        before = order[: position[e0]]
-        sub.add_edges_from(g.edges[before].tolist())
+        # every edge present at level b except the birth edge (gudhi breaks ties its own way)
+        before = np.flatnonzero(f.values <= b)
+        sub.add_edges_from(g.edges[before[before != e0]].tolist())
         try:
             path = nx.shortest_path(sub, int(g.edges[e0, 0]), int(g.edges[e0, 1]))
         except nx.NetworkXNoPath:  # pragma: no cover - a birth edge always closes a cycle

@@ -55,14 +55,14 @@ def as_float_array(value: Any, *, field: str, shape: tuple[int | None, ...], pos
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
         raise InvalidValueError(f"{field}[{', '.join(map(str, idx))}]: expected a finite number, got "
-                                f"{arr[idx]!r}", field=field, index=idx)
+                                f"{float(arr[idx])!r}", field=field, index=idx)
     if positive and (arr <= 0).any():
         idx = int(np.flatnonzero(arr.ravel() <= 0)[0])
         raise InvalidValueError(f"{field}[{idx}]: expected a weight > 0 (eq:forman_ricci takes "
-                                f"square roots of weights), got {arr.ravel()[idx]!r}", field=field, index=idx)
+                                f"square roots of weights), got {float(arr.ravel()[idx])!r}", field=field, index=idx)
     if nonnegative and (arr < 0).any():
         idx = int(np.flatnonzero(arr.ravel() < 0)[0])
-        raise InvalidValueError(f"{field}[{idx}]: expected a value >= 0, got {arr.ravel()[idx]!r}",
+        raise InvalidValueError(f"{field}[{idx}]: expected a value >= 0, got {float(arr.ravel()[idx])!r}",
                                 field=field, index=idx)
     return arr
 
