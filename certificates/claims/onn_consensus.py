@@ -288,6 +288,16 @@ def _solve_qp(an: _Analysis, *, backend: str, tolerance: Any) -> tuple[np.ndarra
         "consensus QP min_{Cx=tau} E", sol, tolerance=common.solver_tolerance(tolerance))
 
 
+def _unmet(assumptions: list[Assumption], an: _Analysis, bound: float | None) -> Evidence | None:
+    """Evidence for ASSUMPTIONS_UNMET when an assumption is false (before any solve: the layer
+    refuses such inputs), else ``None``."""
+    if not any(a.holds is False for a in assumptions):
+        return None
+    decision = decide(measured=None, bound=bound, sense="<=", band=0.0, rigor=Rigor.NUMERICAL,
+                      assumptions=assumptions)
+    return Evidence(decision, bound, None, tuple(an.constants()), tuple(assumptions))
+
+
 def _iteration_record(trace: Any, rho: float, label: str) -> SolveRecord:
     last_step = float(trace.steps[-1]) if trace.steps.size else 0.0
     bound = rho / (1.0 - rho) * last_step if rho < 1 else math.inf
@@ -398,6 +408,8 @@ class FixedPoint(_T1Base):
         an = consensus_analysis(input)
         tol = tolerance_value(tolerance)
         assumptions = an.assumptions(tol) + [an.eta_assumption()]
+        if (unmet := _unmet(assumptions, an, 0.0)) is not None:
+            return unmet
         x_qp, record = _solve_qp(an, backend=backend, tolerance=tolerance)
         solutions = [record]
         quantities = an.constants()
@@ -545,6 +557,8 @@ class Rate(_T1Base):
         rho_true = an.rho_true()
         rho_claimed = math.sqrt(radicand) if radicand >= 0 else None
         onn_rad = 1.0 - 2.0 * an.mu / an.L_total
+        if (unmet := _unmet(assumptions, an, rho_claimed)) is not None:
+            return unmet
         x_qp, record = _solve_qp(an, backend=backend, tolerance=tolerance)
         solutions = [record]
         quantities = an.constants() + [
@@ -633,6 +647,8 @@ class StepRange(_T1Base):
         etas = [f * upper for f in _ETA_FRACTIONS]
         rhos = [an.rho_true(e) for e in etas]
         measured = max(rhos)
+        if (unmet := _unmet(assumptions, an, 1.0)) is not None:
+            return unmet
         x_qp, record = _solve_qp(an, backend=backend, tolerance=tolerance)
         solutions = [record]
         quantities = an.constants() + [

@@ -507,7 +507,8 @@ class _T6Base(Claim):
                               name=data.get("name", "hierarchy"))
 
     def from_user(self, scene: Any = None, design: Any = None) -> HierarchyInput | None:
-        if scene is None or getattr(scene, "n_edges", 0) == 0:
+        # The paper's hierarchy (onnverify.build_paper_hierarchy) is defined on connected scenes.
+        if scene is None or getattr(scene, "n_edges", 0) == 0 or not scene.is_connected:
             return None
         from onnverify.programs import build_paper_hierarchy
 

@@ -206,3 +206,19 @@ def test_property_corrected_forms_are_never_refuted(inp):
         assert cert.verdict in (Verdict.HOLDS, Verdict.INCONCLUSIVE, Verdict.ASSUMPTIONS_UNMET)
         if cert.verdict is Verdict.HOLDS:
             assert cert.measured <= cert.bound
+
+
+def test_inconsistent_constraints_are_assumptions_unmet_before_any_solve():
+    from certificates.claims.onn_penalty_hierarchy import inconsistent_scene
+
+    for claim_id in ("T1.fixed_point", "T1.averaged", "T1.rate", "T1.step_range"):
+        cert = certificates.check(claim_id, ConsensusInput(inconsistent_scene()))
+        assert cert.verdict is Verdict.ASSUMPTIONS_UNMET and cert.solutions == ()
+
+
+def test_claimed_rate_not_real_is_assumptions_unmet():
+    # One edge: L1 = [2], H = 3 = mu = L + ||L1||; at eta = 0.2 the radicand is 1 - 2 (0.7) = -0.4.
+    scene = Scene(node_ids=("a", "b"), edges=[("a", "b")], x_hat=[1.0])
+    cert = certificates.check("T1.rate", ConsensusInput(scene, eta=0.2))
+    assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
+    assert any(a.name == "claimed_rate_defined" and a.holds is False for a in cert.assumptions)
