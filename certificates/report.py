@@ -143,6 +143,11 @@ def md_escape(text: Any, *, cell: bool = False) -> str:
     return out.replace("|", "\\|").replace("\n", " ") if cell else out
 
 
+def _unit_suffix(unit: str) -> str:
+    """`` [unit]`` after a number, nothing for a dimensionless one (unit ``"1"`` or empty)."""
+    return "" if unit in ("1", "") else f" [{unit}]"
+
+
 def _holds_text(value: bool | None) -> str:
     return {True: "yes", False: "NO", None: "undecided"}[value]
 
@@ -204,7 +209,7 @@ def _md_certificate(cert: Certificate) -> list[str]:
     out.append(f"- **Why this verdict:** {e(cert.reason)}")
     out.append(
         f"- **Numbers:** measured {e(fmt_number(cert.measured))}, bound {e(fmt_number(cert.bound))}, "
-        f"slack {e(fmt_number(cert.slack))} [{e(cert.units)}]; {cert.elapsed_s:.3g} s"
+        f"slack {e(fmt_number(cert.slack))}{e(_unit_suffix(cert.units))}; {cert.elapsed_s:.3g} s"
     )
     out.append("")
     if cert.quantities:
@@ -218,7 +223,7 @@ def _md_certificate(cert: Certificate) -> list[str]:
         out += _md_table(
             ["assumption", "holds", "witness", "margin"],
             [[e(f"{a.name}: {a.statement}", cell=True), _holds_text(a.holds), e(a.witness, cell=True),
-              e(fmt_number(a.margin), cell=True) + ("" if a.margin is None else f" {e(a.unit, cell=True)}")]
+              e(fmt_number(a.margin) + ("" if a.margin is None else _unit_suffix(a.unit)), cell=True)]
              for a in cert.assumptions],
         )
         out.append("")
@@ -316,12 +321,13 @@ def _certificate_view(cert: Certificate, index: int) -> dict[str, Any]:
         "bound": fmt_number(cert.bound),
         "slack": fmt_number(cert.slack),
         "units": cert.units,
+        "unit_suffix": _unit_suffix(cert.units),
         "elapsed_s": f"{cert.elapsed_s:.3g}",
         "quantities": [{"name": q.name, "value": fmt_number(q.value), "unit": q.unit, "description": q.description}
                        for q in cert.quantities],
         "assumptions": [{"name": a.name, "statement": a.statement, "holds": _holds_text(a.holds),
                          "ok": a.holds, "witness": a.witness,
-                         "margin": fmt_number(a.margin) + ("" if a.margin is None else f" {a.unit}")}
+                         "margin": fmt_number(a.margin) + ("" if a.margin is None else _unit_suffix(a.unit))}
                         for a in cert.assumptions],
         "solutions": [{"label": s.label, "backend": s.backend, "status": s.status, "native_status": s.native_status,
                        "accurate": s.accurate, "residuals": _residuals_text(s.residuals),
