@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from onnverify import strategies as ost
 from onnverify.ontology import PAPER_RULES, apply_rules, graph_to_scene, parse_rules, scene_to_graph
 from onnverify.scene import Scene
 
@@ -77,3 +78,9 @@ def test_scene_rdf_scene_is_identity(scene):
     assert back.to_dict() == scene.to_dict()
     np.testing.assert_array_equal(back.states, scene.states)
     np.testing.assert_array_equal(back.edges, scene.edges)
+
+
+@given(st.one_of(ost.scenes(transforms="consistent", offsets=True), ost.scenes_with_cycle_constraints(consistent=False)))
+def test_rich_scenes_survive_the_rdf_round_trip(scene):
+    # The scene strategies of onnverify.strategies: transforms, offsets, explicit constraints, tau.
+    assert graph_to_scene(scene_to_graph(scene)).to_dict() == scene.to_dict()
