@@ -222,3 +222,27 @@ def test_claimed_rate_not_real_is_assumptions_unmet():
     cert = certificates.check("T1.rate", ConsensusInput(scene, eta=0.2))
     assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
     assert any(a.name == "claimed_rate_defined" and a.holds is False for a in cert.assumptions)
+
+
+@pytest.mark.parametrize("eta", [0.1, 0.35])
+def test_class_rate_matches_pepit_worst_case(eta):
+    # PEPit (performance estimation, an SDP) gives the worst case of ||x_1 - x*||^2 / ||x_0 - x*||^2
+    # for one projected gradient step over every mu-strongly convex, L-smooth f and convex set:
+    # an independent check of the closed form the certificate reports as rho_class_tight.
+    pepit = pytest.importorskip("PEPit")
+    from PEPit.functions import ConvexIndicatorFunction, SmoothStronglyConvexFunction
+    from PEPit.primitive_steps import proximal_step
+
+    cert = certificates.check("T1.rate", ConsensusInput(cycle4(), eta=eta))
+    mu, L_total = cert.quantity("mu").value, cert.quantity("L_total").value
+    problem = pepit.PEP()
+    f = problem.declare_function(SmoothStronglyConvexFunction, mu=mu, L=L_total)
+    ind = problem.declare_function(ConvexIndicatorFunction)
+    xs = (f + ind).stationary_point()
+    x0 = problem.set_initial_point()
+    problem.set_initial_condition((x0 - xs) ** 2 <= 1)
+    x1, _, _ = proximal_step(x0 - eta * f.gradient(x0), ind, eta)
+    problem.set_performance_metric((x1 - xs) ** 2)
+    worst = problem.solve(verbose=0)
+    assert np.sqrt(worst) == pytest.approx(cert.quantity("rho_class_tight").value, abs=1e-4)
+    assert cert.measured <= np.sqrt(worst) + 1e-4  # the SDP is solved to about 1e-6 in rho^2
