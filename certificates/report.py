@@ -40,6 +40,7 @@ VERDICT_COLOURS: Mapping[str, str] = {
 }
 
 _MAX_INLINE_JSON_CHARS = 6000
+_MAX_MARKDOWN_JSON_CHARS = 1500
 
 
 def as_certificate_set(value: CertificateSet | Certificate | Iterable[Certificate], *, kind: str = "certify") -> CertificateSet:
@@ -156,10 +157,14 @@ def _residuals_text(residuals: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={fmt_number(v)}" for k, v in residuals.items()) or "-"
 
 
-def _compact_json(value: Any) -> str:
-    text = json.dumps(_jsonable(value), indent=1, allow_nan=False)
-    if len(text) > _MAX_INLINE_JSON_CHARS:
-        text = text[:_MAX_INLINE_JSON_CHARS] + f"\n... ({len(text) - _MAX_INLINE_JSON_CHARS} more characters in report.json)"
+def _compact_json(value: Any, *, one_line: bool = False, limit: int = _MAX_INLINE_JSON_CHARS) -> str:
+    """JSON text of ``value`` for a report, cut at ``limit`` characters (report.json has it all)."""
+    if one_line:
+        text = json.dumps(_jsonable(value), separators=(", ", ": "), allow_nan=False)
+    else:
+        text = json.dumps(_jsonable(value), indent=1, allow_nan=False)
+    if len(text) > limit:
+        text = text[:limit] + f"\n... ({len(text) - limit} more characters in report.json)"
     return text
 
 
@@ -243,7 +248,8 @@ def _md_certificate(cert: Certificate) -> list[str]:
         )
         out.append("")
     if cert.counterexample is not None:
-        out += ["Counterexample (replay with `certificates.replay`):", "", *_fenced(_compact_json(cert.counterexample)), ""]
+        text = _compact_json(cert.counterexample, one_line=True, limit=_MAX_MARKDOWN_JSON_CHARS)
+        out += ["Counterexample (replay with `certificates.replay`):", "", *_fenced(text), ""]
     plots = cert.artifacts.get("plots") if isinstance(cert.artifacts, Mapping) else None
     if plots:
         titles = ", ".join(e(p.get("title") or p.get("type")) for p in plots if isinstance(p, Mapping))
@@ -334,6 +340,7 @@ def _certificate_view(cert: Certificate, index: int) -> dict[str, Any]:
                        "iterations": "-" if s.iterations is None else str(s.iterations)} for s in cert.solutions],
         "tolerances": ", ".join(f"{k}={v}" for k, v in cert.tolerances.items()),
         "counterexample": None if cert.counterexample is None else _compact_json(cert.counterexample),
+        "counterexample_open": cert.counterexample is not None and len(_compact_json(cert.counterexample)) < 1500,
         "search": artifacts.get("search") if isinstance(artifacts.get("search"), Mapping) else None,
         "plots": _plot_views(cert),
         "other_artifacts": _compact_json(other) if other else None,
