@@ -1,7 +1,7 @@
 """Global initialization of eq:fusion_obj: label-consistent RANSAC over point triplets.
 
-A triplet ``(i, j, k)`` of map A (``j, k`` among the nearest neighbours of ``i``, so that the
-triplet is likely to lie in the overlap) is matched to every triplet ``(p, q, r)`` of map B
+A triplet ``(i, j, k)`` of map A (``j, k`` among the nearest neighbours of ``i`` farther than
+``2 tol`` from it, so that the triplet is likely to lie in the overlap and fixes a rotation) is matched to every triplet ``(p, q, r)`` of map B
 with the same labels and the same side lengths (within ``tol``; for a similarity the sides
 agree up to one common scale in ``scale_range``). Each such pair of triangles fixes a
 rotation by the Umeyama fit; fits with a residual above ``tol`` (mirror images among them,
@@ -20,15 +20,15 @@ from onnverify.fusion.transform import RigidTransform, _fit_batch
 
 def _triangles(A: np.ndarray, tree_a: cKDTree, rng: np.random.Generator, n_samples: int, neighbours: int, tol: float):
     n = A.shape[0]
-    k = min(neighbours + 1, n)
-    dist, nbr = tree_a.query(A, k=k)
-    cap = np.quantile(dist[:, -1], 0.9)
+    # Look further than `neighbours` so that dense maps still offer partners farther than 2 tol.
+    dist, nbr = tree_a.query(A, k=min(4 * neighbours + 1, n))
+    far = dist > 2 * tol
     tris = []
     for _ in range(20 * n_samples):
         if len(tris) == n_samples:
             break
         i = int(rng.integers(n))
-        cand = nbr[i, 1:][dist[i, 1:] <= cap]
+        cand = nbr[i][far[i]][:neighbours]
         if cand.size < 2:
             continue
         j, m = rng.choice(cand, size=2, replace=False)
