@@ -85,7 +85,9 @@ def laplacian_reference(scene: Scene):
 
     def run():
         L = sp.csc_array(B.T @ (sp.diags_array(scene.edge_weights) @ B))
-        lu = spla.splu(L, permc_spec="MMD_AT_PLUS_A")
+        # the best SuperLU options for an SPD matrix (see onnverify/_internal/program_factor.py)
+        lu = spla.splu(L, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
         return lu.solve(B.T @ (scene.edge_weights * scene.x_hat))
 
     return run
@@ -132,7 +134,8 @@ def bench_ccl(m_target, repeats):
     K = program.kkt_matrix()
 
     def factor_only():
-        return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
+        return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1,
+                         options={"SymmetricMode": True})
 
     t_fac, _ = median_time(factor_only, repeats)
     t_ours, r = median_time(lambda: ov.solve(program, backend="structured"), repeats)

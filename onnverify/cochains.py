@@ -260,8 +260,9 @@ def grounded_laplacian_factor(B1: sp.sparray, roots: np.ndarray, weights=None):
     Lr = sp.csc_array(L0[keep][:, keep])
     if Lr.shape[0] == 0:
         return (lambda rhs: np.zeros((0,) + np.shape(rhs)[1:])), keep
-    solve = spla.factorized(Lr)
-    return solve, keep
+    from onnverify._internal.program_factor import spd_factor
+
+    return spd_factor(Lr).solve, keep
 
 
 def hodge_split(x: np.ndarray, B1: sp.sparray, *, roots: np.ndarray | None = None) -> HodgeSplit:

@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from onnverify._internal.program_factor import spd_factor, symmetric_factor
 from onnverify.errors import SingularSystemError
 
 
@@ -61,7 +62,7 @@ class AffineSet:
             Z = self.B1r
             H = sp.csc_array(Z.T @ (P @ Z))
             try:
-                fac = spla.splu(H, permc_spec="MMD_AT_PLUS_A") if H.shape[0] else None
+                fac = spd_factor(H) if H.shape[0] else None
             except RuntimeError as err:
                 raise SingularSystemError(
                     "P: the reduced Hessian B1r' P B1r is singular; the energy is not strictly "
@@ -80,7 +81,7 @@ class AffineSet:
         q = self.C.shape[0]
         K = sp.bmat([[P, self.C.T], [self.C, None]], format="csc")
         try:
-            fac = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
+            fac = symmetric_factor(K)
         except RuntimeError as err:
             raise SingularSystemError(
                 "the KKT matrix [[P, C'], [C, 0]] is singular", field="P"
@@ -99,7 +100,7 @@ class AffineSet:
         if self.laplacian:
             Z = self.B1r
             L0 = sp.csc_array(Z.T @ (sp.diags_array(w) @ Z))
-            fac = spla.factorized(L0) if L0.shape[0] else None
+            fac = spd_factor(L0).solve if L0.shape[0] else None
 
             def project(v: np.ndarray):
                 rhs = Z.T @ (w * (v - self.x0))
@@ -112,7 +113,7 @@ class AffineSet:
         winv = 1.0 / w
         S = sp.csc_array(self.C @ (sp.diags_array(winv) @ self.C.T))
         try:
-            fac = spla.splu(S, permc_spec="MMD_AT_PLUS_A")
+            fac = spd_factor(S)
         except RuntimeError as err:
             raise SingularSystemError("C W^-1 C' is singular (C is rank-deficient)", field="C") from err
 

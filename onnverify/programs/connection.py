@@ -15,6 +15,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from onnverify._internal.program_connection import assemble, holonomy_kernel
+from onnverify._internal.program_factor import symmetric_factor
 from onnverify.errors import GaugeError
 from onnverify.programs._base import qp_result
 
@@ -117,7 +118,7 @@ class ConnectionProgram:
         K = self.kkt_matrix()
         N = self.L_conn.shape[0]
         try:
-            lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
+            lu = symmetric_factor(K)
             sol = lu.solve(np.concatenate([self.b, self.scene.anchors[1]]))
             ok = bool(np.all(np.isfinite(sol)))
         except RuntimeError:
@@ -255,7 +256,7 @@ def connection_diagnostics(program_or_scene, *, rank_tolerance: float = 1e-9) ->
         cond_method = "dense"
     else:
         try:
-            lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
+            lu = symmetric_factor(K)
             inv = spla.LinearOperator(K.shape, matvec=lu.solve,
                                       rmatvec=lambda v: lu.solve(v, trans="T"), dtype=float)
             cond = float(spla.norm(K, 1) * spla.onenormest(inv))

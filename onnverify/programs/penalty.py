@@ -30,6 +30,7 @@ import scipy.optimize as opt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from onnverify._internal.program_factor import spd_factor
 from onnverify.errors import InvalidValueError, OverBudgetError
 from onnverify.programs._base import (
     ProgramResult,
@@ -103,7 +104,7 @@ class PenaltyProgram:
                 raise InvalidValueError("task.Q: must be positive definite", field="task.Q")
             Ksolve = lambda v: (v.T / qd).T  # noqa: E731
         else:
-            lu = spla.splu(Q)
+            lu = spd_factor(Q)
             Ksolve = lu.solve
         c = self.task.c
         KCt = Ksolve(C.T.toarray()) if q else np.zeros((C.shape[1], 0))
