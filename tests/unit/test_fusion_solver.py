@@ -135,3 +135,16 @@ def test_similarity_recovered_from_ransac(dim):
     assert r.scale == pytest.approx(1.7, rel=1e-2)
     np.testing.assert_allclose(r.rotation, R, atol=1e-2)
     assert len(r.matches) == 60
+
+
+def test_dense_map_still_finds_a_start():
+    # Nearest neighbours closer than 4 eps cannot form a usable triplet; farther ones are used.
+    rng = np.random.default_rng(11)
+    P = rng.uniform(0, 0.5, (200, 3))
+    labels = tuple(f"C{k}" for k in rng.integers(0, 5, 200))
+    T = RigidTransform(Rotation.from_rotvec([2.0, 0.5, -0.3]).as_matrix(), [0.3, -1.0, 2.0])
+    a = SemanticMap(P + rng.normal(0, 0.001, P.shape), labels)
+    b = SemanticMap(T.apply(P) + rng.normal(0, 0.001, P.shape), labels)
+    r = fuse(a, b, eps=0.02, lam=1.0)
+    assert r.initialization == "ransac" and len(r.matches) == 200
+    np.testing.assert_allclose(r.rotation, T.rotation, atol=1e-2)
