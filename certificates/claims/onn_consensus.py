@@ -583,8 +583,10 @@ class Rate(_T1Base):
             empirical = (errs[-1] / errs[0]) ** (1.0 / (len(errs) - 1)) if len(errs) > 1 else 0.0
             run_hat = an.iterate(an.x_hat, steps=steps, tolerance=tol)
             e = np.asarray(run_hat.errors)
-            ratios = e[2:] / e[1:-1] if e.size > 2 else np.zeros(0)
-            ok = np.isfinite(ratios) & (e[1:-1] > 1e-9 * start if e.size > 2 else np.zeros(0, bool))
+            # Ratios only where the error is well above rounding (k >= 1: x_k is feasible).
+            ok = e[1:-1] > 1e-9 * start if e.size > 2 else np.zeros(0, bool)
+            ratios = np.zeros(ok.size)
+            ratios[ok] = e[2:][ok] / e[1:-1][ok]
             quantities += [
                 Quantity("rho_empirical_worst_start", empirical, "1",
                          "geometric-mean contraction from x_0 = x* + ||x_hat - x*|| z_worst"),
