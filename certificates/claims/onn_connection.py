@@ -394,7 +394,11 @@ class Sensitivity(_T2Base):
             Quantity("relative_change", rel_lhs, "1", "||dz|| / ||z*||, z = (f, lambda) (the scale-free form)"),
             Quantity("relative_bound", rel_rhs, "1", "kappa ||db|| / ||(b*, a)||"),
         ]
-        band = band_for(tolerance, kappa, gain) * 10
+        # Each solve's f is accurate to about tol * kappa * max(1, ||f*||); the measured gain divides the
+        # difference of two such solves by ||db||.
+        norm_db = max(float(np.linalg.norm(db)), 1e-300)
+        solve_error = 2 * tolerance_value(tolerance) * kappa * max(1.0, 0.0 if f0 is None else float(np.linalg.norm(f0)))
+        band = band_for(tolerance, kappa, gain) * 10 + 10 * solve_error / norm_db
 
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import recheck_violation, solve, to_fractions
