@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -36,9 +38,12 @@ class _Tally:
     verdicts: dict[str, int] = field(default_factory=lambda: {v.value: 0 for v in Verdict})
     best: Certificate | None = None
     first: Certificate | None = None
+    on_record: Callable[[], None] | None = None
 
     def record(self, cert: Certificate) -> None:
         self.evaluations += 1
+        if self.on_record is not None:
+            self.on_record()
         self.verdicts[cert.verdict.value] += 1
         if self.first is None:
             self.first = cert
@@ -46,6 +51,26 @@ class _Tally:
             self.first_refuted_at = self.evaluations
         if _finite(cert.slack) and (self.best is None or not _finite(self.best.slack) or cert.slack < self.best.slack):
             self.best = cert
+
+
+@contextmanager
+def _live_count(description: str, tally: _Tally, *, enabled: bool) -> Iterator[None]:
+    """A rich spinner with the number of inputs certified so far (stderr, terminals only)."""
+    if not enabled:
+        yield
+        return
+    from rich.console import Console
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    with Progress(SpinnerColumn(), TextColumn("{task.description}: {task.fields[count]} inputs certified"),
+                  TimeElapsedColumn(), console=console, disable=not console.is_terminal, transient=True) as bar:
+        task = bar.add_task(description, total=None, count=0)
+        tally.on_record = lambda: bar.update(task, count=tally.evaluations)
+        try:
+            yield
+        finally:
+            tally.on_record = None
 
 
 def _finite(value: Any) -> bool:
@@ -66,6 +91,7 @@ def search(
     target: bool = True,
     backend: str = "direct",
     tolerance: Any = "default",
+    progress: bool = False,
 ) -> Certificate:
     """Search the inputs of ``claim_id``'s strategy for a counterexample.
 
@@ -76,6 +102,7 @@ def search(
         target: steer generation toward the largest violation (``hypothesis.target(-slack)``).
         backend: the QP backend the claim solves with.
         tolerance: a tier name or a ``solvers.Tolerance``.
+        progress: show a live count of the inputs certified on stderr (on a terminal only).
 
     Returns:
         The REFUTED certificate of the simplest counterexample hypothesis shrank to (its
@@ -126,7 +153,8 @@ def search(
 
     found: Certificate | None = None
     try:
-        probe()
+        with _live_count(f"search {claim_id}", tally, enabled=progress):
+            probe()
     except _Counterexample as counterexample:
         found = counterexample.certificate
     except Unsatisfiable as err:

@@ -39,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
         target=not args.no_target,
         backend=args.backend,
         tolerance=args.tolerance,
+        progress=not args.no_progress,
     )
     info = cert.artifacts.get("search", {})
     cset = replace(

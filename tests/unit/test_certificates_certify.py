@@ -184,3 +184,10 @@ def test_search_with_an_unsatisfiable_strategy(toys, monkeypatch):
     monkeypatch.setattr(type(toys["TOY.bound"]), "strategy", lambda self: st.floats(0, 1).filter(lambda x: False))
     with pytest.raises(SearchError, match="generated no valid input"):
         search("TOY.bound", max_examples=5)
+
+
+def test_search_progress_does_not_change_the_answer(toys):
+    quiet = search("TOY.int", max_examples=20, seed=5)
+    shown = search("TOY.int", max_examples=20, seed=5, progress=True)
+    assert shown.input == quiet.input
+    assert shown.artifacts["search"]["evaluations"] == quiet.artifacts["search"]["evaluations"]
