@@ -341,7 +341,8 @@ def _certificate_view(cert: Certificate, index: int) -> dict[str, Any]:
         "tolerances": ", ".join(f"{k}={v}" for k, v in cert.tolerances.items()),
         "counterexample": None if cert.counterexample is None else _compact_json(cert.counterexample),
         "counterexample_open": cert.counterexample is not None and len(_compact_json(cert.counterexample)) < 1500,
-        "search": artifacts.get("search") if isinstance(artifacts.get("search"), Mapping) else None,
+        "search": ({k: fmt_number(v) if isinstance(v, float) or v is None else v for k, v in artifacts["search"].items()}
+                   if isinstance(artifacts.get("search"), Mapping) else None),
         "plots": _plot_views(cert),
         "other_artifacts": _compact_json(other) if other else None,
     }

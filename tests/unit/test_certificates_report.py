@@ -255,3 +255,13 @@ def test_a_real_explanation_trace_is_rendered():
     assert json.loads(render_json(cset))["explanation"]["frame"] == 2
     with pytest.raises(CertificateError, match="trace: expected"):
         cset.with_explanation(3)
+
+
+def test_search_record_is_rendered():
+    record = {"seed": 4, "max_examples": 10, "evaluations": 12, "examples_tried": 3, "best_slack": None,
+              "found_counterexample": True, "verdicts": {"HOLDS": 2}}
+    cert = make_certificate(verdict=Verdict.REFUTED, artifacts={"search": record})
+    page, md = render_html(cert), render_markdown(cert)
+    assert "seed 4, 12 inputs certified (3 before the first" in " ".join(page.split())
+    assert "best slack -." in " ".join(page.split())
+    assert "Search: seed 4, 12 inputs certified (3 before the first counterexample)" in md
