@@ -10,6 +10,8 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from certificates import Assumption, Certificate, Quantity, Rigor, SolveRecord, Verdict
 from certificates.certify import REPORT_SCHEMA, CertificateSet
@@ -265,3 +267,20 @@ def test_search_record_is_rendered():
     assert "seed 4, 12 inputs certified (3 before the first" in " ".join(page.split())
     assert "best slack -." in " ".join(page.split())
     assert "Search: seed 4, 12 inputs certified (3 before the first counterexample)" in md
+
+
+_ALLOWED_TAGS = {"html", "head", "meta", "title", "style", "body", "h1", "h2", "h3", "ul", "li", "p", "span", "table",
+                 "thead", "tbody", "tr", "th", "td", "a", "section", "dl", "dt", "dd", "pre", "figure", "img",
+                 "figcaption", "details", "summary"}
+
+
+@given(st.text(min_size=1, max_size=40), st.text(max_size=40))
+def test_any_label_is_shown_as_text_never_as_markup(label, units):
+    cert = make_certificate(claim=label, units=units, artifacts={}, reading=label)
+    parser = _Collector()
+    parser.feed(render_html(cert))
+    assert set(parser.tags) <= _ALLOWED_TAGS
+    text = "".join(parser.text)
+    assert label.replace("\r", "\n") in text.replace("\r\n", "\n").replace("\r", "\n")
+    md = md_escape(label)
+    assert "<" not in md and ">" not in md
