@@ -35,7 +35,7 @@ from onnverify.ortsf._internal.loop import ScaledLoop
 from onnverify.ortsf._internal.poly import trim
 from onnverify.ortsf.design import LoopDesign, check_delay
 
-__all__ = ["LoopAnalysis", "analyze_loop", "closed_loop_poles", "scaled_loop"]
+__all__ = ["LoopAnalysis", "analyze_loop", "closed_loop_poles", "hinf_norm", "scaled_loop"]
 
 
 def _part_roots(design: LoopDesign) -> tuple[np.ndarray, np.ndarray]:
@@ -62,6 +62,36 @@ def closed_loop_poles(design: LoopDesign) -> np.ndarray:
     num, den = design.open_loop_num, design.open_loop_den
     char = trim(np.polyadd(den, num))
     return np.roots(char) if char.size > 1 else np.zeros(0, dtype=complex)
+
+
+def hinf_norm(system: Any, *, field: str = "system") -> tuple[float, float]:
+    """``(||H||_inf, w_peak)`` of a SISO system: ``sup_w |H(j w)|`` and where it is attained.
+
+    Exact up to rounding: the supremum is at ``w = 0``, at ``w -> inf`` (biproper), or at a
+    positive real root of ``d/dw |N(jw)|^2/|D(jw)|^2`` (polynomial roots, no grid). ``inf`` for
+    an improper system or one with a pole in the closed right half plane (not in H-infinity);
+    then ``w_peak`` is ``nan``.
+    """
+    from onnverify.ortsf.design import as_transfer_function
+
+    tf = as_transfer_function(system, field=field)
+    num, den = trim(np.asarray(tf.num[0][0], dtype=float)), trim(np.asarray(tf.den[0][0], dtype=float))
+    if not np.any(num):
+        return 0.0, 0.0
+    if num.size > den.size:
+        return math.inf, math.nan
+    poles = np.roots(den) if den.size > 1 else np.zeros(0)
+    if poles.size and float(np.max(poles.real)) >= -1e-12 * max(1.0, float(np.max(np.abs(poles)))):
+        return math.inf, math.nan
+    zeros = np.roots(num) if num.size > 1 else np.zeros(0)
+    core = ScaledLoop.from_design(num, den, (zeros.astype(complex), poles.astype(complex)))
+    candidates = [0.0, *core.magnitude_critical_points().tolist()]
+    values = [float(abs(complex(core.L0(w)))) for w in candidates]
+    best = int(np.argmax(values))
+    peak, w_peak = values[best], candidates[best] * core.w0
+    if core.biproper and core.high_frequency_gain > peak:
+        return float(core.high_frequency_gain), math.inf
+    return peak, w_peak
 
 
 @dataclass(frozen=True)
