@@ -191,3 +191,16 @@ def test_search_progress_does_not_change_the_answer(toys):
     shown = search("TOY.int", max_examples=20, seed=5, progress=True)
     assert shown.input == quiet.input
     assert shown.artifacts["search"]["evaluations"] == quiet.artifacts["search"]["evaluations"]
+
+
+def test_certify_on_a_dask_client_equals_serial(toys):
+    distributed = pytest.importorskip("distributed")
+    ids = ["TOY.bound", "TOY.int", "TOY.crash"]
+    serial = certify(ToyScene(12.0), claims=ids, max_workers=1, progress=False)
+    # Threads in this process, so that the toys registered here are registered on the workers too.
+    with distributed.LocalCluster(n_workers=1, processes=False, threads_per_worker=2, dashboard_address=None,
+                                  silence_logs=40) as cluster, distributed.Client(cluster, set_as_default=False) as client:
+        on_dask = certify(ToyScene(12.0), claims=ids, client=client, progress=False)
+    assert [(c.claim, c.verdict, c.measured, c.reason) for c in on_dask] == [
+        (c.claim, c.verdict, c.measured, c.reason) for c in serial
+    ]
