@@ -1,0 +1,463 @@
+"""Topology claims of the paper: bottleneck stability (Patch-A step 1), its multi-scale form
+(thm:multiscale_stability), the loss bound eq:ph_bound, probabilistic stability
+(thm:probabilistic_ph_stability) and its confidence constants, the unit-weight Forman-Ricci
+identity (eq:forman_ricci), neck surgery (thm:neck_surgery) and spectral stability
+(thm:spectral_stability).
+
+Diagrams are those of :mod:`onnverify.topology` (bare graph ``H0``, ``H1``, vertex convention
+``"zero"`` unless the input says otherwise); ``d_PH = max_k d_B(D_k, D'_k)``. Rechecks of an
+apparent violation recompute the comparison in rational arithmetic (the exact bottleneck
+matcher on the exact values of the float filtrations) or in ball arithmetic (python-flint) for
+curvatures, norms, eigenvalues and logarithms; the inputs live in ``_topology_common``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+
+import certificates
+from certificates.claim import Claim, Evidence, band_for, tolerance_value
+from certificates.claims import _topology_common as tc
+from certificates.claims._topology_common import (
+    ConfidenceInput,
+    FiltrationPairInput,
+    GraphInput,
+    LossBoundInput,
+    MultiscaleInput,
+    NoiseInput,
+    PerturbationInput,
+    SurgeryInput,
+)
+from certificates.core import Assumption, Decision, Quantity, Rigor, Verdict, decide
+from certificates.errors import ClaimInputError
+
+__all__ = [
+    "ConfidenceInput",
+    "FiltrationPairInput",
+    "GraphInput",
+    "LossBoundInput",
+    "MultiscaleInput",
+    "NoiseInput",
+    "PerturbationInput",
+    "SurgeryInput",
+]
+
+_EPS = float(np.finfo(float).eps)
+_EXACT_MAX_POINTS = 80  # the rational matcher is O(k^2) candidates x Hopcroft-Karp
+
+
+def _expect(inp: Any, cls: type) -> Any:
+    if not isinstance(inp, cls):
+        raise ClaimInputError(f"input: expected a {cls.__name__}, got {type(inp).__name__}", field="input")
+    return inp
+
+
+class _TopologyClaim(Claim):
+    input_cls: type = FiltrationPairInput
+
+    def encode(self, input: Any) -> dict[str, Any]:
+        return tc.encode(_expect(input, self.input_cls))
+
+    def decode(self, data: Mapping[str, Any]) -> Any:
+        return tc.decode(data)
+
+
+# ------------------------------------------------------------------ diagrams and exact rechecks
+
+
+def _filtrations(edges: np.ndarray, f: np.ndarray, g: np.ndarray, n: int, convention: str) -> tuple[Any, Any]:
+    from onnverify.topology import from_values
+
+    return (from_values(edges, f, n, convention=convention), from_values(edges, g, n, convention=convention))
+
+
+def _exact_sup(ff: Any, gg: Any) -> Fraction:
+    """``||f - g||_inf`` over edges and vertices, exactly (float values are dyadic rationals)."""
+    pairs = list(zip(ff.values.tolist(), gg.values.tolist())) + list(zip(ff.vertex_values.tolist(),
+                                                                         gg.vertex_values.tolist()))
+    return max((abs(Fraction(a) - Fraction(b)) for a, b in pairs), default=Fraction(0))
+
+
+def _exact_db(da: Any, db: Any) -> Fraction | float | None:
+    """``max_k d_B`` in rational arithmetic, or None when a diagram is too large to match exactly."""
+    from onnverify.topology import bottleneck_exact
+
+    if any(len(x) > _EXACT_MAX_POINTS for x in (*da, *db)):
+        return None
+    return max((bottleneck_exact(a, b) for a, b in zip(da, db)), default=Fraction(0))
+
+
+def _db_band(*values: np.ndarray) -> float:
+    # Diagram coordinates are copies of input values; hera's matching adds a few ulps of the
+    # values' magnitude (measured: within 1 ulp of the rational matcher). 64 ulps of the scale.
+    scale = max([1.0, *(float(np.abs(v).max()) for v in values if np.size(v))])
+    return 64 * _EPS * scale
+
+
+def _diagram_plot(title: str, panels: list[tuple[str, Any]]) -> dict[str, Any]:
+    return {"type": "diagrams", "title": title, "panels": [tc.diagram_panel(t, d) for t, d in panels]}
+
+
+def _pair_strategy(max_nodes: int = 8) -> Any:
+    from onnverify import strategies as ost
+
+    return ost.filtration_pairs(ost.connected_weighted_graphs(max_nodes=max_nodes, weighted=False)).map(
+        lambda p: FiltrationPairInput(p[0].edges, p[0].n_nodes, p[0].values, p[1].values))
+
+
+def _canonical_graph() -> tuple[np.ndarray, np.ndarray]:
+    """A small scene graph: a table (0) with five objects, two cycles, one square with a late diagonal."""
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [0, 2], [3, 4], [4, 5], [5, 3], [1, 5]])
+    states = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 2.0], [0.6, 2.0]])
+    return edges, states
+
+
+def _pair_from_scene(scene: Any) -> FiltrationPairInput | None:
+    from onnverify.topology import edge_filtration
+
+    if scene is None or getattr(scene, "states", None) is None:
+        return None
+    f = edge_filtration(scene)
+    s2 = tc.perturbed_states(np.asarray(scene.states, dtype=float))
+    g = edge_filtration(scene, s2)
+    return FiltrationPairInput(f.edges, f.n_nodes, f.values, g.values)
+
+
+# ------------------------------------------------------------------ PH.bottleneck
+
+
+@certificates.register
+class PHBottleneck(_TopologyClaim):
+    id = "PH.bottleneck"
+    source = "Patch-A step 1, thm:multiscale_stability"
+    statement = ("for any two filtration functions f, g on the same simplicial complex K: "
+                 "d_B(D_k(f), D_k(g)) <= ||f - g||_inf for every dimension k")
+    reading = ("K is the graph (H0, H1) or its clique complex (H0..H_max_dim) with the vertex convention of "
+               "the input; ||f - g||_inf is the sup over all simplices (edges and vertices; a clique simplex "
+               "takes the max of its edges, which is 1-Lipschitz). Checked: max_k d_B(D_k(f), D_k(g)) <= "
+               "||f - g||_inf, d_B exact (gudhi.hera, delta=0), infinite bars matched to infinite bars.")
+    input_kind = "filtrations"
+    units = "filtration units"
+    for_all = True
+    assumption_statements = ("f and g are filtrations of the same complex (same edges, same vertex convention)",)
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        from onnverify.topology import bottleneck_by_dim, diagrams
+
+        inp = _expect(input, FiltrationPairInput)
+        ff, gg = _filtrations(inp.edges, inp.f, inp.g, inp.n_nodes, inp.convention)
+        da = diagrams(ff, max_dim=inp.max_dim, complex=inp.complex)
+        db = diagrams(gg, max_dim=inp.max_dim, complex=inp.complex)
+        per_dim = bottleneck_by_dim(da, db)
+        measured = float(per_dim.max())
+        bound = ff.sup_distance(gg)
+        band = _db_band(inp.f, inp.g)
+        quantities = [Quantity(f"d_B(D_{k})", float(v), self.units, f"bottleneck distance in dimension {k}")
+                      for k, v in enumerate(per_dim)]
+        quantities += [
+            Quantity("max_k d_B", measured, self.units, "the left side"),
+            Quantity("||f - g||_inf", bound, self.units, "sup over edges and vertices"),
+            Quantity("worst_case_ratio", 1.0, "1", "sup over all pairs of d_B / ||f - g||_inf (closed form: "
+                     "attained by a constant shift of the edge values)"),
+        ]
+
+        def recheck() -> tuple[bool | None, Rigor]:
+            exact = _exact_db(da, db)
+            if exact is None:
+                return None, Rigor.EXACT
+            return bool(exact > _exact_sup(ff, gg)), Rigor.EXACT
+
+        same = Assumption("same_complex", self.assumption_statements[0], True,
+                          f"{inp.edges.shape[0]} edges, convention {inp.convention!r}, complex {inp.complex!r}")
+        decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                          assumptions=[same], recheck=recheck)
+        plot = _diagram_plot("persistence diagrams of f and g", [("D(f)", da), ("D(g)", db)])
+        return Evidence(decision, bound, measured, tuple(quantities), (same,), artifacts={"plots": [plot]})
+
+    def strategy(self) -> Any:
+        return _pair_strategy()
+
+    def canonical_input(self) -> FiltrationPairInput:
+        from onnverify.topology import edge_filtration
+
+        # f_t of the canonical scene; g: relations 2-3 and 5-3 weakened (values + 0.1). On the
+        # bare graph under the "zero" convention a small perturbation moves some bar by exactly
+        # ||f - g||_inf (the bound is tight, hence INCONCLUSIVE); on the clique complex a
+        # triangle absorbs part of it.
+        edges, states = _canonical_graph()
+        f = edge_filtration(edges, states, alpha=1.0, beta=0.25)
+        g = f.values.copy()
+        g[[2, 7]] += 0.1
+        return FiltrationPairInput(edges, 6, f.values, g, complex="clique")
+
+    def from_user(self, scene: Any = None, design: Any = None) -> FiltrationPairInput | None:
+        """The scene's filtration f_t (eq:filtration_function, alpha = beta = 1) and the same with the
+        states perturbed by 1% of their spread (``_topology_common.perturbed_states``, seed 0)."""
+        return _pair_from_scene(scene)
+
+
+# ------------------------------------------------------------------ PH.multiscale
+
+
+def _dilate(values: np.ndarray, sigma: float) -> np.ndarray:
+    return (1.0 + sigma) * values
+
+
+@certificates.register
+class PHMultiscale(_TopologyClaim):
+    id = "PH.multiscale"
+    source = "thm:multiscale_stability, alg:multiscale_topology"
+    statement = "sup_{sigma in Sigma} d_B(D(f_t^(sigma)), D(f_{t+delta}^(sigma))) <= ||f_t - f_{t+delta}||_inf"
+    reading = ("f^(sigma) = Phi_sigma(f) for the input's smoothing operator ('shrink', 'soft_threshold', 'heat' "
+               "of onnverify.topology.smooth, or 'dilate' Phi_sigma(x) = (1 + sigma) x, which is not 1-Lipschitz); "
+               "D = the diagrams of the pair's complex (graph or clique complex); checked: max over the input's scales and dimensions of d_B <= the "
+               "unsmoothed ||f - g||_inf.")
+    input_kind = "multiscale_filtrations"
+    units = "filtration units"
+    for_all = True
+    input_cls = MultiscaleInput
+    assumption_statements = ("every Phi_sigma is 1-Lipschitz in the sup norm",)
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        from onnverify.topology import bottleneck_by_dim, diagrams, from_values, smooth
+
+        inp = _expect(input, MultiscaleInput)
+        p = inp.pair
+        ff, gg = _filtrations(p.edges, p.f, p.g, p.n_nodes, p.convention)
+        bound = ff.sup_distance(gg)
+        rows, smoothed, panels = [], [], []
+        for s in inp.scales:
+            if inp.kind == "dilate":
+                fs, gs = _dilate(p.f, s), _dilate(p.g, s)
+            else:
+                fs, gs = smooth(p.f, s, kind=inp.kind, edges=p.edges), smooth(p.g, s, kind=inp.kind, edges=p.edges)
+            a = diagrams(from_values(p.edges, fs, p.n_nodes, convention=p.convention), max_dim=p.max_dim,
+                         complex=p.complex)
+            b = diagrams(from_values(p.edges, gs, p.n_nodes, convention=p.convention), max_dim=p.max_dim,
+                         complex=p.complex)
+            rows.append((s, float(bottleneck_by_dim(a, b).max()), float(np.abs(fs - gs).max(initial=0.0))))
+            smoothed.append((a, b))
+            if len(panels) < 4:
+                panels.append((f"D(f^({s:g}))", a))
+        measured = max(r[1] for r in rows)
+        lip = max((r[2] for r in rows), default=0.0)
+        if inp.kind == "dilate":
+            lip_ok = all(s == 0 for s in inp.scales) or bound == 0
+            witness = f"dilate: Lipschitz constant 1 + max sigma = {1 + max(inp.scales):g}"
+        else:
+            lip_ok = lip <= bound + _db_band(p.f, p.g)
+            witness = f"{inp.kind}: 1-Lipschitz by construction; measured max ||Phi f - Phi g|| = {lip:.6g} <= {bound:.6g}"
+        lipschitz = Assumption("lipschitz", self.assumption_statements[0], bool(lip_ok), witness)
+        quantities = [Quantity(f"d_B at sigma={s:g}", d, self.units, "max over H0, H1") for s, d, _ in rows]
+        quantities += [Quantity("sup_sigma d_B", measured, self.units, "the left side"),
+                       Quantity("||f - g||_inf", bound, self.units, "unsmoothed"),
+                       Quantity("sup_sigma ||Phi f - Phi g||_inf", lip, self.units, "smoothed")]
+
+        def recheck() -> tuple[bool | None, Rigor]:
+            exact = [_exact_db(a, b) for a, b in smoothed]
+            if any(e is None for e in exact):
+                return None, Rigor.EXACT
+            return bool(max(exact) > _exact_sup(ff, gg)), Rigor.EXACT
+
+        decision = decide(measured=measured, bound=bound, sense="<=", band=_db_band(p.f, p.g) * 4,
+                          rigor=Rigor.NUMERICAL, assumptions=[lipschitz], recheck=recheck)
+        plot = _diagram_plot(f"diagrams of Phi_sigma(f), {inp.kind}", panels)
+        series = {"type": "series", "title": "bottleneck distance per scale", "x": [r[0] for r in rows],
+                  "ys": {"d_B": [r[1] for r in rows], "||f - g||_inf": [bound] * len(rows)},
+                  "xlabel": "sigma", "ylabel": "d_B"}
+        return Evidence(decision, bound, measured, tuple(quantities), (lipschitz,),
+                        artifacts={"plots": [plot, series]})
+
+    def strategy(self) -> Any:
+        from hypothesis import strategies as st
+
+        return st.builds(MultiscaleInput, _pair_strategy(),
+                         st.lists(st.floats(0, 3, allow_nan=False), min_size=1, max_size=4),
+                         st.sampled_from(["shrink", "soft_threshold", "heat"]))
+
+    def canonical_input(self) -> MultiscaleInput:
+        return MultiscaleInput(PHBottleneck().canonical_input(), (0.0, 0.5, 1.0, 2.0), "heat")
+
+    def from_user(self, scene: Any = None, design: Any = None) -> MultiscaleInput | None:
+        """As PH.bottleneck's, smoothed by the line-graph heat kernel at sigma in (0, 0.5, 1, 2)."""
+        pair = _pair_from_scene(scene)
+        return None if pair is None else MultiscaleInput(pair, (0.0, 0.5, 1.0, 2.0), "heat")
+
+
+# ------------------------------------------------------------------ FR.unit_weights
+
+
+def _exact_forman_unit(edges: np.ndarray, we: np.ndarray, wv: np.ndarray) -> list[Fraction]:
+    """eq:forman_ricci as written, in rationals, for weights whose products are perfect squares
+    (here: all 1, so every sqrt(w_e w_k) is 1 exactly)."""
+    incident: dict[int, list[int]] = {}
+    for k, (i, j) in enumerate(edges.tolist()):
+        incident.setdefault(i, []).append(k)
+        incident.setdefault(j, []).append(k)
+    w = [Fraction(x) for x in we]
+    v = [Fraction(x) for x in wv]
+    out = []
+    for k, (i, j) in enumerate(edges.tolist()):
+        total = (v[i] + v[j]) / w[k]
+        for end in (i, j):
+            for l in incident[end]:
+                if l != k:
+                    prod = w[k] * w[l]
+                    root = Fraction(math.isqrt(prod.numerator), math.isqrt(prod.denominator))
+                    if root * root != prod:
+                        raise ArithmeticError("sqrt(w_e w_k) is irrational: no exact rational evaluation")
+                    total -= v[end] / root
+        out.append(w[k] * total)
+    return out
+
+
+@certificates.register
+class FRUnitWeights(_TopologyClaim):
+    id = "FR.unit_weights"
+    source = "eq:forman_ricci"
+    statement = "with all weights 1, Ric_F(e_ij) = 4 - deg(i) - deg(j)"
+    reading = ("eq:forman_ricci evaluated edge by edge, as written, in exact rational arithmetic (at unit weights "
+               "every sqrt(w(e) w(e_k)) is 1), compared with 4 - deg(i) - deg(j); the vectorized float "
+               "implementation (onnverify.topology.forman_ricci) is compared too. Algebraically "
+               "Ric_F = 2 - (deg(i) - 1) - (deg(j) - 1), so the identity holds on every simple graph.")
+    input_kind = "graph"
+    units = "1"
+    for_all = True
+    input_cls = GraphInput
+    assumption_statements = ("all edge and vertex weights are 1",)
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        from onnverify.topology import forman_ricci
+
+        inp = _expect(input, GraphInput)
+        m, n = inp.edges.shape[0], inp.n_nodes
+        we = np.ones(m) if inp.edge_weight is None else inp.edge_weight
+        wv = np.ones(n) if inp.node_weight is None else inp.node_weight
+        unit = bool(np.all(we == 1.0) and np.all(wv == 1.0))
+        bad = int(np.sum(we != 1.0) + np.sum(wv != 1.0))
+        assumption = Assumption("unit_weights", self.assumption_statements[0], unit,
+                                "all weights are 1" if unit else f"{bad} weights differ from 1")
+        deg = np.bincount(inp.edges.ravel(), minlength=n)
+        rhs = 4 - deg[inp.edges[:, 0]] - deg[inp.edges[:, 1]]
+        ric_float = forman_ricci(inp.edges, we, wv, n_nodes=n)
+        float_gap = float(np.abs(ric_float - rhs).max(initial=0.0))
+        quantities = [Quantity("max |Ric_F(float) - (4 - deg_i - deg_j)|", float_gap, "1", "vectorized float code"),
+                      Quantity("closed_form_residual", 0.0, "1",
+                               "Ric_F - (4 - deg_i - deg_j) = 0 identically at unit weights (algebra)")]
+        if not unit:
+            decision = decide(measured=None, bound=0.0, sense="==", band=0.0, rigor=Rigor.EXACT,
+                              assumptions=[assumption])
+            return Evidence(decision, 0.0, None, tuple(quantities), (assumption,))
+        exact = _exact_forman_unit(inp.edges, we, wv)
+        gap = max((abs(r - int(d)) for r, d in zip(exact, rhs)), default=Fraction(0))
+        quantities.insert(0, Quantity("max |Ric_F(exact) - (4 - deg_i - deg_j)|", float(gap), "1",
+                                      "eq:forman_ricci in rationals"))
+        # The measured gap is exact, so no band and no float rigor: exact on this input.
+        decision = decide(measured=float(gap), bound=0.0, sense="==", band=0.0, rigor=Rigor.EXACT,
+                          assumptions=[assumption], recheck=lambda: (gap != 0, Rigor.EXACT))
+        return Evidence(decision, 0.0, float(gap), tuple(quantities), (assumption,))
+
+    def strategy(self) -> Any:
+        from onnverify import strategies as ost
+
+        return ost.connected_weighted_graphs(max_nodes=12, weighted=False).map(
+            lambda g: GraphInput(g.edges, g.n_nodes))
+
+    def canonical_input(self) -> GraphInput:
+        return GraphInput(_canonical_graph()[0], 6)
+
+    def from_user(self, scene: Any = None, design: Any = None) -> GraphInput | None:
+        """The scene's graph at unit weights (the identity is a statement about unit weights)."""
+        if scene is None or not hasattr(scene, "edges"):
+            return None
+        return GraphInput(np.asarray(scene.edges), int(scene.n_nodes))
+
+
+# ------------------------------------------------------------------ PH.confidence_constants
+
+
+def _confidence_evidence(inp: ConfidenceInput, arguments: list[Fraction], label: str) -> Evidence:
+    import flint
+
+    half_unit = Fraction(1, 2 * 10 ** inp.decimals)
+    quantities, gaps = [], []
+    for lvl, arg, stated in zip(inp.levels, arguments, inp.stated):
+        value = math.sqrt(2 * math.log(float(arg)))
+        alpha = 1 - lvl
+        quantities += [
+            Quantity(f"sqrt(2 ln {float(arg):g})", value, "L_c sigma", f"{label} at confidence {lvl:g}"),
+            Quantity(f"stated at {lvl:g}", float(Fraction(stated)), "L_c sigma", "the paper's decimal"),
+            Quantity(f"sqrt(2 ln(2/alpha)) at {lvl:g}", math.sqrt(2 * math.log(2 / alpha)), "L_c sigma",
+                     "two-sided: 2 exp(-x^2/2) = alpha, the theorem's factor 2"),
+            Quantity(f"sqrt(2 ln(1/alpha)) at {lvl:g}", math.sqrt(2 * math.log(1 / alpha)), "L_c sigma",
+                     "one-sided: exp(-x^2/2) = alpha, without the factor 2"),
+        ]
+        gaps.append(abs(value - float(Fraction(stated))))
+    measured = max(gaps)
+    bound = float(half_unit)
+
+    def recheck() -> tuple[bool | None, Rigor]:
+        confirmed = False
+        for arg, stated in zip(arguments, inp.stated):
+            with flint.ctx.workprec(200):
+                v = (2 * tc.arb_of(arg).log()).sqrt()
+                gap = abs(v - tc.arb_of(stated))
+                if gap > tc.arb_of(half_unit):
+                    confirmed = True
+                elif not (gap <= tc.arb_of(half_unit)):
+                    return None, Rigor.EXACT
+        return confirmed, Rigor.EXACT
+
+    # Only rounding of two or three floats stands between ``measured`` and the truth.
+    decision = decide(measured=measured, bound=bound, sense="<=", band=64 * _EPS * 4, rigor=Rigor.VERIFIED_FLOAT,
+                      recheck=recheck)
+    return Evidence(decision, bound, measured, tuple(quantities),
+                    units="L_c sigma (|computed - stated|, bound: half a unit of the last stated decimal)")
+
+
+@certificates.register
+class PHConfidenceConstants(_TopologyClaim):
+    id = "PH.confidence_constants"
+    source = "Probabilistic PH Stability, step 5"
+    statement = "eps_0.95 = L_c sigma sqrt(2 ln 40) ~= 2.45 L_c sigma; eps_0.99 = L_c sigma sqrt(2 ln 200) ~= 3.03 L_c sigma"
+    reading = ("the arithmetic: |sqrt(2 ln a) - stated| <= half a unit of the stated last decimal (0.005), for each "
+               "(a, stated) as written; evaluated in ball arithmetic. The arguments 40 = 2/0.05 and 200 = 2/0.01 "
+               "are those of the two-sided bound 2 exp(-eps^2/(2 L_c^2 sigma^2)); the stated decimals 2.45 and 3.03 "
+               "are sqrt(2 ln 20) and sqrt(2 ln 100), the one-sided values without the factor 2.")
+    input_kind = "confidence_constants"
+    units = "L_c sigma"
+    input_cls = ConfidenceInput
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        inp = _expect(input, ConfidenceInput)
+        return _confidence_evidence(inp, [Fraction(a) for a in inp.log_arguments], "as written")
+
+    def strategy(self) -> Any:
+        from hypothesis import strategies as st
+
+        return st.builds(lambda a, s: ConfidenceInput((0.95,), (str(a),), (f"{s:.2f}",)),
+                         st.integers(2, 1000), st.floats(0.5, 4.0))
+
+    def canonical_input(self) -> ConfidenceInput:
+        return ConfidenceInput()
+
+
+@certificates.register
+class PHConfidenceConstantsCorrected(PHConfidenceConstants):
+    id = "PH.confidence_constants.corrected"
+    statement = "eps_{1-alpha} = L_c sigma sqrt(2 ln(2/alpha)): 2.72 L_c sigma at 95%, 3.26 L_c sigma at 99%"
+    reading = ("the corrected decimals of the two-sided bound: |sqrt(2 ln(2/alpha)) - stated| <= 0.005 with "
+               "alpha = 1 - level (the log arguments of the input are ignored: they are 2/alpha)")
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        inp = _expect(input, ConfidenceInput)
+        args = [Fraction(2) / (1 - Fraction(str(lv))) for lv in inp.levels]
+        return _confidence_evidence(inp, args, "2/alpha")
+
+    def canonical_input(self) -> ConfidenceInput:
+        return ConfidenceInput(stated=("2.72", "3.26"))
