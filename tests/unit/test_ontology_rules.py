@@ -204,3 +204,12 @@ def test_unparseable_rdf(tmp_path):
     q.write_text("<http://a> <http://b> <http://c> .\n")
     with pytest.raises(OntologyError, match="onn:document"):
         read_rdf(q)
+
+
+def test_paper_rules_on_the_bundled_tabletop_scene():
+    from pathlib import Path
+
+    scene = Scene.from_file(Path(__file__).resolve().parents[2] / "examples" / "scenes" / "tabletop.json")
+    out, inf = apply_rules(scene, PAPER_RULES)
+    assert inf.members("CandidateForPickUp") == ("book",) and inf.members("Graspable") == ("cup",)
+    assert out.to_dict()["edges"] == scene.to_dict()["edges"]  # rules add facts, never edges
