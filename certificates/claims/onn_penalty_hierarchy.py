@@ -646,11 +646,12 @@ class Continuity(_T6Base):
     reading = ("The levels at t + delta are (A_k + delta dA_k, b_k + delta db_k); x*(delta) is the lexicographic "
                "solution (onnverify.build_hierarchy). With user constants (K1, K2): measured max_j ||x*(delta_j) - "
                "x*(0)|| / (K1 delta_j + K2 g) <= 1 over delta_j = delta 10^-j, j = 0..4, g = max_k ||grad L_k(x*(0))||. "
-               "Without them the O() constants are undefined: if g = 0 the claim says the difference quotient "
-               "q(delta) = ||x*(delta) - x*(0)||/delta stays bounded as delta -> 0, checked as q(delta_min) / "
-               "q(delta_max) <= 10 (one decade of growth over four decades of delta); a jump at a rank change of a "
-               "level makes it grow like 1/delta. If g > 0 the O(g) term allows any bounded jump and the verdict is "
-               "INCONCLUSIVE naming the missing constant K2. Refutations are confirmed by exact rational solves.")
+               "Without them the O() constants are undefined, and the certificate checks that the difference "
+               "quotient q(delta) = ||x*(delta) - x*(0)||/delta stays bounded as delta -> 0: q(delta_min) / "
+               "q(delta_max) <= 10 (one decade of growth over four decades of delta), which gives O(delta) and "
+               "so the claim whatever g is. A jump at a rank change of a level makes q grow like 1/delta: REFUTED "
+               "when g = 0; when g > 0 the O(g) term allows a bounded jump for a large enough K2, and the verdict "
+               "is INCONCLUSIVE naming the missing constant. Refutations are confirmed by exact rational solves.")
     assumption_statements = ("a perturbation (dA_k, db_k) is given",)
 
     def canonical_input(self) -> HierarchyInput:
@@ -693,17 +694,17 @@ class Continuity(_T6Base):
             ratios = [d / (K1 * dl + K2 * g) if K1 * dl + K2 * g > 0 else math.inf for d, dl in zip(diffs, deltas)]
             measured, bound, sense = max(ratios), 1.0, "<="
             j_worst = int(np.argmax(ratios))
-        elif g_zero:
+        else:
             measured = q[-1] / q[0] if q[0] > 0 else (0.0 if q[-1] == 0 else math.inf)
             bound, sense = 10.0, "<="
             j_worst = len(deltas) - 1
-        else:
-            assumptions.append(Assumption(
-                "constant_K2_given", "the O(||grad L_i||) constant K2 is supplied (the paper leaves it undefined)",
-                None, f"g = {g:.3g} > 0 and no constants given", None))
-            measured, bound, sense, j_worst = None, 1.0, "<=", 0
         quantities.append(Quantity("measured", measured, "1", "see the reading"))
         band = band_for(tolerance, bound)
+        if input.constants is None and not g_zero and not measured <= bound + band:
+            # A jump is allowed by the O(||grad L_i||) term for a large enough K2: undecidable.
+            assumptions.append(Assumption(
+                "constant_K2_given", "the O(||grad L_i||) constant K2 is supplied (the paper leaves it undefined)",
+                None, f"g = {g:.3g} > 0, the solution jumps, and no constants were given", None))
 
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import recheck_violation, to_fraction, to_fractions

@@ -177,12 +177,18 @@ def test_continuity_with_user_constants(K1, verdict):
     assert cert.verdict is verdict
 
 
-def test_continuity_nonzero_gradient_without_constants_is_inconclusive():
-    base = rank_change_hierarchy(rank_change=False)
+@pytest.mark.parametrize("rank_change, verdict", [(True, Verdict.INCONCLUSIVE), (False, Verdict.HOLDS)])
+def test_continuity_with_a_nonzero_gradient(rank_change, verdict):
+    # Level 2 now targets (5, 0): at x*(t) = (1, 0) its gradient is (-4, 0), so g = 4 > 0. A jump is
+    # then allowed by the O(g) term for some K2 (undecidable without it); a smooth change is O(delta).
+    base = rank_change_hierarchy(rank_change=rank_change)
     name, A, b = base.levels[1]
     inp = HierarchyInput((base.levels[0], (name, A, np.array([5.0, 0.0]))), None, base.perturbation)
     cert = certificates.check("T6.continuity", inp)
-    assert cert.verdict is Verdict.INCONCLUSIVE and "constant_K2_given" in cert.reason
+    assert cert.quantity("max_level_gradient").value == pytest.approx(4.0)
+    assert cert.verdict is verdict
+    if verdict is Verdict.INCONCLUSIVE:
+        assert "constant_K2_given" in cert.reason
 
 
 @pytest.mark.parametrize("claim_id", ["T5.exact_penalty", "T5.infeasible", "T6.hierarchy", "T6.continuity"])
