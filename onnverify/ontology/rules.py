@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from onnverify.errors import RuleSyntaxError
+from onnverify.errors import OntologyError, RuleSyntaxError
 from onnverify.ontology.namespace import EDGE, NODE, ONN, node_iri
 
 __all__ = ["PAPER_RULES", "Atom", "Rule", "load_rules", "parse_rules"]
@@ -80,6 +80,23 @@ class Rule:
     source: str = ""
     line: int = 0
     path: str = ""
+
+    def __post_init__(self) -> None:
+        # Rules built in code get the checks the parser makes on rule files.
+        body, head = tuple(self.body), tuple(self.head)
+        if not body or not head:
+            raise OntologyError(f"rule {self.name!r}: expected a non-empty body and head", field="rule")
+        for atom in body + head:
+            if not isinstance(atom, Atom) or len(atom.terms) not in (1, 2) or not re.fullmatch(_IDENT, atom.predicate):
+                raise OntologyError(
+                    f"rule {self.name!r}: expected atoms P(t) or P(t, u) with P an identifier, got {atom!r}", field="rule"
+                )
+        body_vars = {v for a in body for v in a.variables()}
+        missing = sorted({v for a in head for v in a.variables()} - body_vars)
+        if missing:
+            raise OntologyError(f"rule {self.name!r}: head variables {missing} do not occur in the body", field="rule")
+        object.__setattr__(self, "body", body)
+        object.__setattr__(self, "head", head)
 
     def classes(self) -> set[str]:
         """Class names used in the body."""

@@ -213,3 +213,16 @@ def test_paper_rules_on_the_bundled_tabletop_scene():
     out, inf = apply_rules(scene, PAPER_RULES)
     assert inf.members("CandidateForPickUp") == ("book",) and inf.members("Graspable") == ("cup",)
     assert out.to_dict()["edges"] == scene.to_dict()["edges"]  # rules add facts, never edges
+
+
+def test_rules_built_in_code_are_checked():
+    from onnverify.ontology import Atom, Rule
+
+    rule = Rule("mine", (Atom("Cup", ("?x",)),), (Atom("Graspable", ("?x",)),))
+    assert rule.to_sparql().endswith("WHERE { ?x a onn:Cup . }")
+    with pytest.raises(OntologyError, match="head variables"):
+        Rule("bad", (Atom("Cup", ("?x",)),), (Atom("Graspable", ("?y",)),))
+    with pytest.raises(OntologyError, match="non-empty"):
+        Rule("bad", (), (Atom("Graspable", ("?y",)),))
+    with pytest.raises(OntologyError, match="identifier"):
+        Rule("bad", (Atom("Coffee Mug", ("?x",)),), (Atom("Graspable", ("?x",)),))
