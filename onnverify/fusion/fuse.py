@@ -259,7 +259,10 @@ def fuse(
             f"map_b: expected positions of dimension {map_a.dim} like map_a, got {map_b.dim}", field="map_b"
         )
     eps = _check_positive("eps", eps)
-    lam_f = float(lam)
+    try:
+        lam_f = float(lam)
+    except (TypeError, ValueError) as err:
+        raise InvalidValueError(f"lam: expected a number, got {lam!r}", field="lam") from err
     if not np.isfinite(lam_f) or lam_f < 0:
         raise FusionError(f"lam: expected a finite value >= 0, got {lam!r}", field="lam")
     if not (isinstance(max_iter, int) and max_iter >= 1):

@@ -135,6 +135,8 @@ def test_zero_weight_frame_is_ignored():
         ({"eps": -1.0, "lam": 1.0}, FusionError, "eps"),
         ({"eps": float("nan"), "lam": 1.0}, FusionError, "eps"),
         ({"eps": 0.1, "lam": -1.0}, FusionError, "lam"),
+        ({"eps": 0.1, "lam": "big"}, InvalidValueError, "lam: expected a number"),
+        ({"eps": "small", "lam": 1.0}, InvalidValueError, "eps: expected a number"),
         ({"eps": 0.1, "lam": 1.0, "max_iter": 0}, InvalidValueError, "max_iter"),
         ({"eps": 0.1, "lam": 1.0, "scale_range": (2.0, 1.0)}, InvalidValueError, "scale_range"),
     ],
