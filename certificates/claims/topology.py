@@ -461,3 +461,255 @@ class PHConfidenceConstantsCorrected(PHConfidenceConstants):
 
     def canonical_input(self) -> ConfidenceInput:
         return ConfidenceInput(stated=("2.72", "3.26"))
+
+
+# ------------------------------------------------------------------ PH.loss_bound
+
+
+def _arb_nonneg_sqrt_upper(x: Any) -> Any:
+    import flint
+
+    up = x.upper()
+    return flint.arb(0) if not (up > 0) else up.sqrt()
+
+
+@certificates.register
+class PHLossBound(_TopologyClaim):
+    id = "PH.loss_bound"
+    source = "Patch-A conclusion, eq:ph_bound"
+    statement = ("d_PH(G_C(t), G_C(t+delta)) <= C1 sqrt(L_ricci-internal) + C2 L_context, with C1, C2 in [0.5, 2] "
+                 "for typical graphs of 10-50 nodes")
+    reading = ("d_PH = max_k d_B(D_k(f_t), D_k(f_{t+delta})) on the graph (H0, H1, vertex convention 'zero'), f from "
+               "eq:filtration_function with the states at t and t+delta; L_ricci-internal = sum_e (Ric_F(e) - mean)^2 "
+               "and L_context = ||C x - tau||^2 (Patch-A step 6) of the scene at t. eq:context_loss defines "
+               "L_context through itself, so the Patch-A form is used. With C1, C2 in the input they are checked "
+               "as given; without, the existential reading 'some C1, C2 in [0.5, 2]' is checked, i.e. with the "
+               "largest right side C1 = C2 = 2; the tightest constants are reported. Dimensionally the right side "
+               "adds curvature units to squared constraint units and neither term sees the state change S(t) -> "
+               "S(t+delta), which drives d_PH.")
+    input_kind = "scene_pair"
+    units = "filtration units"
+    input_cls = LossBoundInput
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        import flint
+
+        from onnverify.topology import diagrams, edge_filtration, ph_distance, ricci_internal_loss
+
+        inp = _expect(input, LossBoundInput)
+        kw = dict(alpha=inp.alpha, beta=inp.beta, edge_weight=inp.edge_weight, node_weight=inp.node_weight,
+                  n_nodes=inp.n_nodes)
+        ft, ft2 = edge_filtration(inp.edges, inp.states_t, **kw), edge_filtration(inp.edges, inp.states_t2, **kw)
+        da, db = diagrams(ft), diagrams(ft2)
+        d_ph = ph_distance(da, db)
+        l_ri = ricci_internal_loss(ft.curvature)
+        resid = inp.C @ inp.x - inp.tau
+        l_ctx = float(resid @ resid)
+        a, b = math.sqrt(l_ri), l_ctx
+        given = inp.C1 is not None and inp.C2 is not None
+        c1, c2 = (inp.C1, inp.C2) if given else (2.0, 2.0)
+        bound = c1 * a + c2 * b
+        inf = float("inf")
+        quantities = [
+            Quantity("d_PH", d_ph, self.units, "max_k d_B between the diagrams at t and t+delta"),
+            Quantity("L_ricci-internal", l_ri, "curvature^2", "at t"),
+            Quantity("sqrt(L_ricci-internal)", a, "curvature", "at t"),
+            Quantity("L_context", l_ctx, "constraint^2", "||C x - tau||^2 at t"),
+            Quantity("C1", c1, "1", "as given" if given else "largest in the stated range"),
+            Quantity("C2", c2, "1", "as given" if given else "largest in the stated range"),
+            Quantity("right side", bound, self.units, "C1 sqrt(L_ricci-internal) + C2 L_context"),
+            Quantity("right side at C1 = C2 = 0.5", 0.5 * (a + b), self.units, "smallest in the stated range"),
+            Quantity("tightest common C (C1 = C2)", d_ph / (a + b) if a + b > 0 else (0.0 if d_ph == 0 else inf), "1",
+                     "d_PH / (sqrt(L_ri) + L_context)"),
+            Quantity("tightest C1 with C2 = 2", max(0.0, (d_ph - 2 * b) / a) if a > 0 else
+                     (0.0 if d_ph <= 2 * b else inf), "1", ""),
+            Quantity("tightest C2 with C1 = 2", max(0.0, (d_ph - 2 * a) / b) if b > 0 else
+                     (0.0 if d_ph <= 2 * a else inf), "1", ""),
+            Quantity("||f_t - f_t+delta||_inf", ft.sup_distance(ft2), self.units,
+                     "the bound of the stability theorem, which does hold"),
+        ]
+
+        def recheck() -> tuple[bool | None, Rigor]:
+            exact = _exact_db(da, db)
+            if exact is None:
+                return None, Rigor.VERIFIED_FLOAT
+            we = np.ones(len(inp.edges)) if inp.edge_weight is None else inp.edge_weight
+            wv = np.ones(inp.n_nodes) if inp.node_weight is None else inp.node_weight
+            with flint.ctx.workprec(128):
+                ric = tc.arb_forman(inp.edges, we, wv, inp.n_nodes)
+                mean = sum(ric, tc.arb_of(0.0)) / len(ric) if ric else tc.arb_of(0.0)
+                l_ri_ball = sum(((r - mean) ** 2 for r in ric), tc.arb_of(0.0))
+                res = [sum((Fraction(c) * Fraction(x) for c, x in zip(row, inp.x.tolist())), Fraction(0)) - Fraction(t)
+                       for row, t in zip(inp.C.tolist(), inp.tau.tolist())]
+                l_ctx_exact = tc.arb_of(sum((r * r for r in res), Fraction(0)))
+                rhs_up = tc.arb_of(c1) * _arb_nonneg_sqrt_upper(l_ri_ball) + tc.arb_of(c2) * l_ctx_exact
+                err = (tc.max_error(ft.values, tc.arb_filtration(inp.edges, inp.states_t, ric, inp.alpha, inp.beta))
+                       + tc.max_error(ft2.values, tc.arb_filtration(inp.edges, inp.states_t2, ric_t2(), inp.alpha,
+                                                                     inp.beta)))
+                # d_B is 1-Lipschitz in the filtration (stability), so the true d_PH >= exact d_B of the
+                # float filtrations minus their enclosure errors.
+                lower = tc.arb_of(exact) - err
+                if lower > rhs_up:
+                    return True, Rigor.VERIFIED_FLOAT
+            return None, Rigor.VERIFIED_FLOAT
+
+        def ric_t2() -> list[Any]:
+            we = np.ones(len(inp.edges)) if inp.edge_weight is None else inp.edge_weight
+            wv = np.ones(inp.n_nodes) if inp.node_weight is None else inp.node_weight
+            return tc.arb_forman(inp.edges, we, wv, inp.n_nodes)
+
+        band = band_for(tolerance, d_ph, bound)
+        decision = decide(measured=d_ph, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL, recheck=recheck)
+        plot = _diagram_plot("diagrams at t and t+delta", [("D(f_t)", da), ("D(f_t+delta)", db)])
+        return Evidence(decision, bound, d_ph, tuple(quantities), artifacts={"plots": [plot]})
+
+    def strategy(self) -> Any:
+        from hypothesis import strategies as st
+
+        from onnverify import strategies as ost
+
+        @st.composite
+        def build(draw: Any) -> LossBoundInput:
+            g = draw(ost.connected_weighted_graphs(min_nodes=3, max_nodes=9))
+            shift = draw(st.floats(-0.2, 0.2, allow_nan=False))
+            x = np.array(draw(st.lists(st.floats(-1, 1, allow_nan=False), min_size=g.n_edges, max_size=g.n_edges)))
+            return LossBoundInput(g.edges, g.n_nodes, g.states, g.states + shift * np.eye(g.n_nodes, g.states.shape[1]),
+                                  np.ones((1, g.n_edges)), [0.0], x, g.edge_weights, g.node_weights)
+
+        return build()
+
+    def canonical_input(self) -> LossBoundInput:
+        """A ring of 10 objects (unit weights: Ric_F = 0 on every edge, so L_ricci-internal = 0), the cycle
+        constraint satisfied (x = 0, tau = 0: L_context = 0), and one object moved by 0.05 between t and
+        t + delta: the right side is 0 for every C1, C2 while d_PH > 0."""
+        n = 10
+        edges = np.array([[k, (k + 1) % n] for k in range(n)])
+        angle = 2 * np.pi * np.arange(n) / n
+        s_t = np.column_stack([np.cos(angle), np.sin(angle)])
+        s_t2 = s_t.copy()
+        s_t2[0] *= 1.05
+        return LossBoundInput(edges, n, s_t, s_t2, np.ones((1, n)), [0.0], np.zeros(n))
+
+    def from_user(self, scene: Any = None, design: Any = None) -> LossBoundInput | None:
+        """The scene at t, and at t + delta the same scene with its states perturbed by 1% of their
+        spread (``perturbed_states``, seed 0); C, tau, x_hat of the scene."""
+        if scene is None or getattr(scene, "C", None) is None or getattr(scene, "x_hat", None) is None:
+            return None
+        s = np.asarray(scene.states, dtype=float)
+        return LossBoundInput(np.asarray(scene.edges), int(scene.n_nodes), s, tc.perturbed_states(s), scene.C,
+                              np.asarray(scene.tau, dtype=float), np.asarray(scene.x_hat, dtype=float),
+                              getattr(scene, "edge_weights", None), getattr(scene, "node_weights", None))
+
+
+# ------------------------------------------------------------------ PH.probabilistic
+
+
+@certificates.register
+class PHProbabilistic(_TopologyClaim):
+    id = "PH.probabilistic"
+    source = "thm:probabilistic_ph_stability, Probabilistic PH Stability"
+    statement = "P(d_PH(G_C(t), G_C(t+delta)) > eps) <= 2 exp(-eps^2 / (2 L_c^2 sigma^2)) under sub-Gaussian filtration perturbations"
+    reading = ("g = max(f + xi, 0) with xi i.i.d. N(0, sigma^2) per edge (so xi_t = ||f - g||_inf is sub-Gaussian "
+               "with parameter sigma^2 about its mean, by Gaussian concentration of a 1-Lipschitz function); "
+               "d_PH = max_k d_B on the graph's H0, H1 (convention 'zero'); P estimated by Monte Carlo "
+               "(n_samples, seed) and compared with the bound of the 'Complete Proof' (which drops E[xi_t], "
+               "'typically ~ 0'). The band is the Hoeffding half-width at confidence 1 - 1e-3; a violation is "
+               "confirmed when the Clopper-Pearson lower bound at confidence 1 - 1e-6 exceeds the bound. "
+               "The theorem's form with E[xi_t] is reported as a quantity.")
+    input_kind = "noise_model"
+    units = "probability"
+    input_cls = NoiseInput
+    assumption_statements = ("xi_t = ||f_t - f_t+delta||_inf is sub-Gaussian with parameter sigma^2",
+                             "d_PH <= L_c xi_t (bottleneck stability with constant L_c)")
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        from scipy.stats import beta as beta_dist
+
+        from onnverify.topology import diagrams, from_values, ph_distance
+
+        inp = _expect(input, NoiseInput)
+        for name in ("sigma", "eps", "L_c"):
+            if not (math.isfinite(getattr(inp, name)) and getattr(inp, name) > 0):
+                raise ClaimInputError(f"{name}={getattr(inp, name)!r}: expected a finite number > 0", field=name)
+        if inp.n_samples < 10:
+            raise ClaimInputError(f"n_samples={inp.n_samples}: expected at least 10", field="n_samples")
+        f = from_values(inp.edges, inp.f, inp.n_nodes)
+        df = diagrams(f)
+        rng = np.random.default_rng(inp.seed)
+        m, n_s = inp.edges.shape[0], inp.n_samples
+        d = np.empty(n_s)
+        xi = np.empty(n_s)
+        for k in range(n_s):
+            g = np.maximum(inp.f + rng.normal(0.0, inp.sigma, m), 0.0)
+            d[k] = ph_distance(df, diagrams(from_values(inp.edges, g, inp.n_nodes)))
+            xi[k] = float(np.abs(g - inp.f).max(initial=0.0))
+        hits = int(np.sum(d > inp.eps))
+        p_hat = hits / n_s
+        bound = 2.0 * math.exp(-inp.eps ** 2 / (2 * inp.L_c ** 2 * inp.sigma ** 2))
+        band = math.sqrt(math.log(2 / 1e-3) / (2 * n_s))
+        lo = float(beta_dist.ppf(5e-4, hits, n_s - hits + 1)) if hits else 0.0
+        hi = float(beta_dist.ppf(1 - 5e-4, hits + 1, n_s - hits)) if hits < n_s else 1.0
+        mean_xi = float(xi.mean())
+        shifted = inp.eps - inp.L_c * mean_xi
+        thm_bound = 2.0 * math.exp(-shifted ** 2 / (2 * inp.L_c ** 2 * inp.sigma ** 2)) if shifted > 0 else 2.0
+        ratio = float(np.max(np.where(xi > 0, d / np.where(xi > 0, xi, 1.0), 0.0)))
+        quantities = [
+            Quantity("P_hat(d_PH > eps)", p_hat, "probability", f"{hits} of {n_s} samples"),
+            Quantity("Clopper-Pearson 99.9% lower", lo, "probability", ""),
+            Quantity("Clopper-Pearson 99.9% upper", hi, "probability", ""),
+            Quantity("claimed bound", bound, "probability", "2 exp(-eps^2 / (2 L_c^2 sigma^2))"),
+            Quantity("E[xi_t] (sample mean)", mean_xi, "filtration units", "the proof sets it to ~0"),
+            Quantity("theorem bound with E[xi_t]", thm_bound, "probability",
+                     "2 exp(-(eps - L_c E[xi])^2 / (2 L_c^2 sigma^2)) (2 when eps <= L_c E[xi])"),
+            Quantity("max d_PH / xi_t", ratio, "1", "measured stability constant (<= 1 by the stability theorem)"),
+            Quantity("mean d_PH", float(d.mean()), "filtration units", ""),
+        ]
+        assumptions = (
+            Assumption("sub_gaussian", self.assumption_statements[0], True,
+                       "xi_t is a 1-Lipschitz function of i.i.d. N(0, sigma^2) noise (max of |clip|): Gaussian "
+                       "concentration gives P(xi - E xi > u) <= exp(-u^2 / (2 sigma^2))"),
+            Assumption("stability_constant", self.assumption_statements[1], bool(ratio <= inp.L_c + 1e-12),
+                       f"max d_PH / xi_t = {ratio:.6g} <= L_c = {inp.L_c:g}", inp.L_c - ratio),
+        )
+
+        def recheck() -> tuple[bool | None, Rigor]:
+            strict_lo = float(beta_dist.ppf(1e-6, hits, n_s - hits + 1)) if hits else 0.0
+            return (True if strict_lo > bound else None), Rigor.EMPIRICAL
+
+        decision = decide(measured=p_hat, bound=bound, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
+                          assumptions=assumptions, recheck=recheck)
+        grid = np.linspace(0.0, max(3 * inp.eps, float(d.max(initial=0.0))), 40)
+        plot = {"type": "series", "title": "tail of d_PH against the claimed bound", "x": grid.tolist(),
+                "ys": {"P_hat(d_PH > e)": [float(np.mean(d > e)) for e in grid],
+                       "2 exp(-e^2/(2 L_c^2 sigma^2))": [min(2.0, 2 * math.exp(-e ** 2 / (2 * inp.L_c ** 2 * inp.sigma ** 2)))
+                                                          for e in grid]},
+                "xlabel": "e", "ylabel": "probability"}
+        return Evidence(decision, bound, p_hat, tuple(quantities), assumptions, artifacts={"plots": [plot]})
+
+    def strategy(self) -> Any:
+        from hypothesis import strategies as st
+
+        from onnverify import strategies as ost
+
+        return st.builds(
+            lambda g, s, k: NoiseInput(g.edges, g.n_nodes, 1.0 + 0.1 * np.arange(g.n_edges) / max(g.n_edges, 1), s,
+                                       k * s, n_samples=200),
+            ost.connected_weighted_graphs(max_nodes=10, weighted=False), st.floats(0.01, 0.2), st.floats(0.5, 4.0))
+
+    def canonical_input(self) -> NoiseInput:
+        """A chain of 31 equally spaced objects (30 relations, 'typical graphs of 10-50 nodes'), every
+        filtration value 1, noise sigma = 0.05, eps = 2 sigma, L_c = 1 (the stability constant). All H0
+        bars die at 1, so d_PH is the largest of the 30 perturbations, whose mean is far from 0."""
+        m = 30
+        edges = np.array([[k, k + 1] for k in range(m)])
+        return NoiseInput(edges, m + 1, np.ones(m), 0.05, 0.1, 1.0, 1000, 0)
+
+    def from_user(self, scene: Any = None, design: Any = None) -> NoiseInput | None:
+        """The scene's f_t (alpha = beta = 1), sigma = 5% of its mean value, eps = 2 sigma, 500 samples."""
+        from onnverify.topology import edge_filtration
+
+        if scene is None or getattr(scene, "states", None) is None:
+            return None
+        f = edge_filtration(scene)
+        sigma = 0.05 * float(f.values.mean()) if f.values.size and f.values.mean() > 0 else 0.05
+        return NoiseInput(f.edges, f.n_nodes, f.values, sigma, 2 * sigma, 1.0, 500, 0)
