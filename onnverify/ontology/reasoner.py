@@ -159,6 +159,10 @@ def _match_join(graph: Graph, rule: Rule) -> Iterator[dict[str, URIRef]]:
 
 def _match_sparql(graph: Graph, rule: Rule) -> Iterator[dict[str, URIRef]]:
     names = rule.variables()
+    if not names:
+        if graph.query(rule.to_sparql_select()).askAnswer:
+            yield {}
+        return
     for row in graph.query(rule.to_sparql_select()):
         yield {v: row[Variable(v[1:])] for v in names}
 

@@ -132,8 +132,11 @@ class Rule:
         )
 
     def to_sparql_select(self) -> str:
-        """The same WHERE clause as a SELECT of the body variables (the bindings explain each fact)."""
+        """The same WHERE clause as a SELECT of the body variables (the bindings explain each fact);
+        an ASK query for a rule without variables."""
         body = " ".join(a.sparql() for a in self.body)
+        if not self.variables():  # a ground rule: does its body hold?
+            return f"PREFIX onn: <{ONN}>\nASK {{ {body} }}"
         return f"PREFIX onn: <{ONN}>\nSELECT DISTINCT {' '.join(self.variables())}\nWHERE {{ {body} }}"
 
 

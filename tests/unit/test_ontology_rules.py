@@ -226,3 +226,10 @@ def test_rules_built_in_code_are_checked():
         Rule("bad", (), (Atom("Graspable", ("?y",)),))
     with pytest.raises(OntologyError, match="identifier"):
         Rule("bad", (Atom("Coffee Mug", ("?x",)),), (Atom("Graspable", ("?x",)),))
+
+
+@pytest.mark.parametrize("engine", ["join", "sparql"])
+def test_ground_rules(engine):
+    rules = parse_rules("g: On(book1, table1) -> Near(table1, book1)\nh: On(book2, table1) -> Near(table1, book2)")
+    _, inf = apply_rules(tabletop(), rules, engine=engine)
+    assert inf.facts() == {("Near", "table1", "book1")}
