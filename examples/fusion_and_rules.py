@@ -7,7 +7,9 @@ RANSAC over point triplets, so the large misalignment is recovered, then alterna
 correspondences with closed-form rigid fits. The book's posteriors fuse by the normalized
 geometric mean (appendix "Semantic Fusion Probability"): Book wins, so eq:ont_rule_2
 (Table(x), On(y, x), Book(y) -> CandidateForPickUp(y)) fires on the fused book. Map B alone
-never proposes it.
+never proposes it. The fused scene then goes through the cycle-constraint projection (CPL),
+and the explainability trace E: S -> (A, R) lists the rules that fired, why the book is a
+candidate, and the constraint residuals before and after the projection.
 
 Run:  python examples/fusion_and_rules.py
 """
@@ -18,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+import onnverify as ov
 from onnverify.explain import explain
 from onnverify.fusion import SemanticMap, fuse
-from onnverify.observations import RelationThresholds, scene_from_fusion, scene_from_map
+from onnverify.observations import RelationThresholds, scene_from_fusion, scene_from_map, split_components
 from onnverify.ontology import PAPER_RULES
 
 HERE = Path(__file__).resolve().parent
@@ -58,8 +61,14 @@ def main() -> None:
     print(f"\nwith lam = eps^2 a label conflict is never matched: {len(strict.matches)} matches, "
           f"{len(strict.fused)} fused objects (instead of {len(result.fused)})")
 
+    # The ONN layers need a connected scene: take the tabletop (the largest component) and
+    # project its observed distances onto C x = tau (CPL).
+    table = split_components(fused)[0]
+    cpl = ov.solve(ov.build_projection(table.scene), backend="structured")
+    print(f"\nCPL projection of the tabletop component {table.scene.node_ids}: accurate={cpl.accurate}")
+
     print()
-    print(explain(fused, fusion=result).to_markdown())
+    print(explain(table, fusion=result, x=cpl.x).to_markdown())
 
 
 if __name__ == "__main__":

@@ -46,6 +46,7 @@ __all__ = [
     "scene_from_fusion",
     "scene_from_map",
     "sequence_from_frames",
+    "split_components",
 ]
 
 
@@ -196,6 +197,32 @@ def scene_from_map(
     )
     scene, inferences = apply_rules(scene, rules, engine=engine, known_classes=known_classes)
     return ObservedScene(scene, inferences, relations, smap, thresholds)
+
+
+def split_components(observed: ObservedScene, *, rules: Iterable[Rule] | None = None) -> tuple[ObservedScene, ...]:
+    """One ObservedScene per connected component of ``observed.scene`` (largest first).
+
+    The ONN layers need connected scenes; objects far from all others form components of
+    their own. Each part is rebuilt from its objects with the same thresholds, signal and
+    ``rules`` (default: those of ``observed``), so a rule whose body joins objects of two
+    components without any relation between them does not fire on the parts.
+    """
+    if not isinstance(observed, ObservedScene):
+        raise InvalidValueError(f"observed: expected an ObservedScene, got {type(observed).__name__}", field="observed")
+    labels = np.asarray(observed.scene.component_labels)
+    rules = observed.inferences.rules if rules is None else tuple(rules)
+    signal = observed.scene.metadata.get("observation", {}).get("signal", "distance")
+    m = observed.map
+    parts = []
+    for comp in sorted(set(labels.tolist()), key=lambda c: (-int(np.sum(labels == c)), int(np.argmax(labels == c)))):
+        idx = np.flatnonzero(labels == comp)
+        sub = SemanticMap(
+            m.positions[idx], tuple(m.labels[i] for i in idx), None if m.posteriors is None else m.posteriors[idx],
+            classes=m.classes, ids=tuple(m.ids[i] for i in idx), name=f"{observed.scene.name}[{m.ids[idx[0]]}]",
+        )
+        parts.append(scene_from_map(sub, thresholds=observed.thresholds, rules=rules, signal=signal,
+                                    known_classes=set(m.labels) | set(observed.scene.relations)))
+    return tuple(parts)
 
 
 def scene_from_fusion(result: FusionResult, **kwargs) -> ObservedScene:

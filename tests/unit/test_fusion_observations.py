@@ -11,7 +11,13 @@ import pytest
 
 from onnverify.errors import InvalidValueError
 from onnverify.fusion import SemanticMap, fuse
-from onnverify.observations import RelationThresholds, compute_relations, scene_from_fusion, scene_from_map
+from onnverify.observations import (
+    RelationThresholds,
+    compute_relations,
+    scene_from_fusion,
+    scene_from_map,
+    split_components,
+)
 from onnverify.ontology import PAPER_RULES, parse_rules
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -210,3 +216,23 @@ def test_sequence_warm_start_and_bad_input():
         sequence_from_frames([], [], eps=0.05, lam=0.0)
     with pytest.raises(InvalidValueError, match=r"frames\[1\]"):
         sequence_from_frames([frames[0], "x"], [0.0, 1.0], eps=0.05, lam=0.0)
+
+
+def test_split_components_gives_connected_scenes_for_the_layers():
+    import warnings
+
+    import onnverify as ov
+    from onnverify.errors import ConnectivityError
+
+    m = SemanticMap([[0, 0, 0.7], [0.05, 0, 0.76], [0.3, 0.1, 0.75], [5, 5, 0], [5.2, 5, 0], [9, 9, 9]],
+                    ("Table", "Book", "Cup", "Box", "Box", "Lamp"), ids=("t", "b", "c", "x1", "x2", "lamp"))
+    obs = scene_from_map(m)
+    with pytest.raises(ConnectivityError):
+        ov.build_projection(obs.scene)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # relations of the whole scene are not "unknown" in a part
+        parts = split_components(obs)
+    assert [p.scene.node_ids for p in parts] == [("t", "b", "c"), ("x1", "x2"), ("lamp",)]
+    assert parts[0].inferences.members("CandidateForPickUp") == ("b",)
+    assert all(p.scene.is_connected for p in parts)
+    assert ov.solve(ov.build_projection(parts[0].scene), backend="structured").accurate
