@@ -155,7 +155,8 @@ class FrameExplanation:
             for c in self.constraints:
                 rs = "" if c.residual_solution is None else f"{c.residual_solution:.3g}"
                 ro = "" if c.residual_observed is None else f"{c.residual_observed:.3g}"
-                lines.append(f"| {c.kind} | {c.index} | {c.terms} | {c.rhs:.6g} | {ro} | {rs} |")
+                rhs = f"norm {c.rhs:.6g}" if c.kind == "anchor" and "pinned" in c.terms else f"{c.rhs:.6g}"
+                lines.append(f"| {c.kind} | {c.index} | {c.terms} | {rhs} | {ro} | {rs} |")
         return "\n".join(lines) + "\n"
 
 
