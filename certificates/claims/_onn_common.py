@@ -19,6 +19,7 @@ from certificates.errors import ClaimInputError
 
 __all__ = [
     "DENSE_MAX",
+    "EXACT_MAX",
     "as_matrix",
     "as_vector",
     "check_scene",
@@ -34,6 +35,66 @@ __all__ = [
 #: The ONN certificates use dense linear algebra (eigen/singular value decompositions are
 #: what makes their constants tight); above this size they refuse rather than hang.
 DENSE_MAX = 1500
+
+
+#: Exact rechecks (rational arithmetic) are attempted up to this many unknowns; above it the
+#: recheck reports "not possible" and a violation stays at float rigor.
+EXACT_MAX = 120
+
+
+def exact_allowed(n: int) -> bool:
+    """Whether an exact recheck on ``n`` unknowns is affordable."""
+    return n <= EXACT_MAX
+
+
+def _to_fmpq_mat(M: Any) -> Any:
+    from flint import fmpq, fmpq_mat
+
+    from certificates.exact import to_fraction
+
+    arr = np.asarray(M, dtype=object)
+    if arr.ndim == 1:
+        arr = arr.reshape(-1, 1)
+    rows, cols = arr.shape
+    out = fmpq_mat(rows, cols)
+    for (i, j), v in np.ndenumerate(arr):
+        f = to_fraction(v)
+        if f:
+            out[i, j] = fmpq(f.numerator, f.denominator)
+    return out
+
+
+def _from_fmpq_mat(M: Any) -> np.ndarray:
+    out = np.empty((M.nrows(), M.ncols()), dtype=object)
+    for i in range(M.nrows()):
+        for j in range(M.ncols()):
+            e = M[i, j]
+            out[i, j] = Fraction(int(e.p), int(e.q))
+    return out
+
+
+def fmat_mul(A: Any, B: Any) -> np.ndarray:
+    """The exact product ``A @ B`` of rational (or float) matrices, computed by FLINT."""
+    vector = np.asarray(B, dtype=object).ndim == 1
+    out = _from_fmpq_mat(_to_fmpq_mat(A) * _to_fmpq_mat(B))
+    return out[:, 0] if vector else out
+
+
+def is_pd_exact(S: Any) -> bool:
+    """Whether the exactly symmetric rational matrix ``S`` is positive definite: every leading
+    principal minor is > 0 (Sylvester), each determinant computed by FLINT."""
+    from flint import fmpq_mat
+
+    F = _to_fmpq_mat(S)
+    n = F.nrows()
+    for k in range(1, n + 1):
+        sub = fmpq_mat(k, k)
+        for i in range(k):
+            for j in range(k):
+                sub[i, j] = F[i, j]
+        if sub.det() <= 0:
+            return False
+    return True
 
 
 def check_scene(scene: Any, field: str = "scene") -> Any:
@@ -208,20 +269,22 @@ def frac_dot(u: np.ndarray, v: np.ndarray) -> Any:
 
 def exact_projector(C: np.ndarray) -> np.ndarray:
     """The exact orthogonal projector ``I - C'(CC')^{-1}C`` onto ``ker C`` for full-row-rank ``C``."""
-    from certificates.exact import solve, to_fractions
+    from flint import fmpq_mat
 
     n = C.shape[1]
-    Cf = to_fractions(C)
-    eye = np.empty((n, n), dtype=object)
-    from fractions import Fraction
-
+    eye = fmpq_mat(n, n)
     for i in range(n):
-        for j in range(n):
-            eye[i, j] = Fraction(int(i == j))
+        eye[i, i] = 1
     if C.shape[0] == 0:
-        return eye
-    X = solve(Cf @ Cf.T, Cf)  # (CC')^{-1} C, exactly
-    return eye - Cf.T @ X
+        return _from_fmpq_mat(eye)
+    Cq = _to_fmpq_mat(C)
+    try:
+        X = (Cq * Cq.transpose()).solve(Cq)  # (CC')^{-1} C, exactly
+    except ZeroDivisionError as err:
+        from certificates.errors import ExactArithmeticError
+
+        raise ExactArithmeticError("C: exactly rank deficient, no orthogonal projector formula", field="C") from err
+    return _from_fmpq_mat(eye - Cq.transpose() * X)
 
 
 def _frac_shift(S: np.ndarray, c: Fraction, sign: int) -> np.ndarray:
@@ -248,7 +311,6 @@ def exact_extreme_eigs(S: np.ndarray) -> tuple[tuple[Fraction, Fraction], tuple[
     where ball eigensolvers give up.
     """
     from certificates.errors import ExactArithmeticError
-    from certificates.exact import is_positive_definite
 
     Sf = np.asarray(S, dtype=float)
     lam, V = np.linalg.eigh(Sf)
@@ -260,7 +322,7 @@ def exact_extreme_eigs(S: np.ndarray) -> tuple[tuple[Fraction, Fraction], tuple[
         scale = max(1.0, abs(float(lam[idx])))
         for k in range(8):
             c = Fraction(float(lam[idx]) - sign * 10.0 ** (-10 + k) * scale)
-            if is_positive_definite(_frac_shift(S, c, sign)):
+            if is_pd_exact(_frac_shift(S, c, sign)):
                 break
         else:
             raise ExactArithmeticError("matrix: could not certify an eigenvalue bound", field="matrix")

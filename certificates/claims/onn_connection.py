@@ -404,12 +404,16 @@ class Sensitivity(_T2Base):
             from certificates.exact import recheck_violation, solve, to_fractions
 
             def compute() -> tuple[Any, Any]:
+                if not common.exact_allowed(an.K.shape[0]):
+                    from certificates.errors import ExactArithmeticError
+
+                    raise ExactArithmeticError("K: too large for an exact recheck", field="K")
                 rhs = np.concatenate([db, np.zeros(an.K.shape[0] - an.N)])
                 dx = solve(to_fractions(an.K), to_fractions(rhs))[: an.N]
                 dbf = common.frac_vec(db)
                 ratio_sq = common.frac_dot(dx, dx) / common.frac_dot(dbf, dbf)
                 # sigma(K)^2 are the eigenvalues of K'K: certified outer bounds give kappa^2 <= hi/lo.
-                (lo_min, _), (_, hi_max) = common.exact_extreme_eigs(to_fractions(an.K).T @ to_fractions(an.K))
+                (lo_min, _), (_, hi_max) = common.exact_extreme_eigs(common.fmat_mul(an.K.T, an.K))
                 if lo_min <= 0:
                     from certificates.errors import ExactArithmeticError
 

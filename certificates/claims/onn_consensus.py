@@ -251,9 +251,13 @@ class _Analysis:
         """M = Pi (I - eta H) in exact rationals (Pi exactly, from (CC')^{-1})."""
         from certificates.exact import to_fractions
 
+        if not common.exact_allowed(self.m):
+            from certificates.errors import ExactArithmeticError
+
+            raise ExactArithmeticError(f"scene: {self.m} edges exceed the exact-recheck budget", field="scene")
         Pi = common.exact_projector(self.C)
         A = to_fractions(np.eye(self.m)) - to_fractions(eta) * to_fractions(self.H)
-        return Pi @ A
+        return common.fmat_mul(Pi, A)
 
     def ball_L_total(self) -> Any:
         """An arb enclosure of L + ||L1|| (eigenvalues enclosed by certificates.exact.eigvalsh)."""

@@ -443,7 +443,7 @@ def _exact_lstsq(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     u[:] = Fraction(0)
     if cols:
         Rp = R[:, cols]
-        u[cols] = solve(Rp.T @ Rp, Rp.T @ v)
+        u[cols] = solve(common.fmat_mul(Rp.T, Rp), common.fmat_mul(Rp.T, v))
     return u
 
 
@@ -454,6 +454,10 @@ def exact_lexicographic(inp: HierarchyInput) -> tuple[np.ndarray, int]:
     from certificates.exact import nullspace, to_fractions
 
     N = inp.n_vars
+    if not common.exact_allowed(N):
+        from certificates.errors import ExactArithmeticError
+
+        raise ExactArithmeticError(f"levels: {N} unknowns exceed the exact-recheck budget", field="levels")
     if inp.constraints is not None and inp.constraints[0].shape[0]:
         E, e = to_fractions(inp.constraints[0]), to_fractions(inp.constraints[1])
         x = _exact_lstsq(E, e)
@@ -465,11 +469,11 @@ def exact_lexicographic(inp: HierarchyInput) -> tuple[np.ndarray, int]:
         if Z.shape[1] == 0:
             break
         Af = to_fractions(A)
-        R = Af @ Z
-        u = _exact_lstsq(R, to_fractions(b) - Af @ x)
-        x = x + Z @ u
+        R = common.fmat_mul(Af, Z)
+        u = _exact_lstsq(R, to_fractions(b) - common.fmat_mul(Af, x))
+        x = x + common.fmat_mul(Z, u)
         K = nullspace(R)
-        Z = Z @ K if K.shape[1] else np.empty((N, 0), dtype=object)
+        Z = common.fmat_mul(Z, K) if K.shape[1] else np.empty((N, 0), dtype=object)
     return x, int(Z.shape[1])
 
 
