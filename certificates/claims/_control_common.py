@@ -135,14 +135,15 @@ def certified_rhp_root(num: Any, den: Any, delay_s: float, start: complex) -> tu
     den = np.asarray(den, dtype=float)
     dt = float(delay_s)
     s = complex(start)
-    for _ in range(60):
-        f, df = _chi(num, den, dt, s)
-        if df == 0:
-            break
-        step = f / df
-        s -= step
-        if abs(step) <= 1e-15 * max(1.0, abs(s)):
-            break
+    with np.errstate(all="ignore"):  # a diverging Newton run is abandoned, not reported
+        for _ in range(60):
+            f, df = _chi(num, den, dt, s)
+            if df == 0 or not np.isfinite(f) or not np.isfinite(df):
+                break
+            step = f / df
+            s -= step
+            if not np.isfinite(s) or abs(step) <= 1e-15 * max(1.0, abs(s)):
+                break
     if not (np.isfinite(s.real) and np.isfinite(s.imag)) or s.real <= 0:
         return None, s
 

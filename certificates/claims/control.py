@@ -37,7 +37,8 @@ from certificates.errors import ClaimInputError
 
 __all__ = ["DelayExample", "PAPER_DELAY_EXAMPLE"]
 
-_COUNT_BAND = 0.25  # the comparison of an integer root count with 0.5 cannot be blurred by rounding
+_COUNT_BAND = 0.25
+_MAX_COUNT = 1000.0  # a neutral loop with |L(j inf)| > 1 has infinitely many right-half-plane roots  # the comparison of an integer root count with 0.5 cannot be blurred by rounding
 
 
 def _loop_strategy(max_delay_s: float = 2.0) -> Any:
@@ -179,7 +180,7 @@ class DelayBound(_DesignClaim):
             return Evidence(d, dm, dt_max, tuple(quantities), tuple(assumptions), artifacts=artifacts)
         # an infinite end: test the claimed range at a witness delay
         witness = 2.0 * dm if math.isfinite(dm) else (0.5 * dt_max if math.isfinite(dt_max) else 1.0)
-        z = nominal.rhp_root_count(witness)
+        z = min(nominal.rhp_root_count(witness), _MAX_COUNT)
         quantities += [Quantity("witness_delay", witness, "s", "a delay inside the claimed range"),
                        Quantity("rhp_roots_at_witness", z, "1", "closed-loop RHP roots (exact Nyquist count)")]
         d = decide(measured=float(z), bound=0.5, sense="<=", band=_COUNT_BAND, rigor=Rigor.NUMERICAL,
@@ -246,8 +247,9 @@ class RobustnessRadius(_DesignClaim):
                        rigor=Rigor.NUMERICAL, assumptions=assumptions, recheck=recheck)
             return Evidence(d, r_true, r_claim, tuple(quantities), tuple(assumptions), artifacts=artifacts)
         perturbed = _perturbed(design, 1.01 * r_true, w_star, target)
-        z = analyze_loop(perturbed, allow_unstable=True, gain_margin=False).rhp_root_count(dt)
-        quantities.append(Quantity("rhp_roots_with_witness_perturbation", z, "1", "||Delta G|| = 1.01 r_true"))
+        z = min(analyze_loop(perturbed, allow_unstable=True, gain_margin=False).rhp_root_count(dt), _MAX_COUNT)
+        quantities.append(Quantity("rhp_roots_with_witness_perturbation", z, "1",
+                                   f"||Delta G|| = 1.01 r_true (capped at {_MAX_COUNT:g}: a neutral loop has infinitely many)"))
         d = decide(measured=float(z), bound=0.5, sense="<=", band=_COUNT_BAND, rigor=Rigor.NUMERICAL,
                    assumptions=assumptions, recheck=recheck)
         return Evidence(d, 0.5, float(z), tuple(quantities), tuple(assumptions), artifacts=artifacts,

@@ -246,14 +246,15 @@ def _zero_delay(design: LoopDesign, core: ScaledLoop, wc: np.ndarray) -> tuple[n
     poles = closed_loop_poles(design)
     scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
     stable0 = bool(np.all(poles.real < -1e-10 * scale)) if poles.size else True
-    nyquist0 = core.rhp_count(0.0, wc)
-    if stable0 != (nyquist0 == 0):
-        margin = float(np.max(poles.real)) if poles.size else 0.0
-        if abs(margin) > 1e-6 * scale:
-            raise ArithmeticError(
-                f"closed-loop poles (max Re = {margin:.3g}) and the Nyquist count ({nyquist0}) disagree at zero delay"
-            )
-        stable0 = False
+    if not core.biproper:  # an independent cross-check of the poles by the argument principle
+        nyquist0 = core.nyquist_count(0.0, wc)
+        if stable0 != (nyquist0 == 0):
+            margin = float(np.max(poles.real)) if poles.size else 0.0
+            if abs(margin) > 1e-6 * scale:
+                raise ArithmeticError(
+                    f"closed-loop poles (max Re = {margin:.3g}) and the Nyquist count ({nyquist0}) disagree at zero delay"
+                )
+            stable0 = False
     design.__dict__["_zero_delay"] = (poles, stable0)
     return poles, stable0
 

@@ -249,18 +249,34 @@ class ScaledLoop:
     def rhp_count(self, tau: float, crossovers: np.ndarray) -> float:
         """Number of closed-loop roots of D(s) + N(s) e^{-s tau} with Re s >= 0.
 
-        Argument principle on the imaginary axis (Stepan's formula for retarded and, with
-        |L(j inf)| < 1, neutral quasi-polynomials): Z = n/2 - Delta/pi with Delta the change of
-        arg chi(jw) over w in (0, inf). arg chi = arg D + arg(1 + L): arg D is the exact factor
-        sum, and arg(1 + L) changes branch exactly where L(jw) crosses (-inf, -1), i.e. at the
-        phase crossovers with |L| > 1, each counted with the sign of phi' there. Returns inf for
-        a neutral loop with |L(j inf)| >= 1 and tau > 0, and 0.5 for a root on the axis.
+        At ``tau = 0`` the roots of the polynomial ``D + N``. For ``tau > 0`` the argument
+        principle on the imaginary axis (Stepan's formula for retarded and, with |L(j inf)| < 1,
+        neutral quasi-polynomials): Z = n/2 - Delta/pi with Delta the change of arg chi(jw) over
+        w in (0, inf). arg chi = arg D + arg(1 + L): arg D is the exact factor sum, and arg(1 + L)
+        changes branch exactly where L(jw) crosses (-inf, -1), i.e. at the phase crossovers with
+        |L| > 1, each counted with the sign of phi' there. Returns inf for a neutral loop with
+        |L(j inf)| >= 1, and 0.5 for a root on the imaginary axis.
         """
-        if self.biproper and tau > 0 and self.high_frequency_gain >= 1.0 - 1e-12:
-            return math.inf
         chi0 = pval(0.0, self.den) + pval(0.0, self.num)
         if abs(chi0) <= 1e-13 * max(abs(pval(0.0, self.num)), abs(pval(0.0, self.den)), 1e-300) or chi0 == 0:
             return 0.5  # a closed-loop root at s = 0 for every delay
+        if tau == 0.0:
+            char = padd(self.den, self.num)
+            char = _trim_high(char)
+            roots = P.polyroots(char) if char.size > 1 else np.zeros(0)
+            scale = max(1.0, float(np.max(np.abs(roots)))) if roots.size else 1.0
+            if np.any(np.abs(roots.real) <= 1e-10 * scale):
+                return 0.5
+            return float(np.sum(roots.real > 0))
+        return self.nyquist_count(tau, crossovers)
+
+    def nyquist_count(self, tau: float, crossovers: np.ndarray) -> float:
+        """The argument-principle count of :meth:`rhp_count` (also usable at tau = 0 as a cross-check
+        for strictly proper loops)."""
+        if self.biproper and self.high_frequency_gain >= 1.0 - 1e-12 and (tau > 0 or self.high_frequency_gain <= 1.0 + 1e-12):
+            return math.inf if tau > 0 else 0.5
+        if self.biproper and tau == 0.0:
+            raise ArithmeticError("nyquist_count: a biproper loop at zero delay is counted from its polynomial")
         eps = 1e-9 / max(1.0, tau)
         if crossovers.size and np.any(np.abs(np.mod(self.phase(crossovers, tau) + math.pi + math.pi, TWO_PI) - math.pi) < 1e-10):
             return 0.5  # a root on the imaginary axis at this delay
@@ -268,23 +284,21 @@ class ScaledLoop:
         top = max([eps * 10.0, *breakpoints.tolist()]) * 2.0
         crossings = self.phase_crossings(tau, eps, top, breakpoints)
         signed = sum(d for w, d in crossings if abs(self.L0(w)) > 1.0)
-        if self.biproper and tau == 0.0 and self.high_frequency_gain > 1.0:
-            t = self.tail_crossing(0.0, top)
-            if t is not None and abs(self.L0(t)) > 1.0:
-                pts = np.asarray([top, t, 2 * t])
-                d = 1 if self.phase(pts[2], 0.0) > self.phase(pts[0], 0.0) else -1
-                signed += d
         one_plus_l_eps = 1.0 + complex(self.L(eps, tau))
-        if self.biproper and tau > 0:
+        end_phase = 0.0
+        if self.biproper:
+            # neutral loop: arg(1 + L) oscillates with mean 0 as w -> inf (mean value property of
+            # log(1 + h e^{i psi}), h < 1), so end where L(jw) is real and arg(1 + L) is exactly 0
             w_end = top * 10.0
+            level = math.pi * math.floor(float(self.phase(w_end, tau)) / math.pi)
+            b = w_end * 2.0
+            while float(self.phase(b, tau)) > level:
+                b *= 2.0
+            w_end = brentq(lambda w: float(self.phase(w, tau)) - level, w_end, b, xtol=1e-13 * b, maxiter=200)
             end_phase = float(np.angle(1.0 + complex(self.L(w_end, tau))))
-            d_phase_end = float(self.den_phase(w_end))
-        else:
-            end_phase = float(np.angle(1.0 + (self.num[-1] / self.den[-1] if self.biproper else 0.0)))
-            d_phase_end = self.den_phase_limit()
-        delta = (d_phase_end - float(self.den_phase(eps))) + (end_phase - float(np.angle(one_plus_l_eps))) + TWO_PI * signed
+        delta = (self.den_phase_limit() - float(self.den_phase(eps))) + (end_phase - float(np.angle(one_plus_l_eps))) + TWO_PI * signed
         z = (self.den.size - 1) / 2.0 - delta / math.pi
         nearest = round(z)
-        if not (self.biproper and tau > 0) and abs(z - nearest) > 1e-5:
+        if abs(z - nearest) > (0.25 if self.biproper else 1e-5):
             raise ArithmeticError(f"Nyquist count did not land on an integer (Z = {z!r}); the loop is numerically degenerate")
         return float(max(nearest, 0))
