@@ -284,9 +284,15 @@ class Infeasible(_T5Base):
         normal = C.T @ (C @ x_lv - scene.tau)
         tol = tolerance_value(tolerance)
         gscale = max(1.0, float(np.abs(C).max()) * float(np.abs(scene.tau).max(initial=1.0)))
-        lv_ok = float(np.abs(normal).max(initial=0.0)) <= 10 * tol * gscale
+        # x_LV must satisfy the normal equations C'(Cx - tau) = 0 and minimize L on that set:
+        # grad L(x_LV) orthogonal to ker C.
+        Z, _ = common.orthonormal_null_basis(C, C.shape[1])
+        reduced = float(np.abs(Z.T @ grad).max(initial=0.0))
+        lv_ok = (float(np.abs(normal).max(initial=0.0)) <= 10 * tol * gscale
+                 and reduced <= 10 * tol * max(1.0, float(np.abs(layer.task.c).max(initial=0.0))))
         records = [common.own_record("least-violation solution", "onnverify least_violation", accurate=lv_ok,
-                                     residuals={"normal_equations_abs": float(np.abs(normal).max(initial=0.0))})]
+                                     residuals={"normal_equations_abs": float(np.abs(normal).max(initial=0.0)),
+                                                "reduced_gradient_abs": reduced})]
         s = max(1.0, float(np.linalg.norm(grad)))
         rhos = [s * 10.0**j for j in range(4)]
         dists, viols = [], []
