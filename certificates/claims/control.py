@@ -428,6 +428,11 @@ class CompensatedPhaseMargin(_DesignClaim):
     def from_user(self, scene: Any = None, design: Any = None) -> Any:
         return design if design is not None and design.compensator is not None else None
 
+    def strategy(self) -> Any:
+        from onnverify import strategies as ost
+
+        return ost.loop_designs(max_order=6, max_delay_s=1.0, with_compensator=True)
+
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         from onnverify.ortsf import LoopDesign, analyze_loop
 
@@ -532,6 +537,13 @@ class LeadSign(_DesignClaim):
         if design is None or design.compensator is None or _first_order(design.compensator) is None:
             return None
         return design
+
+    def strategy(self) -> Any:
+        from onnverify import strategies as ost
+        from onnverify.ortsf import paper_lead_comp
+
+        comp = st.builds(paper_lead_comp, st.floats(0.1, 5.0), st.floats(0.01, 0.99), st.floats(1e-3, 10.0))
+        return st.builds(lambda d, c: d.with_compensator(c.transfer_function), ost.loop_designs(max_order=4), comp)
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         design = self._check(input)
