@@ -152,3 +152,18 @@ def test_sensitivity_corrected_is_scale_free(s):
     assert cert.verdict is Verdict.HOLDS and cert.measured <= cert.bound
     plain = certificates.check("T2.sensitivity", ConnectionInput(line1d(weight=s, anchors=(A, [0.0]))))
     assert plain.verdict is (Verdict.REFUTED if s < 1 else Verdict.HOLDS)
+
+
+def test_kernel_dim_layer_disagreeing_with_svd_is_inconclusive(monkeypatch):
+    import dataclasses
+
+    from onnverify.programs.connection import ConnectionProgram
+
+    real = ConnectionProgram.diagnostics
+
+    def wrong(self, **kw):
+        return dataclasses.replace(real(self, **kw), kernel_dim=2)
+
+    monkeypatch.setattr(ConnectionProgram, "diagnostics", wrong)
+    cert = certificates.check("T2.kernel_dim", ConnectionInput(triangle(ROT90)))  # truly 0
+    assert cert.verdict is Verdict.INCONCLUSIVE

@@ -222,3 +222,18 @@ def test_property_hierarchy_nullity_matches_exact_and_layer(inp):
     if cert.verdict in (Verdict.HOLDS, Verdict.REFUTED):
         assert cert.measured == dim
         assert cert.quantity("layer_final_nullspace_dim").value == dim
+
+
+def test_infeasible_wrong_least_violation_point_is_inconclusive(monkeypatch):
+    from onnverify.programs.penalty import LeastViolation, PenaltyProgram
+
+    real = PenaltyProgram.least_violation
+
+    def shifted(self):
+        lv = real(self)
+        return LeastViolation(x=lv.x + 0.05, violation=lv.violation, tau_reachable=lv.tau_reachable,
+                              consistent=lv.consistent)
+
+    monkeypatch.setattr(PenaltyProgram, "least_violation", shifted)
+    cert = certificates.check("T5.infeasible", PenaltyInput(inconsistent_scene(x_hat=(1.0, 0.5, 0.5))))
+    assert cert.verdict is Verdict.INCONCLUSIVE
