@@ -942,14 +942,22 @@ class _WeylBase(_TopologyClaim):
                                                                                   diff.ravel().tolist())):
                 return None, Rigor.EXACT  # the float difference is not the exact one
             try:
-                ea, eb, ed = exact.eigvalsh(lap), exact.eigvalsh(lap_t), exact.eigvalsh(diff)
+                ea, eb = exact.eigvalsh(lap), exact.eigvalsh(lap_t)
             except ExactArithmeticError:
                 return None, Rigor.EXACT
             with flint.ctx.workprec(128):
                 def top(values: Any) -> Any:
                     return max(values, key=lambda x: float(x.mid()), default=tc.arb_of(0.0))
 
-                d_lap_b = top([abs(x) for x in ed])
+                upper_only = False
+                try:
+                    d_lap_b = top([abs(x) for x in exact.eigvalsh(diff)])
+                except ExactArithmeticError:
+                    upper_only = inp.norm in ("laplacian_2", "relative") or self.id.endswith("corrected")
+                    # clustered eigenvalues (a low-rank change): ||dL||_2 <= max row sum, exactly; an upper
+                    # bound only, which is the direction a confirmed violation needs
+                    fr = exact.to_fractions(diff)
+                    d_lap_b = tc.arb_of(max((sum(abs(x) for x in row) for row in fr), default=Fraction(0)))
                 lhs = top([abs(b - a) for a, b in zip(ea, eb)])
                 nmax = top([abs(x) for x in (*ea, *eb)])
                 dw_exact = [abs(Fraction(b) - Fraction(a)) for a, b in zip(inp.weight.tolist(), inp.weight_new.tolist())]
@@ -959,7 +967,7 @@ class _WeylBase(_TopologyClaim):
                 rhs = self._bound(eps_b, nmax, d_lap_b)
                 if lhs > rhs:
                     return True, Rigor.EXACT
-                return (False if lhs <= rhs else None), Rigor.EXACT
+                return (False if lhs <= rhs and not upper_only else None), Rigor.EXACT
 
         decision = decide(measured=d_lam, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL, recheck=recheck)
         plot = {"type": "series", "title": "Laplacian spectrum before and after", "x": list(range(1, n + 1)),

@@ -1,0 +1,319 @@
+"""Topology claims: inputs whose outcome follows from mathematics worked out here, verdicts that
+change when the input crosses the bound, replay, and injected failures (never HOLDS)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+
+import certificates
+from certificates import Verdict, check, replay
+from certificates.claims.topology import (
+    ConfidenceInput,
+    FiltrationPairInput,
+    GraphInput,
+    LossBoundInput,
+    MultiscaleInput,
+    NoiseInput,
+    PerturbationInput,
+    SurgeryInput,
+    _canonical_graph,
+)
+from certificates.errors import ClaimInputError
+from onnverify.errors import SingularSystemError
+
+TRIANGLE = np.array([[0, 1], [1, 2], [2, 0]])
+IDS = ["PH.bottleneck", "PH.multiscale", "PH.loss_bound", "PH.probabilistic", "PH.confidence_constants",
+       "PH.confidence_constants.corrected", "FR.unit_weights", "NS.surgery", "SP.weyl", "SP.weyl.corrected"]
+
+
+def test_all_ids_registered():
+    registered = {c.id for c in certificates.claims()}
+    assert set(IDS) <= registered
+
+
+# ------------------------------------------------------------------ PH.bottleneck / PH.multiscale
+
+
+def test_bottleneck_holds_when_a_triangle_absorbs_the_change():
+    # clique complex of a triangle: edge (2,0) is the last edge, its cycle dies at once with the triangle;
+    # raising it from 3 to 3.5 leaves both diagrams unchanged (d_B = 0) while ||f - g|| = 0.5
+    inp = FiltrationPairInput(TRIANGLE, 3, [1.0, 2.0, 3.0], [1.0, 2.0, 3.5], complex="clique")
+    cert = check("PH.bottleneck", inp)
+    assert cert.verdict is Verdict.HOLDS
+    assert cert.measured == 0.0 and cert.bound == 0.5
+
+
+def test_bottleneck_shift_is_tight_hence_inconclusive():
+    # a constant shift c of every edge moves every H0 death by c: d_B = ||f - g|| = c, slack 0
+    inp = FiltrationPairInput(TRIANGLE, 3, [1.0, 2.0, 3.0], [1.25, 2.25, 3.25])
+    cert = check("PH.bottleneck", inp)
+    assert cert.measured == pytest.approx(0.25) and cert.bound == pytest.approx(0.25)
+    assert cert.verdict is Verdict.INCONCLUSIVE
+
+
+def test_bottleneck_float_violation_not_confirmed_exactly(monkeypatch):
+    # inject a wrong float distance: the exact rational recheck does not confirm it -> never REFUTED
+    import onnverify.topology as top
+
+    real = top.bottleneck_by_dim
+    monkeypatch.setattr(top, "bottleneck_by_dim", lambda a, b: real(a, b) + 1.0)
+    cert = check("PH.bottleneck", FiltrationPairInput(TRIANGLE, 3, [1.0, 2.0, 3.0], [1.0, 2.0, 3.5], complex="clique"))
+    assert cert.verdict is Verdict.INCONCLUSIVE
+    assert cert.rigor.value == "exact"
+
+
+def test_bottleneck_failed_computation_is_inconclusive(monkeypatch):
+    import onnverify.topology as top
+
+    def boom(a, b):
+        raise ArithmeticError("matcher failed")
+
+    monkeypatch.setattr(top, "bottleneck_by_dim", boom)
+    cert = check("PH.bottleneck", FiltrationPairInput(TRIANGLE, 3, [1.0, 2.0, 3.0], [1.0, 2.0, 3.5]))
+    assert cert.verdict is Verdict.INCONCLUSIVE
+
+
+@settings(max_examples=10, deadline=None)
+@given(certificates.claim("PH.bottleneck").strategy())
+def test_bottleneck_is_never_refuted_on_random_pairs(inp):
+    assert check("PH.bottleneck", inp).verdict is not Verdict.REFUTED
+
+
+def test_multiscale_shrink_holds_and_dilate_breaks_the_assumption():
+    pair = FiltrationPairInput(TRIANGLE, 3, [1.0, 2.0, 3.0], [1.0, 2.0, 3.5], complex="clique")
+    assert check("PH.multiscale", MultiscaleInput(pair, (0.0, 1.0), "shrink")).verdict is Verdict.HOLDS
+    # Phi_sigma(x) = (1 + sigma) x at sigma = 1 is 2-Lipschitz: the theorem's assumption fails
+    cert = check("PH.multiscale", MultiscaleInput(pair, (0.0, 1.0), "dilate"))
+    assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
+    # crossing back: the same operator at scale 0 only is the identity (1-Lipschitz)
+    assert check("PH.multiscale", MultiscaleInput(pair, (0.0,), "dilate")).verdict is Verdict.HOLDS
+
+
+def test_multiscale_shrink_scales_the_distance():
+    # shrink divides every value by (1 + sigma): d_B at sigma is d_B(0) / (1 + sigma)
+    pair = FiltrationPairInput(np.array([[0, 1], [1, 2]]), 3, [1.0, 2.0], [1.0, 2.5])
+    cert = check("PH.multiscale", MultiscaleInput(pair, (0.0, 1.0, 3.0), "shrink"))
+    assert cert.quantity("d_B at sigma=1").value == pytest.approx(0.25)
+    assert cert.quantity("d_B at sigma=3").value == pytest.approx(0.125)
+
+
+# ------------------------------------------------------------------ FR.unit_weights
+
+
+def test_unit_weight_identity_holds_exactly():
+    # K4 minus an edge: degrees 3, 3, 2, 2
+    edges = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3]])
+    cert = check("FR.unit_weights", GraphInput(edges, 4))
+    assert cert.verdict is Verdict.HOLDS and cert.rigor.value == "exact"
+    assert cert.measured == 0.0
+
+
+def test_unit_weight_identity_needs_unit_weights():
+    edges = np.array([[0, 1], [1, 2]])
+    assert check("FR.unit_weights", GraphInput(edges, 3, [1.0, 1.0])).verdict is Verdict.HOLDS
+    assert check("FR.unit_weights", GraphInput(edges, 3, [1.0, 1.5])).verdict is Verdict.ASSUMPTIONS_UNMET
+
+
+# ------------------------------------------------------------------ PH.confidence_constants
+
+
+def test_confidence_constants_arithmetic():
+    # worked out here: sqrt(2 ln 40) = 2.716..., sqrt(2 ln 200) = 3.255...; the paper states 2.45 and 3.03
+    assert abs(math.sqrt(2 * math.log(40)) - 2.45) > 0.005
+    cert = check("PH.confidence_constants", ConfidenceInput())
+    assert cert.verdict is Verdict.REFUTED and cert.rigor.value == "exact"
+    assert cert.quantity("sqrt(2 ln 40)").value == pytest.approx(math.sqrt(2 * math.log(40)))
+    corrected = check("PH.confidence_constants.corrected", ConfidenceInput(stated=("2.72", "3.26")))
+    assert corrected.verdict is Verdict.HOLDS
+
+
+@pytest.mark.parametrize("stated, verdict", [("2.715", Verdict.HOLDS), ("2.72", Verdict.HOLDS),
+                                             ("2.725", Verdict.REFUTED), ("2.70", Verdict.REFUTED)])
+def test_confidence_constants_cross_the_rounding_bound(stated, verdict):
+    value = math.sqrt(2 * math.log(40))  # 2.7162...
+    assert (abs(value - float(stated)) <= 0.005) == (verdict is Verdict.HOLDS)
+    cert = check("PH.confidence_constants", ConfidenceInput((0.95,), ("40",), (stated,)))
+    assert cert.verdict is verdict
+
+
+# ------------------------------------------------------------------ PH.loss_bound
+
+
+def path_scene(delta):
+    # path 0-1-2-3 on a line, unit weights: Ric = (1, 0, 1), L_ricci-internal = 2/3; node 3 moved by delta
+    edges = np.array([[0, 1], [1, 2], [2, 3]])
+    s_t = np.array([[0.0], [1.0], [2.0], [3.0]])
+    s_t2 = s_t.copy()
+    s_t2[3] += delta
+    return LossBoundInput(edges, 4, s_t, s_t2, np.zeros((1, 3)), [0.0], np.zeros(3), C1=0.5, C2=0.5)
+
+
+@pytest.mark.parametrize("delta", [0.0, 0.3, 0.5])
+def test_loss_bound_crosses_at_half_sqrt_of_the_variance(delta):
+    # f = |S_i - S_j| + |Ric| = (2, 1, 2 + delta): one H0 death moves by delta, so d_PH = delta;
+    # the right side is 0.5 sqrt(2/3) = 0.408 (L_context = 0)
+    bound = 0.5 * math.sqrt(2 / 3)
+    cert = check("PH.loss_bound", path_scene(delta))
+    assert cert.measured == pytest.approx(delta)
+    assert cert.bound == pytest.approx(bound)
+    assert cert.verdict is (Verdict.HOLDS if delta < bound else Verdict.REFUTED)
+    if cert.verdict is Verdict.REFUTED:
+        assert cert.rigor.value == "verified-float"
+
+
+def test_loss_bound_canonical_ring_is_refuted():
+    # a ring at unit weights has Ric = 0 everywhere and x = tau = 0: the right side is 0, d_PH > 0
+    cert = check("PH.loss_bound", certificates.claim("PH.loss_bound").canonical_input())
+    assert cert.bound == 0.0 and cert.measured > 0
+    assert cert.verdict is Verdict.REFUTED
+    assert cert.quantity("tightest common C (C1 = C2)").value == math.inf
+
+
+# ------------------------------------------------------------------ PH.probabilistic
+
+
+def noise(m, n_samples=400):
+    edges = np.array([[k, k + 1] for k in range(m)])
+    return NoiseInput(edges, m + 1, np.ones(m), 0.05, 0.1, 1.0, n_samples, 1)
+
+
+def test_probabilistic_single_edge_holds():
+    # one H0 bar (0, 1): d_PH = |xi|, P(|N(0, s^2)| > 2 s) = erfc(sqrt 2) = 0.0455 < 2 e^-2 = 0.271
+    p = math.erfc(math.sqrt(2))
+    assert p < 2 * math.exp(-2) - 0.1
+    cert = check("PH.probabilistic", noise(1))
+    assert cert.verdict is Verdict.HOLDS
+    assert cert.quantity("P_hat(d_PH > eps)").value == pytest.approx(p, abs=0.04)
+
+
+def test_probabilistic_thirty_equal_bars_refute_the_bound():
+    # 30 bars dying at 1: d_PH = max |xi_k|, P = 1 - (1 - 0.0455)^30 = 0.75 > 0.271
+    p = 1 - (1 - math.erfc(math.sqrt(2))) ** 30
+    assert p > 2 * math.exp(-2) + 0.3
+    cert = check("PH.probabilistic", noise(30))
+    assert cert.verdict is Verdict.REFUTED
+    assert cert.quantity("P_hat(d_PH > eps)").value == pytest.approx(p, abs=0.08)
+
+
+def test_probabilistic_bad_input():
+    with pytest.raises(ClaimInputError, match=r"sigma=0.0"):
+        certificates.claim("PH.probabilistic").evaluate(
+            NoiseInput(np.array([[0, 1]]), 2, [1.0], 0.0, 0.1), backend="direct", tolerance="default")
+
+
+# ------------------------------------------------------------------ NS.surgery
+
+
+def neck_input(eps, reweight=False):
+    edges, states = _canonical_graph()
+    return SurgeryInput(edges, 6, states, eps, beta=0.25, reweight=reweight)
+
+
+def test_surgery_without_reweighting_cannot_raise_lambda2():
+    # removing an edge never raises lambda_2 (Courant-Fischer: L' <= L); here it strictly drops
+    from onnverify.topology import algebraic_connectivity, neck_surgery
+
+    inp = neck_input(1.0)
+    r = neck_surgery(inp.edges, inp.states, eps_neck=1.0, beta=0.25, reweight=False)
+    assert r.removed
+    before, after = algebraic_connectivity(inp.edges), algebraic_connectivity(r.edges, n_nodes=6)
+    assert after < before - 1e-3
+    cert = check("NS.surgery", inp)
+    assert cert.verdict is Verdict.REFUTED and cert.rigor.value == "exact"
+    assert cert.quantity("lambda_2 after").value == pytest.approx(after)
+
+
+def test_surgery_verdict_crosses_with_eps_neck():
+    # the square's bar (1.75 + ..., 1.914 ...) is short-lived only when eps_neck exceeds its persistence
+    assert check("NS.surgery", neck_input(1e-3)).verdict is Verdict.ASSUMPTIONS_UNMET
+    assert check("NS.surgery", neck_input(1.0)).verdict is Verdict.REFUTED
+
+
+def test_surgery_failed_eigensolver_is_inconclusive(monkeypatch):
+    import onnverify.topology as top
+
+    def boom(*args, **kwargs):
+        raise SingularSystemError("eigensolver failed")
+
+    monkeypatch.setattr(top, "algebraic_connectivity", boom)
+    assert check("NS.surgery", neck_input(1.0)).verdict is Verdict.INCONCLUSIVE
+
+
+# ------------------------------------------------------------------ SP.weyl
+
+
+@pytest.mark.parametrize("w, w_new", [(0.125, 0.25), (0.25, 0.375), (0.5, 0.75), (1.0, 1.5)])
+def test_weyl_single_edge_crosses_at_half(w, w_new):
+    # one edge: spectrum (0, 2w); Delta lambda = 2|w' - w| = ||L~ - L|| = eps; bound eps * 2 max(w, w')
+    cert = check("SP.weyl", PerturbationInput(np.array([[0, 1]]), 2, [w], [w_new]))
+    expect_holds = 2 * max(w, w_new) > 1
+    assert cert.measured == pytest.approx(2 * abs(w_new - w))
+    assert cert.verdict is (Verdict.HOLDS if expect_holds else Verdict.REFUTED)
+
+
+def test_weyl_relative_reading_is_weyl():
+    # relative eps: bound = ||L~ - L|| exactly; the single edge attains it (tight -> INCONCLUSIVE)
+    cert = check("SP.weyl", PerturbationInput(np.array([[0, 1]]), 2, [0.125], [0.25], norm="relative"))
+    assert cert.bound == pytest.approx(cert.measured)
+    assert cert.verdict is Verdict.INCONCLUSIVE
+
+
+@settings(max_examples=10, deadline=None)
+@given(certificates.claim("SP.weyl.corrected").strategy())
+def test_weyl_corrected_never_refuted(inp):
+    assert check("SP.weyl.corrected", inp).verdict is not Verdict.REFUTED
+
+
+# ------------------------------------------------------------------ replay and from_user
+
+
+def small_inputs():
+    return {
+        "PH.bottleneck": FiltrationPairInput(TRIANGLE, 3, [1.0, 2.0, 3.0], [1.0, 2.0, 3.5], complex="clique"),
+        "PH.multiscale": certificates.claim("PH.multiscale").canonical_input(),
+        "PH.loss_bound": path_scene(0.5),
+        "PH.probabilistic": noise(5, n_samples=60),
+        "PH.confidence_constants": ConfidenceInput(),
+        "PH.confidence_constants.corrected": ConfidenceInput(stated=("2.72", "3.26")),
+        "FR.unit_weights": GraphInput(TRIANGLE, 3),
+        "NS.surgery": neck_input(1.0, reweight=True),
+        "SP.weyl": certificates.claim("SP.weyl").canonical_input(),
+        "SP.weyl.corrected": certificates.claim("SP.weyl.corrected").canonical_input(),
+    }
+
+
+@pytest.mark.parametrize("claim_id", IDS)
+def test_replay_reproduces(claim_id):
+    cert = check(claim_id, small_inputs()[claim_id])
+    again = replay(cert.to_dict())
+    assert again.verdict is cert.verdict
+    assert again.measured == cert.measured and again.bound == cert.bound
+    for plot in cert.artifacts.get("plots", []):
+        assert plot["type"] in ("diagrams", "series")
+
+
+def test_diagram_artifacts_are_json():
+    import json
+
+    cert = check("PH.bottleneck", small_inputs()["PH.bottleneck"])
+    plot = cert.artifacts["plots"][0]
+    assert plot["type"] == "diagrams" and len(plot["panels"]) == 2
+    assert json.loads(json.dumps(cert.to_dict()))["claim"] == "PH.bottleneck"
+
+
+def test_from_user_builds_inputs_from_a_scene():
+    from onnverify.topology import WeightedGraph
+
+    edges, states = _canonical_graph()
+    scene = WeightedGraph(edges, 6, states=states, C=np.ones((1, len(edges))), tau=[0.0])
+    object.__setattr__(scene, "x_hat", np.zeros(len(edges)))
+    for cid in ("PH.bottleneck", "PH.multiscale", "FR.unit_weights", "NS.surgery", "SP.weyl", "PH.loss_bound"):
+        inp = certificates.claim(cid).from_user(scene=scene)
+        assert inp is not None, cid
+        assert check(cid, inp).verdict in set(Verdict)
+    assert certificates.claim("PH.confidence_constants").from_user(scene=scene) is None
+    assert certificates.claim("PH.bottleneck").from_user(scene=None) is None
