@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from onnverify import strategies as ost
@@ -62,13 +62,20 @@ def test_surgery_records_and_measured_properties(g, eps, reweight):
         assert 0 < c.persistence < eps
         if c.cut_edge is not None:
             assert c.validated and c.cut_edge in c.edge_indices
-    assert algebraic_connectivity(r) > 0
+    lam_before, lam_after = algebraic_connectivity(g), algebraic_connectivity(r)
+    assert lam_after > 0
     unweighted_after_cut = ricci_internal_loss(forman_ricci(g.edges[r.kept], g.edge_weights[r.kept],
                                                              g.node_weights, n_nodes=g.n_nodes))
     assert r.loss_after <= unweighted_after_cut + 1e-9
     assert r.loss_before == pytest.approx(ricci_internal_loss(g))
-    # the theorem's three properties are measured, not assumed (see certificates NS.surgery)
-    _ = (r.loss_after <= r.loss_before, algebraic_connectivity(r) >= algebraic_connectivity(g))
+    if not reweight:
+        # removing edges never raises lambda_2 (L' <= L in the Loewner order), so thm:neck_surgery's
+        # "connectivity preservation" can only hold with equality without the weight update
+        assert lam_after <= lam_before + 1e-9
+    # the theorem's other properties are claims: record how often they fail (certificate NS.surgery)
+    if r.removed:
+        event(f"L_ricci-internal increased: {r.loss_after > r.loss_before + 1e-9}")
+        event(f"lambda_2 decreased: {lam_after < lam_before - 1e-9}")
 
 
 def test_bad_input():
