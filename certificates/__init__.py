@@ -13,6 +13,11 @@ from typing import Any
 # ``certificates.claims`` from the function below to the subpackage.
 import certificates.claims as _claim_modules  # noqa: F401  (isort: skip)
 from certificates.claim import Claim, Evidence, band_for, check, claim, claims, register, replay
+# Eager, after the claim subpackage: a function named like its module (certify, search, audit)
+# must be bound after the submodule import, or the import system rebinds the name to the module.
+from certificates.audit import audit
+from certificates.certify import CertificateSet, certify
+from certificates.search import search
 from certificates.core import (
     Assumption,
     Certificate,
@@ -26,10 +31,6 @@ from certificates.core import (
 
 # Names defined by modules that import heavier dependencies; loaded on first use.
 _LAZY: dict[str, str] = {
-    "CertificateSet": "certificates.certify",
-    "certify": "certificates.certify",
-    "search": "certificates.search",
-    "audit": "certificates.audit",
     "write_report": "certificates.report",
     "render_json": "certificates.report",
     "render_markdown": "certificates.report",
@@ -39,6 +40,10 @@ _LAZY: dict[str, str] = {
 __all__ = sorted(
     [
         "Assumption",
+        "CertificateSet",
+        "audit",
+        "certify",
+        "search",
         "Certificate",
         "Claim",
         "Decision",

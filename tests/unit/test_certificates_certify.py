@@ -22,7 +22,6 @@ def toys(monkeypatch):
     return install(monkeypatch)
 
 
-@pytest.mark.xfail(reason="lead fix pending (docs/lead-requests-certificates.md #2); remove this marker once it passes")
 def test_public_functions_are_callable():
     import importlib
 
