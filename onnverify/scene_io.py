@@ -312,7 +312,7 @@ def scene_from_dict(data: Any, *, source: str | None = None):
     if not isinstance(metadata, dict):
         raise ctx.fail("metadata", f"expected an object, got {_kind(metadata)}")
     try:
-        return Scene(
+        scene = Scene(
             node_ids=tuple(ids), edges=pairs, states=np.array(states).reshape(n, d),
             node_labels=tuple(labels), node_weights=nweights, relations=tuple(relations),
             edge_weights=eweights, transforms=transforms, offsets=offsets, x_hat=signal,
@@ -331,6 +331,17 @@ def scene_from_dict(data: Any, *, source: str | None = None):
             q = (C.shape[0] if C is not None else None)
             text = f"{text} (one value per {'row' if q is not None else 'fundamental cycle'})"
         raise ctx.fail(path, text) from err
+    claimed = doc.get("constraints", {}).get("closing_edges") if isinstance(doc.get("constraints"), dict) else None
+    if claimed is not None and C is None:
+        actual = [int(e) for e in scene.forest.nontree_edges]
+        if claimed != actual:
+            raise ctx.fail(
+                "constraints.closing_edges",
+                f"expected {actual} (the closing edge of each fundamental cycle of this graph, "
+                f"which fixes the order of tau), got {claimed!r}; the edges changed since the "
+                "file was written: re-derive tau or delete closing_edges",
+            )
+    return scene
 
 
 def scene_to_dict(scene) -> dict[str, Any]:

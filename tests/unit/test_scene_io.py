@@ -77,6 +77,7 @@ BAD_DOCS = [
     (edit("constraints.kind", "loops"), r"constraints\.kind: expected 'fundamental' or 'explicit'"),
     (edit("constraints", {"kind": "explicit", "rows": [{"terms": [[7, 1.0]], "tau": 0}]}), r"constraints\.rows\[0\]\.terms\[0\]\[0\]: expected an index in \[0, 3\)"),
     (edit("anchors", {"kind": "nodes", "nodes": ["q"]}), r"anchors\.nodes\[0\]: unknown node id 'q'"),
+    (edit("constraints.closing_edges", [0]), r"constraints\.closing_edges: expected \[1\] .* got \[0\]"),
     (edit("format", "other"), r"format: expected 'onnverify-scene'"),
     (edit("version", 7), r"version: expected 1"),
     (edit("state_dim", 0), r"state_dim: expected an integer >= 1"),
