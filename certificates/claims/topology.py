@@ -615,7 +615,9 @@ class PHProbabilistic(_TopologyClaim):
                "(n_samples, seed) and compared with the bound of the 'Complete Proof' (which drops E[xi_t], "
                "'typically ~ 0'). The band is the Hoeffding half-width at confidence 1 - 1e-3; a violation is "
                "confirmed when the Clopper-Pearson lower bound at confidence 1 - 1e-6 exceeds the bound. "
-               "The theorem's form with E[xi_t] is reported as a quantity.")
+               "The theorem's form with E[xi_t] is reported as a quantity (and checked as PH.probabilistic.corrected). "
+               "L_c defaults to 1, the tightest constant valid for every perturbation (bottleneck stability, "
+               "attained by a shift).")
     input_kind = "noise_model"
     units = "probability"
     input_cls = NoiseInput
@@ -645,11 +647,11 @@ class PHProbabilistic(_TopologyClaim):
             xi[k] = float(np.abs(g - inp.f).max(initial=0.0))
         hits = int(np.sum(d > inp.eps))
         p_hat = hits / n_s
-        bound = 2.0 * math.exp(-inp.eps ** 2 / (2 * inp.L_c ** 2 * inp.sigma ** 2))
+        mean_xi = float(xi.mean())
+        bound, bound_text = self._bound(inp, mean_xi, n_s)
         band = math.sqrt(math.log(2 / 1e-3) / (2 * n_s))
         lo = float(beta_dist.ppf(5e-4, hits, n_s - hits + 1)) if hits else 0.0
         hi = float(beta_dist.ppf(1 - 5e-4, hits + 1, n_s - hits)) if hits < n_s else 1.0
-        mean_xi = float(xi.mean())
         shifted = inp.eps - inp.L_c * mean_xi
         thm_bound = 2.0 * math.exp(-shifted ** 2 / (2 * inp.L_c ** 2 * inp.sigma ** 2)) if shifted > 0 else 2.0
         ratio = float(np.max(np.where(xi > 0, d / np.where(xi > 0, xi, 1.0), 0.0)))
@@ -657,7 +659,7 @@ class PHProbabilistic(_TopologyClaim):
             Quantity("P_hat(d_PH > eps)", p_hat, "probability", f"{hits} of {n_s} samples"),
             Quantity("Clopper-Pearson 99.9% lower", lo, "probability", ""),
             Quantity("Clopper-Pearson 99.9% upper", hi, "probability", ""),
-            Quantity("claimed bound", bound, "probability", "2 exp(-eps^2 / (2 L_c^2 sigma^2))"),
+            Quantity("claimed bound", bound, "probability", bound_text),
             Quantity("E[xi_t] (sample mean)", mean_xi, "filtration units", "the proof sets it to ~0"),
             Quantity("theorem bound with E[xi_t]", thm_bound, "probability",
                      "2 exp(-(eps - L_c E[xi])^2 / (2 L_c^2 sigma^2)) (2 when eps <= L_c E[xi])"),
@@ -670,7 +672,7 @@ class PHProbabilistic(_TopologyClaim):
                        "concentration gives P(xi - E xi > u) <= exp(-u^2 / (2 sigma^2))"),
             Assumption("stability_constant", self.assumption_statements[1], bool(ratio <= inp.L_c + 1e-12),
                        f"max d_PH / xi_t = {ratio:.6g} <= L_c = {inp.L_c:g}", inp.L_c - ratio),
-        )
+        ) + self._extra_assumptions(inp, mean_xi, n_s)
 
         def recheck() -> tuple[bool | None, Rigor]:
             strict_lo = float(beta_dist.ppf(1e-6, hits, n_s - hits + 1)) if hits else 0.0
@@ -685,6 +687,12 @@ class PHProbabilistic(_TopologyClaim):
                                                           for e in grid]},
                 "xlabel": "e", "ylabel": "probability"}
         return Evidence(decision, bound, p_hat, tuple(quantities), assumptions, artifacts={"plots": [plot]})
+
+    def _extra_assumptions(self, inp: NoiseInput, mean_xi: float, n_samples: int) -> tuple[Assumption, ...]:
+        return ()
+
+    def _bound(self, inp: NoiseInput, mean_xi: float, n_samples: int) -> tuple[float, str]:
+        return 2.0 * math.exp(-inp.eps ** 2 / (2 * inp.L_c ** 2 * inp.sigma ** 2)), "2 exp(-eps^2 / (2 L_c^2 sigma^2))"
 
     def strategy(self) -> Any:
         from hypothesis import strategies as st
@@ -1031,3 +1039,36 @@ class SPWeylCorrected(_WeylBase):
 
     def _bound(self, eps: float, norm_max: float, d_lap: float) -> float:
         return d_lap
+
+
+@certificates.register
+class PHProbabilisticCorrected(PHProbabilistic):
+    id = "PH.probabilistic.corrected"
+    source = "thm:probabilistic_ph_stability (with E[xi_t] kept)"
+    statement = "P(d_PH > eps) <= exp(-(eps - L_c E[xi_t])^2 / (2 L_c^2 sigma^2)) for eps > L_c E[xi_t], xi_t = ||f_t - f_t+delta||_inf"
+    reading = ("the same Monte Carlo as PH.probabilistic against the bound that keeps E[xi_t] (one-sided Gaussian "
+               "concentration of the 1-Lipschitz xi_t, so no factor 2 is needed). E[xi_t] is replaced by its "
+               "upper confidence bound mean + sigma sqrt(2 ln(1e3) / n_samples) (the sample mean of sigma^2-"
+               "sub-Gaussian draws), which only enlarges the bound; eps <= L_c E[xi_t] is ASSUMPTIONS_UNMET.")
+
+    def _e_up(self, inp: NoiseInput, mean_xi: float, n_samples: int) -> float:
+        return mean_xi + inp.sigma * math.sqrt(2 * math.log(1e3) / n_samples)
+
+    def _extra_assumptions(self, inp: NoiseInput, mean_xi: float, n_samples: int) -> tuple[Assumption, ...]:
+        e_up = self._e_up(inp, mean_xi, n_samples)
+        return (Assumption("eps_above_mean", "eps > L_c E[xi_t]", inp.eps > inp.L_c * e_up,
+                           f"eps = {inp.eps:g}, L_c E[xi_t] <= {inp.L_c * e_up:.4g} (upper confidence bound)",
+                           inp.eps - inp.L_c * e_up),)
+
+    def _bound(self, inp: NoiseInput, mean_xi: float, n_samples: int) -> tuple[float, str]:
+        e_up = self._e_up(inp, mean_xi, n_samples) + inp.sigma * math.sqrt(2 * math.log(1e3) / n_samples)
+        gap = inp.eps - inp.L_c * e_up
+        if gap <= 0:
+            return 1.0, f"1 (eps <= L_c E[xi] = {inp.L_c * e_up:.4g}: no information)"
+        return (math.exp(-gap ** 2 / (2 * inp.L_c ** 2 * inp.sigma ** 2)),
+                f"exp(-(eps - L_c E[xi])^2 / (2 L_c^2 sigma^2)), E[xi] <= {e_up:.4g}")
+
+    def canonical_input(self) -> NoiseInput:
+        """PH.probabilistic's chain of 30 equal bars with eps = 4 sigma = 0.2 (above L_c E[xi_t] ~ 0.12)."""
+        base = PHProbabilistic().canonical_input()
+        return NoiseInput(base.edges, base.n_nodes, base.f, base.sigma, 0.2, base.L_c, base.n_samples, base.seed)

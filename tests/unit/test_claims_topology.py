@@ -26,7 +26,8 @@ from certificates.errors import ClaimInputError
 from onnverify.errors import SingularSystemError
 
 TRIANGLE = np.array([[0, 1], [1, 2], [2, 0]])
-IDS = ["PH.bottleneck", "PH.multiscale", "PH.loss_bound", "PH.probabilistic", "PH.confidence_constants",
+IDS = ["PH.bottleneck", "PH.multiscale", "PH.loss_bound", "PH.probabilistic", "PH.probabilistic.corrected",
+       "PH.confidence_constants",
        "PH.confidence_constants.corrected", "FR.unit_weights", "NS.surgery", "SP.weyl", "SP.weyl.corrected"]
 
 
@@ -199,6 +200,16 @@ def test_probabilistic_thirty_equal_bars_refute_the_bound():
     assert cert.quantity("P_hat(d_PH > eps)").value == pytest.approx(p, abs=0.08)
 
 
+def test_probabilistic_corrected_keeps_the_mean():
+    # E[max of 30 |N(0, 0.05^2)|] ~ 0.12: above eps = 0.1 the corrected bound says nothing (unmet);
+    # at eps = 0.2, P = 1 - (1 - erfc(4 / sqrt 2))^30 ~ 2e-3 is far below exp(-(0.2 - 0.13)^2 / 0.005) ~ 0.4
+    assert check("PH.probabilistic.corrected", noise(30)).verdict is Verdict.ASSUMPTIONS_UNMET
+    edges = np.array([[k, k + 1] for k in range(30)])
+    cert = check("PH.probabilistic.corrected", NoiseInput(edges, 31, np.ones(30), 0.05, 0.2, 1.0, 400, 1))
+    assert cert.verdict is Verdict.HOLDS
+    assert cert.bound > 0.2
+
+
 def test_probabilistic_bad_input():
     with pytest.raises(ClaimInputError, match=r"sigma=0.0"):
         certificates.claim("PH.probabilistic").evaluate(
@@ -277,6 +288,7 @@ def small_inputs():
         "PH.multiscale": certificates.claim("PH.multiscale").canonical_input(),
         "PH.loss_bound": path_scene(0.5),
         "PH.probabilistic": noise(5, n_samples=60),
+        "PH.probabilistic.corrected": NoiseInput(np.array([[0, 1]]), 2, [1.0], 0.05, 0.3, 1.0, 60, 2),
         "PH.confidence_constants": ConfidenceInput(),
         "PH.confidence_constants.corrected": ConfidenceInput(stated=("2.72", "3.26")),
         "FR.unit_weights": GraphInput(TRIANGLE, 3),
