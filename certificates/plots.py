@@ -87,7 +87,7 @@ def _convergence(fig: Any, plot: Mapping[str, Any]) -> None:
     ax.set_xlabel("iteration k")
     ax.set_ylabel(r"$\|x_k - x^*\|$")
     ax.legend(loc="best", fontsize=8)
-    ax.grid(True, which="both", alpha=0.3)
+    ax.grid(True, which="major", alpha=0.3)
 
 
 def _nyquist(fig: Any, plot: Mapping[str, Any]) -> None:
@@ -140,7 +140,7 @@ def _bode(fig: Any, plot: Mapping[str, Any]) -> None:
     if delay is not None:
         top.text(0.01, 0.05, f"delay {delay:.4g} s", transform=top.transAxes, fontsize=8)
     for ax in (top, bottom):
-        ax.grid(True, which="both", alpha=0.3)
+        ax.grid(True, which="major", alpha=0.3)
 
 
 def _points(panel: Mapping[str, Any], dim: str) -> np.ndarray:
@@ -226,7 +226,7 @@ def _series(fig: Any, plot: Mapping[str, Any]) -> None:
     ax.set_xlabel(str(plot.get("xlabel", "")), parse_math=False)
     ax.set_ylabel(str(plot.get("ylabel", "")), parse_math=False)
     ax.legend(loc="best", fontsize=8)
-    ax.grid(True, which="both", alpha=0.3)
+    ax.grid(True, which="major", alpha=0.3)
 
 
 _RENDERERS: dict[str, Callable[[Any, Mapping[str, Any]], None]] = {

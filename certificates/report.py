@@ -294,23 +294,49 @@ def render_markdown(value: CertificateSet | Certificate | Iterable[Certificate])
 # --------------------------------------------------------------------------- HTML
 
 
-def _plot_views(cert: Certificate) -> list[dict[str, Any]]:
+def _plot_list(cert: Certificate) -> list[Any]:
+    plots = cert.artifacts.get("plots") if isinstance(cert.artifacts, Mapping) else None
+    return list(plots) if isinstance(plots, (list, tuple)) else []
+
+
+def draw_plot(plot: Any) -> dict[str, Any]:
+    """One plot as ``{"title", "png_base64", "error"}``: a plot that cannot be drawn keeps the
+    report and says why in place of the picture (a top-level function: it runs in a pool)."""
     from certificates.plots import render_base64
 
-    plots = cert.artifacts.get("plots") if isinstance(cert.artifacts, Mapping) else None
-    views = []
-    for index, plot in enumerate(plots or []):
-        title = str(plot.get("title") or plot.get("type")) if isinstance(plot, Mapping) else f"plot {index}"
-        try:
-            views.append({"title": title, "png_base64": render_base64(plot), "error": None})
-        except CertificateError as err:
-            views.append({"title": title, "png_base64": None, "error": str(err)})
-        except Exception as err:  # noqa: BLE001 - a plot that matplotlib cannot draw must not lose the report
-            views.append({"title": title, "png_base64": None, "error": f"{type(err).__name__}: {err}"})
-    return views
+    title = str(plot.get("title") or plot.get("type")) if isinstance(plot, Mapping) else "plot"
+    try:
+        return {"title": title, "png_base64": render_base64(plot), "error": None}
+    except CertificateError as err:
+        return {"title": title, "png_base64": None, "error": str(err)}
+    except Exception as err:  # noqa: BLE001 - a plot that matplotlib cannot draw must not lose the report
+        return {"title": title, "png_base64": None, "error": f"{type(err).__name__}: {err}"}
 
 
-def _certificate_view(cert: Certificate, index: int) -> dict[str, Any]:
+# Below this many plots a process pool costs more than it saves.
+_POOL_MIN_PLOTS = 6
+
+
+def _draw_all(certificates: Iterable[Certificate], max_workers: int | None) -> list[list[dict[str, Any]]]:
+    """The drawn plots of each certificate, in order; on a process pool when there are many."""
+    per_cert = [_plot_list(c) for c in certificates]
+    flat = [p for plots in per_cert for p in plots]
+    if len(flat) >= _POOL_MIN_PLOTS and max_workers != 1:
+        import matplotlib  # noqa: F401 - imported once here so that forked workers share it
+
+        from onnverify.campaign import map_tasks
+
+        drawn = map_tasks(draw_plot, flat, max_workers=max_workers)
+    else:
+        drawn = [draw_plot(p) for p in flat]
+    out, start = [], 0
+    for plots in per_cert:
+        out.append(drawn[start:start + len(plots)])
+        start += len(plots)
+    return out
+
+
+def _certificate_view(cert: Certificate, index: int, plots: list[dict[str, Any]]) -> dict[str, Any]:
     artifacts = cert.artifacts if isinstance(cert.artifacts, Mapping) else {}
     other = {k: v for k, v in artifacts.items() if k not in ("plots", "search")}
     return {
@@ -343,7 +369,7 @@ def _certificate_view(cert: Certificate, index: int) -> dict[str, Any]:
         "counterexample_open": cert.counterexample is not None and len(_compact_json(cert.counterexample)) < 1500,
         "search": ({k: fmt_number(v) if isinstance(v, float) or v is None else v for k, v in artifacts["search"].items()}
                    if isinstance(artifacts.get("search"), Mapping) else None),
-        "plots": _plot_views(cert),
+        "plots": plots,
         "other_artifacts": _compact_json(other) if other else None,
     }
 
@@ -360,9 +386,14 @@ def _environment() -> Any:
     )
 
 
-def render_html(value: CertificateSet | Certificate | Iterable[Certificate]) -> str:
-    """``report.html``: one self-contained page (inline CSS and PNG plots, no script, no network)."""
+def render_html(value: CertificateSet | Certificate | Iterable[Certificate], *, max_workers: int | None = None) -> str:
+    """``report.html``: one self-contained page (inline CSS and PNG plots, no script, no network).
+
+    The plots are drawn on a process pool of ``max_workers`` processes when there are many
+    (``1``: in this process).
+    """
     cset = as_certificate_set(value)
+    drawn = _draw_all(cset.certificates, max_workers)
     versions = next((c.versions for c in cset.certificates if c.versions), {})
     template = _environment().get_template("report.html.j2")
     return template.render(
@@ -370,7 +401,7 @@ def render_html(value: CertificateSet | Certificate | Iterable[Certificate]) -> 
         schema=REPORT_SCHEMA,
         provenance=_provenance_lines(cset),
         summary=[{"verdict": v, "count": n, "colour": VERDICT_COLOURS[v]} for v, n in cset.summary.items()],
-        certificates=[_certificate_view(c, i) for i, c in enumerate(cset.certificates)],
+        certificates=[_certificate_view(c, i, drawn[i]) for i, c in enumerate(cset.certificates)],
         not_applicable=list(cset.not_applicable),
         explanation=explanation_blocks(_jsonable(cset.explanation) if cset.explanation is not None else None),
         versions=sorted(versions.items()),
@@ -380,9 +411,12 @@ def render_html(value: CertificateSet | Certificate | Iterable[Certificate]) -> 
 def write_report(
     value: CertificateSet | Certificate | Iterable[Certificate],
     directory: str | Path,
+    *,
+    max_workers: int | None = None,
 ) -> dict[str, Path]:
     """Write ``report.json``, ``report.md`` and ``report.html`` into ``directory`` (created
-    if needed) and return their paths by format (``"json"``, ``"md"``, ``"html"``)."""
+    if needed) and return their paths by format (``"json"``, ``"md"``, ``"html"``);
+    ``max_workers`` as in :func:`render_html`."""
     cset = as_certificate_set(value)
     out_dir = Path(directory)
     try:
@@ -392,7 +426,7 @@ def write_report(
     if not out_dir.is_dir():
         raise ReportError(f"directory={str(directory)!r}: exists and is not a directory", field="directory")
     paths = {"json": out_dir / "report.json", "md": out_dir / "report.md", "html": out_dir / "report.html"}
-    texts = {"json": render_json(cset), "md": render_markdown(cset), "html": render_html(cset)}
+    texts = {"json": render_json(cset), "md": render_markdown(cset), "html": render_html(cset, max_workers=max_workers)}
     for key, path in paths.items():
         path.write_text(texts[key], encoding="utf-8")
     return paths

@@ -95,7 +95,7 @@ def finish(cset: Any, args: argparse.Namespace) -> int:
     console.print(_summary_table(cset))
     console.print(Text(", ".join(f"{n} {v}" for v, n in cset.summary.items()) + f" in {cset.elapsed_s:.1f} s"))
     if args.report:
-        paths = write_report(cset, args.report)
+        paths = write_report(cset, args.report, max_workers=getattr(args, "workers", None))
         console.print(Text("report: " + ", ".join(str(p) for p in paths.values())))
     failing = cset.failing(args.fail_on)
     if failing:

@@ -33,6 +33,16 @@ def onnverify(*args: str, timeout_s: float = 600) -> subprocess.CompletedProcess
     )
 
 
+def onnverify_here(capsys, *args: str) -> tuple[int, str, str]:
+    """The CLI in this process (imports already paid): exit code, stdout, stderr."""
+    from onnverify.cli import main
+
+    capsys.readouterr()
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
 def _load(directory: Path) -> dict:
     for name in ("report.json", "report.md", "report.html"):
         assert (directory / name).is_file(), f"{name} missing in {directory}"
@@ -67,14 +77,22 @@ def _same_number(a, b) -> bool:
     return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
 
 
+def _replay(entry: dict) -> dict:
+    return replay(entry).to_dict()
+
+
 def test_every_audit_certificate_replays_to_the_same_verdict_and_numbers(audit_report):
+    from onnverify.campaign import map_tasks
+
+    replayable = []
     for entry in audit_report["certificates"]:
         if entry["input"]["data"] is None:
             # Nothing to replay: the certificate must say why (never a silent HOLDS).
             assert entry["verdict"] == "INCONCLUSIVE", entry["claim"]
             assert "could not" in entry["reason"] or "raised" in entry["reason"], entry["reason"]
-            continue
-        again = replay(entry).to_dict()
+        else:
+            replayable.append(entry)
+    for entry, again in zip(replayable, map_tasks(_replay, replayable, max_workers=2)):
         assert (again["verdict"], again["rigor"]) == (entry["verdict"], entry["rigor"]), entry["claim"]
         for key in ("measured", "bound", "slack"):
             assert _same_number(again[key], entry[key]), (entry["claim"], key, again[key], entry[key])
@@ -89,14 +107,15 @@ def _fastest(audit_report: dict, verdict: str) -> str | None:
     ("verdict", "level"),
     [("HOLDS", "inconclusive"), ("REFUTED", "refuted"), ("INCONCLUSIVE", "refuted"), ("INCONCLUSIVE", "inconclusive")],
 )
-def test_fail_on_exit_codes(audit_report, verdict, level):
+def test_fail_on_exit_codes(audit_report, capsys, verdict, level):
     claim_id = _fastest(audit_report, verdict)
     if claim_id is None:
         pytest.skip(f"the audit has no {verdict} certificate to exercise --fail-on with")
-    done = onnverify("audit", "--claims", claim_id, "--fail-on", level, "--workers", "1", "--no-progress")
-    assert done.returncode == _expected_exit([verdict], level), done.stderr[-2000:]
-    if done.returncode:
-        assert f"--fail-on {level}: {claim_id} ({verdict})" in done.stderr
+    code, out, err = onnverify_here(capsys, "audit", "--claims", claim_id, "--fail-on", level, "--workers", "1",
+                                    "--no-progress")
+    assert code == _expected_exit([verdict], level), err[-2000:]
+    if code:
+        assert f"--fail-on {level}: {claim_id} ({verdict})" in err
 
 
 def test_certify_the_example(tmp_path):
@@ -122,10 +141,12 @@ def test_certify_the_example(tmp_path):
     assert "Explanation trace" in html and "## Explanation trace" in markdown
 
 
-def test_search_cli_writes_a_replayable_report(audit_report, tmp_path):
+def test_search_cli_writes_a_replayable_report(audit_report, capsys, tmp_path):
     claim_id = _fastest(audit_report, "HOLDS") or audit_report["certificates"][0]["claim"]
-    done = onnverify("search", claim_id, "--max-examples", "3", "--seed", "7", "--report", str(tmp_path))
-    assert done.returncode == 0, done.stderr[-3000:]
+    code, out, err = onnverify_here(capsys, "search", claim_id, "--max-examples", "3", "--seed", "7",
+                                    "--report", str(tmp_path))
+    assert code == 0, err[-3000:]
+    assert "(seed 7)" in out
     data = _load(tmp_path)
     (entry,) = data["certificates"]
     assert entry["claim"] == claim_id and data["kind"] == "search"
@@ -133,11 +154,11 @@ def test_search_cli_writes_a_replayable_report(audit_report, tmp_path):
     assert replay(entry).verdict.value == entry["verdict"]
 
 
-def test_list_claims_shows_every_id():
-    done = onnverify("certify", "--list-claims")
-    assert done.returncode == 0, done.stderr
+def test_list_claims_shows_every_id(capsys):
+    code, out, err = onnverify_here(capsys, "certify", "--list-claims")
+    assert code == 0, err
     for c in registered_claims():
-        assert c.id in done.stdout
+        assert c.id in out
 
 
 @pytest.mark.parametrize(
@@ -150,8 +171,13 @@ def test_list_claims_shows_every_id():
         (["search", "T1.rate", "--max-examples", "0"], "max_examples=0"),
     ],
 )
-def test_cli_errors_are_clean_messages(args, message):
-    done = onnverify(*args)
-    assert done.returncode == 2, (done.returncode, done.stderr[-2000:])
-    assert message in done.stderr
-    assert "Traceback" not in done.stderr
+def test_cli_errors_are_clean_messages(capsys, args, message):
+    code, out, err = onnverify_here(capsys, *args)
+    assert code == 2, (code, err[-2000:])
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_cli_error_from_a_fresh_process_is_clean():
+    done = onnverify("certify", "no/such/scene.json")
+    assert done.returncode == 2 and "no such scene file" in done.stderr and "Traceback" not in done.stderr

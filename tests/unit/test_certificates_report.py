@@ -284,3 +284,9 @@ def test_any_label_is_shown_as_text_never_as_markup(label, units):
     assert label.replace("\r", "\n") in text.replace("\r\n", "\n").replace("\r", "\n")
     md = md_escape(label)
     assert "<" not in md and ">" not in md
+
+
+def test_plots_drawn_on_a_pool_are_the_plots_drawn_here():
+    cert = make_certificate(artifacts={"plots": PLOTS + [{"type": "bogus"}]})
+    assert len(PLOTS) + 1 >= 6  # enough plots for the pool path
+    assert render_html(cert, max_workers=2) == render_html(cert, max_workers=1)
