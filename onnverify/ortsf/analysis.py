@@ -245,7 +245,8 @@ def _zero_delay(design: LoopDesign, core: ScaledLoop, wc: np.ndarray) -> tuple[n
         return cached
     poles = closed_loop_poles(design)
     scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
-    stable0 = bool(np.all(poles.real < -1e-10 * scale)) if poles.size else True
+    # each pole against its own magnitude: a spread of pole sizes must not hide a marginal pole
+    stable0 = bool(np.all(poles.real < -1e-10 * np.abs(poles))) if poles.size else True
     if not core.biproper:  # an independent cross-check of the poles by the argument principle
         nyquist0 = core.nyquist_count(0.0, wc)
         if stable0 != (nyquist0 == 0):

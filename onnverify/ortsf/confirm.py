@@ -80,8 +80,7 @@ def _closed_loop_matrix(sys: tuple[np.ndarray, ...]) -> np.ndarray:
 
 
 def _rhp(poles: np.ndarray) -> int:
-    scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
-    return int(np.sum(poles.real > -1e-10 * scale))
+    return int(np.sum(poles.real >= -1e-10 * np.abs(poles)))
 
 
 def pade_closed_loop_poles(

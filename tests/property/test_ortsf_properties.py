@@ -88,3 +88,56 @@ def test_predictor_lipschitz_constant_bounds_and_is_attained(horizon, history, n
     assert d_out <= L * d_in * (1 + 1e-12) + 1e-15
     h1, h2 = p.attaining_histories((dim,), norm=norm)
     assert math.isclose(np.linalg.norm(p.predict(*h1) - p.predict(*h2)), L * p.history_distance(h1, h2, norm=norm), rel_tol=1e-12)
+
+
+@st.composite
+def unstable_open_loops(draw):
+    """An open-loop unstable pole a > 0 (with a stable lag) under a PD controller strong enough to
+    stabilize it at zero delay."""
+    import control as ct
+
+    from onnverify.ortsf import LoopDesign
+    from onnverify.ortsf.analysis import closed_loop_poles
+
+    a = draw(st.floats(min_value=0.1, max_value=2.0))
+    b = draw(st.floats(min_value=2.0, max_value=20.0))
+    k = draw(st.floats(min_value=1.2, max_value=6.0)) * a
+    td = draw(st.one_of(st.just(0.0), st.floats(min_value=0.01, max_value=0.5)))
+    plant = ct.tf([b], [1.0, b - a, -a * b])  # b / ((s - a)(s + b))
+    design = LoopDesign(plant, ct.tf([k * td, k], [td / 20 if td else 0.0, 1.0]) if td else k)
+    from hypothesis import assume
+
+    assume(np.all(closed_loop_poles(design).real < -1e-3))
+    return design
+
+
+@settings(max_examples=15)
+@given(unstable_open_loops())
+def test_open_loop_unstable_plants_flip_at_the_delay_margin_in_nyquist_and_pade(design):
+    a = analyze_loop(design)
+    assert a.open_loop_rhp_poles == 1
+    dm = a.delay_margin_s
+    assert 0 < dm < math.inf
+    for f in (0.97, 1.03):
+        assert a.is_stable(f * dm) == (f < 1) == pade_closed_loop_poles(design, f * dm).stable
+
+
+@settings(max_examples=15)
+@given(
+    st.floats(min_value=0.1, max_value=0.9),
+    st.floats(min_value=1.5, max_value=10.0),
+    st.floats(min_value=0.2, max_value=5.0),
+)
+def test_neutral_biproper_loops_agree_with_pade(h, dc_gain, pole):
+    # L = (h s + dc_gain pole)/(s + pole): |L(j inf)| = h < 1 (neutral), |L(0)| = dc_gain > 1
+    import control as ct
+
+    from onnverify.ortsf import LoopDesign
+
+    design = LoopDesign(ct.tf([h, dc_gain * pole], [1.0, pole]))
+    a = analyze_loop(design)
+    dm = a.delay_margin_s
+    assert 0 < dm < math.inf
+    for f in (0.5, 0.97, 1.03, 1.5):
+        assert a.is_stable(f * dm) == pade_closed_loop_poles(design, f * dm).stable
+    assert a.is_stable(0.97 * dm) and not a.is_stable(1.03 * dm)

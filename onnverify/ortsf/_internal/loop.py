@@ -264,8 +264,7 @@ class ScaledLoop:
             char = padd(self.den, self.num)
             char = _trim_high(char)
             roots = P.polyroots(char) if char.size > 1 else np.zeros(0)
-            scale = max(1.0, float(np.max(np.abs(roots)))) if roots.size else 1.0
-            if np.any(np.abs(roots.real) <= 1e-10 * scale):
+            if np.any(np.abs(roots.real) <= 1e-10 * np.abs(roots)):
                 return 0.5
             return float(np.sum(roots.real > 0))
         return self.nyquist_count(tau, crossovers)
