@@ -17,13 +17,13 @@ from onnverify.ontology.reasoner import Inference, InferenceSet, apply_rules, ap
 from onnverify.ontology.rules import PAPER_RULES, Atom, Rule, load_rules, parse_rules
 
 __all__ = [
+    "Atom",
     "EDGE",
+    "Inference",
+    "InferenceSet",
     "NODE",
     "ONN",
     "PAPER_RULES",
-    "Atom",
-    "Inference",
-    "InferenceSet",
     "Rule",
     "apply_rules",
     "apply_rules_to_graph",
