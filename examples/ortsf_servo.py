@@ -23,8 +23,8 @@ def main(path: str) -> None:
     print(f"  exact delay margin {a.delay_margin_s * 1e3:.3f} ms (at {a.critical_frequency_rad_s:.3f} rad/s)")
     for f in (0.97, 1.03):
         dt = f * a.delay_margin_s
-        p = pade_closed_loop_poles(design, dt)
-        s = simulate_loop(design, dt)
+        p = pade_closed_loop_poles(design, delay_s=dt)
+        s = simulate_loop(design, delay_s=dt)
         print(f"  at {f:.2f} x margin: Nyquist {'stable' if a.is_stable(dt) else 'unstable'}, "
               f"Pade({p.order}) {'stable' if p.stable else 'unstable'}, "
               f"simulation {'stable' if s.stable else 'unstable'} (growth {s.growth_rate_per_s:+.3f} 1/s)")

@@ -56,7 +56,7 @@ def _unstable_witness(design: Any, delay_s: float) -> tuple[bool | None, Rigor, 
     started from the rightmost pole of the converged Pade approximation."""
     from onnverify.ortsf import pade_closed_loop_poles
 
-    pade = pade_closed_loop_poles(design, delay_s)
+    pade = pade_closed_loop_poles(design, delay_s=delay_s)
     candidates = sorted((p for p in pade.poles if p.real > 0), key=lambda p: -p.real)
     for p in candidates[:4]:
         ok, root = cc.certified_rhp_root(design.open_loop_num, design.open_loop_den, delay_s, p)
@@ -744,3 +744,49 @@ class DelayNumericExample(Claim):
 
     def from_user(self, scene: Any = None, design: Any = None) -> Any:
         return None
+
+
+@certificates.register
+class LeadSignCorrected(LeadSign):
+    id = "PM.lead_sign.corrected"
+    statement = "K_c (1 + alpha T s)/(1 + T s) with K_c > 0, T > 0 is a lead (adds phase at every w > 0) iff alpha > 1."
+    reading = ("For the design's first-order compensator K_c (1 + alpha T s)/(1 + T s) with alpha > 1 (the corrected range), "
+               "its largest phase asin((alpha - 1)/(alpha + 1)) is > 0; the phase has the exact sign of (alpha - 1) T at "
+               "every w > 0. The corrected class sup of the phase is 90 degrees (alpha -> inf).")
+    assumption_statements = ("the compensator is first order", "K_c > 0, T > 0", "alpha > 1 (the corrected range)")
+
+    def canonical_input(self) -> Any:
+        return cc.servo_design()  # the ORTSF lead (1 + tau_D s)/(1 + tau_D s / K_c): alpha = K_c = 2
+
+    def strategy(self) -> Any:
+        from onnverify import strategies as ost
+
+        comp = st.builds(lambda k, a, T: __import__("control").tf([k * a * T, k], [T, 1.0]),
+                         st.floats(0.1, 5.0), st.floats(1.01, 50.0), st.floats(1e-3, 10.0))
+        return st.builds(lambda d, c: d.with_compensator(c), ost.loop_designs(max_order=4), comp)
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        design = self._check(input)
+        params = None if design.compensator is None else _first_order(design.compensator)
+        assumptions = [Assumption("first_order", "the compensator is K_c (1 + alpha T s)/(1 + T s)", params is not None, "")]
+        if params is not None:
+            k_c, alpha, T = params
+            assumptions += [
+                Assumption("positive", "K_c > 0 and T > 0", k_c > 0 and T > 0, f"K_c = {float(k_c):.6g}, T = {float(T):.6g} s"),
+                Assumption("alpha_range", "alpha > 1", alpha > 1, f"alpha = {float(alpha):.9g}", float(alpha - 1)),
+            ]
+        if not all(a.holds for a in assumptions):
+            return Evidence(decide(measured=None, bound=None, band=0.0, rigor=Rigor.EXACT, assumptions=assumptions), None, None,
+                            assumptions=tuple(assumptions))
+        a = float(alpha)
+        max_phase = math.degrees(math.asin((a - 1) / (a + 1)))
+        quantities = (Quantity("K_c", float(k_c)), Quantity("alpha", a), Quantity("T", float(T), "s"),
+                      Quantity("max_phase", max_phase, "deg", f"at w = {1 / (float(T) * math.sqrt(a)):.6g} rad/s"),
+                      Quantity("class_sup_max_phase", 90.0, "deg", "sup over alpha > 1 (alpha -> inf)"))
+
+        def recheck() -> tuple[bool | None, Rigor]:
+            return bool((alpha - 1) * T <= 0 or k_c <= 0), Rigor.EXACT
+
+        d = decide(measured=max_phase, bound=0.0, sense=">=", band=band_for(tolerance, 90.0), rigor=Rigor.NUMERICAL,
+                   assumptions=assumptions, recheck=recheck)
+        return Evidence(d, 0.0, max_phase, quantities, tuple(assumptions))

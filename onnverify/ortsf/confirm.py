@@ -84,7 +84,7 @@ def _rhp(poles: np.ndarray) -> int:
 
 
 def pade_closed_loop_poles(
-    design: LoopDesign, delay_s: float | None = None, *, block_order: int = 3, max_blocks: int = 256
+    design: LoopDesign, *, delay_s: float | None = None, block_order: int = 3, max_blocks: int = 256
 ) -> PadeConfirmation:
     """Closed-loop poles with ``e^{-s dt}`` replaced by ``m`` cascaded Pade(``block_order``) blocks.
 
@@ -141,8 +141,8 @@ class SimulationResult:
 
 def simulate_loop(
     design: LoopDesign,
-    delay_s: float | None = None,
     *,
+    delay_s: float | None = None,
     periods: float = 80.0,
     samples_per_delay: int | None = None,
 ) -> SimulationResult:

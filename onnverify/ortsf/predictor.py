@@ -118,7 +118,7 @@ class FiniteDifferencePredictor:
         raise InvalidValueError(f"norm={norm!r}: expected one of {_NORMS}", field="norm")
 
     def attaining_histories(
-        self, shape: tuple[int, ...] = (1,), *, norm: HistoryNorm = "euclidean"
+        self, *, shape: tuple[int, ...] = (1,), norm: HistoryNorm = "euclidean"
     ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
         """Two histories ``H1 = (R1(t), R1(t-h))`` and ``H2 = (R2(t), R2(t-h))`` with
         ``||P(H1) - P(H2)|| = lipschitz_constant(norm) * ||H1 - H2||`` exactly (up to rounding).

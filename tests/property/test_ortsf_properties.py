@@ -32,7 +32,7 @@ def test_pade_poles_agree_with_nyquist_across_the_margin(design):
     if math.isinf(dm):
         return
     for f in (0.5, 0.97, 1.03, 1.5):
-        assert pade_closed_loop_poles(design, f * dm).stable == a.is_stable(f * dm)
+        assert pade_closed_loop_poles(design, delay_s=f * dm).stable == a.is_stable(f * dm)
 
 
 @given(ost.loop_designs(max_order=6, with_compensator=None))
@@ -86,7 +86,7 @@ def test_predictor_lipschitz_constant_bounds_and_is_attained(horizon, history, n
     d_in = p.history_distance((x1, y1), (x2, y2), norm=norm)
     d_out = np.linalg.norm(p.predict(x1, y1) - p.predict(x2, y2))
     assert d_out <= L * d_in * (1 + 1e-12) + 1e-15
-    h1, h2 = p.attaining_histories((dim,), norm=norm)
+    h1, h2 = p.attaining_histories(shape=(dim,), norm=norm)
     assert math.isclose(np.linalg.norm(p.predict(*h1) - p.predict(*h2)), L * p.history_distance(h1, h2, norm=norm), rel_tol=1e-12)
 
 
@@ -119,7 +119,7 @@ def test_open_loop_unstable_plants_flip_at_the_delay_margin_in_nyquist_and_pade(
     dm = a.delay_margin_s
     assert 0 < dm < math.inf
     for f in (0.97, 1.03):
-        assert a.is_stable(f * dm) == (f < 1) == pade_closed_loop_poles(design, f * dm).stable
+        assert a.is_stable(f * dm) == (f < 1) == pade_closed_loop_poles(design, delay_s=f * dm).stable
 
 
 @settings(max_examples=15)
@@ -139,5 +139,5 @@ def test_neutral_biproper_loops_agree_with_pade(h, dc_gain, pole):
     dm = a.delay_margin_s
     assert 0 < dm < math.inf
     for f in (0.5, 0.97, 1.03, 1.5):
-        assert a.is_stable(f * dm) == pade_closed_loop_poles(design, f * dm).stable
+        assert a.is_stable(f * dm) == pade_closed_loop_poles(design, delay_s=f * dm).stable
     assert a.is_stable(0.97 * dm) and not a.is_stable(1.03 * dm)

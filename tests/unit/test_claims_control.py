@@ -238,3 +238,13 @@ def test_from_user_and_plots():
     for p in cert.artifacts["plots"]:
         n = sum(len(v) for v in p.values() if isinstance(v, list))
         assert 0 < n <= 2000
+
+
+def test_lead_sign_corrected_holds_above_one_and_is_unmet_below():
+    base = cc.servo_design()
+    above = certificates.check("PM.lead_sign.corrected", base.with_compensator(ct.tf([2 * 0.1, 1], [0.1, 1])))
+    assert above.verdict is Verdict.HOLDS and above.measured == pytest.approx(math.degrees(math.asin(1 / 3)))
+    below = certificates.check("PM.lead_sign.corrected", base.with_compensator(ct.tf([0.5 * 0.1, 1], [0.1, 1])))
+    assert below.verdict is Verdict.ASSUMPTIONS_UNMET
+    again = certificates.replay(above.to_dict())
+    assert again.verdict is Verdict.HOLDS

@@ -20,7 +20,7 @@ from certificates.claims.topology import (
     NoiseInput,
     PerturbationInput,
     SurgeryInput,
-    _canonical_graph,
+    canonical_graph,
 )
 from certificates.errors import ClaimInputError
 from onnverify.errors import SingularSystemError
@@ -220,7 +220,7 @@ def test_probabilistic_bad_input():
 
 
 def neck_input(eps, reweight=False):
-    edges, states = _canonical_graph()
+    edges, states = canonical_graph()
     return SurgeryInput(edges, 6, states, eps, beta=0.25, reweight=reweight)
 
 
@@ -320,7 +320,7 @@ def test_diagram_artifacts_are_json():
 def test_from_user_builds_inputs_from_a_scene():
     from onnverify.topology import WeightedGraph
 
-    edges, states = _canonical_graph()
+    edges, states = canonical_graph()
     scene = WeightedGraph(edges, 6, states=states, C=np.ones((1, len(edges))), tau=[0.0])
     object.__setattr__(scene, "x_hat", np.zeros(len(edges)))
     for cid in ("PH.bottleneck", "PH.multiscale", "FR.unit_weights", "NS.surgery", "SP.weyl", "PH.loss_bound"):

@@ -112,6 +112,6 @@ def test_predictor_formula_and_trace():
 @pytest.mark.parametrize("norm", ["euclidean", "max", "current"])
 def test_predictor_lipschitz_constant_is_attained(norm):
     p = FiniteDifferencePredictor(horizon_s=0.05, history_s=0.02)
-    h1, h2 = p.attaining_histories((3,), norm=norm)
+    h1, h2 = p.attaining_histories(shape=(3,), norm=norm)
     ratio = np.linalg.norm(p.predict(*h1) - p.predict(*h2)) / p.history_distance(h1, h2, norm=norm)
     assert ratio == pytest.approx(p.lipschitz_constant(norm=norm), rel=1e-12)
