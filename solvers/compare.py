@@ -22,6 +22,7 @@ solver of :mod:`onnverify`); their answers are judged on the same QP by the same
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import statistics
 import time
@@ -35,7 +36,7 @@ import numpy as np
 
 from solvers.errors import InvalidOptionError, ProblemError, SolverError, UnknownBackend
 from solvers.problem import QP
-from solvers.residuals import compute_residuals
+from solvers.residuals import Residuals, compute_residuals
 from solvers.solution import Solution, Status
 from solvers.tolerance import TIERS, Tolerance, ToleranceLike, resolve_tolerance
 
@@ -79,11 +80,18 @@ class Answer:
     z: np.ndarray | None = None
     z_box: np.ndarray | None = None
     status: str = ""
+    residuals: Residuals | None = None
 
     @classmethod
-    def from_solution(cls, solution: Solution) -> Answer:
-        """The answer a :class:`solvers.Solution` gives (found = the backend claimed a solution)."""
+    def from_solution(cls, solution: Solution, *, keep_residuals: bool = False) -> Answer:
+        """The answer a :class:`solvers.Solution` gives (found = the backend claimed a solution).
+
+        ``keep_residuals`` keeps the residuals :func:`solvers.solve` computed from the QP data
+        (saving a recomputation); never for a Solution built by a runner, whose residuals
+        could say anything.
+        """
         return cls(
+            residuals=solution.residuals if keep_residuals else None,
             x=solution.x, found=solution.status in _CLAIMS_FOUND and solution.x is not None,
             native_status=str(solution.native_status), setup_time_s=solution.setup_time_s,
             solve_time_s=solution.solve_time_s, iterations=solution.iterations, y=solution.y,
@@ -107,7 +115,9 @@ Judge = Callable[["BenchProblem", Answer, Tolerance], Judgement]
 
 def judge_qp(problem: BenchProblem, answer: Answer, tolerance: Tolerance) -> Judgement:
     """KKT residuals of ``answer`` on ``problem.qp`` (:func:`solvers.compute_residuals`)."""
-    res = compute_residuals(problem.qp, answer.x, answer.y, answer.z, answer.z_box)
+    res = answer.residuals
+    if res is None:
+        res = compute_residuals(problem.qp, answer.x, answer.y, answer.z, answer.z_box)
     return Judgement(
         primal=res.primal_rel,
         dual=float(np.max([res.stationarity_rel, res.dual_sign_rel])),
@@ -540,7 +550,9 @@ def _solve_once(problem: BenchProblem, backend: str, tol: Tolerance,
     from solvers.interface import solve
 
     limit = time_limit_s if get_backend(backend).capabilities.time_limit else None
-    return Answer.from_solution(solve(problem.qp, backend, tolerance=tol, time_limit_s=limit))
+    # solvers.solve computed the residuals itself from problem.qp; they are kept.
+    return Answer.from_solution(solve(problem.qp, backend, tolerance=tol, time_limit_s=limit),
+                                keep_residuals=True)
 
 
 def _error_row(problem: BenchProblem, backend: str, tier: str, err: BaseException) -> Run:
@@ -575,16 +587,23 @@ def run_one(task: tuple[BenchProblem, str, Tolerance, int, float, int | None]) -
 def _blas_limit(threads: int | None) -> Iterator[None]:
     # On a loaded machine a multithreaded BLAS spin-waits: a 68x68 eigh took 0.1 s instead of
     # 0.4 ms. Single-threaded BLAS is also what the QP backends themselves use.
-    if threads is None:
+    controller = _blas_controller() if threads is not None else None
+    if controller is None:
         yield
         return
+    with controller.limit(limits=threads, user_api="blas"):
+        yield
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller() -> Any:
+    # Inspecting the loaded BLAS libraries costs ~0.3 ms; do it once per process, so that a
+    # run's harness overhead stays a few microseconds.
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency
-        yield
-        return
-    with threadpool_limits(limits=threads, user_api="blas"):
-        yield
+        return None
+    return ThreadpoolController()
 
 
 def _run_repeats(problem: BenchProblem, backend: str, tol: Tolerance, repeats: int,

@@ -240,3 +240,15 @@ def test_warm_start_from_solution_reduces_iterations():
     cold = solve(qp, "osqp")
     warm = solve(qp, "osqp", warm_start=cold)
     assert warm.status is Status.OPTIMAL and warm.iterations <= cold.iterations
+
+
+def test_direct_falls_back_to_pivoted_lu_when_refinement_cannot_converge():
+    """cond(K) ~ 1e11: the 1e-8 regularization cannot be refined away, SuperLU takes over."""
+    Q, _ = np.linalg.qr(np.random.default_rng(5).standard_normal((6, 6)))
+    P = Q @ np.diag(np.logspace(0, -11, 6)) @ Q.T
+    qp = QP((P + P.T) / 2, Q @ np.ones(6) * 1e-11, A=np.ones((1, 6)), b=[1.0])
+    fac = solvers.direct.factorize(qp)
+    assert fac.method == "splu" and fac.condition_estimate > 1e9
+    assert solvers.direct.factorize(QP2, method="splu").solve().status is Status.OPTIMAL
+    with pytest.raises(InvalidOptionError, match="method='lu'"):
+        solvers.direct.factorize(QP2, method="lu")
