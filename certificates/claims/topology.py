@@ -50,6 +50,14 @@ __all__ = [
 canonical_graph = tc.canonical_graph
 
 
+def _attained(reading: str, measured: float, bound: float, band: float) -> str | None:
+    if abs(bound - measured) > band:
+        return None
+    return (reading + " On this input the bound is attained (d_B = ||f - g||_inf within the band): the bar of the "
+            "edge that changes most moves by exactly that much, which is the generic case for a small perturbation "
+            "of a bare graph; an attained inequality is INCONCLUSIVE under the verdict rules.")
+
+
 # ------------------------------------------------------------------ PH.bottleneck
 
 
@@ -99,7 +107,8 @@ class PHBottleneck(tc.TopologyClaim):
         decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=[same], recheck=recheck)
         plot = tc.diagram_plot("persistence diagrams of f and g", [("D(f)", da), ("D(g)", db)])
-        return Evidence(decision, bound, measured, tuple(quantities), (same,), artifacts={"plots": [plot]})
+        return Evidence(decision, bound, measured, tuple(quantities), (same,), artifacts={"plots": [plot]},
+                        reading=_attained(self.reading, measured, bound, band))
 
     def strategy(self) -> Any:
         return tc.pair_strategy()
@@ -193,7 +202,8 @@ class PHMultiscale(tc.TopologyClaim):
                   "ys": {"d_B": [r[1] for r in rows], "||f - g||_inf": [bound] * len(rows)},
                   "xlabel": "sigma", "ylabel": "d_B"}
         return Evidence(decision, bound, measured, tuple(quantities), (lipschitz,),
-                        artifacts={"plots": [plot, series]})
+                        artifacts={"plots": [plot, series]}, reading=_attained(self.reading, measured, bound,
+                                                                                tc.db_band(p.f, p.g) * 4))
 
     def strategy(self) -> Any:
         from hypothesis import strategies as st
