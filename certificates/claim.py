@@ -50,7 +50,14 @@ _TIERS: dict[str, float] = {"low": 1e-3, "default": 1e-6, "high": 1e-9}
 
 @dataclass(frozen=True)
 class Evidence:
-    """What :meth:`Claim.evaluate` returns: the decision and every number behind it."""
+    """What :meth:`Claim.evaluate` returns: the decision and every number behind it.
+
+    Attributes:
+        decision: the outcome of :func:`certificates.decide`; bound, measured: the two numbers
+        compared; quantities, assumptions, solutions: everything computed on the way;
+        artifacts: plot data (``artifacts["plots"]``); units, reading: override the claim's
+        when the input decides them.
+    """
 
     decision: Decision
     bound: float | None
@@ -226,8 +233,11 @@ def check(
 ) -> Certificate:
     """Check claim ``claim_id`` on ``input`` and return its :class:`Certificate`.
 
-    A solver failure raised from inside the claim's computation is not an answer: it gives an
-    INCONCLUSIVE certificate that names the exception, never HOLDS.
+    ``backend`` is the :mod:`solvers` backend for every solve the claim makes and ``tolerance``
+    the tier (``"low"``, ``"default"``, ``"high"``) or a :class:`solvers.Tolerance`, from which
+    the claim derives its tolerance band. A solver failure raised from inside the claim's
+    computation is not an answer: it gives an INCONCLUSIVE certificate that names the
+    exception, never HOLDS.
     """
     global _VERSIONS
     the_claim = claim(claim_id)

@@ -67,7 +67,14 @@ class Rigor(str, enum.Enum):
 
 @dataclass(frozen=True)
 class Quantity:
-    """One computed number with its unit (``"1"`` for dimensionless) and where it came from."""
+    """One computed number with its unit (``"1"`` for dimensionless) and where it came from.
+
+    Attributes:
+        name: the symbol or short name (``"delay_margin_s"``, ``"rho_claimed"``).
+        value: the number, ``None`` when it could not be computed.
+        unit: its unit, ``"1"`` for a dimensionless number.
+        description: how it was computed, in the paper's notation.
+    """
 
     name: str
     value: float | None
@@ -90,6 +97,10 @@ class Assumption:
     ``holds`` is ``None`` when it could not be decided (which makes the verdict INCONCLUSIVE).
     ``witness`` says what was computed (``"lambda_min(P) = 0.31 > 0"``); ``margin`` is how far
     from failing it is, in ``unit``, where that is a number.
+
+    Attributes:
+        name: a short identifier of the assumption; statement: the assumption in words/formula;
+        holds, witness, margin, unit: as above.
     """
 
     name: str
@@ -116,6 +127,12 @@ class SolveRecord:
 
     ``accurate`` is decided from residuals recomputed by :mod:`solvers` (or, for a structured
     method of our own, by the method's own residual check), never from the backend's flag.
+
+    Attributes:
+        label: what the solve computed (``"constrained minimizer x*"``); backend: its name;
+        status: our :class:`solvers.Status` name; native_status: the backend's own status;
+        accurate: see above; residuals: our recomputed residuals by name;
+        iterations: the backend's iteration count; solve_time_s: its solve time in seconds.
     """
 
     label: str
@@ -195,7 +212,8 @@ def decide(
     ``recheck`` is called only for an apparent violation; it recomputes the comparison at the
     highest rigor the input allows and returns ``(violation_confirmed, rigor_used)``, with
     ``None`` for "could not recheck". Without a ``recheck`` a violation outside the band is
-    REFUTED at the float ``rigor`` given, never stronger.
+    REFUTED at the float ``rigor`` given, never stronger. ``assumptions`` and ``solutions`` are
+    the claim's checked assumptions and the solves its numbers rest on (rules 1 and 2).
     """
     if not math.isfinite(band) or band < 0:
         raise ValueError(f"band={band!r}: expected a finite number >= 0")
@@ -269,6 +287,17 @@ class Certificate:
     ``input`` is the serialized input (``{"kind": ..., "data": ...}``, JSON-compatible) from which
     :func:`certificates.replay` recomputes the certificate. ``artifacts`` holds plot data
     (JSON-compatible arrays as lists) that reports draw from; ``counterexample`` is set for REFUTED.
+
+    Attributes:
+        claim: the claim id (CLAIMS.md); source: the paper's labels; statement: the claim as
+        the paper states it; reading: the precise reading checked; verdict, rigor: the outcome
+        and how far it can be trusted; bound, measured, units: the two numbers compared and
+        their unit; slack: bound minus measured (positive when the claim holds); reason: the
+        verdict rule that applied, in words; assumptions, quantities, solutions: everything
+        computed on the way; input: the serialized input; tolerances: the tolerance tier, its
+        value and the backend; versions: library versions; elapsed_s: wall time of the check
+        in seconds; counterexample: the replayable input of a REFUTED certificate;
+        artifacts: plot data.
     """
 
     claim: str
