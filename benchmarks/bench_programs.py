@@ -93,6 +93,32 @@ def laplacian_reference(scene: Scene):
     return run
 
 
+def _child(conn, program, backend, x_ref, repeats):
+    try:
+        t, r = median_time(lambda: ov.solve(program, backend=backend), repeats)
+        err = float(np.abs(r.x - x_ref).max()) if r.x is not None else float("nan")
+        conn.send((t, f"{'accurate' if r.accurate else 'INACCURATE'}, |x - x_structured| = {err:.1e}"))
+    except Exception as exc:  # noqa: BLE001 - a benchmark reports failures, it does not stop
+        conn.send((None, f"failed: {type(exc).__name__}: {str(exc)[:80]}"))
+
+
+def _timed_in_child(program, backend, x_ref, budget_s, repeats):
+    """Solve in a forked child so that a backend far over budget can be stopped."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(child, program, backend, x_ref, repeats))
+    proc.start()
+    if parent.poll(budget_s * repeats):
+        out = parent.recv()
+        proc.join()
+        return out
+    proc.terminate()
+    proc.join()
+    return None, f"stopped after {budget_s * repeats:.0f} s (over the {budget_s:.0f} s budget)"
+
+
 def bench_cpl(sizes, backends, repeats, budget_s):
     rows = []
     slow: set[str] = set()
@@ -108,17 +134,10 @@ def bench_cpl(sizes, backends, repeats, budget_s):
             if b in slow:
                 generic[b] = (None, "skipped: over budget at a smaller size")
                 continue
-            t0 = time.perf_counter()
-            try:
-                r = ov.solve(program, backend=b, time_limit_s=budget_s) if solvers.get_backend(b).capabilities.time_limit \
-                    else ov.solve(program, backend=b)
-            except Exception as err:  # noqa: BLE001 - a benchmark reports failures, it does not stop
-                generic[b] = (None, f"failed: {type(err).__name__}")
-                continue
-            t = time.perf_counter() - t0
-            err_inf = float(np.abs(r.x - ours.x).max()) if r.x is not None else float("nan")
-            generic[b] = (t, f"{'accurate' if r.accurate else 'INACCURATE'}, |x - x_ours| = {err_inf:.1e}")
-            if t > budget_s:
+            t, note = _timed_in_child(program, b, ours.x, budget_s, reps)
+            generic[b] = (t, note)
+            print(f"  m={scene.n_edges} {b}: {'-' if t is None else f'{t:.4g} s'} {note}", flush=True)
+            if t is None or t > budget_s:
                 slow.add(b)
         accurate_times = [t for (t, note) in generic.values() if t is not None and note.startswith("accurate")]
         fastest = min(accurate_times) if accurate_times else float("nan")

@@ -98,13 +98,14 @@ def resolve_edges(edges: Any, node_ids: tuple[str, ...]) -> np.ndarray:
         if arr.ndim != 2 or (arr.size and arr.shape[1] != 2):
             raise ShapeError(f"edges: expected shape (m, 2), got {arr.shape}", field="edges")
         arr = arr.reshape(-1, 2)
-        for k, (s, t) in enumerate(arr):
-            for end, v in (("source", s), ("target", t)):
-                if not 0 <= v < n:
-                    raise SceneError(
-                        f"edges[{k}].{end}: node index {int(v)} out of range [0, {n})",
-                        field=f"edges[{k}].{end}",
-                    )
+        bad = np.argwhere((arr < 0) | (arr >= n))
+        if bad.size:
+            k, col = (int(v) for v in bad[0])
+            end = ("source", "target")[col]
+            raise SceneError(
+                f"edges[{k}].{end}: node index {int(arr[k, col])} out of range [0, {n})",
+                field=f"edges[{k}].{end}",
+            )
     else:
         rows = []
         for k, pair in enumerate(edges):

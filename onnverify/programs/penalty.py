@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -266,7 +267,11 @@ class PenaltyProgram:
         # The x error is about sqrt(objective gap / mu): ask for a much smaller gap than tol.
         eps = min(1e-10, tol.tightest * 1e-4)  # Clarabel stalls near 1e-6 in x below this
         t0 = time.perf_counter()
-        prob.solve(solver=cp.CLARABEL, tol_gap_abs=eps, tol_gap_rel=eps, tol_feas=eps, max_iter=500)
+        with warnings.catch_warnings():
+            # cvxpy warns on "optimal_inaccurate"; our own residuals decide, and the native
+            # status is kept in details["native_status"].
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=cp.CLARABEL, tol_gap_abs=eps, tol_gap_rel=eps, tol_feas=eps, max_iter=500)
         elapsed = time.perf_counter() - t0
         if x.value is None:
             xv = np.full(m, np.nan)
