@@ -120,10 +120,17 @@ def judge_qp(problem: BenchProblem, answer: Answer, tolerance: Tolerance) -> Jud
         res = compute_residuals(problem.qp, answer.x, answer.y, answer.z, answer.z_box)
     return Judgement(
         primal=res.primal_rel,
-        dual=float(np.max([res.stationarity_rel, res.dual_sign_rel])),
-        gap=float(np.max([res.complementarity_rel, res.gap_rel])),
+        dual=_worst(res.stationarity_rel, res.dual_sign_rel),
+        gap=_worst(res.complementarity_rel, res.gap_rel),
         accurate=res.is_accurate(tolerance),
     )
+
+
+def _worst(a: float, b: float) -> float:
+    # max() that propagates NaN (builtin max drops it depending on the order).
+    if a != a or b != b:
+        return math.nan
+    return a if a >= b else b
 
 # Statuses by which a backend claims to have found a solution (INACCURATE is a claim of
 # "solved" whose residuals we found outside the tier).
@@ -538,12 +545,12 @@ def _solve_once(problem: BenchProblem, backend: str, tol: Tolerance,
         out = runner(problem, tol, time_limit_s)
         return Answer.from_solution(out) if isinstance(out, Solution) else out
     from solvers.errors import UnsupportedProblem
-    from solvers.registry import all_backends, get_backend
+    from solvers.registry import get_backend
 
     if problem.qp is None:
         raise UnsupportedProblem(backend, f"program {problem.program!r} (it has no QP form)",
                                  supported_by=sorted(problem.runners))
-    if backend not in all_backends():
+    if backend not in _registered():
         # A runner that other problems bring (e.g. "structured") but this one does not.
         raise UnsupportedProblem(backend, f"program {problem.program!r}",
                                  supported_by=sorted(problem.runners) or None)
@@ -561,6 +568,10 @@ def _error_row(problem: BenchProblem, backend: str, tier: str, err: BaseExceptio
     return Run(problem.name, problem.program, problem.edges, backend, tier, status,
                type(err).__name__, False, False, 0.0, 0.0, None, nan, nan, nan, nan, 0.0,
                f"{type(err).__name__}: {err}")
+
+
+def _median(values: list[float]) -> float:
+    return values[0] if len(values) == 1 else statistics.median(values)
 
 
 def _status(answer: Answer, found: bool, accurate: bool, in_time: bool) -> str:
@@ -596,6 +607,13 @@ def _blas_limit(threads: int | None) -> Iterator[None]:
 
 
 @functools.lru_cache(maxsize=1)
+def _registered() -> frozenset[str]:
+    from solvers.registry import all_backends
+
+    return frozenset(all_backends())
+
+
+@functools.lru_cache(maxsize=1)
 def _blas_controller() -> Any:
     # Inspecting the loaded BLAS libraries costs ~0.3 ms; do it once per process, so that a
     # run's harness overhead stays a few microseconds.
@@ -625,9 +643,8 @@ def _run_repeats(problem: BenchProblem, backend: str, tol: Tolerance, repeats: i
         setups.append(answer.setup_time_s)
         solves.append(answer.solve_time_s)
     assert answer is not None
-    setup_s = statistics.median(setups)
-    solve_s = statistics.median(solves)
-    overhead_s = max(0.0, statistics.median(w - a - b for w, a, b in zip(walls, setups, solves)))
+    setup_s, solve_s = _median(setups), _median(solves)
+    overhead_s = max(0.0, _median([w - a - b for w, a, b in zip(walls, setups, solves)]))
     nan = math.nan
     primal = dual = gap = err_ref = nan
     accurate = False
@@ -722,10 +739,14 @@ def compare(
     if not names:
         raise InvalidOptionError("backends: expected at least one backend, got none",
                                  field="backends")
-    tasks = [(p, k, t, repeats, float(time_limit_s), blas_threads)
+    serial = max_workers == 1 and scheduler is None and client is None and progress is None
+    # Serially the BLAS limit is set once around every run; a worker sets it per task.
+    task_threads = None if serial else blas_threads
+    tasks = [(p, k, t, repeats, float(time_limit_s), task_threads)
              for p in items for k in names for t in tiers]
-    if max_workers == 1 and scheduler is None and client is None and progress is None:
-        runs = [run_one(task) for task in tasks]
+    if serial:
+        with _blas_limit(blas_threads):
+            runs = [run_one(task) for task in tasks]
     else:
         from onnverify.campaign import map_tasks
 

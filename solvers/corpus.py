@@ -16,7 +16,7 @@ import scipy.sparse as sp
 from solvers.problem import QP
 from solvers.solution import Status
 
-__all__ = ["CorpusProblem", "conformance_corpus"]
+__all__ = ["CorpusProblem", "conformance_corpus", "grid_cycle_qp"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -174,3 +174,41 @@ def conformance_corpus(*, large_n: int = 2000) -> list[CorpusProblem]:
     out.append(_known("psd_pd_on_nullspace", QP(P, [1.0, -1.0, 0.0], A, [2.0]),
                       [-1.0, 1.0, 2.0]))
     return out
+
+
+def grid_cycle_qp(n: int, *, n_eq: int | None = None, seed: int = 0,
+                  bounds: float | None = None) -> QP:
+    """A scene-like sparse equality-constrained QP (the benchmark family).
+
+    ``P = B'B + 0.1 I`` with ``B`` the incidence matrix of a ``w x ceil(n / w)`` grid graph
+    (``w = ceil(sqrt n)``), so ``P`` is a graph Laplacian plus a ridge, as in the ONN
+    consensus programs; each of the ``n_eq`` (default ``n // 7``) equality rows is a cycle
+    constraint ``x_a + x_b - x_c - x_d = b_k`` around a distinct grid face, as ``C x = tau``.
+    ``q`` and ``b`` are standard normal. With ``bounds`` the variables are also boxed in
+    ``[-bounds, bounds]``.
+    """
+    rng = np.random.default_rng(seed)
+    m = n // 7 if n_eq is None else n_eq
+    w = int(np.ceil(np.sqrt(n)))
+    idx = np.arange(n)
+    col = idx % w
+    right = idx[(col < w - 1) & (idx + 1 < n)]
+    down = idx[idx + w < n]
+    src = np.concatenate([right, down])
+    dst = np.concatenate([right + 1, down + w])
+    e = np.arange(src.size)
+    signs = np.r_[np.ones(src.size), -np.ones(src.size)]
+    B = sp.csc_matrix((signs, (np.r_[e, e], np.r_[src, dst])), shape=(src.size, n))
+    P = (B.T @ B + 0.1 * sp.eye(n)).tocsc()
+    faces = idx[(col < w - 1) & (idx + w + 1 < n)]
+    if m > faces.size:
+        raise ValueError(f"n_eq={m}: the grid for n={n} has only {faces.size} faces")
+    pick = rng.choice(faces, size=m, replace=False)
+    rows = np.repeat(np.arange(m), 4)
+    cols = np.stack([pick, pick + 1, pick + w + 1, pick + w], axis=1).ravel()
+    A = sp.csc_matrix((np.tile([1.0, 1.0, -1.0, -1.0], m), (rows, cols)), shape=(m, n))
+    lb = ub = None
+    if bounds is not None:
+        lb, ub = np.full(n, -bounds), np.full(n, bounds)
+    return QP(P, rng.standard_normal(n), A if m else None, rng.standard_normal(m) if m else None,
+              lb=lb, ub=ub)

@@ -15,7 +15,7 @@ import scipy.sparse as sp
 
 from solvers.problem import QP
 
-__all__ = ["TwoSided", "two_sided"]
+__all__ = ["TwoSided", "cached_two_sided", "two_sided"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,7 +59,16 @@ def two_sided(qp: QP, *, bounds_as_rows: bool = True) -> TwoSided:
     I_B = sp.csc_matrix(
         (np.ones(bounded.size), (np.arange(bounded.size), bounded)), shape=(bounded.size, qp.n)
     )
-    C = sp.vstack([qp.A, qp.G, I_B], format="csc")
+    blocks = [M for M in (qp.A, qp.G, I_B) if M.shape[0]]
+    C = blocks[0] if len(blocks) == 1 else sp.vstack(blocks or [qp.A], format="csc")
     l = np.concatenate([qp.b, np.full(qp.n_ineq, -np.inf), qp.lb[bounded]])
     u = np.concatenate([qp.b, qp.h, qp.ub[bounded]])
     return TwoSided(C=C, l=l, u=u, n_eq=qp.n_eq, n_ineq=qp.n_ineq, bounded=bounded, n=qp.n)
+
+
+def cached_two_sided(qp: QP, *, bounds_as_rows: bool = True) -> TwoSided:
+    """:func:`two_sided`, computed once per QP object."""
+    from solvers._internal.cache import derived
+
+    return derived(qp, f"two_sided(bounds_as_rows={bounds_as_rows})",
+                   lambda: two_sided(qp, bounds_as_rows=bounds_as_rows))

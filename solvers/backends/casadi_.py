@@ -24,9 +24,10 @@ from solvers.problem import QP
 from solvers.registry import BackendSpec
 from solvers.solution import Solution, Status, make_solution
 from solvers.tolerance import Tolerance
+from solvers._internal.cache import derived
 from solvers._internal.native import native_call, silenced_fds
 from solvers._internal.options import WarmStart
-from solvers._internal.stacking import two_sided
+from solvers._internal.stacking import cached_two_sided
 from solvers._internal.timing import stopwatch
 
 __all__ = ["plugin_options", "solve_qp"]
@@ -88,6 +89,15 @@ def plugin_options(plugin: str, tolerance: Tolerance, max_iter: int | None) -> d
     return opts
 
 
+def _dm(ca: Any, M: Any) -> Any:
+    """A casadi DM with the sparsity of the CSC matrix ``M`` (built from its arrays; casadi's
+    own conversion of a scipy matrix is far slower)."""
+    M = M.tocsc()
+    M.sort_indices()
+    sparsity = ca.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(), M.indices.tolist())
+    return ca.DM(sparsity, M.data.tolist())
+
+
 def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     out = dict(base)
     for key, value in extra.items():
@@ -138,10 +148,9 @@ def solve_qp(
     # rows instead of among the inequality rows, so with both kinds of rows its multipliers
     # belong to other constraints: the registry flags it (equalities_with_inequalities=False)
     # and solvers.solve refuses such problems before we get here.
-    ts = two_sided(qp, bounds_as_rows=False)
+    ts = cached_two_sided(qp, bounds_as_rows=False)
     opts = _merge(plugin_options(plugin, tolerance, max_iter), options)
-    H = ca.DM(qp.P)
-    A = ca.DM(ts.C)
+    H, A = derived(qp, "casadi_matrices", lambda: (_dm(ca, qp.P), _dm(ca, ts.C)))
     args = {
         "h": H, "g": ca.DM(qp.q), "a": A,
         "lba": ca.DM(np.clip(ts.l, -_BIG, _BIG) if plugin == "qrqp" else ts.l),

@@ -15,9 +15,10 @@ from solvers.problem import QP
 from solvers.registry import BackendSpec
 from solvers.solution import Solution, Status, make_solution
 from solvers.tolerance import Tolerance
+from solvers._internal.cache import derived
 from solvers._internal.native import native_call, silenced_fds
 from solvers._internal.options import WarmStart
-from solvers._internal.stacking import two_sided
+from solvers._internal.stacking import cached_two_sided
 from solvers._internal.timing import stopwatch
 
 __all__ = ["native_settings", "solve_qp"]
@@ -67,13 +68,13 @@ def solve_qp(
     import osqp
     import scipy.sparse as sp
 
-    ts = two_sided(qp)
+    ts = cached_two_sided(qp)
+    P_upper = derived(qp, "P_upper", lambda: sp.triu(qp.P, format="csc"))
     settings = native_settings(tolerance, max_iter, time_limit_s)
     settings.update(options)
     solver = osqp.OSQP()
     with stopwatch() as t_setup:
-        native_call(spec.name, solver.setup, sp.triu(qp.P, format="csc"), qp.q, ts.C, ts.l,
-                    ts.u, **settings)
+        native_call(spec.name, solver.setup, P_upper, qp.q, ts.C, ts.l, ts.u, **settings)
         if warm_start is not None:
             w = ts.stack(warm_start.y, warm_start.z, warm_start.z_box)
             native_call(spec.name, solver.warm_start, x=warm_start.x, y=w)

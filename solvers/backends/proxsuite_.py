@@ -20,9 +20,10 @@ from solvers.problem import QP
 from solvers.registry import BackendSpec
 from solvers.solution import Solution, Status, make_solution
 from solvers.tolerance import Tolerance
+from solvers._internal.cache import derived
 from solvers._internal.native import native_call
 from solvers._internal.options import WarmStart
-from solvers._internal.stacking import two_sided
+from solvers._internal.stacking import cached_two_sided
 from solvers._internal.timing import stopwatch
 
 __all__ = ["solve_qp"]
@@ -85,18 +86,20 @@ def solve_qp(
     proxqp = proxsuite.proxqp
     dense = spec.variant == "dense"
     # Dense ProxQP takes bounds natively (box_constraints); sparse ProxQP only as rows of C.
-    ts = two_sided(qp, bounds_as_rows=not dense)
+    ts = cached_two_sided(qp, bounds_as_rows=not dense)
     p = qp.n_ineq + ts.bounded.size
-    C = ts.C[qp.n_eq:]
-    l, u = _finite(ts.l[qp.n_eq:]), _finite(ts.u[qp.n_eq:])
+    C, l, u = derived(qp, f"proxsuite_rows:{dense}", lambda: (
+        ts.C[qp.n_eq:], _finite(ts.l[qp.n_eq:]), _finite(ts.u[qp.n_eq:])))
     with stopwatch() as t_setup:
         if dense:
             solver = proxqp.dense.QP(qp.n, qp.n_eq, p, box_constraints=True)
             _configure(solver.settings, proxqp, tolerance, max_iter, warm_start is not None,
                        options)
+            Pd, Ad, Cd = derived(qp, "proxsuite_dense", lambda: (
+                qp.P.toarray(), qp.A.toarray(), C.toarray()))
             native_call(
-                spec.name, solver.init, qp.P.toarray(), qp.q, qp.A.toarray(), qp.b,
-                C.toarray(), l, u, _finite(qp.lb), _finite(qp.ub),
+                spec.name, solver.init, Pd, qp.q, Ad, qp.b, Cd, l, u,
+                _finite(qp.lb), _finite(qp.ub),
             )
         else:
             solver = proxqp.sparse.QP(qp.n, qp.n_eq, p)

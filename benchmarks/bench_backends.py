@@ -1,0 +1,208 @@
+"""Benchmark the QP backends on equality-constrained sparse QPs (not collected by pytest).
+
+Problems: ``solvers.corpus.grid_cycle_qp(n)`` for n = 500, 2000, 20000 with n // 7 cycle
+constraints (a grid-graph Laplacian plus a ridge, as in the ONN consensus programs).
+For every backend and size: the median setup and solve time over ``--repeats`` runs in this
+process, the status, and the error ``max |x - x_direct|`` against ``direct``. Then:
+
+* the factorization candidates for ``direct`` (QDLDL on the regularized KKT matrix with
+  refinement, SuperLU with COLAMD) timed on the same KKT matrices;
+* a re-solve with a reused factorization (``solvers.direct.factorize(qp).solve(q=...)``)
+  against the cold solve of the fastest iterative backend;
+* our wrapper's overhead over a native OSQP and ProxQP call with the same settings at
+  n = 2000, measured alternately in the same run.
+
+Run::
+
+    python benchmarks/bench_backends.py            # every backend, n = 500, 2000, 20000
+    python benchmarks/bench_backends.py --sizes 500 2000 --backends direct osqp proxsuite
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import solvers  # noqa: E402
+from solvers.corpus import grid_cycle_qp  # noqa: E402
+from solvers.errors import SolverError, UnsupportedProblem  # noqa: E402
+
+
+def _median(values: list[float]) -> float:
+    return statistics.median(values)
+
+
+def bench_backend(qp, name: str, repeats: int, budget_s: float):
+    """Median setup, solve and total times; fewer runs only if one run exceeds the budget."""
+    setups, solves, totals, sol = [], [], [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sol = solvers.solve(qp, name)
+        totals.append(time.perf_counter() - t0)
+        setups.append(sol.setup_time_s)
+        solves.append(sol.solve_time_s)
+        if totals[-1] > budget_s:
+            break
+    return _median(setups), _median(solves), _median(totals), len(totals), sol
+
+
+def bench_factorizations(qp, repeats: int) -> dict[str, float]:
+    out = {}
+    for method in ("qdldl", "splu"):
+        out[method] = _median(
+            [solvers.direct.factorize(qp, method=method).setup_time_s for _ in range(repeats)]
+        )
+    return out
+
+
+def bench_resolve(qp, repeats: int) -> float:
+    fac = solvers.direct.factorize(qp)
+    rng = np.random.default_rng(1)
+    times = []
+    for _ in range(repeats):
+        q = rng.standard_normal(qp.n)
+        t0 = time.perf_counter()
+        sol = fac.solve(q=q)
+        times.append(time.perf_counter() - t0)
+        assert sol.status is solvers.Status.OPTIMAL, sol
+    return _median(times)
+
+
+def _native_osqp(qp):
+    import osqp
+    import scipy.sparse as sp
+
+    from solvers.backends.osqp_ import native_settings
+    from solvers._internal.stacking import two_sided
+
+    ts = two_sided(qp)
+    Pu = sp.triu(qp.P, format="csc")
+    settings = native_settings(solvers.TIERS["default"], None, None)
+
+    def run():
+        solver = osqp.OSQP()
+        solver.setup(Pu, qp.q, ts.C, ts.l, ts.u, **settings)
+        return solver.solve(raise_error=False)
+
+    return run
+
+
+def _native_proxsuite(qp):
+    import proxsuite
+
+    eps = solvers.TIERS["default"].tightest / 10
+
+    def run():
+        solver = proxsuite.proxqp.sparse.QP(qp.n, qp.n_eq, 0)
+        s = solver.settings
+        s.verbose = False
+        s.eps_abs = s.eps_rel = eps
+        s.check_duality_gap = True
+        s.eps_duality_gap_abs = s.eps_duality_gap_rel = eps
+        s.eps_primal_inf = s.eps_dual_inf = min(1e-4, eps * 1e-2)
+        s.max_iter = 10000
+        s.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+        solver.init(qp.P, qp.q, qp.A, qp.b, None, None, None)
+        solver.solve()
+        return solver.results
+
+    return run
+
+
+def bench_overhead(qp, repeats: int) -> dict[str, tuple[float, float]]:
+    """(native median, wrapper median) in seconds, runs interleaved to share the load."""
+    out = {}
+    for name, native in (("osqp", _native_osqp(qp)), ("proxsuite", _native_proxsuite(qp))):
+        native()
+        solvers.solve(qp, name)  # warm both paths (imports, caches)
+        t_native, t_wrapped = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            native()
+            t_native.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            solvers.solve(qp, name)
+            t_wrapped.append(time.perf_counter() - t0)
+        out[name] = (_median(t_native), _median(t_wrapped))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[500, 2000, 20000])
+    parser.add_argument("--backends", nargs="+", default=None)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--budget-s", type=float, default=30.0,
+                        help="stop repeating a backend once one run exceeds this")
+    args = parser.parse_args(argv)
+    names = args.backends or solvers.available_backends()
+
+    print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"load average {os.getloadavg()[0]:.1f} at start; python {platform.python_version()}")
+    print(f"# median over {args.repeats} runs in one process; times in ms\n")
+    print("| n | backend | setup | solve | total | runs | status | max abs err vs direct |")
+    print("|---:|---|---:|---:|---:|---:|---|---:|")
+    summary = {}
+    for n in args.sizes:
+        qp = grid_cycle_qp(n)
+        ref = solvers.solve(qp, "direct", tolerance="high")
+        rows = {}
+        for name in names:
+            try:
+                setup, solve_t, total, runs, sol = bench_backend(qp, name, args.repeats,
+                                                                 args.budget_s)
+            except UnsupportedProblem as err:
+                print(f"| {n} | {name} | - | - | - | 0 | refused: {err.feature} | - |")
+                continue
+            except SolverError as err:
+                print(f"| {n} | {name} | - | - | - | 0 | {type(err).__name__} | - |")
+                continue
+            error = np.abs(sol.x - ref.x).max() if sol.x is not None else float("nan")
+            rows[name] = (total, sol.status)
+            print(f"| {n} | {name} | {setup * 1e3:.1f} | {solve_t * 1e3:.1f} | "
+                  f"{total * 1e3:.1f} | {runs} | {sol.status.name} | {error:.1e} |")
+        summary[n] = (qp, rows)
+
+    print("\n## direct: factorization candidates (median setup, ms)\n")
+    print("| n | qdldl (regularized LDL') | splu (SuperLU, COLAMD) | ratio splu/qdldl |")
+    print("|---:|---:|---:|---:|")
+    for n, (qp, _) in summary.items():
+        f = bench_factorizations(qp, args.repeats)
+        print(f"| {n} | {f['qdldl'] * 1e3:.1f} | {f['splu'] * 1e3:.1f} | "
+              f"{f['splu'] / f['qdldl']:.2f} |")
+
+    print("\n## goals\n")
+    for n, (qp, rows) in summary.items():
+        optimal = {k: v[0] for k, v in rows.items() if v[1] is solvers.Status.OPTIMAL}
+        if not optimal or "direct" not in optimal:
+            continue
+        fastest = min(optimal, key=optimal.get)
+        iterative = {k: v for k, v in optimal.items() if k != "direct"}
+        line = f"- n = {n}: fastest OPTIMAL backend `{fastest}` ({optimal[fastest] * 1e3:.1f} ms)"
+        if iterative:
+            best_it = min(iterative, key=iterative.get)
+            resolve = bench_resolve(qp, args.repeats)
+            line += (f"; re-solve with reused factorization {resolve * 1e3:.2f} ms vs cold "
+                     f"`{best_it}` {iterative[best_it] * 1e3:.1f} ms: "
+                     f"{iterative[best_it] / resolve:.0f}x")
+        print(line)
+    if 2000 in summary:
+        qp = summary[2000][0]
+        for name, (native, wrapped) in bench_overhead(qp, max(args.repeats, 10)).items():
+            print(f"- n = 2000 wrapper overhead over native `{name}`: native {native * 1e3:.2f} ms, "
+                  f"solvers.solve {wrapped * 1e3:.2f} ms, +{(wrapped / native - 1) * 100:.1f}%")
+    print(f"\n# load average {os.getloadavg()[0]:.1f} at end")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,24 @@
+"""Per-problem cache of backend-ready data (``QP`` is immutable, so this is always valid).
+
+A backend's conversion of a QP to its native form (the two-sided stack, ``triu(P)``,
+casadi matrices) is computed once per QP object and reused by later solves of that
+object, e.g. in comparisons and benchmarks. Entries die with the QP (weak keys).
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import Any, Callable, TypeVar
+
+__all__ = ["derived"]
+
+T = TypeVar("T")
+_CACHE: "weakref.WeakKeyDictionary[Any, dict[str, Any]]" = weakref.WeakKeyDictionary()
+
+
+def derived(qp: Any, key: str, build: Callable[[], T]) -> T:
+    """``build()`` for ``(qp, key)``, computed on first use and cached while ``qp`` lives."""
+    entry = _CACHE.setdefault(qp, {})
+    if key not in entry:
+        entry[key] = build()
+    return entry[key]
