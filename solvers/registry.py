@@ -105,8 +105,8 @@ _SPECS: list[BackendSpec] = [
         "proxsuite:dense", "solvers.backends.proxsuite_", "proxsuite", "proxsuite", "dense",
         _caps(inequalities=True, bounds=True, sparse=False, duals=True,
               rank_deficient_equalities=True, warm_start=True, infeasibility_detection=False,
-              time_limit=False),
-        "ProxQP (proximal augmented Lagrangian), dense backend",
+              time_limit=False, max_n=5000),
+        "ProxQP (proximal augmented Lagrangian), dense backend (n^2 memory: n <= 5000)",
     ),
     BackendSpec(
         "cvxpy", "solvers.backends.cvxpy_", "cvxpy", "cvxpy", "CLARABEL",

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from solvers.problem import QP
+from solvers._internal.cache import derived
 from solvers.tolerance import Tolerance, ToleranceLike, resolve_tolerance
 
 __all__ = ["Residuals", "compute_residuals"]
@@ -116,8 +117,9 @@ def compute_residuals(
         Px = qp.P @ x
         Ax = qp.A @ x
         Gx = qp.G @ x
-        ATy = qp.A.T @ y
-        GTz = qp.G.T @ z
+        # A' and G' built once per QP (a fresh transpose costs as much as the product)
+        ATy = derived(qp, "A_T", lambda: qp.A.T.tocsr()) @ y
+        GTz = derived(qp, "G_T", lambda: qp.G.T.tocsr()) @ z
 
         # primal feasibility
         h_fin = np.isfinite(qp.h)
