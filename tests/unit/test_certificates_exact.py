@@ -195,8 +195,12 @@ def test_certified_sign():
 )
 def test_freq_response_encloses_float_value(omega, delay, den):
     num = [2.0, 1.0]
-    value = exact.freq_response(num, den, omega, delay_s=delay)
     jw = 1j * omega
+    if abs(np.polyval(den, jw)) < 1e-9:  # a pole on the imaginary axis (s^3 + s^2 + s + 1 at w = 1)
+        with pytest.raises(ExactArithmeticError, match="contains 0"):
+            exact.freq_response(num, den, omega, delay_s=delay)
+        return
+    value = exact.freq_response(num, den, omega, delay_s=delay)
     expected = np.polyval(num, jw) / np.polyval(den, jw) * np.exp(-1j * omega * delay)
     mag = exact.magnitude(value)
     assert abs(float(mag.mid()) - abs(expected)) <= 1e-9 * max(1.0, abs(expected))
@@ -231,3 +235,17 @@ def test_eigvalsh_encloses_known_spectrum():
 
 def test_exact_errors_are_arithmetic_errors_so_check_is_inconclusive():
     assert issubclass(ExactArithmeticError, ArithmeticError)
+
+
+@given(int_matrices(3, 3))
+def test_eigvalsh_balls_agree_with_lapack(rows):
+    m = np.array(rows, dtype=float)
+    sym = m + m.T
+    balls = exact.eigvalsh(sym)
+    reference = np.linalg.eigvalsh(sym)
+    scale = max(1.0, float(np.abs(reference).max()))
+    for ball, value in zip(balls, reference):
+        assert abs(float(ball.mid()) - value) <= float(ball.rad()) + 1e-9 * scale
+    # The enclosures' sum contains the exact trace.
+    total = balls[0] + balls[1] + balls[2]
+    assert total.contains(int(np.trace(sym)))
