@@ -91,7 +91,12 @@ class MultiscaleDiagrams:
 def multiscale_diagrams(filtration: EdgeFiltration, scales: Sequence[float], *, kind: str = "shrink",
                         max_dim: int = 1, complex: str = "graph") -> MultiscaleDiagrams:
     """The diagrams ``D_k^(sigma)`` of ``f^(sigma) = Phi_sigma(f)`` for every ``sigma`` (alg:multiscale_topology,
-    step 2). Vertex values follow the filtration's convention at every scale."""
+    step 2). Vertex values follow the filtration's convention at every scale. ``filtration`` is an
+    :class:`EdgeFiltration` or a scene-like object (its ``f_t`` with ``alpha = beta = 1``)."""
+    if not isinstance(filtration, EdgeFiltration) and hasattr(filtration, "states"):
+        from onnverify.topology.filtration import edge_filtration
+
+        filtration = edge_filtration(filtration)  # a scene: its f_t with alpha = beta = 1
     if not isinstance(filtration, EdgeFiltration):
         raise InvalidValueError(f"filtration: expected an EdgeFiltration, got {type(filtration).__name__}",
                                 field="filtration")

@@ -28,6 +28,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
 from onnverify.errors import InvalidValueError, OverBudgetError
+from onnverify.topology._internal.graph_input import is_scene_like
 from onnverify.topology.filtration import EdgeFiltration, check_convention, from_values
 
 __all__ = ["DEFAULT_MAX_SIMPLICES", "Diagrams", "clique_complex_size_bound", "diagrams", "simplex_tree"]
@@ -184,8 +185,9 @@ def diagrams(edges: Any, values: Any = None, n_nodes: int | None = None, max_dim
     """Persistence diagrams ``D_0 .. D_max_dim`` of the sublevel filtration (eq:filtration).
 
     Args:
-        edges: ``(m, 2)`` integer edges, or an :class:`EdgeFiltration` (then ``values``,
-            ``n_nodes`` and ``convention`` come from it).
+        edges: ``(m, 2)`` integer edges, an :class:`EdgeFiltration` (then ``values``,
+            ``n_nodes`` and ``convention`` come from it), or a scene-like object with states (then
+            its filtration ``f_t`` with ``alpha = beta = 1`` is used unless ``values`` are given).
         values: ``(m,)`` finite edge values ``f(e)``.
         n_nodes: number of vertices (isolated vertices count as components).
         max_dim: highest homology dimension (at most 1 for ``complex="graph"``).
@@ -202,6 +204,11 @@ def diagrams(edges: Any, values: Any = None, n_nodes: int | None = None, max_dim
         f = edges
         if values is not None:
             raise InvalidValueError("values: given twice (the EdgeFiltration already has them)", field="values")
+    elif values is None and is_scene_like(edges) and getattr(edges, "states", None) is not None:
+        # a scene: its own filtration f_t (eq:filtration_function, alpha = beta = 1)
+        from onnverify.topology.filtration import edge_filtration
+
+        f = edge_filtration(edges, convention=check_convention(convention))  # type: ignore[arg-type]
     else:
         if values is None:
             raise InvalidValueError("values: expected (m,) edge filtration values, got None", field="values")

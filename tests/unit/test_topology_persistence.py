@@ -128,3 +128,15 @@ def test_edge_filtration_bad_input():
         edge_filtration(E, np.zeros((3, 1)), alpha=-1)
     with pytest.raises(InvalidValueError, match=r"states\[1, 0\]: expected a finite"):
         edge_filtration(E, np.array([[0.0], [np.nan], [1.0]]))
+
+
+def test_scene_like_input_uses_its_filtration():
+    from onnverify.topology import WeightedGraph, multiscale_diagrams
+
+    g = WeightedGraph(CYCLE4, 4, states=np.array([[0.0], [1.0], [3.0], [6.0]]))
+    d = diagrams(g)
+    ref = diagrams(edge_filtration(g))
+    for a, b in zip(d, ref):
+        np.testing.assert_array_equal(a, b)
+    ms = multiscale_diagrams(g, [0.0, 1.0])
+    np.testing.assert_array_equal(ms.diagrams[0][1], ref[1])
