@@ -63,6 +63,10 @@ PRECISIONS_BITS: tuple[int, ...] = (53, 128, 256, 1024)
 
 Sense = Literal["<=", ">=", "=="]
 
+# Largest matrix whose exact characteristic polynomial is computed as a fallback (its
+# coefficients grow quickly; beyond this the ball eigensolver must succeed on its own).
+_CHARPOLY_MAX_N = 40
+
 
 # --------------------------------------------------------------------------- rationals
 
@@ -449,8 +453,9 @@ def eigvalsh(matrix: Any, *, precisions_bits: Iterable[int] = PRECISIONS_BITS) -
         raise ExactArithmeticError("matrix: expected a symmetric matrix (exactly)", field="matrix")
     if a.shape[0] == 0:
         return []
-    for bits in precisions_bits:
-        with flint.ctx.workprec(int(bits)):
+    bits_tried = [int(b) for b in precisions_bits]
+    for bits in bits_tried:
+        with flint.ctx.workprec(bits):
             m = flint.acb_mat(ball_matrix(a))
             try:
                 values = m.eig()
@@ -462,6 +467,13 @@ def eigvalsh(matrix: Any, *, precisions_bits: Iterable[int] = PRECISIONS_BITS) -
             reals = [v.real for v in values]
         if all(r.is_finite() for r in reals):
             return sorted(reals, key=lambda r: float(r.mid()))
+    # Clusters FLINT's eigensolver cannot separate (e.g. exactly repeated eigenvalues): the roots
+    # of the exact characteristic polynomial, isolated with their multiplicities, are certain.
+    if a.shape[0] <= _CHARPOLY_MAX_N:
+        with flint.ctx.workprec(max(bits_tried)):
+            roots = _fmpq_mat(a, "matrix").charpoly().complex_roots()
+            reals = [root.real for root, multiplicity in roots for _ in range(int(multiplicity))]
+        return sorted(reals, key=lambda r: float(r.mid()))
     raise ExactArithmeticError(
-        f"matrix: could not enclose the eigenvalues at up to {max(precisions_bits)} bits", field="matrix"
+        f"matrix: could not enclose the eigenvalues at up to {max(bits_tried)} bits", field="matrix"
     )
