@@ -329,3 +329,20 @@ def test_from_user_builds_inputs_from_a_scene():
         assert check(cid, inp).verdict in set(Verdict)
     assert certificates.claim("PH.confidence_constants").from_user(scene=scene) is None
     assert certificates.claim("PH.bottleneck").from_user(scene=None) is None
+
+
+@pytest.mark.parametrize("claim_id", IDS)
+def test_strategies_generate_checkable_inputs(claim_id):
+    from hypothesis import HealthCheck, given
+    from hypothesis import settings as hsettings
+
+    the_claim = certificates.claim(claim_id)
+
+    @hsettings(max_examples=3, deadline=None, suppress_health_check=list(HealthCheck))
+    @given(the_claim.strategy())
+    def run(inp):
+        cert = check(claim_id, inp)
+        assert cert.verdict in set(Verdict)
+        assert replay(cert.to_dict()).verdict is cert.verdict
+
+    run()
