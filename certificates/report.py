@@ -184,6 +184,9 @@ def _provenance_lines(cset: CertificateSet) -> list[tuple[str, str]]:
                        ("backend", "backend"), ("tolerance", "tolerance"), ("created_utc", "generated (UTC)")):
         if p.get(key) is not None:
             lines.append((label, str(p[key])))
+    shown = {"scene_file", "design_file", "scene_sha256", "design_sha256", "scene_name", "design_name", "inputs",
+             "backend", "tolerance", "created_utc"}
+    lines += [(str(key).replace("_", " "), str(value)) for key, value in p.items() if key not in shown and value is not None]
     lines.append(("elapsed", f"{cset.elapsed_s:.2f} s"))
     return lines
 
