@@ -56,11 +56,28 @@ def _expected_exit(verdicts: list[str], level: str) -> int:
 
 
 @pytest.fixture(scope="module")
-def audit_report(tmp_path_factory) -> dict:
+def audit_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("audit")
     done = onnverify("audit", "--report", str(out), "--workers", "2", "--no-progress")
     assert done.returncode == 0, done.stderr[-3000:]  # without --fail-on, REFUTED is not an error
-    return _load(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def audit_report(audit_dir) -> dict:
+    return _load(audit_dir)
+
+
+@pytest.mark.browser
+def test_the_audit_html_opens_in_chromium(audit_dir, audit_report, tmp_path):
+    from test_report_browser import _open
+
+    console, pixels = _open(audit_dir / "report.html", tmp_path)
+    assert console == [], "console messages:\n" + "\n".join(console)
+    assert float(pixels[..., :3].std()) > 0.05
+    html = (audit_dir / "report.html").read_text()
+    plots = sum(len(c["artifacts"].get("plots", [])) for c in audit_report["certificates"])
+    assert html.count('src="data:image/png;base64,') + html.count("plot could not be drawn") == plots
 
 
 def test_audit_reports_every_registered_claim_once(audit_report):
