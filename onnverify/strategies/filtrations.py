@@ -32,6 +32,13 @@ def connected_weighted_graphs(draw: Any, min_nodes: int = 2, max_nodes: int = 10
     A random spanning tree (each vertex ``i >= 1`` attached to one of ``0 .. i-1``) plus up to
     ``max_extra_edges`` other edges; edge and vertex weights in ``[min_weight, max_weight]``
     (all 1 when ``weighted=False``); node states in ``[-1, 1]^state_dim``.
+
+    Args:
+        min_nodes, max_nodes: the range of the number of vertices.
+        max_extra_edges: at most this many edges beyond the tree.
+        weighted: draw weights (else all 1).
+        min_weight, max_weight: the weight range.
+        state_dim: dimension of the node states.
     """
     from onnverify.topology.graph import WeightedGraph
 
@@ -66,7 +73,13 @@ def _values(m: int, max_value: float) -> st.SearchStrategy:
 def filtration_pairs(draw: Any, graphs: st.SearchStrategy | None = None, *, max_value: float = 4.0,
                      convention: str = "zero") -> Any:
     """Two :class:`onnverify.topology.EdgeFiltration` on the same graph (values in ``[0, max_value]``,
-    often tied or on a grid so that the stability bound is tight)."""
+    often tied or on a grid so that the stability bound is tight).
+
+    Args:
+        graphs: a strategy of :class:`~onnverify.topology.WeightedGraph` (default: small unweighted graphs).
+        max_value: values lie in ``[0, max_value]``.
+        convention: the vertex convention of both filtrations.
+    """
     from onnverify.topology.filtration import from_values
 
     g = draw(graphs if graphs is not None else connected_weighted_graphs(max_nodes=9, weighted=False))
@@ -84,7 +97,13 @@ def filtration_pairs(draw: Any, graphs: st.SearchStrategy | None = None, *, max_
 @st.composite
 def persistence_diagrams(draw: Any, max_points: int = 6, *, max_value: float = 4.0, infinite: bool = True) -> np.ndarray:
     """A ``(k, 2)`` persistence diagram: points ``birth < death`` in ``[0, max_value]``, and
-    (when ``infinite``) some ``(birth, inf)`` points."""
+    (when ``infinite``) some ``(birth, inf)`` points.
+
+    Args:
+        max_points: at most this many finite points.
+        max_value: coordinates lie in ``[0, max_value]``.
+        infinite: also draw up to two ``(birth, inf)`` points.
+    """
     val = st.one_of(st.integers(0, 8).map(lambda k: k * max_value / 8),
                     st.floats(0.0, max_value, allow_nan=False, allow_infinity=False))
     pts = []

@@ -51,7 +51,11 @@ def _infinite_part(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def bottleneck(D1: Any, D2: Any) -> float:
-    """Exact bottleneck distance ``d_B(D1, D2)`` between two ``(k, 2)`` diagrams of one dimension."""
+    """Exact bottleneck distance ``d_B(D1, D2)`` between two ``(k, 2)`` diagrams of one dimension.
+
+    Args:
+        D1, D2: ``(k, 2)`` diagrams of one dimension (``inf`` deaths allowed).
+    """
     from gudhi.hera import bottleneck_distance
 
     a, b = _as_diagram(D1, "D1"), _as_diagram(D2, "D2")
@@ -72,7 +76,11 @@ def bottleneck(D1: Any, D2: Any) -> float:
 def bottleneck_exact(D1: Any, D2: Any) -> Fraction | float:
     """The same distance in exact rational arithmetic (small diagrams: O(k^2) candidates, each a
     Hopcroft-Karp matching). Float inputs are converted exactly; ``inf`` when the numbers of
-    infinite bars differ."""
+    infinite bars differ.
+
+    Args:
+        D1, D2: ``(k, 2)`` diagrams of one dimension (``inf`` deaths allowed).
+    """
     a, b = _as_diagram(D1, "D1"), _as_diagram(D2, "D2")
     ia = sorted(Fraction(x) for x in a[np.isinf(a[:, 1]), 0])
     ib = sorted(Fraction(x) for x in b[np.isinf(b[:, 1]), 0])
@@ -98,7 +106,11 @@ def _check_same_kind(A: Any, B: Any) -> None:
 
 def bottleneck_by_dim(A: Sequence[Any], B: Sequence[Any]) -> np.ndarray:
     """``[d_B(A[k], B[k]) for k]`` for two :class:`~onnverify.topology.persistence.Diagrams`
-    (refused when built under different vertex conventions or complexes)."""
+    (refused when built under different vertex conventions or complexes).
+
+    Args:
+        A, B: diagrams by dimension (:class:`Diagrams`).
+    """
     _check_same_kind(A, B)
     return np.array([bottleneck(a, b) for a, b in zip(A, B)])
 
@@ -110,6 +122,10 @@ def ph_distance(A: Sequence[Any], B: Sequence[Any], *, dim_weights: Sequence[flo
     ``d_PH <= ||f - g||_inf`` of every dimension. With weights ``alpha_k >= 0`` it is the
     weighted sum ``sum_k alpha_k d_B(A_k, B_k)`` of the multi-dimensional bound
     (``<= ||f - g||_inf`` when ``sum alpha_k = 1``).
+
+    Args:
+        A, B: diagrams by dimension (:class:`Diagrams`).
+        dim_weights: optional ``alpha_k >= 0``, one per dimension.
     """
     per_dim = bottleneck_by_dim(A, B)
     if dim_weights is None:

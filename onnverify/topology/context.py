@@ -82,6 +82,11 @@ def context_distance(scene_a: Any, scene_b: Any, *, alpha: float = 1.0, beta: fl
     Each scene needs ``edges``, ``states``, ``n_nodes``, ``C``, ``tau`` (weights optional).
     ``d_PH`` is :func:`~onnverify.topology.bottleneck.ph_distance` (max over ``H0``, ``H1``
     unless ``dim_weights`` are given) of the two scenes' diagrams.
+
+    Args:
+        scene_a, scene_b: the scenes at ``t1`` and ``t2``.
+        alpha, beta: the coefficients of eq:filtration_function.
+        dim_weights: weights of the dimensions in ``d_PH`` (default: the max).
     """
     for name, sc in (("scene_a", scene_a), ("scene_b", scene_b)):
         for attr in ("edges", "states", "n_nodes", "C", "tau"):

@@ -65,6 +65,12 @@ def ricci_loss(curvature_or_edges: Any, edge_weight: Any = None, node_weight: An
     """``L_ricci = sum_e Ric_F(e)^2`` (alg:forman_ricci, step 4).
 
     Takes an ``(m,)`` curvature array, or the graph (edges / scene) to compute it from.
+
+    Args:
+        curvature_or_edges: an ``(m,)`` array of ``Ric_F``, or the graph (edges / scene).
+        edge_weight: ``(m,)`` positive edge weights (default 1).
+        node_weight: ``(n,)`` positive vertex weights (default 1).
+        n_nodes: number of vertices (default ``edges.max() + 1``).
     """
     ric = _curvature_of(curvature_or_edges, edge_weight, node_weight, n_nodes)
     return float(np.dot(ric, ric))
@@ -75,6 +81,12 @@ def ricci_internal_loss(curvature_or_edges: Any, edge_weight: Any = None, node_w
     """The curvature-variance loss ``L_ricci-internal = sum_e (Ric_F(e) - mean Ric_F)^2`` (Patch-A, step 4).
 
     Takes an ``(m,)`` curvature array, or the graph (edges / scene) to compute it from.
+
+    Args:
+        curvature_or_edges: an ``(m,)`` array of ``Ric_F``, or the graph (edges / scene).
+        edge_weight: ``(m,)`` positive edge weights (default 1).
+        node_weight: ``(n,)`` positive vertex weights (default 1).
+        n_nodes: number of vertices (default ``edges.max() + 1``).
     """
     ric = _curvature_of(curvature_or_edges, edge_weight, node_weight, n_nodes)
     if ric.size == 0:

@@ -38,7 +38,14 @@ def check_convention(convention: Any) -> str:
 
 
 def vertex_values(edges: np.ndarray, values: np.ndarray, n_nodes: int, convention: str) -> np.ndarray:
-    """Vertex filtration values under ``convention`` (see the module docstring)."""
+    """Vertex filtration values under ``convention`` (see the module docstring).
+
+    Args:
+        edges: ``(m, 2)`` int64 edges.
+        values: ``(m,)`` edge values.
+        n_nodes: number of vertices.
+        convention: ``"zero"`` or ``"min_incident"``.
+    """
     convention = check_convention(convention)
     if convention == "zero":
         if values.size and values.min() < 0:
@@ -87,7 +94,14 @@ class EdgeFiltration:
 
 
 def from_values(edges: Any, values: Any, n_nodes: int | None = None, *, convention: Convention = "zero") -> EdgeFiltration:
-    """An :class:`EdgeFiltration` from given per-edge values (any real numbers, finite)."""
+    """An :class:`EdgeFiltration` from given per-edge values (any real numbers, finite).
+
+    Args:
+        edges: ``(m, 2)`` integer edges, or a scene-like object.
+        values: ``(m,)`` finite edge values.
+        n_nodes: number of vertices (default ``edges.max() + 1``).
+        convention: the vertex convention (module docstring).
+    """
     g = resolve_graph(edges, n_nodes=n_nodes)
     vals = as_float_array(values, field="values", shape=(g.n_edges,))
     return EdgeFiltration(edges=g.edges, values=vals, n_nodes=g.n_nodes,
@@ -107,6 +121,7 @@ def edge_filtration(edges: Any, states: Any = None, *, alpha: float = 1.0, beta:
         edge_weight, node_weight: weights for ``Ric_F`` (eq:forman_ricci), default 1.
         curvature: precomputed ``(m,)`` ``Ric_F`` (skips eq:forman_ricci).
         convention: the vertex convention (module docstring).
+        n_nodes: number of vertices (default ``edges.max() + 1``).
     """
     from onnverify.topology.curvature import forman_ricci
 

@@ -54,7 +54,14 @@ def _check_sigma(sigma: Any) -> float:
 
 
 def smooth(values: Any, sigma: float, *, kind: str = "shrink", edges: Any = None) -> np.ndarray:
-    """``Phi_sigma(f)`` for the operator ``kind`` (module docstring); ``edges`` needed for ``"heat"``."""
+    """``Phi_sigma(f)`` for the operator ``kind`` (module docstring); ``edges`` needed for ``"heat"``.
+
+    Args:
+        values: ``(m,)`` edge values ``f``.
+        sigma: the scale (>= 0).
+        kind: ``"shrink"``, ``"soft_threshold"`` or ``"heat"``.
+        edges: the graph's edges (``"heat"`` only).
+    """
     from onnverify.topology._internal.graph_input import as_float_array, resolve_graph
 
     f = as_float_array(values, field="values", shape=(None,))
@@ -92,7 +99,14 @@ def multiscale_diagrams(filtration: EdgeFiltration, scales: Sequence[float], *, 
                         max_dim: int = 1, complex: str = "graph") -> MultiscaleDiagrams:
     """The diagrams ``D_k^(sigma)`` of ``f^(sigma) = Phi_sigma(f)`` for every ``sigma`` (alg:multiscale_topology,
     step 2). Vertex values follow the filtration's convention at every scale. ``filtration`` is an
-    :class:`EdgeFiltration` or a scene-like object (its ``f_t`` with ``alpha = beta = 1``)."""
+    :class:`EdgeFiltration` or a scene-like object (its ``f_t`` with ``alpha = beta = 1``).
+
+    Args:
+        filtration: the filtration ``f`` (or a scene).
+        scales: the scales ``Sigma`` (each >= 0).
+        kind: the smoothing operator (module docstring).
+        max_dim, complex: as in :func:`~onnverify.topology.persistence.diagrams`.
+    """
     if not isinstance(filtration, EdgeFiltration) and hasattr(filtration, "states"):
         from onnverify.topology.filtration import edge_filtration
 

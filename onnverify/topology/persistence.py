@@ -81,6 +81,11 @@ def clique_complex_size_bound(edges: np.ndarray, n_nodes: int, top_dim: int) -> 
     Exact up to dimension 2 (triangles counted by ``trace(A^3) / 6`` on the sparse adjacency);
     for ``k >= 3`` each ``k``-clique is counted from each of its vertices:
     ``#k-simplices <= sum_v C(deg v, k) / (k + 1)``.
+
+    Args:
+        edges: ``(m, 2)`` int64 edges of a simple graph.
+        n_nodes: number of vertices.
+        top_dim: the highest simplex dimension counted.
     """
     m = edges.shape[0]
     total = n_nodes + (m if top_dim >= 1 else 0)

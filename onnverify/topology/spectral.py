@@ -26,7 +26,13 @@ _DENSE_LIMIT = 2000  # below this many vertices a dense symmetric eigensolver is
 
 
 def laplacian(edges: Any, edge_weight: Any = None, *, n_nodes: int | None = None) -> sp.csr_matrix:
-    """The weighted graph Laplacian ``L = B1^T diag(w) B1`` as a sparse CSR matrix (n x n)."""
+    """The weighted graph Laplacian ``L = B1^T diag(w) B1`` as a sparse CSR matrix (n x n).
+
+    Args:
+        edges: ``(m, 2)`` integer edges, or a scene-like object.
+        edge_weight: ``(m,)`` positive edge weights (default 1).
+        n_nodes: number of vertices (default ``edges.max() + 1``).
+    """
     g = resolve_graph(edges, edge_weight, n_nodes=n_nodes)
     m = g.n_edges
     rows = np.concatenate([np.arange(m), np.arange(m)])
@@ -36,7 +42,13 @@ def laplacian(edges: Any, edge_weight: Any = None, *, n_nodes: int | None = None
 
 
 def laplacian_eigenvalues(edges: Any, edge_weight: Any = None, *, n_nodes: int | None = None) -> np.ndarray:
-    """All eigenvalues of ``L``, ascending (dense symmetric solver: for graphs of moderate size)."""
+    """All eigenvalues of ``L``, ascending (dense symmetric solver: for graphs of moderate size).
+
+    Args:
+        edges: ``(m, 2)`` integer edges, or a scene-like object.
+        edge_weight: ``(m,)`` positive edge weights (default 1).
+        n_nodes: number of vertices (default ``edges.max() + 1``).
+    """
     lap = laplacian(edges, edge_weight, n_nodes=n_nodes)
     if lap.shape[0] > 20_000:
         raise InvalidValueError(f"n_nodes={lap.shape[0]}: all eigenvalues need a dense matrix; use "
@@ -50,6 +62,12 @@ def algebraic_connectivity(edges: Any, edge_weight: Any = None, *, n_nodes: int 
 
     Dense ``eigvalsh`` up to 2000 vertices; above, LOBPCG deflated by the constant vector, and
     shift-invert Lanczos where LOBPCG does not reach the tolerance; checked by its own residual ``||L v - lambda v||`` (an inaccurate answer raises).
+
+    Args:
+        edges: ``(m, 2)`` integer edges, or a scene-like object.
+        edge_weight: ``(m,)`` positive edge weights (default 1).
+        n_nodes: number of vertices (default ``edges.max() + 1``).
+        tolerance: eigensolver tolerance (sparse path), also the residual check's scale.
     """
     lap = laplacian(edges, edge_weight, n_nodes=n_nodes)
     n = lap.shape[0]
@@ -93,6 +111,12 @@ def effective_resistance(edges: Any, pairs: Any = None, edge_weight: Any = None,
     ``pairs`` defaults to the edges. The graph must be connected. One sparse LU factorization of
     the grounded Laplacian (vertex 0 removed), then one solve per distinct vertex of ``pairs``:
     ``R_ij = x_i(i) - x_i(j) - x_j(i) + x_j(j)`` with ``x_v = L_g^{-1} e_v`` (``x_0 = 0``).
+
+    Args:
+        edges: ``(m, 2)`` integer edges, or a scene-like object.
+        pairs: ``(k, 2)`` vertex pairs (default: the edges).
+        edge_weight: ``(m,)`` positive edge weights (default 1).
+        n_nodes: number of vertices (default ``edges.max() + 1``).
     """
     g = resolve_graph(edges, edge_weight, n_nodes=n_nodes)
     lap = laplacian(g.edges, g.edge_weight, n_nodes=g.n_nodes)

@@ -111,6 +111,9 @@ def neck_surgery(edges: Any, states: Any = None, *, eps_neck: float, alpha: floa
         alpha, beta: the coefficients of eq:filtration_function.
         reweight: whether to do the weight update of Phase 3.
         weight_ratio: how far (multiplicatively) the weight update may move each weight.
+        edge_weight: ``(m,)`` positive edge weights (default 1).
+        node_weight: ``(n,)`` positive vertex weights (default 1).
+        n_nodes: number of vertices (default ``edges.max() + 1``).
     """
     if not (isinstance(eps_neck, (int, float, np.floating)) and np.isfinite(eps_neck) and eps_neck > 0):
         raise InvalidValueError(f"eps_neck={eps_neck!r}: expected a finite threshold > 0", field="eps_neck")
