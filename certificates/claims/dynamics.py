@@ -278,11 +278,12 @@ class Tracking(_TrackingBase):
             reading_mu = "the layer's decay rate" if inp.mu == "onn" else "supplied by the user"
         assumptions = [
             Assumption("transition_maps_lipschitz", "the transition maps are uniformly Lipschitz (L_phi < inf)",
-                       math.isfinite(L_phi), f"L_phi = max_k ||phi_k||_2 = {L_phi:.6g}"),
+                       bool(math.isfinite(L_phi)), f"L_phi = max_k ||phi_k||_2 = {L_phi:.6g}"),
         ]
         if inp.mu is not None:
             assumptions.append(Assumption("mu_positive", "mu > 0 (the exponential decay rate)",
-                                          None if mu_used is None else mu_used > 0, f"mu = {mu_used!r} ({reading_mu})"))
+                                          None if mu_used is None else bool(mu_used > 0),
+                                          f"mu = {mu_used!r} ({reading_mu})"))
         quantities = [
             Quantity("sum_tracking_errors", total, "1", "sum_k e_k over the N transitions"),
             Quantity("N", float(len(e)), "1", "number of transitions"),
@@ -401,9 +402,9 @@ class Adaptation(_TrackingBase):
             if dC is None:
                 undefined.append(k)
             else:
-                lc_rates.append(dC / durations[k])
-                lt_rates.append(dtau / durations[k])
-            lph_rates.append(_d_ph(a, b) / durations[k])
+                lc_rates.append(dC / float(durations[k]))
+                lt_rates.append(dtau / float(durations[k]))
+            lph_rates.append(_d_ph(a, b) / float(durations[k]))
         tight = None if undefined else max([*lc_rates, *lt_rates, *lph_rates])
         L_ctx = inp.L_context if inp.L_context is not None else tight
         lhs_a, res_a = np.array(lhs), np.array(res)
@@ -427,8 +428,8 @@ class Adaptation(_TrackingBase):
         elif tight is not None:
             assumptions.append(Assumption(
                 "L_context_valid", "L_context >= max(L_C, L_tau, L_PH), the Lipschitz rates the data require",
-                inp.L_context >= tight * (1 - 1e-12), f"L_context = {inp.L_context:.6g}, data require {tight:.6g}",
-                inp.L_context - tight))
+                bool(inp.L_context >= tight * (1 - 1e-12)),
+                f"L_context = {inp.L_context:.6g}, data require {tight:.6g}", float(inp.L_context - tight)))
         if L_ctx is None:
             d = decide(measured=None, bound=0.0, band=0.0, rigor=Rigor.NUMERICAL, assumptions=assumptions,
                        solutions=run.records)
@@ -599,11 +600,11 @@ class Context(Claim):
         if inp.L_context is not None:
             assumptions.append(Assumption(
                 "L_context_valid", "L_context >= max(L_C, L_tau, L_PH) >= their difference quotients",
-                inp.L_context >= tight * (1 - 1e-12), f"L_context = {inp.L_context:.6g}, data require {tight:.6g}",
-                inp.L_context - tight))
+                bool(inp.L_context >= tight * (1 - 1e-12)),
+                f"L_context = {inp.L_context:.6g}, data require {tight:.6g}", float(inp.L_context - tight)))
         if missing and not D <= lower - band:
             assumptions.append(Assumption(
-                "constants_supplied", "the constants the bound needs are supplied", None,
+                f"constants_supplied (missing: {', '.join(missing)})", "the constants the bound needs are supplied", None,
                 f"missing constant(s) {', '.join(missing)}: D_context = {D:.6g} > the known terms {lower:.6g}"))
         bound = lower
 
@@ -719,7 +720,7 @@ class Rate(Claim):
             Assumption("eta_in_range", "eta in (0, 2/(L + ||L1||))", eta_ok,
                        f"eta = {eta:.6g}, 2/(L + ||L1||) = {program.eta_max:.6g}"),
             Assumption("contraction", "T contracts on C (rho < 1: E strongly convex on ker C)",
-                       None if rho is None else rho < 1, f"rho = {rho!r}"),
+                       None if rho is None else bool(rho < 1), f"rho = {rho!r}"),
         ]
         if not eta_ok or rho is None or rho >= 1:
             d = decide(measured=None, bound=None, band=0.0, rigor=Rigor.NUMERICAL, assumptions=assumptions)

@@ -1,0 +1,264 @@
+"""Sequence and rate claims (certificates/claims/dynamics.py): T3.tracking, T7.adaptation,
+T7.context, PH.rate. Each expected outcome is derived here from a closed form (scenes whose
+layer run is known exactly), never from a table of verdicts."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import certificates
+from certificates.claims import _dynamics_common as dc
+from certificates.claims.dynamics import ContextInput, RateInput, TrackingInput, adaptation_sequence
+from certificates.core import Rigor, Verdict
+from certificates.errors import ClaimInputError
+from onnverify import Scene, SceneSequence
+from onnverify.topology import context_distance
+
+IDS = ["T3.tracking", "T7.adaptation", "T7.context", "PH.rate"]
+
+IDS3 = ("a", "b", "c")
+TRIANGLE = [("a", "b"), ("b", "c"), ("c", "a")]
+TAU_A, TAU_B = np.array([1.0, 2.0, 3.0]), np.array([1.5, 2.0, 2.0])
+
+
+def pinned(tau) -> Scene:
+    """C = I: ker C = {0}, so T(x) = tau for every x (the layer reaches tau in one step)."""
+    return Scene(node_ids=IDS3, edges=TRIANGLE, C=np.eye(3), tau=tau, x_hat=[0.0, 0.0, 0.0])
+
+
+def alternating(n_scenes: int, duration_s: float = 1.0) -> SceneSequence:
+    scenes = tuple(pinned(TAU_A if k % 2 == 0 else TAU_B) for k in range(n_scenes))
+    return SceneSequence(scenes=scenes, times_s=tuple(duration_s * k for k in range(n_scenes)))
+
+
+JUMP = float(np.linalg.norm(TAU_B - TAU_A))  # e_k: the carried state is tau_k, the update gives tau_{k+1}
+
+
+# ---------------------------------------------------------------- T3.tracking
+
+
+def test_tracking_fails_when_the_layer_holds_still_between_jumps():
+    # x0 = tau_0: every iterate is tau_k, so M = 0 while each transition jumps by JUMP
+    cert = certificates.check("T3.tracking", TrackingInput(alternating(3), steps_per_interval=4, x0=TAU_A))
+    assert cert.quantity("M").value == pytest.approx(0.0, abs=1e-12)
+    assert cert.measured == pytest.approx(2 * JUMP, rel=1e-12)
+    assert cert.verdict is Verdict.REFUTED and cert.rigor is Rigor.VERIFIED_FLOAT
+    assert cert.quantity("mu_tightest").value is None and cert.counterexample is not None
+
+
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_tracking_existence_reading_crosses_at_L_phi_M_T(factor):
+    # one move x0 -> tau_0 in the first sub-interval: M = ||x0 - tau_0|| n / d_0; bound sup = M T
+    n, N, T = 4, 2, 2.0
+    needed = N * JUMP / (n * T)  # ||x0 - tau_0|| at which M T = sum e_k
+    x0 = TAU_A + np.array([factor * needed, 0.0, 0.0])
+    cert = certificates.check("T3.tracking", TrackingInput(alternating(3), steps_per_interval=n, x0=x0))
+    assert cert.bound == pytest.approx(factor * needed * n * T, rel=1e-9)
+    expected = Verdict.HOLDS if factor * needed * n * T > N * JUMP else Verdict.REFUTED
+    assert cert.verdict is expected
+    mu_star = cert.quantity("mu_tightest").value
+    if expected is Verdict.HOLDS:  # the bound at mu* equals the sum
+        M = cert.quantity("M").value
+        assert M / mu_star * (1 - math.exp(-mu_star * T)) == pytest.approx(N * JUMP, rel=1e-9)
+
+
+@pytest.mark.parametrize("n_scenes", [3, 21])
+def test_tracking_with_a_fixed_mu_fails_for_long_sequences(n_scenes):
+    # the sum grows as N * JUMP, the bound saturates at M/mu
+    n, mu = 4, 1.0
+    x0 = TAU_A + np.array([1.0, 0.0, 0.0])
+    cert = certificates.check("T3.tracking", TrackingInput(alternating(n_scenes), steps_per_interval=n, x0=x0, mu=mu))
+    T, M = float(n_scenes - 1), 1.0 * n
+    bound = M / mu * (1 - math.exp(-mu * T))
+    assert cert.bound == pytest.approx(bound, rel=1e-9)
+    assert cert.measured == pytest.approx((n_scenes - 1) * JUMP, rel=1e-9)
+    assert cert.verdict is (Verdict.HOLDS if (n_scenes - 1) * JUMP < bound else Verdict.REFUTED)
+
+
+def test_tracking_on_an_edge_change_uses_the_transition_maps():
+    cert = certificates.check("T3.tracking", certificates.claim("T3.tracking").canonical_input())
+    assert cert.quantity("L_phi").value == pytest.approx(1.0)  # partial signed permutations
+    assert cert.quantity("sum_offsets").value > 0  # the restored diagonal starts at its observed value
+    assert cert.verdict in (Verdict.HOLDS, Verdict.REFUTED)
+
+
+# ---------------------------------------------------------------- T7.adaptation
+
+
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_adaptation_crosses_where_tau_outgrows_C(factor):
+    # C_k = (1 + g k) C: lhs_0 = g ||tau||, tightest L_context d = g ||C||_F (square: ||C||_F = sqrt 6)
+    g = 0.1
+    tau = factor * math.sqrt(6.0) * np.array([0.6, -0.8])
+    cert = certificates.check("T7.adaptation", TrackingInput(adaptation_sequence(tau=tuple(tau), growth=g)))
+    assert cert.quantity("L_C").value == pytest.approx(g * math.sqrt(6.0) / 0.5, rel=1e-9)
+    assert cert.measured == pytest.approx(g * (np.linalg.norm(tau) - math.sqrt(6.0)), abs=1e-9)
+    assert cert.verdict is (Verdict.HOLDS if factor < 1 else Verdict.REFUTED)
+
+
+def test_adaptation_user_constant_below_the_data_is_assumptions_unmet():
+    seq = adaptation_sequence()
+    tight = certificates.check("T7.adaptation", TrackingInput(seq)).quantity("L_context_tightest").value
+    low = certificates.check("T7.adaptation", TrackingInput(seq, L_context=0.5 * tight))
+    assert low.verdict is Verdict.ASSUMPTIONS_UNMET
+    high = certificates.check("T7.adaptation", TrackingInput(seq, L_context=100 * tight))
+    assert high.verdict is Verdict.HOLDS
+
+
+def test_adaptation_names_the_missing_constant_when_constraints_change():
+    seq = certificates.claim("T3.tracking").canonical_input().sequence  # the diagonal comes and goes
+    cert = certificates.check("T7.adaptation", TrackingInput(seq))
+    assert cert.verdict is Verdict.INCONCLUSIVE and "L_context" in cert.reason
+
+
+# ---------------------------------------------------------------- T7.context
+
+
+def square(states=None, tau=(0.5, -1.0)) -> Scene:
+    return Scene(node_ids=("p", "q", "r", "s"), edges=[("p", "q"), ("q", "r"), ("r", "s"), ("s", "p"), ("p", "r")],
+                 states=states, tau=list(tau), x_hat=[1.0, 0.5, -0.25, 0.75, 2.0])
+
+
+def test_context_max_instead_of_sum_fails_with_two_moving_terms():
+    a = square()
+    b = square(states=[[0.0], [0.3], [0.0], [0.0]], tau=(0.7, -0.9))
+    cd = context_distance(a, b)
+    p, v = cd.d_ph, cd.tau_norm
+    assert p > 0 and v > 0
+    cert = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_total=0.0, sigma=0.0))
+    assert cert.bound == pytest.approx(max(p, v), rel=1e-12)
+    assert cert.measured == pytest.approx(p + v, rel=1e-12)
+    assert cert.verdict is Verdict.REFUTED
+
+
+@pytest.mark.parametrize("factor", [0.9, 1.1])
+def test_context_crosses_with_the_loss_term(factor):
+    a = square()
+    b = square(states=[[0.0], [0.3], [0.0], [0.0]], tau=(0.7, -0.9))
+    cd = context_distance(a, b)
+    gap = min(cd.d_ph, cd.tau_norm)  # D - L_context delta with the tightest L_context
+    cert = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_total=(factor * gap) ** 2, sigma=0.0))
+    assert cert.verdict is (Verdict.HOLDS if factor > 1 else Verdict.REFUTED)
+
+
+def test_context_missing_constants_inconclusive_unless_the_known_terms_suffice():
+    a, b = square(), square(tau=(0.7, -0.9))
+    v = math.hypot(0.2, 0.1)  # same states and C: D_context = ||dtau||
+    # tightest L_context gives L_context delta = v = D: only the missing L_total could decide
+    tight = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5))
+    assert tight.measured == pytest.approx(v, rel=1e-12)
+    assert tight.verdict is Verdict.INCONCLUSIVE and "L_total" in tight.reason
+    # a larger (valid) L_context: D <= L_context delta, and every omitted term is >= 0
+    for factor in (1.1, 10.0):
+        cert = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_context=factor * v / 0.5))
+        assert cert.verdict is Verdict.HOLDS
+    low = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_context=0.5 * v / 0.5))
+    assert low.verdict is Verdict.ASSUMPTIONS_UNMET
+
+
+def test_context_probabilistic_term_is_the_sub_gaussian_threshold():
+    a, b = square(), square(tau=(0.7, -0.9))
+    cert = certificates.check("T7.context", ContextInput(a, b, L_total=0.0, eps_conf=0.05, L_c=2.0, sigma=0.1))
+    assert cert.quantity("term_probabilistic").value == pytest.approx(2.0 * 0.1 * math.sqrt(2 * math.log(40)))
+
+
+# ---------------------------------------------------------------- PH.rate
+
+
+def one_edge() -> Scene:
+    return Scene(node_ids=("a", "b"), edges=[("a", "b")], x_hat=[1.0])
+
+
+def test_rate_on_one_edge_is_geometric_and_the_certified_constant_is_attained():
+    # H = w + L1 = 3, x* = 1/3; eta = 1/4 gives x_k - x* = (1/4)^k (2/3); d_PH(k) = |x_k - x*| (one essential bar)
+    cert = certificates.check("PH.rate", RateInput(one_edge(), eta=0.25, iterations=30))
+    assert cert.quantity("rho").value == pytest.approx(0.25, rel=1e-12)
+    assert cert.quantity("d_PH_first").value == pytest.approx(1 / 6, rel=1e-12)
+    assert cert.quantity("fitted_geometric_rate").value == pytest.approx(0.25, rel=1e-6)
+    assert abs(cert.quantity("fitted_power_exponent").value + 0.5) > 1  # not the claimed -1/2
+    # c = max_k sqrt(k) 4^-k (2/3) is attained at k = 1 and equals the certified c: inside the band
+    assert cert.measured == pytest.approx(cert.bound, rel=1e-12)
+    assert cert.verdict is Verdict.INCONCLUSIVE
+
+
+def test_rate_upper_bound_holds_with_room_on_a_cycle_scene():
+    cert = certificates.check("PH.rate", certificates.claim("PH.rate").canonical_input())
+    assert cert.verdict is Verdict.HOLDS
+    assert cert.quantity("stability_violation").value <= 1e-12  # d_PH <= ||x_k - x*||_inf
+    assert cert.measured <= cert.bound
+
+
+def test_rate_step_outside_the_range_is_assumptions_unmet():
+    cert = certificates.check("PH.rate", RateInput(one_edge(), eta=1.0, iterations=10))  # 2/(L+||L1||) = 2/3
+    assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
+
+
+# ---------------------------------------------------------------- replay, injected failures, bad input
+
+
+@pytest.mark.parametrize("claim_id", IDS)
+def test_canonical_certificates_replay(claim_id):
+    cert = certificates.check(claim_id, certificates.claim(claim_id).canonical_input())
+    again = certificates.replay(cert.to_dict())
+    assert again.verdict is cert.verdict and again.measured == cert.measured and again.bound == cert.bound
+
+
+@pytest.mark.parametrize("claim_id", ["T3.tracking", "T7.adaptation"])
+def test_an_infeasible_layer_run_is_inconclusive(claim_id, monkeypatch):
+    real = dc._iterate
+
+    def drifting(program, x0, n):
+        return real(program, x0, n) + 1e-3  # iterates off the constraint set
+    monkeypatch.setattr(dc, "_iterate", drifting)
+    seq = alternating(3) if claim_id == "T3.tracking" else adaptation_sequence()
+    cert = certificates.check(claim_id, TrackingInput(seq, steps_per_interval=3, x0=None if claim_id != "T3.tracking"
+                                                      else TAU_A))
+    assert cert.verdict is Verdict.INCONCLUSIVE and "inaccurate" in cert.reason
+
+
+def test_an_inaccurate_fixed_point_makes_rate_inconclusive(monkeypatch):
+    real = dc.fixed_point
+
+    def wrong(program, *, tolerance):
+        x, _ = real(program, tolerance=tolerance)
+        return x + 1e-2, dc.onn.own_record("fixed point", "injected", accurate=False,
+                                           residuals={"fixed_point_residual": 1e-2})
+
+    monkeypatch.setattr(dc, "fixed_point", wrong)
+    cert = certificates.check("PH.rate", certificates.claim("PH.rate").canonical_input())
+    assert cert.verdict is Verdict.INCONCLUSIVE and "inaccurate" in cert.reason
+
+
+@pytest.mark.parametrize(
+    ("build", "match"),
+    [
+        (lambda: TrackingInput("not a sequence"), "sequence"),
+        (lambda: TrackingInput(SceneSequence(scenes=(pinned(TAU_A),), times_s=(0.0,))), "at least 2 scenes"),
+        (lambda: TrackingInput(alternating(3), steps_per_interval=0), "steps_per_interval"),
+        (lambda: TrackingInput(alternating(3), mu=-1.0), "mu"),
+        (lambda: TrackingInput(alternating(3), mu="fast"), "mu"),
+        (lambda: TrackingInput(alternating(3), x0=[1.0, 2.0]), "x0"),
+        (lambda: TrackingInput(alternating(3), L_context=float("nan")), "L_context"),
+        (lambda: ContextInput(square(), square(), delta_s=0.0), "delta_s"),
+        (lambda: ContextInput(square(), square(), eps_conf=1.5), "eps_conf"),
+        (lambda: ContextInput(square(), "b"), "scene_t_delta"),
+        (lambda: RateInput(square(), iterations=1), "iterations"),
+        (lambda: RateInput(square(), eta=float("inf")), "eta"),
+    ],
+)
+def test_bad_inputs_raise_naming_the_field(build, match):
+    with pytest.raises(ClaimInputError, match=match):
+        build()
+
+
+def test_from_user_builds_a_short_sequence_of_the_users_scene():
+    scene = square()
+    inp = certificates.claim("T3.tracking").from_user(scene=scene)
+    assert isinstance(inp, TrackingInput) and len(inp.sequence) == 3
+    assert inp.sequence.scenes[2].n_edges == scene.n_edges - 1  # a cycle edge removed
+    assert certificates.claim("T7.context").from_user(scene=scene).scene_t is scene
+    assert certificates.claim("PH.rate").from_user(scene=scene).scene is scene
+    assert certificates.claim("T3.tracking").from_user(design=object()) is None
