@@ -328,11 +328,15 @@ class PHLossBound(tc.TopologyClaim):
 
         @st.composite
         def build(draw: Any) -> LossBoundInput:
-            g = draw(ost.connected_weighted_graphs(min_nodes=3, max_nodes=9))
-            shift = draw(st.floats(-0.2, 0.2, allow_nan=False))
+            # unit weights (Ric_F from degrees: often nearly uniform) and tau = C x (L_context = 0) give the
+            # right side little to work with; the states move by up to 2
+            g = draw(ost.connected_weighted_graphs(min_nodes=3, max_nodes=9, weighted=draw(st.booleans())))
+            shift = draw(st.floats(-2.0, 2.0, allow_nan=False))
             x = np.array(draw(st.lists(st.floats(-1, 1, allow_nan=False), min_size=g.n_edges, max_size=g.n_edges)))
+            c = np.ones((1, g.n_edges))
+            tau = c @ x if draw(st.booleans()) else np.zeros(1)
             return LossBoundInput(g.edges, g.n_nodes, g.states, g.states + shift * np.eye(g.n_nodes, g.states.shape[1]),
-                                  np.ones((1, g.n_edges)), [0.0], x, g.edge_weights, g.node_weights)
+                                  c, tau, x, g.edge_weights, g.node_weights)
 
         return build()
 
