@@ -84,6 +84,10 @@ def _convergence(fig: Any, plot: Mapping[str, Any]) -> None:
         rate = _number(plot, key)
         if start is not None and rate is not None and rate > 0:
             ax.semilogy(k, start * rate**k, style, label=f"{name} $\\rho$ = {rate:.4g}")
+    if positive.any():
+        # A claimed rate far faster than the measured one would squash the measured curve.
+        low = float(errors[positive].min())
+        ax.set_ylim(bottom=max(ax.get_ylim()[0], low * 1e-4))
     ax.set_xlabel("iteration k")
     ax.set_ylabel(r"$\|x_k - x^*\|$")
     ax.legend(loc="best", fontsize=8)
@@ -112,12 +116,17 @@ def _nyquist(fig: Any, plot: Mapping[str, Any]) -> None:
     ax.axhline(0, color="0.7", lw=0.5)
     ax.axvline(0, color="0.7", lw=0.5)
     ax.legend(loc="best", fontsize=8)
-    # Keep the critical point in view even when the curve starts far away.
+    # The stability margins live near the critical point and the unit circle: frame them, even
+    # when an integrator sends the low-frequency end of the curve far away.
+    theta = np.linspace(0.0, 2.0 * np.pi, 200)
+    ax.plot(np.cos(theta), np.sin(theta), color="0.75", lw=0.6, ls=":", label="|L| = 1")
     finite = np.isfinite(re) & np.isfinite(im)
     if finite.any():
-        span = max(2.5, float(np.percentile(np.abs(np.concatenate([re[finite], im[finite]])), 95)))
+        reach = float(np.percentile(np.hypot(re[finite], im[finite]), 95))
+        span = min(max(2.5, 1.1 * reach), 5.0)
         ax.set_xlim(-span, span)
         ax.set_ylim(-span, span)
+        ax.set_aspect("equal", adjustable="box")
 
 
 def _bode(fig: Any, plot: Mapping[str, Any]) -> None:
