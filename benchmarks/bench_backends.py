@@ -64,7 +64,8 @@ def bench_factorizations(qp, repeats: int) -> dict[str, float]:
     return out
 
 
-def bench_resolve(qp, repeats: int) -> float:
+def bench_resolve(qp, repeats: int) -> tuple[float, float]:
+    """(median, min) seconds of ``factorize(qp).solve(q=...)`` with fresh random ``q``."""
     fac = solvers.direct.factorize(qp)
     rng = np.random.default_rng(1)
     times = []
@@ -74,7 +75,7 @@ def bench_resolve(qp, repeats: int) -> float:
         sol = fac.solve(q=q)
         times.append(time.perf_counter() - t0)
         assert sol.status is solvers.Status.OPTIMAL, sol
-    return _median(times)
+    return _median(times), min(times)
 
 
 def _native_osqp(qp):
@@ -118,8 +119,10 @@ def _native_proxsuite(qp):
     return run
 
 
-def bench_overhead(qp, repeats: int) -> dict[str, tuple[float, float]]:
-    """(native median, wrapper median) in seconds, runs interleaved to share the load."""
+def bench_overhead(qp, repeats: int) -> dict[str, tuple[float, float, float, float]]:
+    """(native median, wrapper median, native min, wrapper min) in seconds, runs interleaved
+    so that both see the same machine load; the minimum is the less noisy estimate on a
+    shared machine (the noise only ever adds time)."""
     out = {}
     for name, native in (("osqp", _native_osqp(qp)), ("proxsuite", _native_proxsuite(qp))):
         native()
@@ -132,7 +135,7 @@ def bench_overhead(qp, repeats: int) -> dict[str, tuple[float, float]]:
             t0 = time.perf_counter()
             solvers.solve(qp, name)
             t_wrapped.append(time.perf_counter() - t0)
-        out[name] = (_median(t_native), _median(t_wrapped))
+        out[name] = (_median(t_native), _median(t_wrapped), min(t_native), min(t_wrapped))
     return out
 
 
@@ -190,16 +193,18 @@ def main(argv: list[str] | None = None) -> int:
         line = f"- n = {n}: fastest OPTIMAL backend `{fastest}` ({optimal[fastest] * 1e3:.1f} ms)"
         if iterative:
             best_it = min(iterative, key=iterative.get)
-            resolve = bench_resolve(qp, args.repeats)
-            line += (f"; re-solve with reused factorization {resolve * 1e3:.2f} ms vs cold "
-                     f"`{best_it}` {iterative[best_it] * 1e3:.1f} ms: "
-                     f"{iterative[best_it] / resolve:.0f}x")
+            med, low = bench_resolve(qp, max(args.repeats, 20))
+            line += (f"; re-solve with reused factorization median {med * 1e3:.2f} ms "
+                     f"(min {low * 1e3:.2f}) vs cold `{best_it}` {iterative[best_it] * 1e3:.1f} ms:"
+                     f" {iterative[best_it] / med:.0f}x (by min {iterative[best_it] / low:.0f}x)")
         print(line)
     if 2000 in summary:
         qp = summary[2000][0]
-        for name, (native, wrapped) in bench_overhead(qp, max(args.repeats, 10)).items():
-            print(f"- n = 2000 wrapper overhead over native `{name}`: native {native * 1e3:.2f} ms, "
-                  f"solvers.solve {wrapped * 1e3:.2f} ms, +{(wrapped / native - 1) * 100:.1f}%")
+        for name, (nat, wrap, nat_min, wrap_min) in bench_overhead(qp, max(args.repeats, 30)).items():
+            print(f"- n = 2000 wrapper overhead over native `{name}`: median native "
+                  f"{nat * 1e3:.2f} ms vs solvers.solve {wrap * 1e3:.2f} ms "
+                  f"({(wrap / nat - 1) * 100:+.1f}%); min {nat_min * 1e3:.2f} vs "
+                  f"{wrap_min * 1e3:.2f} ms ({(wrap_min / nat_min - 1) * 100:+.1f}%)")
     print(f"\n# load average {os.getloadavg()[0]:.1f} at end")
     return 0
 
