@@ -262,3 +262,43 @@ def test_from_user_builds_a_short_sequence_of_the_users_scene():
     assert certificates.claim("T7.context").from_user(scene=scene).scene_t is scene
     assert certificates.claim("PH.rate").from_user(scene=scene).scene is scene
     assert certificates.claim("T3.tracking").from_user(design=object()) is None
+
+
+# ---------------------------------------------------------------- properties over the strategies
+
+from hypothesis import given, settings  # noqa: E402
+
+
+@settings(max_examples=10, deadline=None)
+@given(certificates.claim("T3.tracking").strategy())
+def test_tracking_tightest_mu_makes_the_bound_equal_the_sum(inp):
+    cert = certificates.check("T3.tracking", inp)
+    total, M, T = cert.measured, cert.quantity("M").value, cert.quantity("T").value
+    L = cert.quantity("L_phi").value
+    mu_star = cert.quantity("mu_tightest").value
+    assert (mu_star is None) == (total > 0 and not total < L * M * T)  # some mu works iff sum < sup_mu bound
+    if mu_star is not None and math.isfinite(mu_star) and mu_star > 0:
+        assert L * M / mu_star * -math.expm1(-mu_star * T) == pytest.approx(total, rel=1e-8)
+    if cert.verdict is Verdict.HOLDS:
+        assert total < cert.bound
+
+
+@settings(max_examples=10, deadline=None)
+@given(certificates.claim("T7.context").strategy())
+def test_context_distance_is_at_most_three_times_the_tightest_term(inp):
+    cert = certificates.check("T7.context", inp)
+    terms = [cert.quantity(n).value for n in ("d_PH", "C_frobenius", "tau_norm")]
+    assert cert.measured == pytest.approx(sum(terms), rel=1e-12, abs=1e-15)
+    tight = cert.quantity("L_context_tightest").value * inp.delta_s
+    assert cert.measured <= 3 * tight * (1 + 1e-12) + 1e-15
+
+
+@settings(max_examples=10, deadline=None)
+@given(certificates.claim("PH.rate").strategy())
+def test_rate_run_never_exceeds_the_certified_constant(inp):
+    cert = certificates.check("PH.rate", inp)
+    if cert.verdict is Verdict.ASSUMPTIONS_UNMET:
+        return
+    assert cert.quantity("stability_violation").value <= 1e-12  # bottleneck stability
+    assert cert.measured <= cert.bound * (1 + 1e-9) + 1e-12
+    assert cert.verdict is not Verdict.REFUTED
