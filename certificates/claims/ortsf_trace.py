@@ -84,28 +84,32 @@ class Trace:
             return np.polyval(self.coefficients, t)
         return self.amplitude * np.sin(self.omega_rad_s * t + self.phase_rad) + self.offset
 
-    def derivative(self, t: Any) -> np.ndarray:
+    def derivative(self, t: Any, order: int = 1) -> np.ndarray:
+        """``R^(order)(t)``."""
         t = np.asarray(t, dtype=float)
         if self.kind == "polynomial":
-            return np.polyval(np.polyder(self.coefficients), t) if len(self.coefficients) > 1 else np.zeros_like(t)
-        return self.amplitude * self.omega_rad_s * np.cos(self.omega_rad_s * t + self.phase_rad)
+            if len(self.coefficients) <= order:
+                return np.zeros_like(t)
+            return np.polyval(np.polyder(self.coefficients, order), t)
+        w = self.omega_rad_s
+        return self.amplitude * w**order * np.sin(w * t + self.phase_rad + order * math.pi / 2)
 
-    def max_abs_derivative(self, a: float, b: float) -> float:
-        """``M = max_{s in [a, b]} |R'(s)|``, exactly up to rounding (critical points, no grid)."""
+    def max_abs_derivative(self, a: float, b: float, order: int = 1) -> float:
+        """``max_{s in [a, b]} |R^(order)(s)|``, exactly up to rounding (critical points, no grid)."""
         cands = [a, b]
         if self.kind == "polynomial":
-            d2 = np.trim_zeros(np.atleast_1d(np.polyder(self.coefficients, 2)) if len(self.coefficients) > 2
-                               else np.zeros(1), "f")
-            if d2.size > 1:  # |R'| peaks at an end or where R'' = 0
-                cands += [float(z.real) for z in np.roots(d2) if abs(z.imag) <= 1e-12 * max(1.0, abs(z))
+            nxt = np.trim_zeros(np.atleast_1d(np.polyder(self.coefficients, order + 1))
+                                if len(self.coefficients) > order + 1 else np.zeros(1), "f")
+            if nxt.size > 1:  # |R^(k)| peaks at an end or where R^(k+1) = 0
+                cands += [float(z.real) for z in np.roots(nxt) if abs(z.imag) <= 1e-12 * max(1.0, abs(z))
                           and a <= z.real <= b]
         else:
-            w, p = self.omega_rad_s, self.phase_rad
+            w, p = self.omega_rad_s, self.phase_rad + (order - 1) * math.pi / 2
             if w > 0:
                 lo, hi = math.ceil((w * a + p) / math.pi), math.floor((w * b + p) / math.pi)
-                if lo <= hi:  # cos(w s + p) = +-1 inside the window
-                    return abs(self.amplitude) * w
-        return float(np.max(np.abs(self.derivative(np.array(cands)))))
+                if lo <= hi:  # the derivative's sine reaches +-1 inside the window
+                    return abs(self.amplitude) * w**order
+        return float(np.max(np.abs(self.derivative(np.array(cands), order))))
 
     # balls -------------------------------------------------------------------------------
     def arb_value(self, x: Any) -> Any:
@@ -119,31 +123,33 @@ class Trace:
         return flint.arb(self.amplitude) * (flint.arb(self.omega_rad_s) * x + flint.arb(self.phase_rad)).sin() + \
             flint.arb(self.offset)
 
-    def arb_derivative(self, x: Any) -> Any:
+    def arb_derivative(self, x: Any, order: int = 1) -> Any:
+        """An enclosure of ``R^(order)(x)`` (``x`` a ball; coefficients exact)."""
         import flint
 
         if self.kind == "polynomial":
             n = len(self.coefficients) - 1
             out = flint.arb(0)
-            for i, c in enumerate(self.coefficients[:-1]):  # R' = sum (n - i) c_i s^(n-1-i)
-                out = out * x + flint.arb(c) * (n - i)
+            for i, c in enumerate(self.coefficients[: max(0, n - order + 1)]):
+                falling = math.prod(range(n - i - order + 1, n - i + 1))  # (n-i)!/(n-i-order)!
+                out = out * x + flint.arb(c) * falling
             return out
         w = flint.arb(self.omega_rad_s)
-        return flint.arb(self.amplitude) * w * (w * x + flint.arb(self.phase_rad)).cos()
+        phase = flint.arb(self.phase_rad) + order * flint.arb.pi() / 2
+        return flint.arb(self.amplitude) * w**order * (w * x + phase).sin()
 
-    def arb_sup_abs_derivative(self, a: float, b: float, pieces: int) -> Any:
-        """An upper bound (an ``arb`` whose upper end bounds ``sup |R'|`` on ``[a, b]``): the max
-        of ``|R'|`` enclosed on ``pieces`` sub-intervals in interval arithmetic."""
+    def arb_sup_abs_derivative(self, a: float, b: float, pieces: int, order: int = 1) -> Any:
+        """An upper bound (an ``arb`` whose upper end bounds ``sup |R^(order)|`` on ``[a, b]``):
+        the max of ``|R^(order)|`` enclosed on ``pieces`` sub-intervals in interval arithmetic."""
         import flint
 
         lo, hi = flint.arb(a), flint.arb(b)
         width = (hi - lo) / pieces
         best = flint.arb(0)
         for i in range(pieces):
-            left = lo + width * i
-            mid = left + width / 2
+            mid = lo + width * i + width / 2
             ball = flint.arb(mid.mid(), (width / 2).upper() + mid.rad())
-            best = best.max(abs(self.arb_derivative(ball)).upper())
+            best = best.max(abs(self.arb_derivative(ball, order)).upper())
         return best
 
 
@@ -458,6 +464,50 @@ class PredictionError(Claim):
 
         decision = decide(measured=error, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL, recheck=recheck)
         return Evidence(decision, bound, error, tuple(quantities), (), (), artifacts)
+
+
+@certificates.register
+class PredictionErrorCorrected(PredictionError):
+    id = "ORTSF.prediction_error.corrected"
+    source = "prop:prediction_error (corrected: second order)"
+    statement = ("Corrected ORTSF.prediction_error: |P(R(t), R(t-h)) - R(t + delta)| <= delta (h + delta) K / 2, "
+                 "K = max |R''| on [t - h, t + delta] (the first-order predictor's error is second order).")
+    reading = ("error = delta |mean of R' on [t-h, t] - mean of R' on [t, t+delta]| and each mean is within K h/2 "
+               "(resp. K delta/2) of R'(t), so error <= delta (h + delta) K / 2; equality for a quadratic on a "
+               "window centred on its vertex (INCONCLUSIVE there: no slack). K exact from the zeros of the third "
+               "derivative; recheck in ball arithmetic with a certified upper bound of sup |R''|.")
+    assumption_statements = ("delta >= 0, h > 0", "R twice differentiable on the window")
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        import dataclasses
+
+        evidence = super().evaluate(input, backend=backend, tolerance=tolerance)
+        inp = input
+        R, t, d, h = inp.trace, inp.t_s, inp.horizon_s, inp.history_s
+        K = R.max_abs_derivative(t - h, t + d, order=2)
+        bound = 0.5 * d * (h + d) * K
+        error = evidence.measured
+        quantities = (*evidence.quantities, Quantity("K", K, "trace units/s^2", "max |R''| on [t - h, t + delta]"),
+                      Quantity("bound_second_order", bound, "trace units", "delta (h + delta) K / 2"))
+
+        def recheck() -> tuple[bool | None, Rigor]:
+            import flint
+
+            from certificates.exact import compare
+
+            tb, db, hb = flint.arb(t), flint.arb(d), flint.arb(h)
+            now, past, fut = R.arb_value(tb), R.arb_value(tb - hb), R.arb_value(tb + db)
+            err = abs(now + db * (now - past) / hb - fut)
+            for pieces in _PIECES:
+                K_up = R.arb_sup_abs_derivative(t - h, t + d, pieces, order=2)
+                if compare(err, db * (hb + db) * K_up / 2, "<=") is False:
+                    return True, Rigor.VERIFIED_FLOAT
+            return None, Rigor.VERIFIED_FLOAT
+
+        scale = max(abs(float(R.value(t + d))), abs(float(R.value(t))), abs(float(R.value(t - h))))
+        band = band_for(tolerance, error, bound, scale)
+        decision = decide(measured=error, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL, recheck=recheck)
+        return dataclasses.replace(evidence, decision=decision, bound=bound, quantities=quantities)
 
 
 # ---------------------------------------------------------------------------- ORTSF.continuity

@@ -222,3 +222,31 @@ def test_trace_derivative_bound_is_certified_above_the_exact_max():
     grid = np.abs(tr.derivative(np.linspace(-1.0, 2.0, 100001))).max()
     assert exact >= grid - 1e-9
     assert float(tr.arb_sup_abs_derivative(-1.0, 2.0, 512).upper()) >= exact
+
+
+# ---------------------------------------------------------------- ORTSF.prediction_error.corrected
+
+
+def test_corrected_prediction_error_is_attained_by_a_centred_quadratic():
+    # error = |a| delta (h + delta) and K = 2|a|: delta (h + delta) K / 2 is the error itself
+    a, delta, h = 2.0, 0.3, 0.5
+    inp = PredictionInput({"kind": "polynomial", "coefficients": [a, 0.0, 0.0]}, (h - delta) / 2, delta, h)
+    cert = certificates.check("ORTSF.prediction_error.corrected", inp)
+    assert cert.bound == pytest.approx(a * delta * (h + delta), rel=1e-12)
+    assert cert.verdict is Verdict.INCONCLUSIVE
+
+
+def test_corrected_prediction_error_holds_where_the_paper_bound_fails():
+    inp = PredictionInput(sine(), math.pi / 2, math.pi / 2, math.pi / 2)
+    assert certificates.check("ORTSF.prediction_error", inp).verdict is Verdict.REFUTED
+    cert = certificates.check("ORTSF.prediction_error.corrected", inp)
+    assert cert.bound == pytest.approx(0.5 * (math.pi / 2) * math.pi * 1.0, rel=1e-12)  # K = 1
+    assert cert.verdict is Verdict.HOLDS
+
+
+@settings(max_examples=25, deadline=None)
+@given(certificates.claim("ORTSF.prediction_error").strategy())
+def test_corrected_prediction_error_is_never_refuted(inp):
+    cert = certificates.check("ORTSF.prediction_error.corrected", inp)
+    assert cert.verdict is not Verdict.REFUTED
+    assert cert.measured <= cert.bound * (1 + 1e-9) + 1e-12
