@@ -171,7 +171,7 @@ def simulate_loop(
     d = float(Dd[0, 0])
     x = np.ones(A.shape[0]) / math.sqrt(max(1, A.shape[0]))
     y_hist = np.zeros(steps + 1)
-    buffer = np.zeros(k + 1)  # delay line: buffer[i] = y at step - k + i
+    buffer = np.zeros(k)  # delay line: at step n, buffer[i] = y[n - k + i]
     Bv, Cv = Bd[:, 0], Cd[0, :]
     for n in range(steps + 1):
         if k > 0:

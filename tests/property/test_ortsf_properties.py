@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from onnverify import strategies as ost
-from onnverify.ortsf import FiniteDifferencePredictor, analyze_loop, pade_closed_loop_poles
+from onnverify.ortsf import FiniteDifferencePredictor, analyze_loop, pade_closed_loop_poles, simulate_loop
 
 
 @given(ost.loop_designs(max_order=6, with_compensator=None))
@@ -33,6 +33,16 @@ def test_pade_poles_agree_with_nyquist_across_the_margin(design):
         return
     for f in (0.5, 0.97, 1.03, 1.5):
         assert pade_closed_loop_poles(design, delay_s=f * dm).stable == a.is_stable(f * dm)
+
+
+@settings(max_examples=8)
+@given(ost.loop_designs(max_order=5, with_compensator=None))
+def test_simulation_with_an_exact_delay_line_flips_at_the_delay_margin(design):
+    dm = analyze_loop(design).delay_margin_s
+    if math.isinf(dm):
+        return
+    assert simulate_loop(design, delay_s=0.97 * dm).stable
+    assert not simulate_loop(design, delay_s=1.03 * dm).stable
 
 
 @given(ost.loop_designs(max_order=6, with_compensator=None))

@@ -38,6 +38,15 @@ def test_pade_zero_delay_poles_are_the_closed_loop_poles():
     )
 
 
+def test_delay_line_is_exactly_the_delay():
+    # a coarse delay line must not add a sample: growth rates agree with the Pade poles at any K
+    d = LoopDesign(ct.tf([0.435, 1.45], [0.3, 0, 0]))
+    dt = 0.97 * analyze_loop(d).delay_margin_s
+    rate = max(z.real for z in pade_closed_loop_poles(d, delay_s=dt).poles)
+    for k in (20, 200):
+        assert simulate_loop(d, delay_s=dt, samples_per_delay=k).growth_rate_per_s == pytest.approx(rate, rel=0.02)
+
+
 def test_simulation_growth_rate_matches_the_rightmost_pade_pole():
     d = KNOWN["integrator_lag"]
     dt = 1.2 * analyze_loop(d).delay_margin_s
