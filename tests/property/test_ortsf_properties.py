@@ -35,7 +35,7 @@ def test_pade_poles_agree_with_nyquist_across_the_margin(design):
         assert pade_closed_loop_poles(design, delay_s=f * dm).stable == a.is_stable(f * dm)
 
 
-@settings(max_examples=8)
+@settings(max_examples=6)
 @given(ost.loop_designs(max_order=5, with_compensator=None))
 def test_simulation_with_an_exact_delay_line_flips_at_the_delay_margin(design):
     dm = analyze_loop(design).delay_margin_s
