@@ -248,3 +248,9 @@ def test_lead_sign_corrected_holds_above_one_and_is_unmet_below():
     assert below.verdict is Verdict.ASSUMPTIONS_UNMET
     again = certificates.replay(above.to_dict())
     assert again.verdict is Verdict.HOLDS
+
+
+@pytest.mark.parametrize("cid", IDS)
+def test_wrong_input_type_is_a_claim_input_error(cid):
+    with pytest.raises(ClaimInputError, match="input"):
+        certificates.check(cid, "not an input")

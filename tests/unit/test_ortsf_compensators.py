@@ -115,3 +115,16 @@ def test_predictor_lipschitz_constant_is_attained(norm):
     h1, h2 = p.attaining_histories(shape=(3,), norm=norm)
     ratio = np.linalg.norm(p.predict(*h1) - p.predict(*h2)) / p.history_distance(h1, h2, norm=norm)
     assert ratio == pytest.approx(p.lipschitz_constant(norm=norm), rel=1e-12)
+
+
+def test_predictor_on_scenes_predicts_states_and_signal():
+    from pathlib import Path
+
+    from onnverify.scene import Scene
+
+    scene = Scene.from_file(Path(__file__).resolve().parents[2] / "examples/scenes/tabletop.json")
+    later = scene.replace_states(scene.states + 0.5).replace_signal(scene.x_hat + 1.0)
+    p = FiniteDifferencePredictor(horizon_s=0.05, history_s=0.1)
+    pred = p.predict_scene(later, scene)
+    assert np.allclose(pred.states, scene.states + 0.75) and np.allclose(pred.x_hat, scene.x_hat + 1.5)
+    assert pred.node_ids == scene.node_ids
