@@ -2,7 +2,9 @@
 
 ``d_B(D, D') = inf_gamma sup_x ||x - gamma(x)||_inf`` over bijections extended by the diagonal.
 Finite points are matched by ``gudhi.hera.bottleneck_distance(A, B, delta=0)``, which is exact
-(``gudhi.bottleneck_distance`` in gudhi 3.13.0 can over-estimate). Infinite bars are handled
+(``gudhi.bottleneck_distance`` in gudhi 3.13.0 can over-estimate), except when all finite points
+share one birth (``H0`` under the "zero" convention), where an exact line algorithm replaces hera
+(hera took 51 s on the 20,000-point ``H0`` diagrams of a 10^5-edge graph). Infinite bars are handled
 explicitly and identically for both diagrams: a point ``(b, inf)`` can only be matched to another
 ``(b', inf)`` at cost ``|b - b'|``, so different numbers of infinite bars give ``d_B = inf`` and
 equal numbers are matched in sorted order of births (optimal for a sup on a line). Points on the
@@ -50,8 +52,54 @@ def _infinite_part(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(ia - ib).max()) if ia.size else 0.0
 
 
+def _one_sided(a: np.ndarray, b: np.ndarray, eps: float) -> bool:
+    """Can every point of sorted ``a`` get its own point of sorted ``b`` within ``eps``? Greedy on a
+    line (each ``a_i`` takes the first free ``b >= a_i - eps``): ``j_i = max(j_{i-1} + 1, L_i)``, i.e.
+    ``j_i = i + cummax(L_k - k)``, vectorized."""
+    if a.size == 0:
+        return True
+    if a.size > b.size:
+        return False
+    low = np.searchsorted(b, a - eps, side="left")
+    idx = np.arange(a.size)
+    j = idx + np.maximum.accumulate(low - idx)
+    if j[-1] >= b.size:
+        return False
+    return bool(np.all(b[j] <= a + eps))
+
+
+def _line_bottleneck(a: np.ndarray, b: np.ndarray, birth: float) -> float:
+    """Bottleneck distance of two finite diagrams whose points all have the same ``birth``
+    (``H0`` under the "zero" convention): a problem on a line, solved by bisection on ``eps``
+    with an exact feasibility test. Points farther than ``2 eps`` from the diagonal must be matched;
+    by the Mendelsohn-Dulmage theorem a matching covering both sides' mandatory points exists iff
+    each side's can be covered on its own, and each one-sided test is a greedy sweep."""
+    a, b = np.sort(a), np.sort(b)
+
+    def feasible(eps: float) -> bool:
+        ma, mb = a[a - birth > 2 * eps], b[b - birth > 2 * eps]
+        return _one_sided(ma, b, eps) and _one_sided(mb, a, eps)
+
+    lo, hi = 0.0, float(max((a - birth).max(initial=0.0), (b - birth).max(initial=0.0))) / 2
+    if feasible(lo):
+        return 0.0
+    while True:  # invariant: infeasible(lo), feasible(hi); ends on adjacent floats
+        mid = lo + (hi - lo) / 2
+        if mid <= lo or mid >= hi:
+            return hi
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+
+
 def bottleneck(D1: Any, D2: Any) -> float:
     """Exact bottleneck distance ``d_B(D1, D2)`` between two ``(k, 2)`` diagrams of one dimension.
+
+    When every finite point of both diagrams has the same birth (``H0`` under the ``"zero"``
+    vertex convention) the problem lives on a line and is solved by :func:`_line_bottleneck`
+    (bisection with an exact greedy test, O(k log k) per step); otherwise by hera. Both agree
+    with the rational matcher :func:`bottleneck_exact` to a few ulps.
 
     Args:
         D1, D2: ``(k, 2)`` diagrams of one dimension (``inf`` deaths allowed).
@@ -68,6 +116,8 @@ def bottleneck(D1: Any, D2: Any) -> float:
     elif fa.size == 0 or fb.size == 0:
         rest = fa if fa.size else fb
         finite = float(((rest[:, 1] - rest[:, 0]) / 2).max())  # everything to the diagonal
+    elif np.all(fa[:, 0] == fa[0, 0]) and np.all(fb[:, 0] == fa[0, 0]):
+        finite = _line_bottleneck(fa[:, 1], fb[:, 1], float(fa[0, 0]))
     else:
         finite = float(bottleneck_distance(fa, fb, delta=0))
     return max(inf_part, finite)

@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 from hypothesis import given
+from hypothesis import strategies as st
 
 from onnverify import strategies as ost
 from onnverify.errors import InvalidValueError, ShapeError
@@ -115,3 +116,22 @@ def test_bad_weights():
     a = diagrams(e, [1.0], 2)
     with pytest.raises(InvalidValueError, match=r"dim_weights: expected 2"):
         ph_distance(a, a, dim_weights=[1.0])
+
+
+deaths = st.lists(st.one_of(st.integers(1, 8).map(lambda k: k / 4), st.floats(0.01, 3.0)), max_size=7)
+
+
+@given(deaths, deaths, st.sampled_from([0.0, 0.5]))
+def test_line_algorithm_for_equal_births(a, b, birth):
+    # all births equal (H0 under the "zero" convention): the line algorithm against the rational
+    # matcher, the brute force and hera
+    from gudhi.hera import bottleneck_distance
+
+    da = np.array([[birth, birth + x] for x in a]).reshape(-1, 2)
+    db = np.array([[birth, birth + x] for x in b]).reshape(-1, 2)
+    ours = bottleneck(da, db)
+    assert ours == pytest.approx(float(bottleneck_exact(da, db)), abs=1e-12)
+    if len(a) + len(b) <= 8:
+        assert ours == pytest.approx(brute_force(da, db), abs=1e-12)
+    if len(a) and len(b):
+        assert ours == pytest.approx(bottleneck_distance(da, db, delta=0), abs=1e-12)
