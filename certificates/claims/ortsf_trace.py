@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -671,8 +671,8 @@ class Continuity(Claim):
         duration = inp.duration_s
         if duration is None:
             period = 2 * math.pi / inp.trace.omega_rad_s if inp.trace.kind == "sinusoid" and inp.trace.omega_rad_s else 0
-            duration = max(30 * period, 10.0 / slow, 20 * inp.shift_s, 5 * inp.history_s)
-        step = max(step, duration / 40000.0)
+            duration = max(30 * period, 10.0 / slow, 10 * inp.shift_s, 5 * inp.history_s)
+        step = max(step, duration / 20000.0)
         m = max(1, round(inp.shift_s / step))
         step = inp.shift_s / m
         fine = _simulate(chain, inp, step / 2, 2 * m, duration)
