@@ -67,6 +67,15 @@ def _number(plot: Mapping[str, Any], key: str) -> float | None:
     return number if math.isfinite(number) else None
 
 
+def _plain_log(axis: Any) -> None:
+    """A log axis without minor ticks and with plain-text labels ("1e-06"): matplotlib's
+    default mathtext labels and minor ticks are most of the cost of drawing a plot."""
+    from matplotlib.ticker import FuncFormatter, NullLocator
+
+    axis.set_minor_locator(NullLocator())
+    axis.set_major_formatter(FuncFormatter(lambda value, _pos: f"{value:g}"))
+
+
 def _plain(text: Any) -> str:
     """A user label as literal text in a legend (no mathtext, not hidden by a leading '_')."""
     out = str(text).replace("$", r"\$")
@@ -78,18 +87,19 @@ def _convergence(fig: Any, plot: Mapping[str, Any]) -> None:
     ax = fig.add_subplot(1, 1, 1)
     k = np.arange(len(errors))
     positive = errors > 0
-    ax.semilogy(k[positive], errors[positive], "o-", ms=2.5, label=r"$\|x_k - x^*\|$ (measured)")
+    ax.semilogy(k[positive], errors[positive], "o-", ms=2.5, label="||x_k - x*|| (measured)")
     start = errors[0] if len(errors) and errors[0] > 0 else None
     for key, style, name in (("claimed_rate", "--", "claimed"), ("measured_rate", ":", "measured rate")):
         rate = _number(plot, key)
         if start is not None and rate is not None and rate > 0:
-            ax.semilogy(k, start * rate**k, style, label=f"{name} $\\rho$ = {rate:.4g}")
+            ax.semilogy(k, start * rate**k, style, label=f"{name} rho = {rate:.4g}")
     if positive.any():
         # A claimed rate far faster than the measured one would squash the measured curve.
         low = float(errors[positive].min())
         ax.set_ylim(bottom=max(ax.get_ylim()[0], low * 1e-4))
     ax.set_xlabel("iteration k")
-    ax.set_ylabel(r"$\|x_k - x^*\|$")
+    ax.set_ylabel("||x_k - x*||")
+    _plain_log(ax.yaxis)
     ax.legend(loc="best", fontsize=8)
     ax.grid(True, which="major", alpha=0.3)
 
@@ -99,8 +109,8 @@ def _nyquist(fig: Any, plot: Mapping[str, Any]) -> None:
     omega = _array(plot, "omega_rad_s") if "omega_rad_s" in plot else None
     _same_length(plot, ("re", re), ("im", im), *((("omega_rad_s", omega),) if omega is not None else ()))
     ax = fig.add_subplot(1, 1, 1)
-    ax.plot(re, im, "-", lw=1.2, label=r"$L(j\omega)$, $\omega > 0$")
-    ax.plot(re, -im, "--", lw=0.8, alpha=0.6, label=r"$\omega < 0$")
+    ax.plot(re, im, "-", lw=1.2, label="L(jw), w > 0")
+    ax.plot(re, -im, "--", lw=0.8, alpha=0.6, label="w < 0")
     ax.plot([-1], [0], "r+", ms=12, mew=2, label="-1")
     notes = []
     delay = _number(plot, "delay_s")
@@ -141,7 +151,9 @@ def _bode(fig: Any, plot: Mapping[str, Any]) -> None:
     bottom.semilogx(omega, phase, lw=1.2)
     bottom.axhline(-180, color="0.5", lw=0.6)
     bottom.set_ylabel("phase [deg]")
-    bottom.set_xlabel(r"$\omega$ [rad/s]")
+    bottom.set_xlabel("omega [rad/s]")
+    _plain_log(top.xaxis)
+    _plain_log(bottom.xaxis)
     for w in plot.get("crossovers_rad_s") or []:
         for ax in (top, bottom):
             ax.axvline(float(w), color="tab:red", ls="--", lw=0.8)
@@ -230,8 +242,10 @@ def _series(fig: Any, plot: Mapping[str, Any]) -> None:
         ax.plot(x, y, "o-", ms=2.5, lw=1.0, label=_plain(label))
     if plot.get("logx"):
         ax.set_xscale("log")
+        _plain_log(ax.xaxis)
     if plot.get("logy"):
         ax.set_yscale("log")
+        _plain_log(ax.yaxis)
     ax.set_xlabel(str(plot.get("xlabel", "")), parse_math=False)
     ax.set_ylabel(str(plot.get("ylabel", "")), parse_math=False)
     ax.legend(loc="best", fontsize=8)
