@@ -125,9 +125,11 @@ def bench_cpl(sizes, backends, repeats, budget_s):
     for m_target in sizes:
         scene = geometric_scene(m_target, seed=m_target)
         t_build, program = median_time(lambda: ov.build_projection(scene), 1)
+        # ours and the bare reference are cheap: always the full number of repeats (the
+        # machine's load varies); generic backends get fewer at large sizes.
         reps = repeats if scene.n_edges <= 20000 else max(1, repeats // 3)
-        t_ref, _ = median_time(laplacian_reference(scene), reps)
-        t_ours, ours = median_time(lambda: ov.solve(program, backend="structured"), reps)
+        t_ref, _ = median_time(laplacian_reference(scene), repeats)
+        t_ours, ours = median_time(lambda: ov.solve(program, backend="structured"), repeats)
         assert ours.accurate, ours.residuals
         generic = {}
         for b in backends:
