@@ -31,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from onnverify.topology import diagrams, forman_ricci  # noqa: E402
+from onnverify.topology import diagrams, forman_ricci, ph_distance  # noqa: E402
 
 _GRC_SCRIPT = r"""
 import json, math, sys, time
@@ -99,6 +99,7 @@ def main() -> int:
     p.add_argument("--repeat", type=int, default=7)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--grc-python", default=None)
+    p.add_argument("--hera", action="store_true", help="also time gudhi.hera on the H0 diagrams (slow: ~1 min)")
     args = p.parse_args()
     rng = np.random.default_rng(args.seed)
     edges = random_graph(args.nodes, args.edges, args.seed)
@@ -132,6 +133,19 @@ def main() -> int:
     rows.append(("diagrams H0+H1, gudhi SimplexTree (from arrays)", t_gd, t_gd / t_uf))
     t_uf_min = median_time(lambda: diagrams(edges, f, n, method="union_find", convention="min_incident"), args.repeat)
     rows.append(('diagrams H0+H1, union-find, convention="min_incident"', t_uf_min, None))
+
+    g = np.abs(f + 0.01 * rng.standard_normal(len(f)))
+    da, db = diagrams(edges, f, n), diagrams(edges, g, n)
+    t_ph = median_time(lambda: ph_distance(da, db), max(1, args.repeat // 2))
+    rows.append(("ph_distance H0+H1 (line algorithm for H0, sorted births for infinite bars)", t_ph, None))
+    if args.hera:
+        from gudhi.hera import bottleneck_distance
+
+        fa, fb = (d[0][np.isfinite(d[0][:, 1])] for d in (da, db))
+        t = time.perf_counter()
+        bottleneck_distance(fa, fb, delta=0)
+        t_hera = time.perf_counter() - t
+        rows.append((f"gudhi.hera.bottleneck_distance on H0 ({len(fa)} points, one run)", t_hera, t_hera / t_ph))
 
     print(f"graph: {n} nodes, {len(edges)} edges; median of {args.repeat} runs; cores: {os.cpu_count()}")
     print()
