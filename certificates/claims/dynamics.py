@@ -326,7 +326,7 @@ class Tracking(_TrackingBase):
             M_b = flint.arb(0)
             for its, dt in zip(run.iterates, run.dt_s):
                 for j in range(its.shape[0] - 1):
-                    r = dc.arb_norm(its[j + 1] - its[j]) / flint.arb(dt)
+                    r = dc.arb_diff_norm(its[j + 1].tolist(), its[j].tolist()) / flint.arb(dt)
                     M_b = M_b.max(r) if hasattr(M_b, "max") else (r if r > M_b else M_b)
             T_b = flint.arb(float(seq.times_s[-1])) - flint.arb(float(seq.times_s[0]))
             L_b = flint.arb(L_phi)
@@ -558,12 +558,19 @@ class Context(Claim):
         return build()
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        from onnverify.errors import ShapeError
         from onnverify.topology import context_distance
 
         if not isinstance(input, ContextInput):
             raise ClaimInputError(f"input: expected a ContextInput, got {type(input).__name__}", field="input")
         inp = input
-        cd = context_distance(inp.scene_t, inp.scene_t_delta)
+        try:
+            cd = context_distance(inp.scene_t, inp.scene_t_delta)
+        except ShapeError as err:
+            same = Assumption("same_constraint_space", "C(t), C(t+delta) over the same edges, tau of one length "
+                              "(the Frobenius term of eq:contextual_distance is defined)", False, str(err))
+            d = decide(measured=None, bound=None, band=0.0, rigor=Rigor.NUMERICAL, assumptions=[same])
+            return Evidence(d, None, None, (), (same,))
         D = float(cd.total)
         delta = inp.delta_s
         tight = max(cd.d_ph, cd.c_frobenius, cd.tau_norm) / delta
@@ -611,19 +618,18 @@ class Context(Claim):
         def recheck() -> tuple[bool | None, Rigor]:
             import flint
 
-            from certificates.exact import compare
+            from certificates.exact import ball, compare
             from onnverify.topology.bottleneck import bottleneck_exact
             from onnverify.topology.filtration import edge_filtration
             from onnverify.topology.persistence import diagrams
 
             da = diagrams(edge_filtration(inp.scene_t))
             db = diagrams(edge_filtration(inp.scene_t_delta))
-            d_ph = max(float(bottleneck_exact(x, y)) for x, y in zip(da, db))
-            if abs(d_ph - cd.d_ph) > 1e-12 * max(1.0, d_ph):
-                return None, Rigor.VERIFIED_FLOAT
-            Ca = onn.dense(inp.scene_t.C)
-            Cb_aligned = Ca - _aligned_c_difference(inp.scene_t, inp.scene_t_delta)
-            lhs = flint.arb(cd.d_ph) + dc.arb_diff_norm(Ca.ravel().tolist(), Cb_aligned.ravel().tolist()) + \
+            d_ph = ball(0)
+            for x, y in zip(da, db):
+                d_ph = d_ph.max(ball(bottleneck_exact(x, y)))
+            Ca, Cb = onn.dense(inp.scene_t.C), _aligned_c(inp.scene_t, inp.scene_t_delta)  # exact permutation/signs
+            lhs = d_ph + dc.arb_diff_norm(Ca.ravel().tolist(), Cb.ravel().tolist()) + \
                 dc.arb_diff_norm(np.asarray(inp.scene_t.tau).tolist(), np.asarray(inp.scene_t_delta.tau).tolist())
             rhs = flint.arb(L_ctx) * flint.arb(delta)
             if term_loss is not None:
@@ -638,14 +644,14 @@ class Context(Claim):
         return Evidence(decision, bound, D, tuple(quantities), tuple(assumptions))
 
 
-def _aligned_c_difference(a: Any, b: Any) -> np.ndarray:
-    """C_a - C_b with b's columns aligned to a's edges (the alignment of context_distance)."""
+def _aligned_c(a: Any, b: Any) -> np.ndarray:
+    """C_b with its columns aligned to a's edges (the alignment of context_distance: a column
+    permutation and sign flips, both exact)."""
     from onnverify.topology._internal.graph_input import resolve_graph
     from onnverify.topology.context import _align
 
     perm, sign = _align(resolve_graph(a).edges, resolve_graph(b).edges)
-    Cb = onn.dense(b.C)
-    return onn.dense(a.C) - Cb[:, perm] * sign[None, :]
+    return onn.dense(b.C)[:, perm] * sign[None, :]
 
 
 def _gaussian_quantile(eps: float) -> float:
@@ -738,9 +744,9 @@ class Rate(Claim):
         if rho > 0:
             k_peak = 1.0 / (2.0 * math.log(1.0 / rho))
             cands = {1, max(1, math.floor(k_peak)), max(1, math.ceil(k_peak))}
-            c_rate = e1 * max(math.sqrt(k) * rho ** (k - 1) for k in cands)
         else:
-            c_rate = e1
+            cands = {1}
+        c_rate = e1 * max(math.sqrt(k) * rho ** (k - 1) for k in cands)
         scaled = np.sqrt(ks) * d
         measured = float(scaled.max())
         scale = max(1.0, float(np.linalg.norm(x_star)))
@@ -774,17 +780,20 @@ class Rate(Claim):
         def recheck() -> tuple[bool | None, Rigor]:
             import flint
 
-            from certificates.exact import compare
+            from certificates.exact import ball, compare
             from onnverify.topology.bottleneck import bottleneck_exact
 
             k = int(ks[int(np.argmax(scaled))])
             Dk = diagrams(from_values(edges, its[k], n, convention="min_incident"))
-            dk = max(float(bottleneck_exact(a, b)) for a, b in zip(Dk, D_star))
-            lhs = flint.arb(k).sqrt() * flint.arb(dk)
+            dk = ball(0)
+            for a, b in zip(Dk, D_star):
+                dk = dk.max(ball(bottleneck_exact(a, b)))
+            lhs = flint.arb(k).sqrt() * dk
             rho_b = flint.arb(rho)
-            rhs = dc.arb_norm(its[1] - x_star) * max(
-                (flint.arb(j).sqrt() * rho_b ** (j - 1) for j in sorted(cands if rho > 0 else {1})),
-                key=lambda b: float(b.mid()))
+            peak = ball(0)
+            for j in sorted(cands):
+                peak = peak.max(flint.arb(j).sqrt() * rho_b ** (j - 1))
+            rhs = dc.arb_diff_norm(its[1].tolist(), x_star.tolist()) * peak
             holds = compare(lhs, rhs, "<=")
             return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
 

@@ -675,6 +675,7 @@ class Continuity(Claim):
         step = max(step, duration / 20000.0)
         m = max(1, round(inp.shift_s / step))
         step = inp.shift_s / m
+        duration = min(duration, 20000 * step)  # a finite window keeps the L2 bound valid (causal F)
         fine = _simulate(chain, inp, step / 2, 2 * m, duration)
         coarse = _simulate(chain, inp, step, m, duration)
         measured = fine["ratio_l2"]

@@ -302,3 +302,26 @@ def test_rate_run_never_exceeds_the_certified_constant(inp):
     assert cert.quantity("stability_violation").value <= 1e-12  # bottleneck stability
     assert cert.measured <= cert.bound * (1 + 1e-9) + 1e-12
     assert cert.verdict is not Verdict.REFUTED
+
+
+def test_context_on_different_edge_sets_is_assumptions_unmet():
+    a = square()
+    b = Scene(node_ids=("p", "q", "r", "s"), edges=[("p", "q"), ("q", "r"), ("r", "s"), ("s", "p")], tau=[0.5],
+              x_hat=[1.0, 0.5, -0.25, 0.75])
+    cert = certificates.check("T7.context", ContextInput(a, b, L_total=0.0, sigma=0.0))
+    assert cert.verdict is Verdict.ASSUMPTIONS_UNMET and "same_constraint_space" in cert.reason
+
+
+def test_rate_recheck_confirms_a_violation_in_ball_arithmetic(monkeypatch):
+    # a fixed point off by 0.05 but (wrongly) judged accurate: d_PH(k) -> 0.05, so sqrt(k) d_PH(k) grows past
+    # the certified constant; the recheck recomputes that comparison from the run in ball arithmetic
+    real = dc.fixed_point
+
+    def shifted(program, *, tolerance):
+        x, record = real(program, tolerance=tolerance)
+        return x + 0.05, record
+
+    monkeypatch.setattr(dc, "fixed_point", shifted)
+    cert = certificates.check("PH.rate", RateInput(one_edge(), eta=0.25, iterations=60))
+    assert cert.measured > cert.bound
+    assert cert.verdict is Verdict.REFUTED and cert.rigor is Rigor.VERIFIED_FLOAT
