@@ -240,14 +240,21 @@ def _rho_star(constrained_qp, norm: str) -> float:
 
 
 def _fresh(program):
-    # Programs cache factorizations (cached_property); a repeat must not reuse the previous
-    # one's, or its time would not be a solve's. Copies that cannot be made run as they are.
-    import copy
+    """A shallow copy of ``program`` without its cached results (``functools.cached_property``).
 
-    try:
-        return copy.deepcopy(program)
-    except TypeError:
-        return program
+    Programs cache what they factorize (the penalty's dual data); a repeat must not reuse the
+    previous repeat's, or its time would not be a solve's. Scene data (``B1``, the spanning
+    forest) is input, built before timing for every competitor alike, and stays shared.
+    """
+    import copy
+    import functools
+
+    clone = copy.copy(program)
+    for klass in type(program).__mro__:
+        for name, attr in vars(klass).items():
+            if isinstance(attr, functools.cached_property):
+                clone.__dict__.pop(name, None)
+    return clone
 
 
 def _reference(qp) -> np.ndarray | None:
@@ -269,8 +276,24 @@ def structured_runner(problem, tolerance, time_limit_s):
     from onnverify.programs import solve as solve_program
 
     result = solve_program(_fresh(problem.source), backend=STRUCTURED, tolerance=tolerance)
-    return _answer(result, native_status="accurate" if result.accurate else "inaccurate",
-                   claimed=bool(result.accurate))
+    answer = _answer(result, native_status="accurate" if result.accurate else "inaccurate",
+                     claimed=bool(result.accurate))
+    return _with_program_residuals(answer, result, problem)
+
+
+def _with_program_residuals(answer, result, problem):
+    """Keep the residuals the program computed with :func:`solvers.compute_residuals` on this
+    very QP (``onnverify.programs`` does it for every answer, from the data, not the method),
+    instead of computing them a second time; anything else is recomputed by the judge."""
+    import dataclasses
+
+    from solvers.residuals import Residuals
+
+    names = {f.name for f in dataclasses.fields(Residuals)}
+    if (answer.x is None or getattr(result.program, "qp", None) is not problem.qp
+            or set(result.residuals) != names):
+        return answer
+    return dataclasses.replace(answer, residuals=Residuals(**result.residuals))
 
 
 def conic_runner(problem, tolerance, time_limit_s):
