@@ -46,6 +46,7 @@ from solvers.problem import QP
 from solvers.registry import BackendSpec
 from solvers.solution import Solution, Status, make_solution
 from solvers.tolerance import Tolerance, ToleranceLike
+from solvers._internal.linalg import norm2
 from solvers._internal.options import WarmStart
 from solvers._internal.timing import stopwatch
 
@@ -189,13 +190,13 @@ def _condition_estimate(K: sp.csc_matrix, solve: Callable[[np.ndarray], np.ndarr
     """``||K||_2`` bound times two-step inverse-iteration estimate of ``||K^-1||_2``
     (``inf`` when ``solve`` returns ``None``: the solve itself failed)."""
     v = np.random.default_rng(0).standard_normal(K.shape[0])
-    v /= np.linalg.norm(v)
+    v /= norm2(v)
     with np.errstate(all="ignore"):
         for _ in range(2):
             w = solve(v)
             if w is None:
                 return float("inf")
-            growth = float(np.linalg.norm(w))
+            growth = norm2(w)
             if not np.isfinite(growth) or growth == 0.0:
                 return float("inf")
             v = w / growth

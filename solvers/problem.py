@@ -275,8 +275,10 @@ class QP:
 
     def objective(self, x: np.ndarray) -> float:
         """The cost ``1/2 x'Px + q'x`` at ``x``."""
+        from solvers._internal.linalg import dot
+
         x = np.asarray(x, dtype=float)
-        return float(0.5 * x @ (self.P @ x) + self.q @ x)
+        return 0.5 * dot(x, self.P @ x) + dot(self.q, x)
 
     def with_vectors(
         self, *, q: Any = None, b: Any = None, h: Any = None, lb: Any = None, ub: Any = None

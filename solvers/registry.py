@@ -127,7 +127,8 @@ _CASADI_PLUGINS = {
     "qpoases": (False, True, True, 500, "qpOASES active set (dense)"),
     "osqp": (True, True, True, None, "OSQP through casadi"),
     "proxqp": (True, False, True, None, "ProxQP (sparse, rebuilt every call) through casadi"),
-    "highs": (False, True, True, 1000, "HiGHS QP (active set, dense reduced Hessian)"),
+    # HiGHS detects primal infeasibility but answers "Optimal" on an unbounded QP.
+    "highs": (False, False, True, 1000, "HiGHS QP (active set, dense reduced Hessian)"),
     "daqp": (False, False, False, 1000, "DAQP dual active set (dense, P must be PD)"),
     "qrqp": (True, False, False, None, "casadi's own active-set qrqp"),
 }

@@ -27,6 +27,7 @@ import numpy as np
 
 from solvers.problem import QP
 from solvers._internal.cache import derived
+from solvers._internal.linalg import dot
 from solvers.tolerance import Tolerance, ToleranceLike, resolve_tolerance
 
 __all__ = ["Residuals", "compute_residuals"]
@@ -159,12 +160,12 @@ def compute_residuals(
         )
 
         # duality gap: cost minus the Lagrangian dual value at (x, y, z, z_box)
-        xPx = float(x @ Px)
-        qx = float(qp.q @ x)
-        by = float(qp.b @ y)
-        hz = float(qp.h[h_fin] @ z[h_fin])
-        uz = float(qp.ub[ub_fin] @ z_u[ub_fin])
-        lz = float(qp.lb[lb_fin] @ z_l[lb_fin])
+        xPx = dot(x, Px)
+        qx = dot(qp.q, x)
+        by = dot(qp.b, y)
+        hz = dot(qp.h[h_fin], z[h_fin])
+        uz = dot(qp.ub[ub_fin], z_u[ub_fin])
+        lz = dot(qp.lb[lb_fin], z_l[lb_fin])
         gap_abs = abs(xPx + qx + by + hz + uz - lz)
         gap_scale = _max(abs(xPx), abs(qx), abs(by), abs(hz), abs(uz), abs(lz))
         comp_scale = gap_scale

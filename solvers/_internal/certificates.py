@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from solvers.problem import QP
+from solvers._internal.linalg import dot
 
 __all__ = ["is_dual_infeasibility_certificate", "is_primal_infeasibility_certificate"]
 
@@ -46,8 +47,8 @@ def is_primal_infeasibility_certificate(
                          _inf(z_l[~lb_fin]))
     scale = max(1.0, _mat_scale(qp.A), _mat_scale(qp.G))
     combo = _inf(qp.A.T @ y + qp.G.T @ z + z_box)
-    support = float(qp.b @ y + qp.h[h_fin] @ z[h_fin] + qp.ub[ub_fin] @ z_u[ub_fin]
-                    - qp.lb[lb_fin] @ z_l[lb_fin])
+    support = (dot(qp.b, y) + dot(qp.h[h_fin], z[h_fin]) + dot(qp.ub[ub_fin], z_u[ub_fin])
+               - dot(qp.lb[lb_fin], z_l[lb_fin]))
     return bool(sign_violation <= tol and combo <= tol * scale and support < -10 * tol * scale)
 
 
@@ -69,6 +70,6 @@ def is_dual_infeasibility_certificate(qp: QP, d: np.ndarray, *,
     eq = _inf(qp.A @ d)
     ineq = _inf(np.maximum((qp.G @ d)[h_fin], 0.0))
     box = max(_inf(np.minimum(d[lb_fin], 0.0)), _inf(np.maximum(d[ub_fin], 0.0)))
-    descent = float(qp.q @ d)
+    descent = dot(qp.q, d)
     return bool(curvature <= tol * p_scale and max(eq, ineq, box) <= tol * c_scale
                 and descent < -10 * tol * q_scale)

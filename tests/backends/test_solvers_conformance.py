@@ -26,7 +26,6 @@ KNOWN_LIMITATIONS = {
     ("casadi:highs", "ill_conditioned"): "HiGHS QP stops with stationarity ~1e-5 relative",
     ("casadi:proxqp", "tiny_n1"): "the plugin cannot enable ProxQP's duality-gap test",
     ("casadi:daqp", "psd_pd_on_nullspace"): "DAQP requires P positive definite",
-    ("casadi:highs", "dual_infeasible"): "HiGHS returns 'Optimal' (rejected by our residuals)",
 }
 
 
