@@ -43,39 +43,47 @@ def _median(values: list[float]) -> float:
 
 def bench_backend(qp, name: str, repeats: int, budget_s: float):
     """Median setup, solve and total times; fewer runs only if one run exceeds the budget."""
-    setups, solves, totals, sol = [], [], [], None
+    setups, solves, totals, cpus, sol = [], [], [], [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = solvers.solve(qp, name)
         totals.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
         setups.append(sol.setup_time_s)
         solves.append(sol.solve_time_s)
         if totals[-1] > budget_s:
             break
-    return _median(setups), _median(solves), _median(totals), len(totals), sol
+    return _median(setups), _median(solves), _median(totals), _median(cpus), len(totals), sol
 
 
-def bench_factorizations(qp, repeats: int) -> dict[str, float]:
+def bench_factorizations(qp, repeats: int) -> dict[str, tuple[float, float]]:
+    """Median (wall, CPU) seconds of ``factorize(qp, method=...)`` (assembly, factorization
+    and condition estimate) for each candidate."""
     out = {}
     for method in ("qdldl", "splu"):
-        out[method] = _median(
-            [solvers.direct.factorize(qp, method=method).setup_time_s for _ in range(repeats)]
-        )
+        walls, cpus = [], []
+        for _ in range(repeats):
+            c0 = time.process_time()
+            walls.append(solvers.direct.factorize(qp, method=method).setup_time_s)
+            cpus.append(time.process_time() - c0)
+        out[method] = (_median(walls), _median(cpus))
     return out
 
 
 def bench_resolve(qp, repeats: int) -> tuple[float, float]:
-    """(median, min) seconds of ``factorize(qp).solve(q=...)`` with fresh random ``q``."""
+    """(wall, CPU) median seconds of ``factorize(qp).solve(q=...)`` with fresh random ``q``."""
     fac = solvers.direct.factorize(qp)
     rng = np.random.default_rng(1)
     times = []
+    cpus = []
     for _ in range(repeats):
         q = rng.standard_normal(qp.n)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = fac.solve(q=q)
         times.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
         assert sol.status is solvers.Status.OPTIMAL, sol
-    return _median(times), min(times)
+    return _median(times), _median(cpus)
 
 
 def _native_osqp(qp):
@@ -120,22 +128,25 @@ def _native_proxsuite(qp):
 
 
 def bench_overhead(qp, repeats: int) -> dict[str, tuple[float, float, float, float]]:
-    """(native median, wrapper median, native min, wrapper min) in seconds, runs interleaved
-    so that both see the same machine load; the minimum is the less noisy estimate on a
-    shared machine (the noise only ever adds time)."""
+    """Median (native wall, wrapper wall, native CPU, wrapper CPU) seconds, the two runs
+    interleaved so that both see the same machine load. CPU time (``process_time``) is the
+    less noisy measure on a shared machine: descheduling adds wall time, not CPU time."""
     out = {}
     for name, native in (("osqp", _native_osqp(qp)), ("proxsuite", _native_proxsuite(qp))):
         native()
         solvers.solve(qp, name)  # warm both paths (imports, caches)
-        t_native, t_wrapped = [], []
+        t_native, t_wrapped, c_native, c_wrapped = [], [], [], []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             native()
             t_native.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
+            c_native.append(time.process_time() - c0)
+            t0, c0 = time.perf_counter(), time.process_time()
             solvers.solve(qp, name)
             t_wrapped.append(time.perf_counter() - t0)
-        out[name] = (_median(t_native), _median(t_wrapped), min(t_native), min(t_wrapped))
+            c_wrapped.append(time.process_time() - c0)
+        out[name] = (_median(t_native), _median(t_wrapped), _median(c_native),
+                     _median(c_wrapped))
     return out
 
 
@@ -151,9 +162,11 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.1f} at start; python {platform.python_version()}")
-    print(f"# median over {args.repeats} runs in one process; times in ms\n")
-    print("| n | backend | setup | solve | total | runs | status | max abs err vs direct |")
-    print("|---:|---|---:|---:|---:|---:|---|---:|")
+    print(f"# median over {args.repeats} runs in one process; times in ms (wall clock unless "
+          "marked CPU: process_time, which descheduling on a shared machine does not inflate)\n")
+    print("| n | backend | setup | solve | total | total CPU | runs | status | "
+          "max abs err vs direct |")
+    print("|---:|---|---:|---:|---:|---:|---:|---|---:|")
     summary = {}
     for n in args.sizes:
         qp = grid_cycle_qp(n)
@@ -161,27 +174,29 @@ def main(argv: list[str] | None = None) -> int:
         rows = {}
         for name in names:
             try:
-                setup, solve_t, total, runs, sol = bench_backend(qp, name, args.repeats,
+                setup, solve_t, total, cpu, runs, sol = bench_backend(qp, name, args.repeats,
                                                                  args.budget_s)
             except UnsupportedProblem as err:
-                print(f"| {n} | {name} | - | - | - | 0 | refused: {err.feature} | - |")
+                print(f"| {n} | {name} | - | - | - | - | 0 | refused: {err.feature} | - |")
                 continue
             except SolverError as err:
-                print(f"| {n} | {name} | - | - | - | 0 | {type(err).__name__} | - |")
+                print(f"| {n} | {name} | - | - | - | - | 0 | {type(err).__name__} | - |")
                 continue
             error = np.abs(sol.x - ref.x).max() if sol.x is not None else float("nan")
-            rows[name] = (total, sol.status)
+            rows[name] = (total, sol.status, cpu)
             print(f"| {n} | {name} | {setup * 1e3:.1f} | {solve_t * 1e3:.1f} | "
-                  f"{total * 1e3:.1f} | {runs} | {sol.status.name} | {error:.1e} |")
+                  f"{total * 1e3:.1f} | {cpu * 1e3:.1f} | {runs} | {sol.status.name} | "
+                  f"{error:.1e} |")
         summary[n] = (qp, rows)
 
-    print("\n## direct: factorization candidates (median setup, ms)\n")
-    print("| n | qdldl (regularized LDL') | splu (SuperLU, COLAMD) | ratio splu/qdldl |")
-    print("|---:|---:|---:|---:|")
+    print("\n## direct: factorization candidates (median factorize time, ms)\n")
+    print("| n | qdldl wall | qdldl CPU | splu wall | splu CPU | CPU ratio splu/qdldl |")
+    print("|---:|---:|---:|---:|---:|---:|")
     for n, (qp, _) in summary.items():
         f = bench_factorizations(qp, args.repeats)
-        print(f"| {n} | {f['qdldl'] * 1e3:.1f} | {f['splu'] * 1e3:.1f} | "
-              f"{f['splu'] / f['qdldl']:.2f} |")
+        print(f"| {n} | {f['qdldl'][0] * 1e3:.1f} | {f['qdldl'][1] * 1e3:.1f} | "
+              f"{f['splu'][0] * 1e3:.1f} | {f['splu'][1] * 1e3:.1f} | "
+              f"{f['splu'][1] / f['qdldl'][1]:.2f} |")
 
     print("\n## goals\n")
     for n, (qp, rows) in summary.items():
@@ -193,18 +208,20 @@ def main(argv: list[str] | None = None) -> int:
         line = f"- n = {n}: fastest OPTIMAL backend `{fastest}` ({optimal[fastest] * 1e3:.1f} ms)"
         if iterative:
             best_it = min(iterative, key=iterative.get)
-            med, low = bench_resolve(qp, max(args.repeats, 20))
-            line += (f"; re-solve with reused factorization median {med * 1e3:.2f} ms "
-                     f"(min {low * 1e3:.2f}) vs cold `{best_it}` {iterative[best_it] * 1e3:.1f} ms:"
-                     f" {iterative[best_it] / med:.0f}x (by min {iterative[best_it] / low:.0f}x)")
+            wall, cpu = bench_resolve(qp, max(args.repeats, 20))
+            cold_cpu = rows[best_it][2]
+            line += (f"; re-solve with reused factorization {wall * 1e3:.2f} ms wall, "
+                     f"{cpu * 1e3:.2f} ms CPU vs cold `{best_it}` {iterative[best_it] * 1e3:.1f} ms "
+                     f"wall, {cold_cpu * 1e3:.1f} ms CPU: {iterative[best_it] / wall:.0f}x wall, "
+                     f"{cold_cpu / cpu:.0f}x CPU")
         print(line)
     if 2000 in summary:
         qp = summary[2000][0]
-        for name, (nat, wrap, nat_min, wrap_min) in bench_overhead(qp, max(args.repeats, 30)).items():
-            print(f"- n = 2000 wrapper overhead over native `{name}`: median native "
-                  f"{nat * 1e3:.2f} ms vs solvers.solve {wrap * 1e3:.2f} ms "
-                  f"({(wrap / nat - 1) * 100:+.1f}%); min {nat_min * 1e3:.2f} vs "
-                  f"{wrap_min * 1e3:.2f} ms ({(wrap_min / nat_min - 1) * 100:+.1f}%)")
+        for name, (nat, wrap, nat_cpu, wrap_cpu) in bench_overhead(qp, max(args.repeats, 30)).items():
+            print(f"- n = 2000 wrapper overhead over native `{name}`: wall {nat * 1e3:.2f} ms "
+                  f"native vs {wrap * 1e3:.2f} ms solvers.solve ({(wrap / nat - 1) * 100:+.1f}%); "
+                  f"CPU {nat_cpu * 1e3:.2f} vs {wrap_cpu * 1e3:.2f} ms "
+                  f"({(wrap_cpu / nat_cpu - 1) * 100:+.1f}%)")
     print(f"\n# load average {os.getloadavg()[0]:.1f} at end")
     return 0
 
