@@ -216,7 +216,7 @@ class NSSurgery(tc.TopologyClaim):
             margin = min([abs(p - inp.eps_neck) for p in (*p_old, *p_new) if np.isfinite(p)] + [inp.eps_neck],
                          default=inp.eps_neck)
             robust = margin > 2 * max(errs) * (1 + 1e-12)
-            return (True if robust else None), Rigor.VERIFIED_FLOAT
+            return robust, Rigor.VERIFIED_FLOAT  # a bar within the error of eps_neck: not confirmed
 
         parts = [
             ("L_ricci-internal", decide(measured=r.loss_after, bound=r.loss_before, sense="<=",

@@ -177,7 +177,8 @@ class PHProbabilistic(tc.TopologyClaim):
 
         def recheck() -> tuple[bool | None, Rigor]:
             strict_lo = float(beta_dist.ppf(1e-6, hits, n_s - hits + 1)) if hits else 0.0
-            return (True if strict_lo > bound else None), Rigor.EMPIRICAL
+            # the stricter interval not clearing the bound is "not confirmed" (INCONCLUSIVE)
+            return bool(strict_lo > bound), Rigor.EMPIRICAL
 
         decision = decide(measured=p_hat, bound=bound, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
                           assumptions=assumptions, recheck=recheck)

@@ -307,9 +307,7 @@ class PHLossBound(tc.TopologyClaim):
                 # d_B is 1-Lipschitz in the filtration (stability), so the true d_PH >= exact d_B of the
                 # float filtrations minus their enclosure errors.
                 lower = tc.arb_of(exact) - err
-                if lower > rhs_up:
-                    return True, Rigor.VERIFIED_FLOAT
-            return None, Rigor.VERIFIED_FLOAT
+                return bool(lower > rhs_up), Rigor.VERIFIED_FLOAT
 
         def ric_t2() -> list[Any]:
             we = np.ones(len(inp.edges)) if inp.edge_weight is None else inp.edge_weight
