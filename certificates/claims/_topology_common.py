@@ -31,6 +31,7 @@ __all__ = [
     "dense_laplacian",
     "diagram_panel",
     "diagram_plot",
+    "normalized_laplacian",
     "exact_db",
     "exact_sup",
     "expect_input",
@@ -131,6 +132,15 @@ def dense_laplacian(edges: np.ndarray, w: np.ndarray, n: int) -> np.ndarray:
         lap[i, j] -= x
         lap[j, i] -= x
     return lap
+
+
+def normalized_laplacian(edges: np.ndarray, w: np.ndarray, n: int) -> np.ndarray:
+    """``I - D^-1/2 A D^-1/2`` (dense; rows and columns of isolated vertices are 0)."""
+    lap = dense_laplacian(edges, w, n)
+    deg = np.diag(lap).copy()
+    scale = np.where(deg > 0, 1.0 / np.sqrt(np.where(deg > 0, deg, 1.0)), 0.0)
+    out = scale[:, None] * lap * scale[None, :]
+    return (out + out.T) / 2  # exactly symmetric
 
 
 # ---------------------------------------------------------------- ball arithmetic

@@ -293,7 +293,8 @@ class _WeylBase(tc.TopologyClaim):
             if not np.all(np.isfinite(w)) or np.any(w < 0):
                 raise ClaimInputError(f"{name}: expected finite weights >= 0 (0 = absent edge)", field=name)
         n = inp.n_nodes
-        lap, lap_t = tc.dense_laplacian(inp.edges, inp.weight, n), tc.dense_laplacian(inp.edges, inp.weight_new, n)
+        build = tc.dense_laplacian if inp.laplacian == "combinatorial" else tc.normalized_laplacian
+        lap, lap_t = build(inp.edges, inp.weight, n), build(inp.edges, inp.weight_new, n)
         ev, ev_t = np.linalg.eigvalsh(lap), np.linalg.eigvalsh(lap_t)
         d_lam = float(np.abs(ev_t - ev).max(initial=0.0))
         n_l, n_lt = float(np.abs(ev).max(initial=0.0)), float(np.abs(ev_t).max(initial=0.0))
@@ -317,6 +318,8 @@ class _WeylBase(tc.TopologyClaim):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.errors import ExactArithmeticError
 
+            if inp.laplacian != "combinatorial":
+                return None, Rigor.EXACT  # square roots of degrees: the float matrix is not the exact one
             diff = lap_t - lap
             if any(Fraction(a) - Fraction(b) != Fraction(c) for a, b, c in zip(lap_t.ravel().tolist(),
                                                                                   lap.ravel().tolist(),
@@ -399,8 +402,11 @@ class SPWeyl(_WeylBase):
                "absent edge); ||.|| the spectral norm; ||Delta E|| read as the input says: 'laplacian_2' (default) "
                "eps = ||L~ - L||_2, 'relative' eps = ||L~ - L||_2 / max(||L||, ||L~||) (then the claim is exactly "
                "Weyl's inequality), or the inf / 2 norm of the weight change. Checked: max_i |Delta lambda_i| <= "
-               "eps max(||L||, ||L~||). Under an absolute reading the two sides scale differently (weights x c: "
-               "left x c, right x c^2), so it fails on every graph once the weights are small enough.")
+               "eps max(||L||, ||L~||). With the combinatorial Laplacian (default) and an absolute reading the two "
+               "sides scale differently (weights x c: left x c, right x c^2), so it fails on every graph once the "
+               "weights are small enough. With the normalized Laplacian (input laplacian='normalized') ||L|| >= 1 "
+               "whenever there is an edge (trace = number of non-isolated vertices k, lambda_1 = 0, so "
+               "lambda_max >= k/(k-1)), and the claim follows from Weyl's inequality.")
 
 
 @certificates.register

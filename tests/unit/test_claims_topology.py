@@ -266,6 +266,19 @@ def test_weyl_single_edge_crosses_at_half(w, w_new):
     assert cert.verdict is (Verdict.HOLDS if expect_holds else Verdict.REFUTED)
 
 
+def test_weyl_normalized_laplacian_holds_where_combinatorial_fails():
+    # the normalized Laplacian ignores a uniform weight scale and has ||L|| >= 1, so eps * max(||L||, ||L~||)
+    # >= eps = ||L~ - L|| >= max |Delta lambda| (Weyl); the same small weights refute the combinatorial form
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])
+    w = np.array([0.0625, 0.09375, 0.078125, 0.0625])
+    w2 = w.copy()
+    w2[1] = 0.15625
+    assert check("SP.weyl", PerturbationInput(edges, 4, w, w2)).verdict is Verdict.REFUTED
+    cert = check("SP.weyl", PerturbationInput(edges, 4, w, w2, laplacian="normalized"))
+    assert cert.quantity("||L||_2").value >= 1.0
+    assert cert.verdict is Verdict.HOLDS
+
+
 def test_weyl_relative_reading_is_weyl():
     # relative eps: bound = ||L~ - L|| exactly; the single edge attains it (tight -> INCONCLUSIVE)
     cert = check("SP.weyl", PerturbationInput(np.array([[0, 1]]), 2, [0.125], [0.25], norm="relative"))
