@@ -311,6 +311,9 @@ class _WeylBase(tc.TopologyClaim):
             Quantity("eps", eps, "1" if inp.norm == "relative" else self.units, f"reading {inp.norm!r}"),
             Quantity("claimed bound", bound, self.units, "eps max(||L||, ||L~||)"),
             Quantity("max ||Delta w||_inf", float(np.abs(dw).max(initial=0.0)), "weight", ""),
+            Quantity("worst_case max|Delta lambda| / ||L~ - L||_2", 1.0, "1",
+                     "sup over all perturbations (closed form: Weyl, attained by changing one edge of a single-edge "
+                     "graph); the claim therefore needs max(||L||, ||L~||) >= 1 under the laplacian_2 reading"),
         ]
         # LAPACK's symmetric eigensolver is backward stable: each eigenvalue within ~ n u ||L||.
         band = 32 * max(n, 1) * tc.EPS * max(1.0, norm_max, d_lap)

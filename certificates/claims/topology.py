@@ -187,7 +187,9 @@ class PHMultiscale(tc.TopologyClaim):
         quantities = [Quantity(f"d_B at sigma={s:g}", d, self.units, "max over H0, H1") for s, d, _ in rows]
         quantities += [Quantity("sup_sigma d_B", measured, self.units, "the left side"),
                        Quantity("||f - g||_inf", bound, self.units, "unsmoothed"),
-                       Quantity("sup_sigma ||Phi f - Phi g||_inf", lip, self.units, "smoothed")]
+                       Quantity("sup_sigma ||Phi f - Phi g||_inf", lip, self.units, "smoothed"),
+                       Quantity("worst_case_ratio", 1.0, "1", "sup over all pairs and 1-Lipschitz Phi of sup_sigma d_B / "
+                                "||f - g||_inf (closed form: Phi_0 = Id and a constant shift attain it)")]
 
         def recheck() -> tuple[bool | None, Rigor]:
             exact = [tc.exact_db(a, b) for a, b in smoothed]
