@@ -127,13 +127,19 @@ class OnnRun:
 
 def _iterate(program: Any, x0: np.ndarray, n: int) -> np.ndarray:
     """``[x0, T x0, ..., T^n x0]``; an exactly-converged run (step 0) is held at its limit."""
+    its, _ = _iterate_with_rate(program, x0, n)
+    return its
+
+
+def _iterate_with_rate(program: Any, x0: np.ndarray, n: int) -> tuple[np.ndarray, float | None]:
+    """:func:`_iterate` and the exact contraction factor of ``T`` on its feasible set."""
     from onnverify.programs.consensus import consensus_iteration
 
     trace = consensus_iteration(program, x0=x0, max_iter=n, tol=0.0, store_iterates=True)
     its = np.asarray(trace.iterates)
     if its.shape[0] < n + 1:
         its = np.vstack([its, np.repeat(its[-1:], n + 1 - its.shape[0], axis=0)])
-    return its
+    return its, trace.exact_rate
 
 
 def _feasibility_record(label: str, scene: Any, states: np.ndarray, tolerance: float) -> SolveRecord:
@@ -149,7 +155,7 @@ def _feasibility_record(label: str, scene: Any, states: np.ndarray, tolerance: f
 
 def run_onn(sequence: Any, *, steps: int, x0: Any = None, tolerance: float) -> OnnRun:
     """The layer's run along ``sequence`` with ``steps`` iterations per interval (module docstring)."""
-    from onnverify.programs.consensus import _exact_rate, build_consensus
+    from onnverify.programs.consensus import build_consensus
 
     scenes = sequence.scenes
     durations = np.asarray(sequence.durations_s, dtype=float)
@@ -160,7 +166,7 @@ def run_onn(sequence: Any, *, steps: int, x0: Any = None, tolerance: float) -> O
     start = x
     for k in range(len(scenes) - 1):
         program = build_consensus(scenes[k])
-        eta = 1.0 / (program.L + program.norm_L1.value)
+        rates.append(_iterate_with_rate(program, start, 1)[1])
         if k == 0:
             its = _iterate(program, start, steps)
         else:
@@ -170,7 +176,6 @@ def run_onn(sequence: Any, *, steps: int, x0: Any = None, tolerance: float) -> O
         records.append(_feasibility_record(f"ONN run on scene {k}", scenes[k], its[0 if k else 1:], tolerance))
         iterates.append(its)
         dts.append(float(durations[k]) / steps)
-        rates.append(_exact_rate(program, eta))
         minus.append(its[-1].copy())
         start = sequence.transitions[k].apply(its[-1])
         carried.append(start.copy())

@@ -324,14 +324,16 @@ class Tracking(_TrackingBase):
             for k, tr in enumerate(seq.transitions):
                 lhs += dc.arb_diff_norm(run.x_plus[k].tolist(), dc.arb_apply(tr, run.x_minus[k]))
             M_b = flint.arb(0)
-            for its, dt in zip(run.iterates, run.dt_s):
+            for k, its in enumerate(run.iterates):
+                dt = (flint.arb(float(seq.times_s[k + 1])) - flint.arb(float(seq.times_s[k]))) / run.steps
                 for j in range(its.shape[0] - 1):
-                    r = dc.arb_diff_norm(its[j + 1].tolist(), its[j].tolist()) / flint.arb(dt)
-                    M_b = M_b.max(r) if hasattr(M_b, "max") else (r if r > M_b else M_b)
+                    M_b = M_b.max(dc.arb_diff_norm(its[j + 1].tolist(), its[j].tolist()) / dt)
             T_b = flint.arb(float(seq.times_s[-1])) - flint.arb(float(seq.times_s[0]))
             L_b = flint.arb(L_phi)
             if mu_used is None:
                 rhs = L_b * M_b * T_b
+            elif math.isinf(mu_used):
+                rhs = flint.arb(0)
             else:
                 mu_b = flint.arb(mu_used)
                 rhs = L_b * M_b * (1 - (-mu_b * T_b).exp()) / mu_b
@@ -645,13 +647,15 @@ class Context(Claim):
 
 
 def _aligned_c(a: Any, b: Any) -> np.ndarray:
-    """C_b with its columns aligned to a's edges (the alignment of context_distance: a column
-    permutation and sign flips, both exact)."""
-    from onnverify.topology._internal.graph_input import resolve_graph
-    from onnverify.topology.context import _align
-
-    perm, sign = _align(resolve_graph(a).edges, resolve_graph(b).edges)
-    return onn.dense(b.C)[:, perm] * sign[None, :]
+    """C_b with its columns put in a's edge order and negated where an edge is reversed (the
+    alignment eq:contextual_distance needs; a permutation and sign flips, both exact)."""
+    where = {frozenset(e): (j, int(e[0])) for j, e in enumerate(np.asarray(b.edges).tolist())}
+    Cb = onn.dense(b.C).reshape(-1, b.n_edges)
+    out = np.empty((Cb.shape[0], a.n_edges))
+    for k, (u, v) in enumerate(np.asarray(a.edges).tolist()):
+        j, src = where[frozenset((u, v))]
+        out[:, k] = Cb[:, j] if src == u else -Cb[:, j]
+    return out
 
 
 def _gaussian_quantile(eps: float) -> float:
@@ -708,7 +712,7 @@ class Rate(Claim):
         return consensus_inputs().map(lambda c: RateInput(c.scene, eta=c.eta, iterations=60))
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
-        from onnverify.programs.consensus import _exact_rate, build_consensus, consensus_iteration
+        from onnverify.programs.consensus import build_consensus, consensus_iteration
         from onnverify.topology.bottleneck import ph_distance
         from onnverify.topology.filtration import from_values
         from onnverify.topology.persistence import diagrams
@@ -721,7 +725,8 @@ class Rate(Claim):
         program = build_consensus(scene)
         eta = input.eta if input.eta is not None else 1.0 / (program.L + program.norm_L1.value)
         eta_ok = 0 < eta < program.eta_max
-        rho = _exact_rate(program, eta) if eta_ok else None
+        rho = consensus_iteration(program, eta=eta, max_iter=1, tol=0.0, store_iterates=False).exact_rate \
+            if eta_ok else None
         assumptions = [
             Assumption("eta_in_range", "eta in (0, 2/(L + ||L1||))", eta_ok,
                        f"eta = {eta:.6g}, 2/(L + ||L1||) = {program.eta_max:.6g}"),
