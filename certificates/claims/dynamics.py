@@ -684,6 +684,7 @@ class Rate(Claim):
                "exponent and the fitted geometric rate are reported, not judged.")
     input_kind = "consensus_run"
     units = "1 (c in d_PH(k) <= c k^-1/2)"
+    _linear = False  # PH.rate.corrected checks the linear rate on the same run
     assumption_statements = ("C not empty, E strongly convex (rho < 1)", "eta in (0, 2/(L + ||L1||))")
 
     def canonical_input(self) -> RateInput:
@@ -802,9 +803,49 @@ class Rate(Claim):
             holds = compare(lhs, rhs, "<=")
             return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
 
+        if self._linear:
+            # the corrected (linear) rate: d_PH(k) <= ||x_1 - x*|| rho^{k-1}, on the iterates above rounding
+            use = np.flatnonzero(fit_mask) if rho > 0 else np.flatnonzero(ks == 1)
+            use = use if use.size else np.array([0])
+            ratios = d[use] / rho ** (ks[use] - 1.0) if rho > 0 else d[use]
+            worst = int(use[int(np.argmax(ratios))])
+            measured, bound = float(ratios.max()), e1
+            quantities.append(Quantity("x1_error", e1, "1", "||x_1 - x*||_2"))
+            band = band_for(tolerance, e1)
+
+            def recheck() -> tuple[bool | None, Rigor]:
+                import flint
+
+                from certificates.exact import ball, compare
+                from onnverify.topology.bottleneck import bottleneck_exact
+
+                k = int(ks[worst])
+                Dk = diagrams(from_values(edges, its[k], n, convention="min_incident"))
+                dk = ball(0)
+                for a, b in zip(Dk, D_star):
+                    dk = dk.max(ball(bottleneck_exact(a, b)))
+                rhs = dc.arb_diff_norm(its[1].tolist(), x_star.tolist()) * flint.arb(rho) ** (k - 1)
+                holds = compare(dk, rhs, "<=")
+                return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
+
+            decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                              assumptions=assumptions, solutions=[record], recheck=recheck)
+            return Evidence(decision, bound, measured, tuple(quantities), tuple(assumptions), (record,), artifacts)
         decision = decide(measured=measured, bound=c_rate, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=[record], recheck=recheck)
         return Evidence(decision, c_rate, measured, tuple(quantities), tuple(assumptions), (record,), artifacts)
+
+
+@certificates.register
+class RateCorrected(Rate):
+    id = "PH.rate.corrected"
+    source = "cor:convergence_rate (corrected: linear), thm:fejer_monotonicity"
+    statement = ("Corrected PH.rate: under the projection-consensus iteration d_PH(G_C(k), G_C*) <= ||x_1 - x*|| "
+                 "rho^{k-1} for k >= 1, rho the exact contraction factor of T on C: linear, not O(k^{-1/2}).")
+    reading = ("measured = max over the iterates above rounding of d_PH(k) / rho^{k-1} (G_C(k) as in PH.rate), "
+               "bound = ||x_1 - x*||_2 (x_1 is feasible, so x_k - x* stays in ker C where T contracts by rho, and "
+               "bottleneck stability gives d_PH <= ||.||_inf <= ||.||_2). Equality when one edge carries the "
+               "whole error (INCONCLUSIVE there).")
 
 
 def _fits(k: np.ndarray, d: np.ndarray) -> dict[str, float | None]:

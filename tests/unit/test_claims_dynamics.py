@@ -17,7 +17,7 @@ from certificates.errors import ClaimInputError
 from onnverify import Scene, SceneSequence
 from onnverify.topology import context_distance
 
-IDS = ["T3.tracking", "T7.adaptation", "T7.context", "PH.rate"]
+IDS = ["T3.tracking", "T7.adaptation", "T7.context", "PH.rate", "PH.rate.corrected"]
 
 IDS3 = ("a", "b", "c")
 TRIANGLE = [("a", "b"), ("b", "c"), ("c", "a")]
@@ -324,4 +324,25 @@ def test_rate_recheck_confirms_a_violation_in_ball_arithmetic(monkeypatch):
     monkeypatch.setattr(dc, "fixed_point", shifted)
     cert = certificates.check("PH.rate", RateInput(one_edge(), eta=0.25, iterations=60))
     assert cert.measured > cert.bound
+    assert cert.verdict is Verdict.REFUTED and cert.rigor is Rigor.VERIFIED_FLOAT
+
+
+def test_corrected_rate_is_linear_and_attained_on_one_edge():
+    # d_PH(k) = (1/4)^(k-1) |x_1 - x*| exactly: measured ratio == ||x_1 - x*|| = 1/6
+    cert = certificates.check("PH.rate.corrected", RateInput(one_edge(), eta=0.25, iterations=30))
+    assert cert.bound == pytest.approx(1 / 6, rel=1e-12) and cert.measured == pytest.approx(1 / 6, rel=1e-9)
+    assert cert.verdict is Verdict.INCONCLUSIVE
+    cycle = certificates.check("PH.rate.corrected", certificates.claim("PH.rate").canonical_input())
+    assert cycle.verdict is Verdict.HOLDS
+
+
+def test_corrected_rate_recheck_confirms_a_violation(monkeypatch):
+    real = dc.fixed_point
+
+    def shifted(program, *, tolerance):
+        x, record = real(program, tolerance=tolerance)
+        return x + 0.05, record
+
+    monkeypatch.setattr(dc, "fixed_point", shifted)
+    cert = certificates.check("PH.rate.corrected", RateInput(one_edge(), eta=0.25, iterations=20))
     assert cert.verdict is Verdict.REFUTED and cert.rigor is Rigor.VERIFIED_FLOAT
