@@ -4,14 +4,16 @@
 
 Reports, for each workload, the median wall time of a serial run (``max_workers=1``, the
 reference measured in the same run), of a process pool with ``--workers`` processes, and
-their ratio; then the wall time of the CLI commands a user types (imports included), against
-the goals of issue 5 (certify <= 30 s, audit <= 5 min on 2 cores).
+their ratio; then the wall and CPU time of the CLI commands a user types (imports and report
+included), against the goals of issue 5 (certify <= 30 s, audit <= 5 min on 2 cores), and the
+load average, since a shared machine inflates wall times.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -35,15 +37,23 @@ def _median_s(fn, repeat: int) -> tuple[float, object]:
     return statistics.median(times), result
 
 
-def _cli_s(*args: str) -> float:
+def _cli_s(*args: str) -> tuple[float, float]:
+    """Wall time and CPU time (user + sys of the command and its worker processes) in seconds.
+
+    On a shared machine the wall time grows with the load; the CPU time hardly does, and it
+    bounds the wall time the command needs on one free core.
+    """
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "onnverify", *args, "--no-progress"], cwd=ROOT, env=env,
                           capture_output=True, text=True, check=False)
     elapsed = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
         raise SystemExit(f"onnverify {' '.join(args)} failed ({done.returncode}):\n{done.stderr[-3000:]}")
-    return elapsed
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return elapsed, cpu
 
 
 def main() -> None:
@@ -72,10 +82,14 @@ def main() -> None:
         certify_args = ["certify", str(SCENE), "--report", out, "--workers", str(args.workers)]
         if design:
             certify_args += ["--design", str(design)]
-        cli_certify_s = _cli_s(*certify_args)
-        cli_audit_s = _cli_s("audit", "--report", out, "--workers", str(args.workers))
-    print(f"CLI `onnverify certify` (imports + report): {cli_certify_s:6.2f} s  (goal <= 30 s; {cli_certify_s / 30:.2f} of it)")
-    print(f"CLI `onnverify audit`   (imports + report): {cli_audit_s:6.2f} s  (goal <= 300 s; {cli_audit_s / 300:.2f} of it)")
+        certify_wall, certify_cpu = _cli_s(*certify_args)
+        audit_wall, audit_cpu = _cli_s("audit", "--report", out, "--workers", str(args.workers))
+    load = os.getloadavg()[0]
+    print(f"CLI `onnverify certify` (imports + report): wall {certify_wall:6.2f} s, CPU {certify_cpu:6.2f} s "
+          f"(goal <= 30 s wall on 2 cores)")
+    print(f"CLI `onnverify audit`   (imports + report): wall {audit_wall:6.2f} s, CPU {audit_cpu:6.2f} s "
+          f"(goal <= 300 s wall on 2 cores)")
+    print(f"load average while measuring: {load:.1f} on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":
