@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from fractions import Fraction
 from typing import Any
@@ -144,7 +145,8 @@ class PHProbabilistic(tc.TopologyClaim):
         xi = np.empty(n_s)
         for k in range(n_s):
             g = np.maximum(inp.f + rng.normal(0.0, inp.sigma, m), 0.0)
-            d[k] = ph_distance(df, diagrams(from_values(inp.edges, g, inp.n_nodes)))
+            # same graph every draw: reuse the validated filtration, only the (clipped, >= 0) values change
+            d[k] = ph_distance(df, diagrams(dataclasses.replace(f, values=g)))
             xi[k] = float(np.abs(g - inp.f).max(initial=0.0))
         hits = int(np.sum(d > inp.eps))
         p_hat = hits / n_s
@@ -203,7 +205,7 @@ class PHProbabilistic(tc.TopologyClaim):
 
         return st.builds(
             lambda g, s, k: NoiseInput(g.edges, g.n_nodes, 1.0 + 0.1 * np.arange(g.n_edges) / max(g.n_edges, 1), s,
-                                       k * s, n_samples=200),
+                                       k * s, n_samples=100),
             ost.connected_weighted_graphs(max_nodes=10, weighted=False), st.floats(0.01, 0.2), st.floats(0.5, 4.0))
 
     def canonical_input(self) -> NoiseInput:

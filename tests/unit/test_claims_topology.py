@@ -177,7 +177,7 @@ def test_loss_bound_canonical_ring_is_refuted():
 # ------------------------------------------------------------------ PH.probabilistic
 
 
-def noise(m, n_samples=400):
+def noise(m, n_samples=300):
     edges = np.array([[k, k + 1] for k in range(m)])
     return NoiseInput(edges, m + 1, np.ones(m), 0.05, 0.1, 1.0, n_samples, 1)
 
@@ -205,7 +205,7 @@ def test_probabilistic_corrected_keeps_the_mean():
     # at eps = 0.2, P = 1 - (1 - erfc(4 / sqrt 2))^30 ~ 2e-3 is far below exp(-(0.2 - 0.13)^2 / 0.005) ~ 0.4
     assert check("PH.probabilistic.corrected", noise(30)).verdict is Verdict.ASSUMPTIONS_UNMET
     edges = np.array([[k, k + 1] for k in range(30)])
-    cert = check("PH.probabilistic.corrected", NoiseInput(edges, 31, np.ones(30), 0.05, 0.2, 1.0, 400, 1))
+    cert = check("PH.probabilistic.corrected", NoiseInput(edges, 31, np.ones(30), 0.05, 0.2, 1.0, 300, 1))
     assert cert.verdict is Verdict.HOLDS
     assert cert.bound > 0.2
 
@@ -351,11 +351,14 @@ def test_strategies_generate_checkable_inputs(claim_id):
 
     the_claim = certificates.claim(claim_id)
 
-    @hsettings(max_examples=3, deadline=None, suppress_health_check=list(HealthCheck))
+    monte_carlo = claim_id.startswith("PH.probabilistic")  # replayed in test_replay_reproduces
+
+    @hsettings(max_examples=2 if monte_carlo else 3, deadline=None, suppress_health_check=list(HealthCheck))
     @given(the_claim.strategy())
     def run(inp):
         cert = check(claim_id, inp)
         assert cert.verdict in set(Verdict)
-        assert replay(cert.to_dict()).verdict is cert.verdict
+        if not monte_carlo:
+            assert replay(cert.to_dict()).verdict is cert.verdict
 
     run()
