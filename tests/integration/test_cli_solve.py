@@ -86,3 +86,14 @@ def test_example_scripts_run(script, capsys):
     runpy.run_path(str(ROOT / "examples" / script), run_name="__main__")
     out = capsys.readouterr().out
     assert "accurate" in out or "converged: True" in out
+
+
+@pytest.mark.parametrize("folder", ["scenes", "designs"])
+def test_bundled_copies_match_the_examples(folder):
+    source = ROOT / "examples" / folder
+    bundled = ROOT / "onnverify" / "data" / folder
+    for path in sorted(source.glob("*.json")):
+        copy = bundled / path.name
+        assert copy.exists() and copy.read_text() == path.read_text(), (
+            f"onnverify/data/{folder}/{path.name} is stale: copy examples/{folder}/*.json into "
+            f"onnverify/data/{folder}/ (onnverify example serves the bundled copies)")
