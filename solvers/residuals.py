@@ -34,7 +34,8 @@ __all__ = ["Residuals", "compute_residuals"]
 
 
 def _inf(v: np.ndarray) -> float:
-    return float(np.max(np.abs(v), initial=0.0))
+    # .max() propagates NaN, which then fails every tolerance
+    return float(np.abs(v).max()) if v.size else 0.0
 
 
 def _max(*values: float) -> float:
@@ -116,58 +117,63 @@ def compute_residuals(
     z_box = np.zeros(qp.n) if z_box is None else np.asarray(z_box, dtype=float).reshape(-1)
     with np.errstate(invalid="ignore", over="ignore"):
         Px = qp.P @ x
-        Ax = qp.A @ x
-        Gx = qp.G @ x
-        # A' and G' built once per QP (a fresh transpose costs as much as the product)
-        ATy = derived(qp, "A_T", lambda: qp.A.T.tocsr()) @ y
-        GTz = derived(qp, "G_T", lambda: qp.G.T.tocsr()) @ z
+        s = Px + qp.q + z_box
+        stat_terms = [_inf(Px), _inf(qp.q), _inf(z_box)]
+        primal = [0.0]
+        primal_terms = [_inf(x)]
+        sign = [0.0]
+        comp = [0.0]
+        gap_terms = [dot(x, Px), dot(qp.q, x)]
 
-        # primal feasibility
-        h_fin = np.isfinite(qp.h)
-        lb_fin = np.isfinite(qp.lb)
-        ub_fin = np.isfinite(qp.ub)
-        r_eq = Ax - qp.b
-        r_in = np.maximum(Gx - qp.h, 0.0)
-        r_box = np.maximum(qp.lb - x, 0.0) + np.maximum(x - qp.ub, 0.0)
-        primal_abs = _max(_inf(r_eq), _inf(r_in), _inf(r_box))
-        primal_scale = _max(
-            _inf(Ax), _inf(qp.b), _inf(Gx[h_fin]), _inf(qp.h[h_fin]), _inf(x),
-        )
+        if qp.n_eq:
+            Ax = qp.A @ x
+            # A' built once per QP (a fresh transpose costs as much as the product)
+            ATy = derived(qp, "A_T", lambda: qp.A.T.tocsr()) @ y
+            s += ATy
+            stat_terms.append(_inf(ATy))
+            primal.append(_inf(Ax - qp.b))
+            primal_terms += [_inf(Ax), _inf(qp.b)]
+            gap_terms.append(dot(qp.b, y))
 
-        # stationarity
-        s = Px + qp.q + ATy + GTz + z_box
-        stat_abs = _inf(s)
-        stat_scale = _max(_inf(Px), _inf(qp.q), _inf(ATy), _inf(GTz), _inf(z_box))
+        if qp.n_ineq:
+            Gx = qp.G @ x
+            GTz = derived(qp, "G_T", lambda: qp.G.T.tocsr()) @ z
+            s += GTz
+            stat_terms.append(_inf(GTz))
+            h_fin = np.isfinite(qp.h)
+            primal.append(_inf(np.maximum(Gx - qp.h, 0.0)))
+            primal_terms += [_inf(Gx[h_fin]), _inf(qp.h[h_fin])]
+            # a multiplier on a row with h = +inf (inactive by definition) must be zero
+            sign += [_inf(np.minimum(z, 0.0)), _inf(z[~h_fin])]
+            # only the sign-feasible part of z: the rest is a dual-sign violation, already
+            # counted, and would give inf * 0 here
+            comp.append(_inf(np.maximum(z[h_fin], 0.0) * (qp.h[h_fin] - Gx[h_fin])))
+            gap_terms.append(dot(qp.h[h_fin], z[h_fin]))
 
-        # dual sign
         z_u = np.maximum(z_box, 0.0)
         z_l = np.maximum(-z_box, 0.0)
-        sign_abs = _max(
-            _inf(np.minimum(z, 0.0)),
-            _inf(z[~h_fin]),
-            _inf(z_u[~ub_fin]),
-            _inf(z_l[~lb_fin]),
-        )
+        if qp.has_bounds:
+            lb_fin = np.isfinite(qp.lb)
+            ub_fin = np.isfinite(qp.ub)
+            primal.append(_inf(np.maximum(qp.lb - x, 0.0) + np.maximum(x - qp.ub, 0.0)))
+            sign += [_inf(z_u[~ub_fin]), _inf(z_l[~lb_fin])]
+            comp += [_inf(z_u[ub_fin] * (qp.ub[ub_fin] - x[ub_fin])),
+                     _inf(z_l[lb_fin] * (x[lb_fin] - qp.lb[lb_fin]))]
+            gap_terms += [dot(qp.ub[ub_fin], z_u[ub_fin]), -dot(qp.lb[lb_fin], z_l[lb_fin])]
+        else:
+            sign.append(_inf(z_box))  # no bound at all: every bound multiplier must be zero
+
+        primal_abs = _max(*primal)
+        primal_scale = _max(*primal_terms)
+        stat_abs = _inf(s)
+        stat_scale = _max(*stat_terms)
+        sign_abs = _max(*sign)
         sign_scale = _max(_inf(z), _inf(z_box))
-
-        # complementarity (only the sign-feasible parts of the multipliers; the rest is a
-        # dual-sign violation, already counted, and would give inf * 0 here)
-        zp = np.maximum(z, 0.0)
-        comp_abs = _max(
-            _inf(zp[h_fin] * (qp.h[h_fin] - Gx[h_fin])),
-            _inf(z_u[ub_fin] * (qp.ub[ub_fin] - x[ub_fin])),
-            _inf(z_l[lb_fin] * (x[lb_fin] - qp.lb[lb_fin])),
-        )
-
-        # duality gap: cost minus the Lagrangian dual value at (x, y, z, z_box)
-        xPx = dot(x, Px)
-        qx = dot(qp.q, x)
-        by = dot(qp.b, y)
-        hz = dot(qp.h[h_fin], z[h_fin])
-        uz = dot(qp.ub[ub_fin], z_u[ub_fin])
-        lz = dot(qp.lb[lb_fin], z_l[lb_fin])
-        gap_abs = abs(xPx + qx + by + hz + uz - lz)
-        gap_scale = _max(abs(xPx), abs(qx), abs(by), abs(hz), abs(uz), abs(lz))
+        comp_abs = _max(*comp)
+        # duality gap: cost minus the Lagrangian dual value at (x, y, z, z_box), i.e.
+        # x'Px + q'x + b'y + h'z + ub'z_u - lb'z_l
+        gap_abs = abs(sum(gap_terms))
+        gap_scale = _max(*(abs(t) for t in gap_terms))
         comp_scale = gap_scale
 
     def rel(value: float, scale: float) -> float:

@@ -36,7 +36,7 @@ def _check_dual_sign(sol, tol):
 
 
 @pytest.mark.parametrize("name", _marked(ITERATIVE))
-@settings(max_examples=15)
+@settings(deadline=None)
 @given(case=feasible_mixed_qps(max_n=6, with_solution=True))
 def test_backend_finds_designed_minimizer(name, case):
     qp, x_star = case
@@ -57,7 +57,7 @@ def test_backend_finds_designed_minimizer(name, case):
 
 
 @pytest.mark.parametrize("name", _marked(ITERATIVE))
-@settings(max_examples=15)
+@settings(deadline=None)
 @given(qp=equality_constrained_qps(max_n=6, max_cond=1e2))
 def test_backend_agrees_with_direct(name, qp):
     ref = solve(qp, "direct", tolerance="high")
@@ -73,7 +73,7 @@ def test_backend_agrees_with_direct(name, qp):
 
 
 @pytest.mark.backend("direct")
-@settings(max_examples=25)
+@settings(deadline=None)
 @given(qp=equality_constrained_qps(max_n=8))
 def test_direct_refactorized_solution_is_the_cold_one(qp):
     """``factorize(qp).solve(q=..., b=...)`` equals a fresh solve of the modified problem."""
@@ -89,7 +89,7 @@ def test_direct_refactorized_solution_is_the_cold_one(qp):
     assert np.array_equal(qp.q, fac.qp.q)  # the factorized problem is untouched
 
 
-@settings(max_examples=40)
+@settings(deadline=None)
 @given(case=feasible_mixed_qps(max_n=6, with_solution=True))
 def test_residuals_vanish_at_designed_kkt_point_and_detect_flipped_sign(case):
     """At the designed KKT point every residual is ~0; flipping an active multiplier's sign
