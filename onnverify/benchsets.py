@@ -387,13 +387,25 @@ def _hierarchy_problem(scene, built, name: str, reference: bool):
                         reference_x=ref, runners=runners, source=built, judge=hierarchy_judge)
 
 
-def scene_problems(scene, spec: BenchSpec, *, label: str | None = None) -> list:
-    """The :class:`solvers.compare.BenchProblem` of each program of ``spec`` on ``scene``."""
+def scene_problems(scene, spec: BenchSpec, *, label: str | None = None,
+                   skipped: list[tuple[str, str]] | None = None) -> list:
+    """The :class:`solvers.compare.BenchProblem` of each program of ``spec`` on ``scene``.
+
+    A program over its size budget (``OverBudgetError``: the dense hierarchy beyond 3000
+    unknowns) raises, or, when ``skipped`` is a list, is appended to it as ``(name, reason)``.
+    """
+    from onnverify.errors import OverBudgetError
     from solvers.compare import BenchProblem
 
     out = []
     for program in spec.programs:
-        built = _build_program(scene, program, spec.penalty_rho_factor)
+        try:
+            built = _build_program(scene, program, spec.penalty_rho_factor)
+        except OverBudgetError as err:
+            if skipped is None:
+                raise
+            skipped.append((f"{program}/{label or scene.name}", str(err)))
+            continue
         if program == "hierarchy":
             out.append(_hierarchy_problem(scene, built, f"{program}/{label or scene.name}",
                                           spec.reference))
@@ -432,8 +444,10 @@ def _generated(spec: BenchSpec) -> Iterable[tuple[Any, str]]:
             yield scene, f"{kind}-{size}"
 
 
-def build_benchset(spec: BenchSpec) -> list:
+def build_benchset(spec: BenchSpec, *, skipped: list[tuple[str, str]] | None = None) -> list:
     """Every :class:`solvers.compare.BenchProblem` of ``spec``: generated scenes, then files.
+
+    ``skipped``: see :func:`scene_problems` (programs over their size budget).
 
     Raises:
         SceneFileError: a scene file that fails validation (its path and the JSON field).
@@ -442,8 +456,8 @@ def build_benchset(spec: BenchSpec) -> list:
 
     problems = []
     for scene, label in _generated(spec):
-        problems.extend(scene_problems(scene, spec, label=label))
+        problems.extend(scene_problems(scene, spec, label=label, skipped=skipped))
     for path in spec.scenes:
         scene = Scene.from_file(path)
-        problems.extend(scene_problems(scene, spec, label=Path(path).stem))
+        problems.extend(scene_problems(scene, spec, label=Path(path).stem, skipped=skipped))
     return problems

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import sys
 
 
 def _split(values: list[str] | None) -> list[str] | None:
@@ -120,7 +121,15 @@ def run(args: argparse.Namespace) -> int:
         scenes=tuple(args.scenes),
         seed=args.seed,
     )
-    problems = build_benchset(spec)
+    skipped: list[tuple[str, str]] = []
+    problems = build_benchset(spec, skipped=skipped)
+    for name, reason in skipped:
+        print(f"onnverify bench: skipped {name}: {reason}", file=sys.stderr)
+    if not problems:
+        from onnverify.errors import InvalidValueError
+
+        raise InvalidValueError("bench: every problem was skipped (see above); pick smaller "
+                                "--sizes or other --programs", field="programs")
     comparison = compare(
         problems,
         backends=_split(args.backends),
@@ -132,7 +141,8 @@ def run(args: argparse.Namespace) -> int:
         progress="bench",
         connect_timeout_s=args.connect_timeout_s,
     )
-    paths = write_report(comparison, args.report, command=_command(args, spec, tiers))
+    paths = write_report(comparison, args.report, command=_command(args, spec, tiers),
+                         skipped=skipped)
     print(comparison.to_markdown())
     for kind, path in paths.items():
         print(f"{kind}: {path}")

@@ -107,7 +107,8 @@ def _fmt(value: float, spec: str) -> str:
     return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, spec)
 
 
-def render_markdown(comparison: Comparison, *, command: str) -> str:
+def render_markdown(comparison: Comparison, *, command: str,
+                    skipped: list[tuple[str, str]] = ()) -> str:
     """summary.md: the command, the machine, the overall table, per-size and speedup tables."""
     lines = [
         "# onnverify bench", "",
@@ -139,6 +140,9 @@ def render_markdown(comparison: Comparison, *, command: str) -> str:
                 f"{_fmt(row['structured_s'], '.3g')} | {row['best_other']} | "
                 f"{_fmt(row['best_other_s'], '.3g')} | {_fmt(row['speedup'], '.1f')} |"
             )
+    if skipped:
+        lines += ["", "## Skipped problems", ""]
+        lines += [f"- {name}: {reason}" for name, reason in skipped]
     failures = [r for r in comparison.runs if not r.success]
     if failures:
         lines += ["", "## Failed runs", "", "| problem | backend | tolerance | status | native | message |",
@@ -312,7 +316,8 @@ def render_html(comparison: Comparison, *, command: str) -> str:
     )
 
 
-def write_report(comparison: Comparison, directory: str | Path, *, command: str) -> dict[str, Path]:
+def write_report(comparison: Comparison, directory: str | Path, *, command: str,
+                 skipped: list[tuple[str, str]] = ()) -> dict[str, Path]:
     """Write results.csv, summary.md and bench.html into ``directory`` (created if needed)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -321,6 +326,6 @@ def write_report(comparison: Comparison, directory: str | Path, *, command: str)
         "markdown": directory / "summary.md",
         "html": directory / "bench.html",
     }
-    paths["markdown"].write_text(render_markdown(comparison, command=command))
+    paths["markdown"].write_text(render_markdown(comparison, command=command, skipped=skipped))
     paths["html"].write_text(render_html(comparison, command=command))
     return paths
