@@ -56,7 +56,8 @@ def _check_edges(edges: np.ndarray, n_nodes: int) -> np.ndarray:
 
 
 def incidence(edges: np.ndarray, n_nodes: int) -> sp.csr_array:
-    """Return the oriented incidence ``B1`` (``m x n``, def:graph_cochain), sparse CSR.
+    """Return the oriented incidence ``B1`` (``m x n``, def:graph_cochain), sparse CSR, of the
+    ``(m, 2)`` node-index array ``edges`` on ``n_nodes`` nodes.
 
     Row ``e = (s, t)`` holds ``-1`` at column ``s`` and ``+1`` at column ``t``.
     """
@@ -97,7 +98,8 @@ def node_laplacian(B1: sp.sparray, weights: np.ndarray | None = None) -> sp.csc_
 
 
 def components(edges: np.ndarray, n_nodes: int) -> np.ndarray:
-    """Return the connected-component label of every node (labels ``0..k-1``)."""
+    """Return the connected-component label of every node (labels ``0..k-1``) of the graph
+    with ``n_nodes`` nodes and the ``(m, 2)`` node-index array ``edges``."""
     edges = _check_edges(edges, n_nodes)
     adj = sp.coo_array(
         (np.ones(edges.shape[0]), (edges[:, 0], edges[:, 1])), shape=(n_nodes, n_nodes)
@@ -107,7 +109,8 @@ def components(edges: np.ndarray, n_nodes: int) -> np.ndarray:
 
 
 def cycle_space_dim(n_edges: int, n_nodes: int, n_components: int) -> int:
-    """Return ``dim ker B1^T = m - n + c`` (the number of fundamental cycles)."""
+    """Return ``dim ker B1^T = m - n + c`` (the number of fundamental cycles) for ``n_edges``
+    edges, ``n_nodes`` nodes and ``n_components`` connected components."""
     return n_edges - n_nodes + n_components
 
 
@@ -115,7 +118,7 @@ def cycle_space_dim(n_edges: int, n_nodes: int, n_components: int) -> int:
 class SpanningForest:
     """A BFS spanning forest: ``parent[v]`` (``-1`` at roots), ``parent_edge[v]`` (edge index
     joining ``v`` to its parent, ``-1`` at roots), ``depth[v]``, ``roots``, and the boolean mask
-    ``is_tree_edge`` over edges."""
+    ``is_tree_edge`` over edges; ``labels`` the component label of every node."""
 
     parent: np.ndarray
     parent_edge: np.ndarray
@@ -150,7 +153,8 @@ def _edge_lookup(edges: np.ndarray, n_nodes: int):
 
 
 def spanning_forest(edges: np.ndarray, n_nodes: int) -> SpanningForest:
-    """Return a BFS spanning forest, rooted at the smallest node index of each component.
+    """Return a BFS spanning forest of the graph (``n_nodes`` nodes, ``(m, 2)`` ``edges``),
+    rooted at the smallest node index of each component.
 
     BFS keeps the tree shallow, which keeps fundamental cycles short (fewer nonzeros in ``C``)
     and holonomy products along tree paths well conditioned.
@@ -197,7 +201,8 @@ def fundamental_cycles(
     edges: np.ndarray, n_nodes: int, forest: SpanningForest | None = None
 ) -> tuple[sp.csr_array, np.ndarray]:
     """Return ``(C, nontree)``: the fundamental-cycle matrix (``q x m``, def:contextual_topology)
-    of a BFS spanning forest and the non-tree edge of each row.
+    of a BFS spanning forest (``forest``, computed when ``None``) of the graph with ``n_nodes``
+    nodes and ``(m, 2)`` ``edges``, and the non-tree edge of each row.
 
     Row ``l`` is the signed indicator of the cycle closed by non-tree edge ``nontree[l]``; the
     walk to the lowest common ancestor is vectorized over all cycles at once.
@@ -242,8 +247,8 @@ def fundamental_cycles(
 
 @dataclass(frozen=True, eq=False)
 class HodgeSplit:
-    """``x = gradient + harmonic`` with ``gradient = B1 phi`` in ``Im(B1)`` and ``harmonic`` in
-    ``ker B1^T`` (def:edge_laplacian); ``potential`` is ``phi`` (zero at each forest root)."""
+    """``signal = gradient + harmonic`` with ``gradient = B1 phi`` in ``Im(B1)`` and ``harmonic``
+    in ``ker B1^T`` (def:edge_laplacian); ``potential`` is ``phi`` (zero at each forest root)."""
 
     signal: np.ndarray
     gradient: np.ndarray
@@ -269,7 +274,8 @@ def hodge_split(x: np.ndarray, B1: sp.sparray, *, roots: np.ndarray | None = Non
     """Split an edge signal into its ``Im(B1)`` part and its harmonic part (def:edge_laplacian).
 
     Solves the grounded Laplacian system ``B1^T B1 phi = B1^T x``; ``gradient = B1 phi`` is the
-    orthogonal projection of ``x`` onto ``Im(B1)``.
+    orthogonal projection of ``x`` onto ``Im(B1)``. ``roots``: one grounded node per component
+    (found from ``B1`` when ``None``).
     """
     x = np.asarray(x, dtype=float)
     m, n = B1.shape
@@ -288,8 +294,9 @@ def hodge_split(x: np.ndarray, B1: sp.sparray, *, roots: np.ndarray | None = Non
 
 @dataclass(frozen=True, eq=False)
 class NormEstimate:
-    """``value`` of ``||L1||_2``; ``exact`` says whether a dense eigensolver computed it
-    (correct to rounding) or Lanczos (``eigsh``, relative tolerance ``tolerance``)."""
+    """``value`` of ``||L1||_2``; ``method`` (``"dense"``, ``"lanczos"``, ``"empty"``); ``exact``
+    says whether a dense eigensolver computed it (correct to rounding) or Lanczos (``eigsh``,
+    relative tolerance ``tolerance``)."""
 
     value: float
     method: str
@@ -302,7 +309,8 @@ def norm_L1(B1: sp.sparray, *, method: str = "auto", tolerance: float = 1e-10) -
 
     The node Laplacian ``B1^T B1`` (``n x n``) has the same nonzero spectrum as ``L1`` and is
     smaller, so the eigenvalue is taken from it: dense ``eigvalsh`` for ``n <= 1500``
-    (``method="dense"``), Lanczos ``eigsh`` otherwise (``method="lanczos"``).
+    (``method="dense"``), Lanczos ``eigsh`` otherwise (``method="lanczos"``) with relative
+    ``tolerance``.
     """
     n = B1.shape[1]
     if B1.shape[0] == 0:

@@ -53,6 +53,10 @@ class Scene:
         levels: names of hierarchy levels, in priority order (eq:onn_hierarchical).
         state_blocks: named blocks of the state ``((name, start, stop), ...)``, e.g. L, B, F, I.
         name: a label for reports.
+        constraints_kind: ``"fundamental"`` (``C`` built from the spanning forest) or
+            ``"explicit"``; inferred when ``None``.
+        anchors_kind: ``"default"`` (node 0 pinned) or ``"explicit"``; inferred when ``None``.
+        metadata: free-form JSON-serializable data carried through files untouched.
     """
 
     node_ids: tuple[str, ...]

@@ -353,6 +353,11 @@ def build_paper_hierarchy(scene, *, constrained: bool = True, rank_tolerance: fl
     with base constraints the gauge anchors ``A f = a`` and, if ``constrained``
     (def:pareto_hierarchy: ``S_0 = C``), ``C x = tau``. Level 1 is strictly convex in ``x``, so
     it leaves no freedom in ``x`` for level 3: the reported null-space dimensions show it.
+
+    Args:
+        scene: the scene (signal, weights, transforms, offsets, constraints, anchors).
+        constrained: include ``C x = tau`` in ``S_0``.
+        rank_tolerance: as in :func:`build_hierarchy`.
     """
     from onnverify._internal.program_connection import assemble
 

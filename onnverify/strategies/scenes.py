@@ -34,8 +34,9 @@ _weights = st.floats(0.5, 2.0, allow_nan=False, allow_infinity=False)
 @st.composite
 def connected_graphs(draw, min_nodes: int = 3, max_nodes: int = 10, *, min_cycles: int = 0,
                      max_cycles: int | None = None):
-    """Draw ``(n, edges)``: a connected simple graph as an ``(m, 2)`` int array, built as a
-    random tree plus ``min_cycles..max_cycles`` extra edges, with random orientations."""
+    """Draw ``(n, edges)``: a connected simple graph with ``min_nodes..max_nodes`` nodes as an
+    ``(m, 2)`` int array, built as a random tree plus ``min_cycles..max_cycles`` extra edges
+    (``None``: up to the complete graph), with random orientations."""
     n = draw(st.integers(min_nodes, max_nodes))
     parents = [draw(st.integers(0, i - 1)) for i in range(1, n)]
     edges = [(p, i) for i, p in zip(range(1, n), parents)]
@@ -73,6 +74,9 @@ def scenes(draw, min_nodes: int = 3, max_nodes: int = 10, *, min_cycles: int = 1
     fundamental-cycle constraints with random ``tau``.
 
     Args:
+        min_nodes, max_nodes, min_cycles, max_cycles: graph size, as in :func:`connected_graphs`.
+        state_dim: ``d`` (default drawn from 1..3; at least 2 for inconsistent transforms).
+        weighted: draw edge weights in ``[0.5, 2]`` (else ones).
         transforms: ``None`` (no transforms), ``"consistent"`` (``T_ij = R_i R_j^T``: every
             holonomy trivial, ``dim ker L_conn = d``) or ``"inconsistent"`` (one closing edge's
             transform multiplied by a non-identity rotation: some holonomy is non-trivial).
@@ -109,18 +113,22 @@ def scenes(draw, min_nodes: int = 3, max_nodes: int = 10, *, min_cycles: int = 1
 
 
 def consistent_connections(min_nodes: int = 3, max_nodes: int = 8, *, state_dim: int = 3, offsets: bool = True):
-    """Scenes whose transforms have trivial holonomy on every cycle (``dim ker L_conn = d``)."""
+    """Scenes (``min_nodes..max_nodes`` nodes, states of dimension ``state_dim``, with
+    ``offsets`` if asked) whose transforms have trivial holonomy on every cycle
+    (``dim ker L_conn = d``)."""
     return scenes(min_nodes, max_nodes, state_dim=state_dim, transforms="consistent", offsets=offsets)
 
 
 def inconsistent_connections(min_nodes: int = 3, max_nodes: int = 8, *, state_dim: int = 3, offsets: bool = True):
-    """Scenes where at least one fundamental cycle has non-trivial holonomy (``dim ker L_conn < d``)."""
+    """Scenes (``min_nodes..max_nodes`` nodes, states of dimension ``state_dim``, with
+    ``offsets`` if asked) where at least one fundamental cycle has non-trivial holonomy
+    (``dim ker L_conn < d``)."""
     return scenes(min_nodes, max_nodes, min_cycles=1, state_dim=state_dim, transforms="inconsistent", offsets=offsets)
 
 
 @st.composite
 def scenes_with_cycle_constraints(draw, consistent: bool = True, min_nodes: int = 4, max_nodes: int = 9):
-    """Scenes with explicit constraint rows ``C = M C_f`` (random combinations of the
+    """Scenes (``min_nodes..max_nodes`` nodes) with explicit constraint rows ``C = M C_f`` (random combinations of the
     fundamental cycles). ``consistent=False`` appends a row that repeats a combination of
     others with a ``tau`` that contradicts it (so ``tau`` is not in ``range(C)``)."""
     base = draw(scenes(min_nodes, max_nodes, min_cycles=2, max_cycles=5))
@@ -142,8 +150,9 @@ def scenes_with_cycle_constraints(draw, consistent: bool = True, min_nodes: int 
 
 @st.composite
 def scene_sequences(draw, min_scenes: int = 2, max_scenes: int = 4, min_nodes: int = 4, max_nodes: int = 8):
-    """Draw a :class:`~onnverify.SceneSequence` whose scenes share node ids; from one scene to
-    the next some edges are removed and some added (the graph stays connected)."""
+    """Draw a :class:`~onnverify.SceneSequence` of ``min_scenes..max_scenes`` scenes on
+    ``min_nodes..max_nodes`` shared node ids; from one scene to the next some edges are removed
+    and some added (the graph stays connected)."""
     from onnverify.scene import Scene
     from onnverify.sequence import SceneSequence
 
