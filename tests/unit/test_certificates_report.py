@@ -286,7 +286,9 @@ def test_any_label_is_shown_as_text_never_as_markup(label, units):
     assert "<" not in md and ">" not in md
 
 
-def test_plots_drawn_on_a_pool_are_the_plots_drawn_here():
-    cert = make_certificate(artifacts={"plots": PLOTS + [{"type": "bogus"}]})
-    assert len(PLOTS) + 1 >= 6  # enough plots for the pool path
+def test_plots_drawn_on_a_pool_are_the_plots_drawn_here(monkeypatch):
+    import certificates.report as report
+
+    monkeypatch.setattr(report, "_POOL_MIN_PLOTS", 2)  # take the pool path with two cheap plots
+    cert = make_certificate(artifacts={"plots": [PLOTS[-1], {"type": "bogus"}]})
     assert render_html(cert, max_workers=2) == render_html(cert, max_workers=1)
