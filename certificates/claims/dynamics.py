@@ -193,7 +193,8 @@ class _TrackingBase(Claim):
 
         return st.builds(TrackingInput, ost.scene_sequences(max_scenes=4, max_nodes=6),
                          steps_per_interval=st.integers(1, 8),
-                         mu=st.one_of(st.none(), st.just("onn"), st.floats(0.05, 5.0)))
+                         mu=st.one_of(st.none(), st.just("onn"), st.floats(0.05, 5.0)),
+                         L_context=st.one_of(st.none(), st.floats(0.0, 10.0)))
 
     @staticmethod
     def _check(input: Any) -> TrackingInput:

@@ -30,6 +30,7 @@ __all__ = ["ContinuityInput", "PredictionInput", "PredictorInput", "Trace"]
 
 _NORMS = ("euclidean", "max", "current")
 _PIECES = (64, 512, 4096)  # subdivisions for the certified sup of |R'| on a window
+_MIN_TIME_S = 1e-9  # shorter histories/shifts cannot be resolved by the continuity simulation
 
 
 # ---------------------------------------------------------------------------- traces
@@ -235,6 +236,10 @@ class ContinuityInput:
             if self.design.delay_s <= 0:
                 raise ClaimInputError("shift_s: needed when the design delay is 0", field="shift_s")
             shift = float(self.design.delay_s)
+        for name, value in (("history_s", history), ("shift_s", shift)):
+            if value < _MIN_TIME_S:
+                raise ClaimInputError(f"{name}={value!r}: expected at least {_MIN_TIME_S} s (the simulation "
+                                      f"cannot resolve shorter times)", field=name)
         object.__setattr__(self, "horizon_s", horizon)
         object.__setattr__(self, "history_s", history)
         object.__setattr__(self, "shift_s", shift)
@@ -623,7 +628,7 @@ class Continuity(Claim):
                                L_phi=data.get("L_phi"))
 
     def from_user(self, scene: Any = None, design: Any = None) -> ContinuityInput | None:
-        if design is None or not getattr(design, "delay_s", 0) > 0:
+        if design is None or not getattr(design, "delay_s", 0) >= _MIN_TIME_S:
             return None
         return ContinuityInput(design)
 
@@ -632,7 +637,8 @@ class Continuity(Claim):
 
         from onnverify import strategies as ost
 
-        designs = ost.loop_designs(max_order=3, max_delay_s=0.5, with_compensator=None).filter(lambda d: d.delay_s > 0)
+        designs = ost.loop_designs(max_order=3, max_delay_s=0.5, with_compensator=None).filter(
+            lambda d: d.delay_s >= 1e-4)
         return st.builds(ContinuityInput, designs, L_phi=st.one_of(st.none(), st.floats(0.0, 100.0)))
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
