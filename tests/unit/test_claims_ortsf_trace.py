@@ -197,6 +197,7 @@ def test_canonical_certificates_replay(claim_id):
         (lambda: ContinuityInput("design"), "design"),
         (lambda: ContinuityInput(LoopDesign(ct.tf([1.0], [1.0, 1.0]), 1.0)), "history_s"),
         (lambda: static_chain(shift_s=-1.0), "shift_s"),
+        (lambda: static_chain(delay_s=1e-12), "history_s"),
     ],
 )
 def test_bad_inputs_raise_naming_the_field(build, match):
