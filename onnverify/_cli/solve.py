@@ -16,9 +16,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("scene", metavar="SCENE.json", help="a JSON scene file (see `onnverify example`)")
     parser.add_argument("--program", required=True, choices=PROGRAMS)
-    parser.add_argument("--backend", default="structured",
-                        help="'structured' (our own method; default) or a QP backend name from "
-                        "`onnverify backends` (direct, osqp, proxsuite, cvxpy, casadi:<plugin>)")
+    parser.add_argument("--backend", default=None,
+                        help="'structured' (our own method; the default, except osqp for the l1 "
+                        "penalty, a QP) or a QP backend name from `onnverify backends` (direct, "
+                        "osqp, proxsuite, cvxpy, casadi:<plugin>)")
     parser.add_argument("--tolerance", default="default",
                         help="accuracy tier: low (1e-3), default (1e-6), high (1e-9)")
     parser.add_argument("--rho", type=float, default=None,
@@ -65,7 +66,10 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidValueError("--rho: only used with --program penalty", field="rho")
     scene = ov.Scene.from_file(args.scene)
     program = _build(scene, args)
-    result = ov.solve(program, backend=args.backend, tolerance=args.tolerance)
+    backend = args.backend
+    if backend is None:
+        backend = "osqp" if args.program == "penalty" and args.norm == "l1" else "structured"
+    result = ov.solve(program, backend=backend, tolerance=args.tolerance)
     print(f"scene:     {scene.name} ({scene.n_nodes} nodes, {scene.n_edges} edges, "
           f"{scene.n_constraints} constraints, d = {scene.state_dim})")
     print(f"program:   {args.program}" + (f" (rho = {program.rho:.6g}, norm {program.norm}, rho* = {program.rho_star:.6g})" if args.program == "penalty" else ""))

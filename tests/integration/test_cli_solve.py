@@ -50,6 +50,13 @@ def test_penalty_rho_and_norm(capsys):
     assert "rho = 0.1" in out and "violation" in out
 
 
+@pytest.mark.backend("osqp")
+def test_l1_penalty_defaults_to_a_qp_backend(capsys):
+    assert main(["solve", TABLETOP, "--program", "penalty", "--norm", "l1"]) == 0
+    out = capsys.readouterr().out
+    assert "backend:   osqp" in out and "norm l1" in out
+
+
 @pytest.mark.parametrize("argv, message", [
     (["solve", "/no/such/scene.json", "--program", "projection"], "no such scene file"),
     (["solve", TABLETOP, "--program", "projection", "--rho", "2"], "--rho: only used with --program penalty"),
