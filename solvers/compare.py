@@ -642,6 +642,8 @@ def _run_repeats(problem: BenchProblem, backend: str, tol: Tolerance, repeats: i
         walls.append(time.perf_counter() - start)
         setups.append(answer.setup_time_s)
         solves.append(answer.solve_time_s)
+        if answer.setup_time_s + answer.solve_time_s > time_limit_s:
+            break  # a failure already: repeating it only costs more time over the limit
     assert answer is not None
     setup_s, solve_s = _median(setups), _median(solves)
     overhead_s = max(0.0, _median([w - a - b for w, a, b in zip(walls, setups, solves)]))
@@ -661,10 +663,11 @@ def _run_repeats(problem: BenchProblem, backend: str, tol: Tolerance, repeats: i
     in_time = setup_s + solve_s <= time_limit_s
     return Run(
         problem=problem.name, program=problem.program, edges=problem.edges, backend=backend,
-        tolerance=tier, status=_status(answer, found, accurate, in_time), native_status=answer.native_status,
-        found=found, success=bool(found and accurate and in_time), setup_time_s=setup_s,
-        solve_time_s=solve_s, iterations=answer.iterations, primal_residual=primal, dual_residual=dual,
-        duality_gap=gap, error_vs_reference=err_ref, overhead_s=overhead_s,
+        tolerance=tier, status=_status(answer, found, accurate, in_time),
+        native_status=answer.native_status, found=found, success=bool(found and accurate and in_time),
+        setup_time_s=setup_s, solve_time_s=solve_s, iterations=answer.iterations,
+        primal_residual=primal, dual_residual=dual, duality_gap=gap, error_vs_reference=err_ref,
+        overhead_s=overhead_s,
     )
 
 
@@ -689,8 +692,9 @@ def compare(
         problems: :class:`BenchProblem` objects, plain QPs (named ``qp0, qp1...``) or a
             mapping name -> QP.
         backends: backend names (:func:`solvers.available_backends`) and names of the
-            problems' own runners; default: every installed backend that supports every
-            problem, plus every runner.
+            problems' own runners; default: :func:`default_backends` (every installed
+            backend, plus every runner). A backend that cannot handle a problem gets a
+            failed row with status ``unsupported``.
         tolerance: one tier (``"low"``, ``"default"``, ``"high"``, or a Tolerance) or several.
         repeats: runs per row; times are medians.
         time_limit_s: a run slower than this is a failure; failures are charged this time.

@@ -1,10 +1,10 @@
 """``onnverify bench``: compare QP backends (and our structured solvers) on scene programs.
 
-Writes ``DIR/results.csv`` (one row per run), ``DIR/summary.md`` and a self-contained
-``DIR/bench.html`` (summary table, performance profile, time against size). The default run
-(the CPL, consensus, CCL and l1-penalty programs of one 100-edge scene) takes seconds; larger
-sweeps on demand (``--sizes 100 1000 10000``), on a process pool by default or on a Dask
-cluster with ``--scheduler tcp://HOST:PORT``.
+Writes DIR/results.csv (one row per run), DIR/summary.md and a self-contained DIR/bench.html
+(summary table, performance profile, time against size). The default run (the CPL,
+consensus, CCL, exact l2 penalty and l1 penalty programs of one 100-edge scene, every
+installed backend) takes seconds; larger sweeps on demand (--sizes 100 1000 10000), on a
+process pool by default or on a Dask cluster with --scheduler tcp://HOST:PORT.
 """
 
 from __future__ import annotations
@@ -48,7 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="only the --scenes files, no generated scenes")
     parser.add_argument("--backends", nargs="+", metavar="NAME",
                         help="backends (see `onnverify backends`) and 'structured' "
-                             "(default: every installed backend that handles the problems)")
+                             "(default: every installed backend, plus 'structured'; a backend "
+                             "that cannot run a program gets an 'unsupported' row)")
     parser.add_argument("--tolerance", nargs="+", metavar="TIER", default=["default"],
                         help="tolerance tiers: low, default, high (default: default)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per row; medians (default 3)")
