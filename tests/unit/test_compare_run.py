@@ -138,3 +138,20 @@ def test_backend_not_installed_names_the_pip_command(monkeypatch):
 def test_comparison_rejects_a_bad_time_limit():
     with pytest.raises(InvalidOptionError, match=r"time_limit_s=0"):
         Comparison((), time_limit_s=0)
+
+
+_CALLS = []
+
+
+def _slow_runner(problem, tolerance, time_limit_s):
+    _CALLS.append(1)
+    solution = solvers.solve(problem.qp, "direct", tolerance=tolerance)
+    return Solution(**{**vars(solution), "solve_time_s": 5.0})
+
+
+def test_a_run_over_the_limit_is_not_repeated():
+    _CALLS.clear()
+    problem = BenchProblem("p", _equality_qp(4), runners={"slow": _slow_runner})
+    (row,) = compare([problem], backends=["slow"], repeats=5, time_limit_s=1.0).runs
+    assert len(_CALLS) == 1
+    assert row.status == "time_limit" and row.found and not row.success
