@@ -152,7 +152,7 @@ def consensus_iteration(
     x0: np.ndarray | None = None,
     max_iter: int = 1000,
     tol: float = 1e-10,
-    store_iterates: bool = True,
+    store_iterates: bool | None = None,
 ) -> IterationTrace:
     """Run ``x_{k+1} = P_C(x_k - eta(grad L(x_k) + L1 x_k))`` and return its whole trace.
 
@@ -162,7 +162,8 @@ def consensus_iteration(
         x0: the start; default ``x_hat`` (alg:onn initializes from the observations).
         max_iter: iteration budget.
         tol: stop when ``||x_{k+1} - x_k|| <= tol (1 + ||x_{k+1}||)``.
-        store_iterates: keep every iterate (``(K+1) x m`` floats).
+        store_iterates: keep every iterate (``(K+1) x m`` floats); default: only when
+            ``m (max_iter + 1) <= 10^7`` (80 MB).
 
     Raises:
         StepSizeError: ``eta`` outside ``(0, 2/(L + ||L1||))``.
@@ -186,6 +187,8 @@ def consensus_iteration(
     x = np.array(scene.x_hat if x0 is None else x0, dtype=float)
     if x.shape != (m,) or not np.all(np.isfinite(x)):
         raise InvalidValueError(f"x0: expected {m} finite numbers, got shape {x.shape}", field="x0")
+    if store_iterates is None:
+        store_iterates = m * (max_iter + 1) <= 10_000_000
     project = program.affine.projector(None)
     solve = program.affine.minimizer(program.qp.P, program.qp.q)
     x_star, _ = solve(np.asarray(program.qp.q))
