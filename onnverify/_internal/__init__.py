@@ -1,0 +1,1 @@
+"""Private helpers of onnverify; nothing here is public API."""
