@@ -18,9 +18,9 @@ sparse LDL' with AMD ordering that OSQP itself uses, applied to the quasi-defini
 ``K_reg = [[P + sigma I, A'], [A, -delta I]]`` (``sigma = delta = 1e-12 * scale``), which
 always has an LDL' factorization without pivoting; iterative refinement against the exact
 ``K`` then removes the regularization from the answer. On the benchmark's sparse KKT
-systems it factorizes 1.5-2.5x faster than SuperLU (``scipy.sparse.linalg.splu``, the
-other candidate, still available as ``method="splu"``) and a refined solve costs about
-the same.
+systems it factorizes 1.6x (n = 2000) and 2.3x (n = 20000) faster in CPU time than SuperLU
+(``scipy.sparse.linalg.splu`` with COLAMD, the other candidate, still available as
+``method="splu"`` and used as the fallback); at n = 500 the two tie.
 
 Singularity: two steps of inverse iteration from a fixed random vector estimate
 ``||K_reg^-1||`` for the price of two solves. A singular ``K`` makes ``K_reg`` nearly
