@@ -22,13 +22,13 @@ from solvers.solution import Solution, Status
 from solvers.tolerance import TIERS, Tolerance
 
 __all__ = [
-    "QP",
-    "TIERS",
     "BackendSpec",
     "Capabilities",
+    "QP",
     "Residuals",
     "Solution",
     "Status",
+    "TIERS",
     "Tolerance",
     "all_backends",
     "available_backends",

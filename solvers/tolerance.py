@@ -8,7 +8,7 @@ violation, ``gap`` bounds complementarity and the duality gap.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Union
 
 from solvers.errors import InvalidOptionError
@@ -30,21 +30,21 @@ class Tolerance:
     primal: float
     dual: float
     gap: float
-    name: str | None = None
+    name: str | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
-        for field in ("primal", "dual", "gap"):
-            value = getattr(self, field)
+        for attr in ("primal", "dual", "gap"):
+            value = getattr(self, attr)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise InvalidOptionError(
-                    f"Tolerance.{field}: expected a positive float, got {value!r}", field=field
+                    f"Tolerance.{attr}: expected a positive float, got {value!r}", field=attr
                 )
             if not (math.isfinite(value) and value > 0):
                 raise InvalidOptionError(
-                    f"Tolerance.{field}: expected a positive finite float, got {value!r}",
-                    field=field,
+                    f"Tolerance.{attr}: expected a positive finite float, got {value!r}",
+                    field=attr,
                 )
-            object.__setattr__(self, field, float(value))
+            object.__setattr__(self, attr, float(value))
 
     @property
     def tightest(self) -> float:
