@@ -204,6 +204,7 @@ def decide(
     assumptions: Sequence[Assumption] = (),
     solutions: Sequence[SolveRecord] = (),
     recheck: Callable[[], tuple[bool | None, Rigor]] | None = None,
+    decisive_recheck: bool = False,
 ) -> Decision:
     """Apply the verdict rules to ``measured (sense) bound``.
 
@@ -212,7 +213,13 @@ def decide(
     ``recheck`` is called only for an apparent violation; it recomputes the comparison at the
     highest rigor the input allows and returns ``(violation_confirmed, rigor_used)``, with
     ``None`` for "could not recheck". Without a ``recheck`` a violation outside the band is
-    REFUTED at the float ``rigor`` given, never stronger. ``assumptions`` and ``solutions`` are
+    REFUTED at the float ``rigor`` given, never stronger.
+
+    ``decisive_recheck=True`` declares the recheck an exact decision procedure for the
+    comparison on this input (rational arithmetic on the input's exact values), not merely a
+    way to confirm a violation: it is then also consulted when the margin lies inside the band
+    (a bound attained with equality is common, e.g. a bottleneck distance equal to the sup
+    norm), and its ``False`` means "holds exactly", giving HOLDS at the recheck's rigor. ``assumptions`` and ``solutions`` are
     the claim's checked assumptions and the solves its numbers rest on (rules 1 and 2).
     """
     if not math.isfinite(band) or band < 0:
@@ -254,6 +261,8 @@ def decide(
     elif slack > band:
         return Decision(Verdict.HOLDS, rigor, slack, f"slack {slack:.6g} > tolerance band {band:.3g}")
     elif slack >= -band:
+        if decisive_recheck and recheck is not None:
+            return _decisive(recheck, slack, f"slack {slack:.3g} inside the tolerance band ±{band:.3g}")
         return Decision(
             Verdict.INCONCLUSIVE, rigor, slack, f"slack {slack:.3g} inside the tolerance band ±{band:.3g}"
         )
@@ -263,6 +272,8 @@ def decide(
         return Decision(
             Verdict.REFUTED, rigor, slack, f"violated by {-slack:.6g} (> band {band:.3g}); no exact recheck for this input"
         )
+    if decisive_recheck:
+        return _decisive(recheck, slack, f"float computation says violated by {-slack:.3g}")
     confirmed, recheck_rigor = recheck()
     if confirmed is True:
         return Decision(
@@ -278,6 +289,18 @@ def decide(
     return Decision(
         Verdict.REFUTED, rigor, slack, f"violated by {-slack:.6g}; the recheck was not possible on this input"
     )
+
+
+def _decisive(
+    recheck: Callable[[], tuple[bool | None, Rigor]], slack: float, context: str
+) -> Decision:
+    """The verdict of an exact decision procedure (see ``decisive_recheck`` in :func:`decide`)."""
+    violated, recheck_rigor = recheck()
+    if violated is True:
+        return Decision(Verdict.REFUTED, recheck_rigor, slack, f"{context}; violated in {recheck_rigor} arithmetic")
+    if violated is False:
+        return Decision(Verdict.HOLDS, recheck_rigor, slack, f"{context}; holds in {recheck_rigor} arithmetic")
+    return Decision(Verdict.INCONCLUSIVE, recheck_rigor, slack, f"{context}; the exact recheck was not possible")
 
 
 @dataclass(frozen=True)

@@ -55,7 +55,7 @@ def _attained(reading: str, measured: float, bound: float, band: float) -> str |
         return None
     return (reading + " On this input the bound is attained (d_B = ||f - g||_inf within the band): the bar of the "
             "edge that changes most moves by exactly that much, which is the generic case for a small perturbation "
-            "of a bare graph; an attained inequality is INCONCLUSIVE under the verdict rules.")
+            "of a bare graph; the exact rational recheck then decides the verdict.")
 
 
 # ------------------------------------------------------------------ PH.bottleneck
@@ -105,7 +105,7 @@ class PHBottleneck(tc.TopologyClaim):
         same = Assumption("same_complex", self.assumption_statements[0], True,
                           f"{inp.edges.shape[0]} edges, convention {inp.convention!r}, complex {inp.complex!r}")
         decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=[same], recheck=recheck)
+                          assumptions=[same], recheck=recheck, decisive_recheck=True)
         plot = tc.diagram_plot("persistence diagrams of f and g", [("D(f)", da), ("D(g)", db)])
         return Evidence(decision, bound, measured, tuple(quantities), (same,), artifacts={"plots": [plot]},
                         reading=_attained(self.reading, measured, bound, band))
@@ -198,7 +198,8 @@ class PHMultiscale(tc.TopologyClaim):
             return bool(max(exact) > tc.exact_sup(ff, gg)), Rigor.EXACT
 
         decision = decide(measured=measured, bound=bound, sense="<=", band=tc.db_band(p.f, p.g) * 4,
-                          rigor=Rigor.NUMERICAL, assumptions=[lipschitz], recheck=recheck)
+                          rigor=Rigor.NUMERICAL, assumptions=[lipschitz], recheck=recheck,
+                          decisive_recheck=True)
         plot = tc.diagram_plot(f"diagrams of Phi_sigma(f), {inp.kind}", panels)
         series = {"type": "series", "title": "bottleneck distance per scale", "x": [r[0] for r in rows],
                   "ys": {"d_B": [r[1] for r in rows], "||f - g||_inf": [bound] * len(rows)},

@@ -48,22 +48,24 @@ def test_bottleneck_holds_when_a_triangle_absorbs_the_change():
     assert cert.measured == 0.0 and cert.bound == 0.5
 
 
-def test_bottleneck_shift_is_tight_hence_inconclusive():
-    # a constant shift c of every edge moves every H0 death by c: d_B = ||f - g|| = c, slack 0
+def test_bottleneck_shift_is_tight_and_decided_exactly():
+    # a constant shift c of every edge moves every H0 death by c: d_B = ||f - g|| = c, slack 0.
+    # Inside the float band, the exact rational recheck decides: the bound holds with equality.
     inp = FiltrationPairInput(TRIANGLE, 3, [1.0, 2.0, 3.0], [1.25, 2.25, 3.25])
     cert = check("PH.bottleneck", inp)
     assert cert.measured == pytest.approx(0.25) and cert.bound == pytest.approx(0.25)
-    assert cert.verdict is Verdict.INCONCLUSIVE
+    assert cert.verdict is Verdict.HOLDS
+    assert cert.rigor.value == "exact"
 
 
 def test_bottleneck_float_violation_not_confirmed_exactly(monkeypatch):
-    # inject a wrong float distance: the exact rational recheck does not confirm it -> never REFUTED
+    # inject a wrong float distance: the exact rational recheck overrules it -> never REFUTED
     import onnverify.topology as top
 
     real = top.bottleneck_by_dim
     monkeypatch.setattr(top, "bottleneck_by_dim", lambda a, b: real(a, b) + 1.0)
     cert = check("PH.bottleneck", FiltrationPairInput(TRIANGLE, 3, [1.0, 2.0, 3.0], [1.0, 2.0, 3.5], complex="clique"))
-    assert cert.verdict is Verdict.INCONCLUSIVE
+    assert cert.verdict is Verdict.HOLDS
     assert cert.rigor.value == "exact"
 
 
