@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from certificates import Claim
 from certificates.certify import FAIL_ON, REPORT_SCHEMA
 from certificates.claim import claims as registered_claims
 from certificates.claim import replay
@@ -120,12 +121,48 @@ def _fastest(audit_report: dict, verdict: str) -> str | None:
     return min(entries, key=lambda c: c["elapsed_s"])["claim"] if entries else None
 
 
+class _AlwaysInconclusive(Claim):
+    """A claim whose computation fails numerically: check() makes it INCONCLUSIVE."""
+
+    id = "CLITEST.inconclusive"
+    source = statement = reading = "test"
+    input_kind = "number"
+
+    def evaluate(self, input, *, backend, tolerance):
+        raise ZeroDivisionError("the test claim divides by zero")
+
+    def strategy(self):
+        from hypothesis import strategies as st
+
+        return st.just(1.0)
+
+    def canonical_input(self):
+        return 1.0
+
+    def encode(self, input):
+        return {"x": input}
+
+    def decode(self, data):
+        return data["x"]
+
+
+@pytest.fixture
+def inconclusive_claim(monkeypatch) -> str:
+    from certificates.claim import _REGISTRY
+
+    registered_claims()
+    monkeypatch.setitem(_REGISTRY, _AlwaysInconclusive.id, _AlwaysInconclusive())
+    return _AlwaysInconclusive.id
+
+
 @pytest.mark.parametrize(
     ("verdict", "level"),
     [("HOLDS", "inconclusive"), ("REFUTED", "refuted"), ("INCONCLUSIVE", "refuted"), ("INCONCLUSIVE", "inconclusive")],
 )
-def test_fail_on_exit_codes(audit_report, capsys, verdict, level):
-    claim_id = _fastest(audit_report, verdict)
+def test_fail_on_exit_codes(audit_report, inconclusive_claim, capsys, verdict, level):
+    # HOLDS and REFUTED: the fastest such claim of the real audit; INCONCLUSIVE: a test claim
+    # (registered in this process, where the command runs), since the audit may have none.
+    claim_id = inconclusive_claim if verdict == "INCONCLUSIVE" else _fastest(audit_report, verdict)
     if claim_id is None:
         pytest.skip(f"the audit has no {verdict} certificate to exercise --fail-on with")
     code, out, err = onnverify_here(capsys, "audit", "--claims", claim_id, "--fail-on", level, "--workers", "1",
