@@ -13,6 +13,7 @@ variant passes our OSQP settings (tight eps, polishing) explicitly. ``options={"
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -100,10 +101,15 @@ def solve_qp(
         problem = cp.Problem(cp.Minimize(cost), cons)
     solver_opts = _solver_options(solver, tolerance, max_iter, time_limit_s)
     solver_opts.update(options)
-    with stopwatch() as t_all:
+    with stopwatch() as t_all, warnings.catch_warnings():
+        # CVXPY warns "Solution may be inaccurate"; our residuals say how inaccurate.
+        warnings.simplefilter("ignore", UserWarning)
         native_call(spec.name, problem.solve, solver=solver, verbose=False, **solver_opts)
     native = problem.status
     claimed = _STATUS.get(native, Status.ERROR)
+    if claimed is Status.MAX_ITER and time_limit_s is not None and t_all[0] >= time_limit_s:
+        # CVXPY folds iteration and time budgets into one "user_limit" status.
+        claimed = Status.TIME_LIMIT
     xv = y = z = z_box = None
     if x.value is not None and claimed in (Status.OPTIMAL, Status.INACCURATE, Status.MAX_ITER):
         xv = np.asarray(x.value, dtype=float)

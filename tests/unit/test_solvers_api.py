@@ -252,3 +252,29 @@ def test_direct_falls_back_to_pivoted_lu_when_refinement_cannot_converge():
     assert solvers.direct.factorize(QP2, method="splu").solve().status is Status.OPTIMAL
     with pytest.raises(InvalidOptionError, match="method='lu'"):
         solvers.direct.factorize(QP2, method="lu")
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.backend(n))
+                                  for n in ("osqp", "cvxpy")])
+def test_time_limit_is_reported_with_residuals(name):
+    from solvers.corpus import grid_cycle_qp
+
+    qp = grid_cycle_qp(2000, bounds=0.5)
+    sol = solve(qp, name, time_limit_s=1e-5)
+    assert sol.status is Status.TIME_LIMIT, sol
+    # residuals exist exactly when the backend returned a point (CVXPY drops it at a limit)
+    assert (sol.residuals is not None) == (sol.x is not None)
+    assert name != "osqp" or sol.x is not None
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.backend(n))
+                                  for n in ("proxsuite", "proxsuite:dense")])
+def test_proxsuite_warm_start_from_solution(name):
+    from solvers.corpus import grid_cycle_qp
+
+    qp = grid_cycle_qp(100, bounds=0.5)
+    cold = solve(qp, name)
+    warm = solve(qp, name, warm_start=cold)
+    assert cold.status is warm.status is Status.OPTIMAL
+    assert warm.iterations < cold.iterations
+    np.testing.assert_allclose(warm.x, cold.x, atol=1e-5)
