@@ -32,17 +32,25 @@ def silenced_fds() -> Iterator[None]:
     C/C++ solvers (casadi's plugins) print with ``printf``, which ``contextlib.redirect_stdout``
     does not catch; only redirecting the descriptors does.
     """
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved = [os.dup(1), os.dup(2)]
+        devnull = os.open(os.devnull, os.O_WRONLY)
+    except (OSError, ValueError, AttributeError):
+        # no usable descriptors 1/2 (a daemon, a closed stream): nothing to silence
+        yield
+        return
     try:
         os.dup2(devnull, 1)
         os.dup2(devnull, 2)
         yield
     finally:
-        sys.stdout.flush()
-        sys.stderr.flush()
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
         os.dup2(saved[0], 1)
         os.dup2(saved[1], 2)
         for fd in (*saved, devnull):
