@@ -52,7 +52,8 @@ class Scene:
             (eq:onn_gauge_anchoring); default pins node 0: ``f_0 = S_0``.
         levels: names of hierarchy levels, in priority order (eq:onn_hierarchical).
         state_blocks: named blocks of the state ``((name, start, stop), ...)``, e.g. L, B, F, I.
-        name: a label for reports.
+        name: a non-empty label for reports (default ``"scene"``); an empty name raises
+            :class:`onnverify.errors.SceneError`, as the JSON format requires one.
         constraints_kind: ``"fundamental"`` (``C`` built from the spanning forest) or
             ``"explicit"``; inferred when ``None``.
         anchors_kind: ``"default"`` (node 0 pinned) or ``"explicit"``; inferred when ``None``.
@@ -147,7 +148,12 @@ class Scene:
         self._init_anchors(n, d)
         set_(self, "levels", tuple(str(x) for x in self.levels))
         set_(self, "state_blocks", V.check_blocks(self.state_blocks, d))
-        set_(self, "name", str(self.name))
+        name = str(self.name)
+        if not name:
+            # The JSON format requires a non-empty name; refusing it here keeps every scene
+            # round-trippable through to_dict/from_dict instead of failing on reload.
+            raise SceneError('name: expected a non-empty string (a label for reports), got ""', field="name")
+        set_(self, "name", name)
         set_(self, "metadata", dict(self.metadata))
 
     def _init_constraints(self, n: int, m: int) -> None:

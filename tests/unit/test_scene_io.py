@@ -161,3 +161,20 @@ def test_bad_sequences(times, pattern):
     s = _chain(("a", "b"), [("a", "b")], [1.0])
     with pytest.raises(ValueError, match=pattern):
         SceneSequence(scenes=(s, s), times_s=times)
+
+
+def test_empty_name_is_refused_at_construction_so_every_scene_round_trips():
+    # Regression: Scene(name="") used to be accepted, and its own to_dict() then failed
+    # from_dict() with "name: expected a non-empty string".
+    with pytest.raises(SceneError, match=r'^name: expected a non-empty string'):
+        Scene(node_ids=("a", "b"), edges=[("a", "b")], name="")
+    base = Scene(node_ids=("a", "b"), edges=[("a", "b")])
+    with pytest.raises(SceneError, match=r'^name: expected a non-empty string'):
+        base.with_(name="")
+    doc = base.to_dict()
+    doc["name"] = ""
+    with pytest.raises(SceneFileError, match=r"name: expected a non-empty string"):
+        Scene.from_dict(doc)
+    for name in (" ", "0", "tabletop", "é"):
+        scene = base.with_(name=name)
+        assert Scene.from_dict(scene.to_dict()).name == name
