@@ -126,7 +126,10 @@ def search(
     _check_positive_int("max_examples", max_examples, minimum=1)
     _check_positive_int("seed", seed, minimum=0)
     tolerance_value(tolerance)
-    strategy = the_claim.strategy()
+    try:
+        strategy = the_claim.strategy()
+    except NotImplementedError as err:
+        raise SearchError(f"claim {claim_id!r} has no input strategy to search with ({err})", field="claim_id") from err
     tally = _Tally()
     start = time.perf_counter()
 

@@ -203,3 +203,12 @@ def test_certify_on_a_dask_client_equals_serial(toys):
     assert [(c.claim, c.verdict, c.measured, c.reason) for c in on_dask] == [
         (c.claim, c.verdict, c.measured, c.reason) for c in serial
     ]
+
+
+def test_search_a_claim_without_a_strategy(toys, monkeypatch):
+    def no_strategy(self):
+        raise NotImplementedError("not yet")
+
+    monkeypatch.setattr(type(toys["TOY.bound"]), "strategy", no_strategy)
+    with pytest.raises(SearchError, match="has no input strategy to search with \\(not yet\\)"):
+        search("TOY.bound", max_examples=5)
