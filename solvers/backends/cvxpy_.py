@@ -110,23 +110,33 @@ def solve_qp(
     if claimed is Status.MAX_ITER and time_limit_s is not None and t_all[0] >= time_limit_s:
         # CVXPY folds iteration and time budgets into one "user_limit" status.
         claimed = Status.TIME_LIMIT
-    xv = y = z = z_box = None
+    def duals() -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        values = [c.dual_value for c in (eq, ineq, lower, upper) if c is not None]
+        if any(v is None for v in values):
+            return None
+        yv = np.zeros(qp.n_eq) if eq is None else np.asarray(eq.dual_value, dtype=float)
+        zv = np.zeros(qp.n_ineq)
+        if ineq is not None:
+            zv[rows] = np.asarray(ineq.dual_value, dtype=float)
+        zb = np.zeros(qp.n)
+        if lower is not None:
+            zb[lo] -= np.asarray(lower.dual_value, dtype=float)
+        if upper is not None:
+            zb[hi] += np.asarray(upper.dual_value, dtype=float)
+        return yv, zv, zb
+
+    xv = y = z = z_box = certificate = None
     if x.value is not None and claimed in (Status.OPTIMAL, Status.INACCURATE, Status.MAX_ITER):
         xv = np.asarray(x.value, dtype=float)
-        y = None if eq is None else np.asarray(eq.dual_value, dtype=float)
-        z = np.zeros(qp.n_ineq)
-        if ineq is not None:
-            z[rows] = np.asarray(ineq.dual_value, dtype=float)
-        z_box = np.zeros(qp.n)
-        if lower is not None:
-            z_box[lo] -= np.asarray(lower.dual_value, dtype=float)
-        if upper is not None:
-            z_box[hi] += np.asarray(upper.dual_value, dtype=float)
+        y, z, z_box = duals() or (None, None, None)
+    elif claimed is Status.PRIMAL_INFEASIBLE:
+        # On infeasibility CVXPY leaves a Farkas certificate in the duals, in our signs.
+        certificate = duals()
     compile_s = float(problem.compilation_time or 0.0)
     stats = problem.solver_stats
     return make_solution(
         qp, backend=spec.name, claimed=claimed, native_status=native, tolerance=tolerance,
-        x=xv, y=y, z=z, z_box=z_box,
+        x=xv, y=y, z=z, z_box=z_box, certificate=certificate,
         iterations=None if stats is None else stats.num_iters,
         setup_time_s=t_build[0] + compile_s, solve_time_s=max(t_all[0] - compile_s, 0.0),
         info={"solver": solver,

@@ -29,6 +29,15 @@ KNOWN_LIMITATIONS = {
 }
 
 
+# Backends whose infeasibility claims come with a certificate that we check.
+CERTIFIED = {
+    ("osqp", Status.PRIMAL_INFEASIBLE), ("osqp", Status.DUAL_INFEASIBLE),
+    ("proxsuite", Status.PRIMAL_INFEASIBLE), ("proxsuite", Status.DUAL_INFEASIBLE),
+    ("proxsuite:dense", Status.PRIMAL_INFEASIBLE),
+    ("cvxpy", Status.PRIMAL_INFEASIBLE), ("cvxpy:osqp", Status.PRIMAL_INFEASIBLE),
+}
+
+
 def _params():
     for name in BACKENDS:
         for problem in CORPUS:
@@ -68,6 +77,8 @@ def test_backend_on_corpus(name, problem):
         assert sol.status is not Status.OPTIMAL
         if caps.infeasibility_detection and (name, problem.name) not in KNOWN_LIMITATIONS:
             assert sol.status is problem.expected, sol
+        if sol.status is problem.expected and (name, problem.expected) in CERTIFIED:
+            assert sol.info["certificate_verified"] is True
         return
 
     if (name, problem.name) not in KNOWN_LIMITATIONS:
