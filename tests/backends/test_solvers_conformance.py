@@ -15,7 +15,7 @@ import pytest
 import solvers
 from solvers import Status, compute_residuals, solve
 from solvers.corpus import conformance_corpus
-from solvers.errors import SingularKKTError, SolverError, UnsupportedProblem
+from solvers.errors import SingularKKTError, UnsupportedProblem
 
 CORPUS = conformance_corpus()
 BACKENDS = solvers.all_backends()
