@@ -33,7 +33,24 @@ __all__ = ["ContextDistance", "context_distance"]
 
 @dataclass(frozen=True)
 class ContextDistance:
-    """``total = d_ph + c_frobenius + tau_norm`` and the scenes it came from."""
+    """The three terms of ``D_context(t1, t2)`` (eq:contextual_distance) and their sum.
+
+    ``float(result)`` is ``total``. Every term is a non-negative real; the sum adds quantities
+    of different units (filtration values, entries of ``C``, units of ``tau``), exactly as the
+    paper's definition does, so compare terms separately when the units matter.
+
+    Attributes:
+        total: ``D_context = d_ph + c_frobenius + tau_norm``.
+        d_ph: ``d_PH(G_C(t1), G_C(t2))``, the bottleneck distance between the ``H0``/``H1``
+            diagrams of the two scenes' filtrations ``f_t`` (eq:filtration_function): the max
+            over dimensions, or the ``dim_weights``-weighted sum. In the units of ``f_t``
+            (``alpha`` times state units plus ``beta`` times ``|Ric_F|``).
+        c_frobenius: ``||C(t1) - C(t2)||_F`` after aligning ``scene_b``'s edges to
+            ``scene_a``'s order (columns permuted, negated for a reversed edge).
+        tau_norm: ``||tau(t1) - tau(t2)||_2``, in the units of ``tau``.
+        scene_a: the scene at ``t1`` the distance was computed from (not copied).
+        scene_b: the scene at ``t2`` (not copied).
+    """
 
     total: float
     d_ph: float

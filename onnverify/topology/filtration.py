@@ -66,9 +66,27 @@ def vertex_values(edges: np.ndarray, values: np.ndarray, n_nodes: int, conventio
 class EdgeFiltration:
     """A filtration of a graph: one value per edge and per vertex, with its vertex convention.
 
-    ``edges`` (m, 2) int64, ``values`` (m,) edge values, ``vertex_values`` (n,),
-    ``curvature`` the ``Ric_F`` used (or None), ``alpha``/``beta`` of eq:filtration_function
-    (None when the values were given directly), ``source`` the scene it came from.
+    Built by :func:`edge_filtration` (``f_t`` of eq:filtration_function) or :func:`from_values`
+    (any finite edge values); the sublevel sets ``G^a = {simplices with value <= a}`` are the
+    filtration of eq:filtration that :func:`~onnverify.topology.persistence.diagrams` reads.
+
+    Attributes:
+        edges: ``(m, 2)`` int64 edges of the validated simple graph, in input order.
+        values: ``(m,)`` edge values ``f(e_ij)``; for ``f_t`` they are
+            ``alpha ||S_i - S_j||_2 + beta |Ric_F(e_ij)|`` (units: ``alpha`` times state units
+            plus ``beta`` times curvature units).
+        n_nodes: ``n``, the number of vertices (isolated vertices included).
+        vertex_values: ``(n,)`` the vertex values ``f(v)`` fixed by ``convention`` (all 0 under
+            ``"zero"``, the smallest incident edge value under ``"min_incident"``).
+        convention: the vertex convention, ``"zero"`` (the paper's ``G_t^0``) or
+            ``"min_incident"`` (module docstring); filtrations of different conventions are
+            never compared.
+        curvature: ``(m,)`` the ``Ric_F(e_ij)`` of eq:forman_ricci used in ``values``, or
+            ``None`` when the values were given directly.
+        alpha: the coefficient of the state-difference term of eq:filtration_function, or
+            ``None`` when the values were given directly.
+        beta: the coefficient of the ``|Ric_F|`` term of eq:filtration_function, or ``None``.
+        source: the scene-like object the graph was read from, or ``None`` for plain arrays.
     """
 
     edges: np.ndarray

@@ -19,7 +19,32 @@ __all__ = ["WeightedGraph"]
 
 @dataclass(frozen=True)
 class WeightedGraph:
-    """A validated simple graph: ``edges`` (m, 2), ``n_nodes``, weights (default 1), ``states`` (n, d)."""
+    """A validated simple undirected graph ``G = (V, E)`` with the weights of eq:forman_ricci.
+
+    Construction validates and normalises every array (a self-loop, a duplicate edge, an
+    out-of-range index, a NaN or a non-positive weight raises an error from
+    :mod:`onnverify.errors` naming the field); the stored arrays are the validated copies.
+
+    Attributes:
+        edges: ``(m, 2)`` int64 node indices, row ``e = (i, j)`` is the edge ``e_ij``. The
+            orientation ``i -> j`` only matters for edge signals (``C``); the curvature and the
+            filtration treat the graph as undirected. Reversed duplicates are refused.
+        n_nodes: ``n = |V|``, the number of vertices ``0 .. n - 1``; it may exceed
+            ``edges.max() + 1`` (isolated vertices).
+        edge_weights: ``(m,)`` edge weights ``w(e_ij) > 0`` of eq:forman_ricci (dimensionless,
+            or any unit shared by all edges); ``None`` means all ones.
+        node_weights: ``(n,)`` vertex weights ``w(v_i) > 0`` of eq:forman_ricci; ``None`` means
+            all ones.
+        states: ``(n, d)`` node states ``S_i(t)`` used by ``f_t`` (eq:filtration_function), in
+            the units of the state space; a ``(n,)`` array is read as ``d = 1``. ``None`` when the
+            graph carries no states (the filtration functions then ask for them).
+        C: ``(q, m)`` cycle-constraint matrix of ``C x = tau`` (eq:contextual_constraint), dense
+            or scipy.sparse, one column per edge in ``edges`` order. Not validated here; only
+            :func:`~onnverify.topology.context.context_distance` reads it (and refuses
+            ``None``, the default).
+        tau: ``(q,)`` right-hand side ``tau`` of eq:contextual_constraint, in the units of the
+            edge signal ``x``. Not validated here; ``None`` by default.
+    """
 
     edges: np.ndarray
     n_nodes: int
@@ -42,4 +67,5 @@ class WeightedGraph:
 
     @property
     def n_edges(self) -> int:
+        """``m = |E|``, the number of edges."""
         return int(self.edges.shape[0])

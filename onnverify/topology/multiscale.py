@@ -86,7 +86,22 @@ def smooth(values: Any, sigma: float, *, kind: str = "shrink", edges: Any = None
 
 @dataclass(frozen=True)
 class MultiscaleDiagrams:
-    """Diagrams of ``Phi_sigma(f)`` at each scale: ``scales``, ``filtrations``, ``diagrams``, ``kind``."""
+    """The diagrams ``D_k^(sigma)`` of ``f^(sigma) = Phi_sigma(f)`` at each scale (alg:multiscale_topology).
+
+    The three tuples are parallel: entry ``i`` belongs to ``scales[i]``.
+
+    Attributes:
+        scales: the scales ``sigma >= 0`` of ``Sigma``, in the order given (for ``"shrink"``
+            and ``"heat"`` dimensionless; for ``"soft_threshold"`` in the units of ``f``).
+        filtrations: the smoothed filtrations ``f^(sigma)`` on the same graph, each with the
+            vertex convention of ``source``.
+        diagrams: the persistence diagrams of each ``f^(sigma)``
+            (:class:`~onnverify.topology.persistence.Diagrams`).
+        kind: the smoothing operator ``Phi``: ``"shrink"``, ``"soft_threshold"`` or ``"heat"``
+            (module docstring).
+        source: the unsmoothed filtration ``f`` they came from; every operator is the
+            identity at ``sigma = 0``, so a scale of 0 reproduces it.
+    """
 
     scales: tuple[float, ...]
     filtrations: tuple[EdgeFiltration, ...]

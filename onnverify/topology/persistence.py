@@ -37,9 +37,23 @@ DEFAULT_MAX_SIMPLICES = 2_000_000
 
 
 class Diagrams(tuple):
-    """Persistence diagrams by dimension: ``D[k]`` is a ``(p, 2)`` array of ``(birth, death)``
-    (``inf`` for an infinite death), rows sorted. Carries ``convention`` (the vertex convention),
-    ``complex`` (``"graph"`` or ``"clique"``) and ``method`` (``"union_find"`` or ``"gudhi"``)."""
+    """Persistence diagrams by dimension: ``D[k]`` is a ``(p, 2)`` array of ``(birth, death)``.
+
+    A tuple (``D[0]`` is ``H0``, ``D[1]`` is ``H1``, ...; ``max_dim = len(D) - 1``) carrying how
+    it was computed. Births and deaths are filtration values (units of ``f``,
+    eq:filtration_function); ``inf`` marks an infinite death; zero-length bars are dropped and
+    rows are sorted by ``(birth, death)``. Usually made by :func:`diagrams`.
+
+    Args:
+        dims: one ``(p_k, 2)`` float array of ``(birth, death)`` rows per dimension
+            ``k = 0 .. max_dim``, stored as given.
+        convention: the vertex convention of the filtration (``"zero"`` or ``"min_incident"``);
+            diagrams of different conventions are never compared.
+        complex: ``"graph"`` (vertices and edges; ``H1`` bars never die) or ``"clique"`` (the
+            clique complex, where triangles can kill ``H1`` bars).
+        method: ``"union_find"`` (the Kruskal sweep) or ``"gudhi"``; both give the same
+            multisets, the tag is for provenance.
+    """
 
     convention: str
     complex: str

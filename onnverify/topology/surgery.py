@@ -44,7 +44,25 @@ __all__ = ["NeckCycle", "SurgeryResult", "neck_surgery"]
 
 @dataclass(frozen=True)
 class NeckCycle:
-    """One short-lived 1-cycle: its bar, its edges (indices into the input), the curvature test."""
+    """One short-lived 1-cycle ``gamma`` of Phase 1 and what Phases 2-3 did with it (alg:neck_surgery).
+
+    Values are those of ``f_t`` (eq:filtration_function) on the clique complex; edge indices
+    are rows of the input ``edges``.
+
+    Attributes:
+        birth: the filtration value at which ``gamma`` appears (its birth edge enters).
+        death: the value at which triangles fill ``gamma`` (finite: only finite bars are kept).
+        persistence: ``pers(gamma) = death - birth``, with ``0 < pers(gamma) < eps_neck``.
+        birth_edge: index of the edge that closes ``gamma`` (gudhi's persistence pair).
+        edge_indices: ``E_gamma``, the sorted indices of the edges of ``gamma``: the birth edge
+            plus a shortest path between its ends in the sublevel graph at ``birth``.
+        ric_avg: ``Ric_avg = mean_{e in E_gamma} |Ric_F(e)|`` (eq:forman_ricci), Phase 2.
+        validated: ``Ric_avg > mean_E Ric_F + 2 sigma_Ric`` (the threshold of
+            :attr:`SurgeryResult.threshold`).
+        cut_edge: index of the edge removed for ``gamma`` in Phase 3 (the edge of ``E_gamma``
+            with the largest ``|Ric_F|``, ties to the smaller index); ``None`` when ``gamma`` was
+            not validated, or was already broken by an earlier cut.
+    """
 
     birth: float
     death: float
@@ -58,11 +76,38 @@ class NeckCycle:
 
 @dataclass(frozen=True)
 class SurgeryResult:
-    """The corrected graph ``G'`` and what changed.
+    """The corrected graph ``G'_C(t) = (V, E minus E_cut)`` of alg:neck_surgery and what changed.
 
-    ``edges``/``edge_weights``/``node_weights``/``n_nodes``/``states`` describe ``G'`` (scene-like,
-    so every topology function accepts it); ``removed`` are indices into the input edges;
-    ``kept`` maps each edge of ``G'`` to its input index.
+    Scene-like (``edges``, weights, ``n_nodes``, ``states``), so every topology function
+    accepts it. ``C`` and ``tau`` of the input are not carried: removing edges changes the
+    cycle space, so the caller rebuilds them for ``G'``.
+
+    Attributes:
+        edges: ``(m', 2)`` int64 edges of ``G'``, the input edges minus ``E_cut``, in input order.
+        edge_weights: ``(m',)`` weights ``w(e) > 0`` of ``G'``; after the Phase 3 update when
+            ``reweighted`` (each within ``[w / weight_ratio, w * weight_ratio]`` of its input
+            value), otherwise the input weights.
+        node_weights: ``(n,)`` vertex weights ``w(v)``, unchanged.
+        n_nodes: ``n``, unchanged (surgery removes edges only, never vertices).
+        states: the node states ``S_i(t)`` as given (``(n, d)``, or ``(n,)``), unchanged.
+        removed: sorted indices (into the input edges) of ``E_cut``, one per validated cycle
+            that was still intact.
+        kept: ``(m',)`` int64, ``kept[k]`` is the input index of ``edges[k]``.
+        cycles: every Phase 1 neck (``0 < pers < eps_neck``), validated or not, sorted by
+            ``(birth, birth_edge)``.
+        threshold: the Phase 2 bound ``mean_E Ric_F + 2 sigma_Ric`` on the input graph
+            (population standard deviation; 0 for an edgeless graph).
+        eps_neck: the persistence threshold ``eps_neck`` the cycles were selected with, in the
+            units of ``f_t``.
+        reweighted: True when the weight update ran (``reweight=True`` and at least one edge
+            was removed).
+        optimizer_success: L-BFGS-B's success flag for the weight update; ``False`` also when
+            its result was not finite or not better than the start (the input weights are then
+            kept); ``None`` when no update ran.
+        loss_before: ``L_ricci-internal = sum_e (Ric_F(e) - mean Ric_F)^2`` of the input graph.
+        loss_after: the same loss on ``G'`` with its final weights; not guaranteed below
+            ``loss_before`` (cutting an edge changes the curvature of its neighbours).
+        source: the scene-like input, or ``None`` for plain arrays.
     """
 
     edges: np.ndarray
