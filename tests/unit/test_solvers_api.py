@@ -167,11 +167,18 @@ def test_solution_is_frozen_holds_its_qp_and_check_optimal_raises():
 
 
 def test_solved_but_inaccurate_is_reported_inaccurate():
-    """A "solved" flag with residuals outside the tolerance becomes INACCURATE."""
-    sol = solve(QP2, "osqp", tolerance="high",
-                options={"eps_abs": 1e-2, "eps_rel": 1e-2, "polishing": False, "max_iter": 10})
-    assert sol.status in (Status.INACCURATE, Status.MAX_ITER)
-    assert not sol.residuals.is_accurate("high")
+    """OSQP says "solved" on the ill-conditioned corpus problem when left at loose settings;
+    its stationarity residual is ~4e-4, so the answer is INACCURATE, not OPTIMAL."""
+    from solvers.corpus import conformance_corpus
+
+    problem = next(p for p in conformance_corpus() if p.name == "ill_conditioned")
+    sol = solve(problem.qp, "osqp",
+                options={"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False})
+    assert sol.native_status == "OSQP_SOLVED"
+    assert sol.status is Status.INACCURATE
+    assert not sol.residuals.is_accurate("default")
+    with pytest.raises(NotOptimal, match="INACCURATE"):
+        sol.check_optimal()
 
 
 def test_max_iter_keeps_residuals():
