@@ -7,6 +7,7 @@ object, e.g. in comparisons and benchmarks. Entries die with the QP (weak keys).
 
 from __future__ import annotations
 
+import threading
 import weakref
 from typing import Any, Callable, TypeVar
 
@@ -14,11 +15,19 @@ __all__ = ["derived"]
 
 T = TypeVar("T")
 _CACHE: "weakref.WeakKeyDictionary[Any, dict[str, Any]]" = weakref.WeakKeyDictionary()
+_LOCK = threading.Lock()
 
 
 def derived(qp: Any, key: str, build: Callable[[], T]) -> T:
-    """``build()`` for ``(qp, key)``, computed on first use and cached while ``qp`` lives."""
-    entry = _CACHE.setdefault(qp, {})
-    if key not in entry:
-        entry[key] = build()
-    return entry[key]
+    """``build()`` for ``(qp, key)``, computed on first use and cached while ``qp`` lives.
+
+    Thread-safe; two threads may both build the same entry (the first one stored wins),
+    which is harmless since the data are immutable functions of ``qp``.
+    """
+    with _LOCK:
+        entry = _CACHE.setdefault(qp, {})
+        if key in entry:
+            return entry[key]
+    value = build()
+    with _LOCK:
+        return entry.setdefault(key, value)

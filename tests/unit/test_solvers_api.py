@@ -285,3 +285,16 @@ def test_proxsuite_warm_start_from_solution(name):
     assert cold.status is warm.status is Status.OPTIMAL
     assert warm.iterations < cold.iterations
     np.testing.assert_allclose(warm.x, cold.x, atol=1e-5)
+
+
+@pytest.mark.backend("casadi:osqp")
+def test_concurrent_silenced_solves_restore_stdout(capfd):
+    """Threads solving at once share one descriptor redirection and restore it."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    qp = QP(np.eye(3), [1.0, -1.0, 0.5], G=[[1.0, 1.0, 1.0]], h=[0.0])
+    with ThreadPoolExecutor(4) as pool:
+        sols = list(pool.map(lambda name: solve(qp, name), ["casadi:osqp", "osqp"] * 6))
+    assert all(s.status is Status.OPTIMAL for s in sols)
+    print("still visible")
+    assert "still visible" in capfd.readouterr().out
