@@ -116,9 +116,23 @@ def cycle_space_dim(n_edges: int, n_nodes: int, n_components: int) -> int:
 
 @dataclass(frozen=True, eq=False)
 class SpanningForest:
-    """A BFS spanning forest: ``parent[v]`` (``-1`` at roots), ``parent_edge[v]`` (edge index
-    joining ``v`` to its parent, ``-1`` at roots), ``depth[v]``, ``roots``, and the boolean mask
-    ``is_tree_edge`` over edges; ``labels`` the component label of every node."""
+    """A BFS spanning forest ``T`` of the graph, one tree per connected component.
+
+    Its non-tree edges close the fundamental cycles ``ell_1 .. ell_q`` whose signed indicators
+    are the rows of ``C`` (def:contextual_topology). Made by :func:`spanning_forest`.
+
+    Attributes:
+        parent: ``(n,)`` int64, ``parent[v]`` is the node index of ``v``'s parent in ``T``,
+            ``-1`` at a root.
+        parent_edge: ``(n,)`` int64, ``parent_edge[v]`` is the index (row of ``edges``) of the
+            edge joining ``v`` to its parent, ``-1`` at a root. The edge may be oriented either
+            way (``v -> parent`` or ``parent -> v``).
+        depth: ``(n,)`` int64 number of tree edges from ``v`` to its root (0 at roots).
+        roots: ``(c,)`` int64 root of each component, the smallest node index in it, in
+            component-label order.
+        is_tree_edge: ``(m,)`` bool mask over ``edges``: True for the ``n - c`` edges of ``T``.
+        labels: ``(n,)`` integer connected-component label ``0 .. c - 1`` of every node.
+    """
 
     parent: np.ndarray
     parent_edge: np.ndarray
@@ -129,10 +143,12 @@ class SpanningForest:
 
     @property
     def nontree_edges(self) -> np.ndarray:
+        """Indices of the ``q = m - n + c`` edges not in ``T``, ascending (one per fundamental cycle)."""
         return np.flatnonzero(~self.is_tree_edge)
 
     @property
     def n_components(self) -> int:
+        """``c``, the number of connected components (= number of roots)."""
         return int(self.roots.size)
 
 
@@ -247,8 +263,19 @@ def fundamental_cycles(
 
 @dataclass(frozen=True, eq=False)
 class HodgeSplit:
-    """``signal = gradient + harmonic`` with ``gradient = B1 phi`` in ``Im(B1)`` and ``harmonic``
-    in ``ker B1^T`` (def:edge_laplacian); ``potential`` is ``phi`` (zero at each forest root)."""
+    """The orthogonal split ``signal = gradient + harmonic`` of ``X = Im(B1) (+) Im(B1)^perp``
+    (def:edge_laplacian). Made by :func:`hodge_split`; all edge arrays are in edge order and in
+    the units of the input signal.
+
+    Attributes:
+        signal: ``(m,)`` the edge signal ``x`` that was split (float copy of the input).
+        gradient: ``(m,)`` ``B1 phi``, the orthogonal (unweighted) projection of ``x`` onto
+            ``Im(B1)``: the part explained by node potentials.
+        harmonic: ``(m,)`` ``x - gradient``, in ``ker B1^T = ker L1`` up to the rounding of the
+            grounded solve: the loop part that the cycle constraints ``C x`` see.
+        potential: ``(n,)`` node potential ``phi`` with ``gradient = B1 phi``, grounded to 0 at
+            each component's root (``phi`` is otherwise defined up to a constant per component).
+    """
 
     signal: np.ndarray
     gradient: np.ndarray
@@ -294,9 +321,18 @@ def hodge_split(x: np.ndarray, B1: sp.sparray, *, roots: np.ndarray | None = Non
 
 @dataclass(frozen=True, eq=False)
 class NormEstimate:
-    """``value`` of ``||L1||_2``; ``method`` (``"dense"``, ``"lanczos"``, ``"empty"``); ``exact``
-    says whether a dense eigensolver computed it (correct to rounding) or Lanczos (``eigsh``,
-    relative tolerance ``tolerance``)."""
+    """The spectral norm ``||L1||_2 = lambda_max(B1 B1^T)`` (eq:edge_laplacian) and how it was obtained.
+
+    Made by :func:`norm_L1`.
+
+    Attributes:
+        value: ``||L1||_2`` (for an unweighted incidence, dimensionless; at most ``2 max deg``).
+        method: ``"dense"`` (``numpy.linalg.eigvalsh`` on ``B1^T B1``), ``"lanczos"``
+            (``scipy.sparse.linalg.eigsh``) or ``"empty"`` (no edges: ``value = 0``).
+        exact: True when ``value`` is correct to rounding (``"dense"`` and ``"empty"``); False
+            for Lanczos, whose answer is only as accurate as ``tolerance``.
+        tolerance: the relative tolerance passed to ``eigsh`` (``0.0`` when ``exact``).
+    """
 
     value: float
     method: str
