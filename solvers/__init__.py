@@ -7,6 +7,9 @@ status is decided by :mod:`solvers` from residuals it recomputes, never by the b
 from __future__ import annotations
 
 from solvers import errors
+
+# Eager: a function named like its module must be bound after the submodule import.
+from solvers.compare import Comparison, compare
 from solvers.interface import solve
 from solvers.problem import QP
 from solvers.registry import (
@@ -24,6 +27,7 @@ from solvers.tolerance import TIERS, Tolerance
 __all__ = [
     "BackendSpec",
     "Capabilities",
+    "Comparison",
     "QP",
     "Residuals",
     "Solution",
@@ -33,6 +37,7 @@ __all__ = [
     "all_backends",
     "available_backends",
     "backend_table",
+    "compare",
     "compute_residuals",
     "direct",
     "errors",
