@@ -34,11 +34,13 @@ def connected_weighted_graphs(draw: Any, min_nodes: int = 2, max_nodes: int = 10
     (all 1 when ``weighted=False``); node states in ``[-1, 1]^state_dim``.
 
     Args:
-        min_nodes, max_nodes: the range of the number of vertices.
-        max_extra_edges: at most this many edges beyond the tree.
-        weighted: draw weights (else all 1).
-        min_weight, max_weight: the weight range.
-        state_dim: dimension of the node states.
+        min_nodes, max_nodes: the range of the number of vertices ``n`` (defaults 2 and 10).
+        max_extra_edges: at most this many edges beyond the tree (default 12), i.e. at most
+            that many independent cycles; fewer when the complete graph is reached.
+        weighted: draw the weights ``w(e)``, ``w(v)`` of eq:forman_ricci (default True; else
+            all 1).
+        min_weight, max_weight: the weight range (defaults 0.25 and 4.0; both must be > 0).
+        state_dim: dimension ``d`` of the node states ``S_i`` (default 2).
     """
     from onnverify.topology.graph import WeightedGraph
 
@@ -72,13 +74,22 @@ def _values(m: int, max_value: float) -> st.SearchStrategy:
 @st.composite
 def filtration_pairs(draw: Any, graphs: st.SearchStrategy | None = None, *, max_value: float = 4.0,
                      convention: str = "zero") -> Any:
-    """Two :class:`onnverify.topology.EdgeFiltration` on the same graph (values in ``[0, max_value]``,
-    often tied or on a grid so that the stability bound is tight).
+    """A pair ``(f, g)`` of :class:`onnverify.topology.EdgeFiltration` on the same graph, for the
+    bottleneck stability bound ``d_B(D_k(f), D_k(g)) <= ||f - g||_inf`` (the ``sigma = 0`` case
+    of thm:multiscale_stability).
+
+    Edge values lie in ``[0, max_value]`` and are often tied or on the grid
+    ``max_value * {0, 1/8, ..., 1}``, so the bound is often tight. Half the time ``g`` is drawn
+    independently of ``f``; otherwise it is ``f`` moved by at most ``max_value / 8`` per edge
+    (clipped to the range), the small-perturbation regime.
 
     Args:
-        graphs: a strategy of :class:`~onnverify.topology.WeightedGraph` (default: small unweighted graphs).
-        max_value: values lie in ``[0, max_value]``.
-        convention: the vertex convention of both filtrations.
+        graphs: a strategy of :class:`~onnverify.topology.WeightedGraph` to draw the graph from;
+            only its edges and ``n_nodes`` are used. ``None`` (default):
+            :func:`connected_weighted_graphs` with at most 9 vertices, unweighted.
+        max_value: the largest edge value (default 4.0, in the units of ``f``).
+        convention: the vertex convention of both filtrations, ``"zero"`` (default) or
+            ``"min_incident"`` (:mod:`onnverify.topology.filtration`).
     """
     from onnverify.topology.filtration import from_values
 
@@ -99,10 +110,15 @@ def persistence_diagrams(draw: Any, max_points: int = 6, *, max_value: float = 4
     """A ``(k, 2)`` persistence diagram: points ``birth < death`` in ``[0, max_value]``, and
     (when ``infinite``) some ``(birth, inf)`` points.
 
+    Coordinates are often on the grid ``max_value * {0, 1/8, ..., 1}`` (ties, exact values);
+    drawn pairs with ``birth == death`` are dropped, as :func:`onnverify.topology.diagrams` drops
+    zero-length bars. Rows are not sorted.
+
     Args:
-        max_points: at most this many finite points.
-        max_value: coordinates lie in ``[0, max_value]``.
-        infinite: also draw up to two ``(birth, inf)`` points.
+        max_points: at most this many finite points (default 6).
+        max_value: finite coordinates lie in ``[0, max_value]`` (default 4.0).
+        infinite: also draw up to two ``(birth, inf)`` points (default True), as in an ``H0``
+            diagram of a graph or an ``H1`` diagram of a bare graph.
     """
     val = st.one_of(st.integers(0, 8).map(lambda k: k * max_value / 8),
                     st.floats(0.0, max_value, allow_nan=False, allow_infinity=False))

@@ -34,9 +34,20 @@ _weights = st.floats(0.5, 2.0, allow_nan=False, allow_infinity=False)
 @st.composite
 def connected_graphs(draw, min_nodes: int = 3, max_nodes: int = 10, *, min_cycles: int = 0,
                      max_cycles: int | None = None):
-    """Draw ``(n, edges)``: a connected simple graph with ``min_nodes..max_nodes`` nodes as an
-    ``(m, 2)`` int array, built as a random tree plus ``min_cycles..max_cycles`` extra edges
-    (``None``: up to the complete graph), with random orientations."""
+    """Draw ``(n, edges)``: a connected simple graph as a node count and an ``(m, 2)`` int64 array.
+
+    Built as a random tree (vertex ``i >= 1`` attached to one of ``0 .. i-1``) plus ``k`` extra
+    edges, then every edge randomly reversed and the rows shuffled. Each extra edge closes one
+    independent cycle, so the cycle-space dimension is ``q = m - n + 1 = k`` (the number of rows
+    of the default ``C``, def:contextual_topology).
+
+    Args:
+        min_nodes: fewest vertices ``n`` (default 3).
+        max_nodes: most vertices ``n`` (default 10).
+        min_cycles: fewest extra edges ``k`` (default 0: trees allowed); lowered to what the
+            complete graph allows.
+        max_cycles: most extra edges ``k``; ``None`` (default): up to the complete graph.
+    """
     n = draw(st.integers(min_nodes, max_nodes))
     parents = [draw(st.integers(0, i - 1)) for i in range(1, n)]
     edges = [(p, i) for i, p in zip(range(1, n), parents)]
@@ -56,7 +67,11 @@ def connected_graphs(draw, min_nodes: int = 3, max_nodes: int = 10, *, min_cycle
 
 @st.composite
 def rotations(draw, d: int):
-    """Draw a ``d x d`` rotation (orthogonal, determinant +1) from the QR of a random matrix."""
+    """Draw a ``d x d`` rotation (orthogonal, determinant +1) from the QR of a random matrix.
+
+    Args:
+        d: the dimension (the state dimension ``d`` of the connection transforms ``T_ij``).
+    """
     M = np.array(draw(st.lists(st.floats(-1, 1, allow_nan=False), min_size=d * d, max_size=d * d))).reshape(d, d)
     M = M + 3.0 * np.eye(d)  # keeps the QR well conditioned
     Q, R = np.linalg.qr(M)
@@ -71,16 +86,24 @@ def scenes(draw, min_nodes: int = 3, max_nodes: int = 10, *, min_cycles: int = 1
            max_cycles: int | None = 6, state_dim: int | None = None, transforms: str | None = None,
            offsets: bool = False, weighted: bool = True):
     """Draw a connected :class:`~onnverify.Scene` with a random edge signal ``x_hat`` and
-    fundamental-cycle constraints with random ``tau``.
+    fundamental-cycle constraints ``C x = tau`` (eq:contextual_constraint) with random ``tau``.
+
+    Node ids are ``"n0" .. "n{n-1}"`` and the name is ``"hypothesis"``. ``x_hat``, the states
+    ``S_i`` and ``tau`` have entries in ``[-3, 3]``; ``C`` is the default fundamental-cycle
+    matrix of the scene's BFS forest (``q = m - n + 1`` rows).
 
     Args:
-        min_nodes, max_nodes, min_cycles, max_cycles: graph size, as in :func:`connected_graphs`.
-        state_dim: ``d`` (default drawn from 1..3; at least 2 for inconsistent transforms).
-        weighted: draw edge weights in ``[0.5, 2]`` (else ones).
-        transforms: ``None`` (no transforms), ``"consistent"`` (``T_ij = R_i R_j^T``: every
-            holonomy trivial, ``dim ker L_conn = d``) or ``"inconsistent"`` (one closing edge's
-            transform multiplied by a non-identity rotation: some holonomy is non-trivial).
-        offsets: draw offsets ``r_ij``.
+        min_nodes, max_nodes, min_cycles, max_cycles: graph size, as in :func:`connected_graphs`
+            (defaults 3, 10, 1, 6: at least one cycle, so at least one constraint).
+        state_dim: ``d``; ``None`` (default) draws it from 1..3. Raised to 2 for
+            ``transforms="inconsistent"`` (a non-trivial rotation needs ``d >= 2``).
+        transforms: ``None`` (default: no transforms, read as identities), ``"consistent"``
+            (``T_ij = R_i R_j^T`` with random rotations ``R_i``: every holonomy is trivial,
+            ``dim ker L_conn = d``) or ``"inconsistent"`` (additionally one non-tree edge's
+            transform is multiplied by a rotation of angle in ``[0.3, 2.8]`` rad: the holonomy of
+            its cycle is non-trivial, ``dim ker L_conn < d``; needs at least one cycle).
+        offsets: draw offsets ``r_ij`` with entries in ``[-0.9, 0.9]`` (default False: none).
+        weighted: draw edge weights ``w_ij`` in ``[0.5, 2]`` (default True; else all ones).
     """
     from onnverify.scene import Scene
 
@@ -113,24 +136,51 @@ def scenes(draw, min_nodes: int = 3, max_nodes: int = 10, *, min_cycles: int = 1
 
 
 def consistent_connections(min_nodes: int = 3, max_nodes: int = 8, *, state_dim: int = 3, offsets: bool = True):
-    """Scenes (``min_nodes..max_nodes`` nodes, states of dimension ``state_dim``, with
-    ``offsets`` if asked) whose transforms have trivial holonomy on every cycle
-    (``dim ker L_conn = d``)."""
+    """Scenes whose connection transforms have trivial holonomy on every cycle
+    (``dim ker L_conn = d``, def:connection_laplacian): :func:`scenes` with
+    ``transforms="consistent"``.
+
+    Args:
+        min_nodes: fewest nodes (default 3).
+        max_nodes: most nodes (default 8).
+        state_dim: the state dimension ``d`` of ``S_i`` and ``T_ij`` (default 3).
+        offsets: also draw offsets ``r_ij`` (default True), so the connection objective
+            (eq:connection_objective) has a non-zero right-hand side.
+    """
     return scenes(min_nodes, max_nodes, state_dim=state_dim, transforms="consistent", offsets=offsets)
 
 
 def inconsistent_connections(min_nodes: int = 3, max_nodes: int = 8, *, state_dim: int = 3, offsets: bool = True):
-    """Scenes (``min_nodes..max_nodes`` nodes, states of dimension ``state_dim``, with
-    ``offsets`` if asked) where at least one fundamental cycle has non-trivial holonomy
-    (``dim ker L_conn < d``)."""
+    """Scenes where at least one fundamental cycle has non-trivial holonomy
+    (``dim ker L_conn < d``, def:connection_laplacian): :func:`scenes` with
+    ``transforms="inconsistent"`` and at least one cycle.
+
+    Args:
+        min_nodes: fewest nodes (default 3).
+        max_nodes: most nodes (default 8).
+        state_dim: the state dimension ``d`` (default 3; raised to 2 if smaller).
+        offsets: also draw offsets ``r_ij`` (default True).
+    """
     return scenes(min_nodes, max_nodes, min_cycles=1, state_dim=state_dim, transforms="inconsistent", offsets=offsets)
 
 
 @st.composite
 def scenes_with_cycle_constraints(draw, consistent: bool = True, min_nodes: int = 4, max_nodes: int = 9):
-    """Scenes (``min_nodes..max_nodes`` nodes) with explicit constraint rows ``C = M C_f`` (random combinations of the
-    fundamental cycles). ``consistent=False`` appends a row that repeats a combination of
-    others with a ``tau`` that contradicts it (so ``tau`` is not in ``range(C)``)."""
+    """Scenes with explicit constraint rows ``C = M C_f``: random integer combinations of the
+    fundamental cycles ``C_f`` (def:contextual_topology, eq:contextual_constraint).
+
+    The base scene has 2..5 cycles; ``M`` has ``k`` rows (``1 <= k <= q``) and is diagonally
+    dominant in its first ``k`` columns, so ``C`` has full row rank and ``C x = tau`` is
+    solvable for the drawn ``tau`` (entries in ``[-3, 3]``).
+
+    Args:
+        consistent: True (default) for a full-row-rank, solvable system. False appends a row
+            ``c^T C`` (a combination of the others) with right-hand side ``c^T tau + bump``,
+            ``|bump|`` in ``[0.5, 3]``: ``C`` is then rank-deficient and ``tau`` is not in
+            ``range(C)``, so every program with ``C x = tau`` as a hard constraint is infeasible.
+        min_nodes: fewest nodes (default 4).
+        max_nodes: most nodes (default 9).
+    """
     base = draw(scenes(min_nodes, max_nodes, min_cycles=2, max_cycles=5))
     Cf = base.C.toarray()
     q = Cf.shape[0]
@@ -150,9 +200,21 @@ def scenes_with_cycle_constraints(draw, consistent: bool = True, min_nodes: int 
 
 @st.composite
 def scene_sequences(draw, min_scenes: int = 2, max_scenes: int = 4, min_nodes: int = 4, max_nodes: int = 8):
-    """Draw a :class:`~onnverify.SceneSequence` of ``min_scenes..max_scenes`` scenes on
-    ``min_nodes..max_nodes`` shared node ids; from one scene to the next some edges are removed
-    and some added (the graph stays connected)."""
+    """Draw a :class:`~onnverify.SceneSequence`: scenes on shared node ids whose edge sets change.
+
+    The first graph is :func:`connected_graphs` with 1..5 cycles. From one scene to the next
+    (def:piecewise_static), each of these happens or not at random: one missing edge is added;
+    one edge is removed when the graph has more than ``n`` edges and stays connected without
+    it; one edge's orientation is reversed (carried by the transition map with sign -1). Each
+    scene has its own ``x_hat`` (entries in ``[-3, 3]``) and default constraints. Times start
+    at 0 s with steps in ``[0.05, 1.0]`` s.
+
+    Args:
+        min_scenes: fewest scenes (default 2, so there is at least one transition).
+        max_scenes: most scenes (default 4).
+        min_nodes: fewest nodes, shared by every scene (default 4).
+        max_nodes: most nodes (default 8).
+    """
     from onnverify.scene import Scene
     from onnverify.sequence import SceneSequence
 
