@@ -65,7 +65,8 @@ class Capabilities:
 class BackendSpec:
     """One registered backend: ``name`` (``"casadi:qpoases"``), its module, the package it
     needs (``package`` for ``find_spec``, ``pip`` for the install hint), the native solver
-    variant it selects (``variant``), and its :class:`Capabilities`."""
+    variant it selects (``variant``), its :class:`Capabilities` (``capabilities``), and a
+    one-line ``description`` for listings."""
 
     name: str
     module: str

@@ -48,6 +48,17 @@ class Residuals:
     """Absolute and relative KKT residuals (infinity norms) of one candidate solution.
 
     ``*_abs`` are the raw norms, ``*_rel`` divide them by ``max(1, data scale)``.
+
+    Attributes:
+        primal_abs, primal_rel: primal infeasibility ``max(||Ax - b||, ||(Gx - h)_+||,
+            ||(lb - x)_+||, ||(x - ub)_+||)``.
+        stationarity_abs, stationarity_rel: ``||Px + q + A'y + G'z + z_box||`` (the one sign
+            convention of every backend).
+        dual_sign_abs, dual_sign_rel: how far ``z`` is from ``z >= 0`` and ``z_box`` from its
+            sign pattern (``<= 0`` only where ``lb`` is finite, ``>= 0`` only where ``ub`` is).
+        complementarity_abs, complementarity_rel: ``max |z_i (Gx - h)_i|`` and the same for the
+            bounds.
+        gap_abs, gap_rel: the duality gap, primal cost minus the Lagrangian dual value (above).
     """
 
     primal_abs: float

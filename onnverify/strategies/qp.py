@@ -26,7 +26,11 @@ def _pd_matrix(rng: np.random.Generator, n: int, cond: float) -> np.ndarray:
 
 @st.composite
 def strongly_convex_qps(draw, *, min_n: int = 1, max_n: int = 8, max_cond: float = 1e3) -> QP:
-    """Unconstrained strongly convex QPs ``min 1/2 x'Px + q'x`` with ``cond(P) <= max_cond``."""
+    """Unconstrained strongly convex QPs ``min 1/2 x'Px + q'x`` with ``cond(P) <= max_cond``.
+
+    ``min_n``/``max_n`` bound the number of variables ``n``; ``max_cond`` bounds the spectral
+    condition number of ``P`` (eigenvalues spread log-uniformly in ``[1, cond]``).
+    """
     n = draw(st.integers(min_n, max_n))
     seed = draw(st.integers(0, 2**32 - 1))
     cond = draw(st.floats(1.0, max_cond))
@@ -38,7 +42,11 @@ def strongly_convex_qps(draw, *, min_n: int = 1, max_n: int = 8, max_cond: float
 def equality_constrained_qps(draw, *, min_n: int = 1, max_n: int = 8,
                              max_cond: float = 1e3) -> QP:
     """``min 1/2 x'Px + q'x  s.t.  Ax = b`` with ``P`` PD and ``A`` of full row rank
-    (``0 <= m < n`` rows, generic Gaussian entries)."""
+    (``0 <= m < n`` rows, generic Gaussian entries).
+
+    ``min_n``/``max_n`` bound the number of variables ``n``; ``max_cond`` bounds the condition
+    number of ``P``.
+    """
     n = draw(st.integers(max(min_n, 1), max_n))
     m = draw(st.integers(0, n - 1))
     seed = draw(st.integers(0, 2**32 - 1))
@@ -59,6 +67,8 @@ def feasible_mixed_qps(draw, *, min_n: int = 1, max_n: int = 8, max_cond: float 
     Returns a :class:`solvers.QP`, or ``(qp, x_star)`` with ``with_solution=True``. Active
     constraints carry multipliers in ``[0.1, 2]`` (strict complementarity), inactive ones
     have slack in ``[0.1, 2]``, so ``x_star`` is well separated from degeneracy.
+    ``min_n``/``max_n`` bound the number of variables; ``max_cond`` bounds the condition
+    number of ``P``.
     """
     n = draw(st.integers(max(min_n, 1), max_n))
     m = draw(st.integers(0, max(0, n - 1)))
