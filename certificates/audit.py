@@ -30,8 +30,12 @@ def audit(
 ) -> CertificateSet:
     """Certify each claim (default: every registered one) on its ``canonical_input()``.
 
-    The keywords mean what they mean in :func:`certificates.certify`. The canonical inputs are
-    built inside the tasks, so that building them runs in parallel too.
+    ``claims`` selects claim ids (default: all). ``backend``, ``tolerance``, ``max_workers``,
+    ``scheduler``, ``client`` and ``progress`` mean what they mean in
+    :func:`certificates.certify`: the QP backend and tolerance tier of every solve, the size
+    of the local process pool, a Dask scheduler address or client to run on instead, and
+    whether to show a progress bar. The canonical inputs are built inside the tasks, so that
+    building them runs in parallel too.
 
     Returns:
         A :class:`CertificateSet` of kind ``"audit"`` with exactly one certificate per claim id.

@@ -93,7 +93,10 @@ def report_dict(value: CertificateSet | Certificate | Iterable[Certificate]) -> 
 
 
 def render_json(value: CertificateSet | Certificate | Iterable[Certificate]) -> str:
-    """``report.json``: the certificates with schema ``onnverify.report/1`` (strict JSON)."""
+    """``report.json``: the certificates with schema ``onnverify.report/1`` (strict JSON).
+
+    ``value`` is a :class:`CertificateSet`, one :class:`Certificate`, or an iterable of them.
+    """
     return json.dumps(report_dict(value), indent=2, allow_nan=False) + "\n"
 
 
@@ -261,7 +264,10 @@ def _md_certificate(cert: Certificate) -> list[str]:
 
 
 def render_markdown(value: CertificateSet | Certificate | Iterable[Certificate]) -> str:
-    """``report.md``: provenance, the count by verdict, a summary table, a section per claim."""
+    """``report.md``: provenance, the count by verdict, a summary table, a section per claim.
+
+    ``value`` is a :class:`CertificateSet`, one :class:`Certificate`, or an iterable of them.
+    """
     cset = as_certificate_set(value)
     e = md_escape
     out = [f"# {_title(cset)}", ""]
@@ -392,6 +398,7 @@ def _environment() -> Any:
 def render_html(value: CertificateSet | Certificate | Iterable[Certificate], *, max_workers: int | None = None) -> str:
     """``report.html``: one self-contained page (inline CSS and PNG plots, no script, no network).
 
+    ``value`` is a :class:`CertificateSet`, one :class:`Certificate`, or an iterable of them.
     The plots are drawn on a process pool of ``max_workers`` processes when there are many
     (``1``: in this process).
     """
@@ -419,7 +426,7 @@ def write_report(
 ) -> dict[str, Path]:
     """Write ``report.json``, ``report.md`` and ``report.html`` into ``directory`` (created
     if needed) and return their paths by format (``"json"``, ``"md"``, ``"html"``);
-    ``max_workers`` as in :func:`render_html`."""
+    ``value`` as in :func:`render_json`; ``max_workers`` as in :func:`render_html`."""
     cset = as_certificate_set(value)
     out_dir = Path(directory)
     try:
