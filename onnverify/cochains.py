@@ -91,7 +91,13 @@ def edge_laplacian_operator(B1: sp.sparray) -> spla.LinearOperator:
 
 
 def node_laplacian(B1: sp.sparray, weights: np.ndarray | None = None) -> sp.csc_array:
-    """Return the node Laplacian ``L0 = B1^T W B1`` (``n x n``), ``W = diag(weights)``."""
+    """Return the node Laplacian ``L0 = B1^T W B1`` (``n x n``), ``W = diag(weights)``.
+
+    Args:
+        B1: the ``(m, n)`` oriented incidence of :func:`incidence`.
+        weights: ``(m,)`` edge weights ``w_ij`` (the diagonal of ``W``); ``None`` (default)
+            means ``W = I``. Not validated here (the scene validates its weights).
+    """
     if weights is None:
         return sp.csc_array(B1.T @ B1)
     return sp.csc_array(B1.T @ (sp.diags_array(np.asarray(weights, dtype=float)) @ B1))
@@ -301,8 +307,14 @@ def hodge_split(x: np.ndarray, B1: sp.sparray, *, roots: np.ndarray | None = Non
     """Split an edge signal into its ``Im(B1)`` part and its harmonic part (def:edge_laplacian).
 
     Solves the grounded Laplacian system ``B1^T B1 phi = B1^T x``; ``gradient = B1 phi`` is the
-    orthogonal projection of ``x`` onto ``Im(B1)``. ``roots``: one grounded node per component
-    (found from ``B1`` when ``None``).
+    orthogonal projection of ``x`` onto ``Im(B1)``.
+
+    Args:
+        x: ``(m,)`` edge signal (a 1-cochain), any unit; the parts keep that unit.
+        B1: the ``(m, n)`` oriented incidence of :func:`incidence`.
+        roots: one grounded node per connected component (``phi = 0`` there), e.g.
+            :attr:`SpanningForest.roots`; ``None`` (default) takes the smallest node index of
+            each component of ``B1``'s graph.
     """
     x = np.asarray(x, dtype=float)
     m, n = B1.shape
@@ -347,6 +359,12 @@ def norm_L1(B1: sp.sparray, *, method: str = "auto", tolerance: float = 1e-10) -
     smaller, so the eigenvalue is taken from it: dense ``eigvalsh`` for ``n <= 1500``
     (``method="dense"``), Lanczos ``eigsh`` otherwise (``method="lanczos"``) with relative
     ``tolerance``.
+
+    Args:
+        B1: the ``(m, n)`` oriented incidence of :func:`incidence`.
+        method: ``"auto"`` (default: dense for ``n <= 1500``, Lanczos above), ``"dense"`` or
+            ``"lanczos"``.
+        tolerance: relative tolerance of Lanczos (default ``1e-10``); unused by the dense path.
     """
     n = B1.shape[1]
     if B1.shape[0] == 0:

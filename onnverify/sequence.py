@@ -39,8 +39,10 @@ class TransitionMap:
         index: ``k``.
         matrix: ``(m_{k+1}, m_k)`` sparse ``phi_k``.
         offset: ``(m_{k+1},)`` initial values of added edges (zero elsewhere).
-        kept: ``(K, 2)`` pairs ``(new_edge, old_edge)``; signs: ``+-1`` per pair.
-        added: new edges with no predecessor; removed: old edges with no successor.
+        kept: ``(K, 2)`` int64 pairs ``(new_edge, old_edge)`` of edge indices.
+        signs: ``(K,)`` ``+1`` per kept pair, ``-1`` where the orientation is reversed.
+        added: indices of the edges of scene ``k+1`` with no predecessor.
+        removed: indices of the edges of scene ``k`` with no successor.
         node_map: ``(n_k,)`` index in scene ``k+1`` of each node of scene ``k`` (``-1``: removed).
     """
 
@@ -78,15 +80,24 @@ def _edge_keys(scene) -> dict[frozenset, tuple[int, tuple[str, str]]]:
 
 @dataclass(frozen=True, eq=False)
 class SceneSequence:
-    """Scenes at strictly increasing times ``times_s`` with their transition maps.
+    """Scenes at strictly increasing times ``times_s`` with their transition maps
+    (the piecewise-static cochain bundle of def:piecewise_static).
 
-    Args:
-        scenes: the scenes, one per interval ``[t_k, t_{k+1})``.
-        times_s: start time of each interval, in seconds, strictly increasing.
-        added_edge_init: ``"signal"`` (added edges start at the new scene's ``x_hat``) or
-            ``"zero"``.
-        node_correspondences: optional, one mapping per transition ``{old_id: new_id}``
-            (default: nodes correspond by id).
+    Scene ``k`` holds on ``[t_k, t_{k+1})`` (the last interval is open). The transition maps
+    ``phi_k`` (:attr:`transitions`, :class:`TransitionMap`) are built and validated at
+    construction; an unknown node id, a wrong count or a bad time raises an error from
+    :mod:`onnverify.errors` naming the field.
+
+    Attributes:
+        scenes: the :class:`~onnverify.Scene` of each interval, in time order (at least one).
+        times_s: ``t_k``, the start time of each interval, in seconds, finite and strictly
+            increasing; one per scene (stored as floats).
+        added_edge_init: initial value of an edge present in scene ``k+1`` but not in scene
+            ``k`` (entered through the offset ``o_k``): ``"signal"`` (default) takes the new
+            scene's ``x_hat`` on that edge, ``"zero"`` starts it at 0.
+        node_correspondences: ``None`` (default: nodes correspond by id), or one mapping
+            ``{old_id: new_id}`` per transition (``len(scenes) - 1`` of them) renaming nodes of
+            scene ``k`` to nodes of scene ``k+1``; ids not in the mapping correspond by id.
     """
 
     scenes: tuple
