@@ -202,3 +202,11 @@ def test_malformed_json_file(tmp_path):
     path.write_text("{not json")
     with pytest.raises(SceneFileError, match="not valid JSON"):
         LoopDesign.from_file(path)
+
+
+def test_cancellation_at_the_origin_is_a_closed_loop_root_at_zero_for_every_delay():
+    # N(0) = D(0) = 0: chi(0) = 0 whatever the delay, so the loop is never asymptotically stable
+    d = LoopDesign(ct.tf([2.0, 0.0], [1.0, 0.5, 1.0, 0.0]))
+    a = analyze_loop(d, allow_unstable=True)
+    assert not a.stable_at_zero_delay
+    assert a.rhp_root_count(0.0) == 0.5 and a.rhp_root_count(0.7) == 0.5 and not a.is_stable(0.7)

@@ -246,6 +246,12 @@ class ScaledLoop:
         return None
 
     # -- Nyquist count ---------------------------------------------------------------------
+    @cached_property
+    def _root_at_origin(self) -> bool:
+        """chi(0) = D(0) + N(0) = 0: a closed-loop root at s = 0 whatever the delay."""
+        n0, d0 = float(self.num[0]), float(self.den[0])
+        return abs(n0 + d0) <= 1e-13 * max(abs(n0), abs(d0)) or n0 + d0 == 0
+
     def rhp_count(self, tau: float, crossovers: np.ndarray) -> float:
         """Number of closed-loop roots of D(s) + N(s) e^{-s tau} with Re s >= 0.
 
@@ -257,8 +263,7 @@ class ScaledLoop:
         |L| > 1, each counted with the sign of phi' there. Returns inf for a neutral loop with
         |L(j inf)| >= 1, and 0.5 for a root on the imaginary axis.
         """
-        chi0 = pval(0.0, self.den) + pval(0.0, self.num)
-        if abs(chi0) <= 1e-13 * max(abs(pval(0.0, self.num)), abs(pval(0.0, self.den)), 1e-300) or chi0 == 0:
+        if self._root_at_origin:
             return 0.5  # a closed-loop root at s = 0 for every delay
         if tau == 0.0:
             char = padd(self.den, self.num)
@@ -272,6 +277,8 @@ class ScaledLoop:
     def nyquist_count(self, tau: float, crossovers: np.ndarray) -> float:
         """The argument-principle count of :meth:`rhp_count` (also usable at tau = 0 as a cross-check
         for strictly proper loops)."""
+        if self._root_at_origin:
+            return 0.5
         if self.biproper and self.high_frequency_gain >= 1.0 - 1e-12 and (tau > 0 or self.high_frequency_gain <= 1.0 + 1e-12):
             return math.inf if tau > 0 else 0.5
         if self.biproper and tau == 0.0:
