@@ -31,6 +31,11 @@ CONVENTIONS: tuple[str, ...] = ("zero", "min_incident")
 
 
 def check_convention(convention: Any) -> str:
+    """Return ``convention`` if it is one of :data:`CONVENTIONS`, else raise ``InvalidValueError``.
+
+    Args:
+        convention: the vertex convention to check (``"zero"`` or ``"min_incident"``).
+    """
     if convention not in CONVENTIONS:
         raise InvalidValueError(f"convention={convention!r}: expected one of {list(CONVENTIONS)}",
                                 field="convention")
