@@ -20,7 +20,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
-from onnverify.errors import ConnectivityError, ShapeError
+from onnverify.errors import ConnectivityError, InvalidValueError, ShapeError
 
 __all__ = [
     "HodgeSplit",
@@ -370,7 +370,7 @@ def norm_L1(B1: sp.sparray, *, method: str = "auto", tolerance: float = 1e-10) -
     if B1.shape[0] == 0:
         return NormEstimate(0.0, "empty", True, 0.0)
     if method not in ("auto", "dense", "lanczos"):
-        raise ValueError(f"method: expected 'auto', 'dense' or 'lanczos', got {method!r}")
+        raise InvalidValueError(f"method={method!r}: expected 'auto', 'dense' or 'lanczos'", field="method")
     L0 = node_laplacian(B1)
     if method == "dense" or (method == "auto" and n <= _DENSE_EIG_MAX_N):
         value = float(np.linalg.eigvalsh(L0.toarray())[-1])
