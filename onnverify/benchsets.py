@@ -46,13 +46,18 @@ import numpy as np
 from onnverify.errors import InvalidValueError
 
 __all__ = [
+    "BenchSpec",
     "DEFAULT_PROGRAMS",
     "GRAPH_KINDS",
     "PROGRAMS",
-    "BenchSpec",
     "build_benchset",
+    "conic_runner",
     "generate_scene",
+    "hierarchy_judge",
+    "hierarchy_runner",
+    "penalty_judge",
     "scene_problems",
+    "structured_runner",
 ]
 
 GRAPH_KINDS = ("geometric", "grid", "scale_free")
@@ -267,7 +272,8 @@ def _reference(qp) -> np.ndarray | None:
 
 
 def structured_runner(problem, tolerance, time_limit_s):
-    """Our structured solver of ``problem.source`` as a :func:`solvers.compare.compare` competitor.
+    """Our structured solver of ``problem.source`` at ``tolerance`` as a
+    :func:`solvers.compare.compare` competitor (``time_limit_s``: not enforced inside).
 
     Returns a :class:`solvers.compare.Answer` with the program's point (``x``, or the flattened
     ``f`` of the CCL) and multipliers, judged afterwards like every backend. The time is the
@@ -297,7 +303,10 @@ def _with_program_residuals(answer, result, problem):
 
 
 def conic_runner(problem, tolerance, time_limit_s):
-    """The l2 penalty through cvxpy (Clarabel): ``onnverify.solve(program, backend="cvxpy")``."""
+    """The l2 penalty through cvxpy (Clarabel): ``onnverify.solve(program, backend="cvxpy")``.
+
+    Same arguments as :func:`structured_runner` (``problem``, ``tolerance``, ``time_limit_s``).
+    """
     from onnverify.programs import solve as solve_program
 
     result = solve_program(_fresh(problem.source), backend="cvxpy", tolerance=tolerance)
@@ -319,7 +328,8 @@ def _answer(result, *, native_status: str, claimed: bool):
 
 
 def penalty_judge(problem, answer, tolerance):
-    """Optimality of ``answer.x`` for ``min L(x) + rho ||Cx - tau||_2``, from the scene data.
+    """Optimality of ``answer.x`` for the l2 penalty ``problem`` at ``tolerance``,
+    ``min L(x) + rho ||Cx - tau||_2``, from the scene data.
 
     The program's own residuals with the multiplier implied by ``x`` (never the solver's):
     stationarity ``Qx + c + C'lambda`` and the subgradient condition on ``lambda``
@@ -336,8 +346,9 @@ def penalty_judge(problem, answer, tolerance):
 
 
 def hierarchy_runner(problem, tolerance, time_limit_s, *, backend: str):
-    """The paper hierarchy with ``backend`` solving each level's QP (``"structured"``: closed
-    form); the answer is the whole unknown ``z = (x, f)``."""
+    """The paper hierarchy of ``problem.source`` at ``tolerance``, with ``backend`` solving each
+    level's QP (``"structured"``: closed form); the answer is the whole unknown ``z = (x, f)``.
+    ``time_limit_s`` is not enforced inside (the harness marks a slow run)."""
     from onnverify.programs import solve as solve_program
     from solvers.compare import Answer
     from solvers.solution import Status
@@ -354,8 +365,9 @@ def hierarchy_runner(problem, tolerance, time_limit_s, *, backend: str):
 
 
 def hierarchy_judge(problem, answer, tolerance):
-    """Base-constraint violation (``primal``) and the worst relative gap of a level value to the
-    reference's, ``|L_k(z) - L_k(z_ref)| / max(1, |L_k(z_ref)|)`` (``gap``); no dual residual."""
+    """Judge ``answer.z`` for the hierarchy ``problem`` at ``tolerance``: base-constraint
+    violation (``primal``) and the worst relative gap of a level value to the reference's,
+    ``|L_k(z) - L_k(z_ref)| / max(1, |L_k(z_ref)|)`` (``gap``); no dual residual."""
     from solvers.compare import Judgement
 
     program = problem.source
@@ -389,7 +401,8 @@ def _hierarchy_problem(scene, built, name: str, reference: bool):
 
 def scene_problems(scene, spec: BenchSpec, *, label: str | None = None,
                    skipped: list[tuple[str, str]] | None = None) -> list:
-    """The :class:`solvers.compare.BenchProblem` of each program of ``spec`` on ``scene``.
+    """The :class:`solvers.compare.BenchProblem` of each program of ``spec`` on ``scene``,
+    named ``"<program>/<label>"`` (``label`` defaults to the scene's name).
 
     A program over its size budget (``OverBudgetError``: the dense hierarchy beyond 3000
     unknowns) raises, or, when ``skipped`` is a list, is appended to it as ``(name, reason)``.

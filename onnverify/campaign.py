@@ -23,7 +23,11 @@ from typing import Any, TypeVar
 
 from onnverify.errors import InvalidValueError, SchedulerError, TaskFailedError
 
-__all__ = ["DEFAULT_CONNECT_TIMEOUT_S", "default_workers", "map_tasks"]
+__all__ = [
+    "DEFAULT_CONNECT_TIMEOUT_S",
+    "default_workers",
+    "map_tasks",
+]
 
 T = TypeVar("T")
 R = TypeVar("R")

@@ -41,13 +41,13 @@ from solvers.solution import Solution, Status
 from solvers.tolerance import TIERS, Tolerance, ToleranceLike, resolve_tolerance
 
 __all__ = [
-    "SHIFT_S",
     "Answer",
     "BackendSummary",
     "BenchProblem",
     "Comparison",
     "Judgement",
     "Run",
+    "SHIFT_S",
     "compare",
     "default_backends",
     "performance_profile",
@@ -63,11 +63,20 @@ Runner = Callable[["BenchProblem", Tolerance, "float | None"], "Solution | Answe
 
 @dataclass(frozen=True, eq=False)
 class Answer:
-    """What a runner of a problem without a QP form returns (a QP runner may return a Solution).
+    """What a runner returns (a runner on a QP may return a :class:`solvers.Solution` instead).
 
-    ``found`` is the runner's own claim that ``x`` solves the problem; it is never used to
-    judge success. ``status`` names why nothing was found (a :class:`solvers.Status` value such
-    as ``"max_iter"``), empty when unknown.
+    Attributes:
+        x: the point, or ``None``.
+        found: the runner's own claim that ``x`` solves the problem; never used to judge
+            success, only to measure how often the claim was right.
+        native_status: the method's own status text.
+        setup_time_s, solve_time_s: the method's own times, in seconds.
+        iterations: iterations, if any.
+        y, z, z_box: multipliers (equalities, inequalities, bounds), if any.
+        status: why nothing was found (a :class:`solvers.Status` value such as
+            ``"max_iter"``), empty when unknown.
+        residuals: residuals :func:`solvers.solve` already computed from the QP data, kept
+            to save recomputing them (never a runner's own).
     """
 
     x: np.ndarray | None
@@ -101,7 +110,14 @@ class Answer:
 
 @dataclass(frozen=True)
 class Judgement:
-    """Relative residuals of an answer, recomputed from the problem data, and the verdict."""
+    """Relative residuals of an answer, recomputed from the problem data, and the verdict.
+
+    Attributes:
+        primal: relative primal infeasibility.
+        dual: relative stationarity / dual-sign residual (NaN where it does not apply).
+        gap: relative complementarity / duality gap (NaN where it does not apply).
+        accurate: whether the answer meets the tolerance tier.
+    """
 
     primal: float
     dual: float
@@ -195,12 +211,20 @@ class BenchProblem:
 class Run:
     """One row: a backend on a problem at a tolerance tier (times are medians over repeats).
 
-    ``found`` is the backend's own claim of a solution; ``success`` is ours (found, residuals
-    within the tier, time within the limit). Residuals are relative infinity norms:
-    ``primal_residual`` primal infeasibility, ``dual_residual`` the worst of stationarity and
-    dual sign, ``duality_gap`` the worst of complementarity and the gap; NaN when no point.
-    ``error_vs_reference`` is ``||x - x_ref||_inf / max(1, ||x_ref||_inf)``.
-    ``overhead_s`` is the harness's own time around the backend call.
+    Attributes:
+        problem, program, edges: the problem's name, program kind and scene size.
+        backend, tolerance: the backend (or runner) name and the tier name.
+        status: our verdict (``optimal``, ``inaccurate``, ``time_limit``, ``unsupported``,
+            ``error``, or why nothing was found); native_status: the backend's own.
+        found: the backend's own claim of a solution; success: ours (found, residuals within
+            the tier, setup + solve within the time limit).
+        setup_time_s, solve_time_s: the backend's times in seconds; iterations: its count.
+        primal_residual, dual_residual, duality_gap: relative infinity norms (primal
+            infeasibility; worst of stationarity and dual sign; worst of complementarity and
+            gap), NaN without a point.
+        error_vs_reference: ``||x - x_ref||_inf / max(1, ||x_ref||_inf)``, NaN without one.
+        overhead_s: time in the call not counted in setup or solve (wrapper, residuals).
+        message: the error of a failed run.
     """
 
     problem: str
@@ -230,7 +254,18 @@ class Run:
 
 @dataclass(frozen=True)
 class BackendSummary:
-    """Per (backend, tier) statistics of a :class:`Comparison` (see the module docstring)."""
+    """Per (backend, tier) statistics of a :class:`Comparison` (definitions: module docstring).
+
+    Attributes:
+        backend, tolerance: which backend, at which tier.
+        problems: rows counted.
+        success_rate: fraction of successes; flag_correct_rate: fraction of rows where the
+            backend's claim (found) equalled our verdict (success).
+        shifted_geometric_mean_s: ``exp(mean(log(t + shift))) - shift`` of setup + solve
+            time, failures charged the time limit; relative_sgm: divided by the best backend's.
+        worst_primal_residual, worst_dual_residual, worst_duality_gap,
+            worst_error_vs_reference: the largest over the rows with a point.
+    """
 
     backend: str
     tolerance: str
