@@ -30,7 +30,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 import certificates
-from certificates.claim import Claim, Evidence, band_for, tolerance_value
+from certificates.claim import Claim, Evidence, band_for
 from certificates.claims import _control_common as cc
 from certificates.core import Assumption, Quantity, Rigor, decide
 from certificates.errors import ClaimInputError
@@ -47,23 +47,7 @@ def _loop_strategy(max_delay_s: float = 2.0) -> Any:
     return ost.loop_designs(max_order=5, max_delay_s=max_delay_s, with_compensator=None)
 
 
-def _chain(design: Any) -> Any:
-    return design.controller if design.compensator is None else design.compensator * design.controller
-
-
-def _unstable_witness(design: Any, delay_s: float) -> tuple[bool | None, Rigor, str]:
-    """Confirm instability at ``delay_s`` by a certified right-half-plane root (ball arithmetic),
-    started from the rightmost pole of the converged Pade approximation."""
-    from onnverify.ortsf import pade_closed_loop_poles
-
-    pade = pade_closed_loop_poles(design, delay_s=delay_s)
-    candidates = sorted((p for p in pade.poles if p.real > 0), key=lambda p: -p.real)
-    for p in candidates[:4]:
-        ok, root = cc.certified_rhp_root(design.open_loop_num, design.open_loop_den, delay_s, p)
-        if ok:
-            return True, Rigor.EXACT, f"closed-loop root enclosed at s = {root:.6g} (Re > 0) at delay {delay_s:.6g} s"
-    # not proven: the float verdict stands unconfirmed, so the certificate must not say REFUTED
-    return False, Rigor.EXACT, "no right-half-plane root could be enclosed"
+_chain = cc.chain
 
 
 def _common(design: Any) -> dict[str, Any]:
@@ -171,7 +155,7 @@ class DelayBound(_DesignClaim):
         if math.isfinite(dt_max) and math.isfinite(dm):
             band = band_for(tolerance, dm, dt_max)
             witness = 0.5 * (dm + dt_max) if dt_max > dm else None
-            recheck = (lambda: _unstable_witness(design, witness)[:2]) if witness else None
+            recheck = (lambda: cc.unstable_witness(design, witness)[:2]) if witness else None
             if witness:
                 quantities.append(Quantity("witness_delay", witness, "s", "a delay inside the claimed range beyond DM"))
                 quantities.append(Quantity("rhp_roots_at_witness", nominal.rhp_root_count(witness), "1", "exact Nyquist count"))
@@ -184,7 +168,7 @@ class DelayBound(_DesignClaim):
         quantities += [Quantity("witness_delay", witness, "s", "a delay inside the claimed range"),
                        Quantity("rhp_roots_at_witness", z, "1", "closed-loop RHP roots (exact Nyquist count)")]
         d = decide(measured=float(z), bound=0.5, sense="<=", band=_COUNT_BAND, rigor=Rigor.NUMERICAL,
-                   assumptions=assumptions, recheck=lambda: _unstable_witness(design, witness)[:2])
+                   assumptions=assumptions, recheck=lambda: cc.unstable_witness(design, witness)[:2])
         return Evidence(d, 0.5, float(z), tuple(quantities), tuple(assumptions), artifacts=artifacts,
                         units="closed-loop RHP roots at the witness delay")
 
@@ -223,7 +207,7 @@ class RobustnessRadius(_DesignClaim):
             d = decide(measured=None, bound=None, band=0.0, rigor=Rigor.NUMERICAL, assumptions=assumptions)
             return Evidence(d, None, None, tuple(quantities), tuple(assumptions))
         r_claim = math.log(gamma) / (k_c * dt * g_norm) if math.isfinite(gamma) else math.inf
-        r_true, w_star, target = _robust_radius(design)
+        r_true, w_star, target = cc.robust_radius(design)
         quantities += [Quantity("r_robust_claimed", r_claim, "1", "ln(gamma)/(K_c dt ||G||_inf)"),
                        Quantity("r_true", r_true, "1", f"1/||C/(1+L)||_inf, peak at w = {w_star:.6g} rad/s")]
         artifacts = _plots(design, dt, at_dt, self.id)
@@ -233,11 +217,11 @@ class RobustnessRadius(_DesignClaim):
             for factor in (1.001, 1.01, 1.05, 1.2, 1.5, 2.0, 3.0):
                 if factor * r_true >= limit:
                     break
-                perturbed = _perturbed(design, factor * r_true, w_star, target)
+                perturbed = cc.perturbed(design, factor * r_true, w_star, target)
                 a = analyze_loop(perturbed, allow_unstable=True, gain_margin=False)
                 if a.stable:
                     continue
-                ok, rigor, _ = _unstable_witness(perturbed, dt)
+                ok, rigor, _ = cc.unstable_witness(perturbed, dt)
                 if ok:
                     return True, rigor
             return False, Rigor.EXACT
@@ -246,7 +230,7 @@ class RobustnessRadius(_DesignClaim):
             d = decide(measured=r_claim, bound=r_true, sense="<=", band=band_for(tolerance, r_true, r_claim),
                        rigor=Rigor.NUMERICAL, assumptions=assumptions, recheck=recheck)
             return Evidence(d, r_true, r_claim, tuple(quantities), tuple(assumptions), artifacts=artifacts)
-        perturbed = _perturbed(design, 1.01 * r_true, w_star, target)
+        perturbed = cc.perturbed(design, 1.01 * r_true, w_star, target)
         z = min(analyze_loop(perturbed, allow_unstable=True, gain_margin=False).rhp_root_count(dt), _MAX_COUNT)
         quantities.append(Quantity("rhp_roots_with_witness_perturbation", z, "1",
                                    f"||Delta G|| = 1.01 r_true (capped at {_MAX_COUNT:g}: a neutral loop has infinitely many)"))
@@ -256,102 +240,7 @@ class RobustnessRadius(_DesignClaim):
                         units="closed-loop RHP roots with a perturbation inside the claimed radius")
 
 
-def _robust_radius(design: Any) -> tuple[float, float, complex]:
-    """``(1/||M||_inf, w*, -1/M(jw*))`` with ``M = C e^{-s dt}/(1 + L)``: the peak found on a dense
-    log grid and refined (a numerical sup; the refutation is rechecked on an explicit Delta G)."""
-    from scipy.optimize import minimize_scalar
-
-    from onnverify.ortsf.analysis import scaled_loop
-
-    core = scaled_loop(design)
-    chain = _chain(design)
-    cn, cd = np.asarray(chain.num[0][0], dtype=float), np.asarray(chain.den[0][0], dtype=float)
-
-    def M(w: Any) -> Any:
-        s = 1j * np.asarray(w, dtype=float)
-        L = design.frequency_response(w)
-        return np.polyval(cn, s) / np.polyval(cd, s) * np.exp(-s * design.delay_s) / (1 + L)
-
-    w = np.logspace(-4, 4, 8001) * core.w0
-    mags = np.abs(M(w))
-    i = int(np.argmax(mags))
-    lo, hi = w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]
-    res = minimize_scalar(lambda x: -abs(complex(M(np.asarray([x]))[0])), bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-12 * hi})
-    w_star = float(res.x) if -res.fun > mags[i] else float(w[i])
-    m = complex(M(np.asarray([w_star]))[0])
-    return 1.0 / abs(m), w_star, -1.0 / m
-
-
-def _perturbed(design: Any, radius: float, w_star: float, target: complex) -> Any:
-    """``G + Delta G`` with ``Delta G = +/- radius (a - s)/(a + s)`` matching ``arg(target)`` at ``w*``."""
-    import control as ct
-
-    from onnverify.ortsf import LoopDesign
-
-    theta = math.atan2(target.imag, target.real)
-    if abs(theta) < 1e-9 or abs(abs(theta) - math.pi) < 1e-9:
-        dg = ct.tf([radius * (1.0 if abs(theta) < 1e-9 else -1.0)], [1.0])
-    elif theta < 0:
-        a = w_star / math.tan(-theta / 2)
-        dg = ct.tf([-radius, radius * a], [1.0, a])
-    else:
-        a = w_star / math.tan((math.pi - theta) / 2)
-        dg = ct.tf([radius, -radius * a], [1.0, a])
-    return LoopDesign(design.plant + dg, design.controller, design.compensator, delay_s=design.delay_s,
-                      name=f"{design.name}+DeltaG")
-
-
 # --------------------------------------------------------------------------- phase margins
-
-
-def _abs2_exact(desc: np.ndarray, w: Fraction) -> Fraction:
-    """``|p(j w)|^2`` exactly for binary64 coefficients (highest power first) and rational w."""
-    re, im = Fraction(0), Fraction(0)
-    n = len(desc) - 1
-    for i, c in enumerate(desc):
-        k = n - i
-        term = Fraction(float(c)) * w**k
-        if k % 4 == 0:
-            re += term
-        elif k % 4 == 1:
-            im += term
-        elif k % 4 == 2:
-            re -= term
-        else:
-            im -= term
-    return re * re + im * im
-
-
-def _pm_balls(design: Any, crossovers: list[float], phase_margins_deg: list[float], delay_s: float) -> list[Any] | None:
-    """Ball enclosures of ``PM_i(dt) = 180 + arg L0(j w_i) - w_i dt`` (degrees) at every crossover,
-    each crossover first bracketed by an exact sign change of ``|N|^2 - |D|^2``; ``None`` if a
-    bracket cannot be certified."""
-    import flint
-
-    from certificates import exact
-
-    num, den = design.open_loop_num, design.open_loop_den
-    out = []
-    for w, pm in zip(crossovers, phase_margins_deg):
-        rho = 1e-9
-        lo, hi = Fraction(w) * (1 - Fraction(rho)), Fraction(w) * (1 + Fraction(rho))
-        g_lo = _abs2_exact(num, lo) - _abs2_exact(den, lo)
-        g_hi = _abs2_exact(num, hi) - _abs2_exact(den, hi)
-        if g_lo == 0 or g_hi == 0 or (g_lo > 0) == (g_hi > 0):
-            return None
-        with flint.ctx.workprec(128):
-            wb = flint.arb(w, w * rho * 1.0000001)
-            value = -exact.freq_response(num, den, wb)  # -L0: its argument is PM near 0, away from the cut
-            arg = exact.phase_rad(value)
-            k = round((math.radians(pm) - float(arg.mid())) / (2 * math.pi))
-            ball = (arg + 2 * k * flint.arb.pi() - wb * flint.arb(delay_s)) * 180 / flint.arb.pi()
-        out.append(ball)
-    return out
-
-
-def _ball_min(balls: list[Any]) -> tuple[float, float]:
-    return min(float(b.lower()) for b in balls), min(float(b.upper()) for b in balls)
 
 
 @certificates.register
@@ -398,13 +287,13 @@ class DelayPhaseMargin(_DesignClaim):
         band = band_for(tolerance, 360.0)
 
         def recheck() -> tuple[bool | None, Rigor]:
-            balls = _pm_balls(design, wc, list(a.design_phase_margins_deg), dt)
-            design_balls = _pm_balls(design, wc, list(a.design_phase_margins_deg), 0.0)
+            balls = cc.pm_balls(design, wc, list(a.design_phase_margins_deg), dt)
+            design_balls = cc.pm_balls(design, wc, list(a.design_phase_margins_deg), 0.0)
             if balls is None or design_balls is None:
                 return False, Rigor.EXACT
             import flint
 
-            lo, hi = _ball_min(balls)
+            lo, hi = cc.ball_min(balls)
             f_ball = design_balls[j] - flint.arb(wc[j]) * flint.arb(dt) * 180 / flint.arb.pi()
             return (hi < float(f_ball.lower()) - band) or (lo > float(f_ball.upper()) + band), Rigor.EXACT
 
@@ -476,15 +365,15 @@ class CompensatedPhaseMargin(_DesignClaim):
 
             from certificates import exact
 
-            balls = _pm_balls(design, list(a.gain_crossovers_rad_s), list(a.design_phase_margins_deg), dt)
-            base_balls = _pm_balls(base, list(a0.gain_crossovers_rad_s), list(a0.design_phase_margins_deg), 0.0)
+            balls = cc.pm_balls(design, list(a.gain_crossovers_rad_s), list(a.design_phase_margins_deg), dt)
+            base_balls = cc.pm_balls(base, list(a0.gain_crossovers_rad_s), list(a0.design_phase_margins_deg), 0.0)
             if balls is None or base_balls is None:
                 return False, Rigor.EXACT
             with flint.ctx.workprec(128):
                 wb = flint.arb(w_c)
                 comp_phase = exact.phase_rad(exact.freq_response(comp.num[0][0], comp.den[0][0], wb)) * 180 / flint.arb.pi()
                 f_ball = base_balls[j] - wb * flint.arb(dt) * 180 / flint.arb.pi() + comp_phase
-            lo, hi = _ball_min(balls)
+            lo, hi = cc.ball_min(balls)
             return (hi < float(f_ball.lower()) - band) or (lo > float(f_ball.upper()) + band), Rigor.EXACT
 
         d = decide(measured=exact_pm, bound=formula, sense="==", band=band, rigor=Rigor.NUMERICAL,
@@ -493,24 +382,6 @@ class CompensatedPhaseMargin(_DesignClaim):
 
 
 # --------------------------------------------------------------------------- lead sign, causality
-
-
-def _first_order(comp: Any) -> tuple[Fraction, Fraction, Fraction] | None:
-    """``(K_c, alpha, T)`` exactly (Fractions of the binary64 coefficients) when
-    ``comp = K_c (1 + alpha T s)/(1 + T s)``, else ``None``."""
-    from onnverify.ortsf._internal.poly import trim
-
-    num, den = trim(np.asarray(comp.num[0][0], dtype=float)), trim(np.asarray(comp.den[0][0], dtype=float))
-    if den.size != 2 or num.size > 2:
-        return None
-    a1, a0 = Fraction(float(den[0])), Fraction(float(den[1]))
-    b1, b0 = (Fraction(float(num[0])), Fraction(float(num[1]))) if num.size == 2 else (Fraction(0), Fraction(float(num[0])))
-    if a0 == 0 or b0 == 0:
-        return None
-    k_c, T = b0 / a0, a1 / a0
-    if T == 0:
-        return None
-    return k_c, (b1 / b0) / T, T
 
 
 @certificates.register
@@ -534,7 +405,7 @@ class LeadSign(_DesignClaim):
         return servo.with_compensator(comp)
 
     def from_user(self, scene: Any = None, design: Any = None) -> Any:
-        if design is None or design.compensator is None or _first_order(design.compensator) is None:
+        if design is None or design.compensator is None or cc.first_order(design.compensator) is None:
             return None
         return design
 
@@ -547,7 +418,7 @@ class LeadSign(_DesignClaim):
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         design = self._check(input)
-        params = None if design.compensator is None else _first_order(design.compensator)
+        params = None if design.compensator is None else cc.first_order(design.compensator)
         assumptions = [Assumption("first_order", "the compensator is K_c (1 + alpha T s)/(1 + T s)", params is not None, "")]
         if params is None:
             return Evidence(decide(measured=None, bound=None, band=0.0, rigor=Rigor.EXACT, assumptions=assumptions), None, None,
@@ -767,7 +638,7 @@ class LeadSignCorrected(LeadSign):
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         design = self._check(input)
-        params = None if design.compensator is None else _first_order(design.compensator)
+        params = None if design.compensator is None else cc.first_order(design.compensator)
         assumptions = [Assumption("first_order", "the compensator is K_c (1 + alpha T s)/(1 + T s)", params is not None, "")]
         if params is not None:
             k_c, alpha, T = params
