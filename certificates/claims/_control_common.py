@@ -89,7 +89,7 @@ def paper_numbers_design() -> Any:
 def _grid(design: Any, centre: list[float], n: int = 300) -> np.ndarray:
     finite = [c for c in centre if c and math.isfinite(c)]
     mid = math.exp(np.mean(np.log(finite))) if finite else 1.0
-    return np.logspace(math.log10(mid) - 3, math.log10(mid) + 2, n)
+    return np.logspace(math.log10(mid) - 2.5, math.log10(mid) + 1.5, n)
 
 
 def nyquist_plot(design: Any, *, delay_s: float, delay_margin_s: float | None, crossovers: list[float], title: str) -> dict[str, Any]:
