@@ -4,7 +4,7 @@ On CPL problems of random geometric scenes with 10^2, 10^3, 10^4 edges, measured
 process:
 
 * the fastest solve: the median wall time of the bare call a user would make
-  (``solvers.solve(qp, backend)`` for direct, osqp, proxsuite; ``onnverify.solve(program,
+  (``solvers.solve(qp, backend)`` for direct and osqp; ``onnverify.solve(program,
   backend="structured")``), the fastest of them;
 * the harness's own time per run: :func:`solvers.compare.run_one` around a solve that returns
   instantly (a stored answer), so that only what the harness adds is timed: the BLAS thread
@@ -35,7 +35,8 @@ from onnverify.programs import solve as solve_program  # noqa: E402
 from solvers.compare import Answer, _blas_controller, run_one  # noqa: E402
 from solvers.tolerance import TIERS  # noqa: E402
 
-BACKENDS = ("direct", "osqp", "proxsuite")
+# proxsuite is left out: never the fastest here, and a single 10^4-edge CPL solve takes ~1 min.
+BACKENDS = ("direct", "osqp")
 _STORED: dict[str, object] = {}
 
 
