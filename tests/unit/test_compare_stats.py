@@ -156,3 +156,51 @@ def test_markdown_has_one_line_per_backend_and_tier():
     text = Comparison(TABLE).to_markdown()
     assert "| default | A | 3 | 66.7 | 100.0 |" in text
     assert "| default | B | 3 | 66.7 | 66.7 |" in text
+
+
+@st.composite
+def _tables(draw):
+    backends = ["A", "B", "C"][: draw(st.integers(1, 3))]
+    problems = [f"p{i}" for i in range(draw(st.integers(1, 6)))]
+    rows = []
+    for p in problems:
+        for k in backends:
+            success = draw(st.booleans())
+            t = draw(st.floats(1e-6, 100.0))
+            rows.append(_run(p, k, t=t, found=success or draw(st.booleans()), success=success))
+    return tuple(rows)
+
+
+@given(_tables())
+def test_performance_profile_invariants(table):
+    profile = performance_profile(table)
+    problems = sorted({r.problem for r in table})
+    solved = {r.problem for r in table if r.success}
+    at_one = 0.0
+    for backend, (taus, rho) in profile.items():
+        assert taus[0] == 1.0 and np.all(np.diff(taus) > 0)
+        assert np.all(np.diff(rho) >= 0) and np.all((0 <= rho) & (rho <= 1))
+        mine = [r for r in table if r.backend == backend]
+        # As tau grows, every problem the backend solved is counted, and nothing else.
+        assert rho[-1] == pytest.approx(sum(r.success for r in mine) / len(problems))
+        at_one += rho[0]
+    # Each solved problem has a fastest backend, at ratio 1.
+    assert at_one * len(problems) >= len(solved) - 1e-9
+
+
+@given(_tables())
+def test_summary_invariants(table):
+    summary = Comparison(table).summary()
+    assert min(s.relative_sgm for s in summary) == pytest.approx(1.0)
+    for s in summary:
+        mine = [r for r in table if r.backend == s.backend]
+        assert s.success_rate == pytest.approx(np.mean([r.success for r in mine]))
+        assert 0.0 <= s.shifted_geometric_mean_s <= 100.0 + 1e-9
+
+
+def test_subset_filters_rows_and_rejects_unknown_fields():
+    comparison = Comparison(TABLE)
+    assert [r.problem for r in comparison.subset(backend="B").runs] == ["p1", "p2", "p3"]
+    assert comparison.subset(backend="B", problem="p2").runs == (TABLE[3],)
+    with pytest.raises(InvalidOptionError, match=r"subset: unknown Run fields \['solver'\]"):
+        comparison.subset(solver="A")
