@@ -203,8 +203,12 @@ def size_figure(comparison: Comparison, tier: str) -> str:
 
     runs = [r for r in comparison.runs if r.tolerance == tier and r.edges]
     programs = sorted({r.program for r in runs}) or ["-"]
-    fig, axes = plt.subplots(1, len(programs), figsize=(4.2 * len(programs), 3.6), squeeze=False)
-    for ax, program in zip(axes[0], programs):
+    ncols = min(3, len(programs))
+    nrows = math.ceil(len(programs) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.4 * ncols, 3.6 * nrows), squeeze=False)
+    for ax in axes.flat[len(programs):]:
+        ax.set_visible(False)
+    for ax, program in zip(axes.flat, programs):
         mine = [r for r in runs if r.program == program]
         for i, backend in enumerate(sorted({r.backend for r in comparison.runs})):
             points = defaultdict(list)
