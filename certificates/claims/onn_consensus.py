@@ -386,6 +386,23 @@ def consensus_inputs(*, with_eta: bool = True, min_cycles: int = 0) -> Any:
     return build()
 
 
+def _exact_alpha_at(an: _Analysis, witness: Any) -> Any:
+    """``||Rv||^2 / (2 <Rv, v>)`` in exact rationals at the witness ``v``, ``R = I - T``'s linear part.
+
+    This is the averagedness constant that the witness certifies: T is alpha-averaged only if
+    ``||Rv||^2 <= 2 alpha <Rv, v>`` for every ``v``.
+    """
+    M = an.exact_linear_part(an.eta)
+    v = common.frac_vec(witness)
+    Rv = v - M @ v
+    den = 2 * common.frac_dot(Rv, v)
+    if den <= 0:
+        from certificates.errors import ExactArithmeticError
+
+        raise ExactArithmeticError("witness: <Rv, v> <= 0 exactly", field="witness")
+    return common.frac_dot(Rv, Rv) / den
+
+
 def _convergence_plot(errors: list[float], claimed: float | None, measured: float, title: str) -> dict[str, Any]:
     return {"type": "convergence", "title": title, "errors": [float(e) for e in errors[:2000]],
             "claimed_rate": None if claimed is None or not math.isfinite(claimed) else float(claimed),
@@ -506,16 +523,7 @@ class Averaged(_T1Base):
                 return None, Rigor.EXACT
 
             def compute() -> tuple[Any, Any]:
-                M = an.exact_linear_part(an.eta)
-                v = common.frac_vec(witness)
-                Rv = v - M @ v
-                den = 2 * common.frac_dot(Rv, v)
-                if den <= 0:
-                    from certificates.errors import ExactArithmeticError
-
-                    raise ExactArithmeticError("witness: <Rv, v> <= 0 exactly", field="witness")
-                alpha_ball = 1 - ball(an.eta) * an.ball_L_total() / 2
-                return common.frac_dot(Rv, Rv) / den, alpha_ball
+                return _exact_alpha_at(an, witness), 1 - ball(an.eta) * an.ball_L_total() / 2
 
             return recheck_violation(compute, sense="<=")()
 
@@ -776,15 +784,7 @@ class AveragedCorrected(Averaged):
                 return None, Rigor.EXACT
 
             def compute() -> tuple[Any, Any]:
-                M = an.exact_linear_part(an.eta)
-                v = common.frac_vec(witness)
-                Rv = v - M @ v
-                den = 2 * common.frac_dot(Rv, v)
-                if den <= 0:
-                    from certificates.errors import ExactArithmeticError
-
-                    raise ExactArithmeticError("witness: <Rv, v> <= 0 exactly", field="witness")
-                return common.frac_dot(Rv, Rv) / den, 2 / (4 - ball(an.eta) * an.ball_L_total())
+                return _exact_alpha_at(an, witness), 2 / (4 - ball(an.eta) * an.ball_L_total())
 
             return recheck_violation(compute, sense="<=")()
 
