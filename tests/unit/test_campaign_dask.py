@@ -91,3 +91,19 @@ def test_compare_rows_are_the_same_locally_on_a_pool_and_on_dask(client):
     on_dask = compare(problems, client=client, **kwargs)
     assert _without_timings(serial.runs) == _without_timings(pooled.runs)
     assert _without_timings(serial.runs) == _without_timings(on_dask.runs)
+
+
+@pytest.mark.backend("osqp")
+def test_bench_cli_on_dask_writes_the_rows_of_a_local_run(cluster, tmp_path):
+    from onnverify.cli import main
+    from solvers.compare import Comparison
+
+    argv = ["bench", "--programs", "cpl", "ccl", "--sizes", "20", "40", "--backends", "direct",
+            "osqp", "structured", "--repeats", "1"]
+    assert main([*argv, "--workers", "1", "--report", str(tmp_path / "local")]) == 0
+    assert main([*argv, "--scheduler", cluster.scheduler_address,
+                 "--report", str(tmp_path / "dask")]) == 0
+    local = Comparison.from_csv(tmp_path / "local" / "results.csv")
+    remote = Comparison.from_csv(tmp_path / "dask" / "results.csv")
+    assert len(local.runs) == 2 * 2 * 3
+    assert _without_timings(local.runs) == _without_timings(remote.runs)
