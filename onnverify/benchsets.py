@@ -35,7 +35,6 @@ Every generated scene is a deterministic function of ``(kind, edges, seed)``.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
