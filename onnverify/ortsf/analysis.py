@@ -58,7 +58,18 @@ def scaled_loop(design: LoopDesign) -> ScaledLoop:
 
 
 def closed_loop_poles(design: LoopDesign) -> np.ndarray:
-    """Roots of ``D(s) + N(s)``: the closed-loop poles at zero delay (uncancelled, so hidden modes show)."""
+    """Roots of ``D(s) + N(s)``: the closed-loop poles at zero delay (uncancelled, so hidden modes show).
+
+    ``N/D = L0 = C_delay C G`` is the uncancelled product of the parts (def:loop_gain_delay),
+    so a pole-zero cancellation between parts leaves its mode among the roots.
+
+    Args:
+        design: the :class:`LoopDesign`; its own ``delay_s`` is ignored (zero delay).
+
+    Returns:
+        The complex roots in [rad/s] (``np.roots`` of ``D + N``; empty for a constant
+        characteristic polynomial).
+    """
     num, den = design.open_loop_num, design.open_loop_den
     char = trim(np.polyadd(den, num))
     return np.roots(char) if char.size > 1 else np.zeros(0, dtype=complex)
@@ -98,8 +109,61 @@ def hinf_norm(system: Any, *, field: str = "system") -> tuple[float, float]:
 class LoopAnalysis:
     """The exact analysis of ``design`` at ``delay_s`` (defaults to the design's delay).
 
+    Made by :func:`analyze_loop`; see the module docstring for how each number is computed.
+    ``L(s) = L0(s) e^{-s dt}`` with ``L0 = N/D = C_delay C G`` (def:loop_gain_delay);
+    frequencies are in [rad/s], delays in [s], phases in [deg], gains are absolute ratios.
     Margins are ``None`` when the closed loop is unstable at zero delay (``stable_at_zero_delay``
     False; only returned by ``analyze_loop(..., allow_unstable=True)``).
+
+    Attributes:
+        design: the :class:`LoopDesign` analysed.
+        delay_s: ``Delta t`` in [s] at which ``phase_margins_deg``, the phase crossovers,
+            the gain margins and ``stable`` are evaluated.
+        gain_crossovers_rad_s: every ``w_i > 0`` with ``|L0(j w_i)| = 1``, ascending (the
+            delay does not change ``|L|``); empty when ``|L0|`` never crosses 1.
+        design_phase_margins_deg: ``phi_design`` of eq:phase_margin at each crossover, at zero
+            delay: ``PM_i(0) = 180 + arg L0(j w_i)`` with the continuous (unwrapped) phase.
+        phase_margins_deg: the effective margins of eq:phase_margin at ``delay_s``:
+            ``PM_i(dt) = PM_i(0) - w_i dt (180/pi)`` (``360 f_c dt`` with ``f_c = w_i/2pi``),
+            not wrapped into (-180, 180].
+        delay_margin_s: the exact delay margin in [s] (not the bound eq:delay_margin):
+            ``min_i ((arg L0(j w_i) + pi) mod 2pi) / w_i``, the smallest delay at which a
+            closed-loop root reaches the imaginary axis, so the loop is stable for every delay
+            in ``[0, delay_margin_s)``. ``0`` for a biproper loop with ``|L(j inf)| >= 1``,
+            ``inf`` with no gain crossover, ``None`` when unstable at zero delay.
+        critical_frequency_rad_s: the crossover ``w_i`` in [rad/s] attaining the delay
+            margin (where the root reaches the axis); ``inf`` in the biproper case above,
+            ``None`` when there is no crossover or the loop is unstable at zero delay.
+        phase_crossovers_rad_s: every ``w > 0`` in [rad/s] with ``arg L(j w) = -180 mod 360``
+            for the *delayed* loop at ``delay_s``, ascending; empty when
+            ``analyze_loop(..., gain_margin=False)`` or unstable at zero delay.
+        gain_margin: the upward gain margin of the delayed loop, as a factor (not dB; see
+            ``gain_margin_db``): ``min 1/|L(j w_pc)|`` over the phase crossovers with
+            ``|L| < 1`` (and ``1/|L(j inf)|`` along a neutral tail): for a loop stable at
+            ``delay_s``, scaling its gain up to this factor puts a closed-loop root on the
+            imaginary axis. ``inf`` if there is none,
+            ``None`` if not computed (``gain_margin=False``) or unstable at zero delay.
+        lower_gain_margin: the downward gain margin, a factor < 1: ``max 1/|L(j w_pc)|`` over
+            the phase crossovers with ``|L| > 1``; for a loop stable at ``delay_s``, scaling
+            its gain down to this factor puts a closed-loop root on the imaginary axis (a
+            conditionally stable loop). ``0`` if there is none, ``None`` as above.
+        gain_margin_frequency_rad_s: the phase crossover in [rad/s] attaining
+            ``gain_margin`` (``inf`` along a neutral tail); ``None`` when ``gain_margin`` is
+            ``inf`` or ``None``.
+        stable_at_zero_delay: every root of ``D + N`` has ``Re s < 0`` (relative to its own
+            magnitude, tolerance 1e-10), cross-checked by the Nyquist count.
+        closed_loop_poles_zero_delay: the roots of ``D(s) + N(s)`` in [rad/s], uncancelled
+            (:func:`closed_loop_poles`).
+        open_loop_rhp_poles: number of poles of the parts (uncancelled) with ``Re s > 0``,
+            the ``P`` of the Nyquist criterion.
+        open_loop_integrators: number of poles of the parts at ``s = 0`` (integrators).
+        high_frequency_gain: ``|L(j inf)| = lim |L0(j w)|``: 0 for a strictly proper loop,
+            ``|n_0/d_0|`` (leading coefficients) for a biproper one.
+        stable: closed-loop stability at ``delay_s`` by the Nyquist count with the exact delay
+            (zero roots in the closed right half plane; a root on the axis counts as unstable).
+        _core: internal: the frequency-scaled numerical core
+            (``onnverify.ortsf._internal.loop.ScaledLoop``) reused by :meth:`rhp_root_count`
+            and :meth:`is_stable`; not part of the API, excluded from ``repr`` and ``==``.
     """
 
     design: LoopDesign

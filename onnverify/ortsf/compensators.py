@@ -56,10 +56,23 @@ def _time_constant(value: Any, field: str) -> float:
 
 @dataclass(frozen=True)
 class LeadLag:
-    """``gain (1 + zero_time_constant_s s) / (1 + pole_time_constant_s s)``.
+    """``C(s) = K (1 + T_z s) / (1 + T_p s)``: one real zero ``-1/T_z`` and one real pole ``-1/T_p``.
 
     ``kind`` is ``"lead"`` (phase > 0 at every w > 0) when the zero time constant is the larger,
-    ``"lag"`` when it is the smaller, ``"static"`` when they are equal.
+    ``"lag"`` when it is the smaller, ``"static"`` when they are equal. The constructor
+    validates every number; build one with :func:`lead_lag`, :func:`paper_lead_comp`
+    (eq:lead_comp), :func:`ortsf_compensator` (alg:ortsf step 2) or :func:`design_lead`.
+
+    Attributes:
+        gain: ``K``, the static (zero-frequency) gain ``C(0)``, dimensionless, finite and
+            non-zero. A negative gain adds -180 deg to :meth:`phase_deg`.
+        zero_time_constant_s: ``T_z`` in [s], > 0; the zero sits at ``s = -1/T_z`` [rad/s].
+            In eq:lead_comp ``T_z = alpha T``; in alg:ortsf ``T_z = tau_D``.
+        pole_time_constant_s: ``T_p`` in [s], > 0; the pole sits at ``s = -1/T_p`` [rad/s].
+            In eq:lead_comp ``T_p = T``; in alg:ortsf ``T_p = tau_D / K_c``.
+        form: provenance label, not validated and not used in any computation:
+            ``"lead_lag"`` (built directly or by :func:`lead_lag`), ``"eq:lead_comp"``,
+            ``"alg:ortsf"`` or ``"design_lead"``.
     """
 
     gain: float
@@ -119,12 +132,30 @@ class LeadLag:
 
 
 def lead_lag(gain: float, zero_time_constant_s: float, pole_time_constant_s: float) -> LeadLag:
-    """``gain (1 + T_z s)/(1 + T_p s)``, either kind."""
+    """``C(s) = K (1 + T_z s)/(1 + T_p s)``, lead or lag (``form="lead_lag"``).
+
+    Args:
+        gain: ``K``, the static gain ``C(0)``, dimensionless, finite and non-zero.
+        zero_time_constant_s: ``T_z`` in [s], > 0 (zero at ``-1/T_z`` rad/s).
+        pole_time_constant_s: ``T_p`` in [s], > 0 (pole at ``-1/T_p`` rad/s). ``T_z > T_p``
+            gives a lead, ``T_z < T_p`` a lag.
+
+    Raises :class:`InvalidValueError` for a non-number and :class:`ControlDesignError` for
+    ``gain == 0`` or a time constant <= 0.
+    """
     return LeadLag(gain, zero_time_constant_s, pole_time_constant_s)
 
 
 def paper_lead_comp(gain: float, alpha: float, time_constant_s: float) -> LeadLag:
-    """eq:lead_comp: ``K_c (1 + alpha T s)/(1 + T s)`` with ``0 < alpha < 1`` as the paper states.
+    """eq:lead_comp: ``T_delay(s) = K_c (1 + alpha T s)/(1 + T s)``, ``0 < alpha < 1`` as stated.
+
+    Args:
+        gain: ``K_c``, the compensator gain (dimensionless, finite, non-zero). The paper's
+            bound ``K_c <= ln(gamma) / (||G||_Hinf dt)`` in eq:lead_comp is *not* enforced
+            here: it involves the plant, which this function does not see.
+        alpha: ``alpha``, the ratio ``T_z / T_p`` (dimensionless), required in (0, 1).
+        time_constant_s: ``T`` in [s], > 0: the pole time constant (pole at ``-1/T`` rad/s;
+            zero at ``-1/(alpha T)``).
 
     Raises :class:`ControlDesignError` for ``alpha`` outside (0, 1). With the stated range the
     result is a *lag* (``kind == "lag"``): the paper's lead needs ``alpha > 1`` in this form.
@@ -137,9 +168,20 @@ def paper_lead_comp(gain: float, alpha: float, time_constant_s: float) -> LeadLa
 
 
 def ortsf_compensator(tau_d_s: float, k_c: float) -> LeadLag:
-    """alg:ortsf: ``(1 + tau_D s)/(1 + tau_D s / K_c)`` (the algorithm sets ``tau_D = dt``).
+    """alg:ortsf step 2: ``C_delay(s) = (1 + tau_D s)/(1 + tau_D s / K_c)`` (``form="alg:ortsf"``).
 
-    A lead for ``K_c > 1`` (high-frequency gain ``K_c``), a lag for ``0 < K_c < 1``.
+    Unit static gain; a lead for ``K_c > 1`` (high-frequency gain ``K_c``, at most
+    ``asin((K_c - 1)/(K_c + 1))`` of phase added, at ``w = sqrt(K_c)/tau_D``), a lag for
+    ``0 < K_c < 1``, the identity for ``K_c = 1``.
+
+    Args:
+        tau_d_s: ``tau_D`` in [s], > 0: the zero time constant; the algorithm sets
+            ``tau_D = Delta t``, the loop delay. (A zero delay has no compensator: callers
+            such as :func:`onnverify.ortsf.phase_margin_map` then omit it.)
+        k_c: ``K_c`` (dimensionless), > 0: the ratio of zero to pole time constant, i.e. the
+            high-frequency gain.
+
+    Raises :class:`ControlDesignError` for ``tau_d_s <= 0`` or ``k_c <= 0``.
     """
     tau = _time_constant(tau_d_s, "tau_d_s")
     k = _number(k_c, "k_c")
@@ -177,7 +219,17 @@ class SmithPredictor:
     """The Smith predictor ``C_s = C / (1 + C Ghat (1 - e^{-s dhat}))`` around controller ``C``.
 
     With a perfect model (``Ghat = G``, ``dhat = dt``) the closed loop's characteristic
-    equation is the delay-free ``1 + C G = 0``.
+    equation is the delay-free ``1 + C G = 0``. This is the classical structure, not the
+    paper's eq:smith_robust (see :class:`ModifiedSmithPredictor`). The true plant and delay are
+    passed to :meth:`loop_response` and :meth:`characteristic_terms`, so model mismatch
+    (``Ghat != G`` or ``dhat != dt``) can be analysed.
+
+    Attributes:
+        controller: ``C(s)``, the primary controller designed for the delay-free plant;
+            anything :func:`onnverify.ortsf.design.as_transfer_function` accepts, stored as a
+            SISO ``control.TransferFunction``.
+        model: ``Ghat(s)``, the predictor's internal plant model (same accepted forms).
+        model_delay_s: ``dhat`` in [s], >= 0: the predictor's model of the loop delay.
     """
 
     controller: Any
@@ -220,7 +272,23 @@ class SmithPredictor:
 
 @dataclass(frozen=True)
 class Realizability:
-    """Whether a compensator can be built: proper (bounded at high frequency) and causal."""
+    """Whether a compensator can be built: proper (bounded at high frequency) and causal.
+
+    Returned by :meth:`ModifiedSmithPredictor.realizability`; ``realizable`` is
+    ``proper and causal``.
+
+    Attributes:
+        proper: ``|T(j w)|`` stays bounded as ``w -> inf`` (``relative_degree >= 0``).
+        causal: no time advance remains (``advance_s == 0``): the impulse response is zero
+            for ``t < 0``.
+        relative_degree: relative degree (deg den - deg num) of the rational factor of the
+            compensator; for eq:smith_robust that is ``G^{-1}``, so ``-(relative degree of G)``.
+            < 0 means improper: ``|T(j w)|`` grows like ``w^(-relative_degree)``.
+        advance_s: the time advance ``a`` in [s] of the leading term ``e^{+s a}`` (``a = dt``
+            for eq:smith_robust); > 0 means non-causal, the impulse response starts at
+            ``t = -a``.
+        reasons: one human-readable sentence per failed condition (empty when realizable).
+    """
 
     proper: bool
     causal: bool
@@ -239,7 +307,16 @@ class ModifiedSmithPredictor:
 
     The denominator simplifies to ``2 - (G/Ghat) e^{s (dhat - dt)}``; with a perfect model
     ``T = G^{-1} e^{s dt}``: a plant inverse (improper for a strictly proper plant) times a time
-    advance (non-causal for ``dt > 0``).
+    advance (non-causal for ``dt > 0``). :meth:`realizability` reports both facts; the object
+    exists to evaluate and audit the formula, not to be used as a controller.
+
+    Attributes:
+        plant: ``G(s)``, the true plant (anything
+            :func:`onnverify.ortsf.design.as_transfer_function` accepts; stored as a SISO
+            ``control.TransferFunction``).
+        model: ``Ghat(s)``, the nominal plant model of eq:smith_robust (same accepted forms).
+        delay_s: ``Delta t`` in [s], >= 0: the true loop delay (eq:plant_delay).
+        model_delay_s: ``hat Delta t`` (``dhat``) in [s], >= 0: the model's delay estimate.
     """
 
     plant: Any

@@ -31,7 +31,27 @@ __all__ = ["PadeConfirmation", "SimulationResult", "pade_closed_loop_poles", "si
 
 @dataclass(frozen=True)
 class PadeConfirmation:
-    """Closed-loop poles of the Pade-approximated loop at ``delay_s``."""
+    """Closed-loop poles of the Pade-approximated loop at ``delay_s``.
+
+    Made by :func:`pade_closed_loop_poles`; an independent check of the Nyquist verdict of
+    :func:`onnverify.ortsf.analyze_loop`, not a proof (``stable`` is ``rhp_count == 0``).
+
+    Attributes:
+        design: the :class:`LoopDesign` whose loop was approximated.
+        delay_s: ``Delta t`` in [s] replaced by the Pade cascade.
+        blocks: ``m``, the number of cascaded Pade blocks ``R_k(s dt/m)`` in the reported
+            approximation (the last order tried); 0 when ``delay_s == 0`` (no approximation).
+        block_order: ``k``, the numerator and denominator degree of each diagonal block;
+            the approximation has ``order = m k`` extra states.
+        poles: the closed-loop poles in [rad/s] of the rational loop in series with the
+            ``m``-block cascade (eigenvalues of the balanced closed-loop state matrix); they
+            include the cascade's own modes.
+        rhp_count: number of ``poles`` with ``Re s >= -1e-10 |s|`` (a pole on the imaginary
+            axis counts as unstable).
+        converged: the count agreed between ``m/2`` and ``m`` blocks (always True at zero
+            delay); False when ``max_blocks`` was reached first, and then the count is
+            unconfirmed.
+    """
 
     design: LoopDesign
     delay_s: float
@@ -90,6 +110,17 @@ def pade_closed_loop_poles(
 
     ``m`` starts where each block sees ``w dt / m <= 0.5`` at the largest gain crossover and is
     doubled until the right-half-plane count agrees for ``m`` and ``2m`` (``converged``).
+
+    Args:
+        design: the :class:`LoopDesign` (plant, controller, compensator).
+        delay_s: ``Delta t`` in [s], >= 0; ``None`` (default) uses ``design.delay_s``.
+        block_order: ``k``, the degree of each diagonal Pade block
+            (``control.pade(dt/m, k)``), an integer in [1, 6]; default 3.
+        max_blocks: the largest ``m`` tried (default 256); if the count has not settled by
+            then, the result has ``converged=False``.
+
+    Raises :class:`DelayError` for a negative or non-finite delay and
+    :class:`ControlDesignError` for a ``block_order`` outside [1, 6].
     """
     dt = design.delay_s if delay_s is None else check_delay(delay_s)
     if not isinstance(block_order, int) or not 1 <= block_order <= 6:
@@ -127,7 +158,26 @@ def pade_closed_loop_poles(
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """A time-domain run of the closed loop from a non-zero initial state, reference zero."""
+    """A time-domain run of the closed loop from a non-zero initial state, reference zero.
+
+    Made by :func:`simulate_loop`; an independent check of the Nyquist verdict, not a proof:
+    a loop close to marginal (growth rate near 0) can be misjudged over a finite horizon.
+
+    Attributes:
+        design: the :class:`LoopDesign` simulated.
+        delay_s: ``Delta t`` in [s], realized as an exact delay line.
+        step_s: the simulation step ``h`` in [s]; ``h = delay_s / delay_samples`` when
+            ``delay_s > 0``.
+        delay_samples: ``K``, the length of the delay line in steps (0 without delay).
+        times_s: sample times in [s] of ``output``, starting at 0, downsampled by a
+            uniform stride to about 2000 points.
+        output: the loop output ``y(t)`` at ``times_s`` (units of the plant output); the run
+            stops early once ``|y|`` exceeds 1e150 or is not finite.
+        growth_rate_per_s: fitted slope in [1/s] of ``log`` of the envelope of ``|y|``
+            (maxima over windows of two periods of the largest gain crossover), over the last
+            half of the windows; ``inf`` when the run diverged within fewer than 4 windows.
+        stable: ``growth_rate_per_s < 0``.
+    """
 
     design: LoopDesign
     delay_s: float
@@ -151,6 +201,18 @@ def simulate_loop(
     The horizon is ``periods`` periods of the largest gain crossover frequency; the step is
     ``h = dt / K`` with ``K`` (``samples_per_delay``) chosen so that ``h`` resolves both the
     crossover and the fastest open-loop pole.
+
+    Args:
+        design: the :class:`LoopDesign` (plant, controller, compensator).
+        delay_s: ``Delta t`` in [s], >= 0; ``None`` (default) uses ``design.delay_s``.
+        periods: horizon length in periods ``2 pi / w_c`` of the largest gain crossover
+            ``w_c`` (of the frequency-scaling constant when the loop has no crossover);
+            default 80.
+        samples_per_delay: ``K``, the delay-line length in steps; ``None`` (default) picks
+            ``K = clip(ceil(dt / h_max), 20, 20000)`` with ``h_max = min(0.02 / w_c,
+            0.1 / |fastest open-loop pole|)``. Ignored when the delay is 0 (then ``h = h_max``).
+
+    Raises :class:`DelayError` for a negative or non-finite delay.
     """
     dt = design.delay_s if delay_s is None else check_delay(delay_s)
     core = scaled_loop(design)

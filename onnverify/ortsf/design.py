@@ -115,7 +115,13 @@ class LoopDesign:
     delay_s:
         The loop delay ``Delta t`` in [s] (eq:plant_delay), finite and >= 0.
     name:
-        A label used in reports.
+        A label used in reports (default ``""``); not used in any computation.
+    metadata:
+        Free-form, JSON-serializable mapping carried along with the design (provenance,
+        units of the plant's signals, ...); written by :meth:`to_dict`, and a design file's
+        top-level ``"description"`` is stored here as ``metadata["description"]``. It is not
+        used in any computation, but it counts in equality (``==`` compares :meth:`to_dict`).
+        Default: empty.
 
     Raises :class:`MIMOError`, :class:`ControlDesignError`, :class:`DelayError`, and
     :class:`ImproperSystemError` when the rational open loop is improper.
@@ -290,6 +296,13 @@ class LoopDesign:
 
 
 def load_design(path: str | Path) -> LoopDesign:
-    """Alias of :meth:`LoopDesign.from_file`."""
+    """Load a JSON design file (schema ``onnverify.design/1``); alias of :meth:`LoopDesign.from_file`.
+
+    Args:
+        path: path of the JSON file (``str`` or :class:`pathlib.Path`).
+
+    Raises :class:`SceneFileError` for an unreadable file, invalid JSON, an unknown schema or
+    field, or a missing plant; the errors of :class:`LoopDesign` for invalid parts or delay.
+    """
     return LoopDesign.from_file(path)
 

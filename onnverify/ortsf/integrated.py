@@ -49,7 +49,35 @@ def _default_readout(states: np.ndarray, signal: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class IntegratedRun:
-    """What :func:`run_integrated` recorded, one entry per frame."""
+    """What :func:`run_integrated` recorded, one entry per frame (alg:integrated).
+
+    Attributes:
+        loop: the :class:`IntegratedLoop` that was run.
+        times_s: frame times ``t_k`` in [s]: ``k T`` for an iterable of scenes, ``t_0 + k T``
+            for a SceneSequence starting at ``t_0``.
+        reference: ``r_k = readout(R_pred(t_k + delta))``, the reference computed from the
+            predicted trace (eq:predict_discrete).
+        control: ``u(t_k)``, the output of ``C_delay C`` at frame ``k`` (before the delay
+            line; it reaches the plant ``delay_s / T`` frames later).
+        output: ``y(t_k)``, the plant output at frame ``k``, before this frame's input acts
+            (any plant feedthrough is ignored, which is exact for a strictly proper plant).
+        constraint_residuals: ``||C x* - tau||_2`` of the projected edge signal at each
+            frame, recomputed from the scene's ``C`` and ``tau`` (not trusted from a solver).
+        context_distances: ``(k, D_context(Pre-ORTSF(t_k), Post-ORTSF(t_k)))`` at the frames
+            ``k`` with ``k % context_every == 0`` (eq:ortsf_context), the scene against the
+            scene with predicted states; empty when ``context_every == 0``.
+        latency_s: per-frame wall-clock time in [s] (``time.perf_counter``) of steps 1-3 and
+            the constraint check; the context check is excluded.
+        context_latency_s: wall-clock time in [s] of each context check, one per entry of
+            ``context_distances``.
+        phase_margin_deg: the smallest effective phase margin in [deg] of ``loop.design`` at
+            its delay, from the exact analysis (:func:`onnverify.ortsf.analyze_loop`,
+            eq:phase_margin); ``inf`` when the loop has no gain crossover.
+        delay_margin_s: the exact delay margin in [s] of ``loop.design`` from the same
+            analysis.
+        phase_margin_ok: the alg:integrated Phase 3 check: the loop is stable at its delay
+            and ``phase_margin_deg >= loop.safe_phase_deg`` (``phi_safe``, eq:phase_safe).
+    """
 
     loop: IntegratedLoop
     times_s: tuple[float, ...]
@@ -109,6 +137,24 @@ class IntegratedLoop:
     ``readout(states, signal) -> float`` maps the predicted trace (node states ``(n, d)`` and
     the projected edge signal ``(m,)``) to the scalar reference; ``horizon_s`` is the
     predictor's delta (default ``design.delay_s``).
+
+    Attributes:
+        design: the :class:`LoopDesign`: plant ``G``, controller ``C``, compensator
+            ``C_delay`` and loop delay ``Delta t``. ``C_delay C`` must be proper to run in
+            discrete time, and ``design.delay_s`` a whole number of frames (else
+            :class:`DelayError`).
+        frame_period_s: ``T`` in [s], > 0: the frame period; also the predictor's history
+            window ``h`` (eq:predict_discrete) and the zero-order-hold period of ``C_delay C``
+            and ``G``.
+        readout: ``readout(states, signal) -> float``, the reference ``r`` from the predicted
+            trace; ``None`` (default) takes the mean of the first state coordinate over nodes.
+        horizon_s: the prediction horizon ``delta`` in [s] of eq:predict_discrete; ``None``
+            (default) uses ``design.delay_s``.
+        safe_phase_deg: ``phi_safe`` in [deg] of eq:phase_safe, the alg:integrated Phase 3
+            threshold for ``IntegratedRun.phase_margin_ok``; default 20.
+        context_every: compute ``D_context`` (eq:ortsf_context) every this many frames
+            (frames ``0, n, 2n, ...``); 0 (default) never, since it computes persistence
+            diagrams.
     """
 
     design: LoopDesign
@@ -147,6 +193,19 @@ def run_integrated(loop: IntegratedLoop, scenes: Any, *, n_frames: int | None = 
     With a SceneSequence the active scene at ``t_k`` is the one whose interval contains it and
     ``n_frames`` defaults to covering the last scene for one frame; with an iterable, one frame
     per scene.
+
+    Args:
+        loop: the :class:`IntegratedLoop` (design, frame period, readout, checks).
+        scenes: a :class:`onnverify.SceneSequence`, or a non-empty iterable of
+            :class:`onnverify.Scene` objects, one per frame. The CPL program is rebuilt (and
+            the predictor's history reset) whenever the topology changes.
+        n_frames: number of frames to run. ``None`` (default): for a SceneSequence,
+            ``floor((t_last - t_0) / T) + 1``; for an iterable, one per scene. With an
+            iterable, a larger value repeats the last scene and a smaller one truncates.
+
+    Raises :class:`UnstableLoopError` when ``loop.design`` is unstable at zero delay,
+    :class:`ControlDesignError` when ``C_delay C`` is improper, and
+    :class:`InvalidValueError` for an empty iterable of scenes.
     """
     T = float(loop.frame_period_s)
     frames = _frames(scenes, T, n_frames)

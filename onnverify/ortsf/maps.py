@@ -45,7 +45,33 @@ _PARAMETERS = ("crossover_rad_s", "k_c")
 
 @dataclass(frozen=True)
 class PhaseMarginMap:
-    """``phase_margin_deg[i, j]`` and ``stable[i, j]`` at ``values[i]`` and ``delays_s[j]``."""
+    """``phase_margin_deg[i, j]`` and ``stable[i, j]`` at ``values[i]`` and ``delays_s[j]``.
+
+    Made by :func:`phase_margin_map` (see the module docstring for the three methods).
+    ``safe`` is the eq:phase_safe region (stable and effective PM >= ``safe_phase_deg``).
+
+    Attributes:
+        design: the base :class:`LoopDesign` (``C_delay C G``); its own delay is ignored.
+        method: ``"direct"``, ``"ortsf"`` or ``"smith"`` (``METHODS``).
+        parameter: what ``values`` sweep: ``"crossover_rad_s"`` (each value is the gain
+            crossover ``w`` in [rad/s] of the uncompensated loop, set by the gain
+            ``k = 1/|C G(j w)|``) or ``"k_c"`` (each value is ``K_c`` of alg:ortsf step 2,
+            dimensionless, with ``k = 1``; ORTSF only).
+        values: the parameter values, one row ``i`` each (units per ``parameter``).
+        delays_s: the delays ``Delta t`` in [s], one column ``j`` each.
+        phase_margin_deg: ``(len(values), len(delays_s))`` float array of the effective phase
+            margin in [deg] (eq:phase_margin): for ``"direct"``/``"ortsf"`` the exact minimum
+            over gain crossovers (continuous phase), ``nan`` where the loop is unstable at
+            zero delay; for ``"smith"`` the numerical minimum, principal phase in
+            [-180, 180). ``inf`` where there is no gain crossover.
+        stable: boolean array of the same shape: closed-loop stability at ``delays_s[j]``
+            (exact Nyquist count; numerical argument count for ``"smith"``).
+        k_c: ``K_c`` of the ORTSF compensator used when ``parameter == "crossover_rad_s"``
+            (recorded but unused by ``"direct"``/``"smith"``, and replaced by ``values`` when
+            ``parameter == "k_c"``).
+        safe_phase_deg: ``phi_safe`` in [deg] (eq:phase_safe), the threshold of ``safe``,
+            :meth:`max_safe_delay_s` and the plotted contour; default 20.
+    """
 
     design: LoopDesign
     method: str
@@ -162,6 +188,34 @@ def phase_margin_map(
 
     See the module docstring for the methods and parameters. ``scheduler``/``client``/
     ``max_workers``/``progress`` go to :func:`onnverify.campaign.map_tasks` (default: serial).
+
+    Args:
+        design: the base :class:`LoopDesign` (its compensator, controller and plant form
+            ``C G``; its delay is ignored, the grid's delays replace it).
+        delays_s: 1-D grid of delays ``Delta t`` in [s], each finite and >= 0 (columns).
+        values: 1-D grid of parameter values, each finite and > 0 (rows): gain crossovers in
+            [rad/s] for ``parameter="crossover_rad_s"``, ``K_c`` for ``parameter="k_c"``.
+        parameter: ``"crossover_rad_s"`` (default) or ``"k_c"`` (only with ``method="ortsf"``).
+        method: ``"direct"``, ``"ortsf"`` (default) or ``"smith"``.
+        k_c: ``K_c`` > 0 of the ORTSF compensator ``(1 + tau_D s)/(1 + tau_D s / K_c)`` with
+            ``tau_D = Delta t`` (alg:ortsf step 2) for ``parameter="crossover_rad_s"``;
+            default 2.
+        smith_model_delay_s: the Smith predictor's model delay ``dhat`` in [s] (>= 0) for
+            every cell; ``None`` (default) uses ``dhat = Delta t`` of each column (a perfect
+            model). Only ``method="smith"`` uses it.
+        safe_phase_deg: ``phi_safe`` in [deg] (eq:phase_safe) stored on the map; default 20.
+        scheduler: address ``"tcp://HOST:PORT"`` of a Dask scheduler to run rows on.
+        client: a ``distributed.Client`` to run rows on (not closed here).
+        max_workers: local process-pool size; ``None`` (default) runs serially when neither
+            ``scheduler`` nor ``client`` is given.
+        progress: description for a progress bar on stderr; ``None`` for none.
+
+    Raises :class:`InvalidValueError` for an unknown ``method``/``parameter``, empty or
+    non-positive grids or ``k_c <= 0`` and :class:`DelayError` for a bad delay, before any
+    cell is computed. An error inside a row (e.g. :class:`ControlDesignError` when
+    ``|C G(j w)|`` is 0 or infinite at a requested crossover) arrives as
+    :class:`onnverify.errors.TaskFailedError` from :func:`onnverify.campaign.map_tasks`, naming
+    the row and chaining the original exception.
     """
     if method not in METHODS:
         raise InvalidValueError(f"method={method!r}: expected one of {METHODS}", field="method")
@@ -194,7 +248,20 @@ def phase_margin_map(
 
 
 def plot_phase_margin_map(pm_map: PhaseMarginMap, *, ax: Any = None, vmin: float = -30.0, vmax: float = 90.0) -> Any:
-    """A matplotlib heatmap of the effective PM (unstable cells grey) with the safety contour."""
+    """A matplotlib heatmap of the effective PM (unstable cells grey) with the safety contour.
+
+    Delay on the x axis, ``pm_map.parameter`` on the y axis; the red contour is
+    ``PM = pm_map.safe_phase_deg`` (eq:phase_safe), drawn when both grids have > 1 point.
+
+    Args:
+        pm_map: the :class:`PhaseMarginMap` to draw.
+        ax: a matplotlib ``Axes`` to draw into; ``None`` (default) creates a 6 x 4 inch figure.
+        vmin: lower end of the colour scale in [deg]; default -30.
+        vmax: upper end of the colour scale in [deg]; default 90.
+
+    Returns:
+        The matplotlib ``Figure`` holding ``ax``.
+    """
     import matplotlib.pyplot as plt
 
     if ax is None:

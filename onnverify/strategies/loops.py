@@ -85,7 +85,28 @@ def loop_designs(
     with_compensator: bool | None = False,
 ):
     """Loop designs of order <= ``max_order`` (closed loop stable at zero delay if ``stable``),
-    with a delay drawn in [0, ``max_delay_s``]."""
+    with a delay drawn in [0, ``max_delay_s``].
+
+    A plant from :func:`stable_plants` (order <= ``max_order - 2``), a controller from
+    :func:`controllers` and optionally a lead from :func:`lead_compensators`, as a
+    :class:`onnverify.ortsf.LoopDesign`. If the product exceeds ``max_order``, the design falls
+    back to the plant with a static gain (the controller's DC gain, or 1 for a PI) and *no*
+    compensator.
+
+    Args:
+        max_order: upper bound on ``design.order``, the degree of the uncancelled open-loop
+            denominator; default 6.
+        max_delay_s: upper bound in [s] of the loop delay ``Delta t``, drawn by hypothesis
+            in ``[0, max_delay_s]``; 0 (default) gives delay-free designs.
+        stable: if True (default), every closed-loop pole ``s_k`` at zero delay has
+            ``Re s_k < -1e-3 max(1, max_k |s_k|)``: otherwise the controller gain is scaled by
+            0.3, 0.1, 0.03 or 0.01 (first that works), and examples where none works are
+            rejected (``hypothesis.assume``). If False, no stability filter (the loop may be
+            unstable, so ``analyze_loop`` needs ``allow_unstable=True``).
+        with_compensator: True adds a classical lead (:func:`lead_compensators`) as the
+            compensator (dropped by the order fallback above); False (default) adds none;
+            None lets hypothesis draw either.
+    """
     from onnverify.ortsf.analysis import closed_loop_poles
     from onnverify.ortsf.design import LoopDesign
 
