@@ -87,7 +87,18 @@ class ScaledLoop:
     # -- evaluations ----------------------------------------------------------------------
     def L0(self, w: np.ndarray | float) -> np.ndarray:
         s = 1j * np.asarray(w, dtype=float)
-        return pval(s, self.num) / pval(s, self.den)
+        big = np.abs(s) > 1.0
+        if not np.any(big):
+            return pval(s, self.num) / pval(s, self.den)
+        # Above |s| = 1 evaluate in r = 1/s: N(s)/D(s) = s^(p-q) Nrev(r)/Drev(r), which cannot
+        # overflow (a tiny delay puts the phase crossovers of the delayed loop near 1/tau).
+        out = np.empty(s.shape, dtype=complex)
+        small = ~big
+        out[small] = pval(s[small], self.num) / pval(s[small], self.den)
+        r = 1.0 / s[big]
+        excess = (self.den.size - 1) - (self.num.size - 1)  # relative degree q - p >= 0
+        out[big] = pval(r, self.num[::-1]) / pval(r, self.den[::-1]) * r ** excess
+        return out
 
     def L(self, w: np.ndarray | float, tau: float) -> np.ndarray:
         w = np.asarray(w, dtype=float)
@@ -189,10 +200,13 @@ class ScaledLoop:
         q = q / np.max(np.abs(q))
         w = positive_real_roots(q)
         dq = pder(q)
-        for _ in range(3):
-            d = pval(w, dq)
-            ok = np.abs(d) > 1e-300
-            w = np.where(ok, w - pval(w, q) / np.where(ok, d, 1.0), w)
+        # Newton polish; at roots near 1/tau of a tiny delay the power basis overflows, and a
+        # non-finite step is then skipped (the root from the companion matrix stands).
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(3):
+                d = pval(w, dq)
+                step = pval(w, q) / np.where(np.abs(d) > 1e-300, d, np.inf)
+                w = np.where(np.isfinite(step), w - step, w)
         return _dedupe(w[np.isfinite(w) & (w > 0)])
 
     # -- phase crossovers of the delayed loop -------------------------------------------------
