@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 settings.register_profile(
     "ci",
     derandomize=True,
+    database=None,  # a local example database would change which inputs a CI run replays
     deadline=None,
     max_examples=25,
     print_blob=True,
