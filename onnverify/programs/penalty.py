@@ -15,6 +15,14 @@ l1: ``min L(x) + rho 1's  s.t.  -s <= Cx - tau <= s``, a QP with slacks for any 
 
 ``rho*``: the dual norm of the minimum-norm multiplier of ``min L s.t. Cx = tau`` (l2 norm for
 the l2 penalty, max norm for l1); infinite when ``tau`` is not in ``range(C)``.
+
+Sparse route first. When ``C`` has full row rank (fundamental cycles, or any basis of the cycle
+space), the constrained minimizer and its unique multiplier ``lambda*`` come from one sparse
+solve (a grounded graph Laplacian when ``C`` spans the cycle space). If ``||lambda*|| <= rho``
+that pair satisfies the penalty's optimality condition ``0 in Qx + c + rho C' d||Cx - tau||``
+at a feasible ``x`` (the subdifferential of the norm at 0 is the unit ball), so it *is* the
+penalty minimizer (Theorem 5) and the dense dual above is never formed. Only ``rho < rho*``,
+a rank-deficient ``C`` or an inconsistent ``tau`` need the secular equation.
 """
 
 from __future__ import annotations
@@ -32,7 +40,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from onnverify._internal.program_factor import spd_factor
-from onnverify.errors import InvalidValueError, OverBudgetError
+from onnverify.errors import InvalidValueError, OnnverifyError, OverBudgetError
 from onnverify.programs._base import (
     ProgramResult,
     QuadraticTask,
@@ -138,7 +146,29 @@ class PenaltyProgram:
     def multiplier(self) -> np.ndarray | None:
         """The minimum-norm multiplier ``lambda*`` of ``min L s.t. Cx = tau`` (sign
         ``Qx + c + C'lambda = 0``), or ``None`` when ``tau`` is not in ``range(C)``."""
+        sparse = self._sparse_constrained
+        if sparse is not None:
+            return sparse[1]
         return self._lambda(0.0) if self._dual["consistent"] else None
+
+    @cached_property
+    def _sparse_constrained(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(x*, lambda*)`` of ``min L s.t. Cx = tau`` by one sparse solve, when ``C`` has full
+        row rank (then ``lambda*`` is unique); ``None`` otherwise (the dense dual decides)."""
+        from onnverify._internal.program_affine import AffineSet
+        from onnverify._internal.program_constraints import analyze_constraints
+
+        try:
+            analysis = analyze_constraints(self.scene, program="build_penalty", check_rank=False)
+            if not analysis.full_row_rank:
+                return None
+            solve = AffineSet(self.scene, analysis).minimizer(sp.csc_array(self.task.Q), self.task.c)
+            x, lam = solve(self.task.c)
+        except OnnverifyError:  # over a dense budget or singular: the dense route decides
+            return None
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(lam))):
+            return None
+        return np.asarray(x, dtype=float), np.asarray(lam, dtype=float)
 
     @property
     def rho_star(self) -> float:
@@ -208,6 +238,17 @@ class PenaltyProgram:
                 "osqp, proxsuite, cvxpy or casadi:<plugin>", field="backend",
             )
         t0 = time.perf_counter()
+        sparse = self._sparse_constrained
+        if sparse is not None and np.linalg.norm(sparse[1]) <= self.rho:
+            # rho >= rho*: the constrained minimizer is the penalty minimizer (module docstring)
+            x, lam = sparse
+            elapsed = time.perf_counter() - t0
+            res = self.penalty_residuals(x, lam, tolerance=tolerance)
+            res["nu"] = 0.0
+            kkt = float(np.abs(self.scene.C @ x - self.scene.tau).max(initial=0.0))
+            res["ball_kkt_rel"] = kkt / (1.0 + float(np.abs(self.scene.tau).max(initial=0.0)))
+            return self._result("structured", x, lam, None, tolerance, res, elapsed,
+                                {"nu": 0.0, "route": "sparse"})
         dd = self._dual
         lam0 = self._lambda(0.0)
         if dd["consistent"] and np.linalg.norm(lam0) <= self.rho:
@@ -231,7 +272,7 @@ class PenaltyProgram:
         res["nu"] = float(nu)
         kkt = float(np.abs(self.scene.C @ x - self.scene.tau - nu * lam).max(initial=0.0))
         res["ball_kkt_rel"] = kkt / (1.0 + float(np.abs(self.scene.tau).max(initial=0.0)))
-        return self._result("structured", x, lam, None, tolerance, res, elapsed, {"nu": float(nu)})
+        return self._result("structured", x, lam, None, tolerance, res, elapsed, {"nu": float(nu), "route": "dense"})
 
     def _result(self, backend, x, lam, solution, tolerance, res, elapsed, details):
         tol = resolve_tolerance(tolerance)
