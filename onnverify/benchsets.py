@@ -64,7 +64,7 @@ PROGRAMS = ("cpl", "consensus", "ccl", "penalty", "penalty_l1", "hierarchy")
 DEFAULT_PROGRAMS = ("cpl", "consensus", "ccl", "penalty", "penalty_l1")
 STRUCTURED = "structured"
 
-# Programs whose structured method exists (docs/readme/scenes.md): the Laplacian-based
+# Programs whose structured method exists (README, "Programs and results"): the Laplacian-based
 # projection (CPL, consensus), the gauge-anchored KKT system (CCL), the l2 penalty's dual root.
 _STRUCTURED_PROGRAMS = frozenset({"cpl", "consensus", "ccl", "penalty"})
 

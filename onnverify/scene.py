@@ -446,7 +446,7 @@ class Scene:
         return G
 
     def to_dict(self) -> dict[str, Any]:
-        """Return the JSON-serializable scene document (see ``docs/readme/scenes.md``)."""
+        """Return the JSON-serializable scene document (schema in the README, "JSON scene schema")."""
         from onnverify import scene_io
 
         return scene_io.scene_to_dict(self)
@@ -460,7 +460,7 @@ class Scene:
 
     @classmethod
     def from_file(cls, path: str | Path) -> Scene:
-        """Read a JSON scene file (schema in ``docs/readme/scenes.md``)."""
+        """Read a JSON scene file (schema in the README, "JSON scene schema")."""
         from onnverify import scene_io
 
         return scene_io.read_scene(path)

@@ -2,7 +2,7 @@
 field, ``edges[3].transform: expected 3x3, got 3x2``), and the round trip
 ``Scene -> dict -> Scene`` that certificates use to replay their inputs.
 
-The schema is documented field by field in ``docs/readme/scenes.md``. Documents carry
+The schema is documented field by field in the README ("JSON scene schema"). Documents carry
 ``"format": "onnverify-scene"`` and ``"version": 1``.
 """
 

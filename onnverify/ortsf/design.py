@@ -266,7 +266,7 @@ class LoopDesign:
 
     @classmethod
     def from_file(cls, path: str | Path) -> LoopDesign:
-        """Load a JSON design file (see ``docs/readme/ortsf.md`` for the schema)."""
+        """Load a JSON design file (schema in the README, "Design files")."""
         p = Path(path)
         try:
             text = p.read_text()
