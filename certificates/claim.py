@@ -1,4 +1,4 @@
-"""Claims (one per id of CLAIMS.md), their registry, and :func:`check` / :func:`replay`.
+"""Claims (one per claim id of the paper), their registry, and :func:`check` / :func:`replay`.
 
 A claim module (``certificates/claims/<area>.py``) defines subclasses of :class:`Claim`
 decorated with :func:`register`. The registry imports every module of

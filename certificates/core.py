@@ -312,7 +312,7 @@ class Certificate:
     (JSON-compatible arrays as lists) that reports draw from; ``counterexample`` is set for REFUTED.
 
     Attributes:
-        claim: the claim id (CLAIMS.md); source: the paper's labels; statement: the claim as
+        claim: the claim id (``certificates.claims()`` lists them); source: the paper's labels; statement: the claim as
         the paper states it; reading: the precise reading checked; verdict, rigor: the outcome
         and how far it can be trusted; bound, measured, units: the two numbers compared and
         their unit; slack: bound minus measured (positive when the claim holds); reason: the

@@ -1,7 +1,7 @@
 """The control claims of the paper, checked on a loop design with the delay kept exact.
 
 Claims: ``T4.delay_bound``, ``T4.robustness_radius``, ``PM.delay``, ``PM.compensated``,
-``PM.lead_sign``, ``ORTSF.causal``, ``P.delay_example`` (ids of CLAIMS.md).
+``PM.lead_sign``, ``ORTSF.causal``, ``P.delay_example`` (claim ids of the paper).
 
 On a general :class:`onnverify.ortsf.LoopDesign` (open loop ``C_delay C G e^{-s dt}``) the
 paper's symbols are read as follows (Theorem 4, def:loop_gain_delay):

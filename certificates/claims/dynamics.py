@@ -1,5 +1,5 @@
 """The claims about scene sequences and rates: ``T3.tracking``, ``T7.context``,
-``T7.adaptation``, ``PH.rate`` (ids of CLAIMS.md).
+``T7.adaptation``, ``PH.rate`` (claim ids of the paper).
 
 T3 and T7.adaptation are computed from one run of the ONN layer along a
 :class:`onnverify.SceneSequence` (time model in :mod:`certificates.claims._dynamics_common`):

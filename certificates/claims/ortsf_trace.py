@@ -1,5 +1,5 @@
 """The trace-predictor claims of ORTSF: ``ORTSF.predictor_lipschitz``, ``ORTSF.prediction_error``,
-``ORTSF.continuity`` (ids of CLAIMS.md).
+``ORTSF.continuity`` (claim ids of the paper).
 
 The predictor is :class:`onnverify.ortsf.FiniteDifferencePredictor`,
 ``P(R(t), R(t-h)) = (1 + r) R(t) - r R(t-h)``, ``r = delta/h`` (eq:predict_discrete). The
