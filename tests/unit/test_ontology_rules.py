@@ -117,7 +117,9 @@ def test_unknown_class_warns_with_its_name():
 def test_derived_classes_are_not_unknown():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        apply_rules(tabletop(), parse_rules("a: Cup(?x) -> Graspable(?x)\nb: Graspable(?x) -> Movable(?x)"))
+        _, inf = apply_rules(tabletop(), parse_rules("a: Cup(?x) -> Graspable(?x)\nb: Graspable(?x) -> Movable(?x)"))
+    assert inf.unknown == ()  # Graspable is produced by rule a, so rule b does not name an unknown class
+    assert {i.rule for i in inf} == {"a", "b"}  # and both rules fired
 
 
 def test_input_graph_is_not_mutated():
