@@ -1,0 +1,127 @@
+"""The rows of a backend comparison: a competitor's :class:`Answer`, its :class:`Judgement`
+and the :class:`Run` row (re-exported by :mod:`solvers.compare`, which documents them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from solvers.residuals import Residuals
+from solvers.solution import Solution, Status
+
+__all__ = ["Answer", "Judgement", "Run"]
+
+
+@dataclass(frozen=True, eq=False)
+class Answer:
+    """What a runner returns (a runner on a QP may return a :class:`solvers.Solution` instead).
+
+    Attributes:
+        x: the point, or ``None``.
+        found: the runner's own claim that ``x`` solves the problem; never used to judge
+            success, only to measure how often the claim was right.
+        native_status: the method's own status text.
+        setup_time_s, solve_time_s: the method's own times, in seconds.
+        iterations: iterations, if any.
+        y, z, z_box: multipliers (equalities, inequalities, bounds), if any.
+        status: why nothing was found (a :class:`solvers.Status` value such as
+            ``"max_iter"``), empty when unknown.
+        residuals: residuals :func:`solvers.solve` already computed from the QP data, kept
+            to save recomputing them (never a runner's own).
+    """
+
+    x: np.ndarray | None
+    found: bool
+    native_status: str
+    setup_time_s: float
+    solve_time_s: float
+    iterations: int | None = None
+    y: np.ndarray | None = None
+    z: np.ndarray | None = None
+    z_box: np.ndarray | None = None
+    status: str = ""
+    residuals: Residuals | None = None
+
+    @classmethod
+    def from_solution(cls, solution: Solution, *, keep_residuals: bool = False) -> Answer:
+        """The answer a :class:`solvers.Solution` gives (found = the backend claimed a solution).
+
+        ``keep_residuals`` keeps the residuals :func:`solvers.solve` computed from the QP data
+        (saving a recomputation); never for a Solution built by a runner, whose residuals
+        could say anything.
+        """
+        return cls(
+            residuals=solution.residuals if keep_residuals else None,
+            x=solution.x, found=solution.status in _CLAIMS_FOUND and solution.x is not None,
+            native_status=str(solution.native_status), setup_time_s=solution.setup_time_s,
+            solve_time_s=solution.solve_time_s, iterations=solution.iterations, y=solution.y,
+            z=solution.z, z_box=solution.z_box, status=solution.status.value,
+        )
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """Relative residuals of an answer, recomputed from the problem data, and the verdict.
+
+    Attributes:
+        primal: relative primal infeasibility.
+        dual: relative stationarity / dual-sign residual (NaN where it does not apply).
+        gap: relative complementarity / duality gap (NaN where it does not apply).
+        accurate: whether the answer meets the tolerance tier.
+    """
+
+    primal: float
+    dual: float
+    gap: float
+    accurate: bool
+
+
+# Statuses by which a backend claims to have found a solution (INACCURATE is a claim of
+# "solved" whose residuals we found outside the tier).
+_CLAIMS_FOUND = frozenset({Status.OPTIMAL, Status.INACCURATE})
+
+
+@dataclass(frozen=True)
+class Run:
+    """One row: a backend on a problem at a tolerance tier (times are medians over repeats).
+
+    Attributes:
+        problem, program, edges: the problem's name, program kind and scene size.
+        backend, tolerance: the backend (or runner) name and the tier name.
+        status: our verdict (``optimal``, ``inaccurate``, ``time_limit``, ``unsupported``,
+            ``error``, or why nothing was found); native_status: the backend's own.
+        found: the backend's own claim of a solution; success: ours (found, residuals within
+            the tier, setup + solve within the time limit).
+        setup_time_s, solve_time_s: the backend's times in seconds; iterations: its count.
+        primal_residual, dual_residual, duality_gap: relative infinity norms (primal
+            infeasibility; worst of stationarity and dual sign; worst of complementarity and
+            gap), NaN without a point.
+        error_vs_reference: ``||x - x_ref||_inf / max(1, ||x_ref||_inf)``, NaN without one.
+        overhead_s: time in the call not counted in setup or solve (wrapper, residuals).
+        message: the error of a failed run.
+    """
+
+    problem: str
+    program: str
+    edges: int | None
+    backend: str
+    tolerance: str
+    status: str
+    native_status: str
+    found: bool
+    success: bool
+    setup_time_s: float
+    solve_time_s: float
+    iterations: int | None
+    primal_residual: float
+    dual_residual: float
+    duality_gap: float
+    error_vs_reference: float
+    overhead_s: float = 0.0
+    message: str = ""
+
+    @property
+    def time_s(self) -> float:
+        """``setup_time_s + solve_time_s``: the time a user waits for the answer."""
+        return self.setup_time_s + self.solve_time_s
