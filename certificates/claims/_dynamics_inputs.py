@@ -1,0 +1,196 @@
+"""Inputs of the scene-sequence and rate claims (``T3.tracking``, ``T7.adaptation``,
+``T7.context``, ``PH.rate``), their canonical instances, and the encoding shared by the two
+claims that run the layer along a :class:`onnverify.SceneSequence` (``_TrackingBase``).
+
+The claims themselves live in :mod:`certificates.claims.tracking`,
+:mod:`certificates.claims.context` and :mod:`certificates.claims.ph_rate`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from certificates.claim import Claim
+from certificates.claims import _dynamics_common as dc
+from certificates.claims import _onn_common as onn
+from certificates.errors import ClaimInputError
+
+__all__ = ["ContextInput", "RateInput", "TrackingInput", "adaptation_sequence", "canonical_sequence"]
+
+
+# ---------------------------------------------------------------------------- inputs
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingInput:
+    """A scene sequence and the run's parameters: ``steps_per_interval`` iterations of the layer
+    per interval, the start ``x0`` (default scene 0's ``x_hat``), and the constants the paper
+    leaves open: ``mu`` (a number, ``"onn"`` for the layer's own decay rate, or ``None``: the
+    tightest valid mu is computed) and ``L_context`` (T7.adaptation; ``None``: tightest valid)."""
+
+    sequence: Any
+    steps_per_interval: int = 10
+    x0: Any = None
+    mu: float | str | None = None
+    L_context: float | None = None
+
+    def __post_init__(self) -> None:
+        dc.check_sequence(self.sequence)
+        n = self.steps_per_interval
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= int(n) <= 10000:
+            raise ClaimInputError(f"steps_per_interval={n!r}: expected an integer in [1, 10000]",
+                                  field="steps_per_interval")
+        object.__setattr__(self, "steps_per_interval", int(n))
+        if isinstance(self.mu, str):
+            if self.mu != "onn":
+                raise ClaimInputError(f"mu={self.mu!r}: expected a number > 0, 'onn' or None", field="mu")
+        else:
+            object.__setattr__(self, "mu", dc.check_number(self.mu, "mu", positive=True))
+        object.__setattr__(self, "L_context", dc.check_number(self.L_context, "L_context", nonnegative=True))
+        if self.x0 is not None:
+            x0 = np.asarray(self.x0, dtype=float)
+            if x0.shape != (self.sequence.scenes[0].n_edges,) or not np.all(np.isfinite(x0)):
+                raise ClaimInputError(f"x0: expected {self.sequence.scenes[0].n_edges} finite numbers, "
+                                      f"got shape {x0.shape}", field="x0")
+            object.__setattr__(self, "x0", x0)
+
+
+@dataclass(frozen=True, eq=False)
+class ContextInput:
+    """Two scenes at ``t`` and ``t + delta_s`` (same edge set) and the constants of
+    eq:contextual_stability_bound the paper leaves to the user: ``L_context``, ``L_total``
+    (the composite loss at ``t``), ``eps_conf``, ``L_c``, ``sigma``."""
+
+    scene_t: Any
+    scene_t_delta: Any
+    delta_s: float = 1.0
+    L_context: float | None = None
+    L_total: float | None = None
+    eps_conf: float | None = None
+    L_c: float | None = None
+    sigma: float | None = None
+
+    def __post_init__(self) -> None:
+        onn.check_scene(self.scene_t, "scene_t")
+        onn.check_scene(self.scene_t_delta, "scene_t_delta")
+        object.__setattr__(self, "delta_s", dc.check_number(self.delta_s, "delta_s", positive=True, allow_none=False))
+        for name in ("L_context", "L_total", "L_c", "sigma"):
+            object.__setattr__(self, name, dc.check_number(getattr(self, name), name, nonnegative=True))
+        eps = dc.check_number(self.eps_conf, "eps_conf")
+        if eps is not None and not 0 < eps < 1:
+            raise ClaimInputError(f"eps_conf={eps!r}: expected a probability in (0, 1)", field="eps_conf")
+        object.__setattr__(self, "eps_conf", eps)
+
+
+@dataclass(frozen=True, eq=False)
+class RateInput:
+    """A scene, the step ``eta`` (default ``1/(L + ||L1||)``), the iteration count ``iterations``
+    and the start ``x0`` (default ``x_hat``) of the projection-consensus iteration (PH.rate)."""
+
+    scene: Any
+    eta: float | None = None
+    iterations: int = 200
+    x0: Any = None
+
+    def __post_init__(self) -> None:
+        onn.check_scene(self.scene)
+        object.__setattr__(self, "eta", dc.check_number(self.eta, "eta", positive=True))
+        n = self.iterations
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= int(n) <= 5000:
+            raise ClaimInputError(f"iterations={n!r}: expected an integer in [2, 5000]", field="iterations")
+        object.__setattr__(self, "iterations", int(n))
+        if self.x0 is not None:
+            x0 = np.asarray(self.x0, dtype=float)
+            if x0.shape != (self.scene.n_edges,) or not np.all(np.isfinite(x0)):
+                raise ClaimInputError(f"x0: expected {self.scene.n_edges} finite numbers, got shape {x0.shape}",
+                                      field="x0")
+            object.__setattr__(self, "x0", x0)
+
+
+# ---------------------------------------------------------------------------- canonical inputs
+
+
+def _square(x_hat: Any, tau: Any, *, diagonal: bool = True, name: str = "square") -> Any:
+    from onnverify.scene import Scene
+
+    edges = [("table", "book"), ("book", "cup"), ("cup", "shelf"), ("shelf", "table")]
+    if diagonal:
+        edges.append(("table", "cup"))
+    return Scene(node_ids=("table", "book", "cup", "shelf"), edges=edges, x_hat=x_hat, tau=tau, name=name)
+
+
+def canonical_sequence(n_scenes: int = 6, duration_s: float = 0.5) -> Any:
+    """The T1 square with its diagonal, alternately removed and restored (``n_scenes`` scenes,
+    ``duration_s`` each), the observed signal drifting by 0.1 per scene."""
+    from onnverify.sequence import SceneSequence
+
+    base = np.array([1.0, 0.5, -0.25, 0.75, 2.0])
+    scenes = []
+    for k in range(n_scenes):
+        x = base + 0.1 * k
+        if k % 2 == 0:
+            scenes.append(_square(x, [0.5, -1.0], name=f"square {k}"))
+        else:
+            scenes.append(_square(x[:4], [0.5], diagonal=False, name=f"square {k} (no diagonal)"))
+    return SceneSequence(scenes=tuple(scenes), times_s=tuple(duration_s * k for k in range(n_scenes)))
+
+
+def adaptation_sequence(n_scenes: int = 4, duration_s: float = 0.5, growth: float = 0.1,
+                        tau: Any = (2.0, -3.0)) -> Any:
+    """The T1 square with its diagonal, its cycle constraints reweighted ``C_k = (1 + growth k) C``
+    (a constraint whose confidence grows) and ``tau`` fixed: a feasible ``x`` for scene ``k``
+    has ``||C_{k+1} x - tau|| = growth/(1 + growth k) ||tau||`` while the tightest
+    ``L_context d = growth ||C||_F``; the claim holds iff ``||tau|| <= (1 + growth k) ||C||_F``."""
+    from onnverify.sequence import SceneSequence
+
+    base = _square([1.0, 0.5, -0.25, 0.75, 2.0], list(tau))
+    C = onn.dense(base.C)
+    scenes = tuple(base.replace_constraints(C * (1.0 + growth * k), list(tau)).with_(name=f"square {k}")
+                   for k in range(n_scenes))
+    return SceneSequence(scenes=scenes, times_s=tuple(duration_s * k for k in range(n_scenes)))
+
+
+# ---------------------------------------------------------------------------- shared
+
+
+class _TrackingBase(Claim):
+    input_kind = "scene_sequence"
+
+    def encode(self, input: Any) -> dict[str, Any]:
+        if not isinstance(input, TrackingInput):
+            raise TypeError(f"expected a TrackingInput, got {type(input).__name__}")
+        return {"sequence": dc.encode_sequence(input.sequence), "steps_per_interval": input.steps_per_interval,
+                "x0": None if input.x0 is None else [float(v) for v in input.x0], "mu": input.mu,
+                "L_context": input.L_context}
+
+    def decode(self, data: Mapping[str, Any]) -> TrackingInput:
+        return TrackingInput(dc.decode_sequence(data["sequence"]), steps_per_interval=int(data["steps_per_interval"]),
+                             x0=data.get("x0"), mu=data.get("mu"), L_context=data.get("L_context"))
+
+    def canonical_input(self) -> TrackingInput:
+        # mu is the paper's "exponential decay rate": the layer's own rate is its most faithful value.
+        return TrackingInput(canonical_sequence(), mu="onn")
+
+    def from_user(self, scene: Any = None, design: Any = None) -> TrackingInput | None:
+        seq = dc.perturbed_sequence(scene)
+        return None if seq is None else TrackingInput(seq)
+
+    def strategy(self) -> Any:
+        from hypothesis import strategies as st
+
+        from onnverify import strategies as ost
+
+        return st.builds(TrackingInput, ost.scene_sequences(max_scenes=4, max_nodes=6),
+                         steps_per_interval=st.integers(1, 8),
+                         mu=st.one_of(st.none(), st.just("onn"), st.floats(0.05, 5.0)),
+                         L_context=st.one_of(st.none(), st.floats(0.0, 10.0)))
+
+    @staticmethod
+    def _check(input: Any) -> TrackingInput:
+        if not isinstance(input, TrackingInput):
+            raise ClaimInputError(f"input: expected a TrackingInput, got {type(input).__name__}", field="input")
+        return input

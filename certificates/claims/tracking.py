@@ -1,0 +1,166 @@
+"""The claim about tracking a scene sequence: ``T3.tracking`` (claim id of the paper).
+
+T3 is computed from one run of the ONN layer along a :class:`onnverify.SceneSequence` (time
+model in :mod:`certificates.claims._dynamics_common`): ``e_k`` at each transition,
+``L_phi = max_k ||phi_k||_2``, ``M = max ||c_dot||`` between transitions, ``T = t_last - t_0``.
+A REFUTED verdict is re-checked in ball arithmetic (python-flint) on the run's binary64 states,
+so it is exact for that run.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+import certificates
+from certificates.claim import Evidence, band_for, tolerance_value
+from certificates.claims import _dynamics_common as dc
+from certificates.claims._dynamics_inputs import TrackingInput, _TrackingBase, canonical_sequence
+from certificates.core import Assumption, Quantity, Rigor, decide
+
+__all__ = ["TrackingInput", "canonical_sequence"]
+
+
+def _tracking_bound(L_phi: float, M: float, mu: float, T: float) -> float:
+    """(L_phi M / mu)(1 - e^{-mu T}) (eq:cumulative_tracking); the limit L_phi M T at mu -> 0."""
+    if mu == 0:
+        return L_phi * M * T
+    if math.isinf(mu):
+        return 0.0
+    return L_phi * M * (-math.expm1(-mu * T)) / mu
+
+
+def _tightest_mu(total: float, L_phi: float, M: float, T: float) -> float | None:
+    """The largest mu > 0 with (L_phi M/mu)(1 - e^{-mu T}) >= total (the bound decreases in mu
+    from L_phi M T at 0+ to 0); inf when total == 0; None when no mu > 0 works."""
+    from scipy.optimize import brentq
+
+    sup = L_phi * M * T
+    if total <= 0:
+        return math.inf
+    if not total < sup:
+        return None
+    hi = 1.0 / T
+    while _tracking_bound(L_phi, M, hi, T) >= total:
+        hi *= 2.0
+    lo = hi / 2.0
+    while _tracking_bound(L_phi, M, lo, T) < total and lo > 1e-300:
+        lo /= 2.0
+    return float(brentq(lambda mu: _tracking_bound(L_phi, M, mu, T) - total, lo, hi, xtol=1e-15 * hi, rtol=1e-13))
+
+
+# ---------------------------------------------------------------------------- T3.tracking
+
+
+@certificates.register
+class Tracking(_TrackingBase):
+    id = "T3.tracking"
+    source = "thm:dynamic_tracking, def:tracking_error, def:piecewise_static, eq:onn_tracking_bound, eq:perf_tracking"
+    statement = ("If the transition maps are uniformly L_phi-Lipschitz and ||c_dot_t|| <= M, the cumulative tracking "
+                 "error satisfies sum_{k=0}^{N-1} e_k <= (L_phi M / mu)(1 - e^{-mu T}), e_k = ||c_{t_k^+} - "
+                 "phi_k(c_{t_k^-})||, mu > 0 'the exponential decay rate', T the total observation time.")
+    reading = ("On the layer's run along the sequence (n iterations of T_k evenly spaced on each interval, c_t "
+               "piecewise linear through them; c^+ = T_{k+1}(phi_k c^- + o_k), the layer's first update after the "
+               "transition): e_k = ||c^+ - (phi_k c^- + o_k)||, L_phi = max_k ||phi_k||_2 (dense 2-norm), "
+               "M = max ||c_dot|| between transitions (the tightest valid M), T = t_last - t_0. mu: the user's number; "
+               "'onn': the layer's slowest decay rate min_k -ln(rho_k)/(d_k/n) per second; unspecified: the theorem "
+               "leaves mu free, so the claim is read as 'some mu > 0 makes it hold', i.e. sum e_k < sup_mu bound = "
+               "L_phi M T, and the largest valid mu* is reported. The bound is at most L_phi M/mu for every T "
+               "(eq:perf_tracking) while the sum grows with the number of transitions N: with a fixed mu long "
+               "sequences must fail; and when the layer holds still between transitions (M = 0) any jump fails.")
+    units = "1 (edge-signal norm)"
+    assumption_statements = ("L_phi < inf", "mu > 0 (when supplied)", "every iterate feasible for its scene")
+
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        inp = self._check(input)
+        tol = tolerance_value(tolerance)
+        seq = inp.sequence
+        run = dc.run_onn(seq, steps=inp.steps_per_interval, x0=inp.x0, tolerance=tol)
+        e = run.tracking_errors
+        total = float(e.sum())
+        norms = [t.operator_norm for t in seq.transitions]
+        dense_norms = [float(np.linalg.norm(t.matrix.toarray(), 2)) if t.matrix.size else 0.0 for t in seq.transitions]
+        L_phi = max(dense_norms)
+        rates = run.interval_rates
+        M = float(rates.max())
+        T = float(seq.times_s[-1] - seq.times_s[0])
+        onn_rates = [(-math.log(r) / dt if r and r > 0 else math.inf) for r, dt in zip(run.rates, run.dt_s)
+                     if r is not None]
+        mu_onn = min(onn_rates) if onn_rates else None
+        mu_star = _tightest_mu(total, L_phi, M, T)
+        if inp.mu is None:
+            mu_used, bound = None, L_phi * M * T
+            reading_mu = "none supplied: existence of a valid mu (bound = sup over mu > 0)"
+        else:
+            mu_used = mu_onn if inp.mu == "onn" else float(inp.mu)
+            bound = None if mu_used is None else _tracking_bound(L_phi, M, mu_used, T)
+            reading_mu = "the layer's decay rate" if inp.mu == "onn" else "supplied by the user"
+        assumptions = [
+            Assumption("transition_maps_lipschitz", "the transition maps are uniformly Lipschitz (L_phi < inf)",
+                       bool(math.isfinite(L_phi)), f"L_phi = max_k ||phi_k||_2 = {L_phi:.6g}"),
+        ]
+        if inp.mu is not None:
+            assumptions.append(Assumption("mu_positive", "mu > 0 (the exponential decay rate)",
+                                          None if mu_used is None else bool(mu_used > 0),
+                                          f"mu = {mu_used!r} ({reading_mu})"))
+        quantities = [
+            Quantity("sum_tracking_errors", total, "1", "sum_k e_k over the N transitions"),
+            Quantity("N", float(len(e)), "1", "number of transitions"),
+            Quantity("max_tracking_error", float(e.max(initial=0.0)), "1", "max_k e_k"),
+            Quantity("L_phi", L_phi, "1", "max_k ||phi_k||_2 (dense 2-norm of each transition matrix)"),
+            Quantity("L_phi_sequence", max(norms), "1", "max_k TransitionMap.operator_norm"),
+            Quantity("M", M, "1/s", "max ||c_dot|| between transitions (the tightest valid M)"),
+            Quantity("T", T, "s", "total observation time t_last - t_0"),
+            Quantity("mu", mu_used, "1/s", f"mu used ({reading_mu})"),
+            Quantity("mu_tightest", mu_star, "1/s", "largest mu > 0 for which the bound holds on this run "
+                     "(inf: any mu; None: no mu > 0 works)"),
+            Quantity("mu_onn", mu_onn, "1/s", "slowest decay rate of the layer, min_k -ln(rho_k)/(d_k/n)"),
+            Quantity("bound_sup_over_mu", L_phi * M * T, "1", "L_phi M T, the bound's supremum over mu > 0"),
+            Quantity("bound_at_mu_onn", None if mu_onn is None else _tracking_bound(L_phi, M, mu_onn, T), "1",
+                     "(L_phi M/mu_onn)(1 - e^{-mu_onn T})"),
+            Quantity("perf_bound_at_mu_onn", None if not mu_onn else L_phi * M / mu_onn, "1",
+                     "L_phi M / mu_onn (eq:perf_tracking, independent of T and N)"),
+            Quantity("sum_offsets", float(sum(np.linalg.norm(t.offset) for t in seq.transitions)), "1",
+                     "sum_k ||o_k|| (initial values of added edges)"),
+        ]
+        times = np.asarray(seq.times_s)
+        cum = np.cumsum(e)
+        plot_bound = [L_phi * M * (t - times[0]) if mu_used is None else _tracking_bound(L_phi, M, mu_used, t - times[0])
+                      for t in times[1:]]
+        artifacts = {"plots": [{
+            "type": "series", "title": "T3.tracking: cumulative tracking error vs the bound",
+            "x": [float(t) for t in times[1:]], "ys": {"sum_{j<=k} e_j": [float(c) for c in cum],
+                                                       "bound (T = t_k - t_0)": [float(b) for b in plot_bound]},
+            "xlabel": "t (s)", "ylabel": "cumulative error"}]}
+        band = band_for(tolerance, total, bound if bound is not None else 0.0)
+
+        def recheck() -> tuple[bool | None, Rigor]:
+            import flint
+
+            from certificates.exact import compare
+
+            lhs = flint.arb(0)
+            for k, tr in enumerate(seq.transitions):
+                lhs += dc.arb_diff_norm(run.x_plus[k].tolist(), dc.arb_apply(tr, run.x_minus[k]))
+            M_b = flint.arb(0)
+            for k, its in enumerate(run.iterates):
+                dt = (flint.arb(float(seq.times_s[k + 1])) - flint.arb(float(seq.times_s[k]))) / run.steps
+                for j in range(its.shape[0] - 1):
+                    M_b = M_b.max(dc.arb_diff_norm(its[j + 1].tolist(), its[j].tolist()) / dt)
+            T_b = flint.arb(float(seq.times_s[-1])) - flint.arb(float(seq.times_s[0]))
+            L_b = flint.arb(L_phi)
+            if mu_used is None:
+                rhs = L_b * M_b * T_b
+            elif math.isinf(mu_used):
+                rhs = flint.arb(0)
+            else:
+                mu_b = flint.arb(mu_used)
+                rhs = L_b * M_b * (1 - (-mu_b * T_b).exp()) / mu_b
+            holds = compare(lhs, rhs, "<=")
+            return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
+
+        decision = decide(measured=total, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                          assumptions=assumptions, solutions=run.records, recheck=recheck)
+        return Evidence(decision, bound, total, tuple(quantities), tuple(assumptions), tuple(run.records), artifacts)
