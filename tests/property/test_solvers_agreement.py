@@ -98,7 +98,10 @@ def test_residuals_vanish_at_designed_kkt_point_and_detect_flipped_sign(case):
     ref = solve(qp, "osqp", tolerance="high")
     assert ref.status is Status.OPTIMAL
     assert ref.residuals.is_accurate("high")
-    active = np.flatnonzero(np.abs(ref.z) > 1e-3)
+    # The strategy gives active constraints multipliers in [0.1, 2]; a flipped one of that size
+    # is a dual-sign violation far above the "low" tier. (A threshold of 1e-3 also picked up
+    # barely-active rows whose flip stays inside the tier, which proves nothing.)
+    active = np.flatnonzero(np.abs(ref.z) > 0.05)
     if active.size:
         z_bad = ref.z.copy()
         z_bad[active[0]] = -z_bad[active[0]]
