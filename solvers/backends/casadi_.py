@@ -148,14 +148,20 @@ def solve_qp(
     # rows instead of among the inequality rows, so with both kinds of rows its multipliers
     # belong to other constraints: the registry flags it (equalities_with_inequalities=False)
     # and solvers.solve refuses such problems before we get here.
-    ts = cached_two_sided(qp, bounds_as_rows=False)
+    # casadi 3.8's qpoases plugin ignores lbx/ubx on a one-variable problem without constraint
+    # rows (10 of 20 random 1-D problems came back at the unconstrained minimizer with
+    # "Successful return"; n >= 2 was never affected): pass the bound as a row instead.
+    bound_rows = (plugin == "qpoases" and qp.n == 1 and qp.n_eq + qp.n_ineq == 0
+                  and bool(np.isfinite(qp.lb).any() or np.isfinite(qp.ub).any()))
+    ts = cached_two_sided(qp, bounds_as_rows=bound_rows)
     opts = _merge(plugin_options(plugin, tolerance, max_iter), options)
     H, A = derived(qp, "casadi_matrices", lambda: (_dm(ca, qp.P), _dm(ca, ts.C)))
     args = {
         "h": H, "g": ca.DM(qp.q), "a": A,
         "lba": ca.DM(np.clip(ts.l, -_BIG, _BIG) if plugin == "qrqp" else ts.l),
         "uba": ca.DM(np.clip(ts.u, -_BIG, _BIG) if plugin == "qrqp" else ts.u),
-        "lbx": ca.DM(qp.lb), "ubx": ca.DM(qp.ub),
+        "lbx": ca.DM(np.full(qp.n, -np.inf) if bound_rows else qp.lb),
+        "ubx": ca.DM(np.full(qp.n, np.inf) if bound_rows else qp.ub),
     }
     with silenced_fds():
         with stopwatch() as t_setup:
@@ -171,8 +177,10 @@ def solve_qp(
     if claimed in (Status.OPTIMAL, Status.MAX_ITER):
         x = np.array(out["x"], dtype=float).reshape(-1)
         lam_a = np.array(out["lam_a"], dtype=float).reshape(-1)
-        y, z = lam_a[: qp.n_eq], lam_a[qp.n_eq:]
+        y, z = lam_a[: qp.n_eq], lam_a[qp.n_eq: qp.n_eq + qp.n_ineq]
         z_box = np.array(out["lam_x"], dtype=float).reshape(-1)
+        if bound_rows:  # the bound rows' multipliers are the bound multipliers (same sign rule)
+            z_box[ts.bounded] += lam_a[qp.n_eq + qp.n_ineq:]
     iters = stats.get("iter_count")
     return make_solution(
         qp, backend=spec.name, claimed=claimed, native_status=native, tolerance=tolerance,
