@@ -118,7 +118,38 @@ def solve_qp(
                 native_call(spec.name, solver.solve, warm_start.x, y0, w)
         else:
             native_call(spec.name, solver.solve)
-    res = solver.results
+    claimed, native, parts = _read_results(solver.results, qp, ts, dense)
+    solve_time_s, iterations = t_solve[0], solver.results.info.iter
+    solution = make_solution(
+        qp, backend=spec.name, claimed=claimed, native_status=native, tolerance=tolerance,
+        **parts, iterations=iterations, setup_time_s=t_setup[0], solve_time_s=solve_time_s,
+    )
+    # ProxQP stops on its own scaling of the residuals and of the duality gap, which can leave
+    # our gap or complementarity just outside the tier (seen: gap 1.08e-6 at the default tier
+    # after PROXQP_SOLVED). Up to two warm-started re-solves at 100x tighter eps each close it;
+    # the answer is then re-judged like any other, so a failure stays INACCURATE.
+    for _ in range(2):
+        if not (claimed is Status.OPTIMAL and solution.status is Status.INACCURATE):
+            break
+        settings = solver.settings
+        for name in ("eps_abs", "eps_rel", "eps_duality_gap_abs", "eps_duality_gap_rel"):
+            setattr(settings, name, getattr(settings, name) / 100)
+        settings.initial_guess = proxqp.InitialGuess.WARM_START
+        z_warm = None if dense else ts.stack(None, parts["z"], parts["z_box"])[qp.n_eq:]
+        with stopwatch() as t_refine:
+            native_call(spec.name, solver.solve, parts["x"], parts["y"], z_warm)
+        claimed, native, parts = _read_results(solver.results, qp, ts, dense)
+        solve_time_s += t_refine[0]
+        iterations += solver.results.info.iter
+        solution = make_solution(
+            qp, backend=spec.name, claimed=claimed, native_status=native, tolerance=tolerance,
+            **parts, iterations=iterations, setup_time_s=t_setup[0], solve_time_s=solve_time_s,
+        )
+    return solution
+
+
+def _read_results(res: Any, qp: QP, ts: Any, dense: bool) -> tuple[Status, str, dict[str, Any]]:
+    """Our status claim, the native status and ``x, y, z, z_box, certificate`` from ProxQP's results."""
     native = res.info.status.name
     claimed = _STATUS.get(native, Status.ERROR)
     has_x = claimed in (Status.OPTIMAL, Status.INACCURATE, Status.MAX_ITER)
@@ -141,8 +172,4 @@ def solve_qp(
             z_box = zz[qp.n_ineq:]
         else:
             _, z, z_box = ts.split(np.concatenate([y, zz]))
-    return make_solution(
-        qp, backend=spec.name, claimed=claimed, native_status=native, tolerance=tolerance,
-        x=x, y=y, z=z, z_box=z_box, iterations=res.info.iter, certificate=certificate,
-        setup_time_s=t_setup[0], solve_time_s=t_solve[0],
-    )
+    return claimed, native, {"x": x, "y": y, "z": z, "z_box": z_box, "certificate": certificate}
