@@ -72,8 +72,14 @@ def test_ccl_solution_is_unique_exactly_when_the_diagnostic_says_so(scene, r, da
     diag = connection_diagnostics(anchored)
     program = ov.build_connection(anchored, check_anchors=False)
     L = program.L_conn.toarray()
-    # independent check: the null space of [L_conn; A] (dense SVD)
+    # independent check: the null space of [L_conn; A] (dense SVD). A holonomy a hair away from
+    # the identity (a 1e-6 rad rotation, which the strategies can draw) makes the answer depend on
+    # the rank tolerance: the diagnostic then reports kkt_condition ~ 1e14, and the property is
+    # only asserted where the singular values leave no doubt.
     stacked = np.vstack([L, A.toarray()])
+    for M in (stacked, L):
+        sv = la.svdvals(M)
+        assume(not np.any((sv > 1e-13 * sv[0]) & (sv < 1e-5 * sv[0])))
     free = la.null_space(stacked, rcond=1e-8).shape[1]
     assert diag.unique == (free == 0)
     assert diag.kernel_dim == la.null_space(L, rcond=1e-8).shape[1]
