@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from onnverify.errors import ControlDesignError, UnstableLoopError
-from onnverify.ortsf._internal.loop import ScaledLoop
+from onnverify.ortsf._internal.loop import NEGLIGIBLE_TAU, ScaledLoop
 from onnverify.ortsf._internal.poly import trim
 from onnverify.ortsf.design import LoopDesign, check_delay
 
@@ -326,11 +326,14 @@ def _zero_delay(design: LoopDesign, core: ScaledLoop, wc: np.ndarray) -> tuple[n
 
 def _gain_margins(core: ScaledLoop, tau: float, wc: np.ndarray) -> tuple[list[float], float, float, float | None]:
     """Phase crossovers of the delayed loop and the upward/downward gain margins (scaled units)."""
-    eps = 1e-9 / max(1.0, tau)
-    breakpoints = np.concatenate([core.phase_critical_points(tau), core.magnitude_critical_points(), wc])
+    # A negligible delay has no finite phase crossover of its own (NEGLIGIBLE_TAU); its tail near
+    # pi/tau only matters through |L(j inf)| for a biproper loop, added below.
+    search_tau = tau if tau >= NEGLIGIBLE_TAU else 0.0
+    eps = 1e-9 / max(1.0, search_tau)
+    breakpoints = np.concatenate([core.phase_critical_points(search_tau), core.magnitude_critical_points(), wc])
     top = max([eps * 10.0, *breakpoints.tolist()]) * 2.0
-    crossings = [w for w, _ in core.phase_crossings(tau, eps, top, breakpoints)]
-    tail = core.tail_crossing(tau, top)
+    crossings = [w for w, _ in core.phase_crossings(search_tau, eps, top, breakpoints)]
+    tail = core.tail_crossing(search_tau, top)
     if tail is not None:
         crossings.append(tail)
     mags = np.abs(core.L0(np.asarray(crossings))) if crossings else np.zeros(0)

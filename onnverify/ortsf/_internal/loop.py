@@ -33,6 +33,13 @@ from onnverify.ortsf._internal.poly import (
 
 TWO_PI = 2.0 * math.pi
 
+# Below this scaled delay (delay_s times the loop's frequency scale w0) e^{-j w tau} is 1 in
+# double precision at every frequency where N and D are representable, and the roots a delay
+# adds come in from infinity in the left half-plane (retarded loops, and neutral ones with
+# |L(j inf)| < 1): the root count and the finite crossings are those at tau = 0. Near-subnormal
+# delays would otherwise overflow 1/tau in the crossing searches.
+NEGLIGIBLE_TAU = 1e-250
+
 
 def _dedupe(values: np.ndarray, rel: float = 1e-9) -> np.ndarray:
     out: list[float] = []
@@ -279,7 +286,8 @@ class ScaledLoop:
         """
         if self._root_at_origin:
             return 0.5  # a closed-loop root at s = 0 for every delay
-        if tau == 0.0:
+        neutral_unbounded = self.biproper and self.high_frequency_gain >= 1.0 - 1e-12
+        if tau == 0.0 or (tau < NEGLIGIBLE_TAU and not neutral_unbounded):
             char = padd(self.den, self.num)
             char = _trim_high(char)
             roots = P.polyroots(char) if char.size > 1 else np.zeros(0)
