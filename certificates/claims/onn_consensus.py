@@ -1,18 +1,8 @@
-"""Theorem 1 (thm:fejer_monotonicity): the projection-consensus operator and its iteration.
+"""Theorem 1 (thm:fejer_monotonicity): the claims about the projection-consensus operator and
+its iteration (T1.fixed_point, T1.averaged, T1.rate, T1.step_range and the corrected forms).
 
-On a scene, the task energy is ``L(x) = 1/2 ||x - x_hat||_W^2`` (``W = diag(edge_weights)``),
-the consensus energy (eq:consensus_energy) ``E(x) = L(x) + 1/2 <x, L1 x>`` has Hessian
-``H = W + L1``, and the operator of eq:projection_consensus_op is the affine map
-
-    T(x) = P_C(x - eta (H x - W x_hat)),   P_C(y) = y - C^+ (C y - tau).
-
-Its linear part is ``M = Pi (I - eta H)`` with ``Pi = Z Z'`` the orthogonal projector onto
-``ker C`` (``Z`` an orthonormal basis). Every constant is computed on the input, not bounded:
-``L = lambda_max(W)`` (the Lipschitz constant of grad L), ``||L1||_2`` (scene.norm_L1),
-``mu = lambda_min(H)`` (the strong-convexity modulus of E), the tight averagedness constant of
-``T``, and its exact contraction factor on the feasible set,
-``rho_true = ||Z'(I - eta H) Z||_2 = max_i |1 - eta lambda_i(Z'HZ)|``.
-A user may supply ``L`` and ``mu`` (then they are checked to be valid constants).
+The operator, its exact constants and the shared inputs are defined once in
+:mod:`certificates.claims._onn_consensus_common`.
 """
 
 from __future__ import annotations
