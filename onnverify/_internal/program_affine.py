@@ -16,7 +16,12 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from onnverify._internal.program_factor import spd_factor, symmetric_factor
+from onnverify._internal.laplacian_solve import LaplacianSolver, is_small_world
+from onnverify._internal.program_factor import (
+    grounded_laplacian_upper,
+    spd_factor,
+    symmetric_factor,
+)
 from onnverify.errors import SingularSystemError
 
 
@@ -33,6 +38,10 @@ class AffineSet:
         if self.laplacian:
             roots = scene.forest.roots
             self.keep = np.setdiff1d(np.arange(scene.n_nodes), roots)
+            self.keep_index = np.full(scene.n_nodes, -1, dtype=np.int64)
+            self.keep_index[self.keep] = np.arange(self.keep.size)
+            self.edges = np.asarray(scene.edges, dtype=np.int64)
+            self.small_world = is_small_world(scene.forest.depth, scene.n_nodes)
             self.B1r = sp.csc_array(scene.B1[:, self.keep])
             self.closing = analysis.closing_edges
             self.x0 = np.zeros(self.m)
@@ -53,16 +62,33 @@ class AffineSet:
         y, *_ = spla.lsqr(self.C.T, -g, atol=1e-14, btol=1e-14, iter_lim=10 * self.m)[:1]
         return y
 
+    def _laplacian_factor(self, w: np.ndarray, rtol: float | None = None):
+        """A :class:`LaplacianSolver` of the grounded Laplacian ``B1r' diag(w) B1r`` (``None``
+        when it is empty); ``rtol`` lets it use CG on small-world graphs."""
+        if self.keep.size == 0:
+            return None
+        U = grounded_laplacian_upper(self.edges, self.keep_index, np.asarray(w, dtype=float))
+        return LaplacianSolver(U, rtol=rtol, small_world=self.small_world)
+
     # ---------------------------------------------------------------- minimization
-    def minimizer(self, P: sp.sparray, c: np.ndarray):
-        """Return ``(solve, factor)``: ``solve(c) -> (x, y)`` minimizes ``1/2 x'Px + c'x`` over the
-        set (``y``: multipliers of ``Cx = tau``, sign ``Px + c + C'y = 0``)."""
+    def minimizer(self, P: sp.sparray, c: np.ndarray, *, rtol: float | None = None):
+        """Return ``solve``: ``solve(c) -> (x, y)`` minimizes ``1/2 x'Px + c'x`` over the set
+        (``y``: multipliers of ``Cx = tau``, sign ``Px + c + C'y = 0``).
+
+        ``rtol`` (relative residual of the reduced system) lets a diagonal ``P`` on a
+        small-world graph be solved by CG; ``solve.laplacian_solver`` is then the
+        :class:`LaplacianSolver` used (``None`` on the other routes).
+        """
         P = sp.csc_array(P)
         if self.laplacian:
             Z = self.B1r
-            H = sp.csc_array(Z.T @ (P @ Z))
+            w = _diagonal_of(P)
             try:
-                fac = spd_factor(H) if H.shape[0] else None
+                if w is not None:  # P = W diagonal: B1r' W B1r straight from the edge list
+                    fac = self._laplacian_factor(w, rtol)
+                else:
+                    H = sp.csc_array(Z.T @ (P @ Z))
+                    fac = spd_factor(H) if H.shape[0] else None
             except RuntimeError as err:
                 raise SingularSystemError(
                     "P: the reduced Hessian B1r' P B1r is singular; the energy is not strictly "
@@ -77,6 +103,7 @@ class AffineSet:
                 y = self.multiplier(P @ x + c_vec)
                 return x, y
 
+            solve.laplacian_solver = fac if isinstance(fac, LaplacianSolver) else None
             return solve
         q = self.C.shape[0]
         K = sp.bmat([[P, self.C.T], [self.C, None]], format="csc")
@@ -91,6 +118,7 @@ class AffineSet:
             sol = fac.solve(np.concatenate([-c_vec, self.tau]))
             return sol[: self.m], sol[self.m: self.m + q]
 
+        solve_kkt.laplacian_solver = None
         return solve_kkt
 
     def projector(self, weights: np.ndarray | None = None):
@@ -99,8 +127,8 @@ class AffineSet:
         w = np.ones(self.m) if weights is None else np.asarray(weights, dtype=float)
         if self.laplacian:
             Z = self.B1r
-            L0 = sp.csc_array(Z.T @ (sp.diags_array(w) @ Z))
-            fac = spd_factor(L0).solve if L0.shape[0] else None
+            factor = self._laplacian_factor(w)
+            fac = factor.solve if factor is not None else None
 
             def project(v: np.ndarray):
                 rhs = Z.T @ (w * (v - self.x0))
@@ -123,3 +151,14 @@ class AffineSet:
             return x, y
 
         return project_schur
+
+
+def _diagonal_of(P: sp.csc_array) -> np.ndarray | None:
+    """The diagonal of ``P`` when ``P`` is a diagonal matrix (one stored entry per column, on the
+    diagonal), else ``None``."""
+    n = P.shape[0]
+    if P.nnz != n or not np.array_equal(P.indptr, np.arange(n + 1)):
+        return None
+    if not np.array_equal(P.indices, np.arange(n)):
+        return None
+    return np.asarray(P.data, dtype=float)

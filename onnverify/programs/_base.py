@@ -183,15 +183,31 @@ class EqualityProgramMixin:
     """
 
     def _structured(self, tolerance):
+        """Our own method: the grounded-Laplacian route when ``C`` spans the cycle space, else
+        one KKT factorization. On small-world graphs the Laplacian system is first tried by CG
+        to ``1e-3`` of the tier; the answer is accepted only when the residuals recomputed from
+        ``qp`` meet the tier, otherwise the factorization answers (both inside the timing)."""
         import time
 
+        from solvers import compute_residuals
+
+        tol = resolve_tolerance(tolerance)
         t0 = time.perf_counter()
-        solve = self.affine.minimizer(self.qp.P, self.qp.q)
-        x, y = solve(np.asarray(self.qp.q))
+        q = np.asarray(self.qp.q)
+        solve = self.affine.minimizer(self.qp.P, q, rtol=max(1e-3 * tol.tightest, 1e-14))
+        x, y = solve(q)
+        lap = solve.laplacian_solver
+        if lap is not None and lap.method == "pcg":
+            if not compute_residuals(self.qp, x, y).is_accurate(tol):
+                lap.fall_back()
+                x, y = solve(q)
         elapsed = time.perf_counter() - t0
-        route = "laplacian" if self.affine.laplacian else "kkt"
-        return qp_result(self, "structured", x, y, None, tolerance, solve_time_s=elapsed,
-                         objective=self.objective(x), details={"route": route})
+        details = {"route": "laplacian" if self.affine.laplacian else "kkt"}
+        if lap is not None:
+            details["laplacian_solver"] = lap.method
+            details["cg_iterations"] = lap.iterations
+        return qp_result(self, "structured", x, y, None, tol, solve_time_s=elapsed,
+                         objective=self.objective(x), details=details)
 
     def _invert(self, solution, tolerance):
         x = solution.x

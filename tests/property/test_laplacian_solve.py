@@ -1,0 +1,148 @@
+"""The grounded-Laplacian assembly and solve behind the structured CPL/consensus solver:
+assembled from the edge list exactly as ``triu(B1r' W B1r)``; CG (small-world graphs) reaches its
+residual target or hands over to the factorization; the structured answer is accurate either way."""
+
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from hypothesis import given
+from hypothesis import strategies as st
+
+import onnverify as ov
+from onnverify import cochains
+from onnverify import strategies as ost
+from onnverify._internal.laplacian_solve import LaplacianSolver, is_small_world
+from onnverify._internal.program_factor import grounded_laplacian_upper
+from onnverify.benchsets import generate_scene
+
+
+def _keep_index(n: int, grounded: np.ndarray) -> np.ndarray:
+    index = np.full(n, -1, dtype=np.int64)
+    keep = np.setdiff1d(np.arange(n), grounded)
+    index[keep] = np.arange(keep.size)
+    return index
+
+
+@given(ost.connected_graphs(min_nodes=2, max_nodes=12), st.data())
+def test_assembly_from_the_edge_list_is_the_upper_triangle_of_b1r_w_b1r(graph, data):
+    n, edges = graph
+    w = np.array(data.draw(st.lists(st.floats(1e-3, 1e3), min_size=len(edges), max_size=len(edges))))
+    grounded = np.array(sorted(data.draw(st.sets(st.integers(0, n - 1), min_size=1, max_size=n - 1))))
+    index = _keep_index(n, grounded)
+    keep = np.flatnonzero(index >= 0)
+    B1r = cochains.incidence(edges, n)[:, keep]
+    expected = sp.triu(B1r.T @ sp.diags_array(w) @ B1r).toarray()
+    U = grounded_laplacian_upper(edges, index, w)
+    assert U.has_canonical_format
+    np.testing.assert_allclose(U.toarray(), expected, rtol=1e-13, atol=1e-13 * w.max())
+
+
+def test_assembly_sums_parallel_edges_and_ignores_self_loops():
+    edges = np.array([[0, 1], [1, 0], [1, 2], [2, 2]])
+    w = np.array([1.0, 2.0, 4.0, 8.0])
+    U = grounded_laplacian_upper(edges, _keep_index(3, np.array([0])), w).toarray()
+    # kept nodes 1, 2: degree of 1 = 1 + 2 + 4, of 2 = 4; the self-loop adds nothing
+    np.testing.assert_array_equal(U, [[7.0, -4.0], [0.0, 4.0]])
+
+
+def _graph(kind: str, n: int, seed: int) -> np.ndarray:
+    if kind == "scale_free":
+        G = nx.barabasi_albert_graph(n, 3, seed=seed)
+    else:
+        G = nx.random_geometric_graph(n, (6.0 / (np.pi * n)) ** 0.5, seed=seed)
+        G = G.subgraph(max(nx.connected_components(G), key=len))
+        G = nx.convert_node_labels_to_integers(G)
+    return np.array(list(G.edges), dtype=np.int64)
+
+
+@given(st.sampled_from(["scale_free", "geometric"]), st.integers(64, 400), st.integers(0, 2**16),
+       st.floats(0.0, 8.0), st.sampled_from([1e-6, 1e-9, 1e-12]))
+def test_cg_reaches_its_target_or_the_factorization_answers(kind, n, seed, spread, rtol):
+    edges = _graph(kind, n, seed)
+    n_nodes = int(edges.max()) + 1
+    rng = np.random.default_rng(seed)
+    w = 10.0 ** rng.uniform(-spread / 2, spread / 2, size=len(edges))
+    U = grounded_laplacian_upper(edges, _keep_index(n_nodes, np.array([0])), w)
+    L = (U + sp.triu(U, k=1).T).tocsr()
+    r = rng.standard_normal(U.shape[0])
+    solver = LaplacianSolver(U, rtol=rtol, small_world=True)
+    phi = solver.solve(r)
+    assert solver.method in ("pcg", "pcg, then qdldl")
+    relres = np.linalg.norm(L @ phi - r) / np.linalg.norm(r)
+    if solver.method == "pcg":
+        assert solver.iterations > 0
+        assert relres <= 10 * rtol
+    else:  # the factorization's answer: accurate to rounding
+        assert relres <= 1e-10 * max(1.0, float(np.linalg.cond(L.toarray())) * 1e-6)
+    exact = LaplacianSolver(U).solve(r)
+    assert LaplacianSolver(U).method == "qdldl"
+    scale = np.abs(exact).max()
+    if solver.method != "pcg":
+        np.testing.assert_allclose(phi, exact, atol=1e-8 * scale)
+
+
+def test_small_world_is_decided_by_the_depth_of_the_bfs_forest():
+    sf = generate_scene("scale_free", 2000, seed=1)
+    geo = generate_scene("geometric", 2000, seed=1)
+    grid = generate_scene("grid", 2000, seed=1)
+    assert is_small_world(sf.forest.depth, sf.n_nodes)
+    assert not is_small_world(geo.forest.depth, geo.n_nodes)
+    assert not is_small_world(grid.forest.depth, grid.n_nodes)
+    # tiny graphs always factorize
+    assert not is_small_world(np.array([0, 1, 1]), 3)
+
+
+@pytest.mark.parametrize("tier", ["low", "default", "high"])
+def test_structured_cpl_on_a_scale_free_scene_uses_cg_and_matches_direct(tier):
+    scene = generate_scene("scale_free", 3000, seed=2)
+    program = ov.build_projection(scene)
+    r = ov.solve(program, backend="structured", tolerance=tier)
+    ref = ov.solve(program, backend="direct", tolerance="high")
+    assert r.accurate and ref.accurate
+    assert r.details["laplacian_solver"] == "pcg" and r.details["cg_iterations"] > 0
+    bound = {"low": 1e-3, "default": 1e-6, "high": 1e-9}[tier]
+    assert max(v for k, v in r.residuals.items() if k.endswith("_rel")) <= bound
+    scale = 1.0 + np.abs(ref.x).max()
+    np.testing.assert_allclose(r.x, ref.x, atol=1e3 * bound * scale)
+
+
+@pytest.mark.parametrize("budget", [1, 5])
+def test_structured_cpl_falls_back_to_the_factorization_when_cg_misses_the_tier(monkeypatch, budget):
+    import onnverify._internal.laplacian_solve as ls
+
+    monkeypatch.setattr(ls, "_CG_MAX_ITER", budget)  # too few iterations for 1e-12
+    scene = generate_scene("scale_free", 3000, seed=3)
+    rng = np.random.default_rng(3)
+    program = ov.build_projection(scene.with_(edge_weights=10.0 ** rng.uniform(-3, 3, scene.n_edges)))
+    r = ov.solve(program, backend="structured", tolerance="high")
+    assert r.details["laplacian_solver"] == "pcg, then qdldl"
+    assert 0 < r.details["cg_iterations"] <= budget
+    assert r.accurate
+    ref = ov.solve(program, backend="direct", tolerance="high")
+    np.testing.assert_allclose(r.x, ref.x, atol=1e-8 * (1.0 + np.abs(ref.x).max()))
+
+
+def test_an_inaccurate_cg_answer_is_replaced_by_the_factorizations(monkeypatch):
+    """CG meets its own residual target but the program's residuals miss the tier: the
+    recomputed residuals decide, and the factorization answers."""
+    import onnverify._internal.laplacian_solve as ls
+
+    real = ls.LaplacianSolver.__init__
+
+    def loose(self, U, *, rtol=None, small_world=False):
+        real(self, U, rtol=None if rtol is None else 1e-2, small_world=small_world)
+
+    monkeypatch.setattr(ls.LaplacianSolver, "__init__", loose)
+    program = ov.build_projection(generate_scene("scale_free", 3000, seed=5))
+    r = ov.solve(program, backend="structured", tolerance="high")
+    assert r.details["laplacian_solver"] == "pcg, then qdldl"
+    assert r.accurate
+
+
+def test_geometric_scenes_factorize():
+    program = ov.build_projection(generate_scene("geometric", 2000, seed=4))
+    r = ov.solve(program, backend="structured", tolerance="high")
+    assert r.accurate and r.details["laplacian_solver"] == "qdldl" and r.details["cg_iterations"] == 0
