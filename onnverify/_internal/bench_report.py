@@ -55,7 +55,9 @@ def by_size_rows(comparison: Comparison) -> list[dict[str, Any]]:
 
 def speedup_rows(comparison: Comparison) -> list[dict[str, Any]]:
     """Per (program, size bucket, tier): the structured solver's time against the fastest
-    successful other backend, as the ratio of their mean run times (both must succeed)."""
+    successful other backend, as the ratio of their mean run times (both must succeed), and the
+    worst single problem of the group: the smallest ratio of the fastest other backend's time on
+    that problem to ours (a mean over graph families can hide a family where we win by less)."""
     groups: dict[tuple[str, str, str], list[Run]] = defaultdict(list)
     for run in comparison.runs:
         groups[(run.program, size_bucket(run.edges), run.tolerance)].append(run)
@@ -75,13 +77,30 @@ def speedup_rows(comparison: Comparison) -> list[dict[str, Any]]:
         ours_ok = [r.time_s for r in ours if r.success]
         best = min(full, key=full.get) if full else None
         ours_mean = float(np.mean(ours_ok)) if len(ours_ok) == len(problems) else math.nan
+        worst, worst_problem = _worst_problem(runs)
         rows.append({
             "program": key[0], "size": key[1], "tolerance": key[2], "problems": len(problems),
             "structured_s": ours_mean, "best_other": best or "-",
             "best_other_s": full[best] if best else math.nan,
             "speedup": (full[best] / ours_mean) if best and ours_mean > 0 else math.nan,
+            "worst_speedup": worst, "worst_problem": worst_problem,
         })
     return rows
+
+
+def _worst_problem(runs: list[Run]) -> tuple[float, str]:
+    """The smallest per-problem ratio (fastest successful other backend / structured) and its
+    problem; ``(nan, "-")`` when no problem has both."""
+    ours = {r.problem: r.time_s for r in runs if r.backend == STRUCTURED and r.success}
+    best: dict[str, float] = {}
+    for r in runs:
+        if r.backend != STRUCTURED and r.success and r.problem in ours:
+            best[r.problem] = min(best.get(r.problem, math.inf), r.time_s)
+    ratios = {p: best[p] / ours[p] for p in best if ours[p] > 0}
+    if not ratios:
+        return math.nan, "-"
+    problem = min(ratios, key=lambda p: (ratios[p], p))
+    return float(ratios[problem]), problem
 
 
 def by_size_markdown(comparison: Comparison) -> list[str]:
@@ -129,16 +148,18 @@ def render_markdown(comparison: Comparison, *, command: str,
         lines += [
             "", "## Structured solvers against the fastest other backend", "",
             "Mean setup + solve time over the problems of the group; a backend competes only if "
-            "it solved every one of them.", "",
+            "it solved every one of them. \"worst problem\": the smallest ratio, over the "
+            "group's problems, of the fastest other successful backend's time to ours.", "",
             "| program | size | tolerance | problems | structured (s) | fastest other | its time (s) "
-            "| speedup |",
-            "|:--|:--|:--|--:|--:|:--|--:|--:|",
+            "| speedup | worst problem | its speedup |",
+            "|:--|:--|:--|--:|--:|:--|--:|--:|:--|--:|",
         ]
         for row in speed:
             lines.append(
                 f"| {row['program']} | {row['size']} | {row['tolerance']} | {row['problems']} | "
                 f"{_fmt(row['structured_s'], '.3g')} | {row['best_other']} | "
-                f"{_fmt(row['best_other_s'], '.3g')} | {_fmt(row['speedup'], '.1f')} |"
+                f"{_fmt(row['best_other_s'], '.3g')} | {_fmt(row['speedup'], '.1f')} | "
+                f"{row['worst_problem']} | {_fmt(row['worst_speedup'], '.1f')} |"
             )
     if skipped:
         lines += ["", "## Skipped problems", ""]
@@ -273,10 +294,11 @@ program, size and tier (1.00 = the best).</p>
 {% endfor %}</table>
 {% if speedups %}<h2>Structured solvers against the fastest other backend</h2>
 <table><tr><th>program</th><th>size</th><th>tolerance</th><th>problems</th><th>structured (s)</th>
-<th>fastest other</th><th>its time (s)</th><th>speedup</th></tr>
+<th>fastest other</th><th>its time (s)</th><th>speedup</th><th>worst problem</th><th>its speedup</th></tr>
 {% for r in speedups %}<tr><td class="l">{{ r.program }}</td><td class="l">{{ r.size }}</td>
 <td class="l">{{ r.tolerance }}</td><td>{{ r.problems }}</td><td>{{ r.structured }}</td>
-<td class="l">{{ r.best_other }}</td><td>{{ r.best_other_t }}</td><td>{{ r.speedup }}</td></tr>
+<td class="l">{{ r.best_other }}</td><td>{{ r.best_other_t }}</td><td>{{ r.speedup }}</td>
+<td class="l">{{ r.worst_problem }}</td><td>{{ r.worst }}</td></tr>
 {% endfor %}</table>{% endif %}
 {% for fig in figures %}<h2>{{ fig.title }}</h2>
 <img alt="{{ fig.title }}" src="data:image/png;base64,{{ fig.png }}">
@@ -306,7 +328,7 @@ def render_html(comparison: Comparison, *, command: str) -> str:
                             "png": size_figure(comparison, tier)})
     speedups = [
         {**r, "structured": _fmt(r["structured_s"], ".3g"), "best_other_t": _fmt(r["best_other_s"], ".3g"),
-         "speedup": _fmt(r["speedup"], ".1f")}
+         "speedup": _fmt(r["speedup"], ".1f"), "worst": _fmt(r["worst_speedup"], ".1f")}
         for r in speedup_rows(comparison)
     ]
     env = jinja2.Environment(autoescape=True, undefined=jinja2.StrictUndefined)

@@ -204,3 +204,28 @@ def test_subset_filters_rows_and_rejects_unknown_fields():
     assert comparison.subset(backend="B", problem="p2").runs == (TABLE[3],)
     with pytest.raises(InvalidOptionError, match=r"subset: unknown Run fields \['solver'\]"):
         comparison.subset(solver="A")
+
+
+def test_speedup_rows_report_the_mean_ratio_and_the_worst_problem():
+    from onnverify._internal.bench_report import render_markdown, speedup_rows
+
+    def run(problem, backend, t, success=True):
+        return _run(problem, backend, t=t, found=True, success=success, edges=10_000)
+
+    table = (
+        # geometric: we take 2, the best other (A) 16 -> 8x; grid: 1 vs 40 (B) -> 40x
+        run("cpl/geometric", "structured", 2.0), run("cpl/geometric", "A", 16.0),
+        run("cpl/geometric", "B", 30.0),
+        run("cpl/grid", "structured", 1.0), run("cpl/grid", "A", 60.0), run("cpl/grid", "B", 40.0),
+        # C is faster on grid but failed geometric: it competes per problem, not on the mean
+        run("cpl/grid", "C", 20.0), run("cpl/geometric", "C", 1.0, success=False),
+    )
+    (row,) = speedup_rows(Comparison(table, time_limit_s=100.0))
+    # means over both problems: ours 1.5, A 38, B 35 -> B is the fastest full competitor
+    assert row["best_other"] == "B"
+    assert row["speedup"] == pytest.approx(35.0 / 1.5)
+    # per problem: geometric 16/2 = 8 (A), grid 20/1 = 20 (C)
+    assert row["worst_problem"] == "cpl/geometric"
+    assert row["worst_speedup"] == pytest.approx(8.0)
+    md = render_markdown(Comparison(table, time_limit_s=100.0), command="onnverify bench")
+    assert "| cpl | 1e4 | default | 2 | 1.5 | B | 35 | 23.3 | cpl/geometric | 8.0 |" in md
