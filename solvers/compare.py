@@ -21,6 +21,8 @@ solver of :mod:`onnverify`); their answers are judged on the same QP by the same
 
 from __future__ import annotations
 
+import functools
+
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
@@ -120,6 +122,12 @@ class BenchProblem:
             ref.setflags(write=False)
             object.__setattr__(self, "reference_x", ref)
         object.__setattr__(self, "runners", dict(self.runners))
+
+    @functools.cached_property
+    def reference_scale(self) -> float:
+        """``||reference_x||_inf`` (0 without a reference): the scale of ``error_vs_reference``."""
+        ref = self.reference_x
+        return float(np.abs(ref).max()) if ref is not None and ref.size else 0.0
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+import solvers.interface
 from solvers._internal.compare_records import Answer, Judgement, Run
-from solvers.errors import SolverError
+from solvers.errors import SolverError, UnsupportedProblem
+from solvers.registry import get_backend
 from solvers.residuals import compute_residuals
 from solvers.solution import Solution, Status
 from solvers.tolerance import Tolerance
@@ -56,9 +58,6 @@ def _solve_once(problem: BenchProblem, backend: str, tol: Tolerance,
     if runner is not None:
         out = runner(problem, tol, time_limit_s)
         return Answer.from_solution(out) if isinstance(out, Solution) else out
-    from solvers.errors import UnsupportedProblem
-    from solvers.registry import get_backend
-
     if problem.qp is None:
         raise UnsupportedProblem(backend, f"program {problem.program!r} (it has no QP form)",
                                  supported_by=sorted(problem.runners))
@@ -66,12 +65,11 @@ def _solve_once(problem: BenchProblem, backend: str, tol: Tolerance,
         # A runner that other problems bring (e.g. "structured") but this one does not.
         raise UnsupportedProblem(backend, f"program {problem.program!r}",
                                  supported_by=sorted(problem.runners) or None)
-    from solvers.interface import solve
-
     limit = time_limit_s if get_backend(backend).capabilities.time_limit else None
-    # solvers.solve computed the residuals itself from problem.qp; they are kept.
-    return Answer.from_solution(solve(problem.qp, backend, tolerance=tol, time_limit_s=limit),
-                                keep_residuals=True)
+    # solvers.solve computed the residuals itself from problem.qp; they are kept. (Looked up
+    # on the module at each call, so that benchmarks/bench_harness.py can stand in for it.)
+    solution = solvers.interface.solve(problem.qp, backend, tolerance=tol, time_limit_s=limit)
+    return Answer.from_solution(solution, keep_residuals=True)
 
 
 def _error_row(problem: BenchProblem, backend: str, tier: str, err: BaseException) -> Run:
@@ -102,6 +100,8 @@ def run_one(task: tuple[BenchProblem, str, Tolerance, int, float, int | None]) -
     Public only so that a process pool or Dask worker can import it.
     """
     problem, backend, tol, repeats, time_limit_s, blas_threads = task
+    if blas_threads is None:  # the caller holds the limit (a serial compare): no context to enter
+        return _run_repeats(problem, backend, tol, repeats, time_limit_s)
     with _blas_limit(blas_threads):
         return _run_repeats(problem, backend, tol, repeats, time_limit_s)
 
@@ -167,10 +167,13 @@ def _run_repeats(problem: BenchProblem, backend: str, tol: Tolerance, repeats: i
         judge = judge_qp if problem.qp is not None else problem.judge
         verdict = judge(problem, answer, tol)
         primal, dual, gap, accurate = verdict.primal, verdict.dual, verdict.gap, verdict.accurate
-        if problem.reference_x is not None:
-            ref = problem.reference_x
+        ref = problem.reference_x  # validated: a read-only float vector of the QP's size
+        if ref is not None and ref.size:
             x = np.asarray(answer.x, dtype=float)
-            err_ref = float(np.max(np.abs(x - ref)) / max(1.0, float(np.max(np.abs(ref)))))
+            # ndarray methods, not np.max: the harness's own cost per run is part of its budget
+            err_ref = float(np.abs(x - ref).max()) / max(1.0, problem.reference_scale)
+        elif ref is not None:
+            err_ref = 0.0
     found = bool(answer.found and answer.x is not None)
     in_time = setup_s + solve_s <= time_limit_s
     return Run(
