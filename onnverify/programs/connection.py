@@ -114,7 +114,23 @@ class ConnectionProgram:
         return connection_diagnostics(self, rank_tolerance=rank_tolerance)
 
     def _structured(self, tolerance):
+        """The gauge-anchored KKT factorization; on small-world scenes whose anchors pin a
+        whole node, first CG on the free coordinates (to ``1e-3`` of the tier), kept only if
+        the residuals recomputed from ``qp`` meet the tier (both inside the timing)."""
+        import dataclasses
+
+        from onnverify.programs._base import resolve_tolerance
+
+        tol = resolve_tolerance(tolerance)
         t0 = time.perf_counter()
+        cg = self._pinned_cg(tol)
+        if cg is not None:
+            f, y, iterations = cg
+            res = qp_result(self, "structured", None, y, None, tol, solve_time_s=0.0,
+                            objective=self.objective(f), f=f.reshape(self.scene.n_nodes, -1),
+                            details={"route": "pcg", "cg_iterations": iterations})
+            if res.accurate:
+                return dataclasses.replace(res, solve_time_s=time.perf_counter() - t0)
         K = self.kkt_matrix()
         N = self.L_conn.shape[0]
         try:
@@ -128,15 +144,33 @@ class ConnectionProgram:
         elapsed = time.perf_counter() - t0
         f = sol[:N]
         y = sol[N:]
-        res = qp_result(self, "structured", None, y, None, tolerance, solve_time_s=elapsed,
+        details = {"route": "kkt"}
+        if cg is not None:
+            details["cg_iterations"] = cg[2]  # CG answered, but missed the tier
+        res = qp_result(self, "structured", None, y, None, tol, solve_time_s=elapsed,
                         objective=self.objective(f), f=f.reshape(self.scene.n_nodes, -1),
-                        details={"route": "kkt"})
+                        details=details)
         if not res.accurate:
             # An inaccurate KKT solve is most often a nearly singular system: say why.
             diag = self.diagnostics()
             if not diag.kkt_invertible:
                 raise _gauge_error(self, diag)
         return res
+
+    def _pinned_cg(self, tol):
+        """``(f, y, iterations)`` by CG when the scene is small-world and connected and the
+        anchors pin a whole node (see :mod:`onnverify._internal.connection_cg`), else ``None``."""
+        from onnverify._internal import connection_cg as cc
+        from onnverify._internal.laplacian_solve import is_small_world
+
+        scene = self.scene
+        if scene.forest.roots.size != 1 or not is_small_world(scene.forest.depth, scene.n_nodes):
+            return None
+        d = self.L_conn.shape[0] // max(scene.n_nodes, 1)
+        pins = cc.pinned_coordinates(scene.anchors[0], scene.anchors[1], scene.n_nodes, d)
+        if pins is None or not cc.transforms_invertible(scene.transforms, d):
+            return None
+        return cc.solve_pinned(self.L_conn, self.b, *pins, rtol=max(1e-3 * tol.tightest, 1e-14))
 
     def _invert(self, solution, tolerance):
         from onnverify.programs._base import ProgramResult, resolve_tolerance

@@ -146,3 +146,63 @@ def test_geometric_scenes_factorize():
     program = ov.build_projection(generate_scene("geometric", 2000, seed=4))
     r = ov.solve(program, backend="structured", tolerance="high")
     assert r.accurate and r.details["laplacian_solver"] == "qdldl" and r.details["cg_iterations"] == 0
+
+
+# ---------------------------------------------------------------- CCL: CG on pinned anchors
+from onnverify._internal import connection_cg as cc  # noqa: E402
+
+
+@pytest.mark.parametrize("tier", ["low", "default", "high"])
+def test_structured_ccl_on_a_scale_free_scene_uses_cg_and_matches_direct(tier):
+    program = ov.build_connection(generate_scene("scale_free", 3000, seed=6))
+    r = ov.solve(program, backend="structured", tolerance=tier)
+    ref = ov.solve(program, backend="direct", tolerance="high")
+    assert r.accurate and ref.accurate
+    assert r.details["route"] == "pcg" and r.details["cg_iterations"] > 0
+    bound = {"low": 1e-3, "default": 1e-6, "high": 1e-9}[tier]
+    assert max(v for k, v in r.residuals.items() if k.endswith("_rel")) <= bound
+    np.testing.assert_allclose(r.f, ref.f, atol=1e3 * bound * (1.0 + np.abs(ref.f).max()))
+    np.testing.assert_allclose(r.multipliers, ref.multipliers,
+                               atol=1e4 * bound * (1.0 + np.abs(ref.multipliers).max()))
+
+
+def test_structured_ccl_falls_back_to_the_kkt_factorization_when_cg_misses(monkeypatch):
+    monkeypatch.setattr(cc, "_CG_MAX_ITER", 2)
+    program = ov.build_connection(generate_scene("scale_free", 3000, seed=6))
+    r = ov.solve(program, backend="structured", tolerance="high")
+    assert r.accurate and r.details["route"] == "kkt"
+
+
+def test_ccl_cg_is_not_used_where_the_restricted_matrix_may_be_singular():
+    scene = generate_scene("scale_free", 3000, seed=7)
+    d = scene.state_dim
+    T = np.array(scene.transforms if scene.transforms is not None
+                 else np.broadcast_to(np.eye(d), (scene.n_edges, d, d)))
+    T[0] = 0.0  # one singular transform: f_j = 0 no longer follows from f_i = 0
+    r = ov.solve(ov.build_connection(scene.replace_transforms(T, scene.offsets)), backend="structured")
+    assert r.details["route"] == "kkt"
+    # anchors that do not pin coordinates (a sum of node 0's coordinates and node 1's)
+    N = scene.n_nodes * d
+    A = sp.lil_array((d, N))
+    for k in range(d):
+        A[k, k] = 1.0
+        A[k, d + k] = 1.0
+    program = ov.build_connection(scene.replace_anchors(A.tocsr(), np.zeros(d)), check_anchors=False)
+    assert cc.pinned_coordinates(program.scene.anchors[0], np.zeros(d), scene.n_nodes, d) is None
+
+
+def test_pinned_coordinates_known_answers():
+    A = sp.csr_array(np.array([[2.0, 0, 0, 0], [0, 4.0, 0, 0]]))
+    cols, values, coef = cc.pinned_coordinates(A, np.array([1.0, 2.0]), n_nodes=2, d=2)
+    np.testing.assert_array_equal(cols, [0, 1])
+    np.testing.assert_allclose(values, [0.5, 0.5])
+    np.testing.assert_allclose(coef, [2.0, 4.0])
+    # only one coordinate of each node pinned: no node is fully pinned
+    A = sp.csr_array(np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]]))
+    assert cc.pinned_coordinates(A, np.zeros(2), n_nodes=2, d=2) is None
+    # the same coordinate pinned twice
+    A = sp.csr_array(np.array([[1.0, 0, 0, 0], [1.0, 0, 0, 0]]))
+    assert cc.pinned_coordinates(A, np.zeros(2), n_nodes=2, d=2) is None
+    assert cc.transforms_invertible(None, 3)
+    assert cc.transforms_invertible(np.broadcast_to(np.eye(3), (4, 3, 3)), 3)
+    assert not cc.transforms_invertible(np.array([np.eye(3), np.diag([1.0, 1.0, 0.0])]), 3)
