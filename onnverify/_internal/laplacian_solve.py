@@ -27,7 +27,7 @@ import scipy.sparse.linalg as spla
 
 from onnverify._internal.program_factor import spd_factor
 
-__all__ = ["LaplacianSolver", "is_small_world"]
+__all__ = ["LaplacianSolver", "SPDSolver", "is_small_world", "reduced_hessian_solver"]
 
 # CG iterations allowed before the factorization takes over (an expander needs 40-60).
 _CG_MAX_ITER = 300
@@ -40,43 +40,57 @@ def is_small_world(depth: np.ndarray, n_nodes: int) -> bool:
     return bool(int(np.max(depth)) <= math.log2(n_nodes))
 
 
-class LaplacianSolver:
-    """``solve(r) -> phi`` with ``L0 phi = r`` for the upper triangle ``U`` of ``L0``.
+class SPDSolver:
+    """``solve(r) -> phi`` with ``H phi = r`` for a symmetric positive definite ``H``: by
+    Jacobi-preconditioned CG when an operator and a target are given, else (and whenever CG
+    misses its target) by the factorization ``exact()`` builds, once, on first need.
 
     Args:
-        U: upper triangle of the grounded Laplacian (CSC, summed duplicates).
-        rtol: relative residual ``||L0 phi - r||_2 <= rtol ||r||_2`` CG must reach; ``None``
-            (default) always factorizes.
-        small_world: whether CG should be tried first (see :func:`is_small_world`).
+        exact: builds the factorization (an object with ``solve``); a ``RuntimeError`` from it
+            (a singular matrix) is raised as :class:`onnverify.errors.SingularSystemError`
+            with ``singular_message``.
+        operator: ``H`` as a matrix or :class:`scipy.sparse.linalg.LinearOperator`, for CG.
+        diagonal: the diagonal of ``H`` (the Jacobi preconditioner).
+        rtol: relative residual ``||H phi - r||_2 <= rtol ||r||_2`` CG must reach.
+        singular_message, field: what the error says and names.
 
     Attributes:
-        method: ``"qdldl"``, ``"pcg"``, or ``"pcg, then qdldl"`` (CG missed its target).
+        method: ``"qdldl"`` (the factorization), ``"pcg"``, or ``"pcg, then qdldl"``.
         iterations: CG iterations spent (0 when only the factorization ran).
     """
 
-    def __init__(self, U: sp.csc_array, *, rtol: float | None = None, small_world: bool = False) -> None:
-        self.U = U
+    def __init__(self, exact, *, operator=None, diagonal: np.ndarray | None = None,
+                 rtol: float | None = None, singular_message: str = "the system is singular",
+                 field: str | None = None) -> None:
+        self._make_exact = exact
+        self._factor = None
         self.rtol = rtol
         self.iterations = 0
-        self._factor = None
-        self.iterative = rtol is not None and small_world
-        if self.iterative:
+        self._message = singular_message
+        self._field = field
+        self.iterative = operator is not None and diagonal is not None and rtol is not None
+        if self.iterative and np.all(diagonal > 0) and np.all(np.isfinite(diagonal)):
             self.method = "pcg"
-            self._L = sp.csr_array(U + sp.triu(U, k=1).T)
-            d = self._L.diagonal()
-            dinv = 1.0 / d
-            self._M = spla.LinearOperator(U.shape, matvec=lambda v: dinv * v, dtype=float)
+            self._H = operator
+            dinv = 1.0 / np.asarray(diagonal, dtype=float)
+            self._M = spla.LinearOperator(operator.shape, matvec=lambda v: dinv * v, dtype=float)
         else:
+            self.iterative = False
             self.method = "qdldl"
-            self._factor = spd_factor(U, upper=True)
+            self._exact()
 
     def _exact(self):
         if self._factor is None:
-            self._factor = spd_factor(self.U, upper=True)
+            from onnverify.errors import SingularSystemError
+
+            try:
+                self._factor = self._make_exact()
+            except RuntimeError as err:
+                raise SingularSystemError(self._message, field=self._field) from err
         return self._factor
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """Return ``phi`` with ``L0 phi = rhs``."""
+        """Return ``phi`` with ``H phi = rhs``."""
         rhs = np.asarray(rhs, dtype=float)
         if self.method != "pcg":
             return self._exact().solve(rhs)
@@ -88,10 +102,10 @@ class LaplacianSolver:
         def tick(_xk) -> None:
             count[0] += 1
 
-        phi, info = spla.cg(self._L, rhs, rtol=self.rtol, atol=0.0, maxiter=_CG_MAX_ITER,
+        phi, info = spla.cg(self._H, rhs, rtol=self.rtol, atol=0.0, maxiter=_CG_MAX_ITER,
                             M=self._M, callback=tick)
         self.iterations += count[0]
-        if info == 0 and np.linalg.norm(self._L @ phi - rhs) <= 10.0 * self.rtol * norm:
+        if info == 0 and np.linalg.norm(self._H @ phi - rhs) <= 10.0 * self.rtol * norm:
             return phi
         self.method = "pcg, then qdldl"
         return self._exact().solve(rhs)
@@ -100,3 +114,53 @@ class LaplacianSolver:
         """Answer every later ``solve`` by the factorization (the caller found CG inaccurate)."""
         if self.method == "pcg":
             self.method = "pcg, then qdldl"
+
+
+class LaplacianSolver(SPDSolver):
+    """:class:`SPDSolver` of the grounded Laplacian from its upper triangle ``U``.
+
+    Args:
+        U: upper triangle of the grounded Laplacian (CSC, summed duplicates).
+        rtol: CG's target; ``None`` (default) always factorizes.
+        small_world: whether CG should be tried first (see :func:`is_small_world`).
+    """
+
+    def __init__(self, U: sp.csc_array, *, rtol: float | None = None, small_world: bool = False) -> None:
+        self.U = U
+        operator = diagonal = None
+        if rtol is not None and small_world:
+            operator = sp.csr_array(U + sp.triu(U, k=1).T)
+            diagonal = operator.diagonal()
+        super().__init__(lambda: spd_factor(U, upper=True), operator=operator, diagonal=diagonal,
+                         rtol=rtol, singular_message="the grounded Laplacian is singular")
+
+
+def reduced_hessian_solver(Z: sp.sparray, P: sp.sparray, factors, *, rtol: float | None,
+                           small_world: bool) -> SPDSolver:
+    """:class:`SPDSolver` of ``H = Z' P Z``. With ``factors = (Q, K)``, ``P = Q + K K'``, a target
+    and a small-world graph, CG runs on ``v -> Z'(Q Z v + K (K' Z v))`` without forming ``H``
+    (on a scale-free scene ``H = B1r'(W + B1 B1')B1r`` couples nodes two hops apart around the
+    hubs: 2.3 s to factorize at 1e4 edges, 28 ms by 134 CG iterations)."""
+    Z = sp.csc_array(Z)
+
+    def exact():
+        H = sp.csc_array(Z.T @ (P @ Z))
+        return spd_factor(H)
+
+    operator = diagonal = None
+    if factors is not None and rtol is not None and small_world:
+        Q, K = (sp.csr_array(F) for F in factors)
+        ZT = sp.csr_array(Z.T)
+        KT = sp.csr_array(K.T)
+
+        def matvec(v: np.ndarray) -> np.ndarray:
+            zv = Z @ v
+            return ZT @ (Q @ zv + K @ (KT @ zv))
+
+        KtZ = sp.csc_array(KT @ Z)
+        diagonal = (np.asarray(Z.multiply(Q @ Z).sum(axis=0)).ravel()
+                    + np.asarray(KtZ.multiply(KtZ).sum(axis=0)).ravel())
+        operator = spla.LinearOperator((Z.shape[1], Z.shape[1]), matvec=matvec, dtype=float)
+    return SPDSolver(exact, operator=operator, diagonal=diagonal, rtol=rtol, field="P",
+                     singular_message="P: the reduced Hessian B1r' P B1r is singular; the energy "
+                                      "is not strictly convex on the feasible set")

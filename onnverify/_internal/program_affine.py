@@ -16,7 +16,12 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from onnverify._internal.laplacian_solve import LaplacianSolver, is_small_world
+from onnverify._internal.laplacian_solve import (
+    LaplacianSolver,
+    SPDSolver,
+    is_small_world,
+    reduced_hessian_solver,
+)
 from onnverify._internal.program_factor import (
     grounded_laplacian_upper,
     spd_factor,
@@ -71,13 +76,15 @@ class AffineSet:
         return LaplacianSolver(U, rtol=rtol, small_world=self.small_world)
 
     # ---------------------------------------------------------------- minimization
-    def minimizer(self, P: sp.sparray, c: np.ndarray, *, rtol: float | None = None):
+    def minimizer(self, P: sp.sparray, c: np.ndarray, *, rtol: float | None = None,
+                  factors: tuple | None = None):
         """Return ``solve``: ``solve(c) -> (x, y)`` minimizes ``1/2 x'Px + c'x`` over the set
         (``y``: multipliers of ``Cx = tau``, sign ``Px + c + C'y = 0``).
 
-        ``rtol`` (relative residual of the reduced system) lets a diagonal ``P`` on a
-        small-world graph be solved by CG; ``solve.laplacian_solver`` is then the
-        :class:`LaplacianSolver` used (``None`` on the other routes).
+        ``rtol`` (relative residual of the reduced system) lets a small-world graph be solved
+        by CG: the Laplacian of a diagonal ``P``, or, given ``factors = (Q, K)`` with
+        ``P = Q + K K'``, the reduced Hessian as an operator. ``solve.laplacian_solver`` is the
+        :class:`SPDSolver` used on the Laplacian route (``None`` on the KKT route).
         """
         P = sp.csc_array(P)
         if self.laplacian:
@@ -86,9 +93,11 @@ class AffineSet:
             try:
                 if w is not None:  # P = W diagonal: B1r' W B1r straight from the edge list
                     fac = self._laplacian_factor(w, rtol)
+                elif Z.shape[1] == 0:
+                    fac = None
                 else:
-                    H = sp.csc_array(Z.T @ (P @ Z))
-                    fac = spd_factor(H) if H.shape[0] else None
+                    fac = reduced_hessian_solver(Z, P, factors, rtol=rtol,
+                                                 small_world=self.small_world)
             except RuntimeError as err:
                 raise SingularSystemError(
                     "P: the reduced Hessian B1r' P B1r is singular; the energy is not strictly "
@@ -103,7 +112,7 @@ class AffineSet:
                 y = self.multiplier(P @ x + c_vec)
                 return x, y
 
-            solve.laplacian_solver = fac if isinstance(fac, LaplacianSolver) else None
+            solve.laplacian_solver = fac if isinstance(fac, SPDSolver) else None
             return solve
         q = self.C.shape[0]
         K = sp.bmat([[P, self.C.T], [self.C, None]], format="csc")

@@ -194,7 +194,8 @@ class EqualityProgramMixin:
         tol = resolve_tolerance(tolerance)
         t0 = time.perf_counter()
         q = np.asarray(self.qp.q)
-        solve = self.affine.minimizer(self.qp.P, q, rtol=max(1e-3 * tol.tightest, 1e-14))
+        solve = self.affine.minimizer(self.qp.P, q, rtol=max(1e-3 * tol.tightest, 1e-14),
+                                      factors=self._hessian_factors())
         x, y = solve(q)
         lap = solve.laplacian_solver
         if lap is not None and lap.method == "pcg":
@@ -208,6 +209,11 @@ class EqualityProgramMixin:
             details["cg_iterations"] = lap.iterations
         return qp_result(self, "structured", x, y, None, tol, solve_time_s=elapsed,
                          objective=self.objective(x), details=details)
+
+    def _hessian_factors(self):
+        """``(Q, K)`` with ``qp.P = Q + K K'`` when the program knows them (consensus), so that
+        the reduced Hessian can be applied without being formed; ``None`` otherwise."""
+        return None
 
     def _invert(self, solution, tolerance):
         x = solution.x

@@ -55,6 +55,10 @@ class ConsensusProgram(EqualityProgramMixin):
 
     objective = energy
 
+    def _hessian_factors(self):
+        """``(Q, B1)``: ``qp.P = Q + B1 B1'`` (``L1 = B1 B1'``), for the structured solver."""
+        return self.task.Q, self.scene.B1
+
     @property
     def eta_max(self) -> float:
         """``2 / (L + ||L1||)``: the supremum of admissible steps (def:energy_operator)."""

@@ -206,3 +206,41 @@ def test_pinned_coordinates_known_answers():
     assert cc.transforms_invertible(None, 3)
     assert cc.transforms_invertible(np.broadcast_to(np.eye(3), (4, 3, 3)), 3)
     assert not cc.transforms_invertible(np.array([np.eye(3), np.diag([1.0, 1.0, 0.0])]), 3)
+
+
+# ---------------------------------------------------------------- consensus: CG on B1r'(Q + B1 B1')B1r
+@pytest.mark.parametrize("tier", ["default", "high"])
+def test_structured_consensus_on_a_scale_free_scene_applies_the_reduced_hessian_by_cg(tier):
+    program = ov.build_consensus(generate_scene("scale_free", 3000, seed=8))
+    r = ov.solve(program, backend="structured", tolerance=tier)
+    ref = ov.solve(program, backend="direct", tolerance="high")
+    assert r.accurate and ref.accurate
+    assert r.details["laplacian_solver"] == "pcg" and r.details["cg_iterations"] > 0
+    bound = {"default": 1e-6, "high": 1e-9}[tier]
+    np.testing.assert_allclose(r.x, ref.x, atol=1e3 * bound * (1.0 + np.abs(ref.x).max()))
+
+
+def test_structured_consensus_falls_back_to_factorizing_the_reduced_hessian(monkeypatch):
+    import onnverify._internal.laplacian_solve as ls
+
+    monkeypatch.setattr(ls, "_CG_MAX_ITER", 3)
+    program = ov.build_consensus(generate_scene("scale_free", 3000, seed=8))
+    r = ov.solve(program, backend="structured", tolerance="high")
+    assert r.accurate and r.details["laplacian_solver"] == "pcg, then qdldl"
+    ref = ov.solve(program, backend="direct", tolerance="high")
+    np.testing.assert_allclose(r.x, ref.x, atol=1e-7 * (1.0 + np.abs(ref.x).max()))
+
+
+def test_reduced_hessian_operator_and_diagonal_are_those_of_the_formed_matrix():
+    from onnverify._internal.laplacian_solve import reduced_hessian_solver
+
+    scene = generate_scene("scale_free", 500, seed=9)
+    program = ov.build_consensus(scene)
+    Z = program.affine.B1r
+    H = (Z.T @ program.qp.P @ Z).toarray()
+    solver = reduced_hessian_solver(Z, program.qp.P, program._hessian_factors(), rtol=1e-12,
+                                    small_world=True)
+    v = np.random.default_rng(0).standard_normal(H.shape[0])
+    np.testing.assert_allclose(solver._H @ v, H @ v, rtol=1e-12, atol=1e-12 * np.abs(H).max())
+    np.testing.assert_allclose(1.0 / solver._M.matvec(np.ones(H.shape[0])), np.diag(H), rtol=1e-12)
+    np.testing.assert_allclose(H @ solver.solve(v), v, atol=1e-9 * np.linalg.norm(v))
