@@ -162,7 +162,11 @@ class PenaltyProgram:
             analysis = analyze_constraints(self.scene, program="build_penalty", check_rank=False)
             if not analysis.full_row_rank:
                 return None
-            solve = AffineSet(self.scene, analysis).minimizer(sp.csc_array(self.task.Q), self.task.c)
+            # On small-world scenes CG to 1e-13 instead of factorizing a Laplacian that fills in
+            # (40 ms -> 4 ms at 1e4 scale-free edges); x* and lambda* feed rho*, so CG must reach
+            # (nearly) the factorization's accuracy or hand over to it.
+            solve = AffineSet(self.scene, analysis).minimizer(
+                sp.csc_array(self.task.Q), self.task.c, rtol=1e-13)
             x, lam = solve(self.task.c)
         except OnnverifyError:  # over a dense budget or singular: the dense route decides
             return None

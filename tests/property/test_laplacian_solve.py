@@ -244,3 +244,23 @@ def test_reduced_hessian_operator_and_diagonal_are_those_of_the_formed_matrix():
     np.testing.assert_allclose(solver._H @ v, H @ v, rtol=1e-12, atol=1e-12 * np.abs(H).max())
     np.testing.assert_allclose(1.0 / solver._M.matvec(np.ones(H.shape[0])), np.diag(H), rtol=1e-12)
     np.testing.assert_allclose(H @ solver.solve(v), v, atol=1e-9 * np.linalg.norm(v))
+
+
+def test_penalty_multiplier_by_cg_equals_the_factorizations_on_a_scale_free_scene():
+    from onnverify._internal.program_affine import AffineSet
+    from onnverify._internal.program_constraints import analyze_constraints
+
+    scene = generate_scene("scale_free", 3000, seed=10)
+    assert is_small_world(scene.forest.depth, scene.n_nodes)  # so the penalty's x*, lambda* come from CG
+    program = ov.build_penalty(scene, rho=1.0)
+    lam_cg = program.multiplier
+    analysis = analyze_constraints(scene, program="build_penalty", check_rank=False)
+    solve = AffineSet(scene, analysis).minimizer(sp.csc_array(program.task.Q), program.task.c)
+    x_exact, lam_exact = solve(program.task.c)
+    assert solve.laplacian_solver.method == "qdldl"
+    np.testing.assert_allclose(lam_cg, lam_exact, rtol=0, atol=1e-10 * np.abs(lam_exact).max())
+    assert program.rho_star == pytest.approx(float(np.linalg.norm(lam_exact)), rel=1e-11)
+    above = ov.build_penalty(scene, rho=1.01 * program.rho_star)
+    r = ov.solve(above, backend="structured", tolerance="high")
+    assert r.accurate and r.details["route"] == "sparse"
+    np.testing.assert_allclose(r.x, x_exact, atol=1e-10 * (1.0 + np.abs(x_exact).max()))
