@@ -12,8 +12,10 @@ Two methods, chosen by the graph:
   42 iterations, 3.0 ms, to a relative residual of 1e-12 on the same graph.
 
 The graph is taken for a small-world one when its BFS spanning forest is shallow (depth at most
-``log2 n``; geometric scenes at 1e4 edges have depth 70, grids 140, scale-free scenes 4). That
-choice only decides speed: CG runs only when the caller gives a target accuracy, and when it
+``log2 n``; geometric scenes at 1e4 edges have depth 70, grids 140, scale-free scenes 4), and
+the plain Laplacian route also needs ``LAPLACIAN_CG_MIN_NODES`` nodes (below that the
+factorization is cheaper still); the reduced Hessian of the consensus program and the CCL fill
+in more and take CG from 64 nodes on. That choice only decides speed: CG runs only when the caller gives a target accuracy, and when it
 does not reach it within its iteration budget the factorization answers instead.
 """
 
@@ -27,16 +29,28 @@ import scipy.sparse.linalg as spla
 
 from onnverify._internal.program_factor import spd_factor
 
-__all__ = ["LaplacianSolver", "SPDSolver", "is_small_world", "reduced_hessian_solver"]
+__all__ = [
+    "LAPLACIAN_CG_MIN_NODES",
+    "LaplacianSolver",
+    "SPDSolver",
+    "is_small_world",
+    "reduced_hessian_solver",
+]
 
 # CG iterations allowed before the factorization takes over (an expander needs 40-60).
 _CG_MAX_ITER = 300
 
 
-def is_small_world(depth: np.ndarray, n_nodes: int) -> bool:
-    """Whether a BFS spanning forest of ``depth`` (per node) is at most ``log2 n`` deep."""
-    if n_nodes < 64 or depth.size == 0:
-        return False  # small systems: one factorization is microseconds
+# Below this many nodes a scale-free Laplacian still factorizes faster than CG reaches 1e-12
+# (336 nodes: 0.87 ms against 1.5 ms; 670: 1.7 against 1.6; 1003: 2.9 against 1.9 ms).
+LAPLACIAN_CG_MIN_NODES = 640
+
+
+def is_small_world(depth: np.ndarray, n_nodes: int, *, min_nodes: int = 64) -> bool:
+    """Whether a BFS spanning forest of ``depth`` (per node) is at most ``log2 n`` deep, on at
+    least ``min_nodes`` nodes (smaller systems factorize in microseconds)."""
+    if n_nodes < min_nodes or depth.size == 0:
+        return False
     return bool(int(np.max(depth)) <= math.log2(n_nodes))
 
 

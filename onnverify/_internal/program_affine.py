@@ -17,6 +17,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from onnverify._internal.laplacian_solve import (
+    LAPLACIAN_CG_MIN_NODES,
     LaplacianSolver,
     SPDSolver,
     is_small_world,
@@ -73,7 +74,8 @@ class AffineSet:
         if self.keep.size == 0:
             return None
         U = grounded_laplacian_upper(self.edges, self.keep_index, np.asarray(w, dtype=float))
-        return LaplacianSolver(U, rtol=rtol, small_world=self.small_world)
+        cg = self.small_world and self.scene.n_nodes >= LAPLACIAN_CG_MIN_NODES
+        return LaplacianSolver(U, rtol=rtol, small_world=cg)
 
     # ---------------------------------------------------------------- minimization
     def minimizer(self, P: sp.sparray, c: np.ndarray, *, rtol: float | None = None,

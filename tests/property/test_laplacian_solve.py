@@ -264,3 +264,15 @@ def test_penalty_multiplier_by_cg_equals_the_factorizations_on_a_scale_free_scen
     r = ov.solve(above, backend="structured", tolerance="high")
     assert r.accurate and r.details["route"] == "sparse"
     np.testing.assert_allclose(r.x, x_exact, atol=1e-10 * (1.0 + np.abs(x_exact).max()))
+
+
+def test_small_scale_free_scenes_factorize_their_laplacian_but_cg_their_reduced_hessian():
+    from onnverify._internal.laplacian_solve import LAPLACIAN_CG_MIN_NODES
+
+    scene = generate_scene("scale_free", 1000, seed=11)
+    assert 64 <= scene.n_nodes < LAPLACIAN_CG_MIN_NODES
+    assert is_small_world(scene.forest.depth, scene.n_nodes)
+    cpl = ov.solve(ov.build_projection(scene), backend="structured", tolerance="high")
+    assert cpl.accurate and cpl.details["laplacian_solver"] == "qdldl"
+    consensus = ov.solve(ov.build_consensus(scene), backend="structured", tolerance="high")
+    assert consensus.accurate and consensus.details["laplacian_solver"] == "pcg"
