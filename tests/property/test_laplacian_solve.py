@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 import onnverify as ov
 from onnverify import cochains
 from onnverify import strategies as ost
+from onnverify._internal import connection_cg as cc
 from onnverify._internal.laplacian_solve import LaplacianSolver, is_small_world
 from onnverify._internal.program_factor import grounded_laplacian_upper
 from onnverify.benchsets import generate_scene
@@ -95,18 +96,25 @@ def test_small_world_is_decided_by_the_depth_of_the_bfs_forest():
     assert not is_small_world(np.array([0, 1, 1]), 3)
 
 
-@pytest.mark.parametrize("tier", ["low", "default", "high"])
-def test_structured_cpl_on_a_scale_free_scene_uses_cg_and_matches_direct(tier):
-    scene = generate_scene("scale_free", 3000, seed=2)
-    program = ov.build_projection(scene)
+_BOUND = {"low": 1e-3, "default": 1e-6, "high": 1e-9}
+
+
+def _structured_and_direct(program, tier: str):
+    """The structured answer at ``tier`` (accurate, residuals within the tier, some CG
+    iterations spent) and direct's at the high tier."""
     r = ov.solve(program, backend="structured", tolerance=tier)
     ref = ov.solve(program, backend="direct", tolerance="high")
     assert r.accurate and ref.accurate
-    assert r.details["laplacian_solver"] == "pcg" and r.details["cg_iterations"] > 0
-    bound = {"low": 1e-3, "default": 1e-6, "high": 1e-9}[tier]
-    assert max(v for k, v in r.residuals.items() if k.endswith("_rel")) <= bound
-    scale = 1.0 + np.abs(ref.x).max()
-    np.testing.assert_allclose(r.x, ref.x, atol=1e3 * bound * scale)
+    assert r.details["cg_iterations"] > 0
+    assert max(v for k, v in r.residuals.items() if k.endswith("_rel")) <= _BOUND[tier]
+    return r, ref
+
+
+@pytest.mark.parametrize("tier", ["low", "default", "high"])
+def test_structured_cpl_on_a_scale_free_scene_uses_cg_and_matches_direct(tier):
+    r, ref = _structured_and_direct(ov.build_projection(generate_scene("scale_free", 3000, seed=2)), tier)
+    assert r.details["laplacian_solver"] == "pcg"
+    np.testing.assert_allclose(r.x, ref.x, atol=1e3 * _BOUND[tier] * (1.0 + np.abs(ref.x).max()))
 
 
 @pytest.mark.parametrize("budget", [1, 5])
@@ -149,18 +157,13 @@ def test_geometric_scenes_factorize():
 
 
 # ---------------------------------------------------------------- CCL: CG on pinned anchors
-from onnverify._internal import connection_cg as cc  # noqa: E402
 
 
 @pytest.mark.parametrize("tier", ["low", "default", "high"])
 def test_structured_ccl_on_a_scale_free_scene_uses_cg_and_matches_direct(tier):
-    program = ov.build_connection(generate_scene("scale_free", 3000, seed=6))
-    r = ov.solve(program, backend="structured", tolerance=tier)
-    ref = ov.solve(program, backend="direct", tolerance="high")
-    assert r.accurate and ref.accurate
-    assert r.details["route"] == "pcg" and r.details["cg_iterations"] > 0
-    bound = {"low": 1e-3, "default": 1e-6, "high": 1e-9}[tier]
-    assert max(v for k, v in r.residuals.items() if k.endswith("_rel")) <= bound
+    r, ref = _structured_and_direct(ov.build_connection(generate_scene("scale_free", 3000, seed=6)), tier)
+    assert r.details["route"] == "pcg"
+    bound = _BOUND[tier]
     np.testing.assert_allclose(r.f, ref.f, atol=1e3 * bound * (1.0 + np.abs(ref.f).max()))
     np.testing.assert_allclose(r.multipliers, ref.multipliers,
                                atol=1e4 * bound * (1.0 + np.abs(ref.multipliers).max()))
@@ -211,13 +214,9 @@ def test_pinned_coordinates_known_answers():
 # ---------------------------------------------------------------- consensus: CG on B1r'(Q + B1 B1')B1r
 @pytest.mark.parametrize("tier", ["default", "high"])
 def test_structured_consensus_on_a_scale_free_scene_applies_the_reduced_hessian_by_cg(tier):
-    program = ov.build_consensus(generate_scene("scale_free", 3000, seed=8))
-    r = ov.solve(program, backend="structured", tolerance=tier)
-    ref = ov.solve(program, backend="direct", tolerance="high")
-    assert r.accurate and ref.accurate
-    assert r.details["laplacian_solver"] == "pcg" and r.details["cg_iterations"] > 0
-    bound = {"default": 1e-6, "high": 1e-9}[tier]
-    np.testing.assert_allclose(r.x, ref.x, atol=1e3 * bound * (1.0 + np.abs(ref.x).max()))
+    r, ref = _structured_and_direct(ov.build_consensus(generate_scene("scale_free", 3000, seed=8)), tier)
+    assert r.details["laplacian_solver"] == "pcg"
+    np.testing.assert_allclose(r.x, ref.x, atol=1e3 * _BOUND[tier] * (1.0 + np.abs(ref.x).max()))
 
 
 def test_structured_consensus_falls_back_to_factorizing_the_reduced_hessian(monkeypatch):
