@@ -154,6 +154,16 @@ class ProgramResult:
         )
 
 
+def no_point_result(program, solution, tolerance) -> ProgramResult:
+    """The inaccurate :class:`ProgramResult` of a backend that returned no point."""
+    return ProgramResult(
+        program=program, backend=solution.backend, x=None, f=None, solution=solution,
+        accurate=False, residuals={}, objective=float("nan"),
+        tolerance=resolve_tolerance(tolerance),
+        solve_time_s=solution.setup_time_s + solution.solve_time_s,
+    )
+
+
 def qp_result(program, backend: str, x, y, solution, tolerance, *, solve_time_s: float,
               objective: float, f=None, details: dict | None = None, z=None, z_box=None,
               vector=None) -> ProgramResult:
@@ -218,14 +228,7 @@ class EqualityProgramMixin:
     def _invert(self, solution, tolerance):
         x = solution.x
         if x is None:
-            from solvers.residuals import Residuals  # noqa: F401  (documented type)
-
-            tol = resolve_tolerance(tolerance)
-            return ProgramResult(
-                program=self, backend=solution.backend, x=None, f=None, solution=solution,
-                accurate=False, residuals={}, objective=float("nan"), tolerance=tol,
-                solve_time_s=solution.setup_time_s + solution.solve_time_s,
-            )
+            return no_point_result(self, solution, tolerance)
         return qp_result(self, solution.backend, np.asarray(x), solution.y, solution, tolerance,
                          solve_time_s=solution.setup_time_s + solution.solve_time_s,
                          objective=self.objective(np.asarray(x)))

@@ -173,15 +173,10 @@ class ConnectionProgram:
         return cc.solve_pinned(self.L_conn, self.b, *pins, rtol=max(1e-3 * tol.tightest, 1e-14))
 
     def _invert(self, solution, tolerance):
-        from onnverify.programs._base import ProgramResult, resolve_tolerance
+        from onnverify.programs._base import no_point_result
 
         if solution.x is None:
-            return ProgramResult(
-                program=self, backend=solution.backend, x=None, f=None, solution=solution,
-                accurate=False, residuals={}, objective=float("nan"),
-                tolerance=resolve_tolerance(tolerance),
-                solve_time_s=solution.setup_time_s + solution.solve_time_s,
-            )
+            return no_point_result(self, solution, tolerance)
         f = np.asarray(solution.x)
         return qp_result(self, solution.backend, None, solution.y, solution, tolerance,
                          solve_time_s=solution.setup_time_s + solution.solve_time_s,

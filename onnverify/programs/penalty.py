@@ -44,6 +44,7 @@ from onnverify.errors import InvalidValueError, OnnverifyError, OverBudgetError
 from onnverify.programs._base import (
     ProgramResult,
     QuadraticTask,
+    no_point_result,
     qp_result,
     resolve_tolerance,
     task_for,
@@ -331,12 +332,7 @@ class PenaltyProgram:
         """Map a solution of the l1 slack QP back to ``x`` (its first ``m`` entries)."""
         m = self.scene.n_edges
         if solution.x is None:
-            return ProgramResult(
-                program=self, backend=solution.backend, x=None, f=None, solution=solution,
-                accurate=False, residuals={}, objective=float("nan"),
-                tolerance=resolve_tolerance(tolerance),
-                solve_time_s=solution.setup_time_s + solution.solve_time_s,
-            )
+            return no_point_result(self, solution, tolerance)
         z = np.asarray(solution.x)
         x = z[:m]
         q = self.scene.n_constraints
