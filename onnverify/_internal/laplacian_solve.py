@@ -136,17 +136,21 @@ class LaplacianSolver(SPDSolver):
     Args:
         U: upper triangle of the grounded Laplacian (CSC, summed duplicates).
         rtol: CG's target; ``None`` (default) always factorizes.
-        small_world: whether CG should be tried first (see :func:`is_small_world`).
+        small_world: whether the graph is a small-world one (see :func:`is_small_world`); CG is
+            tried first only then, and from ``LAPLACIAN_CG_MIN_NODES`` unknowns on.
+        field: the input a singular Laplacian is blamed on (its weights).
     """
 
-    def __init__(self, U: sp.csc_array, *, rtol: float | None = None, small_world: bool = False) -> None:
-        self.U = U
+    def __init__(self, U: sp.csc_array, *, rtol: float | None = None, small_world: bool = False,
+                 field: str = "weights") -> None:
         operator = diagonal = None
-        if rtol is not None and small_world:
+        if rtol is not None and small_world and U.shape[0] + 1 >= LAPLACIAN_CG_MIN_NODES:
             operator = sp.csr_array(U + sp.triu(U, k=1).T)
             diagonal = operator.diagonal()
         super().__init__(lambda: spd_factor(U, upper=True), operator=operator, diagonal=diagonal,
-                         rtol=rtol, singular_message="the grounded Laplacian is singular")
+                         rtol=rtol, field=field,
+                         singular_message=f"{field}: the grounded Laplacian B1r' W B1r is singular "
+                                          "(a weight that is not positive?)")
 
 
 def reduced_hessian_solver(Z: sp.sparray, P: sp.sparray, factors, *, rtol: float | None,

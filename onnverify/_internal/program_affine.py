@@ -17,7 +17,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from onnverify._internal.laplacian_solve import (
-    LAPLACIAN_CG_MIN_NODES,
     LaplacianSolver,
     SPDSolver,
     is_small_world,
@@ -68,14 +67,13 @@ class AffineSet:
         y, *_ = spla.lsqr(self.C.T, -g, atol=1e-14, btol=1e-14, iter_lim=10 * self.m)[:1]
         return y
 
-    def _laplacian_factor(self, w: np.ndarray, rtol: float | None = None):
+    def _laplacian_factor(self, w: np.ndarray, rtol: float | None = None, *, field: str = "weights"):
         """A :class:`LaplacianSolver` of the grounded Laplacian ``B1r' diag(w) B1r`` (``None``
         when it is empty); ``rtol`` lets it use CG on small-world graphs."""
         if self.keep.size == 0:
             return None
         U = grounded_laplacian_upper(self.edges, self.keep_index, np.asarray(w, dtype=float))
-        cg = self.small_world and self.scene.n_nodes >= LAPLACIAN_CG_MIN_NODES
-        return LaplacianSolver(U, rtol=rtol, small_world=cg)
+        return LaplacianSolver(U, rtol=rtol, small_world=self.small_world, field=field)
 
     # ---------------------------------------------------------------- minimization
     def minimizer(self, P: sp.sparray, c: np.ndarray, *, rtol: float | None = None,
@@ -92,19 +90,13 @@ class AffineSet:
         if self.laplacian:
             Z = self.B1r
             w = _diagonal_of(P)
-            try:
-                if w is not None:  # P = W diagonal: B1r' W B1r straight from the edge list
-                    fac = self._laplacian_factor(w, rtol)
-                elif Z.shape[1] == 0:
-                    fac = None
-                else:
-                    fac = reduced_hessian_solver(Z, P, factors, rtol=rtol,
-                                                 small_world=self.small_world)
-            except RuntimeError as err:
-                raise SingularSystemError(
-                    "P: the reduced Hessian B1r' P B1r is singular; the energy is not strictly "
-                    "convex on the feasible set", field="P",
-                ) from err
+            # (a singular system raises SingularSystemError naming P from the solver itself)
+            if w is not None:  # P = W diagonal: B1r' W B1r straight from the edge list
+                fac = self._laplacian_factor(w, rtol, field="P")
+            elif Z.shape[1] == 0:
+                fac = None
+            else:
+                fac = reduced_hessian_solver(Z, P, factors, rtol=rtol, small_world=self.small_world)
             Px0 = P @ self.x0
 
             def solve(c_vec: np.ndarray):

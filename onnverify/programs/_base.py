@@ -166,15 +166,17 @@ def no_point_result(program, solution, tolerance) -> ProgramResult:
 
 def qp_result(program, backend: str, x, y, solution, tolerance, *, solve_time_s: float,
               objective: float, f=None, details: dict | None = None, z=None, z_box=None,
-              vector=None) -> ProgramResult:
-    """Build a :class:`ProgramResult` whose residuals are recomputed on ``program.qp``."""
+              vector=None, residuals=None) -> ProgramResult:
+    """Build a :class:`ProgramResult` whose residuals are recomputed on ``program.qp`` (or are
+    ``residuals``, when the caller already computed them there, at this very point)."""
     from solvers import Status, compute_residuals
 
     tol = resolve_tolerance(tolerance)
     if vector is None:
         vector = x if f is None else np.asarray(f).reshape(-1)
     vec = np.asarray(vector, dtype=float)
-    res = compute_residuals(program.qp, vec, y, z, z_box)
+    # ``residuals``: those the caller already computed from program.qp at this very point
+    res = compute_residuals(program.qp, vec, y, z, z_box) if residuals is None else residuals
     accurate = bool(res.is_accurate(tol)) and bool(np.all(np.isfinite(vec)))
     if solution is not None:
         accurate = accurate and solution.status is Status.OPTIMAL
@@ -208,17 +210,20 @@ class EqualityProgramMixin:
                                       factors=self._hessian_factors())
         x, y = solve(q)
         lap = solve.laplacian_solver
+        checked = None
         if lap is not None and lap.method == "pcg":
-            if not compute_residuals(self.qp, x, y).is_accurate(tol):
+            checked = compute_residuals(self.qp, x, y)
+            if not checked.is_accurate(tol):
                 lap.fall_back()
                 x, y = solve(q)
+                checked = None
         elapsed = time.perf_counter() - t0
         details = {"route": "laplacian" if self.affine.laplacian else "kkt"}
         if lap is not None:
             details["laplacian_solver"] = lap.method
             details["cg_iterations"] = lap.iterations
         return qp_result(self, "structured", x, y, None, tol, solve_time_s=elapsed,
-                         objective=self.objective(x), details=details)
+                         objective=self.objective(x), details=details, residuals=checked)
 
     def _hessian_factors(self):
         """``(Q, K)`` with ``qp.P = Q + K K'`` when the program knows them (consensus), so that

@@ -59,7 +59,7 @@ def _graph(kind: str, n: int, seed: int) -> np.ndarray:
     return np.array(list(G.edges), dtype=np.int64)
 
 
-@given(st.sampled_from(["scale_free", "geometric"]), st.integers(64, 400), st.integers(0, 2**16),
+@given(st.sampled_from(["scale_free", "geometric"]), st.integers(640, 1200), st.integers(0, 2**16),
        st.floats(0.0, 8.0), st.sampled_from([1e-6, 1e-9, 1e-12]))
 def test_cg_reaches_its_target_or_the_factorization_answers(kind, n, seed, spread, rtol):
     edges = _graph(kind, n, seed)
@@ -71,7 +71,12 @@ def test_cg_reaches_its_target_or_the_factorization_answers(kind, n, seed, sprea
     r = rng.standard_normal(U.shape[0])
     solver = LaplacianSolver(U, rtol=rtol, small_world=True)
     phi = solver.solve(r)
-    assert solver.method in ("pcg", "pcg, then qdldl")
+    from onnverify._internal.laplacian_solve import LAPLACIAN_CG_MIN_NODES
+
+    if U.shape[0] + 1 < LAPLACIAN_CG_MIN_NODES:  # a geometric graph's largest component
+        assert solver.method == "qdldl" and solver.iterations == 0
+    else:
+        assert solver.method in ("pcg", "pcg, then qdldl")
     relres = np.linalg.norm(L @ phi - r) / np.linalg.norm(r)
     if solver.method == "pcg":
         assert solver.iterations > 0
@@ -140,8 +145,8 @@ def test_an_inaccurate_cg_answer_is_replaced_by_the_factorizations(monkeypatch):
 
     real = ls.LaplacianSolver.__init__
 
-    def loose(self, U, *, rtol=None, small_world=False):
-        real(self, U, rtol=None if rtol is None else 1e-2, small_world=small_world)
+    def loose(self, U, *, rtol=None, **kwargs):
+        real(self, U, rtol=None if rtol is None else 1e-2, **kwargs)
 
     monkeypatch.setattr(ls.LaplacianSolver, "__init__", loose)
     program = ov.build_projection(generate_scene("scale_free", 3000, seed=5))
@@ -275,3 +280,13 @@ def test_small_scale_free_scenes_factorize_their_laplacian_but_cg_their_reduced_
     assert cpl.accurate and cpl.details["laplacian_solver"] == "qdldl"
     consensus = ov.solve(ov.build_consensus(scene), backend="structured", tolerance="high")
     assert consensus.accurate and consensus.details["laplacian_solver"] == "pcg"
+
+
+@pytest.mark.parametrize("field", ["weights", "P"])
+def test_a_singular_grounded_laplacian_is_named_by_the_field_it_came_from(field):
+    from onnverify.errors import SingularSystemError
+
+    U = sp.csc_array(np.diag([1.0, 0.0]))  # a node whose every weight is zero
+    with pytest.raises(SingularSystemError, match=f"^{field}: the grounded Laplacian") as info:
+        LaplacianSolver(U, field=field)
+    assert info.value.field == field
