@@ -22,7 +22,6 @@ solver of :mod:`onnverify`); their answers are judged on the same QP by the same
 from __future__ import annotations
 
 import functools
-
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields

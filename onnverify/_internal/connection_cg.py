@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+
+from onnverify._internal.laplacian_solve import pcg
 
 _CG_MAX_ITER = 500
 
@@ -67,23 +68,12 @@ def solve_pinned(L_conn: sp.sparray, b: np.ndarray, cols: np.ndarray, values: np
     diag = Lff.diagonal()
     if np.any(diag <= 0):
         return None
-    dinv = 1.0 / diag
-    M = spla.LinearOperator(Lff.shape, matvec=lambda v: dinv * v, dtype=float)
-    count = [0]
-
-    def tick(_xk) -> None:
-        count[0] += 1
-
-    norm = float(np.linalg.norm(rhs))
-    if norm == 0.0:
-        xf = np.zeros(int(free.sum()))
-    else:
-        xf, info = spla.cg(Lff, rhs, rtol=rtol, atol=0.0, maxiter=_CG_MAX_ITER, M=M, callback=tick)
-        if info != 0 or np.linalg.norm(Lff @ xf - rhs) > 10.0 * rtol * norm:
-            return None
+    xf, iterations = pcg(Lff, rhs, diag, rtol, max_iter=_CG_MAX_ITER)
+    if xf is None:
+        return None
     f = np.empty(N)
     f[free] = xf
     f[cols] = values
     g = L @ f - b
     y = -g[cols] / coef
-    return f, y, count[0]
+    return f, y, iterations

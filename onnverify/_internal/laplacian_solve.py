@@ -33,7 +33,9 @@ __all__ = [
     "LAPLACIAN_CG_MIN_NODES",
     "LaplacianSolver",
     "SPDSolver",
+    "cg_target",
     "is_small_world",
+    "pcg",
     "reduced_hessian_solver",
 ]
 
@@ -44,6 +46,35 @@ _CG_MAX_ITER = 300
 # Below this many nodes a scale-free Laplacian still factorizes faster than CG reaches 1e-12
 # (336 nodes: 0.87 ms against 1.5 ms; 670: 1.7 against 1.6; 1003: 2.9 against 1.9 ms).
 LAPLACIAN_CG_MIN_NODES = 640
+
+
+def cg_target(tolerance) -> float:
+    """CG's relative-residual target for a :class:`solvers.Tolerance`: ``1e-3`` of its tightest
+    bound (the recomputed residuals must then still meet the tier), at least ``1e-14``."""
+    return max(1e-3 * tolerance.tightest, 1e-14)
+
+
+def pcg(H, rhs: np.ndarray, diagonal: np.ndarray, rtol: float,
+        max_iter: int | None = None) -> tuple[np.ndarray | None, int]:
+    """Jacobi-preconditioned CG on ``H x = rhs`` (``scipy.sparse.linalg.cg``): ``(x, iterations)``
+    when ``||H x - rhs||_2 <= 10 rtol ||rhs||_2`` holds for the true residual, else
+    ``(None, iterations)``."""
+    rhs = np.asarray(rhs, dtype=float)
+    norm = float(np.linalg.norm(rhs))
+    if norm == 0.0:
+        return np.zeros_like(rhs), 0
+    dinv = 1.0 / np.asarray(diagonal, dtype=float)
+    M = spla.LinearOperator(H.shape, matvec=lambda v: dinv * v, dtype=float)
+    count = [0]
+
+    def tick(_xk) -> None:
+        count[0] += 1
+
+    x, info = spla.cg(H, rhs, rtol=rtol, atol=0.0, maxiter=max_iter or _CG_MAX_ITER, M=M,
+                      callback=tick)
+    if info == 0 and np.linalg.norm(H @ x - rhs) <= 10.0 * rtol * norm:
+        return x, count[0]
+    return None, count[0]
 
 
 def is_small_world(depth: np.ndarray, n_nodes: int, *, min_nodes: int = 64) -> bool:
@@ -86,8 +117,7 @@ class SPDSolver:
         if self.iterative and np.all(diagonal > 0) and np.all(np.isfinite(diagonal)):
             self.method = "pcg"
             self._H = operator
-            dinv = 1.0 / np.asarray(diagonal, dtype=float)
-            self._M = spla.LinearOperator(operator.shape, matvec=lambda v: dinv * v, dtype=float)
+            self._diagonal = np.asarray(diagonal, dtype=float)
         else:
             self.iterative = False
             self.method = "qdldl"
@@ -108,18 +138,9 @@ class SPDSolver:
         rhs = np.asarray(rhs, dtype=float)
         if self.method != "pcg":
             return self._exact().solve(rhs)
-        norm = float(np.linalg.norm(rhs))
-        if norm == 0.0:
-            return np.zeros_like(rhs)
-        count = [0]
-
-        def tick(_xk) -> None:
-            count[0] += 1
-
-        phi, info = spla.cg(self._H, rhs, rtol=self.rtol, atol=0.0, maxiter=_CG_MAX_ITER,
-                            M=self._M, callback=tick)
-        self.iterations += count[0]
-        if info == 0 and np.linalg.norm(self._H @ phi - rhs) <= 10.0 * self.rtol * norm:
+        phi, iterations = pcg(self._H, rhs, self._diagonal, self.rtol)
+        self.iterations += iterations
+        if phi is not None:
             return phi
         self.method = "pcg, then qdldl"
         return self._exact().solve(rhs)

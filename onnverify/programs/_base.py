@@ -201,12 +201,13 @@ class EqualityProgramMixin:
         ``qp`` meet the tier, otherwise the factorization answers (both inside the timing)."""
         import time
 
+        from onnverify._internal.laplacian_solve import cg_target
         from solvers import compute_residuals
 
         tol = resolve_tolerance(tolerance)
         t0 = time.perf_counter()
         q = np.asarray(self.qp.q)
-        solve = self.affine.minimizer(self.qp.P, q, rtol=max(1e-3 * tol.tightest, 1e-14),
+        solve = self.affine.minimizer(self.qp.P, q, rtol=cg_target(tol),
                                       factors=self._hessian_factors())
         x, y = solve(q)
         lap = solve.laplacian_solver

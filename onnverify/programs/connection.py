@@ -161,7 +161,7 @@ class ConnectionProgram:
         """``(f, y, iterations)`` by CG when the scene is small-world and connected and the
         anchors pin a whole node (see :mod:`onnverify._internal.connection_cg`), else ``None``."""
         from onnverify._internal import connection_cg as cc
-        from onnverify._internal.laplacian_solve import is_small_world
+        from onnverify._internal.laplacian_solve import cg_target, is_small_world
 
         scene = self.scene
         if scene.forest.roots.size != 1 or not is_small_world(scene.forest.depth, scene.n_nodes):
@@ -170,7 +170,7 @@ class ConnectionProgram:
         pins = cc.pinned_coordinates(scene.anchors[0], scene.anchors[1], scene.n_nodes, d)
         if pins is None or not cc.transforms_invertible(scene.transforms, d):
             return None
-        return cc.solve_pinned(self.L_conn, self.b, *pins, rtol=max(1e-3 * tol.tightest, 1e-14))
+        return cc.solve_pinned(self.L_conn, self.b, *pins, rtol=cg_target(tol))
 
     def _invert(self, solution, tolerance):
         from onnverify.programs._base import no_point_result

@@ -246,7 +246,7 @@ def test_reduced_hessian_operator_and_diagonal_are_those_of_the_formed_matrix():
                                     small_world=True)
     v = np.random.default_rng(0).standard_normal(H.shape[0])
     np.testing.assert_allclose(solver._H @ v, H @ v, rtol=1e-12, atol=1e-12 * np.abs(H).max())
-    np.testing.assert_allclose(1.0 / solver._M.matvec(np.ones(H.shape[0])), np.diag(H), rtol=1e-12)
+    np.testing.assert_allclose(solver._diagonal, np.diag(H), rtol=1e-12)
     np.testing.assert_allclose(H @ solver.solve(v), v, atol=1e-9 * np.linalg.norm(v))
 
 
