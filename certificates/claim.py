@@ -30,7 +30,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from certificates.core import Assumption, Certificate, Decision, Quantity, SolveRecord, Verdict
+from certificates.core import (
+    Assumption,
+    Certificate,
+    Decision,
+    FreeConstant,
+    LiteralAssumption,
+    Quantity,
+    SolveRecord,
+    Verdict,
+)
 from certificates.errors import ClaimInputError, ReplayError, UnknownClaim
 
 __all__ = [
@@ -56,7 +65,8 @@ class Evidence:
         decision: the outcome of :func:`certificates.decide`; bound, measured: the two numbers
         compared; quantities, assumptions, solutions: everything computed on the way;
         artifacts: plot data (``artifacts["plots"]``); units, reading: override the claim's
-        when the input decides them.
+        when the input decides them; constants: every constant the statement needs, with
+        where its value came from (:class:`certificates.FreeConstant`).
     """
 
     decision: Decision
@@ -68,6 +78,7 @@ class Evidence:
     artifacts: Mapping[str, Any] = field(default_factory=dict)
     units: str | None = None  # overrides the claim's units when the input decides them
     reading: str | None = None  # overrides the claim's reading when it depends on the input
+    constants: tuple[FreeConstant, ...] = ()  # every constant the statement needs, with its source
 
 
 class Claim(abc.ABC):
@@ -81,6 +92,20 @@ class Claim(abc.ABC):
     units: ClassVar[str] = "1"
     assumption_statements: ClassVar[tuple[str, ...]] = ()
     for_all: ClassVar[bool] = False  # a claim about every input of a class (HOLDS is then not proof)
+    #: The paper's assumptions as stated, each with its label or line; every certificate of the
+    #: claim checks and reports an :class:`Assumption` of the same name (DESIGN.md: literal assumptions).
+    literal_assumptions: ClassVar[tuple[LiteralAssumption, ...]] = ()
+    #: For a named reading (``.corrected`` and the like): the paper's id it reads. A witness that
+    #: refutes a reading never refutes ``reading_of``.
+    reading_of: ClassVar[str | None] = None
+    #: The literal assumptions of ``reading_of`` this reading relaxes or replaces, and why.
+    relaxes: ClassVar[tuple[str, ...]] = ()
+    relaxation: ClassVar[str] = ""
+    #: ``True`` when :meth:`evaluate` is a decision procedure for the *whole* statement (an
+    #: arithmetic identity, a symbolic check over the class), so an exact HOLDS proves it.
+    decides_statement: ClassVar[bool] = False
+    #: The class of inputs ``strategy()`` draws, in words (the audit reports it with its search).
+    search_space: ClassVar[str] = ""
 
     @abc.abstractmethod
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
@@ -116,6 +141,12 @@ class Claim(abc.ABC):
             "input_kind": self.input_kind,
             "units": self.units,
             "assumptions": list(self.assumption_statements),
+            "literal_assumptions": [a.to_dict() for a in self.literal_assumptions],
+            "reading_of": self.reading_of,
+            "relaxes": list(self.relaxes),
+            "relaxation": self.relaxation,
+            "decides_statement": self.decides_statement,
+            "search_space": self.search_space,
             "for_all": self.for_all,
         }
 
@@ -297,6 +328,9 @@ def check(
         elapsed_s=elapsed_s,
         counterexample={"kind": the_claim.input_kind, "data": encoded} if decision.verdict is Verdict.REFUTED else None,
         artifacts=dict(evidence.artifacts),
+        constants=tuple(evidence.constants),
+        reading_of=the_claim.reading_of,
+        relaxes=tuple(the_claim.relaxes),
     )
 
 

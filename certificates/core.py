@@ -28,6 +28,8 @@ __all__ = [
     "Assumption",
     "Certificate",
     "Decision",
+    "FreeConstant",
+    "LiteralAssumption",
     "Quantity",
     "Rigor",
     "SolveRecord",
@@ -100,7 +102,11 @@ class Assumption:
 
     Attributes:
         name: a short identifier of the assumption; statement: the assumption in words/formula;
-        holds, witness, margin, unit: as above.
+        holds, witness, margin, unit: as above; source: where the paper states it (its
+        ``\\label`` or "line N"), empty for a computational precondition of our own;
+        literal: ``True`` when this is the paper's assumption as stated (one of the claim's
+        :attr:`~certificates.Claim.literal_assumptions`), ``False`` for a relaxed or added
+        assumption of a named reading.
     """
 
     name: str
@@ -109,6 +115,8 @@ class Assumption:
     witness: str = ""
     margin: float | None = None
     unit: str = "1"
+    source: str = ""
+    literal: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -118,6 +126,75 @@ class Assumption:
             "witness": self.witness,
             "margin": _json_number(self.margin),
             "unit": self.unit,
+            "source": self.source,
+            "literal": self.literal,
+        }
+
+
+@dataclass(frozen=True)
+class LiteralAssumption:
+    """One assumption of the paper's statement, as the paper states it (DESIGN.md, certificates).
+
+    A claim lists these in :attr:`~certificates.Claim.literal_assumptions`; every certificate of
+    the claim carries an :class:`Assumption` of the same ``name``, checked on its input, so a
+    witness of REFUTED is seen to meet every one of them.
+
+    Attributes:
+        name: the identifier used by the checked :class:`Assumption`; statement: the
+        assumption in the paper's words/notation; source: its ``\\label`` or line in the paper.
+    """
+
+    name: str
+    statement: str
+    source: str
+
+    def to_dict(self) -> dict[str, str]:
+        return {"name": self.name, "statement": self.statement, "source": self.source}
+
+
+ConstantSource = Literal["paper", "user", "tightest", "quantified"]
+
+
+@dataclass(frozen=True)
+class FreeConstant:
+    """A constant the claim's statement needs, where its value came from, and what the verdict
+    would be for other admissible values.
+
+    ``source``: ``"paper"`` (the paper gives the number), ``"user"`` (supplied by the caller),
+    ``"tightest"`` (the tightest value the paper's own assumption allows, e.g. ``K_c = ||C||_inf``
+    for ``|C(jw)| <= K_c``: any other admissible value only weakens the bound) or
+    ``"quantified"`` (the paper leaves it free: the verdict is reported over its whole
+    admissible range, in ``verdict_as_function``, with ``threshold`` where the verdict flips).
+    A verdict must never rest on a value we chose: there is no "default" source.
+
+    Attributes:
+        name, unit: the symbol and its unit; source: as above; value: the value used for the
+        certificate's own comparison (``None`` when quantified without one); admissible: the
+        admissible range in words; verdict_as_function: e.g. ``"REFUTED for L_phi < 2/h,
+        HOLDS for L_phi >= 2/h"``; threshold: the value where the verdict changes, if any.
+    """
+
+    name: str
+    source: ConstantSource
+    value: float | None = None
+    unit: str = "1"
+    admissible: str = ""
+    verdict_as_function: str = ""
+    threshold: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.source not in ("paper", "user", "tightest", "quantified"):
+            raise ValueError(f"FreeConstant.source={self.source!r}: expected paper, user, tightest or quantified")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "source": self.source,
+            "value": _json_number(self.value),
+            "unit": self.unit,
+            "admissible": self.admissible,
+            "verdict_as_function": self.verdict_as_function,
+            "threshold": _json_number(self.threshold),
         }
 
 
@@ -189,6 +266,12 @@ class Decision:
     rigor: Rigor
     slack: float | None
     reason: str
+
+    def __post_init__(self) -> None:
+        # An INCONCLUSIVE decided nothing, so it cannot carry the rigor of a decision: "exact"
+        # on it would read as "exactly undecidable". Its rigor is that of the float computation.
+        if self.verdict is Verdict.INCONCLUSIVE and self.rigor is Rigor.EXACT:
+            object.__setattr__(self, "rigor", Rigor.NUMERICAL)
 
 
 Sense = Literal["<=", ">=", "=="]
@@ -320,7 +403,13 @@ class Certificate:
         computed on the way; input: the serialized input; tolerances: the tolerance tier, its
         value and the backend; versions: library versions; elapsed_s: wall time of the check
         in seconds; counterexample: the replayable input of a REFUTED certificate;
-        artifacts: plot data.
+        artifacts: plot data; constants: every constant the statement needs and where its
+        value came from (:class:`FreeConstant`); reading_of: for a named reading (e.g. a
+        ``.corrected`` id), the paper's claim id it reads, else ``None``; relaxes: the
+        literal assumptions of ``reading_of`` that this reading relaxes or replaces.
+
+    A certificate judges *this input* only (``scope`` in its JSON form says so); what the
+    paper's statement is worth is the audit's finding (:mod:`certificates.audit`).
     """
 
     claim: str
@@ -343,6 +432,9 @@ class Certificate:
     elapsed_s: float = 0.0
     counterexample: Mapping[str, Any] | None = None
     artifacts: Mapping[str, Any] = field(default_factory=dict)
+    constants: tuple[FreeConstant, ...] = ()
+    reading_of: str | None = None
+    relaxes: tuple[str, ...] = ()
 
     def quantity(self, name: str) -> Quantity:
         """The computed quantity called ``name`` (KeyError naming the ones there are)."""
@@ -355,6 +447,9 @@ class Certificate:
         """The JSON form used in ``report.json`` (stable keys, schema ``onnverify.report/1``)."""
         return {
             "claim": self.claim,
+            "scope": "this input",
+            "reading_of": self.reading_of,
+            "relaxes": list(self.relaxes),
             "source": self.source,
             "statement": self.statement,
             "reading": self.reading,
@@ -374,6 +469,7 @@ class Certificate:
             "elapsed_s": self.elapsed_s,
             "counterexample": None if self.counterexample is None else dict(self.counterexample),
             "artifacts": dict(self.artifacts),
+            "constants": [c.to_dict() for c in self.constants],
         }
 
 

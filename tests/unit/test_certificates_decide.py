@@ -84,7 +84,8 @@ def test_slack_sign_convention():
     ("answer", "verdict", "rigor", "reason"),
     [
         (True, Verdict.REFUTED, Rigor.EXACT, "confirmed at rigor exact"),
-        (False, Verdict.INCONCLUSIVE, Rigor.EXACT, "does not confirm"),
+        # an INCONCLUSIVE decided nothing: it keeps the float rigor, never "exact"
+        (False, Verdict.INCONCLUSIVE, Rigor.NUMERICAL, "does not confirm"),
         (None, Verdict.REFUTED, Rigor.NUMERICAL, "recheck was not possible"),
     ],
 )
@@ -158,3 +159,11 @@ def test_crossing_the_bound_changes_the_verdict(offset, band):
         assert decision.verdict is Verdict.REFUTED and decision.rigor is Rigor.EXACT
     elif abs(offset) < band - margin:
         assert decision.verdict is Verdict.INCONCLUSIVE
+
+
+def test_an_inconclusive_never_carries_rigor_exact():
+    from certificates.core import Decision
+
+    assert Decision(Verdict.INCONCLUSIVE, Rigor.EXACT, None, "x").rigor is Rigor.NUMERICAL
+    assert Decision(Verdict.REFUTED, Rigor.EXACT, -1.0, "x").rigor is Rigor.EXACT
+    assert Decision(Verdict.HOLDS, Rigor.EXACT, 1.0, "x").rigor is Rigor.EXACT

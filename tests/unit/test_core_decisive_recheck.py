@@ -33,7 +33,8 @@ def test_decisive_recheck_decides_in_and_outside_the_band(measured, violated, ex
                       recheck=recheck, decisive_recheck=True)
     assert decision.verdict is expected
     assert calls == [1]
-    assert decision.rigor is Rigor.EXACT
+    # a decision carries the exact rigor; an INCONCLUSIVE decided nothing and keeps the float one
+    assert decision.rigor is (Rigor.NUMERICAL if expected is Verdict.INCONCLUSIVE else Rigor.EXACT)
 
 
 def test_non_decisive_recheck_leaves_the_band_inconclusive_and_is_not_called():
