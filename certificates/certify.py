@@ -46,6 +46,9 @@ class CertificateSet:
         not_applicable: ids of registered claims whose ``from_user`` returned ``None``.
         elapsed_s: wall-clock time of the whole run, in seconds.
         explanation: an optional explainability trace (``onnverify.explain``) the report renders.
+        findings: for an audit, one statement-level :class:`certificates.findings.Finding` per
+            claim id (REFUTED / NOT REFUTED / PROVED: what the audit concludes about the
+            paper's statement, as opposed to the certificates, which judge one input each).
     """
 
     certificates: tuple[Certificate, ...]
@@ -54,6 +57,23 @@ class CertificateSet:
     not_applicable: tuple[str, ...] = ()
     elapsed_s: float = 0.0
     explanation: Mapping[str, Any] | None = None
+    findings: tuple[Any, ...] = ()
+
+    def finding(self, claim_id: str) -> Any:
+        """The statement-level finding of ``claim_id`` (KeyError naming the ids there are)."""
+        for f in self.findings:
+            if f.claim == claim_id:
+                return f
+        raise KeyError(f"{claim_id!r}: this set has findings for {[f.claim for f in self.findings]}")
+
+    @property
+    def findings_summary(self) -> dict[str, int]:
+        """How many findings have each statement verdict (empty for a set without findings)."""
+        if not self.findings:
+            return {}
+        from certificates.findings import findings_summary
+
+        return findings_summary(self.findings)
 
     def __iter__(self) -> Iterator[Certificate]:
         return iter(self.certificates)
@@ -115,6 +135,8 @@ class CertificateSet:
             "elapsed_s": self.elapsed_s,
             "certificates": [c.to_dict() for c in self.certificates],
             "explanation": None if self.explanation is None else dict(self.explanation),
+            "findings_summary": self.findings_summary,
+            "findings": [f.to_dict() for f in self.findings],
         }
 
 

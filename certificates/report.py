@@ -29,7 +29,7 @@ from certificates.certify import REPORT_SCHEMA, CertificateSet
 from certificates.core import Certificate
 from certificates.errors import CertificateError, ReportError
 
-__all__ = ["as_certificate_set", "render_html", "render_json", "render_markdown", "write_report"]
+__all__ = ["FINDING_COLUMNS", "as_certificate_set", "finding_row", "render_html", "render_json", "render_markdown", "write_report"]
 
 #: Background colours of the verdict badges (HTML) - colour-blind-distinguishable by lightness too.
 VERDICT_COLOURS: Mapping[str, str] = {
@@ -38,6 +38,8 @@ VERDICT_COLOURS: Mapping[str, str] = {
     "ASSUMPTIONS_UNMET": "#9a6700",
     "INCONCLUSIVE": "#57606a",
 }
+#: Badges of the statement-level findings (no green: NOT REFUTED is not HOLDS).
+FINDING_COLOURS: Mapping[str, str] = {"REFUTED": "#cf222e", "NOT REFUTED": "#57606a", "PROVED": "#0969da"}
 
 _MAX_INLINE_JSON_CHARS = 6000
 _MAX_MARKDOWN_JSON_CHARS = 1500
@@ -211,9 +213,54 @@ def _fenced(text: str, info: str = "json") -> list[str]:
     return [fence + info, text, fence]
 
 
+def _scope_text(cert: Certificate) -> str:
+    if cert.reading_of:
+        relaxed = f", relaxing {', '.join(cert.relaxes)}" if cert.relaxes else ""
+        return f"a named reading of {cert.reading_of}{relaxed}"
+    return "the paper's statement checked on this input"
+
+
+def _assumption_origin(a: Any) -> str:
+    where = a.source or "-"
+    return where if getattr(a, "literal", True) else f"{where} (not literal: a reading's)"
+
+
+#: Columns of the statement-level findings table (report.md, report.html and the README).
+FINDING_COLUMNS = ["claim", "finding", "scope", "witness", "literal assumptions met", "constants", "search"]
+
+
+def _constants_text(constants: Iterable[Any]) -> str:
+    parts = []
+    for c in constants:
+        if c.source == "quantified":
+            parts.append(f"{c.name}: {c.verdict_as_function or 'quantified'}")
+        else:
+            parts.append(f"{c.name} from the {c.source}")
+    return "; ".join(parts) or "-"
+
+
+def finding_row(f: Any) -> list[str]:
+    """One row of :data:`FINDING_COLUMNS` for a :class:`certificates.findings.Finding`; the
+    cells hold no run-dependent numbers (times, evaluation counts), so the README's table is
+    reproducible from the audit."""
+    scope = "paper" if f.reading_of is None else f"reading of {f.reading_of}"
+    if f.relaxes:
+        scope += f" (relaxes {', '.join(f.relaxes)})"
+    witness = {"canonical": "canonical input", "search": "search"}.get(f.witness_from or "", "-")
+    met = {True: "yes", False: "no", None: "not all checked"}[f.literal_assumptions_met]
+    if f.search is None:
+        search = "-"
+    elif f.search.error:
+        search = "failed"
+    else:
+        search = f"seed {f.search.seed}, {f.search.max_examples} examples"
+    return [f.claim, f.verdict.value, scope, witness, met, _constants_text(f.constants), search]
+
+
 def _md_certificate(cert: Certificate) -> list[str]:
     e = md_escape
     out = [f"## {e(cert.claim)}: {cert.verdict.value} ({cert.rigor.value})", ""]
+    out.append(f"- **Scope:** this input only ({e(_scope_text(cert))})")
     out.append(f"- **Source:** {e(cert.source)}")
     out.append(f"- **Statement (as the paper states it):** {e(cert.statement)}")
     out.append(f"- **Reading checked:** {e(cert.reading)}")
@@ -232,10 +279,17 @@ def _md_certificate(cert: Certificate) -> list[str]:
         out.append("")
     if cert.assumptions:
         out += _md_table(
-            ["assumption", "holds", "witness", "margin"],
-            [[e(f"{a.name}: {a.statement}", cell=True), _holds_text(a.holds), e(a.witness, cell=True),
-              e(fmt_number(a.margin) + ("" if a.margin is None else _unit_suffix(a.unit)), cell=True)]
+            ["assumption", "paper", "holds", "witness", "margin"],
+            [[e(f"{a.name}: {a.statement}", cell=True), e(_assumption_origin(a), cell=True), _holds_text(a.holds),
+              e(a.witness, cell=True), e(fmt_number(a.margin) + ("" if a.margin is None else _unit_suffix(a.unit)), cell=True)]
              for a in cert.assumptions],
+        )
+        out.append("")
+    if cert.constants:
+        out += _md_table(
+            ["constant", "source", "value", "admissible", "verdict as a function of it"],
+            [[e(c.name, cell=True), c.source, e(fmt_number(c.value) + _unit_suffix(c.unit), cell=True),
+              e(c.admissible, cell=True), e(c.verdict_as_function, cell=True)] for c in cert.constants],
         )
         out.append("")
     if cert.solutions:
@@ -273,10 +327,19 @@ def render_markdown(value: CertificateSet | Certificate | Iterable[Certificate])
     out = [f"# {_title(cset)}", ""]
     out += [f"- {label}: {e(text)}" for label, text in _provenance_lines(cset)]
     out.append("")
-    out.append(", ".join(f"**{count}** {verdict}" for verdict, count in cset.summary.items()))
+    if cset.findings:
+        out += ["## Findings on the paper's statements", "",
+                "What the audit concludes about each *statement* (REFUTED: a replayable witness meeting every "
+                "literal assumption; PROVED: a decision procedure for the whole class; NOT REFUTED: neither, "
+                "after the search stated; never HOLDS).", ""]
+        out.append(", ".join(f"**{count}** {verdict}" for verdict, count in cset.findings_summary.items()))
+        out.append("")
+        out += _md_table(FINDING_COLUMNS, [[e(cell, cell=True) for cell in finding_row(f)] for f in cset.findings])
+        out += ["", "## Certificates (each judges one input)", ""]
+    out.append(", ".join(f"**{count}** {verdict}" for verdict, count in cset.summary.items()) + " (verdicts on each certificate's input)")
     out.append("")
     out += _md_table(
-        ["claim", "verdict", "rigor", "measured", "bound", "slack", "units"],
+        ["claim", "verdict on this input", "rigor", "measured", "bound", "slack", "units"],
         [[e(c.claim, cell=True), f"**{c.verdict.value}**", c.rigor.value, e(fmt_number(c.measured), cell=True),
           e(fmt_number(c.bound), cell=True), e(fmt_number(c.slack), cell=True), e(c.units, cell=True)]
          for c in cset.certificates],
@@ -354,6 +417,10 @@ def _certificate_view(cert: Certificate, index: int, plots: list[dict[str, Any]]
         "source": cert.source,
         "statement": cert.statement,
         "reading": cert.reading,
+        "scope": _scope_text(cert),
+        "constants": [{"name": c.name, "source": c.source, "value": fmt_number(c.value) + _unit_suffix(c.unit),
+                       "admissible": c.admissible, "verdict_as_function": c.verdict_as_function}
+                      for c in cert.constants],
         "verdict": cert.verdict.value,
         "colour": VERDICT_COLOURS[cert.verdict.value],
         "rigor": cert.rigor.value,
@@ -367,6 +434,7 @@ def _certificate_view(cert: Certificate, index: int, plots: list[dict[str, Any]]
         "quantities": [{"name": q.name, "value": fmt_number(q.value), "unit": q.unit, "description": q.description}
                        for q in cert.quantities],
         "assumptions": [{"name": a.name, "statement": a.statement, "holds": _holds_text(a.holds),
+                         "origin": _assumption_origin(a),
                          "ok": a.holds, "witness": a.witness,
                          "margin": fmt_number(a.margin) + ("" if a.margin is None else _unit_suffix(a.unit))}
                         for a in cert.assumptions],
@@ -411,6 +479,10 @@ def render_html(value: CertificateSet | Certificate | Iterable[Certificate], *, 
         schema=REPORT_SCHEMA,
         provenance=_provenance_lines(cset),
         summary=[{"verdict": v, "count": n, "colour": VERDICT_COLOURS[v]} for v, n in cset.summary.items()],
+        finding_columns=FINDING_COLUMNS,
+        findings=[{"cells": finding_row(f), "verdict": f.verdict.value, "colour": FINDING_COLOURS[f.verdict.value],
+                   "reason": f.reason} for f in cset.findings],
+        findings_summary=[{"verdict": v, "count": n, "colour": FINDING_COLOURS[v]} for v, n in cset.findings_summary.items()],
         certificates=[_certificate_view(c, i, drawn[i]) for i, c in enumerate(cset.certificates)],
         not_applicable=list(cset.not_applicable),
         explanation=explanation_blocks(_jsonable(cset.explanation) if cset.explanation is not None else None),

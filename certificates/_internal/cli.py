@@ -68,8 +68,8 @@ def _summary_table(cset: Any) -> Any:
     styles = {"HOLDS": "bold green", "REFUTED": "bold red", "ASSUMPTIONS_UNMET": "bold yellow", "INCONCLUSIVE": "bold"}
     from certificates.report import fmt_number
 
-    table = Table(title=f"onnverify {cset.kind}: {len(cset)} certificates")
-    for column in ("claim", "verdict", "rigor", "measured", "bound", "slack", "units"):
+    table = Table(title=f"onnverify {cset.kind}: {len(cset)} certificates (each verdict on its own input)")
+    for column in ("claim", "verdict on this input", "rigor", "measured", "bound", "slack", "units"):
         table.add_column(column, justify="right" if column in ("measured", "bound", "slack") else "left")
     for cert in cset.certificates:
         # Text(...) so that user-supplied ids and units are never read as rich markup.
@@ -85,6 +85,22 @@ def _summary_table(cset: Any) -> Any:
     return table
 
 
+def _findings_table(cset: Any) -> Any:
+    from rich.table import Table
+    from rich.text import Text
+
+    from certificates.report import FINDING_COLUMNS, finding_row
+
+    styles = {"REFUTED": "bold red", "NOT REFUTED": "bold", "PROVED": "bold blue"}
+    table = Table(title=f"the paper's statements: {len(cset.findings)} findings (never HOLDS: NOT REFUTED is not proof)")
+    for column in FINDING_COLUMNS:
+        table.add_column(column)
+    for f in cset.findings:
+        cells = finding_row(f)
+        table.add_row(Text(cells[0]), Text(cells[1], style=styles[cells[1]]), *(Text(c) for c in cells[2:]))
+    return table
+
+
 def finish(cset: Any, args: argparse.Namespace) -> int:
     """Print the summary, write the report if asked, and return the exit code for ``--fail-on``."""
     from rich.text import Text
@@ -93,7 +109,11 @@ def finish(cset: Any, args: argparse.Namespace) -> int:
 
     console = _console()
     console.print(_summary_table(cset))
-    console.print(Text(", ".join(f"{n} {v}" for v, n in cset.summary.items()) + f" in {cset.elapsed_s:.1f} s"))
+    console.print(Text(", ".join(f"{n} {v}" for v, n in cset.summary.items()) + f" in {cset.elapsed_s:.1f} s"
+                       + (" (verdicts on each certificate's own input)" if cset.findings else "")))
+    if cset.findings:
+        console.print(_findings_table(cset))
+        console.print(Text("statements: " + ", ".join(f"{n} {v}" for v, n in cset.findings_summary.items())))
     if args.report:
         paths = write_report(cset, args.report, max_workers=getattr(args, "workers", None))
         console.print(Text("report: " + ", ".join(str(p) for p in paths.values())))

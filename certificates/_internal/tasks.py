@@ -16,7 +16,7 @@ from typing import Any
 
 from certificates.core import Certificate, Rigor, Verdict
 
-__all__ = ["CertifyTask", "inconclusive_certificate", "run_audit_task", "run_certify_task"]
+__all__ = ["CertifyTask", "StatementTask", "inconclusive_certificate", "run_audit_task", "run_certify_task", "run_statement_task"]
 
 
 @dataclass(frozen=True)
@@ -128,3 +128,48 @@ def run_audit_task(task: CertifyTask) -> Certificate:
             elapsed_s=time.perf_counter() - start,
         )
     return _check(the_claim, value, task, encoded)
+
+
+@dataclass(frozen=True)
+class StatementTask:
+    """One claim to audit: its canonical input, then (unless it is already decided) a seeded
+    search of ``search_examples`` inputs (0: no search)."""
+
+    claim_id: str
+    backend: str
+    tolerance: Any
+    search_examples: int
+    seed: int
+
+
+def run_statement_task(task: StatementTask) -> tuple[Certificate, Certificate | None, Any]:
+    """Certify the canonical input and, when the statement is not yet refuted or proved by it,
+    search for a counterexample. Returns ``(canonical, searched, search_record)``; never raises
+    (a crashing search is recorded in the record's ``error``)."""
+    from certificates.claim import claim
+    from certificates.findings import SearchRecord, judge_statement
+    from certificates.findings import StatementVerdict as SV
+    from certificates.search import search
+
+    canonical = run_audit_task(CertifyTask(task.claim_id, None, task.backend, task.tolerance))
+    the_claim = claim(task.claim_id)
+    if task.search_examples <= 0 or judge_statement(the_claim, canonical).verdict is not SV.NOT_REFUTED:
+        return canonical, None, None
+    start = time.perf_counter()
+    try:
+        found = search(task.claim_id, max_examples=task.search_examples, seed=task.seed,
+                       backend=task.backend, tolerance=task.tolerance)
+    except Exception as err:  # noqa: BLE001 - a crashing search is reported on the finding, not raised
+        record = SearchRecord(task.seed, task.search_examples, space=the_claim.search_space,
+                              elapsed_s=time.perf_counter() - start, error=_describe(err))
+        return canonical, None, record
+    info = dict(found.artifacts.get("search", {}))
+    record = SearchRecord(
+        seed=task.seed,
+        max_examples=task.search_examples,
+        evaluations=int(info.get("evaluations", 0)),
+        verdicts=dict(info.get("verdicts", {})),
+        space=the_claim.search_space,
+        elapsed_s=time.perf_counter() - start,
+    )
+    return canonical, found, record

@@ -99,6 +99,65 @@ def _replay(entry: dict) -> dict:
     return replay(entry).to_dict()
 
 
+def test_the_readme_findings_table_is_the_audits(audit_dir):
+    # The README's table is generated from the audit (certificates/_internal/readme_findings.py):
+    # a code change that moves a finding must regenerate it, or this fails.
+    from certificates._internal.readme_findings import findings_table, replace_block
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    table = findings_table(json.loads((audit_dir / "report.json").read_text()))
+    assert replace_block(readme, table) == readme, (
+        "README findings table differs from the audit; regenerate: onnverify audit --report audit && "
+        "python -m certificates._internal.readme_findings audit/report.json README.md")
+
+
+def test_every_claim_reports_its_literal_assumptions(audit_report):
+    # DESIGN.md: each claim carries the paper's assumptions as stated, with their labels, checked
+    # and reported on every certificate (here: on its canonical input).
+    from certificates.claim import claim
+
+    for entry in audit_report["certificates"]:
+        the_claim = claim(entry["claim"])
+        literal = the_claim.literal_assumptions
+        assert literal, f"{entry['claim']}: no literal_assumptions"
+        assert all(a.source for a in literal), f"{entry['claim']}: a literal assumption without its label or line"
+        reported = {a["name"]: a for a in entry["assumptions"]}
+        for a in literal:
+            assert a.name in reported, f"{entry['claim']}: literal assumption {a.name!r} not on the certificate"
+            assert reported[a.name]["source"] == a.source, (entry["claim"], a.name)
+        if the_claim.reading_of is None:
+            relaxed = [a["name"] for a in entry["assumptions"] if not a["literal"]]
+            assert not relaxed, f"{entry['claim']} is the paper's id but carries non-literal assumptions {relaxed}"
+        # an INCONCLUSIVE decided nothing: it never carries rigor exact
+        assert not (entry["verdict"] == "INCONCLUSIVE" and entry["rigor"] == "exact"), entry["claim"]
+
+
+def test_every_reading_names_what_it_reads_and_relaxes():
+    from certificates.claim import claim
+
+    ids = {c.id for c in registered_claims()}
+    for c in registered_claims():
+        if c.reading_of is None:
+            assert not c.relaxes, f"{c.id}: relaxes without reading_of"
+            continue
+        assert c.reading_of in ids and c.reading_of != c.id, c.id
+        assert c.relaxation, f"{c.id}: a reading must say what it relaxes and why"
+        names = {a.name for a in claim(c.reading_of).literal_assumptions}
+        assert set(c.relaxes) <= names, f"{c.id}: relaxes {set(c.relaxes) - names}, not literal assumptions of {c.reading_of}"
+
+
+def test_no_statement_the_library_refutes_stands_unrefuted(audit_report):
+    # Every REFUTED finding has a replayable witness that meets every literal assumption; no
+    # finding is HOLDS (the vocabulary has none).
+    for f in audit_report["findings"]:
+        assert f["verdict"] in {"REFUTED", "NOT REFUTED", "PROVED"}
+        if f["verdict"] == "REFUTED":
+            assert f["witness"]["verdict"] == "REFUTED" and f["literal_assumptions_met"] is True, f["claim"]
+            assert replay(f["witness"]).verdict.value == "REFUTED", f["claim"]
+        if f["verdict"] == "PROVED":
+            assert f["canonical_verdict"] == "HOLDS", f["claim"]
+
+
 def test_every_audit_certificate_replays_to_the_same_verdict_and_numbers(audit_report):
     from onnverify.campaign import map_tasks
 
@@ -166,7 +225,7 @@ def test_fail_on_exit_codes(audit_report, inconclusive_claim, capsys, verdict, l
     if claim_id is None:
         pytest.skip(f"the audit has no {verdict} certificate to exercise --fail-on with")
     code, out, err = onnverify_here(capsys, "audit", "--claims", claim_id, "--fail-on", level, "--workers", "1",
-                                    "--no-progress")
+                                    "--search-examples", "0", "--no-progress")
     assert code == _expected_exit([verdict], level), err[-2000:]
     if code:
         assert f"--fail-on {level}: {claim_id} ({verdict})" in err

@@ -143,7 +143,7 @@ def test_markdown_escapes_and_sections(cset):
     assert "&lt;script&gt;" in md
     # One summary row per certificate, one section per certificate.
     assert md.count("\n## ") == len(cset) + 1  # + the explanation section
-    assert "| claim | verdict | rigor |" in md
+    assert "| claim | verdict on this input | rigor |" in md
     for cert in cset:
         assert f"**{cert.verdict.value}**" in md
     assert "Counterexample" in md and "```json" in md
