@@ -11,6 +11,7 @@ module re-checks it from the singular values of ``D`` (and exactly, for a refuta
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -21,11 +22,26 @@ import numpy as np
 
 import certificates
 from certificates.claim import Claim, Evidence, band_for, tolerance_value
-from certificates.core import Assumption, Quantity, Rigor, SolveRecord, decide
+from certificates.core import (
+    Assumption,
+    Decision,
+    FreeConstant,
+    LiteralAssumption,
+    Quantity,
+    Rigor,
+    SolveRecord,
+    Verdict,
+    decide,
+)
 from certificates.errors import ClaimInputError
 from certificates.claims import _onn_common as common
 
-__all__ = ["ConnectionInput", "canonical_connection_scene"]
+__all__ = [
+    "ConnectionInput",
+    "canonical_connection_scene",
+    "canonical_sensitivity_scene",
+    "canonical_unique_scene",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,18 +118,15 @@ class _Analysis:
     def A_rank(self) -> dict[str, Any]:
         return common.numerical_rank(self.A)
 
-    def connected_assumption(self) -> Assumption:
-        scene = self.inp.scene
-        return Assumption("graph_connected", "the graph G is connected", self.connected,
-                          f"{scene.n_components} component(s)", None)
+    @cached_property
+    def anchor_rank(self) -> tuple[int | None, str]:
+        """rank(A): exact (FLINT) where affordable, else numerical with a clear gap (``None`` without one)."""
+        if common.exact_allowed(max(self.A.shape)):
+            from certificates.exact import rank
 
-    def anchor_assumption(self) -> Assumption:
-        r = self.A.shape[0]
-        rank = self.A_rank["rank"]
-        ok = rank == r and r >= self.d and self.A_rank["clear"]
-        return Assumption("anchors_full_row_rank", "A in R^{r x dn} has full row rank r >= d",
-                          ok if self.A_rank["clear"] else None, f"rank(A) = {rank}, r = {r}, d = {self.d}",
-                          float(min(rank - r, r - self.d)))
+            return rank(self.A), "exact"
+        info = self.A_rank
+        return (info["rank"] if info["clear"] else None), "singular values"
 
     def kernel_quantities(self) -> list[Quantity]:
         diag = self.diagnostics
@@ -159,10 +172,19 @@ def sp_csr(A: np.ndarray) -> Any:
     return sp.csr_array(A)
 
 
+def _rotation(angle_deg: float) -> list[list[float]]:
+    # Rounded so that multiples of 90 degrees are exact (a trivial holonomy is then exactly I).
+    c, s = round(math.cos(math.radians(angle_deg)), 12), round(math.sin(math.radians(angle_deg)), 12)
+    return [[c + 0.0, -s + 0.0], [s + 0.0, c + 0.0]]
+
+
 def connection_inputs() -> Any:
     """Hypothesis strategy: small connected scenes with d = 2 rotation transforms, random offsets,
-    weights 1 or 0.05, anchors pinning node 0 or tying node 0 to node 1 (full row rank, but
-    blind to a trivial-holonomy kernel), and a random gauge and f."""
+    weights 1, 0.05 or 0.01, a random gauge and f. Half the draws have trivial holonomy by construction
+    (T_ij = R_i R_j^-1 for node rotations R_i by multiples of 90 degrees, exact in binary64, so
+    ker L_conn = {(R_i c)_i} has dimension d); the others draw each edge's rotation. Anchors
+    (scaled like the weights, always full row rank r = d): pin node 0; tie f_0 = f_1; or tie
+    R_0' f_0 = R_1' f_1, which vanishes on ker L_conn whenever the holonomy is trivial."""
     from hypothesis import strategies as st
 
     @st.composite
@@ -171,30 +193,32 @@ def connection_inputs() -> Any:
 
         n = draw(st.integers(3, 5))
         ids = [f"v{i}" for i in range(n)]
-        edges = [(ids[i], ids[i + 1]) for i in range(n - 1)]
+        edges = [(i, i + 1) for i in range(n - 1)]
         pairs = [(i, j) for i in range(n) for j in range(i + 2, n)]
-        extra = draw(st.lists(st.sampled_from(pairs), unique=True, max_size=2)) if pairs else []
-        edges += [(ids[i], ids[j]) for i, j in extra]
+        edges += draw(st.lists(st.sampled_from(pairs), unique=True, max_size=2)) if pairs else []
         m = len(edges)
-        angles = draw(st.lists(st.sampled_from([0.0, 0.0, 0.0, 30.0, 90.0, 180.0]), min_size=m, max_size=m))
-        # Rounded so that multiples of 90 degrees are exact (a trivial holonomy is then exactly I).
-        c_s = [(round(math.cos(math.radians(a)), 12), round(math.sin(math.radians(a)), 12)) for a in angles]
-        T = [[[c, -s], [s, c]] for c, s in c_s]
+        trivial = draw(st.booleans())
+        if trivial:
+            node_angles = draw(st.lists(st.sampled_from([0.0, 90.0, 180.0, 270.0]), min_size=n, max_size=n))
+            T = [_rotation(node_angles[i] - node_angles[j]) for i, j in edges]
+        else:
+            node_angles = [0.0] * n
+            angles = draw(st.lists(st.sampled_from([0.0, 0.0, 30.0, 90.0, 180.0]), min_size=m, max_size=m))
+            T = [_rotation(a) for a in angles]
         num = st.floats(-2, 2, allow_nan=False, width=32)
         offsets = draw(st.lists(st.lists(num, min_size=2, max_size=2), min_size=m, max_size=m))
-        weight = draw(st.sampled_from([1.0, 1.0, 0.05]))
-        anchors = None
-        if draw(st.booleans()):
-            # f_0 - f_1 = 0: full row rank d, and it annihilates ker L_conn when the holonomy is trivial.
-            A = np.zeros((2, 2 * n))
-            A[:, :2], A[:, 2:4] = weight * np.eye(2), -weight * np.eye(2)
-            anchors = (sp_csr(A), np.zeros(2))
-        else:
-            A = np.zeros((2, 2 * n))
+        weight = draw(st.sampled_from([1.0, 0.05, 0.01]))
+        kind = draw(st.sampled_from(["tie_frame", "tie", "pin"]))
+        A = np.zeros((2, 2 * n))
+        if kind == "pin":
             A[:, :2] = weight * np.eye(2)
-            anchors = (sp_csr(A), np.zeros(2))
-        scene = Scene(node_ids=ids, edges=edges, transforms=T, offsets=offsets, edge_weights=[weight] * m,
-                      anchors=anchors)
+        elif kind == "tie":
+            A[:, :2], A[:, 2:4] = weight * np.eye(2), -weight * np.eye(2)
+        else:
+            A[:, :2] = weight * np.array(_rotation(node_angles[0])).T
+            A[:, 2:4] = -weight * np.array(_rotation(node_angles[1])).T
+        scene = Scene(node_ids=ids, edges=[(ids[i], ids[j]) for i, j in edges], transforms=T, offsets=offsets,
+                      edge_weights=[weight] * m, anchors=(sp_csr(A), np.zeros(2)))
         g = draw(st.lists(st.lists(st.lists(st.floats(-2, 2, width=32), min_size=2, max_size=2),
                                    min_size=2, max_size=2), min_size=n, max_size=n))
         g = [np.array(gi) + 3 * np.eye(2) for gi in g]  # diagonally dominant: invertible
@@ -204,10 +228,97 @@ def connection_inputs() -> Any:
     return build()
 
 
+# ---------------------------------------------------------------------------- literal assumptions
+
+
+LIT_CONNECTED = LiteralAssumption("graph_connected", "Graph G is connected", "thm:gauge_uniqueness")
+LIT_FULL_ROW_RANK = LiteralAssumption(
+    "anchors_full_row_rank", "gauge anchoring constraints A f = a with A in R^{r x dn} of full row rank r",
+    "thm:gauge_uniqueness")
+LIT_R_GE_D = LiteralAssumption("anchors_r_ge_d", "rank(A) = r >= d",
+                               "thm:gauge_uniqueness (proof: 'with rank(A) = r >= d')")
+LIT_WEIGHTS = LiteralAssumption("weights_positive", "edge weights w_ij > 0", "def:connection_laplacian")
+LIT_KERNEL_CONNECTED = LiteralAssumption("graph_connected", "for connected graphs",
+                                         "thm:gauge_uniqueness (proof: 'For connected graphs, dim ker L_conn = d')")
+LIT_GAUGE = LiteralAssumption("gauge_in_GL_d", "g: V -> GL(d, R): every g_i is invertible", "def:gauge_group")
+
+
+def _checked(lit: LiteralAssumption, holds: bool | None, witness: str, margin: float | None = None) -> Assumption:
+    return Assumption(lit.name, lit.statement, holds, witness, margin, source=lit.source)
+
+
+def _literal_checks(an: _Analysis, lits: tuple[LiteralAssumption, ...]) -> list[Assumption]:
+    """Every literal assumption of ``lits`` checked on the input (exact ranks where affordable)."""
+    out = []
+    for lit in lits:
+        if lit.name == "graph_connected":
+            out.append(_checked(lit, an.connected, f"{an.inp.scene.n_components} component(s)"))
+        elif lit.name == "weights_positive":
+            w = np.asarray(an.inp.scene.edge_weights, dtype=float)
+            w_min = float(w.min()) if w.size else math.inf
+            out.append(_checked(lit, bool(w_min > 0), f"min w_ij = {w_min:.6g}", w_min))
+        elif lit.name == "anchors_full_row_rank":
+            r = an.A.shape[0]
+            rank, how = an.anchor_rank
+            out.append(_checked(lit, None if rank is None else rank == r, f"rank(A) = {rank} ({how}), r = {r}",
+                                None if rank is None else float(rank - r)))
+        elif lit.name == "anchors_r_ge_d":
+            r = an.A.shape[0]
+            out.append(_checked(lit, r >= an.d, f"r = {r}, d = {an.d}", float(r - an.d)))
+        else:  # pragma: no cover - a literal assumption without a check is a bug of this module
+            raise AssertionError(f"no check for literal assumption {lit.name!r}")
+    return out
+
+
+def _exact_D(scene: Any) -> np.ndarray:
+    """D of the connection program recomputed in rationals from the scene's own T_ij (block row
+    e = (i, j): T_ij at node j, -I at node i), independent of the layer's assembly."""
+    from fractions import Fraction
+
+    from certificates.exact import to_fractions
+
+    n, d = scene.n_nodes, scene.state_dim
+    T = to_fractions(scene.transforms_or_identity)
+    edges = np.asarray(scene.edges, dtype=int).reshape(-1, 2)
+    D = np.empty((edges.shape[0] * d, n * d), dtype=object)
+    D[:] = Fraction(0)
+    for e, (i, j) in enumerate(edges):
+        D[e * d:(e + 1) * d, j * d:(j + 1) * d] = T[e]
+        for k in range(d):
+            D[e * d + k, i * d + k] -= 1
+    return D
+
+
+def _exact_K(scene: Any) -> np.ndarray:
+    """K = [[L_conn, A'], [A, 0]] in rationals, L_conn = D' W D from :func:`_exact_D`."""
+    from fractions import Fraction
+
+    from certificates.exact import to_fractions
+
+    d = scene.state_dim
+    D = _exact_D(scene)
+    w = np.repeat(to_fractions(scene.edge_weights), d)
+    L = common.fmat_mul(D.T, D * w[:, None]) if D.shape[0] else np.full((D.shape[1],) * 2, Fraction(0), dtype=object)
+    A = to_fractions(common.dense(scene.anchors[0]).reshape(-1, D.shape[1]))
+    r = A.shape[0]
+    K = np.empty((D.shape[1] + r,) * 2, dtype=object)
+    K[:] = Fraction(0)
+    K[: D.shape[1], : D.shape[1]] = L
+    K[: D.shape[1], D.shape[1]:] = A.T
+    K[D.shape[1]:, : D.shape[1]] = A
+    return K
+
+
 class _T2Base(Claim):
     input_kind = "connection"
     units = "1"
     source = "thm:gauge_uniqueness"
+    for_all = True
+    search_space = ("connected graphs of 3-5 nodes (a path plus up to 2 chords), d = 2; half with trivial holonomy "
+                    "(T_ij = R_i R_j^-1, node rotations by multiples of 90 degrees), half with edge rotations of 0, "
+                    "30, 90 or 180 degrees; offsets in [-2, 2]; all weights 1, 0.05 or 0.01; anchors of full row rank "
+                    "r = d pinning node 0, tying f_0 = f_1 or tying R_0' f_0 = R_1' f_1 (scaled like the weights); "
+                    "a gauge 3I + [-2, 2]^{2x2} per node and f in [-2, 2]^{n x 2}")
 
     def encode(self, input: Any) -> dict[str, Any]:
         if not isinstance(input, ConnectionInput):
@@ -231,6 +342,12 @@ class _T2Base(Claim):
     def strategy(self) -> Any:
         return connection_inputs()
 
+    def _unmet(self, an: _Analysis, assumptions: list[Assumption], bound: float | None) -> Evidence:
+        """The early return of a disconnected graph (the program cannot be built): the literal
+        assumptions are all reported, the verdict is ASSUMPTIONS_UNMET."""
+        d = decide(measured=None, bound=bound, sense="==", band=0.5, rigor=Rigor.NUMERICAL, assumptions=assumptions)
+        return Evidence(d, bound, None, (), tuple(assumptions))
+
 
 # ---------------------------------------------------------------------------- T2.kernel_dim
 
@@ -239,134 +356,244 @@ class _T2Base(Claim):
 class KernelDim(_T2Base):
     id = "T2.kernel_dim"
     statement = "For a connected graph, dim ker L_conn = d (each component contributes d gauge degrees of freedom)."
-    reading = ("dim ker L_conn = n d - rank(D) == d, computed for the given transforms: from the cycle holonomies "
-               "(the layer: on a connected graph with invertible T_ij, ker L_conn = {f_root in the common fixed space "
-               "of every holonomy H_c}, so the dimension is d exactly when every holonomy is the identity) and "
-               "re-checked from the singular values of D (they must agree, with a clear rank gap). A refutation is "
-               "confirmed by the exact rank of D over the rationals.")
-    assumption_statements = ("G is connected",)
+    reading = ("dim ker L_conn = n d - rank(D) == d for the given transforms (ker L_conn = ker D since W > 0), D "
+               "recomputed in rationals from the scene's T_ij and its rank taken exactly (FLINT) wherever the size "
+               "allows (then the verdict is exact, HOLDS or REFUTED); the layer's holonomy count and the singular "
+               "values of the float D are reported beside it. On a connected graph with invertible T_ij, ker L_conn "
+               "= {f_root in the common fixed space of every holonomy H_c}, so the dimension is d exactly when every "
+               "holonomy is the identity: any nontrivial holonomy refutes the statement.")
+    assumption_statements = ("G is connected", "w_ij > 0")
+    literal_assumptions = (LIT_KERNEL_CONNECTED, LIT_WEIGHTS)
+
+    def canonical_input(self) -> ConnectionInput:
+        # The cycle's holonomy is a rotation by 90 degrees: ker L_conn = {0}, d = 2.
+        return ConnectionInput(canonical_connection_scene())
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         an = _analysis(input)
-        assumptions = [an.connected_assumption()]
+        assumptions = _literal_checks(an, self.literal_assumptions)
         if not an.connected:
-            return Evidence(decide(measured=None, bound=float(an.d), sense="==", band=0.5, rigor=Rigor.NUMERICAL,
-                                   assumptions=assumptions), float(an.d), None, (), tuple(assumptions))
+            return self._unmet(an, assumptions, float(an.d))
         diag = an.diagnostics
         k_svd = an.N - an.D_rank["rank"]
+        quantities = an.kernel_quantities()
+        if common.exact_allowed(an.N):
+            from certificates.exact import rank
+
+            k_exact = an.N - rank(_exact_D(input.scene))
+            quantities.append(Quantity("kernel_dim_exact", float(k_exact), "1",
+                                       "n d - rank(D), D in rationals from the scene, exact rank (FLINT)"))
+            decision = decide(measured=float(k_exact), bound=float(an.d), sense="==", band=0.5, rigor=Rigor.EXACT,
+                              assumptions=assumptions, recheck=lambda: (k_exact != an.d, Rigor.EXACT))
+            return Evidence(decision, float(an.d), float(k_exact), tuple(quantities), tuple(assumptions))
         agree = k_svd == diag.kernel_dim
         record = common.rank_record("rank of D (dim ker L_conn = n d - rank D)", an.D_rank)
         check = common.own_record("holonomy kernel vs singular values of D", "onnverify connection diagnostics",
                                   accurate=agree, residuals={"holonomy": float(diag.kernel_dim), "svd": float(k_svd)})
-        measured = float(diag.kernel_dim)
-
-        def recheck() -> tuple[bool | None, Rigor]:
-            from certificates.exact import rank, recheck_violation
-
-            return recheck_violation(lambda: (an.N - rank(an.D), an.d), sense="==")()
-
-        decision = decide(measured=measured, bound=float(an.d), sense="==", band=0.5, rigor=Rigor.NUMERICAL,
-                          assumptions=assumptions, solutions=[record, check], recheck=recheck)
-        return Evidence(decision, float(an.d), measured, tuple(an.kernel_quantities()), tuple(assumptions),
+        decision = decide(measured=float(diag.kernel_dim), bound=float(an.d), sense="==", band=0.5,
+                          rigor=Rigor.NUMERICAL, assumptions=assumptions, solutions=[record, check])
+        return Evidence(decision, float(an.d), float(diag.kernel_dim), tuple(quantities), tuple(assumptions),
                         (record, check))
 
 
 # ---------------------------------------------------------------------------- T2.unique
 
 
+def canonical_unique_scene() -> Any:
+    """The T2 triangle with trivial holonomy (every T_ij = I, d = 2) and the anchor f_s1 - f_s2 = 0:
+    A = [I, -I, 0] has full row rank r = 2 = d, yet it vanishes on ker L_conn = {f_1 = f_2 = f_3}, so
+    the KKT matrix of eq:augmented_system is singular (nullity 2)."""
+    import scipy.sparse as sp
+
+    from onnverify.scene import Scene
+
+    eye = [[1.0, 0.0], [0.0, 1.0]]
+    A = np.zeros((2, 6))
+    A[:, 0:2], A[:, 2:4] = np.eye(2), -np.eye(2)
+    return Scene(node_ids=("s1", "s2", "s3"), edges=[("s1", "s2"), ("s2", "s3"), ("s1", "s3")],
+                 states=[[0.0, 0.0], [1.0, 0.5], [0.5, 1.0]], transforms=[eye, eye, eye],
+                 offsets=[[1.0, 0.0], [0.0, 1.0], [0.5, -0.5]], anchors=(sp.csr_array(A), np.zeros(2)),
+                 name="T2.unique canonical: trivial holonomy, anchor f_s1 = f_s2")
+
+
 @certificates.register
 class Unique(_T2Base):
     id = "T2.unique"
     source = "thm:gauge_uniqueness, eq:augmented_system"
-    statement = ("If G is connected and A (r x dn) has full row rank r >= d, the KKT matrix "
-                 "[[L_conn, A'], [A, 0]] is invertible (unique f* for every b).")
-    reading = ("Under the stated assumptions, nullity(K) == 0 for K = [[L_conn, A'], [A, 0]] (numerical rank from "
-               "the singular values with a clear gap; exact rank over the rationals for a refutation). The true "
-               "condition is ker L_conn ∩ ker A = {0} with A of full row rank; full row rank with r >= d does not "
-               "imply it (A may anchor directions outside ker L_conn).")
-    assumption_statements = ("G is connected", "A has full row rank r >= d")
+    statement = ("If G is connected and A (r x dn) has full row rank r (the proof adds r >= d), the KKT matrix "
+                 "[[L_conn, A'], [A, 0]] of eq:augmented_system is invertible (unique f* for every b).")
+    reading = ("Under the stated assumptions, nullity(K) == 0 for K = [[L_conn, A'], [A, 0]]; K is recomputed in "
+               "rationals from the scene (T_ij, w_ij, A) and its rank taken exactly (FLINT) wherever the size "
+               "allows, so HOLDS and REFUTED are exact; above that size the numerical rank (singular values with a "
+               "clear gap) decides. With A of full row rank, nullity(K) = dim(ker L_conn ∩ ker A), reported from "
+               "the exact rank of [D; A]. Full row rank with r >= d does not imply ker L_conn ∩ ker A = {0}: an "
+               "anchor f_1 - f_2 = 0 on a graph with trivial holonomy (ker L_conn = the constants) leaves the whole "
+               "gauge free.")
+    assumption_statements = ("G is connected", "A has full row rank r", "r >= d (proof)", "w_ij > 0")
+    literal_assumptions = (LIT_CONNECTED, LIT_FULL_ROW_RANK, LIT_R_GE_D, LIT_WEIGHTS)
+
+    def canonical_input(self) -> ConnectionInput:
+        return ConnectionInput(canonical_unique_scene())
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         an = _analysis(input)
-        assumptions = [an.connected_assumption(), an.anchor_assumption()]
+        assumptions = _literal_checks(an, self.literal_assumptions)
         if not an.connected:
-            return Evidence(decide(measured=None, bound=0.0, sense="==", band=0.5, rigor=Rigor.NUMERICAL,
-                                   assumptions=assumptions), 0.0, None, (), tuple(assumptions))
+            return self._unmet(an, assumptions, 0.0)
         diag = an.diagnostics
         info = an.K_rank
-        nullity = float(an.K.shape[0] - info["rank"])
+        nullity_float = float(an.K.shape[0] - info["rank"])
         s = info["sigma"]
         quantities = an.kernel_quantities() + [
-            Quantity("kkt_nullity", nullity, "1", "dim ker K (numerical)"),
+            Quantity("kkt_nullity_svd", nullity_float, "1", "dim ker K from the singular values of the float K"),
             Quantity("kkt_sigma_min", float(s[-1]) if s.size else None, "1", "smallest singular value of K"),
             Quantity("kkt_condition", float(s[0] / s[-1]) if s.size and s[-1] > 0 else math.inf, "1",
                      "sigma_max(K)/sigma_min(K)"),
-            Quantity("kkt_condition_layer", float(diag.kkt_condition), "1", "the layer's KKT condition number"),
             Quantity("gauge_fixed_layer", 1.0 if diag.gauge_fixed else 0.0, "1",
                      "1 iff ker L_conn ∩ ker A = {0} (layer diagnostics)"),
             Quantity("lambda_min_Lconn_plus_AtA", float(diag.lambda_min), "1", "lambda_min(L_conn + A'A)"),
-            Quantity("anchor_rank", float(an.A_rank["rank"]), "1", "rank(A)"),
+            Quantity("anchor_rank", float(an.A_rank["rank"]), "1", "rank(A), singular values"),
         ]
+        if common.exact_allowed(an.K.shape[0]):
+            from certificates.exact import rank
+
+            K = _exact_K(input.scene)
+            nullity = K.shape[0] - rank(K)
+            D = _exact_D(input.scene)
+            stacked = np.vstack([D, K[an.N:, : an.N]]) if an.A.shape[0] else D
+            shared = an.N - rank(stacked)
+            quantities += [
+                Quantity("kkt_nullity", float(nullity), "1", "dim ker K, K in rationals from the scene, exact rank"),
+                Quantity("dim_ker_Lconn_cap_ker_A", float(shared), "1", "n d - rank([D; A]), exact"),
+            ]
+            decision = decide(measured=float(nullity), bound=0.0, sense="==", band=0.5, rigor=Rigor.EXACT,
+                              assumptions=assumptions, recheck=lambda: (nullity != 0, Rigor.EXACT))
+            return Evidence(decision, 0.0, float(nullity), tuple(quantities), tuple(assumptions))
         record = common.rank_record("rank of the KKT matrix", info)
-
-        def recheck() -> tuple[bool | None, Rigor]:
-            from certificates.exact import rank, recheck_violation
-
-            return recheck_violation(lambda: (an.K.shape[0] - rank(an.K), 0), sense="==")()
-
-        decision = decide(measured=nullity, bound=0.0, sense="==", band=0.5, rigor=Rigor.NUMERICAL,
-                          assumptions=assumptions, solutions=[record], recheck=recheck)
-        return Evidence(decision, 0.0, nullity, tuple(quantities), tuple(assumptions), (record,))
+        decision = decide(measured=nullity_float, bound=0.0, sense="==", band=0.5, rigor=Rigor.NUMERICAL,
+                          assumptions=assumptions, solutions=[record])
+        return Evidence(decision, 0.0, nullity_float, tuple(quantities), tuple(assumptions), (record,))
 
 
 # ---------------------------------------------------------------------------- T2.sensitivity
 
 
+#: The condition numbers "kappa(A) ... of the augmented system" (eq:perf_consistency) can mean.
+KAPPA_READINGS = ("kappa_2(K)", "kappa_1(K)", "kappa_inf(K)", "kappa_F(K)", "kappa_2(A_anchor)")
+
+
+def _kappa_readings(K: np.ndarray, A: np.ndarray) -> dict[str, float]:
+    """Each reading of kappa in floating point (K the augmented matrix, A the anchor matrix)."""
+    Kinv = np.linalg.inv(K)
+    sA = np.linalg.svd(A, compute_uv=False) if A.size else np.array([1.0])
+    sK = np.linalg.svd(K, compute_uv=False)
+    return {
+        "kappa_2(K)": float(sK[0] / sK[-1]),
+        "kappa_1(K)": float(np.linalg.norm(K, 1) * np.linalg.norm(Kinv, 1)),
+        "kappa_inf(K)": float(np.linalg.norm(K, np.inf) * np.linalg.norm(Kinv, np.inf)),
+        "kappa_F(K)": float(np.linalg.norm(K, "fro") * np.linalg.norm(Kinv, "fro")),
+        "kappa_2(A_anchor)": float(sA[0] / sA[-1]) if sA[-1] > 0 else math.inf,
+    }
+
+
+def _exact_kappa_sq_upper(K: np.ndarray, A: np.ndarray) -> dict[str, Any]:
+    """Rational upper bounds of kappa^2 for every reading, from the exact K and A: exact for the
+    1, inf and Frobenius readings (exact inverse), certified eigenvalue bounds for the 2-norm ones."""
+    from fractions import Fraction
+
+    from certificates.errors import ExactArithmeticError
+    from certificates.exact import inverse
+
+    Kinv = inverse(K)
+
+    def norm1(M: np.ndarray) -> Fraction:
+        return max(sum((abs(v) for v in M[:, j]), Fraction(0)) for j in range(M.shape[1]))
+
+    def fro_sq(M: np.ndarray) -> Fraction:
+        return sum((v * v for v in M.ravel()), Fraction(0))
+
+    def cond2_sq(S: np.ndarray) -> Fraction:
+        (lo_min, _), (_, hi_max) = common.exact_extreme_eigs(S)
+        if lo_min <= 0:
+            raise ExactArithmeticError("smallest singular value not certified > 0", field="K")
+        return hi_max / lo_min
+
+    return {
+        "kappa_2(K)": cond2_sq(common.fmat_mul(K.T, K)),
+        "kappa_1(K)": (norm1(K) * norm1(Kinv)) ** 2,
+        "kappa_inf(K)": (norm1(K.T) * norm1(Kinv.T)) ** 2,
+        "kappa_F(K)": fro_sq(K) * fro_sq(Kinv),
+        "kappa_2(A_anchor)": cond2_sq(common.fmat_mul(A, A.T)),
+    }
+
+
+def canonical_sensitivity_scene(scale: float = 0.02) -> Any:
+    """The T2 triangle (holonomy a rotation by 90 degrees, so K is invertible) with every weight and
+    the anchor of node s1 scaled by ``scale``: K(s) = s K(1), so every condition number is that of
+    s = 1 while the worst gain ||(K^-1)_ff|| is 1/s times larger."""
+    import scipy.sparse as sp
+
+    base = canonical_connection_scene()
+    A = np.zeros((2, 6))
+    A[:, 0:2] = scale * np.eye(2)
+    return base.with_(edge_weights=[scale] * base.n_edges, anchors=(sp.csr_array(A), np.zeros(2)),
+                      name=f"T2 triangle, weights and anchor scaled by {scale:g}")
+
+
 @certificates.register
 class Sensitivity(_T2Base):
     id = "T2.sensitivity"
-    source = "eq:perf_consistency, eq:augmented_system"
-    for_all = True
-    statement = "||f - f*|| <= kappa ||b - b*||, kappa the condition number of the augmented system."
-    reading = ("With the anchors a fixed and f(b) the CCL solution for right-hand side b, "
-               "sup_{db} ||f(b* + db) - f(b*)|| / ||db|| = ||(K^-1)_ff||_2 (the top-left block of K^-1). The "
-               "certificate solves the program at b* (the scene's b = D'Wr) and at b* + db through solvers with the "
-               "chosen backend, db along the worst direction (top singular vector of (K^-1)_ff, size 1e-3 max(1, "
-               "||b*||)) unless the input gives one, and compares the ratio with kappa = sigma_max(K)/sigma_min(K). "
-               "The bound is not scale invariant: scaling weights and anchors by s leaves kappa unchanged and "
-               "multiplies the ratio by 1/s, so it fails once sigma_max(K) < 1. The scale-free form is the "
-               "relative bound ||df||/||f|| <= kappa ||db||/||b||.")
-    assumption_statements = ("G is connected", "A has full row rank r >= d", "K is invertible")
+    source = "eq:perf_consistency, eq:augmented_system, thm:system_performance"
+    statement = "||f - f*|| <= kappa(A) ||b - b*||, where kappa(A) is the condition number of the augmented system."
+    reading = ("With the anchors a fixed and f(b) the CCL solution for right-hand side b, the ratio ||f(b* + db) - "
+               "f(b*)||_2 / ||db||_2 (at most ||(K^-1)_ff||_2, the top-left block of K^-1) from two solves through "
+               "solvers with the chosen backend, b* the scene's b = D'Wr and db along the worst direction (top "
+               "singular vector of (K^-1)_ff, size 1e-3 max(1, ||b*||)) unless the input gives one. The paper does "
+               "not say which condition number kappa(A) is (the symbol names the anchor matrix A, the text 'the "
+               "augmented system', no norm): kappa is quantified over its readings kappa_2, kappa_1, kappa_inf, "
+               "kappa_F of K and kappa_2 of the anchor matrix; REFUTED only when the ratio exceeds every reading "
+               "(recomputed exactly from the scene: the ratio by an exact solve, each kappa^2 exactly or by a "
+               "certified upper bound), HOLDS only when it is below every reading, else INCONCLUSIVE naming them. "
+               "Every reading is scale invariant while the ratio is not: scaling weights and anchors by s leaves "
+               "kappa unchanged and multiplies the ratio by 1/s, so the bound fails for every reading once s is "
+               "small. Of 'the assumptions of Theorems 1-7' (thm:system_performance), Theorem 2's are the ones on "
+               "L_conn, A and b; the others constrain objects (energy, loop, sequences) that do not enter item 2.")
+    assumption_statements = ("G is connected", "A has full row rank r", "r >= d (proof)", "w_ij > 0",
+                             "K invertible (else kappa is infinite and the bound empty)")
+    literal_assumptions = (LIT_CONNECTED, LIT_FULL_ROW_RANK, LIT_R_GE_D, LIT_WEIGHTS)
+
+    def canonical_input(self) -> ConnectionInput:
+        return ConnectionInput(canonical_sensitivity_scene())
+
+    def _invertible(self, an: _Analysis) -> Assumption:
+        info = an.K_rank
+        return Assumption("kkt_invertible", "K = [[L_conn, A'], [A, 0]] is invertible (kappa finite)",
+                          (info["rank"] == an.K.shape[0]) if info["clear"] else None,
+                          f"rank(K) = {info['rank']} of {an.K.shape[0]}")
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         import solvers
 
         an = _analysis(input)
-        assumptions = [an.connected_assumption(), an.anchor_assumption()]
+        assumptions = _literal_checks(an, self.literal_assumptions)
         if not an.connected:
-            return Evidence(decide(measured=None, bound=None, sense="<=", band=0.0, rigor=Rigor.NUMERICAL,
-                                   assumptions=assumptions), None, None, (), tuple(assumptions))
+            return self._unmet(an, assumptions, None)
+        assumptions.append(self._invertible(an))
         info = an.K_rank
-        invertible = info["rank"] == an.K.shape[0]
-        assumptions.append(Assumption("kkt_invertible", "K = [[L_conn, A'], [A, 0]] is invertible",
-                                      invertible if info["clear"] else None,
-                                      f"rank(K) = {info['rank']} of {an.K.shape[0]}", None))
-        s = info["sigma"]
-        kappa = float(s[0] / s[-1]) if invertible else math.inf
         record_rank = common.rank_record("rank of the KKT matrix", info)
-        if not invertible:
-            decision = decide(measured=None, bound=kappa, sense="<=", band=0.0, rigor=Rigor.NUMERICAL,
+        if assumptions[-1].holds is not True or any(a.holds is False for a in assumptions):
+            decision = decide(measured=None, bound=None, sense="<=", band=0.0, rigor=Rigor.NUMERICAL,
                               assumptions=assumptions, solutions=[record_rank])
             return Evidence(decision, None, None, (), tuple(assumptions), (record_rank,))
+        readings = _kappa_readings(an.K, an.A)
+        k_max, k_min = max(readings.values()), min(readings.values())
+        kappa2 = readings["kappa_2(K)"]
         Kinv = np.linalg.inv(an.K)
-        block = Kinv[: an.N, : an.N]
-        U, sv, Vt = np.linalg.svd(block)
+        U, sv, Vt = np.linalg.svd(Kinv[: an.N, : an.N])
         gain = float(sv[0])
         b0 = np.asarray(an.program.b, dtype=float)
-        if input.delta_b is not None:
-            db = np.asarray(input.delta_b, dtype=float)
-        else:
-            db = 1e-3 * max(1.0, float(np.linalg.norm(b0))) * Vt[0]
+        db = (np.asarray(input.delta_b, dtype=float) if input.delta_b is not None
+              else 1e-3 * max(1.0, float(np.linalg.norm(b0))) * Vt[0])
         qp0 = an.program.qp
         stol = common.solver_tolerance(tolerance)
         sol0 = solvers.solve(qp0, backend=backend, tolerance=stol)
@@ -377,10 +604,12 @@ class Sensitivity(_T2Base):
         if sol0.x is not None and sol1.x is not None and np.linalg.norm(db) > 0:
             measured = float(np.linalg.norm(np.asarray(sol1.x) - np.asarray(sol0.x)) / np.linalg.norm(db))
         f0 = None if sol0.x is None else np.asarray(sol0.x)
-        quantities = [
-            Quantity("kappa", kappa, "1", "sigma_max(K)/sigma_min(K), 2-norm"),
-            Quantity("sigma_max_K", float(s[0]), "1", ""),
-            Quantity("sigma_min_K", float(s[-1]), "1", ""),
+        quantities = [Quantity(name, value, "1", f"reading of kappa: {name}") for name, value in readings.items()]
+        quantities += [
+            Quantity("kappa_max", k_max, "1", "the largest reading (the weakest bound)"),
+            Quantity("kappa_min", k_min, "1", "the smallest reading (the strongest bound)"),
+            Quantity("sigma_max_K", float(info["sigma"][0]), "1", ""),
+            Quantity("sigma_min_K", float(info["sigma"][-1]), "1", ""),
             Quantity("worst_gain", gain, "1", "||(K^-1)_ff||_2 = sup ||df||/||db||"),
             Quantity("measured_gain", measured, "1", "||f(b*+db) - f(b*)|| / ||db|| from the two solves"),
             Quantity("norm_db", float(np.linalg.norm(db)), "1", "||db||"),
@@ -389,42 +618,60 @@ class Sensitivity(_T2Base):
         z1 = None if sol1.x is None or sol1.y is None else np.concatenate([np.asarray(sol1.x), np.asarray(sol1.y)])
         rel_lhs = None if z0 is None or z1 is None or not np.linalg.norm(z0) else float(
             np.linalg.norm(z1 - z0) / np.linalg.norm(z0))
-        rel_rhs = kappa * float(np.linalg.norm(db)) / max(float(np.linalg.norm(np.concatenate([b0, an.a]))), 1e-300)
+        rel_rhs = kappa2 * float(np.linalg.norm(db)) / max(float(np.linalg.norm(np.concatenate([b0, an.a]))), 1e-300)
         quantities += [
             Quantity("relative_change", rel_lhs, "1", "||dz|| / ||z*||, z = (f, lambda) (the scale-free form)"),
-            Quantity("relative_bound", rel_rhs, "1", "kappa ||db|| / ||(b*, a)||"),
+            Quantity("relative_bound", rel_rhs, "1", "kappa_2(K) ||db|| / ||(b*, a)||"),
         ]
         # Each solve's f is accurate to about tol * kappa * max(1, ||f*||); the measured gain divides the
         # difference of two such solves by ||db||.
         norm_db = max(float(np.linalg.norm(db)), 1e-300)
-        solve_error = 2 * tolerance_value(tolerance) * kappa * max(1.0, 0.0 if f0 is None else float(np.linalg.norm(f0)))
-        band = band_for(tolerance, kappa, gain) * 10 + 10 * solve_error / norm_db
+        solve_error = 2 * tolerance_value(tolerance) * kappa2 * max(1.0, 0.0 if f0 is None else float(np.linalg.norm(f0)))
+        band = band_for(tolerance, k_max, gain) * 10 + 10 * solve_error / norm_db
+        scene = input.scene
 
         def recheck() -> tuple[bool | None, Rigor]:
+            from certificates.errors import ExactArithmeticError
             from certificates.exact import recheck_violation, solve, to_fractions
 
             def compute() -> tuple[Any, Any]:
                 if not common.exact_allowed(an.K.shape[0]):
-                    from certificates.errors import ExactArithmeticError
-
                     raise ExactArithmeticError("K: too large for an exact recheck", field="K")
-                rhs = np.concatenate([db, np.zeros(an.K.shape[0] - an.N)])
-                dx = solve(to_fractions(an.K), to_fractions(rhs))[: an.N]
+                K = _exact_K(scene)  # every quantity recomputed from the scene, not from the float K
+                A = K[an.N:, : an.N]
+                rhs = np.concatenate([to_fractions(db), to_fractions(np.zeros(K.shape[0] - an.N))])
+                dx = solve(K, rhs)[: an.N]
                 dbf = common.frac_vec(db)
                 ratio_sq = common.frac_dot(dx, dx) / common.frac_dot(dbf, dbf)
-                # sigma(K)^2 are the eigenvalues of K'K: certified outer bounds give kappa^2 <= hi/lo.
-                (lo_min, _), (_, hi_max) = common.exact_extreme_eigs(common.fmat_mul(an.K.T, an.K))
-                if lo_min <= 0:
-                    from certificates.errors import ExactArithmeticError
-
-                    raise ExactArithmeticError("K: smallest singular value not certified > 0", field="K")
-                return ratio_sq, hi_max / lo_min
+                return ratio_sq, max(_exact_kappa_sq_upper(K, A).values())
 
             return recheck_violation(compute, sense="<=")()
 
-        decision = decide(measured=measured, bound=kappa, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+        decision = decide(measured=measured, bound=k_max, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=records, recheck=recheck)
-        return Evidence(decision, kappa, measured, tuple(quantities), tuple(assumptions), tuple(records))
+        failing = [name for name, value in readings.items() if measured is not None and measured > value]
+        if decision.verdict is Verdict.HOLDS and measured is not None:
+            strongest = decide(measured=measured, bound=k_min, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                               assumptions=assumptions, solutions=records)
+            if strongest.verdict is Verdict.HOLDS:
+                decision = Decision(Verdict.HOLDS, strongest.rigor, strongest.slack,
+                                    f"holds for every reading of kappa ({strongest.reason})")
+            else:
+                decision = Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, strongest.slack,
+                                    f"the ratio {measured:.6g} exceeds kappa under {', '.join(failing) or 'none'} and "
+                                    f"not under the others: the paper does not say which condition number kappa(A) is")
+        elif decision.verdict is Verdict.REFUTED:
+            decision = dataclasses.replace(decision, reason=f"exceeds every reading of kappa ({', '.join(KAPPA_READINGS)}): "
+                                                            f"{decision.reason}")
+        function = ("no reading evaluated" if measured is None else
+                    f"REFUTED for kappa < {measured:.6g} (readings {', '.join(failing) or 'none'}); HOLDS for kappa >= "
+                    f"{measured:.6g} (readings {', '.join(n for n in readings if n not in failing) or 'none'})")
+        constants = (FreeConstant("kappa", "quantified", k_max, "1",
+                                  "one of " + ", ".join(f"{n} = {v:.6g}" for n, v in readings.items()) +
+                                  " (the paper names kappa(A), 'the condition number of the augmented system', no norm)",
+                                  function, measured),)
+        return Evidence(decision, k_max, measured, tuple(quantities), tuple(assumptions), tuple(records),
+                        constants=constants)
 
 
 # ---------------------------------------------------------------------------- T2.gauge_invariance
@@ -440,54 +687,66 @@ def _default_gauge(n: int, d: int) -> np.ndarray:
     return np.array([(1.0 + 0.25 * i) * base for i in range(n)])
 
 
+def _phi(scene: Any, T: np.ndarray, f: np.ndarray) -> float:
+    """Phi(f) = 1/2 sum w_ij ||T_ij f_j - f_i||^2 of thm:gauge_invariance (no offsets r_ij)."""
+    edges = np.asarray(scene.edges, dtype=int).reshape(-1, 2)
+    w = np.asarray(scene.edge_weights, dtype=float)
+    res = np.einsum("eab,eb->ea", T, f[edges[:, 1]]) - f[edges[:, 0]]
+    return 0.5 * float(np.sum(w * np.sum(res * res, axis=1)))
+
+
 @certificates.register
 class GaugeInvariance(_T2Base):
     id = "T2.gauge_invariance"
     source = "thm:gauge_invariance, def:gauge_group"
-    for_all = True
     statement = "Phi(g.f) = Phi(f) for every gauge g: V -> GL(d), acting by f_i -> g_i f_i, T_ij -> g_i T_ij g_j^-1."
-    reading = ("measured |Phi_g(g.f) - Phi(f)| / max(1, Phi(f)) == 0, where Phi_g is the connection energy of the "
-               "gauged scene (T_ij -> g_i T_ij g_j^-1, r_ij -> g_i r_ij, onnverify apply_gauge). Phi_g(g.f) = 1/2 sum "
-               "w_ij ||g_i (T_ij f_j - f_i - r_ij)||^2, so equality holds for orthogonal g_i (the proof's "
-               "||g_i|| = 1) and fails in general for g in GL(d); then sigma_min(g)^2 Phi <= Phi_g <= "
-               "sigma_max(g)^2 Phi. Default g: a fixed non-orthogonal gauge; default f: a fixed pseudo-random f "
-               "(seed 0). A refutation is confirmed in exact rational arithmetic.")
+    reading = ("measured |Phi^(g)(g.f) - Phi(f)| / max(1, Phi(f)) == 0, with Phi(f) = 1/2 sum w_ij ||T_ij f_j - "
+               "f_i||^2 exactly as thm:gauge_invariance writes it (the scene's offsets r_ij are not part of it) and "
+               "Phi^(g) the same energy with T_ij^(g) = g_i T_ij g_j^-1 (the proof's first line). Phi^(g)(g.f) = 1/2 "
+               "sum w_ij ||g_i (T_ij f_j - f_i)||^2, so equality holds for orthogonal g_i (the proof's ||g_i|| = 1) "
+               "and fails in general for g in GL(d), which the statement quantifies over; then sigma_min(g)^2 Phi <= "
+               "Phi^(g) <= sigma_max(g)^2 Phi. Default g: a fixed non-orthogonal gauge; default f: a fixed "
+               "pseudo-random f (seed 0); the canonical input carries both. A refutation is recomputed in exact "
+               "rational arithmetic (g_j^-1 exactly).")
     assumption_statements = ("every g_i is invertible",)
+    literal_assumptions = (LIT_GAUGE,)
 
     def canonical_input(self) -> ConnectionInput:
         scene = canonical_connection_scene()
-        return ConnectionInput(scene, gauge=_default_gauge(scene.n_nodes, scene.state_dim))
+        n, d = scene.n_nodes, scene.state_dim
+        return ConnectionInput(scene, gauge=_default_gauge(n, d), f=_default_f(n, d))
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
-        from onnverify.programs.connection import apply_gauge, build_connection
-
         an = _analysis(input)
         n, d = an.n, an.d
+        scene = input.scene
         g = input.gauge if input.gauge is not None else _default_gauge(n, d)
         f = input.f if input.f is not None else _default_f(n, d)
         sig = np.array([np.linalg.svd(gi, compute_uv=False) for gi in g])
         invertible = bool(np.all(sig[:, -1] > 1e-12 * np.maximum(1.0, sig[:, 0])))
-        assumptions = [Assumption("gauge_invertible", "every g_i is in GL(d)", invertible,
-                                  f"min_i sigma_min(g_i) = {float(sig[:, -1].min()):.3g}", float(sig[:, -1].min()))]
-        if not invertible or not an.connected:
-            assumptions.append(an.connected_assumption())
+        assumptions = [_checked(LIT_GAUGE, invertible, f"min_i sigma_min(g_i) = {float(sig[:, -1].min()):.3g}",
+                                float(sig[:, -1].min()))]
+        if not invertible:
             return Evidence(decide(measured=None, bound=0.0, sense="==", band=0.0, rigor=Rigor.NUMERICAL,
                                    assumptions=assumptions), 0.0, None, (), tuple(assumptions))
-        phi = an.program.objective(f)
-        scene_g, f_g = apply_gauge(input.scene, g, f)
-        phi_g = build_connection(scene_g, check_anchors=False).objective(f_g)
+        T = np.asarray(scene.transforms_or_identity, dtype=float)
+        edges = np.asarray(scene.edges, dtype=int).reshape(-1, 2)
+        ginv = np.array([np.linalg.inv(gi) for gi in g])
+        Tg = np.einsum("eab,ebc,ecd->ead", g[edges[:, 0]], T, ginv[edges[:, 1]])
+        gf = np.einsum("nab,nb->na", g, f)
+        phi = _phi(scene, T, f)
+        phi_g = _phi(scene, Tg, gf)
         scale = max(1.0, abs(phi))
         measured = abs(phi_g - phi) / scale
         defect = float(max(np.linalg.norm(gi.T @ gi - np.eye(d)) for gi in g))
         quantities = [
-            Quantity("Phi_f", phi, "1", "Phi(f)"),
-            Quantity("Phi_g_gf", phi_g, "1", "Phi_g(g.f)"),
+            Quantity("Phi_f", phi, "1", "Phi(f) = 1/2 sum w ||T f_j - f_i||^2"),
+            Quantity("Phi_g_gf", phi_g, "1", "Phi^(g)(g.f) with T^(g) = g_i T g_j^-1"),
             Quantity("orthogonality_defect", defect, "1", "max_i ||g_i'g_i - I||_F"),
             Quantity("lower_bound", float(sig[:, -1].min() ** 2 * phi), "1", "min_i sigma_min(g_i)^2 Phi(f)"),
             Quantity("upper_bound", float(sig[:, 0].max() ** 2 * phi), "1", "max_i sigma_max(g_i)^2 Phi(f)"),
         ]
         band = band_for(tolerance, 1.0)
-        scene = input.scene
 
         def recheck() -> tuple[bool | None, Rigor]:
             from fractions import Fraction
@@ -495,18 +754,16 @@ class GaugeInvariance(_T2Base):
             from certificates.exact import inverse, recheck_violation, to_fractions
 
             def compute() -> tuple[Any, Any]:
-                T = to_fractions(scene.transforms_or_identity)
-                r = to_fractions(scene.offsets_or_zero)
+                Tx = to_fractions(T)
                 w = to_fractions(scene.edge_weights)
-                gf = to_fractions(g)
-                ff = to_fractions(f)
-                ginv = [inverse(gf[j]) for j in range(n)]
+                gx = to_fractions(g)
+                fx = to_fractions(f)
+                gxinv = [inverse(gx[j]) for j in range(n)]
                 total, total_g = Fraction(0), Fraction(0)
-                for e, (i, j) in enumerate(np.asarray(scene.edges)):
-                    res = T[e] @ ff[j] - ff[i] - r[e]
+                for e, (i, j) in enumerate(edges):
+                    res = Tx[e] @ fx[j] - fx[i]
                     total += w[e] * common.frac_dot(res, res)
-                    Tg = gf[i] @ T[e] @ ginv[j]
-                    res_g = Tg @ (gf[j] @ ff[j]) - gf[i] @ ff[i] - gf[i] @ r[e]
+                    res_g = (gx[i] @ Tx[e] @ gxinv[j]) @ (gx[j] @ fx[j]) - gx[i] @ fx[i]
                     total_g += w[e] * common.frac_dot(res_g, res_g)
                 phi_e, phi_ge = total / 2, total_g / 2
                 return abs(phi_ge - phi_e), to_fractions(band) * max(Fraction(1), abs(phi_e))
@@ -521,18 +778,30 @@ class GaugeInvariance(_T2Base):
 @certificates.register
 class SensitivityCorrected(Sensitivity):
     id = "T2.sensitivity.corrected"
-    statement = ("Corrected T2.sensitivity (scale-free): ||z - z*|| / ||z*|| <= kappa(K) ||b - b*|| / ||(b*, a)||, "
+    reading_of = "T2.sensitivity"
+    relaxes = ()
+    relaxation = ("keeps Theorem 2's assumptions and replaces the conclusion: the absolute bound ||df|| <= kappa "
+                  "||db|| is not scale invariant (K(s) = s K leaves every condition number unchanged and multiplies "
+                  "the gain by 1/s), so it is replaced by the standard relative perturbation bound, with kappa fixed "
+                  "as kappa_2(K), the condition number that bound is a theorem for")
+    statement = ("Corrected T2.sensitivity (scale-free): ||z - z*|| / ||z*|| <= kappa_2(K) ||b - b*|| / ||(b*, a)||, "
                  "z = (f, lambda) the KKT solution of eq:augmented_system.")
     reading = ("The standard relative perturbation bound for K z = (b, a) with only b perturbed, measured from the "
                "same two solves as T2.sensitivity (db along the worst direction of (K^-1)_ff).")
 
-    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
-        import dataclasses
+    def canonical_input(self) -> ConnectionInput:
+        return ConnectionInput(canonical_sensitivity_scene())
 
+    def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         evidence = super().evaluate(input, backend=backend, tolerance=tolerance)
         values = {q.name: q.value for q in evidence.quantities}
         measured, bound = values.get("relative_change"), values.get("relative_bound")
         band = band_for(tolerance, bound if bound is not None and math.isfinite(bound) else 1.0) * 10
         decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=evidence.assumptions, solutions=evidence.solutions)
-        return dataclasses.replace(evidence, decision=decision, bound=bound, measured=measured)
+        kappa2 = values.get("kappa_2(K)")
+        constants = (FreeConstant("kappa", "tightest", kappa2, "1",
+                                  "kappa_2(K): the smallest of the readings for symmetric K (kappa_1 = kappa_inf >= "
+                                  "kappa_2, kappa_F >= kappa_2), and the one the relative bound is a theorem for; a "
+                                  "larger kappa only weakens it"),)
+        return dataclasses.replace(evidence, decision=decision, bound=bound, measured=measured, constants=constants)

@@ -65,8 +65,8 @@ def test_unique_rank_deficient_anchors_is_assumptions_unmet():
     assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
 
 
-@pytest.mark.parametrize("s, verdict", [(1.0, Verdict.HOLDS), (1e-2, Verdict.REFUTED)])
-def test_sensitivity_scales_as_one_over_s_while_kappa_does_not(s, verdict):
+@pytest.mark.parametrize("s", [1.0, 1e-2])
+def test_sensitivity_scales_as_one_over_s_while_kappa_does_not(s):
     A = sp.csr_array(np.array([[s, 0.0, 0.0]]))
     ref = certificates.check("T2.sensitivity", ConnectionInput(line1d(anchors=(sp.csr_array(np.array([[1.0, 0, 0]])), [0.0]))))
     cert = certificates.check("T2.sensitivity", ConnectionInput(line1d(weight=s, anchors=(A, [0.0]))))
@@ -74,7 +74,12 @@ def test_sensitivity_scales_as_one_over_s_while_kappa_does_not(s, verdict):
     assert cert.bound == pytest.approx(ref.bound, rel=1e-9)
     assert cert.measured == pytest.approx(ref.measured / s, rel=1e-6)
     assert cert.quantity("worst_gain").value == pytest.approx(ref.quantity("worst_gain").value / s, rel=1e-9)
-    assert cert.verdict is verdict
+    # REFUTED only when the ratio exceeds every reading of kappa (the largest is the bound).
+    if cert.measured > 1.01 * cert.bound:
+        assert cert.verdict is Verdict.REFUTED
+    else:
+        assert cert.verdict is not Verdict.REFUTED
+    assert (s < 1) == (cert.verdict is Verdict.REFUTED)
 
 
 def test_sensitivity_inaccurate_solve_is_inconclusive(monkeypatch):
@@ -151,7 +156,9 @@ def test_sensitivity_corrected_is_scale_free(s):
     cert = certificates.check("T2.sensitivity.corrected", ConnectionInput(line1d(weight=s, anchors=(A, [0.0]))))
     assert cert.verdict is Verdict.HOLDS and cert.measured <= cert.bound
     plain = certificates.check("T2.sensitivity", ConnectionInput(line1d(weight=s, anchors=(A, [0.0]))))
-    assert plain.verdict is (Verdict.REFUTED if s < 1 else Verdict.HOLDS)
+    # every reading of kappa is >= 1 and scale invariant; the gain is 1/s times that at s = 1 (= 1 here)
+    assert plain.quantity("kappa_min").value >= 1 - 1e-12
+    assert plain.verdict is {1e-2: Verdict.REFUTED, 1.0: Verdict.INCONCLUSIVE, 1e2: Verdict.HOLDS}[s]
 
 
 def test_kernel_dim_layer_disagreeing_with_svd_is_inconclusive(monkeypatch):
@@ -165,5 +172,13 @@ def test_kernel_dim_layer_disagreeing_with_svd_is_inconclusive(monkeypatch):
         return dataclasses.replace(real(self, **kw), kernel_dim=2)
 
     monkeypatch.setattr(ConnectionProgram, "diagnostics", wrong)
-    cert = certificates.check("T2.kernel_dim", ConnectionInput(triangle(ROT90)))  # truly 0
+    # Where the exact rank is affordable it decides, whatever the layer says.
+    exact = certificates.check("T2.kernel_dim", ConnectionInput(triangle(ROT90)))  # truly 0
+    assert exact.verdict is Verdict.REFUTED and exact.measured == 0 and exact.rigor is certificates.Rigor.EXACT
+    assert exact.quantity("kernel_dim_holonomy").value == 2
+    # Above that size the float counts must agree, else the verdict is INCONCLUSIVE.
+    from certificates.claims import _onn_common
+
+    monkeypatch.setattr(_onn_common, "exact_allowed", lambda n: False)
+    cert = certificates.check("T2.kernel_dim", ConnectionInput(triangle(ROT90)))
     assert cert.verdict is Verdict.INCONCLUSIVE
