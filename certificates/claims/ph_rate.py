@@ -19,10 +19,25 @@ from certificates.claim import Claim, Evidence, band_for, tolerance_value
 from certificates.claims import _dynamics_common as dc
 from certificates.claims import _onn_common as onn
 from certificates.claims._dynamics_inputs import RateInput, _square
-from certificates.core import Assumption, Quantity, Rigor, decide
+from certificates.core import Assumption, FreeConstant, LiteralAssumption, Quantity, Rigor, decide
 from certificates.errors import ClaimInputError
 
 __all__ = ["RateInput"]
+
+LIT_GD = LiteralAssumption(
+    "gradient_descent_eta_positive",
+    "gradient descent optimization with learning rate eta > 0 on the composite loss L_total",
+    "cor:convergence_rate")
+
+
+def _gd_assumption(eta: float) -> Assumption:
+    # On {Cx = tau} the composite loss L_total = L_consensus + L_connection + L_context (eq:onn_unified_loss) has
+    # L_context = 0 and L_connection constant in x, so the ONN iteration (a projected gradient step on
+    # L_consensus = E) is gradient descent on L_total restricted to the constraint set.
+    return Assumption(LIT_GD.name, LIT_GD.statement, bool(eta > 0),
+                      f"eta = {eta:.6g}; the ONN iteration is projected gradient descent on L_consensus over "
+                      "{Cx = tau}, where L_context = 0 and L_connection does not depend on x", float(eta),
+                      source=LIT_GD.source)
 
 
 # ---------------------------------------------------------------------------- PH.rate
@@ -46,7 +61,11 @@ class Rate(Claim):
     input_kind = "consensus_run"
     units = "1 (c in d_PH(k) <= c k^-1/2)"
     _linear = False  # PH.rate.corrected checks the linear rate on the same run
-    assumption_statements = ("C not empty, E strongly convex (rho < 1)", "eta in (0, 2/(L + ||L1||))")
+    for_all = True
+    assumption_statements = ("gradient descent with eta > 0 (cor:convergence_rate)",
+                             "checked here only for eta in (0, 2/(L + ||L1||)) with rho < 1")
+    literal_assumptions = (LIT_GD,)
+    search_space = "the consensus-claim scenes and steps of certificates.claims.onn_consensus, 60 iterations"
 
     def canonical_input(self) -> RateInput:
         return RateInput(_square([1.0, 0.5, -0.25, 0.75, 2.0], [0.5, -1.0]), iterations=200)
@@ -89,11 +108,18 @@ class Rate(Claim):
         eta_ok = 0 < eta < program.eta_max
         rho = consensus_iteration(program, eta=eta, max_iter=1, tol=0.0, store_iterates=False).exact_rate \
             if eta_ok else None
-        assumptions = [
-            Assumption("eta_in_range", "eta in (0, 2/(L + ||L1||))", eta_ok,
-                       f"eta = {eta:.6g}, 2/(L + ||L1||) = {program.eta_max:.6g}"),
+        assumptions = [_gd_assumption(eta)]
+        # The paper claims the rate for every eta > 0; a finite run cannot show that d_PH fails to be
+        # O(k^-1/2) when the iteration diverges, so outside the contraction range the paper's id is
+        # undecided here (INCONCLUSIVE); the corrected reading makes the range its own assumption.
+        undecided = None if not self._linear else False
+        assumptions += [
+            Assumption("eta_in_range", "eta in (0, 2/(L + ||L1||)) (where this certificate can bound d_PH)",
+                       True if eta_ok else undecided, f"eta = {eta:.6g}, 2/(L + ||L1||) = {program.eta_max:.6g}",
+                       literal=not self._linear),
             Assumption("contraction", "T contracts on C (rho < 1: E strongly convex on ker C)",
-                       None if rho is None else bool(rho < 1), f"rho = {rho!r}"),
+                       None if rho is None else (True if rho < 1 else undecided), f"rho = {rho!r}",
+                       literal=not self._linear),
         ]
         if not eta_ok or rho is None or rho >= 1:
             d = decide(measured=None, bound=None, band=0.0, rigor=Rigor.NUMERICAL, assumptions=assumptions)
@@ -191,15 +217,30 @@ class Rate(Claim):
 
             decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                               assumptions=assumptions, solutions=[record], recheck=recheck)
-            return Evidence(decision, bound, measured, tuple(quantities), tuple(assumptions), (record,), artifacts)
+            constants = (FreeConstant("rho", "paper", rho, "1", "the exact contraction factor of T on C "
+                                      "(thm:fejer_monotonicity's rate, computed from the scene and eta)"),)
+            return Evidence(decision, bound, measured, tuple(quantities), tuple(assumptions), (record,), artifacts,
+                            constants=constants)
         decision = decide(measured=measured, bound=c_rate, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=[record], recheck=recheck)
-        return Evidence(decision, c_rate, measured, tuple(quantities), tuple(assumptions), (record,), artifacts)
+        constants = (FreeConstant("c", "quantified", c_rate, "1",
+                                  "any c > 0: O(k^-1/2) says some c works for every k >= 1",
+                                  f"the run needs c >= {measured:.6g}; c = {c_rate:.6g} is valid for every k >= 1 "
+                                  "(certified from rho), so the existential statement holds on this input when "
+                                  "measured <= c_certified", measured),)
+        return Evidence(decision, c_rate, measured, tuple(quantities), tuple(assumptions), (record,), artifacts,
+                        constants=constants)
 
 
 @certificates.register
 class RateCorrected(Rate):
     id = "PH.rate.corrected"
+    _linear = True
+    reading_of = "PH.rate"
+    relaxes = ("gradient_descent_eta_positive",)
+    relaxation = ("replaces 'gradient descent with any eta > 0' by the projection-consensus iteration with eta in "
+                  "(0, 2/(L + ||L1||)) and rho < 1 (where it contracts), and the conclusion O(k^-1/2) by the linear "
+                  "rate d_PH(k) <= ||x_1 - x*|| rho^{k-1} that the iteration actually has")
     source = "cor:convergence_rate (corrected: linear), thm:fejer_monotonicity"
     statement = ("Corrected PH.rate: under the projection-consensus iteration d_PH(G_C(k), G_C*) <= ||x_1 - x*|| "
                  "rho^{k-1} for k >= 1, rho the exact contraction factor of T on C: linear, not O(k^{-1/2}).")

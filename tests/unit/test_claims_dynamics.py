@@ -191,9 +191,13 @@ def test_rate_upper_bound_holds_with_room_on_a_cycle_scene():
     assert cert.measured <= cert.bound
 
 
-def test_rate_step_outside_the_range_is_assumptions_unmet():
-    cert = certificates.check("PH.rate", RateInput(one_edge(), eta=1.0, iterations=10))  # 2/(L+||L1||) = 2/3
-    assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
+def test_rate_step_outside_the_range_is_undecided_for_the_paper_and_unmet_for_the_reading():
+    # 2/(L+||L1||) = 2/3 < eta: the paper's "any eta > 0" holds, but a finite run cannot decide the rate
+    cert = certificates.check("PH.rate", RateInput(one_edge(), eta=1.0, iterations=10))
+    assert cert.verdict is Verdict.INCONCLUSIVE
+    assert {a.name: a.holds for a in cert.assumptions}["gradient_descent_eta_positive"] is True
+    corrected = certificates.check("PH.rate.corrected", RateInput(one_edge(), eta=1.0, iterations=10))
+    assert corrected.verdict is Verdict.ASSUMPTIONS_UNMET
 
 
 # ---------------------------------------------------------------- replay, injected failures, bad input
@@ -330,7 +334,8 @@ def test_rate_recheck_confirms_a_violation_in_ball_arithmetic(monkeypatch):
 def test_corrected_rate_is_linear_and_attained_on_one_edge():
     # d_PH(k) = (1/4)^(k-1) |x_1 - x*| exactly: measured ratio == ||x_1 - x*|| = 1/6
     cert = certificates.check("PH.rate.corrected", RateInput(one_edge(), eta=0.25, iterations=30))
-    assert cert.bound == pytest.approx(1 / 6, rel=1e-12) and cert.measured == pytest.approx(1 / 6, rel=1e-9)
+    # (rounding in x_k is amplified by rho^-(k-1) on the last iterates above rounding)
+    assert cert.bound == pytest.approx(1 / 6, rel=1e-12) and cert.measured == pytest.approx(1 / 6, rel=1e-5)
     assert cert.verdict is Verdict.INCONCLUSIVE
     cycle = certificates.check("PH.rate.corrected", certificates.claim("PH.rate").canonical_input())
     assert cycle.verdict is Verdict.HOLDS
@@ -346,3 +351,19 @@ def test_corrected_rate_recheck_confirms_a_violation(monkeypatch):
     monkeypatch.setattr(dc, "fixed_point", shifted)
     cert = certificates.check("PH.rate.corrected", RateInput(one_edge(), eta=0.25, iterations=20))
     assert cert.verdict is Verdict.REFUTED and cert.rigor is Rigor.VERIFIED_FLOAT
+
+
+def test_rate_and_corrected_rate_compute_their_own_statements_on_the_same_input():
+    # One edge, eta = 0.02: H = 3, rho = 1 - 3 eta = 0.94, x_k - x* = 0.94^k (2/3) and d_PH(k) = |x_k - x*|
+    # (closed form). PH.rate's tightest c is max_k sqrt(k) d_PH(k); the corrected ratio d_PH(k)/rho^(k-1)
+    # is the constant 0.94 (2/3).
+    inp = RateInput(one_edge(), eta=0.02, iterations=60)
+    plain = certificates.check("PH.rate", inp)
+    corrected = certificates.check("PH.rate.corrected", inp)
+    ks = np.arange(1, 61)
+    assert plain.measured == pytest.approx(float(np.max(np.sqrt(ks) * 0.94 ** ks * 2 / 3)), rel=1e-9)
+    assert corrected.measured == pytest.approx(0.94 * 2 / 3, rel=1e-6)
+    assert corrected.bound == pytest.approx(0.94 * 2 / 3, rel=1e-12)
+    assert plain.measured > 1.5 * corrected.measured
+    claim = certificates.claim("PH.rate.corrected")
+    assert claim.reading_of == "PH.rate" and claim.relaxes == ("gradient_descent_eta_positive",)
