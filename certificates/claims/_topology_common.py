@@ -27,6 +27,7 @@ __all__ = [
     "arb_forman",
     "arb_of",
     "canonical_graph",
+    "checked",
     "db_band",
     "dense_laplacian",
     "diagram_panel",
@@ -43,6 +44,15 @@ __all__ = [
 
 EPS = float(np.finfo(float).eps)
 EXACT_MAX_POINTS = 80  # the rational matcher is O(k^2) candidates x Hopcroft-Karp
+
+
+def checked(literal: Any, holds: bool | None, witness: str = "", margin: float | None = None,
+            unit: str = "1") -> Any:
+    """The :class:`~certificates.Assumption` of a :class:`~certificates.LiteralAssumption`, checked:
+    same name, statement and source, ``literal=True``."""
+    from certificates.core import Assumption
+
+    return Assumption(literal.name, literal.statement, holds, witness, margin, unit, source=literal.source)
 
 
 def expect_input(inp: Any, cls: type) -> Any:

@@ -243,17 +243,19 @@ NORMS = ("laplacian_2", "relative", "weights_inf", "weights_2")
 @dataclasses.dataclass(frozen=True, eq=False)
 class PerturbationInput:
     """Edge weights before and after a perturbation of one edge set (a weight 0 is an absent edge),
-    and the reading of ``||Delta E|| <= eps`` (SP.weyl): ``"laplacian_2"`` ``eps = ||L~ - L||_2``,
-    ``"relative"`` ``eps = ||L~ - L||_2 / max(||L||, ||L~||)``, ``"weights_inf"``/``"weights_2"``
-    the norm of the weight change. ``laplacian``: ``"combinatorial"`` ``L = D - A`` (default) or
-    ``"normalized"`` ``I - D^-1/2 A D^-1/2`` (0 rows and columns at isolated vertices)."""
+    and, when the caller fixes it, the reading of ``||Delta E|| <= eps`` (SP.weyl): ``"laplacian_2"``
+    ``eps = ||L~ - L||_2``, ``"relative"`` ``eps = ||L~ - L||_2 / max(||L||, ||L~||)``,
+    ``"weights_inf"``/``"weights_2"`` the norm of the weight change; ``laplacian``:
+    ``"combinatorial"`` ``L = D - A`` or ``"normalized"`` ``I - D^-1/2 A D^-1/2`` (0 rows and columns
+    at isolated vertices). ``None`` (default) leaves the choice open: the paper names neither, so
+    SP.weyl checks every reading and each named reading its own."""
 
     edges: Any
     n_nodes: int
     weight: Any
     weight_new: Any
-    norm: str = "laplacian_2"
-    laplacian: str = "combinatorial"
+    norm: str | None = None
+    laplacian: str | None = None
 
     def __post_init__(self) -> None:
         e = _edges(self.edges)
@@ -261,9 +263,9 @@ class PerturbationInput:
         object.__setattr__(self, "n_nodes", int(self.n_nodes))
         object.__setattr__(self, "weight", _vec(self.weight, "weight", len(e)))
         object.__setattr__(self, "weight_new", _vec(self.weight_new, "weight_new", len(e)))
-        if self.norm not in NORMS:
+        if self.norm is not None and self.norm not in NORMS:
             raise ClaimInputError(f"norm={self.norm!r}: expected one of {list(NORMS)}", field="norm")
-        if self.laplacian not in ("combinatorial", "normalized"):
+        if self.laplacian is not None and self.laplacian not in ("combinatorial", "normalized"):
             raise ClaimInputError(f"laplacian={self.laplacian!r}: expected 'combinatorial' or 'normalized'",
                                   field="laplacian")
 

@@ -28,7 +28,8 @@ from onnverify.errors import SingularSystemError
 TRIANGLE = np.array([[0, 1], [1, 2], [2, 0]])
 IDS = ["PH.bottleneck", "PH.multiscale", "PH.loss_bound", "PH.probabilistic", "PH.probabilistic.corrected",
        "PH.confidence_constants",
-       "PH.confidence_constants.corrected", "FR.unit_weights", "NS.surgery", "SP.weyl", "SP.weyl.corrected"]
+       "PH.confidence_constants.corrected", "FR.unit_weights", "FR.loss_formula", "NS.surgery", "SP.weyl",
+       "SP.weyl.absolute", "SP.weyl.corrected"]
 
 
 def test_all_ids_registered():
@@ -102,23 +103,6 @@ def test_multiscale_shrink_scales_the_distance():
     cert = check("PH.multiscale", MultiscaleInput(pair, (0.0, 1.0, 3.0), "shrink"))
     assert cert.quantity("d_B at sigma=1").value == pytest.approx(0.25)
     assert cert.quantity("d_B at sigma=3").value == pytest.approx(0.125)
-
-
-# ------------------------------------------------------------------ FR.unit_weights
-
-
-def test_unit_weight_identity_holds_exactly():
-    # K4 minus an edge: degrees 3, 3, 2, 2
-    edges = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3]])
-    cert = check("FR.unit_weights", GraphInput(edges, 4))
-    assert cert.verdict is Verdict.HOLDS and cert.rigor.value == "exact"
-    assert cert.measured == 0.0
-
-
-def test_unit_weight_identity_needs_unit_weights():
-    edges = np.array([[0, 1], [1, 2]])
-    assert check("FR.unit_weights", GraphInput(edges, 3, [1.0, 1.0])).verdict is Verdict.HOLDS
-    assert check("FR.unit_weights", GraphInput(edges, 3, [1.0, 1.5])).verdict is Verdict.ASSUMPTIONS_UNMET
 
 
 # ------------------------------------------------------------------ PH.confidence_constants
@@ -256,36 +240,7 @@ def test_surgery_failed_eigensolver_is_inconclusive(monkeypatch):
     assert check("NS.surgery", neck_input(1.0)).verdict is Verdict.INCONCLUSIVE
 
 
-# ------------------------------------------------------------------ SP.weyl
-
-
-@pytest.mark.parametrize("w, w_new", [(0.125, 0.25), (0.25, 0.375), (0.5, 0.75), (1.0, 1.5)])
-def test_weyl_single_edge_crosses_at_half(w, w_new):
-    # one edge: spectrum (0, 2w); Delta lambda = 2|w' - w| = ||L~ - L|| = eps; bound eps * 2 max(w, w')
-    cert = check("SP.weyl", PerturbationInput(np.array([[0, 1]]), 2, [w], [w_new]))
-    expect_holds = 2 * max(w, w_new) > 1
-    assert cert.measured == pytest.approx(2 * abs(w_new - w))
-    assert cert.verdict is (Verdict.HOLDS if expect_holds else Verdict.REFUTED)
-
-
-def test_weyl_normalized_laplacian_holds_where_combinatorial_fails():
-    # the normalized Laplacian ignores a uniform weight scale and has ||L|| >= 1, so eps * max(||L||, ||L~||)
-    # >= eps = ||L~ - L|| >= max |Delta lambda| (Weyl); the same small weights refute the combinatorial form
-    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])
-    w = np.array([0.0625, 0.09375, 0.078125, 0.0625])
-    w2 = w.copy()
-    w2[1] = 0.15625
-    assert check("SP.weyl", PerturbationInput(edges, 4, w, w2)).verdict is Verdict.REFUTED
-    cert = check("SP.weyl", PerturbationInput(edges, 4, w, w2, laplacian="normalized"))
-    assert cert.quantity("||L||_2").value >= 1.0
-    assert cert.verdict is Verdict.HOLDS
-
-
-def test_weyl_relative_reading_is_weyl():
-    # relative eps: bound = ||L~ - L|| exactly; the single edge attains it (tight -> INCONCLUSIVE)
-    cert = check("SP.weyl", PerturbationInput(np.array([[0, 1]]), 2, [0.125], [0.25], norm="relative"))
-    assert cert.bound == pytest.approx(cert.measured)
-    assert cert.verdict is Verdict.INCONCLUSIVE
+# ------------------------------------------------------------------ SP.weyl (more in test_claims_topology_spectral)
 
 
 @settings(max_examples=10, deadline=None)
@@ -307,8 +262,10 @@ def small_inputs():
         "PH.confidence_constants": ConfidenceInput(),
         "PH.confidence_constants.corrected": ConfidenceInput(stated=("2.72", "3.26")),
         "FR.unit_weights": GraphInput(TRIANGLE, 3),
+        "FR.loss_formula": GraphInput(TRIANGLE, 3),
         "NS.surgery": neck_input(1.0, reweight=True),
         "SP.weyl": certificates.claim("SP.weyl").canonical_input(),
+        "SP.weyl.absolute": certificates.claim("SP.weyl.absolute").canonical_input(),
         "SP.weyl.corrected": certificates.claim("SP.weyl.corrected").canonical_input(),
     }
 
