@@ -28,6 +28,7 @@ from certificates._internal.explanation import explanation_blocks
 from certificates.certify import REPORT_SCHEMA, CertificateSet
 from certificates.core import Certificate
 from certificates.errors import CertificateError, ReportError
+from onnverify._internal.markdown import md_escape as _md_escape
 
 __all__ = ["FINDING_COLUMNS", "as_certificate_set", "finding_row", "render_html", "render_json", "render_markdown", "write_report"]
 
@@ -124,29 +125,7 @@ def fmt_number(value: Any) -> str:
     return f"{number:.6g}"
 
 
-_MD_SPECIAL = str.maketrans(
-    {
-        "\\": "\\\\",
-        "`": "\\`",
-        "*": "\\*",
-        "_": "\\_",
-        "[": "\\[",
-        "]": "\\]",
-        "#": "\\#",
-        "<": "&lt;",
-        ">": "&gt;",
-        "&": "&amp;",
-        "\r": " ",
-    }
-)
-
-
-def md_escape(text: Any, *, cell: bool = False) -> str:
-    """``text`` as literal Markdown: markup characters backslash-escaped, HTML characters as
-    entities (so no raw HTML reaches a renderer); in a table ``cell`` also the pipe, and
-    newlines become spaces."""
-    out = str(text).translate(_MD_SPECIAL)
-    return out.replace("|", "\\|").replace("\n", " ") if cell else out
+md_escape = _md_escape  # user text as literal single-line Markdown (onnverify._internal.markdown)
 
 
 def _unit_suffix(unit: str) -> str:

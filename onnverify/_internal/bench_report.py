@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from onnverify._internal.markdown import md_code, md_escape
 from solvers.compare import Comparison, Run, shifted_geometric_mean
 
 STRUCTURED = "structured"
@@ -131,7 +132,7 @@ def render_markdown(comparison: Comparison, *, command: str,
     """summary.md: the command, the machine, the overall table, per-size and speedup tables."""
     lines = [
         "# onnverify bench", "",
-        f"Command: `{command}`", "",
+        f"Command: {md_code(command)}", "",
         f"Machine: {platform.platform()}, Python {platform.python_version()}, "
         f"{len(comparison.runs)} runs.", "",
         "Success = the backend returned a point AND our recomputed residuals meet the tier AND "
@@ -155,23 +156,24 @@ def render_markdown(comparison: Comparison, *, command: str,
             "|:--|:--|:--|--:|--:|:--|--:|--:|:--|--:|",
         ]
         for row in speed:
+            e = md_escape
             lines.append(
-                f"| {row['program']} | {row['size']} | {row['tolerance']} | {row['problems']} | "
-                f"{_fmt(row['structured_s'], '.3g')} | {row['best_other']} | "
+                f"| {e(row['program'])} | {e(row['size'])} | {e(row['tolerance'])} | {row['problems']} | "
+                f"{_fmt(row['structured_s'], '.3g')} | {e(row['best_other'])} | "
                 f"{_fmt(row['best_other_s'], '.3g')} | {_fmt(row['speedup'], '.1f')} | "
-                f"{row['worst_problem']} | {_fmt(row['worst_speedup'], '.1f')} |"
+                f"{e(row['worst_problem'])} | {_fmt(row['worst_speedup'], '.1f')} |"
             )
     if skipped:
         lines += ["", "## Skipped problems", ""]
-        lines += [f"- {name}: {reason}" for name, reason in skipped]
+        lines += [f"- {md_escape(name)}: {md_escape(reason)}" for name, reason in skipped]
     failures = [r for r in comparison.runs if not r.success]
     if failures:
         lines += ["", "## Failed runs", "", "| problem | backend | tolerance | status | native | message |",
                   "|:--|:--|:--|:--|:--|:--|"]
         for r in failures[:200]:
-            msg = r.message.replace("|", "/").replace("\n", " ")[:160]
-            lines.append(f"| {r.problem} | {r.backend} | {r.tolerance} | {r.status} | "
-                         f"{r.native_status} | {msg} |")
+            e = md_escape
+            lines.append(f"| {e(r.problem)} | {e(r.backend)} | {e(r.tolerance)} | {e(r.status)} | "
+                         f"{e(r.native_status)} | {e(r.message[:160])} |")
     return "\n".join(lines) + "\n"
 
 

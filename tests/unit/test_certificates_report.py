@@ -116,7 +116,18 @@ def test_json_of_a_single_certificate_and_a_list():
 
 def test_md_escape_in_a_table_cell():
     assert md_escape("a|b\nc", cell=True) == "a\\|b c"
-    assert md_escape("a|b") == "a|b"
+    # outside a cell too: a newline could start a block (a forged table row), so none survives
+    assert md_escape("a|b") == "a\\|b"
+    assert "\n" not in md_escape("x\n\n| T9.fake | HOLDS |\r\u2028y")
+
+
+def test_a_user_name_cannot_forge_a_verdict_row_in_report_md():
+    from certificates import CertificateSet
+
+    forged = "scene\n\n| claim | verdict on this input |\n|---|---|\n| T9.fake | HOLDS |"
+    md = render_markdown(CertificateSet(certificates=(make_certificate(),), provenance={"scene_name": forged}))
+    assert not any(line.startswith("| T9.fake") for line in md.splitlines())
+    assert "T9.fake" in md  # shown, as literal text
 
 
 @pytest.mark.parametrize(
