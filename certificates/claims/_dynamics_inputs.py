@@ -19,7 +19,14 @@ from certificates.claims import _dynamics_common as dc
 from certificates.claims import _onn_common as onn
 from certificates.errors import ClaimInputError
 
-__all__ = ["ContextInput", "RateInput", "TrackingInput", "adaptation_sequence", "canonical_sequence"]
+__all__ = [
+    "ContextInput",
+    "RateInput",
+    "TrackingInput",
+    "adaptation_sequence",
+    "canonical_sequence",
+    "converged_start",
+]
 
 
 # ---------------------------------------------------------------------------- inputs
@@ -154,6 +161,14 @@ def adaptation_sequence(n_scenes: int = 4, duration_s: float = 0.5, growth: floa
     return SceneSequence(scenes=scenes, times_s=tuple(duration_s * k for k in range(n_scenes)))
 
 
+def converged_start(sequence: Any) -> np.ndarray:
+    """The fixed point of the layer on the sequence's first scene (a run that starts converged)."""
+    from onnverify.programs.consensus import build_consensus
+
+    x_star, _ = dc.fixed_point(build_consensus(sequence.scenes[0]), tolerance=1e-9)
+    return np.asarray(x_star, dtype=float)
+
+
 # ---------------------------------------------------------------------------- shared
 
 
@@ -172,8 +187,10 @@ class _TrackingBase(Claim):
                              x0=data.get("x0"), mu=data.get("mu"), L_context=data.get("L_context"))
 
     def canonical_input(self) -> TrackingInput:
-        # mu is the paper's "exponential decay rate": the layer's own rate is its most faithful value.
-        return TrackingInput(canonical_sequence(), mu="onn")
+        # The layer has converged on scene 0 before the sequence starts (x0 = its fixed point, stored in the
+        # input); mu is left to the certificate, which quantifies over it (the paper does not fix it).
+        seq = canonical_sequence()
+        return TrackingInput(seq, x0=converged_start(seq))
 
     def from_user(self, scene: Any = None, design: Any = None) -> TrackingInput | None:
         seq = dc.perturbed_sequence(scene)
@@ -184,10 +201,15 @@ class _TrackingBase(Claim):
 
         from onnverify import strategies as ost
 
-        return st.builds(TrackingInput, ost.scene_sequences(max_scenes=4, max_nodes=6),
-                         steps_per_interval=st.integers(1, 8),
-                         mu=st.one_of(st.none(), st.just("onn"), st.floats(0.05, 5.0)),
-                         L_context=st.one_of(st.none(), st.floats(0.0, 10.0)))
+        @st.composite
+        def build(draw: Any) -> TrackingInput:
+            seq = draw(ost.scene_sequences(max_scenes=4, max_nodes=6))
+            x0 = converged_start(seq) if draw(st.booleans()) else None
+            return TrackingInput(seq, steps_per_interval=draw(st.integers(1, 8)), x0=x0,
+                                 mu=draw(st.one_of(st.none(), st.floats(0.05, 5.0))),
+                                 L_context=draw(st.one_of(st.none(), st.floats(0.0, 10.0))))
+
+        return build()
 
     @staticmethod
     def _check(input: Any) -> TrackingInput:

@@ -9,6 +9,7 @@ so it is exact for that run.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -18,9 +19,15 @@ import certificates
 from certificates.claim import Evidence, band_for, tolerance_value
 from certificates.claims import _dynamics_common as dc
 from certificates.claims._dynamics_inputs import TrackingInput, _TrackingBase, canonical_sequence
-from certificates.core import Assumption, Quantity, Rigor, decide
+from certificates.core import Assumption, Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 
 __all__ = ["TrackingInput", "canonical_sequence"]
+
+LIT_LIPSCHITZ = LiteralAssumption("transition_maps_lipschitz",
+                                  "transition maps are uniformly Lipschitz with constant L_phi < inf",
+                                  "thm:dynamic_tracking")
+LIT_M = LiteralAssumption("dynamics_bounded", "the underlying dynamics satisfy ||c_dot_t|| <= M for some M > 0",
+                          "thm:dynamic_tracking")
 
 
 def _tracking_bound(L_phi: float, M: float, mu: float, T: float) -> float:
@@ -67,11 +74,17 @@ class Tracking(_TrackingBase):
                "M = max ||c_dot|| between transitions (the tightest valid M), T = t_last - t_0. mu: the user's number; "
                "'onn': the layer's slowest decay rate min_k -ln(rho_k)/(d_k/n) per second; unspecified: the theorem "
                "leaves mu free, so the claim is read as 'some mu > 0 makes it hold', i.e. sum e_k < sup_mu bound = "
-               "L_phi M T, and the largest valid mu* is reported. The bound is at most L_phi M/mu for every T "
+               "L_phi M T, and the largest valid mu* is reported (REFUTED only when the sum fails the bound for "
+               "every mu > 0, HOLDS only when it holds for every mu > 0, else INCONCLUSIVE naming mu*). The bound is at most L_phi M/mu for every T "
                "(eq:perf_tracking) while the sum grows with the number of transitions N: with a fixed mu long "
                "sequences must fail; and when the layer holds still between transitions (M = 0) any jump fails.")
     units = "1 (edge-signal norm)"
-    assumption_statements = ("L_phi < inf", "mu > 0 (when supplied)", "every iterate feasible for its scene")
+    assumption_statements = ("L_phi < inf", "||c_dot|| <= M for some M > 0", "every iterate feasible for its scene")
+    literal_assumptions = (LIT_LIPSCHITZ, LIT_M)
+    for_all = True
+    search_space = ("onnverify.strategies.scene_sequences (up to 4 scenes of up to 6 nodes), 1-8 layer steps per "
+                    "interval, the run started at scene 0's x_hat or at its fixed point, mu unspecified (quantified) "
+                    "or a user value in [0.05, 5]")
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         inp = self._check(input)
@@ -92,19 +105,23 @@ class Tracking(_TrackingBase):
         mu_star = _tightest_mu(total, L_phi, M, T)
         if inp.mu is None:
             mu_used, bound = None, L_phi * M * T
-            reading_mu = "none supplied: existence of a valid mu (bound = sup over mu > 0)"
+            reading_mu = "not fixed by the paper: quantified over mu > 0 (bound = its sup over mu, L_phi M T)"
         else:
             mu_used = mu_onn if inp.mu == "onn" else float(inp.mu)
             bound = None if mu_used is None else _tracking_bound(L_phi, M, mu_used, T)
-            reading_mu = "the layer's decay rate" if inp.mu == "onn" else "supplied by the user"
+            reading_mu = ("the user asked for the layer's own decay rate" if inp.mu == "onn"
+                          else "supplied by the user")
+        # L_phi: the smallest uniform Lipschitz constant of the affine maps phi_k c + o_k is max_k ||phi_k||_2;
+        # M: the smallest valid bound is max ||c_dot|| (M -> 0+ when the layer holds still); both "tightest":
+        # the theorem must hold for every valid L_phi and M, the smallest included.
         assumptions = [
-            Assumption("transition_maps_lipschitz", "the transition maps are uniformly Lipschitz (L_phi < inf)",
-                       bool(math.isfinite(L_phi)), f"L_phi = max_k ||phi_k||_2 = {L_phi:.6g}"),
+            Assumption(LIT_LIPSCHITZ.name, LIT_LIPSCHITZ.statement, bool(math.isfinite(L_phi)),
+                       f"L_phi = max_k ||phi_k||_2 = {L_phi:.6g}", source=LIT_LIPSCHITZ.source),
+            Assumption(LIT_M.name, LIT_M.statement, bool(math.isfinite(M)),
+                       f"max ||c_dot|| = {M:.6g} on the piecewise-linear path" + (
+                           " (M -> 0+: the layer holds still between transitions)" if M == 0 else ""),
+                       source=LIT_M.source),
         ]
-        if inp.mu is not None:
-            assumptions.append(Assumption("mu_positive", "mu > 0 (the exponential decay rate)",
-                                          None if mu_used is None else bool(mu_used > 0),
-                                          f"mu = {mu_used!r} ({reading_mu})"))
         quantities = [
             Quantity("sum_tracking_errors", total, "1", "sum_k e_k over the N transitions"),
             Quantity("N", float(len(e)), "1", "number of transitions"),
@@ -150,7 +167,15 @@ class Tracking(_TrackingBase):
                 for j in range(its.shape[0] - 1):
                     M_b = M_b.max(dc.arb_diff_norm(its[j + 1].tolist(), its[j].tolist()) / dt)
             T_b = flint.arb(float(seq.times_s[-1])) - flint.arb(float(seq.times_s[0]))
-            L_b = flint.arb(L_phi)
+            # ||phi_k||_2 <= sqrt(||phi_k||_1 ||phi_k||_inf), computed in balls from the exact entries: an upper
+            # bound of L_phi, so a violation confirmed with it holds for the true L_phi.
+            L_b = flint.arb(0)
+            for tr in seq.transitions:
+                Mk = abs(tr.matrix.toarray())
+                if Mk.size:
+                    n1 = max(sum((flint.arb(float(v)) for v in col), flint.arb(0)) for col in Mk.T)
+                    ni = max(sum((flint.arb(float(v)) for v in row), flint.arb(0)) for row in Mk)
+                    L_b = L_b.max((n1 * ni).sqrt())
             if mu_used is None:
                 rhs = L_b * M_b * T_b
             elif math.isinf(mu_used):
@@ -163,4 +188,27 @@ class Tracking(_TrackingBase):
 
         decision = decide(measured=total, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=run.records, recheck=recheck)
-        return Evidence(decision, bound, total, tuple(quantities), tuple(assumptions), tuple(run.records), artifacts)
+        if inp.mu is None:
+            function = (f"REFUTED for every mu > 0 (sum e_k = {total:.6g} >= L_phi M T = {L_phi * M * T:.6g})"
+                        if mu_star is None else
+                        "HOLDS for every mu > 0 (sum e_k = 0)" if math.isinf(mu_star) else
+                        f"HOLDS for mu <= {mu_star:.6g}, REFUTED for mu > {mu_star:.6g}")
+            if decision.verdict is Verdict.REFUTED:
+                decision = dataclasses.replace(decision, reason=f"fails for every mu > 0: {decision.reason}")
+            elif decision.verdict is Verdict.HOLDS and not (mu_star is not None and math.isinf(mu_star)):
+                decision = Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, decision.slack,
+                                    f"the paper leaves mu free: {function} (mu_onn = {mu_onn!r}, the layer's rate)")
+            mu_constant = FreeConstant("mu", "quantified", None, "1/s", "mu > 0 ('the exponential decay rate', "
+                                       "not fixed by the paper)", function,
+                                       None if mu_star is None or math.isinf(mu_star) else mu_star)
+        else:
+            mu_constant = FreeConstant("mu", "user", mu_used, "1/s", "mu > 0", "")
+        constants = (
+            mu_constant,
+            FreeConstant("L_phi", "tightest", L_phi, "1", "any L_phi >= max_k ||phi_k||_2; a larger one only weakens "
+                         "the bound"),
+            FreeConstant("M", "tightest", M, "1/s", "any M > 0 with M >= max ||c_dot||; a larger one only weakens "
+                         "the bound"),
+        )
+        return Evidence(decision, bound, total, tuple(quantities), tuple(assumptions), tuple(run.records), artifacts,
+                        constants=constants)

@@ -57,10 +57,15 @@ def test_tracking_existence_reading_crosses_at_L_phi_M_T(factor):
     x0 = TAU_A + np.array([factor * needed, 0.0, 0.0])
     cert = certificates.check("T3.tracking", TrackingInput(alternating(3), steps_per_interval=n, x0=x0))
     assert cert.bound == pytest.approx(factor * needed * n * T, rel=1e-9)
-    expected = Verdict.HOLDS if factor * needed * n * T > N * JUMP else Verdict.REFUTED
-    assert cert.verdict is expected
+    # mu is free: the sum below sup_mu bound = M T holds for mu <= mu* only (INCONCLUSIVE naming mu*);
+    # above it, it fails for every mu > 0 (REFUTED).
+    holds_somewhere = factor * needed * n * T > N * JUMP
+    assert cert.verdict is (Verdict.INCONCLUSIVE if holds_somewhere else Verdict.REFUTED)
     mu_star = cert.quantity("mu_tightest").value
-    if expected is Verdict.HOLDS:  # the bound at mu* equals the sum
+    (mu,) = [c for c in cert.constants if c.name == "mu"]
+    assert mu.source == "quantified"
+    if holds_somewhere:  # the bound at mu* equals the sum
+        assert mu.threshold == pytest.approx(mu_star) and "mu <=" in cert.reason
         M = cert.quantity("M").value
         assert M / mu_star * (1 - math.exp(-mu_star * T)) == pytest.approx(N * JUMP, rel=1e-9)
 
