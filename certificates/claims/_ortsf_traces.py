@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from fractions import Fraction
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,21 +82,115 @@ class Trace:
         return self.amplitude * w**order * np.sin(w * t + self.phase_rad + order * math.pi / 2)
 
     def max_abs_derivative(self, a: float, b: float, order: int = 1) -> float:
-        """``max_{s in [a, b]} |R^(order)(s)|``, exactly up to rounding (critical points, no grid)."""
+        """``max_{s in [a, b]} |R^(order)(s)|``, exactly up to rounding (critical points, no grid).
+
+        A polynomial's critical points are the real roots of ``R^(order+1)`` isolated by
+        python-flint from the exact rational coefficients, so a tiny (even subnormal) leading
+        coefficient, which overflows numpy's companion matrix, is handled like any other."""
         cands = [a, b]
         if self.kind == "polynomial":
-            nxt = np.trim_zeros(np.atleast_1d(np.polyder(self.coefficients, order + 1))
-                                if len(self.coefficients) > order + 1 else np.zeros(1), "f")
-            if nxt.size > 1:  # |R^(k)| peaks at an end or where R^(k+1) = 0
-                cands += [float(z.real) for z in np.roots(nxt) if abs(z.imag) <= 1e-12 * max(1.0, abs(z))
-                          and a <= z.real <= b]
+            exact, balls = self._critical_points(a, b, order)
+            cands += [float(x) for x in exact] + [float(z.mid()) for z in balls]
+            cands = [min(max(c, a), b) for c in cands]
         else:
             w, p = self.omega_rad_s, self.phase_rad + (order - 1) * math.pi / 2
             if w > 0:
                 lo, hi = math.ceil((w * a + p) / math.pi), math.floor((w * b + p) / math.pi)
                 if lo <= hi:  # the derivative's sine reaches +-1 inside the window
                     return abs(self.amplitude) * w**order
-        return float(np.max(np.abs(self.derivative(np.array(cands), order))))
+        with np.errstate(over="ignore", invalid="ignore"):
+            values = np.abs(self.derivative(np.array(cands), order))
+        return float(np.max(values))
+
+    # exact -------------------------------------------------------------------------------
+    def is_polynomial(self) -> bool:
+        return self.kind == "polynomial"
+
+    def fraction_derivative(self, x: Fraction, order: int = 0) -> Fraction:
+        """``R^(order)(x)`` in exact rationals (polynomials only; the coefficients' binary64 values)."""
+        if self.kind != "polynomial":
+            raise ClaimInputError("trace: exact rational values exist for polynomial traces only", field="trace.kind")
+        coeffs = [Fraction(c) for c in self.coefficients]
+        n = len(coeffs) - 1
+        out = Fraction(0)
+        for i, c in enumerate(coeffs[: max(0, n - order + 1)]):
+            out = out * x + c * math.prod(range(n - i - order + 1, n - i + 1))
+        return out
+
+    def _derivative_poly(self, order: int) -> Any:
+        """``R^(order)`` as a flint ``fmpq_poly`` (exact coefficients, lowest power first)."""
+        import flint
+
+        coeffs = [Fraction(c) for c in reversed(self.coefficients)]
+        poly = flint.fmpq_poly([flint.fmpq(c.numerator, c.denominator) for c in coeffs])
+        for _ in range(order):
+            poly = poly.derivative()
+        return poly
+
+    def _critical_points(self, a: float, b: float, order: int) -> tuple[list[Fraction], list[Any]]:
+        """The real roots of ``R^(order+1)`` that may lie in ``[a, b]``: rational ones exactly
+        (from the linear factors), the others as certified isolating balls (python-flint)."""
+        import flint
+
+        poly = self._derivative_poly(order + 1)
+        if poly.degree() < 1:
+            return [], []
+        lo, hi = Fraction(a), Fraction(b)
+        exact: list[Fraction] = []
+        balls: list[Any] = []
+        _, factors = poly.factor()
+        for factor, _mult in factors:
+            if factor.degree() == 1:
+                c0, c1 = factor.coeffs()
+                root = -Fraction(int(c0.p), int(c0.q)) / Fraction(int(c1.p), int(c1.q))
+                if lo <= root <= hi:
+                    exact.append(root)
+                continue
+            scale = math.lcm(*(int(c.q) for c in factor.coeffs()))
+            integer = flint.fmpz_poly([int(c.p) * (scale // int(c.q)) for c in factor.coeffs()])
+            for z, _m in integer.complex_roots():
+                if not z.imag.is_zero():  # arb: real roots come with an exactly zero imaginary part
+                    continue
+                x = z.real
+                if x.upper() >= flint.arb(_fmpq(lo)).lower() and x.lower() <= flint.arb(_fmpq(hi)).upper():
+                    balls.append(x)
+        return exact, balls
+
+    def enclose_max_abs_derivative(self, a: Fraction, b: Fraction, order: int = 1) -> Fraction | Any:
+        """The exact ``max_{[a, b]} |R^(order)|``: a ``Fraction`` when every candidate is rational
+        (the window's ends and rational critical points of a polynomial), else an ``arb`` ball
+        that contains it (at the current flint precision)."""
+        import flint
+
+        if self.kind == "polynomial":
+            exact, balls = self._critical_points(float(a), float(b), order)
+            values = [abs(self.fraction_derivative(x, order)) for x in (a, b, *exact)]
+            best = max(values)
+            if not balls:
+                return best
+            lower, upper = flint.arb(_fmpq(best)), flint.arb(_fmpq(best))
+            for x in balls:
+                inside = x.lower() >= flint.arb(_fmpq(a)).upper() and x.upper() <= flint.arb(_fmpq(b)).lower()
+                v = abs(self.arb_derivative(x, order))
+                upper = upper.max(v.upper())
+                if inside:
+                    lower = lower.max(v.lower())
+            return _span(lower, upper)
+        A, w = flint.arb(self.amplitude), flint.arb(self.omega_rad_s)
+        ends = [abs(self.arb_derivative(flint.arb(_fmpq(x)), order)) for x in (a, b)]
+        end_max = ends[0].max(ends[1])
+        if self.omega_rad_s == 0:
+            return end_max
+        p = flint.arb(self.phase_rad) + (order - 1) * flint.arb.pi() / 2
+        lo = (w * flint.arb(_fmpq(a)) + p) / flint.arb.pi()
+        hi = (w * flint.arb(_fmpq(b)) + p) / flint.arb.pi()
+        peak = abs(A) * w**order
+        first = lo.upper().ceil()  # the smallest integer that is certainly >= lo
+        if first <= hi.lower():  # an integer n certainly in [lo, hi]: |R^(k)| reaches its peak
+            return peak
+        if lo.lower().ceil() > hi.upper():  # no integer can be in [lo, hi]
+            return end_max
+        return _span(end_max.lower(), peak.upper())
 
     # balls -------------------------------------------------------------------------------
     def arb_value(self, x: Any) -> Any:
@@ -137,6 +232,21 @@ class Trace:
             ball = flint.arb(mid.mid(), (width / 2).upper() + mid.rad())
             best = best.max(abs(self.arb_derivative(ball, order)).upper())
         return best
+
+
+def _fmpq(x: Fraction) -> Any:
+    import flint
+
+    x = Fraction(x)
+    return flint.fmpq(x.numerator, x.denominator)
+
+
+def _span(lower: Any, upper: Any) -> Any:
+    """The arb ball ``[lower, upper]`` (``lower <= upper`` as arbs)."""
+    import flint
+
+    lo, hi = flint.arb(lower).lower(), flint.arb(upper).upper()
+    return flint.arb((lo + hi) / 2, ((hi - lo) / 2).upper()).union(lo).union(hi)
 
 
 def _trace(value: Any) -> Trace:
