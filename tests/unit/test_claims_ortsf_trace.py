@@ -19,7 +19,7 @@ from certificates.core import Rigor, Verdict
 from certificates.errors import ClaimInputError
 from onnverify.ortsf import FiniteDifferencePredictor, LoopDesign
 
-IDS = ["ORTSF.predictor_lipschitz", "ORTSF.prediction_error", "ORTSF.continuity"]
+IDS = ["ORTSF.predictor_lipschitz", "ORTSF.prediction_error", "ORTSF.prediction_error.corrected", "ORTSF.continuity"]
 
 
 # ---------------------------------------------------------------- ORTSF.predictor_lipschitz
@@ -27,11 +27,23 @@ IDS = ["ORTSF.predictor_lipschitz", "ORTSF.prediction_error", "ORTSF.continuity"
 
 @pytest.mark.parametrize(("delta", "h"), [(0.02, 0.02), (0.1, 0.03), (0.01, 0.5)])
 def test_predictor_euclidean_constant_exceeds_one_plus_r(delta, h):
+    # with the user's L_phi = 1/h the claimed L_P is 1 + r < sqrt((1+r)^2 + r^2)
     r = delta / h
-    cert = certificates.check("ORTSF.predictor_lipschitz", PredictorInput(delta, h))
+    cert = certificates.check("ORTSF.predictor_lipschitz", PredictorInput(delta, h, L_phi=1 / h))
     assert cert.measured == pytest.approx(math.sqrt((1 + r) ** 2 + r**2), rel=1e-12)
     assert cert.bound == pytest.approx(1 + r, rel=1e-12)
     assert cert.verdict is Verdict.REFUTED and cert.rigor is Rigor.EXACT
+
+
+@pytest.mark.parametrize(("delta", "h"), [(0.02, 0.02), (0.1, 0.03), (0.01, 0.5)])
+def test_predictor_without_L_phi_reports_the_threshold(delta, h):
+    r = delta / h
+    cert = certificates.check("ORTSF.predictor_lipschitz", PredictorInput(delta, h))
+    X = (math.sqrt((1 + r) ** 2 + r**2) - 1) / delta
+    (L_phi,) = [c for c in cert.constants if c.name == "L_phi"]
+    assert L_phi.source == "quantified" and L_phi.threshold == pytest.approx(X, rel=1e-12)
+    assert cert.verdict is Verdict.INCONCLUSIVE and cert.rigor is not Rigor.EXACT
+    assert f"{X:.12g}" in cert.reason
 
 
 @pytest.mark.parametrize("factor", [0.99, 1.01])
@@ -44,20 +56,21 @@ def test_predictor_verdict_crosses_at_the_exact_constant(factor):
 
 
 @pytest.mark.parametrize(("norm", "L_phi_h", "verdict"), [
-    ("current", 1.0, Verdict.INCONCLUSIVE),  # 1 + r = 1 + r: equality inside the band
-    ("max", 2.0, Verdict.INCONCLUSIVE),      # 1 + 2r = 1 + 2r
+    ("current", 1.0, Verdict.HOLDS),  # 1 + r = 1 + r exactly (binary values): decided exactly
+    ("max", 2.0, Verdict.HOLDS),      # 1 + 2r = 1 + 2r exactly
     ("max", 2.1, Verdict.HOLDS),
     ("max", 1.0, Verdict.REFUTED),
 ])
 def test_predictor_other_history_norms(norm, L_phi_h, verdict):
-    cert = certificates.check("ORTSF.predictor_lipschitz", PredictorInput(0.04, 0.02, L_phi=L_phi_h / 0.02, norm=norm))
-    assert cert.verdict is verdict
+    # delta = 0.5, h = 0.25 and L_phi = L_phi_h / h are exact in binary, so the ties are exact
+    cert = certificates.check("ORTSF.predictor_lipschitz", PredictorInput(0.5, 0.25, L_phi=L_phi_h / 0.25, norm=norm))
+    assert cert.verdict is verdict and cert.rigor is Rigor.EXACT
 
 
 def test_predictor_zero_horizon_is_the_identity():
     cert = certificates.check("ORTSF.predictor_lipschitz", PredictorInput(0.0, 0.1))
-    assert cert.measured == pytest.approx(1.0) and cert.bound == pytest.approx(1.0)
-    assert cert.verdict is Verdict.INCONCLUSIVE
+    assert cert.measured == pytest.approx(1.0)
+    assert cert.verdict is Verdict.HOLDS and cert.rigor is Rigor.EXACT  # ||P|| = 1 = 1 + 0 L_phi for every L_phi
 
 
 def test_predictor_constant_not_attained_is_inconclusive(monkeypatch):
@@ -99,18 +112,21 @@ def test_prediction_error_is_zero_on_a_line():
     assert cert.verdict is Verdict.HOLDS
 
 
-@pytest.mark.parametrize("L_phi", [0.9, 1.0, 1.1])
+@pytest.mark.parametrize("L_phi", [None, 0.9, 1.0, 1.1])
 def test_prediction_error_quadratic_centred_window_attains_the_bound(L_phi):
-    # R = a t^2 at t = (h - delta)/2: error = |a| delta (h + delta) = M delta exactly
-    a, delta, h = 2.0, 0.3, 0.5
+    # R = a t^2 at t = (h - delta)/2: error = |a| delta (h + delta) = M delta exactly (binary values)
+    a, delta, h = 2.0, 0.25, 0.5
     t = (h - delta) / 2
     cert = certificates.check("ORTSF.prediction_error",
                               PredictionInput({"kind": "polynomial", "coefficients": [a, 0.0, 0.0]}, t, delta, h,
                                               L_phi=L_phi))
     assert cert.measured == pytest.approx(a * delta * (h + delta), rel=1e-12)
     assert cert.quantity("M").value == pytest.approx(a * (h + delta), rel=1e-12)
-    expected = {0.9: Verdict.REFUTED, 1.0: Verdict.INCONCLUSIVE, 1.1: Verdict.HOLDS}[L_phi]
+    # L_phi < 1 is not a Lipschitz constant of the identity (the transition map on one complex)
+    expected = {None: Verdict.HOLDS, 0.9: Verdict.ASSUMPTIONS_UNMET, 1.0: Verdict.HOLDS, 1.1: Verdict.HOLDS}[L_phi]
     assert cert.verdict is expected
+    if L_phi in (None, 1.0):
+        assert cert.rigor is Rigor.EXACT  # the tie is decided in rationals
 
 
 @settings(max_examples=25, deadline=None)
@@ -133,20 +149,27 @@ def static_chain(k: float = 2.0, delay_s: float = 0.05, **kw) -> ContinuityInput
     return ContinuityInput(design, **kw)
 
 
-def test_continuity_static_chain_is_refuted_at_the_predictor_peak():
+def test_continuity_static_chain_attains_patch_b_at_the_predictor_peak():
     inp = static_chain(trace={"kind": "sinusoid", "amplitude": 1.0, "omega_rad_s": math.pi / 0.05})
     cert = certificates.check("ORTSF.continuity", inp)
-    assert cert.bound == pytest.approx(2.0 * 2.0, rel=1e-9)  # k (1 + r), r = 1
-    assert cert.measured == pytest.approx(2.0 * 3.0, rel=2e-2)  # k (1 + 2r), up to the start-up transient
-    assert cert.verdict is Verdict.REFUTED and cert.rigor is Rigor.VERIFIED_FLOAT
+    assert cert.bound == pytest.approx(2.0 * 3.0, rel=1e-9)  # k (1 + 2r), Patch-B's L_P, r = 1
+    assert cert.measured == pytest.approx(2.0 * 3.0, rel=2e-2)  # k |P(j pi/h)| = k (1 + 2r), up to the transient
+    assert cert.verdict is Verdict.HOLDS
+
+
+def test_continuity_with_L_phi_one_over_h_breaks_patch_b_hypothesis():
+    # L_P = 1 + r < ||P||_Hinf = 1 + 2r: P is not L_P-Lipschitz, which Patch-B's theorem assumes
+    inp = static_chain(trace={"kind": "sinusoid", "amplitude": 1.0, "omega_rad_s": math.pi / 0.05}, L_phi=1 / 0.05)
+    cert = certificates.check("ORTSF.continuity", inp)
+    assert cert.verdict is Verdict.ASSUMPTIONS_UNMET and "predictor_lipschitz" in cert.reason
 
 
 @pytest.mark.parametrize("L_phi_h", [1.9, 2.1])
 def test_continuity_crosses_with_the_predictor_constant(L_phi_h):
     inp = static_chain(L_phi=L_phi_h / 0.05)  # default trace: the worst grid frequency, an odd multiple of pi/h
     cert = certificates.check("ORTSF.continuity", inp)
-    # k (1 + L_phi h r) against k (1 + 2r) attained: holds iff L_phi h > 2 (with room for the transient)
-    assert cert.verdict is (Verdict.HOLDS if L_phi_h > 2 else Verdict.REFUTED)
+    # L_P = 1 + L_phi h r >= ||P||_Hinf = 1 + 2r iff L_phi h >= 2 (Patch-B's hypothesis on P)
+    assert cert.verdict is (Verdict.HOLDS if L_phi_h > 2 else Verdict.ASSUMPTIONS_UNMET)
 
 
 def test_continuity_slow_trace_holds():
@@ -163,9 +186,12 @@ def test_continuity_improper_controller_is_assumptions_unmet():
 def test_continuity_unresolved_simulation_is_inconclusive(monkeypatch):
     real = ot._simulate
 
+    calls: list[float] = []
+
     def jittery(chain, inp, step, m, duration):
         out = real(chain, inp, step, m, duration)
-        return {**out, "ratio_l2": out["ratio_l2"] * (1.5 if m % 2 else 1.0)}
+        calls.append(step)  # the fine simulation comes first: only it is perturbed
+        return {**out, "ratio_l2": out["ratio_l2"] * (1.5 if len(calls) == 1 else 1.0)}
 
     monkeypatch.setattr(ot, "_simulate", jittery)
     cert = certificates.check("ORTSF.continuity", static_chain(trace=sine(omega_rad_s=0.5)))
@@ -234,7 +260,12 @@ def test_corrected_prediction_error_is_attained_by_a_centred_quadratic():
     inp = PredictionInput({"kind": "polynomial", "coefficients": [a, 0.0, 0.0]}, (h - delta) / 2, delta, h)
     cert = certificates.check("ORTSF.prediction_error.corrected", inp)
     assert cert.bound == pytest.approx(a * delta * (h + delta), rel=1e-12)
-    assert cert.verdict is Verdict.INCONCLUSIVE
+    # 0.3 and 0.5 are not binary: the exact decision is on the binary64 values, so it is the
+    # rational comparison, not a tie; with binary values it is an exact tie (HOLDS exactly)
+    assert cert.verdict is Verdict.HOLDS and cert.rigor is Rigor.EXACT
+    tie = PredictionInput({"kind": "polynomial", "coefficients": [a, 0.0, 0.0]}, 0.125, 0.25, 0.5)
+    exact = certificates.check("ORTSF.prediction_error.corrected", tie)
+    assert exact.measured == exact.bound and exact.verdict is Verdict.HOLDS and exact.rigor is Rigor.EXACT
 
 
 def test_corrected_prediction_error_holds_where_the_paper_bound_fails():
