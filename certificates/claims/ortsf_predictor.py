@@ -459,10 +459,22 @@ class PredictionError(Claim):
         threshold = error / (M * d) if M * d > 0 else None
         function = ("HOLDS for every L_phi (M delta = 0 and the error is 0)" if threshold is None else
                     f"REFUTED for L_phi < {threshold:.12g}, HOLDS for L_phi >= {threshold:.12g}")
+        R = inp.trace
+        if R.kind == "sinusoid":
+            M_all_time = abs(R.amplitude) * R.omega_rad_s
+        else:
+            degree = len(np.trim_zeros(np.asarray(R.coefficients, dtype=float), "f")) - 1
+            M_all_time = 0.0 if degree < 1 else (abs(float(np.trim_zeros(np.asarray(R.coefficients), "f")[0]))
+                                                 if degree == 1 else math.inf)
+        M_threshold = error / (L_phi * d) if L_phi * d > 0 else None
         constants = (
             FreeConstant("M", "tightest", M, "trace units/s",
                          admissible="M >= sup |R'| on the trace's domain, which contains [t - h, t + delta]; the bound "
-                                    "grows with M, so any other admissible M only weakens it"),
+                                    "grows with M, so any other admissible M only weakens it",
+                         verdict_as_function=("HOLDS for every M (delta L_phi = 0 or no error)" if M_threshold is None
+                                              else f"REFUTED for M < {M_threshold:.12g}, HOLDS for M >= "
+                                                   f"{M_threshold:.12g}; sup |R'| over all t = {M_all_time:.12g}"),
+                         threshold=M_threshold),
             FreeConstant("L_phi", "tightest" if inp.L_phi is None else "user", L_phi, "1",
                          admissible="[1, inf): the Lipschitz constants of the identity, the transition map of a trace "
                                     "on one fixed complex; the bound grows with L_phi",
@@ -474,6 +486,9 @@ class PredictionError(Claim):
             Quantity("M", M, "trace units/s", "max |R'| on [t - h, t + delta] (critical points, no grid)"),
             Quantity("L_phi", L_phi, "1", "the user's L_phi, else 1 (the identity's Lipschitz constant)"),
             Quantity("L_phi_threshold", threshold, "1", "error / (M delta): the bound holds iff L_phi >= this"),
+            Quantity("M_threshold", M_threshold, "trace units/s", "error / (L_phi delta): the bound holds iff M >= this"),
+            Quantity("M_all_time", M_all_time, "trace units/s",
+                     "sup |R'| over every t (the trace on the whole line; infinite for a polynomial of degree >= 2)"),
             Quantity("predicted", parts["predicted"], "trace units", "P(R(t), R(t-h))"),
             Quantity("actual", parts["actual"], "trace units", "R(t + delta)"),
             Quantity("second_order_bound", 0.5 * K * d * (h + d), "trace units",

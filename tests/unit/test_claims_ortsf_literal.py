@@ -219,6 +219,10 @@ def test_prediction_error_canonical_refutes_with_every_literal_assumption_met():
     error = _error_by_quadrature(lambda s: float(inp.trace.derivative(s)), inp.t_s, inp.horizon_s, inp.history_s)
     M = _max_by_minimizer(lambda s: inp.trace.derivative(s), inp.t_s - inp.history_s, inp.t_s + inp.horizon_s)
     assert error > M * inp.horizon_s  # the independent numbers refute it too
+    # nor does it rest on M taken over the window only: the sup of |R'| over all t is below the threshold too
+    M_const = {c.name: c for c in cert.constants}["M"]
+    assert cert.quantity("M_all_time").value == pytest.approx(2 * math.pi)
+    assert 2 * math.pi < M_const.threshold
 
 
 def test_corrected_canonical_is_not_vacuous():
@@ -286,6 +290,23 @@ def test_hinf_norm_matches_a_sweep_and_is_certified(tf):
     gamma = certified_hinf_upper(tf, value)
     assert gamma is not None and float(gamma) >= value
     assert certified_hinf_upper(tf, 0.99 * value) is None  # a bound below the norm is never certified
+
+
+def test_continuity_violation_from_a_wrong_gain_is_not_confirmed(monkeypatch):
+    # a float gain below the true ||C||_Hinf makes the product look violated; the recheck re-proves
+    # the gains from the exact coefficients, cannot, and the verdict is not REFUTED
+    import onnverify.ortsf.analysis as analysis
+
+    real = analysis.hinf_norm
+
+    def low(system, *, field="system"):
+        value, w = real(system, field=field)
+        return (0.5 * value, w) if field == "controller" else (value, w)
+
+    monkeypatch.setattr(analysis, "hinf_norm", low)
+    cert = certificates.check("ORTSF.continuity", certificates.claim("ORTSF.continuity").canonical_input())
+    assert cert.measured > cert.bound
+    assert cert.verdict is Verdict.INCONCLUSIVE and "does not confirm" in cert.reason
 
 
 def test_unstable_or_improper_gain_is_never_certified():
