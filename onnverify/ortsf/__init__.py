@@ -1,8 +1,9 @@
 """ORTSF: delay-aware loops analysed exactly (section "ORTSF Design").
 
 ``LoopDesign`` holds plant, controller, compensator and delay; :func:`analyze_loop` computes
-every gain crossover, the phase margins, the exact delay margin and Nyquist stability with the
-delay kept exact; :mod:`onnverify.ortsf.confirm` confirms verdicts by Pade poles and by
+every gain crossover, the phase margins, the exact delay margin and stability with the delay
+kept exact; :func:`stability_chart` gives the exact closed-loop root count over every delay
+(the stability switches); :mod:`onnverify.ortsf.confirm` confirms verdicts by Pade poles and by
 simulation with an exact delay line; :mod:`onnverify.ortsf.maps` sweeps delay x design grids;
 :mod:`onnverify.ortsf.integrated` runs the per-frame ONN + ORTSF loop (alg:integrated).
 """
@@ -13,6 +14,7 @@ import importlib
 from typing import Any
 
 from onnverify.ortsf.analysis import LoopAnalysis, analyze_loop, closed_loop_poles
+from onnverify.ortsf.chart import DelayInterval, DelaySwitch, StabilityChart, stability_chart
 from onnverify.ortsf.compensators import (
     LeadLag,
     ModifiedSmithPredictor,
@@ -39,6 +41,8 @@ _LAZY = {
 __all__ = sorted(
     [
         "DESIGN_SCHEMA",
+        "DelayInterval",
+        "DelaySwitch",
         "FiniteDifferencePredictor",
         "LeadLag",
         "LoopAnalysis",
@@ -48,6 +52,7 @@ __all__ = sorted(
         "Realizability",
         "SimulationResult",
         "SmithPredictor",
+        "StabilityChart",
         "analyze_loop",
         "closed_loop_poles",
         "design_lead",
@@ -57,6 +62,7 @@ __all__ = sorted(
         "pade_closed_loop_poles",
         "paper_lead_comp",
         "simulate_loop",
+        "stability_chart",
         *_LAZY,
     ]
 )

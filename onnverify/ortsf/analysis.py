@@ -1,22 +1,31 @@
-"""Exact analysis of a delayed SISO loop: crossovers, margins, delay margin, Nyquist stability.
+"""Exact analysis of a delayed SISO loop: crossovers, margins, delay margin, the stability chart.
 
 For ``L(s) = L0(s) e^{-s dt}`` with ``L0 = N/D`` rational (def:loop_gain_delay) the delay is
 kept exact as ``e^{-j w dt}``; no Pade substitute is used here (it is used only in
-:mod:`onnverify.ortsf.confirm`, as an independent check).
+:mod:`onnverify.ortsf.confirm`, as an independent check). Every frequency that decides a verdict
+is a certified real root of an exact rational polynomial built from the design's coefficients
+(:mod:`onnverify.ortsf._internal.exact`, python-flint), never a grid point:
 
-- Gain crossovers ``w_i``: every positive real root of ``|N(jw)|^2 - |D(jw)|^2`` (polynomial
-  roots, refined by Newton's method and verified), not a frequency grid.
+- Gain crossovers ``w_i``: every positive root of ``F(w) = |D(jw)|^2 - |N(jw)|^2``, with the
+  exact sign of ``F`` on both sides (the crossing direction).
 - Phase margin at each, in degrees: ``PM_i = 180 + arg L0(j w_i) - w_i dt`` (eq:phase_margin with
   ``360 f_c dt = w_c dt`` in degrees) with the *continuous* phase of ``L0`` (the sum of the
   arguments of its factors; a negative gain counts as -180 degrees), not wrapped.
-- Delay margin: ``min_i ((arg L0(j w_i) + pi) mod 2 pi) / w_i`` over all gain crossovers, the
-  smallest delay at which a closed-loop root reaches the imaginary axis; 0 for a biproper loop
-  with ``|L(j inf)| >= 1``; infinite when ``|L| < 1`` at every frequency.
-- Stability at any delay: the number of closed-loop roots of ``D(s) + N(s) e^{-s dt}`` in the
-  closed right half plane by the argument principle (the Nyquist criterion with the open-loop
-  right-half-plane poles and integrators accounted for exactly).
-- Gain margin of the delayed loop: ``1/|L(j w_pc)|`` minimized over every phase crossover
-  (``arg L(j w_pc) = -180 mod 360``) with ``|L| < 1``.
+- Delay margin (prop:delay_margin's quantity, computed exactly rather than bounded):
+  ``min_i phi_i / w_i`` with ``phi_i = (arg L0(j w_i) + pi) mod 2 pi`` over all gain
+  crossovers, the smallest delay at which a closed-loop root reaches the imaginary axis; 0 for a
+  biproper loop with ``|L(j inf)| >= 1``; infinite when ``|L| < 1`` at every frequency.
+- Stability at any delay, and the root count: the stability chart
+  (:mod:`onnverify.ortsf.chart`): the exact count at zero delay (roots of ``D + N``) plus the
+  directions of the switches ``tau_{i,k} = (phi_i + 2 pi k)/w_i`` below the delay (Cooke and van
+  den Driessche), in closed form, so the cost does not grow with the delay.
+- Phase crossovers of the delay-free loop: the positive roots of ``Im(N(jw) conj D(jw))`` with
+  ``Re(N conj D) < 0``, plus ``w = 0`` (``L0(0) < 0``) and the limit ``w -> inf`` (biproper,
+  ``L0(j inf) < 0``). Of the delayed loop: on pieces where ``arg L(jw)`` and ``|L0|`` are both
+  monotone (split at certified roots of polynomials), up to a proven ``w_max``
+  (:mod:`onnverify.ortsf._internal.crossings`).
+- Gain margins from every phase crossover ``w_pc`` (``w = 0`` and ``w -> inf`` included):
+  upward ``min 1/|L(j w_pc)|`` over ``|L| < 1``, downward ``max 1/|L(j w_pc)|`` over ``|L| > 1``.
 
 python-control's ``stability_margins`` is not used as the source of truth: it reports the
 crossover of smallest ``|PM|`` (not of smallest ``PM_i / w_i``), wraps PM and has no exact delay.
@@ -26,16 +35,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from onnverify.errors import ControlDesignError, UnstableLoopError
-from onnverify.ortsf._internal.loop import NEGLIGIBLE_TAU, ScaledLoop
+from onnverify.errors import ControlDesignError, DelayError, UnstableLoopError
+from onnverify.ortsf._internal.crossings import PhaseCrossings, delay_free_crossings, delayed_crossings
+from onnverify.ortsf._internal.loop import ScaledLoop
 from onnverify.ortsf._internal.poly import trim
+from onnverify.ortsf._internal.switches import SwitchLaw, switch_law
 from onnverify.ortsf.design import LoopDesign, check_delay
 
-__all__ = ["LoopAnalysis", "analyze_loop", "closed_loop_poles", "hinf_norm", "scaled_loop"]
+if TYPE_CHECKING:
+    from onnverify.ortsf.chart import StabilityChart
+
+__all__ = ["LoopAnalysis", "analyze_loop", "closed_loop_poles", "hinf_norm", "scaled_loop", "switch_law_of"]
 
 
 def _part_roots(design: LoopDesign) -> tuple[np.ndarray, np.ndarray]:
@@ -54,6 +68,23 @@ def scaled_loop(design: LoopDesign) -> ScaledLoop:
     if cached is None:
         cached = ScaledLoop.from_design(design.open_loop_num, design.open_loop_den, _part_roots(design))
         design.__dict__["_scaled_loop"] = cached  # frozen dataclass: cache outside __setattr__
+    return cached
+
+
+def switch_law_of(design: LoopDesign) -> SwitchLaw:
+    """The closed-form switch law of ``design`` (:mod:`onnverify.ortsf._internal.switches`), cached."""
+    cached = design.__dict__.get("_switch_law")
+    if cached is None:
+        cached = switch_law(scaled_loop(design))
+        design.__dict__["_switch_law"] = cached
+    return cached
+
+
+def _delay_free(design: LoopDesign) -> PhaseCrossings:
+    cached = design.__dict__.get("_delay_free_crossings")
+    if cached is None:
+        cached = delay_free_crossings(scaled_loop(design))
+        design.__dict__["_delay_free_crossings"] = cached
     return cached
 
 
@@ -120,50 +151,66 @@ class LoopAnalysis:
         delay_s: ``Delta t`` in [s] at which ``phase_margins_deg``, the phase crossovers,
             the gain margins and ``stable`` are evaluated.
         gain_crossovers_rad_s: every ``w_i > 0`` with ``|L0(j w_i)| = 1``, ascending (the
-            delay does not change ``|L|``); empty when ``|L0|`` never crosses 1.
+            delay does not change ``|L|``); certified roots of ``|D|^2 - |N|^2``; empty when
+            ``|L0|`` never crosses 1.
         design_phase_margins_deg: ``phi_design`` of eq:phase_margin at each crossover, at zero
             delay: ``PM_i(0) = 180 + arg L0(j w_i)`` with the continuous (unwrapped) phase.
         phase_margins_deg: the effective margins of eq:phase_margin at ``delay_s``:
             ``PM_i(dt) = PM_i(0) - w_i dt (180/pi)`` (``360 f_c dt`` with ``f_c = w_i/2pi``),
             not wrapped into (-180, 180].
         delay_margin_s: the exact delay margin in [s] (not the bound eq:delay_margin):
-            ``min_i ((arg L0(j w_i) + pi) mod 2pi) / w_i``, the smallest delay at which a
-            closed-loop root reaches the imaginary axis, so the loop is stable for every delay
-            in ``[0, delay_margin_s)``. ``0`` for a biproper loop with ``|L(j inf)| >= 1``,
-            ``inf`` with no gain crossover, ``None`` when unstable at zero delay.
+            ``min_i phi_i / w_i``, ``phi_i = (arg L0(j w_i) + pi) mod 2pi``: the first switch of
+            the stability chart, so the loop is stable for every delay in ``[0, delay_margin_s)``.
+            ``0`` for a biproper loop with ``|L(j inf)| >= 1``, ``inf`` with no gain crossover,
+            ``None`` when unstable at zero delay. (The loop may be stable again past it: see
+            :meth:`stable_delay_intervals`.)
         critical_frequency_rad_s: the crossover ``w_i`` in [rad/s] attaining the delay
             margin (where the root reaches the axis); ``inf`` in the biproper case above,
             ``None`` when there is no crossover or the loop is unstable at zero delay.
-        phase_crossovers_rad_s: every ``w > 0`` in [rad/s] with ``arg L(j w) = -180 mod 360``
-            for the *delayed* loop at ``delay_s``, ascending; empty when
+        phase_crossovers_rad_s: the phase crossovers (``L(j w)`` real negative) of the loop
+            *at* ``delay_s``, ascending, ``0.0`` first when ``L0(0) < 0``. At zero delay the same
+            as ``phase_crossovers_zero_delay_rad_s``. With a delay there are infinitely many;
+            listed are all of them on ``[0, phase_crossover_limit_rad_s]`` (beyond it none can
+            change a gain margin), or, when there are more than 256 (a large delay), only those
+            that decide a margin (``phase_crossovers_complete`` False). Empty when
             ``analyze_loop(..., gain_margin=False)`` or unstable at zero delay.
-        gain_margin: the upward gain margin of the delayed loop, as a factor (not dB; see
-            ``gain_margin_db``): ``min 1/|L(j w_pc)|`` over the phase crossovers with
-            ``|L| < 1`` (and ``1/|L(j inf)|`` along a neutral tail): for a loop stable at
-            ``delay_s``, scaling its gain up to this factor puts a closed-loop root on the
-            imaginary axis. ``inf`` if there is none,
-            ``None`` if not computed (``gain_margin=False``) or unstable at zero delay.
+        phase_crossovers_zero_delay_rad_s: every phase crossover of the delay-free loop ``L0``,
+            ascending: the positive roots of ``Im(N(jw) conj D(jw))`` with ``Re(N conj D) < 0``,
+            with ``0.0`` when ``L0(0) < 0`` and ``math.inf`` when the loop is biproper with
+            ``L0(j inf) < 0``. Empty when ``gain_margin=False``.
+        phase_crossover_limit_rad_s: ``w_max`` in [rad/s]: every phase crossover of the
+            delayed loop beyond it has ``|L|`` below the largest ``|L| < 1`` already met (the tail
+            ``|L0|`` decreases), or is covered by the neutral-tail candidate ``1/|L(j inf)|``;
+            ``inf`` at zero delay (the list is finite and complete); ``None`` if not computed.
+        phase_crossovers_complete: every phase crossover on ``[0, phase_crossover_limit_rad_s]``
+            is in ``phase_crossovers_rad_s`` (False only when a large delay makes them too many to
+            list; the margins are exact either way).
+        gain_margin: the upward gain margin of the loop at ``delay_s``, as a factor (not dB; see
+            ``gain_margin_db``): ``min 1/|L(j w_pc)|`` over every phase crossover with
+            ``|L| < 1`` (``w = 0``, ``w -> inf``, and ``1/|L(j inf)|`` along a neutral tail
+            included): scaling the gain up by this factor puts a closed-loop root on the
+            imaginary axis. ``inf`` if there is none, ``None`` if not computed
+            (``gain_margin=False``) or unstable at zero delay.
         lower_gain_margin: the downward gain margin, a factor < 1: ``max 1/|L(j w_pc)|`` over
-            the phase crossovers with ``|L| > 1``; for a loop stable at ``delay_s``, scaling
-            its gain down to this factor puts a closed-loop root on the imaginary axis (a
-            conditionally stable loop). ``0`` if there is none, ``None`` as above.
+            the phase crossovers with ``|L| > 1``; scaling the gain down to this factor puts a
+            closed-loop root on the imaginary axis (a conditionally stable loop, or one with an
+            open-loop RHP pole). ``0`` if there is none, ``None`` as above.
         gain_margin_frequency_rad_s: the phase crossover in [rad/s] attaining
-            ``gain_margin`` (``inf`` along a neutral tail); ``None`` when ``gain_margin`` is
-            ``inf`` or ``None``.
-        stable_at_zero_delay: every root of ``D + N`` has ``Re s < 0`` (relative to its own
-            magnitude, tolerance 1e-10), cross-checked by the Nyquist count.
+            ``gain_margin`` (``inf`` along a neutral tail or at the limit ``w -> inf``);
+            ``None`` when ``gain_margin`` is ``inf`` or ``None``.
+        stable_at_zero_delay: no root of ``D + N`` with ``Re s >= 0`` (certified root isolation
+            of the exact polynomial).
         closed_loop_poles_zero_delay: the roots of ``D(s) + N(s)`` in [rad/s], uncancelled
             (:func:`closed_loop_poles`).
-        open_loop_rhp_poles: number of poles of the parts (uncancelled) with ``Re s > 0``,
-            the ``P`` of the Nyquist criterion.
+        open_loop_rhp_poles: number of poles of the parts (uncancelled) with ``Re s > 0``.
         open_loop_integrators: number of poles of the parts at ``s = 0`` (integrators).
         high_frequency_gain: ``|L(j inf)| = lim |L0(j w)|``: 0 for a strictly proper loop,
             ``|n_0/d_0|`` (leading coefficients) for a biproper one.
-        stable: closed-loop stability at ``delay_s`` by the Nyquist count with the exact delay
-            (zero roots in the closed right half plane; a root on the axis counts as unstable).
+        stable: closed-loop stability at ``delay_s`` from the stability chart (no root with
+            ``Re s >= 0``; a root on the axis counts as unstable).
         _core: internal: the frequency-scaled numerical core
-            (``onnverify.ortsf._internal.loop.ScaledLoop``) reused by :meth:`rhp_root_count`
-            and :meth:`is_stable`; not part of the API, excluded from ``repr`` and ``==``.
+            (``onnverify.ortsf._internal.loop.ScaledLoop``); not part of the API, excluded from
+            ``repr`` and ``==``.
     """
 
     design: LoopDesign
@@ -173,7 +220,7 @@ class LoopAnalysis:
     phase_margins_deg: tuple[float, ...]  # at delay_s
     delay_margin_s: float | None
     critical_frequency_rad_s: float | None  # the crossover that attains the delay margin
-    phase_crossovers_rad_s: tuple[float, ...]  # of the delayed loop
+    phase_crossovers_rad_s: tuple[float, ...]  # of the loop at delay_s
     gain_margin: float | None  # upward, of the delayed loop (inf if none)
     lower_gain_margin: float | None  # downward (0 if none)
     gain_margin_frequency_rad_s: float | None
@@ -182,7 +229,10 @@ class LoopAnalysis:
     open_loop_rhp_poles: int
     open_loop_integrators: int
     high_frequency_gain: float  # |L(j inf)|
-    stable: bool  # at delay_s, by the Nyquist count
+    stable: bool  # at delay_s, from the stability chart
+    phase_crossovers_zero_delay_rad_s: tuple[float, ...] = ()
+    phase_crossover_limit_rad_s: float | None = None
+    phase_crossovers_complete: bool = True
     _core: ScaledLoop = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
 
     @property
@@ -204,22 +254,31 @@ class LoopAnalysis:
         return min(self.effective_phase_margins_deg(delay_s), default=math.inf)
 
     def crossing_delays_s(self, *, max_per_crossover: int = 3) -> tuple[tuple[float, float], ...]:
-        """``(w_i, dt)`` pairs at which a closed-loop root sits at ``j w_i``: ``(lag_i + 2 pi k)/w_i``."""
-        out = []
-        for w, pm in zip(self.gain_crossovers_rad_s, self.design_phase_margins_deg):
-            lag = math.radians(pm) % (2 * math.pi)
-            out.extend((w, (lag + 2 * math.pi * k) / w) for k in range(max_per_crossover))
+        """``(w_i, dt)`` pairs at which a closed-loop root sits at ``j w_i``: ``(phi_i + 2 pi k)/w_i``."""
+        law = switch_law_of(self.design)
+        out = [(c.w, float(c.delay(k))) for c in law.crossovers for k in range(max_per_crossover)]
         return tuple(sorted(out, key=lambda p: p[1]))
 
+    def stability_chart(self, max_delay_s: float | None = None) -> StabilityChart:
+        """The exact stability chart of the design over the delay (:func:`onnverify.ortsf.chart.stability_chart`)."""
+        from onnverify.ortsf.chart import stability_chart
+
+        return stability_chart(self.design, max_delay_s=max_delay_s)
+
+    def stable_delay_intervals(self, max_delay_s: float | None = None) -> tuple[tuple[float, float], ...]:
+        """Every open interval of delays [s] on which the closed loop is stable, ascending
+        (``StabilityChart.stable_intervals``); the last may end at ``inf`` only if... it never does
+        for a loop with a crossover that changes the count (see the chart's ``max_delay_s=None``)."""
+        return self.stability_chart(max_delay_s).stable_intervals()
+
     def rhp_root_count(self, delay_s: float) -> float:
-        """Closed-loop roots with Re s >= 0 at ``delay_s`` (inf for a neutral loop with |L(j inf)| >= 1;
-        0.5 flags a root on the imaginary axis)."""
-        dt = check_delay(delay_s)
-        core = self._core
-        return core.rhp_count(dt * core.w0, np.asarray(self.gain_crossovers_rad_s) / core.w0)
+        """Closed-loop roots with ``Re s >= 0`` at ``delay_s`` [s], from the stability chart in closed
+        form (``inf`` for a neutral loop with ``|L(j inf)| >= 1``; at a switch delay the roots on
+        the axis count). Cost independent of the delay; a negative count raises ArithmeticError."""
+        return switch_law_of(self.design).count(check_delay(delay_s))
 
     def is_stable(self, delay_s: float) -> bool:
-        """Closed-loop stability at ``delay_s`` by the Nyquist criterion with the exact delay."""
+        """Closed-loop stability at ``delay_s`` [s] (``rhp_root_count(delay_s) == 0``)."""
         return self.rhp_root_count(delay_s) == 0
 
 
@@ -230,12 +289,15 @@ def analyze_loop(
     allow_unstable: bool = False,
     gain_margin: bool = True,
 ) -> LoopAnalysis:
-    """Analyse ``design`` exactly (see the module docstring); ``delay_s`` defaults to ``design.delay_s``.
+    """Analyse ``design`` exactly (see the module docstring); ``delay_s`` [s] defaults to ``design.delay_s``.
 
     Raises :class:`UnstableLoopError` when the closed loop is unstable at zero delay, unless
     ``allow_unstable`` (then every margin is ``None``; ``stable`` at ``delay_s`` is still
     decided, since a delay can stabilize a loop). ``gain_margin=False`` skips the phase
-    crossovers of the delayed loop (``gain_margin`` is then ``None``), for sweeps.
+    crossovers (``gain_margin`` is then ``None``), for sweeps. Any finite delay is answered in
+    closed form; :class:`DelayError` (field ``delay_s``) when ``delay_s`` times the frequency
+    scale of the loop overflows a float, :class:`ControlDesignError` (field ``open_loop``) for
+    coefficients that overflow.
     """
     if not isinstance(design, LoopDesign):
         raise ControlDesignError(f"design: expected a LoopDesign, got {type(design).__name__}", field="design")
@@ -243,12 +305,16 @@ def analyze_loop(
     core = scaled_loop(design)
     w0 = core.w0
     tau = dt * w0
+    if not math.isfinite(tau):
+        raise DelayError(f"delay_s={dt!r}: delay_s times the loop's frequency scale {w0:.3g} rad/s overflows a float", field="delay_s")
+    law = switch_law_of(design)
     wc = core.gain_crossover_frequencies
     phase0 = core.phase0(wc) if wc.size else np.zeros(0)
     design_pm = np.degrees(phase0 + math.pi)
     pm = design_pm - np.degrees(wc * tau)
 
-    poles, stable0 = _zero_delay(design, core, wc)
+    poles = _zero_delay(design)
+    stable0 = law.count(0.0) == 0
     open_poles = core.poles * w0
     rhp = int(np.sum(open_poles.real > 0))
     integrators = int(np.sum(core.poles == 0))
@@ -263,27 +329,32 @@ def analyze_loop(
         )
 
     delay_margin = critical = None
-    gm = lower = gm_freq = None
+    gm = lower = gm_freq = limit = None
+    complete = True
     pc: tuple[float, ...] = ()
+    pc0: tuple[float, ...] = ()
+    if gain_margin:
+        pc0 = tuple(float(w * w0) for w in _delay_free(design).frequencies)
     if stable0:
-        if core.biproper and hf >= 1.0 - 1e-12:
+        if law.neutral_unbounded:
             delay_margin, critical = 0.0, math.inf
-        elif wc.size:
-            lag = np.mod(phase0 + math.pi, 2 * math.pi)
-            ratios = lag / wc
+        elif law.crossovers:
+            ratios = [c.phi / c.w for c in law.crossovers]
             i = int(np.argmin(ratios))
-            delay_margin, critical = float(ratios[i] / w0), float(wc[i] * w0)
+            delay_margin, critical = float(ratios[i]), float(law.crossovers[i].w)
         else:
             delay_margin = math.inf
         if gain_margin:
-            pc_scaled, gm, lower, gm_freq_s = _gain_margins(core, tau, wc)
-            pc = tuple(float(w * w0) for w in pc_scaled)
-            gm_freq = None if gm_freq_s is None else gm_freq_s * w0
-    stable_at = core.rhp_count(tau, wc) == 0
+            cr = _delay_free(design) if dt == 0.0 else delayed_crossings(core, dt, tau)
+            pc = tuple(float(w * w0) for w in cr.frequencies)
+            gm, lower, complete = cr.gain_margin, cr.lower_gain_margin, cr.complete
+            gm_freq = None if cr.gain_margin_frequency is None else float(cr.gain_margin_frequency * w0)
+            limit = float(cr.limit * w0)
+    stable_at = law.count(dt) == 0
     return LoopAnalysis(
         design=design,
         delay_s=dt,
-        gain_crossovers_rad_s=tuple(float(w * w0) for w in wc),
+        gain_crossovers_rad_s=tuple(float(c.w) for c in law.crossovers),
         design_phase_margins_deg=tuple(float(x) for x in design_pm),
         phase_margins_deg=tuple(float(x) for x in pm),
         delay_margin_s=delay_margin,
@@ -292,55 +363,23 @@ def analyze_loop(
         gain_margin=gm,
         lower_gain_margin=lower,
         gain_margin_frequency_rad_s=gm_freq,
-        stable_at_zero_delay=stable0,
+        stable_at_zero_delay=bool(stable0),
         closed_loop_poles_zero_delay=tuple(complex(p) for p in poles),
         open_loop_rhp_poles=rhp,
         open_loop_integrators=integrators,
         high_frequency_gain=hf,
-        stable=stable_at,
+        stable=bool(stable_at),
+        phase_crossovers_zero_delay_rad_s=pc0,
+        phase_crossover_limit_rad_s=limit,
+        phase_crossovers_complete=complete,
         _core=core,
     )
 
 
-def _zero_delay(design: LoopDesign, core: ScaledLoop, wc: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Closed-loop poles at zero delay and stability, cross-checked with the Nyquist count (cached)."""
-    cached = design.__dict__.get("_zero_delay")
-    if cached is not None:
-        return cached
-    poles = closed_loop_poles(design)
-    scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
-    # each pole against its own magnitude: a spread of pole sizes must not hide a marginal pole
-    stable0 = bool(np.all(poles.real < -1e-10 * np.abs(poles))) if poles.size else True
-    if not core.biproper:  # an independent cross-check of the poles by the argument principle
-        nyquist0 = core.nyquist_count(0.0, wc)
-        if stable0 != (nyquist0 == 0):
-            margin = float(np.max(poles.real)) if poles.size else 0.0
-            if abs(margin) > 1e-6 * scale:
-                raise ArithmeticError(
-                    f"closed-loop poles (max Re = {margin:.3g}) and the Nyquist count ({nyquist0}) disagree at zero delay"
-                )
-            stable0 = False
-    design.__dict__["_zero_delay"] = (poles, stable0)
-    return poles, stable0
-
-
-def _gain_margins(core: ScaledLoop, tau: float, wc: np.ndarray) -> tuple[list[float], float, float, float | None]:
-    """Phase crossovers of the delayed loop and the upward/downward gain margins (scaled units)."""
-    # A negligible delay has no finite phase crossover of its own (NEGLIGIBLE_TAU); its tail near
-    # pi/tau only matters through |L(j inf)| for a biproper loop, added below.
-    search_tau = tau if tau >= NEGLIGIBLE_TAU else 0.0
-    eps = 1e-9 / max(1.0, search_tau)
-    breakpoints = np.concatenate([core.phase_critical_points(search_tau), core.magnitude_critical_points(), wc])
-    top = max([eps * 10.0, *breakpoints.tolist()]) * 2.0
-    crossings = [w for w, _ in core.phase_crossings(search_tau, eps, top, breakpoints)]
-    tail = core.tail_crossing(search_tau, top)
-    if tail is not None:
-        crossings.append(tail)
-    mags = np.abs(core.L0(np.asarray(crossings))) if crossings else np.zeros(0)
-    below = [(1.0 / m, w) for m, w in zip(mags, crossings) if m < 1.0 and m > 0]
-    above = [1.0 / m for m in mags if m > 1.0]
-    if core.biproper and tau > 0 and 0 < core.high_frequency_gain < 1.0:
-        below.append((1.0 / core.high_frequency_gain, math.inf))  # infimum along the neutral tail
-    gm, freq = min(below, default=(math.inf, None))
-    lower = max(above, default=0.0)
-    return sorted(crossings), float(gm), float(lower), freq
+def _zero_delay(design: LoopDesign) -> np.ndarray:
+    """Closed-loop poles at zero delay (float roots, for reporting; the count is exact elsewhere), cached."""
+    cached = design.__dict__.get("_zero_delay_poles")
+    if cached is None:
+        cached = closed_loop_poles(design)
+        design.__dict__["_zero_delay_poles"] = cached
+    return cached

@@ -209,4 +209,7 @@ def test_cancellation_at_the_origin_is_a_closed_loop_root_at_zero_for_every_dela
     d = LoopDesign(ct.tf([2.0, 0.0], [1.0, 0.5, 1.0, 0.0]))
     a = analyze_loop(d, allow_unstable=True)
     assert not a.stable_at_zero_delay
-    assert a.rhp_root_count(0.0) == 0.5 and a.rhp_root_count(0.7) == 0.5 and not a.is_stable(0.7)
+    # the root fixed at s = 0 counts as unstable (closed RHP): one root with Re s >= 0 at tau = 0;
+    # the reduced loop s^2 + 0.5 s + 1 + 2 e^{-s tau} gains a pair at its first switch (0.258 s)
+    assert a.rhp_root_count(0.0) == 1 and a.rhp_root_count(0.1) == 1 and not a.is_stable(0.1)
+    assert a.rhp_root_count(0.7) == 3 and not a.is_stable(0.7)
