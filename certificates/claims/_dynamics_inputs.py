@@ -20,16 +20,59 @@ from certificates.claims import _onn_common as onn
 from certificates.errors import ClaimInputError
 
 __all__ = [
+    "ENVELOPE_KEYS",
     "ContextInput",
     "RateInput",
     "TrackingInput",
     "adaptation_sequence",
     "canonical_sequence",
+    "check_envelope",
     "converged_start",
+    "envelope_assumption",
 ]
 
 
 # ---------------------------------------------------------------------------- inputs
+
+#: The numbers of thm:contextual_stability's robustness envelope ||Delta G||_inf < r_robust and
+#: sigma_max < sigma*; the paper defines r_robust = ln(gamma)/(K_c dt ||G||) (a loop design) and
+#: sigma* = eps_safe/(L_c L_y) (eps_safe, L_y never given), so only a user can supply them.
+ENVELOPE_KEYS = ("delta_G_inf", "r_robust", "sigma_max", "sigma_star")
+
+
+def check_envelope(envelope: Any) -> dict[str, float] | None:
+    """``envelope`` as a dict of finite numbers >= 0 over a subset of :data:`ENVELOPE_KEYS`."""
+    if envelope is None:
+        return None
+    if not isinstance(envelope, Mapping):
+        raise ClaimInputError(f"envelope={envelope!r}: expected a mapping over {ENVELOPE_KEYS}", field="envelope")
+    unknown = sorted(set(envelope) - set(ENVELOPE_KEYS))
+    if unknown:
+        raise ClaimInputError(f"envelope: unknown key(s) {unknown}; expected some of {ENVELOPE_KEYS}",
+                              field="envelope")
+    return {k: dc.check_number(v, f"envelope.{k}", nonnegative=True, allow_none=False) for k, v in envelope.items()}
+
+
+def envelope_assumption(envelope: Mapping[str, float] | None, source: str) -> Any:
+    """thm:contextual_stability's robustness envelope, decided when the user gives its four numbers,
+    else undecidable (``holds=None``), naming what is missing."""
+    from certificates.core import Assumption
+
+    statement = "the system operates within the robustness envelope ||Delta G||_inf < r_robust and sigma_max < sigma*"
+    env = dict(envelope or {})
+    missing = [k for k in ENVELOPE_KEYS if k not in env]
+    if missing:
+        return Assumption("robustness_envelope", statement, None,
+                          f"undecidable: {', '.join(missing)} not given; the paper defines r_robust = ln(gamma)/(K_c "
+                          "dt ||G||_Hinf) (eq:ortsf_control_robustness, a loop this input does not have) and sigma* = "
+                          "eps_safe/(L_c L_y) (eq:ortsf_operational_envelope, eps_safe and L_y never given)",
+                          source=source)
+    ok = env["delta_G_inf"] < env["r_robust"] and env["sigma_max"] < env["sigma_star"]
+    return Assumption("robustness_envelope", statement, bool(ok),
+                      f"||Delta G|| = {env['delta_G_inf']:.6g} vs r_robust = {env['r_robust']:.6g}; sigma_max = "
+                      f"{env['sigma_max']:.6g} vs sigma* = {env['sigma_star']:.6g} (user)",
+                      float(min(env["r_robust"] - env["delta_G_inf"], env["sigma_star"] - env["sigma_max"])),
+                      source=source)
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,9 +87,11 @@ class TrackingInput:
     x0: Any = None
     mu: float | str | None = None
     L_context: float | None = None
+    envelope: Mapping[str, float] | None = None
 
     def __post_init__(self) -> None:
         dc.check_sequence(self.sequence)
+        object.__setattr__(self, "envelope", check_envelope(self.envelope))
         n = self.steps_per_interval
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= int(n) <= 10000:
             raise ClaimInputError(f"steps_per_interval={n!r}: expected an integer in [1, 10000]",
@@ -70,7 +115,10 @@ class TrackingInput:
 class ContextInput:
     """Two scenes at ``t`` and ``t + delta_s`` (same edge set) and the constants of
     eq:contextual_stability_bound the paper leaves to the user: ``L_context``, ``L_total``
-    (the composite loss at ``t``), ``eps_conf``, ``L_c``, ``sigma``."""
+    (the composite loss at ``t``; it must be attainable, at least the minimum of the loss),
+    ``eps_conf``, ``L_c``, ``sigma``; ``x_t`` the edge signal at ``t`` (then ``L_total(t)`` is
+    computed from eq:onn_unified_loss); ``envelope`` the robustness envelope's numbers
+    (:data:`ENVELOPE_KEYS`), which the paper never gives."""
 
     scene_t: Any
     scene_t_delta: Any
@@ -80,10 +128,19 @@ class ContextInput:
     eps_conf: float | None = None
     L_c: float | None = None
     sigma: float | None = None
+    x_t: Any = None
+    envelope: Mapping[str, float] | None = None
 
     def __post_init__(self) -> None:
         onn.check_scene(self.scene_t, "scene_t")
         onn.check_scene(self.scene_t_delta, "scene_t_delta")
+        object.__setattr__(self, "envelope", check_envelope(self.envelope))
+        if self.x_t is not None:
+            x = np.asarray(self.x_t, dtype=float)
+            if x.shape != (self.scene_t.n_edges,) or not np.all(np.isfinite(x)):
+                raise ClaimInputError(f"x_t: expected {self.scene_t.n_edges} finite numbers, got shape {x.shape}",
+                                      field="x_t")
+            object.__setattr__(self, "x_t", x)
         object.__setattr__(self, "delta_s", dc.check_number(self.delta_s, "delta_s", positive=True, allow_none=False))
         for name in ("L_context", "L_total", "L_c", "sigma"):
             object.__setattr__(self, name, dc.check_number(getattr(self, name), name, nonnegative=True))
@@ -180,11 +237,12 @@ class _TrackingBase(Claim):
             raise TypeError(f"expected a TrackingInput, got {type(input).__name__}")
         return {"sequence": dc.encode_sequence(input.sequence), "steps_per_interval": input.steps_per_interval,
                 "x0": None if input.x0 is None else [float(v) for v in input.x0], "mu": input.mu,
-                "L_context": input.L_context}
+                "L_context": input.L_context, "envelope": None if input.envelope is None else dict(input.envelope)}
 
     def decode(self, data: Mapping[str, Any]) -> TrackingInput:
         return TrackingInput(dc.decode_sequence(data["sequence"]), steps_per_interval=int(data["steps_per_interval"]),
-                             x0=data.get("x0"), mu=data.get("mu"), L_context=data.get("L_context"))
+                             x0=data.get("x0"), mu=data.get("mu"), L_context=data.get("L_context"),
+                             envelope=data.get("envelope"))
 
     def canonical_input(self) -> TrackingInput:
         # The layer has converged on scene 0 before the sequence starts (x0 = its fixed point, stored in the

@@ -93,23 +93,38 @@ def test_tracking_on_an_edge_change_uses_the_transition_maps():
 # ---------------------------------------------------------------- T7.adaptation
 
 
+#: Envelope numbers a user could give (the paper gives none): inside the envelope, so it is met.
+ENV = {"delta_G_inf": 0.0, "r_robust": 1.0, "sigma_max": 0.0, "sigma_star": 1.0}
+
+
 @pytest.mark.parametrize("factor", [0.9, 1.1])
 def test_adaptation_crosses_where_tau_outgrows_C(factor):
-    # C_k = (1 + g k) C: lhs_0 = g ||tau||, tightest L_context d = g ||C||_F (square: ||C||_F = sqrt 6)
+    # C_k = (1 + g k) C: lhs_0 = g ||tau||, tightest L_C d = g ||C||_F (square: ||C||_F = sqrt 6)
     g = 0.1
     tau = factor * math.sqrt(6.0) * np.array([0.6, -0.8])
-    cert = certificates.check("T7.adaptation", TrackingInput(adaptation_sequence(tau=tuple(tau), growth=g)))
+    seq = adaptation_sequence(tau=tuple(tau), growth=g)
+    cert = certificates.check("T7.adaptation", TrackingInput(seq, envelope=ENV))
     assert cert.quantity("L_C").value == pytest.approx(g * math.sqrt(6.0) / 0.5, rel=1e-9)
     assert cert.measured == pytest.approx(g * (np.linalg.norm(tau) - math.sqrt(6.0)), abs=1e-9)
-    assert cert.verdict is (Verdict.HOLDS if factor < 1 else Verdict.REFUTED)
+    # L_PH is free (never defined): above max(L_C, L_tau) the claim is a function of L_context
+    assert cert.verdict is (Verdict.HOLDS if factor < 1 else Verdict.INCONCLUSIVE)
+    needed = cert.quantity("L_context_needed").value
+    assert needed == pytest.approx(g * np.linalg.norm(tau) / 0.5, rel=1e-9)
+    # the user's L_context at the tightest L_C decides it
+    user = certificates.check("T7.adaptation", TrackingInput(seq, envelope=ENV, L_context=cert.quantity("L_C").value))
+    assert user.verdict is (Verdict.HOLDS if factor < 1 else Verdict.REFUTED)
+    # without the envelope's numbers the paper's id is undecided, the numbers' verdict in the reason
+    bare = certificates.check("T7.adaptation", TrackingInput(seq, L_context=cert.quantity("L_C").value))
+    assert bare.verdict is Verdict.INCONCLUSIVE and "robustness_envelope" in bare.reason
+    assert ("REFUTED" if factor > 1 else "HOLDS") in bare.reason
 
 
 def test_adaptation_user_constant_below_the_data_is_assumptions_unmet():
     seq = adaptation_sequence()
     tight = certificates.check("T7.adaptation", TrackingInput(seq)).quantity("L_context_tightest").value
     low = certificates.check("T7.adaptation", TrackingInput(seq, L_context=0.5 * tight))
-    assert low.verdict is Verdict.ASSUMPTIONS_UNMET
-    high = certificates.check("T7.adaptation", TrackingInput(seq, L_context=100 * tight))
+    assert low.verdict is Verdict.ASSUMPTIONS_UNMET and "constraint_evolution_lipschitz" in low.reason
+    high = certificates.check("T7.adaptation", TrackingInput(seq, L_context=100 * tight, envelope=ENV))
     assert high.verdict is Verdict.HOLDS
 
 
@@ -121,53 +136,84 @@ def test_adaptation_names_the_missing_constant_when_constraints_change():
 
 # ---------------------------------------------------------------- T7.context
 
+FLOW = [1.0, 1.0, 0.0, 0.0, -1.0]  # a cycle flow of square(): B1' x = 0, so L1 x = 0
 
-def square(states=None, tau=(0.5, -1.0)) -> Scene:
+
+def square(states=None, tau=(0.5, -1.0), x_hat=(1.0, 0.5, -0.25, 0.75, 2.0)) -> Scene:
     return Scene(node_ids=("p", "q", "r", "s"), edges=[("p", "q"), ("q", "r"), ("r", "s"), ("s", "p"), ("p", "r")],
-                 states=states, tau=list(tau), x_hat=[1.0, 0.5, -0.25, 0.75, 2.0])
+                 states=states, tau=list(tau), x_hat=list(x_hat))
+
+
+def flow_square(states=None, shift=(0.0, 0.0)) -> Scene:
+    """square() with x_hat = FLOW and tau = C FLOW + shift: at x = FLOW every term of L_total is 0 (shift 0)."""
+    base = square(x_hat=FLOW)
+    tau = base.C.toarray() @ np.array(FLOW) + np.asarray(shift)
+    return square(states=states, tau=tuple(tau), x_hat=FLOW)
 
 
 def test_context_max_instead_of_sum_fails_with_two_moving_terms():
-    a = square()
-    b = square(states=[[0.0], [0.3], [0.0], [0.0]], tau=(0.7, -0.9))
+    a = flow_square()
+    b = flow_square(states=[[0.0], [0.3], [0.0], [0.0]], shift=(0.2, 0.1))
     cd = context_distance(a, b)
     p, v = cd.d_ph, cd.tau_norm
     assert p > 0 and v > 0
-    cert = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_total=0.0, sigma=0.0))
-    assert cert.bound == pytest.approx(max(p, v), rel=1e-12)
+    # the user's L_context = the tightest L_tau (valid: C does not move), the state x_t = FLOW (L_total = 0)
+    inp = ContextInput(a, b, delta_s=0.5, L_context=v / 0.5, x_t=FLOW, sigma=0.0, envelope=ENV)
+    cert = certificates.check("T7.context", inp)
+    assert cert.quantity("L_total_t").value == 0.0
+    assert cert.bound == pytest.approx(v, rel=1e-12)
     assert cert.measured == pytest.approx(p + v, rel=1e-12)
     assert cert.verdict is Verdict.REFUTED
+    # the same numbers with L_context left free: L_PH is never defined, so no refutation
+    free = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, x_t=FLOW, sigma=0.0, envelope=ENV))
+    assert free.verdict is Verdict.INCONCLUSIVE
 
 
 @pytest.mark.parametrize("factor", [0.9, 1.1])
 def test_context_crosses_with_the_loss_term(factor):
-    a = square()
-    b = square(states=[[0.0], [0.3], [0.0], [0.0]], tau=(0.7, -0.9))
+    a = flow_square()
+    b = flow_square(states=[[0.0], [0.3], [0.0], [0.0]], shift=(0.2, 0.1))
     cd = context_distance(a, b)
-    gap = min(cd.d_ph, cd.tau_norm)  # D - L_context delta with the tightest L_context
-    cert = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_total=(factor * gap) ** 2, sigma=0.0))
+    gap = cd.d_ph + cd.c_frobenius  # D - L_context delta with L_context = the tightest L_tau
+    inp = ContextInput(a, b, delta_s=0.5, L_context=cd.tau_norm / 0.5, L_total=(factor * gap) ** 2, sigma=0.0,
+                       envelope=ENV)
+    cert = certificates.check("T7.context", inp)
     assert cert.verdict is (Verdict.HOLDS if factor > 1 else Verdict.REFUTED)
+
+
+def test_context_an_unattainable_loss_is_assumptions_unmet():
+    # the old canonical input: L_total = 0 given for a scene whose composite loss is never that small
+    a = square()
+    b = a.replace_tau([0.7, -0.9])
+    cert = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_total=0.0, sigma=0.0))
+    assert cert.quantity("L_total_min").value > 3.0
+    assert cert.verdict is Verdict.ASSUMPTIONS_UNMET and "L_total_attainable" in cert.reason
 
 
 def test_context_missing_constants_inconclusive_unless_the_known_terms_suffice():
     a, b = square(), square(tau=(0.7, -0.9))
     v = math.hypot(0.2, 0.1)  # same states and C: D_context = ||dtau||
-    # tightest L_context gives L_context delta = v = D: only the missing L_total could decide
     tight = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5))
     assert tight.measured == pytest.approx(v, rel=1e-12)
-    assert tight.verdict is Verdict.INCONCLUSIVE and "L_total" in tight.reason
-    # a larger (valid) L_context: D <= L_context delta, and every omitted term is >= 0
+    assert tight.verdict is Verdict.INCONCLUSIVE
+    # a larger (valid) L_context: D <= L_context delta, and every free term is >= 0
     for factor in (1.1, 10.0):
-        cert = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_context=factor * v / 0.5))
+        cert = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_context=factor * v / 0.5,
+                                                             envelope=ENV))
         assert cert.verdict is Verdict.HOLDS
     low = certificates.check("T7.context", ContextInput(a, b, delta_s=0.5, L_context=0.5 * v / 0.5))
     assert low.verdict is Verdict.ASSUMPTIONS_UNMET
 
 
-def test_context_probabilistic_term_is_the_sub_gaussian_threshold():
-    a, b = square(), square(tau=(0.7, -0.9))
-    cert = certificates.check("T7.context", ContextInput(a, b, L_total=0.0, eps_conf=0.05, L_c=2.0, sigma=0.1))
-    assert cert.quantity("term_probabilistic").value == pytest.approx(2.0 * 0.1 * math.sqrt(2 * math.log(40)))
+def test_context_probabilistic_term_under_both_readings_of_the_quantile():
+    from scipy.stats import norm
+
+    a, b = flow_square(), flow_square(shift=(0.2, 0.1))
+    cert = certificates.check("T7.context", ContextInput(a, b, x_t=FLOW, eps_conf=0.05, L_c=2.0, sigma=0.1))
+    sub = 2.0 * 0.1 * math.sqrt(2 * math.log(40))
+    gauss = norm.ppf(0.95) * math.sqrt(2) * 2.0 * 0.1
+    assert cert.quantity("term_probabilistic_high").value == pytest.approx(max(sub, gauss))
+    assert cert.quantity("term_probabilistic_low").value == pytest.approx(min(sub, gauss))
 
 
 # ---------------------------------------------------------------- PH.rate
@@ -298,8 +344,8 @@ def test_context_distance_is_at_most_three_times_the_tightest_term(inp):
     cert = certificates.check("T7.context", inp)
     terms = [cert.quantity(n).value for n in ("d_PH", "C_frobenius", "tau_norm")]
     assert cert.measured == pytest.approx(sum(terms), rel=1e-12, abs=1e-15)
-    tight = cert.quantity("L_context_tightest").value * inp.delta_s
-    assert cert.measured <= 3 * tight * (1 + 1e-12) + 1e-15
+    tight = max(cert.quantity(n).value for n in ("L_C_tightest", "L_tau_tightest", "L_PH_difference_quotient"))
+    assert cert.measured <= 3 * tight * inp.delta_s * (1 + 1e-12) + 1e-15
 
 
 @settings(max_examples=10, deadline=None)
