@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,7 @@ from certificates.errors import ClaimInputError
 __all__ = [
     "DENSE_MAX",
     "EXACT_MAX",
+    "ProgramInput",
     "as_matrix",
     "as_vector",
     "check_scene",
@@ -344,3 +346,129 @@ def ball_eig_bounds(M: np.ndarray) -> tuple[Any, Any]:
     S = np.triu(S) + np.triu(S, 1).T  # exactly symmetric copy (upper triangle mirrored)
     (lo0, hi0), (lo1, hi1) = exact_extreme_eigs(S)
     return interval_ball(lo0, hi0), interval_ball(lo1, hi1)
+
+
+# ---------------------------------------------------------------------------- users' own programs
+
+
+@dataclass(frozen=True, eq=False)
+class ProgramInput:
+    """A user's own quadratic program for Theorems 1 and 5 (no scene needed).
+
+    Task energy ``L(x) = 1/2 x'Px + c'x`` (def:energy_operator), constraints ``Cx = tau``
+    (def:constraint_violation; ``C`` may have zero rows), and for Theorem 1 the consensus matrix
+    ``L1`` of eq:consensus_energy (symmetric positive semidefinite; default 0). Build it directly or
+    through a claim: ``certificates.claim("T5.exact_penalty").from_program(P=..., c=..., C=..., tau=...)``.
+
+    Validation raises :class:`ClaimInputError` naming the field (shapes, NaN/inf, a non-symmetric
+    ``P`` or ``L1``, an indefinite ``L1``). Properties of the program that a theorem assumes (``P``
+    positive definite, ``rank(C) = q``, ``tau in range(C)``) are not validated here: the
+    certificates check and report them as assumptions.
+
+    Attributes:
+        P: ``n x n`` symmetric; c: ``n``; C: ``q x n``; tau: ``q``; L1: ``n x n`` or ``None``;
+        name: a label for reports.
+    """
+
+    P: Any
+    c: Any
+    C: Any
+    tau: Any
+    L1: Any = None
+    name: str = "user program"
+
+    def __post_init__(self) -> None:
+        P = as_matrix(self.P, "P")
+        n = P.shape[0]
+        if P.shape != (n, n):
+            raise ClaimInputError(f"P: expected a square matrix, got shape {P.shape}", field="P")
+        _check_symmetric(P, "P")
+        c = as_vector(self.c, "c", n)
+        C = np.zeros((0, n)) if self.C is None or np.size(self.C) == 0 else as_matrix(self.C, "C", shape=(None, n))
+        tau = as_vector(np.zeros(0) if self.tau is None else self.tau, "tau", C.shape[0])
+        L1 = np.zeros((n, n)) if self.L1 is None else as_matrix(self.L1, "L1", shape=(n, n))
+        _check_symmetric(L1, "L1")
+        if n and self.L1 is not None:
+            low = float(np.linalg.eigvalsh(L1)[0])
+            if low < -1e-10 * max(1.0, float(np.abs(L1).max())):
+                raise ClaimInputError(f"L1: expected a positive semidefinite matrix (eq:consensus_energy), "
+                                      f"lambda_min(L1) = {low:.3g}", field="L1")
+        if not isinstance(self.name, str):
+            raise ClaimInputError(f"name={self.name!r}: expected a string", field="name")
+        for key, value in (("P", P), ("c", c), ("C", C), ("tau", tau), ("L1", L1)):
+            object.__setattr__(self, key, value)
+
+    @property
+    def n(self) -> int:
+        return int(self.P.shape[0])
+
+    @property
+    def q(self) -> int:
+        return int(self.C.shape[0])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (exact: floats round-trip through repr)."""
+        return {"P": self.P.tolist(), "c": self.c.tolist(), "C": self.C.tolist(), "tau": self.tau.tolist(),
+                "L1": self.L1.tolist(), "name": self.name, "n": self.n}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ProgramInput:
+        n = int(data.get("n", len(data["c"])))
+        C = data.get("C") or np.zeros((0, n))
+        return cls(P=data["P"], c=data["c"], C=np.asarray(C, dtype=float).reshape(-1, n), tau=data.get("tau") or [],
+                   L1=data.get("L1"), name=data.get("name", "user program"))
+
+    @classmethod
+    def from_scene(cls, scene: Any) -> ProgramInput:
+        """The program a scene defines: ``P = W``, ``c = -W x_hat``, its ``C``, ``tau`` and ``L1``."""
+        check_scene(scene)
+        w = np.asarray(scene.edge_weights, dtype=float)
+        C = dense(scene.C).reshape(-1, scene.n_edges)
+        return cls(P=np.diag(w), c=-w * np.asarray(scene.x_hat, dtype=float), C=C, tau=np.asarray(scene.tau, float),
+                   L1=dense(scene.L1), name=f"program of {scene.name}")
+
+
+def _check_symmetric(M: np.ndarray, field: str) -> None:
+    asym = float(np.abs(M - M.T).max(initial=0.0))
+    if asym > 1e-12 * max(1.0, float(np.abs(M).max(initial=0.0))):
+        raise ClaimInputError(f"{field}: expected a symmetric matrix, max |{field} - {field}'| = {asym:.3g}", field=field)
+
+
+def check_program(value: Any, field: str = "program") -> ProgramInput:
+    """``value`` if it is a :class:`ProgramInput`, else :class:`ClaimInputError`."""
+    if not isinstance(value, ProgramInput):
+        raise ClaimInputError(f"{field}: expected a ProgramInput, got {type(value).__name__}", field=field)
+    return value
+
+
+def program_strategy(*, n_range: tuple[int, int] = (2, 5), rows: str = "full", consensus: bool = False) -> Any:
+    """Hypothesis strategy of user programs: ``P = B'B + d I`` (SPD), ``C`` with ``q < n`` random rows
+    (``rows="full"``: full row rank almost surely; ``"duplicate"``: the first row repeated with
+    another right-hand side, so ``tau`` is not in ``range(C)``), ``L1 = G'G`` when ``consensus``."""
+    from hypothesis import strategies as st
+
+    num = st.floats(-2, 2, allow_nan=False, width=32)
+
+    @st.composite
+    def build(draw: Any) -> ProgramInput:
+        n = draw(st.integers(*n_range))
+        q = draw(st.integers(1, n - 1))
+        B = np.array(draw(st.lists(st.lists(num, min_size=n, max_size=n), min_size=n, max_size=n)))
+        d = draw(st.floats(0.1, 2.0))
+        P = B.T @ B + d * np.eye(n)
+        c = np.array(draw(st.lists(num, min_size=n, max_size=n)))
+        C = np.array(draw(st.lists(st.lists(num, min_size=n, max_size=n), min_size=q, max_size=q)))
+        # Plus 3 on q distinct coordinates, so that C keeps full row rank as hypothesis shrinks it.
+        cols = draw(st.permutations(range(n)))[:q]
+        C[np.arange(q), cols] += 3.0
+        tau = np.array(draw(st.lists(num, min_size=q, max_size=q)))
+        if rows == "duplicate":
+            offset = draw(st.floats(0.1, 3.0) | st.floats(-3.0, -0.1))
+            C, tau = np.vstack([C, C[:1]]), np.concatenate([tau, tau[:1] + offset])
+        L1 = None
+        if consensus:
+            G = np.array(draw(st.lists(st.lists(num, min_size=n, max_size=n), min_size=1, max_size=n)))
+            L1 = G.T @ G
+        return ProgramInput(P=P, c=c, C=C, tau=tau, L1=L1, name="drawn program")
+
+    return build()
