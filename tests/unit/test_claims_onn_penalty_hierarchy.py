@@ -18,6 +18,7 @@ from certificates.claims.onn_penalty_hierarchy import (
     inconsistent_scene,
     rank_change_hierarchy,
 )
+from certificates.claims.onn_hierarchy import literal_hierarchy
 from certificates.errors import ClaimInputError
 
 
@@ -45,14 +46,18 @@ def test_exact_penalty_threshold_is_the_multiplier_norm_and_tight():
     assert cert.quantity("violation_below").value > 1e-4  # just below rho*, infeasible
 
 
-@pytest.mark.parametrize("factor, verdict", [(1.1, Verdict.HOLDS), (0.9, Verdict.REFUTED)])
-def test_exact_penalty_user_threshold_crosses(factor, verdict):
+@pytest.mark.parametrize("factor, verdict", [(1.1, Verdict.HOLDS), (0.9, Verdict.ASSUMPTIONS_UNMET)])
+def test_exact_penalty_user_threshold_below_the_tight_one_is_rejected_not_the_theorem(factor, verdict):
     scene = canonical_scene()
     rho_star = float(np.linalg.norm(multiplier(scene)))
     cert = certificates.check("T5.exact_penalty", PenaltyInput(scene, rho_star=factor * rho_star))
     assert cert.verdict is verdict
-    if verdict is Verdict.REFUTED:
-        assert cert.rigor is certificates.Rigor.EXACT
+    check = next(a for a in cert.assumptions if a.name == "supplied_threshold_valid")
+    assert check.holds is (factor > 1) and check.literal is False
+    if verdict is Verdict.ASSUMPTIONS_UNMET:
+        assert "rejects the supplied rho*, not Theorem 5" in cert.reason
+    const = next(c for c in cert.constants if c.name == "rho_star")
+    assert const.source == "user" and const.threshold == pytest.approx(rho_star, rel=1e-8)
 
 
 def test_exact_penalty_inconsistent_constraints_are_assumptions_unmet():
@@ -90,7 +95,8 @@ def _inaccurate_programs(monkeypatch):
 def test_penalty_inaccurate_penalty_solve_is_inconclusive(monkeypatch):
     _inaccurate_programs(monkeypatch)
     assert certificates.check("T5.exact_penalty", PenaltyInput(canonical_scene())).verdict is Verdict.INCONCLUSIVE
-    assert certificates.check("T5.infeasible", PenaltyInput(inconsistent_scene())).verdict is Verdict.INCONCLUSIVE
+    assert certificates.check("T5.infeasible.least_violation",
+                              PenaltyInput(inconsistent_scene())).verdict is Verdict.INCONCLUSIVE
 
 
 # ---------------------------------------------------------------------------- T5.infeasible
@@ -100,7 +106,7 @@ def test_penalty_inaccurate_penalty_solve_is_inconclusive(monkeypatch):
 
 @pytest.mark.parametrize("x_hat", [(1.0, -0.5, 0.25), (0.0, 0.0, 0.0), (1.0, 0.5, 0.5), (2.0, 0.0, 1.0)])
 def test_infeasible_is_exact_iff_x_hat_is_least_violation(x_hat):
-    cert = certificates.check("T5.infeasible", PenaltyInput(inconsistent_scene(x_hat=x_hat)))
+    cert = certificates.check("T5.infeasible.least_violation", PenaltyInput(inconsistent_scene(x_hat=x_hat)))
     c = np.array([1.0, 1.0, -1.0])
     gap = 1.0 - c @ np.array(x_hat)
     expected = abs(gap) * np.sqrt(3) / 3 / max(1.0, float(np.linalg.norm(x_hat)))
@@ -113,8 +119,19 @@ def test_infeasible_is_exact_iff_x_hat_is_least_violation(x_hat):
 
 
 def test_infeasible_on_consistent_constraints_is_assumptions_unmet():
-    cert = certificates.check("T5.infeasible", PenaltyInput(inconsistent_scene(offset=0.0)))
+    for claim_id in ("T5.infeasible", "T5.infeasible.least_violation"):
+        cert = certificates.check(claim_id, PenaltyInput(inconsistent_scene(offset=0.0)))
+        assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
+        assert any(a.name == "constraints_infeasible" and a.holds is False for a in cert.assumptions)
+
+
+@pytest.mark.parametrize("offset", [0.0, 1.0])
+def test_infeasible_paper_id_is_never_judged(offset):
+    # rank(C) = q makes Cx = tau consistent, so the sentence's premise and the theorem's exclude each
+    # other: the paper's id names the one that fails and points at the reading, never REFUTED.
+    cert = certificates.check("T5.infeasible", PenaltyInput(inconsistent_scene(offset=offset)))
     assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
+    assert "outside Theorem 5's hypotheses" in cert.reason and "T5.infeasible.least_violation" in cert.reason
 
 
 # ---------------------------------------------------------------------------- T6.hierarchy
@@ -126,10 +143,14 @@ def _levels(*rows):
 
 def test_hierarchy_unique_iff_the_stacked_kernel_is_trivial():
     one = HierarchyInput(_levels(([1.0, 1.0, 0.0], 1.0), ([0.0, 1.0, -1.0], 0.5)))
-    cert = certificates.check("T6.hierarchy", one)
+    # Level 1 has a plane of minimizers: the paper's literal assumption fails, the reading judges it.
+    paper = certificates.check("T6.hierarchy", one)
+    assert paper.verdict is Verdict.ASSUMPTIONS_UNMET and "T6.hierarchy.attained" in paper.reason
+    cert = certificates.check("T6.hierarchy.attained", one)
     assert cert.verdict is Verdict.REFUTED and cert.measured == 1 and cert.rigor is certificates.Rigor.EXACT
+    assert cert.reading_of == "T6.hierarchy" and cert.relaxes == ("unique_level_solutions",)
     two = HierarchyInput(one.levels + _levels(([0.0, 0.0, 1.0], 2.0)))
-    cert2 = certificates.check("T6.hierarchy", two)
+    cert2 = certificates.check("T6.hierarchy.attained", two)
     assert cert2.verdict is Verdict.HOLDS and cert2.measured == 0
     assert [q.value for q in cert2.quantities if q.name.startswith("nullspace_dim_after")] == [2.0, 1.0, 0.0]
     assert cert2.quantity("max_reduced_gradient_rel").value < 1e-9
@@ -140,14 +161,15 @@ def test_hierarchy_lower_level_cannot_improve_a_higher_one():
     inp = HierarchyInput(_levels(([1.0, 1.0], 1.0), (np.eye(2), [3.0, 3.0])))
     x, dim = exact_lexicographic(inp)
     assert dim == 0 and [float(v) for v in x] == [0.5, 0.5]
-    assert certificates.check("T6.hierarchy", inp).verdict is Verdict.HOLDS
+    assert certificates.check("T6.hierarchy.attained", inp).verdict is Verdict.HOLDS
 
 
 def test_hierarchy_inaccurate_level_solve_is_inconclusive(monkeypatch):
     _inaccurate_programs(monkeypatch)
     inp = HierarchyInput(_levels(([1.0, 1.0], 1.0), (np.eye(2), [3.0, 3.0])))
-    assert certificates.check("T6.hierarchy", inp).verdict is Verdict.INCONCLUSIVE
-    assert certificates.check("T6.continuity", rank_change_hierarchy()).verdict is Verdict.INCONCLUSIVE
+    assert certificates.check("T6.hierarchy.attained", inp).verdict is Verdict.INCONCLUSIVE
+    assert certificates.check("T6.continuity.rank_change", rank_change_hierarchy()).verdict is Verdict.INCONCLUSIVE
+    assert certificates.check("T6.continuity", literal_hierarchy()).verdict is Verdict.INCONCLUSIVE
 
 
 def test_hierarchy_infeasible_base_is_assumptions_unmet():
@@ -159,12 +181,15 @@ def test_hierarchy_infeasible_base_is_assumptions_unmet():
 
 
 def test_continuity_fails_at_a_rank_change_and_holds_without_one():
-    jump = certificates.check("T6.continuity", rank_change_hierarchy(jump=1.0))
+    # Level 1 has a line of minimizers at t: outside the paper's literal assumption, so the paper's id
+    # says ASSUMPTIONS_UNMET and the rank-change reading judges the jump.
+    assert certificates.check("T6.continuity", rank_change_hierarchy()).verdict is Verdict.ASSUMPTIONS_UNMET
+    jump = certificates.check("T6.continuity.rank_change", rank_change_hierarchy(jump=1.0))
     # x*(t + delta) = (1, 1) for every delta > 0, x*(t) = (1, 0): ||dx|| / delta grows like 1/delta.
     assert jump.quantity("jump_at_smallest_delta").value == pytest.approx(1.0, abs=1e-8)
     assert jump.measured == pytest.approx(1e4, rel=1e-6)
     assert jump.verdict is Verdict.REFUTED and jump.rigor is certificates.Rigor.EXACT
-    smooth = certificates.check("T6.continuity", rank_change_hierarchy(rank_change=False))
+    smooth = certificates.check("T6.continuity.rank_change", rank_change_hierarchy(rank_change=False))
     assert smooth.measured == pytest.approx(1.0, rel=1e-6) and smooth.verdict is Verdict.HOLDS
 
 
@@ -172,7 +197,7 @@ def test_continuity_fails_at_a_rank_change_and_holds_without_one():
 def test_continuity_with_user_constants(K1, verdict):
     # Without a rank change ||dx|| = delta exactly and g = 0: the bound K1 delta holds iff K1 >= 1.
     inp = dataclasses.replace(rank_change_hierarchy(rank_change=False), constants=(K1, 1.0))
-    cert = certificates.check("T6.continuity", inp)
+    cert = certificates.check("T6.continuity.rank_change", inp)
     assert cert.measured == pytest.approx(1.0 / K1, rel=1e-6)
     assert cert.verdict is verdict
 
@@ -184,14 +209,16 @@ def test_continuity_with_a_nonzero_gradient(rank_change, verdict):
     base = rank_change_hierarchy(rank_change=rank_change)
     name, A, b = base.levels[1]
     inp = HierarchyInput((base.levels[0], (name, A, np.array([5.0, 0.0]))), None, base.perturbation)
-    cert = certificates.check("T6.continuity", inp)
+    cert = certificates.check("T6.continuity.rank_change", inp)
     assert cert.quantity("max_level_gradient").value == pytest.approx(4.0)
     assert cert.verdict is verdict
     if verdict is Verdict.INCONCLUSIVE:
         assert "constant_K2_given" in cert.reason
 
 
-@pytest.mark.parametrize("claim_id", ["T5.exact_penalty", "T5.infeasible", "T6.hierarchy", "T6.continuity"])
+@pytest.mark.parametrize("claim_id", ["T5.exact_penalty", "T5.infeasible", "T5.infeasible.least_violation",
+                                      "T6.hierarchy", "T6.hierarchy.attained", "T6.continuity",
+                                      "T6.continuity.rank_change"])
 def test_replay_reproduces(claim_id):
     claim = certificates.claim(claim_id)
     cert = certificates.check(claim_id, claim.canonical_input())
@@ -215,9 +242,9 @@ def test_bad_inputs(factory, match):
 
 
 @settings(max_examples=15, deadline=None)
-@given(certificates.claim("T6.hierarchy").strategy())
+@given(certificates.claim("T6.hierarchy.attained").strategy())
 def test_property_hierarchy_nullity_matches_exact_and_layer(inp):
-    cert = certificates.check("T6.hierarchy", inp)
+    cert = certificates.check("T6.hierarchy.attained", inp)
     _, dim = exact_lexicographic(inp)
     if cert.verdict in (Verdict.HOLDS, Verdict.REFUTED):
         assert cert.measured == dim
@@ -235,5 +262,5 @@ def test_infeasible_wrong_least_violation_point_is_inconclusive(monkeypatch):
                               consistent=lv.consistent)
 
     monkeypatch.setattr(PenaltyProgram, "least_violation", shifted)
-    cert = certificates.check("T5.infeasible", PenaltyInput(inconsistent_scene(x_hat=(1.0, 0.5, 0.5))))
+    cert = certificates.check("T5.infeasible.least_violation", PenaltyInput(inconsistent_scene(x_hat=(1.0, 0.5, 0.5))))
     assert cert.verdict is Verdict.INCONCLUSIVE
