@@ -28,27 +28,39 @@ from typing import Any
 import numpy as np
 
 from certificates.claim import Claim, Evidence
-from certificates.core import Assumption, Quantity, Rigor, SolveRecord, decide
+from certificates.core import Assumption, FreeConstant, LiteralAssumption, Quantity, Rigor, SolveRecord, decide
 from certificates.errors import ClaimInputError
 from certificates.claims import _onn_common as common
+from certificates.claims._onn_common import ProgramInput
 
-__all__ = ["ConsensusInput", "canonical_scene", "consensus_analysis", "consensus_inputs"]
+__all__ = ["ConsensusInput", "ProgramInput", "T1_LITERAL", "canonical_scene", "consensus_analysis", "consensus_inputs"]
 
 _ETA_FRACTIONS = (0.05, 0.25, 0.5, 0.75, 0.9, 0.99, 0.999)  # of 2/(L + ||L1||), T1.step_range
 
 
 @dataclass(frozen=True, eq=False)
 class ConsensusInput:
-    """Theorem 1's input: a scene, the step ``eta`` (default ``1/(L + ||L1||)``), and optionally
-    the user's constants ``L`` (Lipschitz constant of grad L) and ``mu`` (strong convexity of E)."""
+    """Theorem 1's input: a scene or a user's own ``program`` (:class:`ProgramInput`: task
+    ``L(x) = 1/2 x'Px + c'x``, constraints ``Cx = tau``, consensus matrix ``L1``), the step ``eta``,
+    and optionally the constants ``L`` (a Lipschitz constant of grad L) and ``mu`` (a strong-convexity
+    modulus of L and of E). The statement is for every admissible ``(eta, L, mu)``: an input that
+    states them is a complete witness; one that does not is judged over their whole admissible range
+    (see each claim's ``constants``)."""
 
-    scene: Any
+    scene: Any = None
     eta: float | None = None
     L: float | None = None
     mu: float | None = None
+    program: ProgramInput | None = None
 
     def __post_init__(self) -> None:
-        common.check_scene(self.scene)
+        if (self.scene is None) == (self.program is None):
+            raise ClaimInputError("scene, program: expected exactly one of a scene or a ProgramInput",
+                                  field="scene" if self.scene is None else "program")
+        if self.scene is not None:
+            common.check_scene(self.scene)
+        else:
+            common.check_program(self.program)
         for name in ("eta", "L", "mu"):
             value = getattr(self, name)
             if value is not None:
@@ -59,30 +71,59 @@ class ConsensusInput:
                 object.__setattr__(self, name, float(value))
 
 
+#: thm:fejer_monotonicity and def:energy_operator, as stated.
+T1_LITERAL = (
+    LiteralAssumption("constraint_set_nonempty", "C = {x : Cx = tau} is not empty (C != emptyset)",
+                      "thm:fejer_monotonicity"),
+    LiteralAssumption("energy_strongly_convex", "E = L + 1/2 <x, L1 x> is mu-strongly convex", "thm:fejer_monotonicity"),
+    LiteralAssumption("task_smooth_strongly_convex", "the task energy L is L-Lipschitz differentiable and "
+                      "mu-strongly convex", "def:energy_operator"),
+    LiteralAssumption("eta_in_range", "eta in (0, 2/(L + ||L1||))", "def:energy_operator"),
+)
+
+
 class _Analysis:
     """Every quantity of Theorem 1 on one input, computed once (dense, m <= DENSE_MAX)."""
 
     def __init__(self, inp: ConsensusInput) -> None:
-        scene = inp.scene
         self.inp = inp
-        m = scene.n_edges
-        common.check_size(m, "scene.edges")
+        if inp.scene is not None:
+            scene = inp.scene
+            m = scene.n_edges
+            common.check_size(m, "scene.edges")
+            self.w = np.asarray(scene.edge_weights, dtype=float)
+            self.P = np.diag(self.w)
+            self.x_hat = np.asarray(scene.x_hat, dtype=float)
+            self.c = -self.w * self.x_hat
+            self.L1 = common.dense(scene.L1)
+            self.C = common.dense(scene.C).reshape(-1, m)
+            self.tau = np.asarray(scene.tau, dtype=float)
+            self.norm_L1 = float(scene.norm_L1.value)
+            eigP = np.array([self.w.min(), self.w.max()]) if m else np.zeros(2)
+        else:
+            prog = inp.program
+            m = prog.n
+            common.check_size(m, "program.P")
+            self.w = None
+            self.P, self.c, self.L1, self.C, self.tau = prog.P, prog.c, prog.L1, prog.C, prog.tau
+            # The iteration starts where the task alone is minimized (x_hat for a scene).
+            self.x_hat = np.linalg.lstsq(self.P, -self.c, rcond=None)[0]
+            self.norm_L1 = float(np.linalg.eigvalsh(self.L1)[-1]) if m else 0.0
+            ev = np.linalg.eigvalsh(self.P)
+            eigP = np.array([ev[0], ev[-1]])
         self.m = m
-        self.w = np.asarray(scene.edge_weights, dtype=float)
-        self.W = np.diag(self.w)
-        self.x_hat = np.asarray(scene.x_hat, dtype=float)
-        self.L1 = common.dense(scene.L1)
-        self.C = common.dense(scene.C).reshape(-1, m)
-        self.tau = np.asarray(scene.tau, dtype=float)
-        self.H = self.W + self.L1
-        self.L_true = float(self.w.max())
-        self.norm_L1 = float(scene.norm_L1.value)
+        self.W = self.P  # the task Hessian (diag(w) on a scene)
         self.norm_L1_check = float(np.linalg.eigvalsh(self.L1)[-1]) if m else 0.0
+        self.H = self.P + self.L1
+        self.L_true = float(eigP[1])
+        self.mu_task = float(eigP[0])
         eigH = np.linalg.eigvalsh(self.H)
         self.mu_true = float(eigH[0])
         self.lambda_max_H = float(eigH[-1])
         self.L = self.L_true if inp.L is None else inp.L
-        self.mu = self.mu_true if inp.mu is None else inp.mu
+        # mu must be a modulus of the task L (def:energy_operator) and of E (thm:fejer_monotonicity):
+        # the largest is lambda_min(P) <= lambda_min(P + L1).
+        self.mu = self.mu_task if inp.mu is None else inp.mu
         self.L_total = self.L + self.norm_L1
         self.eta = 1.0 / self.L_total if inp.eta is None else inp.eta
         self.Z, self.C_rank = common.orthonormal_null_basis(self.C, m)
@@ -127,7 +168,7 @@ class _Analysis:
     def apply_T(self, x: np.ndarray, eta: float | None = None) -> np.ndarray:
         """T(x) = P_C(x - eta (H x - W x_hat)) (eq:projection_consensus_op)."""
         eta = self.eta if eta is None else eta
-        y = x - eta * (self.H @ x - self.W @ self.x_hat)
+        y = x - eta * (self.H @ x + self.c)
         return self.Pi @ y + self.x_feasible
 
     @cached_property
@@ -175,27 +216,33 @@ class _Analysis:
     # ------------------------------------------------------------------ the layer
     @cached_property
     def program(self) -> Any:
-        """The scene's consensus program (onnverify.build_consensus)."""
+        """The scene's consensus program (onnverify.build_consensus); on a user's program, the QP."""
+        if self.inp.scene is None:
+            return _DenseConsensus(self)
         from onnverify.programs.consensus import build_consensus
 
         return build_consensus(self.inp.scene)
 
     def iterate(self, x0: np.ndarray, *, eta: float | None = None, tolerance: float,
                 steps: int | None = None, max_iter: int = 20000) -> Any:
-        """The layer's iteration x_{k+1} = T(x_k) (onnverify.consensus_iteration) from ``x0``.
+        """The layer's iteration x_{k+1} = T(x_k) (onnverify.consensus_iteration) from ``x0``
+        (on a user's program, the same map applied densely).
 
         With ``steps`` it runs exactly that many steps; otherwise it stops when
         ``||x_{k+1} - x_k|| <= t (1 + ||x||)`` with ``t = tol (1 - rho)/(20 rho)``, so that the
         a-posteriori bound ``rho/(1 - rho) ||x_{k+1} - x_k||`` on the distance to the fixed
         point is below ``tol/10 * max(1, ||x||)``; ``trace.converged`` says whether it did.
         """
-        from onnverify.programs.consensus import consensus_iteration
-
         eta = self.eta if eta is None else eta
         if steps is not None:
-            return consensus_iteration(self.program, eta=eta, x0=x0, max_iter=steps, tol=0.0, store_iterates=False)
-        rho = self.rho_true(eta)
-        t = tolerance * (1.0 - rho) / (20.0 * max(rho, 1e-16))
+            max_iter, t = steps, 0.0
+        else:
+            rho = self.rho_true(eta)
+            t = tolerance * (1.0 - rho) / (20.0 * max(rho, 1e-16))
+        if self.inp.scene is None:
+            return self.program.iterate(x0, eta=eta, max_iter=max_iter, tol=t)
+        from onnverify.programs.consensus import consensus_iteration
+
         return consensus_iteration(self.program, eta=eta, x0=x0, max_iter=max_iter, tol=t, store_iterates=False)
 
     def can_iterate(self, eta: float | None = None) -> bool:
@@ -205,40 +252,41 @@ class _Analysis:
 
     # ------------------------------------------------------------------ assumptions
     def assumptions(self, tolerance: float) -> list[Assumption]:
+        """The literal assumptions of thm:fejer_monotonicity and def:energy_operator but the step's."""
         out = []
         feasible = self.feasibility_gap <= 10 * tolerance * max(1.0, float(np.linalg.norm(self.tau)))
         out.append(Assumption(
-            "constraint_set_nonempty", "C = {x : Cx = tau} is not empty (tau in range(C))",
-            feasible, f"||C C^+ tau - tau|| = {self.feasibility_gap:.3g}", -self.feasibility_gap))
+            "constraint_set_nonempty", T1_LITERAL[0].statement, feasible,
+            f"||C C^+ tau - tau|| = {self.feasibility_gap:.3g}", -self.feasibility_gap, source=T1_LITERAL[0].source))
+        scale = max(1.0, self.lambda_max_H)
+        e_ok = self.mu_true > 1e-12 * scale and self.mu <= self.mu_true * (1 + 1e-12)
         out.append(Assumption(
-            "energy_strongly_convex", "E = L + 1/2 <x, L1 x> is mu-strongly convex (mu > 0)",
-            self.mu_true > 1e-12 * max(1.0, self.lambda_max_H),
-            f"mu = lambda_min(W + L1) = {self.mu_true:.6g}", self.mu_true))
-        if self.inp.L is not None:
-            out.append(Assumption(
-                "L_is_lipschitz_constant", "the supplied L is a Lipschitz constant of grad L (L >= lambda_max(W))",
-                self.L >= self.L_true * (1 - 1e-12), f"L = {self.L:.6g}, lambda_max(W) = {self.L_true:.6g}",
-                self.L - self.L_true))
-        if self.inp.mu is not None:
-            out.append(Assumption(
-                "mu_is_strong_convexity", "the supplied mu is a strong-convexity modulus of E (0 < mu <= lambda_min(H))",
-                0 < self.mu <= self.mu_true * (1 + 1e-12), f"mu = {self.mu:.6g}, lambda_min(H) = {self.mu_true:.6g}",
-                self.mu_true - self.mu))
+            "energy_strongly_convex", T1_LITERAL[1].statement, e_ok and self.mu > 0,
+            f"mu = {self.mu:.6g}, lambda_min(P + L1) = {self.mu_true:.6g}", self.mu_true - self.mu,
+            source=T1_LITERAL[1].source))
+        t_ok = (self.mu_task > 1e-12 * scale and 0 < self.mu <= self.mu_task * (1 + 1e-12)
+                and self.L >= self.L_true * (1 - 1e-12))
+        out.append(Assumption(
+            "task_smooth_strongly_convex", T1_LITERAL[2].statement, t_ok,
+            f"L = {self.L:.6g} (lambda_max(P) = {self.L_true:.6g}), mu = {self.mu:.6g} (lambda_min(P) = "
+            f"{self.mu_task:.6g})", min(self.L - self.L_true, self.mu_task - self.mu), source=T1_LITERAL[2].source))
         return out
 
     def eta_assumption(self) -> Assumption:
         upper = 2.0 / self.L_total
         return Assumption(
-            "eta_in_range", "eta in (0, 2/(L + ||L1||)) (def:energy_operator)",
+            "eta_in_range", T1_LITERAL[3].statement,
             0 < self.eta < upper, f"eta = {self.eta:.6g}, 2/(L + ||L1||) = {upper:.6g}",
-            min(self.eta, upper - self.eta))
+            min(self.eta, upper - self.eta), source=T1_LITERAL[3].source)
 
     def constants(self) -> list[Quantity]:
         return [
-            Quantity("L", self.L, "1", "Lipschitz constant of grad L used (lambda_max(W) unless supplied)"),
+            Quantity("L", self.L, "1", "Lipschitz constant of grad L used (lambda_max(P) unless supplied)"),
             Quantity("norm_L1", self.norm_L1, "1", "||L1||_2 (scene.norm_L1, computed)"),
             Quantity("norm_L1_dense_check", self.norm_L1_check, "1", "lambda_max(L1), dense eigensolver"),
-            Quantity("mu", self.mu, "1", "strong-convexity modulus used (lambda_min(W + L1) unless supplied)"),
+            Quantity("mu", self.mu, "1", "strong-convexity modulus used (lambda_min(P), the largest modulus of both L "
+                     "and E, unless supplied)"),
+            Quantity("lambda_min_energy", self.mu_true, "1", "lambda_min(P + L1): the modulus of E"),
             Quantity("L_total", self.L_total, "1", "L + ||L1||"),
             Quantity("eta", self.eta, "1", "step size"),
             Quantity("reduced_hessian_min_eig", float(self.reduced_eigs[0]) if self.reduced_eigs.size else None, "1",
@@ -260,21 +308,103 @@ class _Analysis:
         A = to_fractions(np.eye(self.m)) - to_fractions(eta) * to_fractions(self.H)
         return common.fmat_mul(Pi, A)
 
+    def exact_minus_c(self) -> np.ndarray:
+        """``-c`` over Q (on a scene ``W x_hat`` exactly, not its float product)."""
+        from certificates.exact import to_fractions
+
+        if self.w is not None:
+            return to_fractions(self.w) * to_fractions(self.x_hat)
+        return -to_fractions(self.c)
+
     def ball_L_total(self) -> Any:
         """An arb enclosure of L + ||L1|| (eigenvalues enclosed by certificates.exact.eigvalsh)."""
         from certificates.exact import ball
 
         _, l1_max = common.ball_eig_bounds(self.L1)
-        L = ball(self.L) if self.inp.L is not None else ball(float(self.w.max()))
+        if self.inp.L is not None:
+            L = ball(self.L)
+        elif self.w is not None:
+            L = ball(float(self.w.max()))
+        else:
+            L = common.ball_eig_bounds(self.P)[1]
         return L + l1_max
 
     def ball_mu(self) -> Any:
+        """An arb enclosure of the mu used (lambda_min(P) unless supplied)."""
+        from certificates.exact import ball
+
+        if self.inp.mu is not None:
+            return ball(self.mu)
+        if self.w is not None:
+            return ball(float(self.w.min()))
+        lo, _ = common.ball_eig_bounds(self.P)
+        return lo
+
+    def ball_mu_energy(self) -> Any:
+        """An arb enclosure of lambda_min(P + L1) (or the supplied mu)."""
         from certificates.exact import ball
 
         if self.inp.mu is not None:
             return ball(self.mu)
         lo, _ = common.ball_eig_bounds(self.H)
         return lo
+
+
+class _DenseConsensus:
+    """Theorem 1's QP and iteration for a user's program (no scene): what onnverify.build_consensus
+    and consensus_iteration give for a scene, computed densely from ``P, c, L1, C, tau``."""
+
+    def __init__(self, an: _Analysis) -> None:
+        import scipy.sparse as sp
+        from solvers import QP
+
+        self.an = an
+        # A rank-deficient C (consistent, else the assumptions stop earlier) is replaced by the
+        # equivalent independent rows Sigma_r V_r' x = U_r' tau, which a KKT solve accepts.
+        A, b = an.C, an.tau
+        if A.shape[0]:
+            U, sv, Vt = np.linalg.svd(A, full_matrices=False)
+            r = int(np.sum(sv > common.rank_tolerance(sv, A.shape)))
+            if r < A.shape[0]:
+                A, b = sv[:r, None] * Vt[:r], U[:, :r].T @ an.tau
+        self.qp = QP(P=sp.csc_array(an.H), q=an.c, A=sp.csc_array(A), b=b)
+        self.eta_max = 2.0 / an.L_total
+
+    @cached_property
+    def x_star(self) -> np.ndarray:
+        an = self.an
+        q, m = an.C.shape[0], an.m
+        if q == 0:
+            return np.linalg.solve(an.H, -an.c)
+        Zt = an.Z
+        x = an.x_feasible + Zt @ np.linalg.solve(Zt.T @ an.H @ Zt, -Zt.T @ (an.H @ an.x_feasible + an.c))
+        return x
+
+    def iterate(self, x0: np.ndarray, *, eta: float, max_iter: int, tol: float) -> Any:
+        an = self.an
+        x = np.asarray(x0, dtype=float)
+        xs = self.x_star
+        errors, steps = [float(np.linalg.norm(x - xs))], []
+        converged = False
+        for _ in range(max_iter):
+            nxt = an.apply_T(x, eta)
+            steps.append(float(np.linalg.norm(nxt - x)))
+            x = nxt
+            errors.append(float(np.linalg.norm(x - xs)))
+            if tol > 0 and steps[-1] <= tol * (1 + float(np.linalg.norm(x))):
+                converged = True
+                break
+        return _Run(x=x, errors=np.asarray(errors), steps=np.asarray(steps), iterations=len(steps),
+                    converged=converged or tol == 0)
+
+
+@dataclass(frozen=True, eq=False)
+class _Run:
+    x: np.ndarray
+    errors: np.ndarray
+    steps: np.ndarray
+    iterations: int
+    converged: bool
 
 
 def consensus_analysis(inp: ConsensusInput) -> _Analysis:
@@ -316,29 +446,79 @@ def _iteration_record(trace: Any, rho: float, label: str) -> SolveRecord:
 
 
 class _T1Base(Claim):
+    """Theorem 1's claims take a :class:`ConsensusInput`: a scene (``from_user(scene=...)``) or a
+    user's own program (``certificates.claim("T1.rate").from_program(P=..., c=..., C=..., tau=...,
+    L1=..., eta=..., L=..., mu=...)``)."""
+
     input_kind = "consensus"
     units = "1"
     source = "thm:fejer_monotonicity, def:energy_operator"
+    literal_assumptions = T1_LITERAL
+    search_space = ("small connected scenes (3-6 nodes, weights in [0.25, 4], signals in [-3, 3]) and user programs "
+                    "(2-5 unknowns, P = B'B + dI, L1 = G'G, random C), a step anywhere in (0, 2/(L + ||L1||))")
+    #: Whether ``from_user`` states the scene's own constants (L = lambda_max(W), mu = lambda_min(W))
+    #: and the layer's default step: the claims whose verdict depends on them (T1.averaged, T1.rate).
+    _states_constants: bool = False
 
     def encode(self, input: Any) -> dict[str, Any]:
         if not isinstance(input, ConsensusInput):
             raise TypeError(f"expected a ConsensusInput, got {type(input).__name__}")
-        return {"scene": common.encode_scene(input.scene), "eta": input.eta, "L": input.L, "mu": input.mu}
+        return {"scene": None if input.scene is None else common.encode_scene(input.scene),
+                "program": None if input.program is None else input.program.to_dict(),
+                "eta": input.eta, "L": input.L, "mu": input.mu}
 
     def decode(self, data: Mapping[str, Any]) -> ConsensusInput:
-        return ConsensusInput(common.decode_scene(data["scene"]), eta=data.get("eta"), L=data.get("L"),
-                              mu=data.get("mu"))
+        scene, program = data.get("scene"), data.get("program")
+        return ConsensusInput(None if scene is None else common.decode_scene(scene), eta=data.get("eta"),
+                              L=data.get("L"), mu=data.get("mu"),
+                              program=None if program is None else ProgramInput.from_dict(program))
 
     def from_user(self, scene: Any = None, design: Any = None) -> ConsensusInput | None:
+        """The user's scene; for T1.averaged and T1.rate with its own constants stated
+        (L = lambda_max(W), mu = lambda_min(W): the Lipschitz constant and modulus of its task
+        energy) and the layer's default step eta = 1/(L + ||L1||)."""
         if scene is None or getattr(scene, "n_edges", 0) == 0:
             return None
-        return ConsensusInput(scene)
+        if not self._states_constants:
+            return ConsensusInput(scene)
+        w = np.asarray(scene.edge_weights, dtype=float)
+        L, mu = float(w.max()), float(w.min())
+        return ConsensusInput(scene, eta=1.0 / (L + float(scene.norm_L1.value)), L=L, mu=mu)
+
+    def from_program(self, *, P: Any, c: Any, C: Any = None, tau: Any = None, L1: Any = None,
+                     eta: float | None = None, L: float | None = None, mu: float | None = None,
+                     name: str = "user program") -> ConsensusInput:
+        """A user's own energy ``E(x) = 1/2 x'Px + c'x + 1/2 x'L1 x`` on ``Cx = tau`` with the step
+        ``eta`` and the constants ``L``, ``mu`` (each optional; every field validated, named in
+        :class:`ClaimInputError`). The iteration starts at the task's minimizer ``-P^+ c``."""
+        return ConsensusInput(program=ProgramInput(P=P, c=c, C=C, tau=tau, L1=L1, name=name), eta=eta, L=L, mu=mu)
 
     def canonical_input(self) -> ConsensusInput:
         return ConsensusInput(canonical_scene())
 
     def strategy(self) -> Any:
-        return consensus_inputs()
+        return consensus_inputs(programs=True)
+
+
+def t1_constants(an: _Analysis, *, need: tuple[str, ...], tightest: tuple[str, ...] = (),
+                 functions: dict[str, str] | None = None, thresholds: dict[str, float] | None = None) -> list[FreeConstant]:
+    """The FreeConstants of Theorem 1's ``need`` ("eta", "L", "mu"): ``user`` where the input states
+    them; otherwise ``tightest`` for those in ``tightest`` (the certificate explains why), else
+    ``quantified`` (the verdict over the admissible range is in ``functions``)."""
+    functions, thresholds = functions or {}, thresholds or {}
+    admissible = {
+        "eta": f"(0, 2/(L + ||L1||)) = (0, {2.0 / an.L_total:.6g}); the statement is for every eta in it",
+        "L": f"L >= lambda_max(P) = {an.L_true:.6g} (any Lipschitz constant of grad L), with eta < 2/(L + ||L1||)",
+        "mu": f"0 < mu <= lambda_min(P) = {an.mu_task:.6g} (a modulus of L, def:energy_operator, and so of E)",
+    }
+    values = {"eta": (an.inp.eta, an.eta), "L": (an.inp.L, an.L), "mu": (an.inp.mu, an.mu)}
+    out = []
+    for name in need:
+        given, used = values[name]
+        source = "user" if given is not None else ("tightest" if name in tightest else "quantified")
+        out.append(FreeConstant(name, source, used, "1", admissible[name], functions.get(name, ""),
+                                thresholds.get(name)))
+    return out
 
 
 def canonical_scene() -> Any:
@@ -355,9 +535,12 @@ def canonical_scene() -> Any:
     )
 
 
-def consensus_inputs(*, with_eta: bool = True, min_cycles: int = 0) -> Any:
+def consensus_inputs(*, with_eta: bool = True, min_cycles: int = 0, state_constants: bool = False,
+                     programs: bool = False) -> Any:
     """Hypothesis strategy: small connected scenes (at least ``min_cycles`` independent cycles)
-    with random weights and signals, and a step anywhere in (0, 2/(L + ||L1||))."""
+    with random weights and signals, and a step anywhere in (0, 2/(L + ||L1||)). With
+    ``state_constants`` each input states its own constants L = lambda_max(P), mu = lambda_min(P)
+    (a complete witness of Theorem 1's hypotheses); with ``programs`` user programs are drawn too."""
     from hypothesis import strategies as st
 
     @st.composite
@@ -378,13 +561,38 @@ def consensus_inputs(*, with_eta: bool = True, min_cycles: int = 0) -> Any:
         q = m - n + 1
         tau = draw(st.lists(num, min_size=q, max_size=q))
         scene = Scene(node_ids=ids, edges=edges, edge_weights=weights, x_hat=x_hat, tau=tau or None)
+        L, mu = float(np.max(weights)), float(np.min(weights))
         eta = None
         if with_eta:
-            frac = draw(st.floats(0.01, 0.99))
-            eta = frac * 2.0 / (float(np.max(weights)) + float(scene.norm_L1.value))
+            frac = draw(_step_fraction(state_constants))
+            eta = frac * 2.0 / (L + float(scene.norm_L1.value))
+        if state_constants:
+            return ConsensusInput(scene, eta=eta, L=L, mu=mu)
         return ConsensusInput(scene, eta=eta)
 
-    return build()
+    @st.composite
+    def build_program(draw: Any) -> ConsensusInput:
+        prog = draw(common.program_strategy(consensus=True))
+        ev = np.linalg.eigvalsh(prog.P)
+        L, mu = float(ev[-1]), float(ev[0])
+        eta = None
+        if with_eta:
+            eta = draw(_step_fraction(state_constants)) * 2.0 / (L + float(np.linalg.eigvalsh(prog.L1)[-1]))
+        if state_constants:
+            return ConsensusInput(program=prog, eta=eta, L=L, mu=mu)
+        return ConsensusInput(program=prog, eta=eta)
+
+    return st.one_of(build(), build_program()) if programs else build()
+
+
+def _step_fraction(state_constants: bool) -> Any:
+    """eta as a fraction of 2/(L + ||L1||); a witness that states its constants takes the layer's
+    default step (fraction 1/2, where both averagedness conventions read alpha = 1/2) a third of
+    the time, and a small step (fraction below 0.1, where the claimed rate is weakest) a third."""
+    from hypothesis import strategies as st
+
+    anywhere = st.floats(0.01, 0.99)
+    return st.one_of(st.just(0.5), st.floats(0.001, 0.1), anywhere) if state_constants else anywhere
 
 
 def _exact_alpha_at(an: _Analysis, witness: Any) -> Any:

@@ -14,7 +14,7 @@ import numpy as np
 
 import certificates
 from certificates.claim import Evidence, band_for, tolerance_value
-from certificates.core import Assumption, Quantity, Rigor, decide
+from certificates.core import Assumption, Decision, FreeConstant, Quantity, Rigor, Verdict, decide
 from certificates.claims import _onn_common as common
 from certificates.claims._onn_consensus_common import (
     _ETA_FRACTIONS,
@@ -24,8 +24,10 @@ from certificates.claims._onn_consensus_common import (
     _iteration_record,
     _solve_qp,
     _T1Base,
+    T1_LITERAL,
     _unmet,
     canonical_scene,
+    t1_constants,
     consensus_analysis,
     consensus_inputs,
 )
@@ -39,6 +41,7 @@ __all__ = ["ConsensusInput", "canonical_scene", "consensus_analysis", "consensus
 @certificates.register
 class FixedPoint(_T1Base):
     id = "T1.fixed_point"
+    for_all = True
     statement = ("T = P_C o (I - eta(grad L + L1)) has a unique fixed point x* = argmin_{Cx=tau} "
                  "L(x) + 1/2 <x, L1 x>, the limit of x_{k+1} = T(x_k).")
     reading = ("The QP solution x_qp of min_{Cx=tau} E(x) (solved through solvers with the chosen backend) "
@@ -59,6 +62,7 @@ class FixedPoint(_T1Base):
         solutions = [record]
         quantities = an.constants()
         rho = an.rho_true()
+        x_lim = None
         quantities.append(Quantity("rho_true", rho, "1", "contraction factor of T on C"))
         measured = None
         artifacts: dict[str, Any] = {}
@@ -87,7 +91,7 @@ class FixedPoint(_T1Base):
                 K = np.zeros((m + q, m + q))
                 K[:m, :m], K[:m, m:], K[m:, :m] = an.H, an.C.T, an.C
                 Kf = to_fractions(K)
-                rhs = np.concatenate([to_fractions(an.W) @ to_fractions(an.x_hat), to_fractions(an.tau)])
+                rhs = np.concatenate([an.exact_minus_c(), to_fractions(an.tau)])
                 x_star = solve(Kf, rhs)[:m]
                 diff = to_fractions(x_lim) - x_star
                 scale_f = max(1.0, float(np.linalg.norm(x_qp)))
@@ -97,31 +101,111 @@ class FixedPoint(_T1Base):
 
         decision = decide(measured=measured, bound=0.0, sense="==", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=solutions, recheck=recheck)
-        return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions), tuple(solutions), artifacts)
+        constants = t1_constants(an, need=("eta", "L"), tightest=("L",), functions={
+            "eta": "x* is a fixed point for every eta (Z' grad E(x*) = 0 does not involve eta); the iteration is run "
+                   f"at eta = {an.eta:.6g}",
+            "L": "L only bounds the step range; lambda_max(P) gives the widest range, so the claim at it covers every "
+                 "admissible L"})
+        return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions), tuple(solutions), artifacts,
+                        constants=tuple(constants))
 
 
 # ---------------------------------------------------------------------------- T1.averaged
 
+_RIGOR_ORDER = (Rigor.EXACT, Rigor.VERIFIED_FLOAT, Rigor.NUMERICAL, Rigor.EMPIRICAL)
+
+
+def _weaker(a: Rigor, b: Rigor) -> Rigor:
+    return max(a, b, key=_RIGOR_ORDER.index)
+
+
+def _both_conventions(bc: Decision, other: Decision) -> Decision:
+    """One verdict over both averagedness conventions: REFUTED (HOLDS) only when both say so."""
+    text = (f"Bauschke-Combettes convention T = (1 - alpha) I + alpha N: {bc.verdict} ({bc.reason}); "
+            f"the other convention T = alpha I + (1 - alpha) N: {other.verdict} ({other.reason})")
+    if bc.verdict is other.verdict:
+        return Decision(bc.verdict, _weaker(bc.rigor, other.rigor), min(bc.slack, other.slack)
+                        if bc.slack is not None and other.slack is not None else bc.slack, text)
+    return Decision(Verdict.INCONCLUSIVE, _weaker(bc.rigor, other.rigor), bc.slack,
+                    "the verdict depends on the averagedness convention: " + text)
+
+
+def _unstated(decision: Decision, missing: list[str], at: str) -> Decision:
+    """A verdict reached at constants the input does not state, where other admissible values
+    could change it: INCONCLUSIVE, naming them (the verdict as a function is in ``constants``)."""
+    if decision.verdict not in (Verdict.HOLDS, Verdict.REFUTED) or not missing:
+        return decision
+    return Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL if decision.rigor is Rigor.EXACT else decision.rigor,
+                    decision.slack, f"{decision.verdict} at {at}, but the input does not state "
+                    f"{', '.join(missing)} and other admissible values change the verdict (see constants: the verdict "
+                    f"as a function of them); state them for a verdict on this input. ({decision.reason})")
+
 
 @certificates.register
 class Averaged(_T1Base):
+    """T1.averaged. The paper cites Bauschke-Combettes, whose convention is T = (1 - alpha) I + alpha N
+    (N nonexpansive); some texts write T = alpha I + (1 - alpha) N. The verdict is REFUTED (HOLDS)
+    only where both conventions say so, and only at an ``(eta, L)`` the input states (otherwise
+    INCONCLUSIVE, with the verdict as a function of L in ``constants``)."""
+
     id = "T1.averaged"
     for_all = True
+    _states_constants = True
     statement = "T is alpha-averaged with alpha = (2 - eta(L + ||L1||))/2."
-    reading = ("T is alpha-averaged iff ||(I-T)x - (I-T)y||^2 <= 2 alpha <(I-T)x - (I-T)y, x - y> for all "
-               "x, y in X. The tight constant of the affine T (linear part M = Pi(I - eta H), R = I - M) is "
-               "alpha_tight = sup_v ||Rv||^2 / (2 <Rv, v>), a generalized eigenvalue on range((R+R')/2); "
-               "averagedness is monotone in alpha, so the claim holds iff alpha_tight <= alpha_claimed = "
-               "(2 - eta(L + ||L1||))/2. Also reported: the max over 64 sampled pairs, and the class bound "
-               "2/(4 - eta(L + ||L1||)) from composing the 1/2-averaged P_C with the eta(L+||L1||)/2-averaged "
-               "gradient step (Combettes-Yamada), valid for every input of the class.")
-    assumption_statements = ("C is not empty", "E is mu-strongly convex", "eta in (0, 2/(L + ||L1||))")
+    reading = ("Bauschke-Combettes (Prop. 4.35): T = (1 - alpha) I + alpha N with N nonexpansive iff ||(I-T)x - (I-T)y||^2 "
+               "<= 2 alpha <(I-T)x - (I-T)y, x - y> for all x, y. The tight constant of the affine T (linear part "
+               "M = Pi(I - eta H), R = I - M) is alpha_tight = sup_v ||Rv||^2 / (2 <Rv, v>), a generalized eigenvalue on "
+               "range((R+R')/2); averagedness is monotone in alpha, so under this convention the claim holds iff "
+               "alpha_tight <= alpha_claimed = (2 - eta(L + ||L1||))/2, and under the other convention (T = alpha I + "
+               "(1 - alpha) N, i.e. BC-averaged with 1 - alpha) iff alpha_tight <= 1 - alpha_claimed. At eta = 1/(L + "
+               "||L1||) both read alpha = 1/2. Each violation is confirmed exactly (the Rayleigh ratio of the witness "
+               "over Q, alpha_claimed in interval arithmetic). Also reported: the max over 64 sampled pairs, and the "
+               "class bound 2/(4 - eta(L + ||L1||)) (Combettes-Yamada).")
+    assumption_statements = ("C is not empty", "E is mu-strongly convex", "L is L-smooth and mu-strongly convex",
+                             "eta in (0, 2/(L + ||L1||))")
 
     def canonical_input(self) -> ConsensusInput:
-        # At the default eta = 1/(L + ||L1||) the claimed alpha is 1/2, which P_C alone attains;
-        # audit checks a larger step, where the claimed alpha shrinks below the true one.
-        scene = canonical_scene()
-        return ConsensusInput(scene, eta=1.5 / (float(np.max(scene.edge_weights)) + scene.norm_L1.value))
+        # At eta = 1/(L + ||L1||) the claimed alpha is 1/2 under both conventions; on the square with
+        # unequal weights W does not commute with the projector and alpha_tight > 1/2, so the claim is
+        # refuted under both. The input states its constants: L = lambda_max(W), the Lipschitz
+        # constant of grad L itself (admissible under every reading of "L-Lipschitz").
+        scene = averaged_scene()
+        L = float(np.max(scene.edge_weights))
+        return ConsensusInput(scene, eta=1.0 / (L + scene.norm_L1.value), L=L)
+
+    def strategy(self) -> Any:
+        return consensus_inputs(state_constants=True, programs=True)
+
+    def _decisions(self, an: Any, alpha_tight: float, witness: Any, tolerance: Any,
+                   assumptions: list[Assumption]) -> tuple[Decision, Decision]:
+        band = band_for(tolerance, 1.0)
+        alpha_claimed = an.alpha_claimed()
+
+        def recheck_for(bound: Any) -> Any:
+            def recheck() -> tuple[bool | None, Rigor]:
+                from certificates.exact import recheck_violation
+
+                if witness is None or not math.isfinite(alpha_tight):
+                    return None, Rigor.EXACT
+                return recheck_violation(lambda: (_exact_alpha_at(an, witness), bound()), sense="<=")()
+
+            return recheck
+
+        def bc_bound() -> Any:
+            from certificates.exact import ball
+
+            return 1 - ball(an.eta) * an.ball_L_total() / 2
+
+        def other_bound() -> Any:
+            from certificates.exact import ball
+
+            return ball(an.eta) * an.ball_L_total() / 2
+
+        bc = decide(measured=alpha_tight, bound=alpha_claimed, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                    assumptions=assumptions, recheck=recheck_for(bc_bound))
+        other = decide(measured=alpha_tight, bound=1.0 - alpha_claimed, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                       assumptions=assumptions, recheck=recheck_for(other_bound))
+        return bc, other
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         an = consensus_analysis(input)
@@ -132,28 +216,47 @@ class Averaged(_T1Base):
         sampled = an.sampled_alpha()
         eL = an.eta * an.L_total
         quantities = an.constants() + [
-            Quantity("alpha_claimed", alpha_claimed, "1", "(2 - eta(L + ||L1||))/2"),
-            Quantity("alpha_tight", alpha_tight, "1", "smallest alpha for which T is alpha-averaged"),
+            Quantity("alpha_claimed", alpha_claimed, "1", "(2 - eta(L + ||L1||))/2 (Bauschke-Combettes convention)"),
+            Quantity("alpha_claimed_other_convention", 1.0 - alpha_claimed, "1",
+                     "eta(L + ||L1||)/2: the claim read as T = alpha I + (1 - alpha) N, in BC terms"),
+            Quantity("alpha_tight", alpha_tight, "1", "smallest alpha for which T is alpha-averaged (BC)"),
             Quantity("alpha_sampled_max", sampled, "1", "max of the averagedness ratio over 64 sampled pairs"),
             Quantity("alpha_class_bound", 2.0 / (4.0 - eL) if eL < 4 else None, "1",
                      "2/(4 - eta(L+||L1||)): averagedness of P_C o (I - eta G) for every G in the class"),
         ]
-        band = band_for(tolerance, 1.0)
+        a, n1, eta = alpha_tight, an.norm_L1, an.eta
+        L_A, L_B, L_hi = 2 * (1 - a) / eta - n1, 2 * a / eta - n1, 2 / eta - n1
+        lo, hi = max(L_A, an.L_true), min(L_B, L_hi)
+        both = (f"REFUTED under both for L in ({lo:.6g}, {hi:.6g})" if lo < hi else "never REFUTED under both")
+        function = (f"Bauschke-Combettes: holds iff L <= {L_A:.6g}; other convention: holds iff L >= {L_B:.6g}; "
+                    f"admissible L in [{an.L_true:.6g}, {L_hi:.6g}): {both}")
+        constants = t1_constants(an, need=("eta", "L"), functions={
+            "L": function, "eta": f"alpha_tight and alpha_claimed are computed at eta = {eta:.6g}"},
+            thresholds={"L": L_A})
+        if any(x.holds is False for x in assumptions):
+            unmet = _unmet(assumptions, an, alpha_claimed)
+            return Evidence(unmet.decision, alpha_claimed, None, tuple(quantities), tuple(assumptions),
+                            constants=tuple(constants))
+        bc, other = self._decisions(an, alpha_tight, witness, tolerance, assumptions)
+        decision = _both_conventions(bc, other)
+        missing = [name for name, v in (("eta", input.eta), ("L", input.L)) if v is None]
+        decision = _unstated(decision, missing, f"eta = {eta:.6g}, L = {an.L:.6g}")
+        return Evidence(decision, alpha_claimed, alpha_tight, tuple(quantities), tuple(assumptions),
+                        constants=tuple(constants))
 
-        def recheck() -> tuple[bool | None, Rigor]:
-            from certificates.exact import ball, recheck_violation, to_fractions
 
-            if witness is None or not math.isfinite(alpha_tight):
-                return None, Rigor.EXACT
+def averaged_scene() -> Any:
+    """The T1 square (:func:`canonical_scene`) with unequal weights (1/4, 4, 4, 1/4, 1/4): W no longer
+    commutes with the projector onto ker C, so T's tight averagedness constant exceeds 1/2 at the
+    default step."""
+    from onnverify.scene import Scene
 
-            def compute() -> tuple[Any, Any]:
-                return _exact_alpha_at(an, witness), 1 - ball(an.eta) * an.ball_L_total() / 2
-
-            return recheck_violation(compute, sense="<=")()
-
-        decision = decide(measured=alpha_tight, bound=alpha_claimed, sense="<=", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=assumptions, recheck=recheck)
-        return Evidence(decision, alpha_claimed, alpha_tight, tuple(quantities), tuple(assumptions))
+    return Scene(
+        node_ids=("table", "book", "cup", "shelf"),
+        edges=[("table", "book"), ("book", "cup"), ("cup", "shelf"), ("shelf", "table"), ("table", "cup")],
+        edge_weights=[0.25, 4.0, 4.0, 0.25, 0.25], x_hat=[1.0, 0.5, -0.25, 0.75, 2.0], tau=[0.5, -1.0],
+        name="T1 square, unequal weights",
+    )
 
 
 # ---------------------------------------------------------------------------- T1.rate
@@ -161,7 +264,12 @@ class Averaged(_T1Base):
 
 @certificates.register
 class Rate(_T1Base):
+    """T1.rate; the verdict is REFUTED or HOLDS only at constants ``(eta, L, mu)`` the input states,
+    or where the tightest constants make it hold for every admissible value (otherwise INCONCLUSIVE
+    with the verdict as a function of mu and L in ``constants``)."""
+
     id = "T1.rate"
+    _states_constants = True
     source = "thm:fejer_monotonicity, eq:onn_convergence_rate, eq:perf_convergence"
     for_all = True
     statement = ("||x_k - x*|| <= rho^k ||x_0 - x*|| with rho = sqrt(1 - 2 alpha mu/(L + ||L1||)), "
@@ -179,9 +287,16 @@ class Rate(_T1Base):
 
     def canonical_input(self) -> ConsensusInput:
         # The claim is over every eta in the range; at eta = 0.1/(L + ||L1||) the true rate is
-        # close to 1 while the claimed one stays near sqrt(1 - 2 mu/(L + ||L1||)).
+        # close to 1 while the claimed one stays near sqrt(1 - 2 mu/(L + ||L1||)). The input states
+        # its constants: L = lambda_max(W) and mu = lambda_min(W), the Lipschitz constant and the
+        # modulus of its own task energy (admissible under every reading of the hypotheses).
         scene = canonical_scene()
-        return ConsensusInput(scene, eta=0.1 / (float(np.max(scene.edge_weights)) + scene.norm_L1.value))
+        w = np.asarray(scene.edge_weights, dtype=float)
+        L = float(w.max())
+        return ConsensusInput(scene, eta=0.1 / (L + scene.norm_L1.value), L=L, mu=float(w.min()))
+
+    def strategy(self) -> Any:
+        return consensus_inputs(state_constants=True, programs=True)
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         an = consensus_analysis(input)
@@ -189,12 +304,15 @@ class Rate(_T1Base):
         radicand = an.rho_claimed_sq()
         assumptions = an.assumptions(tol) + [an.eta_assumption(), Assumption(
             "claimed_rate_defined", "1 - 2 alpha mu/(L + ||L1||) >= 0 (else the claimed rho is not real)",
-            radicand >= 0, f"1 - 2 alpha mu/(L + ||L1||) = {radicand:.6g}", radicand)]
+            radicand >= 0, f"1 - 2 alpha mu/(L + ||L1||) = {radicand:.6g}", radicand, literal=False)]
         rho_true = an.rho_true()
         rho_claimed = math.sqrt(radicand) if radicand >= 0 else None
         onn_rad = 1.0 - 2.0 * an.mu / an.L_total
+        constants = self._constants(an, rho_true)
         if (unmet := _unmet(assumptions, an, rho_claimed)) is not None:
-            return unmet
+            import dataclasses
+
+            return dataclasses.replace(unmet, constants=tuple(constants))
         x_qp, record = _solve_qp(an, backend=backend, tolerance=tolerance)
         solutions = [record]
         quantities = an.constants() + [
@@ -205,9 +323,9 @@ class Rate(_T1Base):
             Quantity("rho_class_tight", max(abs(1 - an.eta * an.mu), abs(1 - an.eta * an.L_total)), "1",
                      "max(|1 - eta mu|, |1 - eta(L+||L1||)|): tight worst case over the class"),
             Quantity("alpha_claimed", an.alpha_claimed(), "1", "(2 - eta(L + ||L1||))/2"),
-            Quantity("rho_claimed_with_task_mu", math.sqrt(max(0.0, 1 - 2 * an.alpha_claimed() * float(an.w.min())
-                                                               / an.L_total)), "1",
-                     "the claimed rho with mu = lambda_min(W), the modulus of the task energy L alone"),
+            Quantity("rho_claimed_with_energy_mu", math.sqrt(max(0.0, 1 - 2 * an.alpha_claimed() * an.mu_true
+                                                                 / an.L_total)), "1",
+                     "the claimed rho with mu = lambda_min(P + L1), the modulus of E (not of the task L)"),
         ]
         artifacts: dict[str, Any] = {}
         if x_qp is not None and an.can_iterate() and an.Z.shape[1]:
@@ -254,8 +372,39 @@ class Rate(_T1Base):
 
         decision = decide(measured=rho_true, bound=rho_claimed, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=solutions, recheck=recheck)
+        decision = self._over_unstated(decision, an, input)
         return Evidence(decision, rho_claimed, rho_true, tuple(quantities), tuple(assumptions), tuple(solutions),
-                        artifacts)
+                        artifacts, constants=tuple(constants))
+
+    def _robust_holds(self, input: Any) -> bool:
+        # The claimed rho grows as L grows and as mu shrinks (a weaker claim): a HOLDS at the
+        # tightest L = lambda_max(P), mu = lambda_min(P) holds for every admissible value.
+        return input.eta is not None
+
+    def _over_unstated(self, decision: Decision, an: Any, input: Any) -> Decision:
+        missing = [name for name, v in (("eta", input.eta), ("L", input.L), ("mu", input.mu)) if v is None]
+        if decision.verdict is Verdict.HOLDS and self._robust_holds(input):
+            return decision
+        return _unstated(decision, missing, f"eta = {an.eta:.6g}, L = {an.L:.6g}, mu = {an.mu:.6g}")
+
+    def _constants(self, an: Any, rho_true: float) -> list[FreeConstant]:
+        s_tot, eta = an.L_total, an.eta
+        denom = 2.0 / s_tot - eta
+        mu_thr = (1.0 - rho_true**2) / denom if denom > 0 else math.inf
+        if mu_thr >= an.mu_task:
+            mu_text = f"with L = {an.L:.6g}: HOLDS for every admissible mu (threshold {mu_thr:.6g} >= lambda_min(P))"
+        else:
+            mu_text = (f"with L = {an.L:.6g}: HOLDS for mu <= {mu_thr:.6g}, REFUTED for mu in ({mu_thr:.6g}, "
+                       f"{an.mu_task:.6g}]")
+        gap = 1.0 + eta * an.mu - rho_true**2
+        s_thr = 2.0 * an.mu / gap if gap > 0 else math.inf
+        L_text = (f"with mu = {an.mu:.6g}: HOLDS iff L + ||L1|| >= {s_thr:.6g} (the claimed rho grows with L); "
+                  f"admissible L + ||L1|| in [{an.L_true + an.norm_L1:.6g}, {2.0 / eta:.6g})")
+        robust = ("L", "mu") if self._robust_holds(an.inp) and rho_true <= math.sqrt(max(an.rho_claimed_sq(), 0)) else ()
+        return t1_constants(an, need=("eta", "L", "mu"), tightest=robust, functions={
+            "mu": mu_text, "L": L_text, "eta": "the claim fails for every small enough eta: rho_true -> 1 while "
+            "rho_claimed -> sqrt(1 - 2 mu/(L + ||L1||)) as eta -> 0"},
+            thresholds={"mu": mu_thr, "L": s_thr - an.norm_L1})
 
 
 # ---------------------------------------------------------------------------- T1.step_range
@@ -264,6 +413,7 @@ class Rate(_T1Base):
 @certificates.register
 class StepRange(_T1Base):
     id = "T1.step_range"
+    literal_assumptions = T1_LITERAL[:3]  # the claim quantifies eta over the range itself
     source = "def:energy_operator, thm:fejer_monotonicity"
     for_all = True
     statement = "The iteration converges for every eta in (0, 2/(L + ||L1||))."
@@ -286,7 +436,9 @@ class StepRange(_T1Base):
         rhos = [an.rho_true(e) for e in etas]
         measured = max(rhos)
         if (unmet := _unmet(assumptions, an, 1.0)) is not None:
-            return unmet
+            import dataclasses
+
+            return dataclasses.replace(unmet, constants=tuple(self._constants(an)))
         x_qp, record = _solve_qp(an, backend=backend, tolerance=tolerance)
         solutions = [record]
         quantities = an.constants() + [
@@ -333,7 +485,18 @@ class StepRange(_T1Base):
 
         decision = decide(measured=measured, bound=1.0, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
                           assumptions=assumptions, solutions=solutions, recheck=recheck)
-        return Evidence(decision, 1.0, measured, tuple(quantities), tuple(assumptions), tuple(solutions), artifacts)
+        return Evidence(decision, 1.0, measured, tuple(quantities), tuple(assumptions), tuple(solutions), artifacts,
+                        constants=tuple(self._constants(an)))
+
+    def _constants(self, an: Any) -> list[FreeConstant]:
+        lam_max = float(an.reduced_eigs[-1]) if an.reduced_eigs.size else 0.0
+        return [c for c in t1_constants(an, need=("L",), tightest=("L",), functions={
+            "L": "L = lambda_max(P) gives the widest step range (0, 2/(L + ||L1||)), the strongest form of the claim: "
+                 "a HOLDS there covers every admissible L; the whole open range converges iff "
+                 f"lambda_max(Z'HZ) = {lam_max:.6g} <= L + ||L1|| = {an.L_total:.6g}"})] + [FreeConstant(
+            "eta", "quantified", None, "1", f"(0, {2.0 / an.L_total:.6g})",
+            "sampled at eta_j = f_j 2/(L + ||L1||), f_j in " + ", ".join(f"{f:g}" for f in _ETA_FRACTIONS),
+            2.0 / lam_max if lam_max > 0 else None)]
 
 
 # ---------------------------------------------------------------------------- corrected forms
@@ -342,6 +505,9 @@ class StepRange(_T1Base):
 @certificates.register
 class RateCorrected(Rate):
     id = "T1.rate.corrected"
+    reading_of = "T1.rate"
+    relaxation = ("keeps every assumption and replaces the claimed rate by the tight rate of projected gradient over "
+                  "the class (Cauchy interlacing): a corrected conclusion, not a relaxed hypothesis")
     statement = ("Corrected T1.rate: ||x_k - x*|| <= rho^k ||x_0 - x*|| for x_0 in C with "
                  "rho = max(|1 - eta mu|, |1 - eta(L + ||L1||)|), the tight rate of projected gradient over the "
                  "class of mu-strongly convex, (L + ||L1||)-smooth energies.")
@@ -378,12 +544,21 @@ class RateCorrected(Rate):
         decision = decide(measured=an.rho_true(), bound=bound, sense="<=", band=band_for(tolerance, 1.0),
                           rigor=Rigor.NUMERICAL, assumptions=assumptions, solutions=evidence.solutions,
                           recheck=recheck)
-        return dataclasses.replace(evidence, decision=decision, bound=bound, assumptions=tuple(assumptions))
+        decision = _corrected_unstated(decision, an, input, ("L", "mu"))
+        constants = t1_constants(an, need=("eta", "L", "mu"), tightest=("L", "mu"), functions={
+            "L": "the bound max(|1 - eta mu|, |1 - eta(L + ||L1||)|) does not decrease as L grows: a HOLDS at "
+                 "L = lambda_max(P) covers every admissible L",
+            "mu": "the bound does not decrease as mu shrinks: a HOLDS at mu = lambda_min(P) covers every admissible mu"})
+        return dataclasses.replace(evidence, decision=decision, bound=bound, assumptions=tuple(assumptions),
+                                   constants=tuple(constants))
 
 
 @certificates.register
 class AveragedCorrected(Averaged):
     id = "T1.averaged.corrected"
+    reading_of = "T1.averaged"
+    relaxation = ("keeps every assumption and replaces the claimed constant by 2/(4 - eta(L + ||L1||)) "
+                  "(Combettes-Yamada), in the Bauschke-Combettes convention the paper cites")
     statement = ("Corrected T1.averaged: T = P_C o (I - eta G) is alpha-averaged with alpha = 2/(4 - eta(L + ||L1||)) "
                  "(P_C is 1/2-averaged, I - eta G is eta(L + ||L1||)/2-averaged, and averaged maps compose: "
                  "Combettes-Yamada 2015).")
@@ -414,4 +589,18 @@ class AveragedCorrected(Averaged):
 
         decision = decide(measured=alpha_tight, bound=bound, sense="<=", band=band_for(tolerance, 1.0),
                           rigor=Rigor.NUMERICAL, assumptions=evidence.assumptions, recheck=recheck)
-        return dataclasses.replace(evidence, decision=decision, bound=bound)
+        decision = _corrected_unstated(decision, an, input, ("L",))
+        constants = t1_constants(an, need=("eta", "L"), tightest=("L",), functions={
+            "L": "2/(4 - eta(L + ||L1||)) grows with L (a weaker bound): a HOLDS at L = lambda_max(P) covers every "
+                 "admissible L"})
+        return dataclasses.replace(evidence, decision=decision, bound=bound, constants=tuple(constants))
+
+
+def _corrected_unstated(decision: Decision, an: Any, input: Any, monotone: tuple[str, ...]) -> Decision:
+    """A corrected form's verdict without stated constants: a HOLDS at the tightest ``monotone``
+    constants covers every admissible value (the bound only weakens); an unstated eta, or a
+    REFUTED at constants the input does not state, leaves the verdict open."""
+    missing = ["eta"] if input.eta is None else []
+    if decision.verdict is Verdict.REFUTED:
+        missing += [name for name in monotone if getattr(input, name) is None]
+    return _unstated(decision, missing, f"eta = {an.eta:.6g}, L = {an.L:.6g}, mu = {an.mu:.6g}")

@@ -49,7 +49,8 @@ def test_closed_form_constants():
 @pytest.mark.parametrize("eta, verdict", [(ETA_RATE_CROSS - 0.01, Verdict.REFUTED),
                                           (ETA_RATE_CROSS + 0.01, Verdict.HOLDS), (0.3, Verdict.HOLDS)])
 def test_rate_crosses_its_bound(eta, verdict):
-    cert = certificates.check("T1.rate", ConsensusInput(cycle4(), eta=eta))
+    # The input states its constants (L = lambda_max(W) = 1, mu = lambda_min(W) = 1): a complete witness.
+    cert = certificates.check("T1.rate", ConsensusInput(cycle4(), eta=eta, L=1.0, mu=1.0))
     assert cert.measured == pytest.approx(rho_true(eta), abs=1e-12)
     assert cert.bound == pytest.approx(math.sqrt(0.6 + eta), abs=1e-12)
     assert cert.verdict is verdict
@@ -62,13 +63,34 @@ def test_rate_crosses_its_bound(eta, verdict):
     assert cert.quantity("rho_class_tight").value >= cert.measured - 1e-12
 
 
-@pytest.mark.parametrize("eta, verdict", [(0.15, Verdict.HOLDS), (0.25, Verdict.REFUTED), (0.2, Verdict.INCONCLUSIVE)])
-def test_averaged_crosses_at_eta_one_over_L(eta, verdict):
-    cert = certificates.check("T1.averaged", ConsensusInput(cycle4(), eta=eta))
+@pytest.mark.parametrize("eta, bc, other", [(0.15, "HOLDS", "REFUTED"), (0.25, "REFUTED", "INCONCLUSIVE")])
+def test_averaged_crosses_at_eta_one_over_L_in_opposite_directions_per_convention(eta, bc, other):
+    # alpha_tight = max(1/2, 5 eta/2); Bauschke-Combettes reads the claim as alpha_tight <= 1 - 5 eta/2
+    # (holds iff eta <= 0.2), the other convention as alpha_tight <= 5 eta/2 (fails for eta < 0.2,
+    # holds with equality for eta >= 0.2: inside the band): on the 4-cycle the verdict always depends
+    # on the convention, so it is never REFUTED.
+    cert = certificates.check("T1.averaged", ConsensusInput(cycle4(), eta=eta, L=1.0))
     assert cert.measured == pytest.approx(max(0.5, 2.5 * eta), abs=1e-9)
     assert cert.bound == pytest.approx(1 - 2.5 * eta, abs=1e-12)
-    assert cert.verdict is verdict
+    assert cert.quantity("alpha_claimed_other_convention").value == pytest.approx(2.5 * eta, abs=1e-12)
+    assert cert.verdict is Verdict.INCONCLUSIVE and "depends on the averagedness convention" in cert.reason
+    assert f"T = (1 - alpha) I + alpha N: {bc}" in cert.reason and f"T = alpha I + (1 - alpha) N: {other}" in cert.reason
     assert cert.quantity("alpha_sampled_max").value <= cert.measured + 1e-9
+
+
+def test_averaged_without_a_stated_L_is_a_function_of_L():
+    # Refuted under both conventions at L = lambda_max(W) = 3 (see the non-commuting test below), but
+    # without a stated L the claim is judged over every admissible L: BC holds iff
+    # L <= 2(1 - a)/eta - ||L1||, the other convention iff L >= 2a/eta - ||L1||, a = alpha_tight.
+    scene = cycle4(edge_weights=[1.0, 3.0, 1.0, 3.0])
+    eta = 1.0 / (3.0 + scene.norm_L1.value)
+    cert = certificates.check("T1.averaged", ConsensusInput(scene, eta=eta))
+    assert cert.verdict is Verdict.INCONCLUSIVE and "does not state L" in cert.reason
+    a = cert.measured
+    L_const = next(c for c in cert.constants if c.name == "L")
+    assert L_const.source == "quantified"
+    assert L_const.threshold == pytest.approx(2 * (1 - a) / eta - scene.norm_L1.value, rel=1e-9)
+    assert f"{2 * a / eta - scene.norm_L1.value:.6g}" in L_const.verdict_as_function
 
 
 @pytest.mark.parametrize("eta", [0.05, 0.2, 0.39])
@@ -178,12 +200,14 @@ def test_alpha_tight_on_a_non_commuting_scene_exceeds_the_claim_at_the_default_s
     # Unequal weights: W no longer commutes with the projector onto ker C, and at eta = 1/(L + ||L1||)
     # the claimed alpha = 1/2 is below the tight one (verified against the inequality above).
     scene = cycle4(edge_weights=[1.0, 3.0, 1.0, 3.0])
-    cert = certificates.check("T1.averaged", ConsensusInput(scene))
+    cert = certificates.check("T1.averaged", ConsensusInput(scene, eta=1.0 / (3.0 + scene.norm_L1.value), L=3.0))
     assert cert.bound == pytest.approx(0.5)
     an = consensus_analysis(ConsensusInput(scene))
     R = np.eye(4) - an.linear_part()
     assert np.linalg.eigvalsh(0.5 * (R + R.T) - R.T @ R)[0] < -1e-6  # not 1/2-averaged
+    # At eta = 1/(L + ||L1||) both conventions read alpha = 1/2: refuted under both.
     assert cert.verdict is Verdict.REFUTED and cert.rigor is certificates.Rigor.EXACT
+    assert cert.reason.count("REFUTED") == 2
 
 
 @pytest.mark.parametrize("eta", [0.05, 0.15, 0.25])
@@ -217,9 +241,10 @@ def test_inconsistent_constraints_are_assumptions_unmet_before_any_solve():
 
 
 def test_claimed_rate_not_real_is_assumptions_unmet():
-    # One edge: L1 = [2], H = 3 = mu = L + ||L1||; at eta = 0.2 the radicand is 1 - 2 (0.7) = -0.4.
-    scene = Scene(node_ids=("a", "b"), edges=[("a", "b")], x_hat=[1.0])
-    cert = certificates.check("T1.rate", ConsensusInput(scene, eta=0.2))
+    # A user program with P = I, L1 = 0, no constraints: L = mu = 1 = L + ||L1||, so at eta = 0.2 the
+    # radicand is 1 - 2 (1 - 0.1) = -0.8.
+    inp = certificates.claim("T1.rate").from_program(P=np.eye(2), c=[1.0, -1.0], eta=0.2, L=1.0, mu=1.0)
+    cert = certificates.check("T1.rate", inp)
     assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
     assert any(a.name == "claimed_rate_defined" and a.holds is False for a in cert.assumptions)
 
