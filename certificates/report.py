@@ -30,7 +30,7 @@ from certificates.core import Certificate
 from certificates.errors import CertificateError, ReportError
 from onnverify._internal.markdown import md_escape as _md_escape
 
-__all__ = ["FINDING_COLUMNS", "as_certificate_set", "finding_row", "render_html", "render_json", "render_markdown", "write_report"]
+__all__ = ["FINDING_COLUMNS", "as_certificate_set", "finding_row", "render_html", "render_json", "render_markdown", "write_report", "write_report_set"]
 
 #: Background colours of the verdict badges (HTML) - colour-blind-distinguishable by lightness too.
 VERDICT_COLOURS: Mapping[str, str] = {
@@ -474,21 +474,40 @@ def write_report(
     directory: str | Path,
     *,
     max_workers: int | None = None,
+    force: bool = False,
 ) -> dict[str, Path]:
-    """Write ``report.json``, ``report.md`` and ``report.html`` into ``directory`` (created
-    if needed) and return their paths by format (``"json"``, ``"md"``, ``"html"``);
-    ``value`` as in :func:`render_json`; ``max_workers`` as in :func:`render_html`."""
-    cset = as_certificate_set(value)
-    out_dir = Path(directory)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ReportError(f"directory={str(directory)!r}: cannot create it ({err})", field="directory") from err
-    if not out_dir.is_dir():
-        raise ReportError(f"directory={str(directory)!r}: exists and is not a directory", field="directory")
-    paths = {"json": out_dir / "report.json", "md": out_dir / "report.md", "html": out_dir / "report.html"}
-    texts = {"json": render_json(cset), "md": render_markdown(cset), "html": render_html(cset, max_workers=max_workers)}
-    for key, path in paths.items():
-        path.write_text(texts[key], encoding="utf-8")
+    """Write ``report.json``, ``report.md`` and ``report.html`` into ``directory`` as one atomic
+    set and return their paths by format (``"json"``, ``"md"``, ``"html"``).
+
+    The three files share a run id (``provenance.run_id``); they appear together or not at all
+    (:mod:`certificates._internal.atomic`: staged beside the target, then swapped in under a lock),
+    so an interrupted or concurrent write never leaves a mix of two runs. A previous onnverify
+    report in ``directory`` is replaced (:func:`write_report_set` also returns its run id); a
+    directory holding other files is refused unless ``force``, and a symbolic link (or a link
+    inside the directory) always. When writing fails after the computation,
+    the JSON is saved to a fallback file and the :class:`ReportError` names it.
+    ``value`` as in :func:`render_json`; ``max_workers`` as in :func:`render_html`.
+    """
+    paths, _ = write_report_set(value, directory, max_workers=max_workers, force=force)
     return paths
 
+
+def write_report_set(
+    value: CertificateSet | Certificate | Iterable[Certificate],
+    directory: str | Path,
+    *,
+    max_workers: int | None = None,
+    force: bool = False,
+) -> tuple[dict[str, Path], str | None]:
+    """:func:`write_report`, also returning the run id of the report it replaced (``None`` if none)."""
+    import dataclasses
+    import uuid
+
+    from certificates._internal.atomic import write_atomic_set
+
+    cset = as_certificate_set(value)
+    run_id = uuid.uuid4().hex[:12]
+    cset = dataclasses.replace(cset, provenance={**dict(cset.provenance), "run_id": run_id})
+    texts = {"json": lambda: render_json(cset), "md": lambda: render_markdown(cset),
+             "html": lambda: render_html(cset, max_workers=max_workers)}
+    return write_atomic_set(directory, texts, run_id=run_id, force=force)

@@ -27,6 +27,8 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
         "--tolerance", choices=("low", "default", "high"), default="default", help="accuracy tier (default: default)"
     )
     parser.add_argument("--no-progress", action="store_true", help="do not draw progress bars")
+    parser.add_argument("--force", action="store_true",
+                        help="let --report replace a directory that holds files other than an onnverify report")
 
 
 def add_parallel_options(parser: argparse.ArgumentParser) -> None:
@@ -105,7 +107,7 @@ def finish(cset: Any, args: argparse.Namespace) -> int:
     """Print the summary, write the report if asked, and return the exit code for ``--fail-on``."""
     from rich.text import Text
 
-    from certificates.report import write_report
+    from certificates.report import write_report_set
 
     console = _console()
     console.print(_summary_table(cset))
@@ -114,9 +116,11 @@ def finish(cset: Any, args: argparse.Namespace) -> int:
     if cset.findings:
         console.print(_findings_table(cset))
         console.print(Text("statements: " + ", ".join(f"{n} {v}" for v, n in cset.findings_summary.items())))
-    if args.report:
-        paths = write_report(cset, args.report, max_workers=getattr(args, "workers", None))
-        console.print(Text("report: " + ", ".join(str(p) for p in paths.values())))
+    if args.report is not None:
+        paths, replaced = write_report_set(cset, args.report, max_workers=getattr(args, "workers", None),
+                                           force=getattr(args, "force", False))
+        console.print(Text("report: " + ", ".join(str(p) for p in paths.values())
+                           + (f" (replaced the previous report, run {replaced})" if replaced else "")))
     failing = cset.failing(args.fail_on)
     if failing:
         names = ", ".join(f"{c.claim} ({c.verdict.value})" for c in failing)

@@ -97,10 +97,10 @@ def run(args: argparse.Namespace) -> int:
                       Text("yes" if same else "NO", style="bold green" if same else "bold red"))
     console = common._console()
     console.print(table)
-    if args.report and replayed:
+    if args.report is not None and replayed:
         from certificates.report import write_report
 
-        paths = write_report(as_certificate_set(replayed, kind="replay"), args.report)
+        paths = write_report(as_certificate_set(replayed, kind="replay"), args.report, force=args.force)
         console.print(Text("report: " + ", ".join(str(p) for p in paths.values())))
     if differ:
         print(f"onnverify replay: {len(differ)} certificate(s) did not replay the same: {', '.join(differ)}", file=sys.stderr)

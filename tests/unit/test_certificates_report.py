@@ -35,6 +35,9 @@ PLOTS = [
      "xlabel": "delay [s]", "ylabel": "K", "contour_level": 18.0, "title": "phase-margin map"},
     {"type": "series", "x": [1, 2, 3, 4], "ys": {"$a_b": [1, 0.5, 0.25, 0.1], "_hidden?": [1, 1, 1, 1]},
      "xlabel": "k", "ylabel": "d_PH", "logy": True, "logx": True},
+    {"type": "stability_chart", "lo_s": [0.0, 0.4, 0.9, 1.7], "hi_s": [0.4, 0.9, 1.7, "inf"], "rhp_roots": [0, 2, 0, 2],
+     "switch_delays_s": [0.4, 0.9, 1.7], "switch_directions": [2, -2, 2], "claimed_range_s": [0.0, 1.2],
+     "title": "chart " + HOSTILE},
 ]
 
 
