@@ -223,21 +223,44 @@ class SolveRecord:
 
     @classmethod
     def from_solution(cls, label: str, solution: Any, *, tolerance: Any = "default") -> SolveRecord:
-        """Record a :class:`solvers.Solution`; accuracy is ``solution.is_accurate(tolerance)``."""
-        residuals = getattr(solution, "residuals", None)
+        """Record a :class:`solvers.Solution`, judging it afresh: when the solution carries its
+        ``qp`` and ``x``, the residuals are recomputed here from the problem data
+        (:func:`solvers.residuals.compute_residuals`) and accuracy is decided from them, so a
+        stored ``residuals`` object (or a backend's status) is never trusted. A solution without a
+        point is not accurate."""
+        qp, x = getattr(solution, "qp", None), getattr(solution, "x", None)
+        residuals = None
+        if qp is not None and x is not None:
+            try:
+                from solvers.residuals import compute_residuals
+
+                residuals = compute_residuals(qp, x, getattr(solution, "y", None), getattr(solution, "z", None),
+                                              getattr(solution, "z_box", None))
+            except Exception:  # noqa: BLE001 - residuals that cannot be computed judge the solve inaccurate
+                residuals = None
+        elif qp is None:
+            residuals = getattr(solution, "residuals", None)  # not a solvers.Solution: its own residual check
         as_dict: dict[str, float] = {}
         if residuals is not None:
             source = residuals.to_dict() if hasattr(residuals, "to_dict") else vars(residuals)
             as_dict = {k: float(v) for k, v in source.items() if _is_number(v)}
         try:
-            accurate = bool(solution.is_accurate(tolerance))
+            if x is None and qp is not None:
+                accurate = False
+            elif residuals is not None and hasattr(residuals, "is_accurate"):
+                accurate = bool(residuals.is_accurate(tolerance))
+            else:
+                accurate = bool(solution.is_accurate(tolerance)) if qp is None else False
         except Exception:  # noqa: BLE001 - an unjudgeable solution is not accurate
             accurate = False
         status = getattr(solution, "status", "ERROR")
+        status_name = getattr(status, "name", str(status))
+        if not accurate and status_name == "OPTIMAL":
+            status_name = "INACCURATE"  # our residuals overrule the flag
         return cls(
             label=label,
             backend=str(getattr(solution, "backend", "unknown")),
-            status=getattr(status, "name", str(status)),
+            status=status_name,
             native_status=str(getattr(solution, "native_status", "")),
             accurate=accurate,
             residuals=as_dict,
