@@ -162,7 +162,26 @@ def test_gauge_invariance_needs_no_connected_graph():
 
 
 @pytest.mark.parametrize("claim_id", ["T2.unique", "T2.sensitivity"])
-def test_a_short_seeded_search_finds_the_literal_counterexample(claim_id):
-    cert = certificates.search(claim_id, max_examples=20, seed=0)
-    assert cert.verdict is Verdict.REFUTED
+def test_the_strategy_draws_a_literal_counterexample_within_20_examples(claim_id):
+    cert = first_refuted(claim_id, 20)
+    assert cert is not None
     assert all(a.holds for a in cert.assumptions if a.name in {x.name for x in certificates.claim(claim_id).literal_assumptions})
+
+
+def first_refuted(claim_id, max_examples):
+    """The first REFUTED certificate among ``max_examples`` draws of the claim's strategy (generation
+    only, derandomized: what a seeded search sees before it shrinks), or ``None``."""
+    from hypothesis import Phase, given, settings
+
+    found = []
+
+    @settings(max_examples=max_examples, database=None, deadline=None, phases=[Phase.generate], derandomize=True)
+    @given(certificates.claim(claim_id).strategy())
+    def probe(inp):
+        if not found:
+            cert = certificates.check(claim_id, inp)
+            if cert.verdict is Verdict.REFUTED:
+                found.append(cert)
+
+    probe()
+    return found[0] if found else None

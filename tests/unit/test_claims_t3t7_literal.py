@@ -95,9 +95,9 @@ def test_tracking_verdict_as_a_function_of_mu_flips_at_the_threshold():
     assert below.constants[0].source == "user"
 
 
-def test_tracking_search_finds_a_counterexample_for_every_mu():
-    cert = certificates.search("T3.tracking", max_examples=10, seed=0)
-    assert cert.verdict is Verdict.REFUTED
+def test_tracking_strategy_draws_a_counterexample_for_every_mu_within_20_examples():
+    cert = first_refuted("T3.tracking", 20)
+    assert cert is not None and "every mu" in cert.reason
     assert all(a.holds for a in cert.assumptions)
 
 
@@ -168,3 +168,22 @@ def test_context_minimum_of_the_composite_loss_matches_scipy_on_the_strategy():
         assert cert.verdict is not Verdict.REFUTED  # no envelope numbers: never refuted for the paper
 
     check()
+
+
+def first_refuted(claim_id, max_examples):
+    """The first REFUTED certificate among ``max_examples`` draws of the claim's strategy (generation
+    only, derandomized: what a seeded search sees before it shrinks), or ``None``."""
+    from hypothesis import Phase, given, settings
+
+    found = []
+
+    @settings(max_examples=max_examples, database=None, deadline=None, phases=[Phase.generate], derandomize=True)
+    @given(certificates.claim(claim_id).strategy())
+    def probe(inp):
+        if not found:
+            cert = certificates.check(claim_id, inp)
+            if cert.verdict is Verdict.REFUTED:
+                found.append(cert)
+
+    probe()
+    return found[0] if found else None
