@@ -161,14 +161,15 @@ class LossBoundInput:
 @dataclasses.dataclass(frozen=True, eq=False)
 class NoiseInput:
     """A filtration ``f`` and the perturbation model of PH.probabilistic: ``g = max(f + xi, 0)``,
-    ``xi`` i.i.d. ``N(0, sigma^2)`` per edge, ``n_samples`` draws from ``seed``."""
+    ``xi`` i.i.d. ``N(0, sigma^2)`` per edge, ``n_samples`` draws from ``seed`` (more when they do not
+    decide). ``L_c``: the caller's stability constant, or ``None`` for the tightest valid one (1)."""
 
     edges: Any
     n_nodes: int
     f: Any
     sigma: float
     eps: float
-    L_c: float = 1.0
+    L_c: float | None = None
     n_samples: int = 2000
     seed: int = 0
 
@@ -177,8 +178,10 @@ class NoiseInput:
         object.__setattr__(self, "edges", e)
         object.__setattr__(self, "n_nodes", int(self.n_nodes))
         object.__setattr__(self, "f", _vec(self.f, "f", len(e)))
-        for name in ("sigma", "eps", "L_c"):
+        for name in ("sigma", "eps"):
             object.__setattr__(self, name, _num(getattr(self, name), name))
+        if self.L_c is not None:
+            object.__setattr__(self, "L_c", _num(self.L_c, "L_c"))
         object.__setattr__(self, "n_samples", int(self.n_samples))
         object.__setattr__(self, "seed", int(self.seed))
 

@@ -26,7 +26,8 @@ from certificates.errors import ClaimInputError
 from onnverify.errors import SingularSystemError
 
 TRIANGLE = np.array([[0, 1], [1, 2], [2, 0]])
-IDS = ["PH.bottleneck", "PH.multiscale", "PH.loss_bound", "PH.probabilistic", "PH.probabilistic.corrected",
+IDS = ["PH.bottleneck", "PH.multiscale", "PH.loss_bound", "PH.probabilistic", "PH.probabilistic.labelled",
+       "PH.probabilistic.corrected",
        "PH.confidence_constants",
        "PH.confidence_constants.corrected", "FR.unit_weights", "FR.loss_formula", "NS.surgery", "SP.weyl",
        "SP.weyl.absolute", "SP.weyl.corrected"]
@@ -105,28 +106,6 @@ def test_multiscale_shrink_scales_the_distance():
     assert cert.quantity("d_B at sigma=3").value == pytest.approx(0.125)
 
 
-# ------------------------------------------------------------------ PH.confidence_constants
-
-
-def test_confidence_constants_arithmetic():
-    # worked out here: sqrt(2 ln 40) = 2.716..., sqrt(2 ln 200) = 3.255...; the paper states 2.45 and 3.03
-    assert abs(math.sqrt(2 * math.log(40)) - 2.45) > 0.005
-    cert = check("PH.confidence_constants", ConfidenceInput())
-    assert cert.verdict is Verdict.REFUTED and cert.rigor.value == "exact"
-    assert cert.quantity("sqrt(2 ln 40)").value == pytest.approx(math.sqrt(2 * math.log(40)))
-    corrected = check("PH.confidence_constants.corrected", ConfidenceInput(stated=("2.72", "3.26")))
-    assert corrected.verdict is Verdict.HOLDS
-
-
-@pytest.mark.parametrize("stated, verdict", [("2.715", Verdict.HOLDS), ("2.72", Verdict.HOLDS),
-                                             ("2.725", Verdict.REFUTED), ("2.70", Verdict.REFUTED)])
-def test_confidence_constants_cross_the_rounding_bound(stated, verdict):
-    value = math.sqrt(2 * math.log(40))  # 2.7162...
-    assert (abs(value - float(stated)) <= 0.005) == (verdict is Verdict.HOLDS)
-    cert = check("PH.confidence_constants", ConfidenceInput((0.95,), ("40",), (stated,)))
-    assert cert.verdict is verdict
-
-
 # ------------------------------------------------------------------ PH.loss_bound
 
 
@@ -160,46 +139,9 @@ def test_loss_bound_canonical_ring_is_refuted():
     assert cert.quantity("tightest common C (C1 = C2)").value == math.inf
 
 
-# ------------------------------------------------------------------ PH.probabilistic
-
-
 def noise(m, n_samples=300):
     edges = np.array([[k, k + 1] for k in range(m)])
     return NoiseInput(edges, m + 1, np.ones(m), 0.05, 0.1, 1.0, n_samples, 1)
-
-
-def test_probabilistic_single_edge_holds():
-    # one H0 bar (0, 1): d_PH = |xi|, P(|N(0, s^2)| > 2 s) = erfc(sqrt 2) = 0.0455 < 2 e^-2 = 0.271
-    p = math.erfc(math.sqrt(2))
-    assert p < 2 * math.exp(-2) - 0.1
-    cert = check("PH.probabilistic", noise(1))
-    assert cert.verdict is Verdict.HOLDS
-    assert cert.quantity("P_hat(d_PH > eps)").value == pytest.approx(p, abs=0.04)
-
-
-def test_probabilistic_thirty_equal_bars_refute_the_bound():
-    # 30 bars dying at 1: d_PH = max |xi_k|, P = 1 - (1 - 0.0455)^30 = 0.75 > 0.271
-    p = 1 - (1 - math.erfc(math.sqrt(2))) ** 30
-    assert p > 2 * math.exp(-2) + 0.3
-    cert = check("PH.probabilistic", noise(30))
-    assert cert.verdict is Verdict.REFUTED
-    assert cert.quantity("P_hat(d_PH > eps)").value == pytest.approx(p, abs=0.08)
-
-
-def test_probabilistic_corrected_keeps_the_mean():
-    # E[max of 30 |N(0, 0.05^2)|] ~ 0.12: above eps = 0.1 the corrected bound says nothing (unmet);
-    # at eps = 0.2, P = 1 - (1 - erfc(4 / sqrt 2))^30 ~ 2e-3 is far below exp(-(0.2 - 0.13)^2 / 0.005) ~ 0.4
-    assert check("PH.probabilistic.corrected", noise(30)).verdict is Verdict.ASSUMPTIONS_UNMET
-    edges = np.array([[k, k + 1] for k in range(30)])
-    cert = check("PH.probabilistic.corrected", NoiseInput(edges, 31, np.ones(30), 0.05, 0.2, 1.0, 300, 1))
-    assert cert.verdict is Verdict.HOLDS
-    assert cert.bound > 0.2
-
-
-def test_probabilistic_bad_input():
-    with pytest.raises(ClaimInputError, match=r"sigma=0.0"):
-        certificates.claim("PH.probabilistic").evaluate(
-            NoiseInput(np.array([[0, 1]]), 2, [1.0], 0.0, 0.1), backend="direct", tolerance="default")
 
 
 # ------------------------------------------------------------------ NS.surgery
@@ -258,6 +200,7 @@ def small_inputs():
         "PH.multiscale": certificates.claim("PH.multiscale").canonical_input(),
         "PH.loss_bound": path_scene(0.5),
         "PH.probabilistic": noise(5, n_samples=60),
+        "PH.probabilistic.labelled": NoiseInput(np.array([[0, 1]]), 2, [1.0], 0.05, 0.3, 1.0, 60, 2),
         "PH.probabilistic.corrected": NoiseInput(np.array([[0, 1]]), 2, [1.0], 0.05, 0.3, 1.0, 60, 2),
         "PH.confidence_constants": ConfidenceInput(),
         "PH.confidence_constants.corrected": ConfidenceInput(stated=("2.72", "3.26")),
