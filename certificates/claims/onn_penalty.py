@@ -98,8 +98,10 @@ def dense_penalty_solve(P: np.ndarray, c: np.ndarray, C: np.ndarray, tau: np.nda
     nu = 0.0
     if not consistent or float(np.linalg.norm(lam(0.0))) > rho:
         hi = max(float(np.linalg.norm(g)) / rho, 1e-300)
+        # ||lambda(nu)|| >= ||g_N|| / nu (g_N: the part of g on ker S), so nu >= ||g_N|| / rho.
+        lo = 0.5 * float(np.linalg.norm(ghat[zero])) / rho if not consistent else 0.0
         nu = float(opt.brentq(lambda t: 1.0 / max(float(np.linalg.norm(lam(t))), 1e-300) - 1.0 / rho,
-                              1e-300 if not consistent else 0.0, hi * 2.0, xtol=1e-300, rtol=1e-15, maxiter=500))
+                              lo, hi * 2.0, xtol=1e-300, rtol=1e-15, maxiter=500))
     y = lam(nu)
     return -(Kc + KCt @ y), y, nu
 
