@@ -17,6 +17,7 @@ from __future__ import annotations
 import concurrent.futures
 import os
 import re
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any, TypeVar
@@ -101,11 +102,30 @@ def _run_serial(fn: Callable[[T], R], items: Sequence[T], advance: Callable[[], 
     return results
 
 
+def _die_with_parent() -> None:
+    """Pool-worker initializer: on Linux, ask the kernel to SIGKILL this worker when the process
+    that started it dies (PR_SET_PDEATHSIG), so a killed ``onnverify`` leaves no orphan workers
+    holding its pipes open. Elsewhere the executor's own shutdown is all there is."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        pr_set_pdeathsig = 1
+        libc.prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+    except OSError:
+        return
+    if os.getppid() == 1:  # the parent died before prctl took effect
+        os._exit(1)
+
+
 def _run_pool(
     fn: Callable[[T], R], items: Sequence[T], workers: int, advance: Callable[[], None]
 ) -> list[R]:
     results: list[Any] = [None] * len(items)
-    executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+    executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent)
     try:
         futures = {executor.submit(fn, item): index for index, item in enumerate(items)}
         pending = set(futures)
@@ -146,6 +166,25 @@ def _run_dask(fn: Callable[[T], R], items: Sequence[T], client: Any, advance: Ca
         client.cancel([f for f in futures if not f.done()])
 
 
+def _probe(scheduler: str, timeout_s: float) -> None:
+    """A plain TCP connect to ``tcp://host:port`` within ``timeout_s`` (raises SchedulerError)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(scheduler)
+    if parts.scheme != "tcp" or parts.hostname is None or parts.port is None:
+        return  # other transports: Client's own checks
+    try:
+        with socket.create_connection((parts.hostname, parts.port), timeout=timeout_s):
+            pass
+    except OSError as err:
+        raise SchedulerError(
+            f"scheduler={scheduler!r}: could not connect within {timeout_s:g} s ({err}); "
+            "check that `dask scheduler` runs there and that the port is reachable",
+            field="scheduler", address=scheduler, timeout_s=timeout_s,
+        ) from err
+
+
 def _connect(scheduler: str, timeout_s: float) -> Any:
     try:
         from distributed import Client
@@ -155,16 +194,46 @@ def _connect(scheduler: str, timeout_s: float) -> Any:
             field="scheduler",
             address=scheduler,
         ) from err
-    try:
-        return Client(scheduler, timeout=timeout_s, set_as_default=False)
-    except (OSError, TimeoutError) as err:
+    _probe(scheduler, timeout_s)
+    import threading
+
+    box: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = Client(scheduler, timeout=timeout_s, set_as_default=False)
+        except BaseException as err:  # noqa: BLE001 - handed to the caller below
+            box["error"] = err
+
+    # A server that accepts the connection but is not a Dask scheduler can stall the handshake
+    # past Client's own timeout; the wait here is bounded whatever the server does.
+    thread = threading.Thread(target=connect, name="onnverify-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout_s + 5.0)
+    if thread.is_alive():
         raise SchedulerError(
-            f"scheduler={scheduler!r}: could not connect within {timeout_s:g} s ({err}); "
-            "check that `dask scheduler` runs there and that the port is reachable",
-            field="scheduler",
-            address=scheduler,
-            timeout_s=timeout_s,
+            f"scheduler={scheduler!r}: no Dask handshake within {timeout_s:g} s; the server there accepts "
+            "connections but does not answer as a Dask scheduler",
+            field="scheduler", address=scheduler, timeout_s=timeout_s,
+        )
+    err = box.get("error")
+    if err is None:
+        return box["client"]
+    if isinstance(err, (MemoryError, ValueError, TypeError, EOFError)) or type(err).__name__ in ("CommClosedError",):
+        # e.g. a banner read as a message length ("Unable to allocate 2.82 EiB")
+        raise SchedulerError(
+            f"scheduler={scheduler!r}: the server there does not speak the Dask protocol ({type(err).__name__}: "
+            f"{str(err)[:120]})", field="scheduler", address=scheduler, timeout_s=timeout_s,
         ) from err
+    if not isinstance(err, (OSError, TimeoutError)):
+        raise err
+    raise SchedulerError(
+        f"scheduler={scheduler!r}: could not connect within {timeout_s:g} s ({err}); "
+        "check that `dask scheduler` runs there and that the port is reachable",
+        field="scheduler",
+        address=scheduler,
+        timeout_s=timeout_s,
+    ) from err
 
 
 def map_tasks(

@@ -142,7 +142,15 @@ class TaskFailedError(OnnverifyError, RuntimeError):
     """
 
     def __init__(self, index: int, item: Any, error: BaseException) -> None:
-        text = repr(item)
+        # reprlib, not repr(): a task can hold a whole scene, and its full repr on the error path
+        # costs more memory than the campaign did
+        import reprlib
+
+        short = reprlib.Repr()
+        short.maxstring = short.maxother = 120
+        short.maxlist = short.maxtuple = short.maxdict = short.maxset = 6
+        short.maxlevel = 3
+        text = short.repr(item)
         if len(text) > 200:
             text = text[:197] + "..."
         super().__init__(
