@@ -374,8 +374,9 @@ class PredictionError(Claim):
     assumption_statements = ("delta >= 0, h > 0", "R differentiable with |R'| <= M on the window",
                              "transition maps (the identity) Lipschitz with constant L_phi")
     literal_assumptions = (LIT_DELTA, LIT_HISTORY, LIT_TRANSITION, LIT_DERIVATIVE)
-    search_space = ("sinusoids (amplitude 0.1-3, omega 0.5-10 rad/s, any phase) and polynomials of degree <= 3 "
-                    "(coefficients in [-3, 3]) at t in [-2, 2] s, delta and h in [0.05, 1] s, L_phi the tightest (1)")
+    search_space = ("sinusoids (3 draws in 4) A sin(omega t + p) with omega = theta/(h + delta), theta in [0.5, 8] rad, "
+                    "A = 1/(omega delta), any phase; polynomials of degree 2 or 3 (coefficients in [-3, 3], leading "
+                    ">= 0.1 in size); t in [-2, 2] s, delta and h in [0.05, 1] s; L_phi the tightest (1)")
 
     def canonical_input(self) -> PredictionInput:
         # A 1 Hz oscillation (a periodic scene feature) predicted across the servo's 0.2 s update,
@@ -412,10 +413,21 @@ class PredictionError(Claim):
         def num(lo: float, hi: float) -> Any:
             return st.floats(lo, hi, allow_subnormal=False)
 
-        poly = st.lists(num(-3, 3), min_size=1, max_size=4).map(lambda c: {"kind": "polynomial", "coefficients": c})
-        sine = st.builds(lambda a, w, p: {"kind": "sinusoid", "amplitude": a, "omega_rad_s": w, "phase_rad": p},
-                         num(0.1, 3), num(0.5, 10), num(-3.2, 3.2))
-        return st.builds(PredictionInput, st.one_of(sine, poly), num(-2, 2), num(0.05, 1.0), num(0.05, 1.0))
+        # Sinusoids (three draws in four) are drawn scale-free: omega = theta / (h + delta), theta the
+        # phase the window spans, and amplitude 1 / (omega delta), so that M delta <= 1 and the slack
+        # that search's target() minimizes is a relative one (an absolute slack would steer it to
+        # tiny amplitudes and windows, not to violations). Polynomials have degree 2 or 3.
+        def sine(theta: float, phase: float, t: float, d: float, h: float) -> PredictionInput:
+            w = theta / (h + d)
+            return PredictionInput({"kind": "sinusoid", "amplitude": 1.0 / (w * d), "omega_rad_s": w,
+                                    "phase_rad": phase}, t, d, h)
+
+        lead = st.one_of(num(-3, -0.1), num(0.1, 3))
+        poly = st.builds(lambda a, rest: {"kind": "polynomial", "coefficients": [a, *rest]}, lead,
+                         st.lists(num(-3, 3), min_size=2, max_size=3))
+        sines = st.builds(sine, num(0.5, 8), num(-3.2, 3.2), num(-2, 2), num(0.05, 1.0), num(0.05, 1.0))
+        polys = st.builds(PredictionInput, poly, num(-2, 2), num(0.05, 1.0), num(0.05, 1.0))
+        return st.integers(0, 3).flatmap(lambda k: polys if k == 0 else sines)
 
     # -- the pieces the corrected reading reuses ------------------------------------------
     def _assumptions(self, inp: PredictionInput, M: float) -> list[Assumption]:
