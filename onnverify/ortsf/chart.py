@@ -204,7 +204,7 @@ def _intervals(law: SwitchLaw, groups: list[tuple[float, int]], end: float) -> l
         count += direction
         _check(count, d)
         lo = d
-    if end > lo:
+    if end - lo > _REL * end:  # no sliver when the last switch is at the end to rounding
         out.append(DelayInterval(lo, end, float(count)))
     # the incremental counts must equal the closed form (an independent path through the law)
     for iv in out[:3] + out[-3:]:

@@ -48,8 +48,10 @@ class PhaseCrossings:
 
 
 def _margins(cands: list[tuple[float, float]]) -> tuple[float, float | None, float]:
-    up = [(1.0 / m, w) for w, m in cands if 0.0 < m < 1.0]
-    down = [1.0 / m for w, m in cands if m > 1.0 and math.isfinite(m)]
+    # |L| = 1 at a phase crossover: a root on the axis now, both margins 1 (also the rounded value
+    # when a huge delay packs the crossovers closer than float spacing beside a gain crossover)
+    up = [(1.0 / m, w) for w, m in cands if 0.0 < m <= 1.0]
+    down = [1.0 / m for w, m in cands if m >= 1.0 and math.isfinite(m)]
     gm, freq = min(up, default=(math.inf, None))
     return float(gm), freq, float(max(down, default=0.0))
 
@@ -71,21 +73,31 @@ def delay_free_crossings(core: ScaledLoop) -> PhaseCrossings:
     return PhaseCrossings(tuple(w for w, _ in out), tuple(m for _, m in out), math.inf, True, gm, freq, lower, float(len(out)))
 
 
-def _levels(pa: float, pb: float) -> tuple[int, int]:
-    """Indices ``m`` of the levels ``(2m+1) pi`` met on a piece going from ``pa`` to ``pb``:
-    excluding ``pa`` (it belongs to the previous piece), including ``pb``; ``(m_first, m_last)``
-    in the order met (empty when m_first - m_last has the wrong sign)."""
-    if pb < pa:  # decreasing: levels in [pb, pa)
-        m_first = math.ceil((pa / math.pi - 1.0) / 2.0) - 1  # largest m with (2m+1)pi < pa
-        m_last = math.ceil((pb / math.pi - 1.0) / 2.0)  # smallest m with (2m+1)pi >= pb
-        return m_first, m_last
-    m_first = math.floor((pa / math.pi - 1.0) / 2.0) + 1  # smallest m with (2m+1)pi > pa
-    m_last = math.floor((pb / math.pi - 1.0) / 2.0)  # largest m with (2m+1)pi <= pb
-    return m_first, m_last
+def mod_2pi(x: float, y: float = 1.0) -> float:
+    """``(x y) mod 2pi`` in ``[0, 2pi)`` for floats ``x``, ``y`` (the product kept exact in ball
+    arithmetic, so a phase lag ``w tau`` of 1e21 rad still reduces to full precision)."""
+    import flint
+
+    if abs(x * y) < 1e3:
+        return float((x * y) % TWO_PI)
+    bits = 80 + max(0, int(math.log2(abs(x * y) + 1.0)))
+    with flint.ctx.workprec(bits):
+        v = flint.arb(x) * flint.arb(y)
+        tp = 2 * flint.arb.pi()
+        r = v - (v / tp).floor() * tp
+        return float(r.mid()) % TWO_PI
+
+
+TWO_PI = 2.0 * math.pi
 
 
 def delayed_crossings(core: ScaledLoop, delay_s: float, tau: float, *, max_listed: int = MAX_LISTED) -> PhaseCrossings:
-    """Phase crossovers of ``L0(jw) e^{-j w tau}`` on ``[0, w_max]`` and the gain margins (tau > 0)."""
+    """Phase crossovers of ``L0(jw) e^{-j w tau}`` on ``[0, w_max]`` and the gain margins (tau > 0).
+
+    Phases are handled relative to the ends of each piece (``phi(w) - phi(a) = theta(w) -
+    theta(a) - (w - a) tau`` with ``theta = arg L0``) and the level offsets from ``phi(a) mod 2pi``
+    with the lag ``a tau`` reduced exactly, so a huge delay loses no crossover to rounding.
+    """
     h = core.high_frequency_gain
     if tau < NEGLIGIBLE_TAU:
         # e^{-j w tau} = 1 wherever N, D are representable: the finite crossovers are those of the
@@ -99,8 +111,14 @@ def delayed_crossings(core: ScaledLoop, delay_s: float, tau: float, *, max_liste
         return PhaseCrossings(tuple(finite), tuple(m for w, m in cands if math.isfinite(w)), max(finite, default=0.0),
                               True, gm, freq, lower, float(len(finite)))
 
-    def phi(w: float) -> float:
-        return core.phase_at_zero() if w == 0.0 else float(core.phase(w, tau))
+    theta0 = core.phase_at_zero()
+
+    def theta(w: float) -> float:
+        return theta0 if w == 0.0 else float(core.phase0(w))
+
+    def phi_mod(w: float) -> float:
+        """``(phi(w) - pi) mod 2pi``: 0 exactly on a level."""
+        return (theta(w) - mod_2pi(w, tau) - math.pi) % TWO_PI
 
     def mag(w: float) -> float:
         if w == 0.0:
@@ -108,16 +126,21 @@ def delayed_crossings(core: ScaledLoop, delay_s: float, tau: float, *, max_liste
             return math.inf if v is None else abs(v)
         return float(abs(complex(core.L0(w))))
 
-    def solve(a: float, b: float, m: int) -> float:
-        level = (2 * m + 1) * math.pi
-        fa, fb = phi(a) - level, phi(b) - level
-        if fb == 0.0:
-            return b
-        if fa == 0.0:
-            return a
-        if fa * fb > 0:  # the level sits at an end to rounding
-            return a if abs(fa) < abs(fb) else b
-        return float(brentq(lambda w: phi(w) - level, a, b, xtol=4e-16 * max(b, 1e-300), rtol=8.9e-16, maxiter=300))
+    def solve_from(e: float, target: float, lo: float, hi: float) -> float:
+        """The w in [lo, hi] with ``phi(w) - phi(e) = target`` (phi monotone there)."""
+        te = theta(e)
+
+        def g(w: float) -> float:
+            return (theta(w) - te) - (w - e) * tau - target
+
+        ga, gb = g(lo), g(hi)
+        if ga == 0.0:
+            return lo
+        if gb == 0.0:
+            return hi
+        if ga * gb > 0:  # the level sits at an end to rounding
+            return lo if abs(ga) < abs(gb) else hi
+        return float(brentq(g, lo, hi, xtol=4e-16 * max(hi, 1e-300), rtol=8.9e-16, maxiter=300))
 
     bps = np.concatenate([
         core.phase_critical_points(delay_s),
@@ -128,63 +151,68 @@ def delayed_crossings(core: ScaledLoop, delay_s: float, tau: float, *, max_liste
     bps = np.unique(bps[np.isfinite(bps) & (bps > 0)])
     pts = [0.0, *bps.tolist()]
 
-    # (a, b, m_first, m_last, step, |L0| < 1 on the piece, |L0| increasing on the piece)
+    # per piece [a, b]: the level offsets of its first and last crossover and their number
     pieces = []
     for a, b in zip(pts[:-1], pts[1:]):
-        pa, pb = phi(a), phi(b)
-        m1, m2 = _levels(pa, pb)
-        step = -1 if pb < pa else 1
-        n = (m1 - m2 + 1) if step < 0 else (m2 - m1 + 1)
+        drop = (theta(a) - theta(b)) + (b - a) * tau  # phi(a) - phi(b)
+        ra, rb = phi_mod(a), phi_mod(b)
+        if drop > 0:  # decreasing: levels in [phi(b), phi(a))
+            first = ra if ra > 0 else TWO_PI  # phi(a) - level_first
+            last = (-rb) % TWO_PI  # level_last - phi(b) in [0, 2pi)
+            n = math.floor((drop - first) / TWO_PI) + 1 if drop >= first else 0
+            targets = (-first, last)  # phi(w) - phi(a), phi(w) - phi(b)
+        else:  # increasing: levels in (phi(a), phi(b)]
+            rise = -drop
+            first = (-ra) % TWO_PI or TWO_PI  # level_first - phi(a)
+            last = rb  # phi(b) - level_last
+            n = math.floor((rise - first) / TWO_PI) + 1 if rise >= first else 0
+            targets = (first, -last)
         mid = 0.5 * (a + b) if a > 0 else b * 0.5
-        pieces.append((a, b, m1, m2, step, max(n, 0), mag(mid) < 1.0, mag(b) > mag(a)))
+        pieces.append((a, b, n, targets, drop > 0, mag(mid) < 1.0, mag(b) > mag(a)))
 
     # the tail (W, inf): phi decreases to -inf (tau > 0 beyond the last root of phi')
     W = pts[-1]
-    pW = phi(W)
-    m_tail = math.ceil((pW / math.pi - 1.0) / 2.0) - 1  # the first level below phi(W)
-    level = (2 * m_tail + 1) * math.pi
-    b = 2.0 * W if W > 0 else 1.0
+    rW = phi_mod(W)
+    first_tail = rW if rW > 0 else TWO_PI
+    span = (first_tail + TWO_PI) / tau
+    hi = W + span
     for _ in range(2100):
-        if phi(b) < level:
+        if (theta(hi) - theta(W)) - (hi - W) * tau < -first_tail:
             break
-        b *= 2.0
-    w_tail = solve(W, b, m_tail)
+        span *= 2.0
+        hi = W + span
+    w_tail = solve_from(W, -first_tail, W, hi)
     tail_mag = mag(w_tail)
-    tail_below = tail_mag < 1.0
-    w_probe = 2.0 * w_tail
-    tail_increasing = h > mag(W) if core.biproper else False
+    tail_increasing = core.biproper and h > mag(W)
     if core.biproper and abs(h - mag(W)) <= 1e-15 * h:
-        tail_increasing = mag(w_probe) > tail_mag
+        tail_increasing = mag(2.0 * w_tail) > tail_mag
 
     cands: list[tuple[float, float]] = []
     l00 = core.dc_value()
-    if l00 is not None and l00 < 0:
+    at_zero = l00 is not None and l00 < 0
+    if at_zero:
         cands.append((0.0, -l00))
-    for a, b_, m1, m2, step, n, below, increasing in pieces:
+    for a, b, n, (ta, tb), _, below, increasing in pieces:
         if n == 0:
             continue
-        first, last = solve(a, b_, m1), solve(a, b_, m2)
         # |L0| < 1: the largest |L| decides (upward); |L0| > 1: the smallest (downward)
-        pick = last if (below == increasing) else first
+        pick = solve_from(b, tb, a, b) if below == increasing else solve_from(a, ta, a, b)
         cands.append((pick, mag(pick)))
     # tail: decreasing |L0| -> the first tail crossover has the largest |L| (w_max = w_tail);
-    # increasing towards h -> every tail |L| < h: the infimum 1/h (at w -> inf)
-    if not tail_increasing:
-        cands.append((w_tail, tail_mag))
-        limit = w_tail
-        if core.biproper and h > 0:
-            cands.append((math.inf, h))  # the supremum of 1/|L| along a tail decreasing to h
-    else:
-        cands.append((w_tail, tail_mag))  # the smallest |L| of the tail (downward margin)
+    # increasing towards h -> every tail |L| < h: the infimum 1/h (at w -> inf). Either way the
+    # first tail crossover is also the smallest |L| of an increasing tail (downward margin).
+    cands.append((w_tail, tail_mag))
+    if core.biproper and h > 0:
         cands.append((math.inf, h))
-        limit = w_tail
+    limit = w_tail
     gm, freq, lower = _margins(cands)
 
-    total = sum(p[5] for p in pieces) + 1 + (1 if l00 is not None and l00 < 0 else 0)
+    total = sum(p[2] for p in pieces) + 1 + (1 if at_zero else 0)
     if total <= max_listed:
-        listed: list[float] = [0.0] if l00 is not None and l00 < 0 else []
-        for a, b_, m1, m2, step, n, *_ in pieces:
-            listed.extend(solve(a, b_, m) for m in range(m1, m2 + step, step))
+        listed: list[float] = [0.0] if at_zero else []
+        for a, b, n, (ta, _), dec, *_ in pieces:
+            step = -TWO_PI if dec else TWO_PI
+            listed.extend(solve_from(a, ta + j * step, a, b) for j in range(n))
         listed.append(w_tail)
         complete = True
     else:

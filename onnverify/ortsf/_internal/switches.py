@@ -154,7 +154,8 @@ class SwitchLaw:
             )
         out: list[tuple[float, float, int, int]] = []
         for c in self.crossovers:
-            kmax = math.floor((max_delay_s * c.w - c.phi) / TWO_PI)
+            y = (max_delay_s * c.w - c.phi) / TWO_PI
+            kmax = math.floor(y + _REL * max(1.0, abs(y)))  # a switch at max_delay_s to rounding is in
             if kmax < 0:
                 continue
             ks = np.arange(kmax + 1)
