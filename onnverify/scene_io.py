@@ -401,22 +401,10 @@ def _sparse_rows(M, rhs, key: str) -> list[dict[str, Any]]:
 
 def read_scene(path: str | Path):
     """Read and validate a JSON scene file; errors name the file and the JSON path."""
+    from onnverify._internal.jsonfile import load_json_file
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SceneFileError(f"{path}: no such scene file", field="$", path=str(path)) from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise SceneFileError(f"{path}: cannot read: {err}", field="$", path=str(path)) from err
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as err:
-        at_end = err.pos >= len(text.rstrip()) - 1 or err.msg.startswith("Unterminated string")
-        hint = " (the file looks truncated)" if at_end else ""
-        raise SceneFileError(
-            f"{path}: not valid JSON at line {err.lineno} column {err.colno}: {err.msg}{hint}",
-            field="$", path=str(path),
-        ) from err
+    data = load_json_file(path, kind="scene")
     return scene_from_dict(data, source=str(path))
 
 

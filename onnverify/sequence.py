@@ -252,14 +252,10 @@ class SceneSequence:
 
     @classmethod
     def from_file(cls, path: str | Path) -> SceneSequence:
+        from onnverify._internal.jsonfile import load_json_file
+
         path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise SceneFileError(f"{path}: no such file", field="$") from None
-        except json.JSONDecodeError as err:
-            raise SceneFileError(f"{path}: not valid JSON at line {err.lineno} column {err.colno}: {err.msg}", field="$") from err
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(load_json_file(path, kind="scene sequence"), source=str(path))
 
     def to_file(self, path: str | Path) -> Path:
         path = Path(path)

@@ -235,18 +235,10 @@ class SemanticMap:
     @classmethod
     def from_json(cls, path: str | Path) -> SemanticMap:
         """Read a map from the JSON file at ``path`` (format in the module docstring)."""
+        from onnverify._internal.jsonfile import load_json_file
+
         p = str(path)
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except OSError as err:
-            raise SceneFileError(f"cannot read semantic map file {p}: {err}", field="$", path=p) from err
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise SceneFileError(
-                f"$: not valid JSON in {p} (line {err.lineno}, column {err.colno}: {err.msg})", field="$", path=p
-            ) from err
-        return cls.from_dict(data, path=p)
+        return cls.from_dict(load_json_file(path, kind="semantic map"), path=p)
 
     def with_positions(self, positions: np.ndarray) -> SemanticMap:
         """A copy with new positions (same labels, posteriors, ids)."""

@@ -267,16 +267,10 @@ class LoopDesign:
     @classmethod
     def from_file(cls, path: str | Path) -> LoopDesign:
         """Load a JSON design file (schema in the README, "Design files")."""
+        from onnverify._internal.jsonfile import load_json_file
+
         p = Path(path)
-        try:
-            text = p.read_text()
-        except OSError as err:
-            raise SceneFileError(f"{p}: cannot read design file ({err})", field="", path=str(p)) from err
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise SceneFileError(f"{p}: not valid JSON (line {err.lineno}: {err.msg})", field="", path=str(p)) from err
-        return cls.from_dict(data, path=str(p))
+        return cls.from_dict(load_json_file(p, kind="design"), path=str(p))
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")

@@ -1,0 +1,113 @@
+"""One strict JSON reader for every file the library loads (scenes, designs, maps, sequences).
+
+The standard library accepts what a data file must not contain: duplicate keys (the last one
+silently wins), ``NaN``/``Infinity`` (not JSON), integers of any length (4,300 digits take
+quadratic time to convert, and a 309-digit one overflows every float field later), nesting deep
+enough to raise RecursionError, and any size. Here each of those is a
+:class:`~onnverify.errors.SceneFileError` that names the file and what is wrong, before any
+field is read. Field-level validation (types, shapes, a bool is not a number) stays with each
+format's ``from_dict``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from onnverify.errors import SceneFileError
+
+__all__ = ["MAX_DEPTH", "MAX_FILE_BYTES", "MAX_INT_DIGITS", "load_json_file", "loads_strict"]
+
+#: Largest file read, in bytes (a scene of 10^6 edges is about 200 MB of JSON).
+MAX_FILE_BYTES = 512 * 2**20
+#: Deepest nesting of arrays and objects (scene files need 4).
+MAX_DEPTH = 64
+#: Longest integer literal (a float field cannot hold more than 309 digits anyway).
+MAX_INT_DIGITS = 308
+
+
+class _Reject(ValueError):
+    pass
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _Reject(f"duplicate key {key!r} in one object (JSON readers disagree on which one wins)")
+        out[key] = value
+    return out
+
+
+def _bounded_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise _Reject(f"an integer of {len(text.lstrip('-'))} digits (at most {MAX_INT_DIGITS})")
+    return int(text)
+
+
+def _no_constant(name: str) -> Any:
+    raise _Reject(f"{name} is not JSON (write a finite number, or leave the field out)")
+
+
+def _depth_path(data: Any) -> tuple[int, str]:
+    """The deepest nesting level and the JSON path where it is reached (iterative)."""
+    deepest, where = 0, "$"
+    stack = [(data, 0, "$")]
+    while stack:
+        node, depth, path = stack.pop()
+        if depth > deepest:
+            deepest, where = depth, path
+        if depth > MAX_DEPTH:
+            break
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1, f"{path}.{k}") for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, depth + 1, f"{path}[{i}]") for i, v in enumerate(node))
+    return deepest, where
+
+
+def loads_strict(text: str, *, where: str) -> Any:
+    """Parse ``text`` with the rules of the module docstring; errors start with ``where``."""
+    try:
+        data = json.loads(text, object_pairs_hook=_no_duplicates, parse_int=_bounded_int, parse_constant=_no_constant)
+    except _Reject as err:
+        raise SceneFileError(f"{where}: {err}", field="$", path=where) from None
+    except json.JSONDecodeError as err:
+        at_end = err.pos >= len(text.rstrip()) - 1 or err.msg.startswith("Unterminated string")
+        hint = " (the file looks truncated)" if at_end else ""
+        raise SceneFileError(f"{where}: not valid JSON at line {err.lineno} column {err.colno}: {err.msg}{hint}",
+                             field="$", path=where) from err
+    except RecursionError:
+        raise SceneFileError(f"{where}: nested deeper than Python's JSON reader can go (at most {MAX_DEPTH} levels)",
+                             field="$", path=where) from None
+    depth, path = _depth_path(data)
+    if depth > MAX_DEPTH:
+        raise SceneFileError(f"{where}: nested {depth}+ levels deep at {path} (at most {MAX_DEPTH})", field=path, path=where)
+    return data
+
+
+def load_json_file(path: str | Path, *, kind: str) -> Any:
+    """Read the ``kind`` file at ``path`` ("scene", "design" ...): size-checked, strict UTF-8,
+    strict JSON (:func:`loads_strict`)."""
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise SceneFileError(f"{p}: no such {kind} file (cannot read it)", field="$", path=str(p)) from None
+    except OSError as err:
+        raise SceneFileError(f"{p}: cannot read {kind} file ({err.strerror or err})", field="$", path=str(p)) from err
+    if size > MAX_FILE_BYTES:
+        raise SceneFileError(f"{p}: {size / 2**20:.0f} MiB, over the {MAX_FILE_BYTES / 2**20:.0f} MiB a {kind} file may have",
+                             field="$", path=str(p))
+    try:
+        raw = p.read_bytes()
+    except OSError as err:
+        raise SceneFileError(f"{p}: cannot read {kind} file ({err.strerror or err})", field="$", path=str(p)) from err
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = raw[: err.start].count(b"\n") + 1
+        raise SceneFileError(f"{p}: not UTF-8 text (byte {err.start}, line {line}: {raw[err.start:err.start + 1]!r})",
+                             field="$", path=str(p)) from None
+    return loads_strict(text.removeprefix("\ufeff"), where=str(p))
