@@ -309,6 +309,14 @@ def analyze_loop(
         raise DelayError(f"delay_s={dt!r}: delay_s times the loop's frequency scale {w0:.3g} rad/s overflows a float", field="delay_s")
     law = switch_law_of(design)
     wc = core.gain_crossover_frequencies
+    with np.errstate(over="ignore"):
+        lag = float(np.max(wc)) * tau if wc.size else 0.0
+    if not math.isfinite(lag):
+        raise DelayError(
+            f"delay_s={dt!r}: the phase lag w_c delay_s at the gain crossover {float(np.max(wc)) * w0:.6g} rad/s "
+            "overflows a float (its stability is still decided by stability_chart(design).is_stable)",
+            field="delay_s",
+        )
     phase0 = core.phase0(wc) if wc.size else np.zeros(0)
     design_pm = np.degrees(phase0 + math.pi)
     pm = design_pm - np.degrees(wc * tau)

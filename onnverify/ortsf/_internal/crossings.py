@@ -78,9 +78,11 @@ def mod_2pi(x: float, y: float = 1.0) -> float:
     arithmetic, so a phase lag ``w tau`` of 1e21 rad still reduces to full precision)."""
     import flint
 
+    if x == 0.0 or y == 0.0:
+        return 0.0
     if abs(x * y) < 1e3:
         return float((x * y) % TWO_PI)
-    bits = 80 + max(0, int(math.log2(abs(x * y) + 1.0)))
+    bits = 80 + max(0, int(math.log2(abs(x)) + math.log2(abs(y))))
     with flint.ctx.workprec(bits):
         v = flint.arb(x) * flint.arb(y)
         tp = 2 * flint.arb.pi()

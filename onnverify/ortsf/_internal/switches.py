@@ -90,10 +90,14 @@ class SwitchLaw:
         """The crossovers switching at ``tau`` (with their k), and whether the origin switches there."""
         members = []
         for c in self.crossovers:
-            y = (tau * c.w - c.phi) / TWO_PI
-            k = round(y)
-            if k >= 0 and abs(y - k) <= _REL * max(1.0, abs(y)):
-                members.append((c, int(k)))
+            n, frac = _branch(tau, c)
+            # at a switch to rounding (the tolerance is capped: past ~1e10 switches a float delay
+            # cannot single one out, and the count of the interval beside it is reported)
+            tol = 1e-6 if n > 2**40 else min(_REL * max(1.0, n), 1e-6)
+            if frac <= tol and n >= 0:
+                members.append((c, n))
+            elif 1.0 - frac <= tol and n + 1 >= 0:
+                members.append((c, n + 1))
         t0 = self.origin_delay_s
         at_origin = t0 is not None and t0 > 0 and abs(tau - t0) <= _REL * t0
         return members, at_origin
@@ -107,12 +111,8 @@ class SwitchLaw:
             if id(c) in switching:
                 n = switching[id(c)]  # the switches k' < k
             else:
-                y = (tau * c.w - c.phi) / TWO_PI
-                if not math.isfinite(y):
-                    raise DelayError(
-                        f"delay_s={tau!r}: delay_s times the crossover {c.w:.6g} rad/s overflows a float", field="delay_s"
-                    )
-                n = math.floor(y) + 1 if y >= 0 else 0
+                fl, _ = _branch(tau, c)
+                n = fl + 1 if fl >= 0 else 0
             total += c.direction * n
         t0 = self.origin_delay_s
         if t0 is not None and tau > t0 and not at_origin:
@@ -128,12 +128,13 @@ class SwitchLaw:
         members, at_origin = self._members(tau)
         before = self._strict_count(tau, members, at_origin)
         _check(before, tau)
-        if not members and not at_origin:
-            return float(before)
         extra = sum(2 for c, _ in members if c.side_before(tau) <= 0)  # came from the LHP (or undecided)
         if at_origin and self.origin_direction > 0:
             extra += 1
-        return float(before + extra)
+        try:
+            return float(before + extra)
+        except OverflowError:  # a count beyond the float range (a delay of ~1e300 s) rounds to inf
+            return math.inf
 
     # -- enumeration -------------------------------------------------------------------------
     @cached_property
@@ -176,6 +177,20 @@ class SwitchLaw:
         b0 += sum(c.direction for c in self.transversal if c.direction < 0)
         b0 -= sum(c.direction * c.phi for c in self.transversal) / TWO_PI
         return b0, S
+
+
+def _branch(tau: float, c: Crossover) -> tuple[int, float]:
+    """``(floor(y), y - floor(y))`` for ``y = (tau w - phi)/2pi`` (exact ball arithmetic past 2^40)."""
+    with np.errstate(over="ignore"):
+        y = (tau * c.w - c.phi) / TWO_PI
+    if abs(y) < 2.0**40:
+        fl = math.floor(y)
+        return fl, y - fl
+    bits = 96 + int(math.log2(tau) + math.log2(c.w))
+    with flint.ctx.workprec(bits):
+        v = (flint.arb(tau) * flint.arb(c.w) - flint.arb(c.phi)) / (2 * flint.arb.pi())
+        fl = v.floor()
+        return int(fl.unique_fmpz()), float((v - fl).mid())
 
 
 def _check(count: int, tau: float) -> None:
