@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
 
@@ -24,8 +25,15 @@ __all__ = [
     "abs2_exact",
     "ball_min",
     "bode_plot",
-    "chain",
+    "axis_sup_float",
+    "certified_axis_sup",
+    "certified_chart",
+    "certified_gain_margin",
+    "certified_in_hinf",
     "certified_rhp_root",
+    "certified_stable",
+    "chain",
+    "chart_plot",
     "decode_design",
     "encode_design",
     "first_order",
@@ -197,9 +205,21 @@ def unstable_witness(design: Any, delay_s: float) -> tuple[bool | None, Rigor, s
     started from the rightmost pole of the converged Pade approximation."""
     from onnverify.ortsf import pade_closed_loop_poles
 
+    num, den = np.trim_zeros(np.asarray(design.open_loop_num, dtype=float), "f"), np.trim_zeros(
+        np.asarray(design.open_loop_den, dtype=float), "f")
+    candidates: list[complex] = []
+    if num.size == den.size and abs(num[0] / den[0]) > 1 and delay_s > 0:
+        # a neutral chain: 1 + c e^{-s dt} = 0 with c = L(j inf) has roots (ln|c| - j(theta + 2 pi k))/dt,
+        # which the true roots approach as k grows (tried first: Pade converges slowly on neutral loops)
+        c = num[0] / den[0]
+        theta = 0.0 if c < 0 else math.pi
+        candidates += [complex(math.log(abs(c)), -(theta + 2 * math.pi * k)) / delay_s for k in (0, 1, 3, 10, 30, 100)]
+    for p in candidates:
+        ok, root = certified_rhp_root(design.open_loop_num, design.open_loop_den, delay_s, p)
+        if ok:
+            return True, Rigor.EXACT, f"closed-loop root enclosed at s = {root:.6g} (Re > 0) at delay {delay_s:.6g} s"
     pade = pade_closed_loop_poles(design, delay_s=delay_s)
-    candidates = sorted((p for p in pade.poles if p.real > 0), key=lambda p: -p.real)
-    for p in candidates[:4]:
+    for p in sorted((p for p in pade.poles if p.real > 0), key=lambda p: -p.real)[:4]:
         ok, root = certified_rhp_root(design.open_loop_num, design.open_loop_den, delay_s, p)
         if ok:
             return True, Rigor.EXACT, f"closed-loop root enclosed at s = {root:.6g} (Re > 0) at delay {delay_s:.6g} s"
@@ -318,3 +338,405 @@ def first_order(comp: Any) -> tuple[Fraction, Fraction, Fraction] | None:
     if T == 0:
         return None
     return k_c, (b1 / b0) / T, T
+
+
+# --------------------------------------------------------------------------- certified loop quantities
+#
+# The exact recheck of Theorem 4 recomputes every quantity of its bound from the design's
+# binary64 coefficients (each one a dyadic rational, so the polynomials below are exact):
+# the phase crossovers as the real roots of Im(N(jw) conj D(jw)) isolated by FLINT
+# (``fmpq_poly.complex_roots``: certified isolating balls, real roots with an exactly zero
+# imaginary part), |L| there in ball arithmetic, the axis suprema ||C||_inf and ||G||_inf from
+# the isolated critical points of |H(jw)|^2, and the stability chart over delay from the
+# isolated gain crossovers (roots of |D|^2 - |N|^2), the signs of its derivative there, and the
+# crossing delays (arg(-L0(jw_i)) + 2 pi k)/w_i as balls. ``None`` means "could not be decided".
+
+_PRECISIONS = (64, 128, 256, 512)
+
+
+def _fq(value: float) -> Any:
+    import flint
+
+    f = Fraction(float(value))
+    return flint.fmpq(f.numerator, f.denominator)
+
+
+def _poly(desc: Any) -> Any:
+    """The exact ``fmpq_poly`` of binary64 coefficients given highest power first."""
+    import flint
+
+    from onnverify.ortsf._internal.poly import trim
+
+    c = trim(np.asarray(desc, dtype=float))
+    return flint.fmpq_poly([_fq(v) for v in c[::-1]])
+
+
+def _jw_parts(p: Any) -> tuple[Any, Any]:
+    """``(R, I)`` with ``p(jw) = R(w) + j I(w)``, exact polynomials in ``w``."""
+    import flint
+
+    re, im = [0] * (p.degree() + 1), [0] * (p.degree() + 1)
+    for k, c in enumerate(p.coeffs()):
+        sign = 1 if k % 4 in (0, 1) else -1
+        (re if k % 2 == 0 else im)[k] = sign * c
+    return flint.fmpq_poly(re), flint.fmpq_poly(im)
+
+
+def _even_to_x(p: Any) -> Any:
+    """An even polynomial in ``w`` as a polynomial in ``x = w^2``."""
+    import flint
+
+    return flint.fmpq_poly(p.coeffs()[::2])
+
+
+def _abs2_x(p: Any) -> Any:
+    """``|p(j sqrt(x))|^2`` as an exact polynomial in ``x``."""
+    re, im = _jw_parts(p)
+    return _even_to_x(re * re + im * im)
+
+
+def _positive_roots(p: Any) -> list[tuple[Any, int]] | None:
+    """Certified isolating balls of the real roots ``> 0`` of the nonzero polynomial ``p``, with
+    their multiplicities (at the current working precision); ``None`` if undecidable here."""
+    coeffs = p.coeffs()
+    m = next(i for i, c in enumerate(coeffs) if c != 0)
+    q = type(p)(coeffs[m:])  # the root 0 removed exactly
+    if q.degree() < 1:
+        return []
+    out = []
+    for root, mult in q.complex_roots():
+        if not root.imag.is_zero():
+            continue
+        if root.real > 0:
+            out.append((root.real, mult))
+        elif not root.real < 0:
+            return None
+    return out
+
+
+def _sign(value: Any) -> int | None:
+    if value > 0:
+        return 1
+    if value < 0:
+        return -1
+    return None
+
+
+def certified_stable(num: Any, den: Any) -> tuple[int, bool] | None:
+    """``(roots with Re > 0, a root on the axis?)`` of ``D + N``: the closed loop at zero delay,
+    from certified root isolation; ``None`` when a root cannot be placed."""
+    import flint
+
+    p = _poly(den) + _poly(num)
+    for bits in _PRECISIONS:
+        with flint.ctx.workprec(bits):
+            roots = p.complex_roots() if p.degree() >= 1 else []
+            signs = [_sign(r.real) for r, m in roots for _ in range(m)]
+            if None not in signs:
+                return sum(1 for s in signs if s > 0), False
+            if p(0) == 0:
+                return sum(1 for s in signs if s == 1), True
+    return None
+
+
+def certified_in_hinf(desc_den: Any) -> bool | None:
+    """Every root of ``den`` has ``Re < 0`` (certified); ``None`` if one cannot be placed."""
+    import flint
+
+    p = _poly(desc_den)
+    if p.degree() < 1:
+        return True
+    if p(0) == 0:
+        return False
+    for bits in _PRECISIONS:
+        with flint.ctx.workprec(bits):
+            signs = [_sign(r.real) for r, _ in p.complex_roots()]
+            if None not in signs:
+                return all(s < 0 for s in signs)
+    return None
+
+
+def certified_axis_sup(num: Any, den: Any) -> Any | None:
+    """An ``arb`` enclosure of ``sup_{w >= 0} |N(jw)/D(jw)|`` (``w -> inf`` included), ``inf`` as
+    ``float('inf')`` for an improper ``N/D`` or a pole on the axis, ``None`` if undecided."""
+    import flint
+
+    a, b = _abs2_x(_poly(num)), _abs2_x(_poly(den))
+    if a.degree() < 0:
+        return flint.arb(0)
+    if a.degree() > b.degree() or b(0) == 0:
+        return math.inf
+    crit = a.derivative() * b - a * b.derivative()
+    for bits in _PRECISIONS:
+        with flint.ctx.workprec(bits):
+            poles = _positive_roots(b)
+            if poles is None:
+                continue
+            if poles:
+                return math.inf
+            values = [flint.arb(a(0) / b(0))]
+            if a.degree() == b.degree():
+                values.append(flint.arb(a.leading_coefficient() / b.leading_coefficient()))
+            points = [] if crit.degree() < 1 else _positive_roots(crit)
+            if points is None:
+                continue
+            arb_a, arb_b = flint.arb_poly(a), flint.arb_poly(b)
+            values += [arb_a(x) / arb_b(x) for x, _ in points]
+            # the sup lies in [max of the lower ends, max of the upper ends]
+            lo = max((v.lower() for v in values), key=float)
+            hi = max((v.upper() for v in values), key=float)
+            ball = flint.arb.union(lo, hi)
+            if float(ball.rad()) <= 1e-12 * max(1.0, float(ball.mid())):
+                return ball.sqrt()
+    return None
+
+
+def certified_gain_margin(num: Any, den: Any) -> Any | None:
+    """An ``arb`` enclosure of the upward gain margin of ``L0 = N/D`` at zero delay: ``min 1/|L0|``
+    over every phase crossover with ``|L0| < 1``, ``w = 0`` and ``w -> inf`` included; ``inf``
+    (the float) when there is none; ``None`` if undecided."""
+    import flint
+
+    N, D = _poly(num), _poly(den)
+    rn, i_n = _jw_parts(N)
+    rd, i_d = _jw_parts(D)
+    im, re = i_n * rd - rn * i_d, rn * rd + i_n * i_d
+    exact: list[Any] = []  # |L0| at the crossovers with an exact value
+    n0, d0 = N(0), D(0)
+    if d0 != 0 and n0 * d0 < 0:
+        exact.append(abs(n0 / d0))
+    if N.degree() == D.degree():
+        r = N.leading_coefficient() / D.leading_coefficient()
+        if r < 0:
+            exact.append(abs(r))
+    if im.degree() < 0:  # L0(jw) real at every w: a constant loop is the only one handled
+        if N.degree() > 0 or D.degree() > 0:
+            return None
+        roots: list[tuple[Any, int]] = []
+    for bits in _PRECISIONS:
+        with flint.ctx.workprec(bits):
+            roots = [] if im.degree() < 1 else _positive_roots(im)
+            if roots is None:
+                continue
+            mags: list[Any] = [flint.arb(v) for v in exact]
+            ok = True
+            a_re, a_n2, a_d2 = flint.arb_poly(re), flint.arb_poly(rn * rn + i_n * i_n), flint.arb_poly(rd * rd + i_d * i_d)
+            for w, _ in roots:
+                s = _sign(a_re(w))
+                d2 = a_d2(w)
+                if s is None or not d2 > 0:
+                    ok = False
+                    break
+                if s < 0:
+                    mags.append((a_n2(w) / d2).sqrt())
+            if not ok:
+                continue
+            below = []
+            for m in mags:
+                if m < 1:
+                    below.append(1 / m)
+                elif not m > 1:
+                    ok = False
+            if not ok:
+                continue
+            if not below:
+                return math.inf
+            best = below[0]
+            for g in below[1:]:
+                if g.upper() < best.upper():
+                    best = g
+            lo = min(float(g.lower()) for g in below)
+            return flint.arb.union(flint.arb(lo), best.upper()) if lo < float(best.lower()) else best
+    return None
+
+
+@dataclass(frozen=True)
+class ExactSwitch:
+    """A crossing of the imaginary axis by closed-loop roots: at ``delay`` (an ``arb``, seconds)
+    roots sit at ``+-j omega``; ``direction`` +2 enter the right half plane, -2 leave, 0 touch."""
+
+    delay: Any
+    omega: Any
+    direction: int
+
+
+@dataclass(frozen=True)
+class ExactChart:
+    """The certified stability chart of ``D(s) + N(s) e^{-s dt}`` on ``[0, horizon_s]``.
+
+    ``rhp_at_zero``: roots with Re > 0 at zero delay; ``neutral_unstable``: ``|L(j inf)| > 1``
+    (infinitely many right-half-plane roots at every delay > 0); ``switches``: every crossing
+    with delay ``<= horizon_s``, sorted by the midpoint of its ball.
+    """
+
+    horizon_s: float
+    rhp_at_zero: int
+    neutral_unstable: bool
+    switches: tuple[ExactSwitch, ...]
+    crossovers: int = 0  # gain crossovers w > 0 (each gives switches at some delays, all > 0)
+
+    def clusters(self) -> list[tuple[Any, Any, int]] | None:
+        """Switches grouped where their balls overlap: ``(lower, upper, total direction)``."""
+        out: list[list[Any]] = []
+        for sw in self.switches:
+            lo, hi = sw.delay.lower(), sw.delay.upper()
+            if out and not out[-1][1] < lo:
+                out[-1][1] = max(out[-1][1], hi, key=float)
+                out[-1][2] += sw.direction
+            else:
+                out.append([lo, hi, sw.direction])
+        return [(a, b, int(c)) for a, b, c in out]
+
+    def first_nonstable(self) -> Any | None:
+        """A ball of the smallest delay > 0 at which the loop is not stable (``None``: none up to
+        the horizon); 0 when it is not stable at zero delay or neutral-unstable."""
+        import flint
+
+        if self.rhp_at_zero or self.neutral_unstable:
+            return flint.arb(0)
+        return self.switches[0].delay if self.switches else None
+
+    def first_unstable_interval(self, upto: Any) -> tuple[Any, Any, float] | None:
+        """``(lo, hi, rhp roots)`` of the first open interval of delays below ``upto`` (an
+        ``arb``, certified) on which roots lie in the right half plane, ``hi`` clipped to
+        ``upto``'s lower end; ``None`` if there is none or the order cannot be certified."""
+        import flint
+
+        limit = upto.lower() if hasattr(upto, "lower") else flint.arb(upto)
+        if self.neutral_unstable:
+            first = self.switches[0].delay.lower() if self.switches else limit
+            return flint.arb(0), min(first, limit, key=float), math.inf
+        count = self.rhp_at_zero
+        groups = self.clusters() or []
+        if count > 0:
+            end = groups[0][0] if groups else limit
+            return flint.arb(0), min(end, limit, key=float), float(count)
+        for i, (_, hi, total) in enumerate(groups):
+            count += total
+            if count < 0:
+                return None  # an internal contradiction, never clamped
+            if not hi < limit:
+                return None
+            if count > 0:
+                end = groups[i + 1][0] if i + 1 < len(groups) else limit
+                return hi, min(end, limit, key=float), float(count)
+        return None
+
+
+def certified_chart(num: Any, den: Any, horizon_s: float) -> ExactChart | None:
+    """The certified chart up to ``horizon_s`` (``inf``: the first two crossings of every
+    crossover); ``None`` when a root, a crossing direction or a phase cannot be certified (a
+    tangential or repeated crossing, |L(j inf)| = 1)."""
+    import flint
+
+    N, D = _poly(num), _poly(den)
+    zero = certified_stable(num, den)
+    if zero is None or zero[1]:
+        return None
+    neutral = False
+    if N.degree() == D.degree():
+        r = abs(N.leading_coefficient() / D.leading_coefficient())
+        if r == 1:
+            return None
+        neutral = r > 1
+    F = _abs2_x(D) - _abs2_x(N)
+    if F.degree() < 0:
+        return None
+    dF = F.derivative()
+    rn, i_n = _jw_parts(N)
+    rd, i_d = _jw_parts(D)
+    for bits in _PRECISIONS:
+        with flint.ctx.workprec(bits):
+            roots = _positive_roots(F)
+            if roots is None or any(m != 1 for _, m in roots):
+                if roots is not None:
+                    return None  # a tangential or repeated crossover: no direction to certify
+                continue
+            switches: list[ExactSwitch] = []
+            ok = True
+            two_pi = 2 * flint.arb.pi()
+            for x, _ in roots:
+                direction = _sign(flint.arb_poly(dF)(x))
+                w = x.sqrt()
+                value = -(flint.acb(flint.arb_poly(rn)(w), flint.arb_poly(i_n)(w))
+                          / flint.acb(flint.arb_poly(rd)(w), flint.arb_poly(i_d)(w)))
+                if direction is None or value.real.contains(0) and value.imag.contains(0):
+                    ok = False
+                    break
+                # arg(-L0) in [0, 2pi): from arg(L0) when -L0 is near the negative real axis
+                if value.real < 0 and not value.imag.contains(0):
+                    phi = (-value).arg() + flint.arb.pi()
+                elif value.imag > 0 or value.imag.is_zero() and value.real > 0:
+                    phi = value.arg()
+                elif value.imag < 0:
+                    phi = value.arg() + two_pi
+                else:
+                    ok = False
+                    break
+                if not phi > 0:
+                    ok = False  # phi = 0: a root on the axis at zero delay
+                    break
+                k = 0
+                while True:
+                    tau = (phi + k * two_pi) / w
+                    if tau.lower() > horizon_s or (math.isinf(horizon_s) and k == 2):
+                        break
+                    switches.append(ExactSwitch(tau, w, 2 * direction))
+                    k += 1
+                    if len(switches) > 20000:
+                        return None
+            if not ok:
+                continue
+            switches.sort(key=lambda sw: float(sw.delay.mid()))
+            return ExactChart(float(horizon_s), zero[0], neutral, tuple(switches), len(roots))
+    return None
+
+
+def axis_sup_float(system: Any) -> tuple[float, float]:
+    """``(sup_{w >= 0} |H(jw)|, w_peak)`` in floating point, with no stability requirement (the
+    L-infinity norm on the axis that ``|C(jw)| <= K_c`` bounds): ``inf`` for an improper system
+    or a pole on the axis. The certified value is :func:`certified_axis_sup`."""
+    from onnverify.ortsf._internal.poly import trim
+    from onnverify.ortsf.design import as_transfer_function
+
+    tf = as_transfer_function(system, field="system")
+    num, den = trim(np.asarray(tf.num[0][0], dtype=float)), trim(np.asarray(tf.den[0][0], dtype=float))
+    if not np.any(num):
+        return 0.0, 0.0
+    if num.size > den.size:
+        return math.inf, math.nan
+    poles = np.roots(den) if den.size > 1 else np.zeros(0)
+    scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
+    if poles.size and np.any(np.abs(poles.real) <= 1e-12 * scale):
+        return math.inf, math.nan
+    # the critical points of |H|^2 from the exact x-polynomials, their roots in floating point
+    crit = _abs2_x(_poly(num)).derivative() * _abs2_x(_poly(den)) - _abs2_x(_poly(num)) * _abs2_x(_poly(den)).derivative()
+    xs = [] if crit.degree() < 1 else np.roots([float(c) for c in crit.coeffs()[::-1]])
+    ws = [0.0] + [math.sqrt(float(x.real)) for x in np.atleast_1d(xs) if abs(x.imag) <= 1e-9 * max(1.0, abs(x)) and x.real > 0]
+    vals = [abs(np.polyval(num, 1j * w) / np.polyval(den, 1j * w)) for w in ws]
+    best = int(np.argmax(vals))
+    peak, w_peak = float(vals[best]), float(ws[best])
+    if num.size == den.size and abs(num[0] / den[0]) > peak:
+        return float(abs(num[0] / den[0])), math.inf
+    return peak, w_peak
+
+
+def chart_plot(intervals: list[tuple[float, float, float]], switches: list[tuple[float, int]],
+               claimed_hi_s: float, horizon_s: float, title: str) -> dict[str, Any]:
+    """A ``stability_chart`` plot (:mod:`certificates.plots`): the RHP root count on each open
+    interval of delay ``(lo, hi, count)``, the switch delays with their direction, and the
+    claimed range ``[0, claimed_hi_s)`` shaded."""
+    def num(v: float) -> float | str:
+        return v if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+
+    return {
+        "type": "stability_chart",
+        "title": title,
+        "lo_s": [float(a) for a, _, _ in intervals],
+        "hi_s": [num(min(float(b), horizon_s)) for _, b, _ in intervals],
+        "rhp_roots": [num(float(c)) for _, _, c in intervals],
+        "switch_delays_s": [float(d) for d, _ in switches if d <= horizon_s],
+        "switch_directions": [int(k) for d, k in switches if d <= horizon_s],
+        "claimed_range_s": [0.0, num(float(claimed_hi_s))],
+        "max_delay_s": float(horizon_s),
+    }
