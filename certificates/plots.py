@@ -10,6 +10,10 @@ Each plot is a JSON-compatible dict with a ``"type"`` (the claims guide fixes th
 - ``heatmap``: ``x``, ``y``, ``values`` (``len(y)`` rows of ``len(x)``), ``xlabel``,
   ``ylabel``, optional ``contour_level``;
 - ``series``: ``x``, ``ys`` (``{label: values}``), ``xlabel``, ``ylabel``, optional ``logx``, ``logy``;
+- ``stability_chart``: the closed-loop RHP root count against delay, a step plot: ``lo_s``, ``hi_s``,
+  ``rhp_roots`` (one per open interval of delay; ``"inf"`` allowed for ``hi_s`` and for a neutral
+  loop's count), optional ``switch_delays_s`` with ``switch_directions`` (+2 enter, -2 leave,
+  0 touch), ``claimed_range_s`` (``[lo, hi]``, ``hi`` may be ``"inf"``: shaded), ``max_delay_s``;
 
 and an optional ``title``. :func:`render_png` raises :class:`ReportError` naming the field
 for a malformed plot; the report shows that message in place of the picture.
@@ -252,6 +256,58 @@ def _series(fig: Any, plot: Mapping[str, Any]) -> None:
     ax.grid(True, which="major", alpha=0.3)
 
 
+def _stability_chart(fig: Any, plot: Mapping[str, Any]) -> None:
+    lo, hi = _array(plot, "lo_s"), _array(plot, "hi_s", allow_inf=True)
+    counts = _array(plot, "rhp_roots", allow_inf=True)
+    _same_length(plot, ("lo_s", lo), ("hi_s", hi), ("rhp_roots", counts))
+    if not len(lo):
+        raise ReportError("plot['lo_s']: expected at least one interval", field="lo_s")
+    if (hi < lo).any():
+        raise ReportError("plot['hi_s']: an interval ends before it starts", field="hi_s")
+    switches = _array(plot, "switch_delays_s") if plot.get("switch_delays_s") is not None else np.zeros(0)
+    directions = _array(plot, "switch_directions") if plot.get("switch_directions") is not None else np.zeros(len(switches))
+    _same_length(plot, ("switch_delays_s", switches), ("switch_directions", directions))
+    finite_ends = [v for v in (*lo, *hi[np.isfinite(hi)], *switches) if math.isfinite(v)]
+    top = _number(plot, "max_delay_s") or (max(finite_ends) if finite_ends else 1.0)
+    claimed = plot.get("claimed_range_s")
+    c_lo = c_hi = None
+    if claimed is not None:
+        pair = _array({"claimed_range_s": claimed}, "claimed_range_s", allow_inf=True)
+        if len(pair) != 2:
+            raise ReportError("plot['claimed_range_s']: expected [lo, hi]", field="claimed_range_s")
+        c_lo, c_hi = float(pair[0]), float(pair[1])
+        if math.isfinite(c_hi):
+            top = max(top, c_hi)
+    top = top * 1.05 if top > 0 else 1.0
+    finite_counts = counts[np.isfinite(counts)]
+    ceiling = (float(finite_counts.max()) if finite_counts.size else 0.0) + 2.0
+    ax = fig.add_subplot(1, 1, 1)
+    if c_lo is not None and c_hi is not None:
+        ax.axvspan(c_lo, min(c_hi, top), color="tab:orange", alpha=0.18,
+                   label=f"claimed range [{c_lo:.4g}, {c_hi:.4g})" if math.isfinite(c_hi) else "claimed range [0, inf)")
+    xs, ys = [], []
+    for a, b, n in zip(lo, hi, counts):
+        b = min(b, top)
+        if a >= top:
+            break
+        level = ceiling if math.isinf(n) else n
+        xs += [a, b]
+        ys += [level, level]
+    ax.plot(xs, ys, "-", color="tab:blue", lw=1.6, label="RHP roots (inf drawn at the top)")
+    for d, k in zip(switches, directions):
+        if d <= top:
+            colour = "tab:red" if k > 0 else ("tab:green" if k < 0 else "0.4")
+            ax.axvline(d, color=colour, ls="--", lw=0.8)
+    if len(switches):
+        ax.plot([], [], "--", color="tab:red", lw=0.8, label="switch: roots enter (red) / leave (green)")
+    ax.set_xlim(0.0, top)
+    ax.set_ylim(-0.3, ceiling + 0.5)
+    ax.set_xlabel("delay [s]")
+    ax.set_ylabel("closed-loop RHP roots")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.grid(True, which="major", alpha=0.3)
+
+
 _RENDERERS: dict[str, Callable[[Any, Mapping[str, Any]], None]] = {
     "convergence": _convergence,
     "nyquist": _nyquist,
@@ -259,6 +315,7 @@ _RENDERERS: dict[str, Callable[[Any, Mapping[str, Any]], None]] = {
     "diagrams": _diagrams,
     "heatmap": _heatmap,
     "series": _series,
+    "stability_chart": _stability_chart,
 }
 
 #: The plot types a report can draw.
