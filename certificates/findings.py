@@ -124,12 +124,13 @@ class Finding:
 
     @property
     def literal_assumptions_met(self) -> bool | None:
-        """``True`` when every literal assumption is checked and met on the certificate the
-        finding rests on, ``False`` when one fails, ``None`` when one is unchecked or the claim
-        lists none."""
-        if not self.assumptions:
+        """``True`` when every literal assumption (but those a reading relaxes) is checked and met
+        on the certificate the finding rests on, ``False`` when one fails, ``None`` when one is
+        unchecked or the claim lists none."""
+        kept = [a for a in self.assumptions if a.name not in self.relaxes]
+        if not kept:
             return None
-        values = [a.holds for a in self.assumptions]
+        values = [a.holds for a in kept]
         if any(v is False for v in values):
             return False
         return None if any(v is None for v in values) else True
@@ -165,19 +166,23 @@ def literal_assumption_checks(claim: Any, cert: Certificate) -> tuple[Assumption
 
 
 def _meets_literal(claim: Any, cert: Certificate) -> tuple[bool, str]:
-    """Does ``cert`` show every literal assumption of ``claim`` checked and met?"""
+    """Does ``cert`` show every literal assumption of ``claim`` checked and met?
+
+    For a named reading, the literal assumptions it relaxes (``claim.relaxes``) may fail: the
+    reading's statement does not assume them. An assumption a claim *adds* (``literal=False``,
+    e.g. that a quantity of the bound is finite) only narrows the class; a witness meeting it
+    and every literal one still refutes the statement, so it does not disqualify the witness.
+    """
     if not claim.literal_assumptions:
         return False, "the claim lists no literal assumptions, so no witness can be shown to meet them"
-    checks = literal_assumption_checks(claim, cert)
+    relaxed = set(claim.relaxes) if claim.reading_of is not None else set()
+    checks = [c for c in literal_assumption_checks(claim, cert) if c.name not in relaxed]
     missing = [c.name for c in checks if c.holds is None]
     failed = [c.name for c in checks if c.holds is False]
-    relaxed = [a.name for a in cert.assumptions if not a.literal]
     if failed:
         return False, f"literal assumption(s) not met on the witness: {', '.join(failed)}"
     if missing:
         return False, f"literal assumption(s) not checked on the witness: {', '.join(missing)}"
-    if relaxed and claim.reading_of is None:
-        return False, f"the witness rests on non-literal assumption(s) {', '.join(relaxed)}"
     return True, ""
 
 

@@ -125,9 +125,6 @@ def test_every_claim_reports_its_literal_assumptions(audit_report):
         for a in literal:
             assert a.name in reported, f"{entry['claim']}: literal assumption {a.name!r} not on the certificate"
             assert reported[a.name]["source"] == a.source, (entry["claim"], a.name)
-        if the_claim.reading_of is None:
-            relaxed = [a["name"] for a in entry["assumptions"] if not a["literal"]]
-            assert not relaxed, f"{entry['claim']} is the paper's id but carries non-literal assumptions {relaxed}"
         # an INCONCLUSIVE decided nothing: it never carries rigor exact
         assert not (entry["verdict"] == "INCONCLUSIVE" and entry["rigor"] == "exact"), entry["claim"]
 

@@ -79,19 +79,48 @@ class ToyUnlisted(_Toy):
 
 
 class ToyRelaxed(_Toy):
-    """REFUTED on its canonical input through an assumption that is not the paper's."""
+    """REFUTED on its canonical input -1, where the literal x >= 0 fails but a relaxed one holds:
+    the certificate itself is ASSUMPTIONS_UNMET for the paper's id; the reading below is REFUTED."""
 
     id = "TOYF.relaxed"
+
+    def canonical_input(self) -> Any:
+        return -1.0
+
+
+class ToyRelaxedReading(_Toy):
+    """The reading 'for every x >= -20: x <= -5': relaxes x >= 0 and is refuted at x = -1."""
+
+    id = "TOYF.relaxed.reading"
+    reading_of = "TOYF.relaxed"
+    relaxes = ("nonneg",)
+    relaxation = "x >= -20 instead of x >= 0"
+
+    def canonical_input(self) -> Any:
+        return -1.0
+
+    def evaluate(self, x: Any, *, backend: str, tolerance: Any) -> Evidence:
+        nonneg = Assumption("nonneg", "x >= 0", x >= 0, f"x = {x}", source="toy:eq1")
+        ours = Assumption("relaxed", "x >= -20", x >= -20, literal=False)
+        d = decide(measured=x, bound=-5.0, band=1e-9, rigor=Rigor.EXACT, assumptions=(ours,),
+                   recheck=lambda: (x > -5, Rigor.EXACT))
+        return Evidence(d, -5.0, x, assumptions=(nonneg, ours))
+
+
+class ToyAdded(_Toy):
+    """An assumption the claim adds (literal=False) narrows the class; its witness still refutes."""
+
+    id = "TOYF.added"
 
     def canonical_input(self) -> Any:
         return 20.0
 
     def evaluate(self, x: Any, *, backend: str, tolerance: Any) -> Evidence:
         nonneg = Assumption("nonneg", "x >= 0", x >= 0, f"x = {x}", source="toy:eq1")
-        ours = Assumption("weaker", "x >= -1 (relaxed)", x >= -1, literal=False)
-        d = decide(measured=x, bound=10.0, band=1e-9, rigor=Rigor.EXACT, assumptions=(nonneg, ours),
+        finite = Assumption("finite", "x is finite (the bound needs it)", x < float("inf"), literal=False)
+        d = decide(measured=x, bound=10.0, band=1e-9, rigor=Rigor.EXACT, assumptions=(nonneg, finite),
                    recheck=lambda: (x > 10, Rigor.EXACT))
-        return Evidence(d, 10.0, x, assumptions=(nonneg, ours))
+        return Evidence(d, 10.0, x, assumptions=(nonneg, finite))
 
 
 class ToyIdentity(_Toy):
@@ -114,7 +143,7 @@ class ToyReading(ToyForAll):
     relaxation = "drops x >= 0"
 
 
-TOYS = (ToyForAll, ToyTrue, ToyUnlisted, ToyRelaxed, ToyIdentity, ToyReading)
+TOYS = (ToyForAll, ToyTrue, ToyUnlisted, ToyRelaxed, ToyRelaxedReading, ToyAdded, ToyIdentity, ToyReading)
 
 
 @pytest.fixture
@@ -159,9 +188,17 @@ def test_a_refuted_certificate_that_does_not_report_its_literal_assumptions_refu
     assert "not checked on the witness: nonneg" in f.reason
 
 
-def test_a_witness_resting_on_a_relaxed_assumption_does_not_refute_the_paper(toys):
-    f = _audit("TOYF.relaxed", examples=0).finding("TOYF.relaxed")
-    assert f.verdict is StatementVerdict.NOT_REFUTED and "non-literal assumption(s) weaker" in f.reason
+def test_a_witness_of_a_relaxed_reading_refutes_the_reading_not_the_paper(toys):
+    cset = _audit("TOYF.relaxed", "TOYF.relaxed.reading", examples=0)
+    assert cset.certificate("TOYF.relaxed").verdict is Verdict.ASSUMPTIONS_UNMET  # x = -1 < 0
+    assert cset.finding("TOYF.relaxed").verdict is StatementVerdict.NOT_REFUTED
+    reading = cset.finding("TOYF.relaxed.reading")
+    assert reading.verdict is StatementVerdict.REFUTED and reading.reading_of == "TOYF.relaxed"
+    assert reading.literal_assumptions_met is None  # its only literal assumption is the relaxed one
+
+
+def test_an_added_assumption_does_not_disqualify_a_witness(toys):
+    assert _audit("TOYF.added", examples=0).finding("TOYF.added").verdict is StatementVerdict.REFUTED
 
 
 def test_a_decision_procedure_proves_and_a_reading_is_labelled(toys):
