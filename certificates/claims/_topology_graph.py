@@ -14,7 +14,7 @@ import certificates
 from certificates.claim import Evidence, band_for
 from certificates.claims import _topology_common as tc
 from certificates.claims._topology_inputs import GraphInput, SurgeryInput
-from certificates.core import Assumption, Decision, Quantity, Rigor, Verdict, decide
+from certificates.core import Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 
 
 # ------------------------------------------------------------------ NS.surgery
@@ -31,6 +31,14 @@ def _persistent_cycles(edges: np.ndarray, states: np.ndarray, we: np.ndarray, wv
 
 
 _ORDER = {Verdict.REFUTED: 0, Verdict.INCONCLUSIVE: 1, Verdict.HOLDS: 2}
+
+NS_LITERALS = (
+    LiteralAssumption("eps_neck_positive", "a threshold eps_neck > 0", "alg:neck_surgery (REQUIRE)"),
+    LiteralAssumption("positive_weights", "w(v_i) and w(e_ij) are positive weights (the Ric_F of Phase 2)",
+                      "eq:forman_ricci (line 193)"),
+    LiteralAssumption("weight_update", "Phase 3 updates the edge weights to minimize curvature variance",
+                      "alg:neck_surgery (Phase 3)"),
+)
 
 
 @certificates.register
@@ -50,7 +58,10 @@ class NSSurgery(tc.TopologyClaim):
     units = "see property"
     for_all = True
     input_cls = SurgeryInput
-    assumption_statements = ("the surgery changes the graph (at least one validated neck was cut)",)
+    literal_assumptions = NS_LITERALS
+    search_space = ("connected graphs of 4-8 nodes with up to 12 extra edges, random positive weights and states, "
+                    "beta = 0.2, eps_neck in [0.1, 2]")
+    cut_only = False  # NS.surgery.cut_only: Phase 3 without its weight update
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         import flint
@@ -62,12 +73,23 @@ class NSSurgery(tc.TopologyClaim):
         n = inp.n_nodes
         we = np.ones(len(inp.edges)) if inp.edge_weight is None else inp.edge_weight
         wv = np.ones(n) if inp.node_weight is None else inp.node_weight
+        reweight = inp.reweight and not self.cut_only
+        la_eps, la_pos, la_upd = NS_LITERALS
+        positive = bool(np.all(we > 0) and np.all(wv > 0))
+        literal = [tc.checked(la_eps, bool(inp.eps_neck > 0), f"eps_neck = {inp.eps_neck:g}"),
+                   tc.checked(la_pos, positive, "every weight > 0" if positive else "a weight <= 0"),
+                   tc.checked(la_upd, reweight, "L-BFGS-B on L_ricci-internal within [w/4, 4w] from the current weights"
+                              if reweight else "no weight update (reweight=False): the reading NS.surgery.cut_only")]
+        # the reading relaxes the weight update: reported, not required
+        gate = literal[:2] if self.cut_only else literal
+        if not all(a.holds for a in gate):
+            decision = decide(measured=None, bound=None, band=0.0, rigor=Rigor.EXACT, assumptions=gate)
+            if not self.cut_only and literal[2].holds is False and all(a.holds for a in literal[:2]):
+                decision = Decision(decision.verdict, decision.rigor, None, decision.reason + "; checked as the "
+                                    "reading NS.surgery.cut_only")
+            return Evidence(decision, None, None, (), tuple(literal))
         r = neck_surgery(inp.edges, inp.states, eps_neck=inp.eps_neck, alpha=inp.alpha, beta=inp.beta,
-                         edge_weight=we, node_weight=wv, n_nodes=n, reweight=inp.reweight)
-        changed = Assumption("changed", self.assumption_statements[0], bool(r.removed),
-                             f"{len(r.cycles)} short-lived cycles, {sum(c.validated for c in r.cycles)} validated, "
-                             f"{len(r.removed)} edges cut" if r.removed else
-                             "no validated neck: G' = G and the three properties hold with equality")
+                         edge_weight=we, node_weight=wv, n_nodes=n, reweight=reweight)
         lam_old = algebraic_connectivity(inp.edges, we, n_nodes=n)
         lam_new = algebraic_connectivity(r.edges, r.edge_weights, n_nodes=n)
         c_old, p_old, (f_old, d_old) = _persistent_cycles(inp.edges, inp.states, we, wv, n, inp)
@@ -125,32 +147,52 @@ class NSSurgery(tc.TopologyClaim):
                                                                                 inp.beta)).upper()))
             margin = min([abs(p - inp.eps_neck) for p in (*p_old, *p_new) if np.isfinite(p)] + [inp.eps_neck],
                          default=inp.eps_neck)
-            robust = margin > 2 * max(errs) * (1 + 1e-12)
+            robust = bool(margin > 2 * max(errs) * (1 + 1e-12))  # a numpy bool would read as "not possible"
             return robust, Rigor.VERIFIED_FLOAT  # a bar within the error of eps_neck: not confirmed
 
+        plot = tc.diagram_plot("clique-complex diagrams before and after surgery", [("G", d_old), ("G'", d_new)])
+        if not r.removed:
+            decision = Decision(Verdict.HOLDS, Rigor.EXACT, 0.0, f"no validated neck ({len(r.cycles)} short-lived "
+                                "cycles, none validated): G' = G, and the three properties hold with equality")
+            return Evidence(decision, r.loss_before, r.loss_after, tuple(quantities), tuple(literal), units="curvature^2",
+                            artifacts={"plots": [plot]})
+        band_lam = band_for(tolerance, lam_old)
+        lam_decision = decide(measured=lam_new, bound=lam_old, sense=">=", band=band_lam, rigor=Rigor.NUMERICAL,
+                              recheck=recheck_lambda)
+        constants: tuple[FreeConstant, ...] = ()
+        if r.reweighted and lam_new > band_lam:
+            # Ric_F(e) = w(v_i) + w(v_j) - sum w(v_i) sqrt(w(e)/w(e_k)) - ... is invariant under w -> c w, and so are
+            # L_ricci-internal and f_t: every c w* minimizes the curvature variance as well as w*, while lambda_2
+            # scales with c. The paper fixes no scale, so property (2) is a function of c.
+            c_star = lam_old / lam_new
+            text = f"lambda_2 property REFUTED for c < {c_star:.6g}, HOLDS for c >= {c_star:.6g}"
+            constants = (FreeConstant("c (scale of the re-weighted minimizer)", "quantified", 1.0, "1",
+                                      "any c > 0: Ric_F, L_ricci-internal and f_t do not change under w -> c w, so the "
+                                      "weight update's minimizers form rays", verdict_as_function=text,
+                                      threshold=c_star),)
+            lam_decision = Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, None,
+                                    f"{text} (the optimizer's c = 1 gives {lam_new:.6g} against {lam_old:.6g}): the "
+                                    "paper leaves the scale of the updated weights free")
         parts = [
             ("L_ricci-internal", decide(measured=r.loss_after, bound=r.loss_before, sense="<=",
                                         band=band_for(tolerance, r.loss_before), rigor=Rigor.NUMERICAL,
-                                        assumptions=[changed], recheck=recheck_loss),
+                                        recheck=recheck_loss),
              r.loss_after, r.loss_before, "curvature^2"),
-            ("lambda_2", decide(measured=lam_new, bound=lam_old, sense=">=", band=band_for(tolerance, lam_old),
-                                rigor=Rigor.NUMERICAL, assumptions=[changed], recheck=recheck_lambda),
-             lam_new, lam_old, "weight"),
+            ("lambda_2", lam_decision, lam_new, lam_old, "weight"),
             # integer counts: c_new >= c_old  <=>  c_new >= c_old - 1/2, decided outside a band of 1/4
             ("persistent cycles", decide(measured=float(c_new), bound=c_old - 0.5, sense=">=", band=0.25,
-                                         rigor=Rigor.NUMERICAL, assumptions=[changed], recheck=recheck_cycles),
+                                         rigor=Rigor.NUMERICAL, recheck=recheck_cycles),
              float(c_new), float(c_old), "count"),
         ]
-        if not r.removed:
-            name, decision, measured, bound, unit = parts[0]
-        else:
-            name, decision, measured, bound, unit = min(parts, key=lambda p: _ORDER[p[1].verdict])
+        name, decision, measured, bound, unit = min(parts, key=lambda p: _ORDER[p[1].verdict])
         summary = "; ".join(f"({k + 1}) {p[0]}: {p[1].verdict}" for k, p in enumerate(parts))
+        choices = (" (with the library's documented choices where alg:neck_surgery leaves them open: the cut edge of "
+                   "each cycle and the local minimizer of the weight update)" if decision.verdict is Verdict.REFUTED
+                   else "")
         decision = Decision(decision.verdict, decision.rigor, decision.slack,
-                            f"{name}: {decision.reason} [{summary}]")
-        plot = tc.diagram_plot("clique-complex diagrams before and after surgery", [("G", d_old), ("G'", d_new)])
-        return Evidence(decision, bound, measured, tuple(quantities), (changed,), units=unit,
-                        artifacts={"plots": [plot]})
+                            f"{name}: {decision.reason}{choices} [{summary}]")
+        return Evidence(decision, bound, measured, tuple(quantities), tuple(literal), units=unit,
+                        artifacts={"plots": [plot]}, constants=constants)
 
     def strategy(self) -> Any:
         from hypothesis import strategies as st
@@ -178,3 +220,20 @@ class NSSurgery(tc.TopologyClaim):
         return SurgeryInput(np.asarray(scene.edges), int(scene.n_nodes), np.asarray(scene.states, dtype=float),
                             0.25 * spread if spread > 0 else 1.0, getattr(scene, "edge_weights", None),
                             getattr(scene, "node_weights", None))
+
+
+@certificates.register
+class NSSurgeryCutOnly(NSSurgery):
+    id = "NS.surgery.cut_only"
+    source = "thm:neck_surgery, alg:neck_surgery (Phase 3 without the weight update)"
+    reading = NSSurgery.reading.replace("optional L-BFGS-B re-weighting", "no weight update")
+    reading_of = "NS.surgery"
+    relaxes = ("weight_update",)
+    relaxation = ("skips Phase 3's 'update edge weights to minimize curvature variance': the cut edges go and the "
+                  "others keep their weights; removing an edge never raises lambda_2 (L' <= L), so property (2) "
+                  "fails whenever an edge of positive weight is cut and lambda_2 strictly drops")
+    cut_only = True
+
+    def canonical_input(self) -> SurgeryInput:
+        edges, states = tc.canonical_graph()
+        return SurgeryInput(edges, 6, states, 1.0, beta=0.25, reweight=False)

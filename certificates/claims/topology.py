@@ -33,7 +33,7 @@ from certificates.claims._topology_inputs import (
     SurgeryInput,
     perturbed_states,
 )
-from certificates.core import Assumption, Quantity, Rigor, decide
+from certificates.core import Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 
 __all__ = [
     "ConfidenceInput",
@@ -60,6 +60,28 @@ def _attained(reading: str, measured: float, bound: float, band: float) -> str |
 
 # ------------------------------------------------------------------ PH.bottleneck
 
+BOTTLENECK_LITERALS = (
+    LiteralAssumption("same_complex", "f and g are defined on the same simplicial complex K",
+                      "Patch-A step 1 (line 1924)"),
+    LiteralAssumption("filtration_functions", "f and g are filtration functions: every simplex's value is at least "
+                      "that of each of its faces", "Patch-A step 1 (line 1924)"),
+)
+
+
+def _filtration_assumptions(inp: FiltrationPairInput, ff: Any, gg: Any) -> list[Any]:
+    la_same, la_filt = BOTTLENECK_LITERALS
+    bad = 0
+    for filt in (ff, gg):
+        v = np.asarray(filt.vertex_values)
+        ends = np.maximum(v[inp.edges[:, 0]], v[inp.edges[:, 1]]) if len(inp.edges) else np.zeros(0)
+        bad += int(np.sum(np.asarray(filt.values) < ends))
+    # a clique simplex takes the max of its edges: monotone by construction
+    return [tc.checked(la_same, True, f"one edge list ({inp.edges.shape[0]} edges), convention {inp.convention!r}, "
+                       f"complex {inp.complex!r} for both"),
+            tc.checked(la_filt, bad == 0, "every edge value >= the values of its two vertices" if bad == 0 else
+                       f"{bad} edge values below a vertex value")]
+
+
 
 @certificates.register
 class PHBottleneck(tc.TopologyClaim):
@@ -74,7 +96,8 @@ class PHBottleneck(tc.TopologyClaim):
     input_kind = "filtrations"
     units = "filtration units"
     for_all = True
-    assumption_statements = ("f and g are filtrations of the same complex (same edges, same vertex convention)",)
+    literal_assumptions = BOTTLENECK_LITERALS
+    search_space = "pairs of filtrations of connected graphs of 1-8 nodes (onnverify.strategies.filtration_pairs)"
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         from onnverify.topology import bottleneck_by_dim, diagrams
@@ -102,12 +125,11 @@ class PHBottleneck(tc.TopologyClaim):
                 return None, Rigor.EXACT
             return bool(exact > tc.exact_sup(ff, gg)), Rigor.EXACT
 
-        same = Assumption("same_complex", self.assumption_statements[0], True,
-                          f"{inp.edges.shape[0]} edges, convention {inp.convention!r}, complex {inp.complex!r}")
+        assumptions = _filtration_assumptions(inp, ff, gg)
         decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=[same], recheck=recheck, decisive_recheck=True)
+                          assumptions=assumptions, recheck=recheck, decisive_recheck=True)
         plot = tc.diagram_plot("persistence diagrams of f and g", [("D(f)", da), ("D(g)", db)])
-        return Evidence(decision, bound, measured, tuple(quantities), (same,), artifacts={"plots": [plot]},
+        return Evidence(decision, bound, measured, tuple(quantities), tuple(assumptions), artifacts={"plots": [plot]},
                         reading=_attained(self.reading, measured, bound, band))
 
     def strategy(self) -> Any:
@@ -139,34 +161,98 @@ def _dilate(values: np.ndarray, sigma: float) -> np.ndarray:
     return (1.0 + sigma) * values
 
 
+POINTWISE = ("shrink", "soft_threshold", "dilate")
+_LIPSCHITZ = {"shrink": lambda s: 1.0 / (1.0 + s), "soft_threshold": lambda s: 1.0, "dilate": lambda s: 1.0 + s,
+              "heat": lambda s: 1.0}
+_FRAMEWORK = "Multi-Scale Filtration Framework"
+MULTISCALE_LITERALS = (
+    LiteralAssumption("pointwise", "f^(sigma)(e_ij) = Phi_sigma(f(e_ij)) with Phi_sigma: R -> R (edge by edge)",
+                      f"{_FRAMEWORK}, Definition (Scale-Space Filtration), line 2962"),
+    LiteralAssumption("identity_at_zero", "Phi_0 = Id", f"{_FRAMEWORK}, Properties of Smoothing Operators 1 (line 2994)"),
+    LiteralAssumption("order_preserving", "f_1 <= f_2 => Phi_sigma(f_1) <= Phi_sigma(f_2)",
+                      f"{_FRAMEWORK}, Properties 2 (line 2995)"),
+    LiteralAssumption("lipschitz", "|Phi_sigma(x) - Phi_sigma(y)| <= |x - y|", f"{_FRAMEWORK}, Properties 3 (line 2996)"),
+    LiteralAssumption("scale_monotone", "sigma_1 < sigma_2 => more smoothing at sigma_2",
+                      f"{_FRAMEWORK}, Properties 4 (line 2997)"),
+)
+
+
+def _phi(kind: str, values: np.ndarray, sigma: float, edges: np.ndarray) -> np.ndarray:
+    from onnverify.topology import smooth
+
+    return _dilate(values, sigma) if kind == "dilate" else smooth(values, sigma, kind=kind, edges=edges)
+
+
+def _multiscale_assumptions(inp: MultiscaleInput) -> list[Any]:
+    """The framework's properties, checked on the operator and on the input's own values and scales."""
+    p = inp.pair
+    la_pw, la_id, la_ord, la_lip, la_mono = MULTISCALE_LITERALS
+    pointwise = inp.kind in POINTWISE
+    x = np.sort(np.concatenate([p.f, p.g]))
+    identity = bool(np.array_equal(_phi(inp.kind, p.f, 0.0, p.edges), p.f))
+    scales = sorted(set(inp.scales))
+    if pointwise:
+        order = all(np.all(np.diff(_phi(inp.kind, x, s, p.edges)) >= 0) for s in scales)
+        order_w = "Phi_sigma is non-decreasing on the input's sorted values at every scale"
+        images = [np.abs(_phi(inp.kind, x, s, p.edges)) for s in scales]
+        mono_w = "|Phi_sigma(x)| does not grow with sigma on the input's values (read: more smoothing = smaller values)"
+    else:
+        from scipy.linalg import expm
+
+        from onnverify.topology.multiscale import line_graph_laplacian
+
+        lap = line_graph_laplacian(p.edges)
+        lap = lap.toarray() if hasattr(lap, "toarray") else np.asarray(lap)
+        order = all(np.all(expm(-s * lap) >= -1e-15) for s in scales)
+        order_w = "the heat kernel exp(-sigma L_line) has entries >= 0 (order preserving as an operator)"
+        images = [np.array([np.ptp(_phi(inp.kind, p.f, s, p.edges))]) for s in scales]
+        mono_w = "the spread max - min of Phi_sigma(f) does not grow with sigma"
+    mono = all(np.all(b <= a + 1e-12 * max(1.0, float(np.abs(a).max(initial=0.0)))) for a, b in zip(images, images[1:]))
+    lip = max((_LIPSCHITZ[inp.kind](s) for s in inp.scales), default=1.0)
+    return [
+        tc.checked(la_pw, pointwise, f"{inp.kind}: " + ("acts on each value alone" if pointwise else
+                   "mixes neighbouring edges (line-graph heat kernel): the reading PH.multiscale.heat")),
+        tc.checked(la_id, identity, f"Phi_0(f) {'=' if identity else '!='} f exactly"),
+        tc.checked(la_ord, bool(order), order_w),
+        tc.checked(la_lip, lip <= 1.0, f"{inp.kind}: Lipschitz constant max over the scales = {lip:g}", 1.0 - lip),
+        tc.checked(la_mono, bool(mono), mono_w),
+    ]
+
+
 @certificates.register
 class PHMultiscale(tc.TopologyClaim):
     id = "PH.multiscale"
     source = "thm:multiscale_stability, alg:multiscale_topology"
     statement = "sup_{sigma in Sigma} d_B(D(f_t^(sigma)), D(f_{t+delta}^(sigma))) <= ||f_t - f_{t+delta}||_inf"
-    reading = ("f^(sigma) = Phi_sigma(f) for the input's smoothing operator ('shrink', 'soft_threshold', 'heat' "
-               "of onnverify.topology.smooth, or 'dilate' Phi_sigma(x) = (1 + sigma) x, which is not 1-Lipschitz); "
-               "D = the diagrams of the pair's complex (graph or clique complex); checked: max over the input's scales and dimensions of d_B <= the "
-               "unsmoothed ||f - g||_inf.")
+    reading = ("f^(sigma)(e) = Phi_sigma(f(e)), the paper's pointwise smoothing: the input's 'shrink' x/(1 + sigma) or "
+               "'soft_threshold' sign(x) max(|x| - sigma, 0) (onnverify.topology.smooth), or 'dilate' (1 + sigma) x, "
+               "which is not 1-Lipschitz; the framework's four properties are checked on the operator and the "
+               "input's values. D = the diagrams of the pair's complex (graph or clique complex); checked: max over "
+               "the input's scales and dimensions of d_B <= the unsmoothed ||f - g||_inf, decided exactly (rational "
+               "bottleneck matcher) where the float margin is inside the band. A smoothing that mixes edges (the "
+               "line-graph heat kernel) is not the paper's Phi_sigma: it is the reading PH.multiscale.heat.")
     input_kind = "multiscale_filtrations"
     units = "filtration units"
     for_all = True
     input_cls = MultiscaleInput
-    assumption_statements = ("every Phi_sigma is 1-Lipschitz in the sup norm",)
+    literal_assumptions = MULTISCALE_LITERALS
+    search_space = ("filtration pairs of connected graphs of 1-8 nodes, 1-4 scales in [0, 3], pointwise 'shrink' or "
+                    "'soft_threshold'")
+    kinds: tuple[str, ...] = ("shrink", "soft_threshold")
+    gate_pointwise = True
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
-        from onnverify.topology import bottleneck_by_dim, diagrams, from_values, smooth
+        from onnverify.topology import bottleneck_by_dim, diagrams, from_values
 
         inp = tc.expect_input(input, MultiscaleInput)
         p = inp.pair
         ff, gg = tc.filtrations(p.edges, p.f, p.g, p.n_nodes, p.convention)
         bound = ff.sup_distance(gg)
+        literal = _multiscale_assumptions(inp)
+        gate = literal if self.gate_pointwise else literal[1:]
         rows, smoothed, panels = [], [], []
         for s in inp.scales:
-            if inp.kind == "dilate":
-                fs, gs = _dilate(p.f, s), _dilate(p.g, s)
-            else:
-                fs, gs = smooth(p.f, s, kind=inp.kind, edges=p.edges), smooth(p.g, s, kind=inp.kind, edges=p.edges)
+            fs, gs = _phi(inp.kind, p.f, s, p.edges), _phi(inp.kind, p.g, s, p.edges)
             a = diagrams(from_values(p.edges, fs, p.n_nodes, convention=p.convention), max_dim=p.max_dim,
                          complex=p.complex)
             b = diagrams(from_values(p.edges, gs, p.n_nodes, convention=p.convention), max_dim=p.max_dim,
@@ -177,14 +263,7 @@ class PHMultiscale(tc.TopologyClaim):
                 panels.append((f"D(f^({s:g}))", a))
         measured = max(r[1] for r in rows)
         lip = max((r[2] for r in rows), default=0.0)
-        if inp.kind == "dilate":
-            lip_ok = all(s == 0 for s in inp.scales) or bound == 0
-            witness = f"dilate: Lipschitz constant 1 + max sigma = {1 + max(inp.scales):g}"
-        else:
-            lip_ok = lip <= bound + tc.db_band(p.f, p.g)
-            witness = f"{inp.kind}: 1-Lipschitz by construction; measured max ||Phi f - Phi g|| = {lip:.6g} <= {bound:.6g}"
-        lipschitz = Assumption("lipschitz", self.assumption_statements[0], bool(lip_ok), witness)
-        quantities = [Quantity(f"d_B at sigma={s:g}", d, self.units, "max over H0, H1") for s, d, _ in rows]
+        quantities = [Quantity(f"d_B at sigma={s:g}", d, self.units, "max over the dimensions") for s, d, _ in rows]
         quantities += [Quantity("sup_sigma d_B", measured, self.units, "the left side"),
                        Quantity("||f - g||_inf", bound, self.units, "unsmoothed"),
                        Quantity("sup_sigma ||Phi f - Phi g||_inf", lip, self.units, "smoothed"),
@@ -197,23 +276,55 @@ class PHMultiscale(tc.TopologyClaim):
                 return None, Rigor.EXACT
             return bool(max(exact) > tc.exact_sup(ff, gg)), Rigor.EXACT
 
-        decision = decide(measured=measured, bound=bound, sense="<=", band=tc.db_band(p.f, p.g) * 4,
-                          rigor=Rigor.NUMERICAL, assumptions=[lipschitz], recheck=recheck,
-                          decisive_recheck=True)
+        band = tc.db_band(p.f, p.g) * 4
+        decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                          assumptions=gate, recheck=recheck, decisive_recheck=True)
+        if decision.verdict is Verdict.ASSUMPTIONS_UNMET and literal[0].holds is False and self.gate_pointwise:
+            decision = Decision(decision.verdict, decision.rigor, None, decision.reason + " (checked as the reading "
+                                "PH.multiscale.heat)")
         plot = tc.diagram_plot(f"diagrams of Phi_sigma(f), {inp.kind}", panels)
         series = {"type": "series", "title": "bottleneck distance per scale", "x": [r[0] for r in rows],
                   "ys": {"d_B": [r[1] for r in rows], "||f - g||_inf": [bound] * len(rows)},
                   "xlabel": "sigma", "ylabel": "d_B"}
-        return Evidence(decision, bound, measured, tuple(quantities), (lipschitz,),
-                        artifacts={"plots": [plot, series]}, reading=_attained(self.reading, measured, bound,
-                                                                                tc.db_band(p.f, p.g) * 4))
+        return Evidence(decision, bound, measured, tuple(quantities), tuple(literal),
+                        artifacts={"plots": [plot, series]}, reading=_attained(self.reading, measured, bound, band))
 
     def strategy(self) -> Any:
         from hypothesis import strategies as st
 
         return st.builds(MultiscaleInput, tc.pair_strategy(),
                          st.lists(st.floats(0, 3, allow_nan=False), min_size=1, max_size=4),
-                         st.sampled_from(["shrink", "soft_threshold", "heat"]))
+                         st.sampled_from(list(self.kinds)))
+
+    def canonical_input(self) -> MultiscaleInput:
+        """PH.bottleneck's pair, soft-thresholded (the paper's pointwise Phi_sigma) at sigma in (0, 0.25, 0.5, 1)."""
+        return MultiscaleInput(PHBottleneck().canonical_input(), (0.0, 0.25, 0.5, 1.0), "soft_threshold")
+
+    def from_user(self, scene: Any = None, design: Any = None) -> MultiscaleInput | None:
+        """As PH.bottleneck's, soft-thresholded at sigma in (0, 0.25, 0.5, 1) times the spread of f."""
+        pair = tc.pair_from_scene(scene)
+        if pair is None:
+            return None
+        spread = float(np.ptp(pair.f)) if pair.f.size else 0.0
+        return MultiscaleInput(pair, tuple(c * (spread or 1.0) for c in (0.0, 0.25, 0.5, 1.0)), "soft_threshold")
+
+
+@certificates.register
+class PHMultiscaleHeat(PHMultiscale):
+    id = "PH.multiscale.heat"
+    source = "thm:multiscale_stability (with a smoothing that mixes edges)"
+    statement = ("sup_sigma d_B(D(H_sigma f_t), D(H_sigma f_{t+delta})) <= ||f_t - f_{t+delta}||_inf for the line-graph "
+                 "heat kernel H_sigma = exp(-sigma L_line)")
+    reading = ("the line-graph heat kernel in place of the paper's pointwise Phi_sigma: H_sigma is row-stochastic with "
+               "entries >= 0, so it is 1-Lipschitz in the sup norm and order preserving (checked), and bottleneck "
+               "stability applies at each scale; otherwise as PH.multiscale.")
+    reading_of = "PH.multiscale"
+    relaxes = ("pointwise",)
+    relaxation = ("Phi_sigma acts on each edge's value alone (line 2962); the heat kernel averages neighbouring edges, "
+                  "which keeps the 1-Lipschitz property the proof uses but is not the paper's operator")
+    search_space = "filtration pairs of connected graphs of 1-8 nodes, 1-4 scales in [0, 3], the line-graph heat kernel"
+    kinds = ("heat",)
+    gate_pointwise = False
 
     def canonical_input(self) -> MultiscaleInput:
         return MultiscaleInput(PHBottleneck().canonical_input(), (0.0, 0.5, 1.0, 2.0), "heat")
@@ -234,6 +345,15 @@ def _arb_nonneg_sqrt_upper(x: Any) -> Any:
     return flint.arb(0) if not (up > 0) else up.sqrt()
 
 
+LOSS_LITERALS = (
+    LiteralAssumption("typical_graph", "a typical graph of 10-50 nodes (the range the constants are stated for)",
+                      "eq:ph_bound (line 1699)"),
+    LiteralAssumption("positive_weights", "w(v_i) and w(e_ij) are positive weights", "eq:forman_ricci (line 193)"),
+    LiteralAssumption("same_graph", "G_C(t) and G_C(t+delta) share their vertices and edges; f_t, f_t+delta from "
+                      "eq:filtration_function", "Patch-A, Theorem (line 1916)"),
+)
+
+
 @certificates.register
 class PHLossBound(tc.TopologyClaim):
     id = "PH.loss_bound"
@@ -243,14 +363,19 @@ class PHLossBound(tc.TopologyClaim):
     reading = ("d_PH = max_k d_B(D_k(f_t), D_k(f_{t+delta})) on the graph (H0, H1, vertex convention 'zero'), f from "
                "eq:filtration_function with the states at t and t+delta; L_ricci-internal = sum_e (Ric_F(e) - mean)^2 "
                "and L_context = ||C x - tau||^2 (Patch-A step 6) of the scene at t. eq:context_loss defines "
-               "L_context through itself, so the Patch-A form is used. With C1, C2 in the input they are checked "
-               "as given; without, the existential reading 'some C1, C2 in [0.5, 2]' is checked, i.e. with the "
-               "largest right side C1 = C2 = 2; the tightest constants are reported. Dimensionally the right side "
-               "adds curvature units to squared constraint units and neither term sees the state change S(t) -> "
-               "S(t+delta), which drives d_PH.")
+               "L_context through itself, so the Patch-A form is used. C1, C2: as given by the input, else "
+               "quantified over the paper's range [0.5, 2]: REFUTED only when the bound fails for every admissible "
+               "pair, i.e. at the largest right side C1 = C2 = 2; HOLDS only when it holds for every pair, i.e. at "
+               "C1 = C2 = 0.5; otherwise INCONCLUSIVE with the tightest constants. Dimensionally inconsistent: the "
+               "right side adds curvature units to squared constraint units, the left side is in filtration units, "
+               "and neither term sees the state change S(t) -> S(t+delta), which drives d_PH.")
     input_kind = "scene_pair"
     units = "filtration units"
     input_cls = LossBoundInput
+    for_all = True
+    literal_assumptions = LOSS_LITERALS
+    search_space = ("rings of 10-14 nodes at unit weights and connected graphs of 10-14 nodes (unit or random "
+                    "weights), states moved by up to 2 along one axis, one cycle-sum constraint with tau = C x or 0")
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         import flint
@@ -270,6 +395,14 @@ class PHLossBound(tc.TopologyClaim):
         given = inp.C1 is not None and inp.C2 is not None
         c1, c2 = (inp.C1, inp.C2) if given else (2.0, 2.0)
         bound = c1 * a + c2 * b
+        la_typ, la_pos, la_same = LOSS_LITERALS
+        we = np.ones(len(inp.edges)) if inp.edge_weight is None else inp.edge_weight
+        wv = np.ones(inp.n_nodes) if inp.node_weight is None else inp.node_weight
+        positive = bool(np.all(we > 0) and np.all(wv > 0))
+        assumptions = [tc.checked(la_typ, 10 <= inp.n_nodes <= 50, f"{inp.n_nodes} nodes"),
+                       tc.checked(la_pos, positive, "every weight > 0" if positive else "a weight <= 0"),
+                       tc.checked(la_same, True, f"one edge list ({len(inp.edges)} edges), states at t and t+delta "
+                                  f"on the same {inp.n_nodes} vertices")]
         inf = float("inf")
         quantities = [
             Quantity("d_PH", d_ph, self.units, "max_k d_B between the diagrams at t and t+delta"),
@@ -318,9 +451,31 @@ class PHLossBound(tc.TopologyClaim):
             return tc.arb_forman(inp.edges, we, wv, inp.n_nodes)
 
         band = band_for(tolerance, d_ph, bound)
-        decision = decide(measured=d_ph, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL, recheck=recheck)
+        decision = decide(measured=d_ph, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                          assumptions=assumptions, recheck=recheck)
+        tight = d_ph / (a + b) if a + b > 0 else (0.0 if d_ph == 0 else inf)
+        if given:
+            constants = (FreeConstant("C1", "user", c1, "1", "C1 > 0"), FreeConstant("C2", "user", c2, "1", "C2 > 0"))
+        else:
+            text = (f"REFUTED for C1 = C2 < {tight:.6g}, HOLDS above" if 0.5 < tight <= 2 else
+                    "REFUTED for every C1, C2 in [0.5, 2]" if tight > 2 else "HOLDS for every C1, C2 in [0.5, 2]")
+            constants = tuple(FreeConstant(c, "quantified", 2.0, "1", "[0.5, 2] (eq:ph_bound: 'empirically in the "
+                                           "range [0.5, 2]')", verdict_as_function=text, threshold=tight)
+                              for c in ("C1", "C2"))
+            if decision.verdict is Verdict.HOLDS:
+                low = decide(measured=d_ph, bound=0.5 * (a + b), sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                             assumptions=assumptions)
+                if low.verdict is not Verdict.HOLDS:
+                    decision = Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, decision.slack,
+                                        f"holds at C1 = C2 = 2 but not at C1 = C2 = 0.5: {text}; the paper fixes "
+                                        "no value in [0.5, 2]")
+            elif decision.verdict is Verdict.REFUTED:
+                decision = Decision(decision.verdict, decision.rigor, decision.slack,
+                                    f"{decision.reason}, at C1 = C2 = 2, the largest right side in [0.5, 2]: fails for "
+                                    "every admissible pair")
         plot = tc.diagram_plot("diagrams at t and t+delta", [("D(f_t)", da), ("D(f_t+delta)", db)])
-        return Evidence(decision, bound, d_ph, tuple(quantities), artifacts={"plots": [plot]})
+        return Evidence(decision, bound, d_ph, tuple(quantities), tuple(assumptions), artifacts={"plots": [plot]},
+                        constants=constants)
 
     def strategy(self) -> Any:
         from hypothesis import strategies as st
@@ -331,13 +486,22 @@ class PHLossBound(tc.TopologyClaim):
         def build(draw: Any) -> LossBoundInput:
             # unit weights (Ric_F from degrees: often nearly uniform) and tau = C x (L_context = 0) give the
             # right side little to work with; the states move by up to 2
-            g = draw(ost.connected_weighted_graphs(min_nodes=3, max_nodes=9, weighted=draw(st.booleans())))
             shift = draw(st.floats(-2.0, 2.0, allow_nan=False))
-            x = np.array(draw(st.lists(st.floats(-1, 1, allow_nan=False), min_size=g.n_edges, max_size=g.n_edges)))
-            c = np.ones((1, g.n_edges))
+            if draw(st.booleans()):
+                # a ring at unit weights: Ric_F = 0 on every edge, so L_ricci-internal = 0 (a regular scene graph)
+                n = draw(st.integers(10, 14))
+                edges = np.array([[k, (k + 1) % n] for k in range(n)])
+                angle = 2 * np.pi * np.arange(n) / n
+                states = np.column_stack([np.cos(angle), np.sin(angle)])
+                we = wv = None
+            else:
+                g = draw(ost.connected_weighted_graphs(min_nodes=10, max_nodes=14, weighted=draw(st.booleans())))
+                n, edges, states, we, wv = g.n_nodes, g.edges, g.states, g.edge_weights, g.node_weights
+            m = len(edges)
+            x = np.array(draw(st.lists(st.floats(-1, 1, allow_nan=False), min_size=m, max_size=m)))
+            c = np.ones((1, m))
             tau = c @ x if draw(st.booleans()) else np.zeros(1)
-            return LossBoundInput(g.edges, g.n_nodes, g.states, g.states + shift * np.eye(g.n_nodes, g.states.shape[1]),
-                                  c, tau, x, g.edge_weights, g.node_weights)
+            return LossBoundInput(edges, n, states, states + shift * np.eye(n, states.shape[1]), c, tau, x, we, wv)
 
         return build()
 

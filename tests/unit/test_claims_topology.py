@@ -26,10 +26,11 @@ from certificates.errors import ClaimInputError
 from onnverify.errors import SingularSystemError
 
 TRIANGLE = np.array([[0, 1], [1, 2], [2, 0]])
-IDS = ["PH.bottleneck", "PH.multiscale", "PH.loss_bound", "PH.probabilistic", "PH.probabilistic.labelled",
+IDS = ["PH.bottleneck", "PH.multiscale", "PH.multiscale.heat", "PH.loss_bound", "PH.probabilistic", "PH.probabilistic.labelled",
        "PH.probabilistic.corrected",
        "PH.confidence_constants",
-       "PH.confidence_constants.corrected", "FR.unit_weights", "FR.loss_formula", "NS.surgery", "SP.weyl",
+       "PH.confidence_constants.corrected", "FR.unit_weights", "FR.loss_formula", "NS.surgery", "NS.surgery.cut_only",
+       "SP.weyl",
        "SP.weyl.absolute", "SP.weyl.corrected"]
 
 
@@ -109,26 +110,44 @@ def test_multiscale_shrink_scales_the_distance():
 # ------------------------------------------------------------------ PH.loss_bound
 
 
-def path_scene(delta):
-    # path 0-1-2-3 on a line, unit weights: Ric = (1, 0, 1), L_ricci-internal = 2/3; node 3 moved by delta
-    edges = np.array([[0, 1], [1, 2], [2, 3]])
-    s_t = np.array([[0.0], [1.0], [2.0], [3.0]])
+def path_scene(delta, n=10):
+    # path 0-1-...-9 on a line, unit weights: Ric = (1, 0, ..., 0, 1), L_ricci-internal = 14/9; last node moved by delta
+    edges = np.array([[k, k + 1] for k in range(n - 1)])
+    s_t = np.arange(n, dtype=float)[:, None]
     s_t2 = s_t.copy()
-    s_t2[3] += delta
-    return LossBoundInput(edges, 4, s_t, s_t2, np.zeros((1, 3)), [0.0], np.zeros(3), C1=0.5, C2=0.5)
+    s_t2[-1] += delta
+    return LossBoundInput(edges, n, s_t, s_t2, np.zeros((1, n - 1)), [0.0], np.zeros(n - 1), C1=0.5, C2=0.5)
 
 
-@pytest.mark.parametrize("delta", [0.0, 0.3, 0.5])
+@pytest.mark.parametrize("delta", [0.0, 0.3, 0.8])
 def test_loss_bound_crosses_at_half_sqrt_of_the_variance(delta):
-    # f = |S_i - S_j| + |Ric| = (2, 1, 2 + delta): one H0 death moves by delta, so d_PH = delta;
-    # the right side is 0.5 sqrt(2/3) = 0.408 (L_context = 0)
-    bound = 0.5 * math.sqrt(2 / 3)
+    # f = |S_i - S_j| + |Ric| = (2, 1, ..., 1, 2 + delta): one H0 death moves by delta, so d_PH = delta;
+    # the right side is 0.5 sqrt(14/9) = 0.624 (L_context = 0)
+    ric = np.array([1.0] + [0.0] * 7 + [1.0])
+    bound = 0.5 * math.sqrt(np.sum((ric - ric.mean()) ** 2))
+    assert bound == pytest.approx(0.5 * math.sqrt(14 / 9))
     cert = check("PH.loss_bound", path_scene(delta))
     assert cert.measured == pytest.approx(delta)
     assert cert.bound == pytest.approx(bound)
     assert cert.verdict is (Verdict.HOLDS if delta < bound else Verdict.REFUTED)
     if cert.verdict is Verdict.REFUTED:
         assert cert.rigor.value == "verified-float"
+
+
+def test_loss_bound_outside_the_stated_graph_sizes_is_unmet():
+    cert = check("PH.loss_bound", path_scene(0.8, n=4))
+    assert cert.verdict is Verdict.ASSUMPTIONS_UNMET
+    assert [a.name for a in cert.assumptions if a.holds is False] == ["typical_graph"]
+
+
+def test_loss_bound_quantified_constants():
+    # C1, C2 not given: HOLDS needs the smallest right side (0.5, 0.5), REFUTED the largest (2, 2)
+    base = path_scene(0.8)
+    free = LossBoundInput(base.edges, base.n_nodes, base.states_t, base.states_t2, base.C, base.tau, base.x)
+    cert = check("PH.loss_bound", free)  # 0.8 <= 2 sqrt(14/9) = 2.49 but > 0.5 sqrt(14/9) = 0.62
+    assert cert.verdict is Verdict.INCONCLUSIVE
+    c1 = {c.name: c for c in cert.constants}["C1"]
+    assert c1.source == "quantified" and c1.threshold == pytest.approx(0.8 / math.sqrt(14 / 9))
 
 
 def test_loss_bound_canonical_ring_is_refuted():
@@ -154,6 +173,8 @@ def neck_input(eps, reweight=False):
 
 def test_surgery_without_reweighting_cannot_raise_lambda2():
     # removing an edge never raises lambda_2 (Courant-Fischer: L' <= L); here it strictly drops
+    import networkx as nx
+
     from onnverify.topology import algebraic_connectivity, neck_surgery
 
     inp = neck_input(1.0)
@@ -161,15 +182,40 @@ def test_surgery_without_reweighting_cannot_raise_lambda2():
     assert r.removed
     before, after = algebraic_connectivity(inp.edges), algebraic_connectivity(r.edges, n_nodes=6)
     assert after < before - 1e-3
-    cert = check("NS.surgery", inp)
+    # an independent lambda_2 (networkx, its own Laplacian and solver)
+    g_after = nx.Graph([tuple(e) for e in r.edges.tolist()])
+    assert nx.algebraic_connectivity(g_after, method="tracemin_lu", tol=1e-12) == pytest.approx(after, abs=1e-8)
+    cert = check("NS.surgery.cut_only", inp)
     assert cert.verdict is Verdict.REFUTED and cert.rigor.value == "exact"
     assert cert.quantity("lambda_2 after").value == pytest.approx(after)
+    # the paper's id runs the weight update; without it the input is the reading's, not the paper's
+    paper = check("NS.surgery", inp)
+    assert paper.verdict is Verdict.ASSUMPTIONS_UNMET and "NS.surgery.cut_only" in paper.reason
 
 
 def test_surgery_verdict_crosses_with_eps_neck():
-    # the square's bar (1.75 + ..., 1.914 ...) is short-lived only when eps_neck exceeds its persistence
-    assert check("NS.surgery", neck_input(1e-3)).verdict is Verdict.ASSUMPTIONS_UNMET
-    assert check("NS.surgery", neck_input(1.0)).verdict is Verdict.REFUTED
+    # the square's bar is short-lived only when eps_neck exceeds its persistence: below, nothing is cut (G' = G)
+    quiet = check("NS.surgery", neck_input(1e-3, reweight=True))
+    assert quiet.verdict is Verdict.HOLDS and "G' = G" in quiet.reason
+    assert check("NS.surgery.cut_only", neck_input(1.0)).verdict is Verdict.REFUTED
+
+
+def test_surgery_lambda2_after_the_weight_update_depends_on_its_free_scale():
+    # Ric_F is invariant under w -> c w (checked here), so every c w* is an equally good weight update while
+    # lambda_2 scales with c: the property is a function of c, never a verdict at the optimizer's c = 1
+    from onnverify.topology import forman_ricci
+
+    edges, _ = canonical_graph()
+    w = np.linspace(0.5, 2.0, len(edges))
+    assert forman_ricci(edges, 3.0 * w, np.ones(6), n_nodes=6) == pytest.approx(forman_ricci(edges, w, np.ones(6),
+                                                                                             n_nodes=6))
+    cert = check("NS.surgery", neck_input(1.0, reweight=True))
+    const = {c.name: c for c in cert.constants}
+    scale = const["c (scale of the re-weighted minimizer)"]
+    assert scale.source == "quantified"
+    lam = {q.name: q.value for q in cert.quantities}
+    assert scale.threshold == pytest.approx(lam["lambda_2 before"] / lam["lambda_2 after"])
+    assert cert.verdict in (Verdict.INCONCLUSIVE, Verdict.REFUTED)
 
 
 def test_surgery_failed_eigensolver_is_inconclusive(monkeypatch):
@@ -179,7 +225,7 @@ def test_surgery_failed_eigensolver_is_inconclusive(monkeypatch):
         raise SingularSystemError("eigensolver failed")
 
     monkeypatch.setattr(top, "algebraic_connectivity", boom)
-    assert check("NS.surgery", neck_input(1.0)).verdict is Verdict.INCONCLUSIVE
+    assert check("NS.surgery", neck_input(1.0, reweight=True)).verdict is Verdict.INCONCLUSIVE
 
 
 # ------------------------------------------------------------------ SP.weyl (more in test_claims_topology_spectral)
@@ -198,6 +244,7 @@ def small_inputs():
     return {
         "PH.bottleneck": FiltrationPairInput(TRIANGLE, 3, [1.0, 2.0, 3.0], [1.0, 2.0, 3.5], complex="clique"),
         "PH.multiscale": certificates.claim("PH.multiscale").canonical_input(),
+        "PH.multiscale.heat": certificates.claim("PH.multiscale.heat").canonical_input(),
         "PH.loss_bound": path_scene(0.5),
         "PH.probabilistic": noise(5, n_samples=60),
         "PH.probabilistic.labelled": NoiseInput(np.array([[0, 1]]), 2, [1.0], 0.05, 0.3, 1.0, 60, 2),
@@ -207,6 +254,7 @@ def small_inputs():
         "FR.unit_weights": GraphInput(TRIANGLE, 3),
         "FR.loss_formula": GraphInput(TRIANGLE, 3),
         "NS.surgery": neck_input(1.0, reweight=True),
+        "NS.surgery.cut_only": neck_input(1.0),
         "SP.weyl": certificates.claim("SP.weyl").canonical_input(),
         "SP.weyl.absolute": certificates.claim("SP.weyl.absolute").canonical_input(),
         "SP.weyl.corrected": certificates.claim("SP.weyl.corrected").canonical_input(),
