@@ -97,10 +97,14 @@ def test_every_claim_id_of_the_paper_is_registered() -> None:
     }
     registered = {c.id for c in certificates.claims()}
     assert ids <= registered, f"missing certificates for {sorted(ids - registered)}"
+    # Statements of the paper that CLAIMS.md does not list but a certificate checks: the labelled
+    # theorem beside the unlabelled one, and an inconsistency between two of its equations.
+    more_statements = {"PH.probabilistic.labelled", "FR.loss_formula"}
     for the_claim in certificates.claims():
         assert the_claim.statement and the_claim.reading and the_claim.source, the_claim.id
-        corrected = the_claim.id.endswith(".corrected")
-        assert corrected or the_claim.id in ids, f"unexpected claim id {the_claim.id!r}"
+        reading = the_claim.reading_of is not None and the_claim.reading_of in registered
+        assert reading or the_claim.id in ids | more_statements, (
+            f"unexpected claim id {the_claim.id!r}: a reading must name the id it reads (reading_of)")
 
 
 def test_import_onnverify_is_light() -> None:
