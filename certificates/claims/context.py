@@ -95,7 +95,9 @@ class Adaptation(_TrackingBase):
                "when even max(L_C, L_tau) suffices, else INCONCLUSIVE naming L_needed. thm:contextual_stability's "
                "robustness envelope (||Delta G|| < r_robust, sigma_max < sigma*) is undecidable unless the user "
                "gives its numbers (then INCONCLUSIVE, the numbers' verdict in the reason). The triangle inequality "
-               "only gives (L_C ||x|| + L_tau) d, so the claim fails for large signals when C moves.")
+               "only gives (L_C ||x|| + L_tau) d, so the claim fails for large signals when C moves: L_C d has C's "
+               "unit while the residual has that of C x, so the statement is dimensionally consistent only for a "
+               "unitless signal.")
     units = "1 (constraint-residual norm)"
 
     def canonical_input(self) -> TrackingInput:
@@ -323,7 +325,10 @@ class Context(Claim):
                "envelope ||Delta G||_inf < r_robust, sigma_max < sigma* is undecidable unless the user gives its "
                "numbers: then the verdict is INCONCLUSIVE naming it, the numbers' verdict in the reason. With the "
                "tightest L_context, D_context = sum of three terms can reach 3 max of them: the max in L_context "
-               "should be a sum.")
+               "should be a sum. Dimensions, reported and not decided: D_context adds a bottleneck distance (the "
+               "unit of the filtration f_t), ||dC||_F (C's unit) and ||dtau|| (tau's unit, that of C x), and the "
+               "bound adds sqrt(L_total) (a loss mixing squared signal and squared state units); the statement is "
+               "consistent only when every one of them is unitless.")
     input_kind = "scene_pair"
     units = "1 (D_context)"
     for_all = True

@@ -556,7 +556,10 @@ class Sensitivity(_T2Base):
                "certified upper bound), HOLDS only when it is below every reading, else INCONCLUSIVE naming them. "
                "Every reading is scale invariant while the ratio is not: scaling weights and anchors by s leaves "
                "kappa unchanged and multiplies the ratio by 1/s, so the bound fails for every reading once s is "
-               "small. Of 'the assumptions of Theorems 1-7' (thm:system_performance), Theorem 2's are the ones on "
+               "small. The statement is dimensionally inconsistent unless the weights are unitless: b = D'W r "
+               "carries the unit of w times that of f, so ||df||/||db|| has the inverse unit of w while kappa is a "
+               "pure number (the scale dependence is that inconsistency). Of 'the assumptions of Theorems 1-7' "
+               "(thm:system_performance), Theorem 2's are the ones on "
                "L_conn, A and b; the others constrain objects (energy, loop, sequences) that do not enter item 2.")
     assumption_statements = ("G is connected", "A has full row rank r", "r >= d (proof)", "w_ij > 0",
                              "K invertible (else kappa is infinite and the bound empty)")
