@@ -212,6 +212,12 @@ def scene_from_dict(data: Any, *, source: str | None = None):
             d = len(first_t) if isinstance(first_t, list) and first_t else 1
         else:
             d = len(first) if isinstance(first, list) and first else 1
+    from onnverify._internal.budget import check_memory
+
+    # Python lists of floats cost about 32 bytes an entry while they are built, arrays 8 after
+    n_t = sum(1 for e in edges if isinstance(e, dict) and "transform" in e)
+    check_memory(40.0 * (len(nodes) * d + n_t * d * d), field="state_dim",
+                 what=f"{len(nodes)} node states and {n_t} transforms of dimension {d}")
     states = [
         _vector(ctx, n["state"], f"nodes[{i}].state", d) if "state" in n else [0.0] * d
         for i, n in enumerate(nodes)

@@ -14,6 +14,20 @@ __all__ = ["add_common_options", "add_parallel_options", "check_backend", "finis
 EXIT_FAILED_CLAIMS = 1
 
 
+def _memory_budget(text: str) -> float:
+    """``--max-memory-gb``: parsed, and set for every loader of this process and its workers."""
+    import os
+
+    try:
+        gb = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of GB, got {text!r}") from None
+    if not gb > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number of GB, got {text!r}")
+    os.environ["ONNVERIFY_MAX_MEMORY_GB"] = repr(gb)
+    return gb
+
+
 def add_common_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", metavar="DIR", help="write DIR/report.json, report.md and report.html")
     parser.add_argument(
@@ -27,6 +41,8 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
         "--tolerance", choices=("low", "default", "high"), default="default", help="accuracy tier (default: default)"
     )
     parser.add_argument("--no-progress", action="store_true", help="do not draw progress bars")
+    parser.add_argument("--max-memory-gb", type=_memory_budget, default=None, metavar="GB",
+                        help="refuse inputs estimated to need more memory (default: half the machine's)")
     parser.add_argument("--force", action="store_true",
                         help="let --report replace a directory that holds files other than an onnverify report")
 

@@ -50,3 +50,18 @@ def test_the_bundled_examples_still_load(kind):
 def test_a_missing_file_is_named():
     with pytest.raises(SceneFileError, match="no such scene file"):
         _loaders()["scene"]("/nonexistent/s.json")
+
+
+def test_a_scene_too_large_for_memory_is_refused_before_allocating(tmp_path, monkeypatch):
+    import json
+
+    from onnverify import Scene
+    from onnverify.errors import OverBudgetError
+
+    monkeypatch.setenv("ONNVERIFY_MAX_MEMORY_GB", "1")
+    path = tmp_path / "huge.json"
+    nodes = [{"id": f"n{i}"} for i in range(1000)]
+    path.write_text(json.dumps({"format": "onnverify-scene", "version": 1, "state_dim": 100_000, "nodes": nodes,
+                                "edges": [{"source": "n0", "target": "n1"}]}))
+    with pytest.raises(OverBudgetError, match="state_dim: 1000 node states .* dimension 100000 needs about 3.7 GiB"):
+        Scene.from_file(path)
