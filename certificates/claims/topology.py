@@ -21,6 +21,7 @@ import numpy as np
 
 import certificates
 from certificates.claim import Evidence, band_for
+from onnverify.errors import InvalidValueError
 from certificates.claims import _topology_common as tc
 from certificates.claims._topology_inputs import (
     ConfidenceInput,
@@ -68,6 +69,14 @@ BOTTLENECK_LITERALS = (
 )
 
 
+def _not_filtrations(err: Exception, extra: list[Any] | None = None) -> Evidence:
+    la_same, la_filt = BOTTLENECK_LITERALS
+    assumptions = [tc.checked(la_same, True, "one edge list for both"), tc.checked(la_filt, False, str(err))]
+    assumptions += extra or []
+    decision = decide(measured=None, bound=None, band=0.0, rigor=Rigor.EXACT, assumptions=assumptions)
+    return Evidence(decision, None, None, (), tuple(assumptions))
+
+
 def _filtration_assumptions(inp: FiltrationPairInput, ff: Any, gg: Any) -> list[Any]:
     la_same, la_filt = BOTTLENECK_LITERALS
     bad = 0
@@ -103,7 +112,10 @@ class PHBottleneck(tc.TopologyClaim):
         from onnverify.topology import bottleneck_by_dim, diagrams
 
         inp = tc.expect_input(input, FiltrationPairInput)
-        ff, gg = tc.filtrations(inp.edges, inp.f, inp.g, inp.n_nodes, inp.convention)
+        try:
+            ff, gg = tc.filtrations(inp.edges, inp.f, inp.g, inp.n_nodes, inp.convention)
+        except InvalidValueError as err:  # an edge before its vertices: not a filtration of the complex
+            return _not_filtrations(err)
         da = diagrams(ff, max_dim=inp.max_dim, complex=inp.complex)
         db = diagrams(gg, max_dim=inp.max_dim, complex=inp.complex)
         per_dim = bottleneck_by_dim(da, db)
@@ -246,7 +258,10 @@ class PHMultiscale(tc.TopologyClaim):
 
         inp = tc.expect_input(input, MultiscaleInput)
         p = inp.pair
-        ff, gg = tc.filtrations(p.edges, p.f, p.g, p.n_nodes, p.convention)
+        try:
+            ff, gg = tc.filtrations(p.edges, p.f, p.g, p.n_nodes, p.convention)
+        except InvalidValueError as err:
+            return _not_filtrations(err, extra=_multiscale_assumptions(inp))
         bound = ff.sup_distance(gg)
         literal = _multiscale_assumptions(inp)
         gate = literal if self.gate_pointwise else literal[1:]
