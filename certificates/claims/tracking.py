@@ -71,13 +71,18 @@ class Tracking(_TrackingBase):
     reading = ("On the layer's run along the sequence (n iterations of T_k evenly spaced on each interval, c_t "
                "piecewise linear through them; c^+ = T_{k+1}(phi_k c^- + o_k), the layer's first update after the "
                "transition): e_k = ||c^+ - (phi_k c^- + o_k)||, L_phi = max_k ||phi_k||_2 (dense 2-norm), "
-               "M = max ||c_dot|| between transitions (the tightest valid M), T = t_last - t_0. mu: the user's number; "
-               "'onn': the layer's slowest decay rate min_k -ln(rho_k)/(d_k/n) per second; unspecified: the theorem "
-               "leaves mu free, so the claim is read as 'some mu > 0 makes it hold', i.e. sum e_k < sup_mu bound = "
-               "L_phi M T, and the largest valid mu* is reported (REFUTED only when the sum fails the bound for "
-               "every mu > 0, HOLDS only when it holds for every mu > 0, else INCONCLUSIVE naming mu*). The bound is at most L_phi M/mu for every T "
+               "M = max ||c_dot|| between transitions (the tightest valid M: the theorem must hold for every valid "
+               "M, the smallest included; M -> 0+ when the layer holds still), T = t_last - t_0. mu: the paper calls "
+               "it 'the exponential decay rate' and fixes no value, so unless the user gives one (a number, or "
+               "'onn' for the layer's slowest decay rate min_k -ln(rho_k)/(d_k/n)) it is quantified over mu > 0: the "
+               "bound decreases in mu from L_phi M T (mu -> 0+) to 0, so the verdict is HOLDS for mu <= mu*, "
+               "REFUTED for mu > mu* (mu* the largest valid mu, reported); the certificate says REFUTED only when "
+               "the sum fails the bound for every mu > 0 (sum e_k >= L_phi M T), HOLDS only when it holds for every "
+               "mu (sum e_k = 0), else INCONCLUSIVE naming mu*. The bound is at most L_phi M/mu for every T "
                "(eq:perf_tracking) while the sum grows with the number of transitions N: with a fixed mu long "
-               "sequences must fail; and when the layer holds still between transitions (M = 0) any jump fails.")
+               "sequences must fail; and when the layer holds still between transitions (M = 0) any jump fails. A "
+               "refutation is rechecked in ball arithmetic on the run's binary64 states (e_k, M, T recomputed, "
+               "L_phi bounded above by sqrt(||phi_k||_1 ||phi_k||_inf)).")
     units = "1 (edge-signal norm)"
     assumption_statements = ("L_phi < inf", "||c_dot|| <= M for some M > 0", "every iterate feasible for its scene")
     literal_assumptions = (LIT_LIPSCHITZ, LIT_M)

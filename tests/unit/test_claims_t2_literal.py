@@ -185,3 +185,18 @@ def first_refuted(claim_id, max_examples):
 
     probe()
     return found[0] if found else None
+
+
+def test_sensitivity_canonical_is_refuted_because_of_its_scale():
+    # K(s) = s K(1): the same triangle at s = 1 has the gain ||(K^-1)_ff|| below every reading of kappa.
+    from certificates.claims.onn_connection import canonical_sensitivity_scene
+
+    unscaled = canonical_sensitivity_scene(1.0)
+    K = dense_K(unscaled)
+    N = unscaled.n_nodes * unscaled.state_dim
+    gain = scipy.linalg.svdvals(np.linalg.inv(K)[:N, :N])[0]
+    assert gain < min(np.linalg.cond(K, p) for p in (1, 2, np.inf, "fro"))
+    cert = certificates.check("T2.sensitivity", ConnectionInput(unscaled))
+    assert cert.verdict is not Verdict.REFUTED
+    scaled = certificates.check("T2.sensitivity", certificates.claim("T2.sensitivity").canonical_input())
+    assert scaled.measured == pytest.approx(cert.measured / 0.02, rel=1e-6)
