@@ -151,6 +151,9 @@ class Averaged(_T1Base):
     id = "T1.averaged"
     for_all = True
     _states_constants = True
+    search_space = ("small connected scenes (3-6 nodes, weights in [0.25, 4]) and user programs (2-5 unknowns, "
+                    "P = B'B + dI, L1 = G'G, random C), each stating its own L = lambda_max(P) and mu = lambda_min(P), "
+                    "with eta = f 2/(L + ||L1||), f = 1/2 (the default step), f in [0.001, 0.1] or f in [0.01, 0.99]")
     statement = "T is alpha-averaged with alpha = (2 - eta(L + ||L1||))/2."
     reading = ("Bauschke-Combettes (Prop. 4.35): T = (1 - alpha) I + alpha N with N nonexpansive iff ||(I-T)x - (I-T)y||^2 "
                "<= 2 alpha <(I-T)x - (I-T)y, x - y> for all x, y. The tight constant of the affine T (linear part "
@@ -270,6 +273,7 @@ class Rate(_T1Base):
 
     id = "T1.rate"
     _states_constants = True
+    search_space = Averaged.search_space
     source = "thm:fejer_monotonicity, eq:onn_convergence_rate, eq:perf_convergence"
     for_all = True
     statement = ("||x_k - x*|| <= rho^k ||x_0 - x*|| with rho = sqrt(1 - 2 alpha mu/(L + ||L1||)), "

@@ -541,9 +541,10 @@ def _continuity_core(input: HierarchyInput, assumptions: list[Assumption], decid
             if use_constants:
                 K1, K2 = input.constants
                 dl = deltas[j_worst]
-                # ||dx||^2 <= (K1 dl + K2 g)^2 with g from floats: bound it above by g (1 + 1e-12)
-                rhs = (to_fraction(K1) * to_fraction(dl) + to_fraction(K2) * to_fraction(g * (1 + 1e-12))) ** 2
-                return dist_sq(dl), rhs
+                # ||dx||^2 <= (K1 dl + K2 g)^2 with g recomputed exactly: g^2 = max_k ||A_k'(A_k x*(0) - b_k)||^2
+                # over Q, and g replaced by a rational upper bound of its square root (so a confirmed
+                # violation is one against a bound at least as large as the true one).
+                return dist_sq(dl), (to_fraction(K1) * to_fraction(dl) + to_fraction(K2) * _exact_g_upper(input)) ** 2
             d_min, d_max = to_fraction(deltas[-1]), to_fraction(deltas[0])
             return dist_sq(deltas[-1]) * d_max**2, to_fraction(bound) ** 2 * dist_sq(deltas[0]) * d_min**2
 
@@ -698,6 +699,25 @@ def _literal_continuity_decision(evidence: Evidence, input: HierarchyInput, tole
                             "literal assumption")
     return dataclasses.replace(evidence, decision=decision, measured=mismatch, bound=1e-3, quantities=quantities,
                                constants=constants)
+
+
+def _exact_g_upper(input: HierarchyInput) -> Any:
+    """A rational upper bound of g = max_k ||grad L_k(x*(t))||, x*(t) the exact lexicographic point."""
+    from fractions import Fraction
+
+    from certificates.exact import to_fractions
+
+    x0, _ = exact_lexicographic(input)
+    g_sq = Fraction(0)
+    for _, A, b in input.levels:
+        Af = to_fractions(A)
+        r = common.fmat_mul(Af, x0) - to_fractions(b)
+        grad = common.fmat_mul(Af.T, r)
+        g_sq = max(g_sq, common.frac_dot(grad, grad))
+    ub = Fraction(math.sqrt(float(g_sq))) * (1 + Fraction(1, 2**40))
+    while ub * ub < g_sq:
+        ub *= 1 + Fraction(1, 2**20)
+    return ub
 
 
 def evidence_value(evidence: Evidence, name: str) -> float:

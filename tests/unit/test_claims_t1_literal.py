@@ -226,3 +226,17 @@ def test_search_finds_literal_witnesses_for_averaged():
     assert cert.verdict is Verdict.REFUTED
     assert all(a.holds for a in cert.assumptions if a.literal)
     assert all(c.source == "user" for c in cert.constants)
+
+
+def test_fixed_point_canonical_is_exercised_by_its_constraints_and_consensus_term():
+    # x* differs both from the task's own minimizer x_hat and from the minimizer without L1: the
+    # constraint set and the consensus energy both shape the fixed point the claim is about.
+    inp = certificates.claim("T1.fixed_point").canonical_input()
+    an = consensus_analysis(inp)
+    x_star = cvxpy_minimizer(an)
+    assert np.linalg.norm(x_star - an.x_hat) > 0.1
+    assert np.linalg.norm(an.C @ an.x_hat - an.tau) > 0.1
+    cert = certificates.check("T1.fixed_point", inp)
+    assert cert.verdict is Verdict.HOLDS
+    assert cert.quantity("fixed_point_residual_of_qp").value < 1e-9
+    assert np.linalg.norm(an.apply_T(x_star) - x_star) < 1e-6

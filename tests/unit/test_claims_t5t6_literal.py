@@ -225,3 +225,18 @@ def test_search_meets_the_literal_assumption_and_does_not_refute(claim_id):
     verdicts = cert.artifacts["search"]["verdicts"]
     assert verdicts["REFUTED"] == 0
     assert verdicts["HOLDS"] > 0  # inputs that meet the literal assumption were drawn and judged
+
+
+def test_rank_change_reading_with_constants_recomputes_the_gradient_term_exactly():
+    # Level 2 targets (5, 0): at x*(t) = (1, 0) its gradient is (-4, 0), g = 4. The jump of 1 at the rank
+    # change exceeds K1 delta + K2 g = delta + 0.4 for every sampled delta <= 0.1: REFUTED, exactly.
+    base = rank_change_hierarchy()
+    name, A, _ = base.levels[1]
+    inp = HierarchyInput((base.levels[0], (name, A, np.array([5.0, 0.0]))), None, base.perturbation,
+                         constants=(1.0, 0.1))
+    cert = certificates.check("T6.continuity.rank_change", inp)
+    assert cert.quantity("max_level_gradient").value == pytest.approx(4.0)
+    assert cert.verdict is Verdict.REFUTED and cert.rigor is certificates.Rigor.EXACT
+    # With K2 = 0.3 the bound delta + 1.2 exceeds the jump: the constants suffice.
+    ok = HierarchyInput(inp.levels, None, inp.perturbation, constants=(1.0, 0.3))
+    assert certificates.check("T6.continuity.rank_change", ok).verdict is Verdict.HOLDS
