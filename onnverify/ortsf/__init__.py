@@ -3,7 +3,7 @@
 ``LoopDesign`` holds plant, controller, compensator and delay; :func:`analyze_loop` computes
 every gain crossover, the phase margins, the exact delay margin and stability with the delay
 kept exact; :func:`stability_chart` gives the exact closed-loop root count over every delay
-(the stability switches); :mod:`onnverify.ortsf.confirm` confirms verdicts by Pade poles and by
+(the stability switches); :mod:`onnverify.ortsf.confirm` confirms verdicts (and the chart) by Pade poles and by
 simulation with an exact delay line; :mod:`onnverify.ortsf.maps` sweeps delay x design grids;
 :mod:`onnverify.ortsf.integrated` runs the per-frame ONN + ORTSF loop (alg:integrated).
 """
@@ -25,7 +25,15 @@ from onnverify.ortsf.compensators import (
     ortsf_compensator,
     paper_lead_comp,
 )
-from onnverify.ortsf.confirm import PadeConfirmation, SimulationResult, pade_closed_loop_poles, simulate_loop
+from onnverify.ortsf.confirm import (
+    ChartConfirmation,
+    ChartPoint,
+    PadeConfirmation,
+    SimulationResult,
+    confirm_chart,
+    pade_closed_loop_poles,
+    simulate_loop,
+)
 from onnverify.ortsf.design import DESIGN_SCHEMA, LoopDesign, load_design
 from onnverify.ortsf.predictor import FiniteDifferencePredictor
 
@@ -40,6 +48,8 @@ _LAZY = {
 
 __all__ = sorted(
     [
+        "ChartConfirmation",
+        "ChartPoint",
         "DESIGN_SCHEMA",
         "DelayInterval",
         "DelaySwitch",
@@ -55,6 +65,7 @@ __all__ = sorted(
         "StabilityChart",
         "analyze_loop",
         "closed_loop_poles",
+        "confirm_chart",
         "design_lead",
         "lead_lag",
         "load_design",

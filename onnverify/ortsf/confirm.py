@@ -1,7 +1,7 @@
-"""Independent confirmation of a Nyquist verdict: Pade closed-loop poles and simulation.
+"""Independent confirmation of the exact verdicts: Pade closed-loop poles and simulation.
 
-Neither method is used by :func:`onnverify.ortsf.analyze_loop`; they exist to confirm its
-verdicts by other means:
+Neither method is used by :func:`onnverify.ortsf.analyze_loop` or
+:func:`onnverify.ortsf.stability_chart`; they exist to confirm their verdicts by other means:
 
 - :func:`pade_closed_loop_poles`: the delay replaced by a cascade of ``m`` diagonal Pade blocks
   ``R_k(s dt/m)^m`` (each block all-pass, so only the phase is approximated), closed-loop poles
@@ -11,6 +11,8 @@ verdicts by other means:
   ``K`` samples (``h = dt / K``), the rational part discretized by first-order hold (exact for
   piecewise-linear inputs, so it adds no half-sample lag), from a non-zero initial state; the
   verdict is the sign of the fitted growth rate of the output envelope.
+- :func:`confirm_chart`: the stability chart checked by Pade poles at a delay inside every
+  interval and just before and after every switch (a bounded number of points).
 """
 
 from __future__ import annotations
@@ -24,9 +26,18 @@ import scipy.signal
 
 from onnverify.errors import ControlDesignError
 from onnverify.ortsf.analysis import scaled_loop
+from onnverify.ortsf.chart import StabilityChart
 from onnverify.ortsf.design import LoopDesign, check_delay
 
-__all__ = ["PadeConfirmation", "SimulationResult", "pade_closed_loop_poles", "simulate_loop"]
+__all__ = [
+    "ChartConfirmation",
+    "ChartPoint",
+    "PadeConfirmation",
+    "SimulationResult",
+    "confirm_chart",
+    "pade_closed_loop_poles",
+    "simulate_loop",
+]
 
 
 @dataclass(frozen=True)
@@ -271,3 +282,108 @@ def simulate_loop(
         growth_rate_per_s=slope * core.w0,
         stable=bool(slope < 0),
     )
+
+
+@dataclass(frozen=True)
+class ChartPoint:
+    """One delay at which :func:`confirm_chart` compared the chart with the Pade poles.
+
+    Attributes:
+        delay_s: the delay in [s].
+        where: ``"interval"`` (inside an interval of the chart), ``"before"`` / ``"after"``
+            (just before / after the switch at ``switch_delay_s``).
+        switch_delay_s: the switch this point brackets (``None`` for an interval point).
+        chart_rhp_roots: the chart's count at ``delay_s`` (``rhp_root_count``).
+        pade_rhp_roots: right-half-plane poles of the converged Pade approximation.
+        pade_converged: the Pade count settled (:class:`PadeConfirmation` ``converged``).
+        agrees: the counts agree (for a neutral loop with infinitely many roots: the Pade loop is
+            unstable too); ``None`` when the Pade count did not converge (no evidence either way).
+    """
+
+    delay_s: float
+    where: str
+    switch_delay_s: float | None
+    chart_rhp_roots: float
+    pade_rhp_roots: int
+    pade_converged: bool
+    agrees: bool | None
+
+
+@dataclass(frozen=True)
+class ChartConfirmation:
+    """The stability chart checked point by point by Pade poles (made by :func:`confirm_chart`).
+
+    Attributes:
+        chart: the :class:`~onnverify.ortsf.chart.StabilityChart` checked.
+        points: every :class:`ChartPoint` compared, ascending in delay.
+        skipped_switches: switches not bracketed because of ``max_points``.
+    """
+
+    chart: StabilityChart
+    points: tuple[ChartPoint, ...]
+    skipped_switches: int
+
+    @property
+    def disagreements(self) -> tuple[ChartPoint, ...]:
+        return tuple(p for p in self.points if p.agrees is False)
+
+    @property
+    def agrees(self) -> bool:
+        """Every converged point agrees (and at least one converged)."""
+        return not self.disagreements and any(p.agrees for p in self.points)
+
+
+def confirm_chart(
+    design: LoopDesign, chart: StabilityChart | None = None, *, max_points: int = 12, block_order: int = 3
+) -> ChartConfirmation:
+    """Check ``chart`` (default: ``stability_chart(design)``) by Pade closed-loop poles.
+
+    One delay inside each interval (its midpoint; ``lo + 1 s + lo`` for an unbounded one) and,
+    for each switch, one just before and one just after it (a fraction 0.02 of the gap to the
+    neighbouring switches, at most 2 % of the delay, so the bracket holds no other switch), up to
+    ``max_points`` delays in all (intervals first, then switches in ascending delay). The Pade
+    method is independent of the chart (it never sees the crossovers), so agreement at these
+    points confirms every count change of the chart.
+
+    Args:
+        design: the :class:`LoopDesign` (its own delay is ignored).
+        chart: the chart to check; ``None`` builds ``stability_chart(design)``.
+        max_points: the largest number of delays checked (each costs one Pade eigenvalue problem).
+        block_order: the Pade block degree passed to :func:`pade_closed_loop_poles`.
+    """
+    from onnverify.ortsf.chart import stability_chart
+
+    if chart is None:
+        chart = stability_chart(design)
+    if not isinstance(max_points, int) or max_points < 1:
+        raise ControlDesignError(f"max_points={max_points!r}: expected a positive integer", field="max_points")
+    todo: list[tuple[float, str, float | None]] = []
+    for iv in chart.intervals:
+        t = 0.5 * (iv.lo_s + iv.hi_s) if math.isfinite(iv.hi_s) else iv.lo_s * 2.0 + 1.0
+        if t > 0:
+            todo.append((t, "interval", None))
+    delays = sorted({s.delay_s for s in chart.switches if s.delay_s > 0})
+    skipped = 0
+    for i, t in enumerate(delays):
+        if len(todo) + 2 > max_points:
+            skipped = len(delays) - i
+            break
+        prev = delays[i - 1] if i > 0 else 0.0
+        nxt = delays[i + 1] if i + 1 < len(delays) else math.inf
+        gap = min(t - prev, nxt - t, 1.0 * t)
+        eps = min(0.02 * gap, 0.02 * t)
+        todo.append((t - eps, "before", t))
+        todo.append((t + eps, "after", t))
+    todo = todo[:max_points]
+    points = []
+    for t, where, sw in sorted(todo):
+        z = chart.rhp_root_count(t)
+        pade = pade_closed_loop_poles(design, delay_s=t, block_order=block_order)
+        if not pade.converged:
+            agrees = None
+        elif math.isinf(z):
+            agrees = not pade.stable
+        else:
+            agrees = pade.rhp_count == z
+        points.append(ChartPoint(t, where, sw, z, pade.rhp_count, pade.converged, agrees))
+    return ChartConfirmation(chart, tuple(points), skipped)

@@ -151,3 +151,41 @@ def test_neutral_biproper_loops_agree_with_pade(h, dc_gain, pole):
     for f in (0.5, 0.97, 1.03, 1.5):
         assert a.is_stable(f * dm) == pade_closed_loop_poles(design, delay_s=f * dm).stable
     assert a.is_stable(0.97 * dm) and not a.is_stable(1.03 * dm)
+
+
+@settings(max_examples=15, deadline=None)
+@given(ost.loop_designs(max_order=5, with_compensator=None), st.floats(min_value=0.02, max_value=0.98))
+def test_chart_count_agrees_with_pade_at_a_random_delay(design, fraction):
+    # a delay drawn anywhere up to three switch periods of the fastest crossover (not only near DM)
+    from hypothesis import assume
+
+    from onnverify.ortsf import stability_chart
+
+    a = analyze_loop(design)
+    if not a.gain_crossovers_rad_s:
+        assert stability_chart(design).stable_intervals() == ((0.0, math.inf),)
+        return
+    horizon = a.delay_margin_s + 3 * 2 * math.pi / max(a.gain_crossovers_rad_s)
+    chart = stability_chart(design, max_delay_s=horizon)
+    t = fraction * horizon
+    assume(all(abs(t - s.delay_s) > 1e-3 * horizon for s in chart.switches))
+    p = pade_closed_loop_poles(design, delay_s=t)
+    assume(p.converged)
+    assert chart.rhp_root_count(t) == p.rhp_count == a.rhp_root_count(t)
+    assert a.is_stable(t) == chart.is_stable(t) == (p.rhp_count == 0)
+
+
+@given(ost.loop_designs(max_order=6, with_compensator=None))
+def test_every_delay_free_phase_crossover_is_found(design):
+    # independent: each sign change of Im L0 with Re L0 < 0 on a dense grid lies next to a listed one
+    a = analyze_loop(design)
+    w = np.logspace(-4, 4, 40001)
+    L = design.frequency_response(w, delay_s=0.0)
+    change = (np.sign(L.imag[:-1]) != np.sign(L.imag[1:])) & (L.real[:-1] < 0) & (L.real[1:] < 0)
+    found = np.asarray([x for x in a.phase_crossovers_zero_delay_rad_s if 0 < x < math.inf])
+    for wc in w[:-1][change]:
+        assert found.size and np.min(np.abs(found / wc - 1)) < 1e-3
+    Lf = design.frequency_response(found, delay_s=0.0)
+    assert np.all(Lf.real < 0) and np.allclose(Lf.imag / np.abs(Lf), 0.0, atol=1e-9)
+    gm_grid = min((1 / abs(x) for x in Lf if abs(x) < 1), default=math.inf)
+    assert a.gain_margin <= gm_grid * (1 + 1e-12)  # the library may also use w = 0 / w -> inf

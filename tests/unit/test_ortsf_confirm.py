@@ -52,3 +52,43 @@ def test_simulation_growth_rate_matches_the_rightmost_pade_pole():
     dt = 1.2 * analyze_loop(d).delay_margin_s
     rate = max(z.real for z in pade_closed_loop_poles(d, delay_s=dt).poles)
     assert simulate_loop(d, delay_s=dt).growth_rate_per_s == pytest.approx(rate, rel=0.1)
+
+
+def test_confirm_chart_agrees_inside_every_interval_and_across_every_switch():
+    # the switch-back resonance (stable, unstable, stable, ...): Pade poles at each interval's midpoint
+    # and just before/after each switch
+    from onnverify.ortsf import confirm_chart, stability_chart
+
+    d = LoopDesign(ct.tf([0.5], [1, 0.1, 1]))
+    chart = stability_chart(d, max_delay_s=6.0)
+    conf = confirm_chart(d, chart, max_points=12)
+    assert conf.agrees and not conf.disagreements and conf.skipped_switches == 0
+    wheres = [p.where for p in conf.points]
+    assert wheres.count("interval") == len(chart.intervals)
+    assert wheres.count("before") == wheres.count("after") == len(chart.switches)
+    for p in conf.points:
+        assert p.pade_converged and p.pade_rhp_roots == p.chart_rhp_roots
+    # the count changes across each switch by its direction, in the Pade poles too
+    by_switch = {}
+    for p in conf.points:
+        if p.switch_delay_s is not None:
+            by_switch.setdefault(p.switch_delay_s, {})[p.where] = p.pade_rhp_roots
+    for s in chart.switches:
+        assert by_switch[s.delay_s]["after"] - by_switch[s.delay_s]["before"] == s.direction
+
+
+def test_confirm_chart_reports_a_wrong_chart():
+    # a chart for another loop (gain 0.5 vs 2) must disagree somewhere
+    from onnverify.ortsf import confirm_chart, stability_chart
+
+    wrong = stability_chart(LoopDesign(ct.tf([0.5], [1, 1])), max_delay_s=3.0)  # stable everywhere
+    conf = confirm_chart(LoopDesign(ct.tf([2.0], [1, 1])), wrong, max_points=4)
+    assert not conf.agrees and conf.disagreements
+
+
+def test_confirm_chart_bounds_its_points():
+    from onnverify.ortsf import confirm_chart, stability_chart
+
+    d = LoopDesign(ct.tf([2.0], [1, 1]))
+    conf = confirm_chart(d, stability_chart(d, max_delay_s=30.0), max_points=5)
+    assert len(conf.points) <= 5 and conf.skipped_switches > 0
