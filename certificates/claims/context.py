@@ -295,14 +295,14 @@ def _exact_composite_loss(scene: Any, x: Any) -> Any:
 def canonical_context_input() -> ContextInput:
     """The T1 square with its diagonal at t carrying a cycle flow x_hat = (1, 1, 0, 0, -1) (L1 x_hat = 0),
     tau = C x_hat and equal semantic states, so the state x_t = x_hat has L_total(t) = 0 by eq:onn_unified_loss
-    (every term vanishes, computed, not assumed); at t + delta the constraints' tau and two states move. The
-    pair is exact data (no sensor noise: sigma = 0). The robustness envelope's numbers are not given: the
-    paper never gives them."""
+    (every term vanishes, computed, not assumed); at t + delta the constraints' tau and two states move. No
+    noise model is given (eps_conf, L_c, sigma), so the probabilistic term is quantified over [0, inf); the
+    robustness envelope's numbers are not given either: the paper never gives them."""
     flow = [1.0, 1.0, 0.0, 0.0, -1.0]
     base = _square(flow, [0.0, 0.0], name="square at t")
     a = base.replace_tau(onn.dense(base.C).reshape(-1, base.n_edges) @ np.asarray(flow))
     b = a.replace_tau(np.asarray(a.tau) + np.array([0.2, 0.1])).replace_states([[0.0], [0.1], [0.0], [0.2]])
-    return ContextInput(a, b, delta_s=0.5, sigma=0.0, x_t=np.asarray(flow))
+    return ContextInput(a, b, delta_s=0.5, x_t=np.asarray(flow))
 
 
 @certificates.register

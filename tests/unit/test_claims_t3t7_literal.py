@@ -149,7 +149,7 @@ def test_context_canonical_is_consistent_its_loss_computed_and_minimum_checked_b
         np.linalg.norm(np.asarray(scene.tau) - np.asarray(inp.scene_t_delta.tau)), rel=1e-12)
     assert cert.verdict is Verdict.INCONCLUSIVE and "robustness_envelope" in cert.reason
     sources = {c.name: c.source for c in cert.constants}
-    assert sources == {"L_context": "quantified", "L_total": "paper", "probabilistic_term": "user"}
+    assert sources == {"L_context": "quantified", "L_total": "paper", "probabilistic_term": "quantified"}
 
 
 def test_context_minimum_of_the_composite_loss_matches_scipy_on_the_strategy():
