@@ -570,9 +570,14 @@ class Sensitivity(_T2Base):
 
     def _invertible(self, an: _Analysis) -> Assumption:
         info = an.K_rank
-        return Assumption("kkt_invertible", "K = [[L_conn, A'], [A, 0]] is invertible (kappa finite)",
-                          (info["rank"] == an.K.shape[0]) if info["clear"] else None,
-                          f"rank(K) = {info['rank']} of {an.K.shape[0]}")
+        invertible = info["clear"] and info["rank"] == an.K.shape[0]
+        # A singular K meets Theorem 2's assumptions (T2.unique fails there): f* is not unique and kappa is
+        # infinite, so the bound is undefined on this input, neither met nor refuted: INCONCLUSIVE, not UNMET.
+        return Assumption("kkt_invertible", "K = [[L_conn, A'], [A, 0]] is invertible (f* unique, kappa finite)",
+                          True if invertible else None,
+                          f"rank(K) = {info['rank']} of {an.K.shape[0]}" + (
+                              "" if invertible else "; K singular or of unclear rank: f* is not unique (T2.unique "
+                              "fails on this input) and kappa = inf, so the bound is undefined here"))
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         import solvers
@@ -587,6 +592,8 @@ class Sensitivity(_T2Base):
         if assumptions[-1].holds is not True or any(a.holds is False for a in assumptions):
             decision = decide(measured=None, bound=None, sense="<=", band=0.0, rigor=Rigor.NUMERICAL,
                               assumptions=assumptions, solutions=[record_rank])
+            if decision.verdict is Verdict.INCONCLUSIVE and assumptions[-1].holds is None:
+                decision = dataclasses.replace(decision, reason=f"{decision.reason}: {assumptions[-1].witness}")
             return Evidence(decision, None, None, (), tuple(assumptions), (record_rank,))
         readings = _kappa_readings(an.K, an.A)
         k_max, k_min = max(readings.values()), min(readings.values())

@@ -200,3 +200,12 @@ def test_sensitivity_canonical_is_refuted_because_of_its_scale():
     assert cert.verdict is not Verdict.REFUTED
     scaled = certificates.check("T2.sensitivity", certificates.claim("T2.sensitivity").canonical_input())
     assert scaled.measured == pytest.approx(cert.measured / 0.02, rel=1e-6)
+
+
+def test_sensitivity_on_a_singular_kkt_matrix_is_undefined_not_unmet():
+    # T2.unique's literal counterexample meets every literal assumption; there f* is not unique and the
+    # bound is undefined: INCONCLUSIVE naming T2.unique, never ASSUMPTIONS_UNMET.
+    inp = certificates.claim("T2.unique").canonical_input()
+    assert np.linalg.matrix_rank(dense_K(inp.scene)) < dense_K(inp.scene).shape[0]
+    cert = certificates.check("T2.sensitivity", inp)
+    assert cert.verdict is Verdict.INCONCLUSIVE and "T2.unique" in cert.reason
