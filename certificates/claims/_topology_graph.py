@@ -186,9 +186,10 @@ class NSSurgery(tc.TopologyClaim):
         ]
         name, decision, measured, bound, unit = min(parts, key=lambda p: _ORDER[p[1].verdict])
         summary = "; ".join(f"({k + 1}) {p[0]}: {p[1].verdict}" for k, p in enumerate(parts))
-        choices = (" (with the library's documented choices where alg:neck_surgery leaves them open: the cut edge of "
-                   "each cycle and the local minimizer of the weight update)" if decision.verdict is Verdict.REFUTED
-                   else "")
+        open_choices = "the cut edge of each cycle" + (" and the local minimizer of the weight update" if r.reweighted
+                                                       else "")
+        choices = (f" (with the library's documented choices where alg:neck_surgery leaves them open: {open_choices})"
+                   if decision.verdict is Verdict.REFUTED else "")
         decision = Decision(decision.verdict, decision.rigor, decision.slack,
                             f"{name}: {decision.reason}{choices} [{summary}]")
         return Evidence(decision, bound, measured, tuple(quantities), tuple(literal), units=unit,

@@ -223,7 +223,9 @@ class FRLossFormula(tc.TopologyClaim):
         if unmet is not None:
             return unmet
         if len(inp.edges) == 0:
-            decision = Decision(Verdict.HOLDS, Rigor.EXACT, 0.0, "no edge: both formulas define nothing on this input")
+            # vacuous here; never an exact HOLDS, which decides_statement would read as a proof
+            decision = Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, None, "no edge: the two formulas are not compared "
+                                "on this input (symbolically they differ by w(v_i) + w(v_j) on every edge)")
             return Evidence(decision, 0.0, 0.0, tuple(quantities), tuple(assumptions))
         f_forman = _float_formula(inp.edges, we, wv, n, exclude_self=True)
         f_onn = _float_formula(inp.edges, we, wv, n, exclude_self=False)
