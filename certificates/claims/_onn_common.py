@@ -99,6 +99,33 @@ def is_pd_exact(S: Any) -> bool:
     return True
 
 
+def is_psd_exact(S: Any) -> bool:
+    """Whether the exactly symmetric rational matrix ``S`` is positive semidefinite, by an exact
+    LDL' elimination without pivoting: a negative pivot means not PSD; a zero pivot is allowed only
+    with a zero remaining row (for a PSD matrix a zero diagonal entry forces it)."""
+    from fractions import Fraction
+
+    from certificates.exact import to_fractions
+
+    A = np.array(to_fractions(np.asarray(S, dtype=object) if np.asarray(S).dtype == object
+                              else np.asarray(S, dtype=float)), dtype=object)
+    n = A.shape[0]
+    for k in range(n):
+        d = A[k, k]
+        if d < 0:
+            return False
+        if d == 0:
+            if any(A[k, j] != 0 for j in range(k + 1, n)):
+                return False
+            continue
+        for i in range(k + 1, n):
+            f = Fraction(A[i, k]) / d
+            if f:
+                for j in range(k + 1, n):
+                    A[i, j] -= f * A[k, j]
+    return True
+
+
 def check_scene(scene: Any, field: str = "scene") -> Any:
     """``scene`` if it is an :class:`onnverify.Scene`, else :class:`ClaimInputError`."""
     from onnverify.scene import Scene

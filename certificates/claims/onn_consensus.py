@@ -517,7 +517,9 @@ class RateCorrected(Rate):
                  "class of mu-strongly convex, (L + ||L1||)-smooth energies.")
     reading = ("rho_true = max_i |1 - eta lambda_i(Z'HZ)| <= max(|1 - eta mu|, |1 - eta(L + ||L1||)|), since every "
                "lambda_i(Z'HZ) lies in [lambda_min(H), lambda_max(H)] (Cauchy interlacing) and "
-               "mu <= lambda_min(H), lambda_max(H) <= L + ||L1||. Equality (within the band) is INCONCLUSIVE.")
+               "mu <= lambda_min(H), lambda_max(H) <= L + ||L1||. Decided exactly on every input: mu I <= P, P <= L I and "
+               "L1 >= 0 checked over Q (exact LDL') prove it; otherwise a violation is confirmed on the worst "
+               "direction.")
     assumption_statements = ("C is not empty", "E is mu-strongly convex", "eta in (0, 2/(L + ||L1||))")
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
@@ -543,18 +545,24 @@ class RateCorrected(Rate):
                 a, b = abs(1 - eta_b * an.ball_mu()), abs(1 - eta_b * an.ball_L_total())
                 return common.frac_dot(Mx, Mx) / common.frac_dot(x, x), a.max(b) ** 2
 
-            return recheck_violation(compute, sense="<=")()
+            if common.exact_allowed(an.m) and _interlacing_exact(an):
+                return False, Rigor.EXACT  # every lambda_i(Z'HZ) lies in [mu, L + ||L1||]: holds exactly
+            violated, rigor = recheck_violation(compute, sense="<=")()
+            # One direction not violating proves nothing about the others: only a confirmed
+            # violation decides.
+            return (True, rigor) if violated is True else (None, rigor)
 
+        # Decisive: a bound met with equality (e.g. Z'HZ = mu I) is decided exactly, not left in the band.
         decision = decide(measured=an.rho_true(), bound=bound, sense="<=", band=band_for(tolerance, 1.0),
                           rigor=Rigor.NUMERICAL, assumptions=assumptions, solutions=evidence.solutions,
-                          recheck=recheck)
+                          recheck=recheck, decisive_recheck=True)
         decision = _corrected_unstated(decision, an, input, ("L", "mu"))
         constants = t1_constants(an, need=("eta", "L", "mu"), tightest=("L", "mu"), functions={
             "L": "the bound max(|1 - eta mu|, |1 - eta(L + ||L1||)|) does not decrease as L grows: a HOLDS at "
                  "L = lambda_max(P) covers every admissible L",
             "mu": "the bound does not decrease as mu shrinks: a HOLDS at mu = lambda_min(P) covers every admissible mu"})
-        return dataclasses.replace(evidence, decision=decision, bound=bound, assumptions=tuple(assumptions),
-                                   constants=tuple(constants))
+        return dataclasses.replace(evidence, decision=decision, bound=bound, measured=an.rho_true(),
+                                   assumptions=tuple(assumptions), constants=tuple(constants))
 
 
 @certificates.register
@@ -598,6 +606,19 @@ class AveragedCorrected(Averaged):
             "L": "2/(4 - eta(L + ||L1||)) grows with L (a weaker bound): a HOLDS at L = lambda_max(P) covers every "
                  "admissible L"})
         return dataclasses.replace(evidence, decision=decision, bound=bound, constants=tuple(constants))
+
+
+def _interlacing_exact(an: Any) -> bool:
+    """Exact proof that rho_true <= max(|1 - eta mu|, |1 - eta(L + ||L1||)|) on this input: P - mu I,
+    L I - P and L1 are positive semidefinite over Q, so mu I <= P + L1 <= (L + ||L1||) I, every eigenvalue
+    of Z'(P + L1)Z lies in [mu, L + ||L1||] (Cauchy interlacing), and |1 - eta lambda| is convex in lambda."""
+    from certificates.exact import to_fraction, to_fractions
+
+    P = to_fractions(an.P)
+    eye = np.eye(an.m, dtype=object)
+    mu, L = to_fraction(an.mu), to_fraction(an.L)
+    return (common.is_psd_exact(P - mu * eye) and common.is_psd_exact(L * eye - P)
+            and common.is_psd_exact(to_fractions(an.L1)))
 
 
 def _corrected_unstated(decision: Decision, an: Any, input: Any, monotone: tuple[str, ...]) -> Decision:

@@ -240,3 +240,25 @@ def test_fixed_point_canonical_is_exercised_by_its_constraints_and_consensus_ter
     assert cert.verdict is Verdict.HOLDS
     assert cert.quantity("fixed_point_residual_of_qp").value < 1e-9
     assert np.linalg.norm(an.apply_T(x_star) - x_star) < 1e-6
+
+
+def test_corrected_rate_met_with_equality_is_decided_exactly():
+    # P = 2I, L1 = 0: every eigenvalue of Z'HZ is 2 = mu = L, so rho_true = |1 - 2 eta| = the bound.
+    inp = certificates.claim("T1.rate.corrected").from_program(P=2 * np.eye(3), c=[1.0, 0.0, -1.0],
+                                                               C=[[1.0, 1.0, 1.0]], tau=[0.5], eta=0.125)
+    cert = certificates.check("T1.rate.corrected", inp)
+    assert cert.measured == pytest.approx(cert.bound, abs=1e-15) == pytest.approx(0.75)
+    assert cert.verdict is Verdict.HOLDS and cert.rigor is certificates.Rigor.EXACT
+
+
+def test_exact_psd_test_against_eigenvalues():
+    from certificates.claims._onn_common import is_psd_exact
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        B = rng.integers(-2, 3, size=(4, 2)).astype(float)
+        S = B @ B.T  # PSD of rank <= 2, integer entries
+        assert is_psd_exact(S)
+        for shift in (-0.5, 0.5, float(np.linalg.eigvalsh(S)[-1]) + 0.5):
+            shifted = S - shift * np.eye(4)
+            assert is_psd_exact(shifted) == bool(np.linalg.eigvalsh(shifted)[0] >= 0)
