@@ -354,14 +354,11 @@ class DelayBound(_DesignClaim):
                              "the floating-point chart says stable on the range but a certified root was found: " + r["why"])
         if memo:
             r = memo["r"]
-            quantities += [Quantity("gamma_certified", None if r.get("gamma") is None else float(r["gamma"] if isinstance(r["gamma"], float) else r["gamma"].mid()),
-                                    "1", f"enclosure {_describe_ball(r.get('gamma'))}"),
-                           Quantity("K_c_certified", None if r.get("k_c") is None else float(r["k_c"] if isinstance(r["k_c"], float) else r["k_c"].mid()),
-                                    "1", f"enclosure {_describe_ball(r.get('k_c'))}"),
-                           Quantity("Hinf_G_certified", None if r.get("hinf_g") is None else float(r["hinf_g"] if isinstance(r["hinf_g"], float) else r["hinf_g"].mid()),
-                                    "1", f"enclosure {_describe_ball(r.get('hinf_g'))}"),
-                           Quantity("certified_recheck", {True: 1.0, False: 0.0, None: None}[r["violated"]], "flag",
-                                    f"1 refuted, 0 holds (certified chart): {r['why']}")]
+            quantities += [Quantity(f"{key}_certified", _ball_float(r.get(field)), "1",
+                                    f"enclosure {_describe_ball(r.get(field))} (flint, from the design's coefficients)")
+                           for key, field in (("gamma", "gamma"), ("K_c", "k_c"), ("Hinf_G", "hinf_g"))]
+            quantities.append(Quantity("certified_recheck", {True: 1.0, False: 0.0, None: None}[r["violated"]], "flag",
+                                       f"1 refuted, 0 holds (certified chart): {r['why']}"))
         return Evidence(d, bound, measured, tuple(quantities), tuple(assumptions), artifacts=artifacts,
                         units=units, constants=tuple(constants))
 
@@ -871,8 +868,11 @@ class SmithCausal(_DesignClaim):
                "causal for K_c > 0 (reported).")
     units = "violated conditions"
     for_all = True
-    literal_assumptions = ()  # eq:smith_robust states none: Ghat and dhat are "the nominal model and delay estimates"
-    assumption_statements = ()
+    literal_assumptions = (
+        LiteralAssumption("estimates", "Ghat(s) and hat(dt) are the nominal model and delay estimates (of G and dt)",
+                          "eq:smith_robust"),
+    )
+    assumption_statements = ("Ghat, dhat estimate G, dt (here: the perfect model)",)
     search_space = "the library's random stable loop designs with a delay in [0, 2] s (onnverify.strategies.loop_designs)"
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
@@ -903,8 +903,12 @@ class SmithCausal(_DesignClaim):
             improper = (den.size - 1) > (num.size - 1)  # exact: leading coefficients are nonzero binary64 numbers
             return bool(improper or Fraction(design.delay_s) > 0), Rigor.EXACT
 
-        d = decide(measured=float(violations), bound=0.5, sense="<=", band=_COUNT_BAND, rigor=Rigor.EXACT, recheck=recheck)
-        return Evidence(d, 0.5, float(violations), quantities, (), artifacts=artifacts, reading=self.reading + " " + "; ".join(r.reasons))
+        estimates = Assumption("estimates", self.literal_assumptions[0].statement, True,
+                               "Ghat = G and dhat = dt: the perfect model, an estimate with zero error", source="eq:smith_robust")
+        d = decide(measured=float(violations), bound=0.5, sense="<=", band=_COUNT_BAND, rigor=Rigor.EXACT,
+                   assumptions=[estimates], recheck=recheck)
+        return Evidence(d, 0.5, float(violations), quantities, (estimates,), artifacts=artifacts,
+                        reading=self.reading + " " + "; ".join(r.reasons))
 
 
 # --------------------------------------------------------------------------- the paper's numeric example
@@ -914,7 +918,8 @@ class DelayExample:
     """The figures of the paper's delay example (eq:delay_numeric) and of its experimental bound.
 
     ``gamma, k_c, hinf_g``: the "typical" constants of eq:delay_numeric; ``stated_numerator``,
-    ``stated_denominator``, ``stated_result_s``: its printed 0.916, 0.96 and 0.954 s.
+    ``stated_denominator``, ``stated_result_s``: its printed 0.916, 0.96 and 0.954 s;
+    ``stated_gain_margin_db``: the "8 dB" printed beside gamma = 2.5 (optional).
     ``bound_figures_ms``: every figure the paper prints for the one experimental Theorem-4 bound,
     by where it is printed; ``measured_ms``: the measured delay margin (eq:delay_empirical).
     Numbers are kept as the decimals the paper prints (``repr`` of the float) and compared exactly.
@@ -922,7 +927,8 @@ class DelayExample:
 
     FIELDS = ("gamma", "k_c", "hinf_g", "stated_numerator", "stated_denominator", "stated_result_s", "measured_ms")
 
-    def __init__(self, *, bound_figures_ms: Mapping[str, float], **values: Any) -> None:
+    def __init__(self, *, bound_figures_ms: Mapping[str, float], stated_gain_margin_db: float | None = None,
+                 **values: Any) -> None:
         missing = [f for f in self.FIELDS if f not in values]
         unknown = sorted(set(values) - set(self.FIELDS))
         if missing or unknown:
@@ -935,9 +941,12 @@ class DelayExample:
             raise ClaimInputError(f"bound_figures_ms={bound_figures_ms!r}: expected a non-empty {{where: ms}} mapping",
                                   field="bound_figures_ms")
         self.bound_figures_ms = {str(k): _finite(f"bound_figures_ms[{k!r}]", v) for k, v in bound_figures_ms.items()}
+        self.stated_gain_margin_db = None if stated_gain_margin_db is None else _finite("stated_gain_margin_db",
+                                                                                         stated_gain_margin_db)
 
     def to_dict(self) -> dict[str, Any]:
-        return {**{f: getattr(self, f) for f in self.FIELDS}, "bound_figures_ms": dict(self.bound_figures_ms)}
+        return {**{f: getattr(self, f) for f in self.FIELDS}, "bound_figures_ms": dict(self.bound_figures_ms),
+                "stated_gain_margin_db": self.stated_gain_margin_db}
 
 
 def _finite(name: str, value: Any) -> float:
@@ -951,7 +960,7 @@ def _finite(name: str, value: Any) -> float:
 #: eq:deployment_specifications (thm:deployment_bounds) and tab:performance_comparison.
 PAPER_DELAY_EXAMPLE = DelayExample(
     gamma=2.5, k_c=1.2, hinf_g=0.8, stated_numerator=0.916, stated_denominator=0.96, stated_result_s=0.954,
-    measured_ms=52.0,
+    measured_ms=52.0, stated_gain_margin_db=8.0,
     bound_figures_ms={"eq:delay_empirical (theory)": 55.0, "eq:delay_comparison (proven)": 52.0,
                       "fig:phase_margin caption (theoretical limit)": 52.0,
                       "eq:deployment_specifications (Thm 4)": 52.0, "tab:performance_comparison (proven)": 52.0},
@@ -982,7 +991,8 @@ class DelayNumericExample(Claim):
                  "eq:deployment_specifications, tab:performance_comparison), with 52 ms measured.")
     reading = ("Two sub-checks on the paper's own figures, decided exactly (printed decimals as rationals, ln in ball "
                "arithmetic); no assumption and no constant of ours enters. (a) arithmetic of eq:delay_numeric: each printed "
-               "figure (0.916, 0.96, 0.954 from ln(2.5)/0.96 and from 0.916/0.96) equals the computed value up to half a unit "
+               "figure (0.916, 0.96, 0.954 from ln(2.5)/0.96 and from 0.916/0.96, 8 dB for gamma = 2.5) equals the "
+               "computed value up to half a unit "
                "of its last printed decimal. (b) consistency of the experimental bound: every pair of figures printed for the "
                "same bound agrees up to their roundings, and the measured delay margin is not below any of them (a sufficient "
                "condition for stability can never exceed the true delay margin it guarantees). Measured: the largest "
@@ -991,6 +1001,10 @@ class DelayNumericExample(Claim):
                "compared with the ms figures of (b).")
     input_kind = "delay_example"
     units = "rounding units"
+    literal_assumptions = (
+        LiteralAssumption("gain_margin_above_one", "the example instantiates Theorem 4: gamma > 1 (gamma = 2.5, '8 dB'), "
+                          "K_c > 0, ||G||_Hinf > 0", "eq:delay_numeric, thm:delay_small_gain"),
+    )
     decides_statement = True  # arithmetic on the printed figures: the evaluation decides the whole statement
     search_space = ("delay examples with random constants gamma in (1.1, 10), K_c, ||G|| in (0.1, 5) printed to 3 decimals "
                     "(or perturbed), and 1-4 experimental figures consistent or not with a measured value")
@@ -1017,6 +1031,10 @@ class DelayNumericExample(Claim):
                 ("printed numerator / printed denominator vs the printed result", q(sn) / q(sd), sr,
                  _rounding(x.stated_result_s)),
             ]
+            if x.stated_gain_margin_db is not None:
+                db = 20 * g.log() / flint.arb(10).log()
+                arithmetic.append(("20 log10(gamma) vs the printed gain margin in dB", db, _printed(x.stated_gain_margin_db),
+                                   _rounding(x.stated_gain_margin_db)))
             for what, value, stated, allowed in arithmetic:
                 checks.append(("(a) arithmetic", what, abs(value - q(stated)), allowed))
             figures = list(x.bound_figures_ms.items())
@@ -1064,9 +1082,13 @@ class DelayNumericExample(Claim):
                 return True, Rigor.EXACT
             return (None if undecided else False), Rigor.EXACT
 
+        premise = Assumption("gain_margin_above_one", self.literal_assumptions[0].statement,
+                             x.gamma > 1 and x.k_c > 0 and x.hinf_g > 0,
+                             f"gamma = {x.gamma:g}, K_c = {x.k_c:g}, ||G|| = {x.hinf_g:g}", x.gamma - 1,
+                             source=self.literal_assumptions[0].source)
         d = decide(measured=worst if math.isfinite(worst) else 1e300, bound=1.0, sense="<=", band=band_for(tolerance),
-                   rigor=Rigor.NUMERICAL, recheck=recheck, decisive_recheck=True)
-        return Evidence(d, 1.0, worst, tuple(quantities), reading=self.reading + note)
+                   rigor=Rigor.NUMERICAL, assumptions=[premise], recheck=recheck, decisive_recheck=True)
+        return Evidence(d, 1.0, worst, tuple(quantities), (premise,), reading=self.reading + note)
 
     def strategy(self) -> Any:
         @st.composite

@@ -443,6 +443,8 @@ def test_delay_example_arithmetic_holds_and_the_bound_figures_are_inconsistent()
     assert "(b) consistency" in cert.reading and "(a) arithmetic agrees" in cert.reading
     assert cert.measured == pytest.approx(3.0)  # |55 - 52| over the two roundings 0.5 + 0.5 ms
     assert certificates.claim("P.delay_example").decides_statement
+    dB = next(q for q in cert.quantities if "dB" in q.name)  # 20 log10(2.5) = 7.96 prints as the paper's "8 dB"
+    assert dB.value <= 1 and float((20 * Decimal("2.5").log10()).quantize(Decimal("1"))) == 8.0
 
 
 def test_delay_example_consistent_figures_hold_and_bad_arithmetic_fails():
