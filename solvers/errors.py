@@ -56,7 +56,16 @@ class NotSymmetricError(ProblemError):
 
 
 class NotConvexError(ProblemError):
-    """``P`` is not positive semidefinite (a cheap check found a witness)."""
+    """``P`` is not positive semidefinite: ``direction`` is a unit vector ``d`` with
+    ``d'Pd <= rayleigh_quotient < 0`` (a certified upper bound, rounding errors included), so
+    the smallest eigenvalue of ``P`` is at most ``rayleigh_quotient`` and the cost is not convex
+    along ``d``."""
+
+    def __init__(self, message: str, *, field: str | None = "P", direction: Any = None,
+                 rayleigh_quotient: float | None = None) -> None:
+        super().__init__(message, field=field)
+        self.direction = direction
+        self.rayleigh_quotient = rayleigh_quotient
 
 
 class BoundsError(ProblemError):

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from solvers._internal.convexity import Convexity, NotPSD, check_convexity
 from solvers.errors import (
     BoundsError,
     MissingDataError,
@@ -29,9 +30,6 @@ from solvers.errors import (
 )
 
 __all__ = ["QP"]
-
-# Dense eigenvalue check of P only below this size; above it the cheap checks only.
-_DENSE_PSD_CHECK_MAX_N = 400
 
 
 def _as_csc(value: Any, field: str) -> sp.csc_matrix:
@@ -95,39 +93,21 @@ def _readonly(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def _check_psd(P: sp.csc_matrix) -> None:
-    n = P.shape[0]
-    diag = P.diagonal()
-    scale = max(1.0, float(np.abs(P.data).max(initial=0.0)))
-    neg = np.flatnonzero(diag < -1e-12 * scale)
-    if neg.size:
-        i = int(neg[0])
+def _check_psd(P: sp.csc_matrix) -> Convexity:
+    """Certified decision that ``P`` is PSD (``solvers._internal.convexity``), for any ``n``."""
+    try:
+        return check_convexity(P)
+    except NotPSD as witness:
+        d = witness.direction
+        top = np.argsort(-np.abs(d))[:3]
+        support = ", ".join(f"d[{int(i)}] = {d[i]:.3g}" for i in top)
         raise NotConvexError(
-            f"P: expected positive semidefinite, found a negative diagonal entry "
-            f"P[{i},{i}] = {diag[i]:.6g}",
-            field="P",
-        )
-    coo = P.tocoo()
-    # Every 2x2 principal minor of a PSD matrix is >= 0: P_ij^2 <= P_ii P_jj.
-    off = coo.row != coo.col
-    r, c, v = coo.row[off], coo.col[off], coo.data[off]
-    viol = v * v > diag[r] * diag[c] * (1 + 1e-9) + 1e-12 * scale * scale
-    if np.any(viol):
-        k = int(np.flatnonzero(viol)[0])
-        i, j = int(r[k]), int(c[k])
-        raise NotConvexError(
-            f"P: expected positive semidefinite, found the 2x2 principal minor at rows "
-            f"({i}, {j}) negative: P[{i},{j}]^2 = {v[k] ** 2:.6g} > P[{i},{i}] P[{j},{j}] = "
-            f"{diag[i] * diag[j]:.6g}",
-            field="P",
-        )
-    if 0 < n <= _DENSE_PSD_CHECK_MAX_N:
-        lam_min = float(np.linalg.eigvalsh(P.toarray())[0])
-        if lam_min < -1e-9 * scale:
-            raise NotConvexError(
-                f"P: expected positive semidefinite, found smallest eigenvalue {lam_min:.6g}",
-                field="P",
-            )
+            f"P: expected positive semidefinite, found {witness.how}; along the unit direction "
+            f"d ({support}, ...) d'Pd <= {witness.rayleigh_upper:.6g}, so the smallest "
+            f"eigenvalue of P is at most {witness.rayleigh_upper:.6g}: the cost is not convex "
+            "along d (the exception's .direction holds d)",
+            field="P", direction=d, rayleigh_quotient=witness.rayleigh_upper,
+        ) from None
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -186,7 +166,7 @@ class QP:
                 field="P",
             )
         Pm = ((Pm + Pm.T) * 0.5).tocsc()
-        _check_psd(Pm)
+        convexity = _check_psd(Pm)
         qv = _as_vector(q, "q", n)
         if not np.all(np.isfinite(qv)):
             raise NonFiniteError("q: expected finite entries, found inf", field="q")
@@ -218,6 +198,8 @@ class QP:
         for name, value in (("P", Pm), ("q", qv), ("A", Am), ("b", bv), ("G", Gm), ("h", hv),
                             ("lb", lbv), ("ub", ubv)):
             object.__setattr__(self, name, value)
+        # not a field: the matrices' certificate, carried over by with_vectors (vars copy)
+        object.__setattr__(self, "_convexity", convexity)
 
     @staticmethod
     def _pair(M: Any, v: Any, mname: str, vname: str, n: int) -> tuple[sp.csc_matrix, np.ndarray]:
@@ -238,6 +220,25 @@ class QP:
         return Mm, _as_vector(v, vname, Mm.shape[0])
 
     # ------------------------------------------------------------------ views
+    @property
+    def convexity(self) -> Convexity:
+        """How ``P`` was found positive semidefinite (method, certified lower bound on its
+        smallest eigenvalue, tolerance); see :mod:`solvers._internal.convexity`."""
+        return self._convexity  # type: ignore[attr-defined]
+
+    @property
+    def is_strictly_convex(self) -> bool:
+        """Whether ``P`` is certified positive definite (computed on first use, then cached).
+
+        ``False`` means not certified: ``P`` is singular, or definite only at the level of
+        rounding errors. A strictly convex QP is never unbounded below.
+        """
+        from solvers._internal.cache import derived
+        from solvers._internal.convexity import positive_definiteness
+
+        return derived(self, "positive_definite",
+                       lambda: positive_definiteness(self.P, self.convexity)[0])
+
     @property
     def n(self) -> int:
         """Number of variables."""
