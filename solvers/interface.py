@@ -7,7 +7,7 @@ from typing import Any
 from solvers.errors import InvalidOptionError, ProblemError, UnsupportedProblem
 from solvers.problem import QP
 from solvers.registry import all_backends, get_backend, load_backend
-from solvers.solution import Solution
+from solvers.solution import Solution, judge
 from solvers.tolerance import ToleranceLike, resolve_tolerance
 from solvers._internal.options import (
     check_max_iter,
@@ -70,7 +70,9 @@ def solve(
         options: native options passed verbatim, overriding ours.
 
     Returns:
-        A :class:`Solution` whose residuals were computed from ``qp``.
+        A :class:`Solution` re-judged here from ``qp`` whatever the backend returned: its
+        residuals recomputed, OPTIMAL only if they meet ``tolerance``, PRIMAL_/DUAL_INFEASIBLE
+        only with a certificate verified from the data (see :func:`solvers.solution.judge`).
 
     Raises:
         UnknownBackend, BackendNotInstalled: the lookup failed.
@@ -97,7 +99,7 @@ def solve(
             field="time_limit_s",
         )
     check_supported(qp, spec.name)
-    return module.solve_qp(
+    answer = module.solve_qp(
         qp,
         spec,
         tolerance=tol,
@@ -106,3 +108,6 @@ def solve(
         time_limit_s=limit,
         options=check_options(options),
     )
+    # The one place every answer is judged: whatever the backend module computed or claimed,
+    # the residuals are recomputed from qp and the status decided again (solution.judge).
+    return judge(answer, qp, backend=spec.name, tolerance=tol)

@@ -13,7 +13,7 @@ from solvers.problem import QP
 from solvers.residuals import Residuals, compute_residuals
 from solvers.tolerance import Tolerance, ToleranceLike, resolve_tolerance
 
-__all__ = ["Solution", "Status", "make_solution"]
+__all__ = ["Solution", "Status", "judge", "make_solution"]
 
 
 class Status(enum.Enum):
@@ -21,8 +21,9 @@ class Status(enum.Enum):
 
     OPTIMAL: the recomputed residuals meet the requested tolerance.
     INACCURATE: the backend claims a solution but the residuals miss the tolerance.
-    PRIMAL_INFEASIBLE / DUAL_INFEASIBLE: the backend reports an infeasibility certificate
-    (the problem has no feasible point / the cost is unbounded below).
+    PRIMAL_INFEASIBLE / DUAL_INFEASIBLE: an infeasibility certificate verified from the QP
+    data (the problem has no feasible point / the cost is unbounded below): the backend's
+    own, or one :mod:`solvers` computes when the backend's is missing or fails the check.
     MAX_ITER / TIME_LIMIT: the backend stopped on its budget (residuals still reported).
     ERROR: anything else, including a native status we do not know.
     """
@@ -55,7 +56,12 @@ class Solution:
         solve_time_s: time of the solve proper, in seconds.
         residuals: :class:`Residuals` of ``(x, y, z, z_box)``; present whenever ``x`` is.
         tolerance: the tolerance the status was judged against.
-        info: backend-specific extras (never used to judge the status).
+        info: backend-specific extras (never used to judge the status); after
+            :func:`solvers.solve`, ``info["certificate_verified"]`` and ``info["reason"]``
+            say how an infeasibility claim was judged.
+        certificate: the infeasibility certificate behind PRIMAL_/DUAL_INFEASIBLE
+            (``(y, z, z_box)`` or a direction ``d``), as returned by the backend; ``None``
+            when there is none.
 
     Sign convention: ``P x + q + A'y + G'z + z_box = 0``.
     """
@@ -74,6 +80,7 @@ class Solution:
     residuals: Residuals | None
     tolerance: Tolerance
     info: dict[str, Any]
+    certificate: Any = None
 
     @property
     def objective(self) -> float | None:
@@ -144,15 +151,14 @@ def make_solution(
     it is an infeasibility. Missing multiplier vectors are taken as zero.
 
     ``certificate`` backs an infeasibility claim: ``(y, z, z_box)`` for PRIMAL_INFEASIBLE,
-    a direction ``d`` for DUAL_INFEASIBLE. It is checked from the QP data; a certificate that
-    fails the check turns the claim into ERROR. Without a certificate (the backend gives
-    none) the claim stands and ``info["certificate_verified"]`` is ``None``.
+    a direction ``d`` for DUAL_INFEASIBLE. The claim stands only with a certificate verified
+    from the QP data: the backend's, or, when it gives none or its one fails the check, one
+    computed here from the data (a small LP, :mod:`solvers._internal.certificates`). A
+    DUAL_INFEASIBLE claim on a QP whose ``P`` is certified positive definite is refused
+    outright (a strictly convex QP is bounded below on a nonempty feasible set). A refused
+    claim becomes ERROR with ``info["reason"]``; ``info["certificate_verified"]`` says
+    whether the backend's certificate passed (``None``: it gave none).
     """
-    from solvers._internal.certificates import (
-        is_dual_infeasibility_certificate,
-        is_primal_infeasibility_certificate,
-    )
-
     tol = resolve_tolerance(tolerance)
     info = dict(info or {})
     xv = _vector(x, qp.n, "x", backend)
@@ -170,22 +176,21 @@ def make_solution(
     if claimed in (Status.OPTIMAL, Status.INACCURATE):
         if residuals is None:
             status = Status.ERROR
+            info["reason"] = f"the backend claimed {claimed.name} without a primal point"
         elif residuals.is_accurate(tol):
             status = Status.OPTIMAL
         else:
             status = Status.INACCURATE
     elif claimed in (Status.PRIMAL_INFEASIBLE, Status.DUAL_INFEASIBLE):
-        verified = None
-        if certificate is not None:
-            if claimed is Status.PRIMAL_INFEASIBLE:
-                cy, cz, czb = (np.asarray(c, dtype=float).reshape(-1) for c in certificate)
-                verified = is_primal_infeasibility_certificate(qp, cy, cz, czb)
-            else:
-                verified = is_dual_infeasibility_certificate(
-                    qp, np.asarray(certificate, dtype=float).reshape(-1))
-            if not verified:
-                status = Status.ERROR
-        info["certificate_verified"] = verified
+        from solvers._internal.certificates import judge_infeasibility
+
+        status, certificate, verdict = judge_infeasibility(qp, claimed, certificate)
+        if verdict.get("certificate_source") == "backend" and "certificate_source" in info:
+            verdict.pop("certificate_source")  # re-judged: keep who first supplied it
+        info.update(verdict)
+    elif claimed not in (Status.MAX_ITER, Status.TIME_LIMIT, Status.ERROR):
+        status = Status.ERROR
+        info["reason"] = f"unknown status {claimed!r}"
     return Solution(
         qp=qp,
         x=xv,
@@ -201,6 +206,37 @@ def make_solution(
         residuals=residuals,
         tolerance=tol,
         info=info,
+        certificate=certificate,
+    )
+
+
+def judge(solution: Any, qp: QP, *, backend: str, tolerance: ToleranceLike) -> Solution:
+    """Re-judge a backend's ``solution`` from the data of ``qp``, trusting nothing it holds.
+
+    The residuals are recomputed from ``(x, y, z, z_box)``, the status is decided again from
+    the backend's claim (``solution.status``) at ``tolerance``, and an infeasibility claim is
+    verified again (see :func:`make_solution`). A solution for another QP, from another
+    backend name, or not a :class:`Solution` at all is an ERROR (or ``BackendFailed``).
+    """
+    if not isinstance(solution, Solution):
+        raise BackendFailed(backend, TypeError(
+            f"solve_qp returned {type(solution).__name__}, expected a solvers.Solution"))
+    info = dict(solution.info)
+    claimed = solution.status if isinstance(solution.status, Status) else Status.ERROR
+    if solution.qp is not qp:
+        claimed = Status.ERROR
+        info["reason"] = "the backend returned a Solution of another QP"
+    elif solution.backend != backend:
+        claimed = Status.ERROR
+        info["reason"] = f"the backend returned a Solution labelled {solution.backend!r}"
+    info.pop("certificate_verified", None)  # decided again below, never carried over
+    if claimed is Status.OPTIMAL or claimed is Status.INACCURATE:
+        info.pop("reason", None)
+    return make_solution(
+        qp, backend=backend, claimed=claimed, native_status=solution.native_status,
+        tolerance=tolerance, x=solution.x, y=solution.y, z=solution.z, z_box=solution.z_box,
+        iterations=solution.iterations, setup_time_s=solution.setup_time_s,
+        solve_time_s=solution.solve_time_s, info=info, certificate=solution.certificate,
     )
 
 
