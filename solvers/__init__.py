@@ -17,8 +17,10 @@ from solvers.registry import (
     Capabilities,
     all_backends,
     available_backends,
+    backend_aliases,
     backend_table,
     get_backend,
+    resolve_backend,
 )
 from solvers.residuals import Residuals, compute_residuals
 from solvers.solution import Solution, Status
@@ -36,12 +38,14 @@ __all__ = [
     "Tolerance",
     "all_backends",
     "available_backends",
+    "backend_aliases",
     "backend_table",
     "compare",
     "compute_residuals",
     "direct",
     "errors",
     "get_backend",
+    "resolve_backend",
     "solve",
 ]
 

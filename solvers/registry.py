@@ -22,10 +22,12 @@ __all__ = [
     "Capabilities",
     "all_backends",
     "available_backends",
+    "backend_aliases",
     "backend_table",
     "get_backend",
     "is_installed",
     "load_backend",
+    "resolve_backend",
 ]
 
 
@@ -167,22 +169,37 @@ def available_backends() -> list[str]:
     return [name for name in all_backends() if is_installed(name)]
 
 
+def backend_aliases() -> dict[str, str]:
+    """Every alias accepted for a backend name, mapped to its canonical name."""
+    return dict(sorted(_ALIASES.items()))
+
+
+def resolve_backend(name: str) -> str:
+    """The canonical name of backend ``name`` (case-insensitive; aliases resolve to their
+    target): the one resolver behind :func:`solvers.solve` and every CLI command.
+
+    Raises:
+        UnknownBackend: no such name (``"cvxpy:nonsense"`` included); the message suggests
+            the nearest names.
+    """
+    if not isinstance(name, str):
+        raise UnknownBackend(repr(name), all_backends(), [])
+    key = name.strip().lower()
+    key = _ALIASES.get(key, key)
+    if key in _REGISTRY:
+        return key
+    candidates = all_backends() + sorted(_ALIASES)
+    suggestions = difflib.get_close_matches(name.strip().lower(), candidates, n=3, cutoff=0.5)
+    raise UnknownBackend(name, all_backends(), suggestions)
+
+
 def get_backend(name: str) -> BackendSpec:
-    """The :class:`BackendSpec` registered as ``name`` (an alias resolves to its target).
+    """The :class:`BackendSpec` registered as ``name`` (resolved by :func:`resolve_backend`).
 
     Raises:
         UnknownBackend: no such name; the message suggests the nearest ones.
     """
-    if not isinstance(name, str):
-        raise UnknownBackend(repr(name), all_backends(), [])
-    key = _ALIASES.get(name.lower(), name.lower())
-    try:
-        return _REGISTRY[key]
-    except KeyError:
-        pass
-    candidates = all_backends() + sorted(_ALIASES)
-    suggestions = difflib.get_close_matches(name.lower(), candidates, n=3, cutoff=0.5)
-    raise UnknownBackend(name, all_backends(), suggestions)
+    return _REGISTRY[resolve_backend(name)]
 
 
 def load_backend(name: str) -> tuple[BackendSpec, ModuleType]:
@@ -199,11 +216,16 @@ def load_backend(name: str) -> tuple[BackendSpec, ModuleType]:
 
 
 def backend_table() -> list[dict[str, object]]:
-    """One printable row per registered backend: name, installed, and the capability flags."""
+    """One printable row per registered backend: name, its aliases, installed, and the
+    capability flags."""
     rows = []
     for name in all_backends():
         spec = _REGISTRY[name]
-        row: dict[str, object] = {"name": name, "installed": is_installed(name)}
+        row: dict[str, object] = {
+            "name": name,
+            "aliases": [alias for alias, target in backend_aliases().items() if target == name],
+            "installed": is_installed(name),
+        }
         for f in fields(Capabilities):
             row[f.name] = getattr(spec.capabilities, f.name)
         row["description"] = spec.description

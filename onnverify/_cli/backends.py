@@ -1,4 +1,6 @@
-"""``onnverify backends``: list the QP backends, whether each is installed, and what it supports."""
+"""``onnverify backends``: list the QP backends, the aliases each accepts, whether each is
+installed, and what it supports. Every command resolves ``--backend`` through
+:func:`solvers.resolve_backend`, so the names listed here are exactly the names accepted."""
 
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ _COLUMNS = (
     ("duals", "duals"),
     ("infeasibility_detection", "infeasibility"),
     ("max_n", "max n"),
+    ("aliases", "aliases (also accepted)"),
 )
 
 
@@ -23,6 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cell(value: object) -> str:
+    if isinstance(value, list):
+        return ",".join(map(str, value)) or "-"
     if value is True:
         return "yes"
     if value is False:

@@ -69,6 +69,10 @@ def run(args: argparse.Namespace) -> int:
     backend = args.backend
     if backend is None:
         backend = "osqp" if args.program == "penalty" and args.norm == "l1" else "structured"
+    elif backend != "structured":
+        from solvers import resolve_backend
+
+        backend = resolve_backend(backend)  # the one resolver every command shares
     result = ov.solve(program, backend=backend, tolerance=args.tolerance)
     print(f"scene:     {scene.name} ({scene.n_nodes} nodes, {scene.n_edges} edges, "
           f"{scene.n_constraints} constraints, d = {scene.state_dim})")
