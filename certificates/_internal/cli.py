@@ -54,20 +54,19 @@ def add_parallel_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", default=None, metavar="ADDR", help="run on a Dask scheduler tcp://HOST:PORT")
 
 
-def check_backend(name: str) -> None:
-    """Refuse an unknown backend before any work (a typo would make every verdict INCONCLUSIVE)."""
+def check_backend(name: str) -> str:
+    """Refuse an unknown backend before any work (a typo would make every verdict INCONCLUSIVE);
+    the canonical name from :func:`solvers.resolve_backend`, the resolver every command shares."""
     from certificates.errors import CertificateError
+    from solvers.errors import UnknownBackend
+    from solvers.registry import resolve_backend
 
+    if name == "structured":
+        return name
     try:
-        from solvers.registry import all_backends
-    except ImportError:  # pragma: no cover - solvers ships with onnverify
-        return
-    known = [*all_backends(), "structured"]
-    if name in known or name.split(":", 1)[0] in known:
-        return
-    near = difflib.get_close_matches(name, known, n=2)
-    hint = f"; did you mean {', '.join(map(repr, near))}?" if near else ""
-    raise CertificateError(f"--backend={name!r}: not a known backend (known: {', '.join(known)}){hint}", field="backend")
+        return resolve_backend(name)
+    except UnknownBackend as err:
+        raise CertificateError(f"--backend={name!r}: {err} (or 'structured')", field="backend") from err
 
 
 def _console() -> Any:
