@@ -574,6 +574,7 @@ class ExactChart:
     neutral_unstable: bool
     switches: tuple[ExactSwitch, ...]
     crossovers: int = 0  # gain crossovers w > 0 (each gives switches at some delays, all > 0)
+    complete_below_s: float = math.inf  # every switch below this delay is listed
 
     def clusters(self) -> list[tuple[Any, Any, int]] | None:
         """Switches grouped where their balls overlap: ``(lower, upper, total direction)``."""
@@ -603,6 +604,7 @@ class ExactChart:
         import flint
 
         limit = upto.lower() if hasattr(upto, "lower") else flint.arb(upto)
+        limit = min(limit, flint.arb(self.complete_below_s), key=float) if math.isfinite(self.complete_below_s) else limit
         if self.neutral_unstable:
             first = self.switches[0].delay.lower() if self.switches else limit
             return flint.arb(0), min(first, limit, key=float), math.inf
@@ -688,7 +690,11 @@ def certified_chart(num: Any, den: Any, horizon_s: float) -> ExactChart | None:
             if not ok:
                 continue
             switches.sort(key=lambda sw: float(sw.delay.mid()))
-            return ExactChart(float(horizon_s), zero[0], neutral, tuple(switches), len(roots))
+            complete = float(horizon_s) if math.isfinite(horizon_s) else min(
+                (float((sw.delay + two_pi / sw.omega).lower()) for sw in switches), default=math.inf)
+            if math.isinf(horizon_s):  # two switches per crossover: complete below the smallest third one
+                switches = [sw for sw in switches if float(sw.delay.lower()) < complete]
+            return ExactChart(float(horizon_s), zero[0], neutral, tuple(switches), len(roots), complete)
     return None
 
 

@@ -187,8 +187,11 @@ def _t4_certified(design: Any, witness: float | None) -> dict[str, Any]:
             return out
         dt_max = math.inf if math.isinf(gamma) else gamma.log() / (k_c * g)
         out["dt_max"] = dt_max
-        horizon = math.inf if math.isinf(dt_max) else float(dt_max.upper())
-        chart = cc.certified_chart(num, den, horizon)
+        # the first switches of every crossover (complete below the smallest third one), then, when dt_max lies
+        # below that, the complete chart up to dt_max: a cost independent of dt_max
+        chart = cc.certified_chart(num, den, math.inf)
+        if chart is not None and not math.isinf(dt_max) and float(dt_max.upper()) < chart.complete_below_s:
+            chart = cc.certified_chart(num, den, float(dt_max.upper()))
         if chart is None:
             out["why"] = "the stability chart could not be certified (a tangential or repeated crossing)"
             return out
@@ -280,8 +283,9 @@ class DelayBound(_DesignClaim):
             return Evidence(d, None, None, tuple(quantities), tuple(assumptions), constants=tuple(constants))
         dt_max = math.log(gamma) / (k_c * g_norm) if math.isfinite(gamma) else math.inf
         dm = nominal.delay_margin_s
-        # the chart on the whole claimed range: up to dt_max, or the whole half-line (max_delay_s=None)
-        chart = _float_chart(design, dt_max if math.isfinite(dt_max) else None)
+        # the chart of the whole half-line (max_delay_s=None: every switch up to the last stability switch, then
+        # a tail that is unstable throughout), which covers [0, dt_max) at a cost independent of dt_max
+        chart = _float_chart(design, None)
         unstable = chart.first_unstable(0.0, dt_max)  # an unstable interval or switch delay meeting [0, dt_max)
         witness = None
         opened = next((iv for iv in chart.intervals if not iv.stable and iv.hi_s > iv.lo_s and iv.lo_s < dt_max), None)
@@ -309,8 +313,8 @@ class DelayBound(_DesignClaim):
             Quantity("critical_frequency", nominal.critical_frequency_rad_s, "rad/s", "crossover attaining the delay margin"),
         ]
         intervals, switches = _chart_lists(chart)
-        plot_top = max(x for x in (dt_max, 2 * dm if math.isfinite(dm) else 0.0, float(chart.max_delay_s)) if math.isfinite(x)) \
-            if any(math.isfinite(x) for x in (dt_max, dm)) else float(chart.max_delay_s)
+        base = max(2 * dm if math.isfinite(dm) else 0.0, 1.25 * float(chart.max_delay_s)) or 1.0
+        plot_top = dt_max if base <= dt_max <= 10 * base else base  # a huge dt_max would flatten the chart
         artifacts: dict[str, Any] = _plots(design, min(dm, dt_max) if math.isfinite(min(dm, dt_max)) else design.delay_s,
                                            nominal, self.id)
         artifacts["plots"].insert(0, cc.chart_plot(intervals, switches, dt_max, plot_top,
