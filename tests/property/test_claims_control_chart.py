@@ -112,3 +112,20 @@ def test_delay_bound_refutations_have_a_pade_witness(design):
         dt_max = cert.quantity("dt_max_claimed").value
         for delay in np.linspace(0.0, min(dt_max, 3.0), 5)[1:-1]:
             assert pade_rhp(design, float(delay)) == 0
+
+
+@SETTINGS
+@given(st.floats(0.05, 3.0), st.floats(0.01, 0.99), st.floats(1e-3, 10.0), st.floats(1.01, 50.0))
+def test_lead_sign_over_the_class_against_numpy_phases(k, alpha, T, beta):
+    # independent of the certificate's asin/sign argument: numpy's angle of the compensator on a dense grid
+    from certificates.claims.control import lead_canonical
+
+    w = np.logspace(-4, 4, 801) / T
+    lag = np.angle(ct.frequency_response(ct.tf([k * alpha * T, k], [T, 1.0]), w).complex.ravel())
+    lead = np.angle(ct.frequency_response(ct.tf([k * beta * T, k], [T, 1.0]), w).complex.ravel())
+    assert np.all(lag < 0) and np.all(lead > 0)
+    base = lead_canonical().with_delay(0.0)  # dt = 0: eq:lead_comp's gain bound holds for any K_c
+    stated = certificates.check("PM.lead_sign", base.with_compensator(ct.tf([k * alpha * T, k], [T, 1.0])))
+    corrected = certificates.check("PM.lead_sign.corrected", base.with_compensator(ct.tf([k * beta * T, k], [T, 1.0])))
+    assert stated.verdict is Verdict.REFUTED and corrected.verdict is Verdict.HOLDS
+    assert stated.measured == pytest.approx(math.degrees(float(lag.min())), abs=0.05)
