@@ -341,13 +341,15 @@ class _WeylBase(tc.TopologyClaim):
         out = [FreeConstant("eps", "tightest", None, "see reading",
                             "any eps >= ||Delta E||; eps = ||Delta E|| gives the smallest right side, so a verdict "
                             "there is the statement's")]
-        if self.bound_kind == "paper":
+        # a named reading fixes the norm and the Laplacian in its statement: they are not free there
+        if self.bound_kind == "paper" and (inp.norm is not None or self.fixed_norms is None):
             out.append(FreeConstant("norm of Delta E", "user" if inp.norm is not None else "quantified", None, "1",
                                     "laplacian_2, relative, weights_inf, weights_2 (the paper names none)",
                                     verdict_as_function=listing))
-        out.append(FreeConstant("Laplacian", "user" if inp.laplacian is not None else "quantified", None, "1",
-                                "combinatorial D - A or normalized I - D^-1/2 A D^-1/2 ('graph Laplacian')",
-                                verdict_as_function=listing))
+        if inp.laplacian is not None or self.fixed_laplacians is None:
+            out.append(FreeConstant("Laplacian", "user" if inp.laplacian is not None else "quantified", None, "1",
+                                    "combinatorial D - A or normalized I - D^-1/2 A D^-1/2 ('graph Laplacian')",
+                                    verdict_as_function=listing))
         return tuple(out)
 
     def strategy(self) -> Any:
