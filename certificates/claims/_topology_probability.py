@@ -35,7 +35,7 @@ from certificates.errors import ClaimInputError
 
 LEVEL = LiteralAssumption("confidence_level", "eps_{1-alpha} is the eps at which the theorem's bound "
                           "2 exp(-eps^2 / (2 L_c^2 sigma^2)) equals alpha, for 1 - alpha = 0.95 and 0.99",
-                          "Probabilistic PH Stability, step 5 (line 2557)")
+                          "Probabilistic PH Stability, step 5 (lines 2559-2560)")
 
 
 def _confidence_evidence(inp: ConfidenceInput, arguments: list[Fraction], label: str) -> Evidence:
@@ -92,7 +92,7 @@ def _confidence_evidence(inp: ConfidenceInput, arguments: list[Fraction], label:
 @certificates.register
 class PHConfidenceConstants(tc.TopologyClaim):
     id = "PH.confidence_constants"
-    source = "Probabilistic PH Stability, step 5 (line 2557)"
+    source = "Probabilistic PH Stability, step 5 (lines 2559-2560)"
     statement = "eps_0.95 = L_c sigma sqrt(2 ln 40) ~= 2.45 L_c sigma; eps_0.99 = L_c sigma sqrt(2 ln 200) ~= 3.03 L_c sigma"
     reading = ("the arithmetic: |sqrt(2 ln a) - stated| <= half a unit of the stated last decimal (0.005), for each "
                "(a, stated) as written; evaluated in ball arithmetic, which decides it (a logarithm of a rational "
@@ -128,7 +128,7 @@ class PHConfidenceConstants(tc.TopologyClaim):
 @certificates.register
 class PHConfidenceConstantsCorrected(PHConfidenceConstants):
     id = "PH.confidence_constants.corrected"
-    source = "Probabilistic PH Stability, step 5 (line 2557); thm:probabilistic_ph_stability, Confidence Intervals"
+    source = "Probabilistic PH Stability, step 5 (lines 2559-2560); thm:probabilistic_ph_stability, Confidence Intervals"
     statement = "eps_{1-alpha} = L_c sigma sqrt(2 ln(2/alpha)): 2.72 L_c sigma at 95%, 3.26 L_c sigma at 99%"
     reading = ("the corrected decimals of the two-sided bound: |sqrt(2 ln(2/alpha)) - stated| <= 0.005 with "
                "alpha = 1 - level (the log arguments are 2/alpha, the paper's own 40 and 200; only the decimals "
@@ -242,7 +242,7 @@ SUB_GAUSSIAN_WITNESS = ("xi_t = max_e |max(f_e + xi_e, 0) - f_e| is a 1-Lipschit
 
 UNLABELLED = (
     LiteralAssumption("sub_gaussian", "the filtration perturbation X = ||f_t - f_t+delta||_inf is sub-Gaussian with "
-                      "parameter sigma^2", "Probabilistic PH Stability, Theorem (Probabilistic Stability), line 2514; step 2"),
+                      "parameter sigma^2", "Probabilistic PH Stability, Theorem (Probabilistic Stability), line 2514; step 2 (line 2531)"),
     LiteralAssumption("stability_constant", "d_PH <= L_c ||f_t - f_t+delta||_inf (bottleneck stability)",
                       "Probabilistic PH Stability, step 1 (line 2522)"),
 )

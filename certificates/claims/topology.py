@@ -63,9 +63,9 @@ def _attained(reading: str, measured: float, bound: float, band: float) -> str |
 
 BOTTLENECK_LITERALS = (
     LiteralAssumption("same_complex", "f and g are defined on the same simplicial complex K",
-                      "Patch-A step 1 (line 1924)"),
+                      "Patch-A step 1 (line 1926)"),
     LiteralAssumption("filtration_functions", "f and g are filtration functions: every simplex's value is at least "
-                      "that of each of its faces", "Patch-A step 1 (line 1924)"),
+                      "that of each of its faces", "Patch-A step 1 (line 1926)"),
 )
 
 
@@ -179,7 +179,7 @@ _LIPSCHITZ = {"shrink": lambda s: 1.0 / (1.0 + s), "soft_threshold": lambda s: 1
 _FRAMEWORK = "Multi-Scale Filtration Framework"
 MULTISCALE_LITERALS = (
     LiteralAssumption("pointwise", "f^(sigma)(e_ij) = Phi_sigma(f(e_ij)) with Phi_sigma: R -> R (edge by edge)",
-                      f"{_FRAMEWORK}, Definition (Scale-Space Filtration), line 2962"),
+                      f"{_FRAMEWORK}, Definition (Scale-Space Filtration), lines 2962-2964"),
     LiteralAssumption("identity_at_zero", "Phi_0 = Id", f"{_FRAMEWORK}, Properties of Smoothing Operators 1 (line 2994)"),
     LiteralAssumption("order_preserving", "f_1 <= f_2 => Phi_sigma(f_1) <= Phi_sigma(f_2)",
                       f"{_FRAMEWORK}, Properties 2 (line 2995)"),
@@ -335,7 +335,7 @@ class PHMultiscaleHeat(PHMultiscale):
                "stability applies at each scale; otherwise as PH.multiscale.")
     reading_of = "PH.multiscale"
     relaxes = ("pointwise",)
-    relaxation = ("Phi_sigma acts on each edge's value alone (line 2962); the heat kernel averages neighbouring edges, "
+    relaxation = ("Phi_sigma acts on each edge's value alone (lines 2962-2964); the heat kernel averages neighbouring edges, "
                   "which keeps the 1-Lipschitz property the proof uses but is not the paper's operator")
     search_space = "filtration pairs of connected graphs of 1-8 nodes, 1-4 scales in [0, 3], the line-graph heat kernel"
     kinds = ("heat",)
