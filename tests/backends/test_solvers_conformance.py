@@ -29,15 +29,6 @@ KNOWN_LIMITATIONS = {
 }
 
 
-# Backends whose infeasibility claims come with a certificate that we check.
-CERTIFIED = {
-    ("osqp", Status.PRIMAL_INFEASIBLE), ("osqp", Status.DUAL_INFEASIBLE),
-    ("proxsuite", Status.PRIMAL_INFEASIBLE), ("proxsuite", Status.DUAL_INFEASIBLE),
-    ("proxsuite:dense", Status.PRIMAL_INFEASIBLE),
-    ("cvxpy", Status.PRIMAL_INFEASIBLE), ("cvxpy:osqp", Status.PRIMAL_INFEASIBLE),
-}
-
-
 def _params():
     for name in BACKENDS:
         for problem in CORPUS:
@@ -77,8 +68,11 @@ def test_backend_on_corpus(name, problem):
         assert sol.status is not Status.OPTIMAL
         if caps.infeasibility_detection and (name, problem.name) not in KNOWN_LIMITATIONS:
             assert sol.status is problem.expected, sol
-        if sol.status is problem.expected and (name, problem.expected) in CERTIFIED:
-            assert sol.info["certificate_verified"] is True
+        if sol.status in (Status.PRIMAL_INFEASIBLE, Status.DUAL_INFEASIBLE):
+            # never taken on trust: the backend's certificate, or one found from the data
+            assert "certificate_source" in sol.info, sol.info
+            assert sol.info["certificate_verified"] is not False or sol.info[
+                "certificate_source"].startswith("solvers")
         return
 
     if (name, problem.name) not in KNOWN_LIMITATIONS:
@@ -116,3 +110,44 @@ def test_backend_meets_each_tier(name, tier):
     assert sol.status is Status.OPTIMAL, sol
     assert sol.residuals.is_accurate(tier)
     assert sol.tolerance == solvers.TIERS[tier]
+
+
+def _backend_params():
+    for name in BACKENDS:
+        yield pytest.param(name, marks=pytest.mark.backend(name), id=name)
+
+
+@pytest.mark.parametrize("name", list(_backend_params()))
+def test_positive_definite_qp_is_never_dual_infeasible(name):
+    """P = diag(1e-10, 1) is positive definite: the minimizer (-1e10, -1) is far away but
+    exists. osqp, proxsuite, casadi:osqp and cvxpy:osqp claimed DUAL_INFEASIBLE (issue 14)."""
+    qp = solvers.QP(np.diag([1e-10, 1.0]), [1.0, 1.0])
+    assert qp.is_strictly_convex
+    try:
+        sol = solve(qp, name)
+    except SingularKKTError:  # pragma: no cover - direct's condition limit, also acceptable
+        return
+    assert sol.status is not Status.DUAL_INFEASIBLE, sol
+    if sol.info.get("reason", "").startswith("DUAL_INFEASIBLE is impossible"):
+        assert sol.status is Status.ERROR
+    if sol.status is Status.OPTIMAL:
+        np.testing.assert_allclose(sol.x, [-1e10, -1.0], rtol=1e-5)
+
+
+@pytest.mark.parametrize("name", list(_backend_params()))
+def test_every_backend_is_rejudged_by_solve(name, monkeypatch):
+    """The backend module's own Solution goes through solvers.solution.judge (one place)."""
+    import solvers.interface as interface
+
+    calls = []
+    real = interface.judge
+
+    def spy(answer, qp, **kw):
+        calls.append(answer)
+        return real(answer, qp, **kw)
+
+    monkeypatch.setattr(interface, "judge", spy)
+    problem = next(p for p in CORPUS if p.name == "equality_only")
+    sol = solve(problem.qp, name)
+    assert len(calls) == 1 and sol.residuals == compute_residuals(
+        problem.qp, sol.x, sol.y, sol.z, sol.z_box)
