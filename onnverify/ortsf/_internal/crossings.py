@@ -142,7 +142,9 @@ def delayed_crossings(core: ScaledLoop, delay_s: float, tau: float, *, max_liste
             return hi
         if ga * gb > 0:  # the level sits at an end to rounding
             return lo if abs(ga) < abs(gb) else hi
-        return float(brentq(g, lo, hi, xtol=4e-16 * max(hi, 1e-300), rtol=8.9e-16, maxiter=300))
+        # brentq stops at xtol + rtol |x|: an absolute xtol scaled by hi would end a bracket that
+        # spans decades (a tail searched up to ~1/tau) long before the root
+        return float(brentq(g, lo, hi, xtol=max(4e-16 * lo, 1e-300), rtol=8.9e-16, maxiter=500))
 
     bps = np.concatenate([
         core.phase_critical_points(delay_s),

@@ -108,15 +108,23 @@ def positive_real_roots(asc: np.ndarray, *, imag_tol: float = 1e-6) -> np.ndarra
 def factor_phase(w: np.ndarray | float, roots: np.ndarray, lead_sign: float) -> np.ndarray:
     """Continuous phase of c * prod(jw - r): sum of arg(jw - r) plus arg(c) (0 or -pi).
 
-    Each factor's argument is continuous in w > 0 unless r lies on the imaginary axis, so the
-    sum is the unwrapped phase without any frequency grid.
+    Each factor's argument is taken on a branch continuous in w > 0 unless r lies on the
+    imaginary axis, so the sum is the unwrapped phase without any frequency grid. For a root in
+    the right half plane, ``jw - r = -a + j(w - b)`` crosses the negative real axis at ``w = b``,
+    where ``np.angle`` jumps by 2pi; there ``arg(jw - r) = pi - atan2(w - b, a)`` (in
+    (pi/2, 3pi/2)) is used instead, with the same limit pi/2 as ``w -> inf``.
     """
     w = np.asarray(w, dtype=float)
     base = 0.0 if lead_sign > 0 else -np.pi
     if roots.size == 0:
         return np.full(w.shape, base)
     z = 1j * w[..., None] - roots
-    return base + np.angle(z).sum(axis=-1)
+    ang = np.angle(z)
+    rhp = roots.real > 0
+    if np.any(rhp):
+        cont = np.pi - np.arctan2(w[..., None] - roots.imag, roots.real)
+        ang = np.where(rhp, cont, ang)
+    return base + ang.sum(axis=-1)
 
 
 def factor_phase_limit(n_roots: int, lead_sign: float) -> float:
