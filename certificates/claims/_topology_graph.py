@@ -13,7 +13,8 @@ import numpy as np
 import certificates
 from certificates.claim import Evidence, band_for
 from certificates.claims import _topology_common as tc
-from certificates.claims._topology_inputs import GraphInput, SurgeryInput
+from certificates.claims._topology_inputs import SurgeryInput
+from certificates.claims.topology_spectral import exact_laplacian
 from certificates.core import Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 
 
@@ -31,6 +32,17 @@ def _persistent_cycles(edges: np.ndarray, states: np.ndarray, we: np.ndarray, wv
 
 
 _ORDER = {Verdict.REFUTED: 0, Verdict.INCONCLUSIVE: 1, Verdict.HOLDS: 2}
+
+
+def is_positive_definite(rows: list[list[Fraction]]) -> bool:
+    """Exactly, for a rational symmetric matrix: its characteristic polynomial (python-flint, exact) is
+    real-rooted, so by Descartes' rule its roots are all positive iff its coefficients strictly alternate
+    in sign (no zero coefficient). Much faster than rational elimination in Python on larger graphs."""
+    from certificates.claims.topology_spectral import fmpq_matrix
+
+    coeffs = fmpq_matrix(rows).charpoly().coeffs()  # constant term first, monic
+    n = len(coeffs) - 1
+    return all(c != 0 and (c > 0) == ((n - k) % 2 == 0) for k, c in enumerate(coeffs))
 
 NS_LITERALS = (
     LiteralAssumption("eps_neck_positive", "a threshold eps_neck > 0", "alg:neck_surgery (REQUIRE)"),
@@ -66,7 +78,6 @@ class NSSurgery(tc.TopologyClaim):
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         import flint
 
-        from certificates import exact
         from onnverify.topology import algebraic_connectivity, neck_surgery
 
         inp = tc.expect_input(input, SurgeryInput)
@@ -125,13 +136,15 @@ class NSSurgery(tc.TopologyClaim):
             if n < 2:
                 return None, Rigor.EXACT
             t = (Fraction(lam_new) + Fraction(lam_old)) / 2
-            shift = np.full((n, n), (t + 1) / n, dtype=object) - np.diag([t] * n).astype(object)
 
-            def above(lap: np.ndarray) -> bool:
-                return exact.is_positive_definite(exact.to_fractions(lap) + shift)
+            def above(edges: np.ndarray, w: np.ndarray) -> bool:
+                # the Laplacian rebuilt from the weights in rationals (rows sum to 0 exactly)
+                lap = exact_laplacian(edges, w, n)
+                shifted = [[lap[i][j] + (t + 1) / n - (t if i == j else 0) for j in range(n)] for i in range(n)]
+                return is_positive_definite(shifted)
 
-            old_above = above(tc.dense_laplacian(inp.edges, we, n))
-            new_above = above(tc.dense_laplacian(r.edges, r.edge_weights, n))
+            old_above = above(inp.edges, we)
+            new_above = above(r.edges, r.edge_weights)
             if old_above and not new_above:
                 return True, Rigor.EXACT  # lambda_2(G') <= t < lambda_2(G)
             return None, Rigor.EXACT

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import certificates
 from certificates import Verdict, check, replay
@@ -312,3 +313,20 @@ def test_strategies_generate_checkable_inputs(claim_id):
             assert replay(cert.to_dict()).verdict is cert.verdict
 
     run()
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 6).flatmap(lambda n: st.tuples(
+    st.lists(st.lists(st.integers(-3, 3), min_size=n, max_size=n), min_size=n, max_size=n), st.integers(-4, 2))))
+def test_charpoly_positive_definiteness_agrees_with_elimination(data):
+    # NS.surgery's lambda_2 recheck: Descartes on the exact characteristic polynomial (flint) against
+    # symmetric Gaussian elimination in Python fractions (certificates.exact)
+    from fractions import Fraction
+
+    from certificates import exact
+    from certificates.claims._topology_graph import is_positive_definite
+
+    rows, shift = data
+    a = np.array(rows, dtype=np.int64)
+    m = a @ a.T + shift * np.eye(len(rows), dtype=np.int64)
+    assert is_positive_definite([[Fraction(int(x)) for x in r] for r in m]) == exact.is_positive_definite(m)
