@@ -69,6 +69,25 @@ BOTTLENECK_LITERALS = (
 )
 
 
+def _proof_grade(decision: Decision, recheck: Any, *, rounded: bool = False) -> Decision:
+    """A float HOLDS made exact where the rational matcher applies (small diagrams): a HOLDS of a claim
+    about all inputs then rests on a proof-grade computation on this input. ``rounded``: the compared
+    values were themselves computed in floating point (a smoothing), so the result is exact for them
+    and verified-float for the operator (their rounding is ulps, far inside the slack)."""
+    if decision.verdict is not Verdict.HOLDS or decision.rigor is Rigor.EXACT:
+        return decision
+    violated, rigor = recheck()
+    if violated is False:
+        if rounded:
+            return Decision(Verdict.HOLDS, Rigor.VERIFIED_FLOAT, decision.slack, f"{decision.reason}; holds in exact "
+                            "rational arithmetic on the float smoothed values")
+        return Decision(Verdict.HOLDS, rigor, decision.slack, f"{decision.reason}; holds in exact rational arithmetic")
+    if violated is True:
+        return Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, decision.slack,
+                        f"{decision.reason}, but the exact recheck finds a violation")
+    return decision
+
+
 def _not_filtrations(err: Exception, extra: list[Any] | None = None) -> Evidence:
     la_same, la_filt = BOTTLENECK_LITERALS
     assumptions = [tc.checked(la_same, True, "one edge list for both"), tc.checked(la_filt, False, str(err))]
@@ -138,8 +157,8 @@ class PHBottleneck(tc.TopologyClaim):
             return bool(exact > tc.exact_sup(ff, gg)), Rigor.EXACT
 
         assumptions = _filtration_assumptions(inp, ff, gg)
-        decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=assumptions, recheck=recheck, decisive_recheck=True)
+        decision = _proof_grade(decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                                       assumptions=assumptions, recheck=recheck, decisive_recheck=True), recheck)
         plot = tc.diagram_plot("persistence diagrams of f and g", [("D(f)", da), ("D(g)", db)])
         return Evidence(decision, bound, measured, tuple(quantities), tuple(assumptions), artifacts={"plots": [plot]},
                         reading=_attained(self.reading, measured, bound, band))
@@ -292,8 +311,9 @@ class PHMultiscale(tc.TopologyClaim):
             return bool(max(exact) > tc.exact_sup(ff, gg)), Rigor.EXACT
 
         band = tc.db_band(p.f, p.g) * 4
-        decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=gate, recheck=recheck, decisive_recheck=True)
+        decision = _proof_grade(decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                                       assumptions=gate, recheck=recheck, decisive_recheck=True), recheck,
+                                rounded=any(s != 0 for s in inp.scales))
         if decision.verdict is Verdict.ASSUMPTIONS_UNMET and literal[0].holds is False and self.gate_pointwise:
             decision = Decision(decision.verdict, decision.rigor, None, decision.reason + " (checked as the reading "
                                 "PH.multiscale.heat)")

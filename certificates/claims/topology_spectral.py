@@ -246,6 +246,14 @@ def _decide_reading(inp: PerturbationInput, laplacian: str, norm: str, side: dic
     # then decided, never left INCONCLUSIVE
     decision = decide(measured=side["d_lam"], bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                       assumptions=assumptions, recheck=recheck, decisive_recheck=exact_ok)
+    if decision.verdict is Verdict.HOLDS and exact_ok and decision.rigor is not Rigor.EXACT:
+        # a float margin says it holds; the exact procedure makes that a proof on this input
+        violated, why = _exact_sides(inp, norm, bound_kind)
+        if violated is False:
+            decision = Decision(Verdict.HOLDS, Rigor.EXACT, decision.slack, f"{decision.reason}; exactly: {why}")
+        elif violated is True:  # cannot happen outside the band unless the float spectrum is wrong
+            decision = Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, decision.slack,
+                                f"float says it holds by {decision.slack:.3g}, the exact recheck says violated: {why}")
     if decision.verdict is Verdict.REFUTED and not exact_ok:
         # no recheck at a higher rigor exists here: a float violation is not a refutation
         decision = Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, decision.slack,
