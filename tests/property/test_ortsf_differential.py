@@ -175,10 +175,12 @@ def test_gain_margins_of_the_delayed_loop_match_the_reference(loop, fraction, sc
 
 
 # Disagreements found by benchmarks/soak_loops.py (seed 0, loops #94, #866, #867, #890, #1751,
-# #1926): loops with open-loop RHP poles at a small delay.  The library misses a low-frequency
-# phase crossover of the delayed loop (lower gain margin 0 instead of the reference's), or lists
-# w = Im(RHP pole) as a phase crossover where L is not real.  The reference's crossings are
-# confirmed by a plain sign-change scan of Im L on a linear grid (Re L < 0).
+# #1926; fixed by 6802306 "continuous branch for RHP roots"): loops with open-loop RHP poles at a
+# small delay.  The library missed a low-frequency phase crossover of the delayed loop (lower gain
+# margin 0 instead of the reference's), or listed w = Im(RHP pole) as a phase crossover where L
+# is not real.  The reference's crossings are confirmed by a plain sign-change scan of Im L on a
+# linear grid (Re L < 0), and its margins by contour counts of the loop with its gain scaled just
+# inside and outside them (stable inside, 2 RHP roots outside).
 DELAYED_GM_CASES = {
     "soak0-94-missed": (
         [([6.3074592364230195, 9.194059258611503, 2.859508501091092], [1.0, -0.6396410957224199, 0.26038724354254067, 0.02736330973842322]), ([1.0], [1.0])],
