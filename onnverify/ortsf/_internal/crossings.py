@@ -143,7 +143,18 @@ def delayed_crossings(core: ScaledLoop, delay_s: float, tau: float, *, max_liste
         if ga * gb > 0:  # the level sits at an end to rounding
             return lo if abs(ga) < abs(gb) else hi
         # brentq stops at xtol + rtol |x|: an absolute xtol scaled by hi would end a bracket that
-        # spans decades (a tail searched up to ~1/tau) long before the root
+        # spans decades (a tail searched up to ~1/tau) long before the root. Such a bracket is
+        # first narrowed in log w, then the root polished in w.
+        if hi > 1e4 * lo:
+            base = lo if lo > 0 else hi * 1e-300
+            ul, uh = math.log(base), math.log(hi)
+            if g(math.exp(ul)) * g(math.exp(uh)) < 0:
+                u = brentq(lambda u: g(math.exp(u)), ul, uh, xtol=1e-12, rtol=8.9e-16, maxiter=500)
+                x = math.exp(u)
+                a_, b_ = max(lo, x * (1 - 1e-9)), min(hi, x * (1 + 1e-9))
+                if g(a_) * g(b_) < 0:
+                    return float(brentq(g, a_, b_, xtol=max(4e-16 * a_, 1e-300), rtol=8.9e-16, maxiter=500))
+                return x
         return float(brentq(g, lo, hi, xtol=max(4e-16 * lo, 1e-300), rtol=8.9e-16, maxiter=500))
 
     bps = np.concatenate([
