@@ -267,8 +267,10 @@ class LoopAnalysis:
 
     def stable_delay_intervals(self, max_delay_s: float | None = None) -> tuple[tuple[float, float], ...]:
         """Every open interval of delays [s] on which the closed loop is stable, ascending
-        (``StabilityChart.stable_intervals``); the last may end at ``inf`` only if... it never does
-        for a loop with a crossover that changes the count (see the chart's ``max_delay_s=None``)."""
+        (``StabilityChart.stable_intervals`` of :meth:`stability_chart`). With ``max_delay_s=None``
+        the list is complete for all delays: past its last interval the loop is unstable at every
+        delay; it ends at ``inf`` only for a loop with no count-changing crossover (then
+        ``((0.0, inf),)`` when stable at small delays)."""
         return self.stability_chart(max_delay_s).stable_intervals()
 
     def rhp_root_count(self, delay_s: float) -> float:
