@@ -51,6 +51,9 @@ DENSE_ALWAYS_N = 300
 #: stays below this many entries (80 MB of factor); above it, route 5.
 FILL_BUDGET = 10_000_000
 
+#: Work bound of the Lanczos witness search of route 5 (products with P).
+LANCZOS_MATVECS = 1500
+
 _U = np.finfo(float).eps / 2  # unit roundoff
 
 
@@ -244,7 +247,9 @@ def _lanczos(P: sp.csc_matrix, tau: float) -> tuple[NotPSD | None, str]:
     n = P.shape[0]
     v0 = np.random.default_rng(0).standard_normal(n)
     try:
-        theta, vec = eigsh(P, k=1, which="SA", v0=v0, tol=1e-8, maxiter=max(300, min(10 * n, 3000)))
+        # bounded work (about LANCZOS_MATVECS products with P): a witness search, not a proof
+        theta, vec = eigsh(P, k=1, which="SA", v0=v0, tol=1e-6, ncv=min(n, 24),
+                           maxiter=LANCZOS_MATVECS // 24)
     except ArpackNoConvergence as err:
         theta, vec = err.eigenvalues, err.eigenvectors
     if vec is None or not np.size(theta):
@@ -279,7 +284,8 @@ def _sharpen(P: sp.csc_matrix, found: NotPSD, tau: float) -> NotPSD:
         else:
             from scipy.sparse.linalg import eigsh
 
-            u = eigsh(P, k=1, which="SA", v0=found.direction, tol=1e-6, maxiter=200)[1][:, 0]
+            u = eigsh(P, k=1, which="SA", v0=found.direction, tol=1e-6, ncv=min(n, 24),
+                      maxiter=LANCZOS_MATVECS // 24)[1][:, 0]
     except Exception:  # noqa: BLE001 - ARPACK's failures; the first witness stands
         return found
     better = _witness(P, u, tau, found.how)
@@ -316,8 +322,8 @@ def _decide(P: sp.csc_matrix) -> Convexity:
     _diagonal_witness(P, diag, tau)
     if P.nnz == np.count_nonzero(diag):
         return Convexity("diagonal", float(diag.min()), tau, True)
-    if not _is_dense_route(P):
-        # O(nnz) checks before a factorization that costs more (dense: potrf is cheaper)
+    if P.nnz < 0.05 * n * n:
+        # O(nnz) checks before a factorization that costs more (dense P: potrf is cheaper)
         _minor_witness(P, diag, tau)
         lower = _gershgorin_lower(P, diag)
         if lower >= -tau:
@@ -325,7 +331,7 @@ def _decide(P: sp.csc_matrix) -> Convexity:
     method, ok, err, v = _factor(P, tau / 2, tau)
     if ok and err <= tau / 2:
         return Convexity(method, float(-tau / 2 - err), tau, True)
-    if method == "cholesky":
+    if P.nnz >= 0.05 * n * n:
         _minor_witness(P, diag, tau)  # the clearest message when a 2x2 minor is the cause
     if v is not None:
         found = _witness(P, v, tau, "a direction from a negative pivot of P + (tau/2) I")
