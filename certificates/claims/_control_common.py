@@ -665,8 +665,8 @@ def certified_chart(num: Any, den: Any, horizon_s: float) -> ExactChart | None:
                 if direction is None or value.real.contains(0) and value.imag.contains(0):
                     ok = False
                     break
-                # arg(-L0) in [0, 2pi): from arg(L0) when -L0 is near the negative real axis
-                if value.real < 0 and not value.imag.contains(0):
+                # arg(-L0) in [0, 2pi): from arg(L0) when -L0 lies in the left half plane (away from the cut)
+                if value.real < 0:
                     phi = (-value).arg() + flint.arb.pi()
                 elif value.imag > 0 or value.imag.is_zero() and value.real > 0:
                     phi = value.arg()
