@@ -89,6 +89,7 @@ def search(
     max_examples: int = 200,
     seed: int = 0,
     target: bool = True,
+    shrink: bool = True,
     backend: str = "direct",
     tolerance: Any = "default",
     progress: bool = False,
@@ -100,6 +101,8 @@ def search(
         max_examples: how many valid inputs hypothesis generates (shrinking comes on top).
         seed: the seed of the run; the same seed gives the same inputs and the same answer.
         target: steer generation toward the largest violation (``hypothesis.target(-slack)``).
+        shrink: shrink a counterexample to the simplest input that is still REFUTED (``False``:
+            return the first one found, which is what the audit needs and costs no shrinking).
         backend: the QP backend the claim solves with.
         tolerance: a tier name or a ``solvers.Tolerance``.
         progress: show a live count of the inputs certified on stderr (on a terminal only).
@@ -138,7 +141,7 @@ def search(
         derandomize=False,
         max_examples=max_examples,
         deadline=None,
-        phases=(Phase.generate, Phase.target, Phase.shrink),
+        phases=(Phase.generate, Phase.target, Phase.shrink) if shrink else (Phase.generate, Phase.target),
         suppress_health_check=list(HealthCheck),
         report_multiple_bugs=False,
         print_blob=False,
@@ -172,6 +175,7 @@ def search(
         "seed": seed,
         "max_examples": max_examples,
         "target": target,
+        "shrink": shrink,
         "evaluations": tally.evaluations,
         "examples_tried": tally.first_refuted_at or tally.evaluations,
         "verdicts": dict(tally.verdicts),

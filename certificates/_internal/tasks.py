@@ -157,8 +157,10 @@ def run_statement_task(task: StatementTask) -> tuple[Certificate, Certificate | 
         return canonical, None, None
     start = time.perf_counter()
     try:
+        # no shrinking: the statement needs a witness, not the simplest one (shrinking cost NS.surgery
+        # ~500 evaluations); `onnverify search` still shrinks
         found = search(task.claim_id, max_examples=task.search_examples, seed=task.seed,
-                       backend=task.backend, tolerance=task.tolerance)
+                       backend=task.backend, tolerance=task.tolerance, shrink=False)
     except Exception as err:  # noqa: BLE001 - a crashing search is reported on the finding, not raised
         record = SearchRecord(task.seed, task.search_examples, space=the_claim.search_space,
                               elapsed_s=time.perf_counter() - start, error=_describe(err))

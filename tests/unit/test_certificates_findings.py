@@ -235,3 +235,14 @@ def test_audit_rejects_a_bad_budget(toys):
 
     with pytest.raises(ClaimInputError, match="search_examples=-1"):
         audit(claims=["TOYF.true"], search_examples=-1, progress=False)
+
+
+def test_the_audit_search_stops_at_the_first_witness(toys):
+    from certificates import search
+
+    first = search("TOYF.forall", max_examples=40, seed=0, shrink=False)
+    shrunk = search("TOYF.forall", max_examples=40, seed=0)
+    assert first.verdict is shrunk.verdict is Verdict.REFUTED
+    record = first.artifacts["search"]
+    assert record["shrink"] is False and record["evaluations"] == record["examples_tried"]
+    assert shrunk.artifacts["search"]["evaluations"] >= record["evaluations"]
