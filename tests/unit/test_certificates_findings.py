@@ -244,5 +244,6 @@ def test_the_audit_search_stops_at_the_first_witness(toys):
     shrunk = search("TOYF.forall", max_examples=40, seed=0)
     assert first.verdict is shrunk.verdict is Verdict.REFUTED
     record = first.artifacts["search"]
-    assert record["shrink"] is False and record["evaluations"] == record["examples_tried"]
+    # hypothesis replays the failing example once to report it; nothing is shrunk
+    assert record["shrink"] is False and record["examples_tried"] <= record["evaluations"] <= record["examples_tried"] + 1
     assert shrunk.artifacts["search"]["evaluations"] >= record["evaluations"]
