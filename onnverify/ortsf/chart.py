@@ -98,6 +98,9 @@ class StabilityChart:
             switch the loop is unstable at every delay (proven by ``Z(tau) >= b0 + S tau``, ``S =
             sum_i d_i w_i/2pi > 0``), and that interval's ``rhp_roots`` is the smallest count on it;
             :meth:`rhp_root_count` gives the exact count at any delay.
+        _law: internal: the closed-form switch law
+            (``onnverify.ortsf._internal.switches.SwitchLaw``) behind :meth:`rhp_root_count`;
+            not part of the API, excluded from ``repr`` and ``==``.
     """
 
     max_delay_s: float
