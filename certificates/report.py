@@ -226,7 +226,8 @@ def finding_row(f: Any) -> list[str]:
     if f.relaxes:
         scope += f" (relaxes {', '.join(f.relaxes)})"
     witness = {"canonical": "canonical input", "search": "search"}.get(f.witness_from or "", "-")
-    met = {True: "yes", False: "no", None: "not all checked"}[f.literal_assumptions_met]
+    kept = [a for a in f.assumptions if a.name not in f.relaxes]
+    met = {True: "yes", False: "no", None: "not all checked"}[f.literal_assumptions_met] if kept else "- (none kept)"
     if f.search is None:
         search = "-"
     elif f.search.error:

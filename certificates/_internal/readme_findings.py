@@ -54,7 +54,8 @@ def findings_table(report: Mapping[str, Any]) -> str:
         if f.get("relaxes"):
             scope += f" (relaxes {', '.join(f['relaxes'])})"
         witness = {"canonical": "canonical input", "search": "seeded search"}.get(f.get("witness_from") or "", "-")
-        met = {True: "yes", False: "no", None: "not all checked"}[f.get("literal_assumptions_met")]
+        kept = [a for a in f.get("assumptions") or [] if a["name"] not in (f.get("relaxes") or [])]
+        met = {True: "yes", False: "no", None: "not all checked"}[f.get("literal_assumptions_met")] if kept else "- (none kept)"
         verdict = f["verdict"]
         shown = f"**{verdict}**" if verdict != "NOT REFUTED" else verdict
         canonical = f"{cert.get('verdict', '?')} ({cert.get('rigor', '?')})"

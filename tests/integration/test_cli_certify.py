@@ -119,7 +119,10 @@ def test_every_claim_reports_its_literal_assumptions(audit_report):
     for entry in audit_report["certificates"]:
         the_claim = claim(entry["claim"])
         literal = the_claim.literal_assumptions
-        assert literal, f"{entry['claim']}: no literal_assumptions"
+        # a reading may relax every assumption of the id it reads, and keep none
+        all_relaxed = the_claim.reading_of is not None and set(the_claim.relaxes) >= {
+            a.name for a in claim(the_claim.reading_of).literal_assumptions}
+        assert literal or all_relaxed, f"{entry['claim']}: no literal_assumptions"
         assert all(a.source for a in literal), f"{entry['claim']}: a literal assumption without its label or line"
         reported = {a["name"]: a for a in entry["assumptions"]}
         for a in literal:
