@@ -4,7 +4,6 @@ writing the report, and the ``--fail-on`` exit code."""
 from __future__ import annotations
 
 import argparse
-import difflib
 import sys
 from typing import Any
 
