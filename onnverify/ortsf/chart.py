@@ -144,7 +144,8 @@ class StabilityChart:
             return None
         last = self.intervals[-1].hi_s if self.intervals else self.max_delay_s
         if hi > last and not math.isinf(last):
-            return stability_chart_from_law(self._law, hi).first_unstable(lo, hi)
+            # an unbounded range needs the half-line chart (a bounded one would list switches to inf)
+            return stability_chart_from_law(self._law, None if math.isinf(hi) else hi).first_unstable(lo, hi)
         if lo <= 0.0 < hi and self.rhp_roots_at_zero > 0:
             return DelayInterval(0.0, 0.0, self.rhp_roots_at_zero)
         points = sorted({s.delay_s for s in self.switches if s.delay_s > 0})

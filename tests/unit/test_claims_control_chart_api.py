@@ -24,9 +24,7 @@ def test_first_unstable_on_the_half_line():
     assert hit is not None and hit.lo_s == pytest.approx(dm, rel=1e-12) and not hit.stable
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError,
-                   reason="chart.first_unstable extends a bounded chart to hi_s = inf through switch_list(inf): "
-                          "floor(inf) overflows instead of using the half-line chart (max_delay_s=None)")
 def test_first_unstable_to_infinity_on_a_bounded_chart():
+    # was an OverflowError: the bounded chart was extended through switch_list(inf)
     hit = stability_chart(first_order(), max_delay_s=5.0).first_unstable(0.0, math.inf)
     assert hit is not None and not hit.stable
