@@ -100,7 +100,7 @@ class ScaledLoop:
     def L0(self, w: np.ndarray | float) -> np.ndarray:
         s = 1j * np.asarray(w, dtype=float)
         big = np.abs(s) > 1.0
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             if not np.any(big):
                 return pval(s, self.num) / pval(s, self.den)
             # Above |s| = 1 evaluate in r = 1/s: N(s)/D(s) = s^(p-q) Nrev(r)/Drev(r), which cannot
