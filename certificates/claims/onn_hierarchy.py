@@ -599,6 +599,23 @@ class _ContinuityBase(_T6Base):
         return [unique, grads]
 
 
+
+def _perturbed_input(input: Any) -> tuple[Assumption, Evidence | None]:
+    """The continuity claims' common start: the input type, the (non-literal) assumption that a
+    perturbation is given, and the early INCONCLUSIVE (every literal assumption reported
+    unchecked) when it is not."""
+    if not isinstance(input, HierarchyInput):
+        raise ClaimInputError(f"input: expected a HierarchyInput, got {type(input).__name__}", field="input")
+    given = Assumption("perturbation_given", "a data perturbation (dA_k, db_k) per level",
+                       input.perturbation is not None, "", None, literal=False)
+    if input.perturbation is None:
+        assumptions = [Assumption(a.name, a.statement, None, "not checked: no perturbation", source=a.source)
+                       for a in T6_LITERAL] + [given]
+        return given, Evidence(decide(measured=None, bound=1.0, sense="<=", band=0.0, rigor=Rigor.EMPIRICAL,
+                                      assumptions=assumptions), None, None, (), tuple(assumptions))
+    common.check_size(input.n_vars, "levels")
+    return given, None
+
 @certificates.register
 class Continuity(_ContinuityBase):
     """T6.continuity, eq:hierarchical_continuity under the paper's literal assumptions.
@@ -629,16 +646,9 @@ class Continuity(_ContinuityBase):
         return _levels_strategy(full_first=True)
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
-        if not isinstance(input, HierarchyInput):
-            raise ClaimInputError(f"input: expected a HierarchyInput, got {type(input).__name__}", field="input")
-        given = Assumption("perturbation_given", "a data perturbation (dA_k, db_k) per level",
-                           input.perturbation is not None, "", None, literal=False)
-        if input.perturbation is None:
-            assumptions = [Assumption(a.name, a.statement, None, "not checked: no perturbation", source=a.source)
-                           for a in T6_LITERAL] + [given]
-            return Evidence(decide(measured=None, bound=1.0, sense="<=", band=0.0, rigor=Rigor.EMPIRICAL,
-                                   assumptions=assumptions), None, None, (), tuple(assumptions))
-        common.check_size(input.n_vars, "levels")
+        given, early = _perturbed_input(input)
+        if early is not None:
+            return early
         assumptions = self._assumptions(input, "T6.continuity.rank_change") + [given]
         if any(a.holds is False for a in assumptions):
             return _unmet_evidence(assumptions, 10.0, Rigor.EMPIRICAL)
@@ -759,16 +769,9 @@ class ContinuityRankChange(_ContinuityBase):
         return _levels_strategy(full_first=False)
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
-        if not isinstance(input, HierarchyInput):
-            raise ClaimInputError(f"input: expected a HierarchyInput, got {type(input).__name__}", field="input")
-        given = Assumption("perturbation_given", "a data perturbation (dA_k, db_k) per level",
-                           input.perturbation is not None, "", None, literal=False)
-        if input.perturbation is None:
-            assumptions = [Assumption(a.name, a.statement, None, "not checked: no perturbation", source=a.source)
-                           for a in T6_LITERAL] + [given]
-            return Evidence(decide(measured=None, bound=1.0, sense="<=", band=0.0, rigor=Rigor.EMPIRICAL,
-                                   assumptions=assumptions), None, None, (), tuple(assumptions))
-        common.check_size(input.n_vars, "levels")
+        given, early = _perturbed_input(input)
+        if early is not None:
+            return early
         literal = self._assumptions(input, self.id)
         if literal[0].holds is False:
             literal[0] = Assumption(literal[0].name, literal[0].statement, False, literal[0].witness.split(";")[0] +
