@@ -461,6 +461,17 @@ def _check_symmetric(M: np.ndarray, field: str) -> None:
         raise ClaimInputError(f"{field}: expected a symmetric matrix, max |{field} - {field}'| = {asym:.3g}", field=field)
 
 
+def check_scene_or_program(scene: Any, program: Any) -> None:
+    """Exactly one of a scene or a :class:`ProgramInput`, validated (the input of T1, T5, T6)."""
+    if (scene is None) == (program is None):
+        raise ClaimInputError("scene, program: expected exactly one of a scene or a ProgramInput",
+                              field="scene" if scene is None else "program")
+    if scene is not None:
+        check_scene(scene)
+    else:
+        check_program(program)
+
+
 def check_program(value: Any, field: str = "program") -> ProgramInput:
     """``value`` if it is a :class:`ProgramInput`, else :class:`ClaimInputError`."""
     if not isinstance(value, ProgramInput):

@@ -54,13 +54,7 @@ class ConsensusInput:
     program: ProgramInput | None = None
 
     def __post_init__(self) -> None:
-        if (self.scene is None) == (self.program is None):
-            raise ClaimInputError("scene, program: expected exactly one of a scene or a ProgramInput",
-                                  field="scene" if self.scene is None else "program")
-        if self.scene is not None:
-            common.check_scene(self.scene)
-        else:
-            common.check_program(self.program)
+        common.check_scene_or_program(self.scene, self.program)
         for name in ("eta", "L", "mu"):
             value = getattr(self, name)
             if value is not None:
@@ -373,7 +367,7 @@ class _DenseConsensus:
     @cached_property
     def x_star(self) -> np.ndarray:
         an = self.an
-        q, m = an.C.shape[0], an.m
+        q = an.C.shape[0]
         if q == 0:
             return np.linalg.solve(an.H, -an.c)
         Zt = an.Z

@@ -52,13 +52,7 @@ class PenaltyInput:
     program: ProgramInput | None = None
 
     def __post_init__(self) -> None:
-        if (self.scene is None) == (self.program is None):
-            raise ClaimInputError("scene, program: expected exactly one of a scene or a ProgramInput",
-                                  field="scene" if self.scene is None else "program")
-        if self.scene is not None:
-            common.check_scene(self.scene)
-        else:
-            common.check_program(self.program)
+        common.check_scene_or_program(self.scene, self.program)
         if self.rho_star is not None:
             r = float(self.rho_star)
             if not (math.isfinite(r) and r > 0):
