@@ -89,6 +89,7 @@ class Scene:
         set_(self, "edges", V.freeze(edges))
         m = edges.shape[0]
         if self.states is not None:
+            V.reject_complex(self.states, "states")
             try:
                 st = np.array(self.states, dtype=float)
             except (TypeError, ValueError):
@@ -104,6 +105,10 @@ class Scene:
                     d = 1
             states = V.as_float_array(self.states if st is None else st, "states", (n, d))
         else:
+            if self.transforms is not None:
+                V.reject_complex(self.transforms, "transforms")
+            if self.offsets is not None:
+                V.reject_complex(self.offsets, "offsets")
             if self.transforms is not None and len(self.transforms):
                 d = np.asarray(self.transforms[0], dtype=float).shape[-1]
             elif self.offsets is not None and len(self.offsets):

@@ -186,7 +186,7 @@ def scene_from_dict(data: Any, *, source: str | None = None):
         raise ctx.fail("$", f"expected a JSON object at the top level, got {_kind(data)}")
     if doc.get("format", FORMAT) != FORMAT:
         raise ctx.fail("format", f"expected {FORMAT!r}, got {_kind(doc['format'])}")
-    if doc.get("version", VERSION) != VERSION:
+    if "version" in doc and (isinstance(doc["version"], bool) or doc["version"] != VERSION):
         raise ctx.fail("version", f"expected {VERSION}, got {_kind(doc['version'])}")
     for key in ("nodes", "edges"):
         if key not in doc:
@@ -203,7 +203,7 @@ def scene_from_dict(data: Any, *, source: str | None = None):
             raise ctx.fail(f"nodes[{i}].id", "missing required key")
         ids.append(_string(ctx, node["id"], f"nodes[{i}].id"))
     d = doc.get("state_dim")
-    if d is not None and (isinstance(d, bool) or not isinstance(d, int) or d < 1):
+    if "state_dim" in doc and (isinstance(d, bool) or not isinstance(d, int) or d < 1):
         raise ctx.fail("state_dim", f"expected an integer >= 1, got {_kind(d)}")
     if d is None:
         first = next((n["state"] for n in nodes if "state" in n), None)

@@ -233,6 +233,24 @@ class SceneSequence:
         for key in ("scenes", "times_s"):
             if not isinstance(data.get(key), list):
                 raise SceneFileError(f"{where}{key}: expected a list", field=key)
+        if "version" in data and (isinstance(data["version"], bool) or data["version"] != 1):
+            raise SceneFileError(f"{where}version: expected 1, got {data['version']!r:.40}", field="version")
+        for k, t in enumerate(data["times_s"]):
+            if isinstance(t, bool) or not isinstance(t, (int, float)):
+                raise SceneFileError(f"{where}times_s[{k}]: expected a number of seconds, got {t!r:.40}",
+                                     field=f"times_s[{k}]")
+        if "added_edge_init" in data and not isinstance(data["added_edge_init"], str):
+            raise SceneFileError(f"{where}added_edge_init: expected 'signal' or 'zero', got {data['added_edge_init']!r:.40}",
+                                 field="added_edge_init")
+        corr = data.get("node_correspondences")
+        if corr is not None:
+            if not isinstance(corr, list):
+                raise SceneFileError(f"{where}node_correspondences: expected a list of objects, got {corr!r:.40}",
+                                     field="node_correspondences")
+            for k, c in enumerate(corr):
+                if not isinstance(c, dict) or not all(isinstance(v, str) for v in c.values()):
+                    raise SceneFileError(f"{where}node_correspondences[{k}]: expected an object mapping node ids to "
+                                         f"node ids, got {c!r:.40}", field=f"node_correspondences[{k}]")
         scenes = []
         for k, doc in enumerate(data["scenes"]):
             try:

@@ -18,12 +18,51 @@ def shape_text(shape: tuple[int, ...]) -> str:
     return "x".join(str(s) for s in shape) if len(shape) > 1 else f"length {shape[0]}"
 
 
+def reject_complex(value: Any, field: str) -> None:
+    """Raise :class:`InvalidValueError` if ``value`` holds complex numbers.
+
+    ``np.array(z, dtype=float)`` drops the imaginary part with only a ComplexWarning (or silently,
+    under warning filters), so a complex state, transform or constraint would be solved as a
+    different, real problem.
+    """
+    dtype = getattr(value, "dtype", None)
+    if dtype is not None:
+        is_complex = np.dtype(dtype).kind == "c"
+    elif isinstance(value, complex):
+        is_complex = True
+    elif isinstance(value, (list, tuple)):
+        is_complex = _any_complex(value)
+    else:
+        is_complex = False
+    if is_complex:
+        raise InvalidValueError(
+            f"{field}: expected real numbers, got complex values (the imaginary part would be "
+            "discarded); pass the real part explicitly if that is intended",
+            field=field,
+        )
+
+
+def _any_complex(value: Any) -> bool:
+    stack = [(value, 0)]
+    while stack:
+        item, level = stack.pop()
+        if isinstance(item, (complex, np.complexfloating)):
+            return True
+        dtype = getattr(item, "dtype", None)
+        if dtype is not None and np.dtype(dtype).kind == "c":
+            return True
+        if isinstance(item, (list, tuple)) and level < 8:
+            stack.extend((v, level + 1) for v in item)
+    return False
+
+
 def as_float_array(value: Any, field: str, shape: tuple[int, ...]) -> np.ndarray:
     """Return ``value`` as a float array of ``shape``; raise naming ``field`` otherwise.
 
     For stacked arrays (first axis indexes edges or nodes) the first wrong entry is named
     (``transforms[3]: expected 3x3, got 3x2``).
     """
+    reject_complex(value, field)
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as err:
@@ -203,6 +242,7 @@ def check_blocks(blocks: Any, d: int) -> tuple[tuple[str, int, int], ...]:
 
 
 def as_sparse(value: Any, field: str, shape: tuple[int, int]) -> sp.csr_array:
+    reject_complex(value, field)
     if sp.issparse(value):
         M = sp.csr_array(value, dtype=float)
         if M.shape != shape:

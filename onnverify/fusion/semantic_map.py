@@ -36,6 +36,11 @@ _FORMAT = "onnverify.semantic_map"
 _POSTERIOR_ATOL = 1e-6
 
 
+def _is_number(value: Any) -> bool:
+    """A JSON number: int or float, and not a bool (``True`` is an int to Python, not to a file)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True, eq=False)
 class SemanticMap:
     """A semantic map (eq:maps): ``positions`` (n x d, d = 2 or 3), ``labels`` (n class names).
@@ -182,6 +187,10 @@ class SemanticMap:
             raise fail("$", f"expected a JSON object, got {type(data).__name__}")
         if data.get("format", _FORMAT) != _FORMAT:
             raise fail("format", f"expected {_FORMAT!r}, got {data.get('format')!r}")
+        if "version" in data and (not _is_number(data["version"]) or data["version"] != 1):
+            raise fail("version", f"expected 1, got {data['version']!r:.40}")
+        if "name" in data and not isinstance(data["name"], str):
+            raise fail("name", f"expected a string, got {data['name']!r:.40}")
         objects = data.get("objects")
         if not isinstance(objects, list):
             raise fail("objects", f"expected a list of objects, got {type(objects).__name__}")
@@ -197,12 +206,14 @@ class SemanticMap:
             if not isinstance(obj, dict):
                 raise fail(f"objects[{k}]", f"expected an object, got {type(obj).__name__}")
             pos = obj.get("position")
-            if not (isinstance(pos, list) and len(pos) in (2, 3) and all(isinstance(v, (int, float)) for v in pos)):
-                raise fail(f"objects[{k}].position", f"expected a list of 2 or 3 numbers, got {pos!r}")
+            if not (isinstance(pos, list) and len(pos) in (2, 3) and all(_is_number(v) for v in pos)):
+                raise fail(f"objects[{k}].position", f"expected a list of 2 or 3 numbers, got {pos!r:.80}")
             if dim is None:
                 dim = len(pos)
             elif len(pos) != dim:
                 raise fail(f"objects[{k}].position", f"expected {dim} coordinates like objects[0], got {len(pos)}")
+            if "id" in obj and not (isinstance(obj["id"], str) and obj["id"]):
+                raise fail(f"objects[{k}].id", f"expected a non-empty string, got {obj['id']!r:.40}")
             label = obj.get("label")
             if not isinstance(label, str) or not label:
                 raise fail(f"objects[{k}].label", f"expected a non-empty string, got {label!r}")
@@ -214,7 +225,10 @@ class SemanticMap:
                     raise fail(f"objects[{k}].posterior", "a posterior needs the top-level 'classes' list")
                 post = obj["posterior"]
                 if not (isinstance(post, list) and len(post) == len(classes)):
-                    raise fail(f"objects[{k}].posterior", f"expected {len(classes)} probabilities, got {post!r}")
+                    raise fail(f"objects[{k}].posterior", f"expected {len(classes)} probabilities, got {post!r:.80}")
+                for j, v in enumerate(post):
+                    if not _is_number(v):
+                        raise fail(f"objects[{k}].posterior[{j}]", f"expected a number (a bool is not one), got {v!r:.40}")
                 posteriors.append(post)
             elif posteriors:
                 raise fail(f"objects[{k}].posterior", "expected a posterior (earlier objects have one)")

@@ -27,6 +27,7 @@ from onnverify.errors import (
     ControlDesignError,
     DelayError,
     ImproperSystemError,
+    InvalidValueError,
     MIMOError,
     SceneFileError,
 )
@@ -49,6 +50,16 @@ def check_delay(delay_s: Any, *, field: str = "delay_s") -> float:
 
 
 def _coefficients(values: Any, field: str) -> np.ndarray:
+    from onnverify._internal.scene_validate import reject_complex
+
+    try:
+        reject_complex(values, field)
+    except InvalidValueError as err:
+        raise ControlDesignError(str(err), field=field) from None
+    if isinstance(values, (bool, np.bool_)) or (
+        isinstance(values, (list, tuple)) and any(isinstance(v, (bool, np.bool_)) for v in values)
+    ):
+        raise ControlDesignError(f"{field}: expected numbers, got a boolean coefficient", field=field)
     try:
         arr = np.asarray(values, dtype=float)
     except (TypeError, ValueError) as err:
@@ -252,7 +263,16 @@ class LoopDesign:
                 ):
                     raise ControlDesignError(f"{name}.{key}: expected a list of numbers, got {value[key]!r}", field=f"{name}.{key}")
             parts[name] = (value["num"], value["den"])
-        metadata = data.get("metadata", {}) or {}
+        metadata = data.get("metadata", {})
+        if metadata is None:
+            metadata = {}
+        if not isinstance(metadata, Mapping):
+            raise SceneFileError(f"metadata: expected an object, got {type(metadata).__name__}", field="metadata", path=path)
+        for key in ("name", "description"):
+            if key in data and not isinstance(data[key], str):
+                raise SceneFileError(f"{key}: expected a string, got {type(data[key]).__name__}", field=key, path=path)
+        if isinstance(data.get("delay_s"), bool):
+            raise SceneFileError("delay_s: expected a number of seconds, got a boolean", field="delay_s", path=path)
         if "description" in data:
             metadata = {**metadata, "description": data["description"]}
         return cls(
