@@ -25,6 +25,7 @@ __all__ = [
     "OnnverifyError",
     "OntologyError",
     "OntologyWarning",
+    "OutputPathError",
     "OverBudgetError",
     "RuleSyntaxError",
     "SceneError",
@@ -65,6 +66,11 @@ class SceneFileError(SceneError):
     ``field`` holds the JSON path of the bad value (``edges[3].transform``) and
     ``path`` the file.
     """
+
+
+class OutputPathError(OnnverifyError, OSError):
+    """An output path given on the command line (``--json OUT``) cannot be written: a directory,
+    a missing parent, no permission. ``field`` is the option, ``details['path']`` the path."""
 
 
 class ConnectivityError(OnnverifyError, ValueError):

@@ -29,6 +29,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+# programs whose variables are one per edge: an edgeless scene gives an empty QP
+_NEEDS_EDGES = ("projection", "consensus", "penalty")
+
+
+def _check_output(text: str):
+    """``--json OUT`` checked before the solve: not empty, not a directory, parent an existing
+    writable directory (the write itself can still fail: that error is named too)."""
+    import os
+    from pathlib import Path
+
+    from onnverify.errors import OutputPathError
+
+    if not text:
+        raise OutputPathError("--json: expected a file path, got an empty string", field="json", path=text)
+    p = Path(text)
+    if p.is_dir():
+        raise OutputPathError(f"--json {text}: is a directory; give a file path such as {p / 'result.json'}",
+                              field="json", path=text)
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputPathError(f"--json {text}: the directory {parent} does not exist", field="json", path=text)
+    if not os.access(parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise OutputPathError(f"--json {text}: not writable (permission denied)", field="json", path=text)
+    return p
+
+
 def _build(scene, args):
     import math
 
@@ -64,7 +90,17 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.rho is not None and args.program != "penalty":
         raise InvalidValueError("--rho: only used with --program penalty", field="rho")
+    out_path = _check_output(args.json) if args.json is not None else None
     scene = ov.Scene.from_file(args.scene)
+    if args.program in _NEEDS_EDGES and scene.n_edges == 0:
+        from onnverify.errors import SceneError
+
+        raise SceneError(
+            f"{args.scene}: edges: the scene has {scene.n_nodes} node(s) and no edges; --program "
+            f"{args.program} has one variable per edge and needs at least one (connection and "
+            "hierarchy accept an edgeless scene)",
+            field="edges",
+        )
     program = _build(scene, args)
     backend = args.backend
     if backend is None:
@@ -94,5 +130,11 @@ def run(args: argparse.Namespace) -> int:
             "x": None if result.x is None else np.asarray(result.x).tolist(),
             "f": None if result.f is None else np.asarray(result.f).tolist(),
         }
-        Path(args.json).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        try:
+            out_path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        except OSError as err:
+            from onnverify.errors import OutputPathError
+
+            raise OutputPathError(f"--json {args.json}: cannot write the result ({err.strerror or err}); "
+                                  "the result above is complete", field="json", path=args.json) from err
     return 0 if result.accurate else 1

@@ -76,6 +76,23 @@ class QuadraticTask:
         return float(hi), float(lo), "lanczos"
 
 
+def edge_products(w: np.ndarray, v: np.ndarray, source: str, what: str) -> np.ndarray:
+    """``-w * v`` for per-edge weights ``w`` and values ``v`` (the linear term of a scene's QP),
+    with an overflow named by the scene's field (``edges[2].signal``), not the QP's (``q``)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = -(w * v) if v.ndim == 1 else -(w[:, None] * v)
+    finite = np.isfinite(out) if out.ndim == 1 else np.all(np.isfinite(out), axis=1)
+    bad = np.flatnonzero(~finite)
+    if bad.size:
+        k = int(bad[0])
+        raise InvalidValueError(
+            f"edges[{k}].{source}: {what} overflows a float (weight {w[k]:.3g}); rescale the "
+            f"{source}s or the weights",
+            field=f"edges[{k}].{source}",
+        )
+    return out
+
+
 def task_for(scene, task: QuadraticTask | None) -> QuadraticTask:
     """Return ``task``, or the scene's default ``1/2 ||x - x_hat||_W^2``."""
     if task is not None:
@@ -87,8 +104,20 @@ def task_for(scene, task: QuadraticTask | None) -> QuadraticTask:
         return task
     w = np.asarray(scene.edge_weights, dtype=float)
     xh = np.asarray(scene.x_hat, dtype=float)
+    c = edge_products(w, xh, "signal", "-weight*signal")
+    with np.errstate(over="ignore", invalid="ignore"):
+        terms = 0.5 * xh * (w * xh)
+        const = float(np.sum(terms))
+    if not np.isfinite(const):
+        bad = np.flatnonzero(~np.isfinite(terms))
+        k = int(bad[0]) if bad.size else int(np.argmax(np.abs(terms)))
+        raise InvalidValueError(
+            f"edges[{k}].signal: the fidelity term weight*signal^2/2 overflows a float "
+            f"(weight {w[k]:.3g}, signal {xh[k]:.3g}); rescale the signals or weights",
+            field=f"edges[{k}].signal",
+        )
     return QuadraticTask(
-        Q=sp.diags_array(w).tocsr(), c=-w * xh, const=float(0.5 * xh @ (w * xh)),
+        Q=sp.diags_array(w).tocsr(), c=c, const=const,
         name="fidelity 1/2||x - x_hat||_W^2",
     )
 

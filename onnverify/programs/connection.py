@@ -224,7 +224,23 @@ def build_connection(scene, *, check_anchors: bool = True) -> ConnectionProgram:
     WD = sp.csr_array(D.multiply(w[:, None]))
     L = sp.csc_array(D.T @ WD)
     L = sp.csc_array((L + L.T) * 0.5)
-    b = D.T @ (w * r)
+    from onnverify.programs._base import edge_products
+
+    m_, d_ = scene.n_edges, scene.state_dim
+    wr = -edge_products(np.asarray(scene.edge_weights, dtype=float), np.asarray(r).reshape(m_, d_),
+                        "offset", "weight*offset").ravel()
+    with np.errstate(over="ignore", invalid="ignore"):
+        b = D.T @ wr
+    if not np.all(np.isfinite(b)):
+        from onnverify.errors import InvalidValueError
+
+        i = int(np.flatnonzero(~np.isfinite(b))[0])
+        node = i // max(scene.state_dim, 1)
+        raise InvalidValueError(
+            f"nodes[{node}].state: the weighted offsets of the edges at this node sum past the float "
+            "range; rescale the offsets or the weights",
+            field=f"nodes[{node}].state",
+        )
     A, a = scene.anchors
     qp = QP(P=L, q=-b, A=A, b=a)
     program = ConnectionProgram(scene=scene, qp=qp, D=D, r=r, w=w, L_conn=L, b=b)

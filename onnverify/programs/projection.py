@@ -72,7 +72,13 @@ def build_projection(scene, *, weights: np.ndarray | None = None) -> ProjectionP
     w = scene.edge_weights if weights is None else as_float_array(weights, "weights", (scene.n_edges,))
     check_positive(w, "weights")
     analysis = analyze_constraints(scene, program="build_projection")
-    qp = QP(P=sp.diags_array(w).tocsc(), q=-w * scene.x_hat, A=scene.C, b=scene.tau)
+    from onnverify.programs._base import edge_products, task_for
+
+    if weights is None:
+        task_for(scene, None)  # names the edge whose fidelity term w*x_hat^2/2 overflows
+
+    qp = QP(P=sp.diags_array(w).tocsc(), q=edge_products(np.asarray(w), np.asarray(scene.x_hat), "signal",
+                                                         "-weight*signal"), A=scene.C, b=scene.tau)
     return ProjectionProgram(
         scene=scene, weights=np.asarray(w), qp=qp, analysis=analysis, affine=AffineSet(scene, analysis)
     )
