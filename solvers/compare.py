@@ -36,6 +36,7 @@ from solvers._internal.compare_io import markdown_table, read_runs, write_csv
 from solvers._internal.compare_records import Answer, Judgement, Run
 from solvers._internal.compare_run import _blas_controller, judge_qp, run_one  # noqa: F401
 from solvers._internal.compare_run import _blas_limit
+from solvers._internal.timelimit import worker_scope
 from solvers._internal.compare_stats import (
     SHIFT_S,
     BackendSummary,
@@ -281,6 +282,8 @@ def compare(
         tolerance: one tier (``"low"``, ``"default"``, ``"high"``, or a Tolerance) or several.
         repeats: runs per row; times are medians.
         time_limit_s: a run slower than this is a failure; failures are charged this time.
+            A backend without a native time limit runs in a worker process killed at the
+            limit (status ``time_limit``); the others get the limit natively.
         shift_s: the shift of the shifted geometric mean (qpbenchmark: 10 s).
         max_workers, scheduler, client, progress: where to run, as in
             :func:`onnverify.campaign.map_tasks` (default: serially here, for clean timings).
@@ -332,7 +335,8 @@ def compare(
     tasks = [(p, k, t, repeats, float(time_limit_s), task_threads)
              for p in items for k in names for t in tiers]
     if serial:
-        with _blas_limit(blas_threads):
+        # The workers of backends without a native time limit live for this batch only.
+        with _blas_limit(blas_threads), worker_scope():
             runs = [run_one(task) for task in tasks]
     else:
         from onnverify.campaign import map_tasks

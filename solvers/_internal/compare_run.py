@@ -16,6 +16,7 @@ import numpy as np
 
 import solvers.interface
 from solvers._internal.compare_records import Answer, Judgement, Run
+from solvers._internal.timelimit import solve_with_hard_limit
 from solvers.errors import SolverError, UnsupportedProblem
 from solvers.registry import get_backend
 from solvers.residuals import compute_residuals
@@ -26,6 +27,9 @@ if TYPE_CHECKING:
     from solvers.compare import BenchProblem
 
 __all__ = ["judge_qp", "run_one"]
+
+# The real solve: a stand-in (benchmarks/bench_harness.py) runs in-process, never in a worker.
+_REAL_SOLVE = solvers.interface.solve
 
 
 def judge_qp(problem: BenchProblem, answer: Answer, tolerance: Tolerance) -> Judgement:
@@ -65,7 +69,15 @@ def _solve_once(problem: BenchProblem, backend: str, tol: Tolerance,
         # A runner that other problems bring (e.g. "structured") but this one does not.
         raise UnsupportedProblem(backend, f"program {problem.program!r}",
                                  supported_by=sorted(problem.runners) or None)
-    limit = time_limit_s if get_backend(backend).capabilities.time_limit else None
+    native = get_backend(backend).capabilities.time_limit
+    if (not native and backend != "direct" and time_limit_s is not None
+            and solvers.interface.solve is _REAL_SOLVE):
+        # No native limit: solved in a worker process killed at the limit (issue 14). Not
+        # direct, the reference: one sparse LU, bounded, accepted with a limit by solve().
+        answer = solve_with_hard_limit(problem.qp, backend, tol, time_limit_s)
+        if answer is not None:
+            return answer
+    limit = time_limit_s if native else None
     # solvers.solve computed the residuals itself from problem.qp; they are kept. (Looked up
     # on the module at each call, so that benchmarks/bench_harness.py can stand in for it.)
     solution = solvers.interface.solve(problem.qp, backend, tolerance=tol, time_limit_s=limit)
