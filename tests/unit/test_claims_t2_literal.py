@@ -14,6 +14,7 @@ import certificates
 from certificates import Verdict
 from certificates.claims.onn_connection import ConnectionInput, connection_inputs
 from onnverify.programs.connection import apply_gauge, build_connection
+from _claims_search import first_refuted
 
 T2_IDS = ["T2.kernel_dim", "T2.unique", "T2.sensitivity", "T2.sensitivity.corrected", "T2.gauge_invariance"]
 
@@ -166,25 +167,6 @@ def test_the_strategy_draws_a_literal_counterexample_within_20_examples(claim_id
     cert = first_refuted(claim_id, 20)
     assert cert is not None
     assert all(a.holds for a in cert.assumptions if a.name in {x.name for x in certificates.claim(claim_id).literal_assumptions})
-
-
-def first_refuted(claim_id, max_examples):
-    """The first REFUTED certificate among ``max_examples`` draws of the claim's strategy (generation
-    only, derandomized: what a seeded search sees before it shrinks), or ``None``."""
-    from hypothesis import Phase, given, settings
-
-    found = []
-
-    @settings(max_examples=max_examples, database=None, deadline=None, phases=[Phase.generate], derandomize=True)
-    @given(certificates.claim(claim_id).strategy())
-    def probe(inp):
-        if not found:
-            cert = certificates.check(claim_id, inp)
-            if cert.verdict is Verdict.REFUTED:
-                found.append(cert)
-
-    probe()
-    return found[0] if found else None
 
 
 def test_sensitivity_canonical_is_refuted_because_of_its_scale():

@@ -13,6 +13,7 @@ import scipy.linalg
 
 import certificates
 from certificates.core import Verdict
+from _claims_search import first_refuted
 
 IDS = ["T3.tracking", "T7.adaptation", "T7.context"]
 
@@ -170,20 +171,3 @@ def test_context_minimum_of_the_composite_loss_matches_scipy_on_the_strategy():
     check()
 
 
-def first_refuted(claim_id, max_examples):
-    """The first REFUTED certificate among ``max_examples`` draws of the claim's strategy (generation
-    only, derandomized: what a seeded search sees before it shrinks), or ``None``."""
-    from hypothesis import Phase, given, settings
-
-    found = []
-
-    @settings(max_examples=max_examples, database=None, deadline=None, phases=[Phase.generate], derandomize=True)
-    @given(certificates.claim(claim_id).strategy())
-    def probe(inp):
-        if not found:
-            cert = certificates.check(claim_id, inp)
-            if cert.verdict is Verdict.REFUTED:
-                found.append(cert)
-
-    probe()
-    return found[0] if found else None
