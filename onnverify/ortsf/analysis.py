@@ -62,30 +62,28 @@ def _part_roots(design: LoopDesign) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(zeros).astype(complex), np.concatenate(poles).astype(complex)
 
 
+def _cached(design: LoopDesign, key: str, compute: Any) -> Any:
+    """``compute()`` computed once per design (a frozen dataclass: cached outside __setattr__)."""
+    value = design.__dict__.get(key)
+    if value is None:
+        value = compute()
+        design.__dict__[key] = value
+    return value
+
+
 def scaled_loop(design: LoopDesign) -> ScaledLoop:
     """The frequency-scaled numerical core of ``design`` (cached on the design object)."""
-    cached = design.__dict__.get("_scaled_loop")
-    if cached is None:
-        cached = ScaledLoop.from_design(design.open_loop_num, design.open_loop_den, _part_roots(design))
-        design.__dict__["_scaled_loop"] = cached  # frozen dataclass: cache outside __setattr__
-    return cached
+    return _cached(design, "_scaled_loop", lambda: ScaledLoop.from_design(
+        design.open_loop_num, design.open_loop_den, _part_roots(design)))
 
 
 def switch_law_of(design: LoopDesign) -> SwitchLaw:
     """The closed-form switch law of ``design`` (:mod:`onnverify.ortsf._internal.switches`), cached."""
-    cached = design.__dict__.get("_switch_law")
-    if cached is None:
-        cached = switch_law(scaled_loop(design))
-        design.__dict__["_switch_law"] = cached
-    return cached
+    return _cached(design, "_switch_law", lambda: switch_law(scaled_loop(design)))
 
 
 def _delay_free(design: LoopDesign) -> PhaseCrossings:
-    cached = design.__dict__.get("_delay_free_crossings")
-    if cached is None:
-        cached = delay_free_crossings(scaled_loop(design))
-        design.__dict__["_delay_free_crossings"] = cached
-    return cached
+    return _cached(design, "_delay_free_crossings", lambda: delay_free_crossings(scaled_loop(design)))
 
 
 def closed_loop_poles(design: LoopDesign) -> np.ndarray:
@@ -388,8 +386,4 @@ def analyze_loop(
 
 def _zero_delay(design: LoopDesign) -> np.ndarray:
     """Closed-loop poles at zero delay (float roots, for reporting; the count is exact elsewhere), cached."""
-    cached = design.__dict__.get("_zero_delay_poles")
-    if cached is None:
-        cached = closed_loop_poles(design)
-        design.__dict__["_zero_delay_poles"] = cached
-    return cached
+    return _cached(design, "_zero_delay_poles", lambda: closed_loop_poles(design))
