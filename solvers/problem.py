@@ -32,18 +32,70 @@ from solvers.errors import (
 __all__ = ["QP"]
 
 
+_REAL_KINDS = frozenset("iuf")  # signed and unsigned integers, floats
+_KIND_TEXT = {
+    "b": "booleans (dtype bool; a bool is not a number: pass 0.0/1.0)",
+    "c": "complex values (dtype {dtype}; the imaginary part would be discarded: pass {field}.real "
+         "if that is intended)",
+    "U": "strings (dtype {dtype})",
+    "S": "bytes (dtype {dtype})",
+    "O": "Python objects (dtype object, e.g. {example}); convert with np.asarray(..., dtype=float)",
+    "M": "datetimes (dtype {dtype})",
+    "m": "time deltas (dtype {dtype})",
+    "V": "structured records (dtype {dtype})",
+}
+
+
+_NO_SAMPLE = object()
+
+
+def _check_real_dtype(dtype: np.dtype, field: str, sample: Any = _NO_SAMPLE) -> None:
+    """Refuse a dtype that ``astype(float)`` would cast with a loss or a guess.
+
+    Complex values would lose their imaginary part (NumPy only warns), booleans and strings
+    (``"1.5"``) would be read as numbers, and object arrays hide anything; only integer and
+    floating dtypes are QP data.
+    """
+    if dtype.kind in _REAL_KINDS:
+        return
+    example = "unknown" if sample is _NO_SAMPLE else type(sample).__name__
+    text = _KIND_TEXT.get(dtype.kind, "dtype {dtype}").format(dtype=dtype, field=field,
+                                                               example=example)
+    raise ProblemError(f"{field}: expected real numbers (an integer or float dtype), got {text}",
+                       field=field, dtype=str(dtype))
+
+
+def _first_non_number(arr: np.ndarray) -> Any:
+    for item in arr.flat:
+        if not isinstance(item, (int, float, np.integer, np.floating)) or isinstance(item, bool):
+            return item
+    return arr.flat[0] if arr.size else _NO_SAMPLE
+
+
+def _as_real_array(value: Any, field: str, expected: str) -> np.ndarray:
+    """``value`` as a float ndarray, after :func:`_check_real_dtype` on its own dtype."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as err:  # ragged nested lists
+        raise ProblemError(
+            f"{field}: expected {expected}, got a {type(value).__name__} whose rows have "
+            "different lengths (not a rectangular array)",
+            field=field,
+        ) from err
+    if raw.ndim == 0 and raw.dtype.kind not in _REAL_KINDS:  # "abc", True, None, 1j
+        raise ProblemError(f"{field}: expected {expected}, got {type(value).__name__} "
+                           f"{value!r:.40}", field=field, dtype=str(raw.dtype))
+    _check_real_dtype(raw.dtype, field,
+                      _first_non_number(raw) if raw.dtype.kind == "O" else _NO_SAMPLE)
+    return np.array(raw, dtype=float)
+
+
 def _as_csc(value: Any, field: str) -> sp.csc_matrix:
     if sp.issparse(value):
+        _check_real_dtype(np.dtype(value.dtype), field)
         mat = sp.csc_matrix(value, dtype=float, copy=True)
     else:
-        try:
-            arr = np.array(value, dtype=float)
-        except (TypeError, ValueError) as err:
-            raise ProblemError(
-                f"{field}: expected a 2-D numeric array or scipy.sparse matrix, got "
-                f"{type(value).__name__}",
-                field=field,
-            ) from err
+        arr = _as_real_array(value, field, "a 2-D numeric array or scipy.sparse matrix")
         if arr.ndim == 1 and field != "P":
             # A single constraint row given as a vector.
             arr = arr.reshape(1, -1)
@@ -65,12 +117,7 @@ def _as_csc(value: Any, field: str) -> sp.csc_matrix:
 def _as_vector(value: Any, field: str, length: int) -> np.ndarray:
     if sp.issparse(value):
         value = value.toarray()
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise ProblemError(
-            f"{field}: expected a numeric vector, got {type(value).__name__}", field=field
-        ) from err
+    arr = _as_real_array(value, field, "a numeric vector")
     if arr.ndim == 2 and 1 in arr.shape:
         arr = arr.reshape(-1)
     if arr.ndim == 0 and length == 1:
