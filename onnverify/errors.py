@@ -22,6 +22,7 @@ __all__ = [
     "ImproperSystemError",
     "InvalidValueError",
     "MIMOError",
+    "NotDifferentiableError",
     "OnnverifyError",
     "OntologyError",
     "OntologyWarning",
@@ -87,6 +88,13 @@ class GaugeError(OnnverifyError, ValueError):
 
 class SingularSystemError(OnnverifyError, ArithmeticError):
     """A linear system that must be nonsingular is singular to working precision."""
+
+
+class NotDifferentiableError(OnnverifyError, ArithmeticError):
+    """The solution map of a layer (:mod:`onnverify.diff`) has no derivative at the input: no
+    strict complementarity, a rank change, a singular KKT matrix. ``details['reason']`` says
+    which, ``details['where']`` names the constraint, edge or level, ``details['margin']`` the
+    margin that failed."""
 
 
 class StepSizeError(OnnverifyError, ValueError):

@@ -1,0 +1,29 @@
+"""Differentiable ONN layers: exact derivatives of the programs' solutions (issue 16).
+
+Each layer maps its data to the solution of one program and differentiates it by implicit
+differentiation of the optimality conditions, reusing the forward factorization:
+
+* :func:`projection`: CPL, data ``(x_hat, weights, tau)``;
+* :func:`consensus`: the consensus fixed point, data ``(x_hat, weights, eta)``;
+* :func:`connection`: CCL, data ``(offsets, weights, anchors[, transforms])``;
+* :func:`penalty`: the exact penalty (``"l2"`` or ``"l1"``), data ``(rho, x_hat, tau)``;
+* :func:`hierarchy`: a least-squares lexicographic hierarchy, data ``(e, b1, ..., bK)``.
+
+``layer.forward(*data)`` returns a state with ``x``, ``vjp(g_x)`` and ``jvp(*tangents)``;
+``layer.differentiability(*data)`` returns a :class:`Differentiability`. Where the derivative does
+not exist the layer raises :class:`onnverify.errors.NotDifferentiableError`.
+"""
+
+from __future__ import annotations
+
+from onnverify.diff._core import Differentiability, Layer, LayerState
+from onnverify.diff.projection import ProjectionLayer, ProjectionState, projection
+
+__all__ = [
+    "Differentiability",
+    "Layer",
+    "LayerState",
+    "ProjectionLayer",
+    "ProjectionState",
+    "projection",
+]
