@@ -17,13 +17,21 @@ not exist the layer raises :class:`onnverify.errors.NotDifferentiableError`.
 from __future__ import annotations
 
 from onnverify.diff._core import Differentiability, Layer, LayerState
+from onnverify.diff.consensus import ConsensusLayer, ConsensusState, consensus
+from onnverify.diff.penalty import PenaltyLayer, PenaltyState, penalty
 from onnverify.diff.projection import ProjectionLayer, ProjectionState, projection
 
 __all__ = [
+    "ConsensusLayer",
+    "ConsensusState",
     "Differentiability",
     "Layer",
     "LayerState",
+    "PenaltyLayer",
+    "PenaltyState",
     "ProjectionLayer",
     "ProjectionState",
+    "consensus",
+    "penalty",
     "projection",
 ]
