@@ -243,6 +243,27 @@ def _rho_star(constrained_qp, norm: str) -> float:
     return float(np.linalg.norm(solution.y, 2 if norm == "l2" else np.inf))
 
 
+def _rebuild(problem):
+    """``(qp, program)`` built again from ``problem.source``'s scene, as
+    :func:`_build_program` built it (the penalty with the weight ``rho`` already chosen): the
+    ``BenchProblem.build`` of every scene problem, timed in every run of every competitor, so
+    that the QP backends' QP construction and our structured program's build are both in their
+    time (``onnverify bench``, "what is timed")."""
+    from onnverify import programs as P
+
+    source = problem.source
+    scene = source.scene
+    builders = {
+        "projection": lambda: P.build_projection(scene),
+        "consensus": lambda: P.build_consensus(scene),
+        "connection": lambda: P.build_connection(scene),
+        "hierarchy": lambda: P.build_paper_hierarchy(scene),
+        "penalty": lambda: P.build_penalty(scene, rho=source.rho, norm=source.norm),
+    }
+    built = builders[source.kind]()
+    return getattr(built, "qp", None), built
+
+
 def _fresh(program):
     """A shallow copy of ``program`` without its cached results (``functools.cached_property``).
 
@@ -275,8 +296,9 @@ def structured_runner(problem, tolerance, time_limit_s):
     :func:`solvers.compare.compare` competitor (``time_limit_s``: not enforced inside).
 
     Returns a :class:`solvers.compare.Answer` with the program's point (``x``, or the flattened
-    ``f`` of the CCL) and multipliers, judged afterwards like every backend. The time is the
-    method's own (``ProgramResult.solve_time_s``), as a backend's excludes our wrapper.
+    ``f`` of the CCL) and multipliers, judged afterwards like every backend. Its solve time is
+    the method's own (``ProgramResult.solve_time_s``); the program's build (``_rebuild``) and
+    the residual check are timed by the harness around it, as for every backend.
     """
     from onnverify.programs import solve as solve_program
 
@@ -395,7 +417,8 @@ def _hierarchy_problem(scene, built, name: str, reference: bool):
     if reference:
         ref = np.asarray(solve_program(built, backend=STRUCTURED, tolerance="high").details["z"])
     return BenchProblem(name=name, qp=None, program="hierarchy", edges=scene.n_edges,
-                        reference_x=ref, runners=runners, source=built, judge=hierarchy_judge)
+                        reference_x=ref, runners=runners, source=built, judge=hierarchy_judge,
+                        build=_rebuild)
 
 
 def scene_problems(scene, spec: BenchSpec, *, label: str | None = None,
@@ -444,6 +467,7 @@ def scene_problems(scene, spec: BenchSpec, *, label: str | None = None,
                 runners=runners,
                 source=built,
                 judge=judge,
+                build=_rebuild,
             )
         )
     return out

@@ -7,7 +7,7 @@
 * **success**: the backend claimed a solution (``found``) AND the residuals recomputed here
   from the QP data meet the tier AND the run finished within ``time_limit_s``;
 * **flag correct**: how often the backend's own claim (``found``) agreed with success;
-* **shifted geometric mean** of the run time ``t = setup_time_s + solve_time_s``,
+* **shifted geometric mean** of the run time ``t`` (:attr:`Run.time_s`),
   ``sgm = exp(mean(log(t + s))) - s`` with shift ``s = 10 s``, a failure counted at
   ``time_limit_s``, divided by the best backend's value at the same tier (1.0 = the best);
 * **worst residuals** over the runs that found a point;
@@ -17,11 +17,30 @@
 
 A problem may bring its own named competitors (``BenchProblem.runners``, e.g. a structured
 solver of :mod:`onnverify`); their answers are judged on the same QP by the same residuals.
+
+**What is timed** (the same span for every backend and runner, problem in to judged answer
+out; :data:`solvers._internal.timing.PHASES`, recorded per row in ``Run.phases``):
+
+* ``build``: the problem built from its input (``BenchProblem.build``: for a scene program,
+  the program and its QP from the scene), in every run of every competitor;
+* ``setup``: the method's own setup (native data structures, factorization);
+* ``solve``: the method's solve;
+* ``check``: the rest of the call, our conversion to the native form, validation, and the
+  residual check that decides the verdict.
+
+``t = build + setup + solve + check``. A plain QP has no build; its cached native forms are
+dropped before each run, so every repeat converts it again. What the harness itself spends
+outside the span (sending a problem to a worker process) is ``Run.overhead_s``, not timed.
+
+Any exception, and any malformed answer (not a Solution or an Answer, a vector of the wrong
+size such as an empty bound-multiplier vector, a NaN time), of one competitor on one problem is
+one failed row (status ``error``, the reason in ``Run.message``); the comparison goes on.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
@@ -69,6 +88,9 @@ Runner = Callable[["BenchProblem", Tolerance, "float | None"], "Solution | Answe
 #: ``judge(problem, answer, tolerance) -> Judgement``, for problems without a QP form.
 Judge = Callable[["BenchProblem", Answer, Tolerance], Judgement]
 
+#: ``build(problem) -> (qp, source)``: the problem rebuilt from its input, inside the timing.
+Builder = Callable[["BenchProblem"], "tuple[QP | None, Any]"]
+
 
 @dataclass(frozen=True, eq=False)
 class BenchProblem:
@@ -86,6 +108,10 @@ class BenchProblem:
         source: what the QP was built from (a program object), for the runners.
         judge: how an answer is judged when there is no QP (a picklable top-level function
             computing residuals from the problem data, the same for every competitor).
+        build: how the problem is built from its input, ``build(problem) -> (qp, source)``
+            (a picklable top-level function; e.g. the scene program and its QP from the
+            scene), called inside every timed run of every competitor (phase ``build``), so
+            that no competitor's setup is left out of its time; ``None``: the QP is the input.
     """
 
     name: str
@@ -96,6 +122,7 @@ class BenchProblem:
     runners: Mapping[str, Runner] = field(default_factory=dict)
     source: Any = None
     judge: Judge | None = None
+    build: Builder | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -122,6 +149,9 @@ class BenchProblem:
             ref.setflags(write=False)
             object.__setattr__(self, "reference_x", ref)
         object.__setattr__(self, "runners", dict(self.runners))
+        if self.build is not None and not callable(self.build):
+            raise ProblemError(f"{self.name}.build: expected a callable or None, got "
+                               f"{type(self.build).__name__}", field="build")
 
     @functools.cached_property
     def reference_scale(self) -> float:
@@ -246,6 +276,9 @@ def _check_backends(backends: Sequence[str], problems: Sequence[BenchProblem]) -
             raise UnknownBackend(
                 name, known, difflib.get_close_matches(str(name).lower(), known, n=3, cutoff=0.5)
             ) from err
+        if spec.package is not None:
+            # Imported now, outside every timed span: an import (cvxpy: ~1 s) is no solve.
+            importlib.import_module(spec.package)
         checked.append(spec.name)
     if len(set(checked)) != len(checked):
         raise InvalidOptionError(f"backends: expected distinct names, got {list(backends)}",

@@ -11,7 +11,7 @@ import threading
 import weakref
 from typing import Any, Callable, TypeVar
 
-__all__ = ["derived"]
+__all__ = ["derived", "forget"]
 
 T = TypeVar("T")
 _CACHE: "weakref.WeakKeyDictionary[Any, dict[str, Any]]" = weakref.WeakKeyDictionary()
@@ -31,3 +31,10 @@ def derived(qp: Any, key: str, build: Callable[[], T]) -> T:
     value = build()
     with _LOCK:
         return entry.setdefault(key, value)
+
+
+def forget(qp: Any) -> None:
+    """Drop every cached entry of ``qp``, so that the next solve converts it again (a timed
+    comparison run starts from the problem, as a user's first solve does)."""
+    with _LOCK:
+        _CACHE.pop(qp, None)

@@ -22,7 +22,8 @@ def markdown_table(comparison: Comparison) -> str:
     """The summary of ``comparison`` as a Markdown table (success and flag-correct rates in
     percent)."""
     lines = [
-        f"Shifted geometric mean of setup + solve time (shift {comparison.shift_s:g} s, "
+        "Shifted geometric mean of the timed span, build + setup + solve + check (shift "
+        f"{comparison.shift_s:g} s, "
         f"failures at the time limit {comparison.time_limit_s:g} s), relative to the best "
         "backend of each tier.",
         "",
@@ -54,16 +55,21 @@ def write_csv(comparison: Comparison, path: str | Path) -> Path:
             row["edges"] = "" if run.edges is None else run.edges
             row["iterations"] = "" if run.iterations is None else run.iterations
             for key in ("setup_time_s", "solve_time_s", "primal_residual", "dual_residual",
-                        "duality_gap", "error_vs_reference", "overhead_s"):
+                        "duality_gap", "error_vs_reference", "overhead_s", "build_time_s",
+                        "check_time_s"):
                 row[key] = repr(float(row[key]))
             writer.writerow(row)
     return path
 
 
 def read_runs(path: str | Path) -> tuple[Run, ...]:
-    """The runs of a table written by :func:`write_csv` (floats round-trip exactly)."""
+    """The runs of a table written by :func:`write_csv` (floats round-trip exactly).
+
+    The columns added later (``build_time_s``, ``check_time_s``, ``phases``) may be missing
+    from an older table; they read as their defaults (such a run's span was setup + solve).
+    """
     path = Path(path)
-    names = [f.name for f in fields(Run)]
+    names = [f.name for f in fields(Run) if f.name not in _LATER]
     runs = []
     with path.open(newline="") as handle:
         reader = csv.DictReader(handle)
@@ -80,6 +86,10 @@ def read_runs(path: str | Path) -> tuple[Run, ...]:
     return tuple(runs)
 
 
+# Columns added after the first tables were written: optional on reading.
+_LATER = frozenset({"build_time_s", "check_time_s", "phases"})
+
+
 def _parse_bool(text: str) -> bool:
     if text in ("True", "False"):
         return text == "True"
@@ -89,7 +99,9 @@ def _parse_bool(text: str) -> bool:
 def _run_from_row(row: Mapping[str, str]) -> Run:
     kwargs: dict[str, Any] = {}
     for f in fields(Run):
-        text = row[f.name]
+        text = row.get(f.name)
+        if text is None and f.name in _LATER:
+            continue
         if f.name in ("edges", "iterations"):
             kwargs[f.name] = None if text == "" else int(text)
         elif f.name in ("found", "success"):

@@ -29,6 +29,9 @@ class Answer:
             ``"max_iter"``), empty when unknown.
         residuals: residuals :func:`solvers.solve` already computed from the QP data, kept
             to save recomputing them (never a runner's own).
+        check_time_s: seconds of the call outside the method's own setup and solve (our
+            conversion to the native form, validation, the residual check), when measured
+            where the solve ran (a worker process); ``None``: the harness measures it.
     """
 
     x: np.ndarray | None
@@ -42,6 +45,7 @@ class Answer:
     z_box: np.ndarray | None = None
     status: str = ""
     residuals: Residuals | None = None
+    check_time_s: float | None = None
 
     @classmethod
     def from_solution(cls, solution: Solution, *, keep_residuals: bool = False) -> Answer:
@@ -92,14 +96,23 @@ class Run:
         status: our verdict (``optimal``, ``inaccurate``, ``time_limit``, ``unsupported``,
             ``error``, or why nothing was found); native_status: the backend's own.
         found: the backend's own claim of a solution; success: ours (found, residuals within
-            the tier, setup + solve within the time limit).
-        setup_time_s, solve_time_s: the backend's times in seconds; iterations: its count.
+            the tier, the timed span :attr:`time_s` within the time limit).
+        setup_time_s, solve_time_s: the backend's own setup (native data structures,
+            factorization) and solve times in seconds; iterations: its count.
         primal_residual, dual_residual, duality_gap: relative infinity norms (primal
             infeasibility; worst of stationarity and dual sign; worst of complementarity and
             gap), NaN without a point.
         error_vs_reference: ``||x - x_ref||_inf / max(1, ||x_ref||_inf)``, NaN without one.
-        overhead_s: time in the call not counted in setup or solve (wrapper, residuals).
+        overhead_s: the harness's own time outside the timed span (sending a problem to a
+            worker process, copying answers).
         message: the error of a failed run.
+        build_time_s: building the problem from its input for this run (``BenchProblem.build``:
+            the scene program and its QP, for every competitor alike), 0 without a build.
+        check_time_s: the rest of the call to the backend or runner outside its own setup and
+            solve (our conversion to its native form, validation, and the residual check that
+            decides the verdict).
+        phases: the phases summed in :attr:`time_s`, in order, joined by ``+``
+            (``"build+setup+solve+check"``).
     """
 
     problem: str
@@ -120,8 +133,12 @@ class Run:
     error_vs_reference: float
     overhead_s: float = 0.0
     message: str = ""
+    build_time_s: float = 0.0
+    check_time_s: float = 0.0
+    phases: str = ""
 
     @property
     def time_s(self) -> float:
-        """``setup_time_s + solve_time_s``: the time a user waits for the answer."""
-        return self.setup_time_s + self.solve_time_s
+        """The timed span, problem in to judged answer out, the same for every backend:
+        ``build_time_s + setup_time_s + solve_time_s + check_time_s``."""
+        return self.build_time_s + self.setup_time_s + self.solve_time_s + self.check_time_s

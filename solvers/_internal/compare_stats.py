@@ -33,8 +33,9 @@ class BackendSummary:
         problems: rows counted.
         success_rate: fraction of successes; flag_correct_rate: fraction of rows where the
             backend's claim (found) equalled our verdict (success).
-        shifted_geometric_mean_s: ``exp(mean(log(t + shift))) - shift`` of setup + solve
-            time, failures charged the time limit; relative_sgm: divided by the best backend's.
+        shifted_geometric_mean_s: ``exp(mean(log(t + shift))) - shift`` of the timed span
+            ``t`` (``Run.time_s``: build + setup + solve + check), failures charged the
+            time limit; relative_sgm: divided by the best backend's.
         worst_primal_residual, worst_dual_residual, worst_duality_gap,
             worst_error_vs_reference: the largest over the rows with a point.
     """

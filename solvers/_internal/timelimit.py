@@ -15,6 +15,7 @@ of the parent terminates them too.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing
 import pickle
@@ -67,9 +68,14 @@ def _worker_main(conn: Any, blas_threads: int | None) -> None:
             continue
         backend, tol, limit = payload
         try:
+            start = time.perf_counter()
             solution = solvers.interface.solve(qps[token], backend, tolerance=tol,
                                                time_limit_s=limit)
-            reply = ("ok", Answer.from_solution(solution, keep_residuals=True))
+            # The span's check phase measured here, where the call ran (not the pipe).
+            check_s = max(0.0, time.perf_counter() - start - solution.setup_time_s
+                          - solution.solve_time_s)
+            answer = Answer.from_solution(solution, keep_residuals=True)
+            reply = ("ok", dataclasses.replace(answer, check_time_s=check_s))
         except Exception as err:  # noqa: BLE001 - sent back and raised in the parent
             # By name and text: the errors of solvers.errors do not survive pickling.
             reply = ("err", (isinstance(err, SolverError), type(err).__name__, str(err)))

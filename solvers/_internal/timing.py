@@ -1,4 +1,4 @@
-"""A wall-clock stopwatch for setup and solve times."""
+"""A wall-clock stopwatch for setup and solve times, and the phases of a comparison's timed span."""
 
 from __future__ import annotations
 
@@ -6,7 +6,14 @@ import time
 from contextlib import contextmanager
 from typing import Iterator
 
-__all__ = ["stopwatch"]
+__all__ = ["PHASES", "stopwatch"]
+
+#: The phases of the span a comparison times for every competitor alike, in order, from the
+#: problem's input to the judged answer: ``build`` (the problem from its input: a scene
+#: program and its QP), ``setup`` (the method's own setup: native data structures,
+#: factorization), ``solve``, ``check`` (the rest of the call: conversion to the native
+#: form, validation, our residual check and verdict).
+PHASES = ("build", "setup", "solve", "check")
 
 
 class _Box(list):
