@@ -23,10 +23,12 @@ from solvers.registry import (
     resolve_backend,
 )
 from solvers.residuals import Residuals, compute_residuals
+from solvers._internal.plugins import BackendPluginError
 from solvers.solution import Solution, Status
 from solvers.tolerance import TIERS, Tolerance
 
 __all__ = [
+    "BackendPluginError",
     "BackendSpec",
     "Capabilities",
     "Comparison",

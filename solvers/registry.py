@@ -5,6 +5,9 @@ function ``solve_qp(qp, spec, *, tolerance, warm_start, max_iter, time_limit_s, 
 returning a :class:`solvers.Solution`. Its third-party package is probed with
 ``importlib.util.find_spec`` and only imported when the backend runs, so that listing the
 backends never imports osqp, casadi or cvxpy.
+
+Other distributions add backends through the entry-point group ``onnverify.backends``
+(:mod:`solvers._internal.plugins`); every function here includes them.
 """
 
 from __future__ import annotations
@@ -153,15 +156,26 @@ _ALIASES = {"casadi": "casadi:qpoases", "cvxpy:clarabel": "cvxpy", "proxsuite:sp
             "proxqp": "proxsuite"}
 
 
+def _plugins():  # deferred: plugins imports this module
+    from solvers._internal import plugins
+
+    return plugins
+
+
 def all_backends() -> list[str]:
-    """Names of every registered backend, installed or not, sorted."""
-    return sorted(_REGISTRY)
+    """Names of every registered backend, installed or not, sorted: the built-in ones and
+    the accepted plug-ins (entry points of group ``onnverify.backends``)."""
+    accepted = [name for name, p in _plugins().discover().items() if p.spec is not None]
+    return sorted([*_REGISTRY, *accepted])
 
 
 def is_installed(name: str) -> bool:
     """Whether the package backend ``name`` needs can be imported (probed, not imported)."""
     spec = get_backend(name)
-    return spec.package is None or importlib.util.find_spec(spec.package) is not None
+    try:
+        return spec.package is None or importlib.util.find_spec(spec.package) is not None
+    except (ImportError, ValueError):  # a plug-in's dotted package whose parent is missing
+        return False
 
 
 def available_backends() -> list[str]:
@@ -181,12 +195,15 @@ def resolve_backend(name: str) -> str:
     Raises:
         UnknownBackend: no such name (``"cvxpy:nonsense"`` included); the message suggests
             the nearest names.
+        BackendPluginError: ``name`` is a plug-in that was refused (the message says why).
     """
     if not isinstance(name, str):
         raise UnknownBackend(repr(name), all_backends(), [])
     key = name.strip().lower()
     key = _ALIASES.get(key, key)
     if key in _REGISTRY:
+        return key
+    if _plugins().plugin_spec(key) is not None:
         return key
     candidates = all_backends() + sorted(_ALIASES)
     suggestions = difflib.get_close_matches(name.strip().lower(), candidates, n=3, cutoff=0.5)
@@ -198,8 +215,10 @@ def get_backend(name: str) -> BackendSpec:
 
     Raises:
         UnknownBackend: no such name; the message suggests the nearest ones.
+        BackendPluginError: ``name`` is a refused plug-in.
     """
-    return _REGISTRY[resolve_backend(name)]
+    key = resolve_backend(name)
+    return _REGISTRY[key] if key in _REGISTRY else _plugins().plugin_spec(key)
 
 
 def load_backend(name: str) -> tuple[BackendSpec, ModuleType]:
@@ -208,23 +227,29 @@ def load_backend(name: str) -> tuple[BackendSpec, ModuleType]:
     Raises:
         UnknownBackend: no such name.
         BackendNotInstalled: its package is missing (lists the installed backends).
+        BackendPluginError: a plug-in that was refused, or whose module does not load.
     """
     spec = get_backend(name)
-    if spec.package is not None and importlib.util.find_spec(spec.package) is None:
+    if not is_installed(spec.name):
         raise BackendNotInstalled(spec.name, spec.pip or spec.package, available_backends())
+    if spec.name not in _REGISTRY:
+        return spec, _plugins().load_plugin_module(spec)
     return spec, importlib.import_module(spec.module)
 
 
 def backend_table() -> list[dict[str, object]]:
-    """One printable row per registered backend: name, its aliases, installed, and the
+    """One printable row per registered backend: name, its aliases, installed, where it
+    comes from (``"built-in"`` or ``"plug-in <distribution> <version>"``), and the
     capability flags."""
     rows = []
+    plugins = _plugins().discover()
     for name in all_backends():
-        spec = _REGISTRY[name]
+        spec = get_backend(name)
         row: dict[str, object] = {
             "name": name,
             "aliases": [alias for alias, target in backend_aliases().items() if target == name],
             "installed": is_installed(name),
+            "source": "built-in" if name in _REGISTRY else f"plug-in {plugins[name].distribution}",
         }
         for f in fields(Capabilities):
             row[f.name] = getattr(spec.capabilities, f.name)

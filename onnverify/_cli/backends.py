@@ -1,6 +1,8 @@
 """``onnverify backends``: list the QP backends, the aliases each accepts, whether each is
-installed, and what it supports. Every command resolves ``--backend`` through
-:func:`solvers.resolve_backend`, so the names listed here are exactly the names accepted."""
+installed, where each comes from (built-in, or the distribution of a plug-in of entry-point
+group ``onnverify.backends``), and what it supports. Every command resolves ``--backend``
+through :func:`solvers.resolve_backend`, so the names listed here are exactly the names
+accepted; refused plug-ins are listed after the table with the reason."""
 
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ _COLUMNS = (
     ("infeasibility_detection", "infeasibility"),
     ("max_n", "max n"),
     ("aliases", "aliases (also accepted)"),
+    ("source", "source"),
 )
 
 
@@ -45,4 +48,12 @@ def run(args: argparse.Namespace) -> int:
     print("  ".join("-" * w for w in widths))
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+    from solvers._internal.plugins import GROUP, refused_plugins
+
+    refused = refused_plugins()
+    if refused:
+        print(f"\nrefused plug-ins (entry-point group {GROUP!r}; not usable):")
+        for plugin in refused:
+            print(f"  {plugin.name}: entry point {plugin.entry_point!r} of "
+                  f"{plugin.distribution}: {plugin.reason}")
     return 0
