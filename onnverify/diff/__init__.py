@@ -17,11 +17,14 @@ not exist the layer raises :class:`onnverify.errors.NotDifferentiableError`.
 from __future__ import annotations
 
 from onnverify.diff._core import Differentiability, Layer, LayerState
+from onnverify.diff.connection import ConnectionLayer, ConnectionState, connection
 from onnverify.diff.consensus import ConsensusLayer, ConsensusState, consensus
 from onnverify.diff.penalty import PenaltyLayer, PenaltyState, penalty
 from onnverify.diff.projection import ProjectionLayer, ProjectionState, projection
 
 __all__ = [
+    "ConnectionLayer",
+    "ConnectionState",
     "ConsensusLayer",
     "ConsensusState",
     "Differentiability",
@@ -31,6 +34,7 @@ __all__ = [
     "PenaltyState",
     "ProjectionLayer",
     "ProjectionState",
+    "connection",
     "consensus",
     "penalty",
     "projection",
