@@ -19,6 +19,7 @@ from __future__ import annotations
 from onnverify.diff._core import Differentiability, Layer, LayerState
 from onnverify.diff.connection import ConnectionLayer, ConnectionState, connection
 from onnverify.diff.consensus import ConsensusLayer, ConsensusState, consensus
+from onnverify.diff.hierarchy import HierarchyLayer, HierarchyState, hierarchy
 from onnverify.diff.penalty import PenaltyLayer, PenaltyState, penalty
 from onnverify.diff.projection import ProjectionLayer, ProjectionState, projection
 
@@ -28,6 +29,8 @@ __all__ = [
     "ConsensusLayer",
     "ConsensusState",
     "Differentiability",
+    "HierarchyLayer",
+    "HierarchyState",
     "Layer",
     "LayerState",
     "PenaltyLayer",
@@ -36,6 +39,7 @@ __all__ = [
     "ProjectionState",
     "connection",
     "consensus",
+    "hierarchy",
     "penalty",
     "projection",
 ]
