@@ -124,6 +124,23 @@ _SPECS: list[BackendSpec] = [
         _caps(warm_start=False, infeasibility_detection=True, time_limit=True, **_ITERATIVE),
         "CVXPY modelling layer, OSQP (polished, our eps)",
     ),
+    BackendSpec(
+        "piqp", "solvers.backends.piqp_", "piqp", "piqp", "sparse",
+        _caps(warm_start=False, infeasibility_detection=True, time_limit=False, **_ITERATIVE),
+        "PIQP (proximal interior point), sparse KKT",
+    ),
+    BackendSpec(
+        "piqp:dense", "solvers.backends.piqp_", "piqp", "piqp", "dense",
+        _caps(inequalities=True, bounds=True, sparse=False, duals=True,
+              rank_deficient_equalities=True, warm_start=False, infeasibility_detection=True,
+              time_limit=False, max_n=5000),
+        "PIQP (proximal interior point), dense Cholesky (n^2 memory: n <= 5000)",
+    ),
+    BackendSpec(
+        "clarabel", "solvers.backends.clarabel_", "clarabel", "clarabel", None,
+        _caps(warm_start=False, infeasibility_detection=True, time_limit=True, **_ITERATIVE),
+        "Clarabel interior point called directly (zero and nonnegative cones, no CVXPY)",
+    ),
 ]
 
 # Measured on the conformance corpus: qpOASES (dense) needs ~200 s, HiGHS and DAQP ~4 s for
