@@ -235,6 +235,8 @@ def scene_from_dict(data: Any, *, source: str | None = None):
         for end in ("source", "target"):
             if end not in e:
                 raise ctx.fail(f"edges[{k}].{end}", "missing required key")
+        if "id" in e:
+            _string(ctx, e["id"], f"edges[{k}].id")
         pairs.append((_string(ctx, e["source"], f"edges[{k}].source"),
                       _string(ctx, e["target"], f"edges[{k}].target")))
         relations.append(_string(ctx, e["relation"], f"edges[{k}].relation") if "relation" in e else "related")
@@ -281,6 +283,9 @@ def scene_from_dict(data: Any, *, source: str | None = None):
         elif kind == "explicit":
             if "rows" not in cons:
                 raise ctx.fail("constraints.rows", "missing required key for kind 'explicit'")
+            for key, why in (("tau", "each row carries its own tau"), ("closing_edges", "explicit rows are not fundamental cycles")):
+                if key in cons:
+                    raise ctx.fail(f"constraints.{key}", f"not allowed with kind 'explicit'; {why}")
             C, tau = _rows_matrix(ctx, cons["rows"], "constraints.rows", m, "tau")
         else:
             raise ctx.fail("constraints.kind", f"expected 'fundamental' or 'explicit', got {_kind(kind)}")
@@ -288,6 +293,10 @@ def scene_from_dict(data: Any, *, source: str | None = None):
     if "anchors" in doc:
         anc = _object(ctx, doc["anchors"], "anchors", {"kind", "nodes", "rows"})
         akind = anc.get("kind", "nodes")
+        if akind == "nodes" and "rows" in anc:
+            raise ctx.fail("anchors.rows", "not allowed with kind 'nodes'; rows need kind 'explicit'")
+        if akind == "explicit" and "nodes" in anc:
+            raise ctx.fail("anchors.nodes", "not allowed with kind 'explicit'; explicit anchors are given by rows")
         if akind == "nodes":
             names = anc.get("nodes")
             if not isinstance(names, list) or not names:

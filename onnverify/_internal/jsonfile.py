@@ -5,8 +5,10 @@ silently wins), ``NaN``/``Infinity`` (not JSON), integers of any length (4,300 d
 quadratic time to convert, and a 309-digit one overflows every float field later), nesting deep
 enough to raise RecursionError, and any size. Here each of those is a
 :class:`~onnverify.errors.SceneFileError` that names the file and what is wrong, before any
-field is read. Field-level validation (types, shapes, a bool is not a number) stays with each
-format's ``from_dict``.
+field is read. A format with a JSON Schema (:mod:`onnverify._internal.schema`: scene, design,
+semantic map, scene sequence) is then validated against it (types, required and unknown keys,
+bounds; a bool is not a number), the error naming the JSON path; what depends on several fields
+stays with each format's ``from_dict``.
 """
 
 from __future__ import annotations
@@ -25,6 +27,10 @@ MAX_FILE_BYTES = 512 * 2**20
 MAX_DEPTH = 64
 #: Longest integer literal (a float field cannot hold more than 309 digits anyway).
 MAX_INT_DIGITS = 308
+
+
+# The loaders' kinds that have a JSON Schema (onnverify/data/schemas/<schema kind>.schema.json).
+_SCHEMA_KINDS = {"scene": "scene", "design": "design", "semantic map": "semantic_map", "scene sequence": "sequence"}
 
 
 class _Reject(ValueError):
@@ -88,8 +94,9 @@ def loads_strict(text: str, *, where: str) -> Any:
 
 
 def load_json_file(path: str | Path, *, kind: str) -> Any:
-    """Read the ``kind`` file at ``path`` ("scene", "design" ...): size-checked, strict UTF-8,
-    strict JSON (:func:`loads_strict`)."""
+    """Read the ``kind`` file at ``path`` ("scene", "design", "semantic map", "scene sequence"):
+    size-checked, strict UTF-8, strict JSON (:func:`loads_strict`), then validated against the
+    format's JSON Schema when it has one (:func:`onnverify._internal.schema.validate_document`)."""
     p = Path(path)
     try:
         size = p.stat().st_size
@@ -110,4 +117,10 @@ def load_json_file(path: str | Path, *, kind: str) -> Any:
         line = raw[: err.start].count(b"\n") + 1
         raise SceneFileError(f"{p}: not UTF-8 text (byte {err.start}, line {line}: {raw[err.start:err.start + 1]!r})",
                              field="$", path=str(p)) from None
-    return loads_strict(text.removeprefix("\ufeff"), where=str(p))
+    data = loads_strict(text.removeprefix("\ufeff"), where=str(p))
+    schema_kind = _SCHEMA_KINDS.get(kind)
+    if schema_kind is not None:
+        from onnverify._internal.schema import validate_document
+
+        validate_document(data, schema_kind, where=str(p))
+    return data
