@@ -1,0 +1,1 @@
+"""The reliability corpus (issue 14)."""
