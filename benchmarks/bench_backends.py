@@ -42,9 +42,17 @@ def _median(values: list[float]) -> float:
 
 
 def bench_backend(qp, name: str, repeats: int, budget_s: float):
-    """Median setup, solve and total times; fewer runs only if one run exceeds the budget."""
+    """Median setup, solve and total times; fewer runs only if one run exceeds the budget.
+
+    ``total`` is the span from the QP in to the judged solution out, the same for every
+    backend (conversion to the native form, setup, solve, our residual check); the QP's cached
+    native forms are dropped before every run, so no repeat reuses the first one's conversion.
+    """
+    from solvers._internal.cache import forget
+
     setups, solves, totals, cpus, sol = [], [], [], [], None
     for _ in range(repeats):
+        forget(qp)
         t0, c0 = time.perf_counter(), time.process_time()
         sol = solvers.solve(qp, name)
         totals.append(time.perf_counter() - t0)

@@ -11,17 +11,20 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
+import math
 import os
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from certificates._internal.tasks import DEFAULT_TIME_LIMIT_S
 from certificates.core import Certificate, Verdict
 from certificates.errors import CertificateError, ClaimInputError
 
-__all__ = ["FAIL_ON", "REPORT_SCHEMA", "CertificateSet", "certify"]
+__all__ = ["DEFAULT_TIME_LIMIT_S", "FAIL_ON", "REPORT_SCHEMA", "CertificateSet", "certify"]
 
 #: The schema tag of ``report.json`` (see :meth:`CertificateSet.to_dict`).
 REPORT_SCHEMA = "onnverify.report/1"
@@ -211,6 +214,26 @@ def run_tasks(
     )
 
 
+@contextmanager
+def _memory_budget_env(budget_bytes: float) -> Iterator[None]:
+    key = "ONNVERIFY_MAX_MEMORY_GB"
+    before = os.environ.get(key)
+    os.environ[key] = repr(budget_bytes / 2**30)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = before
+
+
+def _positive(value: Any, field: str, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+        raise CertificateError(f"{field}={value!r}: expected a positive number of {unit} (or None)", field=field)
+    return float(value)
+
+
 def certify(
     scene: Any,
     *,
@@ -222,8 +245,18 @@ def certify(
     scheduler: str | None = None,
     client: Any = None,
     progress: bool = True,
+    time_limit_s: float | None = DEFAULT_TIME_LIMIT_S,
+    max_memory_gb: float | None = None,
 ) -> CertificateSet:
-    """Certify every claim that applies to ``scene`` (and ``design``), in parallel.
+    """Certify every claim that applies to ``scene`` (and ``design``), in parallel, within budgets.
+
+    Each claim first gets an estimate of its memory and time from the size of the input
+    (``n`` nodes, ``m`` edges, ``q`` cycles; :mod:`certificates._internal.costs`); a claim
+    whose estimate exceeds its share of the memory budget (or four times the time limit) is
+    INCONCLUSIVE up front, with the estimate, the size and the budget in its reason. The
+    others run longest-first, each in a process of its own that is killed when it passes
+    ``time_limit_s`` or allocates more than ``max_memory_gb / workers`` (INCONCLUSIVE, naming
+    the limit hit); every certificate records its ``cost`` (wall time, peak memory, estimate).
 
     Args:
         scene: an :class:`onnverify.Scene`, or the path of a JSON scene file; ``None`` when
@@ -232,27 +265,43 @@ def certify(
         claims: the claim ids to consider (default: every registered claim).
         backend: the QP backend the claims solve with (``"direct"``, ``"osqp"``, ...).
         tolerance: a tier name (``"low"``, ``"default"``, ``"high"``) or a ``solvers.Tolerance``.
-        max_workers: processes of the local pool (``1``: serially in this process).
+        max_workers: processes of the local pool (``1``: one claim at a time).
         scheduler: address ``"tcp://HOST:PORT"`` of a Dask scheduler to run on instead.
         client: a ``distributed.Client`` to run on instead.
         progress: draw a progress bar on stderr (when it is a terminal).
+        time_limit_s: wall seconds one claim may run (default :data:`DEFAULT_TIME_LIMIT_S`);
+            ``None``: no limit.
+        max_memory_gb: memory budget of the run in GiB, shared by the claims running at once
+            (on Dask: per worker); default ``ONNVERIFY_MAX_MEMORY_GB`` or half the machine's
+            memory. It also bounds the scene loader.
 
     Returns:
         A :class:`CertificateSet` with one certificate per claim whose ``from_user(scene,
         design)`` returned an input; the other ids are listed in ``not_applicable``. A claim
-        whose input cannot be built from the user's data or whose computation crashes gets an
-        INCONCLUSIVE certificate that says why (never HOLDS).
+        whose input cannot be built from the user's data, whose computation crashes, or that
+        does not fit the budgets gets an INCONCLUSIVE certificate that says why (never HOLDS).
+        Limits are enforced where ``os.fork`` and ``/proc`` exist (Linux); elsewhere only the
+        up-front estimate applies.
     """
-    from certificates._internal.tasks import CertifyTask, inconclusive_certificate, run_certify_task
+    from certificates._internal.costs import InputSize, applies, estimate
+    from certificates._internal.tasks import Limits, UserClaimTask, refused_up_front, run_user_claim_task
     from certificates.claim import tolerance_value
+    from onnverify._internal.budget import memory_budget_bytes
+    from onnverify.campaign import default_workers
 
     if scene is None and design is None:
         raise ClaimInputError("scene=None and design=None: give a scene, a loop design, or both", field="scene")
     tolerance_value(tolerance)  # reject a bad tolerance before any work
+    limit_s = None if time_limit_s is None else _positive(time_limit_s, "time_limit_s", "seconds")
+    if max_memory_gb is not None:
+        budget_bytes = _positive(max_memory_gb, "max_memory_gb", "GiB") * 2**30
+    else:
+        budget_bytes = memory_budget_bytes()
     start = time.perf_counter()
     # Load first: the loaders' errors name the file and the field; only then hash the files.
-    scene_obj = _load_scene(scene)
-    design_obj = _load_design(design)
+    with _memory_budget_env(budget_bytes):  # the loaders' check_memory reads the same budget
+        scene_obj = _load_scene(scene)
+        design_obj = _load_design(design)
     provenance = {**_file_provenance("scene", scene), **_file_provenance("design", design)}
     provenance.update(
         scene_name=_name_of(scene_obj),
@@ -261,31 +310,32 @@ def certify(
         tolerance=tolerance if isinstance(tolerance, (str, int, float)) else repr(tolerance),
         created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     )
+    size = InputSize.of(scene_obj, design_obj)
+    selected = _selected(claims)
+    distributed = scheduler is not None or client is not None
+    workers = 1 if distributed else max(1, min(default_workers() if max_workers is None else max_workers,
+                                               len(selected) or 1))
+    limits = Limits(limit_s, budget_bytes / workers, budget_bytes, workers)
+    provenance.update(size={"nodes": size.nodes, "edges": size.edges, "cycles": size.cycles,
+                            "state_dim": size.state_dim}, budgets=limits.to_dict())
 
-    tasks: list[CertifyTask] = []
+    tasks: list[UserClaimTask] = []
     early: list[Certificate] = []
     not_applicable: list[str] = []
-    for the_claim in _selected(claims):
-        try:
-            value = the_claim.from_user(scene=scene_obj, design=design_obj)
-            if value is None:
-                not_applicable.append(the_claim.id)
-                continue
-            encoded = the_claim.encode(value)
-        except Exception as err:  # noqa: BLE001 - reported as INCONCLUSIVE with the reason
-            early.append(
-                inconclusive_certificate(
-                    the_claim,
-                    f"its input could not be built from this scene/design: {type(err).__name__}: {err}",
-                    backend=backend,
-                    tolerance=tolerance,
-                )
-            )
-            continue
-        tasks.append(CertifyTask(the_claim.id, encoded, backend, tolerance))
-
-    done = run_tasks(
-        run_certify_task,
+    for the_claim in selected:
+        task = UserClaimTask(the_claim.id, scene_obj, design_obj, backend, tolerance, limits, size,
+                             estimate(the_claim.id, size))
+        refused = refused_up_front(the_claim, task)
+        if refused is None:
+            tasks.append(task)
+        elif applies(the_claim.id, size):
+            early.append(refused)
+        else:
+            not_applicable.append(the_claim.id)
+    # Longest first (then the largest), so that the pool does not end waiting on one slow claim.
+    tasks.sort(key=lambda t: (-t.estimate.time_s, -t.estimate.memory_bytes, t.claim_id))
+    outcomes = run_tasks(
+        run_user_claim_task,
         tasks,
         description="certify",
         max_workers=max_workers,
@@ -293,11 +343,13 @@ def certify(
         client=client,
         progress=progress,
     )
+    done = [o.certificate for o in outcomes if o.certificate is not None]
+    not_applicable += [o.claim_id for o in outcomes if o.certificate is None]
     certificates = tuple(sorted([*done, *early], key=lambda c: c.claim))
     return CertificateSet(
         certificates=certificates,
         kind="certify",
         provenance=provenance,
-        not_applicable=tuple(not_applicable),
+        not_applicable=tuple(sorted(not_applicable)),
         elapsed_s=time.perf_counter() - start,
     )

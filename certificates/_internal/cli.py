@@ -7,7 +7,7 @@ import argparse
 import sys
 from typing import Any
 
-__all__ = ["add_common_options", "add_parallel_options", "check_backend", "finish", "print_claims"]
+__all__ = ["add_common_options", "add_parallel_options", "check_backend", "finish", "print_claims", "time_limit"]
 
 #: Exit code when ``--fail-on`` is triggered (2 is taken by errors, see onnverify.cli).
 EXIT_FAILED_CLAIMS = 1
@@ -27,6 +27,19 @@ def _memory_budget(text: str) -> float:
     return gb
 
 
+def time_limit(text: str) -> float:
+    """``--time-limit-s``: a non-negative number of seconds (0: no limit)."""
+    import math
+
+    try:
+        seconds = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds >= 0, got {text!r}")
+    return seconds
+
+
 def add_common_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", metavar="DIR", help="write DIR/report.json, report.md and report.html")
     parser.add_argument(
@@ -41,7 +54,9 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-progress", action="store_true", help="do not draw progress bars")
     parser.add_argument("--max-memory-gb", type=_memory_budget, default=None, metavar="GB",
-                        help="refuse inputs estimated to need more memory (default: half the machine's)")
+                        help="memory budget in GiB: inputs and claims estimated to need more are refused by name, "
+                        "and a claim of certify that grows past its share is stopped (default: "
+                        "ONNVERIFY_MAX_MEMORY_GB or half the machine's memory, so that a run leaves the rest usable)")
     parser.add_argument("--force", action="store_true",
                         help="let --report replace a directory that holds files other than an onnverify report")
 

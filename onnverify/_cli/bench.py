@@ -5,6 +5,10 @@ Writes DIR/results.csv (one row per run), DIR/summary.md and a self-contained DI
 consensus, CCL, exact l2 penalty and l1 penalty programs of one 100-edge scene, every
 installed backend) takes seconds; larger sweeps on demand (--sizes 100 1000 10000), on a
 process pool by default or on a Dask cluster with --scheduler tcp://HOST:PORT.
+
+Every backend, the structured solvers included, is timed over the same span: the program and
+its QP built from the scene, the method's setup and solve, and our residual check (summary.md,
+"What is timed").
 """
 
 from __future__ import annotations
@@ -54,7 +58,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="tolerance tiers: low, default, high (default: default)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per row; medians (default 3)")
     parser.add_argument("--time-limit-s", type=float, default=10.0, dest="time_limit_s",
-                        help="a slower run is a failure, charged this time (default 10)")
+                        help="a run whose timed span (build + setup + solve + check) is longer "
+                             "is a failure, charged this time (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the generated scenes")
     parser.add_argument("--workers", type=int, default=None,
                         help="local worker processes (default: the CPU cores; 1 = serial, "

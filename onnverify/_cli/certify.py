@@ -26,6 +26,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     add_common_options(parser)
     add_parallel_options(parser)
+    from certificates._internal.cli import time_limit
+    from certificates._internal.tasks import DEFAULT_TIME_LIMIT_S
+
+    parser.add_argument(
+        "--time-limit-s", type=time_limit, default=DEFAULT_TIME_LIMIT_S, metavar="S",
+        help=f"stop a claim still running after S seconds and report it INCONCLUSIVE, naming the limit and the "
+        f"scene's size (default: {DEFAULT_TIME_LIMIT_S:g}: a claim not done in minutes on a laptop has gone "
+        "super-linear on this scene; 0: no limit). With --max-memory-gb, each of the claims running at once may allocate GB/workers; a claim "
+        "estimated above that is INCONCLUSIVE up front, one that grows past it is stopped",
+    )
     parser.set_defaults(func=run)
 
 
@@ -50,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
         max_workers=args.workers,
         scheduler=args.scheduler,
         progress=not args.no_progress,
+        time_limit_s=args.time_limit_s or None,
+        max_memory_gb=args.max_memory_gb,
     )
     if args.explain:
         if args.scene is None:

@@ -1,5 +1,8 @@
 """Files of ``onnverify bench --report DIR``: results.csv, summary.md and a self-contained bench.html.
 
+Every time in them is the same span for every backend (:data:`WHAT_IS_TIMED`): from the
+problem's input (the scene) to the judged answer, phases build + setup + solve + check.
+
 The HTML page has no external resource (plots are inline base64 PNG, a Content-Security-Policy
 forbids network requests) so it can be mailed or attached to a paper review as one file.
 """
@@ -20,6 +23,19 @@ from onnverify._internal.markdown import md_code, md_escape
 from solvers.compare import Comparison, Run, shifted_geometric_mean
 
 STRUCTURED = "structured"
+
+#: The paragraph "what is timed" of summary.md and bench.html (solvers.compare, "What is timed").
+WHAT_IS_TIMED = (
+    "Every backend, ours included, is timed over the same span, from the problem's input to "
+    "the judged answer: **build** (the scene program and its QP built from the scene, in every "
+    "run of every competitor), **setup** (the method's own: native data structures, "
+    "factorization), **solve**, and **check** (the rest of the call: conversion to the native "
+    "form, validation, and the residual check that decides the verdict). "
+    "t = build + setup + solve + check; the phases of each run are in results.csv "
+    "(build_time_s, setup_time_s, solve_time_s, check_time_s, phases). Imports happen before "
+    "any timing; the harness's own time outside the span (sending a problem to a worker "
+    "process) is overhead_s, not counted."
+)
 
 
 def size_bucket(edges: int | None) -> str:
@@ -89,6 +105,28 @@ def speedup_rows(comparison: Comparison) -> list[dict[str, Any]]:
     return rows
 
 
+def phase_rows(comparison: Comparison) -> list[dict[str, Any]]:
+    """Per (program, size bucket, tier, backend): the mean of each phase of the timed span
+    (build, setup, solve, check, in seconds) over the successful runs, and the phases they
+    recorded; groups without a success are left out."""
+    groups: dict[tuple[str, str, str, str], list[Run]] = defaultdict(list)
+    for run in comparison.runs:
+        if run.success:
+            groups[(run.program, size_bucket(run.edges), run.tolerance, run.backend)].append(run)
+    rows = []
+    for key in sorted(groups, key=lambda k: (k[0], _bucket_order(k[1]), k[2], k[3])):
+        runs = groups[key]
+        rows.append({
+            "program": key[0], "size": key[1], "tolerance": key[2], "backend": key[3],
+            "runs": len(runs),
+            **{f"{name}_s": float(np.mean([getattr(r, f"{name}_time_s") for r in runs]))
+               for name in ("build", "setup", "solve", "check")},
+            "total_s": float(np.mean([r.time_s for r in runs])),
+            "phases": ", ".join(sorted({r.phases for r in runs})),
+        })
+    return rows
+
+
 def _worst_problem(runs: list[Run]) -> tuple[float, str]:
     """The smallest per-problem ratio (fastest successful other backend / structured) and its
     problem; ``(nan, "-")`` when no problem has both."""
@@ -136,10 +174,11 @@ def render_markdown(comparison: Comparison, *, command: str,
         f"Machine: {platform.platform()}, Python {platform.python_version()}, "
         f"{len(comparison.runs)} runs.", "",
         "Success = the backend returned a point AND our recomputed residuals meet the tier AND "
-        "setup + solve finished within the time limit.", "",
+        "the timed span finished within the time limit.", "",
+        "## What is timed", "", WHAT_IS_TIMED, "",
         "## Summary", "", comparison.to_markdown(),
         "## By program and size", "",
-        "Per tier: success rate (%) and the shifted geometric mean of setup + solve time "
+        "Per tier: success rate (%) and the shifted geometric mean of the timed span "
         "relative to the best backend on the same program, size and tier (1.00 = the best; "
         "backends that cannot run a program are left out).", "",
     ]
@@ -148,7 +187,8 @@ def render_markdown(comparison: Comparison, *, command: str,
     if speed:
         lines += [
             "", "## Structured solvers against the fastest other backend", "",
-            "Mean setup + solve time over the problems of the group; a backend competes only if "
+            "Mean timed span (build + setup + solve + check) over the problems of the group; a "
+            "backend competes only if "
             "it solved every one of them. \"worst problem\": the smallest ratio, over the "
             "group's problems, of the fastest other successful backend's time to ours.", "",
             "| program | size | tolerance | problems | structured (s) | fastest other | its time (s) "
@@ -163,6 +203,22 @@ def render_markdown(comparison: Comparison, *, command: str,
                 f"{_fmt(row['best_other_s'], '.3g')} | {_fmt(row['speedup'], '.1f')} | "
                 f"{e(row['worst_problem'])} | {_fmt(row['worst_speedup'], '.1f')} |"
             )
+    phases = phase_rows(comparison)
+    if phases:
+        lines += [
+            "", "## Where the time goes", "",
+            "Mean of each phase over the successful runs of the group, in milliseconds; "
+            "total = the timed span.", "",
+            "| program | size | tolerance | backend | runs | build | setup | solve | check | total "
+            "| phases |",
+            "|:--|:--|:--|:--|--:|--:|--:|--:|--:|--:|:--|",
+        ]
+        for row in phases:
+            e = md_escape
+            cells = " | ".join(f"{1e3 * row[k]:.3g}" for k in ("build_s", "setup_s", "solve_s",
+                                                               "check_s", "total_s"))
+            lines.append(f"| {e(row['program'])} | {e(row['size'])} | {e(row['tolerance'])} | "
+                         f"{e(row['backend'])} | {row['runs']} | {cells} | {e(row['phases'])} |")
     if skipped:
         lines += ["", "## Skipped problems", ""]
         lines += [f"- {md_escape(name)}: {md_escape(reason)}" for name, reason in skipped]
@@ -247,7 +303,7 @@ def size_figure(comparison: Comparison, tier: str) -> str:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("edges")
-        ax.set_ylabel("setup + solve time (s)")
+        ax.set_ylabel("build + setup + solve + check (s)")
         ax.set_title(f"{program} ({tier})")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=6)
@@ -271,8 +327,10 @@ code { background: #f4f4f4; padding: 0.1em 0.3em; }
 <p>Command: <code>{{ command }}</code></p>
 <p>{{ machine }}; {{ n_runs }} runs; time limit {{ time_limit_s }} s; shift {{ shift_s }} s.</p>
 <p>Success = the backend returned a point <em>and</em> the residuals recomputed from the QP data
-meet the tier <em>and</em> setup + solve finished within the time limit. The shifted geometric mean
+meet the tier <em>and</em> the timed span finished within the time limit. The shifted geometric mean
 counts a failure at the time limit and is divided by the best backend of each tier.</p>
+<h2>What is timed</h2>
+<p>{{ what_is_timed }}</p>
 <h2>Summary</h2>
 <table><tr><th>tolerance</th><th>backend</th><th>problems</th><th>success %</th><th>flag correct %</th>
 <th>sgm (s)</th><th>relative sgm</th><th>worst primal</th><th>worst dual</th><th>worst gap</th>
@@ -307,11 +365,14 @@ program, size and tier (1.00 = the best).</p>
 {% endfor %}
 <h2>Runs</h2>
 <table><tr><th>problem</th><th>backend</th><th>tolerance</th><th>status</th><th>native</th>
-<th>setup (s)</th><th>solve (s)</th><th>primal</th><th>dual</th><th>error vs ref</th></tr>
+<th>build (s)</th><th>setup (s)</th><th>solve (s)</th><th>check (s)</th><th>phases</th>
+<th>primal</th><th>dual</th><th>error vs ref</th></tr>
 {% for r in runs %}<tr{% if not r.success %} class="fail"{% endif %}><td class="l">{{ r.problem }}</td>
 <td class="l">{{ r.backend }}</td><td class="l">{{ r.tolerance }}</td><td class="l">{{ r.status }}</td>
-<td class="l">{{ r.native_status }}</td><td>{{ "%.3g"|format(r.setup_time_s) }}</td>
-<td>{{ "%.3g"|format(r.solve_time_s) }}</td><td>{{ "%.1e"|format(r.primal_residual) }}</td>
+<td class="l">{{ r.native_status }}</td><td>{{ "%.3g"|format(r.build_time_s) }}</td>
+<td>{{ "%.3g"|format(r.setup_time_s) }}</td><td>{{ "%.3g"|format(r.solve_time_s) }}</td>
+<td>{{ "%.3g"|format(r.check_time_s) }}</td><td class="l">{{ r.phases }}</td>
+<td>{{ "%.1e"|format(r.primal_residual) }}</td>
 <td>{{ "%.1e"|format(r.dual_residual) }}</td><td>{{ "%.1e"|format(r.error_vs_reference) }}</td></tr>
 {% endfor %}</table>
 </body></html>
@@ -340,7 +401,7 @@ def render_html(comparison: Comparison, *, command: str) -> str:
         n_runs=len(comparison.runs), time_limit_s=comparison.time_limit_s,
         shift_s=comparison.shift_s, summary=comparison.summary(), speedups=speedups,
         tiers=comparison.tiers, by_size=by_size_rows(comparison),
-        figures=figures, runs=comparison.runs,
+        figures=figures, runs=comparison.runs, what_is_timed=WHAT_IS_TIMED.replace("**", ""),
     )
 
 

@@ -1,0 +1,280 @@
+"""A cost model per claim: the memory and time a claim needs on a scene of a given size,
+estimated *before* it runs, so that :func:`certificates.certify` can refuse a claim that cannot
+fit the budget (an INCONCLUSIVE certificate naming the estimate and the budget) instead of
+dying with a ``MemoryError`` minutes later, and can start the longest claims first.
+
+Each model names the claim's dominant allocation, found by reading the claim's code, in the
+sizes of the scene: ``n`` nodes, ``m`` edges, ``q`` fundamental cycles (rows of ``C``),
+``d`` the state dimension and ``nnz(C)``. For example the consensus claims (T1.*) hold several
+dense ``m x m`` matrices (``P``, ``H``, the projector ``Pi`` and the eigenvectors of
+``eigh``) and pay ``O(m^3)`` for the eigen decompositions; the connection claims (T2.*) a dense
+KKT matrix of side ``N = d n`` and its SVD; NS.surgery an exact positive-definiteness test of a
+dense ``n x n`` matrix in rationals. Every claim also carries its serialized input in its
+certificate (for :func:`certificates.replay`), about :data:`_ENCODED_BYTES` per number.
+
+The coefficients (bytes per dense entry, seconds per ``m^3``) were fitted to peak memory and
+wall time measured by ``benchmarks/bench_certify_scale.py`` on random geometric scenes of
+100 to 3,000 edges, and rounded up: an estimate is meant to be an upper bound of the order of
+magnitude, not a prediction. A claim id without a model (a plug-in, a test's toy claim) gets
+:data:`DEFAULT_MODEL`, linear in the input.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["DEFAULT_MODEL", "MODELS", "ClaimCost", "CostModel", "InputSize", "applies", "estimate", "time_class"]
+
+#: Bytes per number of a serialized input (a Python float in a list: 8 for the pointer, 24
+#: for the object, plus the pickle/JSON copies a certificate goes through).
+_ENCODED_BYTES = 120.0
+#: Bytes every claim process needs on top of what it inherits (interpreter pages it touches).
+_BASE_BYTES = 64.0 * 2**20
+#: Seconds per floating-point operation of dense LAPACK on one core (about 1 GFLOP/s, rounded down).
+_S_PER_FLOP = 1.0e-9
+
+
+@dataclass(frozen=True)
+class InputSize:
+    """The sizes of a user's scene (and design) that the cost models read.
+
+    Attributes:
+        nodes: ``n``, the scene's nodes (0 without a scene).
+        edges: ``m``, its edges.
+        cycles: ``q``, its fundamental cycles (rows of ``C``).
+        state_dim: ``d``, the dimension of each node state.
+        nnz_c: nonzeros of ``C``.
+        design: whether a loop design was given.
+        connected: whether the scene is connected (the hierarchy claims need it).
+    """
+
+    nodes: int = 0
+    edges: int = 0
+    cycles: int = 0
+    state_dim: int = 1
+    nnz_c: int = 0
+    design: bool = False
+    connected: bool = True
+
+    @classmethod
+    def of(cls, scene: Any = None, design: Any = None) -> InputSize:
+        """The sizes of ``scene`` (an :class:`onnverify.Scene` or ``None``) and ``design``."""
+        if scene is None:
+            return cls(design=design is not None)
+        C = getattr(scene, "C", None)
+        return cls(
+            nodes=int(getattr(scene, "n_nodes", 0)),
+            edges=int(getattr(scene, "n_edges", 0)),
+            cycles=int(getattr(scene, "n_constraints", 0)),
+            state_dim=int(getattr(scene, "state_dim", 1)),
+            nnz_c=int(getattr(C, "nnz", 0) or 0),
+            design=design is not None,
+            connected=bool(getattr(scene, "is_connected", True)),
+        )
+
+    def describe(self) -> str:
+        """``"1,000 nodes, 2,968 edges, 1,969 cycles"`` (and the state dimension when it is not 1)."""
+        parts = [f"{self.nodes:,} nodes", f"{self.edges:,} edges", f"{self.cycles:,} cycles"]
+        if self.state_dim != 1:
+            parts.append(f"state dimension {self.state_dim}")
+        if self.design:
+            parts.append("a loop design")
+        return ", ".join(parts)
+
+    @property
+    def scene_numbers(self) -> float:
+        """How many numbers a serialized copy of the scene holds."""
+        n, m, d = self.nodes, self.edges, self.state_dim
+        return n * d + m * (4 + d + d * d) + 2 * self.nnz_c + self.cycles
+
+
+@dataclass(frozen=True)
+class ClaimCost:
+    """The estimate for one claim on one input.
+
+    Attributes:
+        claim: the claim id.
+        memory_bytes: estimated peak memory the claim allocates (beyond what its process
+            inherits), in bytes.
+        time_s: estimated wall time on one core, in seconds (order of magnitude).
+        dominant: the allocation or computation the estimate is driven by, in words.
+        modelled: ``False`` when the claim has no model of its own (:data:`DEFAULT_MODEL`).
+    """
+
+    claim: str
+    memory_bytes: float
+    time_s: float
+    dominant: str
+    modelled: bool = True
+
+    @property
+    def time_class(self) -> str:
+        """:func:`time_class` of :attr:`time_s`."""
+        return time_class(self.time_s)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form kept in a certificate's ``cost.estimate``."""
+        return {
+            "memory_mb": round(self.memory_bytes / 2**20, 3),
+            "time_s": float(f"{self.time_s:.3g}"),
+            "time_class": self.time_class,
+            "dominant": self.dominant,
+            "modelled": self.modelled,
+        }
+
+
+def time_class(time_s: float) -> str:
+    """``"seconds"`` (< 10 s), ``"minutes"`` (< 10 min), ``"hours"`` (< 10 h) or ``"days"``."""
+    if time_s < 10.0:
+        return "seconds"
+    if time_s < 600.0:
+        return "minutes"
+    if time_s < 36000.0:
+        return "hours"
+    return "days"
+
+
+@dataclass(frozen=True)
+class CostModel:
+    """How one claim's memory and time grow with the input.
+
+    Attributes:
+        dominant: the dominant allocation in words, with ``{side}`` for the side of its
+            dense matrix (filled in from the input).
+        side: the side of the dense matrix, from the input sizes (``lambda s: s.edges``).
+        dense_copies: how many dense ``side x side`` float64 arrays are alive at the peak.
+        entry_bytes: bytes per dense entry (8 for float64; ~150 for a Python Fraction).
+        flops_power: the time grows like ``side ** flops_power`` ...
+        flops_factor: ... times this many operations.
+        copies_of_input: serialized copies of the scene the claim makes (its input, the
+            perturbed or second scene of a pair or sequence).
+        linear_s: seconds per scene number for the claims linear in the input (sampling,
+            persistence), on top of the dense part.
+        applies: whether the claim applies to an input of this size, by the same test as its
+            ``from_user`` (read only for a claim refused up front, which is not built).
+    """
+
+    dominant: str
+    side: Callable[[InputSize], float]
+    dense_copies: float = 0.0
+    entry_bytes: float = 8.0
+    flops_power: float = 3.0
+    flops_factor: float = 0.0
+    copies_of_input: float = 1.0
+    linear_s: float = 2.0e-6
+    applies: Callable[[InputSize], bool] = lambda s: s.edges > 0
+
+    def estimate(self, claim_id: str, size: InputSize, *, modelled: bool = True) -> ClaimCost:
+        """:class:`ClaimCost` of claim ``claim_id`` on an input of ``size``."""
+        side = float(self.side(size))
+        dense = self.dense_copies * side * side * self.entry_bytes
+        encoded = self.copies_of_input * size.scene_numbers * _ENCODED_BYTES
+        memory = _BASE_BYTES + dense + encoded
+        time_s = 0.05 + self.flops_factor * side ** self.flops_power * _S_PER_FLOP + self.linear_s * size.scene_numbers
+        dominant = self.dominant.format(side=f"{int(side):,}")
+        return ClaimCost(claim_id, memory, time_s, dominant, modelled)
+
+
+def _m(s: InputSize) -> float:
+    return s.edges
+
+
+def _n(s: InputSize) -> float:
+    return s.nodes
+
+
+def _dn(s: InputSize) -> float:
+    return s.state_dim * s.nodes + s.state_dim
+
+
+def _mq(s: InputSize) -> float:
+    return s.edges + s.cycles
+
+
+def _zero(s: InputSize) -> float:
+    return 0.0
+
+
+_CONSENSUS = CostModel("dense m x m matrices P, H, Pi and eigh of the consensus operator (m = {side})",
+                       _m, dense_copies=10, flops_factor=40)
+_CONSENSUS_RUN = CostModel("a dense m x m iteration matrix and its spectrum (m = {side})", _m,
+                           dense_copies=4, flops_factor=10)
+_CONNECTION = CostModel("the dense connection KKT matrix of side d n and its SVD (d n = {side})", _dn,
+                        dense_copies=8, flops_factor=30)
+_HIERARCHY = CostModel("dense level matrices over the m edge unknowns, their SVD and nullspaces (m = {side})",
+                       _m, dense_copies=8, flops_factor=40, applies=lambda s: s.edges > 0 and s.connected)
+_PENALTY = CostModel("the dense KKT matrix [[P, C^T], [C, 0]] of side m + q and eigh of its Schur complement "
+                     "(m + q = {side})", _mq, dense_copies=6, flops_factor=20, applies=lambda s: s.cycles > 0)
+_SPECTRAL = CostModel("dense n x n Laplacians before and after the perturbation and their eigenvalues (n = {side})",
+                      _n, dense_copies=6, flops_factor=20)
+_HEAT = CostModel("the dense n x n heat kernel exp(-t L) of the node Laplacian (n = {side})", _n,
+                  dense_copies=6, flops_factor=60)
+_PERSISTENCE = CostModel("the edge filtration and its persistence diagram (linear in m = {side})", _m)
+_SAMPLED = CostModel("persistence of 500-4,000 sampled noisy filtrations (linear in m = {side}, times the samples)",
+                     _m, linear_s=4.0e-4)
+_SURGERY = CostModel("an exact positive-definiteness test of a dense n x n matrix in rationals (n = {side})", _n,
+                     dense_copies=3, entry_bytes=150.0, flops_power=3.7, flops_factor=2.0e5)
+_CUT = CostModel("lambda_2 of the dense n x n Laplacian, rechecked in exact arithmetic (n = {side})", _n,
+                 dense_copies=3, entry_bytes=150.0, flops_factor=200)
+_GRAPH = CostModel("Forman curvature edge by edge (linear in m = {side})", _m)
+_PAIR = CostModel("a second scene and the dense q x m constraint block (m = {side})", _m,
+                  dense_copies=2, flops_factor=4, copies_of_input=2)
+_SEQUENCE = CostModel("a scene sequence whose transitions are densified to m x m (m = {side})", _m,
+                      dense_copies=4, flops_factor=10, copies_of_input=3)
+_DESIGN = CostModel("a loop design: frequency grids independent of the scene", _zero, copies_of_input=0,
+                    applies=lambda s: s.design)
+
+#: The model of every registered claim, by claim id.
+MODELS: Mapping[str, CostModel] = {
+    **{cid: _CONSENSUS for cid in ("T1.averaged", "T1.averaged.corrected", "T1.fixed_point", "T1.rate",
+                                   "T1.rate.corrected", "T1.step_range")},
+    **{cid: _CONSENSUS_RUN for cid in ("PH.rate", "PH.rate.corrected")},
+    **{cid: _CONNECTION for cid in ("T2.gauge_invariance", "T2.kernel_dim", "T2.sensitivity",
+                                    "T2.sensitivity.corrected", "T2.unique")},
+    **{cid: _HIERARCHY for cid in ("T6.continuity", "T6.continuity.rank_change", "T6.hierarchy",
+                                   "T6.hierarchy.attained")},
+    **{cid: _PENALTY for cid in ("T5.exact_penalty", "T5.infeasible", "T5.infeasible.least_violation")},
+    **{cid: _SPECTRAL for cid in ("SP.weyl", "SP.weyl.absolute", "SP.weyl.corrected")},
+    "PH.multiscale": _HEAT,
+    "PH.multiscale.heat": _HEAT,
+    "PH.bottleneck": _PERSISTENCE,
+    **{cid: _SAMPLED for cid in ("PH.probabilistic", "PH.probabilistic.corrected", "PH.probabilistic.labelled")},
+    "NS.surgery": _SURGERY,
+    "NS.surgery.cut_only": _CUT,
+    "FR.loss_formula": _GRAPH,
+    "FR.unit_weights": _GRAPH,
+    "PH.loss_bound": _PAIR,
+    "T7.context": _PAIR,
+    "T3.tracking": _SEQUENCE,
+    "T7.adaptation": _SEQUENCE,
+    **{cid: _DESIGN for cid in ("ORTSF.causal", "ORTSF.continuity", "ORTSF.prediction_error",
+                                "ORTSF.prediction_error.corrected", "ORTSF.predictor_lipschitz", "P.delay_example",
+                                "PH.confidence_constants", "PH.confidence_constants.corrected", "PM.compensated",
+                                "PM.delay", "PM.lead_sign", "PM.lead_sign.corrected", "T4.delay_bound",
+                                "T4.robustness_radius")},
+}
+
+#: The model of a claim id not in :data:`MODELS`: its serialized input, twice.
+DEFAULT_MODEL = CostModel("its serialized input (no cost model of its own)", _zero, copies_of_input=2,
+                          applies=lambda s: True)
+
+
+def estimate(claim_id: str, size: InputSize) -> ClaimCost:
+    """The estimated memory and time of claim ``claim_id`` on an input of ``size``
+    (:data:`DEFAULT_MODEL` for an id without a model)."""
+    model = MODELS.get(claim_id)
+    if model is None:
+        return DEFAULT_MODEL.estimate(claim_id, size, modelled=False)
+    cost = model.estimate(claim_id, size)
+    if not math.isfinite(cost.memory_bytes) or not math.isfinite(cost.time_s):  # pragma: no cover - sizes are ints
+        return ClaimCost(claim_id, math.inf, math.inf, cost.dominant)
+    return cost
+
+
+def applies(claim_id: str, size: InputSize) -> bool:
+    """Whether claim ``claim_id`` applies to an input of ``size`` by its model's test (used only
+    for a claim refused up front: a claim that runs is asked by its own ``from_user``)."""
+    return bool(MODELS.get(claim_id, DEFAULT_MODEL).applies(size))
