@@ -429,7 +429,10 @@ class Certificate:
         artifacts: plot data; constants: every constant the statement needs and where its
         value came from (:class:`FreeConstant`); reading_of: for a named reading (e.g. a
         ``.corrected`` id), the paper's claim id it reads, else ``None``; relaxes: the
-        literal assumptions of ``reading_of`` that this reading relaxes or replaces.
+        literal assumptions of ``reading_of`` that this reading relaxes or replaces;
+        cost: what the check cost where ``certify`` ran it under budgets (``wall_s``,
+        ``peak_rss_mb``, ``peak_private_mb``, the cost model's ``estimate``, the ``limits``
+        and which one ``stopped`` it, if any), else ``None``.
 
     A certificate judges *this input* only (``scope`` in its JSON form says so); what the
     paper's statement is worth is the audit's finding (:mod:`certificates.audit`).
@@ -458,6 +461,7 @@ class Certificate:
     constants: tuple[FreeConstant, ...] = ()
     reading_of: str | None = None
     relaxes: tuple[str, ...] = ()
+    cost: Mapping[str, Any] | None = None
 
     def quantity(self, name: str) -> Quantity:
         """The computed quantity called ``name`` (KeyError naming the ones there are)."""
@@ -493,6 +497,7 @@ class Certificate:
             "counterexample": None if self.counterexample is None else dict(self.counterexample),
             "artifacts": dict(self.artifacts),
             "constants": [c.to_dict() for c in self.constants],
+            "cost": None if self.cost is None else dict(self.cost),
         }
 
 

@@ -237,6 +237,24 @@ def finding_row(f: Any) -> list[str]:
     return [f.claim, f.verdict.value, scope, witness, met, _constants_text(f.constants), search]
 
 
+def cost_text(cost: Mapping[str, Any]) -> str:
+    """A certificate's ``cost`` in words: wall time, peak memory, the estimate and the limit
+    that stopped it (``"2.1 s, peak 130 MB (private 16 MB); estimated 64 MB, seconds"``)."""
+    def mb(key: str) -> str:
+        value = cost.get(key)
+        return "-" if value is None else f"{float(value):.4g} MB"
+
+    est = cost.get("estimate") or {}
+    text = f"{float(cost.get('wall_s') or 0.0):.3g} s, peak {mb('peak_rss_mb')} (private {mb('peak_private_mb')})"
+    if est:
+        text += f"; estimated {float(est.get('memory_mb') or 0.0):.4g} MB, {est.get('time_class', '-')}"
+    stopped = {"time": "stopped at the time limit", "memory": "stopped at the memory limit",
+               "died": "its process died", "estimate": "not run (estimate over budget)"}
+    if cost.get("stopped"):
+        text += "; " + stopped.get(str(cost["stopped"]), str(cost["stopped"]))
+    return text
+
+
 def _md_certificate(cert: Certificate) -> list[str]:
     e = md_escape
     out = [f"## {e(cert.claim)}: {cert.verdict.value} ({cert.rigor.value})", ""]
@@ -249,6 +267,8 @@ def _md_certificate(cert: Certificate) -> list[str]:
         f"- **Numbers:** measured {e(fmt_number(cert.measured))}, bound {e(fmt_number(cert.bound))}, "
         f"slack {e(fmt_number(cert.slack))}{e(_unit_suffix(cert.units))}; {cert.elapsed_s:.3g} s"
     )
+    if cert.cost is not None:
+        out.append(f"- **Cost:** {e(cost_text(cert.cost))}")
     out.append("")
     if cert.quantities:
         out += _md_table(
@@ -411,6 +431,7 @@ def _certificate_view(cert: Certificate, index: int, plots: list[dict[str, Any]]
         "units": cert.units,
         "unit_suffix": _unit_suffix(cert.units),
         "elapsed_s": f"{cert.elapsed_s:.3g}",
+        "cost": None if cert.cost is None else cost_text(cert.cost),
         "quantities": [{"name": q.name, "value": fmt_number(q.value), "unit": q.unit, "description": q.description}
                        for q in cert.quantities],
         "assumptions": [{"name": a.name, "statement": a.statement, "holds": _holds_text(a.holds),
