@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from solvers.errors import InvalidOptionError, ProblemError, UnsupportedProblem
+from solvers.errors import BackendFailed, InvalidOptionError, ProblemError, SolverError, UnsupportedProblem
 from solvers.problem import QP
 from solvers.registry import all_backends, get_backend, load_backend
 from solvers.solution import Solution, judge
@@ -99,15 +99,14 @@ def solve(
             field="time_limit_s",
         )
     check_supported(qp, spec.name)
-    answer = module.solve_qp(
-        qp,
-        spec,
-        tolerance=tol,
-        warm_start=warm,
-        max_iter=check_max_iter(max_iter),
-        time_limit_s=limit,
-        options=check_options(options),
-    )
+    max_iter, options = check_max_iter(max_iter), check_options(options)
+    try:
+        answer = module.solve_qp(qp, spec, tolerance=tol, warm_start=warm, max_iter=max_iter,
+                                 time_limit_s=limit, options=options)
+    except SolverError:
+        raise
+    except Exception as err:  # noqa: BLE001 - a bug in any backend module (or plug-in) is named, not a traceback
+        raise BackendFailed(spec.name, err) from err
     # The one place every answer is judged: whatever the backend module computed or claimed,
     # the residuals are recomputed from qp and the status decided again (solution.judge).
     return judge(answer, qp, backend=spec.name, tolerance=tol)
