@@ -64,7 +64,7 @@ def test_dask_task_error_names_the_item(client):
     assert map_tasks(_fail_on_two, [0, 1], client=client) == [0, 1]
 
 
-_TIMING_FIELDS = {"setup_time_s", "solve_time_s", "overhead_s"}
+_TIMING_FIELDS = {"setup_time_s", "solve_time_s", "overhead_s", "build_time_s", "check_time_s"}
 
 
 def _without_timings(runs):
