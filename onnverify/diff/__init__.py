@@ -12,6 +12,10 @@ differentiation of the optimality conditions, reusing the forward factorization:
 ``layer.forward(*data)`` returns a state with ``x``, ``vjp(g_x)`` and ``jvp(*tangents)``;
 ``layer.differentiability(*data)`` returns a :class:`Differentiability`. Where the derivative does
 not exist the layer raises :class:`onnverify.errors.NotDifferentiableError`.
+
+Also: :mod:`onnverify.diff.losses` (the paper's losses with analytic gradients, :class:`LossGradient`)
+and :mod:`onnverify.diff.loop` (:func:`lead_phase_margin`, the phase margin of the exact loop
+analysis and its gradient in a lead compensator's parameters).
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from onnverify.diff._core import Differentiability, Layer, LayerState
 from onnverify.diff.connection import ConnectionLayer, ConnectionState, connection
 from onnverify.diff.consensus import ConsensusLayer, ConsensusState, consensus
 from onnverify.diff.hierarchy import HierarchyLayer, HierarchyState, hierarchy
+from onnverify.diff.loop import PhaseMarginSensitivity, lead_phase_margin
+from onnverify.diff.losses import LossGradient
 from onnverify.diff.penalty import PenaltyLayer, PenaltyState, penalty
 from onnverify.diff.projection import ProjectionLayer, ProjectionState, projection
 
@@ -33,13 +39,16 @@ __all__ = [
     "HierarchyState",
     "Layer",
     "LayerState",
+    "LossGradient",
     "PenaltyLayer",
     "PenaltyState",
+    "PhaseMarginSensitivity",
     "ProjectionLayer",
     "ProjectionState",
     "connection",
     "consensus",
     "hierarchy",
+    "lead_phase_margin",
     "penalty",
     "projection",
 ]
