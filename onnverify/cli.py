@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from onnverify._version import __version__
 
 # Order is the order in ``onnverify --help``.
-_SUBCOMMANDS = ("certify", "search", "audit", "replay", "solve", "bench", "example", "backends")
+_SUBCOMMANDS = ("certify", "search", "audit", "replay", "solve", "bench", "example", "backends", "schema")
 
 
 def build_parser() -> argparse.ArgumentParser:

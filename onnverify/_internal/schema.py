@@ -111,20 +111,38 @@ def validate_document(data: Any, kind: str, *, where: str | None = None) -> None
             ``field`` the JSON path of the bad value without ``$.`` (``"$"`` for the whole
             document), ``details`` holding ``rule`` (the schema keyword) and ``schema``.
     """
+    name = _canonical(kind)
+    checker = _checker(name)
+    if checker is not None:
+        failed = checker.locate(data, [])
+        if failed is None:
+            return
+        # Only the failing node goes through jsonschema: its errors, on its own (inlined) schema.
+        steps, node = failed
+        error = _best_error(_validator_of(node.schema), _at(data, steps))
+        if error is not None:
+            _raise(error, steps, data, name, where)
+    # No fast checker, or one more conservative than jsonschema: jsonschema has the last word.
+    error = _best_error(_validator(name), data)
+    if error is not None:
+        _raise(error, [], data, name, where)
+
+
+def _best_error(validator: Any, instance: Any) -> Any:
     from jsonschema.exceptions import best_match
 
-    name = _canonical(kind)
     errors, tags = [], []
-    for err in _validator(name).iter_errors(data):
+    for err in validator.iter_errors(instance):
         # A wrong format tag says the file is not of this kind at all: report it before the rest.
         if len(err.absolute_path) == 1 and err.absolute_path[0] in _TAGS:
             tags.append(err)
         elif len(errors) < _MAX_ERRORS:
             errors.append(err)
-    error = best_match(tags or errors)
-    if error is None:
-        return
-    steps, text = _explain(error, data, _bundled(name), name)
+    return best_match(tags or errors)
+
+
+def _raise(error: Any, prefix_steps: list[Any], data: Any, name: str, where: str | None) -> None:
+    steps, text = _explain(error, prefix_steps, data, name)
     path = _json_path(steps)
     field = path[2:] if path.startswith("$.") else path
     prefix = f"{where}: " if where else ""
@@ -207,9 +225,10 @@ def _items(n: int) -> str:
     return f"{n} entr{'y' if n == 1 else 'ies'}"
 
 
-def _explain(error: Any, root: Any, schema_root: dict[str, Any], kind: str) -> tuple[list[Any], str]:
-    """The JSON path steps and the plain-words rule of one ``ValidationError``."""
-    steps = list(error.absolute_path)
+def _explain(error: Any, prefix_steps: list[Any], root: Any, kind: str) -> tuple[list[Any], str]:
+    """The JSON path steps and the plain-words rule of one ``ValidationError`` raised on the
+    value of ``root`` at ``prefix_steps``."""
+    steps = [*prefix_steps, *error.absolute_path]
     rule, value, schema, instance = error.validator, error.validator_value, error.schema, error.instance
     if rule == "required":
         missing = next((k for k in value if isinstance(instance, dict) and k not in instance), value[0])
@@ -241,7 +260,7 @@ def _explain(error: Any, root: Any, schema_root: dict[str, Any], kind: str) -> t
                 return steps, f"expected distinct entries, {item!r:.40} appears twice"
             seen.append(item)
     if rule == "oneOf":
-        options = [_expected(_resolve(s, schema_root)) for s in value]
+        options = [_expected(_resolve(s, _bundled(kind))) for s in value]
         return steps, f"expected {' or '.join(options)}, got {_got(instance)}"
     return steps, error.message[:200]
 
@@ -255,3 +274,240 @@ def _at(root: Any, steps: list[Any]) -> Any:
         except (KeyError, IndexError, TypeError):
             return None
     return node
+
+
+# ---------------------------------------------------------------------------- fast path
+# jsonschema walks a document keyword by keyword (about 30 us a number on a loaded machine, and
+# more through each $ref), so a 2.5 MB scene took 6-7 times as long to validate as to parse and
+# build. A valid document (the common case) is instead accepted by predicates compiled from
+# the schema with its $refs inlined; a document they reject goes back to jsonschema, on the
+# smallest failing node only, for the error. The predicates may only be stricter than
+# jsonschema, never looser: when jsonschema finds nothing wrong where they failed, the whole
+# document is validated by jsonschema, which decides. tests/unit/test_json_schemas.py checks
+# that they agree with jsonschema.
+class _Unsupported(Exception):
+    """A schema keyword the compiler does not know: that schema has no fast path."""
+
+
+_IGNORED = frozenset({"$schema", "$id", "$defs", "title", "description", "default", "examples", "$comment"})
+
+
+def _inline(schema: Any, base: dict[str, Any], registry: dict[str, dict[str, Any]]) -> Any:
+    """``schema`` with every ``$ref`` replaced by its target (the schemas are not recursive)."""
+    if isinstance(schema, list):
+        return [_inline(s, base, registry) for s in schema]
+    if not isinstance(schema, dict):
+        return schema
+    if "$id" in schema:
+        base = registry.get(schema["$id"], schema)
+    out = {k: _inline(v, base, registry) for k, v in schema.items() if k not in ("$ref", "$defs")}
+    ref = schema.get("$ref")
+    if ref is None:
+        return out
+    if ref.startswith("#/$defs/"):
+        target, target_base = base["$defs"][ref.removeprefix("#/$defs/")], base
+    elif ref in registry:
+        target = target_base = registry[ref]
+    else:
+        raise _Unsupported(ref)
+    resolved = _inline(target, target_base, registry)
+    if set(out) <= _IGNORED:
+        return {**resolved, **{k: v for k, v in out.items() if k == "description"}}
+    return {"allOf": [resolved], **out}
+
+
+@functools.cache
+def _inlined(kind: str) -> dict[str, Any]:
+    schema = _bundled(kind)
+    registry = {s["$id"]: s for s in [schema, *schema.get("$defs", {}).values()] if isinstance(s, dict) and "$id" in s}
+    return _inline(schema, schema, registry)
+
+
+def _is_number(x: Any) -> bool:
+    t = type(x)
+    return t is float or t is int
+
+
+def _is_integer(x: Any) -> bool:
+    t = type(x)
+    return t is int or (t is float and x.is_integer())
+
+
+_TYPE_TESTS = {
+    "number": _is_number, "integer": _is_integer, "string": lambda x: type(x) is str,
+    "array": lambda x: type(x) is list, "object": lambda x: type(x) is dict,
+    "boolean": lambda x: type(x) is bool, "null": lambda x: x is None,
+}
+
+
+def _same(x: Any, value: Any) -> bool:
+    """JSON equality of a scalar ``x`` and a scalar ``value`` (1 == 1.0, true != 1)."""
+    if isinstance(value, bool) or isinstance(x, bool):
+        return type(x) is bool and type(value) is bool and x is value
+    if _is_number(value):
+        return _is_number(x) and x == value
+    if value is None or isinstance(value, str):
+        return x is value if value is None else (type(x) is str and x == value)
+    raise _Unsupported("const/enum of a list or object")
+
+
+class _Node:
+    """One compiled schema: ``ok(x)`` decides it, ``locate(x, steps)`` finds the deepest node
+    that fails (``None`` when ``x`` passes)."""
+
+    def __init__(self, schema: Any) -> None:
+        self.schema = schema
+        self.props: dict[str, _Node] = {}
+        self.additional: _Node | None = None
+        self.prefix: list[_Node] = []
+        self.items: _Node | None = None
+        if schema is True or schema is False:
+            self.local = lambda x, _v=schema: _v
+            self.ok = self.local
+            return
+        if not isinstance(schema, dict):
+            raise _Unsupported(repr(schema))
+        checks: list[Any] = []
+        for key, value in schema.items():
+            if key in _IGNORED:
+                continue
+            checks.append(self._keyword(key, value, schema))
+        self.props = {k: _Node(v) for k, v in schema.get("properties", {}).items()}
+        # the version tags first, so a file of another kind is reported as that
+        self.props = dict(sorted(self.props.items(), key=lambda kv: kv[0] not in _TAGS))
+        extra = schema.get("additionalProperties")
+        if isinstance(extra, dict):
+            self.additional = _Node(extra)
+        self.prefix = [_Node(s) for s in schema.get("prefixItems", [])]
+        if "items" in schema:
+            self.items = _Node(schema["items"])
+        local = [c for c in checks if c is not None]
+        self.local = lambda x: all(c(x) for c in local)
+        props, additional, prefix, items = self.props, self.additional, self.prefix, self.items
+        item_ok = items.ok if items is not None else None
+        n_prefix = len(prefix)
+
+        def children_ok(x: Any) -> bool:
+            t = type(x)
+            if t is dict:
+                for k, v in x.items():
+                    node = props.get(k)
+                    if node is not None:
+                        if not node.ok(v):
+                            return False
+                    elif additional is not None and not additional.ok(v):
+                        return False
+            elif t is list:
+                for node, v in zip(prefix, x):
+                    if not node.ok(v):
+                        return False
+                if item_ok is not None:
+                    for i in range(n_prefix, len(x)):
+                        if not item_ok(x[i]):
+                            return False
+            return True
+
+        has_children = bool(props or additional or prefix or items)
+        if has_children:
+            self.ok = lambda x: all(c(x) for c in local) and children_ok(x)
+        elif len(local) == 1:
+            self.ok = local[0]
+        else:
+            self.ok = self.local
+
+    def _keyword(self, key: str, value: Any, schema: dict[str, Any]) -> Any:
+        """The predicate of one keyword at this node (``None`` for the ones checked through children)."""
+        if key in ("properties", "prefixItems", "items", "then", "else"):
+            return None
+        if key == "additionalProperties":
+            if value is False:
+                allowed = frozenset(schema.get("properties", {}))
+                return lambda x: type(x) is not dict or all(k in allowed for k in x)
+            if value is True or isinstance(value, dict):
+                return None
+        if key == "type":
+            tests = [_TYPE_TESTS[t] for t in ([value] if isinstance(value, str) else value)]
+            return tests[0] if len(tests) == 1 else (lambda x: any(t(x) for t in tests))
+        if key == "const":
+            _same(value, value)  # raises _Unsupported for a list or object
+            return lambda x: _same(x, value)
+        if key == "enum":
+            for v in value:
+                _same(v, v)
+            return lambda x: any(_same(x, v) for v in value)
+        if key == "required":
+            return lambda x: type(x) is not dict or all(k in x for k in value)
+        if key in ("minItems", "maxItems"):
+            op = (lambda n: n >= value) if key == "minItems" else (lambda n: n <= value)
+            return lambda x: type(x) is not list or op(len(x))
+        if key == "minLength":
+            return lambda x: type(x) is not str or len(x) >= value
+        if key in ("minimum", "exclusiveMinimum", "maximum", "exclusiveMaximum"):
+            op = {"minimum": lambda x: x >= value, "exclusiveMinimum": lambda x: x > value,
+                  "maximum": lambda x: x <= value, "exclusiveMaximum": lambda x: x < value}[key]
+            return lambda x: not _is_number(x) or op(x)
+        if key == "uniqueItems":
+            if value is not True:
+                return None
+            # strings only; anything else is left to jsonschema (a stricter answer is allowed)
+            return lambda x: type(x) is not list or (all(type(v) is str for v in x) and len(set(x)) == len(x))
+        if key == "not":
+            inner = _Node(value)
+            return lambda x: not inner.ok(x)
+        if key == "allOf":
+            nodes = [_Node(s) for s in value]
+            return lambda x: all(n.ok(x) for n in nodes)
+        if key == "oneOf":
+            nodes = [_Node(s) for s in value]
+            return lambda x: sum(1 for n in nodes if n.ok(x)) == 1
+        if key == "if":
+            cond = _Node(value)
+            then = _Node(schema.get("then", True))
+            other = _Node(schema.get("else", True))
+            return lambda x: then.ok(x) if cond.ok(x) else other.ok(x)
+        if key == "propertyNames":
+            inner = _Node(value)
+            return lambda x: type(x) is not dict or all(inner.ok(k) for k in x)
+        raise _Unsupported(key)
+
+    def locate(self, x: Any, steps: list[Any]) -> tuple[list[Any], _Node] | None:
+        if not self.local(x):
+            return steps, self
+        if type(x) is dict:
+            for k, node in self.props.items():
+                if k in x and not node.ok(x[k]):
+                    return node.locate(x[k], [*steps, k])
+            if self.additional is not None:
+                for k, v in x.items():
+                    if k not in self.props and not self.additional.ok(v):
+                        return self.additional.locate(v, [*steps, k])
+        elif type(x) is list:
+            for i, (node, v) in enumerate(zip(self.prefix, x)):
+                if not node.ok(v):
+                    return node.locate(v, [*steps, i])
+            if self.items is not None:
+                for i in range(len(self.prefix), len(x)):
+                    if not self.items.ok(x[i]):
+                        return self.items.locate(x[i], [*steps, i])
+        return None
+
+
+@functools.cache
+def _checker(kind: str) -> _Node | None:
+    try:
+        return _Node(_inlined(kind))
+    except (_Unsupported, KeyError):
+        return None
+
+
+_VALIDATORS: dict[int, Any] = {}
+
+
+def _validator_of(schema: Any) -> Any:
+    """A jsonschema validator of one inlined node (cached: the inlined schemas live forever)."""
+    from jsonschema import Draft202012Validator
+
+    found = _VALIDATORS.get(id(schema))
+    if found is None or found.schema is not schema:
+        found = _VALIDATORS[id(schema)] = Draft202012Validator(schema)
+    return found
