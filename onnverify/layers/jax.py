@@ -21,9 +21,11 @@ What is supported:
 float64: importing this module sets ``jax_enable_x64`` (the core computes in float64 and a float32
 result would lose the derivative's accuracy). Inputs are cast to float64.
 
-Where the derivative does not exist the core raises
-:class:`onnverify.errors.NotDifferentiableError`; inside ``jit`` JAX re-raises it from the callback
-(its message names the reason).
+Bad shapes raise :class:`onnverify.errors.ShapeError` when the function is traced. Errors found by
+the core at run time (a weight <= 0, :class:`onnverify.errors.NotDifferentiableError` where the
+derivative does not exist) come back from the callback as JAX's ``JaxRuntimeError`` (JAX wraps
+every callback exception), whose message carries the named error and its reason; call the core's
+``layer.differentiability(...)`` first to test a point without an exception.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import onnverify.diff as od
-from onnverify.errors import InvalidValueError
+from onnverify.errors import InvalidValueError, ShapeError
 from onnverify.layers._batch import cotangents_like, flatten, flatten_cotangent, unflatten_output
 
 jax.config.update("jax_enable_x64", True)
@@ -60,6 +62,13 @@ def _f64(a: Any) -> jax.Array:
 
 
 def _out_struct(core: Any, data: tuple) -> jax.ShapeDtypeStruct:
+    # shapes are static: a wrong one is a named error at trace time, not inside the callback
+    for d, (name, s) in zip(data, core.data_shapes.items()):
+        shape = tuple(jnp.shape(d))
+        if len(shape) < len(s) or shape[len(shape) - len(s):] != tuple(s):
+            raise ShapeError(f"{name}: expected shape {tuple(s)} with optional leading batch axes, got {shape}", field=name)
+    if len(data) != len(core.data_names):
+        raise InvalidValueError(f"data: expected {len(core.data_names)} arrays {core.data_names}, got {len(data)}", field="data")
     lead = [tuple(jnp.shape(d))[: jnp.ndim(d) - len(s)] for d, s in zip(data, core.data_shapes.values())]
     batch_shape = tuple(np.broadcast_shapes(*lead)) if lead else ()
     return jax.ShapeDtypeStruct(batch_shape + tuple(core.output_shape), jnp.float64)
