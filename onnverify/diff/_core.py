@@ -68,6 +68,11 @@ class Differentiability:
             )
 
 
+def index_text(index) -> str:
+    """``[3]`` or ``[1, 3]`` for a numpy index (plain ints, never ``np.int64(3)``)."""
+    return "[" + ", ".join(str(int(i)) for i in index) + "]"
+
+
 def as_data(value: Any, name: str, shape: tuple[int, ...]) -> tuple[np.ndarray, bool]:
     """Return ``(array, batched)``: ``value`` as floats of ``shape`` or ``(B,) + shape``.
 
@@ -88,7 +93,7 @@ def as_data(value: Any, name: str, shape: tuple[int, ...]) -> tuple[np.ndarray, 
                          field=name)
     bad = np.argwhere(~np.isfinite(a))
     if bad.size:
-        raise InvalidValueError(f"{name}{list(bad[0])}: expected a finite number, got {a[tuple(bad[0])]}",
+        raise InvalidValueError(f"{name}{index_text(bad[0])}: expected a finite number, got {a[tuple(bad[0])]}",
                                 field=name)
     return a, batched
 

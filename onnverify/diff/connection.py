@@ -30,7 +30,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from onnverify._internal.program_factor import symmetric_factor
-from onnverify.diff._core import FORWARD_RESIDUAL_TOL, Differentiability, Layer, LayerState, as_data
+from onnverify.diff._core import (
+    FORWARD_RESIDUAL_TOL,
+    Differentiability,
+    Layer,
+    LayerState,
+    as_data,
+    index_text,
+)
 from onnverify.errors import InvalidValueError
 
 __all__ = ["ConnectionLayer", "ConnectionState", "connection"]
@@ -134,7 +141,7 @@ class ConnectionLayer(Layer):
         T = arrays[3] if self.with_transforms else self.T0
         bad = np.argwhere(w <= 0)
         if bad.size:
-            raise InvalidValueError(f"weights{list(bad[0])}: expected a weight > 0, got "
+            raise InvalidValueError(f"weights{index_text(bad[0])}: expected a weight > 0, got "
                                     f"{w[tuple(bad[0])]:.6g}", field="weights")
         shared = not (flags[1] or (self.with_transforms and flags[3]))
         B = 1 if batch is None else batch
@@ -220,6 +227,10 @@ class ConnectionState(LayerState):
     """A CCL forward solve: ``x`` (``f`` as ``(n, d)``), anchor multipliers, factor(s)."""
 
     def __init__(self, layer, x, lam, batch, residuals, rb, wb, Tb, flags, factors, shared) -> None:
+        """Built by :meth:`ConnectionLayer.forward`: ``layer``, ``x``, ``batch``, ``residuals`` as in
+        :class:`LayerState`; ``lam`` the anchor multipliers; ``rb``, ``wb``, ``Tb`` the data per
+        item; ``flags`` which were batched; ``factors`` the KKT factor(s), ``shared`` by all items
+        or one per item."""
         self.layer, self.x, self.multipliers, self.batch, self.residuals = layer, x, lam, batch, residuals
         self._r, self._w, self._T, self._flags = rb, wb, Tb, flags
         self._factors, self._shared = factors, shared

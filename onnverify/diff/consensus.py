@@ -107,6 +107,9 @@ class ConsensusState(LayerState):
     """A consensus forward solve: ``x``, multipliers ``y``, the factor(s)."""
 
     def __init__(self, layer, x, y, batch, residuals, xh, w, eta, flags, factors) -> None:
+        """Built by :meth:`ConsensusLayer.forward`: ``layer``, ``x``, ``y``, ``batch``, ``residuals``
+        as in :class:`LayerState`; ``xh``, ``w``, ``eta`` the data; ``flags`` which were batched;
+        ``factors`` the KKT factor(s)."""
         self.layer, self.x, self.y, self.batch, self.residuals = layer, x, y, batch, residuals
         self._xh, self._w, self._eta, self._flags, self._factors = xh, w, eta, flags, factors
 

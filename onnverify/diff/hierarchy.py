@@ -166,6 +166,8 @@ class HierarchyState(LayerState):
     """A hierarchy forward solve: ``x`` and the layer's linear map."""
 
     def __init__(self, layer, x, batch, residuals, flags) -> None:
+        """Built by :meth:`HierarchyLayer.forward`: ``layer``, ``x``, ``batch``, ``residuals`` as in
+        :class:`LayerState`; ``flags`` which data were batched."""
         self.layer, self.x, self.batch, self.residuals, self._flags = layer, x, batch, residuals, flags
 
     def vjp(self, g_x: Any) -> tuple[np.ndarray, ...]:
@@ -200,6 +202,12 @@ class HierarchyState(LayerState):
 def hierarchy(program_or_scene, levels=None, **kwargs: Any) -> HierarchyLayer:
     """The differentiable hierarchy of a :class:`~onnverify.programs.HierarchyProgram`, or of
     ``build_hierarchy(scene, levels, **kwargs)`` when given a scene and levels.
+
+    Args:
+        program_or_scene: a built :class:`~onnverify.programs.HierarchyProgram` (e.g. from
+            :func:`onnverify.programs.build_paper_hierarchy`), or a scene.
+        levels: the levels, with a scene (as :func:`onnverify.programs.build_hierarchy`).
+        **kwargs: ``constraints``, ``rank_tolerance``, ``blocks`` of ``build_hierarchy``.
 
     Raises:
         InvalidValueError: a level (or the base) has inequalities.

@@ -81,7 +81,7 @@ class PenaltyLayer(Layer):
             raise InvalidValueError(f"rho: expected a penalty weight > 0, got {rho:.6g}", field="rho")
         xc, lam = self.cpl.solve(self.w * xh, t)
         dual = np.linalg.norm(lam, 2 if self.norm == "l2" else np.inf)
-        if dual < rho:
+        if dual <= rho:  # Theorem 5: the constrained minimizer is the penalty minimizer
             res = self.cpl.residual(xc, lam, self.w * xh, t)
             active = np.ones(self.q, dtype=bool)
             if self.norm == "l2":
@@ -124,17 +124,28 @@ class PenaltyLayer(Layer):
 
     def _l2_infeasible(self, rho, xh, t, dual) -> dict:
         x = self._program_solution(rho, xh, t)
-        for _ in range(3):  # Newton on F(x) = W(x - x_hat) + rho C'u: polish to full accuracy
-            r, nr, u, a, Jsolve = self._l2_parts(x, rho, t)
-            F = self.w * (x - xh) + rho * (self.CT @ u)
-            if nr == 0.0:
+        margin = (dual - rho) / rho
+        if margin <= KINK_TOL:
+            # ||Cx - tau|| ~ margin: J = W + C'HC blows up like 1/||Cx - tau||; no derivative here
+            return dict(regime="kink", x=x, margin=float(margin), rho=rho, xh=xh, t=t, dual=dual,
+                        where=f"||lambda*||_2 = {dual:.6g} ~ rho = {rho:.6g}",
+                        residuals={"stationarity_rel": 0.0, "primal_rel": 0.0})
+        def stationarity(z):
+            r = self.C @ z - t
+            return self.w * (z - xh) + rho * (self.CT @ (r / np.linalg.norm(r)))
+
+        F = stationarity(x)
+        for _ in range(3):  # Newton on F(x) = W(x - x_hat) + rho C'u, kept while ||F|| drops
+            step = self._l2_parts(x, rho, t)[4](F)
+            x_new = x - step
+            F_new = stationarity(x_new)
+            if not np.linalg.norm(F_new) < np.linalg.norm(F):
                 break
-            x = x - Jsolve(F)
+            x, F = x_new, F_new
         r, nr, u, a, Jsolve = self._l2_parts(x, rho, t)
         F = self.w * (x - xh) + rho * (self.CT @ u)
         scale = 1.0 + max(np.abs(self.w * (x - xh)).max(initial=0.0), rho)
         res = {"stationarity_rel": float(np.abs(F).max(initial=0.0) / scale), "primal_rel": 0.0}
-        margin = (dual - rho) / rho
         return dict(regime="infeasible", x=x, r=r, nr=nr, u=u, a=a, Jsolve=Jsolve, margin=float(margin),
                     where=f"||lambda*||_2 = {dual:.6g} > rho = {rho:.6g}", residuals=res,
                     rho=rho, xh=xh, t=t, dual=dual)
@@ -234,6 +245,9 @@ class PenaltyState(LayerState):
     """A penalty forward solve: ``x`` and, per item, its regime and factor."""
 
     def __init__(self, layer, x, batch, residuals, items, flags) -> None:
+        """Built by :meth:`PenaltyLayer.forward`: ``layer``, ``x``, ``batch``, ``residuals`` as in
+        :class:`LayerState`; ``items`` the regime and factor of each batch item; ``flags`` which
+        data were batched."""
         self.layer, self.x, self.batch, self.residuals = layer, x, batch, residuals
         self._items, self._flags = items, flags
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from onnverify.diff._core import (
     FORWARD_RESIDUAL_TOL,
+    index_text,
     Differentiability,
     Layer,
     LayerState,
@@ -66,7 +67,7 @@ class _EqualityLayer(Layer):
         if bad.size:
             idx = tuple(bad[0])
             raise InvalidValueError(
-                f"weights{list(idx)}: expected a weight > 0 (W must be positive definite), got "
+                f"weights{index_text(idx)}: expected a weight > 0 (W must be positive definite), got "
                 f"{w[idx]:.6g}", field="weights")
 
     def _factors(self, w: np.ndarray, w_batched: bool, batch: int | None) -> list[EqualityKKT]:
@@ -150,6 +151,9 @@ class ProjectionState(LayerState):
     """A CPL forward solve: ``x``, the multipliers ``y`` of ``Cx = tau``, and the factor(s)."""
 
     def __init__(self, layer, x, y, batch, residuals, xh, w, t, flags, factors) -> None:
+        """Built by :meth:`ProjectionLayer.forward`: ``layer``, ``x``, ``y``, ``batch``, ``residuals``
+        as in :class:`LayerState`; ``xh``, ``w``, ``t`` the data; ``flags`` which were batched;
+        ``factors`` the KKT factor(s)."""
         self.layer, self.x, self.y, self.batch, self.residuals = layer, x, y, batch, residuals
         self._xh, self._w, self._t, self._flags, self._factors = xh, w, t, flags, factors
 
