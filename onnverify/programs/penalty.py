@@ -262,8 +262,9 @@ class PenaltyProgram:
             ghat_norm = float(np.linalg.norm(dd["ghat"]))
 
             def secular(nu: float) -> float:
-                # increasing in nu: ||lambda(nu)|| decreases monotonically
-                with np.errstate(over="ignore"):
+                # increasing in nu: ||lambda(nu)|| decreases monotonically; lambda(nu) = 0
+                # gives 1/0 = +inf, the right limit for brentq (no console warning)
+                with np.errstate(over="ignore", divide="ignore"):
                     return 1.0 / np.linalg.norm(self._lambda(nu)) - 1.0 / self.rho
 
             hi = ghat_norm / self.rho  # ||lambda(hi)|| <= ||g|| / hi = rho
