@@ -71,7 +71,7 @@ def test_backward_equals_the_core_vjp_and_autograd_of_a_training_loss():
     np.testing.assert_allclose(wt.grad.numpy(), state.vjp(2.0 * (state.x - target))[1], rtol=1e-12, atol=1e-13)
 
 
-def test_consensus_penalty_connection_modules_gradcheck():
+def test_consensus_penalty_connection_hierarchy_modules_gradcheck():
     sc = _scene(6)
     rng = np.random.default_rng(7)
     C = lt.Consensus(sc)
@@ -83,6 +83,11 @@ def test_consensus_penalty_connection_modules_gradcheck():
     data = tuple(_t(rng.uniform(0.5, 2.0, s) if name == "weights" else rng.normal(size=s))
                  for name, s in Cn.core.data_shapes.items())
     assert torch.autograd.gradcheck(Cn, data, check_forward_ad=True)
+    from onnverify.programs import build_paper_hierarchy
+
+    H = lt.Hierarchy(build_paper_hierarchy(sc))
+    data = tuple(_t(rng.normal(size=s)) for s in H.core.data_shapes.values())
+    assert torch.autograd.gradcheck(H, data, check_forward_ad=True)
 
 
 def test_ricci_loss_module_gradcheck():
