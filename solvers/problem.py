@@ -169,8 +169,11 @@ class QP:
             neither. ``h`` may hold ``+inf`` (that row is inactive), never ``-inf``.
         lb, ub: bounds; ``-inf``/``+inf`` (or ``None``) where a variable is unbounded.
 
+    Every array must hold real numbers: integer or floating dtypes, dense or scipy.sparse.
+
     Raises:
-        solvers.errors.ProblemError: a subclass naming the field: ``ShapeError``,
+        solvers.errors.ProblemError: naming the field: complex values (even with a zero
+            imaginary part), booleans, strings or objects; or a subclass: ``ShapeError``,
             ``NonFiniteError``, ``NotSymmetricError``, ``NotConvexError``, ``BoundsError``,
             ``MissingDataError``.
     """
