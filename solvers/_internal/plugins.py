@@ -126,6 +126,7 @@ class Plugin:
 
 _LOCK = threading.RLock()
 _CACHE: dict[str, Plugin] | None = None
+_DISCOVERING = False
 _MODULES: dict[str, types.ModuleType] = {}
 
 
@@ -143,10 +144,16 @@ def discover() -> dict[str, Plugin]:
     Loads each entry point's object (the plug-in's spec module), never the backend module it
     names. Cached until :func:`refresh`.
     """
-    global _CACHE
+    global _CACHE, _DISCOVERING
     with _LOCK:
         if _CACHE is None:
-            _CACHE = _discover()
+            if _DISCOVERING:  # a plug-in's spec module asked for the list while being loaded
+                return {}
+            _DISCOVERING = True
+            try:
+                _CACHE = _discover()
+            finally:
+                _DISCOVERING = False
         return _CACHE
 
 

@@ -124,10 +124,13 @@ ENTRY_POINTS = {
     "osqp": "spec:CLASH",
     "casadi:mine": "spec:HONEST",
     "dup": "spec:HONEST",
+    "exits": "exits:SPEC",
+    "reentrant": "reentrant:SPEC",
+    "Upper": "spec:HONEST",
 }
 REFUSED = {"broken-import", "wrong-object", "bad-caps", "wrong-name", "osqp", "casadi:mine",
-           "dup"}
-ACCEPTED = set(ENTRY_POINTS) - REFUSED
+           "dup", "exits", "upper"}
+ACCEPTED = {name.lower() for name in ENTRY_POINTS} - REFUSED
 
 
 def _write_distribution(root: Path, dist: str, version: str, package: str,
@@ -149,6 +152,10 @@ def installed(tmp_path, monkeypatch):
     _write_distribution(tmp_path, DIST, "1.0", PKG, ENTRY_POINTS, {
         "__init__.py": "", "spec.py": SPEC_PY, "backend.py": BACKEND_PY,
         "bad_signature.py": "def solve_qp(qp):\n    return None\n",
+        "exits.py": "raise SystemExit(3)\n",
+        # a spec module that asks for the backend list while it is being discovered
+        "reentrant.py": f"import solvers\nNAMES = solvers.all_backends()\n"
+                        f"from {PKG}.spec import _spec\nSPEC = _spec('reentrant', 'honest')\n",
     })
     _write_distribution(tmp_path, "onnv-other-demo", "2.3", "onnv_other_demo",
                         {"dup": "spec:DUP"}, {
@@ -165,7 +172,7 @@ def installed(tmp_path, monkeypatch):
 
 def test_discovery_accepts_valid_plugins_and_refuses_the_others(installed):
     found = plugins.discover()
-    assert set(found) == set(ENTRY_POINTS)
+    assert set(found) == {name.lower() for name in ENTRY_POINTS}
     assert {n for n, p in found.items() if p.spec is None} == REFUSED
     names = solvers.all_backends()
     assert ACCEPTED <= set(names)
@@ -185,6 +192,8 @@ def test_discovery_accepts_valid_plugins_and_refuses_the_others(installed):
     ("bad-caps", r"Capabilities.inequalities: expected True or False, got 'yes'"),
     ("wrong-name", r"its BackendSpec is named 'something-else', expected the entry point's "
                    r"name 'wrong-name'"),
+    ("exits", r"loading it raised SystemExit: 3"),
+    ("upper", r"the name 'Upper' is not a valid backend name \(lower case"),
     ("dup", r"declared by several entry points \('dup = onnv_plugin_demo.spec:HONEST' in "
             r"onnv-plugin-demo 1.0; 'dup = onnv_other_demo.spec:DUP' in onnv-other-demo 2.3\)"),
 ])
@@ -199,7 +208,7 @@ def test_a_refused_plugin_is_a_named_error_only_when_used(installed, name, reaso
         solve(QP_EQ, name)
     err = info.value
     assert isinstance(err, solvers.errors.SolverError) and isinstance(err, ImportError)
-    assert err.entry_point.startswith(f"{name} = ") and err.backend == name
+    assert err.entry_point.lower().startswith(f"{name} = ") and err.backend == name
     assert "onnv-plugin-demo 1.0" in err.distribution
     assert f"entry point {err.entry_point!r}" in str(err)
     # ...and the built-ins are unaffected.
@@ -216,6 +225,11 @@ def test_a_plugin_whose_module_is_broken_fails_when_used(installed, name, match)
     with pytest.raises(solvers.BackendPluginError, match=match):
         solve(QP_EQ, name)
     assert solve(QP_EQ, "honest").status is Status.OPTIMAL
+
+
+def test_a_spec_module_that_lists_backends_while_loading_is_accepted(installed):
+    assert "reentrant" in solvers.all_backends()
+    assert solve(QP_EQ, "reentrant").status is Status.OPTIMAL
 
 
 def test_an_honest_plugin_solves_through_the_same_path(installed):
@@ -294,8 +308,9 @@ def test_backends_command_lists_plugins_and_refusals(installed, capsys):
     assert rows["honest"].rstrip().endswith(f"plug-in {DIST} 1.0")
     assert rows["direct"].rstrip().endswith("built-in")
     assert rows["not-installed"].split()[1] == "no"
-    for name in REFUSED:
-        assert f"\n  {name}: entry point '{name} = " in refused
+    for name in ENTRY_POINTS:
+        if name.lower() in REFUSED:
+            assert f"\n  {name.lower()}: entry point '{name} = " in refused
     assert "'wrong-object = onnv_plugin_demo.spec:NOT_A_SPEC' of onnv-plugin-demo 1.0" in refused
 
 
