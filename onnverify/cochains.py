@@ -174,49 +174,109 @@ def _edge_lookup(edges: np.ndarray, n_nodes: int):
     return find
 
 
+def _bfs_levels(pred_pos: np.ndarray, n_visited: int) -> np.ndarray:
+    """Return the BFS level of every position of a BFS order, given ``pred_pos[i]``, the
+    position of the parent of the node at position ``i + 1`` (nondecreasing: BFS discovers
+    children in the order it dequeues parents). Position 0 is level 0."""
+    bounds = [0, 1]
+    while bounds[-1] < n_visited:
+        # The next level ends after the last node whose parent lies in the current level.
+        bounds.append(1 + int(np.searchsorted(pred_pos, bounds[-1], side="left")))
+    return np.repeat(np.arange(len(bounds) - 1), np.diff(bounds))
+
+
 def spanning_forest(edges: np.ndarray, n_nodes: int) -> SpanningForest:
     """Return a BFS spanning forest of the graph (``n_nodes`` nodes, ``(m, 2)`` ``edges``),
     rooted at the smallest node index of each component.
 
     BFS keeps the tree shallow, which keeps fundamental cycles short (fewer nonzeros in ``C``)
     and holonomy products along tree paths well conditioned.
+
+    One BFS (``scipy.sparse.csgraph.breadth_first_order``) from a virtual node joined to every
+    root visits all components at once in ``O(n + m)``; within a component the queue order, and
+    so every parent, is the one a BFS from that component's root gives. Depths come from the
+    level boundaries of the BFS order (one binary search per level), not a per-node loop.
     """
     edges = _check_edges(edges, n_nodes)
-    adj = sp.csr_array(
-        (np.ones(edges.shape[0]), (edges[:, 0], edges[:, 1])), shape=(n_nodes, n_nodes)
-    )
-    adj = adj + adj.T
-    labels = components(edges, n_nodes)
+    m = edges.shape[0]
+    adj = sp.csr_array((np.ones(m), (edges[:, 0], edges[:, 1])), shape=(n_nodes, n_nodes))
+    adj = sp.csr_array(adj + adj.T)
+    _, labels = csgraph.connected_components(adj, directed=False)
+    # connected_components numbers components in order of their smallest node, so the first
+    # occurrence of each label is that component's smallest node, in label order.
+    _, roots = np.unique(labels, return_index=True)
+    roots = roots.astype(np.int64)
     parent = np.full(n_nodes, -1, dtype=np.int64)
     depth = np.zeros(n_nodes, dtype=np.int64)
-    roots = []
-    for c in range(int(labels.max()) + 1 if n_nodes else 0):
-        root = int(np.flatnonzero(labels == c)[0])
-        roots.append(root)
+    if n_nodes:
+        # Append the virtual node n_nodes at the end of each root's row (after its neighbours,
+        # so the scan order of real neighbours is unchanged) and give it the roots as its row.
+        counts = np.diff(adj.indptr).astype(np.int64)
+        extra = np.zeros(n_nodes + 1, dtype=np.int64)
+        extra[roots] = 1
+        new_counts = np.concatenate([counts, [0]]) + extra
+        new_counts[n_nodes] = roots.size
+        indptr = np.concatenate([[0], np.cumsum(new_counts)])
+        indices = np.empty(int(indptr[-1]), dtype=np.int64)
+        real = np.ones(indices.size, dtype=bool)
+        real[indptr[roots + 1] - 1] = False  # last slot of each root's row
+        real[indptr[n_nodes]:] = False
+        indices[real] = adj.indices
+        indices[indptr[roots + 1] - 1] = n_nodes
+        indices[indptr[n_nodes]:] = roots
+        aug = sp.csr_array((np.ones(indices.size), indices, indptr), shape=(n_nodes + 1,) * 2)
+        # aug is symmetric: a directed BFS scans every neighbour once, in the same order as
+        # the undirected one (which also scans the transpose, and builds it first).
         order, pred = csgraph.breadth_first_order(
-            adj, root, directed=False, return_predecessors=True
+            aug, n_nodes, directed=True, return_predecessors=True
         )
+        pos = np.empty(n_nodes + 1, dtype=np.int64)
+        pos[order] = np.arange(order.size)
+        level = _bfs_levels(pos[pred[order[1:]]], order.size)
         members = order[1:]
-        parent[members] = pred[members]
-        # order is BFS order, so a parent's depth is final before its children's.
-        for v in members:
-            depth[v] = depth[parent[v]] + 1
+        depth[members] = level[1:] - 1
+        p = pred[members].astype(np.int64)
+        p[p == n_nodes] = -1
+        parent[members] = p
     parent_edge = np.full(n_nodes, -1, dtype=np.int64)
     has_parent = parent >= 0
-    if edges.shape[0]:
+    if m:
         find = _edge_lookup(edges, n_nodes)
         idx = np.flatnonzero(has_parent)
         parent_edge[idx] = find(idx, parent[idx])
-    is_tree = np.zeros(edges.shape[0], dtype=bool)
+    is_tree = np.zeros(m, dtype=bool)
     is_tree[parent_edge[has_parent]] = True
     return SpanningForest(
         parent=parent,
         parent_edge=parent_edge,
         depth=depth,
-        roots=np.asarray(roots, dtype=np.int64),
+        roots=roots,
         is_tree_edge=is_tree,
         labels=labels,
     )
+
+
+def _lowest_common_ancestors(forest: SpanningForest, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return the lowest common ancestor in ``forest`` of each pair ``(a[i], b[i])`` (same tree),
+    by binary lifting: ``O(n log depth)`` for the ancestor tables, ``O(q log depth)`` queries."""
+    depth = forest.depth
+    up = np.where(forest.parent >= 0, forest.parent, np.arange(depth.size))
+    levels = max(1, int(depth.max(initial=0)).bit_length())
+    table = [up]
+    for _ in range(1, levels):
+        table.append(table[-1][table[-1]])
+    swap = depth[a] < depth[b]
+    a, b = np.where(swap, b, a), np.where(swap, a, b)
+    lift = depth[a] - depth[b]
+    for k in range(levels):
+        bit = ((lift >> k) & 1).astype(bool)
+        a = np.where(bit, table[k][a], a)
+    for k in reversed(range(levels)):
+        ta, tb = table[k][a], table[k][b]
+        differ = ta != tb
+        a = np.where(differ, ta, a)
+        b = np.where(differ, tb, b)
+    return np.where(a == b, a, up[a])
 
 
 def fundamental_cycles(
@@ -226,44 +286,64 @@ def fundamental_cycles(
     of a BFS spanning forest (``forest``, computed when ``None``) of the graph with ``n_nodes``
     nodes and ``(m, 2)`` ``edges``, and the non-tree edge of each row.
 
-    Row ``l`` is the signed indicator of the cycle closed by non-tree edge ``nontree[l]``; the
-    walk to the lowest common ancestor is vectorized over all cycles at once.
+    Row ``l`` is the signed indicator of the cycle closed by non-tree edge ``nontree[l]``:
+    ``+1`` on ``e = (u, v)``, then the tree path from ``v`` up to the lowest common ancestor
+    ``w`` and down from ``w`` to ``u``, each tree edge signed by whether the walk follows its
+    orientation. ``C`` is in canonical CSR form (sorted column indices, no duplicates).
+
+    Cost ``O(nnz(C) + (n + q) log depth)``: the lowest common ancestors come first (binary
+    lifting), which gives every row's length and so the CSR row pointers; then the ``2q`` tree
+    paths are walked together, longest first, so that the paths still walking at step ``k`` are
+    a prefix of the walkers and each entry of ``C`` is written once, in place.
     """
     edges = _check_edges(edges, n_nodes)
     if forest is None:
         forest = spanning_forest(edges, n_nodes)
     nontree = forest.nontree_edges
     q, m = nontree.size, edges.shape[0]
-    rows: list[np.ndarray] = [np.arange(q)]
-    cols: list[np.ndarray] = [nontree]
-    vals: list[np.ndarray] = [np.ones(q)]
-    u = edges[nontree, 0].copy()
-    v = edges[nontree, 1].copy()
-    line = np.arange(q)
     parent, pedge, depth = forest.parent, forest.parent_edge, forest.depth
-    # The cycle is u -(e)-> v, then v up to the LCA (along the walk), then down to u.
-    while True:
-        active = u != v
-        if not active.any():
-            break
-        up_v = active & (depth[v] >= depth[u])
-        up_u = active & ~up_v
-        for mask, node, going_up in ((up_v, v, True), (up_u, u, False)):
-            if not mask.any():
-                continue
-            x = node[mask]
-            te = pedge[x]
-            along = edges[te, 0] == x  # tree edge oriented child -> parent
-            sign = np.where(along, 1.0, -1.0)
-            if not going_up:
-                sign = -sign  # this part of the cycle is walked parent -> child
-            rows.append(line[mask])
-            cols.append(te)
-            vals.append(sign)
-            node[mask] = parent[x]
-    C = sp.csr_array(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(q, m)
+    # up_sign[x]: coefficient of x's parent edge in a walk from x up to its parent.
+    has_parent = pedge >= 0
+    up_sign = np.zeros(n_nodes)
+    up_sign[has_parent] = np.where(
+        edges[pedge[has_parent], 0] == np.flatnonzero(has_parent), 1.0, -1.0
     )
+    u = edges[nontree, 0]
+    v = edges[nontree, 1]
+    if q:
+        top = depth[_lowest_common_ancestors(forest, u, v)]
+    else:
+        top = np.zeros(0, dtype=np.int64)
+    steps_v, steps_u = depth[v] - top, depth[u] - top
+    indptr = np.zeros(q + 1, dtype=np.int64)
+    np.cumsum(1 + steps_v + steps_u, out=indptr[1:])
+    nnz = int(indptr[-1])
+    # int32 indices whenever they fit (scipy's own choice; an int64 C is copied down to int32
+    # by every scipy constructor that later wraps its arrays).
+    index_dtype = np.int32 if max(nnz, m) < np.iinfo(np.int32).max else np.int64
+    indptr = indptr.astype(index_dtype, copy=False)
+    indices = np.empty(nnz, dtype=index_dtype)
+    data = np.empty(nnz)
+    indices[indptr[:-1]] = nontree
+    data[indptr[:-1]] = 1.0
+    # Walkers: v -> w (signs as walked up), then u -> w (walked down, so signs flip).
+    node = np.concatenate([v, u])
+    steps = np.concatenate([steps_v, steps_u])
+    pos = np.concatenate([indptr[:-1] + 1, indptr[:-1] + 1 + steps_v])
+    flip = np.concatenate([np.ones(q), -np.ones(q)])
+    order = np.argsort(-steps, kind="stable")
+    node, steps, pos, flip = node[order], steps[order], pos[order], flip[order]
+    longest = int(steps[0]) if steps.size else 0
+    still = np.searchsorted(-steps, -np.arange(longest), side="left")  # steps > k
+    for k in range(longest):
+        c = int(still[k])
+        x = node[:c]
+        at = pos[:c] + k
+        indices[at] = pedge[x]
+        data[at] = flip[:c] * up_sign[x]
+        node[:c] = parent[x]
+    C = sp.csr_array((data, indices, indptr), shape=(q, m))
+    C.sort_indices()
     return C, nontree
 
 
@@ -293,7 +373,9 @@ def grounded_laplacian_factor(B1: sp.sparray, roots: np.ndarray, weights=None):
     """Return ``(solve, keep)``: a sparse factorization of ``B1^T W B1`` with the forest roots
     grounded (rows/columns removed), so that it is nonsingular; ``keep`` are the kept nodes."""
     n = B1.shape[1]
-    keep = np.setdiff1d(np.arange(n), roots)
+    kept = np.ones(n, dtype=bool)
+    kept[np.asarray(roots, dtype=np.int64)] = False
+    keep = np.flatnonzero(kept)
     L0 = node_laplacian(B1, weights)
     Lr = sp.csc_array(L0[keep][:, keep])
     if Lr.shape[0] == 0:

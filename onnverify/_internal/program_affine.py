@@ -42,7 +42,11 @@ class AffineSet:
         self.laplacian = bool(analysis.spans_cycle_space)
         if self.laplacian:
             roots = scene.forest.roots
-            self.keep = np.setdiff1d(np.arange(scene.n_nodes), roots)
+            # a boolean mask, not np.setdiff1d (a hash-based unique of all n nodes: 0.13 s of
+            # a 2.6 s CPL at 1e6 edges); both give the kept nodes in ascending order
+            kept = np.ones(scene.n_nodes, dtype=bool)
+            kept[roots] = False
+            self.keep = np.flatnonzero(kept)
             self.keep_index = np.full(scene.n_nodes, -1, dtype=np.int64)
             self.keep_index[self.keep] = np.arange(self.keep.size)
             self.edges = np.asarray(scene.edges, dtype=np.int64)
