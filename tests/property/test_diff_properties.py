@@ -113,3 +113,23 @@ def test_hierarchy_vjp_jvp_finite_differences(scene, constrained, seed):
     g = np.random.default_rng(seed + 1).normal(size=layer.n_vars)
     grads = st_.vjp(g)
     assert abs(float(g @ jv) - sum(float(gr @ t) for gr, t in zip(grads, u))) <= 1e-9 * (1 + np.linalg.norm(jv))
+
+
+@settings(max_examples=12)
+@given(_SEEDS)
+def test_inequality_hierarchy_vjp_jvp_finite_differences(seed):
+    from onnverify.programs import HierarchyLevel
+    from onnverify.scene import Scene
+
+    rng = np.random.default_rng(seed)
+    n = 4
+    levels = [HierarchyLevel("track", rng.normal(size=(2, n)), rng.normal(size=2)),
+              HierarchyLevel("box", G=np.vstack([np.eye(n), -np.eye(n)]), h=rng.uniform(0.1, 1.0, 2 * n)),
+              HierarchyLevel("rest", np.eye(n), rng.normal(size=n))]
+    scene = Scene(node_ids=("a", "b", "c"), edges=np.array([(0, 1), (1, 2), (0, 2)]), states=np.zeros((3, 1)))
+    layer = od.hierarchy(scene, levels, inequalities=(np.ones((1, n)), np.array([rng.uniform(-0.5, 0.5)])))
+    data = [levels[0].b, levels[1].h, levels[2].b, layer.program.base_inequalities[1]]
+    verdict = layer.differentiability(*data)
+    assert verdict.differentiable is not None, verdict
+    assume(verdict.differentiable and verdict.margin > 1e-3)
+    _check(layer, data, seed)

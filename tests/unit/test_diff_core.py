@@ -260,7 +260,7 @@ def test_connection_with_a_free_gauge_is_not_differentiable():
         layer.forward(sc.offsets_or_zero, sc.edge_weights, np.zeros(1))
 
 
-def test_hierarchy_rank_change_raises_and_inequalities_are_refused():
+def test_hierarchy_rank_change_raises():
     sc = _scene(13)
     levels = [("first", np.array([[1.0, 0.0, 0.0]]), np.ones(1)),
               ("second", np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 1e-8]]), np.ones(2))]
@@ -270,10 +270,48 @@ def test_hierarchy_rank_change_raises_and_inequalities_are_refused():
         layer.forward(np.ones(1), np.ones(2)).vjp(np.ones(3))
     robust = od.hierarchy(sc, [levels[0], ("second", np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 1.0]]), np.ones(2))])
     assert robust.verdict.differentiable is True
+    with pytest.raises(InvalidValueError, match="levels"):
+        od.hierarchy(sc)
+
+
+def _box_then_goal():
+    """Level 1: soft ``x1 <= h`` (``1/2 max(0, x1 - h)^2``); level 2: ``x -> b``."""
     from onnverify.programs import HierarchyLevel
 
-    with pytest.raises(InvalidValueError, match="inequalities"):
-        od.hierarchy(sc, [HierarchyLevel("box", G=np.eye(3), h=np.ones(3))])
+    e1 = np.array([[1.0, 0.0]])
+    return od.hierarchy(_scene(18), [HierarchyLevel("box", G=e1, h=np.ones(1)),
+                                     HierarchyLevel("goal", np.eye(2), np.zeros(2))])
+
+
+@pytest.mark.parametrize("b, x, dx_dh, dx_db1", [
+    ((2.0, 0.5), (1.0, 0.5), (1.0, 0.0), (0.0, 0.0)),  # the bound holds x1 (multiplier 1 > 0)
+    ((0.5, 0.5), (0.5, 0.5), (0.0, 0.0), (1.0, 0.0)),  # the bound is slack
+])
+def test_inequality_hierarchy_known_answers(b, x, dx_dh, dx_db1):
+    layer = _box_then_goal()
+    assert layer.data_names == ("h1", "b2")
+    st = layer.forward(np.ones(1), np.array(b))
+    np.testing.assert_allclose(st.x, x, atol=1e-7)
+    np.testing.assert_allclose(st.jvp(np.ones(1), None), dx_dh, atol=1e-9)
+    np.testing.assert_allclose(st.jvp(None, np.array([1.0, 0.0])), dx_db1, atol=1e-9)
+    assert layer.differentiability(np.ones(1), np.array(b)).differentiable is True
+
+
+def test_inequality_hierarchy_without_strict_complementarity_raises():
+    from onnverify.programs import HierarchyLevel
+
+    layer = _box_then_goal()
+    # b1 = h: the bound is active at the goal level with multiplier 0 (weakly active)
+    verdict = layer.differentiability(np.ones(1), np.array([1.0, 0.5]))
+    assert verdict.differentiable is False and "row 0 of level 0" in verdict.reason
+    with pytest.raises(NotDifferentiableError, match="row 0 of level 0"):
+        layer.forward(np.ones(1), np.array([1.0, 0.5])).vjp(np.ones(2))
+    # a soft row at the kink of max(0, x1 - h)^2 inside its own level
+    e1 = np.array([[1.0, 0.0]])
+    kink = od.hierarchy(_scene(18), [HierarchyLevel("both", e1, np.ones(1), e1, np.ones(1)),
+                                     HierarchyLevel("goal", np.eye(2), np.zeros(2))])
+    assert kink.differentiability(np.ones(1), np.ones(1), np.zeros(2)).differentiable is False
+    assert kink.differentiability(np.ones(1), np.array([0.5]), np.zeros(2)).differentiable is True
 
 
 def test_differentiability_is_a_frozen_verdict():
