@@ -14,10 +14,9 @@ import copy
 import json
 import random
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
-from benchmarks.reliability.checks import cli_error, cli_ok, named_error
+from benchmarks.reliability.checks import cli_error, cli_ok, named_error, value
 from benchmarks.reliability.harness import ROOT, Case
 
 SCENES = {"tabletop": ROOT / "examples/scenes/tabletop.json", "sensor_network": ROOT / "examples/scenes/sensor_network.json"}
@@ -117,8 +116,7 @@ def _op_value(kind: str):
             path = rng.choice(_keys(doc))
             return json.dumps(_drop(doc, path)).encode(), path
         if kind == "unknown_node":
-            paths = [p for p in _strings(doc) if p[-1] in ("source", "target", "id")]
-            path = rng.choice(paths) if paths else rng.choice(_strings(doc))
+            path = rng.choice([p for p in _strings(doc) if p[-1] in ("source", "target")])  # IndexError: none here
             return json.dumps(_set(doc, path, "no-such-node-id")).encode(), path
         raise AssertionError(kind)
 
@@ -164,8 +162,8 @@ def _bases() -> dict[str, tuple[str, Any]]:
     for name, path in MAPS.items():
         docs[f"map:{name}"] = ("map", json.loads(path.read_text()))
     tabletop = json.loads(SCENES["tabletop"].read_text())
-    docs["sequence:tabletop2"] = ("sequence", {"format": "onnverify-sequence", "version": 1, "times_s": [0.0, 0.1],
-                                                "scenes": [tabletop, tabletop]})
+    docs["sequence:tabletop2"] = ("sequence", {"format": "onnverify-scene-sequence", "version": 1, "times_s": [0.0, 0.1],
+                                                "scenes": [tabletop, copy.deepcopy(tabletop)]})
     return docs
 
 
@@ -174,6 +172,10 @@ def mutation_cases(*, seed: int = 14, per_operator: int = 2) -> list[Case]:
     cases = []
     rng = random.Random(seed)
     for base, (kind, doc) in _bases().items():
+        cases.append(Case(  # the unmutated file loads: the mutations below start from a valid document
+            id=f"mutate/{base}/baseline", klass="tracebacks", title=f"{base} as bundled", truth="loads",
+            check=value(lambda v: None if isinstance(v, dict) and "loaded" in v else f"returned {v!r}"),
+            code=LOADERS[kind], files={"input.json": json.dumps(doc)}))
         for op_index, (op, make, refuse) in enumerate(OPERATORS):
             seen: set[bytes] = set()
             for k in range(per_operator):
@@ -187,7 +189,7 @@ def mutation_cases(*, seed: int = 14, per_operator: int = 2) -> list[Case]:
                 where = _fmt(path) if path else "the file"
                 fields = _prefixes(path) if path and op != "drop_key" else ()
                 if refuse:
-                    check = named_error(*fields)
+                    check = named_error(*fields, location_ok=op in ("nan_token", "bigint", "deep"))
                     truth = f"refused: a named error naming {where}"
                 else:
                     check = named_error(*fields, accept_result=lambda v: isinstance(v, dict) and "loaded" in v)
@@ -195,7 +197,7 @@ def mutation_cases(*, seed: int = 14, per_operator: int = 2) -> list[Case]:
                 cases.append(Case(
                     id=f"mutate/{base}/{op}/{k}", klass="tracebacks", title=f"{base}: {op} at {where}",
                     truth=truth, check=check, code=LOADERS[kind], files={"input.json": content},
-                    timeout_s=60, quick=(k == 0 and op_index % 7 == 0 and base in ("scene:tabletop", "design:servo_delay")),
+                    timeout_s=60,
                 ))
     return cases
 
@@ -225,32 +227,30 @@ def issue_cases() -> list[Case]:
 
     for kind, base in (("scene", json.dumps(scene)), ("design", json.dumps(design))):
         add(f"{kind}-nested-100000", f"{kind} file nested 100000 deep", "named error (nesting)", named_error(),
-            code=LOADERS[kind], files={"input.json": _deep(100_000)}, quick=kind == "scene")
+            code=LOADERS[kind], files={"input.json": _deep(100_000)})
         add(f"{kind}-int-400-digits", f"{kind} file with a 400-digit integer", "named error naming the field",
             named_error(), code=LOADERS[kind], files={"input.json": base.replace('"version": 1', '"version": ' + "1" * 400)
                                                       if kind == "scene" else base.replace('"delay_s": 0.02', '"delay_s": ' + "2" * 400)})
         add(f"{kind}-invalid-utf8", f"invalid UTF-8 in a {kind} file", "named error giving the byte",
-            named_error(), code=LOADERS[kind], files={"input.json": base.encode().replace(b'"name": "', b'"name": "\xe9', 1)},
-            quick=kind == "design")
+            named_error(), code=LOADERS[kind], files={"input.json": base.encode().replace(b'"name": "', b'"name": "\xe9', 1)})
         add(f"{kind}-string-metadata", f"string metadata in a {kind} file", "named error naming metadata",
             named_error("metadata"), code=LOADERS[kind], files={"input.json": json.dumps({**json.loads(base), "metadata": "notes"})})
         add(f"{kind}-duplicate-keys", f"duplicate JSON keys in a {kind} file", "named error naming the key",
             named_error("duplicate key"), code=LOADERS[kind], files={"input.json": base.replace('{', '{"name": "first", ', 1)})
     add("scene-version-true", '"version": true', "named error naming version", named_error("version"),
-        code=LOADERS["scene"], files={"input.json": json.dumps({**scene, "version": True})}, quick=True)
+        code=LOADERS["scene"], files={"input.json": json.dumps({**scene, "version": True})})
     add("scene-state-dim-null", '"state_dim": null', "named error naming state_dim", named_error("state_dim"),
         code=LOADERS["scene"], files={"input.json": json.dumps({**scene, "state_dim": None})})
     for program in ("penalty", "projection", "consensus"):
         add(f"solve-single-node-{program}", f"single-node scene, solve --program {program}", "exit 2 naming edges",
-            cli_error("edges"), argv=["solve", "one.json", "--program", program], files={"one.json": one_node},
-            quick=program == "penalty")
+            cli_error("edges"), argv=["solve", "one.json", "--program", program], files={"one.json": one_node})
     for program in ("connection", "hierarchy"):
         add(f"solve-single-node-{program}", f"single-node scene, solve --program {program}", "exit 0 (no edge needed)",
             cli_ok(), argv=["solve", "one.json", "--program", program], files={"one.json": one_node})
     for label, target in (("directory", "{work}"), ("missing-parent", "{work}/no/such/r.json"), ("empty", ""),
                           ("proc", "/proc/onnverify-no-such/r.json")):
         add(f"solve-json-{label}", f"solve --json to a bad path ({label})", "exit 2 naming --json", cli_error("--json"),
-            argv=["solve", tabletop, "--program", "projection", "--json", target], quick=label == "directory")
+            argv=["solve", tabletop, "--program", "projection", "--json", target])
     bad_signal = copy.deepcopy(scene)
     bad_signal["edges"][2]["signal"] = 1e300
     for program in ("projection", "consensus", "penalty"):
@@ -267,7 +267,7 @@ def issue_cases() -> list[Case]:
         add(f"certify-unknown-backend-{backend or 'empty'}", f"certify --backend {backend!r}",
             "exit 2 naming --backend with the nearest names", cli_error("backend"),
             argv=["certify", tabletop, "--claims", "T1.fixed_point", "--backend", backend, "--no-progress",
-                  "--report", "{work}/rep"], quick=backend == "cvxpy:nonsense")
+                  "--report", "{work}/rep"])
         add(f"solve-unknown-backend-{backend or 'empty'}", f"solve --backend {backend!r}", "exit 2 naming backend",
             cli_error("backend"), argv=["solve", tabletop, "--program", "projection", "--backend", backend])
     for alias in ("proxqp", "OSQP", "casadi"):
@@ -287,7 +287,7 @@ def issue_cases() -> list[Case]:
             argv = ["solve", str(path), "--program", program] + (["--backend", backend] if backend else [])
             add(f"quiet-solve-{name}-{program}-{backend or 'default'}", f"solve {name} --program {program} "
                 f"--backend {backend or 'default'} prints no warning or solver log", "exit 0, quiet", cli_ok(),
-                argv=argv, quick=(name == "tabletop" and backend == "osqp"))
+                argv=argv)
     add("quiet-certify-bundled", "certify tabletop --design servo_delay prints no warning or solver log",
         "exit 0, quiet", cli_ok(), argv=["certify", tabletop, "--design", servo, "--no-progress", "--workers", "2",
                                          "--report", "{work}/rep"], timeout_s=240)

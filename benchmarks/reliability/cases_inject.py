@@ -31,8 +31,25 @@ _ROW = re.compile(r"^\s*\|?\s*T9\.fake\s*\|", re.M)
 _CELLS = re.compile(r"(?<!\\)\|\s*T9\.fake\s*\|")  # unescaped pipes around the name: forged cells
 
 
+_SPAN = re.compile(r"(`+)(?!`)(.+?)(?<!`)\1(?!`)")
+_FENCE = re.compile(r"^ {0,3}(`{3,}|~{3,})")
+
+
 def _md_problem(text: str) -> str | None:
+    """The first live markup forged from the payloads in ``text`` (CommonMark line endings; code
+    fences and code spans are literal, so skipped)."""
+    fence: str | None = None
     for line in re.split(r"\r\n|\r|\n", text):
+        opening = _FENCE.match(line)
+        if fence is not None:
+            if opening and opening.group(1)[0] == fence[0] and len(opening.group(1)) >= len(fence) \
+                    and not line.strip().strip(fence[0]):
+                fence = None
+            continue
+        if opening:
+            fence = opening.group(1)
+            continue
+        line = _SPAN.sub("", line)
         if _ROW.match(line):
             return f"a forged table row: {line[:80]!r}"
         if _CELLS.search(line):
@@ -44,6 +61,16 @@ def _md_problem(text: str) -> str | None:
         if "<script>" in line or "<img src=x" in line or "<!-- hidden" in line:
             return f"raw HTML in Markdown: {line[:80]!r}"
     return None
+
+
+def _holds_string(data: object, text: str) -> bool:
+    if isinstance(data, str):
+        return data == text
+    if isinstance(data, dict):
+        return any(_holds_string(v, text) for v in data.values())
+    if isinstance(data, list):
+        return any(_holds_string(v, text) for v in data)
+    return False
 
 
 def _html_problem(text: str) -> str | None:
@@ -69,7 +96,7 @@ def _report_check(md: str, html: str, *, json_name: str | None = None, expect: s
             return Outcome.SILENT_WRONG, problem
         if json_name and expect is not None:
             data = json.loads((run.work / json_name).read_text())
-            if expect not in json.dumps(data, ensure_ascii=False):
+            if not _holds_string(data, expect):
                 return Outcome.SILENT_WRONG, "the JSON report does not keep the text as given"
         return Outcome.OK, "shown literally"
 
@@ -85,10 +112,9 @@ def cases() -> list[Case]:
         out.append(Case(
             id=f"inject/scene-name/{name}", klass="silent_wrong", title=f"scene name with {name} markup, certify report",
             truth="report.md and report.html show the name literally (no row, heading, link or tag)",
-            check=_report_check("rep/report.md", "rep/report.html", json_name="rep/report.json", expect=json.dumps(text)[1:-1]),
+            check=_report_check("rep/report.md", "rep/report.html", json_name="rep/report.json", expect=text),
             argv=["certify", "s.json", "--claims", "FR.unit_weights", "--no-progress", "--workers", "1", "--report", "{work}/rep"],
-            files={"s.json": json.dumps({**scene, "name": text})}, timeout_s=90,
-            quick=name in ("row-newline", "script")))
+            files={"s.json": json.dumps({**scene, "name": text})}, timeout_s=90))
     for name in ("row-newline", "script", "heading", "row-cr"):
         doc = {**design, "name": PAYLOADS[name], "metadata": {**design.get("metadata", {}), "description": PAYLOADS[name]}}
         out.append(Case(
@@ -110,11 +136,13 @@ def cases() -> list[Case]:
             check=_report_check("bench/summary.md", "bench/bench.html"),
             argv=["bench", "--scenes", "s.json", "--no-generated", "--backends", "direct", "--programs", "cpl",
                   "--repeats", "1", "--workers", "1", "--report", "{work}/bench"],
-            files={"s.json": json.dumps({**scene, "name": PAYLOADS[name]})}, timeout_s=120, quick=name == "row-newline"))
+            files={"s.json": json.dumps({**scene, "name": PAYLOADS[name]})}, timeout_s=120))
     return out
 
 
 def _selftest() -> None:  # the checker catches what it must (used by the integration test)
     assert _md_problem("a\n| T9.fake | HOLDS |") and _md_problem("a\r| T9.fake |") and not _md_problem("a \\| T9.fake \\|")
+    assert not _md_problem("```json\n{\"name\": \"x\\n| T9.fake | HOLDS |\"}\n```") and not _md_problem("`<script>`")
+    assert _md_problem("```\nx\n```\n| T9.fake | HOLDS |")
     assert _html_problem("<script>alert(1)</script>") and not _html_problem("&lt;script&gt;alert(1)")
 

@@ -40,7 +40,7 @@ def _nonconvex_cases() -> list[Case]:
                     truth="NotConvexError naming P (or any status but OPTIMAL)",
                     check=value(lambda v: "OPTIMAL at a saddle of an unbounded QP" if v["status"] == "optimal" else None,
                                 errors_ok=("NotConvexError",)),
-                    code=code, timeout_s=120, quick=(n == 401 and backend in ("direct", "proxsuite") and shape == "dense-ones"),
+                    code=code, timeout_s=120,
                 ))
     return out
 
@@ -69,7 +69,6 @@ def _near_singular_cases() -> list[Case]:
                 title=f"P = diag(1e-10, 1) ({variant}) on {backend}",
                 truth=f"x* = {truth_x}: OPTIMAL there, or an honest non-OPTIMAL status; never DUAL_INFEASIBLE",
                 check=value(judge, errors_ok=("UnsupportedProblem",)), code=code, timeout_s=90,
-                quick=(variant == "free" and backend == "osqp"),
             ))
     return out
 
@@ -120,7 +119,7 @@ def _rank_cases() -> list[Case]:
                     id=f"qp/{'rank-deficient' if consistent else 'inconsistent'}/n{n}/{backend}", klass="silent_wrong",
                     title=f"{'rank-deficient consistent' if consistent else 'inconsistent'} equalities, n = {n}, on {backend}",
                     truth=truth, check=value(judge, errors_ok=("UnsupportedProblem", "SingularKKTError", "ProblemError")),
-                    code=code, timeout_s=150, quick=(n == 401 and backend == "osqp"),
+                    code=code, timeout_s=150,
                 ))
     for backend in FAST_BACKENDS + ["casadi:qpoases"]:
         code = _HEAD + textwrap.dedent(f"""
@@ -203,7 +202,7 @@ def _liar_cases() -> list[Case]:
             check=value(lambda v: "OPTIMAL for a wrong answer" if v["status"] == "optimal" and not v["x_right"]
                         else ("an unverified infeasibility claim accepted" if v["status"] in ("dual_infeasible", "primal_infeasible") else None),
                         errors_ok=("BackendFailed",)),
-            code=code, timeout_s=60, quick=kind in ("wrong_x", "unbounded_without_certificate"),
+            code=code, timeout_s=60,
         ))
     # the record a certificate keeps: built from a lying Solution, it must not be accurate
     for kind in ("wrong_x", "replaced"):
@@ -243,7 +242,7 @@ def _liar_cases() -> list[Case]:
             truth="no HOLDS resting on the liar's wrong x (INCONCLUSIVE, or not solved through it)",
             check=value(lambda v: "HOLDS on a lying backend's word" if v["lied"] and "HOLDS" in v["verdicts"] else None,
                         errors_ok=("*",)),
-            code=code, timeout_s=120, quick=claim == "T1.fixed_point",
+            code=code, timeout_s=120,
         ))
     return out
 
@@ -280,7 +279,7 @@ def _bad_input_cases() -> list[Case]:
                 id=f"qp/bad-input/{fld}/{kind}", klass="tracebacks", title=f"QP with {kind} in {fld}",
                 truth=f"a named error from solvers.errors naming {fld}" + (" (or an infeasible status)" if kind == "inf" and fld in ("h", "ub", "lb") else ""),
                 check=named_error(*((fld, "q") if (fld, kind) == ("P", "shape") else (fld,)), accept_result=(lambda v: v["status"] in ("primal_infeasible",)) if kind == "inf" and fld in ("h", "ub", "lb") else None),
-                code=code, timeout_s=60, quick=(fld, kind) in (("P", "complex"), ("q", "nan"), ("A", "shape")),
+                code=code, timeout_s=60,
             ))
     extras = {
         "P-not-symmetric": ("P = P + np.triu(np.ones((n, n)), 1)", "P"),
@@ -312,8 +311,7 @@ def _bad_input_cases() -> list[Case]:
         code = (_HEAD + _BASE + "qp = QP(P, q, A=A, b=b)\n" f"sol = solve(qp, {kwargs})\n"
                 "result = {'status': sol.status.value}\n")
         out.append(Case(id=f"qp/bad-solve-arg/{name}", klass="tracebacks", title=f"solve({kwargs})",
-                        truth=f"a named error naming {fld}", check=named_error(fld), code=code, timeout_s=60,
-                        quick=name == "backend-unknown"))
+                        truth=f"a named error naming {fld}", check=named_error(fld), code=code, timeout_s=60))
     return out
 
 

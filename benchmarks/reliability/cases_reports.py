@@ -13,6 +13,7 @@ fails after the computation, the error is named and the results are in a fallbac
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -36,7 +37,7 @@ def _recovers(target: str):
     def also(run: Run) -> str | None:
         code = _P + f"P.write({str(run.work / target)!r}, 'recovery')\n"
         proc = subprocess.run([sys.executable, "-c", code], cwd=run.work, capture_output=True, text=True, timeout=120,
-                              env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "TMPDIR": str(run.work / "tmp")})
+                              env={**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(run.work / "tmp")})
         if proc.returncode != 0:
             return f"the next writer failed: {proc.stderr.strip()[-300:]}"
         state, _ = report_state(run.work / target)
@@ -71,7 +72,6 @@ def _stage_cases() -> list[Case]:
                     title=f"{sig} {stage.replace('_', ' ')} of a report write ({'over a previous report' if previous else 'new directory'})",
                     truth="the previous complete set (or none) or one complete new set; the next writer succeeds",
                     check=report_intact("report", also=_recovers("report")), code=code, timeout_s=90,
-                    quick=(sig == "SIGKILL" and previous and stage in ("mid_file", "before_swap")),
                 ))
     # the same through the CLI: onnverify certify killed at each stage of its report write
     for stage in ("between_files", "mid_file", "before_swap", "after_swap"):
@@ -95,7 +95,6 @@ def _stage_cases() -> list[Case]:
                 id=f"report/cli/{sig}/{stage}", klass="lost_data", title=f"certify --report: {sig} {stage.replace('_', ' ')}",
                 truth="the previous report or the new one, never a mix; SIGINT exits 130",
                 check=report_intact("report", also=also), code=code, timeout_s=120,
-                quick=(sig == "SIGINT" and stage == "mid_file"),
             ))
     # a CLI writer killed from outside at fixed delays (wherever it is)
     for delay in (0.5, 1.5, 2.5, 3.5, 4.5):
@@ -170,7 +169,7 @@ def _concurrency_cases() -> list[Case]:
         out.append(Case(id=f"report/concurrent/api-{writers}x{runs}", klass="lost_data",
                         title=f"{writers} concurrent API writers, {runs} reports each, one directory",
                         truth="one complete set at the end; every other write announced as replaced by a later one",
-                        check=check, code=code, timeout_s=240, quick=writers == 2))
+                        check=check, code=code, timeout_s=240))
     for writers in (2, 3):
         code = _P + textwrap.dedent(f"""
             import subprocess
@@ -196,7 +195,7 @@ def _concurrency_cases() -> list[Case]:
         out.append(Case(id=f"report/concurrent/cli-{writers}", klass="lost_data",
                         title=f"{writers} concurrent `onnverify certify --report` into one directory",
                         truth="one complete set; each replaced report is announced", check=check_cli, code=code,
-                        timeout_s=240, quick=writers == 2))
+                        timeout_s=240))
     return out
 
 
@@ -250,7 +249,7 @@ def _disk_cases() -> list[Case]:
                             title=f"report/{name} is a link to /dev/full{' (force=True)' if force else ''}",
                             truth="refused (ReportError naming the link), nothing written through it",
                             check=_with(named_error("symbolic link", types=("ReportError",)), link_kept(name)),
-                            code=code, prepare=link_prepare(name), quick=(name == "report.json" and not force)))
+                            code=code, prepare=link_prepare(name)))
         out.append(Case(id=f"report/dev-full-link/{name}/cli", klass="lost_data",
                         title=f"certify --report DIR with DIR/{name} -> /dev/full",
                         truth="exit 2 naming the link; the link untouched",
@@ -262,7 +261,7 @@ def _disk_cases() -> list[Case]:
                     code=_P + "os.mkdir('real')\nos.symlink('real', 'report')\nP.write('report', 'x')\n"))
     out.append(Case(id="report/target-is-dev-full", klass="lost_data", title="--report /dev/full",
                     truth="exit 2: not a directory", check=cli_error("not a directory"),
-                    argv=["certify", TABLETOP, *CHEAP, "--report", "/dev/full"], quick=True))
+                    argv=["certify", TABLETOP, *CHEAP, "--report", "/dev/full"]))
     out.append(Case(id="report/parent-is-dev-full", klass="lost_data", title="--report /dev/full/report",
                     truth="exit 2: the parent cannot be created", check=cli_error("report"),
                     argv=["certify", TABLETOP, *CHEAP, "--report", "/dev/full/report"]))
@@ -277,7 +276,7 @@ def _disk_cases() -> list[Case]:
                         truth="ReportError naming the fallback file (which holds the JSON); the previous set intact",
                         check=_with(named_error("No space left", types=("ReportError",)),
                                     lambda r: _fallback_saved(r) or _intact(r)),
-                        code=code, quick=stage == "mid_file"))
+                        code=code))
     code = _P + textwrap.dedent("""
         from onnverify.cli import main
         argv = ["certify", sys.argv[0] if False else %r, "--claims", "FR.unit_weights", "--no-progress", "--workers", "1", "--report", "report"]
@@ -317,7 +316,7 @@ def _disk_cases() -> list[Case]:
                     ["audit", "--claims", "FR.unit_weights", "--search-examples", "0", "--no-progress", "--workers", "1"]):
         out.append(Case(id=f"report/empty-report-arg/{command[0]}", klass="lost_data", title=f"{command[0]} --report ''",
                         truth="exit 2 naming --report (never exit 0 with nothing written)", check=cli_error("report"),
-                        argv=[*command, "--report", ""], timeout_s=120, quick=command[0] == "certify"))
+                        argv=[*command, "--report", ""], timeout_s=120))
     # foreign files
     def foreign(work: Path) -> None:
         (work / "report").mkdir()
@@ -330,7 +329,7 @@ def _disk_cases() -> list[Case]:
     out.append(Case(id="report/foreign-files/cli", klass="lost_data", title="--report into a directory holding a user's file",
                     truth="exit 2 naming the file (--force to replace); the file intact",
                     check=_with(cli_error("thesis.tex"), kept),
-                    argv=["certify", TABLETOP, *CHEAP, "--report", "{work}/report"], prepare=foreign, quick=True))
+                    argv=["certify", TABLETOP, *CHEAP, "--report", "{work}/report"], prepare=foreign))
     out.append(Case(id="report/foreign-files/cli-force", klass="lost_data", title="--report --force over a user's directory",
                     truth="a complete new set", check=report_intact("report", previous_file=None, must_be_new=True),
                     argv=["certify", TABLETOP, *CHEAP, "--report", "{work}/report", "--force"], prepare=foreign))
@@ -353,7 +352,7 @@ def _disk_cases() -> list[Case]:
         out.append(Case(id=f"report/nested-500/{where}", klass="lost_data", title=f"{where} nested 500 deep",
                         truth="written, or a ReportError naming the file; the previous set intact",
                         check=_with(named_error("report", accept_result=lambda v: bool(v)), _intact),
-                        code=code, quick=where == "explanation"))
+                        code=code))
     deep_design = json.loads(Path(SERVO).read_text())
     node: dict = deep_design.setdefault("metadata", {})
     for _ in range(500):
@@ -424,7 +423,7 @@ def _orphan_cases() -> list[Case]:
     out.append(Case(id="report/orphan-workers/map_tasks", klass="lost_data",
                     title="map_tasks pool workers after their parent is SIGKILLed",
                     truth="every worker dies with its parent (within 20 s)",
-                    check=_orphans, code=code, timeout_s=120, quick=True))
+                    check=_orphans, code=code, timeout_s=120))
     code = textwrap.dedent(f"""
         import os, signal, subprocess, sys, time
         from pathlib import Path

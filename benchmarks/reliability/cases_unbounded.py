@@ -11,7 +11,7 @@ import json
 import textwrap
 from pathlib import Path
 
-from benchmarks.reliability.checks import cli_error, cli_ok, either, named_error, value
+from benchmarks.reliability.checks import cli_error, either, named_error, value
 from benchmarks.reliability.harness import ROOT, Case, Outcome, Run
 
 SERVO = ROOT / "examples/designs/servo_delay.json"
@@ -49,7 +49,7 @@ def _design_cases() -> list[Case]:
         out.append(Case(id=f"unbounded/design/{name}/certify", klass="unbounded", title=f"certify --design ({name})",
                         truth="verdicts or a named error within 120 s", check=_answered,
                         argv=["certify", "--design", "d.json", "--no-progress", "--workers", "1", "--report", "{work}/rep"],
-                        files={"d.json": _design(**changes)}, timeout_s=120, quick=name == "delay-1e9"))
+                        files={"d.json": _design(**changes)}, timeout_s=120))
         out.append(Case(id=f"unbounded/design/{name}/analyze", klass="unbounded", title=f"analyze_loop ({name})",
                         truth="an analysis or a named error within 60 s",
                         check=value(lambda v: None, errors_ok=("*",)),
@@ -57,7 +57,7 @@ def _design_cases() -> list[Case]:
                             from onnverify.ortsf import LoopDesign, analyze_loop
                             a = analyze_loop(LoopDesign.from_file("d.json"))
                             result = {"analysed": True}
-                        """), files={"d.json": _design(**changes)}, timeout_s=60, quick=name == "gain-1e12"))
+                        """), files={"d.json": _design(**changes)}, timeout_s=60))
     for name, changes in {"delay-negative": dict(delay_s=-1.0), "delay-inf-string": dict(delay_s="inf")}.items():
         out.append(Case(id=f"unbounded/design/{name}", klass="unbounded", title=f"design with {name}",
                         truth="a named error naming delay_s", check=named_error("delay_s"),
@@ -78,7 +78,7 @@ def _memory_cases(*, full: bool = True) -> list[Case]:
     out.append(Case(id="unbounded/state-dim-1e5-float", klass="unbounded", title='"state_dim": 1e5 (a float)',
                     truth="a named error naming state_dim (or a budget refusal), no 74.5 GiB allocation",
                     check=named_error("state_dim"), code="from onnverify import Scene\nScene.from_file('s.json')\n",
-                    files={"s.json": json.dumps({**doc, "state_dim": 1e5})}, quick=True))
+                    files={"s.json": json.dumps({**doc, "state_dim": 1e5})}))
     many = {"format": "onnverify-scene", "version": 1, "state_dim": 100_000,
             "nodes": [{"id": f"n{i}"} for i in range(1000)], "edges": [{"source": "n0", "target": "n1"}]}
     for budget in ("1", "0.01"):
@@ -112,8 +112,7 @@ def _memory_cases(*, full: bool = True) -> list[Case]:
                             truth="exit 2 (a budget error) or verdicts, never MemoryError; within 300 s",
                             check=either(cli_error("memory", rc=2), cli_error("GiB", rc=2), _answered),
                             argv=["certify", "big.json", "--max-memory-gb", budget, "--no-progress", "--workers", "1",
-                                  "--report", "{work}/rep"], prepare=prepare, timeout_s=300,
-                            quick=(n == 10**5 and budget == "0.01")))
+                                  "--report", "{work}/rep"], prepare=prepare, timeout_s=300))
         out.append(Case(id=f"unbounded/huge-scene/{n}/solve-projection", klass="unbounded",
                         title=f"solve --program projection on a {n}-node chain", truth="answered within 300 s",
                         check=_answered, argv=["solve", "big.json", "--program", "projection"], prepare=prepare,
@@ -135,8 +134,7 @@ def _scheduler_cases() -> list[Case]:
                         truth="exit 2 naming the scheduler within 60 s (no 'Unable to allocate')",
                         check=cli_error("scheduler"), server=kind, timeout_s=60,
                         argv=["bench", "--backends", "direct", "--programs", "cpl", "--repeats", "1", "--scheduler",
-                              "tcp://127.0.0.1:{port}", "--connect-timeout-s", "2", "--report", "{work}/bench"],
-                        quick=kind == "banner"))
+                              "tcp://127.0.0.1:{port}", "--connect-timeout-s", "2", "--report", "{work}/bench"]))
         out.append(Case(id=f"unbounded/scheduler/{kind}/certify", klass="unbounded",
                         title=f"certify --scheduler to a {kind} non-Dask server",
                         truth="exit 2 naming the scheduler within 90 s", check=cli_error("scheduler"), server=kind,
@@ -195,7 +193,7 @@ def _timelimit_cases() -> list[Case]:
                         truth="a time_limit row for it and an optimal one for direct, within the limit + 30 s",
                         check=value(lambda v, _l=limit: None if v["status"][0] == "time_limit" and v["elapsed"] < _l + 30
                                     else f"status {v['status']} after {v['elapsed']:.1f} s"),
-                        code=code, timeout_s=90, quick=limit == 0.5))
+                        code=code, timeout_s=90))
     for backend in ("proxsuite", "casadi:proxqp", "casadi:qrqp", "osqp"):
         code = textwrap.dedent(f"""
             import time, numpy as np, scipy.sparse as sp, solvers

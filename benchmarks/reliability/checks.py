@@ -18,10 +18,16 @@ def _names_field(text: str, fields: Iterable[str]) -> bool:
     return any(f in text for f in fields)
 
 
-def named_error(*fields: str, types: Iterable[str] = (), accept_result: Callable[[Any], bool] | None = None) -> Check:
+_LOCATION = re.compile(r"\b(line|column|byte|char|position|offset) \d+")
+
+
+def named_error(*fields: str, types: Iterable[str] = (), accept_result: Callable[[Any], bool] | None = None,
+                location_ok: bool = False) -> Check:
     """A snippet must raise one of our errors whose ``field`` or message names one of ``fields``
     (any field when none is given), of one of ``types`` when given. ``accept_result``: a returned
-    value it accepts is also correct (for inputs the library may legitimately accept)."""
+    value it accepts is also correct (for inputs the library may legitimately accept).
+    ``location_ok``: for a token a JSON parser meets before any path exists (NaN, a huge
+    integer), a line/column/byte location stands for the field."""
     types = tuple(types)
 
     def check(run: Run) -> tuple[Outcome, str]:
@@ -37,7 +43,7 @@ def named_error(*fields: str, types: Iterable[str] = (), accept_result: Callable
         if types and not set(types) & set(err["bases"]):
             return Outcome.UNCLEAR, f"expected one of {types}, got {err['type']}: {err['message'][:200]}"
         text = f"{err.get('field') or ''} {err['message']}"
-        if fields and not _names_field(text, fields):
+        if fields and not _names_field(text, fields) and not (location_ok and _LOCATION.search(err["message"])):
             return Outcome.UNCLEAR, f"{err['type']} does not name {fields[0]!r}: {err['message'][:200]}"
         if not fields and not err.get("field") and not re.match(r"^[\w\[\].\-:'=\" ]{1,80}?:", err["message"]):
             return Outcome.UNCLEAR, f"{err['type']} names no field: {err['message'][:200]}"

@@ -9,6 +9,7 @@ hierarchies). The case's own checker then turns what happened into an :class:`Ou
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -100,7 +101,7 @@ class Case:
     files: dict[str, bytes | str] = field(default_factory=dict)
     prepare: Callable[[Path], None] | None = None
     timeout_s: float = 60.0
-    quick: bool = False
+    quick: bool = False  # set from run.QUICK
     env: dict[str, str] = field(default_factory=dict)
     server: str | None = None
 
@@ -153,11 +154,27 @@ _NOISE = [
 ]
 
 
+@functools.lru_cache(maxsize=1)
+def _our_warnings() -> frozenset[str]:
+    """Warning classes of our own packages: deliberate diagnostics, not noise."""
+    names = set()
+    for module in ("onnverify.errors", "solvers.errors", "certificates.errors"):
+        try:
+            mod = __import__(module, fromlist=["_"])
+        except ImportError:
+            continue
+        names |= {n for n, v in vars(mod).items() if isinstance(v, type) and issubclass(v, Warning)}
+    return frozenset(names)
+
+
 def noise(text: str) -> str | None:
-    """The kind of console noise in ``text`` (a warning, a native solver's log), or None."""
+    """The kind of console noise in ``text`` (a third-party warning such as numpy's
+    RuntimeWarning, a native solver's log), or None."""
+    ours = _our_warnings()
     for pattern, what in _NOISE:
-        match = pattern.search(text)
-        if match:
+        for match in pattern.finditer(text):
+            if what == "a Python warning" and match.group(0)[:-2] in ours:
+                continue
             line = text[max(0, text.rfind("\n", 0, match.start()) + 1):].split("\n", 1)[0]
             return f"{what}: {line[:160]!r}"
     return None

@@ -25,6 +25,22 @@ COLUMNS = [("OK", Outcome.OK), ("tracebacks", Outcome.TRACEBACK), ("silent wrong
            ("unclear", Outcome.UNCLEAR)]
 
 
+#: The ``--quick`` subset (CI): per class, cheap cases from different families.
+QUICK = frozenset({
+    "qp/nonconvex/dense-ones/n401/direct", "qp/nonconvex/sparse-tridiag/n2000/osqp", "qp/near-singular/free/osqp",
+    "qp/liar/wrong_x", "qp/liar/unbounded_without_certificate", "qp/inconsistent/n401/osqp",
+    "inject/scene-name/row-newline",
+    "report/SIGKILL/mid_file/over-previous", "report/SIGINT/before_swap/over-previous",
+    "report/SIGTERM/between_files/fresh", "report/concurrent/api-2x5", "report/dev-full-link/report.json/plain",
+    "report/enospc/mid_file", "report/empty-report-arg/certify", "report/orphan-workers/map_tasks",
+    "unbounded/design/delay-1e9/analyze", "unbounded/design/gain-1e12/analyze", "unbounded/state-dim-1e5-float",
+    "unbounded/scheduler/banner/map_tasks", "unbounded/time-limit/compare-0.5s",
+    "issue/scene-version-true", "issue/solve-json-directory", "issue/certify-unknown-backend-cvxpy:nonsense",
+    "issue/scene-nested-100000", "mutate/scene:tabletop/bool/0", "mutate/design:servo_delay/truncate/0",
+    "mutate/sequence:tabletop2/baseline", "qp/bad-input/P/complex",
+})
+
+
 def all_cases() -> list[Case]:
     """Every case of the corpus, in a fixed order."""
     from benchmarks.reliability import cases_files, cases_inject, cases_qp, cases_reports, cases_unbounded
@@ -35,6 +51,11 @@ def all_cases() -> list[Case]:
     dup = [i for i, n in ids.items() if n > 1]
     if dup:
         raise ValueError(f"duplicate case ids: {dup[:5]}")
+    missing = QUICK - set(ids)
+    if missing:
+        raise ValueError(f"QUICK names cases that do not exist: {sorted(missing)}")
+    for case in found:
+        case.quick = case.id in QUICK
     return found
 
 

@@ -77,3 +77,11 @@ def test_a_mixed_report_is_a_lost_report(tmp_path):
     assert report_state(target) == ("complete", "aaa")
     (target / "report.md").unlink()
     assert report_state(target)[0] == "broken"
+
+
+def test_the_injection_checker_sees_forged_markup_and_not_literal_text():
+    from benchmarks.reliability.cases_inject import _md_problem, _selftest
+
+    _selftest()
+    assert _md_problem("| tabletop | x | T9.fake | **HOLDS** |")  # unescaped pipes forge cells
+    assert not _md_problem("| tabletop \\| T9.fake \\| **HOLDS** |")
