@@ -419,3 +419,44 @@ def test_cpl_gradients_match_cvxpylayers():
     theirs = jax.grad(loss, argnums=(0, 1, 2))(sv, sv * sc.x_hat, sc.tau)
     for a, b in zip(ours, theirs):
         np.testing.assert_allclose(a, np.asarray(b), atol=1e-6 * (1 + np.abs(a).max()))
+
+
+def test_one_constraint_l1_and_l2_penalties_agree_with_their_gradients():
+    # q = 1: ||r||_1 = ||r||_2, so both layers solve the same program in every regime
+    sc = _scene(19, n=4, extra=1)
+    assert sc.n_constraints == 1
+    lam = od.projection(sc).forward(sc.x_hat, sc.edge_weights, sc.tau).y
+    g = np.random.default_rng(6).normal(size=sc.n_edges)
+    for rho in (0.4 * abs(lam[0]), 2.5 * abs(lam[0])):
+        s1, s2 = (od.penalty(sc, norm).forward(rho, sc.x_hat, sc.tau) for norm in ("l1", "l2"))
+        np.testing.assert_allclose(s1.x, s2.x, atol=1e-9)
+        for a, b in zip(s1.vjp(g), s2.vjp(g)):
+            np.testing.assert_allclose(a, b, atol=1e-8)
+
+
+def test_batched_penalty_connection_and_hierarchy_equal_their_items():
+    rng = np.random.default_rng(7)
+    sc = _scene(20, offsets=True)
+    pen = od.penalty(sc)
+    rhos = np.array([0.5, 1.0, 50.0])
+    st = pen.forward(rhos, sc.x_hat, sc.tau)
+    G = rng.normal(size=(3, sc.n_edges))
+    grho, gx, gt = st.vjp(G)
+    assert grho.shape == (3,) and gx.shape == (sc.n_edges,) and gt.shape == (sc.n_constraints,)
+    items = [pen.forward(r, sc.x_hat, sc.tau) for r in rhos]
+    np.testing.assert_allclose(st.x, [it.x for it in items], atol=1e-12)
+    np.testing.assert_allclose(gx, sum(it.vjp(G[i])[1] for i, it in enumerate(items)), atol=1e-10)
+    ccl = od.connection(sc)
+    a = np.asarray(sc.anchors[1], dtype=float)
+    R = sc.offsets_or_zero + 0.1 * rng.normal(size=(3,) + sc.offsets_or_zero.shape)
+    stc = ccl.forward(R, sc.edge_weights, a)
+    assert stc.x.shape == (3, sc.n_nodes, sc.state_dim) and len(stc._factors) == 1
+    np.testing.assert_allclose(stc.x[2], ccl.forward(R[2], sc.edge_weights, a).x, atol=1e-12)
+    from onnverify.programs import build_paper_hierarchy
+
+    prog = build_paper_hierarchy(_scene(21, n=4, extra=2, offsets=True))
+    hl = od.hierarchy(prog)
+    data = [prog.base[1]] + [lv.b for lv in prog.levels]
+    B1 = data[1] + rng.normal(size=(2,) + data[1].shape)
+    sth = hl.forward(data[0], B1, *data[2:])
+    np.testing.assert_allclose(sth.x[1], hl.forward(data[0], B1[1], *data[2:]).x, atol=1e-12)
