@@ -115,6 +115,11 @@ class Scene:
                 d = np.asarray(self.offsets[0], dtype=float).size
             else:
                 d = 1
+            from onnverify._internal.budget import check_memory
+
+            # d comes from one transform or offset: n zero states of that dimension may be far
+            # larger than the arrays given (10^6 nodes, one 1000 x 1000 transform: 8 GB)
+            check_memory(8.0 * n * d, field="states", what=f"{n} zero states of dimension {d}")
             states = np.zeros((n, d))
         set_(self, "states", V.freeze(states))
         labels = tuple(DEFAULT_LABEL for _ in ids) if self.node_labels is None else tuple(

@@ -28,9 +28,9 @@ from typing import Any
 
 __all__ = ["DEFAULT_MODEL", "MODELS", "ClaimCost", "CostModel", "InputSize", "applies", "estimate", "time_class"]
 
-#: Bytes per number of a serialized input (a Python float in a list: 8 for the pointer, 24
-#: for the object, plus the pickle/JSON copies a certificate goes through).
-_ENCODED_BYTES = 120.0
+#: Bytes per number of a serialized input (measured: ~45 for the encoded lists of floats, 24 a
+#: float object and 8 a pointer, less the shared small ints; plus ~8 for the pickle sent back).
+_ENCODED_BYTES = 60.0
 #: Bytes every claim process needs on top of what it inherits (interpreter pages it touches).
 _BASE_BYTES = 64.0 * 2**20
 #: Seconds per floating-point operation of dense LAPACK on one core (about 1 GFLOP/s, rounded down).
@@ -48,6 +48,7 @@ class InputSize:
         state_dim: ``d``, the dimension of each node state.
         nnz_c: nonzeros of ``C``.
         design: whether a loop design was given.
+        transforms: whether the scene has connection transforms (``d x d`` per edge).
         connected: whether the scene is connected (the hierarchy claims need it).
     """
 
@@ -57,6 +58,7 @@ class InputSize:
     state_dim: int = 1
     nnz_c: int = 0
     design: bool = False
+    transforms: bool = False
     connected: bool = True
 
     @classmethod
@@ -72,6 +74,7 @@ class InputSize:
             state_dim=int(getattr(scene, "state_dim", 1)),
             nnz_c=int(getattr(C, "nnz", 0) or 0),
             design=design is not None,
+            transforms=getattr(scene, "transforms", None) is not None,
             connected=bool(getattr(scene, "is_connected", True)),
         )
 
@@ -88,7 +91,7 @@ class InputSize:
     def scene_numbers(self) -> float:
         """How many numbers a serialized copy of the scene holds."""
         n, m, d = self.nodes, self.edges, self.state_dim
-        return n * d + m * (4 + d + d * d) + 2 * self.nnz_c + self.cycles
+        return n * d + m * (4 + d + (d * d if self.transforms else 0)) + 2 * self.nnz_c + self.cycles
 
 
 @dataclass(frozen=True)
@@ -190,6 +193,10 @@ def _dn(s: InputSize) -> float:
     return s.state_dim * s.nodes + s.state_dim
 
 
+def _2m(s: InputSize) -> float:
+    return 2.0 * s.edges
+
+
 def _mq(s: InputSize) -> float:
     return s.edges + s.cycles
 
@@ -204,8 +211,8 @@ _CONSENSUS_RUN = CostModel("a dense m x m iteration matrix and its spectrum (m =
                            dense_copies=4, flops_factor=10)
 _CONNECTION = CostModel("the dense connection KKT matrix of side d n and its SVD (d n = {side})", _dn,
                         dense_copies=8, flops_factor=30)
-_HIERARCHY = CostModel("dense level matrices over the m edge unknowns, their SVD and nullspaces (m = {side})",
-                       _m, dense_copies=8, flops_factor=40, applies=lambda s: s.edges > 0 and s.connected)
+_HIERARCHY = CostModel("dense level matrices over the 2m unknowns of the paper's hierarchy, their SVD and "
+                       "nullspaces (2m = {side})", _2m, dense_copies=8, flops_factor=40, applies=lambda s: s.edges > 0 and s.connected)
 _PENALTY = CostModel("the dense KKT matrix [[P, C^T], [C, 0]] of side m + q and eigh of its Schur complement "
                      "(m + q = {side})", _mq, dense_copies=6, flops_factor=20, applies=lambda s: s.cycles > 0)
 _SPECTRAL = CostModel("dense n x n Laplacians before and after the perturbation and their eigenvalues (n = {side})",

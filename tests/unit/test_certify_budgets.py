@@ -211,3 +211,28 @@ def test_certificates_api_exports_the_default_time_limit():
     from certificates.certify import DEFAULT_TIME_LIMIT_S
 
     assert DEFAULT_TIME_LIMIT_S > 0 and callable(certificates.certify)
+
+
+def test_scene_zero_states_are_checked_against_the_budget_before_allocation(monkeypatch):
+    # one 10,000-dimensional offset on 20,000 nodes would allocate 1.5 GiB of zero states
+    from onnverify import Scene
+    from onnverify.errors import OverBudgetError
+
+    monkeypatch.setenv("ONNVERIFY_MAX_MEMORY_GB", "0.5")
+    with pytest.raises(OverBudgetError, match=r"states: 20000 zero states of dimension 10000 needs about 1\.5 GiB"):
+        Scene(node_ids=tuple(f"n{i}" for i in range(20_000)), edges=[("n0", "n1")], offsets=np.zeros((1, 10_000)))
+
+
+def test_scene_file_state_dim_is_checked_before_allocation(tmp_path, monkeypatch):
+    import json
+
+    from onnverify import Scene
+    from onnverify.errors import OverBudgetError
+
+    monkeypatch.setenv("ONNVERIFY_MAX_MEMORY_GB", "1")
+    doc = {"format": "onnverify-scene", "version": 1, "state_dim": 100_000,
+           "nodes": [{"id": f"n{i}"} for i in range(20_000)], "edges": [{"source": "n0", "target": "n1"}]}
+    path = tmp_path / "wide.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(OverBudgetError, match=r"state_dim: 20000 node states .* needs about 74\.5 GiB"):
+        Scene.from_file(path)
