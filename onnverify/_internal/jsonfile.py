@@ -56,6 +56,50 @@ def _no_constant(name: str) -> Any:
     raise _Reject(f"{name} is not JSON (write a finite number, or leave the field out)")
 
 
+class _Marker:
+    """Stands where the first pass refused a value, so a second pass can name its JSON path."""
+
+    def __init__(self, key: str | None = None) -> None:
+        self.key = key
+
+
+def _mark_duplicates(pairs: list[tuple[str, Any]]) -> Any:
+    seen: set[str] = set()
+    for key, _ in pairs:
+        if key in seen:
+            return _Marker(key)
+        seen.add(key)
+    return dict(pairs)
+
+
+def _mark_int(text: str) -> Any:
+    return _Marker() if len(text.lstrip("-")) > MAX_INT_DIGITS else 0
+
+
+def _rejected_path(text: str) -> str | None:
+    """The JSON path of the first value :func:`loads_strict` refuses in ``text`` (``None`` if
+    it cannot be found: the text fails to parse before it)."""
+    try:
+        data = json.loads(text, object_pairs_hook=_mark_duplicates, parse_int=_mark_int,
+                          parse_constant=lambda _: _Marker())
+    except (ValueError, RecursionError):
+        return None
+    stack = [(data, "$")]
+    while stack:
+        node, path = stack.pop()
+        if isinstance(node, _Marker):
+            return path if node.key is None else f"{path}{_step(node.key)}"
+        if isinstance(node, dict):
+            stack.extend(reversed([(v, f"{path}{_step(k)}") for k, v in node.items()]))
+        elif isinstance(node, list):
+            stack.extend(reversed([(v, f"{path}[{i}]") for i, v in enumerate(node)]))
+    return None
+
+
+def _step(key: str) -> str:
+    return f".{key}" if key.isidentifier() else f"[{json.dumps(key)}]"
+
+
 def _depth_path(data: Any) -> tuple[int, str]:
     """The deepest nesting level and the JSON path where it is reached (iterative)."""
     deepest, where = 0, "$"
@@ -78,7 +122,12 @@ def loads_strict(text: str, *, where: str) -> Any:
     try:
         data = json.loads(text, object_pairs_hook=_no_duplicates, parse_int=_bounded_int, parse_constant=_no_constant)
     except _Reject as err:
-        raise SceneFileError(f"{where}: {err}", field="$", path=where) from None
+        # a second pass names where: "$.edges[3].weight: NaN is not JSON"
+        at = _rejected_path(text)
+        if at is None:
+            raise SceneFileError(f"{where}: {err}", field="$", path=where) from None
+        field = at[2:] if at.startswith("$.") else at
+        raise SceneFileError(f"{where}: {at}: {err}", field=field, path=where) from None
     except json.JSONDecodeError as err:
         at_end = err.pos >= len(text.rstrip()) - 1 or err.msg.startswith("Unterminated string")
         hint = " (the file looks truncated)" if at_end else ""

@@ -8,10 +8,12 @@ loader validates a document against its schema before its ``from_dict`` builds t
 field checks, since they are also called on documents that never were files (replayed
 certificates).
 
-A schema error becomes :class:`~onnverify.errors.SceneFileError` whose message names the file,
-the JSON path and the rule in words (``tabletop.json: $.edges[3].weight: expected a number > 0,
-got the number -1``) and whose ``field`` is the path without ``$.`` (``edges[3].weight``), as
-the loaders' own errors have it.
+A schema error becomes :class:`~onnverify.errors.SceneFileError` (for a design's coefficients
+:class:`~onnverify.errors.ControlDesignError`, for its delay :class:`~onnverify.errors.DelayError`:
+the classes its loader raised before) whose message names the file, the JSON path and the rule
+in words (``tabletop.json: $.edges[3].weight: expected a number > 0, got the number -1``) and
+whose ``field`` is the path without ``$.`` (``edges[3].weight``), as the loaders' own errors
+have it.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from collections.abc import Iterable
 from importlib import resources
 from typing import Any
 
-from onnverify.errors import ControlDesignError, DelayError, OnnverifyError, SceneFileError
+from onnverify.errors import ControlDesignError, DelayError, InvalidValueError, OnnverifyError, SceneFileError
 
 __all__ = ["KINDS", "schema_for", "validate_document"]
 
@@ -50,10 +52,11 @@ _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 def _canonical(kind: str) -> str:
     if not isinstance(kind, str):
-        raise SceneFileError(f"kind={kind!r}: expected one of {', '.join(KINDS)}", field="kind")
+        raise InvalidValueError(f"kind={kind!r}: expected one of {', '.join(KINDS)}", field="kind")
     name = _ALIASES.get(kind, kind)
     if name not in KINDS:
-        raise SceneFileError(f"kind={kind!r}: no schema of that name; expected one of {', '.join(KINDS)}", field="kind")
+        raise InvalidValueError(f"kind={kind!r}: no schema of that name; expected one of {', '.join(KINDS)}",
+                                field="kind")
     return name
 
 
@@ -93,7 +96,7 @@ def schema_for(kind: str) -> dict[str, Any]:
         carries it under ``$defs``, so the document validates on its own in an editor.
 
     Raises:
-        SceneFileError: ``kind`` names no schema.
+        InvalidValueError: ``kind`` names no schema.
     """
     return copy.deepcopy(_bundled(_canonical(kind)))
 
@@ -107,9 +110,14 @@ def validate_document(data: Any, kind: str, *, where: str | None = None) -> None
         where: the file, named at the start of the message (``None``: no file).
 
     Raises:
-        SceneFileError: the most relevant violation (``jsonschema.exceptions.best_match``), its
-            ``field`` the JSON path of the bad value without ``$.`` (``"$"`` for the whole
-            document), ``details`` holding ``rule`` (the schema keyword) and ``schema``.
+        InvalidValueError: ``kind`` names no schema.
+        SceneFileError: a violation: at the first failing value in document order (the
+            version tags first), the most relevant one (``jsonschema.exceptions.best_match``);
+            its ``field`` the JSON path of the value without ``$.`` (``"$"`` for the whole
+            document), ``details`` holding ``path`` (``where``), ``rule`` (the schema keyword)
+            and ``schema`` (the kind). For a design's coefficients it is a
+            :class:`~onnverify.errors.ControlDesignError`, for its delay a
+            :class:`~onnverify.errors.DelayError` (the classes the loader raised before).
     """
     name = _canonical(kind)
     checker = _checker(name)
@@ -117,11 +125,13 @@ def validate_document(data: Any, kind: str, *, where: str | None = None) -> None
         failed = checker.locate(data, [])
         if failed is None:
             return
-        # Only the failing node goes through jsonschema: its errors, on its own (inlined) schema.
+        # Only the failing node goes through jsonschema, on its own keywords (its children
+        # passed): a missing key at the top of a 200 MB scene is explained without walking it.
         steps, node = failed
-        error = _best_error(_validator_of(node.schema), _at(data, steps))
-        if error is not None:
-            _raise(error, steps, data, name, where)
+        for schema in (node.shallow, node.schema):
+            error = _best_error(_validator_of(schema), _at(data, steps))
+            if error is not None:
+                _raise(error, steps, data, name, where)
     # No fast checker, or one more conservative than jsonschema: jsonschema has the last word.
     error = _best_error(_validator(name), data)
     if error is not None:
@@ -361,6 +371,7 @@ class _Node:
         self.additional: _Node | None = None
         self.prefix: list[_Node] = []
         self.items: _Node | None = None
+        self.shallow = _shallow(schema)
         if schema is True or schema is False:
             self.local = lambda x, _v=schema: _v
             self.ok = self.local
@@ -490,6 +501,22 @@ class _Node:
                     if not self.items.ok(x[i]):
                         return self.items.locate(x[i], [*steps, i])
         return None
+
+
+def _shallow(schema: Any) -> Any:
+    """``schema`` without what its children must meet (each property, item and additional value
+    accepted): the keywords ``_Node.local`` decides."""
+    if not isinstance(schema, dict):
+        return schema
+    out = dict(schema)
+    if "properties" in out:
+        out["properties"] = {k: True for k in out["properties"]}
+    for key in ("items", "prefixItems"):
+        if key in out:
+            out[key] = [True] * len(out[key]) if key == "prefixItems" else True
+    if isinstance(out.get("additionalProperties"), dict):
+        out["additionalProperties"] = True
+    return out
 
 
 @functools.cache

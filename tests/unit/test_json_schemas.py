@@ -23,7 +23,7 @@ from jsonschema import Draft202012Validator
 from onnverify import Scene
 from onnverify._internal.schema import KINDS, _checker, schema_for, validate_document
 from onnverify.cli import main
-from onnverify.errors import ControlDesignError, DelayError, OnnverifyError, SceneFileError
+from onnverify.errors import ControlDesignError, DelayError, InvalidValueError, OnnverifyError, SceneFileError
 from onnverify.fusion.semantic_map import SemanticMap
 from onnverify.ortsf.design import LoopDesign
 from onnverify.scene_io import scene_from_dict, scene_to_dict
@@ -86,7 +86,7 @@ def test_schema_for_returns_a_copy_and_names_bad_kinds():
     schema_for("scene")["title"] = "changed"
     assert schema_for("scene")["title"].startswith("onnverify scene file")
     assert schema_for("map") == schema_for("semantic_map") == schema_for("semantic map")
-    with pytest.raises(SceneFileError, match=r"kind='scenes': no schema of that name; expected one of design"):
+    with pytest.raises(InvalidValueError, match=r"kind='scenes': no schema of that name; expected one of design"):
         schema_for("scenes")
 
 
