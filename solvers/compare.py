@@ -31,6 +31,10 @@ out; :data:`solvers._internal.timing.PHASES`, recorded per row in ``Run.phases``
 ``t = build + setup + solve + check``. A plain QP has no build; its cached native forms are
 dropped before each run, so every repeat converts it again. What the harness itself spends
 outside the span (sending a problem to a worker process) is ``Run.overhead_s``, not timed.
+One-time costs are not timed either: backends are imported before the first run, and with
+``warm_up=True`` (the default) each (backend, program) runs once untimed in each process
+before its first timed run (imports and first-call initialization inside a runner or a
+backend: cvxpy's first solve took 21 s on a loaded machine).
 
 Any exception, and any malformed answer (not a Solution or an Answer, a vector of the wrong
 size such as an empty bound-multiplier vector, a NaN time), of one competitor on one problem is
@@ -259,12 +263,17 @@ def _as_problems(problems: Any) -> list[BenchProblem]:
 
 
 def _check_backends(backends: Sequence[str], problems: Sequence[BenchProblem]) -> list[str]:
-    from solvers.registry import all_backends, load_backend
+    from solvers.registry import all_backends, is_installed, load_backend
 
     custom = sorted({name for p in problems for name in p.runners})
     checked = []
     for name in backends:
         if name in custom:
+            # A runner's name may also be a registered backend that other problems use.
+            if name in all_backends() and is_installed(name):
+                package = load_backend(name)[0].package
+                if package is not None:
+                    importlib.import_module(package)
             checked.append(name)
             continue
         try:
@@ -302,6 +311,7 @@ def compare(
     progress: str | None = None,
     blas_threads: int | None = 1,
     connect_timeout_s: float = 10.0,
+    warm_up: bool = True,
 ) -> Comparison:
     """Run every backend on every problem at every tier and judge each run by its residuals.
 
@@ -323,6 +333,9 @@ def compare(
         connect_timeout_s: how long to wait for ``scheduler`` before raising.
         blas_threads: BLAS threads during each run (default 1, as the QP backends are
             single-threaded; ``None`` leaves the BLAS as it is).
+        warm_up: run each (backend, program) once, untimed and unrecorded, in each process
+            before its first timed run, so that one-time costs (imports, first-call
+            initialization) are not charged to the first problem.
 
     Returns:
         A :class:`Comparison`; rows in the order problems x backends x tiers.
@@ -365,7 +378,7 @@ def compare(
     serial = max_workers == 1 and scheduler is None and client is None and progress is None
     # Serially the BLAS limit is set once around every run; a worker sets it per task.
     task_threads = None if serial else blas_threads
-    tasks = [(p, k, t, repeats, float(time_limit_s), task_threads)
+    tasks = [(p, k, t, repeats, float(time_limit_s), task_threads, bool(warm_up))
              for p in items for k in names for t in tiers]
     if serial:
         # The workers of backends without a native time limit live for this batch only.

@@ -231,16 +231,39 @@ def _status(answer: Answer, found: bool, accurate: bool, in_time: bool) -> str:
     return Status.OPTIMAL.value if accurate else Status.INACCURATE.value
 
 
-def run_one(task: tuple[BenchProblem, str, Tolerance, int, float, int | None]) -> Run:
-    """Run one (problem, backend, tier) ``repeats`` times and judge it; a campaign task.
+def run_one(task: tuple[Any, ...]) -> Run:
+    """Run one (problem, backend, tier) ``repeats`` times and judge it; a campaign task
+    ``(problem, backend, tolerance, repeats, time_limit_s, blas_threads[, warm_up])``.
 
     Public only so that a process pool or Dask worker can import it.
     """
-    problem, backend, tol, repeats, time_limit_s, blas_threads = task
+    problem, backend, tol, repeats, time_limit_s, blas_threads = task[:6]
+    warm_up = bool(task[6]) if len(task) > 6 else False
     if blas_threads is None:  # the caller holds the limit (a serial compare): no context to enter
-        return _run_repeats(problem, backend, tol, repeats, time_limit_s)
+        return _run_repeats(problem, backend, tol, repeats, time_limit_s, warm_up)
     with _blas_limit(blas_threads):
-        return _run_repeats(problem, backend, tol, repeats, time_limit_s)
+        return _run_repeats(problem, backend, tol, repeats, time_limit_s, warm_up)
+
+
+# (backend, program) pairs already run once, untimed, in this process.
+_WARMED: set[tuple[str, str]] = set()
+
+
+def _warm_up(problem: BenchProblem, backend: str, tol: Tolerance, time_limit_s: float) -> None:
+    """One untimed run of ``backend`` on ``problem`` if none of its program ran yet in this
+    process: the one-time costs (imports, first-call initialization; cvxpy's first solve took
+    21 s on a loaded machine, a first structured consensus solve 30 ms against 1.2 ms) are no
+    solve. Whatever it raises is ignored here: the timed runs record it."""
+    key = (backend, problem.program)
+    if key in _WARMED:
+        return
+    _WARMED.add(key)
+    try:
+        answer, view, _, _ = _solve_once(problem, backend, tol, time_limit_s)
+        if answer.x is not None:
+            (judge_qp if view.qp is not None else problem.judge)(view, answer, tol)
+    except Exception:  # noqa: BLE001, S110 - the timed runs record any failure
+        pass
 
 
 @contextmanager
@@ -274,8 +297,10 @@ def _blas_controller() -> Any:
 
 
 def _run_repeats(problem: BenchProblem, backend: str, tol: Tolerance, repeats: int,
-                 time_limit_s: float) -> Run:
+                 time_limit_s: float, warm_up: bool = False) -> Run:
     tier = _tier_name(tol)
+    if warm_up:
+        _warm_up(problem, backend, tol, time_limit_s)
     walls, builds, setups, solves, checks = [], [], [], [], []
     answer = verdict = None
     for _ in range(repeats):

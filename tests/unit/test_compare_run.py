@@ -152,6 +152,7 @@ def _slow_runner(problem, tolerance, time_limit_s):
 def test_a_run_over_the_limit_is_not_repeated():
     _CALLS.clear()
     problem = BenchProblem("p", _equality_qp(4), runners={"slow": _slow_runner})
-    (row,) = compare([problem], backends=["slow"], repeats=5, time_limit_s=1.0).runs
+    (row,) = compare([problem], backends=["slow"], repeats=5, time_limit_s=1.0,
+                     warm_up=False).runs
     assert len(_CALLS) == 1
     assert row.status == "time_limit" and row.found and not row.success

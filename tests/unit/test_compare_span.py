@@ -37,7 +37,7 @@ def test_the_structured_span_includes_its_build_like_every_backend(program, monk
         return real(p)
 
     problem = dataclasses.replace(problem, build=counting)
-    result = compare([problem], backends=["structured", "osqp"], repeats=2)
+    result = compare([problem], backends=["structured", "osqp"], repeats=2, warm_up=False)
     rows = {r.backend: r for r in result.runs}
     assert rows["structured"].success and rows["osqp"].success
     # The program is built from the scene inside each timed run of each competitor.
@@ -98,3 +98,28 @@ def test_build_must_be_callable():
 
     with pytest.raises(ProblemError, match=r"p.build: expected a callable or None, got int"):
         BenchProblem("p", solvers.QP(np.eye(2), np.ones(2)), build=3)
+
+
+_SEEN = []
+
+
+def _counting_runner(problem, tolerance, time_limit_s):
+    _SEEN.append(problem.name)
+    return solvers.solve(problem.qp, "direct", tolerance=tolerance)
+
+
+def test_one_untimed_warm_up_per_backend_and_program(monkeypatch):
+    """One-time costs (imports, first calls) are paid once per (backend, program) and process,
+    outside every timed run and every row."""
+    monkeypatch.setattr(compare_run, "_WARMED", set())
+    _SEEN.clear()
+    qp = solvers.QP(np.eye(3), np.ones(3), A=np.ones((1, 3)), b=[1.0])
+    problems = [BenchProblem(f"{kind}{i}", qp, program=kind, runners={"mine": _counting_runner})
+                for kind in ("cpl", "ccl") for i in range(2)]
+    result = compare(problems, backends=["mine"], repeats=3)
+    assert len(result.runs) == 4 and all(r.success for r in result.runs)
+    # 3 timed runs per problem, plus one warm-up on the first problem of each program
+    assert _SEEN == ["cpl0"] * 4 + ["cpl1"] * 3 + ["ccl0"] * 4 + ["ccl1"] * 3
+    _SEEN.clear()
+    compare(problems[:1], backends=["mine"], repeats=2)  # this process is warm already
+    assert _SEEN == ["cpl0"] * 2
