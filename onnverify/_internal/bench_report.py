@@ -32,9 +32,10 @@ WHAT_IS_TIMED = (
     "factorization), **solve**, and **check** (the rest of the call: conversion to the native "
     "form, validation, and the residual check that decides the verdict). "
     "t = build + setup + solve + check; the phases of each run are in results.csv "
-    "(build_time_s, setup_time_s, solve_time_s, check_time_s, phases). Imports happen before "
-    "any timing; the harness's own time outside the span (sending a problem to a worker "
-    "process) is overhead_s, not counted."
+    "(build_time_s, setup_time_s, solve_time_s, check_time_s, phases). One-time costs are "
+    "not timed: backends are imported first, and each (backend, program) runs once, untimed, "
+    "in each process before its first timed run. The harness's own time outside the span "
+    "(sending a problem to a worker process) is overhead_s, not counted."
 )
 
 
