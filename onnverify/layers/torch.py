@@ -46,7 +46,7 @@ def _np(t: Any) -> np.ndarray:
 
 
 def _like(a: np.ndarray, ref: torch.Tensor | None) -> torch.Tensor:
-    out = torch.from_numpy(np.ascontiguousarray(a, dtype=np.float64))
+    out = torch.from_numpy(np.array(a, dtype=np.float64, copy=True))  # writable, owned by torch
     if ref is not None:
         out = out.to(device=ref.device, dtype=ref.dtype if ref.dtype.is_floating_point else torch.float64)
     return out
