@@ -167,6 +167,17 @@ class LayerState:
     batch: int | None
     residuals: dict
 
+    def _require_accurate(self) -> None:
+        """Raise :class:`NotDifferentiableError` when the forward solve's recomputed KKT residuals
+        exceed ``FORWARD_RESIDUAL_TOL`` (a numerically singular system: its derivative would be
+        a number about a point that was not found)."""
+        worst = max(self.residuals.values(), default=0.0)
+        if not worst <= FORWARD_RESIDUAL_TOL:
+            reason = (f"the forward solve is inaccurate (relative KKT residual {worst:.3g} > "
+                      f"{FORWARD_RESIDUAL_TOL:g}): the KKT matrix is numerically singular")
+            raise NotDifferentiableError(reason, field="data", reason=reason, where="forward solve",
+                                         margin=float(worst))
+
     def _cotangent(self, g: Any) -> np.ndarray:
         shape = self.layer.output_shape if self.batch is None else (self.batch,) + self.layer.output_shape
         a = np.asarray(g, dtype=float)

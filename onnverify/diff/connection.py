@@ -253,6 +253,7 @@ class ConnectionState(LayerState):
         """Cotangents ``(g_offsets, g_weights, g_anchors[, g_transforms])`` for ``g_x`` (the
         cotangent of ``f``, shape ``(n, d)``): one solve with the forward factor per item."""
         g = self._cotangent(g_x)
+        self._require_accurate()
         L = self.layer
         B = 1 if self.batch is None else self.batch
         G = g.reshape(B, -1)
@@ -283,6 +284,7 @@ class ConnectionState(LayerState):
         L = self.layer
         tangents = (doffsets, dweights, danchors) + ((dtransforms,) if L.with_transforms else ())
         ts = self._tangents(tangents)
+        self._require_accurate()
         B = 1 if self.batch is None else self.batch
         dr, dw, da = (np.reshape(t, (B,) + L._shapes[n]) for t, n in zip(ts[:3], L.data_names))
         dT = np.reshape(ts[3], (B, L.m, L.d, L.d)) if L.with_transforms else None

@@ -116,6 +116,7 @@ class ConsensusState(LayerState):
     def vjp(self, g_x: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(g_x_hat, g_weights, g_eta)``; ``g_eta`` is exactly zero (module docstring)."""
         g = self._cotangent(g_x)
+        self._require_accurate()
         p, _ = self.layer._solve_items(self._factors, self.batch, g, None)
         r = self.x - self._xh
         return self._reduce([self._w * p, -r * p, np.zeros_like(self._eta)], self._flags)
@@ -123,6 +124,7 @@ class ConsensusState(LayerState):
     def jvp(self, dx_hat: Any = None, dweights: Any = None, deta: Any = None) -> np.ndarray:
         """``dx`` for tangents of ``(x_hat, weights, eta)`` (``eta`` contributes nothing)."""
         dxh, dw, _ = self._tangents((dx_hat, dweights, deta))
+        self._require_accurate()
         a = self._w * dxh - (self.x - self._xh) * dw
         dx, _ = self.layer._solve_items(self._factors, self.batch, a, None)
         return dx

@@ -160,8 +160,13 @@ class ProjectionState(LayerState):
     def vjp(self, g_x: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(g_x_hat, g_weights, g_tau)`` for the cotangent ``g_x``: one more solve with the
         forward factor (``p, q = K^-1 (g, 0)``; ``g_x_hat = W p``, ``g_w = -(x - x_hat) p``,
-        ``g_tau = q``)."""
+        ``g_tau = q``).
+
+        Raises:
+            NotDifferentiableError: the forward solve was inaccurate (numerically singular KKT).
+        """
         g = self._cotangent(g_x)
+        self._require_accurate()
         L = self.layer
         p, q = L._solve_items(self._factors, self.batch, g, None)
         r = self.x - self._xh
@@ -171,6 +176,7 @@ class ProjectionState(LayerState):
         """``dx`` for tangents of the data (``None``: zero): ``K (dx, dy) = (W dx_hat - (x -
         x_hat) dw, dtau)``, one solve with the forward factor."""
         dxh, dw, dt = self._tangents((dx_hat, dweights, dtau))
+        self._require_accurate()
         a = self._w * dxh - (self.x - self._xh) * dw
         dx, _ = self.layer._solve_items(self._factors, self.batch, a, dt)
         return dx

@@ -460,3 +460,24 @@ def test_batched_penalty_connection_and_hierarchy_equal_their_items():
     B1 = data[1] + rng.normal(size=(2,) + data[1].shape)
     sth = hl.forward(data[0], B1, *data[2:])
     np.testing.assert_allclose(sth.x[1], hl.forward(data[0], B1[1], *data[2:]).x, atol=1e-12)
+
+
+def test_an_inaccurate_forward_solve_is_undecided_and_refuses_a_gradient(monkeypatch):
+    from onnverify.diff._kkt import EqualityKKT
+
+    sc = _scene(22)
+    args = (sc.x_hat, sc.edge_weights, sc.tau)
+    real = EqualityKKT.solve
+
+    def sloppy(self, a, b=None):  # a solver that claims success 1e-4 away from the answer
+        u, v = real(self, a, b)
+        return u + 1e-4, v
+
+    monkeypatch.setattr(EqualityKKT, "solve", sloppy)
+    layer = od.projection(sc)
+    verdict = layer.differentiability(*args)
+    assert verdict.differentiable is None and verdict.rigor == "none" and "inaccurate" in verdict.reason
+    with pytest.raises(NotDifferentiableError, match="inaccurate"):
+        layer.forward(*args).vjp(np.ones(sc.n_edges))
+    with pytest.raises(NotDifferentiableError, match="inaccurate"):
+        od.consensus(sc).forward(sc.x_hat, sc.edge_weights, 1e-3).jvp(np.ones(sc.n_edges), None, None)
