@@ -155,7 +155,14 @@ class LoopDesign:
             raise ControlDesignError(f"name={self.name!r}: expected a string", field="name")
         num, den = self.open_loop_num, self.open_loop_den
         if not np.any(num):
-            raise ControlDesignError("open loop: the numerator C_delay*C*G is identically zero", field="plant.num")
+            zero = next((k for k, p in (("plant", self.plant), ("controller", self.controller),
+                                         ("compensator", self.compensator))
+                         if p is not None and not np.any(_num_den(p)[0])), None)
+            if zero is None:  # no part is zero: their product underflows
+                raise ControlDesignError("open loop: the numerator C_delay*C*G is identically zero in floating "
+                                         "point (the parts' coefficients underflow); rescale them", field="plant.num")
+            raise ControlDesignError(f"{zero}.num: identically zero, so the open loop's numerator C_delay*C*G is "
+                                     "identically zero (no loop to analyze)", field=f"{zero}.num")
         if num.size > den.size:
             raise ImproperSystemError(
                 f"open loop L = C_delay*C*G is improper: numerator degree {num.size - 1} > denominator "
