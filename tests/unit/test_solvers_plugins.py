@@ -326,3 +326,14 @@ def test_cli_solve_resolves_a_plugin_like_a_builtin(installed, capsys):
     assert main(["solve", SENSORS, "--program", "connection", "--backend", "broken-import"]) == 2
     err = capsys.readouterr().err
     assert "entry point 'broken-import = onnv_plugin_demo.missing_module:SPEC'" in err
+
+
+def test_certify_refuses_a_refused_plugin_before_any_work(installed, capsys, tmp_path):
+    from onnverify.cli import main
+
+    report = tmp_path / "report"
+    assert main(["certify", SENSORS, "--backend", "wrong-object", "--report", str(report),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "entry point 'wrong-object = onnv_plugin_demo.spec:NOT_A_SPEC'" in err
+    assert not report.exists()
