@@ -2,8 +2,11 @@
 field, ``edges[3].transform: expected 3x3, got 3x2``), and the round trip
 ``Scene -> dict -> Scene`` that certificates use to replay their inputs.
 
-The schema is documented field by field in the README ("JSON scene schema"). Documents carry
-``"format": "onnverify-scene"`` and ``"version": 1``.
+The schema is documented field by field in the README ("JSON scene schema") and shipped as a
+JSON Schema (``onnverify/data/schemas/scene.schema.json``, ``onnverify schema scene``), which
+:func:`read_scene` checks before :func:`scene_from_dict` runs; ``scene_from_dict`` keeps its own
+checks for documents that were never files. Documents carry ``"format": "onnverify-scene"`` and
+``"version": 1``.
 """
 
 from __future__ import annotations
