@@ -376,17 +376,18 @@ class HierarchyState(LayerState):
         return dx[0] if self.batch is None else dx
 
 
-def hierarchy(program_or_scene, levels=None, *, backend: str = "proxsuite", **kwargs: Any) -> HierarchyLayer:
+def hierarchy(program_or_scene, levels=None, *, constraints=None, inequalities=None,
+              rank_tolerance: float = 1e-9, blocks: dict | None = None,
+              backend: str = "proxsuite") -> HierarchyLayer:
     """The differentiable hierarchy of a :class:`~onnverify.programs.HierarchyProgram`, or of
-    ``build_hierarchy(scene, levels, **kwargs)`` when given a scene and levels.
+    ``build_hierarchy(scene, levels, ...)`` when given a scene and levels.
 
     Args:
         program_or_scene: a built :class:`~onnverify.programs.HierarchyProgram` (e.g. from
             :func:`onnverify.programs.build_paper_hierarchy`), or a scene.
         levels: the levels, with a scene (as :func:`onnverify.programs.build_hierarchy`).
+        constraints, inequalities, rank_tolerance, blocks: as in ``build_hierarchy`` (with a scene).
         backend: QP backend for the forward solve of levels with inequalities.
-        **kwargs: ``constraints``, ``inequalities``, ``rank_tolerance``, ``blocks`` of
-            ``build_hierarchy``.
 
     Raises:
         InvalidValueError: a program together with levels, or a scene without them.
@@ -394,11 +395,13 @@ def hierarchy(program_or_scene, levels=None, *, backend: str = "proxsuite", **kw
     from onnverify.programs.hierarchy import HierarchyProgram, build_hierarchy
 
     if isinstance(program_or_scene, HierarchyProgram):
-        if levels is not None or kwargs:
+        if levels is not None or constraints is not None or inequalities is not None or blocks is not None:
             raise InvalidValueError("levels: give a HierarchyProgram alone, or a scene with levels",
                                     field="levels")
         return HierarchyLayer(program_or_scene, backend=backend)
     if levels is None:
         raise InvalidValueError("levels: expected the hierarchy's levels (or a HierarchyProgram)",
                                 field="levels")
-    return HierarchyLayer(build_hierarchy(program_or_scene, levels, **kwargs), backend=backend)
+    program = build_hierarchy(program_or_scene, levels, constraints=constraints, inequalities=inequalities,
+                              rank_tolerance=rank_tolerance, blocks=blocks)
+    return HierarchyLayer(program, backend=backend)
