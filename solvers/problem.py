@@ -325,10 +325,15 @@ class QP:
         return not (self.has_inequalities or self.has_bounds)
 
     def objective(self, x: np.ndarray) -> float:
-        """The cost ``1/2 x'Px + q'x`` at ``x``."""
+        """The cost ``1/2 x'Px + q'x`` at ``x``.
+
+        Raises:
+            solvers.errors.ProblemError: ``x`` is not a real vector of length ``n`` (field
+                ``"x"``), e.g. complex.
+        """
         from solvers._internal.linalg import dot
 
-        x = np.asarray(x, dtype=float)
+        x = _as_vector(x, "x", self.n)
         return 0.5 * dot(x, self.P @ x) + dot(self.q, x)
 
     def with_vectors(

@@ -91,6 +91,15 @@ def test_with_vectors_refuses_complex_right_hand_sides():
             qp.with_vectors(**{field: GOOD[field] * 1j})
 
 
+def test_objective_refuses_a_complex_point():
+    qp = QP(**GOOD)
+    assert qp.objective([1, 2]) == 0.5 * 5 + (1.0 - 2.0)
+    with pytest.raises(ProblemError, match=r"^x: expected real numbers .*complex"):
+        qp.objective([1j, 0.0])
+    with pytest.raises(ProblemError, match=r"^x: expected a vector of length 2"):
+        qp.objective([1.0, 0.0, 0.0])
+
+
 def test_ragged_lists_are_named():
     with pytest.raises(ProblemError, match=r"^P: expected a 2-D .* rows have different lengths"):
         QP([[1.0, 0.0], [1.0]], [0.0, 0.0])
