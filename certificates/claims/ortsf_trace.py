@@ -148,7 +148,11 @@ def _worst_frequency(design: Any, horizon_s: float, history_s: float) -> float:
 
 def _f_gain(controller: Any, compensator: Any, ratio: float, history: float, w: np.ndarray) -> np.ndarray:
     """|C(jw) C_delay(jw) P(jw)|, P(s) = (1 + r) - r e^{-s h}."""
-    c = np.asarray(controller(1j * w)).ravel() * np.asarray(compensator(1j * w)).ravel()
+    import warnings
+
+    with warnings.catch_warnings():  # python-control warns of underflow (|C(jw)| -> 0 at huge w, h ~ 1e300 s): benign
+        warnings.filterwarnings("ignore", "underflow encountered", RuntimeWarning)
+        c = np.asarray(controller(1j * w)).ravel() * np.asarray(compensator(1j * w)).ravel()
     return np.abs(c * ((1 + ratio) - ratio * np.exp(-1j * w * history)))
 
 
