@@ -50,8 +50,9 @@ valid ``BackendSpec``, or clashes is *refused*: it is absent from
 :func:`solvers.all_backends`, listed with its reason by ``onnverify backends``
 (:func:`refused_plugins`), and asking for its name raises :class:`BackendPluginError`
 naming the entry point and its distribution. A ``module`` that fails to import or has no
-valid ``solve_qp`` raises the same error when the backend is first used. Built-in backends
-never depend on a plug-in loading.
+valid ``solve_qp`` raises the same error when the backend is first used. A distribution whose
+``entry_points.txt`` does not parse is refused as a whole (listed as ``<its-name>``) without
+hiding the other distributions' plug-ins. Built-in backends never depend on a plug-in loading.
 
 Discovery runs once, on the first question about the backend list (not on
 ``import solvers``), and is cached; :func:`refresh` discards the cache (after installing a
@@ -212,17 +213,46 @@ def _builtin_names() -> tuple[set[str], set[str]]:
     return names, families
 
 
-def _entry_points() -> Iterable[importlib.metadata.EntryPoint]:
+def _entry_points(unreadable: list[Plugin]) -> Iterable[importlib.metadata.EntryPoint]:
+    """The group's entry points, distribution by distribution (the first of a name on
+    ``sys.path`` wins, as in ``importlib.metadata.entry_points``), so that one distribution
+    whose entry_points.txt does not parse is refused alone instead of hiding every plug-in."""
+    seen: set[str] = set()
     try:
-        return importlib.metadata.entry_points(group=GROUP)
-    except Exception:  # noqa: BLE001 - a broken metadata file must not break the built-ins
-        return ()
+        dists = list(importlib.metadata.distributions())
+    except Exception:  # noqa: BLE001 - an unreadable sys.path entry must not break the built-ins
+        return []
+    out: list[importlib.metadata.EntryPoint] = []
+    for dist in dists:
+        try:  # from the path name when it can (cheap), as importlib.metadata does
+            key = getattr(dist, "_normalized_name", None) or dist.metadata["Name"] or ""
+            key = re.sub(r"[-_.]+", "-", key).lower()
+        except Exception:  # noqa: BLE001
+            key = ""
+        if key and key in seen:
+            continue
+        seen.add(key)
+        try:
+            out.extend(dist.entry_points.select(group=GROUP))
+        except Exception as err:  # noqa: BLE001 - refused by name below, the rest kept
+            if GROUP not in (dist.read_text("entry_points.txt") or ""):
+                continue  # its metadata is broken, but it declares no backend
+            try:
+                where = f"{dist.metadata['Name']} {dist.version}"
+            except Exception:  # noqa: BLE001
+                where = key or "unknown distribution"
+            unreadable.append(Plugin(f"<{key or 'unnamed'}>", "entry_points.txt", where, None,
+                                     f"its entry_points.txt does not parse "
+                                     f"({type(err).__name__}: {err}); none of its backends "
+                                     "can be loaded"))
+    return out
 
 
 def _discover() -> dict[str, Plugin]:
     builtin, families = _builtin_names()
     found: dict[str, list[Plugin]] = {}
-    for ep in _entry_points():
+    unreadable: list[Plugin] = []
+    for ep in _entry_points(unreadable):
         text = f"{ep.name} = {ep.value}"
         dist = _distribution_text(ep)
         name = ep.name.strip().lower()
@@ -241,6 +271,7 @@ def _discover() -> dict[str, Plugin]:
             plugins[name] = Plugin(name, first.entry_point, first.distribution, None, reason)
         else:
             plugins[name] = candidates[0]
+    plugins.update((p.name, p) for p in unreadable)
     return plugins
 
 

@@ -162,6 +162,10 @@ def installed(tmp_path, monkeypatch):
                             "__init__.py": "",
                             "spec.py": f"from {PKG}.spec import _spec\nDUP = _spec('dup', 'x')\n",
                         })
+    broken = tmp_path / "onnv_bad_demo-0.1.dist-info"  # entry_points.txt that does not parse
+    broken.mkdir()
+    (broken / "METADATA").write_text("Metadata-Version: 2.1\nName: onnv-bad-demo\nVersion: 0.1\n")
+    (broken / "entry_points.txt").write_text("[onnverify.backends]\nnot an entry point\n")
     monkeypatch.syspath_prepend(str(tmp_path))  # also invalidates the import caches
     plugins.refresh()
     yield sys.modules
@@ -172,6 +176,10 @@ def installed(tmp_path, monkeypatch):
 
 def test_discovery_accepts_valid_plugins_and_refuses_the_others(installed):
     found = plugins.discover()
+    # One distribution whose entry_points.txt does not parse is refused alone.
+    bad = found.pop("<onnv-bad-demo>")
+    assert bad.spec is None and "entry_points.txt does not parse" in bad.reason
+    assert bad.distribution == "onnv-bad-demo 0.1"
     assert set(found) == {name.lower() for name in ENTRY_POINTS}
     assert {n for n, p in found.items() if p.spec is None} == REFUSED
     names = solvers.all_backends()
@@ -312,6 +320,8 @@ def test_backends_command_lists_plugins_and_refusals(installed, capsys):
         if name.lower() in REFUSED:
             assert f"\n  {name.lower()}: entry point '{name} = " in refused
     assert "'wrong-object = onnv_plugin_demo.spec:NOT_A_SPEC' of onnv-plugin-demo 1.0" in refused
+    assert "\n  <onnv-bad-demo>: entry point 'entry_points.txt' of onnv-bad-demo 0.1: its " \
+        "entry_points.txt does not parse" in refused
 
 
 def test_cli_solve_resolves_a_plugin_like_a_builtin(installed, capsys):
