@@ -38,7 +38,7 @@ class Differentiability:
         differentiable: ``True``, ``False``, or ``None`` when it cannot be decided (the forward
             solve was inaccurate, so the point it describes is not known well enough).
         reason: one sentence: why (names the constraint, edge or level and the margin).
-        rigor: ``"exact"`` (decided from structure: positive weights, a full-rank cycle basis),
+        rigor: ``"exact"`` (decided from structure: positive weights, fundamental-cycle rows),
             ``"numerical"`` (decided by a floating-point margin against a tolerance: a
             complementarity gap, a singular value), ``"none"`` (undecided).
         margin: the margin the decision rests on (strict-complementarity margin, smallest

@@ -101,9 +101,9 @@ class _EqualityLayer(Layer):
         if worst > FORWARD_RESIDUAL_TOL:
             return Differentiability(None, f"the forward solve is inaccurate (relative KKT residual "
                                      f"{worst:.3g} > {FORWARD_RESIDUAL_TOL:g})", "none", wmin, details)
-        # C has full row rank (checked at build: by structure for cycle bases, by a pivoted QR
-        # otherwise) and W > 0: K is nonsingular.
-        rigor = "exact" if self.analysis.method in ("fundamental", "cycle-basis", "empty") else "numerical"
+        # C has full row rank (checked at build: by structure for fundamental cycles, by the
+        # pivots of an LU or a QR against a tolerance otherwise) and W > 0: K is nonsingular.
+        rigor = "exact" if self.analysis.method in ("fundamental", "empty") else "numerical"
         return Differentiability(True, f"W > 0 (smallest weight {wmin:.6g}) and C has full row "
                                  "rank: the KKT matrix is nonsingular", rigor, wmin, details)
 

@@ -76,7 +76,7 @@ def test_cpl_jacobian_is_the_w_orthogonal_projector_onto_ker_c(route):
     from onnverify.programs import build_projection
 
     np.testing.assert_allclose(st.x, build_projection(sc).closed_form(), atol=1e-12)
-    assert layer.differentiability(xh, w, tau).rigor == ("numerical" if route == "schur" else "exact")
+    assert layer.differentiability(xh, w, tau).rigor == ("exact" if route == "fundamental" else "numerical")
 
 
 def test_cpl_weight_derivative_matches_the_closed_form_derivative():
