@@ -168,18 +168,22 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--time-limit-s", type=float, default=120.0)
     parser.add_argument("--json", default=None, help="write the raw results here")
+    parser.add_argument("--table", default=None, metavar="RUNS.json", help="only print the table of a --json file")
     parser.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one is not None:
         Path(args.json).write_text(json.dumps(one(args.one, args)))
+        return
+    if args.table is not None:
+        print(table(json.loads(Path(args.table).read_text())))
         return
     runs = []
     for edges in [*args.sizes, *([args.big_edges] if args.big_edges else [])]:
         start = time.perf_counter()
         runs.append(_run_size(edges, args))
         print(f"{edges} edges done in {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps(runs, indent=1))
+        if args.json:  # after each size: a long run keeps what it measured
+            Path(args.json).write_text(json.dumps(runs, indent=1))
     print(f"certify, --workers {args.workers} --max-memory-gb {args.max_memory_gb:g} --time-limit-s "
           f"{args.time_limit_s:g}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores\n")
     print(table(runs))

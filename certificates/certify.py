@@ -252,8 +252,7 @@ def certify(
 
     Each claim first gets an estimate of its memory and time from the size of the input
     (``n`` nodes, ``m`` edges, ``q`` cycles; :mod:`certificates._internal.costs`); a claim
-    whose estimate exceeds its share of the memory budget (or four times the time limit) is
-    INCONCLUSIVE up front, with the estimate, the size and the budget in its reason. The
+    whose memory estimate exceeds its share of the memory budget is INCONCLUSIVE up front, with the estimate, the size and the budget in its reason. The
     others run longest-first, each in a process of its own that is killed when it passes
     ``time_limit_s`` or allocates more than ``max_memory_gb / workers`` (INCONCLUSIVE, naming
     the limit hit); every certificate records its ``cost`` (wall time, peak memory, estimate).
@@ -283,7 +282,7 @@ def certify(
         Limits are enforced where ``os.fork`` and ``/proc`` exist (Linux); elsewhere only the
         up-front estimate applies.
     """
-    from certificates._internal.costs import InputSize, applies, estimate
+    from certificates._internal.costs import InputSize, applies, estimate, input_absent
     from certificates._internal.tasks import Limits, UserClaimTask, refused_up_front, run_user_claim_task
     from certificates.claim import tolerance_value
     from onnverify._internal.budget import memory_budget_bytes
@@ -323,6 +322,9 @@ def certify(
     early: list[Certificate] = []
     not_applicable: list[str] = []
     for the_claim in selected:
+        if input_absent(the_claim.id, has_scene=scene_obj is not None, has_design=design_obj is not None):
+            not_applicable.append(the_claim.id)
+            continue
         task = UserClaimTask(the_claim.id, scene_obj, design_obj, backend, tolerance, limits, size,
                              estimate(the_claim.id, size))
         refused = refused_up_front(the_claim, task)

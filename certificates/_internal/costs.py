@@ -12,10 +12,14 @@ KKT matrix of side ``N = d n`` and its SVD; NS.surgery an exact positive-definit
 dense ``n x n`` matrix in rationals. Every claim also carries its serialized input in its
 certificate (for :func:`certificates.replay`), about :data:`_ENCODED_BYTES` per number.
 
-The coefficients (bytes per dense entry, seconds per ``m^3``) were fitted to peak memory and
-wall time measured by ``benchmarks/bench_certify_scale.py`` on random geometric scenes of
-100 to 3,000 edges, and rounded up: an estimate is meant to be an upper bound of the order of
-magnitude, not a prediction. A claim id without a model (a plug-in, a test's toy claim) gets
+The dense-array counts come from reading each claim's code; the time of each claim on the
+100-edge reference scene (:data:`REFERENCE_SIZE`) was measured, doubled, and is scaled by the
+model's power of the matrix side. Both are meant as upper bounds of the order of magnitude, not
+predictions: claims with an exact recheck under a size cap (T1.averaged, T6.*) grow far slower
+than ``side^3`` once the cap is passed, which is why time estimates only order the claims
+(longest first) and never refuse one; the time limit stops a claim that does run long.
+``benchmarks/bench_certify_scale.py`` prints measured peaks and exponents beside the estimates.
+A claim id without a model (a plug-in, a test's toy claim) gets
 :data:`DEFAULT_MODEL`, linear in the input.
 """
 
@@ -23,18 +27,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
-__all__ = ["DEFAULT_MODEL", "MODELS", "ClaimCost", "CostModel", "InputSize", "applies", "estimate", "time_class"]
+__all__ = ["DEFAULT_MODEL", "MODELS", "REFERENCE_SIZE", "ClaimCost", "CostModel", "InputSize", "applies", "estimate",
+           "input_absent", "time_class"]
 
 #: Bytes per number of a serialized input (measured: ~45 for the encoded lists of floats, 24 a
 #: float object and 8 a pointer, less the shared small ints; plus ~8 for the pickle sent back).
 _ENCODED_BYTES = 60.0
 #: Bytes every claim process needs on top of what it inherits (interpreter pages it touches).
 _BASE_BYTES = 64.0 * 2**20
-#: Seconds per floating-point operation of dense LAPACK on one core (about 1 GFLOP/s, rounded down).
-_S_PER_FLOP = 1.0e-9
 
 
 @dataclass(frozen=True)
@@ -129,6 +132,11 @@ class ClaimCost:
         }
 
 
+#: The reference input of the time models: the random geometric scene of 100 edges
+#: (``benchmarks/bench_certify_scale.py``), on which each claim's ``ref_s`` was measured.
+REFERENCE_SIZE = InputSize(nodes=33, edges=100, cycles=68, state_dim=3, nnz_c=340, transforms=True)
+
+
 def time_class(time_s: float) -> str:
     """``"seconds"`` (< 10 s), ``"minutes"`` (< 10 min), ``"hours"`` (< 10 h) or ``"days"``."""
     if time_s < 10.0:
@@ -150,14 +158,18 @@ class CostModel:
         side: the side of the dense matrix, from the input sizes (``lambda s: s.edges``).
         dense_copies: how many dense ``side x side`` float64 arrays are alive at the peak.
         entry_bytes: bytes per dense entry (8 for float64; ~150 for a Python Fraction).
-        flops_power: the time grows like ``side ** flops_power`` ...
-        flops_factor: ... times this many operations.
+        flops_power: the time grows like ``side ** flops_power`` (3 for dense LAPACK and for
+            exact elimination, 3.7 measured for NS.surgery's rational test) ...
+        ref_s: ... from ``ref_s`` seconds on :data:`REFERENCE_SIZE` (measured there, doubled).
         copies_of_input: serialized copies of the scene the claim makes (its input, the
             perturbed or second scene of a pair or sequence).
         linear_s: seconds per scene number for the claims linear in the input (sampling,
             persistence), on top of the dense part.
         applies: whether the claim applies to an input of this size, by the same test as its
             ``from_user`` (read only for a claim refused up front, which is not built).
+        reads: what the claim's ``from_user`` reads: ``"scene"``, ``"design"`` or ``"any"``;
+            a claim whose input is absent is not applicable without being run (so a design
+            claim is never sent a large scene).
     """
 
     dominant: str
@@ -165,10 +177,11 @@ class CostModel:
     dense_copies: float = 0.0
     entry_bytes: float = 8.0
     flops_power: float = 3.0
-    flops_factor: float = 0.0
+    ref_s: float = 0.0
     copies_of_input: float = 1.0
     linear_s: float = 2.0e-6
     applies: Callable[[InputSize], bool] = lambda s: s.edges > 0
+    reads: str = "scene"
 
     def estimate(self, claim_id: str, size: InputSize, *, modelled: bool = True) -> ClaimCost:
         """:class:`ClaimCost` of claim ``claim_id`` on an input of ``size``."""
@@ -176,7 +189,9 @@ class CostModel:
         dense = self.dense_copies * side * side * self.entry_bytes
         encoded = self.copies_of_input * size.scene_numbers * _ENCODED_BYTES
         memory = _BASE_BYTES + dense + encoded
-        time_s = 0.05 + self.flops_factor * side ** self.flops_power * _S_PER_FLOP + self.linear_s * size.scene_numbers
+        ref_side = max(float(self.side(REFERENCE_SIZE)), 1.0)
+        time_s = (0.05 + self.ref_s * (max(side, 1.0) / ref_side) ** self.flops_power
+                  + self.linear_s * size.scene_numbers)
         dominant = self.dominant.format(side=f"{int(side):,}")
         return ClaimCost(claim_id, memory, time_s, dominant, modelled)
 
@@ -206,36 +221,50 @@ def _zero(s: InputSize) -> float:
 
 
 _CONSENSUS = CostModel("dense m x m matrices P, H, Pi and eigh of the consensus operator (m = {side})",
-                       _m, dense_copies=10, flops_factor=40)
+                       _m, dense_copies=10)
 _CONSENSUS_RUN = CostModel("a dense m x m iteration matrix and its spectrum (m = {side})", _m,
-                           dense_copies=4, flops_factor=10)
+                           dense_copies=4)
 _CONNECTION = CostModel("the dense connection KKT matrix of side d n and its SVD (d n = {side})", _dn,
-                        dense_copies=8, flops_factor=30)
+                        dense_copies=8)
 _HIERARCHY = CostModel("dense level matrices over the 2m unknowns of the paper's hierarchy, their SVD and "
-                       "nullspaces (2m = {side})", _2m, dense_copies=8, flops_factor=40, applies=lambda s: s.edges > 0 and s.connected)
+                       "nullspaces (2m = {side})", _2m, dense_copies=8, applies=lambda s: s.edges > 0 and s.connected)
 _PENALTY = CostModel("the dense KKT matrix [[P, C^T], [C, 0]] of side m + q and eigh of its Schur complement "
-                     "(m + q = {side})", _mq, dense_copies=6, flops_factor=20, applies=lambda s: s.cycles > 0)
+                     "(m + q = {side})", _mq, dense_copies=6, applies=lambda s: s.cycles > 0)
 _SPECTRAL = CostModel("dense n x n Laplacians before and after the perturbation and their eigenvalues (n = {side})",
-                      _n, dense_copies=6, flops_factor=20)
+                      _n, dense_copies=6)
 _HEAT = CostModel("the dense n x n heat kernel exp(-t L) of the node Laplacian (n = {side})", _n,
-                  dense_copies=6, flops_factor=60)
-_PERSISTENCE = CostModel("the edge filtration and its persistence diagram (linear in m = {side})", _m)
+                  dense_copies=6)
+_PERSISTENCE = CostModel("the edge filtration and its persistence diagram (linear in m = {side})", _m, flops_power=1.1)
 _SAMPLED = CostModel("persistence of 500-4,000 sampled noisy filtrations (linear in m = {side}, times the samples)",
-                     _m, linear_s=4.0e-4)
+                     _m, flops_power=1.1)
 _SURGERY = CostModel("an exact positive-definiteness test of a dense n x n matrix in rationals (n = {side})", _n,
-                     dense_copies=3, entry_bytes=150.0, flops_power=3.7, flops_factor=2.0e5)
+                     dense_copies=3, entry_bytes=150.0, flops_power=3.7)
 _CUT = CostModel("lambda_2 of the dense n x n Laplacian, rechecked in exact arithmetic (n = {side})", _n,
-                 dense_copies=3, entry_bytes=150.0, flops_factor=200)
-_GRAPH = CostModel("Forman curvature edge by edge (linear in m = {side})", _m)
+                 dense_copies=3, entry_bytes=150.0)
+_GRAPH = CostModel("Forman curvature edge by edge (linear in m = {side})", _m, flops_power=1.1)
 _PAIR = CostModel("a second scene and the dense q x m constraint block (m = {side})", _m,
-                  dense_copies=2, flops_factor=4, copies_of_input=2)
+                  dense_copies=2, copies_of_input=2)
 _SEQUENCE = CostModel("a scene sequence whose transitions are densified to m x m (m = {side})", _m,
-                      dense_copies=4, flops_factor=10, copies_of_input=3)
+                      dense_copies=4, copies_of_input=3)
 _DESIGN = CostModel("a loop design: frequency grids independent of the scene", _zero, copies_of_input=0,
-                    applies=lambda s: s.design)
+                    applies=lambda s: s.design, reads="design")
 
-#: The model of every registered claim, by claim id.
-MODELS: Mapping[str, CostModel] = {
+#: Wall seconds of each claim on :data:`REFERENCE_SIZE`, measured with ``certify --workers 1``
+#: (``benchmarks/bench_certify_scale.py --sizes 100``) and doubled: the claims of one input
+#: kind share a model but not a time (T1.averaged's exact recheck costs 80 times T1.fixed_point).
+_REF_S = {
+    "T1.averaged": 16.5, "T1.averaged.corrected": 13.8, "T1.fixed_point": 0.2, "T1.rate": 0.43,
+    "T1.rate.corrected": 0.54, "T1.step_range": 0.76, "PH.rate": 0.53, "PH.rate.corrected": 1.03,
+    "T2.gauge_invariance": 0.2, "T2.kernel_dim": 0.55, "T2.sensitivity": 0.3, "T2.sensitivity.corrected": 0.18,
+    "T2.unique": 1.07, "T6.continuity": 0.54, "T6.continuity.rank_change": 9.8, "T6.hierarchy": 0.23,
+    "T6.hierarchy.attained": 2.1, "T5.exact_penalty": 0.1, "T5.infeasible": 0.01, "T5.infeasible.least_violation": 0.01,
+    "SP.weyl": 0.01, "SP.weyl.absolute": 0.01, "SP.weyl.corrected": 0.01, "PH.multiscale": 0.33,
+    "PH.multiscale.heat": 0.87, "PH.bottleneck": 0.13, "PH.probabilistic": 4.4, "PH.probabilistic.corrected": 0.1,
+    "PH.probabilistic.labelled": 0.1, "NS.surgery": 0.29, "NS.surgery.cut_only": 0.03, "FR.loss_formula": 0.15,
+    "FR.unit_weights": 0.01, "PH.loss_bound": 0.01, "T7.context": 0.06, "T3.tracking": 0.09, "T7.adaptation": 0.57,
+}
+
+_KINDS: Mapping[str, CostModel] = {
     **{cid: _CONSENSUS for cid in ("T1.averaged", "T1.averaged.corrected", "T1.fixed_point", "T1.rate",
                                    "T1.rate.corrected", "T1.step_range")},
     **{cid: _CONSENSUS_RUN for cid in ("PH.rate", "PH.rate.corrected")},
@@ -264,9 +293,13 @@ MODELS: Mapping[str, CostModel] = {
                                 "T4.robustness_radius")},
 }
 
+#: The model of every registered claim, by claim id.
+MODELS: Mapping[str, CostModel] = {cid: replace(model, ref_s=2.0 * _REF_S.get(cid, 0.0)) for cid, model in _KINDS.items()}
+
+
 #: The model of a claim id not in :data:`MODELS`: its serialized input, twice.
 DEFAULT_MODEL = CostModel("its serialized input (no cost model of its own)", _zero, copies_of_input=2,
-                          applies=lambda s: True)
+                          applies=lambda s: True, reads="any")
 
 
 def estimate(claim_id: str, size: InputSize) -> ClaimCost:
@@ -285,3 +318,10 @@ def applies(claim_id: str, size: InputSize) -> bool:
     """Whether claim ``claim_id`` applies to an input of ``size`` by its model's test (used only
     for a claim refused up front: a claim that runs is asked by its own ``from_user``)."""
     return bool(MODELS.get(claim_id, DEFAULT_MODEL).applies(size))
+
+
+def input_absent(claim_id: str, *, has_scene: bool, has_design: bool) -> bool:
+    """Whether the input claim ``claim_id`` reads (its model's ``reads``) was not given, so that
+    its ``from_user`` must return ``None`` and it need not run."""
+    reads = MODELS.get(claim_id, DEFAULT_MODEL).reads
+    return (reads == "scene" and not has_scene) or (reads == "design" and not has_design)

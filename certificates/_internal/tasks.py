@@ -298,19 +298,15 @@ def _cost(estimate: ClaimCost, limits: Limits, *, wall_s: float, peak_rss_bytes:
 
 
 def refused_up_front(the_claim: Any, task: UserClaimTask) -> Certificate | None:
-    """The INCONCLUSIVE certificate of a claim whose estimate exceeds the memory share, or
-    four times the time limit (it would be stopped anyway), before anything is built;
-    ``None`` when it may run."""
+    """The INCONCLUSIVE certificate of a claim whose memory estimate exceeds its share of the
+    budget, before anything is built; ``None`` when it may run. (Time estimates only order the
+    claims: an exact recheck with a size cap makes them upper bounds far above the truth, so a
+    claim is stopped at the time limit, never refused by its time estimate.)"""
     est, limits, size = task.estimate, task.limits, task.size
-    why = None
-    if est.memory_bytes > limits.claim_memory_bytes:
-        why = (f"the cost model estimates {est.memory_bytes / _GIB:.3g} GiB ({est.dominant}), over the "
-               f"{limits.memory_text()}")
-    elif limits.time_limit_s is not None and est.time_s > 4.0 * limits.time_limit_s:
-        why = (f"the cost model estimates {est.time_s:.3g} s ({est.time_class}; {est.dominant}), over four times "
-               f"the time limit (--time-limit-s {limits.time_limit_s:g})")
-    if why is None:
+    if est.memory_bytes <= limits.claim_memory_bytes:
         return None
+    why = (f"the cost model estimates {est.memory_bytes / _GIB:.3g} GiB ({est.dominant}), over the "
+           f"{limits.memory_text()}")
     cert = inconclusive_certificate(
         the_claim,
         f"{the_claim.id} not run on this input ({size.describe()}): {why}. Raise the budget to run it.",

@@ -236,3 +236,22 @@ def test_scene_file_state_dim_is_checked_before_allocation(tmp_path, monkeypatch
     path.write_text(json.dumps(doc))
     with pytest.raises(OverBudgetError, match=r"state_dim: 20000 node states .* needs about 74\.5 GiB"):
         Scene.from_file(path)
+
+
+def test_claims_are_handed_to_the_pool_longest_first(monkeypatch):
+    import importlib
+
+    certify_module = importlib.import_module("certificates.certify")  # the module, not the function
+    seen: list[str] = []
+
+    def capture(worker, tasks, **kwargs):
+        seen.extend(t.claim_id for t in tasks)
+        return []
+
+    monkeypatch.setattr(certify_module, "run_tasks", capture)
+    ids = ["SP.weyl", "T1.averaged", "FR.unit_weights", "T6.continuity.rank_change", "PM.delay"]
+    cset = certify(_tiny_scene(), claims=ids, max_workers=2, progress=False, max_memory_gb=2.0)
+    size = costs.InputSize.of(_tiny_scene())
+    expected = sorted(ids[:4], key=lambda cid: -costs.estimate(cid, size).time_s)
+    assert seen == expected and seen[0] == "T1.averaged"
+    assert "PM.delay" in cset.not_applicable  # a design claim without a design is never sent the scene
