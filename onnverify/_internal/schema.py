@@ -21,6 +21,7 @@ from __future__ import annotations
 import copy
 import functools
 import json
+import numbers
 import re
 from collections.abc import Iterable
 from importlib import resources
@@ -192,8 +193,10 @@ def _got(value: Any) -> str:
         return "null"
     if isinstance(value, bool):
         return "a boolean"
-    if isinstance(value, (int, float)):
-        return f"the number {value!r:.40}"
+    if isinstance(value, numbers.Integral):
+        return f"the number {int(value)!r:.40}"
+    if isinstance(value, numbers.Real):  # numpy scalars too, written as the number they hold
+        return f"the number {float(value)!r:.40}"
     if isinstance(value, str):
         return f"the string {value!r:.40}"
     if isinstance(value, list):

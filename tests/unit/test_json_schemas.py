@@ -350,3 +350,16 @@ def test_cli_prints_and_writes_each_schema(tmp_path, capsys):
     assert main(["schema", "design", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert f"--out {tmp_path}: is a directory" in err
+
+
+def test_where_the_fast_path_is_stricter_jsonschema_decides():
+    """numpy scalars are numbers to jsonschema but not to the compiled predicates (which only
+    see parsed JSON): the predicates fail, jsonschema finds nothing wrong, the document passes."""
+    import numpy as np
+
+    doc = {"plant": {"num": [np.float64(1.0)], "den": [np.int64(1), 2.0]}, "delay_s": np.float64(0.1)}
+    assert not _checker("design").ok(doc) and _jsonschema_valid("design", doc)
+    validate_document(doc, "design")
+    doc["delay_s"] = np.float64(-0.1)
+    with pytest.raises(DelayError, match=r"^\$\.delay_s: expected a number >= 0, got the number -0.1$"):
+        validate_document(doc, "design")
