@@ -18,8 +18,20 @@ import numpy as np
 import scipy.sparse as sp
 
 
+def check_size(scene) -> None:
+    """Refuse, before allocating, a scene whose dense ``d x d`` edge transforms (identities
+    included) and per-node transports exceed the memory budget (OverBudgetError naming state_dim)."""
+    from onnverify._internal.budget import check_memory
+
+    m, n, d = scene.n_edges, scene.n_nodes, scene.state_dim
+    # per edge block: d*d values + two int64 index arrays (COO) and the CSR copy; per node: G_v
+    check_memory(8.0 * d * d * (4 * max(m, 1) + n), field="state_dim",
+                 what=f"the connection operator of {m} edge(s) and {n} node(s) with {d}x{d} transforms")
+
+
 def assemble(scene) -> tuple[sp.csr_array, np.ndarray, np.ndarray]:
     """Return ``(D, r, w)``: the stacked residual operator, offsets and per-row weights."""
+    check_size(scene)
     m, n, d = scene.n_edges, scene.n_nodes, scene.state_dim
     T = scene.transforms_or_identity
     src, tgt = scene.edges[:, 0], scene.edges[:, 1]
@@ -41,6 +53,7 @@ def assemble(scene) -> tuple[sp.csr_array, np.ndarray, np.ndarray]:
 def tree_transport(scene, *, cond_limit: float = 1e12):
     """Return ``G`` (``(n, d, d)``): ``f_v = G_v f_root`` on the BFS tree, or ``None`` if a tree
     edge walked against its orientation has a transform too ill-conditioned to invert."""
+    check_size(scene)
     n, d = scene.n_nodes, scene.state_dim
     T = np.asarray(scene.transforms_or_identity, dtype=float)
     forest = scene.forest
