@@ -124,7 +124,12 @@ def _simulate(chain: Any, inp: ContinuityInput, step: float, m: int, duration: f
     shift_u = np.concatenate([np.zeros(m), u[:-m]])
     shift_r = np.concatenate([np.zeros(m), r_now[:-m]])
     du, dr = u - shift_u, r_now - shift_r
-    l2 = lambda v: math.sqrt(float(np.trapezoid(v * v, t)))  # noqa: E731
+    def l2(v: np.ndarray) -> float:  # scaled by max|v| so that a gain of 1e300 does not overflow v*v
+        top = float(np.abs(v).max(initial=0.0))
+        if not (top > 0 and math.isfinite(top)):
+            return top
+        return top * math.sqrt(float(np.trapezoid((v / top) ** 2, t)))
+
     return {"t": t, "du": du, "dr": dr, "ratio_l2": l2(du) / l2(dr) if l2(dr) > 0 else 0.0,
             "ratio_sup": float(np.abs(du).max()) / float(np.abs(dr).max()) if np.abs(dr).max() > 0 else 0.0}
 
