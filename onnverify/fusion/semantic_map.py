@@ -244,7 +244,15 @@ class SemanticMap:
                 name=str(data.get("name", "")),
             )
         except (InvalidValueError, ShapeError) as err:
-            raise fail(err.field or "objects", str(err)) from err
+            # the array's field (posteriors[4]) -> the file's JSON path (objects[4].posterior)
+            field = err.field or "objects"
+            text = str(err).removeprefix(f"{field}: ")
+            for array, key in (("posteriors", "posterior"), ("positions", "position"), ("labels", "label"), ("ids", "id")):
+                if field.startswith(f"{array}["):
+                    field = f"objects[{field[len(array) + 1:].split(']')[0]}].{key}"
+                elif field == array:
+                    field = f"objects[*].{key}"
+            raise fail(field, text) from err
 
     @classmethod
     def from_json(cls, path: str | Path) -> SemanticMap:
