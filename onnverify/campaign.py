@@ -199,9 +199,18 @@ def _connect(scheduler: str, timeout_s: float) -> Any:
 
     box: dict[str, Any] = {}
 
+    class _Client(Client):  # type: ignore[misc, valid-type]
+        def __del__(self) -> None:
+            # A Client whose handshake failed is closed again at garbage collection, and its close
+            # times out against the same server: Python would print that traceback at exit.
+            try:
+                super().__del__()
+            except Exception:  # noqa: BLE001 - nothing to report: the SchedulerError was raised
+                pass
+
     def connect() -> None:
         try:
-            box["client"] = Client(scheduler, timeout=timeout_s, set_as_default=False)
+            box["client"] = _Client(scheduler, timeout=timeout_s, set_as_default=False)
         except BaseException as err:  # noqa: BLE001 - handed to the caller below
             box["error"] = err
 
