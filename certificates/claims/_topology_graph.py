@@ -14,7 +14,7 @@ import certificates
 from certificates.claim import Evidence, band_for
 from certificates.claims import _topology_common as tc
 from certificates.claims._topology_inputs import SurgeryInput
-from certificates.claims.topology_spectral import exact_laplacian
+from certificates.claims.topology_spectral import exact_laplacian, fmpq_matrix
 from certificates.core import Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 
 
@@ -34,15 +34,69 @@ def _persistent_cycles(edges: np.ndarray, states: np.ndarray, we: np.ndarray, wv
 _ORDER = {Verdict.REFUTED: 0, Verdict.INCONCLUSIVE: 1, Verdict.HOLDS: 2}
 
 
-def is_positive_definite(rows: list[list[Fraction]]) -> bool:
-    """Exactly, for a rational symmetric matrix: its characteristic polynomial (python-flint, exact) is
-    real-rooted, so by Descartes' rule its roots are all positive iff its coefficients strictly alternate
-    in sign (no zero coefficient). Much faster than rational elimination in Python on larger graphs."""
+def _interval_definiteness(M: Any) -> bool | None:
+    """Decide positive definiteness of the rational symmetric ``M`` (a ``flint.fmpq_mat``) from a
+    floating-point eigen/Cholesky decomposition checked in exact or interval arithmetic, or
+    ``None`` when that check is not conclusive.
+
+    * Definite: with ``s = lambda_min / 2`` (float estimate) and ``L`` the float Cholesky factor of
+      ``M - s I``, the residual ``E = M - s I - L L'`` is enclosed in ball arithmetic (arb, 128 bits,
+      the entries of ``M`` enclosed, ``L`` and ``s`` exact binary64 numbers); ``M = L L' + s I + E``
+      is positive definite when ``||E||_2 <= ||E||_F < s``, checked on the upper bound of the ball.
+    * Not definite: the float eigenvector ``v`` of the smallest eigenvalue, taken exactly as a
+      rational vector, has ``v' M v <= 0`` in rationals.
+    """
+    import flint
+
+    n = M.nrows()
+    F = np.array([[float(M[i, j]) for j in range(n)] for i in range(n)])
+    if not np.all(np.isfinite(F)):
+        return None
+    F = (F + F.T) / 2
+    w, V = np.linalg.eigh(F)
+    if w[0] > 0:
+        s = float(w[0]) / 2
+        try:
+            L = np.linalg.cholesky(F - s * np.eye(n))
+        except np.linalg.LinAlgError:
+            return None
+        with flint.ctx.workprec(128):
+            La = flint.arb_mat(L.tolist())
+            E = flint.arb_mat(M) - La * La.transpose() - flint.arb_mat(np.diag(np.full(n, s)).tolist())
+            fro2 = (E * E.transpose()).trace()  # ||E||_F^2, enclosed
+            if fro2 < flint.arb(s) ** 2:
+                return True
+        return None
+    v = [flint.fmpq(*Fraction(float(x)).as_integer_ratio()) for x in V[:, 0]]
+    vq = flint.fmpq_mat(n, 1, v)
+    if (vq.transpose() * M * vq)[0, 0] <= 0:
+        return False
+    return None
+
+
+def is_positive_definite(rows: Any) -> bool:
+    """Exactly, for a rational symmetric matrix (rows of :class:`~fractions.Fraction`, or a
+    ``flint.fmpq_mat``).
+
+    First a floating-point decomposition certified in ball arithmetic either way
+    (:func:`_interval_definiteness`: O(n^3) doubles plus one n x n arb product), then, when the
+    smallest eigenvalue is too close to 0 for it, the characteristic polynomial (python-flint,
+    exact): it is real-rooted, so by Descartes' rule its roots are all positive iff its
+    coefficients strictly alternate in sign (no zero coefficient). Both are exact decisions."""
+    import flint
+
     from certificates.claims.topology_spectral import fmpq_matrix
 
-    coeffs = fmpq_matrix(rows).charpoly().coeffs()  # constant term first, monic
+    M = rows if isinstance(rows, flint.fmpq_mat) else fmpq_matrix(rows)
+    if M.nrows() == 0:
+        return True
+    quick = _interval_definiteness(M)
+    if quick is not None:
+        return quick
+    coeffs = M.charpoly().coeffs()  # constant term first, monic
     n = len(coeffs) - 1
     return all(c != 0 and (c > 0) == ((n - k) % 2 == 0) for k, c in enumerate(coeffs))
+
 
 NS_LITERALS = (
     LiteralAssumption("eps_neck_positive", "a threshold eps_neck > 0", "alg:neck_surgery (REQUIRE)"),
@@ -139,8 +193,12 @@ class NSSurgery(tc.TopologyClaim):
 
             def above(edges: np.ndarray, w: np.ndarray) -> bool:
                 # the Laplacian rebuilt from the weights in rationals (rows sum to 0 exactly)
-                lap = exact_laplacian(edges, w, n)
-                shifted = [[lap[i][j] + (t + 1) / n - (t if i == j else 0) for j in range(n)] for i in range(n)]
+                lap = fmpq_matrix(exact_laplacian(edges, w, n))
+                # L + (t + 1)/n 11' - t I, assembled in flint (not n^2 Fraction operations)
+                c = (t + 1) / n
+                shifted = lap + flint.fmpq_mat(n, n, [flint.fmpq(c.numerator, c.denominator)] * (n * n))
+                for i in range(n):
+                    shifted[i, i] -= flint.fmpq(t.numerator, t.denominator)
                 return is_positive_definite(shifted)
 
             old_above = above(inp.edges, we)
