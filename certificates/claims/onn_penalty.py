@@ -107,6 +107,9 @@ class _Data:
         self.inp = inp
         if inp.scene is not None:
             scene = inp.scene
+            # the size budget before the dense m x m P and q x m C (at 9,846 edges building them
+            # took 265 s of a 341 s certify that then refused on this same check)
+            common.check_size(scene.n_edges, "n")
             self.w = np.asarray(scene.edge_weights, dtype=float)
             self.P = np.diag(self.w)
             self.x_hat = np.asarray(scene.x_hat, dtype=float)
