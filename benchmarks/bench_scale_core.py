@@ -1,0 +1,219 @@
+"""Scene construction, the structured CPL and QP construction at scale, before and after (issue 17).
+
+Each measurement runs in a fresh child process, alternately on the current tree and on a
+baseline tree (``--baseline DIR``: a source tree of an older commit, e.g. made with
+``git archive <commit> | tar -x -C DIR``), so the before/after ratios come from one run on the
+same machine under the same load. Without ``--baseline`` only the current tree is timed.
+
+Timed, per size (random geometric graph in the unit square, mean degree about 10, largest
+component; the edge list is generated once per size, outside the timing):
+
+* ``cycles``: ``cochains.spanning_forest`` + ``cochains.fundamental_cycles`` (the default ``C``);
+* ``scene``: ``Scene(node_ids, edges, x_hat, edge_weights)`` and its ``C`` (what a user pays);
+* ``cpl``: ``build_projection(scene)`` + ``solve(..., backend="structured")`` (residuals
+  recomputed from the QP included), on a scene built beforehand;
+* ``laplacian``: one QDLDL factorization + solve of the scene's grounded weighted Laplacian
+  (the reference the issue's goals are stated against);
+* ``qp200``: ``solvers.QP(P, q, A, b)`` at n = 200 (sparse ``P = M M' + 0.01 I``) against one
+  native OSQP setup + solve of the same problem.
+
+Run:  python benchmarks/bench_scale_core.py --baseline /tmp/base --sizes 10000 100000 1000000
+Medians over ``--repeats`` alternating rounds (one round above 2e5 edges, where a child holds
+about 2 GB); wall clock seconds. Single-threaded BLAS.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+HERE = Path(__file__).resolve()
+CURRENT = HERE.parents[1]
+
+
+def geometric_edges(m_target: int, seed: int) -> np.ndarray:
+    """Edges of a random geometric graph with about ``m_target`` edges (largest component)."""
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    n = max(20, int(m_target / 4.75))
+    pts = rng.random((n, 2))
+    pairs = cKDTree(pts).query_pairs(np.sqrt(10.0 / (np.pi * n)), output_type="ndarray")
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].astype(np.int64)
+    adj = sp.coo_array((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = sp.csgraph.connected_components(adj, directed=False)
+    keep = np.flatnonzero(labels == np.argmax(np.bincount(labels)))
+    remap = -np.ones(n, dtype=np.int64)
+    remap[keep] = np.arange(keep.size)
+    pairs = remap[pairs]
+    return pairs[(pairs >= 0).all(axis=1)]
+
+
+def _median(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def child(task: dict) -> dict:
+    """Run one measurement in this process (imports from whatever tree is first on sys.path)."""
+    import onnverify as ov
+    from onnverify import cochains
+    from onnverify.scene import Scene
+
+    out: dict = {"tree": str(Path(ov.__file__).resolve().parents[1])}
+    reps = task["repeats"]
+    if task["what"] == "qp200":
+        import osqp
+        import scipy.sparse as sp
+        import solvers
+
+        rng = np.random.default_rng(0)
+        n = 200
+        M = sp.random(n, n, density=0.02, random_state=1, data_rvs=rng.standard_normal)
+        P = sp.csc_matrix(M @ M.T + 0.01 * sp.eye(n))
+        q = rng.standard_normal(n)
+        A = sp.csc_matrix(sp.random(n // 2, n, density=0.05, random_state=2))
+        b = rng.standard_normal(n // 2)
+        out["qp_build"] = _median(lambda: solvers.QP(P=P, q=q, A=A, b=b), reps)
+
+        def native():
+            s = osqp.OSQP()
+            s.setup(P=sp.triu(P, format="csc"), q=q, A=A, l=b, u=b, verbose=False)
+            s.solve()
+
+        out["osqp_native"] = _median(native, reps)
+        return out
+    # warm-up on a 6 x 6 grid: imports and first-call costs stay out of the timings
+    k = 6
+    grid = np.array([(i * k + j, i * k + j + 1) for i in range(k) for j in range(k - 1)]
+                    + [(i * k + j, (i + 1) * k + j) for i in range(k - 1) for j in range(k)])
+    warm = Scene(node_ids=tuple(map(str, range(k * k))), edges=grid, x_hat=np.ones(len(grid)), name="warm-up")
+    ov.solve(ov.build_projection(warm), backend="structured")
+    data = np.load(task["edges"])
+    E, x_hat, w = data["edges"], data["x_hat"], data["w"]
+    n = int(E.max()) + 1
+    ids = tuple(map(str, range(n)))
+    out["m"], out["n"] = int(E.shape[0]), n
+
+    def cycles():
+        f = cochains.spanning_forest(E, n)
+        return cochains.fundamental_cycles(E, n, f)
+
+    def build():
+        s = Scene(node_ids=ids, edges=E, x_hat=x_hat, edge_weights=w, name="bench")
+        s.C
+        return s
+
+    out["cycles"] = _median(cycles, reps)
+    out["nnz_C"] = int(cycles()[0].nnz)
+    out["scene"] = _median(build, reps)
+    scene = build()
+    scene.forest, scene.B1  # noqa: B018 - cached, as for any scene in use
+
+    def cpl():
+        r = ov.solve(ov.build_projection(scene), backend="structured")
+        assert r.accurate, r.residuals
+        return r
+
+    out["cpl"] = _median(cpl, reps)
+    import qdldl
+    import scipy.sparse as sp
+
+    roots = scene.forest.roots
+    kept = np.ones(n, dtype=bool)
+    kept[roots] = False
+    B = sp.csc_array(scene.B1[:, np.flatnonzero(kept)])
+
+    def laplacian():
+        L = sp.csc_array(B.T @ (sp.diags_array(w) @ B))
+        return qdldl.Solver(L).solve(B.T @ (w * x_hat))
+
+    out["laplacian"] = _median(laplacian, reps)
+    return out
+
+
+def run_child(tree: Path, task: dict) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    cmd = [sys.executable, str(HERE), "--child", json.dumps(task)]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tempfile.gettempdir())
+    if res.returncode != 0:
+        raise RuntimeError(f"child failed on {tree}: {res.stderr[-2000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 100000])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--baseline", type=Path, default=None, help="source tree of the 'before' commit")
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child is not None:
+        print(json.dumps(child(json.loads(args.child))))
+        return
+    trees = [("after", CURRENT)] + ([("before", args.baseline.resolve())] if args.baseline else [])
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for m in args.sizes:
+            E = geometric_edges(m, seed=m)
+            rng = np.random.default_rng(m)
+            path = os.path.join(tmp, f"edges_{m}.npz")
+            np.savez(path, edges=E, x_hat=rng.normal(size=len(E)), w=rng.uniform(0.5, 2.0, len(E)))
+            # before and after alternate, one child each per round, so that a change of the
+            # machine's load over the run hits both alike; medians over the rounds
+            rounds = args.repeats if m <= 200_000 else 1
+            samples: dict[str, list[dict]] = {name: [] for name, _ in trees}
+            for _ in range(rounds):
+                for name, tree in trees:
+                    samples[name].append(run_child(tree, {"what": "scene", "edges": path, "repeats": 1}))
+            res = {name: {k: (statistics.median(x[k] for x in runs) if isinstance(runs[0][k], float) else runs[0][k])
+                          for k in runs[0]} for name, runs in samples.items()}
+            rows.append(res)
+            print(f"m={res['after']['m']}: " + "; ".join(
+                f"{k} " + ", ".join(f"{q}={res[k][q]:.4g}s" for q in ("cycles", "scene", "cpl", "laplacian"))
+                for k in res), flush=True)
+        qp_runs: dict[str, list[dict]] = {name: [] for name, _ in trees}
+        for _ in range(3):
+            for name, tree in trees:
+                qp_runs[name].append(run_child(tree, {"what": "qp200", "repeats": 100}))
+        qp = {name: {k: statistics.median(x[k] for x in runs) for k in ("qp_build", "osqp_native")}
+              for name, runs in qp_runs.items()}
+    print("\n| m | n | nnz(C) | tree | cycles [s] | scene build [s] | CPL build+solve [s] | "
+          "Laplacian factor+solve [s] | scene / CPL | scene / Laplacian | CPL / Laplacian |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for res in rows:
+        for name, r in res.items():
+            print(f"| {r['m']} | {r['n']} | {r['nnz_C']} | {name} | {r['cycles']:.4g} | {r['scene']:.4g} | "
+                  f"{r['cpl']:.4g} | {r['laplacian']:.4g} | {r['scene'] / r['cpl']:.2f} | "
+                  f"{r['scene'] / r['laplacian']:.2f} | {r['cpl'] / r['laplacian']:.2f} |")
+        if "before" in res:
+            b, a = res["before"], res["after"]
+            print(f"| {a['m']} | | | before/after | {b['cycles'] / a['cycles']:.2f}x | "
+                  f"{b['scene'] / a['scene']:.2f}x | {b['cpl'] / a['cpl']:.2f}x | | | | |")
+    print("\n| tree | QP(P, q, A, b) at n = 200 [ms] | native OSQP setup+solve [ms] | QP build / OSQP |")
+    print("|---|---|---|---|")
+    for name, r in qp.items():
+        print(f"| {name} | {1e3 * r['qp_build']:.3g} | {1e3 * r['osqp_native']:.3g} | "
+              f"{r['qp_build'] / r['osqp_native']:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
