@@ -332,11 +332,19 @@ def test_a_freshly_written_report_meets_the_report_schema(tmp_path):
     paths = write_report(cset, tmp_path / "rep")
     report = json.loads(paths["json"].read_text())
     validate_document(report, "report", where=str(paths["json"]))
-    assert {c["verdict"] for c in report["certificates"]} >= {"REFUTED", "HOLDS"}
-    report["certificates"][0]["verdict"] = "TRUE"
+    assert len(report["certificates"]) == 4 and _checker("report").ok(report)
+    bad = copy.deepcopy(report)
+    bad["certificates"][0]["verdict"] = "TRUE"
     with pytest.raises(SceneFileError, match=r"\$\.certificates\[0\]\.verdict: expected one of 'HOLDS'"):
-        validate_document(report, "report")
-    assert _checker("report").ok(json.loads(paths["json"].read_text()))
+        validate_document(bad, "report")
+    bad = copy.deepcopy(report)
+    bad["certificates"][1].update(verdict="REFUTED", counterexample=None)
+    with pytest.raises(SceneFileError, match=r"\$\.certificates\[1\]\.counterexample: expected an object, got null$"):
+        validate_document(bad, "report")
+    bad = copy.deepcopy(report)
+    bad["summary"]["HOLDS"] = -1
+    with pytest.raises(SceneFileError, match=r"\$\.summary\.HOLDS: expected an integer >= 0"):
+        validate_document(bad, "report")
 
 
 # -- the CLI ------------------------------------------------------------------------------------
