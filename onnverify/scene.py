@@ -122,7 +122,7 @@ class Scene:
             check_memory(8.0 * n * d, field="states", what=f"{n} zero states of dimension {d}")
             states = np.zeros((n, d))
         set_(self, "states", V.freeze(states))
-        labels = tuple(DEFAULT_LABEL for _ in ids) if self.node_labels is None else tuple(
+        labels = (DEFAULT_LABEL,) * len(ids) if self.node_labels is None else tuple(
             str(x) for x in self.node_labels
         )
         if len(labels) != n:
@@ -135,7 +135,7 @@ class Scene:
         )
         V.check_positive(nw, "node_weights")
         set_(self, "node_weights", V.freeze(nw))
-        rel = tuple(DEFAULT_RELATION for _ in range(m)) if self.relations is None else tuple(
+        rel = (DEFAULT_RELATION,) * m if self.relations is None else tuple(
             str(x) for x in self.relations
         )
         if len(rel) != m:
