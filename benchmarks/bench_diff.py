@@ -134,6 +134,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cvx-repeats", type=int, default=1)
     parser.add_argument("--cvx-eps", type=float, default=1e-8)
     args = parser.parse_args(argv)
+    sys.stdout.reconfigure(line_buffering=True)  # each row as it is measured (cvxpylayers runs minutes)
 
     print("CPL layer (onnverify.diff.projection): medians in seconds; ratios against our forward solve")
     print(f"{'edges':>8} {'forward':>10} {'vjp':>10} {'vjp/fwd':>8} {'jvp/fwd':>8} {'(fwd+vjp)/fwd':>14} "
