@@ -125,7 +125,10 @@ def _slope(xs: list[float], ys: list[float]) -> float | None:
 def table(runs: list[dict]) -> str:
     ok = [r for r in runs if "claims" in r]
     ids = sorted({cid for r in ok for cid in r["claims"]})
-    head = ["claim"] + [f"{r['edges']} e: s / MB" for r in ok] + ["time exp", "mem exp"]
+    # exponents of CPU time where every size has it (a loaded machine inflates wall time, not CPU)
+    use_cpu = all(c.get("cpu_s") is not None for r in ok for c in r["claims"].values() if not c.get("stopped"))
+    head = ["claim"] + [f"{r['edges']} e: wall s (cpu s) / MB" for r in ok] + [
+        f"{'cpu' if use_cpu else 'wall'} time exp", "mem exp"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for cid in ids:
         cells, xs, ts, ms = [cid], [], [], []
@@ -139,9 +142,11 @@ def table(runs: list[dict]) -> str:
             if mark:
                 cells.append(mark + (f" ({c['estimate']['memory_mb']:.0f} MB est.)" if stopped == "estimate" else ""))
                 continue
-            cells.append(f"{c['wall_s']:.2f} / {c.get('peak_private_mb') or 0:.0f}")
+            cpu = c.get("cpu_s")
+            cells.append(f"{c['wall_s']:.2f}" + ("" if cpu is None else f" ({cpu:.2f})")
+                         + f" / {c.get('peak_private_mb') or 0:.0f}")
             xs.append(r["edges"])
-            ts.append(c["wall_s"])
+            ts.append(cpu if cpu is not None and use_cpu else c["wall_s"])
             ms.append(max(c.get("peak_private_mb") or 0.0, 1.0))
         t_exp, m_exp = _slope(xs, ts), _slope(xs, ms)
         cells += ["-" if t_exp is None else f"{t_exp:.2f}", "-" if m_exp is None else f"{m_exp:.2f}"]

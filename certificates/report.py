@@ -245,7 +245,9 @@ def cost_text(cost: Mapping[str, Any]) -> str:
         return "-" if value is None else f"{float(value):.4g} MB"
 
     est = cost.get("estimate") or {}
-    text = f"{float(cost.get('wall_s') or 0.0):.3g} s, peak {mb('peak_rss_mb')} (private {mb('peak_private_mb')})"
+    cpu = cost.get("cpu_s")
+    text = (f"{float(cost.get('wall_s') or 0.0):.3g} s" + ("" if cpu is None else f" ({float(cpu):.3g} s CPU)")
+            + f", peak {mb('peak_rss_mb')} (private {mb('peak_private_mb')})")
     if est:
         text += f"; estimated {float(est.get('memory_mb') or 0.0):.4g} MB, {est.get('time_class', '-')}"
     stopped = {"time": "stopped at the time limit", "memory": "stopped at the memory limit",

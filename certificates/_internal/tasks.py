@@ -22,6 +22,7 @@ import os
 import pickle
 import select
 import signal
+import struct
 import sys
 import time
 import traceback
@@ -282,12 +283,14 @@ class ClaimOutcome:
 
 
 def _cost(estimate: ClaimCost, limits: Limits, *, wall_s: float, peak_rss_bytes: float | None,
-          peak_private_bytes: float | None, stopped: str | None, isolated: bool) -> dict[str, Any]:
+          peak_private_bytes: float | None, stopped: str | None, isolated: bool,
+          cpu_s: float | None = None) -> dict[str, Any]:
     def mb(value: float | None) -> float | None:
         return None if value is None else round(max(0.0, float(value)) / _MIB, 3)
 
     return {
         "wall_s": round(max(0.0, wall_s), 6),
+        "cpu_s": None if cpu_s is None else round(max(0.0, cpu_s), 6),
         "peak_rss_mb": mb(peak_rss_bytes),
         "peak_private_mb": mb(peak_private_bytes),
         "estimate": estimate.to_dict(),
@@ -399,7 +402,8 @@ def _child(wfd: int, body: Callable[[], Any], limits: Limits) -> None:  # pragma
             payload = pickle.dumps(("ok", result), protocol=pickle.HIGHEST_PROTOCOL)
         except BaseException as err:  # noqa: BLE001 - sent back by name
             payload = pickle.dumps(("err", f"{type(err).__name__}: {str(err)[:500]}"))
-        payload = pickle.dumps(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024.0) + payload
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        payload = struct.pack("<dd", usage.ru_maxrss * 1024.0, usage.ru_utime + usage.ru_stime) + payload
         view = memoryview(payload)
         while view:
             view = view[os.write(wfd, view):]
@@ -462,16 +466,16 @@ def _supervised(body: Callable[[], Any], limits: Limits) -> tuple[str, Any, dict
         return stopped, None, info
     blob = b"".join(chunks)
     try:
-        unpickler = pickle.Unpickler(__import__("io").BytesIO(blob))
-        child_maxrss = float(unpickler.load())
-        kind, value = unpickler.load()
+        child_maxrss, cpu_s = struct.unpack_from("<dd", blob)
+        kind, value = pickle.loads(blob[struct.calcsize("<dd"):])
     except Exception:  # noqa: BLE001 - nothing (or a truncated message) came back
         if os.WIFSIGNALED(wait_status):
             number = os.WTERMSIG(wait_status)
             name = signal.Signals(number).name if number in signal.Signals._value2member_map_ else str(number)
             return "died", f"its process died with signal {name}", info
         return "died", f"its process exited with status {os.waitstatus_to_exitcode(wait_status)} and sent nothing back", info
-    info["peak_rss_bytes"] = max(child_maxrss, peak_rss)
+    info["peak_rss_bytes"] = max(float(child_maxrss), peak_rss)
+    info["cpu_s"] = float(cpu_s)
     return kind, value, info
 
 
@@ -509,7 +513,8 @@ def run_user_claim_task(task: UserClaimTask) -> ClaimOutcome:
         if outcome.certificate is None:
             return outcome
         cost = _cost(task.estimate, task.limits, wall_s=info["wall_s"], peak_rss_bytes=info.get("peak_rss_bytes"),
-                     peak_private_bytes=info.get("peak_private_bytes"), stopped=stopped, isolated=isolated)
+                     peak_private_bytes=info.get("peak_private_bytes"), stopped=stopped, isolated=isolated,
+                     cpu_s=info.get("cpu_s"))
         return ClaimOutcome(outcome.claim_id, replace(outcome.certificate, cost=cost))
 
     def inconclusive(reason: str, info: dict[str, Any], stopped: str | None) -> ClaimOutcome:

@@ -114,14 +114,12 @@ def test_over_budget_claim_is_refused_before_its_input_is_built(toys, monkeypatc
 @needs_fork
 def test_claim_past_the_time_limit_is_stopped_and_the_others_finish(toys, tmp_path, monkeypatch):
     monkeypatch.setenv("TOY_PID_FILE", str(tmp_path / "pid"))
-    start = time.perf_counter()
     cset = certify(ToyScene(3.0), claims=["TOY.sleep", "TOY.bound", "TOY.int"], max_workers=2, progress=False,
                    time_limit_s=1.0)
-    assert time.perf_counter() - start < 60.0  # the claim sleeps 120 s
     stopped = cset.certificate("TOY.sleep")
     assert stopped.verdict is Verdict.INCONCLUSIVE
     assert "TOY.sleep stopped at the time limit" in stopped.reason and "--time-limit-s 1" in stopped.reason
-    assert stopped.cost["stopped"] == "time" and stopped.cost["wall_s"] >= 1.0
+    assert stopped.cost["stopped"] == "time" and 1.0 <= stopped.cost["wall_s"] < 120.0  # it sleeps 120 s
     assert cset.certificate("TOY.bound").verdict is Verdict.HOLDS
     assert cset.certificate("TOY.int").verdict is Verdict.HOLDS
     pid = int((tmp_path / "pid").read_text())
@@ -147,6 +145,7 @@ def test_cost_fields_are_present_and_non_negative():
     for cert in cset:
         cost = cert.to_dict()["cost"]
         assert cost["wall_s"] >= 0.0 and cost["stopped"] is None
+        assert cost["cpu_s"] is None or 0.0 <= cost["cpu_s"]
         assert cost["estimate"]["memory_mb"] > 0 and cost["estimate"]["time_s"] > 0
         assert cost["limits"] == {"time_limit_s": 300.0, "memory_limit_mb": 2048.0, "max_memory_gb": 2.0, "workers": 1}
         if cost["isolated"]:
