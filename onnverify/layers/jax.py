@@ -199,35 +199,35 @@ def consensus(scene: Any, *, mode: str = "reverse") -> Callable[..., jax.Array]:
     return layer(od.consensus(scene), mode=mode)
 
 
-def connection(scene: Any, *, mode: str = "reverse", **options: Any) -> Callable[..., jax.Array]:
-    """CCL (gauge-anchored) as a function of the data of :func:`onnverify.diff.connection`.
+def connection(scene: Any, *, transforms: bool = False, mode: str = "reverse") -> Callable[..., jax.Array]:
+    """CCL (gauge-anchored) as ``f(offsets, weights, anchors[, transforms]) -> f_nodes``.
 
     Args:
         scene: the scene (graph, transforms, anchors).
+        transforms: also differentiate in the transforms ``T_ij`` (:func:`onnverify.diff.connection`).
         mode: ``"reverse"`` or ``"forward"``.
-        **options: passed to :func:`onnverify.diff.connection`.
     """
-    return layer(od.connection(scene, **options), mode=mode)
+    return layer(od.connection(scene, transforms=transforms), mode=mode)
 
 
-def penalty(scene: Any, *, mode: str = "reverse", **options: Any) -> Callable[..., jax.Array]:
+def penalty(scene: Any, *, norm: str = "l2", mode: str = "reverse") -> Callable[..., jax.Array]:
     """The exact penalty as ``f(rho, x_hat, tau) -> x`` (:func:`onnverify.diff.penalty`).
 
     Args:
         scene: the scene.
+        norm: ``"l2"`` (the paper's) or ``"l1"``.
         mode: ``"reverse"`` or ``"forward"``.
-        **options: passed to :func:`onnverify.diff.penalty` (``norm="l2"`` or ``"l1"``).
     """
-    return layer(od.penalty(scene, **options), mode=mode)
+    return layer(od.penalty(scene, norm), mode=mode)
 
 
 def hierarchy(*args: Any, mode: str = "reverse", **options: Any) -> Callable[..., jax.Array]:
     """The least-squares lexicographic hierarchy (:func:`onnverify.diff.hierarchy`) as a JAX function.
 
     Args:
-        *args: passed to :func:`onnverify.diff.hierarchy`.
+        *args: passed to :func:`onnverify.diff.hierarchy` (a program, or a scene and levels).
         mode: ``"reverse"`` or ``"forward"``.
-        **options: passed to :func:`onnverify.diff.hierarchy`.
+        **options: the keywords of :func:`onnverify.diff.hierarchy` (an unknown one raises TypeError there).
     """
     return layer(od.hierarchy(*args, **options), mode=mode)
 

@@ -157,11 +157,11 @@ class Connection(LayerModule):
 
     Args:
         scene: the scene (graph, transforms, anchors).
-        **options: passed to :func:`onnverify.diff.connection`.
+        transforms: also differentiate in the transforms ``T_ij`` (a fourth datum).
     """
 
-    def __init__(self, scene: Any, **options: Any) -> None:
-        super().__init__(od.connection(scene, **options))
+    def __init__(self, scene: Any, *, transforms: bool = False) -> None:
+        super().__init__(od.connection(scene, transforms=transforms))
 
 
 class Penalty(LayerModule):
@@ -169,19 +169,19 @@ class Penalty(LayerModule):
 
     Args:
         scene: the scene.
-        **options: passed to :func:`onnverify.diff.penalty` (``norm="l2"`` or ``"l1"``).
+        norm: ``"l2"`` (the paper's) or ``"l1"``.
     """
 
-    def __init__(self, scene: Any, **options: Any) -> None:
-        super().__init__(od.penalty(scene, **options))
+    def __init__(self, scene: Any, *, norm: str = "l2") -> None:
+        super().__init__(od.penalty(scene, norm))
 
 
 class Hierarchy(LayerModule):
     """The least-squares lexicographic hierarchy (:func:`onnverify.diff.hierarchy`).
 
     Args:
-        *args: passed to :func:`onnverify.diff.hierarchy`.
-        **options: passed to :func:`onnverify.diff.hierarchy`.
+        *args: passed to :func:`onnverify.diff.hierarchy` (a program, or a scene and levels).
+        **options: the keywords of :func:`onnverify.diff.hierarchy` (an unknown one raises TypeError there).
     """
 
     def __init__(self, *args: Any, **options: Any) -> None:

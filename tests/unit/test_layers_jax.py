@@ -148,7 +148,7 @@ def test_consensus_layer_gradient_in_eta_is_zero_and_x_hat_matches_fd():
     assert np.linalg.norm(np.asarray(g[0]) - fd) <= 1e-6 * (1 + np.linalg.norm(fd))
 
 
-def test_penalty_and_connection_layers_through_jax_match_core():
+def test_penalty_connection_hierarchy_layers_through_jax_match_core():
     sc = _scene(12)
     rng = np.random.default_rng(13)
     pen = od.penalty(sc)
@@ -165,6 +165,17 @@ def test_penalty_and_connection_layers_through_jax_match_core():
     stc = con.forward(*data)
     for a, b in zip(gc, stc.vjp(2.0 * stc.x)):
         np.testing.assert_allclose(np.asarray(a), b, rtol=1e-10, atol=1e-12)
+    from onnverify.programs import build_paper_hierarchy
+
+    program = build_paper_hierarchy(sc)
+    hier = od.hierarchy(program)
+    data = [rng.normal(size=s) for s in hier.data_shapes.values()]
+    gh = jax.grad(lambda *a: jnp.sum(lj.hierarchy(program)(*a) ** 2), argnums=tuple(range(len(data))))(*data)
+    sth = hier.forward(*data)
+    for a, b in zip(gh, sth.vjp(2.0 * sth.x)):
+        np.testing.assert_allclose(np.asarray(a), b, rtol=1e-10, atol=1e-12)
+    with pytest.raises(TypeError, match="rank_tol"):
+        lj.hierarchy(sc, ("consensus",), rank_tol=1e-3)
 
 
 def test_ricci_and_context_losses_match_the_numpy_gradients():
