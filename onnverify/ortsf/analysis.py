@@ -181,8 +181,10 @@ class LoopAnalysis:
             ``|L0|`` decreases), or is covered by the neutral-tail candidate ``1/|L(j inf)|``;
             ``inf`` at zero delay (the list is finite and complete); ``None`` if not computed.
         phase_crossovers_complete: every phase crossover on ``[0, phase_crossover_limit_rad_s]``
-            is in ``phase_crossovers_rad_s`` (False only when a large delay makes them too many to
-            list; the margins are exact either way).
+            is in ``phase_crossovers_rad_s`` (False when a large delay makes them too many to
+            list, or when ``L0(jw)`` is real on the whole axis, e.g. a negative constant after a
+            pole-zero cancellation, so the crossovers fill intervals and the points listed are
+            those deciding the margins; the margins are exact either way).
         gain_margin: the upward gain margin of the loop at ``delay_s``, as a factor (not dB; see
             ``gain_margin_db``): ``min 1/|L(j w_pc)|`` over every phase crossover with
             ``|L| < 1`` (``w = 0``, ``w -> inf``, and ``1/|L(j inf)|`` along a neutral tail
@@ -343,6 +345,7 @@ def analyze_loop(
     pc0: tuple[float, ...] = ()
     if gain_margin:
         pc0 = tuple(float(w * w0) for w in _delay_free(design).frequencies)
+        complete = _delay_free(design).complete
     if stable0:
         if law.neutral_unbounded:
             delay_margin, critical = 0.0, math.inf

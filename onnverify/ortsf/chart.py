@@ -142,7 +142,9 @@ class StabilityChart:
         lo, hi = check_delay(lo_s, field="lo_s"), float(hi_s)
         if not hi > lo:
             return None
-        last = self.intervals[-1].hi_s if self.intervals else self.max_delay_s
+        # covered: the chart's range (its last interval may end just below max_delay_s when a
+        # switch falls on the end, so both count; an extended chart covers hi and never recurses)
+        last = max(self.intervals[-1].hi_s, self.max_delay_s) if self.intervals else self.max_delay_s
         if hi > last and not math.isinf(last):
             # an unbounded range needs the half-line chart (a bounded one would list switches to inf)
             return stability_chart_from_law(self._law, None if math.isinf(hi) else hi).first_unstable(lo, hi)

@@ -145,6 +145,14 @@ def test_gain_margins_and_phase_crossovers_match_the_reference(loop):
     note(f"library: GM up {a.gain_margin!r}, down {a.lower_gain_margin!r}, pc {a.phase_crossovers_rad_s!r}")
     finite_ref = sorted(w for w, _ in pcs if 0 < w < math.inf)
     finite_lib = sorted(w for w in a.phase_crossovers_rad_s if 0 < w < math.inf)
+    if not a.phase_crossovers_complete:
+        # L0 real on the whole axis (e.g. a constant after a pole-zero cancellation): the
+        # crossovers fill intervals (the reference's grid finds thousands); only the margins,
+        # which the library still decides exactly, are comparable
+        assert len(finite_ref) > len(finite_lib) or not finite_ref, (finite_lib, finite_ref)
+        assert close(a.gain_margin, up), (a.gain_margin, up)
+        assert close(a.lower_gain_margin, down), (a.lower_gain_margin, down)
+        return
     assert len(finite_lib) == len(finite_ref), (finite_lib, finite_ref)
     assert all(close(x, y) for x, y in zip(finite_lib, finite_ref)), (finite_lib, finite_ref)
     extra = set(w for w in a.phase_crossovers_rad_s if w == 0 or math.isinf(w))
@@ -312,9 +320,12 @@ def test_stability_chart_matches_the_reference(loop, periods):
             assert chart.rhp_root_count(t) == math.inf and not chart.is_stable(t)
         return
     # every reference crossing delay is a switch of the chart, with the same direction
-    lib_sw = [s for s in chart.switches if s.delay_s <= T * (1 + 1e-9)]
-    assert len(lib_sw) == len(chart_ref.switches), ([s.delay_s for s in lib_sw], chart_ref.switches)
-    for s, (t, w), d in zip(lib_sw, chart_ref.switches, chart_ref.directions + (None,)):
+    # (a switch at T itself, which periods = 1.0 can hit exactly, lies on the range's closed end:
+    # the library lists it, the reference's half-open grid does not; both sides drop it)
+    lib_sw = [s for s in chart.switches if s.delay_s < T * (1 - 1e-9)]
+    ref_sw = [(t, w) for t, w in chart_ref.switches if t < T * (1 - 1e-9)]
+    assert len(lib_sw) == len(ref_sw), ([s.delay_s for s in lib_sw], chart_ref.switches)
+    for s, (t, w), d in zip(lib_sw, ref_sw, chart_ref.directions + (None,)):
         assert close(s.delay_s, t, 1e-7) and close(s.omega_rad_s, w)
         if d is not None:
             assert s.direction == d
@@ -337,7 +348,7 @@ def test_stability_chart_matches_the_reference(loop, periods):
             assert chart.rhp_root_count(hi - eps) == c
     # a fine delay grid against the contour count itself
     grid = np.linspace(0.0, T, 41)[1:]
-    edges = [t for t, _ in chart_ref.switches]
+    edges = [t for t, _ in chart_ref.switches] + [T]  # T itself may be a switch (see above)
     for t in grid:
         if any(abs(t - e) < 1e-4 * T for e in edges):
             continue
@@ -390,7 +401,8 @@ def test_unbounded_chart_is_exact_and_never_stable_past_its_end(loop, us):
     assert len(lib_stable) == len(ref_stable)
     for (a0, a1), (b0, b1) in zip(lib_stable, ref_stable):
         assert close(a0, b0, 1e-7) and close(a1, b1, 1e-7)
-    edges = [t for t, _ in chart_ref.switches]
+    # the horizon itself can be a switch (T + 3 periods), which the reference's half-open grid omits
+    edges = [t for t, _ in chart_ref.switches] + [horizon]
     for u in us:
         t = T + u * (horizon - T)
         if t <= 0 or any(abs(t - e) < 1e-6 * e for e in edges):

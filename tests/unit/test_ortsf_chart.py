@@ -323,3 +323,37 @@ def test_unbounded_chart_ends_at_the_last_stability_switch():
     tail = [iv for iv in long.intervals if iv.lo_s >= T * (1 - 1e-12)]
     assert all(not iv.stable for iv in tail)
     assert min(iv.rhp_roots for iv in tail) == chart.intervals[-1].rhp_roots
+
+
+def test_first_unstable_at_a_chart_whose_last_switch_rounds_below_its_end():
+    # regression (hypothesis, dev profile): the switch at T = 2 pi / w + lag / w rounds one ulp below
+    # T, so the last interval ends below max_delay_s; first_unstable then rebuilt the same chart
+    # forever (RecursionError)
+    from onnverify.ortsf import LoopDesign
+
+    d = LoopDesign.from_dict({"schema": "onnverify.design/1", "plant": {"num": [2.896386731590008], "den": [1.0, 1.0]},
+                              "controller": {"num": [1.0], "den": [1.0]}, "delay_s": 0.0})
+    T = 3.019000815086289
+    chart = stability_chart(d, max_delay_s=T)
+    first = chart.first_unstable(0.0, T)
+    assert first is not None and first.lo_s == pytest.approx(0.7075461155044445, rel=1e-12)
+    assert chart.first_unstable(1.0, T * (1 + 1e-10)).rhp_roots == 2.0
+
+
+def test_a_loop_real_on_the_whole_axis_has_exact_margins_and_an_incomplete_crossover_list():
+    # L0 = -k (s + 1)/(s + 1): every frequency is a phase crossover; the gain margin is 1/k exactly
+    from onnverify.ortsf import LoopDesign, analyze_loop
+
+    k = 0.5
+    d = LoopDesign.from_dict({"schema": "onnverify.design/1", "plant": {"num": [-k, -k], "den": [1.0, 1.0]},
+                              "controller": {"num": [1.0], "den": [1.0]}, "delay_s": 0.0})
+    a = analyze_loop(d, delay_s=0.0)
+    assert a.phase_crossovers_complete is False
+    assert a.gain_margin == pytest.approx(1 / k, rel=1e-12) and a.lower_gain_margin == 0.0
+    # -k (s^2 - 1)/(s^2 - 4): real on the axis, |L0| rising from k/4 (w = 0) to k (w -> inf)
+    d2 = LoopDesign.from_dict({"schema": "onnverify.design/1", "plant": {"num": [-k, 0.0, k], "den": [1.0, 0.0, -4.0]},
+                               "controller": {"num": [1.0], "den": [1.0]}, "delay_s": 0.0})
+    a2 = analyze_loop(d2, delay_s=0.0, allow_unstable=True)
+    assert a2.phase_crossovers_complete is False
+    if a2.stable_at_zero_delay:
+        assert a2.gain_margin == pytest.approx(1 / k, rel=1e-9)

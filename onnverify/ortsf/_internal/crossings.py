@@ -70,7 +70,11 @@ def delay_free_crossings(core: ScaledLoop) -> PhaseCrossings:
         out.append((math.inf, core.high_frequency_gain))
     out.sort()
     gm, freq, lower = _margins(out)
-    return PhaseCrossings(tuple(w for w, _ in out), tuple(m for _, m in out), math.inf, True, gm, freq, lower, float(len(out)))
+    # L0 real on the whole axis: the crossovers fill intervals; the list holds the points that
+    # decide the margins (exact either way) and is not complete
+    complete = not core.exact.real_on_axis
+    count = math.inf if not complete else float(len(out))
+    return PhaseCrossings(tuple(w for w, _ in out), tuple(m for _, m in out), math.inf, complete, gm, freq, lower, count)
 
 
 def mod_2pi(x: float, y: float = 1.0) -> float:
@@ -111,7 +115,7 @@ def delayed_crossings(core: ScaledLoop, delay_s: float, tau: float, *, max_liste
         gm, freq, lower = _margins(cands)
         finite = [w for w, _ in cands if math.isfinite(w)]
         return PhaseCrossings(tuple(finite), tuple(m for w, m in cands if math.isfinite(w)), max(finite, default=0.0),
-                              True, gm, freq, lower, float(len(finite)))
+                              free.complete, gm, freq, lower, free.count if not free.complete else float(len(finite)))
 
     theta0 = core.phase_at_zero()
 

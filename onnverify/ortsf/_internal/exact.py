@@ -157,12 +157,23 @@ class ExactLoop:
         """``Re(N(jw) conj D(jw)) = Nr Dr + Ni Di`` (even in ``w``)."""
         return self.Nr * self.Dr + self.Ni * self.Di
 
+    @property
+    def real_on_axis(self) -> bool:
+        """``Im(N(jw) conj D(jw)) = 0`` for every ``w``: ``L0(jw)`` is real on the whole axis, so
+        its phase crossovers are intervals, not points."""
+        return self.im_cross.is_zero()
+
     def real_axis_points(self) -> list[tuple[Root, int]]:
         """Every ``w > 0`` where ``L0(jw)`` is real, with the sign of ``L0`` there (0: ``L0 = 0``)."""
-        if self.im_cross.is_zero():
-            return []  # L0 real on the whole axis (a constant or an even-odd ratio): no crossover
-        roots = positive_roots_x(_in_x(self.im_cross, 1))
         re_x = _in_x(self.re_cross, 0)
+        if self.real_on_axis:
+            # L0 real on the whole axis (a constant, or a ratio of even or of odd polynomials):
+            # the crossovers fill intervals. The points that decide the margins there are the
+            # extremes of |L0| (critical points) and the points with |L0| = 1 (gain crossovers):
+            # those are returned, as representatives of a continuum (see ``real_on_axis``).
+            reps = sorted(self.gain_crossovers() + self.magnitude_critical_points(), key=lambda r: r.w)
+            return [(r, sign_on_ball(re_x, r.x)) for r in reps]
+        roots = positive_roots_x(_in_x(self.im_cross, 1))
         return [(r, sign_on_ball(re_x, r.x)) for r in roots]
 
     # -- critical points --------------------------------------------------------------------
