@@ -167,6 +167,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="stop repeating a backend once one run exceeds this")
     args = parser.parse_args(argv)
     names = args.backends or solvers.available_backends()
+    import importlib
+
+    for name in names:  # imported before any timing: an import (cvxpy: ~1 s) is no solve
+        package = solvers.get_backend(name).package
+        if package is not None:
+            importlib.import_module(package)
 
     print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.1f} at start; python {platform.python_version()}")
