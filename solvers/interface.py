@@ -66,7 +66,10 @@ def solve(
         warm_start: a previous :class:`Solution` or a primal guess (backends with the
             ``warm_start`` capability only).
         max_iter: iteration budget (ignored by ``direct``, which does not iterate).
-        time_limit_s: wall-clock budget in seconds (backends with ``time_limit`` only).
+        time_limit_s: wall-clock budget in seconds. Backends with the ``time_limit``
+            capability enforce it natively; for the others (ProxQP, the CasADi plugins) the
+            solve runs in a worker process killed at the limit, and the Solution says
+            TIME_LIMIT (that path takes no ``warm_start``, ``max_iter`` or ``options``).
         options: native options passed verbatim, overriding ours.
 
     Returns:
@@ -92,14 +95,13 @@ def solve(
             field="warm_start",
         )
     limit = check_time_limit(time_limit_s)
-    if limit is not None and not spec.capabilities.time_limit and spec.name != "direct":
-        raise InvalidOptionError(
-            f"time_limit_s: backend {spec.name!r} cannot enforce a time limit; backends that "
-            f"can: {', '.join(_supporting('time_limit'))}",
-            field="time_limit_s",
-        )
+    hard_limit = limit is not None and not spec.capabilities.time_limit and spec.name != "direct"
     check_supported(qp, spec.name)
     max_iter, options = check_max_iter(max_iter), check_options(options)
+    if hard_limit:
+        # No native time limit (ProxQP, the CasADi plugins...): the solve runs in a worker
+        # process killed at the limit (status TIME_LIMIT), so every solve can be bounded.
+        return _solve_in_killable_worker(qp, spec.name, tol, limit, warm, max_iter, options)
     try:
         answer = module.solve_qp(qp, spec, tolerance=tol, warm_start=warm, max_iter=max_iter,
                                  time_limit_s=limit, options=options)
@@ -110,3 +112,38 @@ def solve(
     # The one place every answer is judged: whatever the backend module computed or claimed,
     # the residuals are recomputed from qp and the status decided again (solution.judge).
     return judge(answer, qp, backend=spec.name, tolerance=tol)
+
+
+def _solve_in_killable_worker(qp: QP, name: str, tol: Any, limit: float, warm: Any,
+                              max_iter: int | None, options: dict[str, Any] | None) -> Solution:
+    from solvers._internal.timelimit import solve_with_hard_limit
+
+    extras = [k for k, v in (("warm_start", warm), ("max_iter", max_iter), ("options", options)) if v]
+    if extras:
+        raise InvalidOptionError(
+            f"time_limit_s: backend {name!r} has no native time limit, so the solve runs in a worker "
+            f"process killed at the limit, which does not take {', '.join(extras)}; drop "
+            f"{'it' if len(extras) == 1 else 'them'} or use a backend with a native limit: "
+            f"{', '.join(_supporting('time_limit'))}",
+            field="time_limit_s",
+        )
+    try:
+        answer = solve_with_hard_limit(qp, name, tol, limit)
+    except SolverError:
+        raise
+    except Exception as err:  # noqa: BLE001 - the worker's failure is named, not a traceback
+        raise BackendFailed(name, err) from err
+    if answer is None:
+        raise InvalidOptionError(
+            f"time_limit_s: backend {name!r} has no native time limit and no worker process can be "
+            f"started here to enforce one; backends that can: {', '.join(_supporting('time_limit'))}",
+            field="time_limit_s",
+        )
+    from solvers.solution import Status, make_solution
+
+    # The worker's Solution was judged there; it is judged again here from qp (the one rule)
+    claimed = Status(answer.status) if answer.status else (Status.OPTIMAL if answer.found else Status.ERROR)
+    return make_solution(qp, backend=name, claimed=claimed, native_status=answer.native_status, tolerance=tol,
+                         x=answer.x, y=answer.y, z=answer.z, z_box=answer.z_box, iterations=answer.iterations,
+                         setup_time_s=answer.setup_time_s, solve_time_s=answer.solve_time_s,
+                         info={"time_limit": "enforced by killing a worker process"})

@@ -141,3 +141,23 @@ def test_a_native_limit_backend_stays_in_process(monkeypatch):
         (row,) = compare({"p": _qp()}, backends=["osqp"]).runs
         assert row.success
     assert called == []
+
+
+def test_solve_bounds_a_backend_without_a_native_time_limit():
+    # ProxQP dense on data of size 1e50 ran for minutes inside one solve (reliability issue):
+    # solve(..., time_limit_s=) now runs it in a worker process killed at the limit
+    import numpy as np
+
+    import solvers
+
+    qp = solvers.QP(P=np.eye(2), q=[1e50, -1e50], G=[[1.0, 1.0]], h=[1e50])
+    sol = solvers.solve(qp, "proxsuite:dense", time_limit_s=1.0)
+    assert sol.status is not solvers.Status.OPTIMAL or sol.is_accurate()
+    assert sol.status in (solvers.Status.TIME_LIMIT, solvers.Status.MAX_ITER, solvers.Status.OPTIMAL,
+                          solvers.Status.INACCURATE, solvers.Status.ERROR)
+    infeasible = solvers.QP(P=np.eye(2), q=[1.0, -1.0], G=[[1.0, 1.0], [-1.0, -1.0]], h=[1.0, -2.0])
+    assert solvers.solve(infeasible, "proxsuite", time_limit_s=30.0).status is solvers.Status.PRIMAL_INFEASIBLE
+    small = solvers.QP(P=np.eye(2), q=[1.0, -1.0], G=[[1.0, 1.0]], h=[1.0])
+    ok = solvers.solve(small, "proxsuite:dense", time_limit_s=30.0)
+    assert ok.status == solvers.Status.OPTIMAL
+    assert np.allclose(ok.x, [-1.0, 1.0], atol=1e-6)
