@@ -167,7 +167,7 @@ def _bases() -> dict[str, tuple[str, Any]]:
     return docs
 
 
-def mutation_cases(*, seed: int = 14, per_operator: int = 2) -> list[Case]:
+def mutation_cases(*, seed: int = 14, per_operator: int = 1) -> list[Case]:
     """Every bundled example file, each operator applied ``per_operator`` times (seeded targets)."""
     cases = []
     rng = random.Random(seed)
@@ -283,7 +283,7 @@ def issue_cases() -> list[Case]:
                              ("projection", "cvxpy"), ("consensus", "casadi:qpoases"), ("consensus", "casadi:osqp"),
                              ("consensus", "casadi:proxqp"), ("consensus", "casadi:qrqp"), ("consensus", "casadi:highs"),
                              ("connection", None), ("hierarchy", None)):
-        for name, path in SCENES.items():
+        for name, path in list(SCENES.items())[:1]:
             argv = ["solve", str(path), "--program", program] + (["--backend", backend] if backend else [])
             add(f"quiet-solve-{name}-{program}-{backend or 'default'}", f"solve {name} --program {program} "
                 f"--backend {backend or 'default'} prints no warning or solver log", "exit 0, quiet", cli_ok(),

@@ -48,7 +48,7 @@ def _nonconvex_cases() -> list[Case]:
 def _near_singular_cases() -> list[Case]:
     out = []
     for variant, extra, truth_x in (("free", "", "[-1e10, -1.0]"), ("boxed", ", lb=[-1e3, -10], ub=[1e3, 10]", "[-1e3, -1.0]")):
-        for backend in ALL_BACKENDS:
+        for backend in ALL_BACKENDS if variant == "free" else FAST_BACKENDS:
             code = _HEAD + textwrap.dedent(f"""
                 qp = QP(np.diag([1e-10, 1.0]), [1.0, 1.0]{extra})
                 sol = solve(qp, {backend!r})

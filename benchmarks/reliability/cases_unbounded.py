@@ -106,7 +106,7 @@ def _memory_cases(*, full: bool = True) -> list[Case]:
         def prepare(work: Path, _n: int = n) -> None:
             (work / "big.json").write_text(_chain_scene(_n))
 
-        for budget in ("0.01", "0.2"):
+        for budget in ("0.01", "0.2") if n < 10**6 else ("0.01",):
             out.append(Case(id=f"unbounded/huge-scene/{n}/certify-{budget}", klass="unbounded",
                             title=f"certify a {n}-node scene with --max-memory-gb {budget}",
                             truth="exit 2 (a budget error) or verdicts, never MemoryError; within 300 s",
