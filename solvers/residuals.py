@@ -22,9 +22,11 @@ absolute for small data.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from solvers.errors import ProblemError
 from solvers.problem import QP
 from solvers._internal.cache import derived
 from solvers._internal.linalg import dot
@@ -109,6 +111,23 @@ class Residuals:
         )
 
 
+def _point(v: Any, n: int, name: str) -> np.ndarray:
+    """``v`` as a float vector of length ``n``, or a ProblemError naming ``name`` (complex,
+    non-numeric or wrongly sized input is never cast or broadcast silently)."""
+    try:
+        arr = np.asarray(v)
+    except (TypeError, ValueError) as err:
+        raise ProblemError(f"{name}: expected a real vector of length {n}, got {type(v).__name__} ({err})",
+                           field=name) from None
+    if arr.dtype.kind not in "fiu":
+        what = "complex values" if arr.dtype.kind == "c" else f"dtype {arr.dtype}"
+        raise ProblemError(f"{name}: expected a real vector of length {n}, got {what}", field=name)
+    arr = arr.astype(float, copy=False).reshape(-1)
+    if arr.size != n:
+        raise ProblemError(f"{name}: expected a real vector of length {n}, got {arr.size} entries", field=name)
+    return arr
+
+
 def compute_residuals(
     qp: QP,
     x: np.ndarray,
@@ -122,10 +141,10 @@ def compute_residuals(
     unless the problem is unconstrained at ``x``). Non-finite entries give NaN or inf
     residuals, which fail every tolerance.
     """
-    x = np.asarray(x, dtype=float).reshape(-1)
-    y = np.zeros(qp.n_eq) if y is None else np.asarray(y, dtype=float).reshape(-1)
-    z = np.zeros(qp.n_ineq) if z is None else np.asarray(z, dtype=float).reshape(-1)
-    z_box = np.zeros(qp.n) if z_box is None else np.asarray(z_box, dtype=float).reshape(-1)
+    x = _point(x, qp.n, "x")
+    y = np.zeros(qp.n_eq) if y is None else _point(y, qp.n_eq, "y")
+    z = np.zeros(qp.n_ineq) if z is None else _point(z, qp.n_ineq, "z")
+    z_box = np.zeros(qp.n) if z_box is None else _point(z_box, qp.n, "z_box")
     with np.errstate(invalid="ignore", over="ignore"):
         Px = qp.P @ x
         s = Px + qp.q + z_box

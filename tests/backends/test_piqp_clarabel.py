@@ -68,9 +68,12 @@ def test_clarabel_honours_a_time_limit():
 
 @pytest.mark.parametrize("name", _params(["piqp", "piqp:dense"]))
 def test_piqp_has_no_time_limit_and_says_so(name):
+    # no native limit: solve enforces time_limit_s in a worker process killed at the limit,
+    # which takes no native options (said by name)
     assert not solvers.get_backend(name).capabilities.time_limit
-    with pytest.raises(InvalidOptionError, match=r"time_limit_s: backend 'piqp"):
-        solve(_mixed(0), name, time_limit_s=1.0)
+    assert solve(_mixed(0), name, time_limit_s=60.0).status is solvers.Status.OPTIMAL
+    with pytest.raises(InvalidOptionError, match=r"time_limit_s: backend 'piqp.*no native time limit"):
+        solve(_mixed(0), name, time_limit_s=1.0, options={"eps_abs": 1e-9})
 
 
 @pytest.mark.parametrize("name", _params())

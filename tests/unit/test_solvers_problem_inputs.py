@@ -126,3 +126,13 @@ def test_every_integer_or_float_dtype_gives_the_float64_problem(dtype, field, sp
             a, b = a.toarray(), b.toarray()
         assert a.dtype == np.float64
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("x, y, field", [([1j, 0.0], [0.0], "x"), ([1.0, 0.0], [0.0, 0.0], "y"),
+                                         (["a", "b"], None, "x"), ([1.0, 0.0], [[0.0], [1.0]], "y")])
+def test_compute_residuals_names_a_bad_point(x, y, field):
+    import solvers
+
+    qp = solvers.QP(P=np.eye(2), q=[0.0, 0.0], A=[[1.0, 1.0]], b=[1.0])
+    with pytest.raises(solvers.errors.ProblemError, match=rf"^{field}: expected a real vector of length"):
+        solvers.compute_residuals(qp, x, y)
