@@ -287,6 +287,7 @@ def certify(
     from certificates.claim import tolerance_value
     from onnverify._internal.budget import memory_budget_bytes
     from onnverify.campaign import default_workers
+    from onnverify.errors import TaskFailedError
 
     if scene is None and design is None:
         raise ClaimInputError("scene=None and design=None: give a scene, a loop design, or both", field="scene")
@@ -336,15 +337,21 @@ def certify(
             not_applicable.append(the_claim.id)
     # Longest first (then the largest), so that the pool does not end waiting on one slow claim.
     tasks.sort(key=lambda t: (-t.estimate.time_s, -t.estimate.memory_bytes, t.claim_id))
-    outcomes = run_tasks(
-        run_user_claim_task,
-        tasks,
-        description="certify",
-        max_workers=max_workers,
-        scheduler=scheduler,
-        client=client,
-        progress=progress,
-    )
+    try:
+        outcomes = run_tasks(
+            run_user_claim_task,
+            tasks,
+            description="certify",
+            max_workers=max_workers,
+            scheduler=scheduler,
+            client=client,
+            progress=progress,
+        )
+    except TaskFailedError:
+        # A task never raises, so a worker of the pool was killed from outside (the kernel's OOM
+        # killer): the claims run again one at a time here, each in its own process under the
+        # same limits, rather than the run ending without a report.
+        outcomes = [run_user_claim_task(t) for t in tasks]
     done = [o.certificate for o in outcomes if o.certificate is not None]
     not_applicable += [o.claim_id for o in outcomes if o.certificate is None]
     certificates = tuple(sorted([*done, *early], key=lambda c: c.claim))

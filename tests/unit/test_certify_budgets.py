@@ -254,3 +254,20 @@ def test_claims_are_handed_to_the_pool_longest_first(monkeypatch):
     expected = sorted(ids[:4], key=lambda cid: -costs.estimate(cid, size).time_s)
     assert seen == expected and seen[0] == "T1.averaged"
     assert "PM.delay" in cset.not_applicable  # a design claim without a design is never sent the scene
+
+
+def test_a_pool_worker_killed_from_outside_does_not_lose_the_report(monkeypatch):
+    import importlib
+
+    from onnverify.errors import TaskFailedError
+
+    certify_module = importlib.import_module("certificates.certify")
+
+    def broken_pool(worker, tasks, **kwargs):
+        raise TaskFailedError(0, tasks[0], RuntimeError("A process in the process pool was terminated abruptly"))
+
+    monkeypatch.setattr(certify_module, "run_tasks", broken_pool)
+    cset = certify(_tiny_scene(), claims=["SP.weyl", "FR.unit_weights"], max_workers=2, progress=False,
+                   max_memory_gb=2.0)
+    assert set(cset.claim_ids) == {"SP.weyl", "FR.unit_weights"}
+    assert all(c.verdict is not Verdict.INCONCLUSIVE for c in cset)
