@@ -17,7 +17,6 @@ and the estimate of :mod:`certificates._internal.costs`.
 
 from __future__ import annotations
 
-import math
 import os
 import pickle
 import select
