@@ -17,14 +17,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from onnverify.errors import ControlDesignError, InvalidValueError
 from onnverify.ortsf._internal.poly import trim
 from onnverify.ortsf.design import as_transfer_function, check_delay
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "LeadLag",
@@ -90,6 +92,8 @@ class LeadLag:
 
     @property
     def transfer_function(self) -> control.TransferFunction:
+        import control
+
         return control.TransferFunction([self.gain * self.zero_time_constant_s, self.gain], [self.pole_time_constant_s, 1.0])
 
     @property

@@ -21,8 +21,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 
 from onnverify.errors import ControlDesignError
 from onnverify.ortsf.analysis import scaled_loop
@@ -82,6 +80,8 @@ class PadeConfirmation:
 
 
 def _ss(num_desc: np.ndarray, den_desc: np.ndarray) -> tuple[np.ndarray, ...]:
+    import scipy.signal
+
     A, B, C, D = scipy.signal.tf2ss(num_desc, den_desc)
     return np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C), np.atleast_2d(D)
 
@@ -133,6 +133,8 @@ def pade_closed_loop_poles(
     Raises :class:`DelayError` for a negative or non-finite delay and
     :class:`ControlDesignError` for a ``block_order`` outside [1, 6].
     """
+    import scipy.linalg
+
     dt = design.delay_s if delay_s is None else check_delay(delay_s)
     if not isinstance(block_order, int) or not 1 <= block_order <= 6:
         raise ControlDesignError(f"block_order={block_order!r}: expected an integer in [1, 6]", field="block_order")
@@ -225,6 +227,8 @@ def simulate_loop(
 
     Raises :class:`DelayError` for a negative or non-finite delay.
     """
+    import scipy.signal
+
     dt = design.delay_s if delay_s is None else check_delay(delay_s)
     core = scaled_loop(design)
     tau = dt * core.w0

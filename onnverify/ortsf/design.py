@@ -18,9 +18,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from onnverify.errors import (
@@ -32,6 +31,9 @@ from onnverify.errors import (
     SceneFileError,
 )
 from onnverify.ortsf._internal.poly import trim
+
+if TYPE_CHECKING:  # python-control (and the pyplot it imports) is loaded on first use
+    import control
 
 __all__ = ["DESIGN_SCHEMA", "LoopDesign", "as_transfer_function", "check_delay", "load_design"]
 
@@ -80,6 +82,8 @@ def as_transfer_function(part: Any, *, field: str = "part") -> control.TransferF
     Raises :class:`MIMOError` for several inputs/outputs and :class:`ControlDesignError` for
     empty, non-finite or all-zero coefficient lists.
     """
+    import control
+
     if isinstance(part, control.StateSpace):
         if part.ninputs != 1 or part.noutputs != 1:
             raise MIMOError(f"{field}: expected a SISO system, got {part.noutputs}x{part.ninputs}", field=field)
@@ -206,6 +210,8 @@ class LoopDesign:
 
     def open_loop(self) -> control.TransferFunction:
         """The rational part ``L0 = C_delay C G`` (no delay) as a TransferFunction."""
+        import control
+
         return control.TransferFunction(self.open_loop_num, self.open_loop_den)
 
     def frequency_response(self, omega_rad_s: Any, *, delay_s: float | None = None) -> np.ndarray:

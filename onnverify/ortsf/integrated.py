@@ -32,8 +32,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 
 from onnverify.errors import ControlDesignError, DelayError, InvalidValueError
 from onnverify.ortsf.analysis import analyze_loop
@@ -109,6 +107,8 @@ class _Projection:
     """The CPL program's KKT solution with ``S = C W^-1 C'`` factorized once per topology."""
 
     def __init__(self, scene: Any) -> None:
+        import scipy.linalg
+
         from onnverify.programs import build_projection
 
         self.program = build_projection(scene)  # validates connectivity and the rank of C
@@ -125,6 +125,8 @@ class _Projection:
     def __call__(self, x_hat: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, float]:
         if self.factor is None:
             return x_hat.copy(), 0.0
+        import scipy.linalg
+
         y = scipy.linalg.cho_solve(self.factor, self.C @ x_hat - tau)
         x = x_hat - self.winv * (self.C.T @ y)
         return x, float(np.linalg.norm(self.C @ x - tau))
@@ -182,6 +184,8 @@ class IntegratedLoop:
 
 
 def _discrete(tf_num: np.ndarray, tf_den: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    import scipy.signal
+
     A, B, C, D = scipy.signal.tf2ss(tf_num, tf_den)
     Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B, C, D), T, method="zoh")
     return Ad, Bd[:, 0], Cd[0, :], float(Dd[0, 0])

@@ -26,9 +26,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from onnverify.errors import ControlDesignError, InvalidValueError
@@ -36,6 +35,9 @@ from onnverify.ortsf._internal.quasi import gain_crossovers_numeric, rhp_count_n
 from onnverify.ortsf.analysis import analyze_loop
 from onnverify.ortsf.compensators import SmithPredictor, ortsf_compensator
 from onnverify.ortsf.design import LoopDesign, check_delay
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["METHODS", "PhaseMarginMap", "phase_margin_map", "plot_phase_margin_map"]
 
@@ -115,6 +117,8 @@ class PhaseMarginMap:
 
 
 def _scaled(design: LoopDesign, gain: float) -> control.TransferFunction:
+    import control
+
     base = design.controller if design.compensator is None else design.compensator * design.controller
     return control.TransferFunction([gain], [1.0]) * base
 

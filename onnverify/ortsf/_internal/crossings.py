@@ -21,16 +21,24 @@ margins cost a fixed number of root brackets per piece, whatever the delay.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from onnverify.ortsf._internal.loop import NEGLIGIBLE_TAU, ScaledLoop
 
 __all__ = ["PhaseCrossings", "delay_free_crossings", "delayed_crossings"]
 
 MAX_LISTED = 256  # phase crossovers listed one by one; beyond this only the deciding ones
+
+
+def brentq(f: Callable[[float], float], a: float, b: float, **options: Any) -> float:
+    """``scipy.optimize.brentq``, imported on first use (importing scipy.optimize takes ~1 s)."""
+    from scipy.optimize import brentq as scipy_brentq
+
+    return float(scipy_brentq(f, a, b, **options))
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,6 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from scipy.optimize import brentq
 
 
 def _eval(terms: Sequence[tuple[np.ndarray, float]], w: np.ndarray) -> np.ndarray:
@@ -68,6 +67,8 @@ def _principal_tail(p0: np.ndarray, w: float) -> float:
 
 def gain_crossovers_numeric(response: Callable[[np.ndarray], np.ndarray], w_lo: float, w_hi: float) -> np.ndarray:
     """Roots of ``|L(jw)| = 1`` on a log grid refined by brentq (numerical; may miss tangencies)."""
+    from scipy.optimize import brentq
+
     w = np.logspace(math.log10(w_lo), math.log10(w_hi), 4000)
     g = np.log(np.abs(response(w)))
     idx = np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:]))
