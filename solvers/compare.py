@@ -347,7 +347,7 @@ def compare(
         ProblemError: a problem that is neither a QP nor a BenchProblem, or repeated names.
     """
     items = _as_problems(problems)
-    if isinstance(tolerance, (str, Tolerance)):
+    if isinstance(tolerance, (str, int, float, Tolerance)):  # one tier, as Tolerance.coerce reads it
         tolerance = [tolerance]
     tiers = [resolve_tolerance(t) for t in tolerance]
     if not tiers:
