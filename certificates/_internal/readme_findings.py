@@ -1,9 +1,13 @@
-"""The README's findings table, generated from an audit's ``report.json`` (never written by hand).
+"""The paper's findings table (docs/findings.md) and its one-line summary (README.md), generated
+from an audit's ``report.json`` (never written by hand).
 
-``python -m certificates._internal.readme_findings REPORT_JSON README.md`` rewrites the block
-between ``<!-- findings:begin -->`` and ``<!-- findings:end -->``; with ``--check`` it only
-compares and exits 1 when the README differs from what the audit says. The integration tests
-run the audit and fail when the two differ, so the table cannot drift from the code.
+``python -m certificates._internal.readme_findings REPORT_JSON docs/findings.md README.md``
+rewrites, in each file, the block between ``<!-- findings:begin -->`` and
+``<!-- findings:end -->`` (the table and its summary line) and the block between
+``<!-- findings-summary:begin -->`` and ``<!-- findings-summary:end -->`` (the summary line
+alone); a file must hold at least one of them. With ``--check`` it only compares and exits 1
+when a file differs from what the audit says. The integration tests run the audit and fail
+when they differ, so neither the table nor the README's summary can drift from the code.
 
 The table holds no run-dependent numbers (times, evaluation counts): only what the audit
 decided, per claim: the statement-level finding, its scope (the paper's statement or a named
@@ -22,6 +26,8 @@ from typing import Any
 
 BEGIN = "<!-- findings:begin -->"
 END = "<!-- findings:end -->"
+SUMMARY_BEGIN = "<!-- findings-summary:begin -->"
+SUMMARY_END = "<!-- findings-summary:end -->"
 
 COLUMNS = ["claim", "paper", "finding on the statement", "scope", "witness", "literal assumptions met",
            "constants (what the verdict depends on)", "verdict on the canonical input"]
@@ -62,42 +68,69 @@ def findings_table(report: Mapping[str, Any]) -> str:
         rows.append("| " + " | ".join(_cell(x) for x in (
             f"`{f['claim']}`", cert.get("source", ""), shown, scope, witness, met,
             _constants(f.get("constants") or []), canonical)) + " |")
+    return "\n".join([*rows, "", findings_summary(report)])
+
+
+def findings_summary(report: Mapping[str, Any]) -> str:
+    """The one-line count of an audit report's findings: claim ids, statements of the paper and
+    named readings, the count per finding, and the search budget and seed."""
+    findings = report.get("findings") or []
+    if report.get("kind") != "audit" or not findings:
+        raise ValueError("report: expected the report.json of an audit, with findings")
     summary = report.get("findings_summary") or {}
     provenance = report.get("provenance") or {}
     counts = ", ".join(f"{n} {v}" for v, n in summary.items())
     readings = sum(1 for f in findings if f.get("reading_of"))
-    line = (f"{len(findings)} claim ids ({len(findings) - readings} statements of the paper, {readings} named readings): "
+    return (f"{len(findings)} claim ids ({len(findings) - readings} statements of the paper, {readings} named readings): "
             f"{counts}; search budget {provenance.get('search_examples')} examples per claim, seed "
             f"{provenance.get('search_seed')}.")
-    return "\n".join([*rows, "", line])
 
 
-def replace_block(readme: str, table: str) -> str:
-    """``readme`` with the text between the markers replaced by ``table``."""
-    start, end = readme.find(BEGIN), readme.find(END)
-    if start < 0 or end < start:
-        raise ValueError(f"README: markers {BEGIN!r} ... {END!r} not found")
-    return readme[: start + len(BEGIN)] + "\n" + table + "\n" + readme[end:]
+def replace_block(readme: str, table: str, *, begin: str = BEGIN, end: str = END) -> str:
+    """``readme`` with the text between the markers ``begin`` and ``end`` replaced by ``table``."""
+    start, stop = readme.find(begin), readme.find(end)
+    if start < 0 or stop < start:
+        raise ValueError(f"markers {begin!r} ... {end!r} not found")
+    return readme[: start + len(begin)] + "\n" + table + "\n" + readme[stop:]
+
+
+def update(text: str, report: Mapping[str, Any]) -> str:
+    """``text`` with every findings block it holds (the table, the summary line) regenerated
+    from ``report``; a text with neither block raises ``ValueError``."""
+    found = False
+    if BEGIN in text:
+        text, found = replace_block(text, findings_table(report)), True
+    if SUMMARY_BEGIN in text:
+        text, found = replace_block(text, findings_summary(report), begin=SUMMARY_BEGIN, end=SUMMARY_END), True
+    if not found:
+        raise ValueError(f"no findings markers ({BEGIN!r} or {SUMMARY_BEGIN!r}) found")
+    return text
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("report", help="report.json of an onnverify audit")
-    parser.add_argument("readme", help="README.md to update")
-    parser.add_argument("--check", action="store_true", help="only compare; exit 1 when they differ")
+    parser.add_argument("files", nargs="+", help="Markdown files to update (docs/findings.md, README.md)")
+    parser.add_argument("--check", action="store_true", help="only compare; exit 1 when a file differs")
     args = parser.parse_args(argv)
     report = json.loads(Path(args.report).read_text(encoding="utf-8"))
-    readme_path = Path(args.readme)
-    old = readme_path.read_text(encoding="utf-8")
-    new = replace_block(old, findings_table(report))
-    if args.check:
-        if new != old:
-            print("README findings table differs from the audit; regenerate it with "
-                  "python -m certificates._internal.readme_findings REPORT_JSON README.md", file=sys.stderr)
-            return 1
-        return 0
-    readme_path.write_text(new, encoding="utf-8")
-    return 0
+    status = 0
+    for name in args.files:
+        path = Path(name)
+        old = path.read_text(encoding="utf-8")
+        try:
+            new = update(old, report)
+        except ValueError as err:
+            print(f"{name}: {err}", file=sys.stderr)
+            return 2
+        if args.check:
+            if new != old:
+                print(f"{name}: the findings differ from the audit; regenerate them with python -m "
+                      "certificates._internal.readme_findings REPORT_JSON docs/findings.md README.md", file=sys.stderr)
+                status = 1
+        else:
+            path.write_text(new, encoding="utf-8")
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover

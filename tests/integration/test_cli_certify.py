@@ -99,16 +99,31 @@ def _replay(entry: dict) -> dict:
     return replay(entry).to_dict()
 
 
-def test_the_readme_findings_table_is_the_audits(audit_dir):
-    # The README's table is generated from the audit (certificates/_internal/readme_findings.py):
-    # a code change that moves a finding must regenerate it, or this fails.
-    from certificates._internal.readme_findings import findings_table, replace_block
+def test_the_docs_findings_table_and_the_readme_summary_are_the_audits(audit_dir):
+    # The findings table of docs/findings.md and the summary line of README.md are generated from
+    # the audit (certificates/_internal/readme_findings.py): a code change that moves a finding
+    # must regenerate them, or this fails.
+    from certificates._internal.readme_findings import (
+        BEGIN,
+        SUMMARY_BEGIN,
+        findings_summary,
+        findings_table,
+        replace_block,
+        update,
+    )
 
+    report = json.loads((audit_dir / "report.json").read_text())
+    regenerate = ("regenerate: onnverify audit --report audit && python -m "
+                  "certificates._internal.readme_findings audit/report.json docs/findings.md README.md")
+    page = (ROOT / "docs" / "findings.md").read_text(encoding="utf-8")
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    table = findings_table(json.loads((audit_dir / "report.json").read_text()))
-    assert replace_block(readme, table) == readme, (
-        "README findings table differs from the audit; regenerate: onnverify audit --report audit && "
-        "python -m certificates._internal.readme_findings audit/report.json README.md")
+    assert BEGIN in page and SUMMARY_BEGIN in readme
+    assert replace_block(page, findings_table(report)) == page, "docs/findings.md table differs from the audit; " + regenerate
+    assert update(readme, report) == readme, "README.md findings summary differs from the audit; " + regenerate
+    # every claim id of the audit has its row, and the README's line counts what the table shows
+    ids = [f["claim"] for f in report["findings"]]
+    assert all(f"| `{i}` |" in page for i in ids)
+    assert findings_summary(report) in readme and findings_summary(report) in page
 
 
 def test_every_claim_reports_its_literal_assumptions(audit_report):
