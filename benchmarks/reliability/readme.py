@@ -13,7 +13,9 @@ COVERS = {
                     "inconsistent equalities and inconsistent inequalities at n = 10, 401, 2000, judged against the "
                     "closed form; twelve kinds of lying backend (wrong x with good-looking residuals, NaN or short x, a "
                     "replaced status, a loose tolerance, another QP, an unverified infeasibility claim, ...), the "
-                    "records certificates keep of them, and five claims certified through one",
+                    "records certificates keep of them, and five claims certified through one; Markdown and HTML "
+                    "injection (new lines, pipes, tags, links, fences) in scene names, design text, node labels and "
+                    "bench scene names, which must stay literal in report.md, report.html, summary.md and bench.html",
     "lost_data": "SIGKILL, SIGTERM and SIGINT at six stages of a report write (rendering, before the temporary "
                  "directory, between two files, mid-file, before and after the swap), with and without a previous "
                  "report, through the API and `certify`; `certify` killed from outside at fixed delays; 2 to 4 "
