@@ -73,12 +73,17 @@ class ConnectionInput:
 
 
 class _Analysis:
-    def __init__(self, inp: ConnectionInput) -> None:
+    def __init__(self, inp: ConnectionInput, *, dense: bool = True) -> None:
+        """``dense=False`` (T2.kernel_dim, which has sparse and exact routes at scale) skips the
+        dense size limit; the dense matrices below then check it when first used."""
         self.inp = inp
         scene = inp.scene
         self.n, self.d = scene.n_nodes, scene.state_dim
         self.N = self.n * self.d
-        common.check_size(self.N + scene.anchors[0].shape[0], "scene (n d + anchor rows)")
+        self._size_label = "scene (n d + anchor rows)"
+        self._size = self.N + scene.anchors[0].shape[0]
+        if dense:
+            common.check_size(self._size, self._size_label)
         self.connected = bool(scene.is_connected)
         self.A = common.dense(scene.anchors[0]).reshape(-1, self.N)
         self.a = np.asarray(scene.anchors[1], dtype=float)
@@ -94,15 +99,46 @@ class _Analysis:
         return self.program.diagnostics()
 
     @cached_property
+    def holonomy(self) -> tuple[int | None, np.ndarray]:
+        """``(dim ker L_conn, holonomies (q, d, d))`` from the tree transport and the singular values
+        of the stacked ``H_c - I`` (the layer's rule, rank tolerance 1e-9; ``compute_uv=False`` so
+        the cost is linear in the cycles). Without a transport (a singular tree ``T_ij``) the
+        layer's dense null space where it allows, else ``(None, empty)``."""
+        from onnverify._internal.program_connection import holonomy_kernel, tree_transport
+        from onnverify.errors import OverBudgetError
+
+        scene, d = self.inp.scene, self.d
+        if scene.forest.nontree_edges.size * d <= _LAYER_HOLONOMY_MAX:
+            diag = self.diagnostics  # the layer's own count where its (full_matrices) SVD is small
+            return int(diag.kernel_dim), diag.holonomies
+        G = tree_transport(scene)
+        if G is None:
+            try:
+                basis, H, _, _ = holonomy_kernel(scene, rank_tolerance=1e-9)
+            except OverBudgetError:
+                return None, np.zeros((0, d, d))
+            return int(basis.shape[1]), H
+        T, edges = _scene_arrays(scene)
+        closing = np.asarray(scene.forest.nontree_edges, dtype=int)
+        if closing.size == 0:
+            return d, np.zeros((0, d, d))
+        H = np.linalg.solve(G[edges[closing, 0]], T[closing] @ G[edges[closing, 1]])
+        s = np.linalg.svd((H - np.eye(d)).reshape(-1, d), compute_uv=False)
+        return d - int(np.sum(s > 1e-9 * max(1.0, s.max(initial=0.0)))), H
+
+    @cached_property
     def D(self) -> np.ndarray:
+        common.check_size(self._size, self._size_label)
         return common.dense(self.program.D)
 
     @cached_property
     def L_conn(self) -> np.ndarray:
+        common.check_size(self._size, self._size_label)
         return common.dense(self.program.L_conn)
 
     @cached_property
     def K(self) -> np.ndarray:
+        common.check_size(self._size, self._size_label)
         K = common.dense(self.program.kkt_matrix())
         return np.triu(K) + np.triu(K, 1).T  # exactly symmetric
 
@@ -129,22 +165,27 @@ class _Analysis:
         return (info["rank"] if info["clear"] else None), "singular values"
 
     def kernel_quantities(self) -> list[Quantity]:
-        diag = self.diagnostics
-        return [
-            Quantity("d", float(self.d), "1", "state dimension"),
-            Quantity("kernel_dim_holonomy", float(diag.kernel_dim), "1",
-                     "dim ker L_conn from the cycle holonomies (onnverify connection diagnostics)"),
-            Quantity("kernel_dim_svd", float(self.N - self.D_rank["rank"]), "1", "n d - rank(D), singular values"),
-            Quantity("max_holonomy_defect", float(np.max(diag.holonomy_defects)) if diag.holonomy_defects.size
-                     else 0.0, "1", "max over fundamental cycles of ||H_c - I||_F"),
-            Quantity("n_cycles", float(diag.holonomies.shape[0]), "1", "fundamental cycles"),
+        """The float readings of ``dim ker L_conn``: the holonomy count, and the singular values of
+        the dense ``D`` only up to :data:`SVD_CROSSCHECK_MAX` unknowns (a cross-check, cubic)."""
+        k_hol, H = self.holonomy
+        defects = np.linalg.norm(H - np.eye(self.d), axis=(1, 2)) if H.size else np.zeros(0)
+        out = [Quantity("d", float(self.d), "1", "state dimension"),
+               Quantity("kernel_dim_holonomy", None if k_hol is None else float(k_hol), "1",
+                        "dim ker L_conn from the cycle holonomies (the layer's rule)")]
+        if self.N <= SVD_CROSSCHECK_MAX:
+            out.append(Quantity("kernel_dim_svd", float(self.N - self.D_rank["rank"]), "1",
+                                "n d - rank(D), singular values"))
+        return out + [
+            Quantity("max_holonomy_defect", float(np.max(defects)) if defects.size else 0.0, "1",
+                     "max over fundamental cycles of ||H_c - I||_F"),
+            Quantity("n_cycles", float(H.shape[0]), "1", "fundamental cycles"),
         ]
 
 
-def _analysis(inp: Any) -> _Analysis:
+def _analysis(inp: Any, *, dense: bool = True) -> _Analysis:
     if not isinstance(inp, ConnectionInput):
         raise ClaimInputError(f"input: expected a ConnectionInput, got {type(inp).__name__}", field="input")
-    return _Analysis(inp)
+    return _Analysis(inp, dense=dense)
 
 
 def canonical_connection_scene(*, angle_deg: float = 90.0) -> Any:
@@ -309,6 +350,219 @@ def _exact_K(scene: Any) -> np.ndarray:
     return K
 
 
+# ------------------------------------------------ T2.kernel_dim at scale: exact bounds that meet
+
+#: The layer's diagnostics give the holonomy count up to this many stacked rows ``q d`` (its SVD
+#: of the stack computes the full ``(q d)^2`` factor ``U``); beyond, the same rule is computed here.
+_LAYER_HOLONOMY_MAX = 4000
+#: The dense SVD cross-check of ``D`` (``kernel_dim_svd``) only up to this many unknowns ``n d``.
+SVD_CROSSCHECK_MAX = 600
+#: The exact route at scale (rational tree transport + rank of ``D`` over a prime field) up to
+#: this many unknowns ``n d``; the rational transports grow by about 53 bits per tree level.
+EXACT_SCALE_MAX = 30_000
+#: ``D`` is reduced mod p as a dense ``nmod_mat`` up to this many entries, else by eliminating
+#: its spanning-tree rows (the same rank, by the lemma in :func:`_rank_mod_p`).
+MODULAR_DENSE_MAX = 4_000_000
+#: The numerical fallback (shift-invert eigsh on the sparse ``L_conn``) up to this many unknowns.
+SPARSE_KERNEL_MAX = 2_000_000
+#: Odd primes tried, in order, for the upper bound (an unlucky prime only makes the bound loose).
+KERNEL_PRIMES = (2_147_483_647, 2_305_843_009_213_693_951, 4_294_967_291)
+
+
+def _mod_p(x: float, p: int) -> int:
+    """The image of the binary64 value ``x = num / 2^s`` under ``Z[1/2] -> F_p`` (p odd)."""
+    num, den = float(x).as_integer_ratio()
+    return num * pow(den, -1, p) % p
+
+
+def _scene_arrays(scene: Any) -> tuple[np.ndarray, np.ndarray]:
+    T = np.asarray(scene.transforms_or_identity, dtype=float).reshape(-1, scene.state_dim, scene.state_dim)
+    return T, np.asarray(scene.edges, dtype=int).reshape(-1, 2)
+
+
+def _tree_order(scene: Any) -> tuple[int, np.ndarray]:
+    """``(root, non-root nodes in BFS order)`` of the scene's (connected) spanning forest."""
+    forest = scene.forest
+    order = np.argsort(forest.depth, kind="stable")
+    root = int(forest.roots[0])
+    return root, order[order != root]
+
+
+def _rank_mod_p(scene: Any, p: int) -> int | None:
+    """``rank(D)`` over ``F_p``, ``D`` read from the scene's ``T_ij`` (block row ``e = (i, j)``:
+    ``T_ij`` at node ``j``, ``-I`` at node ``i``), or ``None`` when a tree pivot is singular mod p.
+
+    Small ``D``: a dense ``nmod_mat``. Otherwise, by eliminating the spanning-tree rows (connected
+    graph, root ``o``). Lemma (over any field): order the tree rows by the BFS order of their child
+    ``v``; restricted to the non-root columns they are block lower triangular with diagonal block
+    ``-I`` (edge ``(v, parent)``) or ``T_e`` (edge ``(parent, v)``), so when every such ``T_e`` is
+    invertible they have full row rank ``(n - 1) d`` and their kernel is ``{f = G c}``, ``G_v`` the
+    transport along the tree (``G_o = I``, ``G_v = T_e G_parent`` or ``T_e^-1 G_parent``). Then
+    ``ker D = {G c : (T_e G_j - G_i) c = 0 for every closing edge}``, so
+    ``rank D = n d - dim ker D = (n - 1) d + rank C`` with ``C`` the stacked ``T_e G_j - G_i``.
+    """
+    from flint import nmod_mat
+
+    n, d = scene.n_nodes, scene.state_dim
+    T, edges = _scene_arrays(scene)
+    m = edges.shape[0]
+    if m * d * n * d <= MODULAR_DENSE_MAX:
+        entries = [0] * (m * d * n * d)
+        cols = n * d
+        for e, (i, j) in enumerate(edges):
+            for a in range(d):
+                row = (e * d + a) * cols
+                for b in range(d):
+                    entries[row + j * d + b] = (entries[row + j * d + b] + _mod_p(T[e, a, b], p)) % p
+                entries[row + i * d + a] = (entries[row + i * d + a] - 1) % p
+        return int(nmod_mat(m * d, n * d, entries, p).rank()) if m else 0
+    forest = scene.forest
+    root, order = _tree_order(scene)
+    eye = nmod_mat(d, d, [int(a == b) for a in range(d) for b in range(d)], p)
+    mats = [nmod_mat(d, d, [_mod_p(x, p) for x in Te.ravel()], p) for Te in T]
+    G: list[Any] = [None] * n
+    G[root] = eye
+    for v in order:
+        e, parent = int(forest.parent_edge[v]), int(forest.parent[v])
+        if edges[e, 0] == v:  # edge (v, parent): T_e f_parent - f_v = 0
+            G[v] = mats[e] * G[parent]
+        else:  # edge (parent, v): T_e f_v - f_parent = 0
+            if int(mats[e].det()) == 0:
+                return None
+            G[v] = mats[e].inv() * G[parent]
+    closing = np.asarray(forest.nontree_edges, dtype=int)
+    if closing.size == 0:
+        return (n - 1) * d
+    entries = []
+    for e in closing:
+        i, j = edges[e]
+        entries += (mats[e] * G[j] - G[i]).entries()
+    return (n - 1) * d + int(nmod_mat(closing.size * d, d, [int(x) for x in entries], p).rank())
+
+
+def _fmpq(x: float) -> Any:
+    from flint import fmpq
+
+    num, den = float(x).as_integer_ratio()
+    return fmpq(num, den)
+
+
+def _rational_nullspace(M: Any) -> Any:
+    """A basis (columns, ``fmpq_mat``) of the null space of the ``fmpq_mat`` ``M``, from its RREF."""
+    from flint import fmpq_mat
+
+    R, rank = M.rref()
+    cols = M.ncols()
+    pivots, row = [], 0
+    for c in range(cols):
+        if row < rank and R[row, c] != 0:
+            pivots.append(c)
+            row += 1
+    free = [c for c in range(cols) if c not in pivots]
+    N = fmpq_mat(cols, len(free))
+    for k, f in enumerate(free):
+        N[f, k] = 1
+        for r, c in enumerate(pivots):
+            N[c, k] = -R[r, f]
+    return N
+
+
+def _exact_kernel_vectors(scene: Any) -> tuple[int, str]:
+    """A certified lower bound of ``dim ker D`` over Q: ``k`` explicit kernel vectors.
+
+    ``f_root = c`` is carried along the spanning tree in rationals (``f_v = G_v c``, exact; the
+    scene's binary64 ``T_ij`` are dyadic rationals), ``c`` restricted to the null space ``V`` of
+    every closing condition ``(T_e G_j - G_i) c = 0``; then ``D v = 0`` is verified edge by edge
+    (``T_ij F_j - F_i = 0`` for ``F_v = G_v V``, a sparse rational mat-vec independent of how ``V``
+    was found) and the vectors are independent because their root blocks ``V`` have rank ``k``.
+    Returns ``(0, why)`` when a tree transform is singular (no transport) — the trivial bound.
+    """
+    from flint import fmpq_mat
+
+    n, d = scene.n_nodes, scene.state_dim
+    T, edges = _scene_arrays(scene)
+    forest = scene.forest
+    root, order = _tree_order(scene)
+    mats = [fmpq_mat(d, d, [_fmpq(x) for x in Te.ravel()]) for Te in T]
+    G: list[Any] = [None] * n
+    G[root] = fmpq_mat(d, d, [int(a == b) for a in range(d) for b in range(d)])
+    for v in order:
+        e, parent = int(forest.parent_edge[v]), int(forest.parent[v])
+        if edges[e, 0] == v:
+            G[v] = mats[e] * G[parent]
+        else:
+            if mats[e].det() == 0:
+                return 0, f"tree transform of edge {e} is singular: no transport, trivial lower bound 0"
+            G[v] = mats[e].inv() * G[parent]
+    V = G[root]  # columns: a basis of the candidate f_root
+    for e in np.asarray(forest.nontree_edges, dtype=int):
+        if V.ncols() == 0:
+            break
+        i, j = edges[e]
+        R = (mats[e] * G[j] - G[i]) * V
+        if any(x != 0 for x in R.entries()):
+            V = V * _rational_nullspace(R)
+    k = V.ncols()
+    if k == 0:
+        return 0, "no nonzero kernel vector (the closing conditions fix f_root = 0)"
+    F = [g * V for g in G]
+    for e, (i, j) in enumerate(edges):  # D v = 0, block row by block row
+        if any(x != 0 for x in (mats[e] * F[j] - F[i]).entries()):  # pragma: no cover - would be a bug
+            raise AssertionError(f"kernel vector fails block row of edge {e}")
+    if V.rank() != k:  # pragma: no cover - a null-space basis is independent
+        raise AssertionError("kernel vectors are dependent")
+    return k, f"{k} kernel vector(s) verified exactly (D v = 0 in rationals)"
+
+
+def exact_kernel_dim_bounds(scene: Any, *, primes: tuple[int, ...] = KERNEL_PRIMES) -> dict[str, Any]:
+    """Certified bounds ``lower <= dim ker D <= upper`` over Q for a connected scene.
+
+    Upper: ``n d - rank_p(D)`` for the primes tried (smallest kept). Over Q, ``rank D = rank D_Z``
+    for ``D_Z = diag(2^{s_r}) D`` integer (each row's denominators cleared: binary64 entries are
+    dyadic); every nonzero minor of ``D_Z mod p`` is the reduction of a nonzero integer minor, so
+    ``rank_p(D_Z) <= rank_Q(D_Z)``, and ``D`` mapped through ``Z[1/2] -> F_p`` is
+    ``diag(2^{-s_r}) (D_Z mod p)``, of the same rank (p odd). Hence ``dim_Q ker D = n d - rank_Q D
+    <= n d - rank_p D``. Lower: :func:`_exact_kernel_vectors`. Equal bounds are the exact value.
+    """
+    N = scene.n_nodes * scene.state_dim
+    lower, witness = _exact_kernel_vectors(scene)
+    upper, used = N, []
+    for p in primes:
+        r = _rank_mod_p(scene, p)
+        used.append(p)
+        if r is not None:
+            upper = min(upper, N - r)
+        if upper == lower:
+            break
+    return {"lower": lower, "upper": upper, "exact": upper == lower, "primes": used, "witness": witness}
+
+
+def sparse_kernel_dim(L: Any, d: int, *, gap: float = 1e3) -> dict[str, Any]:
+    """``dim ker L_conn`` from the ``d + 1`` eigenvalues of the sparse PSD ``L_conn`` nearest a
+    small negative shift (ARPACK shift-invert): those below ``tol = 1e-9 ||L||_1`` are counted;
+    the decision is *clear* when the largest counted is below ``tol / gap`` and the next above
+    ``gap tol`` (a connected graph with invertible ``T_ij`` has ``dim ker <= d``, so ``d + 1``
+    eigenvalues always include one that is kept)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    L = sp.csc_array(L)
+    N = L.shape[0]
+    norm = float(spla.norm(L, 1)) if L.nnz else 0.0
+    tol = 1e-9 * max(1.0, norm)
+    k = min(d + 1, N - 1)
+    try:
+        lam = np.sort(spla.eigsh(L, k=k, sigma=-1e-8 * max(1.0, norm), which="LM", return_eigenvectors=False))
+    except (RuntimeError, spla.ArpackNoConvergence) as err:
+        return {"kernel_dim": None, "clear": False, "tol": tol, "why": f"eigsh failed: {err}"}
+    dim = int(np.sum(lam <= tol))
+    below = float(lam[dim - 1]) if dim else -math.inf
+    above = float(lam[dim]) if dim < lam.size else math.inf
+    clear = dim < lam.size and below < tol / gap and above > gap * tol
+    return {"kernel_dim": dim, "clear": bool(clear), "tol": tol, "eig_below": below, "eig_above": above,
+            "why": "" if clear else f"no clear gap at tol {tol:.3g} (eigenvalues {np.array2string(lam, precision=3)})"}
+
+
 class _T2Base(Claim):
     input_kind = "connection"
     units = "1"
@@ -357,9 +611,13 @@ class KernelDim(_T2Base):
     id = "T2.kernel_dim"
     statement = "For a connected graph, dim ker L_conn = d (each component contributes d gauge degrees of freedom)."
     reading = ("dim ker L_conn = n d - rank(D) == d for the given transforms (ker L_conn = ker D since W > 0), D "
-               "recomputed in rationals from the scene's T_ij and its rank taken exactly (FLINT) wherever the size "
-               "allows (then the verdict is exact, HOLDS or REFUTED); the layer's holonomy count and the singular "
-               "values of the float D are reported beside it. On a connected graph with invertible T_ij, ker L_conn "
+               "recomputed in rationals from the scene's T_ij and its rank taken exactly (FLINT) on small inputs; up to "
+               "30,000 unknowns from exact bounds that meet (lower: kernel vectors carried along the spanning tree in "
+               "rationals and verified D v = 0 exactly; upper: n d - rank(D) over a prime field, since rank_p <= "
+               "rank_Q), so the verdict is exact, HOLDS or REFUTED; beyond, or if the bounds do not meet, numerical "
+               "(sparse shift-invert eigenvalues of L_conn against the holonomy count), INCONCLUSIVE above 2,000,000 "
+               "unknowns. The layer's holonomy count, and the singular values of the float D up to 600 unknowns, are "
+               "reported beside it. On a connected graph with invertible T_ij, ker L_conn "
                "= {f_root in the common fixed space of every holonomy H_c}, so the dimension is d exactly when every "
                "holonomy is the identity: any nontrivial holonomy refutes the statement.")
     assumption_statements = ("G is connected", "w_ij > 0")
@@ -370,30 +628,68 @@ class KernelDim(_T2Base):
         return ConnectionInput(canonical_connection_scene())
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
-        an = _analysis(input)
+        an = _analysis(input, dense=False)
         assumptions = _literal_checks(an, self.literal_assumptions)
         if not an.connected:
             return self._unmet(an, assumptions, float(an.d))
-        diag = an.diagnostics
-        k_svd = an.N - an.D_rank["rank"]
         quantities = an.kernel_quantities()
-        if common.exact_allowed(an.N):
-            from certificates.exact import rank
 
-            k_exact = an.N - rank(_exact_D(input.scene))
-            quantities.append(Quantity("kernel_dim_exact", float(k_exact), "1",
-                                       "n d - rank(D), D in rationals from the scene, exact rank (FLINT)"))
+        def exact(k_exact: int, how: str) -> Evidence:
+            quantities.append(Quantity("kernel_dim_exact", float(k_exact), "1", how))
             decision = decide(measured=float(k_exact), bound=float(an.d), sense="==", band=0.5, rigor=Rigor.EXACT,
                               assumptions=assumptions, recheck=lambda: (k_exact != an.d, Rigor.EXACT))
             return Evidence(decision, float(an.d), float(k_exact), tuple(quantities), tuple(assumptions))
-        agree = k_svd == diag.kernel_dim
-        record = common.rank_record("rank of D (dim ker L_conn = n d - rank D)", an.D_rank)
-        check = common.own_record("holonomy kernel vs singular values of D", "onnverify connection diagnostics",
-                                  accurate=agree, residuals={"holonomy": float(diag.kernel_dim), "svd": float(k_svd)})
-        decision = decide(measured=float(diag.kernel_dim), bound=float(an.d), sense="==", band=0.5,
+
+        if common.exact_allowed(an.N):
+            from certificates.exact import rank
+
+            return exact(an.N - rank(_exact_D(input.scene)),
+                         "n d - rank(D), D in rationals from the scene, exact rank (FLINT)")
+        # The exact arithmetic of this route is on d x d transports (and a q d x d rank), hence the gate at d.
+        if an.N <= EXACT_SCALE_MAX and common.exact_allowed(an.d):
+            bounds = exact_kernel_dim_bounds(input.scene)
+            quantities += [
+                Quantity("kernel_dim_lower", float(bounds["lower"]), "1",
+                         f"exact lower bound: {bounds['witness']} (tree transport in rationals)"),
+                Quantity("kernel_dim_upper", float(bounds["upper"]), "1",
+                         "exact upper bound: n d - rank(D) over F_p, p in "
+                         + ", ".join(str(p) for p in bounds["primes"]) + " (rank_p <= rank_Q)"),
+            ]
+            if bounds["exact"]:
+                return exact(bounds["lower"], "lower = upper: explicit rational kernel vectors and n d - rank_p(D)")
+        k_hol = an.holonomy[0]
+        if an.N <= SVD_CROSSCHECK_MAX:
+            k_num = an.N - an.D_rank["rank"]
+            record = common.rank_record("rank of D (dim ker L_conn = n d - rank D)", an.D_rank)
+        elif an.N <= SPARSE_KERNEL_MAX:
+            info = sparse_kernel_dim(an.program.L_conn, an.d)
+            k_num = info["kernel_dim"]
+            record = common.own_record(
+                "dim ker L_conn: eigenvalues below 1e-9 ||L_conn||_1 (shift-invert near 0)",
+                "scipy.sparse.linalg.eigsh", accurate=info["clear"],
+                status=None if info["clear"] else "AMBIGUOUS_RANK",
+                residuals={"rank_tol": info["tol"], **({"eig_last_counted": info["eig_below"],
+                                                         "eig_first_kept": info["eig_above"]}
+                                                        if k_num is not None else {})})
+            quantities.append(Quantity("kernel_dim_sparse", None if k_num is None else float(k_num), "1",
+                                       "eigenvalues of the sparse L_conn below 1e-9 ||L_conn||_1 (eigsh)"))
+        else:
+            record = common.own_record(
+                f"dim ker L_conn: {an.N} unknowns (n d) over the budget of {SPARSE_KERNEL_MAX} for the sparse "
+                f"eigenvalue route and {EXACT_SCALE_MAX} for the exact bounds", "not run", accurate=False,
+                status="OVER_BUDGET", residuals={"unknowns": float(an.N), "budget": float(SPARSE_KERNEL_MAX)})
+            decision = decide(measured=None, bound=float(an.d), sense="==", band=0.5, rigor=Rigor.NUMERICAL,
+                              assumptions=assumptions, solutions=[record])
+            return Evidence(decision, float(an.d), None, tuple(quantities), tuple(assumptions), (record,))
+        agree = k_num is not None and k_num == k_hol
+        check = common.own_record("holonomy kernel vs the kernel of D", "onnverify connection diagnostics",
+                                  accurate=agree, residuals={name: float(v) for name, v in (("holonomy", k_hol),
+                                                                                      ("numerical", k_num))
+                                                             if v is not None})
+        measured = None if k_hol is None else float(k_hol)
+        decision = decide(measured=measured, bound=float(an.d), sense="==", band=0.5,
                           rigor=Rigor.NUMERICAL, assumptions=assumptions, solutions=[record, check])
-        return Evidence(decision, float(an.d), float(diag.kernel_dim), tuple(quantities), tuple(assumptions),
-                        (record, check))
+        return Evidence(decision, float(an.d), measured, tuple(quantities), tuple(assumptions), (record, check))
 
 
 # ---------------------------------------------------------------------------- T2.unique
