@@ -54,9 +54,6 @@ __all__ = [
     "tolerance_value",
 ]
 
-_TIERS: dict[str, float] = {"low": 1e-3, "default": 1e-6, "high": 1e-9}
-
-
 @dataclass(frozen=True)
 class Evidence:
     """What :meth:`Claim.evaluate` returns: the decision and every number behind it.
@@ -199,30 +196,16 @@ def claim(claim_id: str) -> Claim:
 
 
 def tolerance_value(tolerance: Any) -> float:
-    """The scalar tolerance of a tier name (``"low"`` 1e-3, ``"default"`` 1e-6, ``"high"`` 1e-9),
-    a number, or a :class:`solvers.Tolerance` (its largest component)."""
-    if isinstance(tolerance, str):
-        try:
-            return _TIERS[tolerance]
-        except KeyError:
-            raise ClaimInputError(
-                f"tolerance={tolerance!r}: expected one of {sorted(_TIERS)} or a solvers.Tolerance",
-                field="tolerance",
-            ) from None
-    if isinstance(tolerance, (int, float)) and not isinstance(tolerance, bool):
-        value = float(tolerance)
-    else:
-        parts = [getattr(tolerance, name, None) for name in ("primal", "dual", "gap")]
-        numbers = [float(p) for p in parts if p is not None]
-        if not numbers:
-            raise ClaimInputError(
-                f"tolerance={tolerance!r}: expected a tier name, a number or a solvers.Tolerance",
-                field="tolerance",
-            )
-        value = max(numbers)
-    if not (math.isfinite(value) and value > 0):
-        raise ClaimInputError(f"tolerance={tolerance!r}: expected a finite number > 0", field="tolerance")
-    return value
+    """The scalar tolerance of ``tolerance`` as :meth:`solvers.Tolerance.coerce` reads it (a tier
+    name, ``"low"`` 1e-3, ``"default"`` 1e-6, ``"high"`` 1e-9; a positive number; a
+    :class:`solvers.Tolerance`): its largest component."""
+    from solvers.errors import InvalidOptionError
+    from solvers.tolerance import Tolerance
+
+    try:
+        return Tolerance.coerce(tolerance).largest
+    except InvalidOptionError as err:
+        raise ClaimInputError(str(err), field="tolerance") from None
 
 
 def band_for(tolerance: Any, *scales: float, factor: float = 10.0) -> float:

@@ -20,7 +20,7 @@ for factor in (0.5, 0.99, 1.01, 2.0):
     print(f"rho = {factor:4.2f} rho*: violation = {exact.details['violation']:.3e}, "
           f"|exact - cvxpy| = {np.abs(exact.x - conic.x).max():.1e}, accurate: {exact.accurate}")
 l1 = ov.build_penalty(scene, 2.0 * rho_star, "l1")
-print("l1 variant (osqp):", ov.solve(l1, backend="osqp", tolerance="high").status,
+print("l1 variant (osqp):", ov.solve(l1, backend="osqp", tolerance="high").status.name,
       "rho*_l1 =", round(l1.rho_star, 6))
 # Contradictory constraints: the same cycle twice with different tau.
 C = scene.C.toarray()

@@ -15,7 +15,8 @@ print(scene)
 print("violation before:", np.linalg.norm(scene.C @ scene.x_hat - scene.tau))
 for backend in ("structured", "direct", "osqp", "proxsuite", "cvxpy"):
     result = ov.solve(program, backend=backend, tolerance="default")
-    print(f"{backend:>10}: {result.status:<24} objective={result.objective:.12f} "
+    verdict = f"{'accurate' if result.accurate else 'inaccurate'} ({result.status.name})"
+    print(f"{backend:>10}: {verdict:<24} objective={result.objective:.12f} "
           f"violation={np.linalg.norm(scene.C @ result.x - scene.tau):.2e}")
 exact = program.closed_form()
 print("max |structured - closed form|:", np.abs(ov.solve(program, backend="structured").x - exact).max())

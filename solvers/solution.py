@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from solvers.errors import BackendFailed, NotOptimal
+from solvers.errors import BackendFailed, NotOptimal, SolverError
 from solvers.problem import QP
 from solvers.residuals import Residuals, compute_residuals
 from solvers.tolerance import Tolerance, ToleranceLike, resolve_tolerance
 
-__all__ = ["Solution", "Status", "judge", "make_solution"]
+__all__ = ["NotAccurate", "ResidualsLike", "SolveResult", "Solution", "Status", "judge", "make_solution"]
 
 
 class Status(enum.Enum):
@@ -35,6 +35,84 @@ class Status(enum.Enum):
     MAX_ITER = "max_iter"
     TIME_LIMIT = "time_limit"
     ERROR = "error"
+
+
+@runtime_checkable
+class ResidualsLike(Protocol):
+    """What every result's ``residuals`` offers: :class:`solvers.Residuals` for a QP, and
+    ``onnverify.programs.ProgramResiduals`` for a program (the same ten QP residuals as
+    attributes where the program is judged on its QP, plus its own, such as the exact
+    penalty's ``subgradient_rel``)."""
+
+    def is_accurate(self, tolerance: ToleranceLike = "default") -> bool:
+        """Whether every residual that has a bound meets ``tolerance``."""
+
+    def worst(self, tolerance: ToleranceLike = "default") -> tuple[str, float]:
+        """The residual furthest above its bound, ``(name, residual / bound)``."""
+
+    def summary(self) -> str:
+        """One line of the relative residuals."""
+
+
+@runtime_checkable
+class SolveResult(Protocol):
+    """The one result protocol of :class:`Solution` (a QP) and ``onnverify.ProgramResult``
+    (a program): the same names with the same types.
+
+    Attributes:
+        backend: the backend name (``"structured"`` for a program's own method).
+        status: a :class:`Status`, decided from residuals we recomputed.
+        accurate: ``status is Status.OPTIMAL``: a point whose recomputed residuals meet
+            ``tolerance``.
+        x: the primal point, or ``None`` without one.
+        residuals: a :class:`ResidualsLike`, or ``None`` without a point.
+        tolerance: the :class:`Tolerance` judged against.
+        solve_time_s: seconds spent solving.
+
+    ``check_accurate()`` returns the result when accurate and raises :class:`NotAccurate`
+    otherwise, so that a failed solve cannot pass unnoticed.
+    """
+
+    backend: str
+    status: Status
+    x: np.ndarray | None
+    residuals: ResidualsLike | None
+    tolerance: Tolerance
+    solve_time_s: float
+
+    @property
+    def accurate(self) -> bool:
+        """Whether the status is OPTIMAL."""
+
+    def check_accurate(self) -> Any:
+        """Return the result if accurate, else raise :class:`NotAccurate`."""
+
+
+class NotAccurate(NotOptimal):
+    """``check_accurate()`` found a result (a :class:`Solution` or an
+    ``onnverify.ProgramResult``) that is not accurate: no point, or residuals above the
+    tolerance. The analogue of pink's ``NoSolutionFound``; a :class:`NotOptimal`, so an
+    ``except NotOptimal`` catches it. Carries ``result`` (and ``solution``, the same object)."""
+
+    def __init__(self, result: Any) -> None:
+        res = result.residuals
+        tol = result.tolerance
+        if res is None:
+            detail = "no primal point"
+        else:
+            name, ratio = res.worst(tol)
+            detail = f"worst residual {name} at {ratio:.3g} x its bound; {res.summary()}"
+        tier = tol.name or f"primal {tol.primal:g}, dual {tol.dual:g}, gap {tol.gap:g}"
+        native = getattr(result, "native_status", None)
+        native_text = "" if native is None else f" (native {native!r})"
+        SolverError.__init__(
+            self,
+            f"backend {result.backend!r}: status {result.status.name}{native_text} at tolerance "
+            f"{tier}: {detail}",
+            field="status",
+        )
+        self.result = result
+        self.solution = result
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,6 +176,18 @@ class Solution:
             return False
         return self.residuals.is_accurate(self.tolerance if tolerance is None else tolerance)
 
+    @property
+    def accurate(self) -> bool:
+        """Whether ``status`` is OPTIMAL: a point whose recomputed residuals meet ``tolerance``
+        (the same flag as ``ProgramResult.accurate``)."""
+        return self.status is Status.OPTIMAL
+
+    def check_accurate(self) -> Solution:
+        """Return ``self`` if accurate, else raise :class:`NotAccurate` naming the worst residual."""
+        if self.status is not Status.OPTIMAL:
+            raise NotAccurate(self)
+        return self
+
     def check_optimal(self) -> Solution:
         """Return ``self`` if OPTIMAL, else raise :class:`solvers.errors.NotOptimal`."""
         if self.status is not Status.OPTIMAL:
@@ -112,6 +202,17 @@ class Solution:
             f"setup_time_s={self.setup_time_s:.3g}, solve_time_s={self.solve_time_s:.3g}, "
             f"residuals: {res})"
         )
+
+    def _repr_html_(self) -> str:
+        """Status, objective, times and the relative residuals against the tolerance, as a table."""
+        from solvers._internal.display import solution_html
+
+        return solution_html(self)
+
+    def _repr_markdown_(self) -> str:
+        from solvers._internal.display import solution_markdown
+
+        return solution_markdown(self)
 
 
 def _vector(value: Any, length: int, name: str, backend: str) -> np.ndarray | None:

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 
-PROGRAMS = ("projection", "consensus", "connection", "penalty", "hierarchy")
+from onnverify._cli.program_names import PROGRAM_NAMES, names_help
+
+PROGRAMS = tuple(entry.name for entry in PROGRAM_NAMES)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -15,16 +17,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "residuals recomputed from the program's data meet the tolerance.",
     )
     parser.add_argument("scene", metavar="SCENE.json", help="a JSON scene file (see `onnverify example`)")
-    parser.add_argument("--program", required=True, choices=PROGRAMS)
+    parser.add_argument("--program", required=True, metavar="PROGRAM",
+                        help=f"the program, with its accepted aliases: {names_help()} (the same "
+                        "names as `onnverify bench --programs`)")
     parser.add_argument("--backend", default=None,
-                        help="'structured' (our own method; the default, except osqp for the l1 "
-                        "penalty, a QP) or a QP backend name from `onnverify backends` (direct, "
-                        "osqp, proxsuite, cvxpy, casadi:<plugin>)")
+                        help="'structured' (our own method; the default, as in onnverify.solve, "
+                        "except osqp for the l1 penalty, a QP) or a QP backend name or alias from "
+                        "`onnverify backends` (direct, osqp, proxsuite, cvxpy, casadi:<plugin>)")
     parser.add_argument("--tolerance", default="default",
-                        help="accuracy tier: low (1e-3), default (1e-6), high (1e-9)")
+                        help="accuracy tier: low (1e-3), default (1e-6), high (1e-9), or a "
+                        "positive number such as 1e-7 (read as onnverify.solve reads it)")
     parser.add_argument("--rho", type=float, default=None,
                         help="penalty weight for --program penalty (default: 2 rho*, or 10 when rho* is infinite)")
-    parser.add_argument("--norm", choices=("l2", "l1"), default="l2", help="penalty norm")
+    parser.add_argument("--norm", choices=("l2", "l1"), default=None,
+                        help="penalty norm (default l2; --program penalty_l1 is l1)")
     parser.add_argument("--json", metavar="OUT", default=None, help="also write the result as JSON to OUT")
     parser.set_defaults(func=run)
 
@@ -55,7 +61,7 @@ def _check_output(text: str):
     return p
 
 
-def _build(scene, args):
+def _build(scene, args, norm: str):
     import math
 
     import onnverify as ov
@@ -69,9 +75,9 @@ def _build(scene, args):
     if args.program == "penalty":
         rho = args.rho
         if rho is None:
-            star = ov.build_penalty(scene, 1.0, args.norm).rho_star
+            star = ov.build_penalty(scene, 1.0, norm).rho_star
             rho = 10.0 if not math.isfinite(star) or star == 0 else 2.0 * star
-        return ov.build_penalty(scene, rho, args.norm)
+        return ov.build_penalty(scene, rho, norm)
     return ov.build_paper_hierarchy(scene)
 
 
@@ -82,12 +88,29 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     import onnverify as ov
+    from onnverify._cli.program_names import resolve_program
     from onnverify.errors import InvalidValueError
+    from solvers.errors import InvalidOptionError
+    from solvers.tolerance import TIERS, Tolerance
 
-    if args.tolerance not in ("low", "default", "high"):
+    try:
+        tolerance = Tolerance.coerce(args.tolerance, field="--tolerance")
+    except InvalidOptionError:
+        tiers = list(TIERS)
         raise InvalidValueError(
-            f"--tolerance: expected low, default or high, got {args.tolerance!r}", field="tolerance"
-        )
+            f"--tolerance: expected {', '.join(tiers[:-1])} or {tiers[-1]} (a tier) or a positive "
+            f"number such as 1e-7, got {args.tolerance!r}", field="tolerance"
+        ) from None
+    entry = resolve_program(args.program, field="--program")
+    norm = args.norm or "l2"
+    if entry.name == "penalty_l1":
+        if args.norm == "l2":
+            raise InvalidValueError("--norm l2: --program penalty_l1 is the l1 penalty; use "
+                                    "--program penalty --norm l2", field="norm")
+        norm = "l1"
+    args.program = "penalty" if entry.name == "penalty_l1" else entry.name
+    if args.norm is not None and args.program != "penalty":
+        raise InvalidValueError("--norm: only used with --program penalty", field="norm")
     if args.rho is not None and args.program != "penalty":
         raise InvalidValueError("--rho: only used with --program penalty", field="rho")
     out_path = _check_output(args.json) if args.json is not None else None
@@ -101,20 +124,19 @@ def run(args: argparse.Namespace) -> int:
             "hierarchy accept an edgeless scene)",
             field="edges",
         )
-    program = _build(scene, args)
-    backend = args.backend
-    if backend is None:
-        backend = "osqp" if args.program == "penalty" and args.norm == "l1" else "structured"
-    elif backend != "structured":
+    program = _build(scene, args, norm)
+    backend = args.backend  # None: the program's default_backend, the API's default
+    if backend is not None and backend != "structured":
         from solvers import resolve_backend
 
         backend = resolve_backend(backend)  # the one resolver every command shares
-    result = ov.solve(program, backend=backend, tolerance=args.tolerance)
+    result = ov.solve(program, backend=backend, tolerance=tolerance)
     print(f"scene:     {scene.name} ({scene.n_nodes} nodes, {scene.n_edges} edges, "
           f"{scene.n_constraints} constraints, d = {scene.state_dim})")
     print(f"program:   {args.program}" + (f" (rho = {program.rho:.6g}, norm {program.norm}, rho* = {program.rho_star:.6g})" if args.program == "penalty" else ""))
     print(f"backend:   {result.backend}")
-    print(f"status:    {result.status} at tolerance {args.tolerance!r}")
+    verdict = "accurate" if result.accurate else "inaccurate"
+    print(f"status:    {verdict} ({result.status.name}) at tolerance {args.tolerance!r}")
     print(f"objective: {result.objective:.12g}")
     print("residuals:")
     for name, value in result.residuals.items():
@@ -125,8 +147,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         doc = {
             "scene": scene.name, "program": args.program, "backend": result.backend,
-            "accurate": result.accurate, "status": result.status, "tolerance": args.tolerance,
-            "objective": result.objective, "residuals": result.residuals,
+            "accurate": result.accurate, "status": result.status.name, "tolerance": args.tolerance,
+            "objective": result.objective, "residuals": dict(result.residuals),
             "x": None if result.x is None else np.asarray(result.x).tolist(),
             "f": None if result.f is None else np.asarray(result.f).tolist(),
         }

@@ -1,13 +1,23 @@
 """The ONN layers as explicit constrained programs: build, inspect, then solve.
 
 Each ``build_*`` returns a frozen program that knows its :class:`solvers.QP` (``.qp``), its
-scene and its kind; :func:`solve` returns a :class:`ProgramResult` whose ``accurate`` flag is
-decided from residuals recomputed from the program's data.
+scene and its kind and implements the :class:`Program` protocol (``program.solve(...)``);
+:func:`solve` dispatches through it and returns a :class:`ProgramResult` whose ``accurate`` flag
+is decided from residuals recomputed from the program's data (``check_accurate()`` raises
+:class:`NotAccurate` when it is not).
 """
 
 from __future__ import annotations
 
-from onnverify.programs._base import ProgramResult, QuadraticTask
+from solvers.solution import NotAccurate
+
+from onnverify.programs._base import (
+    DEFAULT_BACKEND,
+    Program,
+    ProgramResiduals,
+    ProgramResult,
+    QuadraticTask,
+)
 from onnverify.programs.connection import (
     ConnectionDiagnostics,
     ConnectionProgram,
@@ -33,6 +43,7 @@ from onnverify.programs.projection import ProjectionProgram, build_projection
 from onnverify.programs.solve import solve
 
 __all__ = [
+    "DEFAULT_BACKEND",
     "ConnectionDiagnostics",
     "ConnectionProgram",
     "ConsensusProgram",
@@ -41,7 +52,10 @@ __all__ = [
     "IterationTrace",
     "LeastViolation",
     "LevelResult",
+    "NotAccurate",
     "PenaltyProgram",
+    "Program",
+    "ProgramResiduals",
     "ProgramResult",
     "ProjectionProgram",
     "QuadraticTask",

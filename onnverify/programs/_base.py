@@ -3,23 +3,109 @@ accuracy is decided from residuals recomputed from the program's own data."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import scipy.sparse as sp
 
 from onnverify.errors import InvalidValueError, ShapeError
 
-__all__ = ["ProgramResult", "QuadraticTask", "residual_dict", "resolve_tolerance", "task_for"]
+__all__ = [
+    "DEFAULT_BACKEND",
+    "Program",
+    "ProgramResiduals",
+    "ProgramResult",
+    "QuadraticTask",
+    "residual_dict",
+    "resolve_tolerance",
+    "task_for",
+]
+
+#: The backend ``ov.solve`` and ``onnverify solve`` use when none is named: the program's own
+#: method (Laplacian-based projection, exact dual root of the l2 penalty, gauge-anchored KKT
+#: of the CCL, closed-form hierarchy levels). It exploits the scene's graph structure that a
+#: generic QP backend cannot see, is exact where a first-order method is approximate, and has
+#: no optional dependency; a program without one (the l1 penalty, a plain QP) names its own
+#: :attr:`Program.default_backend` (``"direct"``, our sparse KKT solver).
+DEFAULT_BACKEND = "structured"
 
 
 def resolve_tolerance(tolerance: Any):
-    """Return the :class:`solvers.Tolerance` of a tier name (``"low"``, ``"default"``,
-    ``"high"``) or pass a ``solvers.Tolerance`` through."""
-    from solvers.tolerance import resolve_tolerance as _resolve
+    """The :class:`solvers.Tolerance` of ``tolerance``: :meth:`solvers.Tolerance.coerce` (a tier
+    name ``"low"``/``"default"``/``"high"``, a positive number, or a ``Tolerance``)."""
+    from solvers.tolerance import Tolerance
 
-    return _resolve(tolerance)
+    return Tolerance.coerce(tolerance)
+
+
+@runtime_checkable
+class Program(Protocol):
+    """What every ONN program built by ``onnverify.build_*`` implements; :func:`onnverify.solve`
+    dispatches through it (never on ``kind``).
+
+    Attributes:
+        scene: the scene the program was built from.
+        kind: a display name (``"projection"``, ``"consensus"``, ``"connection"``,
+            ``"penalty"``, ``"hierarchy"``); informational only.
+        default_backend: the backend used when none is named (:data:`DEFAULT_BACKEND` where
+            the program has its own method).
+    """
+
+    scene: Any
+    kind: str
+
+    @property
+    def default_backend(self) -> str:
+        """The backend used when none is named."""
+
+    def solve(self, backend: str | None = None, *, tolerance: Any = "default",
+              max_iter: int | None = None, time_limit_s: float | None = None,
+              options: dict[str, Any] | None = None) -> ProgramResult:
+        """Solve the program and return its :class:`ProgramResult`."""
+
+
+def solve_options(max_iter: int | None, time_limit_s: float | None,
+                  options: dict[str, Any] | None) -> dict[str, Any]:
+    """The keywords passed on to :func:`solvers.solve` (only those given)."""
+    kw: dict[str, Any] = {}
+    if max_iter is not None:
+        kw["max_iter"] = max_iter
+    if time_limit_s is not None:
+        kw["time_limit_s"] = time_limit_s
+    if options is not None:
+        kw["options"] = options
+    return kw
+
+
+class QPProgramMixin:
+    """:meth:`solve` for a program that has a :class:`solvers.QP` (``.qp``), its own method
+    (``_structured(tol)``) and a map from a QP solution back to its variables
+    (``_invert(solution, tol)``). A program whose backends differ (the l2 penalty) overrides
+    ``_solve_backend``."""
+
+    @property
+    def default_backend(self) -> str:
+        """:data:`DEFAULT_BACKEND`: this program has its own method."""
+        return DEFAULT_BACKEND
+
+    def solve(self, backend: str | None = None, *, tolerance: Any = "default",
+              max_iter: int | None = None, time_limit_s: float | None = None,
+              options: dict[str, Any] | None = None) -> ProgramResult:
+        """Solve this program; see :func:`onnverify.solve` (``backend=None``: the
+        :attr:`default_backend`)."""
+        tol = resolve_tolerance(tolerance)
+        backend = self.default_backend if backend is None else backend
+        if backend == "structured":
+            return self._structured(tol)
+        return self._solve_backend(backend, tol, solve_options(max_iter, time_limit_s, options))
+
+    def _solve_backend(self, backend: str, tol, kw: dict[str, Any]) -> ProgramResult:
+        from solvers import solve as qp_solve
+
+        solution = qp_solve(self.qp, backend, tolerance=tol, **kw)
+        return self._invert(solution, tol)
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,9 +217,88 @@ def residual_dict(res) -> dict[str, float]:
     return {n: float(getattr(res, n)) for n in names}
 
 
+_QP_BOUNDS: dict[str, str] = {
+    "primal_rel": "primal", "stationarity_rel": "dual", "dual_sign_rel": "dual",
+    "complementarity_rel": "gap", "gap_rel": "gap",
+}
+
+
+class ProgramResiduals(Mapping):
+    """The residuals of a :class:`ProgramResult`, recomputed from the program's data: a
+    read-only mapping ``name -> float`` with the :class:`solvers.Residuals` methods
+    (:meth:`is_accurate`, :meth:`worst`, :meth:`summary`) and attribute access
+    (``r.primal_rel``), so that code written for a ``Solution`` reads a program's residuals
+    the same way (``solvers.ResidualsLike``).
+
+    ``bounds`` maps each residual that decides accuracy to the :class:`solvers.Tolerance`
+    component it must meet (``"primal"``, ``"dual"`` or ``"gap"``); the others (the penalty's
+    ``nu``, ``violation``) are reported, never judged. ``qp`` is the :class:`solvers.Residuals`
+    when the program was judged on its QP, else ``None``.
+    """
+
+    __slots__ = ("_values", "_bounds", "qp")
+
+    def __init__(self, values: Mapping[str, float], bounds: Mapping[str, str] | None = None,
+                 qp: Any = None) -> None:
+        self._values = {str(k): float(v) for k, v in values.items()}
+        self._bounds = dict(_QP_BOUNDS if bounds is None else bounds)
+        self.qp = qp
+
+    @classmethod
+    def from_qp(cls, res: Any) -> ProgramResiduals:
+        """The ten residuals of a :class:`solvers.Residuals`, judged as it judges them."""
+        return cls(residual_dict(res), _QP_BOUNDS, qp=res)
+
+    def __getitem__(self, key: str) -> float:
+        return self._values[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __getattr__(self, name: str) -> float:
+        try:
+            return object.__getattribute__(self, "_values")[name]
+        except KeyError:
+            raise AttributeError(f"ProgramResiduals has no residual {name!r} "
+                                 f"(it has {', '.join(self._values)})") from None
+
+    @property
+    def bounds(self) -> dict[str, str]:
+        """The residuals judged, each with its tolerance component."""
+        return dict(self._bounds)
+
+    def is_accurate(self, tolerance: Any = "default") -> bool:
+        """Whether every judged residual meets its component of ``tolerance``; NaN fails."""
+        tol = resolve_tolerance(tolerance)
+        return bool(all(self._values.get(k, float("nan")) <= getattr(tol, part)
+                        for k, part in self._bounds.items()))
+
+    def worst(self, tolerance: Any = "default") -> tuple[str, float]:
+        """The judged residual furthest above its bound, ``(name, residual / bound)``."""
+        tol = resolve_tolerance(tolerance)
+        ratios = {k.removesuffix("_rel"): self._values.get(k, float("nan")) / getattr(tol, part)
+                  for k, part in self._bounds.items()}
+        if not ratios:
+            return "none", 0.0
+        name = max(ratios, key=lambda k: np.nan_to_num(ratios[k], nan=np.inf))
+        return name, float(ratios[name])
+
+    def summary(self) -> str:
+        """One line with the relative residuals."""
+        return " ".join(f"{k.removesuffix('_rel')}={v:.2e}" for k, v in self._values.items()
+                        if k.endswith("_rel")) or "none"
+
+    def __repr__(self) -> str:
+        return f"ProgramResiduals({self.summary()})"
+
+
 @dataclass(frozen=True, eq=False)
 class ProgramResult:
-    """The answer to one program.
+    """The answer to one program (``solvers.SolveResult``: the attributes of a
+    :class:`solvers.Solution` with the same types, plus the program's own).
 
     Attributes:
         program: the program solved (which knows its scene).
@@ -143,7 +308,8 @@ class ProgramResult:
         solution: the :class:`solvers.Solution`, or ``None`` for a structured method.
         accurate: whether the residuals recomputed from the program's data meet ``tolerance``
             (and, for a backend, whether its status is OPTIMAL); never the backend's flag alone.
-        residuals: the recomputed residuals by name (absolute and relative, infinity norms).
+        residuals: a :class:`ProgramResiduals` (absolute and relative, infinity norms); empty
+            when there is no point.
         objective: the program's objective at the answer, in the paper's form.
         tolerance: the :class:`solvers.Tolerance` judged against.
         multipliers: multipliers of the program's equality constraints (``C x = tau`` or
@@ -158,20 +324,37 @@ class ProgramResult:
     f: np.ndarray | None
     solution: Any
     accurate: bool
-    residuals: dict[str, float]
+    residuals: ProgramResiduals
     objective: float
     tolerance: Any
     multipliers: np.ndarray | None = None
     solve_time_s: float = 0.0
     details: dict[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.residuals, ProgramResiduals):
+            object.__setattr__(self, "residuals", ProgramResiduals(self.residuals))
+
     @property
-    def status(self) -> str:
-        """``"accurate"`` or ``"inaccurate"``, plus the backend status when there is one."""
-        base = "accurate" if self.accurate else "inaccurate"
-        if self.solution is not None:
-            return f"{base} ({self.solution.status.name})"
-        return base
+    def status(self):
+        """A :class:`solvers.Status`: OPTIMAL when ``accurate``; else the backend's status when
+        it is not OPTIMAL (an infeasibility, a budget, no point), else INACCURATE."""
+        from solvers import Status
+
+        if self.accurate:
+            return Status.OPTIMAL
+        if self.solution is not None and self.solution.status is not Status.OPTIMAL:
+            return self.solution.status
+        return Status.INACCURATE
+
+    def check_accurate(self) -> ProgramResult:
+        """Return ``self`` if accurate, else raise :class:`solvers.NotAccurate` naming the
+        backend, the status and the worst residual against the tolerance."""
+        if not self.accurate:
+            from solvers.solution import NotAccurate
+
+            raise NotAccurate(self)
+        return self
 
     def __repr__(self) -> str:
         worst = max(
@@ -179,7 +362,8 @@ class ProgramResult:
         )
         return (
             f"ProgramResult(kind={getattr(self.program, 'kind', '?')!r}, backend={self.backend!r}, "
-            f"status={self.status!r}, objective={self.objective:.10g}, worst_rel_residual={worst:.3g})"
+            f"status={self.status.name}, accurate={self.accurate}, objective={self.objective:.10g}, "
+            f"worst_rel_residual={worst:.3g})"
         )
 
 
@@ -211,13 +395,13 @@ def qp_result(program, backend: str, x, y, solution, tolerance, *, solve_time_s:
         accurate = accurate and solution.status is Status.OPTIMAL
     return ProgramResult(
         program=program, backend=backend, x=x, f=f, solution=solution, accurate=accurate,
-        residuals=residual_dict(res), objective=float(objective), tolerance=tol,
+        residuals=ProgramResiduals.from_qp(res), objective=float(objective), tolerance=tol,
         multipliers=None if y is None else np.asarray(y), solve_time_s=solve_time_s,
         details=dict(details or {}),
     )
 
 
-class EqualityProgramMixin:
+class EqualityProgramMixin(QPProgramMixin):
     """Shared by the projection and consensus programs: ``min 1/2 x'Px + c'x  s.t.  Cx = tau``.
 
     Subclasses provide ``scene``, ``qp``, ``affine`` (an ``AffineSet``) and ``objective``.

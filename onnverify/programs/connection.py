@@ -17,7 +17,7 @@ import scipy.sparse.linalg as spla
 from onnverify._internal.program_connection import assemble, holonomy_kernel
 from onnverify._internal.program_factor import symmetric_factor
 from onnverify.errors import GaugeError
-from onnverify.programs._base import qp_result
+from onnverify.programs._base import QPProgramMixin, qp_result
 
 __all__ = [
     "ConnectionDiagnostics",
@@ -28,6 +28,9 @@ __all__ = [
 ]
 
 _DENSE_MAX = 2000
+#: connection_diagnostics takes lambda_min and the KKT condition densely (cubic) only up to this
+#: many unknowns; above, shift-invert eigsh and a 1-norm estimate on the sparse factors.
+_DIAG_DENSE_MAX = 400
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,8 +49,8 @@ class ConnectionDiagnostics:
         left_direction: ``(n, d)`` unit direction in ``ker L_conn`` and ``ker A`` when not fixed.
         kkt_invertible: ``gauge_fixed`` and ``A`` has full row rank.
         lambda_min: smallest eigenvalue of ``L_conn + A'A`` (0 iff not gauge fixed).
-        kkt_condition: 2-norm condition number of the KKT matrix (``"dense"``) or a 1-norm
-            estimate (``"estimate"``) for large systems; ``inf`` when singular.
+        kkt_condition: 2-norm condition number of the KKT matrix (``"dense"``, up to 400
+            unknowns) or a 1-norm estimate (``"estimate"``) above; ``inf`` when singular.
     """
 
     kernel_dim: int
@@ -75,7 +78,7 @@ class ConnectionDiagnostics:
 
 
 @dataclass(frozen=True, eq=False)
-class ConnectionProgram:
+class ConnectionProgram(QPProgramMixin):
     """The CCL as a :class:`solvers.QP`: ``P = L_conn``, ``q = -b``, ``A f = a``.
 
     Attributes:
@@ -259,7 +262,7 @@ def connection_diagnostics(program_or_scene, *, rank_tolerance: float = 1e-9) ->
     ``dim ker L_conn`` from the holonomy of every fundamental cycle (the paper's proof assumes
     it is ``d``); whether ``ker L_conn ∩ ker A = {0}`` (rank of ``A K`` for a kernel basis
     ``K``) and, if not, a direction left free; ``lambda_min(L_conn + A'A)``; the KKT condition
-    number (dense below 2000 unknowns, 1-norm estimate above).
+    number (2-norm, dense, up to 400 unknowns; a 1-norm estimate above).
     """
     program = (program_or_scene if isinstance(program_or_scene, ConnectionProgram)
                else build_connection(program_or_scene, check_anchors=False))
@@ -285,7 +288,7 @@ def connection_diagnostics(program_or_scene, *, rank_tolerance: float = 1e-9) ->
             left = (v / np.linalg.norm(v)).reshape(scene.n_nodes, -1)
     M = sp.csc_array(program.L_conn + A.T @ A)
     N = M.shape[0]
-    if N <= _DENSE_MAX:
+    if N <= _DIAG_DENSE_MAX:
         lam = float(np.linalg.eigvalsh(M.toarray())[0])
         lam_method = "dense"
     else:
@@ -296,7 +299,7 @@ def connection_diagnostics(program_or_scene, *, rank_tolerance: float = 1e-9) ->
         except (RuntimeError, spla.ArpackNoConvergence):
             lam, lam_method = 0.0, "shift-invert (failed: singular)"
     K = program.kkt_matrix()
-    if K.shape[0] <= _DENSE_MAX:
+    if K.shape[0] <= _DIAG_DENSE_MAX:
         cond = float(np.linalg.cond(K.toarray()))
         cond_method = "dense"
     else:

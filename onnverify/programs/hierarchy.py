@@ -25,7 +25,14 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 from onnverify.errors import ConstraintError, InvalidValueError, OverBudgetError, ShapeError
-from onnverify.programs._base import ProgramResult, residual_dict, resolve_tolerance
+from onnverify.programs._base import (
+    DEFAULT_BACKEND,
+    ProgramResiduals,
+    ProgramResult,
+    residual_dict,
+    resolve_tolerance,
+    solve_options,
+)
 
 __all__ = [
     "HierarchyLevel",
@@ -36,6 +43,9 @@ __all__ = [
 ]
 
 _DENSE_MAX_VARS = 3000
+# the tolerance component each worst-over-levels residual must meet
+_LEVEL_BOUNDS = {"primal_rel": "primal", "stationarity_rel": "dual", "dual_sign_rel": "dual",
+                 "complementarity_rel": "gap", "gap_rel": "gap"}
 _ZERO_RESIDUALS = {
     k: 0.0 for k in ("primal_abs", "primal_rel", "stationarity_abs", "stationarity_rel",
                      "dual_sign_abs", "dual_sign_rel", "complementarity_abs",
@@ -116,6 +126,20 @@ class HierarchyProgram:
         """``(L_1(x), ..., L_K(x))``."""
         x = np.asarray(x, dtype=float)
         return np.array([lv.value(x) for lv in self.levels])
+
+    @property
+    def default_backend(self) -> str:
+        """:data:`onnverify.programs.DEFAULT_BACKEND` (``"structured"``: closed-form levels)."""
+        return DEFAULT_BACKEND
+
+    def solve(self, backend: str | None = None, *, tolerance: Any = "default",
+              max_iter: int | None = None, time_limit_s: float | None = None,
+              options: dict[str, Any] | None = None) -> ProgramResult:
+        """Solve the levels in order; see :func:`onnverify.solve` (``backend=None``: the
+        :attr:`default_backend`)."""
+        backend = self.default_backend if backend is None else backend
+        return self._solve(backend, resolve_tolerance(tolerance),
+                           solve_options(max_iter, time_limit_s, options))
 
     def _solve(self, backend: str, tolerance, options: dict) -> ProgramResult:
         from solvers import QP, Status, compute_residuals
@@ -246,7 +270,8 @@ class HierarchyProgram:
         f = x[self.blocks["f"]].reshape(self.scene.n_nodes, -1) if "f" in self.blocks else None
         return ProgramResult(
             program=self, backend=backend, x=xs, f=f, solution=None, accurate=accurate,
-            residuals=worst, objective=out[0].objective if out else 0.0, tolerance=tol,
+            residuals=ProgramResiduals(worst, {**_LEVEL_BOUNDS, "base_violation_rel": "primal"}),
+            objective=out[0].objective if out else 0.0, tolerance=tol,
             solve_time_s=elapsed,
             details={"levels": tuple(out), "z": x, "nullspace_dims": [lv.nullspace_dim for lv in out],
                      "rank_tolerance": rt},

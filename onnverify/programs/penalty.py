@@ -42,7 +42,9 @@ import scipy.sparse.linalg as spla
 from onnverify._internal.program_factor import spd_factor
 from onnverify.errors import InvalidValueError, OnnverifyError, OverBudgetError
 from onnverify.programs._base import (
+    ProgramResiduals,
     ProgramResult,
+    QPProgramMixin,
     QuadraticTask,
     no_point_result,
     qp_result,
@@ -68,7 +70,7 @@ class LeastViolation:
 
 
 @dataclass(frozen=True, eq=False)
-class PenaltyProgram:
+class PenaltyProgram(QPProgramMixin):
     """``min L(x) + rho ||Cx - tau||`` (``norm`` ``"l2"`` or ``"l1"``).
 
     Attributes:
@@ -236,6 +238,25 @@ class PenaltyProgram:
         }
 
     # ---------------------------------------------------------------- solving
+    @property
+    def default_backend(self) -> str:
+        """``"structured"`` (the exact dual root) for the l2 penalty; ``"osqp"`` for the l1
+        penalty, a QP with inequalities that has no structured method."""
+        return "structured" if self.norm == "l2" else "osqp"
+
+    def _solve_backend(self, backend: str, tol, kw: dict) -> ProgramResult:
+        """The l2 penalty is a second-order cone program: ``"cvxpy"`` is the conic route and
+        no QP backend applies; the l1 penalty goes to the QP backend."""
+        if self.norm == "l2":
+            if backend == "cvxpy":
+                return self._conic(tol)
+            raise InvalidValueError(
+                f"backend: {backend!r} cannot solve the l2 exact penalty (a second-order cone "
+                "program, not a QP); use 'structured' (exact) or 'cvxpy' (conic), or norm='l1'",
+                field="backend",
+            )
+        return super()._solve_backend(backend, tol, kw)
+
     def _structured(self, tolerance):
         if self.norm != "l2":
             raise InvalidValueError(
@@ -288,9 +309,13 @@ class PenaltyProgram:
             and res["subgradient_rel"] <= tol.dual
             and res.get("ball_kkt_rel", 0.0) <= tol.primal
         )
+        bounds = {"stationarity_rel": "dual", "subgradient_rel": "dual"}
+        if "ball_kkt_rel" in res:
+            bounds["ball_kkt_rel"] = "primal"
         return ProgramResult(
             program=self, backend=backend, x=x, f=None, solution=solution, accurate=accurate,
-            residuals=res, objective=self.objective(x), tolerance=tol, multipliers=lam,
+            residuals=ProgramResiduals(res, bounds), objective=self.objective(x), tolerance=tol,
+            multipliers=lam,
             solve_time_s=elapsed, details={**details, "violation": self.violation(x),
                                            "feasible": res["violation"] <= tol.primal * (1 + float(np.abs(self.scene.tau).max(initial=0.0)))},
         )

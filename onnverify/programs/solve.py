@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from onnverify.programs._base import ProgramResult
+from onnverify.programs._base import Program, ProgramResult
 
 __all__ = ["solve"]
 
 
 def solve(
-    program: Any,
-    backend: str = "direct",
+    program: Program,
+    backend: str | None = None,
     *,
     tolerance: Any = "default",
     max_iter: int | None = None,
@@ -20,50 +20,43 @@ def solve(
 ) -> ProgramResult:
     """Solve a built program and return a :class:`ProgramResult`.
 
+    Dispatches through the :class:`onnverify.programs.Program` protocol:
+    ``program.solve(backend, tolerance=..., ...)``.
+
     Args:
         program: from ``build_projection``, ``build_consensus``, ``build_connection``,
-            ``build_penalty``, ``build_hierarchy`` or ``build_paper_hierarchy``.
-        backend: ``"structured"`` for our own method (Laplacian-based projection, exact dual
-            root for the l2 penalty, gauge-anchored KKT for the CCL, closed-form levels for the
-            hierarchy), or any :func:`solvers.available_backends` name. For the l2 penalty,
-            ``"cvxpy"`` is the conic route.
-        tolerance: ``"low"``, ``"default"``, ``"high"`` or a :class:`solvers.Tolerance`;
-            ``accurate`` is decided against it from recomputed residuals.
+            ``build_penalty``, ``build_hierarchy`` or ``build_paper_hierarchy`` (any object
+            implementing :class:`onnverify.programs.Program`).
+        backend: ``None`` (the default): the program's ``default_backend``, which is
+            ``"structured"`` (:data:`onnverify.programs.DEFAULT_BACKEND`, the same as
+            ``onnverify solve``) wherever the program has its own method, ``"osqp"`` for the
+            l1 penalty. ``"structured"`` is our own method (Laplacian-based projection, exact
+            dual root for the l2 penalty, gauge-anchored KKT for the CCL, closed-form levels
+            for the hierarchy); any :func:`solvers.available_backends` name solves the
+            program's QP. For the l2 penalty, ``"cvxpy"`` is the conic route.
+        tolerance: anything :meth:`solvers.Tolerance.coerce` reads: ``"low"``, ``"default"``,
+            ``"high"``, a positive number, or a :class:`solvers.Tolerance`; ``accurate`` is
+            decided against it from recomputed residuals.
         max_iter, time_limit_s, options: passed to :func:`solvers.solve`.
+
+    Returns:
+        A :class:`ProgramResult`; ``.check_accurate()`` raises :class:`solvers.NotAccurate`
+        when it is not accurate.
+
+    Raises:
+        InvalidValueError: ``program`` does not implement the protocol.
+        InvalidOptionError: a tolerance :meth:`solvers.Tolerance.coerce` refuses.
     """
     from onnverify.programs._base import resolve_tolerance
 
-    tol = resolve_tolerance(tolerance)
-    kw: dict[str, Any] = {}
-    if max_iter is not None:
-        kw["max_iter"] = max_iter
-    if time_limit_s is not None:
-        kw["time_limit_s"] = time_limit_s
-    if options is not None:
-        kw["options"] = options
-    kind = getattr(program, "kind", None)
-    if kind not in ("projection", "consensus", "connection", "penalty", "hierarchy"):
+    if not isinstance(program, Program):
         from onnverify.errors import InvalidValueError
 
         raise InvalidValueError(
             f"program: expected a program from onnverify.build_*, got {type(program).__name__}",
             field="program",
         )
-    if kind == "hierarchy":
-        return program._solve(backend, tol, kw)
-    if backend == "structured":
-        return program._structured(tol)
-    if kind == "penalty" and program.norm == "l2":
-        if backend == "cvxpy":
-            return program._conic(tol)
-        from onnverify.errors import InvalidValueError
+    tol = resolve_tolerance(tolerance)  # refused before any work, whatever the program
+    return program.solve(backend, tolerance=tol, max_iter=max_iter, time_limit_s=time_limit_s,
+                         options=options)
 
-        raise InvalidValueError(
-            f"backend: {backend!r} cannot solve the l2 exact penalty (a second-order cone "
-            "program, not a QP); use 'structured' (exact) or 'cvxpy' (conic), or norm='l1'",
-            field="backend",
-        )
-    from solvers import solve as qp_solve
-
-    solution = qp_solve(program.qp, backend, tolerance=tol, **kw)
-    return program._invert(solution, tol)
