@@ -38,9 +38,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="compare QP backends on scene programs (results.csv, summary.md, bench.html)",
         description=__doc__.split("\n\n")[1] if __doc__ else None,
     )
+    from onnverify._cli.program_names import names_help
+
     parser.add_argument("--programs", nargs="+", metavar="PROGRAM",
-                        help=f"programs, from {', '.join(PROGRAMS)} (default: "
-                             f"{' '.join(DEFAULT_PROGRAMS)})")
+                        help=f"programs, by the names of `onnverify solve --program`: "
+                             f"{names_help()} (rows carry the bench keys {', '.join(PROGRAMS)}; "
+                             f"default: {' '.join(DEFAULT_PROGRAMS)})")
     parser.add_argument("--sizes", nargs="+", metavar="EDGES",
                         help="edge counts of the generated scenes (default: 100)")
     parser.add_argument("--graphs", nargs="+", metavar="KIND",
@@ -55,7 +58,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "(default: every installed backend, plus 'structured'; a backend "
                              "that cannot run a program gets an 'unsupported' row)")
     parser.add_argument("--tolerance", nargs="+", metavar="TIER", default=["default"],
-                        help="tolerance tiers: low, default, high (default: default)")
+                        help="tolerance tiers: low, default, high, or positive numbers such as "
+                             "1e-7, read as onnverify.solve reads them (default: default)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per row; medians (default 3)")
     parser.add_argument("--time-limit-s", type=float, default=10.0, dest="time_limit_s",
                         help="a run whose timed span (build + setup + solve + check) is longer "
@@ -112,6 +116,7 @@ def _command(args: argparse.Namespace, spec, tiers: list[str]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from onnverify._cli.program_names import bench_key
     from onnverify._internal.bench_report import write_report
     from onnverify.benchsets import DEFAULT_PROGRAMS, BenchSpec, build_benchset
     from solvers.compare import compare
@@ -121,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     for tier in tiers:  # a bad tier fails before any scene is built
         resolve_tolerance(tier)
     spec = BenchSpec(
-        programs=tuple(_split(args.programs) or DEFAULT_PROGRAMS),
+        programs=tuple(bench_key(p) for p in (_split(args.programs) or DEFAULT_PROGRAMS)),
         sizes=() if args.no_generated else _parse_sizes(args.sizes),
         graphs=() if args.no_generated else tuple(_split(args.graphs) or ["geometric"]),
         scenes=tuple(args.scenes),
