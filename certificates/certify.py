@@ -81,6 +81,32 @@ class CertificateSet:
     def __iter__(self) -> Iterator[Certificate]:
         return iter(self.certificates)
 
+    def __repr__(self) -> str:
+        """Counts by verdict, then one short line per certificate (the first eight)."""
+        from certificates._internal.display import set_repr
+
+        return set_repr(self)
+
+    def _display_parts(self) -> tuple[str, list[str]]:
+        counts = ", ".join(f"{n} {v}" for v, n in self.summary.items() if n)
+        caption = f"{self.kind}: {len(self.certificates)} certificates" + (f" ({counts})" if counts else "")
+        footer = [f"not applicable: {', '.join(self.not_applicable)}"] if self.not_applicable else []
+        names = [f"{k} {self.provenance[k]}" for k in ("scene_name", "design_name", "backend", "tolerance") if self.provenance.get(k)]
+        return caption, footer + ([f"inputs: {'; '.join(names)}"] if names else [])
+
+    def _repr_html_(self) -> str:
+        """The verdict table: one row per certificate with its reason (every cell escaped)."""
+        from certificates._internal.display import certificates_html
+
+        caption, footer = self._display_parts()
+        return certificates_html(self.certificates, caption=caption, footer=footer)
+
+    def _repr_markdown_(self) -> str:
+        from certificates._internal.display import certificates_markdown
+
+        caption, footer = self._display_parts()
+        return certificates_markdown(self.certificates, caption=caption, footer=footer)
+
     def __len__(self) -> int:
         return len(self.certificates)
 

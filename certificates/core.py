@@ -470,6 +470,23 @@ class Certificate:
                 return q
         raise KeyError(f"{name!r}: this certificate has {[q.name for q in self.quantities]}")
 
+    def __repr__(self) -> str:
+        """One line: claim id, verdict, rigor, slack and the reason shortened (the fields stay attributes)."""
+        from certificates._internal.display import certificate_repr
+
+        return certificate_repr(self)
+
+    def _repr_html_(self) -> str:
+        """A one-row verdict table (the reason in full, escaped) with the statement as its caption."""
+        from certificates._internal.display import certificates_html
+
+        return certificates_html([self], caption=self.statement, footer=[f"reading checked: {self.reading}"])
+
+    def _repr_markdown_(self) -> str:
+        from certificates._internal.display import certificates_markdown
+
+        return certificates_markdown([self], caption=self.statement, footer=[f"reading checked: {self.reading}"])
+
     def to_dict(self) -> dict[str, Any]:
         """The JSON form used in ``report.json`` (stable keys, schema ``onnverify.report/1``)."""
         return {

@@ -222,6 +222,21 @@ class Comparison:
         """The summary as a Markdown table (success and flag-correct rates in percent)."""
         return markdown_table(self)
 
+    def __repr__(self) -> str:
+        """One line: runs, problems x backends x tiers, successes and the fastest backend per tier."""
+        from solvers._internal.display import comparison_repr
+
+        return comparison_repr(self)
+
+    def _repr_html_(self) -> str:
+        """The per (tier, backend) summary table, the failed runs with their messages folded below."""
+        from solvers._internal.display import comparison_html
+
+        return comparison_html(self)
+
+    def _repr_markdown_(self) -> str:
+        return self.to_markdown()
+
     def to_csv(self, path: str | Path) -> Path:
         """Write one line per :class:`Run` (header = the Run field names); returns the path."""
         return write_csv(self, path)

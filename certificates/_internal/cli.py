@@ -87,33 +87,52 @@ def _console() -> Any:
     from rich.console import Console
 
     console = Console(highlight=False, soft_wrap=False)
-    if not console.is_terminal:  # a log file: do not squeeze ids and numbers into 80 columns
-        console = Console(highlight=False, soft_wrap=False, width=160)
+    if not console.is_terminal:  # a log file: do not squeeze ids, numbers and reasons into 80 columns
+        console = Console(highlight=False, soft_wrap=False, width=200)
     return console
 
 
-def _summary_table(cset: Any) -> Any:
+def _summary_table(cset: Any, width: int | None = None) -> Any:
+    from rich.measure import Measurement
     from rich.table import Table
     from rich.text import Text
 
-    styles = {"HOLDS": "bold green", "REFUTED": "bold red", "ASSUMPTIONS_UNMET": "bold yellow", "INCONCLUSIVE": "bold"}
+    from certificates._internal.display import shorten
     from certificates.report import fmt_number
 
-    table = Table(title=f"onnverify {cset.kind}: {len(cset)} certificates (each verdict on its own input)")
-    for column in ("claim", "verdict on this input", "rigor", "measured", "bound", "slack", "units"):
-        table.add_column(column, justify="right" if column in ("measured", "bound", "slack") else "left")
-    for cert in cset.certificates:
-        # Text(...) so that user-supplied ids and units are never read as rich markup.
-        table.add_row(
-            Text(cert.claim),
-            Text(cert.verdict.value, style=styles[cert.verdict.value]),
-            Text(cert.rigor.value),
-            Text(fmt_number(cert.measured)),
-            Text(fmt_number(cert.bound)),
-            Text(fmt_number(cert.slack)),
-            Text(cert.units),
-        )
-    return table
+    styles = {"HOLDS": "bold green", "REFUTED": "bold red", "ASSUMPTIONS_UNMET": "bold yellow", "INCONCLUSIVE": "bold"}
+
+    def build(reason_chars: int | None) -> Any:
+        table = Table(title=f"onnverify {cset.kind}: {len(cset)} certificates (each verdict on its own input)")
+        for column in ("claim", "verdict on this input", "rigor", "measured", "bound", "slack", "units"):
+            table.add_column(column, justify="right" if column in ("measured", "bound", "slack") else "left",
+                             max_width=16 if column == "units" else None)
+        if reason_chars is not None:
+            table.add_column("reason", no_wrap=True, max_width=reason_chars)
+        for cert in cset.certificates:
+            # Text(...) so that user-supplied ids and units are never read as rich markup.
+            cells = [
+                Text(cert.claim),
+                Text(cert.verdict.value, style=styles[cert.verdict.value]),
+                Text(cert.rigor.value),
+                Text(fmt_number(cert.measured)),
+                Text(fmt_number(cert.bound)),
+                Text(fmt_number(cert.slack)),
+                Text(cert.units),
+            ]
+            if reason_chars is not None:
+                cells.append(Text(shorten(cert.reason, reason_chars)))
+            table.add_row(*cells)
+        return table
+
+    # the reason column (why each verdict; the report has it in full) takes the width the other
+    # columns leave, at least 24 characters, one line per certificate
+    if width is None:
+        return build(72)
+    from rich.console import Console
+
+    rest = Measurement.get(Console(width=10_000), Console(width=10_000).options, build(None)).maximum
+    return build(max(24, min(100, width - rest - 3)))
 
 
 def _findings_table(cset: Any) -> Any:
@@ -139,7 +158,7 @@ def finish(cset: Any, args: argparse.Namespace) -> int:
     from certificates.report import write_report_set
 
     console = _console()
-    console.print(_summary_table(cset))
+    console.print(_summary_table(cset, console.width))
     console.print(Text(", ".join(f"{n} {v}" for v, n in cset.summary.items()) + f" in {cset.elapsed_s:.1f} s"
                        + (" (verdicts on each certificate's own input)" if cset.findings else "")))
     if cset.findings:

@@ -235,6 +235,23 @@ class LoopAnalysis:
     phase_crossovers_complete: bool = True
     _core: ScaledLoop = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
 
+    def __repr__(self) -> str:
+        """One line: stability at ``delay_s``, the smallest phase margin, the delay and gain margins."""
+        from onnverify.ortsf._internal.display import loop_repr
+
+        return loop_repr(self)
+
+    def _repr_html_(self) -> str:
+        """The margins table beside a Bode thumbnail of ``L(jw)`` (inline SVG; matplotlib loaded here)."""
+        from onnverify.ortsf._internal.display import loop_html
+
+        return loop_html(self)
+
+    def _repr_markdown_(self) -> str:
+        from onnverify.ortsf._internal.display import loop_markdown
+
+        return loop_markdown(self)
+
     @property
     def gain_margin_db(self) -> float | None:
         return None if self.gain_margin is None else (math.inf if math.isinf(self.gain_margin) else 20 * math.log10(self.gain_margin))
