@@ -354,7 +354,7 @@ def _exact_K(scene: Any) -> np.ndarray:
 
 #: The layer's diagnostics give the holonomy count up to this many stacked rows ``q d`` (its SVD
 #: of the stack computes the full ``(q d)^2`` factor ``U``); beyond, the same rule is computed here.
-_LAYER_HOLONOMY_MAX = 4000
+_LAYER_HOLONOMY_MAX = 1500
 #: The dense SVD cross-check of ``D`` (``kernel_dim_svd``) only up to this many unknowns ``n d``.
 SVD_CROSSCHECK_MAX = 600
 #: The exact route at scale (rational tree transport + rank of ``D`` over a prime field) up to
@@ -388,7 +388,7 @@ def _tree_order(scene: Any) -> tuple[int, np.ndarray]:
     return root, order[order != root]
 
 
-def _rank_mod_p(scene: Any, p: int) -> int | None:
+def _rank_mod_p(scene: Any, p: int, *, dense_max: int | None = None) -> int | None:
     """``rank(D)`` over ``F_p``, ``D`` read from the scene's ``T_ij`` (block row ``e = (i, j)``:
     ``T_ij`` at node ``j``, ``-I`` at node ``i``), or ``None`` when a tree pivot is singular mod p.
 
@@ -406,7 +406,7 @@ def _rank_mod_p(scene: Any, p: int) -> int | None:
     n, d = scene.n_nodes, scene.state_dim
     T, edges = _scene_arrays(scene)
     m = edges.shape[0]
-    if m * d * n * d <= MODULAR_DENSE_MAX:
+    if m * d * n * d <= (MODULAR_DENSE_MAX if dense_max is None else dense_max):
         entries = [0] * (m * d * n * d)
         cols = n * d
         for e, (i, j) in enumerate(edges):
@@ -514,7 +514,8 @@ def _exact_kernel_vectors(scene: Any) -> tuple[int, str]:
     return k, f"{k} kernel vector(s) verified exactly (D v = 0 in rationals)"
 
 
-def exact_kernel_dim_bounds(scene: Any, *, primes: tuple[int, ...] = KERNEL_PRIMES) -> dict[str, Any]:
+def exact_kernel_dim_bounds(scene: Any, *, primes: tuple[int, ...] = KERNEL_PRIMES,
+                            dense_max: int | None = None) -> dict[str, Any]:
     """Certified bounds ``lower <= dim ker D <= upper`` over Q for a connected scene.
 
     Upper: ``n d - rank_p(D)`` for the primes tried (smallest kept). Over Q, ``rank D = rank D_Z``
@@ -523,12 +524,21 @@ def exact_kernel_dim_bounds(scene: Any, *, primes: tuple[int, ...] = KERNEL_PRIM
     ``rank_p(D_Z) <= rank_Q(D_Z)``, and ``D`` mapped through ``Z[1/2] -> F_p`` is
     ``diag(2^{-s_r}) (D_Z mod p)``, of the same rank (p odd). Hence ``dim_Q ker D = n d - rank_Q D
     <= n d - rank_p D``. Lower: :func:`_exact_kernel_vectors`. Equal bounds are the exact value.
+
+    Args:
+        scene: a connected scene (its ``T_ij``, identities when absent).
+        primes: the odd primes to try for the upper bound, until it meets the lower one.
+        dense_max: reduce ``D`` mod p densely up to this many entries (default
+            :data:`MODULAR_DENSE_MAX`), else by the tree elimination of :func:`_rank_mod_p`.
+
+    Returns:
+        ``{"lower", "upper", "exact", "primes" (those used), "witness"}``.
     """
     N = scene.n_nodes * scene.state_dim
     lower, witness = _exact_kernel_vectors(scene)
     upper, used = N, []
     for p in primes:
-        r = _rank_mod_p(scene, p)
+        r = _rank_mod_p(scene, p, dense_max=dense_max)
         used.append(p)
         if r is not None:
             upper = min(upper, N - r)
