@@ -13,7 +13,7 @@ import onnverify as ov
 scene = ov.Scene.from_file(Path(__file__).parent / "scenes" / "tabletop.json")
 program = ov.build_consensus(scene)
 qp = ov.solve(program, backend="direct")
-trace = ov.consensus_iteration(program, max_iter=2000, tol=1e-13)
+trace = ov.consensus_iteration(program, max_iter=2000, rtol=1e-13)
 print(f"L = {trace.L:.4g}, mu = {trace.mu:.4g}, ||L1|| = {trace.norm_L1.value:.4g} "
       f"({'exact' if trace.norm_L1.exact else 'Lanczos'}), eta = {trace.eta:.4g}")
 print(f"iterations: {trace.iterations}, converged: {trace.converged}")

@@ -434,20 +434,25 @@ class NormEstimate:
     tolerance: float
 
 
-def norm_L1(B1: sp.sparray, *, method: str = "auto", tolerance: float = 1e-10) -> NormEstimate:
+def norm_L1(B1: sp.sparray, *, method: str = "auto", rtol: float = 1e-10,
+            tolerance: float | None = None) -> NormEstimate:
     """Compute ``||L1||_2 = lambda_max(B1 B1^T) = lambda_max(B1^T B1)`` (computed, not bounded).
 
     The node Laplacian ``B1^T B1`` (``n x n``) has the same nonzero spectrum as ``L1`` and is
     smaller, so the eigenvalue is taken from it: dense ``eigvalsh`` for ``n <= 1500``
     (``method="dense"``), Lanczos ``eigsh`` otherwise (``method="lanczos"``) with relative
-    ``tolerance``.
+    ``rtol``.
 
     Args:
         B1: the ``(m, n)`` oriented incidence of :func:`incidence`.
         method: ``"auto"`` (default: dense for ``n <= 1500``, Lanczos above), ``"dense"`` or
             ``"lanczos"``.
-        tolerance: relative tolerance of Lanczos (default ``1e-10``); unused by the dense path.
+        rtol: relative tolerance of Lanczos (default ``1e-10``); unused by the dense path.
+        tolerance: deprecated name of ``rtol`` (0.1.x; warns).
     """
+    from onnverify._internal.deprecation import renamed_keyword
+
+    tolerance = renamed_keyword("norm_L1", "tolerance", tolerance, "rtol", rtol, 1e-10)
     n = B1.shape[1]
     if B1.shape[0] == 0:
         return NormEstimate(0.0, "empty", True, 0.0)

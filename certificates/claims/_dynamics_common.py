@@ -135,7 +135,7 @@ def _iterate_with_rate(program: Any, x0: np.ndarray, n: int) -> tuple[np.ndarray
     """:func:`_iterate` and the exact contraction factor of ``T`` on its feasible set."""
     from onnverify.programs.consensus import consensus_iteration
 
-    trace = consensus_iteration(program, x0=x0, max_iter=n, tol=0.0, store_iterates=True)
+    trace = consensus_iteration(program, x0=x0, max_iter=n, rtol=0.0, store_iterates=True)
     its = np.asarray(trace.iterates)
     if its.shape[0] < n + 1:
         its = np.vstack([its, np.repeat(its[-1:], n + 1 - its.shape[0], axis=0)])
@@ -192,10 +192,10 @@ def fixed_point(program: Any, *, tolerance: float) -> tuple[np.ndarray, SolveRec
     the fixed-point residual ``||T(x*) - x*||`` and the feasibility ``||C x* - tau||``."""
     from onnverify.programs.consensus import consensus_iteration
 
-    trace = consensus_iteration(program, x0=np.asarray(program.scene.x_hat, dtype=float), max_iter=1, tol=0.0,
+    trace = consensus_iteration(program, x0=np.asarray(program.scene.x_hat, dtype=float), max_iter=1, rtol=0.0,
                                 store_iterates=False)
     x_star = np.asarray(trace.fixed_point, dtype=float)
-    step = consensus_iteration(program, x0=x_star, max_iter=1, tol=0.0, store_iterates=True)
+    step = consensus_iteration(program, x0=x_star, max_iter=1, rtol=0.0, store_iterates=True)
     fp_res = float(np.linalg.norm(np.asarray(step.iterates)[-1] - x_star))
     scene = program.scene
     C = onn.dense(scene.C).reshape(-1, scene.n_edges)

@@ -237,7 +237,7 @@ class _Analysis:
             return self.program.iterate(x0, eta=eta, max_iter=max_iter, tol=t)
         from onnverify.programs.consensus import consensus_iteration
 
-        return consensus_iteration(self.program, eta=eta, x0=x0, max_iter=max_iter, tol=t, store_iterates=False)
+        return consensus_iteration(self.program, eta=eta, x0=x0, max_iter=max_iter, rtol=t, store_iterates=False)
 
     def can_iterate(self, eta: float | None = None) -> bool:
         """Whether the layer accepts ``eta`` (it refuses steps outside (0, 2/(L + ||L1||)))."""

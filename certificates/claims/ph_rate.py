@@ -106,7 +106,7 @@ class Rate(Claim):
         program = build_consensus(scene)
         eta = input.eta if input.eta is not None else 1.0 / (program.L + program.norm_L1.value)
         eta_ok = 0 < eta < program.eta_max
-        rho = consensus_iteration(program, eta=eta, max_iter=1, tol=0.0, store_iterates=False).exact_rate \
+        rho = consensus_iteration(program, eta=eta, max_iter=1, rtol=0.0, store_iterates=False).exact_rate \
             if eta_ok else None
         assumptions = [_gd_assumption(eta)]
         # The paper claims the rate for every eta > 0; a finite run cannot show that d_PH fails to be
@@ -125,7 +125,7 @@ class Rate(Claim):
             d = decide(measured=None, bound=None, band=0.0, rigor=Rigor.NUMERICAL, assumptions=assumptions)
             return Evidence(d, None, None, (), tuple(assumptions))
         x_star, record = dc.fixed_point(program, tolerance=tol)
-        trace = consensus_iteration(program, eta=eta, x0=input.x0, max_iter=input.iterations, tol=0.0)
+        trace = consensus_iteration(program, eta=eta, x0=input.x0, max_iter=input.iterations, rtol=0.0)
         its = np.asarray(trace.iterates)
         edges, n = scene.edges, scene.n_nodes
         D_star = diagrams(from_values(edges, x_star, n, convention="min_incident"))

@@ -14,7 +14,7 @@ and a label conflict is never matched once ``lam >= eps^2``.
 (:func:`onnverify.fusion._internal.assignment.assign`) alternates with the closed-form Umeyama
 transform for fixed ``M``. Each step minimizes ``J`` over one block, so the recorded
 ``J(T_k) = min_M J(T_k, M)`` never increases. Descent stops at the first round that does not
-lower ``J`` by more than ``tolerance * max(J, eps^2)``; it reaches a local minimum, so the
+lower ``J`` by more than ``rtol * max(J, eps^2)``; it reaches a local minimum, so the
 start matters: an ``init`` transform, or else label-consistent RANSAC over point triplets
 (:mod:`onnverify.fusion._internal.ransac`), which recovers misalignments far larger than ``eps``.
 """
@@ -220,12 +220,13 @@ def fuse(
     scale: bool = False,
     init: RigidTransform | None = None,
     max_iter: int = 100,
-    tolerance: float = 1e-12,
+    rtol: float = 1e-12,
     seed: int = 0,
     ransac_samples: int = 64,
     ransac_neighbours: int = 8,
     max_hypotheses: int = 4096,
     scale_range: tuple[float, float] = (0.5, 2.0),
+    tolerance: float | None = None,
 ) -> FusionResult:
     """Fuse ``map_a`` into ``map_b``: ``T* = argmin_T J(T)`` (eq:fusion_obj, gate eq:correspondence).
 
@@ -236,12 +237,13 @@ def fuse(
         scale: fit a similarity ``s R p + t`` instead of a rigid transform.
         init: start transform; default: label-consistent RANSAC over point triplets.
         max_iter: most rounds of descent per start.
-        tolerance: stop when a round lowers ``J`` by at most ``tolerance * max(J, eps^2)``.
+        rtol: stop when a round lowers ``J`` by at most ``rtol * max(J, eps^2)`` (relative).
         seed: seed of the RANSAC sampler (results are deterministic for a seed).
         ransac_samples: triplets of A sampled; ransac_neighbours: a triplet's other two
             objects are among the first object's ``ransac_neighbours`` nearest neighbours.
         max_hypotheses: most triplet matches scored (a random subset beyond it).
         scale_range: ``(min, max)`` scale a similarity hypothesis may have.
+        tolerance: deprecated name of ``rtol`` (0.1.x; warns).
 
     Without ``init`` each of the three best RANSAC hypotheses is refined and the lowest ``J``
     wins. Maps with fewer than 3 objects start from
@@ -249,6 +251,9 @@ def fuse(
     Raises ``FusionError`` for maps of different dimension, ``eps <= 0``, ``lam < 0``, or
     when no hypothesis aligns any label-consistent triplet (pass ``init``).
     """
+    from onnverify._internal.deprecation import renamed_keyword
+
+    rtol = renamed_keyword("fuse", "tolerance", tolerance, "rtol", rtol, 1e-12)
     if not isinstance(map_a, SemanticMap) or not isinstance(map_b, SemanticMap):
         raise FusionError(
             f"map_a, map_b: expected SemanticMap, got {type(map_a).__name__} and {type(map_b).__name__}",
@@ -296,7 +301,7 @@ def fuse(
                 field="map_a",
             )
     runs = [
-        _descend(A, ca, tree_b, cb, T0, eps=eps, lam=lam_f, scale=scale, max_iter=max_iter, tolerance=tolerance)
+        _descend(A, ca, tree_b, cb, T0, eps=eps, lam=lam_f, scale=scale, max_iter=max_iter, tolerance=rtol)
         for T0 in starts
     ]
     (T, matches, costs, _J), history, converged = min(runs, key=lambda run: run[0][3])

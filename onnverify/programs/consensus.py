@@ -106,7 +106,7 @@ class IterationTrace:
         exact_rate: the spectral radius of the iteration on ``ker C``, ``max |1 - eta lambda|``
             over the eigenvalues of ``N'(Q + L1)N`` (``N`` orthonormal basis of ``ker C``),
             computed densely for ``m <= 1500``, else ``None``.
-        converged: ``steps[-1] <= tol * (1 + ||x||)`` before ``max_iter``.
+        converged: ``steps[-1] <= rtol * (1 + ||x||)`` before ``max_iter``.
     """
 
     program: ConsensusProgram
@@ -155,8 +155,9 @@ def consensus_iteration(
     eta: float | None = None,
     x0: np.ndarray | None = None,
     max_iter: int = 1000,
-    tol: float = 1e-10,
+    rtol: float = 1e-10,
     store_iterates: bool | None = None,
+    tol: float | None = None,
 ) -> IterationTrace:
     """Run ``x_{k+1} = P_C(x_k - eta(grad L(x_k) + L1 x_k))`` and return its whole trace.
 
@@ -165,13 +166,18 @@ def consensus_iteration(
         eta: the step; default ``1/(L + ||L1||)``; must lie in ``(0, 2/(L + ||L1||))``.
         x0: the start; default ``x_hat`` (alg:onn initializes from the observations).
         max_iter: iteration budget.
-        tol: stop when ``||x_{k+1} - x_k|| <= tol (1 + ||x_{k+1}||)``.
+        rtol: stop when ``||x_{k+1} - x_k|| <= rtol (1 + ||x_{k+1}||)`` (a relative step; 0
+            runs all ``max_iter`` steps).
         store_iterates: keep every iterate (``(K+1) x m`` floats); default: only when
             ``m (max_iter + 1) <= 10^7`` (80 MB).
+        tol: deprecated name of ``rtol`` (0.1.x; warns).
 
     Raises:
         StepSizeError: ``eta`` outside ``(0, 2/(L + ||L1||))``.
     """
+    from onnverify._internal.deprecation import renamed_keyword
+
+    tol = renamed_keyword("consensus_iteration", "tol", tol, "rtol", rtol, 1e-10)
     program = program_or_scene if isinstance(program_or_scene, ConsensusProgram) else build_consensus(program_or_scene)
     scene = program.scene
     bound = program.eta_max
@@ -186,7 +192,7 @@ def consensus_iteration(
     if not isinstance(max_iter, int) or max_iter < 1:
         raise InvalidValueError(f"max_iter: expected an integer >= 1, got {max_iter!r}", field="max_iter")
     if not (isinstance(tol, (int, float)) and tol >= 0 and math.isfinite(tol)):
-        raise InvalidValueError(f"tol: expected a finite number >= 0, got {tol!r}", field="tol")
+        raise InvalidValueError(f"rtol: expected a finite number >= 0, got {tol!r}", field="rtol")
     m = scene.n_edges
     x = np.array(scene.x_hat if x0 is None else x0, dtype=float)
     if x.shape != (m,) or not np.all(np.isfinite(x)):
