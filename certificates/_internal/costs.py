@@ -226,8 +226,10 @@ _CONSENSUS_RUN = CostModel("a dense m x m iteration matrix and its spectrum (m =
                            dense_copies=4)
 _CONNECTION = CostModel("the dense connection KKT matrix of side d n and its SVD (d n = {side})", _dn,
                         dense_copies=8)
+# dense_copies 40: T6.continuity.rank_change and T6.hierarchy.attained passed 1 GiB at m = 1,006
+# (2m = 2,012), i.e. over 33 float64 copies of a 2m x 2m matrix (bench_certify_scale.py)
 _HIERARCHY = CostModel("dense level matrices over the 2m unknowns of the paper's hierarchy, their SVD and "
-                       "nullspaces (2m = {side})", _2m, dense_copies=8, applies=lambda s: s.edges > 0 and s.connected)
+                       "nullspaces (2m = {side})", _2m, dense_copies=40, applies=lambda s: s.edges > 0 and s.connected)
 _PENALTY = CostModel("the dense KKT matrix [[P, C^T], [C, 0]] of side m + q and eigh of its Schur complement "
                      "(m + q = {side})", _mq, dense_copies=6, applies=lambda s: s.cycles > 0)
 _SPECTRAL = CostModel("dense n x n Laplacians before and after the perturbation and their eigenvalues (n = {side})",

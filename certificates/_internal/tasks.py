@@ -54,6 +54,8 @@ __all__ = [
 DEFAULT_TIME_LIMIT_S = 300.0
 #: Seconds between two looks at a claim process's memory and clock.
 POLL_S = 0.05
+#: What a claim process sends before its pickled result: peak RSS, CPU seconds, private bytes.
+_HEADER = "<ddd"
 _MIB = 2.0**20
 _GIB = 2.0**30
 
@@ -402,7 +404,8 @@ def _child(wfd: int, body: Callable[[], Any], limits: Limits) -> None:  # pragma
         except BaseException as err:  # noqa: BLE001 - sent back by name
             payload = pickle.dumps(("err", f"{type(err).__name__}: {str(err)[:500]}"))
         usage = resource.getrusage(resource.RUSAGE_SELF)
-        payload = struct.pack("<dd", usage.ru_maxrss * 1024.0, usage.ru_utime + usage.ru_stime) + payload
+        private = _private_bytes(os.getpid()) or 0.0  # a claim faster than one poll is still measured
+        payload = struct.pack(_HEADER, usage.ru_maxrss * 1024.0, usage.ru_utime + usage.ru_stime, private) + payload
         view = memoryview(payload)
         while view:
             view = view[os.write(wfd, view):]
@@ -465,8 +468,8 @@ def _supervised(body: Callable[[], Any], limits: Limits) -> tuple[str, Any, dict
         return stopped, None, info
     blob = b"".join(chunks)
     try:
-        child_maxrss, cpu_s = struct.unpack_from("<dd", blob)
-        kind, value = pickle.loads(blob[struct.calcsize("<dd"):])
+        child_maxrss, cpu_s, child_private = struct.unpack_from(_HEADER, blob)
+        kind, value = pickle.loads(blob[struct.calcsize(_HEADER):])
     except Exception:  # noqa: BLE001 - nothing (or a truncated message) came back
         if os.WIFSIGNALED(wait_status):
             number = os.WTERMSIG(wait_status)
@@ -475,6 +478,7 @@ def _supervised(body: Callable[[], Any], limits: Limits) -> tuple[str, Any, dict
         return "died", f"its process exited with status {os.waitstatus_to_exitcode(wait_status)} and sent nothing back", info
     info["peak_rss_bytes"] = max(float(child_maxrss), peak_rss)
     info["cpu_s"] = float(cpu_s)
+    info["peak_private_bytes"] = max(peak_private, float(child_private)) or None
     return kind, value, info
 
 
