@@ -97,7 +97,7 @@ class NotAccurate(NotOptimal):
     def __init__(self, result: Any) -> None:
         res = result.residuals
         tol = result.tolerance
-        if res is None:
+        if res is None or (hasattr(res, "__len__") and len(res) == 0):
             detail = "no primal point"
         else:
             name, ratio = res.worst(tol)

@@ -83,6 +83,7 @@ def _build(scene, args, norm: str):
 
 def run(args: argparse.Namespace) -> int:
     import json
+    import sys
     from pathlib import Path
 
     import numpy as np
@@ -91,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
     from onnverify._cli.program_names import resolve_program
     from onnverify.errors import InvalidValueError
     from solvers.errors import InvalidOptionError
+    from solvers.solution import NotAccurate
     from solvers.tolerance import TIERS, Tolerance
 
     try:
@@ -159,4 +161,9 @@ def run(args: argparse.Namespace) -> int:
 
             raise OutputPathError(f"--json {args.json}: cannot write the result ({err.strerror or err}); "
                                   "the result above is complete", field="json", path=args.json) from err
-    return 0 if result.accurate else 1
+    try:
+        result.check_accurate()
+    except NotAccurate as err:  # the one accuracy check the API offers, not a hand-made one
+        print(f"onnverify solve: not accurate: {err}", file=sys.stderr)
+        return 1
+    return 0

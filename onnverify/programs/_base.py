@@ -347,6 +347,12 @@ class ProgramResult:
             return self.solution.status
         return Status.INACCURATE
 
+    @property
+    def native_status(self) -> Any:
+        """The backend's own status (``solution.native_status``); ``None`` for a structured
+        method."""
+        return None if self.solution is None else self.solution.native_status
+
     def check_accurate(self) -> ProgramResult:
         """Return ``self`` if accurate, else raise :class:`solvers.NotAccurate` naming the
         backend, the status and the worst residual against the tolerance."""
