@@ -90,7 +90,7 @@ class Tolerance:
     def _uniform(cls, number: float, given: object, field: str) -> Tolerance:
         if not (math.isfinite(number) and number > 0):
             raise InvalidOptionError(
-                f"{field}={given!r}: expected a positive finite number", field=field
+                f"{field}={given!r}: expected a finite number > 0", field=field
             )
         return cls(number, number, number)
 
