@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+from collections.abc import Iterator
 from typing import Any
 
 from solvers.errors import BackendFailed, InvalidOptionError, ProblemError, SolverError, UnsupportedProblem
@@ -95,13 +98,17 @@ def solve(
             field="warm_start",
         )
     limit = check_time_limit(time_limit_s)
-    hard_limit = limit is not None and not spec.capabilities.time_limit and spec.name != "direct"
+    native = spec.capabilities.time_limit
     check_supported(qp, spec.name)
     max_iter, options = check_max_iter(max_iter), check_options(options)
-    if hard_limit:
-        # No native time limit (ProxQP, the CasADi plugins...): the solve runs in a worker
-        # process killed at the limit (status TIME_LIMIT), so every solve can be bounded.
-        return _solve_in_killable_worker(qp, spec.name, tol, limit, warm, max_iter, options)
+    if limit is not None and spec.name != "direct" and not _IN_PROCESS.get():
+        # A native limit does not bound everything (OSQP's excludes its setup: a 49 s KKT
+        # factorization under time_limit_s=1), and ProxQP or the CasADi plugins have none: the
+        # solve runs in a worker process killed at the limit (status TIME_LIMIT), with the
+        # native limit passed on where there is one, so every solve is bounded.
+        return _solve_in_killable_worker(qp, spec.name, tol, limit, warm, max_iter, options, native)
+    if not native:
+        limit = None  # in a worker (or compare's own harness) the kill enforces it
     try:
         answer = module.solve_qp(qp, spec, tolerance=tol, warm_start=warm, max_iter=max_iter,
                                  time_limit_s=limit, options=options)
@@ -114,26 +121,44 @@ def solve(
     return judge(answer, qp, backend=spec.name, tolerance=tol)
 
 
+#: True where solve() must run in this process (inside a solve worker, or in compare's harness,
+#: which enforces the limit itself); then a time limit is only the backend's native one.
+_IN_PROCESS: contextvars.ContextVar[bool] = contextvars.ContextVar("solvers_in_process", default=False)
+
+
+@contextlib.contextmanager
+def in_process() -> Iterator[None]:
+    """Within this block :func:`solve` never starts a worker process for ``time_limit_s``."""
+    token = _IN_PROCESS.set(True)
+    try:
+        yield
+    finally:
+        _IN_PROCESS.reset(token)
+
+
 def _solve_in_killable_worker(qp: QP, name: str, tol: Any, limit: float, warm: Any,
-                              max_iter: int | None, options: dict[str, Any] | None) -> Solution:
+                              max_iter: int | None, options: dict[str, Any] | None,
+                              native: bool) -> Solution:
     from solvers._internal.timelimit import solve_with_hard_limit
 
     extras = [k for k, v in (("warm_start", warm), ("max_iter", max_iter), ("options", options)) if v]
     if extras:
         raise InvalidOptionError(
-            f"time_limit_s: backend {name!r} has no native time limit, so the solve runs in a worker "
-            f"process killed at the limit, which does not take {', '.join(extras)}; drop "
-            f"{'it' if len(extras) == 1 else 'them'} or use a backend with a native limit: "
-            f"{', '.join(_supporting('time_limit'))}",
+            f"time_limit_s: backend {name!r}: with a time limit the solve runs in a worker process "
+            f"killed at the limit (no native time limit{' covers setup' if native else ''}), which does not take "
+            f"{', '.join(extras)}; drop {'it' if len(extras) == 1 else 'them'} or time_limit_s",
             field="time_limit_s",
         )
     try:
-        answer = solve_with_hard_limit(qp, name, tol, limit)
+        answer = solve_with_hard_limit(qp, name, tol, limit, native_limit=native)
     except SolverError:
         raise
     except Exception as err:  # noqa: BLE001 - the worker's failure is named, not a traceback
         raise BackendFailed(name, err) from err
     if answer is None:
+        if native:  # no worker here (no fork): the native limit is all there is
+            with in_process():
+                return solve(qp, name, tolerance=tol, time_limit_s=limit)
         raise InvalidOptionError(
             f"time_limit_s: backend {name!r} has no native time limit and no worker process can be "
             f"started here to enforce one; backends that can: {', '.join(_supporting('time_limit'))}",

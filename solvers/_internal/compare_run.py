@@ -105,16 +105,19 @@ def _call(problem: BenchProblem, backend: str, tol: Tolerance, time_limit_s: flo
         raise UnsupportedProblem(backend, f"program {problem.program!r}",
                                  supported_by=sorted(problem.runners) or None)
     native = get_backend(backend).capabilities.time_limit
-    if (not native and backend != "direct" and solvers.interface.solve is _REAL_SOLVE):
-        # No native limit: solved in a worker process killed at the limit (issue 14). Not
-        # direct, the reference: one sparse LU, bounded, accepted with a limit by solve().
-        answer = solve_with_hard_limit(problem.qp, backend, tol, time_limit_s)
+    if backend != "direct" and solvers.interface.solve is _REAL_SOLVE:
+        # Solved in a worker process killed at the limit (issue 14): no native limit (ProxQP,
+        # CasADi) or one that leaves the setup out (OSQP's KKT factorization ran 70-350 s under a
+        # 10 s limit); the native limit is passed on where there is one. Not direct, the
+        # reference. The worker times its own phases, so the pipe is outside the span.
+        answer = solve_with_hard_limit(problem.qp, backend, tol, time_limit_s, native_limit=native)
         if answer is not None:
             return answer
     limit = time_limit_s if native else None
     # solvers.solve computed the residuals itself from problem.qp; they are kept. (Looked up
     # on the module at each call, so that benchmarks/bench_harness.py can stand in for it.)
-    solution = solvers.interface.solve(problem.qp, backend, tolerance=tol, time_limit_s=limit)
+    with solvers.interface.in_process():  # this harness enforces the limit itself
+        solution = solvers.interface.solve(problem.qp, backend, tolerance=tol, time_limit_s=limit)
     return Answer.from_solution(solution, keep_residuals=True)
 
 

@@ -48,6 +48,8 @@ def _worker_main(conn: Any, blas_threads: int | None) -> None:
     _die_with_parent()
     import solvers.interface
 
+    solvers.interface._IN_PROCESS.set(True)  # this process is the worker: solve here
+
     limiter = None
     if blas_threads is not None:
         from solvers._internal.compare_run import _blas_controller
@@ -66,7 +68,7 @@ def _worker_main(conn: Any, blas_threads: int | None) -> None:
             qps.clear()  # one problem at a time: the previous one is done
             qps[token] = pickle.loads(payload)
             continue
-        backend, tol, limit = payload
+        backend, tol, limit = payload  # limit: the native one (None: the kill enforces it)
         try:
             start = time.perf_counter()
             solution = solvers.interface.solve(qps[token], backend, tolerance=tol,
@@ -115,15 +117,20 @@ class SolveWorker:
         return self._proc.is_alive()
 
     def solve(self, qp: QP, backend: str, tol: Tolerance,
-              time_limit_s: float) -> Answer | None:
-        """The answer, or ``None`` when the worker was killed at ``time_limit_s``."""
+              time_limit_s: float, *, native_limit: bool = False) -> Answer | None:
+        """The answer, or ``None`` when the worker was killed at ``time_limit_s``
+        (``native_limit``: the backend also gets the limit natively, and the kill waits a short
+        grace after it, so a backend that stops by itself returns its own TIME_LIMIT)."""
         if self._qp_id != id(qp):
             self._token += 1
             blob = pickle.dumps(qp, protocol=pickle.HIGHEST_PROTOCOL)
             self._conn.send_bytes(pickle.dumps(("qp", self._token, blob)))
             self._qp_id = id(qp)
-        self._conn.send_bytes(pickle.dumps(("solve", self._token, (backend, tol, None))))
-        if not self._conn.poll(time_limit_s):
+        native = time_limit_s if native_limit else None
+        self._conn.send_bytes(pickle.dumps(("solve", self._token, (backend, tol, native))))
+        # the grace lets a native limit fire first (the backend's own TIME_LIMIT, with its iterate)
+        wait_s = time_limit_s + min(1.0, max(0.25, 0.1 * time_limit_s)) if native_limit else time_limit_s
+        if not self._conn.poll(wait_s):
             self.kill()
             return None
         try:
@@ -184,7 +191,7 @@ def _can_fork_children() -> bool:
 
 
 def solve_with_hard_limit(qp: QP, backend: str, tol: Tolerance,
-                          time_limit_s: float) -> Answer | None:
+                          time_limit_s: float, *, native_limit: bool = False) -> Answer | None:
     """Solve in this backend's cached worker; ``None`` when no worker can be started here
     (the caller then solves in-process). A solve killed at the limit is a ``time_limit``
     Answer whose solve time is the elapsed time."""
@@ -197,7 +204,7 @@ def solve_with_hard_limit(qp: QP, backend: str, tol: Tolerance,
                                                  else 1)
     start = time.perf_counter()
     try:
-        answer = worker.solve(qp, backend, tol, time_limit_s)
+        answer = worker.solve(qp, backend, tol, time_limit_s, native_limit=native_limit)
     except BaseException:
         if not worker.alive():
             _WORKERS.pop(backend, None)

@@ -130,17 +130,34 @@ def test_errors_in_the_worker_become_rows(fakes: Path):
     assert row.message.startswith("UnsupportedProblem:")
 
 
-def test_a_native_limit_backend_stays_in_process(monkeypatch):
+def test_a_native_limit_backend_runs_in_the_worker_with_its_native_limit_passed_on(monkeypatch):
+    # OSQP's own limit leaves its setup out (a 49 s KKT factorization under a 1 s limit), so it
+    # too runs in the killable worker; the native limit is passed on (native_limit=True). When no
+    # worker can start (None), the solve falls back to this process, natively limited.
     called = []
     monkeypatch.setattr(timelimit, "solve_with_hard_limit",
-                        lambda *a, **k: called.append(a) or None)
+                        lambda *a, **k: called.append((a[1], k.get("native_limit"))) or None)
     monkeypatch.setattr(compare_run, "solve_with_hard_limit", timelimit.solve_with_hard_limit)
     spec = registry.get_backend("osqp")
     assert spec.capabilities.time_limit
     if registry.is_installed("osqp"):
         (row,) = compare({"p": _qp()}, backends=["osqp"]).runs
         assert row.success
-    assert called == []
+        assert called and all(c == ("osqp", True) for c in called)
+
+
+def test_solve_bounds_a_native_limit_backend_whose_setup_is_slow():
+    import numpy as np
+    import scipy.sparse as sp
+
+    import solvers
+
+    n = 1200
+    M = sp.random(n, n, density=0.3, random_state=0)
+    qp = solvers.QP(P=(M @ M.T + 1e-6 * sp.eye(n)).tocsc(), q=np.ones(n),
+                    G=sp.vstack([sp.eye(n), -sp.eye(n)]).tocsc(), h=np.ones(2 * n))
+    sol = solvers.solve(qp, "osqp", time_limit_s=0.05)  # OSQP's setup alone takes seconds here
+    assert sol.status is solvers.Status.TIME_LIMIT
 
 
 def test_solve_bounds_a_backend_without_a_native_time_limit():
