@@ -228,7 +228,7 @@ class ProgramResiduals(Mapping):
     read-only mapping ``name -> float`` with the :class:`solvers.Residuals` methods
     (:meth:`is_accurate`, :meth:`worst`, :meth:`summary`) and attribute access
     (``r.primal_rel``), so that code written for a ``Solution`` reads a program's residuals
-    the same way (``solvers.ResidualsLike``).
+    the same way (``solvers.solution.ResidualsLike``).
 
     ``bounds`` maps each residual that decides accuracy to the :class:`solvers.Tolerance`
     component it must meet (``"primal"``, ``"dual"`` or ``"gap"``); the others (the penalty's
@@ -297,7 +297,7 @@ class ProgramResiduals(Mapping):
 
 @dataclass(frozen=True, eq=False)
 class ProgramResult:
-    """The answer to one program (``solvers.SolveResult``: the attributes of a
+    """The answer to one program (``solvers.solution.SolveResult``: the attributes of a
     :class:`solvers.Solution` with the same types, plus the program's own).
 
     Attributes:
@@ -354,7 +354,7 @@ class ProgramResult:
         return None if self.solution is None else self.solution.native_status
 
     def check_accurate(self) -> ProgramResult:
-        """Return ``self`` if accurate, else raise :class:`solvers.NotAccurate` naming the
+        """Return ``self`` if accurate, else raise :class:`onnverify.programs.NotAccurate` naming the
         backend, the status and the worst residual against the tolerance."""
         if not self.accurate:
             from solvers.solution import NotAccurate

@@ -40,7 +40,7 @@ def solve(
         max_iter, time_limit_s, options: passed to :func:`solvers.solve`.
 
     Returns:
-        A :class:`ProgramResult`; ``.check_accurate()`` raises :class:`solvers.NotAccurate`
+        A :class:`ProgramResult`; ``.check_accurate()`` raises :class:`onnverify.programs.NotAccurate`
         when it is not accurate.
 
     Raises:
