@@ -90,10 +90,51 @@ def _as_real_array(value: Any, field: str, expected: str) -> np.ndarray:
     return np.array(raw, dtype=float)
 
 
+def _frozen_canonical(value: Any, fmt: str) -> bool:
+    """Whether the sparse ``value`` is a canonical (sorted, duplicate-free) float64 matrix of
+    format ``fmt`` whose values its owner made read-only (``data.flags.writeable`` false)."""
+    return (value.format == fmt and value.dtype == np.float64 and not value.data.flags.writeable
+            and bool(value.has_canonical_format))
+
+
+def _adopt(value: Any, cls: Any) -> Any:
+    """A new ``cls`` (csc/csr_matrix) object on ``value``'s own arrays, all three made read-only."""
+    for arr in (value.data, value.indices, value.indptr):
+        arr.setflags(write=False)
+    mat = cls((value.data, value.indices, value.indptr), shape=value.shape, copy=False)
+    mat.has_sorted_indices = True
+    mat.has_canonical_format = True
+    return mat
+
+
 def _as_csc(value: Any, field: str) -> sp.csc_matrix:
+    return _as_csc_rows(value, field)[0]
+
+
+def _as_csc_rows(value: Any, field: str) -> tuple[sp.csc_matrix, sp.csr_matrix | None]:
+    """The validated CSC form of a matrix field, and the same matrix as CSR when that came for free.
+
+    Adoption without a copy: a canonical float64 CSC whose ``data`` is already read-only (a
+    frozen matrix, as :class:`onnverify.scene.Scene` keeps its ``C``), finite and without
+    explicit zeros, is used as given; its ``indices`` and ``indptr`` are then made read-only
+    too, so the QP cannot change behind its certificate (copy such a matrix before editing it in
+    place). Such a CSR is converted once (no extra copy) and itself kept, frozen, for the
+    row-wise products of the residual check. Every other sparse input is copied (a CSC) or
+    converted (any other format, which makes new arrays), so the QP never shares memory that its
+    caller can still write.
+    """
+    rows = None
     if sp.issparse(value):
         _check_real_dtype(np.dtype(value.dtype), field)
-        mat = sp.csc_matrix(value, dtype=float, copy=True)
+        if _frozen_canonical(value, "csc") and np.all(np.isfinite(value.data)) and np.all(value.data != 0):
+            return _adopt(value, sp.csc_matrix), None
+        if value.format == "csc" or value.dtype != np.float64:
+            mat = sp.csc_matrix(value, dtype=float, copy=True)
+        else:
+            if _frozen_canonical(value, "csr") and np.all(value.data != 0):
+                rows = _adopt(value, sp.csr_matrix)
+            mat = value.tocsc()  # new arrays (a CSR's transpose-conversion); no second copy
+            mat = sp.csc_matrix(mat, dtype=float, copy=bool(np.may_share_memory(mat.data, value.data)))
     else:
         arr = _as_real_array(value, field, "a 2-D numeric array or scipy.sparse matrix")
         if arr.ndim == 1 and field != "P":
@@ -111,7 +152,7 @@ def _as_csc(value: Any, field: str) -> sp.csc_matrix:
             f"{field}: expected finite entries, found {bad} NaN or infinite entries", field=field
         )
     mat.eliminate_zeros()
-    return mat
+    return mat, rows
 
 
 def _as_vector(value: Any, field: str, length: int) -> np.ndarray:
@@ -220,10 +261,11 @@ class QP:
         qv = _as_vector(q, "q", n)
         if not np.all(np.isfinite(qv)):
             raise NonFiniteError("q: expected finite entries, found inf", field="q")
-        Am, bv = self._pair(A, b, "A", "b", n)
+        rows: dict[str, sp.csr_matrix] = {}
+        Am, bv = self._pair(A, b, "A", "b", n, rows)
         if not np.all(np.isfinite(bv)):
             raise NonFiniteError("b: expected finite entries, found inf", field="b")
-        Gm, hv = self._pair(G, h, "G", "h", n)
+        Gm, hv = self._pair(G, h, "G", "h", n, rows)
         if np.any(hv == -np.inf):
             i = int(np.flatnonzero(hv == -np.inf)[0])
             raise NonFiniteError(
@@ -248,11 +290,18 @@ class QP:
         for name, value in (("P", Pm), ("q", qv), ("A", Am), ("b", bv), ("G", Gm), ("h", hv),
                             ("lb", lbv), ("ub", ubv)):
             object.__setattr__(self, name, value)
+        if rows:  # a frozen CSR given for A or G: kept for the residual check's products
+            from solvers._internal.cache import derived
+
+            for key, csr in rows.items():
+                derived(self, key, lambda csr=csr: csr)
         # not a field: the matrices' certificate, carried over by with_vectors (vars copy)
         object.__setattr__(self, "_convexity", convexity)
 
     @staticmethod
-    def _pair(M: Any, v: Any, mname: str, vname: str, n: int) -> tuple[sp.csc_matrix, np.ndarray]:
+    def _pair(M: Any, v: Any, mname: str, vname: str, n: int,
+              rows: dict[str, sp.csr_matrix] | None = None) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``(M, v)`` validated; a CSR form of ``M`` that came for free goes to ``rows[mname + "_rows"]``."""
         if M is None and v is None:
             return sp.csc_matrix((0, n)), _readonly(np.zeros(0))
         if M is None or v is None:
@@ -261,7 +310,9 @@ class QP:
                 f"{missing}: expected it since {given} is given ({mname} and {vname} come in pairs)",
                 field=missing,
             )
-        Mm = _as_csc(M, mname)
+        Mm, csr = _as_csc_rows(M, mname)
+        if csr is not None and rows is not None:
+            rows[f"{mname}_rows"] = csr
         if Mm.shape[1] != n:
             raise ShapeError(
                 f"{mname}: expected {n} columns (the size of P), got shape {Mm.shape}",

@@ -156,7 +156,8 @@ def compute_residuals(
         gap_terms = [dot(x, Px), dot(qp.q, x)]
 
         if qp.n_eq:
-            Ax = qp.A @ x
+            # row-wise (CSR) when the QP was given a frozen CSR of A (solvers.problem), else CSC
+            Ax = derived(qp, "A_rows", lambda: qp.A) @ x
             # A' built once per QP (a fresh transpose costs as much as the product)
             ATy = derived(qp, "A_T", lambda: qp.A.T.tocsr()) @ y
             s += ATy
@@ -166,7 +167,7 @@ def compute_residuals(
             gap_terms.append(dot(qp.b, y))
 
         if qp.n_ineq:
-            Gx = qp.G @ x
+            Gx = derived(qp, "G_rows", lambda: qp.G) @ x
             GTz = derived(qp, "G_T", lambda: qp.G.T.tocsr()) @ z
             s += GTz
             stat_terms.append(_inf(GTz))

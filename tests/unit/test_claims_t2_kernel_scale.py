@@ -146,3 +146,69 @@ def test_above_every_budget_the_claim_is_inconclusive_and_names_the_size(monkeyp
     cert = certificates.check("T2.kernel_dim", ConnectionInput(scene))
     assert cert.verdict is Verdict.INCONCLUSIVE
     assert f"{scene.n_nodes * 2} unknowns" in cert.reason and "budget" in cert.reason
+
+
+# ------------------------------------------- the CPL's matrices at 10^6 edges (issue 17, part 2)
+
+
+def _frozen(M, fmt: str):
+    import scipy.sparse as sp
+
+    M = sp.csr_matrix(M) if fmt == "csr" else sp.csc_matrix(M)
+    M.sum_duplicates()
+    M.data.setflags(write=False)
+    return M
+
+
+def _qp_parts():
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(3)
+    A = sp.random(30, 50, density=0.2, random_state=4, data_rvs=lambda k: rng.uniform(0.5, 2.0, k))
+    return sp.eye(50, format="csc") * 2.0, rng.standard_normal(50), A, rng.standard_normal(30)
+
+
+@pytest.mark.parametrize("fmt", ["csc", "csr"])
+def test_a_frozen_canonical_matrix_is_adopted_and_the_residuals_do_not_change(fmt):
+    from solvers import QP
+    from solvers._internal.cache import derived
+    from solvers.residuals import compute_residuals
+
+    P, q, A, b = _qp_parts()
+    frozen = _frozen(A, fmt)
+    qp, ref = QP(P=P, q=q, A=frozen, b=b), QP(P=P, q=q, A=A.toarray(), b=b)
+    if fmt == "csc":  # used as given: no copy, and every array of it now read-only
+        assert np.shares_memory(qp.A.data, frozen.data) and not frozen.indices.flags.writeable
+    else:  # converted once; the frozen CSR itself serves the residual check's A x
+        assert not np.shares_memory(qp.A.data, frozen.data)
+        assert derived(qp, "A_rows", lambda: None).format == "csr"
+    assert (qp.A != ref.A).nnz == 0
+    x, y = np.random.default_rng(5).standard_normal((2, 50))
+    assert compute_residuals(qp, x, y[:30]) == compute_residuals(ref, x, y[:30])
+
+
+def test_a_writable_matrix_is_copied_and_stays_writable():
+    import scipy.sparse as sp
+
+    from solvers import QP
+    from solvers._internal.cache import derived
+
+    P, q, A, b = _qp_parts()
+    for M in (sp.csc_matrix(A), sp.csr_matrix(A)):
+        qp = QP(P=P, q=q, A=M, b=b)
+        assert not np.shares_memory(qp.A.data, M.data) and M.data.flags.writeable and M.indices.flags.writeable
+        M.data[:] = 0.0  # the caller's edit does not reach the QP
+        assert qp.A.nnz == A.nnz and derived(qp, "A_rows", lambda: qp.A) is qp.A
+
+
+def test_a_frozen_matrix_with_explicit_zeros_is_not_adopted():
+    from solvers import QP
+
+    P, q, A, b = _qp_parts()
+    frozen = _frozen(A, "csc")
+    data = frozen.data.copy()
+    data[0] = 0.0
+    data.setflags(write=False)
+    frozen.data = data
+    qp = QP(P=P, q=q, A=frozen, b=b)
+    assert qp.A.nnz == A.nnz - 1 and not np.shares_memory(qp.A.data, frozen.data)
