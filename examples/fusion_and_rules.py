@@ -31,8 +31,8 @@ EPS_M = 0.05  # gate of eq:correspondence: 5 cm, about ten times the map noise
 
 
 def main() -> None:
-    map_a = SemanticMap.from_json(HERE / "maps" / "tabletop_pose_a.json")
-    map_b = SemanticMap.from_json(HERE / "maps" / "tabletop_pose_b.json")
+    map_a = SemanticMap.from_file(HERE / "maps" / "tabletop_pose_a.json")
+    map_b = SemanticMap.from_file(HERE / "maps" / "tabletop_pose_b.json")
     print(f"map A: {len(map_a)} objects {sorted(set(map_a.labels))}")
     print(f"map B: {len(map_b)} objects {sorted(set(map_b.labels))}")
 

@@ -5,8 +5,9 @@ field, ``edges[3].transform: expected 3x3, got 3x2``), and the round trip
 The schema is documented field by field in the README ("JSON scene schema") and shipped as a
 JSON Schema (``onnverify/data/schemas/scene.schema.json``, ``onnverify schema scene``), which
 :func:`read_scene` checks before :func:`scene_from_dict` runs; ``scene_from_dict`` keeps its own
-checks for documents that were never files. Documents carry ``"format": "onnverify-scene"`` and
-``"version": 1``.
+checks for documents that were never files. Documents carry ``"schema": "onnverify.scene/1"``
+(:data:`SCHEMA`); files written by 0.1.0, tagged ``"format": "onnverify-scene"`` and
+``"version": 1``, are still read.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from onnverify.errors import OnnverifyError, SceneFileError
 
 __all__ = [
     "FORMAT",
+    "SCHEMA",
     "VERSION",
     "read_scene",
     "scene_from_dict",
@@ -31,11 +33,14 @@ __all__ = [
     "write_scene",
 ]
 
+#: The version tag written (``"schema"``); see :data:`onnverify._internal.schema.SCHEMA_TAGS`.
+SCHEMA = "onnverify.scene/1"
+#: The 0.1.0 tags ``"format"`` and ``"version"``, still read, no longer written.
 FORMAT = "onnverify-scene"
 VERSION = 1
 
 _TOP_KEYS = {
-    "format", "version", "name", "state_dim", "state_blocks", "nodes", "edges",
+    "schema", "format", "version", "name", "state_dim", "state_blocks", "nodes", "edges",
     "constraints", "anchors", "levels", "metadata",
 }
 _NODE_KEYS = {"id", "label", "state", "weight"}
@@ -187,10 +192,11 @@ def scene_from_dict(data: Any, *, source: str | None = None):
     doc = _object(ctx, data, "", _TOP_KEYS) if isinstance(data, dict) else None
     if doc is None:
         raise ctx.fail("$", f"expected a JSON object at the top level, got {_kind(data)}")
-    if doc.get("format", FORMAT) != FORMAT:
-        raise ctx.fail("format", f"expected {FORMAT!r}, got {_kind(doc['format'])}")
-    if "version" in doc and (isinstance(doc["version"], bool) or doc["version"] != VERSION):
-        raise ctx.fail("version", f"expected {VERSION}, got {_kind(doc['version'])}")
+    from onnverify._internal.schema import tag_problem
+
+    bad_tag = tag_problem(doc, "scene")
+    if bad_tag is not None:
+        raise ctx.fail(*bad_tag)
     for key in ("nodes", "edges"):
         if key not in doc:
             raise ctx.fail(key, "missing required key")
@@ -383,7 +389,7 @@ def scene_to_dict(scene) -> dict[str, Any]:
             item["offset"] = scene.offsets[e].tolist()
         edges.append(item)
     doc: dict[str, Any] = {
-        "format": FORMAT, "version": VERSION, "name": scene.name,
+        "schema": SCHEMA, "name": scene.name,
         "state_dim": scene.state_dim, "nodes": nodes, "edges": edges,
     }
     if scene.state_blocks:

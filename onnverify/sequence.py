@@ -28,6 +28,9 @@ from onnverify.errors import InvalidValueError, SceneError, SceneFileError, Shap
 
 __all__ = ["SceneSequence", "TransitionMap"]
 
+#: The version tag written (``"schema"``; onnverify._internal.schema.SCHEMA_TAGS).
+SEQUENCE_SCHEMA = "onnverify.sequence/1"
+#: The 0.1.0 tag (``"format"``, with ``"version": 1``), still read, no longer written.
 SEQUENCE_FORMAT = "onnverify-scene-sequence"
 
 
@@ -214,7 +217,7 @@ class SceneSequence:
 
     def to_dict(self) -> dict[str, Any]:
         doc: dict[str, Any] = {
-            "format": SEQUENCE_FORMAT, "version": 1, "times_s": list(self.times_s),
+            "schema": SEQUENCE_SCHEMA, "times_s": list(self.times_s),
             "added_edge_init": self.added_edge_init, "scenes": [s.to_dict() for s in self.scenes],
         }
         if self.node_correspondences is not None:
@@ -228,13 +231,14 @@ class SceneSequence:
         where = f"{source}: " if source else ""
         if not isinstance(data, dict):
             raise SceneFileError(f"{where}$: expected a JSON object", field="$")
-        if data.get("format", SEQUENCE_FORMAT) != SEQUENCE_FORMAT:
-            raise SceneFileError(f"{where}format: expected {SEQUENCE_FORMAT!r}, got {data.get('format')!r}", field="format")
+        from onnverify._internal.schema import tag_problem
+
+        bad_tag = tag_problem(data, "sequence")
+        if bad_tag is not None:
+            raise SceneFileError(f"{where}{bad_tag[0]}: {bad_tag[1]}", field=bad_tag[0])
         for key in ("scenes", "times_s"):
             if not isinstance(data.get(key), list):
                 raise SceneFileError(f"{where}{key}: expected a list", field=key)
-        if "version" in data and (isinstance(data["version"], bool) or data["version"] != 1):
-            raise SceneFileError(f"{where}version: expected 1, got {data['version']!r:.40}", field="version")
         for k, t in enumerate(data["times_s"]):
             if isinstance(t, bool) or not isinstance(t, (int, float)):
                 raise SceneFileError(f"{where}times_s[{k}]: expected a number of seconds, got {t!r:.40}",
@@ -270,12 +274,15 @@ class SceneSequence:
 
     @classmethod
     def from_file(cls, path: str | Path) -> SceneSequence:
+        """Read a JSON scene-sequence file (``"schema": "onnverify.sequence/1"``, or the 0.1.0
+        tags ``"format": "onnverify-scene-sequence"``, ``"version": 1``)."""
         from onnverify._internal.jsonfile import load_json_file
 
         path = Path(path)
         return cls.from_dict(load_json_file(path, kind="scene sequence"), source=str(path))
 
     def to_file(self, path: str | Path) -> Path:
+        """Write the sequence as an indented JSON file tagged ``"schema": "onnverify.sequence/1"``; returns the path."""
         path = Path(path)
         path.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
         return path

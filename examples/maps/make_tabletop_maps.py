@@ -35,5 +35,5 @@ for name, (R, t, seen) in poses.items():
     # make posteriors sum to 1 after rounding
     for o in objs:
         s = sum(o["posterior"]); k = int(np.argmax(o["posterior"])); o["posterior"][k] = round(o["posterior"][k] + 1 - s, 6)
-    doc = {"format": "onnverify.semantic_map", "version": 1, "name": f"tabletop_pose_{name}", "classes": classes, "objects": objs}
+    doc = {"schema": "onnverify.semantic_map/1", "name": f"tabletop_pose_{name}", "classes": classes, "objects": objs}
     json.dump(doc, open(f"examples/maps/tabletop_pose_{name}.json", "w"), indent=1)

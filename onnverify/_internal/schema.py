@@ -29,7 +29,7 @@ from typing import Any
 
 from onnverify.errors import ControlDesignError, DelayError, InvalidValueError, OnnverifyError, SceneFileError
 
-__all__ = ["KINDS", "schema_for", "validate_document"]
+__all__ = ["KINDS", "LEGACY_TAGS", "SCHEMA_TAGS", "schema_for", "tag_problem", "validate_document"]
 
 #: The file formats with a schema (``report`` is written, never loaded, by the library).
 KINDS = ("design", "report", "scene", "semantic_map", "sequence")
@@ -42,8 +42,46 @@ _EMBEDS = {"sequence": ("scene",)}
 # Errors kept for best_match (a document with a million bad entries must not hold them all).
 _MAX_ERRORS = 1000
 _DESIGN_COEFFICIENTS = re.compile(r"^(plant|controller|compensator)\.(num|den)\b")
-# The version-tag fields of the formats (scene, map, sequence: format + version; design, report: schema).
+# The version-tag fields: "schema" (every format), and the 0.1.0 "format" + "version" still read.
 _TAGS = ("format", "schema", "version")
+
+#: The one version tag of each file format: ``"schema": "onnverify.<kind>/<major>"``. One key
+#: names both what the file is and the major version of its layout, so a reader (an editor, a
+#: CI step, ``onnverify schema``) knows which JSON Schema applies from one string; the design
+#: and report files, the ones other tools already consume, had this form in 0.1.0.
+SCHEMA_TAGS: dict[str, str] = {
+    "design": "onnverify.design/1",
+    "report": "onnverify.report/1",
+    "scene": "onnverify.scene/1",
+    "semantic_map": "onnverify.semantic_map/1",
+    "sequence": "onnverify.sequence/1",
+}
+#: The 0.1.0 tags ``"format"`` + ``"version"`` (scenes, maps, sequences), still read; never written.
+LEGACY_TAGS: dict[str, tuple[str, int]] = {
+    "scene": ("onnverify-scene", 1),
+    "semantic_map": ("onnverify.semantic_map", 1),
+    "sequence": ("onnverify-scene-sequence", 1),
+}
+
+
+def tag_problem(doc: Any, kind: str) -> tuple[str, str] | None:
+    """The first wrong version tag of the document ``doc`` of format ``kind``, as ``(field,
+    message)``, or ``None``: ``schema`` must be :data:`SCHEMA_TAGS` ``[kind]`` where present,
+    and the 0.1.0 ``format``/``version`` their :data:`LEGACY_TAGS` values where present (all
+    are optional; a document may carry the new tag, the old ones, or both)."""
+    name = _canonical(kind)
+    tag = SCHEMA_TAGS[name]
+    if "schema" in doc and doc["schema"] != tag:
+        return "schema", f"expected {tag!r}, got {_got(doc['schema'])}"
+    legacy = LEGACY_TAGS.get(name)
+    if legacy is None:  # design and report files had "schema" in 0.1.0 already
+        return None
+    fmt, version = legacy
+    if "format" in doc and doc["format"] != fmt:
+        return "format", f"expected {fmt!r}, got {_got(doc['format'])}"
+    if "version" in doc and (isinstance(doc["version"], bool) or doc["version"] != version):
+        return "version", f"expected {version}, got {_got(doc['version'])}"
+    return None
 _TYPE_WORDS = {
     "array": "a list", "boolean": "a boolean", "integer": "an integer", "null": "null",
     "number": "a number", "object": "an object", "string": "a string",

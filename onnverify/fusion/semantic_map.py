@@ -4,10 +4,11 @@ A map may carry per-object class posteriors ``P_t(c | s_i)`` (one row per object
 per class of ``classes``); fusion combines them by the normalized geometric mean of the
 appendix ("Semantic Fusion Probability").
 
-JSON format (``SemanticMap.from_json`` / ``to_json``)::
+JSON format (``SemanticMap.from_file`` / ``to_file``; files written by 0.1.0 carry
+``"format": "onnverify.semantic_map", "version": 1`` instead of ``"schema"`` and are still read)::
 
     {
-      "format": "onnverify.semantic_map", "version": 1,
+      "schema": "onnverify.semantic_map/1",
       "name": "pose_a",                      # optional
       "classes": ["Book", "Cup", "Table"],   # required when any object has a posterior
       "objects": [
@@ -32,7 +33,7 @@ from onnverify.errors import FusionError, InvalidValueError, SceneFileError, Sha
 
 __all__ = ["SemanticMap"]
 
-_FORMAT = "onnverify.semantic_map"
+_SCHEMA = "onnverify.semantic_map/1"  # the version tag written (onnverify._internal.schema.SCHEMA_TAGS)
 _POSTERIOR_ATOL = 1e-6
 
 
@@ -163,14 +164,23 @@ class SemanticMap:
             if self.posteriors is not None:
                 obj["posterior"] = self.posteriors[k].tolist()
             objects.append(obj)
-        out: dict[str, Any] = {"format": _FORMAT, "version": 1, "name": self.name, "objects": objects}
+        out: dict[str, Any] = {"schema": _SCHEMA, "name": self.name, "objects": objects}
         if self.classes is not None:
             out["classes"] = list(self.classes)
         return out
 
-    def to_json(self, path: str | Path) -> None:
-        """Write the map to ``path`` in the JSON format of the module docstring."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+    def to_file(self, path: str | Path) -> Path:
+        """Write the map to ``path`` in the JSON format of the module docstring; returns the path."""
+        p = Path(path)
+        p.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+        return p
+
+    def to_json(self, path: str | Path) -> Path:
+        """Deprecated alias of :meth:`to_file` (every file type has ``from_file``/``to_file`` since 0.2)."""
+        import warnings
+
+        warnings.warn("SemanticMap.to_json is deprecated; use SemanticMap.to_file", DeprecationWarning, stacklevel=2)
+        return self.to_file(path)
 
     @classmethod
     def from_dict(cls, data: Any, *, path: str | None = None) -> SemanticMap:
@@ -185,10 +195,11 @@ class SemanticMap:
 
         if not isinstance(data, dict):
             raise fail("$", f"expected a JSON object, got {type(data).__name__}")
-        if data.get("format", _FORMAT) != _FORMAT:
-            raise fail("format", f"expected {_FORMAT!r}, got {data.get('format')!r}")
-        if "version" in data and (not _is_number(data["version"]) or data["version"] != 1):
-            raise fail("version", f"expected 1, got {data['version']!r:.40}")
+        from onnverify._internal.schema import tag_problem
+
+        bad_tag = tag_problem(data, "semantic_map")
+        if bad_tag is not None:
+            raise fail(*bad_tag)
         if "name" in data and not isinstance(data["name"], str):
             raise fail("name", f"expected a string, got {data['name']!r:.40}")
         objects = data.get("objects")
@@ -255,12 +266,21 @@ class SemanticMap:
             raise fail(field, text) from err
 
     @classmethod
-    def from_json(cls, path: str | Path) -> SemanticMap:
-        """Read a map from the JSON file at ``path`` (format in the module docstring)."""
+    def from_file(cls, path: str | Path) -> SemanticMap:
+        """Read a map from the JSON file at ``path`` (format in the module docstring; a 0.1.0
+        file tagged ``format``/``version`` is read too)."""
         from onnverify._internal.jsonfile import load_json_file
 
         p = str(path)
         return cls.from_dict(load_json_file(path, kind="semantic map"), path=p)
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> SemanticMap:
+        """Deprecated alias of :meth:`from_file` (every file type has ``from_file``/``to_file`` since 0.2)."""
+        import warnings
+
+        warnings.warn("SemanticMap.from_json is deprecated; use SemanticMap.from_file", DeprecationWarning, stacklevel=2)
+        return cls.from_file(path)
 
     def with_positions(self, positions: np.ndarray) -> SemanticMap:
         """A copy with new positions (same labels, posteriors, ids)."""

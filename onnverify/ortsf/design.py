@@ -305,8 +305,19 @@ class LoopDesign:
         p = Path(path)
         return cls.from_dict(load_json_file(p, kind="design"), path=str(p))
 
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+    def to_file(self, path: str | Path) -> Path:
+        """Write the design as an indented JSON design file (schema ``onnverify.design/1``);
+        returns the path. :meth:`from_file` reads it back equal."""
+        p = Path(path)
+        p.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+        return p
+
+    def save(self, path: str | Path) -> Path:
+        """Deprecated alias of :meth:`to_file` (every file type has ``from_file``/``to_file`` since 0.2)."""
+        import warnings
+
+        warnings.warn("LoopDesign.save is deprecated; use LoopDesign.to_file", DeprecationWarning, stacklevel=2)
+        return self.to_file(path)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, LoopDesign):

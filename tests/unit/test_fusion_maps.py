@@ -35,8 +35,8 @@ def test_map_is_frozen_and_copies_input():
 def test_json_round_trip(tmp_path):
     m = _map()
     path = tmp_path / "m.json"
-    m.to_json(path)
-    back = SemanticMap.from_json(path)
+    m.to_file(path)
+    back = SemanticMap.from_file(path)
     assert back.ids == m.ids and back.labels == m.labels and back.classes == m.classes
     np.testing.assert_array_equal(back.positions, m.positions)
     np.testing.assert_array_equal(back.posteriors, m.posteriors)
@@ -82,19 +82,19 @@ def test_bad_map_files(tmp_path, text, match):
     path = tmp_path / "bad.json"
     path.write_text(text)
     with pytest.raises(SceneFileError, match=match):
-        SemanticMap.from_json(path)
+        SemanticMap.from_file(path)
 
 
 def test_empty_map_file_is_a_fusion_error(tmp_path):
     path = tmp_path / "empty.json"
     path.write_text(json.dumps({"objects": []}))
     with pytest.raises(FusionError, match="empty map"):
-        SemanticMap.from_json(path)
+        SemanticMap.from_file(path)
 
 
 def test_missing_file():
     with pytest.raises(SceneFileError, match="cannot read"):
-        SemanticMap.from_json("/nonexistent/map.json")
+        SemanticMap.from_file("/nonexistent/map.json")
 
 
 # -- posterior fusion: appendix "Semantic Fusion Probability" ------------------------------------

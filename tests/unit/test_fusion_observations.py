@@ -123,8 +123,8 @@ def test_example_fuses_and_finds_the_book(capsys):
 
 
 def test_example_maps_fuse_to_the_true_pose():
-    a = SemanticMap.from_json(ROOT / "examples" / "maps" / "tabletop_pose_a.json")
-    b = SemanticMap.from_json(ROOT / "examples" / "maps" / "tabletop_pose_b.json")
+    a = SemanticMap.from_file(ROOT / "examples" / "maps" / "tabletop_pose_a.json")
+    b = SemanticMap.from_file(ROOT / "examples" / "maps" / "tabletop_pose_b.json")
     r = fuse(a, b, eps=0.05, lam=0.00025)
     # The maps were made with yaw 35 deg (A) and -120 deg (B): A -> B rotates by 155 deg.
     assert np.degrees(np.arctan2(r.rotation[1, 0], r.rotation[0, 0])) == pytest.approx(155.0, abs=1.0)

@@ -17,7 +17,7 @@ def _loaders():
     from onnverify.ortsf import LoopDesign
 
     return {"scene": Scene.from_file, "design": LoopDesign.from_file, "sequence": SceneSequence.from_file,
-            "map": SemanticMap.from_json}
+            "map": SemanticMap.from_file}
 
 
 BAD = [

@@ -44,7 +44,7 @@ LOADERS = {
     "sequence": SceneSequence.from_dict,
 }
 FILE_LOADERS = {"scene": Scene.from_file, "design": LoopDesign.from_file,
-                "semantic_map": SemanticMap.from_json, "sequence": SceneSequence.from_file}
+                "semantic_map": SemanticMap.from_file, "sequence": SceneSequence.from_file}
 
 
 def _jsonschema_valid(kind: str, doc) -> bool:
@@ -119,10 +119,10 @@ def test_every_file_the_library_writes_validates(tmp_path):
         scene = scene_from_dict(copy.deepcopy(doc))
         validate_document(json.loads(scene.to_file(tmp_path / "s.json").read_text()), "scene")
     design = LoopDesign.from_dict(copy.deepcopy(_DESIGN))
-    design.save(tmp_path / "d.json")
+    design.to_file(tmp_path / "d.json")
     validate_document(json.loads((tmp_path / "d.json").read_text()), "design")
     smap = SemanticMap.from_dict(copy.deepcopy(_MAP))
-    smap.to_json(tmp_path / "m.json")
+    smap.to_file(tmp_path / "m.json")
     validate_document(json.loads((tmp_path / "m.json").read_text()), "semantic_map")
     seq = SceneSequence.from_dict(copy.deepcopy(_SEQUENCE))
     seq.to_file(tmp_path / "q.json")

@@ -163,7 +163,7 @@ def test_arbitrary_bytes_from_file(kind, raw, tmp_path_factory):
     path = tmp_path_factory.mktemp("fz") / "f.json"
     path.write_bytes(raw)
     reader = {"scene": Scene.from_file, "design": LoopDesign.from_file,
-              "sequence": SceneSequence.from_file, "map": SemanticMap.from_json}[kind]
+              "sequence": SceneSequence.from_file, "map": SemanticMap.from_file}[kind]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         try:

@@ -139,7 +139,7 @@ def test_pd_controller_on_strictly_proper_plant_is_accepted():
 def test_design_round_trip(tmp_path):
     d = LoopDesign(ct.tf([1], [1, 1, 0]), ct.tf([2, 1], [0.1, 1]), ct.tf([1, 1], [0.5, 1]), delay_s=0.05, name="x")
     path = tmp_path / "d.json"
-    d.save(path)
+    d.to_file(path)
     again = LoopDesign.from_file(path)
     assert again == d
     assert analyze_loop(again).delay_margin_s == analyze_loop(d).delay_margin_s
