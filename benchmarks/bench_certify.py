@@ -62,8 +62,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
 
-    from certificates.audit import audit
-    from certificates.certify import certify
+    from certificates.auditing import audit
+    from certificates.certification import certify
 
     design = DESIGN if DESIGN.is_file() else None
     workloads = {

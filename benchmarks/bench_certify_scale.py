@@ -72,8 +72,8 @@ def geometric_scene(edges: int, seed: int = 0):
 
 def one(edges: int, args: argparse.Namespace) -> dict:
     """Build the scene, certify it and write the report (run in a subprocess)."""
-    from certificates.certify import certify
-    from certificates.claim import claims
+    from certificates.certification import certify
+    from certificates.registry import claims
     from certificates.report import write_report_set
 
     start = time.perf_counter()

@@ -6,7 +6,7 @@ process:
 * the fastest solve: the median wall time of the bare call a user would make
   (``solvers.solve(qp, backend)`` for direct and osqp; ``onnverify.solve(program,
   backend="structured")``), the fastest of them;
-* the harness's own time per run: :func:`solvers.compare.run_one` around a solve that returns
+* the harness's own time per run: :func:`solvers.comparison.run_one` around a solve that returns
   instantly (a stored answer), so that only what the harness adds is timed: the BLAS thread
   limit, the timing, judging the answer from residuals, the reference error, the row. Two
   paths: a registered backend (the residuals ``solvers.solve`` computed are kept) and a runner
@@ -32,7 +32,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import solvers.interface  # noqa: E402
 from onnverify.benchsets import BenchSpec, build_benchset  # noqa: E402
 from onnverify.programs import solve as solve_program  # noqa: E402
-from solvers.compare import Answer, _blas_controller, run_one  # noqa: E402
+from solvers.comparison import Answer, _blas_controller, run_one  # noqa: E402
 from solvers.tolerance import TIERS  # noqa: E402
 
 # proxsuite is left out: never the fastest here, and a single 10^4-edge CPL solve takes ~1 min.

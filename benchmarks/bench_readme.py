@@ -27,7 +27,7 @@ from onnverify._internal.bench_report import (  # noqa: E402
     phase_rows,
     speedup_rows,
 )
-from solvers.compare import Comparison  # noqa: E402
+from solvers.comparison import Comparison  # noqa: E402
 
 
 def _fmt(value: float, spec: str) -> str:

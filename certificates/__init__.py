@@ -11,13 +11,13 @@ from typing import Any
 
 # The subpackage of claim modules is imported first: importing it later would rebind the name
 # ``certificates.claims`` from the function below to the subpackage.
-import certificates.claims as _claim_modules  # noqa: F401  (isort: skip)
-from certificates.claim import Claim, Evidence, band_for, check, claim, claims, register, replay
+import certificates.catalog as _claim_modules  # noqa: F401  (isort: skip)
+from certificates.registry import Claim, Evidence, band_for, check, claim, claims, register, replay
 # Eager, after the claim subpackage: a function named like its module (certify, search, audit)
 # must be bound after the submodule import, or the import system rebinds the name to the module.
-from certificates.audit import audit
-from certificates.certify import CertificateSet, certify
-from certificates.search import search
+from certificates.auditing import audit
+from certificates.certification import CertificateSet, certify
+from certificates.counterexamples import search
 from certificates.core import (
     Assumption,
     Certificate,

@@ -435,7 +435,7 @@ class Certificate:
         and which one ``stopped`` it, if any), else ``None``.
 
     A certificate judges *this input* only (``scope`` in its JSON form says so); what the
-    paper's statement is worth is the audit's finding (:mod:`certificates.audit`).
+    paper's statement is worth is the audit's finding (:mod:`certificates.auditing`).
     """
 
     claim: str

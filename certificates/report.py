@@ -1,4 +1,4 @@
-"""Reports of a :class:`~certificates.certify.CertificateSet`: JSON, Markdown and one HTML page.
+"""Reports of a :class:`~certificates.certification.CertificateSet`: JSON, Markdown and one HTML page.
 
 - :func:`render_json`: ``{"schema": "onnverify.report/1", "certificates": [...], ...}``, each
   certificate as :meth:`certificates.Certificate.to_dict` (keys ``claim``, ``verdict``,
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from certificates._internal.explanation import explanation_blocks
-from certificates.certify import REPORT_SCHEMA, CertificateSet
+from certificates.certification import REPORT_SCHEMA, CertificateSet
 from certificates.core import Certificate
 from certificates.errors import CertificateError, ReportError
 from onnverify._internal.markdown import md_escape as _md_escape

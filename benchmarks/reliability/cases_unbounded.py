@@ -183,7 +183,7 @@ def _timelimit_cases() -> list[Case]:
     out = []
     for limit in (0.5, 2.0):
         code = _SLEEPY + textwrap.dedent(f"""
-            from solvers.compare import compare
+            from solvers.comparison import compare
             t = time.monotonic()
             res = compare({{"p": qp}}, backends=["fake:sleepy", "direct"], repeats=1, time_limit_s={limit})
             result = {{"elapsed": time.monotonic() - t, "status": [r.status for r in res.runs]}}

@@ -182,7 +182,7 @@ def print_claims() -> int:
     from rich.table import Table
     from rich.text import Text
 
-    from certificates.claim import claims
+    from certificates.registry import claims
 
     table = Table(title="registered claims")
     for column in ("id", "source", "input", "for all", "statement"):

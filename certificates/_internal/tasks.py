@@ -89,9 +89,9 @@ def inconclusive_certificate(
     """An INCONCLUSIVE certificate for ``claim`` that says ``reason`` (no computation behind it)."""
     import importlib
 
-    from certificates.claim import tolerance_value
+    from certificates.registry import tolerance_value
 
-    registry = importlib.import_module("certificates.claim")  # the module (the package's attribute is a function)
+    registry = importlib.import_module("certificates.registry")  # the module (the package's attribute is a function)
 
     if registry._VERSIONS is None:  # read once per process (importlib.metadata is slow: ~0.1 s)
         registry._VERSIONS = registry._versions()
@@ -123,7 +123,7 @@ def inconclusive_certificate(
 
 
 def _check(the_claim: Any, value: Any, task: CertifyTask, encoded: Mapping[str, Any] | None) -> Certificate:
-    from certificates.claim import check
+    from certificates.registry import check
 
     start = time.perf_counter()
     try:
@@ -141,7 +141,7 @@ def _check(the_claim: Any, value: Any, task: CertifyTask, encoded: Mapping[str, 
 
 def run_certify_task(task: CertifyTask) -> Certificate:
     """Decode the task's input and check its claim on it."""
-    from certificates.claim import claim
+    from certificates.registry import claim
 
     the_claim = claim(task.claim_id)
     try:
@@ -159,7 +159,7 @@ def run_certify_task(task: CertifyTask) -> Certificate:
 
 def run_audit_task(task: CertifyTask) -> Certificate:
     """Build the claim's canonical input and check the claim on it."""
-    from certificates.claim import claim
+    from certificates.registry import claim
 
     the_claim = claim(task.claim_id)
     start = time.perf_counter()
@@ -193,10 +193,10 @@ def run_statement_task(task: StatementTask) -> tuple[Certificate, Certificate | 
     """Certify the canonical input and, when the statement is not yet refuted or proved by it,
     search for a counterexample. Returns ``(canonical, searched, search_record)``; never raises
     (a crashing search is recorded in the record's ``error``)."""
-    from certificates.claim import claim
+    from certificates.registry import claim
     from certificates.findings import SearchRecord, judge_statement
     from certificates.findings import StatementVerdict as SV
-    from certificates.search import search
+    from certificates.counterexamples import search
 
     canonical = run_audit_task(CertifyTask(task.claim_id, None, task.backend, task.tolerance))
     the_claim = claim(task.claim_id)
@@ -328,8 +328,8 @@ def _over_memory_reason(the_claim: Any, task: UserClaimTask, used: str) -> str:
 
 def _claim_body(task: UserClaimTask) -> ClaimOutcome:
     """Build the claim's input from the user's data and check it (what the child process runs)."""
-    from certificates.claim import check
-    from certificates.claim import claim as get_claim
+    from certificates.registry import check
+    from certificates.registry import claim as get_claim
 
     the_claim = get_claim(task.claim_id)
 
@@ -508,7 +508,7 @@ def run_user_claim_task(task: UserClaimTask) -> ClaimOutcome:
     """Certify one claim on the user's scene/design within ``task.limits`` (see the module
     docstring); never raises. The certificate's ``cost`` records wall time, peak memory,
     the estimate and the limits."""
-    from certificates.claim import claim as get_claim
+    from certificates.registry import claim as get_claim
 
     the_claim = get_claim(task.claim_id)
 

@@ -30,10 +30,10 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Claim, Evidence, band_for, tolerance_value
-from certificates.claims import _dynamics_common as dc
-from certificates.claims import _onn_common as onn
-from certificates.claims._ortsf_traces import Trace, _fmpq, _trace
+from certificates.registry import Claim, Evidence, band_for, tolerance_value
+from certificates.catalog import _dynamics_common as dc
+from certificates.catalog import _onn_common as onn
+from certificates.catalog._ortsf_traces import Trace, _fmpq, _trace
 from certificates.core import Assumption, Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 from certificates.errors import ClaimInputError
 

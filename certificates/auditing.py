@@ -21,7 +21,7 @@ import time
 from collections.abc import Iterable
 from typing import Any
 
-from certificates.certify import CertificateSet, _selected, run_tasks
+from certificates.certification import CertificateSet, _selected, run_tasks
 from certificates.errors import ClaimInputError
 
 __all__ = ["DEFAULT_SEARCH_EXAMPLES", "DEFAULT_SEARCH_SEED", "audit"]
@@ -60,8 +60,8 @@ def audit(
         (on its canonical input) and one finding per claim id (``findings``).
     """
     from certificates._internal.tasks import StatementTask, run_statement_task
-    from certificates.claim import claim as get_claim
-    from certificates.claim import tolerance_value
+    from certificates.registry import claim as get_claim
+    from certificates.registry import tolerance_value
     from certificates.findings import judge_statement
 
     tolerance_value(tolerance)

@@ -1,6 +1,6 @@
 """Neck surgery (thm:neck_surgery); the Forman-Ricci claims live in ``topology_forman``, spectral
 stability in ``topology_spectral``.
-Registered through certificates.claims.topology."""
+Registered through certificates.catalog.topology."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Evidence, band_for
-from certificates.claims import _topology_common as tc
-from certificates.claims._topology_inputs import SurgeryInput
-from certificates.claims.topology_spectral import exact_laplacian, fmpq_matrix
+from certificates.registry import Evidence, band_for
+from certificates.catalog import _topology_common as tc
+from certificates.catalog._topology_inputs import SurgeryInput
+from certificates.catalog.topology_spectral import exact_laplacian, fmpq_matrix
 from certificates.core import Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 
 
@@ -85,7 +85,7 @@ def is_positive_definite(rows: Any) -> bool:
     coefficients strictly alternate in sign (no zero coefficient). Both are exact decisions."""
     import flint
 
-    from certificates.claims.topology_spectral import fmpq_matrix
+    from certificates.catalog.topology_spectral import fmpq_matrix
 
     M = rows if isinstance(rows, flint.fmpq_mat) else fmpq_matrix(rows)
     if M.nrows() == 0:

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Evidence
-from certificates.claims import _topology_common as tc
-from certificates.claims._topology_inputs import GraphInput
+from certificates.registry import Evidence
+from certificates.catalog import _topology_common as tc
+from certificates.catalog._topology_inputs import GraphInput
 from certificates.core import Decision, LiteralAssumption, Quantity, Rigor, Verdict, decide
 
 __all__ = ["FRLossFormula", "FRUnitWeights", "forman_as_written"]

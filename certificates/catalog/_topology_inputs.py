@@ -1,4 +1,4 @@
-"""Inputs of the topology claims (certificates.claims.topology) and their JSON encoding.
+"""Inputs of the topology claims (certificates.catalog.topology) and their JSON encoding.
 
 Every input is a frozen dataclass of plain arrays (edges ``(m, 2)``, per-edge and per-node
 values); :func:`encode` / :func:`decode` turn it into JSON lists and back exactly (JSON floats

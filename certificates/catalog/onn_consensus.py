@@ -2,7 +2,7 @@
 its iteration (T1.fixed_point, T1.averaged, T1.rate, T1.step_range and the corrected forms).
 
 The operator, its exact constants and the shared inputs are defined once in
-:mod:`certificates.claims._onn_consensus_common`.
+:mod:`certificates.catalog._onn_consensus_common`.
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Evidence, band_for, tolerance_value
+from certificates.registry import Evidence, band_for, tolerance_value
 from certificates.core import Assumption, Decision, FreeConstant, Quantity, Rigor, Verdict, decide
-from certificates.claims import _onn_common as common
-from certificates.claims._onn_consensus_common import (
+from certificates.catalog import _onn_common as common
+from certificates.catalog._onn_consensus_common import (
     _ETA_FRACTIONS,
     ConsensusInput,
     _convergence_plot,

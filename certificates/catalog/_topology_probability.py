@@ -1,5 +1,5 @@
 """Probabilistic PH stability and its confidence constants. Registered through
-certificates.claims.topology.
+certificates.catalog.topology.
 
 The paper states two theorems. The unlabelled "Theorem (Probabilistic Stability)" of the section
 "Probabilistic PH Stability (Complete Proof)" (line 2514) drops E[xi_t] ("typically ~ 0"):
@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Evidence
-from certificates.claims import _topology_common as tc
-from certificates.claims._topology_inputs import ConfidenceInput, NoiseInput
+from certificates.registry import Evidence
+from certificates.catalog import _topology_common as tc
+from certificates.catalog._topology_inputs import ConfidenceInput, NoiseInput
 from certificates.core import Assumption, Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 from certificates.errors import ClaimInputError
 

@@ -1,6 +1,6 @@
 """Theorem 1's shared analysis (thm:fejer_monotonicity): its input, every quantity of the
 projection-consensus operator computed once on it, the canonical scene and the hypothesis
-strategy, and the pieces the T1 claims (:mod:`certificates.claims.onn_consensus`) share.
+strategy, and the pieces the T1 claims (:mod:`certificates.catalog.onn_consensus`) share.
 
 On a scene, the task energy is ``L(x) = 1/2 ||x - x_hat||_W^2`` (``W = diag(edge_weights)``),
 the consensus energy (eq:consensus_energy) ``E(x) = L(x) + 1/2 <x, L1 x>`` has Hessian
@@ -27,11 +27,11 @@ from typing import Any
 
 import numpy as np
 
-from certificates.claim import Claim, Evidence
+from certificates.registry import Claim, Evidence
 from certificates.core import Assumption, FreeConstant, LiteralAssumption, Quantity, Rigor, SolveRecord, decide
 from certificates.errors import ClaimInputError
-from certificates.claims import _onn_common as common
-from certificates.claims._onn_common import ProgramInput
+from certificates.catalog import _onn_common as common
+from certificates.catalog._onn_common import ProgramInput
 
 __all__ = ["ConsensusInput", "ProgramInput", "T1_LITERAL", "canonical_scene", "consensus_analysis", "consensus_inputs"]
 

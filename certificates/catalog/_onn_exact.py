@@ -1,6 +1,6 @@
 """Exact least squares on Fraction arrays, shared by Theorem 5 (the least-violation point of
-T5.infeasible, :mod:`certificates.claims.onn_penalty`) and Theorem 6 (the lexicographic solution,
-:mod:`certificates.claims.onn_hierarchy`)."""
+T5.infeasible, :mod:`certificates.catalog.onn_penalty`) and Theorem 6 (the lexicographic solution,
+:mod:`certificates.catalog.onn_hierarchy`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from certificates.claims import _onn_common as common
+from certificates.catalog import _onn_common as common
 
 __all__ = ["_exact_lstsq", "_pivot_rows"]
 

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Claim, Evidence, band_for, tolerance_value
-from certificates.claims import _dynamics_common as dc
-from certificates.claims import _onn_common as onn
-from certificates.claims._dynamics_inputs import RateInput, _square
+from certificates.registry import Claim, Evidence, band_for, tolerance_value
+from certificates.catalog import _dynamics_common as dc
+from certificates.catalog import _onn_common as onn
+from certificates.catalog._dynamics_inputs import RateInput, _square
 from certificates.core import Assumption, FreeConstant, LiteralAssumption, Quantity, Rigor, decide
 from certificates.errors import ClaimInputError
 
@@ -65,7 +65,7 @@ class Rate(Claim):
     assumption_statements = ("gradient descent with eta > 0 (cor:convergence_rate)",
                              "checked here only for eta in (0, 2/(L + ||L1||)) with rho < 1")
     literal_assumptions = (LIT_GD,)
-    search_space = "the consensus-claim scenes and steps of certificates.claims.onn_consensus, 60 iterations"
+    search_space = "the consensus-claim scenes and steps of certificates.catalog.onn_consensus, 60 iterations"
 
     def canonical_input(self) -> RateInput:
         return RateInput(_square([1.0, 0.5, -0.25, 0.75, 2.0], [0.5, -1.0]), iterations=200)
@@ -88,13 +88,13 @@ class Rate(Claim):
     def strategy(self) -> Any:
         from hypothesis import strategies as st
 
-        from certificates.claims.onn_consensus import consensus_inputs
+        from certificates.catalog.onn_consensus import consensus_inputs
 
         return consensus_inputs().map(lambda c: RateInput(c.scene, eta=c.eta, iterations=60))
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         from onnverify.programs.consensus import build_consensus, consensus_iteration
-        from onnverify.topology.bottleneck import ph_distance
+        from onnverify.topology.diagram_distance import ph_distance
         from onnverify.topology.filtration import from_values
         from onnverify.topology.persistence import diagrams
 
@@ -174,7 +174,7 @@ class Rate(Claim):
             import flint
 
             from certificates.exact import ball, compare
-            from onnverify.topology.bottleneck import bottleneck_exact
+            from onnverify.topology.diagram_distance import bottleneck_exact
 
             k = int(ks[int(np.argmax(scaled))])
             Dk = diagrams(from_values(edges, its[k], n, convention="min_incident"))
@@ -204,7 +204,7 @@ class Rate(Claim):
                 import flint
 
                 from certificates.exact import ball, compare
-                from onnverify.topology.bottleneck import bottleneck_exact
+                from onnverify.topology.diagram_distance import bottleneck_exact
 
                 k = int(ks[worst])
                 Dk = diagrams(from_values(edges, its[k], n, convention="min_incident"))

@@ -1,8 +1,8 @@
 """Claims (one per claim id of the paper), their registry, and :func:`check` / :func:`replay`.
 
-A claim module (``certificates/claims/<area>.py``) defines subclasses of :class:`Claim`
+A claim module (``certificates/catalog/<area>.py``) defines subclasses of :class:`Claim`
 decorated with :func:`register`. The registry imports every module of
-:mod:`certificates.claims` the first time it is asked for a claim.
+:mod:`certificates.catalog` the first time it is asked for a claim.
 
 A claim author implements:
 
@@ -166,7 +166,7 @@ def _load() -> None:
         return
     # importlib, not ``import certificates.claims as package``: that form reads the attribute
     # ``certificates.claims``, which is the function claims(), not the subpackage.
-    package = importlib.import_module("certificates.claims")
+    package = importlib.import_module("certificates.catalog")
 
     for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda i: i.name):
         if not info.name.startswith("_"):

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Claim, Evidence, band_for, tolerance_value
+from certificates.registry import Claim, Evidence, band_for, tolerance_value
 from certificates.core import (
     Assumption,
     Decision,
@@ -30,8 +30,8 @@ from certificates.core import (
     decide,
 )
 from certificates.errors import ClaimInputError
-from certificates.claims import _onn_common as common
-from certificates.claims._onn_exact import _exact_lstsq
+from certificates.catalog import _onn_common as common
+from certificates.catalog._onn_exact import _exact_lstsq
 
 __all__ = ["HierarchyInput", "exact_lexicographic", "level1_derivative", "level_uniqueness", "literal_hierarchy",
            "rank_change_hierarchy"]

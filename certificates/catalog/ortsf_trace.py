@@ -1,5 +1,5 @@
 """``ORTSF.continuity`` (thm:ortsf_guarantee item 1, Patch-B), and the import path
-``certificates.claims.ortsf_trace`` of the ORTSF trace claims' inputs.
+``certificates.catalog.ortsf_trace`` of the ORTSF trace claims' inputs.
 
 ``F = C(s) C_delay(s) o P`` (Patch-B step 1) maps a trace signal ``R`` (zero before ``t = 0``)
 to ``u = C C_delay [P R]``, ``P R(t) = (1 + r) R(t) - r R(t-h)``, ``r = delta/h``. The constants
@@ -8,7 +8,7 @@ constants of LTI operators on L2), ``L_P = 1 + delta L_Pi (1 + rho^h)`` at ``L_P
 ``rho = 1`` (the smallest values Patch-B step 2 allows), or the user's ``L_phi`` in
 ``L_P = 1 + delta L_phi``. Patch-B's theorem assumes P is ``L_P``-Lipschitz, which holds iff
 ``L_P >= ||P||_Hinf = 1 + 2r``. The predictor claims live in
-:mod:`certificates.claims.ortsf_predictor` and the traces in :mod:`certificates.claims._ortsf_traces`.
+:mod:`certificates.catalog.ortsf_predictor` and the traces in :mod:`certificates.catalog._ortsf_traces`.
 """
 
 from __future__ import annotations
@@ -22,11 +22,11 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Claim, Evidence, band_for
-from certificates.claims import _dynamics_common as dc
-from certificates.claims import _onn_common as onn
-from certificates.claims._ortsf_traces import Trace, _fmpq, _trace
-from certificates.claims.ortsf_predictor import LIT_DELTA, LIT_HISTORY, PredictionInput, PredictorInput
+from certificates.registry import Claim, Evidence, band_for
+from certificates.catalog import _dynamics_common as dc
+from certificates.catalog import _onn_common as onn
+from certificates.catalog._ortsf_traces import Trace, _fmpq, _trace
+from certificates.catalog.ortsf_predictor import LIT_DELTA, LIT_HISTORY, PredictionInput, PredictorInput
 from certificates.core import Assumption, FreeConstant, LiteralAssumption, Quantity, Rigor, decide
 from certificates.errors import ClaimInputError
 
@@ -345,7 +345,7 @@ class Continuity(Claim):
         P_gain_exact = 1 + 2 * Fraction(d) / Fraction(h)
         claimed = L_control * L_delay * L_P
         predictor_ok = L_P_exact >= P_gain_exact
-        from certificates.claims.ortsf_predictor import _window_assumptions
+        from certificates.catalog.ortsf_predictor import _window_assumptions
 
         assumptions = [
             *_window_assumptions(d, h),

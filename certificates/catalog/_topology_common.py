@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from certificates.claim import Claim
-from certificates.claims._topology_inputs import FiltrationPairInput, decode, encode, perturbed_states
+from certificates.registry import Claim
+from certificates.catalog._topology_inputs import FiltrationPairInput, decode, encode, perturbed_states
 from certificates.errors import ClaimInputError
 
 __all__ = [

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Evidence
-from certificates.claims import _topology_common as tc
-from certificates.claims._topology_inputs import NORMS, PerturbationInput
+from certificates.registry import Evidence
+from certificates.catalog import _topology_common as tc
+from certificates.catalog._topology_inputs import NORMS, PerturbationInput
 from certificates.core import (
     Assumption,
     Decision,

@@ -13,15 +13,15 @@ directions left after level ``k`` are ``ker E ∩ ker A_1 ∩ ... ∩ ker A_k`` 
 residual ``A_k x`` is unique), so the lexicographic solution is unique iff that intersection is
 ``{0}``. Levels are solved by onnverify.build_hierarchy.
 
-The code lives in one module per theorem: :mod:`certificates.claims.onn_penalty` (T5.exact_penalty,
-T5.infeasible) and :mod:`certificates.claims.onn_hierarchy` (T6.hierarchy, T6.continuity). This
-module keeps the import path ``certificates.claims.onn_penalty_hierarchy`` of their inputs
+The code lives in one module per theorem: :mod:`certificates.catalog.onn_penalty` (T5.exact_penalty,
+T5.infeasible) and :mod:`certificates.catalog.onn_hierarchy` (T6.hierarchy, T6.continuity). This
+module keeps the import path ``certificates.catalog.onn_penalty_hierarchy`` of their inputs
 working; it registers no claim.
 """
 
 from __future__ import annotations
 
-from certificates.claims.onn_hierarchy import HierarchyInput, exact_lexicographic, rank_change_hierarchy
-from certificates.claims.onn_penalty import PenaltyInput, inconsistent_scene
+from certificates.catalog.onn_hierarchy import HierarchyInput, exact_lexicographic, rank_change_hierarchy
+from certificates.catalog.onn_penalty import PenaltyInput, inconsistent_scene
 
 __all__ = ["HierarchyInput", "PenaltyInput", "exact_lexicographic", "inconsistent_scene", "rank_change_hierarchy"]

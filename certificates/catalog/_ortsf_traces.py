@@ -1,5 +1,5 @@
 """The analytic traces ``R(t)`` (a polynomial or a sinusoid) the ORTSF trace-predictor claims
-run on (:mod:`certificates.claims.ortsf_predictor`, :mod:`certificates.claims.ortsf_trace`):
+run on (:mod:`certificates.catalog.ortsf_predictor`, :mod:`certificates.catalog.ortsf_trace`):
 every derivative is known exactly, in binary64 and in ball arithmetic (python-flint).
 """
 
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from certificates.claims import _dynamics_common as dc
+from certificates.catalog import _dynamics_common as dc
 from certificates.errors import ClaimInputError
 
 __all__ = ["Trace"]

@@ -2,8 +2,8 @@
 ``T7.context``, ``PH.rate``), their canonical instances, and the encoding shared by the two
 claims that run the layer along a :class:`onnverify.SceneSequence` (``_TrackingBase``).
 
-The claims themselves live in :mod:`certificates.claims.tracking`,
-:mod:`certificates.claims.context` and :mod:`certificates.claims.ph_rate`.
+The claims themselves live in :mod:`certificates.catalog.tracking`,
+:mod:`certificates.catalog.context` and :mod:`certificates.catalog.ph_rate`.
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from certificates.claim import Claim
-from certificates.claims import _dynamics_common as dc
-from certificates.claims import _onn_common as onn
+from certificates.registry import Claim
+from certificates.catalog import _dynamics_common as dc
+from certificates.catalog import _onn_common as onn
 from certificates.errors import ClaimInputError
 
 __all__ = [

@@ -201,8 +201,8 @@ def _name_of(value: Any) -> str | None:
 
 
 def _selected(claims: Iterable[str] | None) -> list[Any]:
-    from certificates.claim import claim as get_claim
-    from certificates.claim import claims as all_claims
+    from certificates.registry import claim as get_claim
+    from certificates.registry import claims as all_claims
 
     if claims is None:
         return all_claims()
@@ -310,7 +310,7 @@ def certify(
     """
     from certificates._internal.costs import InputSize, applies, estimate, input_absent
     from certificates._internal.tasks import Limits, UserClaimTask, refused_up_front, run_user_claim_task
-    from certificates.claim import tolerance_value
+    from certificates.registry import tolerance_value
     from onnverify._internal.budget import memory_budget_bytes
     from onnverify.campaign import default_workers
     from onnverify.errors import TaskFailedError

@@ -25,12 +25,12 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Claim, Evidence, band_for, tolerance_value
+from certificates.registry import Claim, Evidence, band_for, tolerance_value
 from certificates.core import Assumption, FreeConstant, LiteralAssumption, Quantity, Rigor, SolveRecord, decide
 from certificates.errors import ClaimInputError
-from certificates.claims import _onn_common as common
-from certificates.claims._onn_common import ProgramInput
-from certificates.claims._onn_exact import _exact_lstsq, _pivot_rows
+from certificates.catalog import _onn_common as common
+from certificates.catalog._onn_common import ProgramInput
+from certificates.catalog._onn_exact import _exact_lstsq, _pivot_rows
 
 __all__ = ["PenaltyInput", "ProgramInput", "dense_penalty_solve", "inconsistent_scene"]
 
@@ -271,7 +271,7 @@ class _T5Base(Claim):
     def strategy(self) -> Any:
         from hypothesis import strategies as st
 
-        from certificates.claims.onn_consensus import consensus_inputs
+        from certificates.catalog.onn_consensus import consensus_inputs
 
         # The theorem's threshold is the tight one (rho_star=None): a user's guess below it would
         # be rejected as a guess (ASSUMPTIONS_UNMET), never "refute" the theorem.
@@ -308,7 +308,7 @@ class ExactPenalty(_T5Base):
     assumption_statements = ("rank(C) = q", "LICQ with a finite threshold", "P positive definite")
 
     def canonical_input(self) -> PenaltyInput:
-        from certificates.claims.onn_consensus import canonical_scene
+        from certificates.catalog.onn_consensus import canonical_scene
 
         return PenaltyInput(canonical_scene())
 
@@ -604,7 +604,7 @@ def _inconsistent_inputs() -> Any:
     (inconsistent unless offset = 0), and user programs built the same way."""
     from hypothesis import strategies as st
 
-    from certificates.claims.onn_consensus import consensus_inputs
+    from certificates.catalog.onn_consensus import consensus_inputs
 
     def duplicate(c: Any, offset: float) -> PenaltyInput:
         import scipy.sparse as sp

@@ -1,7 +1,7 @@
 """The claims about contextual stability: ``T7.adaptation``, ``T7.context`` (claim ids of the paper).
 
 T7.adaptation is computed from one run of the ONN layer along a :class:`onnverify.SceneSequence`
-(as T3.tracking, :mod:`certificates.claims.tracking`); T7.context compares two scenes through
+(as T3.tracking, :mod:`certificates.catalog.tracking`); T7.context compares two scenes through
 :func:`onnverify.topology.context_distance`. A REFUTED verdict is re-checked in ball arithmetic
 (python-flint) on the run's binary64 states, so it is exact for that run.
 """
@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Claim, Evidence, band_for, tolerance_value
-from certificates.claims import _dynamics_common as dc
-from certificates.claims import _onn_common as onn
-from certificates.claims._dynamics_inputs import (
+from certificates.registry import Claim, Evidence, band_for, tolerance_value
+from certificates.catalog import _dynamics_common as dc
+from certificates.catalog import _onn_common as onn
+from certificates.catalog._dynamics_inputs import (
     ContextInput,
     TrackingInput,
     _square,
@@ -73,7 +73,7 @@ def _aligned_constraint_change(seq: Any, k: int) -> tuple[float | None, float | 
 
 def _d_ph(a: Any, b: Any) -> float:
     """d_PH of the two scenes' own filtrations (as in onnverify.topology.context_distance)."""
-    from onnverify.topology.bottleneck import ph_distance
+    from onnverify.topology.diagram_distance import ph_distance
     from onnverify.topology.filtration import edge_filtration
     from onnverify.topology.persistence import diagrams
 
@@ -474,7 +474,7 @@ class Context(Claim):
             import flint
 
             from certificates.exact import ball, compare
-            from onnverify.topology.bottleneck import bottleneck_exact
+            from onnverify.topology.diagram_distance import bottleneck_exact
             from onnverify.topology.filtration import edge_filtration
             from onnverify.topology.persistence import diagrams
 

@@ -1,7 +1,7 @@
 """Helpers shared by the ONN-layer claims (Theorems 1, 2, 5, 6): scene encoding, dense views
 of a scene's cochain data, numerical rank with a stated gap, and exact (FLINT) rechecks.
 
-Private to :mod:`certificates.claims` (the registry skips modules starting with ``_``).
+Private to :mod:`certificates.catalog` (the registry skips modules starting with ``_``).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from certificates.claim import tolerance_value
+from certificates.registry import tolerance_value
 from certificates.core import SolveRecord
 from certificates.errors import ClaimInputError
 

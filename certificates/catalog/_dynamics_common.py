@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from certificates.claims import _onn_common as onn
+from certificates.catalog import _onn_common as onn
 from certificates.core import SolveRecord
 from certificates.errors import ClaimInputError
 

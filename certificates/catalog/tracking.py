@@ -1,7 +1,7 @@
 """The claim about tracking a scene sequence: ``T3.tracking`` (claim id of the paper).
 
 T3 is computed from one run of the ONN layer along a :class:`onnverify.SceneSequence` (time
-model in :mod:`certificates.claims._dynamics_common`): ``e_k`` at each transition,
+model in :mod:`certificates.catalog._dynamics_common`): ``e_k`` at each transition,
 ``L_phi = max_k ||phi_k||_2``, ``M = max ||c_dot||`` between transitions, ``T = t_last - t_0``.
 A REFUTED verdict is re-checked in ball arithmetic (python-flint) on the run's binary64 states,
 so it is exact for that run.
@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Evidence, band_for, tolerance_value
-from certificates.claims import _dynamics_common as dc
-from certificates.claims._dynamics_inputs import TrackingInput, _TrackingBase, canonical_sequence
+from certificates.registry import Evidence, band_for, tolerance_value
+from certificates.catalog import _dynamics_common as dc
+from certificates.catalog._dynamics_inputs import TrackingInput, _TrackingBase, canonical_sequence
 from certificates.core import Assumption, Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 
 __all__ = ["TrackingInput", "canonical_sequence"]

@@ -123,7 +123,7 @@ def search(
     from hypothesis import HealthCheck, Phase, Verbosity, given, settings
     from hypothesis.errors import Unsatisfiable
 
-    from certificates.claim import check, claim, tolerance_value
+    from certificates.registry import check, claim, tolerance_value
 
     the_claim = claim(claim_id)
     _check_positive_int("max_examples", max_examples, minimum=1)

@@ -21,7 +21,7 @@ paper's symbols are read as follows (Theorem 4, def:loop_gain_delay):
 Stability over a range of delays is decided on the whole range from the stability chart
 (:func:`onnverify.ortsf.stability_chart`), never at sample delays. Every REFUTED is rechecked in
 ``flint`` ball arithmetic on the exact binary64 inputs, recomputing every quantity of the bound
-(:mod:`certificates.claims._control_common`: certified gamma, suprema, chart and a certified
+(:mod:`certificates.catalog._control_common`: certified gamma, suprema, chart and a certified
 right-half-plane root at the witness delay).
 """
 
@@ -36,8 +36,8 @@ import numpy as np
 from hypothesis import strategies as st
 
 import certificates
-from certificates.claim import Claim, Evidence, band_for
-from certificates.claims import _control_common as cc
+from certificates.registry import Claim, Evidence, band_for
+from certificates.catalog import _control_common as cc
 from certificates.core import Assumption, Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
 from certificates.errors import ClaimInputError
 

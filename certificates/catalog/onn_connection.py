@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Claim, Evidence, band_for, tolerance_value
+from certificates.registry import Claim, Evidence, band_for, tolerance_value
 from certificates.core import (
     Assumption,
     Decision,
@@ -34,7 +34,7 @@ from certificates.core import (
     decide,
 )
 from certificates.errors import ClaimInputError
-from certificates.claims import _onn_common as common
+from certificates.catalog import _onn_common as common
 
 __all__ = [
     "ConnectionInput",

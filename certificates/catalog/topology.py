@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 
 import certificates
-from certificates.claim import Evidence, band_for
+from certificates.registry import Evidence, band_for
 from onnverify.errors import InvalidValueError
-from certificates.claims import _topology_common as tc
-from certificates.claims._topology_inputs import (
+from certificates.catalog import _topology_common as tc
+from certificates.catalog._topology_inputs import (
     ConfidenceInput,
     FiltrationPairInput,
     GraphInput,
@@ -566,4 +566,4 @@ class PHLossBound(tc.TopologyClaim):
 
 # The other topology claims live in private modules of this package (one concept each); importing
 # them here registers them whenever this module is loaded by the registry.
-from certificates.claims import _topology_graph, _topology_probability  # noqa: E402,F401
+from certificates.catalog import _topology_graph, _topology_probability  # noqa: E402,F401
