@@ -1,6 +1,6 @@
 """Problem sets for backend comparisons, built from scene graphs (``onnverify bench``).
 
-A problem set is a list of :class:`solvers.compare.BenchProblem`: one ONN program on one
+A problem set is a list of :class:`solvers.comparison.BenchProblem`: one ONN program on one
 scene, with a reference solution from the sparse KKT factorization where the program is
 equality-constrained, and our own structured solver
 (``onnverify.solve(program, backend="structured")``) as a competitor judged by the same
@@ -293,9 +293,9 @@ def _reference(qp) -> np.ndarray | None:
 
 def structured_runner(problem, tolerance, time_limit_s):
     """Our structured solver of ``problem.source`` at ``tolerance`` as a
-    :func:`solvers.compare.compare` competitor (``time_limit_s``: not enforced inside).
+    :func:`solvers.comparison.compare` competitor (``time_limit_s``: not enforced inside).
 
-    Returns a :class:`solvers.compare.Answer` with the program's point (``x``, or the flattened
+    Returns a :class:`solvers.comparison.Answer` with the program's point (``x``, or the flattened
     ``f`` of the CCL) and multipliers, judged afterwards like every backend. Its solve time is
     the method's own (``ProgramResult.solve_time_s``); the program's build (``_rebuild``) and
     the residual check are timed by the harness around it, as for every backend.
@@ -336,7 +336,7 @@ def conic_runner(problem, tolerance, time_limit_s):
 
 
 def _answer(result, *, native_status: str, claimed: bool):
-    from solvers.compare import Answer
+    from solvers.comparison import Answer
 
     x = result.x if result.f is None else np.asarray(result.f, dtype=float).reshape(-1)
     ok = x is not None and bool(np.all(np.isfinite(x)))
@@ -357,7 +357,7 @@ def penalty_judge(problem, answer, tolerance):
     (``||lambda|| <= rho`` where ``Cx = tau``); ``primal`` is the violation of ``Cx = tau``
     when the answer claims feasibility. No duality gap (reported NaN).
     """
-    from solvers.compare import Judgement
+    from solvers.comparison import Judgement
 
     res = problem.source.penalty_residuals(answer.x, tolerance=tolerance)
     dual = max(res["stationarity_rel"], res["subgradient_rel"])
@@ -371,7 +371,7 @@ def hierarchy_runner(problem, tolerance, time_limit_s, *, backend: str):
     level's QP (``"structured"``: closed form); the answer is the whole unknown ``z = (x, f)``.
     ``time_limit_s`` is not enforced inside (the harness marks a slow run)."""
     from onnverify.programs import solve as solve_program
-    from solvers.compare import Answer
+    from solvers.comparison import Answer
     from solvers.solution import Status
 
     result = solve_program(_fresh(problem.source), backend=backend, tolerance=tolerance)
@@ -389,7 +389,7 @@ def hierarchy_judge(problem, answer, tolerance):
     """Judge ``answer.z`` for the hierarchy ``problem`` at ``tolerance``: base-constraint
     violation (``primal``) and the worst relative gap of a level value to the reference's,
     ``|L_k(z) - L_k(z_ref)| / max(1, |L_k(z_ref)|)`` (``gap``); no dual residual."""
-    from solvers.compare import Judgement
+    from solvers.comparison import Judgement
 
     program = problem.source
     z = np.asarray(answer.x, dtype=float)
@@ -409,7 +409,7 @@ def _hierarchy_problem(scene, built, name: str, reference: bool):
 
     import solvers
     from onnverify.programs import solve as solve_program
-    from solvers.compare import BenchProblem
+    from solvers.comparison import BenchProblem
 
     names = [STRUCTURED] + [b for b in solvers.available_backends()]
     runners = {b: functools.partial(hierarchy_runner, backend=b) for b in names}
@@ -423,14 +423,14 @@ def _hierarchy_problem(scene, built, name: str, reference: bool):
 
 def scene_problems(scene, spec: BenchSpec, *, label: str | None = None,
                    skipped: list[tuple[str, str]] | None = None) -> list:
-    """The :class:`solvers.compare.BenchProblem` of each program of ``spec`` on ``scene``,
+    """The :class:`solvers.comparison.BenchProblem` of each program of ``spec`` on ``scene``,
     named ``"<program>/<label>"`` (``label`` defaults to the scene's name).
 
     A program over its size budget (``OverBudgetError``: the dense hierarchy beyond 3000
     unknowns) raises, or, when ``skipped`` is a list, is appended to it as ``(name, reason)``.
     """
     from onnverify.errors import OverBudgetError
-    from solvers.compare import BenchProblem
+    from solvers.comparison import BenchProblem
 
     out = []
     for program in spec.programs:
@@ -481,7 +481,7 @@ def _generated(spec: BenchSpec) -> Iterable[tuple[Any, str]]:
 
 
 def build_benchset(spec: BenchSpec, *, skipped: list[tuple[str, str]] | None = None) -> list:
-    """Every :class:`solvers.compare.BenchProblem` of ``spec``: generated scenes, then files.
+    """Every :class:`solvers.comparison.BenchProblem` of ``spec``: generated scenes, then files.
 
     ``skipped``: see :func:`scene_problems` (programs over their size budget).
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from solvers import errors
 
 # Eager: a function named like its module must be bound after the submodule import.
-from solvers.compare import Comparison, compare
+from solvers.comparison import Comparison, compare
 from solvers.interface import solve
 from solvers.problem import QP
 from solvers.registry import (

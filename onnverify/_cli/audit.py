@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "Markdown and HTML report with one statement-level finding per claim (REFUTED, NOT REFUTED, PROVED).",
     )
     parser.add_argument("--claims", nargs="+", metavar="ID", help="only these claim ids (default: all)")
-    from certificates.audit import DEFAULT_SEARCH_EXAMPLES, DEFAULT_SEARCH_SEED
+    from certificates.auditing import DEFAULT_SEARCH_EXAMPLES, DEFAULT_SEARCH_SEED
 
     parser.add_argument("--search-examples", type=int, default=DEFAULT_SEARCH_EXAMPLES, metavar="N",
                         help="counterexample search budget per claim where the canonical input does not decide "
@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     from certificates._internal import cli as common
 
     common.check_backend(args.backend)
-    from certificates.audit import audit
+    from certificates.auditing import audit
 
     cset = audit(
         claims=args.claims,

@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     from onnverify._cli.program_names import bench_key
     from onnverify._internal.bench_report import write_report
     from onnverify.benchsets import DEFAULT_PROGRAMS, BenchSpec, build_benchset
-    from solvers.compare import compare
+    from solvers.comparison import compare
     from solvers.tolerance import resolve_tolerance
 
     tiers = _split(args.tolerance)

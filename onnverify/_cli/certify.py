@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
         raise CertificateError("give SCENE.json and/or --design DESIGN.json (or --list-claims)", field="scene")
     common.check_backend(args.backend)
-    from certificates.certify import certify
+    from certificates.certification import certify
 
     cset = certify(
         args.scene,

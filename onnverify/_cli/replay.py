@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.text import Text
 
     from certificates._internal import cli as common
-    from certificates.claim import replay
+    from certificates.registry import replay
     from certificates.report import as_certificate_set, fmt_number
 
     entries = _load(args.path)

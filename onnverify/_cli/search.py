@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from certificates.report import as_certificate_set
-    from certificates.search import search
+    from certificates.counterexamples import search
 
     cert = search(
         args.claim_id,

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from onnverify._internal.markdown import md_code, md_escape
-from solvers.compare import Comparison, Run, shifted_geometric_mean
+from solvers.comparison import Comparison, Run, shifted_geometric_mean
 
 STRUCTURED = "structured"
 

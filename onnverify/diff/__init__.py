@@ -21,13 +21,13 @@ analysis and its gradient in a lead compensator's parameters).
 from __future__ import annotations
 
 from onnverify.diff._core import Differentiability, Layer, LayerState
-from onnverify.diff.connection import ConnectionLayer, ConnectionState, connection
-from onnverify.diff.consensus import ConsensusLayer, ConsensusState, consensus
-from onnverify.diff.hierarchy import HierarchyLayer, HierarchyState, hierarchy
+from onnverify.diff.connection_layer import ConnectionLayer, ConnectionState, connection
+from onnverify.diff.consensus_layer import ConsensusLayer, ConsensusState, consensus
+from onnverify.diff.hierarchy_layer import HierarchyLayer, HierarchyState, hierarchy
 from onnverify.diff.loop import PhaseMarginSensitivity, lead_phase_margin
 from onnverify.diff.losses import LossGradient
-from onnverify.diff.penalty import PenaltyLayer, PenaltyState, penalty
-from onnverify.diff.projection import ProjectionLayer, ProjectionState, projection
+from onnverify.diff.penalty_layer import PenaltyLayer, PenaltyState, penalty
+from onnverify.diff.projection_layer import ProjectionLayer, ProjectionState, projection
 
 __all__ = [
     "ConnectionLayer",

@@ -24,7 +24,7 @@ import scipy.sparse as sp
 
 from onnverify.diff._core import Differentiability, LayerState, as_data
 from onnverify.diff._kkt import EqualityKKT
-from onnverify.diff.projection import _EqualityLayer
+from onnverify.diff.projection_layer import _EqualityLayer
 from onnverify.errors import StepSizeError
 
 __all__ = ["ConsensusLayer", "ConsensusState", "consensus"]

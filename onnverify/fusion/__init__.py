@@ -8,7 +8,7 @@ eq:fusion_obj, eq:label_loss; appendix "Semantic Fusion Probability", "Pose Proj
 
 from __future__ import annotations
 
-from onnverify.fusion.fuse import FusionResult, LabelConflict, fuse
+from onnverify.fusion.map_fusion import FusionResult, LabelConflict, fuse
 from onnverify.fusion.posterior import fuse_posteriors
 from onnverify.fusion.semantic_map import SemanticMap
 from onnverify.fusion.transform import RigidTransform, estimate_transform

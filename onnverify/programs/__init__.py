@@ -40,7 +40,7 @@ from onnverify.programs.hierarchy import (
 )
 from onnverify.programs.penalty import LeastViolation, PenaltyProgram, build_penalty
 from onnverify.programs.projection import ProjectionProgram, build_projection
-from onnverify.programs.solve import solve
+from onnverify.programs.solving import solve
 
 __all__ = [
     "DEFAULT_BACKEND",

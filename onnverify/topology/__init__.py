@@ -17,7 +17,7 @@ arrays) or any scene-like object with ``edges``, ``states``, ``edge_weights``, `
 
 from __future__ import annotations
 
-from onnverify.topology.bottleneck import bottleneck, bottleneck_by_dim, bottleneck_exact, ph_distance
+from onnverify.topology.diagram_distance import bottleneck, bottleneck_by_dim, bottleneck_exact, ph_distance
 from onnverify.topology.context import ContextDistance, context_distance
 from onnverify.topology.curvature import forman_ricci, ricci_internal_loss, ricci_loss
 from onnverify.topology.filtration import CONVENTIONS, EdgeFiltration, edge_filtration, from_values, vertex_values

@@ -24,7 +24,7 @@ import numpy as np
 
 from onnverify.errors import InvalidValueError, ShapeError
 from onnverify.topology._internal.graph_input import as_float_array, resolve_graph
-from onnverify.topology.bottleneck import ph_distance
+from onnverify.topology.diagram_distance import ph_distance
 from onnverify.topology.filtration import edge_filtration
 from onnverify.topology.persistence import diagrams
 
@@ -97,7 +97,7 @@ def context_distance(scene_a: Any, scene_b: Any, *, alpha: float = 1.0, beta: fl
     """``D_context(t1, t2)`` of eq:contextual_distance between two scene-like objects.
 
     Each scene needs ``edges``, ``states``, ``n_nodes``, ``C``, ``tau`` (weights optional).
-    ``d_PH`` is :func:`~onnverify.topology.bottleneck.ph_distance` (max over ``H0``, ``H1``
+    ``d_PH`` is :func:`~onnverify.topology.diagram_distance.ph_distance` (max over ``H0``, ``H1``
     unless ``dim_weights`` are given) of the two scenes' diagrams.
 
     Args:

@@ -1,5 +1,5 @@
 """CSV and Markdown I/O of a backend comparison: the summary table and one CSV line per
-:class:`solvers.compare.Run` (read back exactly)."""
+:class:`solvers.comparison.Run` (read back exactly)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from solvers._internal.compare_records import Run
 from solvers.errors import ProblemError
 
 if TYPE_CHECKING:
-    from solvers.compare import Comparison
+    from solvers.comparison import Comparison
 
 __all__ = ["markdown_table", "read_runs", "write_csv"]
 

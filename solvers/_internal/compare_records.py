@@ -1,5 +1,5 @@
 """The rows of a backend comparison: a competitor's :class:`Answer`, its :class:`Judgement`
-and the :class:`Run` row (re-exported by :mod:`solvers.compare`, which documents them)."""
+and the :class:`Run` row (re-exported by :mod:`solvers.comparison`, which documents them)."""
 
 from __future__ import annotations
 

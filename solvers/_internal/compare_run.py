@@ -1,6 +1,6 @@
 """Running and judging one (problem, backend, tier) of a comparison: repeats, medians, the
 BLAS thread limit, and the verdict from residuals recomputed from the problem data (the rule
-of :mod:`solvers.compare`)."""
+of :mod:`solvers.comparison`)."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from solvers.solution import Solution, Status
 from solvers.tolerance import Tolerance
 
 if TYPE_CHECKING:
-    from solvers.compare import BenchProblem
+    from solvers.comparison import BenchProblem
 
 __all__ = ["judge_qp", "run_one"]
 
@@ -179,7 +179,7 @@ def _checked_answer(out: Any, problem: BenchProblem, backend: str) -> Answer:
         out = Answer.from_solution(out)
     if not isinstance(out, Answer):
         raise _MalformedAnswer(f"{backend} returned {type(out).__name__}, expected a "
-                               "solvers.Solution or a solvers.compare.Answer")
+                               "solvers.Solution or a solvers.comparison.Answer")
     qp = problem.qp
     n = None if qp is None else qp.n
     vectors = {

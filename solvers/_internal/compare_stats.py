@@ -1,6 +1,6 @@
 """Statistics of a backend comparison (qpbenchmark ``results.py``): the shifted geometric
 mean, the per-(backend, tier) summary and the Dolan-More performance profile (definitions:
-the docstring of :mod:`solvers.compare`, which re-exports the public names)."""
+the docstring of :mod:`solvers.comparison`, which re-exports the public names)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from solvers.errors import InvalidOptionError
 
 if TYPE_CHECKING:
     from solvers._internal.compare_records import Run
-    from solvers.compare import Comparison
+    from solvers.comparison import Comparison
 
 __all__ = ["SHIFT_S", "BackendSummary", "performance_profile", "shifted_geometric_mean",
            "summarize"]

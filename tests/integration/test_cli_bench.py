@@ -13,7 +13,7 @@ from onnverify import benchsets
 from onnverify._cli import bench as bench_cli
 from onnverify.benchsets import generate_scene
 from onnverify.cli import main
-from solvers.compare import Comparison
+from solvers.comparison import Comparison
 
 REQUIRED_COLUMNS = ("problem", "program", "edges", "backend", "tolerance", "status",
                     "native_status", "setup_time_s", "solve_time_s", "primal_residual",

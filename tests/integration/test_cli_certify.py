@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 
 from certificates import Claim
-from certificates.certify import FAIL_ON, REPORT_SCHEMA
-from certificates.claim import claims as registered_claims
-from certificates.claim import replay
+from certificates.certification import FAIL_ON, REPORT_SCHEMA
+from certificates.registry import claims as registered_claims
+from certificates.registry import replay
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "examples" / "scenes" / "tabletop.json"
@@ -129,7 +129,7 @@ def test_the_docs_findings_table_and_the_readme_summary_are_the_audits(audit_dir
 def test_every_claim_reports_its_literal_assumptions(audit_report):
     # DESIGN.md: each claim carries the paper's assumptions as stated, with their labels, checked
     # and reported on every certificate (here: on its canonical input).
-    from certificates.claim import claim
+    from certificates.registry import claim
 
     for entry in audit_report["certificates"]:
         the_claim = claim(entry["claim"])
@@ -148,7 +148,7 @@ def test_every_claim_reports_its_literal_assumptions(audit_report):
 
 
 def test_every_reading_names_what_it_reads_and_relaxes():
-    from certificates.claim import claim
+    from certificates.registry import claim
 
     ids = {c.id for c in registered_claims()}
     for c in registered_claims():
@@ -222,7 +222,7 @@ class _AlwaysInconclusive(Claim):
 
 @pytest.fixture
 def inconclusive_claim(monkeypatch) -> str:
-    from certificates.claim import _REGISTRY
+    from certificates.registry import _REGISTRY
 
     registered_claims()
     monkeypatch.setitem(_REGISTRY, _AlwaysInconclusive.id, _AlwaysInconclusive())

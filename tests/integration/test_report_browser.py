@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from certificates import Assumption, Certificate, Quantity, Rigor, SolveRecord, Verdict
-from certificates.certify import CertificateSet
+from certificates.certification import CertificateSet
 from certificates.report import write_report
 
 pytestmark = pytest.mark.browser

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import certificates
-from certificates.claims import _control_common as cc
+from certificates.catalog import _control_common as cc
 from certificates.core import Verdict
 from onnverify.errors import ControlDesignError
 from onnverify.ortsf import LoopDesign, analyze_loop, stability_chart
@@ -118,7 +118,7 @@ def test_delay_bound_refutations_have_a_pade_witness(design):
 @given(st.floats(0.05, 3.0), st.floats(0.01, 0.99), st.floats(1e-3, 10.0), st.floats(1.01, 50.0))
 def test_lead_sign_over_the_class_against_numpy_phases(k, alpha, T, beta):
     # independent of the certificate's asin/sign argument: numpy's angle of the compensator on a dense grid
-    from certificates.claims.control import lead_canonical
+    from certificates.catalog.control import lead_canonical
 
     w = np.logspace(-4, 4, 801) / T
     lag = np.angle(ct.frequency_response(ct.tf([k * alpha * T, k], [T, 1.0]), w).complex.ravel())

@@ -12,8 +12,8 @@ import numpy as np
 from hypothesis import strategies as st
 
 from certificates import Assumption, Claim, Evidence, Quantity, Rigor, SolveRecord, band_for, decide, exact
-from certificates.claim import _REGISTRY
-from certificates.claim import claims as registered_claims
+from certificates.registry import _REGISTRY
+from certificates.registry import claims as registered_claims
 from certificates.errors import ClaimInputError
 
 HOSTILE = 'TOY.<script>alert("x")</script>|*bold*_[link](http://evil)'

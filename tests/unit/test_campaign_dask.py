@@ -77,7 +77,7 @@ def _without_timings(runs):
 @pytest.mark.backend("osqp")
 def test_compare_rows_are_the_same_locally_on_a_pool_and_on_dask(client):
     import solvers
-    from solvers.compare import compare
+    from solvers.comparison import compare
 
     rng = np.random.default_rng(5)
     problems = {}
@@ -96,7 +96,7 @@ def test_compare_rows_are_the_same_locally_on_a_pool_and_on_dask(client):
 @pytest.mark.backend("osqp")
 def test_bench_cli_on_dask_writes_the_rows_of_a_local_run(cluster, tmp_path):
     from onnverify.cli import main
-    from solvers.compare import Comparison
+    from solvers.comparison import Comparison
 
     argv = ["bench", "--programs", "cpl", "ccl", "--sizes", "20", "40", "--backends", "direct",
             "osqp", "structured", "--repeats", "1"]

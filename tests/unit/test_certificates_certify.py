@@ -10,10 +10,10 @@ from _certificates_toys import ToyNeverRefuted, ToyScene, install
 
 import certificates
 from certificates import Verdict
-from certificates.audit import audit
-from certificates.certify import REPORT_SCHEMA, CertificateSet, certify
-from certificates.search import search
-from certificates.claim import claims as registered_claims
+from certificates.auditing import audit
+from certificates.certification import REPORT_SCHEMA, CertificateSet, certify
+from certificates.counterexamples import search
+from certificates.registry import claims as registered_claims
 from certificates.errors import CertificateError, ClaimInputError, SearchError, UnknownClaim
 
 
@@ -122,7 +122,7 @@ def test_audit_has_every_selected_id_even_without_canonical_input(toys):
 
 def test_audit_default_covers_the_whole_registry(toys, monkeypatch):
     # Only the toys, so that the real claims' cost stays out of a unit test.
-    from certificates.claim import _REGISTRY
+    from certificates.registry import _REGISTRY
 
     for claim_id in list(_REGISTRY):
         if not claim_id.startswith("TOY."):

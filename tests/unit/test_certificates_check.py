@@ -10,9 +10,9 @@ from _certificates_toys import HOSTILE, ToyBound, install
 
 import certificates
 from certificates import Rigor, Verdict
-from certificates.audit import audit
-from certificates.certify import certify
-from certificates.claim import claims as registered_claims
+from certificates.auditing import audit
+from certificates.certification import certify
+from certificates.registry import claims as registered_claims
 from certificates.errors import ClaimInputError, ReplayError, UnknownClaim
 
 REQUIRED_KEYS = {

@@ -14,8 +14,8 @@ import pytest
 from hypothesis import strategies as st
 
 from certificates import Assumption, Claim, Evidence, FreeConstant, LiteralAssumption, Rigor, Verdict, audit, check, decide
-from certificates.claim import _REGISTRY
-from certificates.claim import claims as registered_claims
+from certificates.registry import _REGISTRY
+from certificates.registry import claims as registered_claims
 from certificates.findings import StatementVerdict, judge_statement
 from certificates.report import render_markdown
 
@@ -210,7 +210,7 @@ def test_a_decision_procedure_proves_and_a_reading_is_labelled(toys):
 
 
 def test_judge_statement_prefers_the_canonical_witness(toys):
-    from certificates.claim import claim
+    from certificates.registry import claim
 
     bad = check("TOYF.forall", 30.0)
     f = judge_statement(claim("TOYF.forall"), bad)

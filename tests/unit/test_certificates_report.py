@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from certificates import Assumption, Certificate, Quantity, Rigor, SolveRecord, Verdict
-from certificates.certify import REPORT_SCHEMA, CertificateSet
+from certificates.certification import REPORT_SCHEMA, CertificateSet
 from certificates.errors import CertificateError, ReportError
 from certificates.plots import PLOT_TYPES, render_png
 from certificates.report import md_escape, render_html, render_json, render_markdown, write_report

@@ -19,9 +19,9 @@ import certificates
 from certificates import Verdict
 from certificates._internal import costs
 from certificates._internal.tasks import _can_fork
-from certificates.certify import certify
-from certificates.claim import _REGISTRY
-from certificates.claim import claims as registered_claims
+from certificates.certification import certify
+from certificates.registry import _REGISTRY
+from certificates.registry import claims as registered_claims
 from certificates.errors import CertificateError
 from certificates.report import render_markdown
 from onnverify._internal.markdown import md_escape
@@ -207,7 +207,7 @@ def test_consensus_model_is_quadratic_in_memory_and_cubic_in_time():
 
 
 def test_certificates_api_exports_the_default_time_limit():
-    from certificates.certify import DEFAULT_TIME_LIMIT_S
+    from certificates.certification import DEFAULT_TIME_LIMIT_S
 
     assert DEFAULT_TIME_LIMIT_S > 0 and callable(certificates.certify)
 
@@ -240,7 +240,7 @@ def test_scene_file_state_dim_is_checked_before_allocation(tmp_path, monkeypatch
 def test_claims_are_handed_to_the_pool_longest_first(monkeypatch):
     import importlib
 
-    certify_module = importlib.import_module("certificates.certify")  # the module, not the function
+    certify_module = importlib.import_module("certificates.certification")  # the module, not the function
     seen: list[str] = []
 
     def capture(worker, tasks, **kwargs):
@@ -261,7 +261,7 @@ def test_a_pool_worker_killed_from_outside_does_not_lose_the_report(monkeypatch)
 
     from onnverify.errors import TaskFailedError
 
-    certify_module = importlib.import_module("certificates.certify")
+    certify_module = importlib.import_module("certificates.certification")
 
     def broken_pool(worker, tasks, **kwargs):
         raise TaskFailedError(0, tasks[0], RuntimeError("A process in the process pool was terminated abruptly"))

@@ -1,4 +1,4 @@
-"""Control claims (certificates/claims/control.py): both sides of each bound, crossings, replay,
+"""Control claims (certificates/catalog/control.py): both sides of each bound, crossings, replay,
 injected failures. Expected outcomes come from closed forms or from an independent computation
 written here (python-control's Pade approximation and frequency response, numpy root finding,
 the decimal module), never from a table of verdicts."""
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import certificates
-from certificates.claims import _control_common as cc
-from certificates.claims.control import PAPER_DELAY_EXAMPLE, DelayExample, lead_canonical, notch_loop, third_order_lag
+from certificates.catalog import _control_common as cc
+from certificates.catalog.control import PAPER_DELAY_EXAMPLE, DelayExample, lead_canonical, notch_loop, third_order_lag
 from certificates.core import Rigor, Verdict
 from certificates.errors import ClaimInputError
 from onnverify.ortsf import LoopDesign, design_lead

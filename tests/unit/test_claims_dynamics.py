@@ -1,4 +1,4 @@
-"""Sequence and rate claims (certificates/claims/dynamics.py): T3.tracking, T7.adaptation,
+"""Sequence and rate claims (certificates/catalog/dynamics.py): T3.tracking, T7.adaptation,
 T7.context, PH.rate. Each expected outcome is derived here from a closed form (scenes whose
 layer run is known exactly), never from a table of verdicts."""
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import certificates
-from certificates.claims import _dynamics_common as dc
-from certificates.claims.dynamics import ContextInput, RateInput, TrackingInput, adaptation_sequence
+from certificates.catalog import _dynamics_common as dc
+from certificates.catalog.dynamics import ContextInput, RateInput, TrackingInput, adaptation_sequence
 from certificates.core import Rigor, Verdict
 from certificates.errors import ClaimInputError
 from onnverify import Scene, SceneSequence

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 
 import certificates
 from certificates import Verdict
-from certificates.claims.onn_connection import ConnectionInput, canonical_connection_scene, connection_inputs
+from certificates.catalog.onn_connection import ConnectionInput, canonical_connection_scene, connection_inputs
 from certificates.errors import ClaimInputError
 from onnverify.scene import Scene
 
@@ -177,7 +177,7 @@ def test_kernel_dim_layer_disagreeing_with_svd_is_inconclusive(monkeypatch):
     assert exact.verdict is Verdict.REFUTED and exact.measured == 0 and exact.rigor is certificates.Rigor.EXACT
     assert exact.quantity("kernel_dim_holonomy").value == 2
     # Above that size the float counts must agree, else the verdict is INCONCLUSIVE.
-    from certificates.claims import _onn_common
+    from certificates.catalog import _onn_common
 
     monkeypatch.setattr(_onn_common, "exact_allowed", lambda n: False)
     cert = certificates.check("T2.kernel_dim", ConnectionInput(triangle(ROT90)))

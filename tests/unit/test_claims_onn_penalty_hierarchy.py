@@ -10,15 +10,15 @@ from hypothesis import given, settings
 
 import certificates
 from certificates import Verdict
-from certificates.claims.onn_consensus import canonical_scene
-from certificates.claims.onn_penalty_hierarchy import (
+from certificates.catalog.onn_consensus import canonical_scene
+from certificates.catalog.onn_penalty_hierarchy import (
     HierarchyInput,
     PenaltyInput,
     exact_lexicographic,
     inconsistent_scene,
     rank_change_hierarchy,
 )
-from certificates.claims.onn_hierarchy import literal_hierarchy
+from certificates.catalog.onn_hierarchy import literal_hierarchy
 from certificates.errors import ClaimInputError
 
 

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from scipy import integrate, optimize
 
 import certificates
-from certificates.claims.ortsf_trace import ContinuityInput, PredictionInput, PredictorInput, certified_hinf_upper
+from certificates.catalog.ortsf_trace import ContinuityInput, PredictionInput, PredictorInput, certified_hinf_upper
 from certificates.core import Rigor, Verdict
 from certificates.errors import ClaimInputError
 from onnverify.ortsf import LoopDesign

@@ -1,4 +1,4 @@
-"""Trace-predictor claims (certificates/claims/ortsf_trace.py): ORTSF.predictor_lipschitz,
+"""Trace-predictor claims (certificates/catalog/ortsf_trace.py): ORTSF.predictor_lipschitz,
 ORTSF.prediction_error, ORTSF.continuity. Expected outcomes come from closed forms computed
 here (the predictor's operator norms, Taylor remainders, the gain of a static chain)."""
 
@@ -13,8 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import certificates
-from certificates.claims import ortsf_trace as ot
-from certificates.claims.ortsf_trace import ContinuityInput, PredictionInput, PredictorInput, Trace
+from certificates.catalog import ortsf_trace as ot
+from certificates.catalog.ortsf_trace import ContinuityInput, PredictionInput, PredictorInput, Trace
 from certificates.core import Rigor, Verdict
 from certificates.errors import ClaimInputError
 from onnverify.ortsf import FiniteDifferencePredictor, LoopDesign

@@ -11,8 +11,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from certificates.claims._topology_graph import _interval_definiteness, is_positive_definite
-from certificates.claims.topology_spectral import fmpq_matrix
+from certificates.catalog._topology_graph import _interval_definiteness, is_positive_definite
+from certificates.catalog.topology_spectral import fmpq_matrix
 
 
 def _charpoly_definite(M) -> bool:

@@ -14,8 +14,8 @@ from hypothesis import given, settings
 
 import certificates
 from certificates import Verdict
-from certificates.claims.onn_consensus import ConsensusInput, consensus_analysis, consensus_inputs
-from certificates.claims.onn_consensus import averaged_scene, canonical_scene
+from certificates.catalog.onn_consensus import ConsensusInput, consensus_analysis, consensus_inputs
+from certificates.catalog.onn_consensus import averaged_scene, canonical_scene
 from certificates.errors import ClaimInputError
 
 T1_IDS = ("T1.fixed_point", "T1.averaged", "T1.averaged.corrected", "T1.rate", "T1.rate.corrected", "T1.step_range")
@@ -252,7 +252,7 @@ def test_corrected_rate_met_with_equality_is_decided_exactly():
 
 
 def test_exact_psd_test_against_eigenvalues():
-    from certificates.claims._onn_common import is_psd_exact
+    from certificates.catalog._onn_common import is_psd_exact
 
     rng = np.random.default_rng(3)
     for _ in range(20):

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 import certificates
 from certificates import Rigor, Verdict
-from certificates.claims import onn_connection as oc
-from certificates.claims.onn_connection import ConnectionInput
+from certificates.catalog import onn_connection as oc
+from certificates.catalog.onn_connection import ConnectionInput
 from certificates.exact import rank
 from onnverify.scene import Scene
 

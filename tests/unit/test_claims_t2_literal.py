@@ -12,7 +12,7 @@ from hypothesis import given, settings
 
 import certificates
 from certificates import Verdict
-from certificates.claims.onn_connection import ConnectionInput, connection_inputs
+from certificates.catalog.onn_connection import ConnectionInput, connection_inputs
 from onnverify.programs.connection import apply_gauge, build_connection
 from _claims_search import first_refuted
 
@@ -171,7 +171,7 @@ def test_the_strategy_draws_a_literal_counterexample_within_20_examples(claim_id
 
 def test_sensitivity_canonical_is_refuted_because_of_its_scale():
     # K(s) = s K(1): the same triangle at s = 1 has the gain ||(K^-1)_ff|| below every reading of kappa.
-    from certificates.claims.onn_connection import canonical_sensitivity_scene
+    from certificates.catalog.onn_connection import canonical_sensitivity_scene
 
     unscaled = canonical_sensitivity_scene(1.0)
     K = dense_K(unscaled)

@@ -80,7 +80,7 @@ def test_tracking_canonical_fails_for_every_mu_by_an_independent_simulation():
 def test_tracking_verdict_as_a_function_of_mu_flips_at_the_threshold():
     # from x_hat (not converged) the first interval's transient makes M large: the sum then holds for
     # small mu only; the user's mu on either side of the threshold gets the matching verdict.
-    from certificates.claims.tracking import TrackingInput, canonical_sequence
+    from certificates.catalog.tracking import TrackingInput, canonical_sequence
 
     seq = canonical_sequence(n_scenes=3)
     quantified = certificates.check("T3.tracking", TrackingInput(seq, steps_per_interval=2))
@@ -132,7 +132,7 @@ def test_adaptation_canonical_residuals_by_an_independent_simulation():
 def test_context_canonical_is_consistent_its_loss_computed_and_minimum_checked_by_scipy():
     from scipy.optimize import minimize
 
-    from certificates.claims.context import composite_loss
+    from certificates.catalog.context import composite_loss
 
     inp = certificates.claim("T7.context").canonical_input()
     cert = certificates.check("T7.context", inp)
@@ -157,7 +157,7 @@ def test_context_minimum_of_the_composite_loss_matches_scipy_on_the_strategy():
     from hypothesis import given, settings
     from scipy.optimize import minimize
 
-    from certificates.claims.context import composite_loss
+    from certificates.catalog.context import composite_loss
 
     @settings(max_examples=5, deadline=None)
     @given(certificates.claim("T7.context").strategy())

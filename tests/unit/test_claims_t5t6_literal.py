@@ -14,8 +14,8 @@ import pytest
 
 import certificates
 from certificates import Verdict
-from certificates.claims.onn_consensus import canonical_scene
-from certificates.claims.onn_hierarchy import (
+from certificates.catalog.onn_consensus import canonical_scene
+from certificates.catalog.onn_hierarchy import (
     HierarchyInput,
     exact_lexicographic,
     level1_derivative,
@@ -23,7 +23,7 @@ from certificates.claims.onn_hierarchy import (
     literal_hierarchy,
     rank_change_hierarchy,
 )
-from certificates.claims.onn_penalty import PenaltyInput, dense_penalty_solve, inconsistent_scene
+from certificates.catalog.onn_penalty import PenaltyInput, dense_penalty_solve, inconsistent_scene
 from certificates.errors import ClaimInputError
 
 PAPER_AND_READINGS = ("T5.exact_penalty", "T5.infeasible", "T5.infeasible.least_violation", "T6.hierarchy",

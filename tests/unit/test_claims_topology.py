@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import certificates
 from certificates import Verdict, check, replay
-from certificates.claims.topology import (
+from certificates.catalog.topology import (
     ConfidenceInput,
     FiltrationPairInput,
     GraphInput,
@@ -324,7 +324,7 @@ def test_charpoly_positive_definiteness_agrees_with_elimination(data):
     from fractions import Fraction
 
     from certificates import exact
-    from certificates.claims._topology_graph import is_positive_definite
+    from certificates.catalog._topology_graph import is_positive_definite
 
     rows, shift = data
     a = np.array(rows, dtype=np.int64)

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 
 import certificates
 from certificates import Verdict, check
-from certificates.claims._topology_inputs import GraphInput
+from certificates.catalog._topology_inputs import GraphInput
 from onnverify import strategies as ost
 
 

@@ -8,7 +8,7 @@ import pytest
 
 import certificates
 from certificates import Verdict, check
-from certificates.claims._topology_inputs import (
+from certificates.catalog._topology_inputs import (
     FiltrationPairInput,
     GraphInput,
     LossBoundInput,
@@ -16,7 +16,7 @@ from certificates.claims._topology_inputs import (
     PerturbationInput,
     SurgeryInput,
 )
-from certificates.claims.topology import canonical_graph
+from certificates.catalog.topology import canonical_graph
 
 IDS = ["FR.unit_weights", "FR.loss_formula", "NS.surgery", "NS.surgery.cut_only", "SP.weyl", "SP.weyl.absolute",
        "SP.weyl.corrected", "PH.bottleneck", "PH.multiscale", "PH.multiscale.heat", "PH.loss_bound",

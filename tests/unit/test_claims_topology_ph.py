@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from certificates import Verdict, check
-from certificates.claims._topology_inputs import FiltrationPairInput, MultiscaleInput
+from certificates.catalog._topology_inputs import FiltrationPairInput, MultiscaleInput
 from onnverify.topology import diagrams, from_values
 
 

@@ -15,8 +15,8 @@ from scipy.stats import binom, norm
 
 import certificates
 from certificates import Verdict, check
-from certificates.claims._topology_inputs import ConfidenceInput, NoiseInput
-from certificates.claims._topology_probability import _cp, bare_graph_diagrams, mean_xi, tail_xi
+from certificates.catalog._topology_inputs import ConfidenceInput, NoiseInput
+from certificates.catalog._topology_probability import _cp, bare_graph_diagrams, mean_xi, tail_xi
 from onnverify import strategies as ost
 
 

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 import certificates
 from certificates import Verdict, check
-from certificates.claims._topology_inputs import PerturbationInput
-from certificates.claims.topology_spectral import exact_laplacian, exact_weyl_violated
+from certificates.catalog._topology_inputs import PerturbationInput
+from certificates.catalog.topology_spectral import exact_laplacian, exact_weyl_violated
 
 RING = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])
 

@@ -14,7 +14,7 @@ from onnverify.benchsets import (
     generate_scene,
 )
 from onnverify.errors import InvalidValueError, SceneFileError
-from solvers.compare import compare
+from solvers.comparison import compare
 
 
 @pytest.mark.parametrize("kind", GRAPH_KINDS)
@@ -106,7 +106,7 @@ def test_structured_and_backends_agree_and_are_judged_alike():
 
 def test_hierarchy_judge_accepts_the_reference_and_rejects_a_perturbed_answer():
     from onnverify.benchsets import hierarchy_judge
-    from solvers.compare import Answer
+    from solvers.comparison import Answer
     from solvers.tolerance import TIERS
 
     (problem,) = build_benchset(BenchSpec(programs=("hierarchy",), sizes=(30,), graphs=("grid",)))

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 import solvers
 import solvers._internal.compare_run as compare_run
 from solvers import registry
-from solvers.compare import Answer, BenchProblem, compare
+from solvers.comparison import Answer, BenchProblem, compare
 from solvers.registry import BackendSpec, Capabilities
 from solvers.solution import Solution, Status
 

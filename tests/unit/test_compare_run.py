@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import solvers
-from solvers.compare import BenchProblem, Comparison, compare
+from solvers.comparison import BenchProblem, Comparison, compare
 from solvers.errors import BackendNotInstalled, InvalidOptionError, ProblemError, UnknownBackend
 from solvers.solution import Solution, Status
 
@@ -78,7 +78,7 @@ def test_over_the_time_limit_is_a_failure():
 
 
 def test_default_backends_are_the_installed_ones_plus_runners():
-    from solvers.compare import default_backends
+    from solvers.comparison import default_backends
 
     problem = BenchProblem("q", _inequality_qp(1), runners={"honest": _honest_runner,
                                                             "osqp": _honest_runner})

@@ -12,7 +12,7 @@ import solvers
 import solvers._internal.compare_run as compare_run
 from onnverify import benchsets
 from onnverify.benchsets import BenchSpec, build_benchset
-from solvers.compare import BenchProblem, Comparison, compare
+from solvers.comparison import BenchProblem, Comparison, compare
 
 
 def _key(run) -> tuple:

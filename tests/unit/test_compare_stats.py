@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from solvers.compare import Comparison, Run, performance_profile, shifted_geometric_mean
+from solvers.comparison import Comparison, Run, performance_profile, shifted_geometric_mean
 from solvers.errors import InvalidOptionError, ProblemError
 
 NAN = math.nan

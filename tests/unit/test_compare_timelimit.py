@@ -18,7 +18,7 @@ import solvers
 import solvers._internal.compare_run as compare_run
 from solvers import registry
 from solvers._internal import timelimit
-from solvers.compare import Comparison, compare
+from solvers.comparison import Comparison, compare
 from solvers.registry import BackendSpec, Capabilities
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),

@@ -31,7 +31,7 @@ def test_a_code_span_cannot_be_closed_from_inside(text):
 
 def test_a_problem_name_cannot_forge_a_bench_row():
     from onnverify._internal.bench_report import render_markdown
-    from solvers.compare import Comparison, Run
+    from solvers.comparison import Comparison, Run
 
     forged = "p\n| cpl | 100 | default | 1 | 0.001 | direct | 1 | 1000.0 | x | 1.0 |"
     nan = float("nan")

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 import certificates
 import onnverify as ov
 import solvers
-from certificates.claim import tolerance_value
+from certificates.registry import tolerance_value
 from certificates.errors import ClaimInputError
 from onnverify._cli import bench as bench_cli
 from onnverify._cli import solve as solve_cli

@@ -1,6 +1,6 @@
 """The correspondence step of eq:fusion_obj for a fixed transform: an optimal partial assignment.
 
-For fixed ``T`` the objective (see :mod:`onnverify.fusion.fuse`)
+For fixed ``T`` the objective (see :mod:`onnverify.fusion.map_fusion`)
 
     J(T, M) = sum_{(i,j) in M} [ ||T p_i - q_j||^2 + lam L(c_i, c_j) ] + eps^2 (n_A - |M|)
 
