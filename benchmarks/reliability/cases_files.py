@@ -26,7 +26,7 @@ MAPS = {p.stem: p for p in sorted((ROOT / "examples/maps").glob("*.json"))}
 LOADERS = {
     "scene": "from onnverify import Scene\ns = Scene.from_file('input.json')\nresult = {'loaded': s.n_nodes}",
     "design": "from onnverify.ortsf import LoopDesign\nd = LoopDesign.from_file('input.json')\nresult = {'loaded': True}",
-    "map": "from onnverify.fusion.semantic_map import SemanticMap\nm = SemanticMap.from_json('input.json')\nresult = {'loaded': True}",
+    "map": "from onnverify.fusion.semantic_map import SemanticMap\nm = SemanticMap.from_file('input.json')\nresult = {'loaded': True}",
     "sequence": "from onnverify import SceneSequence\nq = SceneSequence.from_file('input.json')\nresult = {'loaded': len(q.scenes)}",
 }
 
