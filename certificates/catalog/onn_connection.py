@@ -360,6 +360,10 @@ SVD_CROSSCHECK_MAX = 600
 #: The exact route at scale (rational tree transport + rank of ``D`` over a prime field) up to
 #: this many unknowns ``n d``; the rational transports grow by about 53 bits per tree level.
 EXACT_SCALE_MAX = 30_000
+#: ... and while the sum over nodes of their tree depth stays below this: the rational transport
+#: ``G_v`` has about 53 bits per level of depth, so the exact work grows like that sum (a ring of
+#: 1,000 nodes with random rotations, sum 250,000, takes about 8 s on one core).
+EXACT_DEPTH_SUM_MAX = 300_000
 #: ``D`` is reduced mod p as a dense ``nmod_mat`` up to this many entries, else by eliminating
 #: its spanning-tree rows (the same rank, by the lemma in :func:`_rank_mod_p`).
 MODULAR_DENSE_MAX = 4_000_000
@@ -621,15 +625,15 @@ class KernelDim(_T2Base):
     id = "T2.kernel_dim"
     statement = "For a connected graph, dim ker L_conn = d (each component contributes d gauge degrees of freedom)."
     reading = ("dim ker L_conn = n d - rank(D) == d for the given transforms (ker L_conn = ker D since W > 0), D "
-               "recomputed in rationals from the scene's T_ij and its rank taken exactly (FLINT) on small inputs; up to "
-               "30,000 unknowns from exact bounds that meet (lower: kernel vectors carried along the spanning tree in "
-               "rationals and verified D v = 0 exactly; upper: n d - rank(D) over a prime field, since rank_p <= "
-               "rank_Q), so the verdict is exact, HOLDS or REFUTED; beyond, or if the bounds do not meet, numerical "
-               "(sparse shift-invert eigenvalues of L_conn against the holonomy count), INCONCLUSIVE above 2,000,000 "
-               "unknowns. The layer's holonomy count, and the singular values of the float D up to 600 unknowns, are "
-               "reported beside it. On a connected graph with invertible T_ij, ker L_conn "
-               "= {f_root in the common fixed space of every holonomy H_c}, so the dimension is d exactly when every "
-               "holonomy is the identity: any nontrivial holonomy refutes the statement.")
+               "recomputed in rationals from the scene's T_ij and its rank taken exactly (FLINT) on small inputs; up "
+               "to 30,000 unknowns (and a tree-depth sum of 300,000) from exact bounds that meet (lower: kernel "
+               "vectors carried along the spanning tree in rationals and verified D v = 0 exactly; upper: n d - "
+               "rank(D) over a prime field, since rank_p <= rank_Q), so the verdict is exact, HOLDS or REFUTED; "
+               "beyond, or if the bounds do not meet, numerical (sparse shift-invert eigenvalues of L_conn against the"
+               " holonomy count), INCONCLUSIVE above 2,000,000 unknowns. The layer's holonomy count, and the singular "
+               "values of the float D up to 600 unknowns, are reported beside it. On a connected graph with invertible"
+               " T_ij, ker L_conn = {f_root in the common fixed space of every holonomy H_c}, so the dimension is d "
+               "exactly when every holonomy is the identity: any nontrivial holonomy refutes the statement.")
     assumption_statements = ("G is connected", "w_ij > 0")
     literal_assumptions = (LIT_KERNEL_CONNECTED, LIT_WEIGHTS)
 
@@ -656,7 +660,8 @@ class KernelDim(_T2Base):
             return exact(an.N - rank(_exact_D(input.scene)),
                          "n d - rank(D), D in rationals from the scene, exact rank (FLINT)")
         # The exact arithmetic of this route is on d x d transports (and a q d x d rank), hence the gate at d.
-        if an.N <= EXACT_SCALE_MAX and common.exact_allowed(an.d):
+        depth_sum = int(np.sum(input.scene.forest.depth))
+        if an.N <= EXACT_SCALE_MAX and depth_sum <= EXACT_DEPTH_SUM_MAX and common.exact_allowed(an.d):
             bounds = exact_kernel_dim_bounds(input.scene)
             quantities += [
                 Quantity("kernel_dim_lower", float(bounds["lower"]), "1",
@@ -691,12 +696,12 @@ class KernelDim(_T2Base):
             decision = decide(measured=None, bound=float(an.d), sense="==", band=0.5, rigor=Rigor.NUMERICAL,
                               assumptions=assumptions, solutions=[record])
             return Evidence(decision, float(an.d), None, tuple(quantities), tuple(assumptions), (record,))
-        agree = k_num is not None and k_num == k_hol
+        agree = k_num is not None and k_hol in (None, k_num)  # no holonomy count: the numerical one alone
         check = common.own_record("holonomy kernel vs the kernel of D", "onnverify connection diagnostics",
                                   accurate=agree, residuals={name: float(v) for name, v in (("holonomy", k_hol),
                                                                                       ("numerical", k_num))
                                                              if v is not None})
-        measured = None if k_hol is None else float(k_hol)
+        measured = float(k_hol) if k_hol is not None else (None if k_num is None else float(k_num))
         decision = decide(measured=measured, bound=float(an.d), sense="==", band=0.5,
                           rigor=Rigor.NUMERICAL, assumptions=assumptions, solutions=[record, check])
         return Evidence(decision, float(an.d), measured, tuple(quantities), tuple(assumptions), (record, check))

@@ -129,8 +129,9 @@ def test_a_1500_edge_scene_is_decided_exactly(rotations):
     assert all(q.name != "kernel_dim_svd" for q in cert.quantities)  # no dense SVD at this size
 
 
-def test_above_the_exact_route_the_sparse_eigenvalues_decide_numerically(monkeypatch):
-    monkeypatch.setattr(oc, "EXACT_SCALE_MAX", 0)
+@pytest.mark.parametrize("limit", ["EXACT_SCALE_MAX", "EXACT_DEPTH_SUM_MAX"])
+def test_above_the_exact_route_the_sparse_eigenvalues_decide_numerically(monkeypatch, limit):
+    monkeypatch.setattr(oc, limit, 0)
     monkeypatch.setattr(oc, "SVD_CROSSCHECK_MAX", 0)
     scene = _geometric_scene(900, 2, rotations=True, seed=1)
     cert = certificates.check("T2.kernel_dim", ConnectionInput(scene))
