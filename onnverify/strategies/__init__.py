@@ -17,7 +17,7 @@ from typing import Any
 # name -> submodule of onnverify.strategies that defines it.
 _EXPORTS: dict[str, str] = {}
 
-_SUBMODULES = ("qp", "scenes", "loops", "filtrations")
+_SUBMODULES = ("qp", "scene_strategies", "loops", "filtrations")
 
 
 def _collect() -> None:
