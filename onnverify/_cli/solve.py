@@ -111,8 +111,6 @@ def run(args: argparse.Namespace) -> int:
                                     "--program penalty --norm l2", field="norm")
         norm = "l1"
     args.program = "penalty" if entry.name == "penalty_l1" else entry.name
-    if args.norm is not None and args.program != "penalty":
-        raise InvalidValueError("--norm: only used with --program penalty", field="norm")
     if args.rho is not None and args.program != "penalty":
         raise InvalidValueError("--rho: only used with --program penalty", field="rho")
     out_path = _check_output(args.json) if args.json is not None else None
