@@ -11,7 +11,7 @@ import os
 
 from onnverify.errors import OverBudgetError
 
-__all__ = ["check_memory", "memory_budget_bytes"]
+__all__ = ["check_memory", "format_bytes", "memory_budget_bytes"]
 
 _ENV = "ONNVERIFY_MAX_MEMORY_GB"
 
@@ -38,7 +38,15 @@ def check_memory(needed_bytes: float, *, field: str, what: str) -> None:
     budget = memory_budget_bytes()
     if needed_bytes > budget:
         raise OverBudgetError(
-            f"{field}: {what} needs about {needed_bytes / 2**30:.1f} GiB, over the memory budget of "
-            f"{budget / 2**30:.1f} GiB (set {_ENV} or --max-memory-gb to change it)",
+            f"{field}: {what} needs about {format_bytes(needed_bytes)}, over the memory budget of "
+            f"{format_bytes(budget)} (set {_ENV} or --max-memory-gb to change it)",
             field=field,
         )
+
+
+def format_bytes(n: float) -> str:
+    """``n`` bytes in the largest binary unit that keeps it >= 1 (``"74.5 GiB"``, ``"12.0 MiB"``)."""
+    for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= size:
+            return f"{n / size:.1f} {unit}"
+    return f"{n:.0f} B"

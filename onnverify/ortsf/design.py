@@ -113,6 +113,26 @@ def as_transfer_function(part: Any, *, field: str = "part") -> control.TransferF
     return control.TransferFunction(num, den)
 
 
+def _rational_at(num: np.ndarray, den: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``N(s)/D(s)`` (descending coefficients) without spurious overflow: both polynomials are
+    scaled to unit max coefficient, evaluated in ``s`` where ``|s| <= 1`` and reversed in ``1/s``
+    elsewhere (``p(s) = s^deg p_rev(1/s)``), so inf/inf = NaN cannot arise from a gain of 1e300 or a
+    high frequency; the result overflows only where the true value does."""
+    kn, kd = float(np.max(np.abs(num))), float(np.max(np.abs(den)))
+    if kn == 0.0:
+        return np.zeros(np.shape(s), dtype=complex)
+    n, d = num / kn, den / kd
+    s = np.asarray(s, dtype=complex)
+    out = np.empty(s.shape, dtype=complex)
+    small = np.abs(s) <= 1.0
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        out[small] = np.polyval(n, s[small]) / np.polyval(d, s[small])
+        big = s[~small]
+        inv = 1.0 / big
+        out[~small] = big ** (n.size - d.size) * np.polyval(n[::-1], inv) / np.polyval(d[::-1], inv)
+        return out * (kn / kd)
+
+
 def _num_den(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
     return trim(np.asarray(tf.num[0][0], dtype=float)), trim(np.asarray(tf.den[0][0], dtype=float))
 
@@ -219,7 +239,7 @@ class LoopDesign:
         dt = self.delay_s if delay_s is None else check_delay(delay_s)
         w = np.asarray(omega_rad_s, dtype=float)
         s = 1j * w
-        return np.polyval(self.open_loop_num, s) / np.polyval(self.open_loop_den, s) * np.exp(-s * dt)
+        return _rational_at(self.open_loop_num, self.open_loop_den, s) * np.exp(-s * dt)
 
     # -- derived designs ----------------------------------------------------------------
     def with_delay(self, delay_s: float) -> LoopDesign:

@@ -213,3 +213,25 @@ def test_cancellation_at_the_origin_is_a_closed_loop_root_at_zero_for_every_dela
     # the reduced loop s^2 + 0.5 s + 1 + 2 e^{-s tau} gains a pair at its first switch (0.258 s)
     assert a.rhp_root_count(0.0) == 1 and a.rhp_root_count(0.1) == 1 and not a.is_stable(0.1)
     assert a.rhp_root_count(0.7) == 3 and not a.is_stable(0.7)
+
+
+def test_frequency_response_has_no_spurious_overflow():
+    # a gain of 1e300 overflowed N(jw) and D(jw) separately: inf/inf = NaN (reliability corpus)
+    import warnings
+
+    from onnverify.ortsf import LoopDesign
+
+    w = np.logspace(-3, 8, 23)
+    big = LoopDesign.from_dict({"schema": "onnverify.design/1", "plant": {"num": [1e300], "den": [1.0, 2.0, 1.0]},
+                                "controller": {"num": [1.0], "den": [1.0]}, "delay_s": 0.1})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        resp = big.frequency_response(w)
+    assert np.all(np.isfinite(resp))
+    ref = 1e300 / (1j * w + 1.0) ** 2 * np.exp(-1j * w * 0.1)
+    assert np.allclose(resp, ref, rtol=1e-12, atol=0)
+    mid = LoopDesign.from_dict({"schema": "onnverify.design/1", "plant": {"num": [2.0, 1.0], "den": [1.0, 3.0, 2.0]},
+                                "controller": {"num": [3.0], "den": [0.5, 1.0]}, "delay_s": 0.0})
+    s = 1j * w
+    ref2 = np.polyval([6.0, 3.0], s) / np.polyval(np.polymul([1.0, 3.0, 2.0], [0.5, 1.0]), s)
+    assert np.allclose(mid.frequency_response(w), ref2, rtol=1e-12, atol=0)
