@@ -9,12 +9,10 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-# The subpackage of claim modules is imported first: importing it later would rebind the name
-# ``certificates.claims`` from the function below to the subpackage.
-import certificates.catalog as _claim_modules  # noqa: F401  (isort: skip)
+# No module of this package is named like a function it exports (certify lives in
+# certification, search in counterexamples, audit in auditing, claim/claims in registry, the claim
+# modules in catalog), so the import order below does not matter (tests/meta/test_layering.py).
 from certificates.registry import Claim, Evidence, band_for, check, claim, claims, register, replay
-# Eager, after the claim subpackage: a function named like its module (certify, search, audit)
-# must be bound after the submodule import, or the import system rebinds the name to the module.
 from certificates.auditing import audit
 from certificates.certification import CertificateSet, certify
 from certificates.counterexamples import search

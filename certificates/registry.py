@@ -1,8 +1,8 @@
 """Claims (one per claim id of the paper), their registry, and :func:`check` / :func:`replay`.
 
 A claim module (``certificates/catalog/<area>.py``) defines subclasses of :class:`Claim`
-decorated with :func:`register`. The registry imports every module of
-:mod:`certificates.catalog` the first time it is asked for a claim.
+decorated with :func:`register`. The registry imports the modules listed in
+:data:`certificates.catalog.CLAIM_MODULES` the first time it is asked for a claim.
 
 A claim author implements:
 
@@ -23,7 +23,6 @@ import abc
 import difflib
 import importlib
 import math
-import pkgutil
 import platform
 import time
 from collections.abc import Mapping
@@ -164,13 +163,12 @@ def _load() -> None:
     global _LOADED
     if _LOADED:
         return
-    # importlib, not ``import certificates.claims as package``: that form reads the attribute
-    # ``certificates.claims``, which is the function claims(), not the subpackage.
-    package = importlib.import_module("certificates.catalog")
+    # The explicit list of claim modules (certificates/catalog/__init__.py): importing each one
+    # runs its @register decorators.
+    from certificates.catalog import CLAIM_MODULES
 
-    for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda i: i.name):
-        if not info.name.startswith("_"):
-            importlib.import_module(f"{package.__name__}.{info.name}")
+    for name in CLAIM_MODULES:
+        importlib.import_module(f"certificates.catalog.{name}")
     _LOADED = True
 
 

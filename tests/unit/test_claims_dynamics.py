@@ -1,4 +1,4 @@
-"""Sequence and rate claims (certificates/catalog/dynamics.py): T3.tracking, T7.adaptation,
+"""Sequence and rate claims (certificates/catalog/tracking.py, context.py, ph_rate.py): T3.tracking, T7.adaptation,
 T7.context, PH.rate. Each expected outcome is derived here from a closed form (scenes whose
 layer run is known exactly), never from a table of verdicts."""
 
@@ -11,7 +11,9 @@ import pytest
 
 import certificates
 from certificates.catalog import _dynamics_common as dc
-from certificates.catalog.dynamics import ContextInput, RateInput, TrackingInput, adaptation_sequence
+from certificates.catalog.context import ContextInput, adaptation_sequence
+from certificates.catalog.ph_rate import RateInput
+from certificates.catalog.tracking import TrackingInput
 from certificates.core import Rigor, Verdict
 from certificates.errors import ClaimInputError
 from onnverify import Scene, SceneSequence

@@ -233,7 +233,7 @@ def test_property_corrected_forms_are_never_refuted(inp):
 
 
 def test_inconsistent_constraints_are_assumptions_unmet_before_any_solve():
-    from certificates.catalog.onn_penalty_hierarchy import inconsistent_scene
+    from certificates.catalog.onn_penalty import inconsistent_scene
 
     for claim_id in ("T1.fixed_point", "T1.averaged", "T1.rate", "T1.step_range"):
         cert = certificates.check(claim_id, ConsensusInput(inconsistent_scene()))

@@ -11,14 +11,13 @@ from hypothesis import given, settings
 import certificates
 from certificates import Verdict
 from certificates.catalog.onn_consensus import canonical_scene
-from certificates.catalog.onn_penalty_hierarchy import (
+from certificates.catalog.onn_hierarchy import (
     HierarchyInput,
-    PenaltyInput,
     exact_lexicographic,
-    inconsistent_scene,
+    literal_hierarchy,
     rank_change_hierarchy,
 )
-from certificates.catalog.onn_hierarchy import literal_hierarchy
+from certificates.catalog.onn_penalty import PenaltyInput, inconsistent_scene
 from certificates.errors import ClaimInputError
 
 
