@@ -1,0 +1,418 @@
+"""Prepared CPL and consensus programs: factorize once, re-solve every frame.
+
+A robot re-solves the same program at every frame: the scene graph, the constraint matrix ``C``
+and the weights ``W`` stay fixed while the observations ``x_hat`` (and possibly the cycle targets
+``tau``) change. :func:`prepare_projection` and :func:`prepare_consensus` build, once, what the
+structured solver builds on every call, and keep it:
+
+* Laplacian route (``C`` spans the cycle space): the QDLDL factor of the grounded Laplacian
+  ``B1r' W B1r`` (CPL) or of the reduced Hessian ``B1r'(W + L1)B1r`` (consensus), and the LU of the
+  closing-edge block ``M = C[:, closing]``. A frame costs one pair of triangular solves and a few
+  sparse products: ``x0[closing] = M^-1 tau``, ``(B1r' P B1r) phi = B1r'(W x_hat - P x0)``,
+  ``x = x0 + B1r phi``, ``y = -M^-T (P x - W x_hat)[closing]``.
+* Schur route (CPL, any full-row-rank ``C``): the factor of ``C W^-1 C'``;
+  ``y = (C W^-1 C')^-1 (C x_hat - tau)``, ``x = x_hat - W^-1 C'y``.
+* KKT route (consensus, any full-row-rank ``C``): the LU of ``[[W + L1, C'], [C, 0]]``.
+
+Every frame's residuals (primal ``||Cx - tau||``, stationarity ``||Px + c + C'y||``, duality gap;
+relative, infinity norms, scaled exactly as :func:`solvers.compute_residuals` scales them) are
+recomputed from the frame's own data, never taken from the factorization: a frame the factor
+answered badly is reported ``accurate=False``, not hidden.
+
+The weights are part of the factorization: to change them, prepare again (the prepared object
+copies them, so later edits of the caller's array change nothing).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from onnverify.errors import InvalidValueError, ShapeError, SingularSystemError
+from onnverify.programs._base import ProgramResiduals, ProgramResult, resolve_tolerance
+
+__all__ = [
+    "PreparedBatch",
+    "PreparedConsensus",
+    "PreparedProjection",
+    "prepare_consensus",
+    "prepare_projection",
+]
+
+
+def _inf_rows(a: np.ndarray) -> np.ndarray:
+    """Row-wise infinity norm of a ``(B, k)`` array (0 for ``k = 0``)."""
+    if a.shape[1] == 0:
+        return np.zeros(a.shape[0])
+    return np.max(np.abs(a), axis=1)
+
+
+def _frames(value: Any, name: str, width: int, batch: int | None) -> np.ndarray:
+    """``value`` as a finite ``(B, width)`` float array, or a named error."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InvalidValueError(f"{name}: expected an array of numbers, got {type(value).__name__}",
+                                field=name) from err
+    if arr.ndim == 1 and arr.shape[0] == width:
+        arr = arr[None, :]
+    elif not (arr.ndim == 2 and arr.shape[1] == width and arr.shape[0] >= 1):
+        raise ShapeError(f"{name}: expected shape ({width},) or (frames, {width}), got {arr.shape}",
+                         field=name)
+    if batch is not None and arr.shape[0] not in (1, batch):
+        raise ShapeError(f"{name}: expected {batch} frames (as x_hat) or one, got {arr.shape[0]}",
+                         field=name)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        f, k = (int(i) for i in np.argwhere(bad)[0])
+        raise InvalidValueError(f"{name}[{f}, {k}]: expected a finite number, got {arr[f, k]!r} "
+                                f"(frame {f}, entry {k})", field=name)
+    if batch is not None and arr.shape[0] == 1 and batch > 1:
+        arr = np.broadcast_to(arr, (batch, width))
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedBatch:
+    """The answers to a batch of frames (leading axis of ``x_hat``).
+
+    Attributes:
+        program: the prepared program that solved them.
+        x: ``(B, m)`` the minimizers, one row per frame.
+        multipliers: ``(B, q)`` the multipliers of ``C x = tau`` (sign ``Px + c + C'y = 0``).
+        accurate: ``(B,)`` whether each frame's recomputed residuals meet ``tolerance``.
+        residuals: one :class:`ProgramResiduals` per frame.
+        objective: ``(B,)`` the program's objective at each frame's answer.
+        tolerance: the :class:`solvers.Tolerance` judged against.
+        solve_time_s: wall time of the whole batch (residual checks included).
+    """
+
+    program: Any
+    x: np.ndarray
+    multipliers: np.ndarray
+    accurate: np.ndarray
+    residuals: tuple
+    objective: np.ndarray
+    tolerance: Any
+    solve_time_s: float
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+    def __getitem__(self, k: int) -> ProgramResult:
+        """Frame ``k`` as a :class:`ProgramResult`."""
+        return ProgramResult(
+            program=self.program, backend="prepared", x=self.x[k], f=None, solution=None,
+            accurate=bool(self.accurate[k]), residuals=self.residuals[k],
+            objective=float(self.objective[k]), tolerance=self.tolerance,
+            multipliers=self.multipliers[k], solve_time_s=self.solve_time_s / len(self),
+            details={**self.details, "frame": int(k)},
+        )
+
+    @property
+    def frames(self) -> list[ProgramResult]:
+        """Every frame as a :class:`ProgramResult`."""
+        return [self[k] for k in range(len(self))]
+
+    @property
+    def inaccurate_frames(self) -> np.ndarray:
+        """Indices of the frames whose residuals miss the tolerance."""
+        return np.flatnonzero(~self.accurate)
+
+    def check_accurate(self) -> PreparedBatch:
+        """Return ``self`` when every frame is accurate, else raise
+        :class:`onnverify.programs.NotAccurate` for the first frame that is not."""
+        bad = self.inaccurate_frames
+        if bad.size:
+            from solvers.solution import NotAccurate
+
+            raise NotAccurate(self[int(bad[0])])
+        return self
+
+
+class _PreparedEquality:
+    """``min 1/2 x'Px + c'x  s.t.  Cx = tau`` with ``P`` fixed and ``c = -W x_hat``, ``tau``
+    changing per frame; subclasses set ``P`` and the objective."""
+
+    kind = "prepared"
+
+    def __init__(self, program, weights: np.ndarray, P: sp.sparray, *, diagonal: bool) -> None:
+        t0 = time.perf_counter()
+        self.program = program
+        self.scene = program.scene
+        self.weights = np.array(weights, dtype=float)
+        self.weights.setflags(write=False)
+        self.P = sp.csr_array(P)
+        self.C = sp.csr_array(self.scene.C)
+        self.CT = sp.csr_array(self.C.T)
+        self.tau = np.array(self.scene.tau, dtype=float)
+        self.m = int(self.scene.n_edges)
+        self.q = int(self.C.shape[0])
+        self._diagonal = diagonal
+        affine = program.affine
+        self._affine = affine
+        if affine.laplacian:
+            self.route = "laplacian"
+            self._Z = affine.B1r
+            self._ZT = sp.csr_array(self._Z.T)
+            self._closing = affine.closing
+            if self._Z.shape[1] == 0:
+                self._factor = None
+            elif diagonal:
+                self._factor = affine._laplacian_factor(self.weights)
+            else:
+                from onnverify._internal.laplacian_solve import reduced_hessian_solver
+
+                self._factor = reduced_hessian_solver(self._Z, sp.csc_array(self.P), None, rtol=None,
+                                                      small_world=False)
+        elif diagonal:
+            from onnverify._internal.program_factor import spd_factor
+
+            self.route = "schur"
+            self._winv = 1.0 / self.weights
+            S = sp.csc_array(self.C @ (sp.diags_array(self._winv) @ self.CT))
+            try:
+                self._factor = spd_factor(S) if self.q else None
+            except RuntimeError as err:
+                raise SingularSystemError("C W^-1 C' is singular (C is rank-deficient)",
+                                          field="C") from err
+        else:
+            from onnverify._internal.program_factor import symmetric_factor
+
+            self.route = "kkt"
+            K = sp.bmat([[self.P, self.CT], [self.C, None]], format="csc") if self.q else sp.csc_array(self.P)
+            try:
+                self._factor = symmetric_factor(K)
+            except RuntimeError as err:
+                raise SingularSystemError("the KKT matrix [[P, C'], [C, 0]] is singular",
+                                          field="P") from err
+        self.prepare_time_s = time.perf_counter() - t0
+
+    @property
+    def factorization(self) -> str:
+        """The factorization kept across frames (``"qdldl"``, ``"superlu"`` or ``"none"``)."""
+        if self._factor is None:
+            return "none"
+        method = getattr(self._factor, "method", None)
+        return method if method is not None else ("qdldl" if hasattr(self._factor, "_solver") else "superlu")
+
+    # ------------------------------------------------------------------ linear algebra
+    def _solve_columns(self, rhs: np.ndarray) -> np.ndarray:
+        """``factor^-1 rhs`` for ``rhs`` of shape ``(k, B)``."""
+        if rhs.shape[1] == 1:
+            return self._factor.solve(rhs[:, 0])[:, None]
+        return np.reshape(self._factor.solve(rhs), rhs.shape)
+
+    def _solve_frames(self, X: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(x, y)`` rows for ``x_hat`` rows ``X`` and ``tau`` rows ``T``."""
+        w = self.weights
+        a = X * w  # = -c, one row per frame
+        B = X.shape[0]
+        if self.route == "laplacian":
+            aff = self._affine
+            X0 = np.zeros((B, self.m))
+            if self._closing.size:
+                X0[:, self._closing] = np.reshape(aff._M_solve(T.T), (self.q, B)).T
+            PX0 = X0 * w if self._diagonal else (self.P @ X0.T).T
+            if self._factor is None:
+                Xs = X0
+            else:
+                rhs = self._ZT @ (a - PX0).T
+                Xs = X0 + (self._Z @ self._solve_columns(rhs)).T
+            G = (Xs * w if self._diagonal else (self.P @ Xs.T).T) - a  # P x + c
+            if self.q:
+                Y = -np.reshape(aff._M_solve(G[:, self._closing].T, trans=True), (self.q, B)).T
+            else:
+                Y = np.zeros((B, 0))
+            return Xs, Y
+        if self.route == "schur":
+            if not self.q:
+                return X.copy(), np.zeros((B, 0))
+            Y = self._solve_columns(self.C @ X.T - T.T).T
+            return X - self._winv * (self.CT @ Y.T).T, Y
+        sol = self._solve_columns(np.vstack([a.T, T.T]))
+        return sol[: self.m].T, sol[self.m:].T
+
+    # ------------------------------------------------------------------ residuals
+    def _residuals(self, X, Y, T, Xhat) -> list[dict[str, float]]:
+        """The residuals of :func:`solvers.compute_residuals` for each frame, recomputed from
+        ``P``, ``c = -W x_hat``, ``C`` and ``tau`` (no inequalities: sign and complementarity
+        are zero by construction)."""
+        with np.errstate(invalid="ignore", over="ignore"):
+            PX = (self.P @ X.T).T
+            c = -(Xhat * self.weights)
+            CTY = (self.CT @ Y.T).T
+            CX = (self.C @ X.T).T
+            stat_abs = _inf_rows(PX + c + CTY)
+            stat_scale = np.maximum.reduce([_inf_rows(PX), _inf_rows(c), _inf_rows(CTY)])
+            prim_abs = _inf_rows(CX - T)
+            prim_scale = np.maximum.reduce([_inf_rows(X), _inf_rows(CX), _inf_rows(T)])
+            terms = np.stack([np.einsum("ij,ij->i", X, PX), np.einsum("ij,ij->i", c, X),
+                              np.einsum("ij,ij->i", T, Y)])
+            gap_abs = np.abs(terms.sum(axis=0))
+            gap_scale = np.max(np.abs(terms), axis=0)
+
+        def rel(v: np.ndarray, s: np.ndarray) -> np.ndarray:
+            out = v / np.maximum(1.0, s)
+            return np.where(np.isfinite(v) & np.isfinite(s), out, np.nan)
+
+        cols = {
+            "primal_abs": prim_abs, "primal_rel": rel(prim_abs, prim_scale),
+            "stationarity_abs": stat_abs, "stationarity_rel": rel(stat_abs, stat_scale),
+            "dual_sign_abs": np.zeros_like(stat_abs), "dual_sign_rel": np.zeros_like(stat_abs),
+            "complementarity_abs": np.zeros_like(stat_abs),
+            "complementarity_rel": np.zeros_like(stat_abs),
+            "gap_abs": gap_abs, "gap_rel": rel(gap_abs, gap_scale),
+        }
+        return [{k: float(v[f]) for k, v in cols.items()} for f in range(X.shape[0])]
+
+    def _objectives(self, X: np.ndarray, Xhat: np.ndarray) -> np.ndarray:
+        r = X - Xhat
+        return 0.5 * np.einsum("ij,ij->i", r * self.weights, r)
+
+    # ------------------------------------------------------------------ public
+    def solve(self, x_hat: Any, tau: Any = None, *, tolerance: Any = "default"):
+        """Re-solve with new observations ``x_hat`` (and cycle targets ``tau``), reusing the
+        factorization.
+
+        Args:
+            x_hat: ``(m,)`` one frame's edge signal, or ``(B, m)`` a batch of frames.
+            tau: ``(q,)`` or ``(B, q)`` cycle targets; default the scene's ``tau`` (a single
+                ``(q,)`` applies to every frame of a batch).
+            tolerance: the tier every frame's recomputed residuals must meet
+                (``"low"``/``"default"``/``"high"``, a number, or a :class:`solvers.Tolerance`).
+
+        Returns:
+            For a 1-D ``x_hat`` a :class:`ProgramResult` (``backend="prepared"``); for a 2-D one
+            a :class:`PreparedBatch` (``batch[k]`` is frame ``k``'s ``ProgramResult``).
+
+        Raises:
+            ShapeError: ``x_hat`` or ``tau`` has the wrong shape or number of frames.
+            InvalidValueError: a NaN, an infinity or a non-number in ``x_hat`` or ``tau``
+                (names the frame and entry).
+        """
+        tol = resolve_tolerance(tolerance)
+        single = np.ndim(x_hat) == 1
+        Xhat = _frames(x_hat, "x_hat", self.m, None)
+        B = Xhat.shape[0]
+        T = _frames(self.tau if tau is None else tau, "tau", self.q, B)
+        t0 = time.perf_counter()
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            X, Y = self._solve_frames(Xhat, T)
+        res = self._residuals(X, Y, T, Xhat)
+        elapsed = time.perf_counter() - t0
+        residuals = tuple(ProgramResiduals(r) for r in res)
+        finite = np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(Y), axis=1)
+        accurate = np.array([bool(r.is_accurate(tol)) for r in residuals]) & finite
+        details = {"route": self.route, "factorization": self.factorization,
+                   "prepare_time_s": self.prepare_time_s}
+        batch = PreparedBatch(program=self, x=X, multipliers=Y, accurate=accurate,
+                              residuals=residuals, objective=self._objectives(X, Xhat),
+                              tolerance=tol, solve_time_s=elapsed, details=details)
+        return batch[0] if single else batch
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__name__}(edges={self.m}, constraints={self.q}, route={self.route!r}, "
+                f"factorization={self.factorization!r})")
+
+
+class PreparedProjection(_PreparedEquality):
+    """CPL ``min 1/2 ||x - x_hat||_W^2  s.t.  Cx = tau`` with ``W`` and ``C`` factorized once.
+
+    Attributes:
+        program: the :class:`ProjectionProgram` built at preparation (its scene's graph, ``C``,
+            weights; its ``x_hat`` is only the scene's first frame).
+        scene, weights, route (``"laplacian"`` or ``"schur"``), factorization, prepare_time_s.
+    """
+
+    kind = "projection"
+
+    def objective(self, x: np.ndarray, x_hat: np.ndarray) -> float:
+        """``1/2 ||x - x_hat||_W^2``."""
+        r = np.asarray(x, dtype=float) - np.asarray(x_hat, dtype=float)
+        return float(0.5 * np.sum(self.weights * r * r))
+
+
+class PreparedConsensus(_PreparedEquality):
+    """Theorem 1's ``min 1/2 ||x - x_hat||_W^2 + 1/2 <x, L1 x>  s.t.  Cx = tau`` with
+    ``P = W + L1`` factorized once (the reduced Hessian ``B1r'(W + L1)B1r`` on the Laplacian
+    route, the KKT matrix otherwise).
+
+    Attributes:
+        program: the :class:`ConsensusProgram` built at preparation.
+        scene, weights, route (``"laplacian"`` or ``"kkt"``), factorization, prepare_time_s.
+    """
+
+    kind = "consensus"
+
+    def _objectives(self, X: np.ndarray, Xhat: np.ndarray) -> np.ndarray:
+        BX = (sp.csr_array(self.scene.B1.T) @ X.T).T
+        return super()._objectives(X, Xhat) + 0.5 * np.einsum("ij,ij->i", BX, BX)
+
+    def objective(self, x: np.ndarray, x_hat: np.ndarray) -> float:
+        """``E(x) = 1/2 ||x - x_hat||_W^2 + 1/2 ||B1' x||^2`` (eq:consensus_energy)."""
+        x = np.asarray(x, dtype=float)
+        return float(self._objectives(x[None, :], np.asarray(x_hat, dtype=float)[None, :])[0])
+
+
+def _weights(scene, weights: Any) -> np.ndarray:
+    from onnverify._internal.scene_validate import as_float_array, check_positive
+
+    w = scene.edge_weights if weights is None else as_float_array(weights, "weights", (scene.n_edges,))
+    check_positive(w, "weights")
+    return np.asarray(w, dtype=float)
+
+
+def prepare_projection(scene, *, weights: np.ndarray | None = None) -> PreparedProjection:
+    """Prepare the CPL ``min 1/2 ||x - x_hat||_W^2  s.t.  Cx = tau`` for many frames.
+
+    Builds the program and its factorization once (see the module docstring); each
+    ``prepared.solve(x_hat, tau)`` then costs a pair of triangular solves, and equals
+    ``build_projection(scene.with_(x_hat=x_hat, tau=tau)).solve()`` to rounding.
+
+    Args:
+        scene: the scene (graph, ``C``, ``tau``, ``edge_weights``); its ``x_hat`` is not used by
+            later frames.
+        weights: diagonal of ``W`` (default ``scene.edge_weights``); fixed for the prepared
+            object's life, so a change of weights needs a new ``prepare_projection``.
+
+    Raises:
+        ConnectivityError, ConstraintError: as :func:`build_projection`.
+        InvalidValueError: a weight that is not positive and finite.
+        SingularSystemError: ``C W^-1 C'`` singular on the Schur route.
+    """
+    from onnverify.programs.projection import build_projection
+
+    w = _weights(scene, weights)
+    program = build_projection(scene, weights=w)
+    return PreparedProjection(program, w, sp.diags_array(w), diagonal=True)
+
+
+def prepare_consensus(scene, *, weights: np.ndarray | None = None) -> PreparedConsensus:
+    """Prepare Theorem 1's consensus program with the fidelity task
+    ``L(x) = 1/2 ||x - x_hat||_W^2`` for many frames (``P = W + L1`` factorized once).
+
+    Args:
+        scene: the scene; its ``x_hat`` is not used by later frames.
+        weights: diagonal of ``W`` (default ``scene.edge_weights``); a change needs a new
+            ``prepare_consensus``.
+
+    Raises:
+        ConnectivityError, ConstraintError: as :func:`build_consensus`.
+        InvalidValueError: a weight that is not positive and finite.
+        SingularSystemError: the reduced Hessian or the KKT matrix is singular.
+    """
+    from onnverify.programs._base import QuadraticTask
+    from onnverify.programs.consensus import build_consensus
+
+    w = _weights(scene, weights)
+    xh = np.asarray(scene.x_hat, dtype=float)
+    task = QuadraticTask(Q=sp.diags_array(w).tocsr(), c=-(w * xh), const=0.5 * float(xh @ (w * xh)),
+                         name="fidelity 1/2||x - x_hat||_W^2")
+    program = build_consensus(scene, task=task)
+    return PreparedConsensus(program, w, program.qp.P, diagonal=False)
