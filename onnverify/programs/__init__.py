@@ -39,6 +39,7 @@ from onnverify.programs.hierarchy import (
     build_paper_hierarchy,
 )
 from onnverify.programs.penalty import LeastViolation, PenaltyProgram, build_penalty
+from onnverify.programs.prepared import PreparedConsensus, PreparedProjection, prepare_consensus, prepare_projection  # noqa: F401,E501 (issue 17; lead: add to __all__)
 from onnverify.programs.projection import ProjectionProgram, build_projection
 from onnverify.programs.solving import solve
 
