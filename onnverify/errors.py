@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import solvers.errors
+
 __all__ = [
     "ConnectivityError",
     "ConstraintError",
@@ -141,41 +143,18 @@ class OntologyWarning(UserWarning):
     """A rule names a class or relation that no scene node has and no rule derives (it never fires)."""
 
 
-class SchedulerError(OnnverifyError, ConnectionError):
+class SchedulerError(solvers.errors.SchedulerError, OnnverifyError):
     """A Dask scheduler address is malformed or cannot be reached within the timeout.
 
-    ``details['address']`` is the address tried and ``details['timeout_s']`` the wait.
+    ``details['address']`` is the address tried and ``details['timeout_s']`` the wait. A
+    :class:`solvers.errors.SchedulerError` (what :func:`solvers.compare` raises) as well.
     """
 
 
-class TaskFailedError(OnnverifyError, RuntimeError):
+class TaskFailedError(solvers.errors.TaskFailedError, OnnverifyError):
     """One task of a campaign (:func:`onnverify.campaign.map_tasks`) raised.
 
     ``index`` is the task's position in the input, ``item`` the input itself, and the task's
-    own exception is chained as ``__cause__`` (and kept as ``error``).
+    own exception is chained as ``__cause__`` (and kept as ``error``). A
+    :class:`solvers.errors.TaskFailedError` (what :func:`solvers.compare` raises) as well.
     """
-
-    def __init__(self, index: int, item: Any, error: BaseException) -> None:
-        # reprlib, not repr(): a task can hold a whole scene, and its full repr on the error path
-        # costs more memory than the campaign did
-        import reprlib
-
-        short = reprlib.Repr()
-        short.maxstring = short.maxother = 120
-        short.maxlist = short.maxtuple = short.maxdict = short.maxset = 6
-        short.maxlevel = 3
-        text = short.repr(item)
-        if len(text) > 200:
-            text = text[:197] + "..."
-        super().__init__(
-            f"task {index} (item={text}) failed: {type(error).__name__}: {error}",
-            field="items",
-            index=index,
-        )
-        self.index = index
-        self.item = item
-        self.error = error
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        # Tasks run in other processes; rebuild from the constructor's own arguments.
-        return (type(self), (self.index, self.item, self.error))

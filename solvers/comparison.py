@@ -344,7 +344,9 @@ def compare(
             limit (status ``time_limit``); the others get the limit natively.
         shift_s: the shift of the shifted geometric mean (qpbenchmark: 10 s).
         max_workers, scheduler, client, progress: where to run, as in
-            :func:`onnverify.campaign.map_tasks` (default: serially here, for clean timings).
+            :func:`onnverify.campaign.map_tasks` (default: serially here, for clean timings);
+            a task that raises or an unusable scheduler raises
+            :class:`solvers.errors.TaskFailedError` / :class:`solvers.errors.SchedulerError`.
         connect_timeout_s: how long to wait for ``scheduler`` before raising.
         blas_threads: BLAS threads during each run (default 1, as the QP backends are
             single-threaded; ``None`` leaves the BLAS as it is).
@@ -400,9 +402,9 @@ def compare(
         with _blas_limit(blas_threads), worker_scope():
             runs = [run_one(task) for task in tasks]
     else:
-        from onnverify.campaign import map_tasks
+        from solvers._internal.executor import run_tasks
 
-        runs = map_tasks(run_one, tasks, scheduler=scheduler, client=client,
+        runs = run_tasks(run_one, tasks, scheduler=scheduler, client=client,
                          max_workers=max_workers, progress=progress,
                          connect_timeout_s=connect_timeout_s)
     return Comparison(tuple(runs), time_limit_s=float(time_limit_s), shift_s=shift_s)

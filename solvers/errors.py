@@ -22,9 +22,11 @@ __all__ = [
     "NotOptimal",
     "NotSymmetricError",
     "ProblemError",
+    "SchedulerError",
     "ShapeError",
     "SingularKKTError",
     "SolverError",
+    "TaskFailedError",
     "UnknownBackend",
     "UnsupportedProblem",
 ]
@@ -193,3 +195,44 @@ class NotOptimal(SolverError, RuntimeError):
             field="status",
         )
         self.solution = solution
+
+
+class SchedulerError(SolverError, ConnectionError):
+    """A Dask scheduler address (``scheduler=`` of :func:`solvers.compare`) is malformed or cannot
+    be reached within the timeout; ``details['address']`` is the address tried and
+    ``details['timeout_s']`` the wait. :class:`onnverify.errors.SchedulerError` subclasses it."""
+
+
+class TaskFailedError(SolverError, RuntimeError):
+    """One task of a batch run on a pool or on Dask raised.
+
+    ``index`` is the task's position in the input, ``item`` the input itself, and the task's
+    own exception is chained as ``__cause__`` (and kept as ``error``).
+    :class:`onnverify.errors.TaskFailedError` (from :func:`onnverify.campaign.map_tasks`)
+    subclasses it.
+    """
+
+    def __init__(self, index: int, item: Any, error: BaseException) -> None:
+        # reprlib, not repr(): a task can hold a whole scene, and its full repr on the error path
+        # costs more memory than the campaign did
+        import reprlib
+
+        short = reprlib.Repr()
+        short.maxstring = short.maxother = 120
+        short.maxlist = short.maxtuple = short.maxdict = short.maxset = 6
+        short.maxlevel = 3
+        text = short.repr(item)
+        if len(text) > 200:
+            text = text[:197] + "..."
+        super().__init__(
+            f"task {index} (item={text}) failed: {type(error).__name__}: {error}",
+            field="items",
+            index=index,
+        )
+        self.index = index
+        self.item = item
+        self.error = error
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Tasks run in other processes; rebuild from the constructor's own arguments.
+        return (type(self), (self.index, self.item, self.error))

@@ -387,11 +387,11 @@ def _child(wfd: int, body: Callable[[], Any], limits: Limits) -> None:  # pragma
 
     status = 0
     try:
-        from onnverify.campaign import _die_with_parent
+        from onnverify.campaign import die_with_parent
 
         signal.signal(signal.SIGINT, signal.SIG_DFL)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        _die_with_parent()
+        die_with_parent()
         os.environ["ONNVERIFY_MAX_MEMORY_GB"] = repr(limits.claim_memory_bytes / _GIB)  # check_memory in the claim
         vm = _proc_kib("/proc/self/status", ("VmSize",)) or 0.0
         cap = int(vm + 2.0 * limits.claim_memory_bytes + _GIB)  # backstop for one huge allocation

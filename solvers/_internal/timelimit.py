@@ -9,7 +9,7 @@ status ``time_limit`` and the elapsed time.
 The common path stays cheap: one worker per backend is reused for every solve of a
 comparison (a ``fork`` context on Linux, ``spawn`` elsewhere), talking over one pipe, and a
 QP is pickled and sent once, then named by a token for each repeat and tier. Workers die with
-their parent (:func:`onnverify.campaign._die_with_parent`) and are daemonic, so a normal exit
+their parent (:func:`solvers._internal.executor.die_with_parent`) and are daemonic, so a normal exit
 of the parent terminates them too.
 """
 
@@ -43,9 +43,9 @@ def _context() -> Any:
 
 
 def _worker_main(conn: Any, blas_threads: int | None) -> None:
-    from onnverify.campaign import _die_with_parent
+    from solvers._internal.executor import die_with_parent
 
-    _die_with_parent()
+    die_with_parent()
     import solvers.interface
 
     solvers.interface._IN_PROCESS.set(True)  # this process is the worker: solve here
