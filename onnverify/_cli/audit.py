@@ -22,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="counterexample search budget per claim where the canonical input does not decide "
                         f"the statement (default: {DEFAULT_SEARCH_EXAMPLES}; 0: no search)")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEARCH_SEED, help=f"search seed (default: {DEFAULT_SEARCH_SEED})")
-    from certificates._internal.cli import add_common_options, add_parallel_options
+    from onnverify._cli.certificate_common import add_common_options, add_parallel_options
 
     add_common_options(parser)
     add_parallel_options(parser)
@@ -30,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from certificates._internal import cli as common
+    from onnverify._cli import certificate_common as common
 
     common.check_backend(args.backend)
     from certificates.auditing import audit

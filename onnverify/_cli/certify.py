@@ -22,11 +22,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="add the explainability trace E(S) = (A, R) of the scene (the paper's ontology rules) to the report",
     )
-    from certificates._internal.cli import add_common_options, add_parallel_options
+    from onnverify._cli.certificate_common import add_common_options, add_parallel_options
 
     add_common_options(parser)
     add_parallel_options(parser)
-    from certificates._internal.cli import time_limit
+    from onnverify._cli.certificate_common import time_limit
     from certificates._internal.tasks import DEFAULT_TIME_LIMIT_S
 
     parser.add_argument(
@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from certificates._internal import cli as common
+    from onnverify._cli import certificate_common as common
 
     if args.list_claims:
         return common.print_claims()

@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("path", metavar="CERT.json", help="a certificate's JSON or a report.json")
     parser.add_argument("--claims", nargs="+", metavar="ID", help="only these claim ids")
-    from certificates._internal.cli import add_common_options
+    from onnverify._cli.certificate_common import add_common_options
 
     add_common_options(parser)
     parser.set_defaults(func=run)
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
     from rich.text import Text
 
-    from certificates._internal import cli as common
+    from onnverify._cli import certificate_common as common
     from certificates.registry import replay
     from certificates.report import as_certificate_set, fmt_number
 

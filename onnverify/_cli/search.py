@@ -17,14 +17,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--max-examples", type=int, default=200, metavar="N", help="inputs to generate (default 200)")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the search (default 0)")
     parser.add_argument("--no-target", action="store_true", help="do not steer generation toward the violation")
-    from certificates._internal.cli import add_common_options
+    from onnverify._cli.certificate_common import add_common_options
 
     add_common_options(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from certificates._internal import cli as common
+    from onnverify._cli import certificate_common as common
 
     common.check_backend(args.backend)
     from dataclasses import replace

@@ -139,7 +139,7 @@ def test_reason_limit_is_what_the_repr_uses() -> None:
 def test_cli_table_has_a_reason_column_and_never_reads_markup() -> None:
     from rich.console import Console
 
-    from certificates._internal.cli import _summary_table
+    from onnverify._cli.certificate_common import _summary_table
 
     cset = CertificateSet((_cert(reason="[bold red]not markup[/] " + "why " * 10), _cert(claim="T2.other")))
     console = Console(width=200, record=True, color_system=None)

@@ -142,7 +142,7 @@ def test_every_alias_is_listed_and_resolves():
 
 
 def test_cli_commands_share_the_resolver():
-    from certificates._internal.cli import check_backend
+    from onnverify._cli.certificate_common import check_backend
     from certificates.errors import CertificateError
 
     assert check_backend("proxqp") == "proxsuite"
