@@ -76,7 +76,8 @@ def set_repr(cset: Any) -> str:
     """A header with the counts by verdict, then one short line per certificate (the first
     :data:`SET_REPR_LINES`; the rest are counted)."""
     counts = ", ".join(f"{n} {v}" for v, n in cset.summary.items() if n)
-    head = f"CertificateSet({cset.kind}: {len(cset.certificates)} certificates"
+    n = len(cset.certificates)
+    head = f"CertificateSet({cset.kind}: {n} certificate{'' if n == 1 else 's'}"
     head += f" ({counts})" if counts else ""
     if cset.not_applicable:
         head += f", {len(cset.not_applicable)} not applicable"

@@ -89,13 +89,17 @@ def solution_markdown(sol: Any) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def comparison_repr(cmp: Any) -> str:
-    """``Comparison(12 runs: 3 problems x 2 backends x 2 tiers, 11 succeeded; best per tier: ...)``."""
+    """``Comparison(12 runs: 3 problems x 2 backends x 2 tiers, 11 succeeded; fastest per tier: ...)``."""
     runs = cmp.runs
     problems = len({r.problem for r in runs})
     ok = sum(1 for r in runs if r.success)
-    head = (f"Comparison({len(runs)} runs: {problems} problems x {len(cmp.backends)} backends x "
-            f"{len(cmp.tiers)} tiers, {ok} succeeded")
+    head = (f"Comparison({_count(len(runs), 'run')}: {_count(problems, 'problem')} x "
+            f"{_count(len(cmp.backends), 'backend')} x {_count(len(cmp.tiers), 'tier')}, {ok} succeeded")
     if not runs:
         return head + ")"
     best = []

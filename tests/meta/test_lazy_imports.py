@@ -19,7 +19,8 @@ HEAVY = ("control", "matplotlib", "matplotlib.pyplot", "scipy.signal", "scipy.op
 
 def _loaded_after(statement: str) -> list[str]:
     code = f"import json, sys\n{statement}\nprint(json.dumps(sorted(m for m in {list(HEAVY)!r} if m in sys.modules)))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, f"{statement!r} failed in a fresh interpreter:\n{out.stderr[-2000:]}"
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

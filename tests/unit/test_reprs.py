@@ -174,7 +174,7 @@ def test_solution_repr_and_html(qp: solvers.QP) -> None:
 def test_comparison_repr_and_html(qp: solvers.QP) -> None:
     cmp = solvers.compare({"p<1>": qp, "p2": qp}, backends=["direct"])
     r = repr(cmp)
-    assert "\n" not in r and r.startswith("Comparison(2 runs: 2 problems x 1 backends x 1 tiers, 2 succeeded")
+    assert "\n" not in r and r.startswith("Comparison(2 runs: 2 problems x 1 backend x 1 tier, 2 succeeded")
     failed = dataclasses.replace(cmp.runs[0], success=False, message="<script>boom</script>", backend="<i>b</i>")
     cmp2 = solvers.Comparison((failed, cmp.runs[1]))
     parsed = _parse(cmp2._repr_html_())
