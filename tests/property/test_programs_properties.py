@@ -37,7 +37,7 @@ def test_projection_is_feasible_idempotent_and_orthogonal(scene):
 def test_iteration_limit_is_the_qp_solution(scene, fraction):
     program = ov.build_consensus(scene)
     eta = fraction / (program.L + program.norm_L1.value)
-    trace = ov.consensus_iteration(program, eta=eta, max_iter=20000, tol=1e-13, store_iterates=False)
+    trace = ov.consensus_iteration(program, eta=eta, max_iter=20000, rtol=1e-13, store_iterates=False)
     ref = ov.solve(program, backend="direct")
     assert ref.accurate and trace.converged
     scale = 1.0 + np.abs(ref.x).max()
@@ -89,7 +89,9 @@ def test_ccl_solution_is_unique_exactly_when_the_diagnostic_says_so(scene, r, da
     else:
         v = diag.left_direction.ravel()
         assert np.abs(L @ v).max() < 1e-8 and np.abs(A @ v).max() < 1e-10
-        f = np.linalg.lstsq(np.vstack([L, A.toarray()]), np.concatenate([program.b, anchored.anchors[1]]), rcond=None)[0]
+        # rcond at the same gap the assume() above leaves: singular values below 1e-13 sv[0] are
+        # zero (rcond=None inverted them, giving |f| ~ 1e9 and an objective compared at rounding)
+        f = np.linalg.lstsq(np.vstack([L, A.toarray()]), np.concatenate([program.b, anchored.anchors[1]]), rcond=1e-10)[0]
         assert np.isclose(program.objective(f + v), program.objective(f), rtol=1e-8, atol=1e-10)
 
 

@@ -115,7 +115,7 @@ def test_consensus_derivative_is_the_kkt_solution_and_zero_in_eta():
     # the fixed point is the limit of the iteration at this eta
     from onnverify.programs import consensus_iteration
 
-    trace = consensus_iteration(sc, eta=float(eta), max_iter=20000, tol=1e-14, store_iterates=False)
+    trace = consensus_iteration(sc, eta=float(eta), max_iter=20000, rtol=1e-14, store_iterates=False)
     np.testing.assert_allclose(st.x, trace.x, atol=1e-8)
 
 

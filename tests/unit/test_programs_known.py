@@ -83,7 +83,7 @@ def test_consensus_matches_a_dense_kkt_solve():
 
 def test_iteration_converges_to_the_qp_solution_with_the_exact_rate():
     s = wheel(2)
-    trace = ov.consensus_iteration(s, max_iter=5000, tol=1e-14)
+    trace = ov.consensus_iteration(s, max_iter=5000, rtol=1e-14)
     ref = ov.solve(ov.build_consensus(s), backend="direct").x
     assert trace.converged
     np.testing.assert_allclose(trace.x, ref, atol=1e-10)
