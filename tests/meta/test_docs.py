@@ -6,6 +6,7 @@ includes every shipped JSON Schema."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import re
 from pathlib import Path
 
@@ -106,3 +107,28 @@ def test_the_formats_page_includes_every_shipped_schema():
     schemas = {p.relative_to(ROOT).as_posix() for p in (ROOT / "onnverify" / "data" / "schemas").glob("*.schema.json")}
     assert schemas and schemas <= included, f"schemas not on docs/formats.md: {sorted(schemas - included)}"
     assert all((ROOT / path).is_file() for path in included)
+
+
+def _blocks(text: str, language: str) -> list[str]:
+    return re.findall(rf"^```{language}\n(.*?)^```", text, flags=re.M | re.S)
+
+
+def test_every_python_example_of_the_docs_and_readme_compiles():
+    pages = [ROOT / "README.md", *sorted(DOCS.rglob("*.md"))]
+    count = 0
+    for page in pages:
+        for k, block in enumerate(_blocks(page.read_text(encoding="utf-8"), "python")):
+            if block.lstrip().startswith("solve_qp(qp, spec, *"):  # a signature, not code
+                continue
+            compile(block, f"{page.relative_to(ROOT)}[python block {k}]", "exec")
+            count += 1
+    assert count >= 20
+
+
+def test_the_scene_file_of_guide_1_loads():
+    from onnverify import Scene
+
+    text = (DOCS / "guides" / "solve.md").read_text(encoding="utf-8")
+    doc = json.loads(_blocks(text, "json")[0])
+    scene = Scene.from_dict(doc)
+    assert (scene.n_nodes, len(scene.edges), scene.cycle_space_dim) == (3, 3, 1)
