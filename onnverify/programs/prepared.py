@@ -25,6 +25,7 @@ copies them, so later edits of the caller's array change nothing).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -48,7 +49,19 @@ def _inf_rows(a: np.ndarray) -> np.ndarray:
     """Row-wise infinity norm of a ``(B, k)`` array (0 for ``k = 0``)."""
     if a.shape[1] == 0:
         return np.zeros(a.shape[0])
-    return np.max(np.abs(a), axis=1)
+    return np.abs(a).max(axis=1)
+
+
+def _inf(v: np.ndarray) -> float:
+    """Infinity norm of a 1-D array (0 when empty; NaN propagates)."""
+    return float(np.abs(v).max()) if v.size else 0.0
+
+
+def _rel(value: float, scale: float) -> float:
+    """``value / max(1, scale)``, NaN when either is not finite (as :func:`solvers.compute_residuals`)."""
+    if not (math.isfinite(value) and math.isfinite(scale)):
+        return math.nan
+    return value / max(1.0, scale)
 
 
 def _frames(value: Any, name: str, width: int, batch: int | None) -> np.ndarray:
@@ -244,32 +257,53 @@ class _PreparedEquality:
         ``P``, ``c = -W x_hat``, ``C`` and ``tau`` (no inequalities: sign and complementarity
         are zero by construction)."""
         with np.errstate(invalid="ignore", over="ignore"):
-            PX = (self.P @ X.T).T
+            PX = X * self.weights if self._diagonal else (self.P @ X.T).T
             c = -(Xhat * self.weights)
-            CTY = (self.CT @ Y.T).T
-            CX = (self.C @ X.T).T
+            CTY = (self.CT @ Y.T).T if self.q else np.zeros_like(X)
+            CX = (self.C @ X.T).T if self.q else np.zeros((X.shape[0], 0))
             stat_abs = _inf_rows(PX + c + CTY)
-            stat_scale = np.maximum.reduce([_inf_rows(PX), _inf_rows(c), _inf_rows(CTY)])
+            stat_scale = np.maximum(np.maximum(_inf_rows(PX), _inf_rows(c)), _inf_rows(CTY))
             prim_abs = _inf_rows(CX - T)
-            prim_scale = np.maximum.reduce([_inf_rows(X), _inf_rows(CX), _inf_rows(T)])
+            prim_scale = np.maximum(np.maximum(_inf_rows(X), _inf_rows(CX)), _inf_rows(T))
             terms = np.stack([np.einsum("ij,ij->i", X, PX), np.einsum("ij,ij->i", c, X),
                               np.einsum("ij,ij->i", T, Y)])
             gap_abs = np.abs(terms.sum(axis=0))
             gap_scale = np.max(np.abs(terms), axis=0)
+        out = []
+        for f in range(X.shape[0]):
+            row = {"primal_abs": float(prim_abs[f]), "stationarity_abs": float(stat_abs[f]),
+                   "gap_abs": float(gap_abs[f])}
+            for key, scale in (("primal", prim_scale[f]), ("stationarity", stat_scale[f]),
+                               ("gap", gap_scale[f])):
+                v, s = row[key + "_abs"], float(scale)
+                row[key + "_rel"] = v / max(1.0, s) if math.isfinite(v) and math.isfinite(s) else math.nan
+            row.update(dual_sign_abs=0.0, dual_sign_rel=0.0, complementarity_abs=0.0,
+                       complementarity_rel=0.0)
+            out.append(row)
+        return out
 
-        def rel(v: np.ndarray, s: np.ndarray) -> np.ndarray:
-            out = v / np.maximum(1.0, s)
-            return np.where(np.isfinite(v) & np.isfinite(s), out, np.nan)
-
-        cols = {
-            "primal_abs": prim_abs, "primal_rel": rel(prim_abs, prim_scale),
-            "stationarity_abs": stat_abs, "stationarity_rel": rel(stat_abs, stat_scale),
-            "dual_sign_abs": np.zeros_like(stat_abs), "dual_sign_rel": np.zeros_like(stat_abs),
-            "complementarity_abs": np.zeros_like(stat_abs),
-            "complementarity_rel": np.zeros_like(stat_abs),
-            "gap_abs": gap_abs, "gap_rel": rel(gap_abs, gap_scale),
+    def _residuals_one(self, x: np.ndarray, y: np.ndarray, tau: np.ndarray,
+                       x_hat: np.ndarray) -> dict[str, float]:
+        """:meth:`_residuals` of one frame on 1-D vectors (the same formulas, less overhead)."""
+        with np.errstate(invalid="ignore", over="ignore"):
+            px = x * self.weights if self._diagonal else self.P @ x
+            c = -(x_hat * self.weights)
+            cty = self.CT @ y if self.q else np.zeros_like(x)
+            cx = self.C @ x if self.q else np.zeros(0)
+            stat_abs = _inf(px + c + cty)
+            stat_scale = max(_inf(px), _inf(c), _inf(cty))
+            prim_abs = _inf(cx - tau)
+            prim_scale = max(_inf(x), _inf(cx), _inf(tau))
+            terms = (float(x @ px), float(c @ x), float(tau @ y))
+        gap_abs = abs(sum(terms))
+        gap_scale = max(abs(t) for t in terms)
+        return {
+            "primal_abs": prim_abs, "primal_rel": _rel(prim_abs, prim_scale),
+            "stationarity_abs": stat_abs, "stationarity_rel": _rel(stat_abs, stat_scale),
+            "dual_sign_abs": 0.0, "dual_sign_rel": 0.0,
+            "complementarity_abs": 0.0, "complementarity_rel": 0.0,
+            "gap_abs": gap_abs, "gap_rel": _rel(gap_abs, gap_scale),
         }
-        return [{k: float(v[f]) for k, v in cols.items()} for f in range(X.shape[0])]
 
     def _objectives(self, X: np.ndarray, Xhat: np.ndarray) -> np.ndarray:
         r = X - Xhat
@@ -304,17 +338,28 @@ class _PreparedEquality:
         t0 = time.perf_counter()
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             X, Y = self._solve_frames(Xhat, T)
+        details = {"route": self.route, "factorization": self.factorization,
+                   "prepare_time_s": self.prepare_time_s}
+        if single:
+            x, y = X[0], Y[0]
+            residuals = ProgramResiduals(self._residuals_one(x, y, T[0], Xhat[0]))
+            accurate = (residuals.is_accurate(tol) and bool(np.isfinite(x).all())
+                        and bool(np.isfinite(y).all()))
+            objective = float(self._objectives(X, Xhat)[0])
+            return ProgramResult(
+                program=self, backend="prepared", x=x, f=None, solution=None, accurate=accurate,
+                residuals=residuals, objective=objective, tolerance=tol, multipliers=y,
+                solve_time_s=time.perf_counter() - t0, details={**details, "frame": 0},
+            )
         res = self._residuals(X, Y, T, Xhat)
         elapsed = time.perf_counter() - t0
         residuals = tuple(ProgramResiduals(r) for r in res)
         finite = np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(Y), axis=1)
         accurate = np.array([bool(r.is_accurate(tol)) for r in residuals]) & finite
-        details = {"route": self.route, "factorization": self.factorization,
-                   "prepare_time_s": self.prepare_time_s}
         batch = PreparedBatch(program=self, x=X, multipliers=Y, accurate=accurate,
                               residuals=residuals, objective=self._objectives(X, Xhat),
                               tolerance=tol, solve_time_s=elapsed, details=details)
-        return batch[0] if single else batch
+        return batch
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(edges={self.m}, constraints={self.q}, route={self.route!r}, "
