@@ -105,7 +105,9 @@ def holonomy_kernel(scene, *, rank_tolerance: float):
     H = np.linalg.solve(Gi, TGj) if closing.size else np.zeros((0, d, d))
     stack = (H - np.eye(d)).reshape(-1, d)
     if stack.shape[0]:
-        _, s, Vt = np.linalg.svd(stack, full_matrices=True)
+        # (q d) x d with q d >= d: the reduced SVD already has the full d x d Vt; the full one
+        # built a (q d)^2 U (3 GB at 10^4 edges) that nothing reads
+        _, s, Vt = np.linalg.svd(stack, full_matrices=False)
     else:
         s, Vt = np.zeros(0), np.eye(d)
     rank = int(np.sum(s > rank_tolerance * max(1.0, s.max(initial=0.0))))

@@ -66,7 +66,7 @@ BAD_INPUTS = [
     (lambda: solve(QP2, "osqp", max_iter=True), InvalidOptionError, r"max_iter=True"),
     (lambda: solve(QP2, "osqp", time_limit_s=-1), InvalidOptionError, r"time_limit_s=-1"),
     (lambda: solve(QP2, "proxsuite", time_limit_s=1.0, max_iter=5), InvalidOptionError,
-     r"'proxsuite' has no native time limit.*does not take max_iter"),
+     r"'proxsuite': with a time limit the solve runs in a worker process killed at the limit.*does not take max_iter"),
     (lambda: solve(QP2, "osqp", warm_start=[1.0]), InvalidOptionError,
      r"warm_start.x: expected 2 finite values"),
     (lambda: solve(QP2, "direct", warm_start=[1.0, 0.0]), InvalidOptionError,
