@@ -151,9 +151,12 @@ def run_size(edges: int, frames: int, seed: int) -> dict:
             acc[key].append(a)
             worst[key].append(b)
 
-    t0 = time.perf_counter()
-    batch = prepared.solve(X, T)
-    batch_s = (time.perf_counter() - t0) / frames
+    batch_times = []
+    for _ in range(3):  # the whole batch at once, median of three
+        t0 = time.perf_counter()
+        batch = prepared.solve(X, T)
+        batch_times.append((time.perf_counter() - t0) / frames)
+    batch_s = statistics.median(batch_times)
     med = {key: statistics.median(v) for key, v in times.items()}
     return {
         "edges": m, "nodes": scene.n_nodes, "constraints": q, "frames": frames,

@@ -45,11 +45,11 @@ __all__ = [
 ]
 
 
-def _inf_rows(a: np.ndarray) -> np.ndarray:
-    """Row-wise infinity norm of a ``(B, k)`` array (0 for ``k = 0``)."""
-    if a.shape[1] == 0:
-        return np.zeros(a.shape[0])
-    return np.abs(a).max(axis=1)
+def _inf_cols(a: np.ndarray) -> np.ndarray:
+    """Column-wise infinity norm of a ``(k, B)`` array (0 for ``k = 0``)."""
+    if a.shape[0] == 0:
+        return np.zeros(a.shape[1])
+    return np.abs(a).max(axis=0)
 
 
 def _inf(v: np.ndarray) -> float:
@@ -222,61 +222,66 @@ class _PreparedEquality:
         return np.reshape(self._factor.solve(rhs), rhs.shape)
 
     def _solve_frames(self, X: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(x, y)`` rows for ``x_hat`` rows ``X`` and ``tau`` rows ``T``."""
-        w = self.weights
-        a = X * w  # = -c, one row per frame
-        B = X.shape[0]
+        """``(x, y)`` rows for ``x_hat`` rows ``X`` and ``tau`` rows ``T`` (computed on columns:
+        one contiguous ``(m, B)`` block, so that the sparse products stream over it once)."""
+        Xc, Yc = self._solve_columns_of(np.ascontiguousarray(X.T), np.ascontiguousarray(T.T))
+        return Xc.T, Yc.T
+
+    def _solve_columns_of(self, Xc: np.ndarray, Tc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = self.weights[:, None]
+        a = Xc * w  # = -c, one column per frame
+        B = Xc.shape[1]
         if self.route == "laplacian":
             aff = self._affine
-            X0 = np.zeros((B, self.m))
+            X0 = np.zeros((self.m, B))
             if self._closing.size:
-                X0[:, self._closing] = np.reshape(aff._M_solve(T.T), (self.q, B)).T
-            PX0 = X0 * w if self._diagonal else (self.P @ X0.T).T
+                X0[self._closing] = np.reshape(aff._M_solve(Tc), (self.q, B))
+            PX0 = X0 * w if self._diagonal else self.P @ X0
             if self._factor is None:
                 Xs = X0
             else:
-                rhs = self._ZT @ (a - PX0).T
-                Xs = X0 + (self._Z @ self._solve_columns(rhs)).T
-            G = (Xs * w if self._diagonal else (self.P @ Xs.T).T) - a  # P x + c
+                Xs = X0 + self._Z @ self._solve_columns(self._ZT @ (a - PX0))
+            G = (Xs * w if self._diagonal else self.P @ Xs) - a  # P x + c
             if self.q:
-                Y = -np.reshape(aff._M_solve(G[:, self._closing].T, trans=True), (self.q, B)).T
+                Y = -np.reshape(aff._M_solve(G[self._closing], trans=True), (self.q, B))
             else:
-                Y = np.zeros((B, 0))
+                Y = np.zeros((0, B))
             return Xs, Y
         if self.route == "schur":
             if not self.q:
-                return X.copy(), np.zeros((B, 0))
-            Y = self._solve_columns(self.C @ X.T - T.T).T
-            return X - self._winv * (self.CT @ Y.T).T, Y
-        sol = self._solve_columns(np.vstack([a.T, T.T]))
-        return sol[: self.m].T, sol[self.m:].T
+                return Xc.copy(), np.zeros((0, B))
+            Y = self._solve_columns(self.C @ Xc - Tc)
+            return Xc - self._winv[:, None] * (self.CT @ Y), Y
+        sol = self._solve_columns(np.vstack([a, Tc]))
+        return sol[: self.m], sol[self.m:]
 
     # ------------------------------------------------------------------ residuals
     def _residuals(self, X, Y, T, Xhat) -> list[dict[str, float]]:
-        """The residuals of :func:`solvers.compute_residuals` for each frame, recomputed from
-        ``P``, ``c = -W x_hat``, ``C`` and ``tau`` (no inequalities: sign and complementarity
-        are zero by construction)."""
+        """The residuals of :func:`solvers.compute_residuals` for each frame (rows of ``X``,
+        ``Y``, ``T``, ``Xhat``), recomputed from ``P``, ``c = -W x_hat``, ``C`` and ``tau`` (no
+        inequalities: sign and complementarity are zero by construction)."""
+        Xc, Yc = np.ascontiguousarray(X.T), np.ascontiguousarray(Y.T)
+        Tc, Hc = np.ascontiguousarray(T.T), np.ascontiguousarray(Xhat.T)
         with np.errstate(invalid="ignore", over="ignore"):
-            PX = X * self.weights if self._diagonal else (self.P @ X.T).T
-            c = -(Xhat * self.weights)
-            CTY = (self.CT @ Y.T).T if self.q else np.zeros_like(X)
-            CX = (self.C @ X.T).T if self.q else np.zeros((X.shape[0], 0))
-            stat_abs = _inf_rows(PX + c + CTY)
-            stat_scale = np.maximum(np.maximum(_inf_rows(PX), _inf_rows(c)), _inf_rows(CTY))
-            prim_abs = _inf_rows(CX - T)
-            prim_scale = np.maximum(np.maximum(_inf_rows(X), _inf_rows(CX)), _inf_rows(T))
-            terms = np.stack([np.einsum("ij,ij->i", X, PX), np.einsum("ij,ij->i", c, X),
-                              np.einsum("ij,ij->i", T, Y)])
+            PX = Xc * self.weights[:, None] if self._diagonal else self.P @ Xc
+            c = -(Hc * self.weights[:, None])
+            CTY = self.CT @ Yc if self.q else np.zeros_like(Xc)
+            CX = self.C @ Xc if self.q else np.zeros((0, Xc.shape[1]))
+            stat_abs = _inf_cols(PX + c + CTY)
+            stat_scale = np.maximum(np.maximum(_inf_cols(PX), _inf_cols(c)), _inf_cols(CTY))
+            prim_abs = _inf_cols(CX - Tc)
+            prim_scale = np.maximum(np.maximum(_inf_cols(Xc), _inf_cols(CX)), _inf_cols(Tc))
+            terms = np.stack([np.einsum("ij,ij->j", Xc, PX), np.einsum("ij,ij->j", c, Xc),
+                              np.einsum("ij,ij->j", Tc, Yc)])
             gap_abs = np.abs(terms.sum(axis=0))
             gap_scale = np.max(np.abs(terms), axis=0)
         out = []
-        for f in range(X.shape[0]):
+        for f in range(Xc.shape[1]):
             row = {"primal_abs": float(prim_abs[f]), "stationarity_abs": float(stat_abs[f]),
                    "gap_abs": float(gap_abs[f])}
             for key, scale in (("primal", prim_scale[f]), ("stationarity", stat_scale[f]),
                                ("gap", gap_scale[f])):
-                v, s = row[key + "_abs"], float(scale)
-                row[key + "_rel"] = v / max(1.0, s) if math.isfinite(v) and math.isfinite(s) else math.nan
+                row[key + "_rel"] = _rel(row[key + "_abs"], float(scale))
             row.update(dual_sign_abs=0.0, dual_sign_rel=0.0, complementarity_abs=0.0,
                        complementarity_rel=0.0)
             out.append(row)
