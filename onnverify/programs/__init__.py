@@ -39,7 +39,13 @@ from onnverify.programs.hierarchy import (
     build_paper_hierarchy,
 )
 from onnverify.programs.penalty import LeastViolation, PenaltyProgram, build_penalty
-from onnverify.programs.prepared import PreparedConsensus, PreparedProjection, prepare_consensus, prepare_projection  # noqa: F401,E501 (issue 17; lead: add to __all__)
+from onnverify.programs.prepared import (
+    PreparedBatch,
+    PreparedConsensus,
+    PreparedProjection,
+    prepare_consensus,
+    prepare_projection,
+)
 from onnverify.programs.projection import ProjectionProgram, build_projection
 from onnverify.programs.solving import solve
 
@@ -55,6 +61,9 @@ __all__ = [
     "LevelResult",
     "NotAccurate",
     "PenaltyProgram",
+    "PreparedBatch",
+    "PreparedConsensus",
+    "PreparedProjection",
     "Program",
     "ProgramResiduals",
     "ProgramResult",
@@ -69,5 +78,7 @@ __all__ = [
     "build_projection",
     "connection_diagnostics",
     "consensus_iteration",
+    "prepare_consensus",
+    "prepare_projection",
     "solve",
 ]
