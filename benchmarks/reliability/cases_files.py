@@ -214,6 +214,15 @@ def _deep(levels: int) -> str:
     return "[" * levels + "]" * levels
 
 
+def _sub(text: Any, old: Any, new: Any) -> Any:
+    """``text`` with its first ``old`` replaced; an error if ``old`` is absent, so that a case whose
+    base file changed can never silently test the unmodified file (a bundled scene lost its
+    ``"version": 1`` tag once, and the 400-digit case then loaded the intact file)."""
+    if old not in text:
+        raise AssertionError(f"reliability corpus: {old!r} not in the base document; update the case")
+    return text.replace(old, new, 1)
+
+
 def issue_cases() -> list[Case]:
     """The lines of issue 14's "tracebacks and unclear messages"."""
     scene = _scene_doc()
@@ -229,14 +238,14 @@ def issue_cases() -> list[Case]:
         add(f"{kind}-nested-100000", f"{kind} file nested 100000 deep", "named error (nesting)", named_error(),
             code=LOADERS[kind], files={"input.json": _deep(100_000)})
         add(f"{kind}-int-400-digits", f"{kind} file with a 400-digit integer", "named error naming the field",
-            named_error(), code=LOADERS[kind], files={"input.json": base.replace('"version": 1', '"version": ' + "1" * 400)
-                                                      if kind == "scene" else base.replace('"delay_s": 0.02', '"delay_s": ' + "2" * 400)})
+            named_error(), code=LOADERS[kind], files={"input.json": _sub(base, '"state_dim": 8', '"state_dim": ' + "1" * 400)
+                                                      if kind == "scene" else _sub(base, '"delay_s": 0.02', '"delay_s": ' + "2" * 400)})
         add(f"{kind}-invalid-utf8", f"invalid UTF-8 in a {kind} file", "named error giving the byte",
-            named_error(), code=LOADERS[kind], files={"input.json": base.encode().replace(b'"name": "', b'"name": "\xe9', 1)})
+            named_error(), code=LOADERS[kind], files={"input.json": _sub(base.encode(), b'"name": "', b'"name": "\xe9')})
         add(f"{kind}-string-metadata", f"string metadata in a {kind} file", "named error naming metadata",
             named_error("metadata"), code=LOADERS[kind], files={"input.json": json.dumps({**json.loads(base), "metadata": "notes"})})
         add(f"{kind}-duplicate-keys", f"duplicate JSON keys in a {kind} file", "named error naming the key",
-            named_error("duplicate key"), code=LOADERS[kind], files={"input.json": base.replace('{', '{"name": "first", ', 1)})
+            named_error("duplicate key"), code=LOADERS[kind], files={"input.json": _sub(base, '{', '{"name": "first", ')})
     add("scene-version-true", '"version": true', "named error naming version", named_error("version"),
         code=LOADERS["scene"], files={"input.json": json.dumps({**scene, "version": True})})
     add("scene-state-dim-null", '"state_dim": null', "named error naming state_dim", named_error("state_dim"),
