@@ -25,9 +25,12 @@ def toys(monkeypatch):
 def test_public_functions_are_callable():
     import importlib
 
-    for name in ("certify", "search", "audit"):
-        importlib.import_module(f"certificates.{name}")  # what any user import does first
+    modules = {"certify": "certification", "search": "counterexamples", "audit": "auditing"}
+    for name, module_name in modules.items():
+        module = importlib.import_module(f"certificates.{module_name}")  # what a user import does first
         assert callable(getattr(certificates, name)), name
+        assert getattr(certificates, module_name) is module  # the module is not shadowed
+        assert getattr(module, name) is getattr(certificates, name)
     assert certificates.CertificateSet is CertificateSet
 
 
