@@ -318,6 +318,13 @@ def pm_balls(design: Any, crossovers: list[float], phase_margins_deg: list[float
     return out
 
 
+def trim(coefficients: Any) -> np.ndarray:
+    """Descending polynomial coefficients without their leading (highest-power) zeros; the zero
+    polynomial keeps one coefficient."""
+    c = np.trim_zeros(np.ravel(np.asarray(coefficients, dtype=float)), "f")
+    return c if c.size else np.zeros(1)
+
+
 def ball_min(balls: list[Any]) -> tuple[float, float]:
     return min(float(b.lower()) for b in balls), min(float(b.upper()) for b in balls)
 
@@ -325,8 +332,6 @@ def ball_min(balls: list[Any]) -> tuple[float, float]:
 def first_order(comp: Any) -> tuple[Fraction, Fraction, Fraction] | None:
     """``(K_c, alpha, T)`` exactly (Fractions of the binary64 coefficients) when
     ``comp = K_c (1 + alpha T s)/(1 + T s)``, else ``None``."""
-    from onnverify.ortsf._internal.poly import trim
-
     num, den = trim(np.asarray(comp.num[0][0], dtype=float)), trim(np.asarray(comp.den[0][0], dtype=float))
     if den.size != 2 or num.size > 2:
         return None
@@ -364,8 +369,6 @@ def _fq(value: float) -> Any:
 def _poly(desc: Any) -> Any:
     """The exact ``fmpq_poly`` of binary64 coefficients given highest power first."""
     import flint
-
-    from onnverify.ortsf._internal.poly import trim
 
     c = trim(np.asarray(desc, dtype=float))
     return flint.fmpq_poly([_fq(v) for v in c[::-1]])
@@ -702,7 +705,6 @@ def axis_sup_float(system: Any) -> tuple[float, float]:
     """``(sup_{w >= 0} |H(jw)|, w_peak)`` in floating point, with no stability requirement (the
     L-infinity norm on the axis that ``|C(jw)| <= K_c`` bounds): ``inf`` for an improper system
     or a pole on the axis. The certified value is :func:`certified_axis_sup`."""
-    from onnverify.ortsf._internal.poly import trim
     from onnverify.ortsf.design import as_transfer_function
 
     tf = as_transfer_function(system, field="system")

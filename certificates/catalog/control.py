@@ -901,11 +901,7 @@ class SmithCausal(_DesignClaim):
                                 "ys": {"abs_T": growth.tolist()}, "xlabel": "w [rad/s]", "ylabel": "|T|", "logx": True, "logy": True}]}
 
         def recheck() -> tuple[bool | None, Rigor]:
-            def trim(coefficients: Any) -> np.ndarray:  # leading (highest-power) zeros dropped, one kept
-                c = np.trim_zeros(np.ravel(np.asarray(coefficients, dtype=float)), "f")
-                return c if c.size else np.zeros(1)
-
-            num, den = trim(design.plant.num[0][0]), trim(design.plant.den[0][0])
+            num, den = cc.trim(design.plant.num[0][0]), cc.trim(design.plant.den[0][0])
             improper = (den.size - 1) > (num.size - 1)  # exact: leading coefficients are nonzero binary64 numbers
             return bool(improper or Fraction(design.delay_s) > 0), Rigor.EXACT
 
