@@ -157,3 +157,30 @@ def test_the_checks_see_lazy_and_relative_imports(tmp_path, monkeypatch):
     assert _bound_at_top_level(pkg / "__init__.py", "lazy") == [1]
     assert _bound_at_top_level(pkg / "__init__.py", "other") == []
     assert _bound_at_top_level(pkg / "__init__.py", "other2") == [3]
+
+
+#: Imports of another package's private modules that remain (importer -> imported), each one a
+#: helper shared inside this distribution; a new crossing fails below until it is exposed
+#: publicly or moved to the lower layer. ``onnverify.ortsf._internal`` is no longer on it.
+KNOWN_PRIVATE_CROSSINGS = {
+    ("onnverify.campaign", "solvers._internal.executor"),  # the engine moved down from here
+    ("onnverify._cli.backends", "solvers._internal.plugins"),
+    ("onnverify._cli.certificate_common", "certificates._internal.display"),
+    ("onnverify._cli.certify", "certificates._internal.tasks"),
+    ("certificates._internal.display", "onnverify._internal.markdown"),
+    ("certificates.report", "onnverify._internal.markdown"),
+    ("certificates.certification", "onnverify._internal.budget"),
+    ("certificates.catalog.onn_connection", "onnverify._internal.program_connection"),
+}
+
+
+def test_private_modules_of_another_package_are_imported_only_where_listed():
+    found = set()
+    for package in PACKAGES:
+        for path in _files(package):
+            for _, target in _imports(path):
+                parts = target.split(".")
+                if parts[0] in PACKAGES and parts[0] != package and any(p.startswith("_") for p in parts[1:]):
+                    found.add((_module_name(path), target))
+    assert found <= KNOWN_PRIVATE_CROSSINGS, sorted(found - KNOWN_PRIVATE_CROSSINGS)
+    assert not any(target.startswith("onnverify.ortsf._internal") for _, target in found)
