@@ -329,12 +329,17 @@ def test_stability_chart_matches_the_reference(loop, periods):
         assert close(s.delay_s, t, 1e-7) and close(s.omega_rad_s, w)
         if d is not None:
             assert s.direction == d
-    # at a switch delay the roots on the axis count: the larger of the counts either side
+    # at a switch delay the roots on the axis count: the larger of the counts either side. The
+    # count is taken at the library's own switch delay (matched above to 1e-7): the reference's
+    # grid-refined delay can sit 1e-13 on the wrong side of the exact one
+    at = {t: s.delay_s for s, (t, _) in zip(lib_sw, ref_sw)}
     for (t, _), c_before, c_after in zip(chart_ref.switches, [c for *_, c in chart_ref.raw], [c for *_, c in chart_ref.raw[1:]]):
-        assert chart.rhp_root_count(t) == max(c_before, c_after), (t, c_before, c_after)
-    # the chart's own intervals at their midpoints
+        if t in at:
+            assert chart.rhp_root_count(at[t]) == max(c_before, c_after), (t, c_before, c_after)
+    # the chart's own intervals at their midpoints (not a sliver between a switch and T that a
+    # switch on T itself leaves: its side is a matter of the last ulp)
     for iv in chart.intervals:
-        if iv.hi_s <= T:
+        if iv.hi_s <= T and iv.hi_s - iv.lo_s > 1e-9 * max(T, 1.0):
             assert iv.rhp_roots == chart_ref.count(0.5 * (iv.lo_s + iv.hi_s)), iv
     # counts inside every interval, and just across each switch (never exactly at one)
     for lo, hi, c in chart_ref.raw:
