@@ -54,7 +54,10 @@ def test_the_tier_table_exists_once():
     assert {name: t.primal for name, t in TIERS.items()} == {"low": 1e-3, "default": 1e-6, "high": 1e-9}
     assert all(t.primal == t.dual == t.gap and t.name == name for name, t in TIERS.items())
     assert solvers.tolerance.TIER_BOUNDS == {name: t.primal for name, t in TIERS.items()}
-    assert not hasattr(certificates.claim, "_TIERS")
+    import importlib
+
+    registry = importlib.import_module("certificates.registry")  # the module (certificates.claim is the function)
+    assert not any(name.endswith("TIERS") for name in vars(registry))
 
 
 @pytest.mark.parametrize(("spelling", "meant"), SPELLINGS, ids=repr)
