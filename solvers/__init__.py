@@ -6,26 +6,41 @@ status is decided by :mod:`solvers` from residuals it recomputes, never by the b
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from solvers import errors
 
-# Eager: a function named like its module must be bound after the submodule import.
-from solvers.comparison import Comparison, compare
-from solvers.interface import solve
-from solvers.problem import QP
-from solvers.registry import (
-    BackendSpec,
-    Capabilities,
-    all_backends,
-    available_backends,
-    backend_aliases,
-    backend_table,
-    get_backend,
-    resolve_backend,
-)
-from solvers.residuals import Residuals, compute_residuals
-from solvers._internal.plugins import BackendPluginError
-from solvers.solution import Solution, Status
-from solvers.tolerance import TIERS, Tolerance
+# Lazy: ``import solvers`` (which ``onnverify.errors`` does for the error classes) must not pull in
+# scipy.sparse, the registry and the comparison harness; each name is imported on first use.
+_LAZY = {
+    "Comparison": "solvers.comparison", "compare": "solvers.comparison", "solve": "solvers.interface",
+    "QP": "solvers.problem", "BackendSpec": "solvers.registry", "Capabilities": "solvers.registry",
+    "all_backends": "solvers.registry", "available_backends": "solvers.registry",
+    "backend_aliases": "solvers.registry", "backend_table": "solvers.registry",
+    "get_backend": "solvers.registry", "resolve_backend": "solvers.registry",
+    "Residuals": "solvers.residuals", "compute_residuals": "solvers.residuals",
+    "BackendPluginError": "solvers._internal.plugins", "Solution": "solvers.solution",
+    "Status": "solvers.solution", "TIERS": "solvers.tolerance", "Tolerance": "solvers.tolerance",
+}
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs
+    from solvers._internal.plugins import BackendPluginError
+    from solvers.comparison import Comparison, compare
+    from solvers.interface import solve
+    from solvers.problem import QP
+    from solvers.registry import (
+        BackendSpec,
+        Capabilities,
+        all_backends,
+        available_backends,
+        backend_aliases,
+        backend_table,
+        get_backend,
+        resolve_backend,
+    )
+    from solvers.residuals import Residuals, compute_residuals
+    from solvers.solution import Solution, Status
+    from solvers.tolerance import TIERS, Tolerance
 
 __all__ = [
     "BackendPluginError",
@@ -53,9 +68,22 @@ __all__ = [
 
 
 def __getattr__(name: str):
-    # ``solvers.direct`` is imported on first use so that ``import solvers`` stays cheap.
-    if name == "direct":
-        import importlib
+    """The public names of :data:`__all__` and the submodules (``solvers.direct``...), imported on
+    first use so that ``import solvers`` stays cheap."""
+    import importlib
 
-        return importlib.import_module("solvers.direct")
+    module = _LAZY.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(module), name)
+        globals()[name] = value
+        return value
+    try:
+        return importlib.import_module(f"solvers.{name}")
+    except ModuleNotFoundError as err:
+        if err.name != f"solvers.{name}":
+            raise
     raise AttributeError(f"module 'solvers' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
