@@ -19,19 +19,17 @@ from onnverify.errors import (
 )
 from onnverify.scene import Scene
 
+from _diff_scenes import path_plus_chords
+
 _IN_CI = os.environ.get("CI") == "true"
 
 
 def _scene(seed: int = 0, *, n: int = 7, extra: int = 5, d: int = 2, offsets: bool = False) -> Scene:
     """A connected random scene: a spanning path plus ``extra`` chords, random data."""
     rng = np.random.default_rng(seed)
-    edges = [(i, i + 1) for i in range(n - 1)]
-    while len(edges) < n - 1 + extra:
-        i, j = sorted(rng.choice(n, 2, replace=False).tolist())
-        if (i, j) not in edges:
-            edges.append((i, j))
+    edges = path_plus_chords(rng, n, extra)
     m = len(edges)
-    sc = Scene(node_ids=tuple(f"n{i}" for i in range(n)), edges=np.array(edges),
+    sc = Scene(node_ids=tuple(f"n{i}" for i in range(n)), edges=edges,
                states=rng.normal(size=(n, d)), edge_weights=rng.uniform(0.5, 2.0, m),
                x_hat=rng.normal(size=m), offsets=0.3 * rng.normal(size=(m, d)) if offsets else None)
     return sc.replace_tau(rng.normal(size=sc.n_constraints))

@@ -18,6 +18,8 @@ from onnverify.diff.losses import (
 )
 from onnverify.errors import InvalidValueError, ShapeError
 from onnverify.scene import Scene
+
+from _diff_scenes import path_plus_chords
 from onnverify.topology import forman_ricci
 from onnverify.topology import ricci_internal_loss as topo_ricci_internal
 from onnverify.topology import ricci_loss as topo_ricci
@@ -25,16 +27,12 @@ from onnverify.topology import ricci_loss as topo_ricci
 
 def _scene(seed: int, *, n: int = 6, extra: int = 3, d: int = 2, transforms: bool = False) -> Scene:
     rng = np.random.default_rng(seed)
-    edges = [(i, i + 1) for i in range(n - 1)]
-    while len(edges) < n - 1 + extra:
-        i, j = sorted(rng.choice(n, 2, replace=False).tolist())
-        if (i, j) not in edges:
-            edges.append((i, j))
+    edges = path_plus_chords(rng, n, extra)
     m = len(edges)
     T = None
     if transforms:
         T = np.stack([np.linalg.qr(rng.normal(size=(d, d)))[0] for _ in range(m)])
-    sc = Scene(node_ids=tuple(f"n{i}" for i in range(n)), edges=np.array(edges), states=rng.normal(size=(n, d)),
+    sc = Scene(node_ids=tuple(f"n{i}" for i in range(n)), edges=edges, states=rng.normal(size=(n, d)),
                edge_weights=rng.uniform(0.5, 2.0, m), node_weights=rng.uniform(0.5, 2.0, n),
                x_hat=rng.normal(size=m), transforms=T, offsets=0.2 * rng.normal(size=(m, d)) if transforms else None)
     return sc.replace_tau(rng.normal(size=sc.n_constraints))

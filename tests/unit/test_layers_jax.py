@@ -20,16 +20,13 @@ import onnverify.diff as od  # noqa: E402
 import onnverify.layers.jax as lj  # noqa: E402
 from onnverify.errors import InvalidValueError, NotDifferentiableError, ShapeError  # noqa: E402
 from onnverify.scene import Scene  # noqa: E402
+from _diff_scenes import path_plus_chords  # noqa: E402
 
 
 def _scene(seed: int = 0, *, n: int = 6, extra: int = 4) -> Scene:
     rng = np.random.default_rng(seed)
-    edges = [(i, i + 1) for i in range(n - 1)]
-    while len(edges) < n - 1 + extra:
-        i, j = sorted(rng.choice(n, 2, replace=False).tolist())
-        if (i, j) not in edges:
-            edges.append((i, j))
-    sc = Scene(node_ids=tuple(f"n{i}" for i in range(n)), edges=np.array(edges), states=rng.normal(size=(n, 2)))
+    edges = path_plus_chords(rng, n, extra)
+    sc = Scene(node_ids=tuple(f"n{i}" for i in range(n)), edges=edges, states=rng.normal(size=(n, 2)))
     return sc.replace_tau(rng.normal(size=sc.n_constraints))
 
 
