@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-HEAVY = ("control", "matplotlib", "matplotlib.pyplot", "scipy.signal", "scipy.optimize", "scipy.stats")
+HEAVY = ("control", "flint", "matplotlib", "matplotlib.pyplot", "scipy.signal", "scipy.optimize", "scipy.stats")
 
 
 def _loaded_after(statement: str) -> list[str]:

@@ -26,7 +26,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
-import flint
+from onnverify._internal.lazy import LazyModule
+
+flint = LazyModule("flint")  # imported on first use (its import costs more than this package)
 
 __all__ = ["ExactLoop", "Root", "fmpq_of"]
 

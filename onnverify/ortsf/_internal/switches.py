@@ -36,7 +36,9 @@ import math
 from dataclasses import dataclass
 from functools import cached_property
 
-import flint
+from onnverify._internal.lazy import LazyModule
+
+flint = LazyModule("flint")  # imported on first use (its import costs more than this package)
 import numpy as np
 
 from onnverify.errors import DelayError, OverBudgetError
