@@ -29,6 +29,8 @@ from onnverify.ortsf.design import LoopDesign
 from onnverify.scene_io import scene_from_dict, scene_to_dict
 from onnverify.sequence import SceneSequence
 
+from test_loader_fuzz import _paths  # every JSON path of a document (one walker for both fuzz files)
+
 ROOT = Path(__file__).resolve().parents[2]
 _SCENE = json.loads((ROOT / "examples/scenes/tabletop.json").read_text())
 _SCENE2 = json.loads((ROOT / "examples/scenes/sensor_network.json").read_text())
@@ -256,16 +258,6 @@ def test_a_large_invalid_document_is_explained_at_its_node():
 
 
 # -- the schema against the loaders, and the fast path against jsonschema --------------------
-def _paths(node, prefix=()):
-    yield prefix
-    if isinstance(node, dict):
-        for k, v in node.items():
-            yield from _paths(v, (*prefix, k))
-    elif isinstance(node, list):
-        for i, v in enumerate(node):
-            yield from _paths(v, (*prefix, i))
-
-
 _REPLACEMENTS = st.sampled_from([
     None, True, False, "1", "x", "", 0, -1, 1, 2, 2.0, 0.5, -0.0, 1e300, [], {}, [[]], [1.0], [1.0, 2.0],
     ["a"], {"a": 1}, {"kind": "explicit"}, {"kind": "nodes", "nodes": ["table"]}, "explicit", "signal",
