@@ -138,6 +138,9 @@ def _terms(ctx: _Ctx, value: Any, path: str, n_cols: int) -> tuple[list[int], li
 def _rows_matrix(ctx: _Ctx, rows: Any, path: str, n_cols: int, rhs_key: str):
     if not isinstance(rows, list):
         raise ctx.fail(path, f"expected a list of rows, got {_kind(rows)}")
+    streamed = getattr(rows, "to_matrix", None)
+    if streamed is not None:  # rows read by the streaming reader, held as columns
+        return streamed(ctx, path, n_cols, rhs_key)
     r_idx, c_idx, vals, rhs = [], [], [], []
     for i, row in enumerate(rows):
         p = f"{path}[{i}]"
@@ -186,8 +189,6 @@ def scene_from_dict(data: Any, *, source: str | None = None):
     Raises :class:`~onnverify.errors.SceneFileError` whose ``field`` is the JSON path of the
     first bad value.
     """
-    from onnverify.scene import Scene
-
     ctx = _Ctx(source)
     doc = _object(ctx, data, "", _TOP_KEYS) if isinstance(data, dict) else None
     if doc is None:
@@ -265,6 +266,24 @@ def scene_from_dict(data: Any, *, source: str | None = None):
             k = has_r.index(False)
             raise ctx.fail(f"edges[{k}].offset", "missing: when one edge has an offset, every edge needs one")
         offsets = [_vector(ctx, e["offset"], f"edges[{k}].offset", d) for k, e in enumerate(edges)]
+    blocks = _blocks(ctx, doc, d)
+    m, n = len(edges), len(nodes)
+    C, tau, kind = _constraints(ctx, doc, m)
+    anchors = _anchors(ctx, doc, ids, states, n, d)
+    levels, name, metadata = _tail(ctx, doc)
+    return _build_scene(
+        ctx, doc, node_ids=tuple(ids), edges=pairs, states=np.array(states).reshape(n, d),
+        node_labels=tuple(labels), node_weights=nweights, relations=tuple(relations),
+        edge_weights=eweights, transforms=transforms, offsets=offsets, x_hat=signal,
+        C=C, tau=tau, anchors=anchors, levels=tuple(levels), state_blocks=blocks,
+        name=name, constraints_kind=kind if C is not None else None,
+        anchors_kind="explicit" if anchors is not None else None, metadata=metadata,
+    )
+
+
+# The parts of scene_from_dict after the nodes and edges: shared with the streaming reader
+# (onnverify._internal.jsonstream), which builds the node and edge columns itself.
+def _blocks(ctx: _Ctx, doc: dict, d: int) -> list[tuple[str, int]] | None:
     blocks = None
     if "state_blocks" in doc:
         raw = doc["state_blocks"]
@@ -279,7 +298,10 @@ def scene_from_dict(data: Any, *, source: str | None = None):
             blocks.append((_string(ctx, b.get("name"), f"state_blocks[{i}].name"), size))
         if sum(s for _, s in blocks) != d:
             raise ctx.fail("state_blocks", f"block sizes sum to {sum(s for _, s in blocks)}, expected state_dim {d}")
-    m, n = len(edges), len(nodes)
+    return blocks
+
+
+def _constraints(ctx: _Ctx, doc: dict, m: int):
     C = tau = None
     kind = None
     if "constraints" in doc:
@@ -298,6 +320,10 @@ def scene_from_dict(data: Any, *, source: str | None = None):
             C, tau = _rows_matrix(ctx, cons["rows"], "constraints.rows", m, "tau")
         else:
             raise ctx.fail("constraints.kind", f"expected 'fundamental' or 'explicit', got {_kind(kind)}")
+    return C, tau, kind
+
+
+def _anchors(ctx: _Ctx, doc: dict, ids: list[str], states: Any, n: int, d: int):
     anchors = None
     if "anchors" in doc:
         anc = _object(ctx, doc["anchors"], "anchors", {"kind", "nodes", "rows"})
@@ -327,6 +353,10 @@ def scene_from_dict(data: Any, *, source: str | None = None):
             anchors = _rows_matrix(ctx, anc["rows"], "anchors.rows", n * d, "value")
         else:
             raise ctx.fail("anchors.kind", f"expected 'nodes' or 'explicit', got {_kind(akind)}")
+    return anchors
+
+
+def _tail(ctx: _Ctx, doc: dict) -> tuple[list[str], str, Any]:
     levels = doc.get("levels", [])
     if not isinstance(levels, list):
         raise ctx.fail("levels", f"expected a list of level names, got {_kind(levels)}")
@@ -335,15 +365,16 @@ def scene_from_dict(data: Any, *, source: str | None = None):
     metadata = doc.get("metadata", {})
     if not isinstance(metadata, dict):
         raise ctx.fail("metadata", f"expected an object, got {_kind(metadata)}")
+    return levels, name, metadata
+
+
+def _build_scene(ctx: _Ctx, doc: dict, **fields: Any):
+    """``Scene(**fields)``, its errors named by their JSON paths, then the claimed closing edges checked."""
+    from onnverify.scene import Scene
+
+    C = fields["C"]
     try:
-        scene = Scene(
-            node_ids=tuple(ids), edges=pairs, states=np.array(states).reshape(n, d),
-            node_labels=tuple(labels), node_weights=nweights, relations=tuple(relations),
-            edge_weights=eweights, transforms=transforms, offsets=offsets, x_hat=signal,
-            C=C, tau=tau, anchors=anchors, levels=tuple(levels), state_blocks=blocks,
-            name=name, constraints_kind=kind if C is not None else None,
-            anchors_kind="explicit" if anchors is not None else None, metadata=metadata,
-        )
+        scene = Scene(**fields)
     except SceneFileError:
         raise
     except OnnverifyError as err:
@@ -412,28 +443,155 @@ def scene_to_dict(scene) -> dict[str, Any]:
 
 
 def _sparse_rows(M, rhs, key: str) -> list[dict[str, Any]]:
+    return list(_iter_sparse_rows(M, rhs, key))
+
+
+def _iter_sparse_rows(M, rhs, key: str):
     M = sp.csr_array(M)
-    rows = []
+    indptr, indices, data = M.indptr.tolist(), M.indices.tolist(), M.data.tolist()
+    rhs = [float(v) for v in rhs]
     for i in range(M.shape[0]):
-        lo, hi = M.indptr[i], M.indptr[i + 1]
-        rows.append({
-            "terms": [[int(c), float(v)] for c, v in zip(M.indices[lo:hi], M.data[lo:hi])],
-            key: float(rhs[i]),
-        })
-    return rows
+        lo, hi = indptr[i], indptr[i + 1]
+        yield {"terms": [[c, v] for c, v in zip(indices[lo:hi], data[lo:hi])], key: rhs[i]}
 
 
-def read_scene(path: str | Path):
-    """Read and validate a JSON scene file; errors name the file and the JSON path."""
+def read_scene(path: str | Path, *, stream: bool | None = None):
+    """Read and validate a JSON scene file; errors name the file and the JSON path.
+
+    Args:
+        path: the scene file.
+        stream: ``True`` parses the nodes, edges and constraint rows one at a time into
+            columns (:mod:`onnverify._internal.jsonstream`: memory about a tenth of the
+            in-memory path's, files up to 4 GiB); ``False`` parses the whole document first
+            (files up to 512 MiB); ``None`` (default) streams files larger than
+            ``STREAM_THRESHOLD_BYTES`` (4 MiB, about 10^4 edges). Both accept the same files,
+            build equal scenes and raise the same errors.
+
+    Returns:
+        The :class:`~onnverify.Scene`.
+
+    Raises:
+        SceneFileError: the file cannot be read, is not strict JSON, fails the scene schema
+            or describes an invalid scene; ``field`` is the JSON path of the first bad value.
+    """
+    from onnverify._internal import jsonstream
     from onnverify._internal.jsonfile import load_json_file
 
     path = Path(path)
+    if stream is None:
+        try:
+            stream = path.stat().st_size > jsonstream.STREAM_THRESHOLD_BYTES
+        except OSError:
+            stream = False  # the in-memory reader words the error
+    if stream:
+        return jsonstream.read_scene_stream(path)
     data = load_json_file(path, kind="scene")
     return scene_from_dict(data, source=str(path))
 
 
 def write_scene(scene, path: str | Path) -> Path:
-    """Write ``scene`` as an indented JSON scene file and return the path."""
+    """Write ``scene`` as an indented JSON scene file and return the path.
+
+    The bytes are those of ``json.dumps(scene_to_dict(scene), indent=2)`` plus a newline, but
+    the nodes, edges and constraint rows are formatted and written a block at a time, so the
+    document is never held as dicts (a 10^6-edge scene: a few MB beyond the scene itself).
+    """
     path = Path(path)
-    path.write_text(json.dumps(scene_to_dict(scene), indent=2) + "\n", encoding="utf-8")
+    with path.open("w", encoding="utf-8", newline="\n") as f:
+        block: list[str] = []
+        for piece in _scene_pieces(scene):
+            block.append(piece)
+            if len(block) >= 4096:
+                f.write("".join(block))
+                block.clear()
+        f.write("".join(block))
     return path
+
+
+def _pad(level: int) -> str:
+    return "\n" + "  " * level
+
+
+def _dump(value: Any, level: int) -> str:
+    """``json.dumps(value, indent=2)`` nested ``level`` levels deep."""
+    return json.dumps(value, indent=2).replace("\n", _pad(level))
+
+
+def _vec(values: list[float], level: int) -> str:
+    if not values:
+        return "[]"
+    pad = _pad(level + 1)
+    return "[" + ",".join([pad + float.__repr__(v) for v in values]) + _pad(level) + "]"
+
+
+def _array_pieces(items, level: int):
+    """The text of a JSON array at ``level`` whose items (already formatted one level deeper)
+    come from ``items``, as json.dumps(indent=2) writes it (``[]`` when empty)."""
+    pad = _pad(level + 1)
+    first = True
+    for text in items:
+        yield ("[" if first else ",") + pad + text
+        first = False
+    yield "[]" if first else _pad(level) + "]"
+
+
+def _scene_pieces(scene):
+    """The text of ``json.dumps(scene_to_dict(scene), indent=2) + "\\n"``, a piece at a time."""
+    from json.encoder import encode_basestring_ascii as enc
+
+    ids = [enc(v) for v in scene.node_ids]
+    p3 = _pad(3)
+
+    def nodes():
+        states, weights = scene.states.tolist(), scene.node_weights.tolist()
+        for i, nid in enumerate(ids):
+            yield (f'{{{p3}"id": {nid},{p3}"label": {enc(scene.node_labels[i])},{p3}"state": {_vec(states[i], 3)},'
+                   f'{p3}"weight": {float.__repr__(weights[i])}{_pad(2)}}}')
+
+    def edges():
+        E, weights, signal = scene.edges.tolist(), scene.edge_weights.tolist(), scene.x_hat.tolist()
+        T = scene.transforms.tolist() if scene.transforms is not None else None
+        r = scene.offsets.tolist() if scene.offsets is not None else None
+        for e, (s, t) in enumerate(E):
+            text = (f'{{{p3}"source": {ids[s]},{p3}"target": {ids[t]},{p3}"relation": {enc(scene.relations[e])},'
+                    f'{p3}"weight": {float.__repr__(weights[e])},{p3}"signal": {float.__repr__(signal[e])}')
+            if T is not None:
+                rows = ",".join([_pad(4) + _vec(row, 4) for row in T[e]])
+                text += f',{p3}"transform": ' + ("[" + rows + p3 + "]" if T[e] else "[]")
+            if r is not None:
+                text += f',{p3}"offset": {_vec(r[e], 3)}'
+            yield text + _pad(2) + "}"
+
+    def rows(M, rhs, key):
+        return (_dump(row, 3) for row in _iter_sparse_rows(M, rhs, key))
+
+    def entry(key: str, first: bool = False) -> str:
+        return ("{" if first else ",") + _pad(1) + json.dumps(key) + ": "
+
+    yield entry("schema", first=True) + _dump(SCHEMA, 1)
+    yield entry("name") + _dump(scene.name, 1)
+    yield entry("state_dim") + _dump(scene.state_dim, 1)
+    yield entry("nodes")
+    yield from _array_pieces(nodes(), 1)
+    yield entry("edges")
+    yield from _array_pieces(edges(), 1)
+    if scene.state_blocks:
+        yield entry("state_blocks") + _dump([{"name": b, "size": stop - start} for b, start, stop in scene.state_blocks], 1)
+    yield entry("constraints")
+    if scene.constraints_kind == "fundamental":
+        yield _dump({"kind": "fundamental", "tau": [float(v) for v in scene.tau],
+                     "closing_edges": [int(e) for e in scene.forest.nontree_edges]}, 1)
+    else:
+        yield "{" + _pad(2) + '"kind": "explicit",' + _pad(2) + '"rows": '
+        yield from _array_pieces(rows(scene.C, scene.tau, "tau"), 2)
+        yield _pad(1) + "}"
+    if scene.anchors_kind != "default":
+        A, a = scene.anchors
+        yield entry("anchors") + "{" + _pad(2) + '"kind": "explicit",' + _pad(2) + '"rows": '
+        yield from _array_pieces(rows(A, a, "value"), 2)
+        yield _pad(1) + "}"
+    if scene.levels:
+        yield entry("levels") + _dump(list(scene.levels), 1)
+    if scene.metadata:
+        yield entry("metadata") + _dump(scene.metadata, 1)
+    yield "\n}\n"

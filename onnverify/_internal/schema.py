@@ -579,3 +579,23 @@ def _validator_of(schema: Any) -> Any:
     if found is None or found.schema is not schema:
         found = _VALIDATORS[id(schema)] = Draft202012Validator(schema)
     return found
+
+
+def item_predicate(kind: str, *path: str) -> Any:
+    """The compiled fast-path predicate (``value -> bool``) of the subschema of ``kind`` at the
+    schema path ``path`` (``"properties"``, ``"items"``, ``"then"`` ... keys of the inlined
+    schema), or ``None`` when that format has no fast path. The streaming scene reader
+    (:mod:`onnverify._internal.jsonstream`) checks each node, edge and constraint row with it;
+    like every fast-path predicate it may be stricter than jsonschema, never looser."""
+    if _checker(_canonical(kind)) is None:
+        return None
+    schema: Any = _inlined(_canonical(kind))
+    for step in path:
+        schema = schema[step]
+    node = _PREDICATES.get(id(schema))
+    if node is None or node.schema is not schema:
+        node = _PREDICATES[id(schema)] = _Node(schema)
+    return node.ok
+
+
+_PREDICATES: dict[int, _Node] = {}
