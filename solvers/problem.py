@@ -5,8 +5,9 @@
     \\min_x \\tfrac12 x^\\top P x + q^\\top x
     \\quad \\text{s.t.} \\quad A x = b,\\; G x \\le h,\\; lb \\le x \\le ub
 
-Matrices are stored as ``scipy.sparse.csc_matrix`` (``P`` in full symmetric form), vectors
-as read-only 1-D float arrays. Missing constraints are stored as empty matrices (``A`` of
+Matrices are read as ``scipy.sparse.csc_matrix`` (``P`` in full symmetric form; a frozen
+canonical CSR ``A`` or ``G`` is kept as given and converted on first access), vectors as
+read-only 1-D float arrays. Missing constraints are stored as empty matrices (``A`` of
 shape ``(0, n)``) and missing bounds as infinities, so a backend never tests for ``None``.
 """
 
@@ -108,31 +109,50 @@ def _adopt(value: Any, cls: Any) -> Any:
 
 
 def _as_csc(value: Any, field: str) -> sp.csc_matrix:
-    return _as_csc_rows(value, field)[0]
+    csc, rows = _as_csc_rows(value, field)
+    return csc if csc is not None else _frozen_csc(rows)
 
 
-def _as_csc_rows(value: Any, field: str) -> tuple[sp.csc_matrix, sp.csr_matrix | None]:
-    """The validated CSC form of a matrix field, and the same matrix as CSR when that came for free.
+def _finite_nonzero(data: np.ndarray) -> bool:
+    """Whether every entry of ``data`` is finite and nonzero, by three reductions (no temporary
+    of the size of ``data``: ``min``/``max`` propagate NaN and show an infinity)."""
+    if not data.size:
+        return True
+    return bool(np.isfinite(data.min()) and np.isfinite(data.max())
+                and np.count_nonzero(data) == data.size)
 
-    Adoption without a copy: a canonical float64 CSC whose ``data`` is already read-only (a
-    frozen matrix, as :class:`onnverify.scene.Scene` keeps its ``C``), finite and without
+
+def _frozen_csc(rows: sp.csr_matrix) -> sp.csc_matrix:
+    """The CSC form of a frozen canonical CSR: new arrays, the QP's own (left writable, as
+    native solvers such as PIQP take only writable buffers), canonical by construction."""
+    mat = sp.csc_matrix(rows.tocsc(), copy=False)
+    mat.has_sorted_indices = True
+    mat.has_canonical_format = True
+    return mat
+
+
+def _as_csc_rows(value: Any, field: str) -> tuple[sp.csc_matrix | None, sp.csr_matrix | None]:
+    """The validated CSC form of a matrix field, or (``None``, the matrix as CSR) for a frozen CSR.
+
+    Adoption without a copy: a canonical float64 CSC or CSR whose ``data`` is already read-only
+    (a frozen matrix, as :class:`onnverify.scene.Scene` keeps its ``C``), finite and without
     explicit zeros, is used as given; its ``indices`` and ``indptr`` are then made read-only
     too, so the QP cannot change behind its certificate (copy such a matrix before editing it in
-    place). Such a CSR is converted once (no extra copy) and itself kept, frozen, for the
-    row-wise products of the residual check. Every other sparse input is copied (a CSC) or
-    converted (any other format, which makes new arrays), so the QP never shares memory that its
-    caller can still write.
+    place). A frozen CSR is not converted at all: the QP builds its CSC form on first use (a
+    backend that needs it), while the structured solvers and the residual check work on the
+    CSR (at 1e5 edges the conversion of ``C`` was a third of a CPL solve). Every other sparse
+    input is copied (a CSC) or converted (any other format, which makes new arrays), so the QP
+    never shares memory that its caller can still write.
     """
-    rows = None
     if sp.issparse(value):
         _check_real_dtype(np.dtype(value.dtype), field)
-        if _frozen_canonical(value, "csc") and np.all(np.isfinite(value.data)) and np.all(value.data != 0):
+        if _frozen_canonical(value, "csc") and _finite_nonzero(value.data):
             return _adopt(value, sp.csc_matrix), None
+        if _frozen_canonical(value, "csr") and _finite_nonzero(value.data):
+            return None, _adopt(value, sp.csr_matrix)
         if value.format == "csc" or value.dtype != np.float64:
             mat = sp.csc_matrix(value, dtype=float, copy=True)
         else:
-            if _frozen_canonical(value, "csr") and np.all(value.data != 0):
-                rows = _adopt(value, sp.csr_matrix)
             mat = value.tocsc()  # new arrays (a CSR's transpose-conversion); no second copy
             mat = sp.csc_matrix(mat, dtype=float, copy=bool(np.may_share_memory(mat.data, value.data)))
     else:
@@ -152,7 +172,7 @@ def _as_csc_rows(value: Any, field: str) -> tuple[sp.csc_matrix, sp.csr_matrix |
             f"{field}: expected finite entries, found {bad} NaN or infinite entries", field=field
         )
     mat.eliminate_zeros()
-    return mat, rows
+    return mat, None
 
 
 def _as_vector(value: Any, field: str, length: int) -> np.ndarray:
@@ -179,6 +199,42 @@ def _as_vector(value: Any, field: str, length: int) -> np.ndarray:
 def _readonly(arr: np.ndarray) -> np.ndarray:
     arr.setflags(write=False)
     return arr
+
+
+def _is_diagonal(P: sp.csc_matrix) -> bool:
+    """Whether the canonical CSC ``P`` stores only diagonal entries (at most one per column)."""
+    n = P.shape[1]
+    if P.nnz > n:
+        return False
+    if P.nnz == n:  # the usual case (W): one entry per column, on the diagonal
+        return bool(P.indptr[-1] == n and np.array_equal(P.indptr, np.arange(n + 1))
+                    and np.array_equal(P.indices, np.arange(n)))
+    cols = np.repeat(np.arange(n, dtype=P.indices.dtype), np.diff(P.indptr))
+    return bool(np.array_equal(P.indices, cols))
+
+
+def _symmetric(P: sp.csc_matrix) -> sp.csc_matrix:
+    """``P`` checked symmetric (to ``1e-10 max|P_ij|``) and returned as ``(P + P')/2``.
+
+    A diagonal ``P`` (the CPL's ``W``) and an exactly symmetric one are returned as they are: one
+    transpose decides (three sparse sums and an ``abs`` were most of ``QP()`` at ``n = 200``).
+    """
+    if _is_diagonal(P):
+        return P
+    T = P.T.tocsc()  # canonical: CSR -> CSC conversion sorts
+    if (np.array_equal(P.indptr, T.indptr) and np.array_equal(P.indices, T.indices)
+            and np.array_equal(P.data, T.data)):
+        return P
+    asym = abs(P - T)
+    scale = max(1.0, float(np.abs(P.data).max(initial=0.0)))
+    if asym.nnz and asym.max() > 1e-10 * scale:
+        raise NotSymmetricError(
+            f"P: expected a symmetric matrix (full, not one triangle), found "
+            f"max |P - P'| = {asym.max():.3g}; pass (P + P.T) / 2 or P + P.T - diag(P) "
+            "for a triangle",
+            field="P",
+        )
+    return ((P + T) * 0.5).tocsc()
 
 
 def _check_psd(P: sp.csc_matrix) -> Convexity:
@@ -221,9 +277,7 @@ class QP:
 
     P: sp.csc_matrix
     q: np.ndarray
-    A: sp.csc_matrix
     b: np.ndarray
-    G: sp.csc_matrix
     h: np.ndarray
     lb: np.ndarray
     ub: np.ndarray
@@ -247,16 +301,7 @@ class QP:
         n = Pm.shape[0]
         if n == 0:
             raise ShapeError("P: expected at least one variable, got shape (0, 0)", field="P")
-        asym = abs(Pm - Pm.T)
-        scale = max(1.0, float(np.abs(Pm.data).max(initial=0.0)))
-        if asym.nnz and asym.max() > 1e-10 * scale:
-            raise NotSymmetricError(
-                f"P: expected a symmetric matrix (full, not one triangle), found "
-                f"max |P - P'| = {asym.max():.3g}; pass (P + P.T) / 2 or P + P.T - diag(P) "
-                "for a triangle",
-                field="P",
-            )
-        Pm = ((Pm + Pm.T) * 0.5).tocsc()
+        Pm = _symmetric(Pm)
         convexity = _check_psd(Pm)
         qv = _as_vector(q, "q", n)
         if not np.all(np.isfinite(qv)):
@@ -287,8 +332,9 @@ class QP:
                 f"lb, ub: expected lb <= ub, found lb[{i}] = {lbv[i]:.6g} > ub[{i}] = {ubv[i]:.6g}",
                 field="lb",
             )
-        for name, value in (("P", Pm), ("q", qv), ("A", Am), ("b", bv), ("G", Gm), ("h", hv),
-                            ("lb", lbv), ("ub", ubv)):
+        for name, value in (("P", Pm), ("q", qv), ("_A", Am), ("b", bv), ("_G", Gm), ("h", hv),
+                            ("lb", lbv), ("ub", ubv), ("_A_rows", rows.get("A_rows")),
+                            ("_G_rows", rows.get("G_rows"))):
             object.__setattr__(self, name, value)
         if rows:  # a frozen CSR given for A or G: kept for the residual check's products
             from solvers._internal.cache import derived
@@ -300,8 +346,9 @@ class QP:
 
     @staticmethod
     def _pair(M: Any, v: Any, mname: str, vname: str, n: int,
-              rows: dict[str, sp.csr_matrix] | None = None) -> tuple[sp.csc_matrix, np.ndarray]:
-        """``(M, v)`` validated; a CSR form of ``M`` that came for free goes to ``rows[mname + "_rows"]``."""
+              rows: dict[str, sp.csr_matrix] | None = None) -> tuple[sp.csc_matrix | None, np.ndarray]:
+        """``(M, v)`` validated; a frozen CSR ``M`` goes to ``rows[mname + "_rows"]`` unconverted
+        (then ``None`` stands for its CSC form, built on first use)."""
         if M is None and v is None:
             return sp.csc_matrix((0, n)), _readonly(np.zeros(0))
         if M is None or v is None:
@@ -311,16 +358,47 @@ class QP:
                 field=missing,
             )
         Mm, csr = _as_csc_rows(M, mname)
-        if csr is not None and rows is not None:
-            rows[f"{mname}_rows"] = csr
-        if Mm.shape[1] != n:
+        if csr is not None:
+            if rows is None:
+                Mm, csr = _frozen_csc(csr), None
+            else:
+                rows[f"{mname}_rows"] = csr
+        shape = (Mm if Mm is not None else csr).shape
+        if shape[1] != n:
             raise ShapeError(
-                f"{mname}: expected {n} columns (the size of P), got shape {Mm.shape}",
+                f"{mname}: expected {n} columns (the size of P), got shape {shape}",
                 field=mname,
             )
-        return Mm, _as_vector(v, vname, Mm.shape[0])
+        return Mm, _as_vector(v, vname, shape[0])
 
     # ------------------------------------------------------------------ views
+    @property
+    def A(self) -> sp.csc_matrix:
+        """``A`` in CSC form, ``(n_eq, n)`` (``(0, n)`` without equalities), read-only arrays.
+
+        Given as a frozen canonical CSR (a scene's ``C``), its CSC form is built on first use
+        only (by a backend that needs it); :meth:`_rows` serves the residual check's products.
+        """
+        return self._csc("A")
+
+    @property
+    def G(self) -> sp.csc_matrix:
+        """``G`` in CSC form, ``(n_ineq, n)`` (``(0, n)`` without inequalities); as :attr:`A`."""
+        return self._csc("G")
+
+    def _rows(self, name: str) -> sp.csc_matrix | sp.csr_matrix:
+        """``A`` or ``G`` (``name``) as held: the frozen CSR it was given as, else the CSC form;
+        either serves ``M @ x`` and ``M.T @ y`` in one pass over its entries, without a copy."""
+        rows = self.__dict__["_" + name + "_rows"]
+        return rows if rows is not None else self._csc(name)
+
+    def _csc(self, name: str) -> sp.csc_matrix:
+        mat = self.__dict__["_" + name]
+        if mat is None:  # a frozen CSR was given: its CSC form, once (a benign race at worst)
+            mat = _frozen_csc(self.__dict__["_" + name + "_rows"])
+            object.__setattr__(self, "_" + name, mat)
+        return mat
+
     @property
     def convexity(self) -> Convexity:
         """How ``P`` was found positive semidefinite (method, certified lower bound on its
@@ -348,12 +426,12 @@ class QP:
     @property
     def n_eq(self) -> int:
         """Number of equality rows of ``A``."""
-        return self.A.shape[0]
+        return self.b.shape[0]
 
     @property
     def n_ineq(self) -> int:
         """Number of inequality rows of ``G``."""
-        return self.G.shape[0]
+        return self.h.shape[0]
 
     @property
     def has_equalities(self) -> bool:

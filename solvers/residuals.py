@@ -28,7 +28,6 @@ import numpy as np
 
 from solvers.errors import ProblemError
 from solvers.problem import QP
-from solvers._internal.cache import derived
 from solvers._internal.linalg import dot
 from solvers.tolerance import Tolerance, ToleranceLike, resolve_tolerance
 
@@ -156,10 +155,11 @@ def compute_residuals(
         gap_terms = [dot(x, Px), dot(qp.q, x)]
 
         if qp.n_eq:
-            # row-wise (CSR) when the QP was given a frozen CSR of A (solvers.problem), else CSC
-            Ax = derived(qp, "A_rows", lambda: qp.A) @ x
-            # A' built once per QP (a fresh transpose costs as much as the product)
-            ATy = derived(qp, "A_T", lambda: qp.A.T.tocsr()) @ y
+            # A as the QP holds it (a frozen CSR stays CSR): A x and A' y (its transpose is a
+            # view) are one pass over the entries each, and nothing is converted or copied
+            Am = qp._rows("A")
+            Ax = Am @ x
+            ATy = Am.T @ y
             s += ATy
             stat_terms.append(_inf(ATy))
             primal.append(_inf(Ax - qp.b))
@@ -167,8 +167,9 @@ def compute_residuals(
             gap_terms.append(dot(qp.b, y))
 
         if qp.n_ineq:
-            Gx = derived(qp, "G_rows", lambda: qp.G) @ x
-            GTz = derived(qp, "G_T", lambda: qp.G.T.tocsr()) @ z
+            Gm = qp._rows("G")
+            Gx = Gm @ x
+            GTz = Gm.T @ z
             s += GTz
             stat_terms.append(_inf(GTz))
             h_fin = np.isfinite(qp.h)
