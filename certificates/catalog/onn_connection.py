@@ -72,10 +72,20 @@ class ConnectionInput:
             object.__setattr__(self, "delta_b", common.as_vector(self.delta_b, "delta_b", n * d))
 
 
+#: Inputs with more than this many KKT unknowns ``n d + r`` take the sparse route in T2.unique and
+#: T2.sensitivity(.corrected) (exact kernel bounds, sparse factorizations and Lanczos instead of
+#: dense SVDs and inverses); at or below it the dense route runs unchanged (the audit's inputs).
+SPARSE_ABOVE = common.DENSE_MAX
+#: Eigenvalues of ``K`` nearest 0 computed (shift-invert) on the sparse route: they give
+#: ``sigma_min(K)`` and enclose ``||K^-1||_F`` (the others are at least the largest of them).
+SPARSE_SMALL_EIGS = 20
+
+
 class _Analysis:
     def __init__(self, inp: ConnectionInput, *, dense: bool = True) -> None:
-        """``dense=False`` (T2.kernel_dim, which has sparse and exact routes at scale) skips the
-        dense size limit; the dense matrices below then check it when first used."""
+        """``dense=False`` (the claims with sparse and exact routes at scale) skips the dense size
+        limit; the dense matrices below then check it when first used. ``sparse`` is True above
+        :data:`SPARSE_ABOVE` unknowns, where ``A`` is kept sparse."""
         self.inp = inp
         scene = inp.scene
         self.n, self.d = scene.n_nodes, scene.state_dim
@@ -84,8 +94,14 @@ class _Analysis:
         self._size = self.N + scene.anchors[0].shape[0]
         if dense:
             common.check_size(self._size, self._size_label)
+        self.sparse = self._size > SPARSE_ABOVE
         self.connected = bool(scene.is_connected)
-        self.A = common.dense(scene.anchors[0]).reshape(-1, self.N)
+        if self.sparse:
+            import scipy.sparse as sp
+
+            self.A = sp.csr_array(scene.anchors[0], dtype=float)
+        else:
+            self.A = common.dense(scene.anchors[0]).reshape(-1, self.N)
         self.a = np.asarray(scene.anchors[1], dtype=float)
 
     @cached_property
@@ -156,13 +172,37 @@ class _Analysis:
 
     @cached_property
     def anchor_rank(self) -> tuple[int | None, str]:
-        """rank(A): exact (FLINT) where affordable, else numerical with a clear gap (``None`` without one)."""
+        """rank(A): exact (FLINT) where affordable, else numerical with a clear gap (``None`` without one);
+        on the sparse route exact from its structure (:func:`onn_penalty.structural_rank`)."""
+        if self.sparse:
+            from certificates.catalog.onn_penalty import structural_rank
+
+            info = structural_rank(self.A)
+            return info["rank"], f"exact: {info['method']}"
         if common.exact_allowed(max(self.A.shape)):
             from certificates.exact import rank
 
             return rank(self.A), "exact"
         info = self.A_rank
         return (info["rank"] if info["clear"] else None), "singular values"
+
+    @cached_property
+    def kkt_sparse(self) -> Any:
+        """The layer's sparse K made exactly symmetric (its upper triangle mirrored)."""
+        import scipy.sparse as sp
+
+        K = sp.csc_array(self.program.kkt_matrix(), dtype=float)
+        return sp.csc_array(sp.triu(K) + sp.triu(K, 1).T)
+
+    @cached_property
+    def kkt_spectrum(self) -> dict[str, Any]:
+        """:func:`sparse_kkt_spectrum` of :attr:`kkt_sparse`."""
+        return sparse_kkt_spectrum(self.kkt_sparse, self.N)
+
+    @cached_property
+    def kkt_nullity(self) -> dict[str, Any]:
+        """:func:`exact_kkt_nullity` of the scene (the sparse route's exact count)."""
+        return exact_kkt_nullity(self.inp.scene)
 
     def kernel_quantities(self) -> list[Quantity]:
         """The float readings of ``dim ker L_conn``: the holonomy count, and the singular values of
@@ -180,6 +220,18 @@ class _Analysis:
                      "max over fundamental cycles of ||H_c - I||_F"),
             Quantity("n_cycles", float(H.shape[0]), "1", "fundamental cycles"),
         ]
+
+
+def _exact_scale_gate(an: _Analysis) -> str:
+    """Why the exact kernel route of T2.kernel_dim cannot run on this input ("" when it can)."""
+    depth_sum = int(np.sum(an.inp.scene.forest.depth))
+    if an.N > EXACT_SCALE_MAX:
+        return f"{an.N} unknowns (n d) over the exact budget of {EXACT_SCALE_MAX}"
+    if depth_sum > EXACT_DEPTH_SUM_MAX:
+        return f"tree-depth sum {depth_sum} over the exact budget of {EXACT_DEPTH_SUM_MAX}"
+    if not common.exact_allowed(an.d):
+        return f"state dimension {an.d} over the exact budget of {common.EXACT_MAX}"
+    return ""
 
 
 def _analysis(inp: Any, *, dense: bool = True) -> _Analysis:
@@ -472,6 +524,12 @@ def _rational_nullspace(M: Any) -> Any:
 
 
 def _exact_kernel_vectors(scene: Any) -> tuple[int, str]:
+    """A certified lower bound of ``dim ker D`` over Q (:func:`_exact_kernel_basis`)."""
+    k, witness, _, _ = _exact_kernel_basis(scene)
+    return k, witness
+
+
+def _exact_kernel_basis(scene: Any) -> tuple[int, str, list[Any], Any]:
     """A certified lower bound of ``dim ker D`` over Q: ``k`` explicit kernel vectors.
 
     ``f_root = c`` is carried along the spanning tree in rationals (``f_v = G_v c``, exact; the
@@ -479,7 +537,8 @@ def _exact_kernel_vectors(scene: Any) -> tuple[int, str]:
     every closing condition ``(T_e G_j - G_i) c = 0``; then ``D v = 0`` is verified edge by edge
     (``T_ij F_j - F_i = 0`` for ``F_v = G_v V``, a sparse rational mat-vec independent of how ``V``
     was found) and the vectors are independent because their root blocks ``V`` have rank ``k``.
-    Returns ``(0, why)`` when a tree transform is singular (no transport) — the trivial bound.
+    Returns ``(k, witness, G, V)``: the kernel vectors are ``f_v = G_v V`` (FLINT ``fmpq_mat``;
+    ``G`` is ``None`` and ``k = 0`` when a tree transform is singular: no transport, the trivial bound).
     """
     from flint import fmpq_mat
 
@@ -496,7 +555,7 @@ def _exact_kernel_vectors(scene: Any) -> tuple[int, str]:
             G[v] = mats[e] * G[parent]
         else:
             if mats[e].det() == 0:
-                return 0, f"tree transform of edge {e} is singular: no transport, trivial lower bound 0"
+                return 0, f"tree transform of edge {e} is singular: no transport, trivial lower bound 0", None, None
             G[v] = mats[e].inv() * G[parent]
     V = G[root]  # columns: a basis of the candidate f_root
     for e in np.asarray(forest.nontree_edges, dtype=int):
@@ -508,14 +567,63 @@ def _exact_kernel_vectors(scene: Any) -> tuple[int, str]:
             V = V * _rational_nullspace(R)
     k = V.ncols()
     if k == 0:
-        return 0, "no nonzero kernel vector (the closing conditions fix f_root = 0)"
+        return 0, "no nonzero kernel vector (the closing conditions fix f_root = 0)", G, V
     F = [g * V for g in G]
     for e, (i, j) in enumerate(edges):  # D v = 0, block row by block row
         if any(x != 0 for x in (mats[e] * F[j] - F[i]).entries()):  # pragma: no cover - would be a bug
             raise AssertionError(f"kernel vector fails block row of edge {e}")
     if V.rank() != k:  # pragma: no cover - a null-space basis is independent
         raise AssertionError("kernel vectors are dependent")
-    return k, f"{k} kernel vector(s) verified exactly (D v = 0 in rationals)"
+    return k, f"{k} kernel vector(s) verified exactly (D v = 0 in rationals)", G, V
+
+
+def exact_kkt_nullity(scene: Any) -> dict[str, Any]:
+    """Certified bounds of ``nullity(K)``, ``K = [[L_conn, A'], [A, 0]]``, without forming ``K``.
+
+    ``K (f, lambda) = 0`` gives ``f' L_conn f = 0`` (``L_conn`` PSD, ``A f = 0``), so ``f in ker
+    L_conn = ker D`` (``W > 0``) and ``A' lambda = 0``: ``nullity K = dim(ker D ∩ ker A) + r -
+    rank A``. With the ``k`` exact kernel vectors ``F`` of :func:`_exact_kernel_basis` (``f_v =
+    G_v V``), ``k - rank(A F)`` is a lower bound of ``dim(ker D ∩ ker A)``, exact when ``k`` meets
+    the upper bound of :func:`exact_kernel_dim_bounds`; ``rank A`` and ``rank(A F)`` (``r x k``)
+    are exact (FLINT). Only the anchored nodes' blocks of ``F`` are formed.
+
+    Returns:
+        ``{"lower", "upper", "exact", "shared_lower", "shared_upper", "rank_A", "r", "kernel",
+        "witness"}``: ``lower <= nullity(K) <= upper``.
+    """
+    import scipy.sparse as sp
+    from flint import fmpq_mat
+
+    from certificates.catalog.onn_penalty import structural_rank
+
+    n, d = scene.n_nodes, scene.state_dim
+    A = sp.csr_array(scene.anchors[0], dtype=float)
+    r = A.shape[0]
+    rank_info = structural_rank(A) if r else {"rank": 0, "clear": True, "method": "no anchors"}
+    if rank_info["rank"] is None:
+        return {"lower": 0, "upper": None, "exact": False, "witness": f"rank(A) undecided: {rank_info['method']}"}
+    rank_A = int(rank_info["rank"])
+    bounds = exact_kernel_dim_bounds(scene)
+    k, witness, (G, V) = bounds["lower"], bounds["witness"], bounds["basis"]
+    AF = fmpq_mat(r, k)
+    if k and r:
+        Ac = sp.csc_array(A)
+        for v in np.unique(np.flatnonzero(np.diff(Ac.indptr) > 0) // d):
+            block = Ac[:, v * d:(v + 1) * d].toarray()
+            rows = np.flatnonzero(np.any(block != 0, axis=1))
+            Fv = G[v] * V
+            for i in rows:
+                row = fmpq_mat(1, d, [_fmpq(x) for x in block[i]]) * Fv
+                for j in range(k):
+                    AF[int(i), j] += row[0, j]
+    rank_AF = int(AF.rank()) if k and r else 0
+    shared_lower = k - rank_AF
+    shared_upper = shared_lower if bounds["exact"] else bounds["upper"]
+    lower, upper = shared_lower + r - rank_A, shared_upper + r - rank_A
+    return {"lower": lower, "upper": upper, "exact": lower == upper, "shared_lower": shared_lower,
+            "shared_upper": shared_upper, "rank_A": rank_A, "r": r, "kernel": bounds,
+            "witness": (f"{witness}; rank(A F) = {rank_AF} over them (exact); rank(A) = {rank_A} "
+                        f"({rank_info['method']}); dim ker L_conn in [{bounds['lower']}, {bounds['upper']}]")}
 
 
 def exact_kernel_dim_bounds(scene: Any, *, primes: tuple[int, ...] = KERNEL_PRIMES,
@@ -536,10 +644,11 @@ def exact_kernel_dim_bounds(scene: Any, *, primes: tuple[int, ...] = KERNEL_PRIM
             :data:`MODULAR_DENSE_MAX`), else by the tree elimination of :func:`_rank_mod_p`.
 
     Returns:
-        ``{"lower", "upper", "exact", "primes" (those used), "witness"}``.
+        ``{"lower", "upper", "exact", "primes" (those used), "witness", "basis"}`` (``basis``:
+        ``(G, V)`` of :func:`_exact_kernel_basis`, the lower bound's vectors ``f_v = G_v V``).
     """
     N = scene.n_nodes * scene.state_dim
-    lower, witness = _exact_kernel_vectors(scene)
+    lower, witness, G, V = _exact_kernel_basis(scene)
     upper, used = N, []
     for p in primes:
         r = _rank_mod_p(scene, p, dense_max=dense_max)
@@ -548,7 +657,8 @@ def exact_kernel_dim_bounds(scene: Any, *, primes: tuple[int, ...] = KERNEL_PRIM
             upper = min(upper, N - r)
         if upper == lower:
             break
-    return {"lower": lower, "upper": upper, "exact": upper == lower, "primes": used, "witness": witness}
+    return {"lower": lower, "upper": upper, "exact": upper == lower, "primes": used, "witness": witness,
+            "basis": (G, V)}
 
 
 def sparse_kernel_dim(L: Any, d: int, *, gap: float = 1e3) -> dict[str, Any]:
@@ -575,6 +685,62 @@ def sparse_kernel_dim(L: Any, d: int, *, gap: float = 1e3) -> dict[str, Any]:
     clear = dim < lam.size and below < tol / gap and above > gap * tol
     return {"kernel_dim": dim, "clear": bool(clear), "tol": tol, "eig_below": below, "eig_above": above,
             "why": "" if clear else f"no clear gap at tol {tol:.3g} (eigenvalues {np.array2string(lam, precision=3)})"}
+
+
+def sparse_kkt_spectrum(K: Any, N: int, *, n_small: int = SPARSE_SMALL_EIGS) -> dict[str, Any]:
+    """What T2.sensitivity needs of the sparse symmetric KKT matrix ``K`` (side ``N + r``), from one
+    sparse LU (:func:`onnverify._internal.program_factor.symmetric_factor`) and Lanczos (ARPACK):
+
+    * ``sigma_max``, ``sigma_min``: the largest and smallest ``|eigenvalue|`` (``K`` symmetric), each
+      with its Ritz residual ``||K u - theta u||`` (an eigenvalue lies within it of ``theta``), so
+      ``sigma_max >= |theta_max|`` and ``sigma_min <= |theta_min| + res`` (``kappa2_lower``);
+    * ``inv_norm1``: ``||K^-1||_1`` by Higham's block 1-norm estimator (``onenormest``: a lower bound,
+      exact in practice);
+    * ``inv_fro_lo``, ``inv_fro_hi``: ``||K^-1||_F`` enclosed from the ``n_small`` eigenvalues nearest 0
+      (``sum 1/lambda_i^2`` over them, plus at most ``(N + r - n_small) / lambda_k^2`` for the rest);
+    * ``gain``, ``direction``: ``||(K^-1)_ff||_2`` (symmetric block) and its top eigenvector.
+
+    Returns ``{"singular": True, ...}`` when the LU meets an exactly zero pivot.
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from onnverify._internal.program_factor import symmetric_factor
+
+    K = sp.csc_array(K, dtype=float)
+    side = K.shape[0]
+    try:
+        F = symmetric_factor(K)
+    except RuntimeError as err:
+        return {"singular": True, "why": f"sparse LU of K: {err}"}
+    inv = spla.LinearOperator((side, side), matvec=F.solve, rmatvec=F.solve, dtype=float)
+    v0 = np.ones(side) / math.sqrt(side)
+
+    def ritz(lam: float, u: np.ndarray) -> float:
+        u = u / np.linalg.norm(u)
+        return float(np.linalg.norm(K @ u - lam * u))
+
+    lam_big, u_big = spla.eigsh(K, k=1, which="LM", v0=v0, tol=1e-12)
+    k_small = max(1, min(n_small, side - 2))
+    lam_small, u_small = spla.eigsh(K, k=k_small, sigma=0.0, which="LM", OPinv=inv, v0=v0, tol=1e-12)
+    order = np.argsort(np.abs(lam_small))
+    lam_small, u_small = lam_small[order], u_small[:, order]
+    res_min = ritz(float(lam_small[0]), u_small[:, 0])
+    inv_sq = float(np.sum(1.0 / lam_small**2))
+    rest = max(side - k_small, 0) / float(lam_small[-1]) ** 2
+    ff = spla.LinearOperator((N, N), matvec=lambda v: F.solve(np.concatenate([v, np.zeros(side - N)]))[:N],
+                             dtype=float)
+    g_val, g_vec = spla.eigsh(ff, k=1, which="LM", v0=v0[:N] * math.sqrt(side / N), tol=1e-12)
+    return {
+        "singular": False,
+        "sigma_max": float(abs(lam_big[0])), "res_max": ritz(float(lam_big[0]), u_big[:, 0]),
+        "sigma_min": float(abs(lam_small[0])), "res_min": res_min,
+        "kappa2_lower": float(abs(lam_big[0])) / (float(abs(lam_small[0])) + res_min),
+        "inv_norm1": float(spla.onenormest(inv)),
+        "inv_fro_lo": math.sqrt(inv_sq), "inv_fro_hi": math.sqrt(inv_sq + rest),
+        "gain": float(abs(g_val[0])), "direction": np.asarray(g_vec[:, 0], dtype=float),
+        "n_small": k_small,
+    }
 
 
 class _T2Base(Claim):
@@ -747,10 +913,12 @@ class Unique(_T2Base):
         return ConnectionInput(canonical_unique_scene())
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
-        an = _analysis(input)
+        an = _analysis(input, dense=False)
         assumptions = _literal_checks(an, self.literal_assumptions)
         if not an.connected:
             return self._unmet(an, assumptions, 0.0)
+        if an.sparse:
+            return self._evaluate_sparse(an, assumptions)
         diag = an.diagnostics
         info = an.K_rank
         nullity_float = float(an.K.shape[0] - info["rank"])
@@ -784,6 +952,52 @@ class Unique(_T2Base):
         decision = decide(measured=nullity_float, bound=0.0, sense="==", band=0.5, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=[record])
         return Evidence(decision, 0.0, nullity_float, tuple(quantities), tuple(assumptions), (record,))
+
+    def _evaluate_sparse(self, an: _Analysis, assumptions: list[Assumption]) -> Evidence:
+        """Above :data:`SPARSE_ABOVE` unknowns: nullity(K) from :func:`exact_kkt_nullity` (exact
+        bounds, K never formed densely); the smallest |eigenvalue| of the sparse K is reported."""
+        diag = an.diagnostics
+        quantities = an.kernel_quantities() + [
+            Quantity("gauge_fixed_layer", 1.0 if diag.gauge_fixed else 0.0, "1",
+                     "1 iff ker L_conn ∩ ker A = {0} (layer diagnostics)"),
+            Quantity("lambda_min_Lconn_plus_AtA", float(diag.lambda_min), "1", "lambda_min(L_conn + A'A)"),
+        ]
+        gate = _exact_scale_gate(an)
+        if gate:
+            record = common.own_record(f"nullity of the KKT matrix: {gate}", "not run", accurate=False,
+                                       status="OVER_BUDGET", residuals={"unknowns": float(an.N)})
+            decision = decide(measured=None, bound=0.0, sense="==", band=0.5, rigor=Rigor.NUMERICAL,
+                              assumptions=assumptions, solutions=[record])
+            return Evidence(decision, 0.0, None, tuple(quantities), tuple(assumptions), (record,))
+        nb = an.kkt_nullity
+        if nb.get("upper") is not None:
+            quantities += [
+                Quantity("anchor_rank", float(nb["rank_A"]), "1", "rank(A), exact (structural / rational)"),
+                Quantity("kkt_nullity_lower", float(nb["lower"]), "1", f"exact lower bound: {nb['witness']}"),
+                Quantity("kkt_nullity_upper", float(nb["upper"]), "1",
+                         "exact upper bound: dim ker L_conn upper bound (n d - rank_p D) + r - rank(A)"),
+            ]
+        if nb["exact"]:
+            quantities += [
+                Quantity("kkt_nullity", float(nb["lower"]), "1",
+                         "dim ker K = dim(ker D ∩ ker A) + r - rank(A), exact (kernel vectors in rationals)"),
+                Quantity("dim_ker_Lconn_cap_ker_A", float(nb["shared_lower"]), "1",
+                         "k - rank(A F), F the exact kernel vectors of D, exact"),
+            ]
+            nullity = float(nb["lower"])
+            decision = decide(measured=nullity, bound=0.0, sense="==", band=0.5, rigor=Rigor.EXACT,
+                              assumptions=assumptions, recheck=lambda: (nullity != 0, Rigor.EXACT))
+            return Evidence(decision, 0.0, nullity, tuple(quantities), tuple(assumptions))
+        if nb["lower"] > 0:  # a certified nonzero kernel vector of K refutes invertibility exactly
+            lower = float(nb["lower"])
+            decision = decide(measured=lower, bound=0.0, sense="==", band=0.5, rigor=Rigor.EXACT,
+                              assumptions=assumptions, recheck=lambda: (True, Rigor.EXACT))
+            return Evidence(decision, 0.0, lower, tuple(quantities), tuple(assumptions))
+        decision = decide(measured=None, bound=0.0, sense="==", band=0.5, rigor=Rigor.EXACT, assumptions=assumptions)
+        if decision.verdict is Verdict.INCONCLUSIVE:
+            decision = dataclasses.replace(decision, reason=(
+                f"nullity(K) not certified: exact bounds [{nb['lower']}, {nb.get('upper')}] do not meet ({nb['witness']})"))
+        return Evidence(decision, 0.0, None, tuple(quantities), tuple(assumptions))
 
 
 # ---------------------------------------------------------------------------- T2.sensitivity
@@ -890,31 +1104,90 @@ class Sensitivity(_T2Base):
                               "" if invertible else "; K singular or of unclear rank: f* is not unique (T2.unique "
                               "fails on this input) and kappa = inf, so the bound is undefined here"))
 
+    def _invertible_sparse(self, an: _Analysis) -> tuple[Assumption, SolveRecord]:
+        """``kkt_invertible`` from the exact nullity bounds (:func:`exact_kkt_nullity`)."""
+        gate = _exact_scale_gate(an)
+        nb = {"lower": 0, "upper": None, "exact": False, "witness": gate} if gate else an.kkt_nullity
+        invertible = bool(nb["exact"] and nb["lower"] == 0)
+        record = common.own_record("nullity of the KKT matrix (exact bounds)",
+                                   "exact kernel vectors of D + rank mod p (certificates)", accurate=not gate,
+                                   status="OVER_BUDGET" if gate else None,
+                                   residuals={"nullity_lower": float(nb["lower"]),
+                                              **({"nullity_upper": float(nb["upper"])} if nb["upper"] is not None
+                                                 else {})})
+        side = an._size
+        return Assumption("kkt_invertible", "K = [[L_conn, A'], [A, 0]] is invertible (f* unique, kappa finite)",
+                          True if invertible else None,
+                          f"nullity(K) in [{nb['lower']}, {nb['upper']}] of side {side} (exact: {nb['witness']})" + (
+                              "" if invertible else "; K singular or of undecided nullity: f* is not unique (T2.unique "
+                              "fails on this input) or not certified, and kappa = inf, so the bound is undefined here"
+                          )), record
+
+    @staticmethod
+    def _sparse_readings(an: _Analysis, spec: Mapping[str, Any]) -> tuple[dict[str, float], dict[str, float]]:
+        """Each reading of kappa on the sparse route as ``(lower, upper)`` dicts: ``||K||_1``,
+        ``||K||_F`` exactly from the entries, the inverse's norms from :func:`sparse_kkt_spectrum`
+        (``kappa_F`` enclosed, the others estimates with lower = upper), ``kappa_2(A)`` from the
+        singular values of the anchor rows on their nonzero columns."""
+        import scipy.sparse as sp
+
+        K = an.kkt_sparse
+        A = sp.csc_array(an.A)
+        cols = np.flatnonzero(np.diff(A.indptr) > 0)
+        sA = np.linalg.svd(A[:, cols].toarray(), compute_uv=False) if A.shape[0] and cols.size else np.array([1.0])
+        norm1 = float(abs(K).sum(axis=0).max())
+        fro = float(sp.linalg.norm(K, "fro"))
+        kappa2 = spec["sigma_max"] / spec["sigma_min"]
+        k1 = norm1 * spec["inv_norm1"]
+        kA = float(sA[0] / sA[-1]) if sA[-1] > 0 else math.inf
+        lower = {"kappa_2(K)": kappa2, "kappa_1(K)": k1, "kappa_inf(K)": k1, "kappa_F(K)": fro * spec["inv_fro_lo"],
+                 "kappa_2(A_anchor)": kA}
+        upper = dict(lower, **{"kappa_F(K)": fro * spec["inv_fro_hi"]})
+        return lower, upper
+
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         import solvers
 
-        an = _analysis(input)
+        an = _analysis(input, dense=False)
         assumptions = _literal_checks(an, self.literal_assumptions)
         if not an.connected:
             return self._unmet(an, assumptions, None)
-        assumptions.append(self._invertible(an))
-        info = an.K_rank
-        record_rank = common.rank_record("rank of the KKT matrix", info)
+        if an.sparse:
+            inv_assumption, record_rank = self._invertible_sparse(an)
+            assumptions.append(inv_assumption)
+        else:
+            assumptions.append(self._invertible(an))
+            info = an.K_rank
+            record_rank = common.rank_record("rank of the KKT matrix", info)
         if assumptions[-1].holds is not True or any(a.holds is False for a in assumptions):
             decision = decide(measured=None, bound=None, sense="<=", band=0.0, rigor=Rigor.NUMERICAL,
                               assumptions=assumptions, solutions=[record_rank])
             if decision.verdict is Verdict.INCONCLUSIVE and assumptions[-1].holds is None:
                 decision = dataclasses.replace(decision, reason=f"{decision.reason}: {assumptions[-1].witness}")
             return Evidence(decision, None, None, (), tuple(assumptions), (record_rank,))
-        readings = _kappa_readings(an.K, an.A)
-        k_max, k_min = max(readings.values()), min(readings.values())
+        if an.sparse:
+            spec = an.kkt_spectrum
+            if spec["singular"]:  # pragma: no cover - K was proved invertible exactly
+                record = common.own_record("sparse LU of K", "scipy SuperLU", accurate=False, residuals={})
+                decision = decide(measured=None, bound=None, sense="<=", band=0.0, rigor=Rigor.NUMERICAL,
+                                  assumptions=assumptions, solutions=[record_rank, record])
+                return Evidence(decision, None, None, (), tuple(assumptions), (record_rank, record))
+            readings, readings_upper = self._sparse_readings(an, spec)
+            sigma_max, sigma_min = spec["sigma_max"], spec["sigma_min"]
+            gain, direction = spec["gain"], spec["direction"]
+            k_max, k_min = max(readings_upper.values()), min(readings.values())
+        else:
+            readings = _kappa_readings(an.K, an.A)
+            readings_upper = readings
+            k_max, k_min = max(readings.values()), min(readings.values())
+            sigma_max, sigma_min = float(info["sigma"][0]), float(info["sigma"][-1])
+            Kinv = np.linalg.inv(an.K)
+            U, sv, Vt = np.linalg.svd(Kinv[: an.N, : an.N])
+            gain, direction = float(sv[0]), Vt[0]
         kappa2 = readings["kappa_2(K)"]
-        Kinv = np.linalg.inv(an.K)
-        U, sv, Vt = np.linalg.svd(Kinv[: an.N, : an.N])
-        gain = float(sv[0])
         b0 = np.asarray(an.program.b, dtype=float)
         db = (np.asarray(input.delta_b, dtype=float) if input.delta_b is not None
-              else 1e-3 * max(1.0, float(np.linalg.norm(b0))) * Vt[0])
+              else 1e-3 * max(1.0, float(np.linalg.norm(b0))) * direction)
         qp0 = an.program.qp
         stol = common.solver_tolerance(tolerance)
         sol0 = solvers.solve(qp0, backend=backend, tolerance=stol)
@@ -926,11 +1199,22 @@ class Sensitivity(_T2Base):
             measured = float(np.linalg.norm(np.asarray(sol1.x) - np.asarray(sol0.x)) / np.linalg.norm(db))
         f0 = None if sol0.x is None else np.asarray(sol0.x)
         quantities = [Quantity(name, value, "1", f"reading of kappa: {name}") for name, value in readings.items()]
+        if an.sparse:
+            quantities = [Quantity(name, value, "1", f"reading of kappa: {name} (sparse: " + (
+                f"lower end of the enclosure from the {spec['n_small']} eigenvalues of K nearest 0" if name == "kappa_F(K)"
+                else "||K^-1||_1 by Higham's estimator" if name in ("kappa_1(K)", "kappa_inf(K)")
+                else "Lanczos extreme |eigenvalues| of K" if name == "kappa_2(K)" else "SVD of the anchor rows") + ")")
+                for name, value in readings.items()]
+            quantities += [
+                Quantity("kappa_F(K)_upper", readings_upper["kappa_F(K)"], "1", "upper end of the kappa_F enclosure"),
+                Quantity("kappa_2(K)_lower", spec["kappa2_lower"], "1",
+                         "sigma_max / (sigma_min + its Ritz residual): a lower bound of kappa_2(K)"),
+            ]
         quantities += [
             Quantity("kappa_max", k_max, "1", "the largest reading (the weakest bound)"),
             Quantity("kappa_min", k_min, "1", "the smallest reading (the strongest bound)"),
-            Quantity("sigma_max_K", float(info["sigma"][0]), "1", ""),
-            Quantity("sigma_min_K", float(info["sigma"][-1]), "1", ""),
+            Quantity("sigma_max_K", sigma_max, "1", ""),
+            Quantity("sigma_min_K", sigma_min, "1", ""),
             Quantity("worst_gain", gain, "1", "||(K^-1)_ff||_2 = sup ||df||/||db||"),
             Quantity("measured_gain", measured, "1", "||f(b*+db) - f(b*)|| / ||db|| from the two solves"),
             Quantity("norm_db", float(np.linalg.norm(db)), "1", "||db||"),
@@ -956,7 +1240,7 @@ class Sensitivity(_T2Base):
             from certificates.exact import recheck_violation, solve, to_fractions
 
             def compute() -> tuple[Any, Any]:
-                if not common.exact_allowed(an.K.shape[0]):
+                if not common.exact_allowed(an._size):
                     raise ExactArithmeticError("K: too large for an exact recheck", field="K")
                 K = _exact_K(scene)  # every quantity recomputed from the scene, not from the float K
                 A = K[an.N:, : an.N]
@@ -970,7 +1254,8 @@ class Sensitivity(_T2Base):
 
         decision = decide(measured=measured, bound=k_max, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=records, recheck=recheck)
-        failing = [name for name, value in readings.items() if measured is not None and measured > value]
+        # a reading is failed when the ratio exceeds its upper end (sparse: kappa_F is an enclosure)
+        failing = [name for name, value in readings_upper.items() if measured is not None and measured > value]
         if decision.verdict is Verdict.HOLDS and measured is not None:
             strongest = decide(measured=measured, bound=k_min, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                                assumptions=assumptions, solutions=records)
@@ -981,6 +1266,13 @@ class Sensitivity(_T2Base):
                 decision = Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, strongest.slack,
                                     f"the ratio {measured:.6g} exceeds kappa under {', '.join(failing) or 'none'} and "
                                     f"not under the others: the paper does not say which condition number kappa(A) is")
+                straddling = [f"{name} in [{readings[name]:.6g}, {readings_upper[name]:.6g}]" for name in readings
+                              if readings[name] < readings_upper[name] and readings[name] - band <= measured
+                              <= readings_upper[name] + band]
+                if straddling:
+                    decision = dataclasses.replace(decision, reason=(
+                        f"{decision.reason}; undecided for {', '.join(straddling)} (the sparse route encloses it; "
+                        f"the ratio {measured:.6g} lies inside)"))
         elif decision.verdict is Verdict.REFUTED:
             decision = dataclasses.replace(decision, reason=f"exceeds every reading of kappa ({', '.join(KAPPA_READINGS)}): "
                                                             f"{decision.reason}")
@@ -1038,7 +1330,7 @@ class GaugeInvariance(_T2Base):
         return ConnectionInput(scene, gauge=_default_gauge(n, d), f=_default_f(n, d))
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
-        an = _analysis(input)
+        an = _analysis(input, dense=False)  # O(m d^3): edge by edge, no matrix of the graph
         n, d = an.n, an.d
         scene = input.scene
         g = input.gauge if input.gauge is not None else _default_gauge(n, d)
@@ -1072,22 +1364,36 @@ class GaugeInvariance(_T2Base):
         def recheck() -> tuple[bool | None, Rigor]:
             from fractions import Fraction
 
-            from certificates.exact import inverse, recheck_violation, to_fractions
+            from flint import fmpq, fmpq_mat
+
+            from certificates.errors import ExactArithmeticError
+            from certificates.exact import recheck_violation, to_fraction
 
             def compute() -> tuple[Any, Any]:
-                Tx = to_fractions(T)
-                w = to_fractions(scene.edge_weights)
-                gx = to_fractions(g)
-                fx = to_fractions(f)
-                gxinv = [inverse(gx[j]) for j in range(n)]
-                total, total_g = Fraction(0), Fraction(0)
+                # FLINT rationals (the binary64 inputs exactly), edge by edge: linear in m
+                # (Python Fractions took 43 s at 1e4 edges, d = 3)
+                def mat(M: np.ndarray) -> Any:
+                    M = np.asarray(M, dtype=float).reshape(d, -1)
+                    return fmpq_mat(M.shape[0], M.shape[1], [_fmpq(x) for x in M.ravel()])
+
+                gx = [mat(gi) for gi in g]
+                try:
+                    gxinv = [gi.inv() for gi in gx]
+                except ZeroDivisionError as err:
+                    raise ExactArithmeticError(f"gauge: a g_i is exactly singular ({err})", field="gauge") from err
+                fx = [mat(fi) for fi in f]
+                gfx = [gi * fi for gi, fi in zip(gx, fx)]
+                w = [_fmpq(x) for x in np.asarray(scene.edge_weights, dtype=float)]
+                total, total_g = fmpq(0), fmpq(0)
                 for e, (i, j) in enumerate(edges):
-                    res = Tx[e] @ fx[j] - fx[i]
-                    total += w[e] * common.frac_dot(res, res)
-                    res_g = (gx[i] @ Tx[e] @ gxinv[j]) @ (gx[j] @ fx[j]) - gx[i] @ fx[i]
-                    total_g += w[e] * common.frac_dot(res_g, res_g)
-                phi_e, phi_ge = total / 2, total_g / 2
-                return abs(phi_ge - phi_e), to_fractions(band) * max(Fraction(1), abs(phi_e))
+                    Te = mat(T[e])
+                    res = (Te * fx[j] - fx[i]).entries()
+                    total += w[e] * sum((x * x for x in res), fmpq(0))
+                    res_g = ((gx[i] * Te * gxinv[j]) * gfx[j] - gfx[i]).entries()
+                    total_g += w[e] * sum((x * x for x in res_g), fmpq(0))
+                phi_e = Fraction(int(total.p), int(total.q)) / 2
+                phi_ge = Fraction(int(total_g.p), int(total_g.q)) / 2
+                return abs(phi_ge - phi_e), to_fraction(band) * max(Fraction(1), abs(phi_e))
 
             return recheck_violation(compute, sense="<=")()
 

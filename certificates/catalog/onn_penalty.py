@@ -100,11 +100,178 @@ def dense_penalty_solve(P: np.ndarray, c: np.ndarray, C: np.ndarray, tau: np.nda
     return -(Kc + KCt @ y), y, nu
 
 
+# ---------------------------------------------------------------- the sparse route (large scenes)
+
+#: Scenes with more than this many edges (the unknowns ``m`` of Theorem 5's task) take the sparse
+#: route: ``P = W`` kept as its diagonal, ``C`` sparse, rank(C) decided exactly from its structure
+#: (:func:`structural_rank`), the multiplier and the penalty minimizers from sparse Cholesky
+#: factorizations of ``C W^-1 C' + nu I`` (:func:`sparse_penalty_solve`). At or below it the
+#: dense route runs unchanged (the audit's inputs). User programs always take the dense route.
+SPARSE_ABOVE = common.DENSE_MAX
+#: The rows of ``C`` without a private column (the rank *core*) are reduced exactly in rationals
+#: (FLINT) up to this many entries of the core; beyond, rank(C) is left undecided (INCONCLUSIVE).
+CORE_EXACT_MAX = 2_000_000
+
+
+def _fmpq_matrix(M: np.ndarray) -> Any:
+    """``M`` (binary64, dense) as a FLINT ``fmpq_mat``, entry by entry exactly."""
+    from flint import fmpq, fmpq_mat
+
+    out = fmpq_mat(*M.shape)
+    for (i, j), x in np.ndenumerate(M):
+        if x != 0:
+            num, den = float(x).as_integer_ratio()
+            out[i, j] = fmpq(num, den)
+    return out
+
+
+def structural_rank(C: Any, tau: np.ndarray | None = None) -> dict[str, Any]:
+    """rank(C) decided exactly, without a decomposition of ``C`` (sparse, ``q x m``).
+
+    A row ``i`` with a *private* column (a column whose only nonzero is in row ``i``: the closing
+    edge of a fundamental cycle) is independent of all the other rows together, so with ``R1``
+    the rows that have one, ``rank C = |R1| + rank C[R2]`` (``R2`` the others, the *core*). The
+    core (restricted to its nonzero columns) is reduced exactly in rationals (FLINT RREF of the
+    binary64 entries) up to :data:`CORE_EXACT_MAX` entries. For the fundamental-cycle ``C``
+    (identity on the closing edges) the core is empty and the rank is ``q`` by the permutation
+    alone. With ``tau``: ``C x = tau`` is consistent iff ``C[R2] x = tau[R2]`` is (the private
+    columns then satisfy the rows ``R1``), decided exactly as rank([C_core | tau_core]) = rank(C_core).
+
+    Returns:
+        ``{"rank", "clear", "q", "private_rows", "core_rows", "core_cols", "pivots"}`` (``pivots``:
+        the core rows of a maximal independent set, indices into ``C``), plus ``"consistent"``
+        when ``tau`` is given, and ``"method"`` in words; ``rank`` is ``None`` (``clear`` False)
+        when the core is over the budget.
+    """
+    import scipy.sparse as sp
+
+    Cc = sp.csc_array(C, dtype=float)
+    Cc.eliminate_zeros()
+    q = Cc.shape[0]
+    counts = np.diff(Cc.indptr)
+    single = np.flatnonzero(counts == 1)
+    owners = np.zeros(q, dtype=bool)
+    owners[Cc.indices[Cc.indptr[single]]] = True
+    private_rows = np.flatnonzero(owners)
+    core_rows = np.flatnonzero(~owners)
+    out: dict[str, Any] = {"q": q, "private_rows": private_rows, "core_rows": core_rows,
+                           "core_cols": np.zeros(0, dtype=int), "pivots": np.zeros(0, dtype=int)}
+    if core_rows.size == 0:
+        out.update(rank=q, clear=True, consistent=True if tau is not None else None,
+                   method=f"every row has a private column (a {q} x {q} generalized permutation submatrix)")
+        return out
+    core = sp.csr_array(Cc)[core_rows]
+    cols = np.unique(core.indices)
+    out["core_cols"] = cols
+    if core_rows.size * max(cols.size, 1) > CORE_EXACT_MAX:
+        out.update(rank=None, clear=False, consistent=None,
+                   method=(f"{private_rows.size} rows with a private column; the core of {core_rows.size} rows x "
+                           f"{cols.size} columns is over the exact budget of {CORE_EXACT_MAX:,} entries"))
+        return out
+    dense_core = core[:, cols].toarray()
+    R, r = _fmpq_matrix(dense_core.T).rref()
+    pivots, row = [], 0
+    for k in range(core_rows.size):
+        if row < r and R[row, k] != 0:
+            pivots.append(k)
+            row += 1
+    out.update(rank=private_rows.size + int(r), clear=True, pivots=core_rows[pivots],
+               method=(f"{private_rows.size} rows with a private column and an exact rational rank {int(r)} of the "
+                       f"{core_rows.size} x {cols.size} core"))
+    if tau is not None:
+        aug = np.column_stack([dense_core, np.asarray(tau, dtype=float)[core_rows]])
+        out["consistent"] = int(_fmpq_matrix(aug).rank()) == int(r)
+    return out
+
+
+def sparse_penalty_solve(w: np.ndarray, c: np.ndarray, C: Any, tau: np.ndarray, rho: float, *,
+                         nu_lower: float = 0.0, max_iter: int = 100) -> tuple[np.ndarray, np.ndarray, float, int]:
+    """:func:`dense_penalty_solve` for a diagonal ``P = diag(w)`` and a sparse ``C``: the same
+    dual root, with ``S + nu I = C W^-1 C' + nu I`` factored sparsely (never formed densely).
+
+    ``nu = 0`` when ``C`` has full row rank and ``||lambda(0)|| <= rho``; otherwise the root of
+    ``1/||lambda(nu)|| = 1/rho`` by Newton's method from ``nu_lower`` (a point at or below the
+    root: 0 for a consistent ``tau``, ``violation / rho`` for an inconsistent one), which
+    increases monotonically to the root (the function is concave and increasing in ``nu``).
+    Each step solves ``(S + nu I) lambda = -g`` with one step of iterative refinement; the
+    caller recomputes every residual from the returned point.
+
+    Returns:
+        ``(x, lambda, nu, iterations)`` with ``x = -W^-1 (c + C' lambda)``.
+    """
+    import scipy.sparse as sp
+
+    from onnverify._internal.program_factor import spd_factor
+
+    C = sp.csr_array(C, dtype=float)
+    inv_w = 1.0 / np.asarray(w, dtype=float)
+    Kc = inv_w * c
+    S = sp.csc_array(C @ sp.diags_array(inv_w) @ C.T)
+    g = tau + C @ Kc
+    eye = sp.identity(S.shape[0], format="csc")
+
+    def lam_at(nu: float) -> tuple[np.ndarray, Any]:
+        M = sp.csc_array(S + nu * eye) if nu else S
+        F = spd_factor(M)
+        lam = -F.solve(g)
+        lam = lam - F.solve(M @ lam + g)  # one step of iterative refinement
+        return lam, F
+
+    nu, it = float(nu_lower), 0
+    lam, F = lam_at(nu)
+    norm = float(np.linalg.norm(lam))
+    if nu == 0.0 and norm <= rho:
+        return -(Kc + inv_w * (C.T @ lam)), lam, 0.0, 0
+    while it < max_iter:
+        it += 1
+        if abs(norm - rho) <= 4 * np.finfo(float).eps * rho:
+            break
+        u = F.solve(lam)
+        step = (norm - rho) / rho * norm * norm / float(lam @ u)
+        if not (math.isfinite(step) and step > 0):
+            break
+        nu += step
+        lam, F = lam_at(nu)
+        norm = float(np.linalg.norm(lam))
+        if step <= 1e-15 * nu:
+            break
+    return -(Kc + inv_w * (C.T @ lam)), lam, nu, it
+
+
+def _penalty_record(label: str, method: str, Px: np.ndarray, c: np.ndarray, C: Any, tau: np.ndarray, x: np.ndarray,
+                    y: np.ndarray, nu: float, rho: float, tolerance: Any, iterations: int | None = None) -> SolveRecord:
+    """The residuals of a dual-root penalty solution recomputed from the data: stationarity
+    ``P x + c + C' lambda = 0``, the ball ``||lambda|| <= rho`` (``= rho`` when ``nu > 0``) and
+    ``C x - tau = nu lambda``."""
+    stat = float(np.linalg.norm(Px + c + C.T @ y))
+    scale = 1.0 + float(np.linalg.norm(c)) + float(np.linalg.norm(C.T @ y))
+    r = C @ x - tau
+    ball = abs(float(np.linalg.norm(y)) - rho) / max(1.0, rho) if nu > 0 else max(0.0, float(np.linalg.norm(y)) - rho)
+    kkt = float(np.linalg.norm(r - nu * y)) / (1.0 + float(np.linalg.norm(tau)))
+    tol = tolerance_value(tolerance)
+    return common.own_record(label, method, accurate=max(stat / scale, ball, kkt) <= tol, iterations=iterations,
+                             residuals={"stationarity_rel": stat / scale, "ball_rel": ball, "ball_kkt_rel": kkt})
+
+
 class _Data:
-    """A Theorem 5 input as dense matrices, with the layer (scene) or the dense route (program)."""
+    """A Theorem 5 input as dense matrices, with the layer (scene) or the dense route (program);
+    a scene over :data:`SPARSE_ABOVE` edges as ``w`` and a sparse ``C`` (``sparse`` is True)."""
 
     def __init__(self, inp: PenaltyInput) -> None:
         self.inp = inp
+        self.sparse = inp.scene is not None and inp.scene.n_edges > SPARSE_ABOVE
+        if self.sparse:
+            import scipy.sparse as sp
+
+            scene = inp.scene
+            self.w = np.asarray(scene.edge_weights, dtype=float)
+            self.P = None  # diag(w), never formed
+            self.x_hat = np.asarray(scene.x_hat, dtype=float)
+            self.c = -self.w * self.x_hat
+            self.C = sp.csr_array(scene.C, dtype=float)
+            self.tau = np.asarray(scene.tau, dtype=float)
+            self.n, self.q = self.w.size, self.C.shape[0]
+            return
         if inp.scene is not None:
             scene = inp.scene
             # the size budget before the dense m x m P and q x m C (at 9,846 edges building them
@@ -130,7 +297,39 @@ class _Data:
 
     @cached_property
     def mu(self) -> float:
+        if self.sparse:  # the eigenvalues of diag(w) are its entries
+            return float(self.w.min()) if self.n else 0.0
         return float(np.linalg.eigvalsh(self.P)[0]) if self.n else 0.0
+
+    @cached_property
+    def structure(self) -> dict[str, Any]:
+        """:func:`structural_rank` of ``C`` with the consistency of ``tau`` (sparse route)."""
+        return structural_rank(self.C, self.tau)
+
+    @cached_property
+    def sparse_least_violation(self) -> dict[str, Any]:
+        """The least-violation point on the sparse route: ``tau`` projected on range(C) on the
+        core (its pivot rows keep the projection of ``tau[core]``, the private rows ``tau``), then
+        ``x_LV = argmin L s.t. C_r x = t_r`` (``C_r`` independent rows) by one sparse solve of
+        ``C_r W^-1 C_r' y = -(t_r + C_r W^-1 c)``; ``W (x - x_hat) + C_r' y = 0`` by construction."""
+        st = self.structure
+        if st["rank"] is None:
+            from onnverify.errors import OverBudgetError
+
+            raise OverBudgetError(f"C: {st['method']}", field="C")
+        private, pivots, core = st["private_rows"], st["pivots"], st["core_rows"]
+        t_core = np.zeros(0)
+        if core.size:
+            A = self.C[core][:, st["core_cols"]].toarray()
+            sol = np.linalg.lstsq(A, self.tau[core], rcond=None)[0]
+            t_core = A @ sol  # the projection of tau[core] on range(C[core])
+        rows = np.concatenate([private, pivots]).astype(int)
+        pos = {int(r): k for k, r in enumerate(core)}
+        t = np.concatenate([self.tau[private], t_core[[pos[int(r)] for r in pivots]]]) if rows.size else np.zeros(0)
+        Cr = self.C[rows]
+        x, y, _, _ = sparse_penalty_solve(self.w, self.c, Cr, t, math.inf)
+        return {"x": x, "y": y, "rows": rows, "Cr": Cr, "violation": float(np.linalg.norm(self.C @ x - self.tau)),
+                "consistent": bool(st["consistent"])}
 
     def exact_P_c(self) -> tuple[np.ndarray, np.ndarray]:
         """``P`` and ``-c`` over Q (for a scene ``-c = W x_hat`` exactly, not its float product)."""
@@ -153,10 +352,15 @@ class _Data:
         return float(np.linalg.norm(self.C @ np.asarray(x, dtype=float) - self.tau))
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
+        if self.sparse:
+            return self.w * np.asarray(x, dtype=float) + self.c
         return self.P @ np.asarray(x, dtype=float) + self.c
 
     def least_violation(self) -> tuple[np.ndarray, float, bool]:
         """``(x_LV, min ||Cx - tau||, tau in range(C))``: ``x_LV`` minimizes ``L`` over the least-violation set."""
+        if self.sparse:
+            lv = self.sparse_least_violation
+            return lv["x"], lv["violation"], lv["consistent"]
         if self.inp.scene is not None:
             lv = self.layer.least_violation()
             return np.asarray(lv.x), float(lv.violation), bool(lv.consistent)
@@ -173,7 +377,22 @@ class _Data:
         return x_lv, viol, bool(consistent)
 
     def penalty_solve(self, rho: float, *, backend: str, tolerance: Any, label: str) -> tuple[np.ndarray, SolveRecord]:
-        """The minimizer of ``E_rho``: the layer on a scene, :func:`dense_penalty_solve` on a program."""
+        """The minimizer of ``E_rho``: the layer on a scene, :func:`dense_penalty_solve` on a program;
+        on the sparse route the layer where its own sparse route applies (full row rank and
+        ``rho >= rho*``), else :func:`sparse_penalty_solve` (the layer's dual would be dense)."""
+        if self.sparse and not backend.startswith("cvxpy") and not (
+                self.structure["rank"] == self.q and rho >= float(self.layer.rho_star)):
+            lv = self.sparse_least_violation
+            nu_lower = 0.0 if lv["consistent"] else lv["violation"] / rho
+            if lv["consistent"] and self.structure["rank"] != self.q:
+                from onnverify.errors import OverBudgetError
+
+                raise OverBudgetError("C: rank-deficient with consistent tau: the minimum-norm multiplier is not "
+                                      "computed on the sparse route", field="C")
+            x, y, nu, it = sparse_penalty_solve(self.w, self.c, self.C, self.tau, rho, nu_lower=nu_lower)
+            record = _penalty_record(label, "sparse dual root (certificates: Cholesky of C W^-1 C' + nu I)",
+                                     self.w * x, self.c, self.C, self.tau, x, y, nu, rho, tolerance, it)
+            return x, record
         if self.inp.scene is not None:
             from onnverify.programs import build_penalty, solve
 
@@ -200,6 +419,11 @@ def _exact_multiplier_norm_sq(data: _Data) -> Fraction:
     from certificates.exact import solve, to_fractions
 
     m, q = data.n, data.q
+    if data.sparse:
+        from certificates.errors import ExactArithmeticError
+
+        raise ExactArithmeticError(f"C: the exact KKT system of side m + q = {m + q} is over the exact budget "
+                                   "of the sparse route", field="C")
     Pf, mc = data.exact_P_c()
     K = np.empty((m + q, m + q), dtype=object)
     K[:, :] = Fraction(0)
@@ -220,10 +444,17 @@ T5_LITERAL = (
 
 
 def _rank_assumptions(data: _Data) -> tuple[list[Assumption], dict[str, Any]]:
-    info = common.numerical_rank(data.C) if data.q else {"rank": 0, "clear": True}
-    holds = (info["rank"] == data.q) if info["clear"] else None
-    rank = Assumption("rank_C_equals_q", T5_LITERAL[0].statement, holds, f"rank(C) = {info['rank']}, q = {data.q}",
-                      float(info["rank"] - data.q), source=T5_LITERAL[0].source)
+    if data.sparse:
+        info = data.structure
+        holds = (info["rank"] == data.q) if info["clear"] else None
+        rank = Assumption("rank_C_equals_q", T5_LITERAL[0].statement, holds,
+                          f"rank(C) = {info['rank']}, q = {data.q} (exact, structural: {info['method']})",
+                          None if info["rank"] is None else float(info["rank"] - data.q), source=T5_LITERAL[0].source)
+    else:
+        info = common.numerical_rank(data.C) if data.q else {"rank": 0, "clear": True}
+        holds = (info["rank"] == data.q) if info["clear"] else None
+        rank = Assumption("rank_C_equals_q", T5_LITERAL[0].statement, holds, f"rank(C) = {info['rank']}, q = {data.q}",
+                          float(info["rank"] - data.q), source=T5_LITERAL[0].source)
     licq = Assumption("licq_threshold", T5_LITERAL[1].statement, holds,
                       "the constraints Cx = tau are linear: LICQ is rank(C) = q (their gradients are the rows of C); "
                       "the tight threshold ||lambda*||_2 is finite wherever they are consistent", None,
@@ -408,6 +639,11 @@ def _exact_least_violation(data: _Data) -> tuple[np.ndarray, np.ndarray]:
     from certificates.exact import solve, to_fractions
 
     C, m = data.C, data.n
+    if data.sparse:
+        from certificates.errors import ExactArithmeticError
+
+        raise ExactArithmeticError(f"C: the exact least-violation system on {m} unknowns is over the exact budget "
+                                   "of the sparse route", field="C")
     Cf, tau = to_fractions(C), to_fractions(data.tau)
     x_ls = _exact_lstsq(Cf, tau)
     pivots = _pivot_rows(C)
@@ -542,11 +778,17 @@ class InfeasibleLeastViolation(_T5Base):
         grad = data.gradient(x_lv)
         normal = data.C.T @ (data.C @ x_lv - data.tau)
         tol = tolerance_value(tolerance)
-        gscale = max(1.0, float(np.abs(data.C).max()) * float(np.abs(data.tau).max(initial=1.0)))
+        gscale = max(1.0, float(abs(data.C).max()) * float(np.abs(data.tau).max(initial=1.0)))
         # x_LV must satisfy the normal equations C'(Cx - tau) = 0 and minimize L on that set:
         # grad L(x_LV) orthogonal to ker C.
-        Z, _ = common.orthonormal_null_basis(data.C, data.n)
-        reduced = float(np.abs(Z.T @ grad).max(initial=0.0))
+        if data.sparse:
+            # dist(grad, range C') <= ||grad + C_r' y|| for the multiplier y of the reduced rows
+            # (an upper bound of the dense route's max |Z' grad|, Z orthonormal in ker C)
+            lv = data.sparse_least_violation
+            reduced = float(np.linalg.norm(grad + lv["Cr"].T @ lv["y"]))
+        else:
+            Z, _ = common.orthonormal_null_basis(data.C, data.n)
+            reduced = float(np.abs(Z.T @ grad).max(initial=0.0))
         lv_ok = (float(np.abs(normal).max(initial=0.0)) <= 10 * tol * gscale
                  and reduced <= 10 * tol * max(1.0, float(np.abs(data.c).max(initial=0.0))))
         records = [common.own_record("least-violation solution", "least_violation", accurate=lv_ok,
