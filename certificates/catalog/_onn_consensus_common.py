@@ -20,7 +20,8 @@ A user may supply ``L`` and ``mu`` (then they are checked to be valid constants)
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -36,6 +37,18 @@ from certificates.catalog._onn_common import ProgramInput
 __all__ = ["ConsensusInput", "ProgramInput", "T1_LITERAL", "canonical_scene", "consensus_analysis", "consensus_inputs"]
 
 _ETA_FRACTIONS = (0.05, 0.25, 0.5, 0.75, 0.9, 0.99, 0.999)  # of 2/(L + ||L1||), T1.step_range
+
+#: Scenes with more edges than this are analysed by the sparse path (:class:`_Analysis` with
+#: ``sparse=True``): certified Lanczos/Cholesky enclosures (:mod:`certificates._internal.spectral_bounds`)
+#: of the extreme eigenvalues instead of dense ``eigvalsh`` of ``m x m`` matrices. At or below it
+#: the dense path (and so every audit number) is unchanged. Tests monkeypatch it to force the
+#: sparse path on medium scenes.
+SPARSE_ABOVE = common.DENSE_MAX
+#: Lanczos relative tolerance of the sparse path (also the first relative gap its certification tries).
+SPARSE_RTOL = 1e-10
+#: What the sparse path's certificates say they used.
+SPARSE_METHOD = "sparse Lanczos + certified Cholesky bounds"
+_U = 2.0**-53
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,10 +90,19 @@ T1_LITERAL = (
 
 
 class _Analysis:
-    """Every quantity of Theorem 1 on one input, computed once (dense, m <= DENSE_MAX)."""
+    """Every quantity of Theorem 1 on one input, computed once: dense for a user's program and
+    for scenes of at most :data:`SPARSE_ABOVE` edges; sparse above (``sparse=True``, see
+    :meth:`_init_sparse`)."""
+
+    sparse = False
+    #: Why the reduced-Hessian quantities are unavailable on the sparse path (``None``: available).
+    sparse_reason: str | None = None
 
     def __init__(self, inp: ConsensusInput) -> None:
         self.inp = inp
+        if inp.scene is not None and inp.scene.n_edges > SPARSE_ABOVE:
+            self._init_sparse(inp)
+            return
         if inp.scene is not None:
             scene = inp.scene
             m = scene.n_edges
@@ -128,6 +150,274 @@ class _Analysis:
         self.x_feasible = self.C_pinv @ self.tau if self.C.shape[0] else np.zeros(m)
         self.feasibility_gap = float(np.linalg.norm(self.C @ self.x_feasible - self.tau)) if self.C.shape[0] else 0.0
 
+
+    # ------------------------------------------------------------------ the sparse path
+    def _init_sparse(self, inp: ConsensusInput) -> None:
+        """The quantities of a large scene without one dense ``m x m`` matrix.
+
+        ``L = max(w)``, ``mu = min(w)`` exactly. ``||L1||_2 = lambda_max(B1'B1)`` (the node
+        Laplacian has the nonzero spectrum of ``L1``), ``lambda_min/max(H)`` with
+        ``H = W + B1 B1'`` and the extreme eigenvalues of the reduced Hessian ``Z'HZ`` are
+        certified enclosures (:func:`certificates._internal.spectral_bounds.eigenvalue_bounds`).
+        The reduced Hessian needs no orthonormal ``Z``: ``ker C`` is the cut space
+        ``range(Y)``, ``Y = B1`` without one root column per component (verified on the input:
+        ``C Y = 0`` in exact integer arithmetic, ``C`` has full row rank through a signed
+        permutation of chord columns, and ``m - q = n - c``), and ``Y = Z K`` with ``K``
+        invertible, so ``Z'HZ - sigma I = K^-T (Y'HY - sigma Y'Y) K^-1``: the eigenvalues of
+        ``Z'HZ`` are those of the pencil ``(Y'WY + N'N, Y'Y)``, ``N = B1'Y`` (Sylvester's law of
+        inertia), sparse ``(n - c) x (n - c)`` matrices. ``P_C`` is applied through one sparse
+        factorization of the grounded Laplacian ``Y'Y``.
+        """
+        import scipy.sparse as sp
+
+        from certificates._internal import spectral_bounds as sb
+
+        scene = inp.scene
+        self.sparse = True
+        m = scene.n_edges
+        self.m = m
+        self.w = np.asarray(scene.edge_weights, dtype=float)
+        self.P = sp.diags_array(self.w, format="csr")
+        self.W = self.P
+        self.x_hat = np.asarray(scene.x_hat, dtype=float)
+        self.c = -self.w * self.x_hat
+        B1 = sp.csr_array(scene.B1, dtype=float)
+        self.B1 = B1
+        self.L1 = sp.csr_array(scene.L1, dtype=float)
+        self.C = sp.csr_array(scene.C, dtype=float)
+        self.tau = np.asarray(scene.tau, dtype=float)
+        self.norm_L1 = float(scene.norm_L1.value)
+        self.L_true = float(self.w.max())
+        self.mu_task = float(self.w.min())
+        rtol = SPARSE_RTOL
+        self.bound_norm_L1 = sb.eigenvalue_bounds(sp.csr_array(B1.T @ B1), which="max", rtol=rtol)
+        self.norm_L1_check = self.bound_norm_L1.ritz
+        H = sb.SparseOperator(((self.P,), (B1, sp.csr_array(B1.T))))
+        self.H = H.formed
+        self._H_error = H.formation_error
+        self.bound_H_min = sb.eigenvalue_bounds(H, which="min", rtol=rtol)
+        self.bound_H_max = sb.eigenvalue_bounds(H, which="max", rtol=rtol)
+        self.mu_true = self.bound_H_min.ritz
+        self.lambda_max_H = self.bound_H_max.ritz
+        self.L = self.L_true if inp.L is None else inp.L
+        self.mu = self.mu_task if inp.mu is None else inp.mu
+        self.L_total = self.L + self.norm_L1
+        self.eta = 1.0 / self.L_total if inp.eta is None else inp.eta
+        self.C_rank = {}
+        self.Y, self.sparse_reason, x_part = _cut_space_basis(scene, self.C, B1)
+        self.bound_Hr_min = self.bound_Hr_max = None
+        if self.Y is None:
+            self.reduced_eigs = np.full(2, np.nan)
+            self.x_feasible = np.zeros(m)
+            self.feasibility_gap = math.inf
+            return
+        import qdldl
+
+        Y = self.Y
+        M = sp.csc_array(Y.T @ Y)  # the grounded node Laplacian: integer entries, exact
+        self._M_solve = qdldl.Solver(M).solve if M.shape[0] else (lambda b: b)
+        if Y.shape[1]:
+            N = sp.csr_array(B1.T @ Y)  # exact (integer sums)
+            G = sb.SparseOperator(((sp.csr_array(Y.T), self.P, Y), (sp.csr_array(N.T), N)))
+            self.bound_Hr_min = sb.eigenvalue_bounds(G, B=M, which="min", rtol=rtol)
+            self.bound_Hr_max = sb.eigenvalue_bounds(G, B=M, which="max", rtol=rtol)
+            self.reduced_eigs = np.array([self.bound_Hr_min.ritz, self.bound_Hr_max.ritz])
+        else:
+            self.reduced_eigs = np.zeros(0)
+        self.x_feasible = x_part - self._project_ker(x_part)
+        self.feasibility_gap = float(np.linalg.norm(self.C @ self.x_feasible - self.tau))
+
+    def _project_ker(self, y: np.ndarray) -> np.ndarray:
+        """``Pi y = Y (Y'Y)^-1 Y' y``, the orthogonal projection onto ``ker C`` (sparse path)."""
+        if self.Y.shape[1] == 0:
+            return np.zeros_like(y)
+        return self.Y @ self._M_solve(np.asarray(self.Y.T @ y, dtype=float))
+
+    @property
+    def ker_dim(self) -> int:
+        """``dim ker C`` (columns of ``Z``, or of the cut-space basis ``Y`` on the sparse path)."""
+        if self.sparse:
+            return 0 if self.Y is None else int(self.Y.shape[1])
+        return int(self.Z.shape[1])
+
+    def spectral_bounds(self) -> list[Any]:
+        """The certified enclosures of the sparse path, by name (empty on the dense path)."""
+        if not self.sparse:
+            return []
+        out = [("norm_L1", self.bound_norm_L1), ("lambda_min_energy", self.bound_H_min),
+               ("lambda_max_energy", self.bound_H_max)]
+        if self.bound_Hr_min is not None:
+            out += [("reduced_hessian_min_eig", self.bound_Hr_min), ("reduced_hessian_max_eig", self.bound_Hr_max)]
+        return out
+
+    def spectral_record(self) -> SolveRecord:
+        """The sparse path's eigenvalue enclosures as one solve record: ``accurate`` only when every
+        enclosure is certified (so an uncertified one makes a verdict resting on it INCONCLUSIVE)."""
+        bounds = self.spectral_bounds()
+        ok = all(b.certified for _, b in bounds) and self.sparse_reason is None
+        residuals = {f"{name}_width": (b.hi - b.lo) for name, b in bounds}
+        backend = next((b.pd_test.backend for _, b in bounds if b.pd_test is not None), "none")
+        return common.own_record(
+            "certified eigenvalue enclosures (||L1||, lambda(W + L1), lambda(Z'HZ))",
+            f"{SPARSE_METHOD} (scipy eigsh, {backend})", accurate=ok, residuals=residuals,
+            iterations=sum(b.iterations for _, b in bounds), status="OPTIMAL" if ok else "NOT_CERTIFIED")
+
+    def interval(self, name: str) -> tuple[float, float]:
+        """The certified enclosure ``(lo, hi)`` of a sparse-path eigenvalue (``(-inf, inf)`` when not certified)."""
+        for key, b in self.spectral_bounds():
+            if key == name:
+                return (b.lo, b.hi) if b.certified else (-math.inf, math.inf)
+        return (-math.inf, math.inf)
+
+    def norm_L1_interval(self) -> tuple[float, float]:
+        """A certified enclosure of ``||L1||_2`` (dense path: the computed value twice)."""
+        if not self.sparse:
+            return self.norm_L1, self.norm_L1
+        lo, hi = self.interval("norm_L1")
+        return max(lo, 0.0), hi
+
+    def L_total_interval(self) -> tuple[float, float]:
+        """A certified enclosure of ``L + ||L1||`` (the true norm, not its float estimate)."""
+        lo, hi = self.norm_L1_interval()
+        return _down(self.L + lo), _upw(self.L + hi)
+
+    def rho_true_interval(self, eta: float | None = None) -> tuple[float, float]:
+        """A certified enclosure of ``rho_true(eta) = max(|1 - eta lambda_min(Z'HZ)|, |1 - eta lambda_max(Z'HZ)|)``
+        (by convexity of ``|1 - eta lambda|`` the max over all eigenvalues is at the extremes)."""
+        eta = self.eta if eta is None else eta
+        if not self.sparse:
+            r = self.rho_true(eta)
+            return r, r
+        if self.ker_dim == 0:
+            return 0.0, 0.0
+        a = _abs_one_minus(eta, *self.interval("reduced_hessian_min_eig"))
+        b = _abs_one_minus(eta, *self.interval("reduced_hessian_max_eig"))
+        return max(a[0], b[0]), max(a[1], b[1])
+
+    def rho_claimed_sq_interval(self, eta: float | None = None) -> tuple[float, float]:
+        """A certified enclosure of ``1 - 2 alpha mu/(L + ||L1||) = 1 - 2 mu/(L + ||L1||) + eta mu``
+        (increasing in ``L + ||L1||``)."""
+        eta = self.eta if eta is None else eta
+        lo, hi = self.L_total_interval()
+
+        def f(Lt: float) -> float:
+            return 1.0 - 2.0 * self.mu / Lt + eta * self.mu
+
+        slop = 8 * _U * (1.0 + abs(2.0 * self.mu / lo if lo > 0 else math.inf) + abs(eta * self.mu))
+        return (f(lo) - slop if lo > 0 else -math.inf), (f(hi) + slop if hi > 0 else math.inf)
+
+    @cached_property
+    def alpha_witness(self) -> dict[str, Any]:
+        """A certified *lower* bound of alpha_tight on the sparse path, from a witness direction.
+
+        alpha_tight = sup_v ||Rv||^2 / (2 <Rv, v>), ``R = I - Pi + eta Pi H``. Since
+        ``(I - Pi) v`` is orthogonal to ``Pi H v``, with ``h = Y'v``, ``g = Y'Hv``, ``M = Y'Y``:
+
+            ||Rv||^2 = ||v||^2 - h'M^-1 h + eta^2 g'M^-1 g,   <Rv, v> = ||v||^2 - h'M^-1 h + eta h'M^-1 g,
+
+        so the ratio of any ``v`` needs only sparse products and two solves with ``M``; each
+        ``u'M^-1 w`` is enclosed through the computed solve's residual and a certified lower
+        bound of ``lambda_min(M)``, every product with its rounding bound. The witness is the
+        LOBPCG minimizer of ``<2 S v, v> / ||Rv||^2`` (``S = sym(R)``); any ``v`` gives a valid
+        lower bound, convergence only makes it tight. Returns ``{"lower": ..., "estimate": ...,
+        "iterations": ...}`` (``lower = -inf`` when no bound could be certified)."""
+        import scipy.sparse.linalg as spla
+
+        from certificates._internal import spectral_bounds as sb
+
+        out: dict[str, Any] = {"lower": -math.inf, "estimate": math.nan, "iterations": 0, "reason": ""}
+        if self.Y is None or self.ker_dim == 0:
+            out["reason"] = self.sparse_reason or "ker C = {0}"
+            return out
+        m, eta, Y, H = self.m, self.eta, self.Y, self.H
+        YT = sp_csr(Y.T)
+        solve = self._M_solve
+
+        def Pi(v: np.ndarray) -> np.ndarray:
+            return self._project_ker(v)
+
+        def RtR(V: np.ndarray) -> np.ndarray:
+            V = V.reshape(m, -1)
+            cols = [v - Pi(v) + eta**2 * (H @ Pi(H @ v)) for v in V.T]
+            return np.column_stack(cols)
+
+        def S2(V: np.ndarray) -> np.ndarray:
+            V = V.reshape(m, -1)
+            cols = [2 * (v - Pi(v)) + eta * (Pi(H @ v) + H @ Pi(v)) for v in V.T]
+            return np.column_stack(cols)
+
+        A_op = spla.LinearOperator((m, m), matvec=S2, matmat=S2, dtype=float)
+        B_op = spla.LinearOperator((m, m), matvec=RtR, matmat=RtR, dtype=float)
+        rng = np.random.default_rng(20240901)
+        X0 = rng.standard_normal((m, 3))
+        X0[:, 0] = self.worst_direction() + 0.1 * X0[:, 0] / math.sqrt(m)
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            vals, vecs, hist = spla.lobpcg(A_op, X0, B=B_op, largest=False, tol=1e-9, maxiter=200,
+                                           retLambdaHistory=True)
+        out["iterations"] = len(hist)
+        k = int(np.argmin(vals))
+        mu = float(vals[k])
+        out["estimate"] = 1.0 / mu if mu > 0 else math.inf
+        v = np.asarray(vecs[:, k], dtype=float)
+        v = v / np.linalg.norm(v)
+        lam_M = sb.eigenvalue_bounds(sp_csr(YT @ Y), which="min", rtol=1e-6)
+        if not (lam_M.certified and lam_M.lo > 0):
+            out["reason"] = "lambda_min(Y'Y) not certified"
+            return out
+        lmin = lam_M.lo
+        U = sb._U
+        k_y = max(int(np.max(np.diff(sp_csr(YT).indptr))), 1)
+        av = np.abs(v)
+        h = YT @ v
+        e_h = sb.gamma(k_y) * float(np.linalg.norm(abs(YT) @ av)) * (1 + 8 * U)
+        Hv = H @ v
+        g = YT @ Hv
+        absH = abs(H)
+        k_h = max(int(np.max(np.diff(sp_csr(H).indptr))), 1)
+        # H = W + B1 B1' formed in floating point (SparseOperator bound) plus the products above
+        nv = float(np.linalg.norm(v)) * (1 + 4 * U)
+        e_Hv = (sb.gamma(k_h) * float(np.linalg.norm(absH @ av)) + self._H_error * nv) * (1 + 8 * U)
+        absYT = abs(YT)
+        norm_YT = math.sqrt(float(np.max(absYT.sum(axis=1))) * float(np.max(absYT.sum(axis=0)))) * (1 + 8 * U)
+        e_g = (sb.gamma(k_y) * float(np.linalg.norm(absYT @ np.abs(Hv))) + norm_YT * e_Hv) * (1 + 8 * U)
+
+        def form(u: np.ndarray, e_u: float, w: np.ndarray, e_w: float) -> tuple[float, float]:
+            """Enclosure of u_exact' M^-1 w_exact with ||u - u_exact|| <= e_u, ||w - w_exact|| <= e_w."""
+            xw = solve(w)
+            Mx = (YT @ (Y @ xw))
+            r = w - Mx
+            k_m = 2 * k_y + 2
+            e_r = sb.gamma(k_m) * float(np.linalg.norm(np.abs(w) + abs(YT) @ (abs(Y) @ np.abs(xw)))) * (1 + 8 * U)
+            nr = float(np.linalg.norm(r)) * (1 + 4 * U) + e_r
+            nu, nw = float(np.linalg.norm(u)) * (1 + 4 * U), float(np.linalg.norm(w)) * (1 + 4 * U)
+            val = float(u @ xw)
+            err = (sb.gamma(u.size) * float(np.abs(u) @ np.abs(xw)) + nu * nr / lmin
+                   + (e_u * (nw + e_w) + e_w * nu) / lmin) * (1 + 8 * U) + 4 * U * abs(val)
+            return val - err, val + err
+
+        a_lo, a_hi = form(h, e_h, h, e_h)
+        b_lo, b_hi = form(g, e_g, g, e_g)
+        c_lo, c_hi = form(h, e_h, g, e_g)
+        N = float(v @ v)
+        N_lo, N_hi = N * (1 - sb.gamma(m + 2)), N * (1 + sb.gamma(m + 2))
+        e2 = eta * eta
+        num_lo = (N_lo - a_hi + e2 * b_lo) - 8 * U * (N + abs(a_hi) + e2 * abs(b_lo))
+        den_hi = 2.0 * ((N_hi - a_lo + eta * c_hi) + 8 * U * (N + abs(a_lo) + eta * abs(c_hi)))
+        den_lo = 2.0 * ((N_lo - a_hi + eta * c_lo) - 8 * U * (N + abs(a_hi) + eta * abs(c_lo)))
+        if den_lo <= 0 or num_lo <= 0:
+            out["reason"] = "the witness's <Rv, v> is not certified positive"
+            return out
+        out["lower"] = float(np.nextafter(num_lo / den_hi, -math.inf)) * (1 - 4 * U)
+        out["lambda_min_M"] = lmin
+        return out
+
+    def rho_upper(self, eta: float | None = None) -> float:
+        """An upper bound on ``rho_true(eta)`` (the value itself on the dense path)."""
+        return self.rho_true_interval(eta)[1] if self.sparse else self.rho_true(eta)
+
     # ------------------------------------------------------------------ the paper's constants
     def alpha_claimed(self, eta: float | None = None) -> float:
         """alpha = (2 - eta (L + ||L1||)) / 2 (thm:fejer_monotonicity)."""
@@ -149,6 +439,11 @@ class _Analysis:
     def worst_direction(self, eta: float | None = None) -> np.ndarray:
         """A unit vector of ker C along which T contracts by exactly rho_true."""
         eta = self.eta if eta is None else eta
+        if self.sparse:
+            ends = [self.bound_Hr_min, self.bound_Hr_max]
+            k = int(np.argmax([abs(1.0 - eta * b.ritz) for b in ends]))
+            z = self.Y @ ends[k].vector
+            return z / np.linalg.norm(z)
         Hr = self.Z.T @ self.H @ self.Z
         vals, vecs = np.linalg.eigh(Hr)
         k = int(np.argmax(np.abs(1.0 - eta * vals)))
@@ -163,6 +458,8 @@ class _Analysis:
         """T(x) = P_C(x - eta (H x - W x_hat)) (eq:projection_consensus_op)."""
         eta = self.eta if eta is None else eta
         y = x - eta * (self.H @ x + self.c)
+        if self.sparse:
+            return self._project_ker(y) + self.x_feasible
         return self.Pi @ y + self.x_feasible
 
     @cached_property
@@ -231,8 +528,8 @@ class _Analysis:
         if steps is not None:
             max_iter, t = steps, 0.0
         else:
-            rho = self.rho_true(eta)
-            t = tolerance * (1.0 - rho) / (20.0 * max(rho, 1e-16))
+            rho = self.rho_upper(eta)
+            t = tolerance * (1.0 - rho) / (20.0 * max(rho, 1e-16)) if rho < 1 else 0.0
         if self.inp.scene is None:
             return self.program.iterate(x0, eta=eta, max_iter=max_iter, tol=t)
         from onnverify.programs.consensus import consensus_iteration
@@ -242,7 +539,7 @@ class _Analysis:
     def can_iterate(self, eta: float | None = None) -> bool:
         """Whether the layer accepts ``eta`` (it refuses steps outside (0, 2/(L + ||L1||)))."""
         eta = self.eta if eta is None else eta
-        return 0 < eta < self.program.eta_max and self.rho_true(eta) < 1
+        return 0 < eta < self.program.eta_max and self.rho_upper(eta) < 1
 
     # ------------------------------------------------------------------ assumptions
     def assumptions(self, tolerance: float) -> list[Assumption]:
@@ -253,11 +550,24 @@ class _Analysis:
             "constraint_set_nonempty", T1_LITERAL[0].statement, feasible,
             f"||C C^+ tau - tau|| = {self.feasibility_gap:.3g}", -self.feasibility_gap, source=T1_LITERAL[0].source))
         scale = max(1.0, self.lambda_max_H)
-        e_ok = self.mu_true > 1e-12 * scale and self.mu <= self.mu_true * (1 + 1e-12)
-        out.append(Assumption(
-            "energy_strongly_convex", T1_LITERAL[1].statement, e_ok and self.mu > 0,
-            f"mu = {self.mu:.6g}, lambda_min(P + L1) = {self.mu_true:.6g}", self.mu_true - self.mu,
-            source=T1_LITERAL[1].source))
+        if self.sparse:
+            lo, hi = self.interval("lambda_min_energy")
+            if self.mu > 0 and lo > 1e-12 * scale and self.mu <= lo * (1 + 1e-12):
+                e_ok: bool | None = True
+            elif self.mu <= 0 or hi <= 1e-12 * scale or self.mu > hi * (1 + 1e-12):
+                e_ok = False
+            else:
+                e_ok = None
+            out.append(Assumption(
+                "energy_strongly_convex", T1_LITERAL[1].statement, e_ok,
+                f"mu = {self.mu:.6g}, lambda_min(P + L1) in [{lo:.9g}, {hi:.9g}] ({SPARSE_METHOD})",
+                lo - self.mu, source=T1_LITERAL[1].source))
+        else:
+            e_ok = self.mu_true > 1e-12 * scale and self.mu <= self.mu_true * (1 + 1e-12)
+            out.append(Assumption(
+                "energy_strongly_convex", T1_LITERAL[1].statement, e_ok and self.mu > 0,
+                f"mu = {self.mu:.6g}, lambda_min(P + L1) = {self.mu_true:.6g}", self.mu_true - self.mu,
+                source=T1_LITERAL[1].source))
         t_ok = (self.mu_task > 1e-12 * scale and 0 < self.mu <= self.mu_task * (1 + 1e-12)
                 and self.L >= self.L_true * (1 - 1e-12))
         out.append(Assumption(
@@ -268,6 +578,14 @@ class _Analysis:
 
     def eta_assumption(self) -> Assumption:
         upper = 2.0 / self.L_total
+        if self.sparse:
+            lt_lo, lt_hi = self.L_total_interval()
+            up_lo, up_hi = _down(2.0 / lt_hi), _upw(2.0 / lt_lo) if lt_lo > 0 else math.inf
+            holds = (True if 0 < self.eta < up_lo else False if (self.eta <= 0 or self.eta >= up_hi) else None)
+            return Assumption(
+                "eta_in_range", T1_LITERAL[3].statement, holds,
+                f"eta = {self.eta:.6g}, 2/(L + ||L1||) in [{up_lo:.9g}, {up_hi:.9g}] ({SPARSE_METHOD})",
+                min(self.eta, up_lo - self.eta), source=T1_LITERAL[3].source)
         return Assumption(
             "eta_in_range", T1_LITERAL[3].statement,
             0 < self.eta < upper, f"eta = {self.eta:.6g}, 2/(L + ||L1||) = {upper:.6g}",
@@ -287,7 +605,18 @@ class _Analysis:
                      "lambda_min(Z'HZ): the curvature of E on ker C"),
             Quantity("reduced_hessian_max_eig", float(self.reduced_eigs[-1]) if self.reduced_eigs.size else None, "1",
                      "lambda_max(Z'HZ)"),
-        ]
+        ] + self._sparse_quantities()
+
+    def _sparse_quantities(self) -> list[Quantity]:
+        """The certified ends of every sparse-path enclosure (``<name>_certified_lo/hi``)."""
+        out = []
+        for name, b in self.spectral_bounds():
+            what = f"{'upper' if b.which == 'max' else 'lower'} eigenvalue, {b.method}"
+            out += [Quantity(f"{name}_certified_lo", b.lo if math.isfinite(b.lo) else None, "1",
+                             f"certified lower end: {what}"),
+                    Quantity(f"{name}_certified_hi", b.hi if math.isfinite(b.hi) else None, "1",
+                             f"certified upper end: {what}")]
+        return out
 
     # ------------------------------------------------------------------ exact rechecks
     def exact_linear_part(self, eta: float) -> np.ndarray:
@@ -401,11 +730,105 @@ class _Run:
     converged: bool
 
 
+def sp_csr(M: Any) -> Any:
+    """``scipy.sparse.csr_array(M, dtype=float)``."""
+    import scipy.sparse as sp
+
+    return sp.csr_array(M, dtype=float)
+
+
+def _down(x: float) -> float:
+    """``x`` (computed with a few roundings) moved down to a lower bound of the exact value."""
+    return float(x) - 8 * _U * abs(float(x)) - 1e-300
+
+
+def _upw(x: float) -> float:
+    """``x`` moved up to an upper bound of the exact value (see :func:`_down`)."""
+    return float(x) + 8 * _U * abs(float(x)) + 1e-300
+
+
+def _abs_one_minus(eta: float, lo: float, hi: float) -> tuple[float, float]:
+    """Rigorous ``(min, max)`` of ``|1 - eta lambda|`` over ``lambda in [lo, hi]`` (``eta > 0``)."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return 0.0, math.inf
+    a, b = 1.0 - eta * hi, 1.0 - eta * lo  # a <= b
+    slop = 4 * _U * (1.0 + eta * max(abs(lo), abs(hi)))
+    top = max(abs(a), abs(b)) + slop
+    bottom = 0.0 if a <= 0 <= b else max(min(abs(a), abs(b)) - slop, 0.0)
+    return bottom, top
+
+
+def _cut_space_basis(scene: Any, C: Any, B1: Any) -> tuple[Any, str | None, np.ndarray]:
+    """``(Y, None, x_p)`` with ``range(Y) = ker C`` proved on the input and ``C x_p = tau``, or
+    ``(None, reason, 0)``.
+
+    ``Y`` is ``B1`` without one root column per component (full column rank ``n - c``, a
+    property of incidence matrices). ``range(Y) = ker C`` is proved by: ``C`` integer with
+    ``C Y = 0`` computed exactly (integer sums far below 2^53), every row of ``C`` owning a
+    chord column ``e_r``-signed (so ``C`` has full row rank ``q``), and ``m - q = n - c``. The
+    particular solution puts ``+-tau_r`` on row ``r``'s chord.
+    """
+    import scipy.sparse as sp
+
+    m = scene.n_edges
+    C = sp.csc_array(C)
+    q = C.shape[0]
+    if C.nnz and not np.all(C.data == np.round(C.data)):
+        return None, "C is not an integer cycle matrix: ker C is not the cut space", np.zeros(m)
+    n, c = scene.n_nodes, scene.n_components
+    roots = np.asarray(scene.forest.roots, dtype=np.int64)
+    keep = np.setdiff1d(np.arange(n), roots)
+    Y = sp.csr_array(B1[:, keep])
+    if m - q != n - c or keep.size != n - c:
+        return None, f"dim ker C = {m} - {q} differs from the cut space dimension n - c = {n - c}", np.zeros(m)
+    if q and sp.csr_array(C @ Y).count_nonzero():
+        return None, "C Y != 0: the rows of C are not cycles of the scene's graph", np.zeros(m)
+    counts = np.diff(C.indptr)
+    single = np.flatnonzero(counts == 1)
+    rows = C.indices[C.indptr[single]]
+    vals = C.data[C.indptr[single]]
+    ok = np.abs(vals) == 1
+    own_rows, first = np.unique(rows[ok], return_index=True)
+    chord = np.full(q, -1, dtype=np.int64)
+    signs = np.zeros(q)
+    chord[own_rows] = single[ok][first]
+    signs[own_rows] = vals[ok][first]
+    if q and np.any(chord < 0):
+        return None, "C has a row without a chord column of its own: full row rank not certified", np.zeros(m)
+    x_p = np.zeros(m)
+    if q:
+        x_p[chord] = signs * np.asarray(scene.tau, dtype=float)  # C x_p = tau exactly (signs are +-1)
+    return Y, None, x_p
+
+
 def consensus_analysis(inp: ConsensusInput) -> _Analysis:
     """All of Theorem 1's quantities for ``inp`` (used by the four T1 claims)."""
     if not isinstance(inp, ConsensusInput):
         raise ClaimInputError(f"input: expected a ConsensusInput, got {type(inp).__name__}", field="input")
-    return _Analysis(inp)
+    key = (SPARSE_ABOVE, SPARSE_RTOL)
+    if _SHARED[0] and _SHARED[1] is inp and _SHARED[2] == key:
+        return _SHARED[3]
+    an = _Analysis(inp)
+    if _SHARED[0]:
+        _SHARED[1:] = [inp, key, an]
+    return an
+
+
+#: ``[depth, input, key, analysis]`` of :func:`shared_analysis`.
+_SHARED: list[Any] = [0, None, None, None]
+
+
+@contextmanager
+def shared_analysis() -> Iterator[None]:
+    """Within the block, :func:`consensus_analysis` of the same input object is computed once
+    (a corrected form re-derives its parent's analysis); released on exit."""
+    _SHARED[0] += 1
+    try:
+        yield
+    finally:
+        _SHARED[0] -= 1
+        if not _SHARED[0]:
+            _SHARED[1:] = [None, None, None]
 
 
 def _solve_qp(an: _Analysis, *, backend: str, tolerance: Any) -> tuple[np.ndarray | None, SolveRecord]:

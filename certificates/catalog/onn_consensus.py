@@ -7,6 +7,7 @@ The operator, its exact constants and the shared inputs are defined once in
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -16,8 +17,11 @@ import certificates
 from certificates.registry import Evidence, band_for, tolerance_value
 from certificates.core import Assumption, Decision, FreeConstant, Quantity, Rigor, Verdict, decide
 from certificates.catalog import _onn_common as common
+from certificates.catalog import _onn_consensus_common as cc
 from certificates.catalog._onn_consensus_common import (
     _ETA_FRACTIONS,
+    _upw,
+    SPARSE_METHOD,
     ConsensusInput,
     _convergence_plot,
     _exact_alpha_at,
@@ -33,6 +37,30 @@ from certificates.catalog._onn_consensus_common import (
 )
 
 __all__ = ["ConsensusInput", "canonical_scene", "consensus_analysis", "consensus_inputs"]
+
+
+def _interval_decide(*, measured: tuple[float, float], bound: tuple[float, float], band: float, rigor: Rigor,
+                     assumptions: list[Assumption], solutions: list[Any], what: str) -> Decision:
+    """``measured <= bound`` decided on certified enclosures ``measured in [m_lo, m_hi]``,
+    ``bound in [b_lo, b_hi]`` (the sparse path): HOLDS when ``b_lo - m_hi`` exceeds the band,
+    REFUTED when ``m_lo - b_hi`` does, INCONCLUSIVE naming both intervals otherwise (never a guess).
+    The assumption and solve rules of :func:`certificates.decide` apply first."""
+    pre = decide(measured=0.0, bound=0.0, sense="==", band=0.0, rigor=rigor, assumptions=assumptions,
+                 solutions=solutions)
+    if pre.verdict is not Verdict.HOLDS:
+        return pre
+    (m_lo, m_hi), (b_lo, b_hi) = measured, bound
+    shown = f"{what} in [{m_lo:.9g}, {m_hi:.9g}], bound in [{b_lo:.9g}, {b_hi:.9g}] ({SPARSE_METHOD})"
+    if not all(math.isfinite(v) for v in (m_lo, m_hi, b_lo, b_hi)):
+        return Decision(Verdict.INCONCLUSIVE, rigor, None, f"an enclosure is not certified: {shown}")
+    if b_lo - m_hi > band:
+        return Decision(Verdict.HOLDS, rigor, b_lo - m_hi, f"slack >= {b_lo - m_hi:.6g} > tolerance band {band:.3g}: "
+                        + shown)
+    if m_lo - b_hi > band:
+        return Decision(Verdict.REFUTED, rigor, b_hi - m_lo, f"violated by >= {m_lo - b_hi:.6g} (> band {band:.3g}) on "
+                        f"certified enclosures; no exact recheck at this size: " + shown)
+    return Decision(Verdict.INCONCLUSIVE, rigor, b_lo - m_hi, f"the certified enclosures do not settle {what} <= bound "
+                    f"outside the band ±{band:.3g}: " + shown)
 
 
 # ---------------------------------------------------------------------------- T1.fixed_point
@@ -59,7 +87,7 @@ class FixedPoint(_T1Base):
         if (unmet := _unmet(assumptions, an, 0.0)) is not None:
             return unmet
         x_qp, record = _solve_qp(an, backend=backend, tolerance=tolerance)
-        solutions = [record]
+        solutions = [record] + ([an.spectral_record()] if an.sparse else [])
         quantities = an.constants()
         rho = an.rho_true()
         x_lim = None
@@ -68,7 +96,7 @@ class FixedPoint(_T1Base):
         artifacts: dict[str, Any] = {}
         if x_qp is not None and an.can_iterate():
             run = an.iterate(an.x_hat, tolerance=tol)
-            solutions.append(_iteration_record(run, rho, "iteration x_{k+1} = T(x_k) from x_hat"))
+            solutions.append(_iteration_record(run, an.rho_upper(), "iteration x_{k+1} = T(x_k) from x_hat"))
             scale = max(1.0, float(np.linalg.norm(x_qp)))
             x_lim = np.asarray(run.x)
             measured = float(np.linalg.norm(x_lim - x_qp)) / scale
@@ -85,6 +113,9 @@ class FixedPoint(_T1Base):
 
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import recheck_violation, solve, to_fractions
+
+            if an.sparse:  # an exact KKT solve of side m + q is out of reach
+                return None, Rigor.EXACT
 
             def compute() -> tuple[Any, Any]:
                 q, m = an.C.shape[0], an.m
@@ -214,6 +245,11 @@ class Averaged(_T1Base):
         an = consensus_analysis(input)
         tol = tolerance_value(tolerance)
         assumptions = an.assumptions(tol) + [an.eta_assumption()]
+        if an.sparse:
+            evidence = _averaged_sparse(an, assumptions, an.alpha_claimed(), tolerance=tolerance)
+            missing = [name for name, v in (("eta", input.eta), ("L", input.L)) if v is None]
+            return dataclasses.replace(evidence, decision=_unstated(evidence.decision, missing,
+                                                                    f"eta = {an.eta:.6g}, L = {an.L:.6g}"))
         alpha_tight, witness = an.alpha_tight
         alpha_claimed = an.alpha_claimed()
         sampled = an.sampled_alpha()
@@ -246,6 +282,78 @@ class Averaged(_T1Base):
         decision = _unstated(decision, missing, f"eta = {eta:.6g}, L = {an.L:.6g}")
         return Evidence(decision, alpha_claimed, alpha_tight, tuple(quantities), tuple(assumptions),
                         constants=tuple(constants))
+
+
+def _averaged_sparse(an: Any, assumptions: list[Assumption], bound: float, *, corrected: bool = False,
+                     tolerance: Any = None) -> Evidence:
+    """T1.averaged(.corrected) above :data:`SPARSE_ABOVE` edges, on a certified lower bound of alpha_tight.
+
+    alpha_tight is a generalized eigenvalue of ``(R'R, 2 sym(R))`` on ``range(sym(R))``,
+    ``R = I - Pi(I - eta H)``: its dense computation needs ``m x m`` matrices. Here a witness
+    direction (LOBPCG through the sparse ``Pi``) gives a certified *lower* bound ``alpha_lo <=
+    alpha_tight`` (:attr:`_Analysis.alpha_witness`). A claimed constant below ``alpha_lo`` (beyond the
+    band, under both conventions for T1.averaged) is REFUTED at verified-float rigor; otherwise
+    the verdict is INCONCLUSIVE (no certified *upper* bound of alpha_tight at this size), never HOLDS."""
+    band = band_for(tolerance, 1.0)
+    wit = an.alpha_witness
+    alpha_lo = wit["lower"]
+    eL = an.eta * an.L_total
+    lt_lo, lt_hi = an.L_total_interval()
+    quantities = an.constants() + [
+        Quantity("alpha_claimed", an.alpha_claimed(), "1", "(2 - eta(L + ||L1||))/2 (Bauschke-Combettes convention)"),
+        Quantity("alpha_claimed_other_convention", 1.0 - an.alpha_claimed(), "1",
+                 "eta(L + ||L1||)/2: the claim read as T = alpha I + (1 - alpha) N, in BC terms"),
+        Quantity("alpha_tight_certified_lo", alpha_lo if math.isfinite(alpha_lo) else None, "1",
+                 "certified lower bound of alpha_tight: the averagedness ratio of a LOBPCG witness, enclosed with "
+                 "rounding and solve-residual bounds"),
+        Quantity("alpha_tight_estimate", wit["estimate"] if math.isfinite(wit["estimate"]) else None, "1",
+                 f"LOBPCG estimate of alpha_tight ({wit['iterations']} iterations; not certified as the supremum)"),
+        Quantity("alpha_class_bound", 2.0 / (4.0 - eL) if eL < 4 else None, "1",
+                 "2/(4 - eta(L+||L1||)): averagedness of P_C o (I - eta G) for every G in the class"),
+    ]
+    gib = 3 * 8.0 * an.m * an.m / 2**30
+    why = (f"no certified upper bound of alpha_tight at m = {an.m:,} edges > {cc.SPARSE_ABOVE:,} (its dense computation "
+           f"needs about {gib:.1f} GiB)")
+    if corrected:
+        thresholds = {"2/(4 - eta(L + ||L1||))": _upw(2.0 / (4.0 - an.eta * lt_hi)) if an.eta * lt_hi < 4 else math.inf}
+    else:
+        thresholds = {"alpha_claimed (Bauschke-Combettes)": _upw((2.0 - an.eta * lt_lo) / 2.0),
+                      "1 - alpha_claimed (other convention)": _upw(an.eta * lt_hi / 2.0)}
+    decision = decide(measured=0.0, bound=0.0, sense="==", band=0.0, rigor=Rigor.VERIFIED_FLOAT, assumptions=assumptions,
+                      solutions=[an.spectral_record()])
+    if decision.verdict is Verdict.HOLDS:
+        top = max(thresholds.values())
+        shown = ", ".join(f"{k} <= {v:.9g}" for k, v in thresholds.items())
+        if math.isfinite(alpha_lo) and alpha_lo - top > band:
+            decision = Decision(Verdict.REFUTED, Rigor.VERIFIED_FLOAT, top - alpha_lo, (
+                f"violated by >= {alpha_lo - top:.6g} (> band {band:.3g}): alpha_tight >= {alpha_lo:.9g} (certified witness) "
+                f"> {shown}; no exact recheck at this size ({SPARSE_METHOD})"))
+        elif corrected and _combettes_yamada_applies(an, assumptions):
+            decision = Decision(Verdict.HOLDS, Rigor.VERIFIED_FLOAT, bound - alpha_lo if math.isfinite(alpha_lo) else None, (
+                "holds by Combettes-Yamada on certified hypotheses: P_C is 1/2-averaged (C nonempty), 0 <= H = W + B1 B1' "
+                "<= (max(w) + ||L1||) I <= (L + ||L1||) I (w > 0 and L >= max(w) exact; L1 = B1 B1' >= 0 by construction) "
+                "and eta (L + ||L1||) < 2 (certified), so I - eta H is eta(L + ||L1||)/2-averaged and T is "
+                f"2/(4 - eta(L + ||L1||))-averaged; the certified witness alpha_tight >= {alpha_lo:.9g} is consistent "
+                f"({SPARSE_METHOD})"))
+        else:
+            decision = Decision(Verdict.INCONCLUSIVE, Rigor.VERIFIED_FLOAT, None, (
+                f"alpha_tight >= {alpha_lo:.9g} (certified witness; LOBPCG estimate {wit['estimate']:.9g}) does not exceed "
+                f"{shown} beyond the band, and there is {why}" + (f" ({wit['reason']})" if wit["reason"] else "")))
+    constants = t1_constants(an, need=("eta", "L"), functions={
+        "L": f"decided on a certified lower bound of alpha_tight only (m = {an.m:,} edges)",
+        "eta": f"alpha_tight and alpha_claimed are computed at eta = {an.eta:.6g}"})
+    return Evidence(decision, bound, alpha_lo if math.isfinite(alpha_lo) else None, tuple(quantities),
+                    tuple(assumptions), (an.spectral_record(),), constants=tuple(constants))
+
+
+def _combettes_yamada_applies(an: Any, assumptions: list[Assumption]) -> bool:
+    """Whether the hypotheses of the composition bound hold, proved on the input (a scene):
+    every weight positive, ``L >= max(w)`` (exact float comparisons), ``C`` nonempty and
+    ``eta (L + ||L1||) < 2`` (assumptions decided True)."""
+    w = np.asarray(an.w)
+    named = {a.name: a.holds for a in assumptions}
+    return (an.w is not None and bool(np.all(w > 0)) and an.L >= float(w.max())
+            and named.get("constraint_set_nonempty") is True and named.get("eta_in_range") is True)
 
 
 def averaged_scene() -> Any:
@@ -306,9 +414,13 @@ class Rate(_T1Base):
         an = consensus_analysis(input)
         tol = tolerance_value(tolerance)
         radicand = an.rho_claimed_sq()
+        defined: bool | None = radicand >= 0
+        if an.sparse:
+            r_lo, r_hi = an.rho_claimed_sq_interval()
+            defined = True if r_lo >= 0 else False if r_hi < 0 else None
         assumptions = an.assumptions(tol) + [an.eta_assumption(), Assumption(
             "claimed_rate_defined", "1 - 2 alpha mu/(L + ||L1||) >= 0 (else the claimed rho is not real)",
-            radicand >= 0, f"1 - 2 alpha mu/(L + ||L1||) = {radicand:.6g}", radicand, literal=False)]
+            defined, f"1 - 2 alpha mu/(L + ||L1||) = {radicand:.6g}", radicand, literal=False)]
         rho_true = an.rho_true()
         rho_claimed = math.sqrt(radicand) if radicand >= 0 else None
         onn_rad = 1.0 - 2.0 * an.mu / an.L_total
@@ -318,8 +430,8 @@ class Rate(_T1Base):
 
             return dataclasses.replace(unmet, constants=tuple(constants))
         x_qp, record = _solve_qp(an, backend=backend, tolerance=tolerance)
-        solutions = [record]
-        quantities = an.constants() + [
+        solutions = [record] + ([an.spectral_record()] if an.sparse else [])
+        quantities = an.constants() + _rate_intervals(an) + [
             Quantity("rho_true", rho_true, "1", "exact contraction factor of T on C"),
             Quantity("rho_claimed", rho_claimed, "1", "sqrt(1 - 2 alpha mu/(L + ||L1||))"),
             Quantity("rho_claimed_without_alpha", math.sqrt(onn_rad) if onn_rad >= 0 else None, "1",
@@ -332,7 +444,7 @@ class Rate(_T1Base):
                      "the claimed rho with mu = lambda_min(P + L1), the modulus of E (not of the task L)"),
         ]
         artifacts: dict[str, Any] = {}
-        if x_qp is not None and an.can_iterate() and an.Z.shape[1]:
+        if x_qp is not None and an.can_iterate() and an.ker_dim:
             v = an.worst_direction()
             start = max(1.0, float(np.linalg.norm(an.x_hat - x_qp)))
             steps = int(min(300, max(20, math.ceil(math.log(1e-10) / math.log(max(rho_true, 1e-3))))))
@@ -358,7 +470,7 @@ class Rate(_T1Base):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import ball, recheck_violation, to_fractions
 
-            if an.Z.shape[1] == 0:
+            if an.ker_dim == 0:
                 return None, Rigor.EXACT
             direction = an.worst_direction()
 
@@ -374,8 +486,15 @@ class Rate(_T1Base):
 
             return recheck_violation(compute, sense="<=")()
 
-        decision = decide(measured=rho_true, bound=rho_claimed, sense="<=", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=assumptions, solutions=solutions, recheck=recheck)
+        if an.sparse:
+            sq_lo, sq_hi = an.rho_claimed_sq_interval()
+            decision = _interval_decide(
+                measured=an.rho_true_interval(), bound=(math.sqrt(max(sq_lo, 0.0)) * (1 - 4 * cc._U),
+                                                        math.sqrt(max(sq_hi, 0.0)) * (1 + 4 * cc._U)),
+                band=band, rigor=Rigor.VERIFIED_FLOAT, assumptions=assumptions, solutions=solutions, what="rho_true")
+        else:
+            decision = decide(measured=rho_true, bound=rho_claimed, sense="<=", band=band, rigor=Rigor.NUMERICAL,
+                              assumptions=assumptions, solutions=solutions, recheck=recheck)
         decision = self._over_unstated(decision, an, input)
         return Evidence(decision, rho_claimed, rho_true, tuple(quantities), tuple(assumptions), tuple(solutions),
                         artifacts, constants=tuple(constants))
@@ -411,6 +530,21 @@ class Rate(_T1Base):
             thresholds={"mu": mu_thr, "L": s_thr - an.norm_L1})
 
 
+def _rate_intervals(an: Any) -> list[Quantity]:
+    """The certified enclosures of rho_true and rho_claimed (sparse path only)."""
+    if not an.sparse:
+        return []
+    lo, hi = an.rho_true_interval()
+    sq_lo, sq_hi = an.rho_claimed_sq_interval()
+    return [Quantity("rho_true_certified_lo", lo, "1", f"lower end of rho_true ({SPARSE_METHOD})"),
+            Quantity("rho_true_certified_hi", hi if math.isfinite(hi) else None, "1",
+                     f"upper end of rho_true ({SPARSE_METHOD})"),
+            Quantity("rho_claimed_sq_certified_lo", sq_lo if math.isfinite(sq_lo) else None, "1",
+                     "lower end of 1 - 2 alpha mu/(L + ||L1||) with the certified ||L1||"),
+            Quantity("rho_claimed_sq_certified_hi", sq_hi if math.isfinite(sq_hi) else None, "1",
+                     "upper end of 1 - 2 alpha mu/(L + ||L1||) with the certified ||L1||")]
+
+
 # ---------------------------------------------------------------------------- T1.step_range
 
 
@@ -444,7 +578,7 @@ class StepRange(_T1Base):
 
             return dataclasses.replace(unmet, constants=tuple(self._constants(an)))
         x_qp, record = _solve_qp(an, backend=backend, tolerance=tolerance)
-        solutions = [record]
+        solutions = [record] + ([an.spectral_record()] if an.sparse else [])
         quantities = an.constants() + [
             Quantity("eta_upper", upper, "1", "2/(L + ||L1||)"),
             Quantity("eta_critical", 2.0 / float(an.reduced_eigs[-1]) if an.reduced_eigs.size else None, "1",
@@ -474,7 +608,7 @@ class StepRange(_T1Base):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import recheck_violation
 
-            if an.Z.shape[1] == 0:
+            if an.ker_dim == 0:
                 return None, Rigor.EXACT
             direction = an.worst_direction(worst)
 
@@ -487,8 +621,18 @@ class StepRange(_T1Base):
 
             return recheck_violation(compute, sense="<=")()
 
-        decision = decide(measured=measured, bound=1.0, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
-                          assumptions=assumptions, solutions=solutions, recheck=recheck)
+        if an.sparse:
+            ivs = [an.rho_true_interval(e) for e in etas]
+            measured_iv = (max(iv[0] for iv in ivs), max(iv[1] for iv in ivs))
+            quantities += [Quantity("max_rho_true_certified_lo", measured_iv[0], "1",
+                                    f"lower end of max_j rho_true(eta_j) ({SPARSE_METHOD})"),
+                           Quantity("max_rho_true_certified_hi", measured_iv[1] if math.isfinite(measured_iv[1]) else None,
+                                    "1", f"upper end of max_j rho_true(eta_j) ({SPARSE_METHOD})")]
+            decision = _interval_decide(measured=measured_iv, bound=(1.0, 1.0), band=band, rigor=Rigor.EMPIRICAL,
+                                        assumptions=assumptions, solutions=solutions, what="max_j rho_true(eta_j)")
+        else:
+            decision = decide(measured=measured, bound=1.0, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
+                              assumptions=assumptions, solutions=solutions, recheck=recheck)
         return Evidence(decision, 1.0, measured, tuple(quantities), tuple(assumptions), tuple(solutions), artifacts,
                         constants=tuple(self._constants(an)))
 
@@ -523,6 +667,10 @@ class RateCorrected(Rate):
     assumption_statements = ("C is not empty", "E is mu-strongly convex", "eta in (0, 2/(L + ||L1||))")
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        with cc.shared_analysis():  # the parent's analysis is reused, not recomputed
+            return self._evaluate(input, backend=backend, tolerance=tolerance)
+
+    def _evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         import dataclasses
 
         evidence = super().evaluate(input, backend=backend, tolerance=tolerance)
@@ -533,7 +681,7 @@ class RateCorrected(Rate):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import ball, recheck_violation
 
-            if an.Z.shape[1] == 0:
+            if an.ker_dim == 0:
                 return None, Rigor.EXACT
             direction = an.worst_direction()
 
@@ -552,10 +700,13 @@ class RateCorrected(Rate):
             # violation decides.
             return (True, rigor) if violated is True else (None, rigor)
 
-        # Decisive: a bound met with equality (e.g. Z'HZ = mu I) is decided exactly, not left in the band.
-        decision = decide(measured=an.rho_true(), bound=bound, sense="<=", band=band_for(tolerance, 1.0),
-                          rigor=Rigor.NUMERICAL, assumptions=assumptions, solutions=evidence.solutions,
-                          recheck=recheck, decisive_recheck=True)
+        if an.sparse:
+            decision = _corrected_rate_sparse(an, assumptions, evidence.solutions, band_for(tolerance, 1.0))
+        else:
+            # Decisive: a bound met with equality (e.g. Z'HZ = mu I) is decided exactly, not left in the band.
+            decision = decide(measured=an.rho_true(), bound=bound, sense="<=", band=band_for(tolerance, 1.0),
+                              rigor=Rigor.NUMERICAL, assumptions=assumptions, solutions=evidence.solutions,
+                              recheck=recheck, decisive_recheck=True)
         decision = _corrected_unstated(decision, an, input, ("L", "mu"))
         constants = t1_constants(an, need=("eta", "L", "mu"), tightest=("L", "mu"), functions={
             "L": "the bound max(|1 - eta mu|, |1 - eta(L + ||L1||)|) does not decrease as L grows: a HOLDS at "
@@ -580,12 +731,23 @@ class AveragedCorrected(Averaged):
         return Averaged.canonical_input(self)
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
+        with cc.shared_analysis():  # the parent's analysis is reused, not recomputed
+            return self._evaluate(input, backend=backend, tolerance=tolerance)
+
+    def _evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         import dataclasses
 
         evidence = super().evaluate(input, backend=backend, tolerance=tolerance)
         an = consensus_analysis(input)
         eL = an.eta * an.L_total
         bound = 2.0 / (4.0 - eL)
+        constants = t1_constants(an, need=("eta", "L"), tightest=("L",), functions={
+            "L": "2/(4 - eta(L + ||L1||)) grows with L (a weaker bound): a HOLDS at L = lambda_max(P) covers every "
+                 "admissible L"})
+        if an.sparse:
+            sparse = _averaged_sparse(an, list(evidence.assumptions), bound, corrected=True, tolerance=tolerance)
+            decision = _corrected_unstated(sparse.decision, an, input, ("L",))
+            return dataclasses.replace(sparse, decision=decision, constants=tuple(constants))
         alpha_tight, witness = an.alpha_tight
 
         def recheck() -> tuple[bool | None, Rigor]:
@@ -602,10 +764,29 @@ class AveragedCorrected(Averaged):
         decision = decide(measured=alpha_tight, bound=bound, sense="<=", band=band_for(tolerance, 1.0),
                           rigor=Rigor.NUMERICAL, assumptions=evidence.assumptions, recheck=recheck)
         decision = _corrected_unstated(decision, an, input, ("L",))
-        constants = t1_constants(an, need=("eta", "L"), tightest=("L",), functions={
-            "L": "2/(4 - eta(L + ||L1||)) grows with L (a weaker bound): a HOLDS at L = lambda_max(P) covers every "
-                 "admissible L"})
         return dataclasses.replace(evidence, decision=decision, bound=bound, constants=tuple(constants))
+
+
+def _corrected_rate_sparse(an: Any, assumptions: list[Assumption], solutions: Any, band: float) -> Decision:
+    """T1.rate.corrected on the sparse path: the certified enclosures decide; where they cannot
+    (the margin inside the band), the interlacing argument decides exactly on a scene:
+    ``mu <= min(w)`` and ``L >= max(w)`` are exact float comparisons, ``L1 = B1 B1'`` is positive
+    semidefinite by construction, so every ``lambda_i(Z'HZ)`` lies in ``[mu, L + ||L1||]``."""
+    lt_lo, lt_hi = an.L_total_interval()
+    eta = an.eta
+    a = abs(1.0 - eta * an.mu)
+    b_lo, b_hi = cc._abs_one_minus(eta, lt_lo, lt_hi)
+    slop = 4 * cc._U * (1.0 + eta * an.mu)
+    bound_iv = (max(a - slop, b_lo), max(a + slop, b_hi))
+    decision = _interval_decide(measured=an.rho_true_interval(), bound=bound_iv, band=band, rigor=Rigor.VERIFIED_FLOAT,
+                                assumptions=assumptions, solutions=solutions, what="rho_true")
+    if decision.verdict is Verdict.INCONCLUSIVE and decision.slack is not None:
+        w = np.asarray(an.w)
+        if an.mu <= float(w.min()) and an.L >= float(w.max()):
+            return Decision(Verdict.HOLDS, Rigor.EXACT, decision.slack, "holds exactly by Cauchy interlacing: mu <= "
+                            "min(w), L >= max(w) (exact float comparisons) and L1 = B1 B1' >= 0, so every "
+                            f"lambda_i(Z'HZ) lies in [mu, L + ||L1||] ({decision.reason})")
+    return decision
 
 
 def _interlacing_exact(an: Any) -> bool:
