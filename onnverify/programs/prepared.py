@@ -27,14 +27,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from onnverify.errors import InvalidValueError, ShapeError, SingularSystemError
-from onnverify.programs._base import ProgramResiduals, ProgramResult, resolve_tolerance
+from onnverify.programs._base import _QP_BOUNDS, ProgramResiduals, ProgramResult, resolve_tolerance
 
 __all__ = [
     "PreparedBatch",
@@ -43,6 +43,40 @@ __all__ = [
     "prepare_consensus",
     "prepare_projection",
 ]
+
+
+_F64 = np.dtype(float)
+
+# A frame's result is built without the dataclass machinery (a frozen dataclass's __init__ sets
+# each of its 12 fields through object.__setattr__, and ProgramResiduals re-converts its ten
+# floats: ~10 us together, a fifth of a 1e3-edge frame). Only while the two classes have exactly
+# the fields filled here; otherwise their constructors are used.
+_RESULT_FIELDS = ("program", "backend", "x", "f", "solution", "accurate", "residuals",
+                  "objective", "tolerance", "multipliers", "solve_time_s", "details")
+_FAST_RESULT = (tuple(f.name for f in fields(ProgramResult)) == _RESULT_FIELDS
+                and getattr(ProgramResult, "__slots__", None) is None)
+_FAST_RESIDUALS = ProgramResiduals.__slots__ == ("_values", "_bounds", "qp")
+_BOUNDS = dict(_QP_BOUNDS)
+
+
+def _residuals_record(values: dict[str, float]) -> ProgramResiduals:
+    """``ProgramResiduals(values)`` for a dict of Python floats with the QP bounds."""
+    if not _FAST_RESIDUALS:
+        return ProgramResiduals(values)
+    record = object.__new__(ProgramResiduals)
+    record._values = values
+    record._bounds = _BOUNDS
+    record.qp = None
+    return record
+
+
+def _result_record(**values: Any) -> ProgramResult:
+    """``ProgramResult(**values)`` (every field given, ``residuals`` a ProgramResiduals)."""
+    if not _FAST_RESULT:
+        return ProgramResult(**values)
+    record = object.__new__(ProgramResult)
+    record.__dict__.update(values)
+    return record
 
 
 def _inf_cols(a: np.ndarray) -> np.ndarray:
@@ -58,10 +92,11 @@ def _inf(v: np.ndarray) -> float:
 
 
 def _rel(value: float, scale: float) -> float:
-    """``value / max(1, scale)``, NaN when either is not finite (as :func:`solvers.compute_residuals`)."""
-    if not (math.isfinite(value) and math.isfinite(scale)):
-        return math.nan
-    return value / max(1.0, scale)
+    """``value / max(1, scale)`` as :func:`solvers.compute_residuals` scales it (NaN for a NaN
+    value or a non-finite scale, inf for an infinite value)."""
+    if not math.isfinite(value):
+        return math.nan if math.isnan(value) else math.inf
+    return value / max(1.0, scale) if math.isfinite(scale) else math.nan
 
 
 def _frames(value: Any, name: str, width: int, batch: int | None) -> np.ndarray:
@@ -204,15 +239,65 @@ class _PreparedEquality:
             except RuntimeError as err:
                 raise SingularSystemError("the KKT matrix [[P, C'], [C, 0]] is singular",
                                           field="P") from err
+        self._kernel = self._frame_kernel()
+        self._tolerances: dict[str, tuple] = {}
+        self._details = {"route": self.route, "factorization": self.factorization,
+                         "prepare_time_s": 0.0}
         self.prepare_time_s = time.perf_counter() - t0
+        self._details["prepare_time_s"] = self.prepare_time_s
+        self._shapes = ((self.m,), (self.q,))
+
+    def _inner_factor(self):
+        """The factorization object itself (inside the :class:`SPDSolver` wrapper, if any)."""
+        from onnverify._internal.laplacian_solve import SPDSolver
+
+        factor = self._factor
+        if isinstance(factor, SPDSolver) and not factor.iterative:
+            factor = factor._exact()
+        return factor
+
+    def _frame_kernel(self):
+        """The one-frame fast path (:class:`FrameKernel`) on the Laplacian route with at least
+        one constraint and one unknown node, else ``None`` (the general path serves)."""
+        if self.route != "laplacian" or self._factor is None or self.q == 0:
+            return None
+        from onnverify._internal.frame_kernel import FrameKernel
+        from onnverify._internal.program_factor import _LDLFactor
+
+        inner = self._inner_factor()
+        if type(inner) is _LDLFactor and hasattr(inner, "_solver"):
+            # QDLDL's own 1-D solve, without the wrapper's checks: the kernel passes a fresh
+            # float64 vector, and QDLDL returns one
+            solve = inner._solver.solve
+        else:
+            def solve(rhs: np.ndarray, _solve=inner.solve) -> np.ndarray:
+                return np.asarray(_solve(rhs), dtype=float).reshape(-1)
+        energy = None if self._diagonal else sp.csr_array(self.scene.B1.T)
+        return FrameKernel(self._Z, self.C, self._closing, self._affine.analysis.lu_M,
+                           self.weights, None if self._diagonal else self.P, solve, energy)
 
     @property
     def factorization(self) -> str:
-        """The factorization kept across frames (``"qdldl"``, ``"superlu"`` or ``"none"``)."""
+        """The factorization kept across frames (``"cholmod"``, ``"qdldl"``, ``"superlu"`` or
+        ``"none"``), as the factor object records it."""
         if self._factor is None:
             return "none"
-        method = getattr(self._factor, "method", None)
-        return method if method is not None else ("qdldl" if hasattr(self._factor, "_solver") else "superlu")
+        inner = self._inner_factor()
+        method = getattr(inner, "method", None)
+        if method is None:  # a factor object that does not say: QDLDL's wrapper or SuperLU
+            method = "qdldl" if hasattr(inner, "_solver") else "superlu"
+        return str(method)
+
+    def _tolerance(self, tolerance: Any) -> tuple:
+        """``(Tolerance, ((residual, bound), ...))`` of ``tolerance``: the bounds every judged
+        residual must meet (those of :meth:`ProgramResiduals.is_accurate`); tier names cached."""
+        cached = self._tolerances.get(tolerance) if type(tolerance) is str else None
+        if cached is None:
+            tol = resolve_tolerance(tolerance)
+            cached = (tol, tuple((k, float(getattr(tol, part))) for k, part in _BOUNDS.items()))
+            if type(tolerance) is str and len(self._tolerances) < 16:
+                self._tolerances[tolerance] = cached
+        return cached
 
     # ------------------------------------------------------------------ linear algebra
     def _solve_columns(self, rhs: np.ndarray) -> np.ndarray:
@@ -335,32 +420,53 @@ class _PreparedEquality:
             InvalidValueError: a NaN, an infinity or a non-number in ``x_hat`` or ``tau``
                 (names the frame and entry).
         """
-        tol = resolve_tolerance(tolerance)
+        t0 = time.perf_counter()
+        tol, bounds = self._tolerance(tolerance)
+        kernel = self._kernel
+        if kernel is not None and type(x_hat) is np.ndarray and x_hat.dtype == _F64:
+            shape_m, shape_q = self._shapes
+            if tau is None:
+                tau = self.tau
+            if (x_hat.shape == shape_m and type(tau) is np.ndarray and tau.dtype == _F64
+                    and tau.shape == shape_q):
+                out = kernel.frame(x_hat, tau)
+                if out is not None:
+                    x, y, values, objective = out
+                    # the judgement of ProgramResiduals.is_accurate; a finite stationarity
+                    # and gap imply finite x and y (W > 0, and every row of C is nonzero), and
+                    # a NaN anywhere fails its comparison
+                    accurate = all(values[k] <= bound for k, bound in bounds)
+                    details = self._details.copy()
+                    details["frame"] = 0
+                    return _result_record(
+                        program=self, backend="prepared", x=x, f=None, solution=None,
+                        accurate=accurate, residuals=_residuals_record(values),
+                        objective=objective, tolerance=tol, multipliers=y,
+                        solve_time_s=time.perf_counter() - t0, details=details)
         single = np.ndim(x_hat) == 1
         Xhat = _frames(x_hat, "x_hat", self.m, None)
         B = Xhat.shape[0]
         T = _frames(self.tau if tau is None else tau, "tau", self.q, B)
-        t0 = time.perf_counter()
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             X, Y = self._solve_frames(Xhat, T)
-        details = {"route": self.route, "factorization": self.factorization,
-                   "prepare_time_s": self.prepare_time_s}
+        details = self._details.copy()
         if single:
             x, y = X[0], Y[0]
-            residuals = ProgramResiduals(self._residuals_one(x, y, T[0], Xhat[0]))
-            accurate = (residuals.is_accurate(tol) and bool(np.isfinite(x).all())
-                        and bool(np.isfinite(y).all()))
+            values = self._residuals_one(x, y, T[0], Xhat[0])
+            accurate = (all(values[k] <= bound for k, bound in bounds)
+                        and bool(np.isfinite(x).all()) and bool(np.isfinite(y).all()))
             objective = float(self._objectives(X, Xhat)[0])
-            return ProgramResult(
+            details["frame"] = 0
+            return _result_record(
                 program=self, backend="prepared", x=x, f=None, solution=None, accurate=accurate,
-                residuals=residuals, objective=objective, tolerance=tol, multipliers=y,
-                solve_time_s=time.perf_counter() - t0, details={**details, "frame": 0},
+                residuals=_residuals_record(values), objective=objective, tolerance=tol,
+                multipliers=y, solve_time_s=time.perf_counter() - t0, details=details,
             )
         res = self._residuals(X, Y, T, Xhat)
         elapsed = time.perf_counter() - t0
-        residuals = tuple(ProgramResiduals(r) for r in res)
+        residuals = tuple(_residuals_record(r) for r in res)
         finite = np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(Y), axis=1)
-        accurate = np.array([bool(r.is_accurate(tol)) for r in residuals]) & finite
+        accurate = np.array([all(r[k] <= bound for k, bound in bounds) for r in res]) & finite
         batch = PreparedBatch(program=self, x=X, multipliers=Y, accurate=accurate,
                               residuals=residuals, objective=self._objectives(X, Xhat),
                               tolerance=tol, solve_time_s=elapsed, details=details)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -17,7 +18,7 @@ from onnverify.programs.prepared import (
     prepare_consensus,
     prepare_projection,
 )
-from onnverify.strategies.scene_strategies import scenes
+from onnverify.strategies.scene_strategies import scenes, scenes_with_cycle_constraints
 
 PAIRS = [(prepare_projection, build_projection), (prepare_consensus, build_consensus)]
 
@@ -118,6 +119,16 @@ def test_schur_route_when_C_does_not_span_the_cycle_space():
     np.testing.assert_allclose(frame.x, _cold(build_consensus, sub, X[0], T[0]).x, atol=1e-10)
 
 
+def _lie(prepared, monkeypatch, lie):
+    """Make every route by which the kept factorization answers return ``lie(honest answer)``:
+    the one-frame kernel's solve and the factor object's (batches)."""
+    honest = prepared._factor.solve
+    monkeypatch.setattr(prepared._factor, "solve", lambda rhs: lie(honest(rhs)))
+    if prepared._kernel is not None:
+        honest_1d = prepared._kernel.solve
+        monkeypatch.setattr(prepared._kernel, "solve", lambda rhs: lie(honest_1d(rhs)))
+
+
 @pytest.mark.parametrize("prepare", [prepare_projection, prepare_consensus], ids=["projection", "consensus"])
 def test_a_lying_factor_is_reported_not_hidden(prepare, monkeypatch):
     from onnverify.benchsets import generate_scene
@@ -125,10 +136,11 @@ def test_a_lying_factor_is_reported_not_hidden(prepare, monkeypatch):
 
     scene = generate_scene("geometric", 80, seed=1)
     prepared = prepare(scene)
+    assert prepared._kernel is not None  # the one-frame fast path is what is tested here
     X, T = _frames(scene, 7, 3)
     assert prepared.solve(X, T).accurate.all()
-    honest = prepared._factor.solve
-    monkeypatch.setattr(prepared._factor, "solve", lambda rhs: 1.01 * honest(rhs))
+    assert prepared.solve(X[0], T[0]).accurate
+    _lie(prepared, monkeypatch, lambda phi: 1.01 * phi)
     frame = prepared.solve(X[0], T[0])
     assert not frame.accurate
     assert frame.residuals.stationarity_rel > 1e-6  # the residual is the recomputed one
@@ -138,6 +150,137 @@ def test_a_lying_factor_is_reported_not_hidden(prepare, monkeypatch):
     assert list(batch.inaccurate_frames) == [0, 1, 2]
     with pytest.raises(NotAccurate):
         batch.check_accurate()
+
+
+@pytest.mark.parametrize("bad_value", [np.nan, np.inf, -np.inf])
+def test_a_factor_answering_nan_or_inf_is_inaccurate_not_an_exception(bad_value, monkeypatch):
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 80, seed=1)
+    prepared = prepare_projection(scene)
+    X, T = _frames(scene, 3, 2)
+
+    def lie(phi):
+        phi = np.array(phi, dtype=float)
+        phi[0] = bad_value  # the first entry of every column
+        return phi
+
+    _lie(prepared, monkeypatch, lie)
+    with np.errstate(invalid="ignore", over="ignore"):
+        frame = prepared.solve(X[0], T[0])
+        batch = prepared.solve(X, T)
+    assert not frame.accurate and not frame.residuals.is_accurate("low")
+    assert not np.isfinite(frame.residuals.stationarity_rel)
+    assert not batch.accurate.any()
+
+
+def test_the_factor_of_other_weights_is_caught():
+    # a realistic corruption: the factorization kept is that of another W (stale weights)
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 120, seed=4)
+    prepared = prepare_projection(scene)
+    stale = prepare_projection(scene, weights=1.5 * np.asarray(scene.edge_weights))
+    X, T = _frames(scene, 9, 2)
+    assert prepared.solve(X[0], T[0]).accurate
+    prepared._kernel.solve = stale._kernel.solve
+    prepared._factor = stale._factor
+    frame = prepared.solve(X[0], T[0])
+    assert not frame.accurate and frame.residuals.stationarity_rel > 1e-6
+    assert not prepared.solve(X, T).accurate.any()
+
+
+@pytest.mark.parametrize("prepare", [prepare_projection, prepare_consensus], ids=["projection", "consensus"])
+@settings(max_examples=12)
+@given(scene=scenes(min_nodes=3, max_nodes=10), seed=st.integers(0, 2**31 - 1),
+       shift=st.floats(-1e-3, 1e-3))
+def test_frame_residuals_are_those_of_compute_residuals(prepare, scene, seed, shift):
+    # the fused one-frame residuals equal solvers.compute_residuals on the frame's own QP, for
+    # the frame's answer and for a perturbed candidate (a competitor's answer) alike
+    from solvers import QP, compute_residuals
+
+    prepared = prepare(scene)
+    x_hat, tau = (a[0] for a in _frames(scene, seed, 1))
+    frame = prepared.solve(x_hat, tau)
+    P = sp.csc_array(prepared.P)
+    qp = QP(P=P, q=-(prepared.weights * x_hat), A=scene.C, b=tau)
+    rng = np.random.default_rng(seed)
+    candidates = [(frame.x, frame.multipliers)]
+    candidates.append((frame.x + shift * rng.standard_normal(frame.x.size),
+                       frame.multipliers + shift * rng.standard_normal(frame.multipliers.size)))
+    for k, (x, y) in enumerate(candidates):
+        ref = compute_residuals(qp, x, y)
+        mine = frame.residuals if k == 0 else prepared._kernel.judge(x, y, x_hat, tau)
+        for key in ("primal", "stationarity", "gap"):
+            for part in ("_abs", "_rel"):
+                a, b = mine[key + part], float(getattr(ref, key + part))
+                # the same formulas; sums in another order differ by rounding (terms are O(1e2))
+                assert a == pytest.approx(b, rel=1e-9, abs=1e-11 if part == "_abs" else 1e-13), \
+                    (key + part, a, b)
+        assert mine["dual_sign_rel"] == 0.0 and mine["complementarity_rel"] == 0.0
+
+
+@settings(max_examples=10)
+@given(scene=scenes_with_cycle_constraints(), seed=st.integers(0, 2**31 - 1))
+def test_cycle_combinations_as_constraints(scene, seed):
+    # C = M C_f: the closing-edge block M is not the identity (its LU is used every frame), or C
+    # does not span the cycle space (the Schur route)
+    for prepare, build in PAIRS:
+        prepared = prepare(scene)
+        X, T = _frames(scene, seed, 2)
+        for x_hat, tau in zip(X, T):
+            frame = prepared.solve(x_hat, tau)
+            cold = _cold(build, scene, x_hat, tau)
+            assert frame.accurate and cold.accurate
+            np.testing.assert_allclose(frame.x, cold.x, rtol=0, atol=1e-9 * (1 + np.abs(cold.x).max()))
+
+
+def test_every_input_type_takes_the_same_path_to_the_same_answer():
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 90, seed=3)
+    prepared = prepare_projection(scene)
+    X, T = _frames(scene, 2, 1)
+    ref = prepared.solve(X[0], T[0])
+    wide = np.zeros((2, scene.n_edges))
+    wide[0] = X[0]
+    for x_hat, tau in [(list(X[0]), list(T[0])), (X[0].astype(np.float32).astype(float), T[0]),
+                       (wide.T[:, 0], T[0]), (X[0], np.asfortranarray(T[0]))]:
+        frame = prepared.solve(x_hat, tau)
+        np.testing.assert_allclose(frame.x, prepared.solve(np.asarray(x_hat, dtype=float),
+                                                           np.asarray(tau, dtype=float)).x, atol=1e-12)
+    np.testing.assert_allclose(prepared.solve(list(X[0]), list(T[0])).x, ref.x, atol=1e-12)
+    # the returned arrays are the caller's: a later frame does not overwrite them
+    x_before = ref.x.copy()
+    prepared.solve(X[0] + 1.0, T[0])
+    np.testing.assert_array_equal(ref.x, x_before)
+
+
+def test_frames_from_several_threads_are_independent():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 150, seed=5)
+    prepared = prepare_projection(scene)
+    X, T = _frames(scene, 11, 16)
+    alone = [prepared.solve(x, t).x for x, t in zip(X, T)]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        together = list(pool.map(lambda k: prepared.solve(X[k], T[k]).x, range(len(X))))
+    for a, b in zip(alone, together):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_factorization_is_what_the_factor_object_records(monkeypatch):
+    from onnverify.benchsets import generate_scene
+
+    prepared = prepare_projection(generate_scene("geometric", 60, seed=0))
+    assert prepared.factorization in ("qdldl", "cholmod", "superlu")
+    assert prepared.solve(np.asarray(prepared.scene.x_hat, dtype=float)).details["factorization"] \
+        == prepared.factorization
+    inner = prepared._inner_factor()
+    monkeypatch.setattr(type(inner), "method", "cholmod", raising=False)
+    assert prepared.factorization == "cholmod"
 
 
 @pytest.mark.parametrize("bad, field, error", [
