@@ -323,25 +323,30 @@ def fundamental_cycles(
     index_dtype = np.int32 if max(nnz, m) < np.iinfo(np.int32).max else np.int64
     indptr = indptr.astype(index_dtype, copy=False)
     indices = np.empty(nnz, dtype=index_dtype)
-    data = np.empty(nnz)
     indices[indptr[:-1]] = nontree
+    data = np.empty(nnz)
     data[indptr[:-1]] = 1.0
-    # Walkers: v -> w (signs as walked up), then u -> w (walked down, so signs flip).
-    node = np.concatenate([v, u])
-    steps = np.concatenate([steps_v, steps_u])
-    pos = np.concatenate([indptr[:-1] + 1, indptr[:-1] + 1 + steps_v])
-    flip = np.concatenate([np.ones(q), -np.ones(q)])
-    order = np.argsort(-steps, kind="stable")
-    node, steps, pos, flip = node[order], steps[order], pos[order], flip[order]
-    longest = int(steps[0]) if steps.size else 0
-    still = np.searchsorted(-steps, -np.arange(longest), side="left")  # steps > k
-    for k in range(longest):
-        c = int(still[k])
-        x = node[:c]
-        at = pos[:c] + k
-        indices[at] = pedge[x]
-        data[at] = flip[:c] * up_sign[x]
-        node[:c] = parent[x]
+    # Walkers: v -> w (signs as walked up), then u -> w (walked down, so signs flip), kept in
+    # the order of their first position (row by row), so that each step writes C's arrays in
+    # ascending order, a sweep (walkers ordered by length instead scatter every step over all
+    # of C: 2.5 of 4 s at 1e6 edges). Finished walkers drop out by a boolean mask.
+    node = np.stack([v, u], axis=1).reshape(-1).astype(index_dtype, copy=False)
+    steps = np.stack([steps_v, steps_u], axis=1).reshape(-1)
+    pos = np.stack([indptr[:-1] + 1, indptr[:-1] + 1 + steps_v], axis=1).reshape(-1)
+    flip = np.tile(np.array([1.0, -1.0]), q)
+    live = steps > 0
+    node, steps, pos, flip = node[live], steps[live], pos[live].astype(index_dtype), flip[live]
+    pedge_i = pedge.astype(index_dtype, copy=False)
+    parent_i = parent.astype(index_dtype, copy=False)
+    while node.size:
+        indices[pos] = pedge_i[node]
+        data[pos] = flip * up_sign[node]
+        node = parent_i[node]
+        pos += 1
+        steps -= 1
+        live = steps > 0
+        if not live.all():
+            node, steps, pos, flip = node[live], steps[live], pos[live], flip[live]
     C = sp.csr_array((data, indices, indptr), shape=(q, m))
     C.sort_indices()
     return C, nontree
