@@ -8,7 +8,8 @@ sizes of the scene: ``n`` nodes, ``m`` edges, ``q`` fundamental cycles (rows of 
 ``d`` the state dimension and ``nnz(C)``. For example the consensus claims (T1.*) hold several
 dense ``m x m`` matrices (``P``, ``H``, the projector ``Pi`` and the eigenvectors of
 ``eigh``) and pay ``O(m^3)`` for the eigen decompositions; the connection claims (T2.*) a dense
-KKT matrix of side ``N = d n`` and its SVD; NS.surgery an exact positive-definiteness test of a
+KKT matrix of side ``N = d n`` and its SVD up to 1,500 unknowns and a sparse route, linear in the
+scene, above (T5.* likewise above 1,500 edges); NS.surgery an exact positive-definiteness test of a
 dense ``n x n`` matrix in rationals. Every claim also carries its serialized input in its
 certificate (for :func:`certificates.replay`), about :data:`_ENCODED_BYTES` per number.
 
@@ -224,14 +225,36 @@ _CONSENSUS = CostModel("dense m x m matrices P, H, Pi and eigh of the consensus 
                        _m, dense_copies=10)
 _CONSENSUS_RUN = CostModel("a dense m x m iteration matrix and its spectrum (m = {side})", _m,
                            dense_copies=4)
-_CONNECTION = CostModel("the dense connection KKT matrix of side d n and its SVD (d n = {side})", _dn,
-                        dense_copies=8)
+#: Where the dense route of T5.* and T2.* ends (``SPARSE_ABOVE`` of certificates.catalog.onn_penalty,
+#: edges, and of onn_connection, KKT unknowns ``d n + r``; both ``_onn_common.DENSE_MAX``): above it
+#: they run sparse, in memory linear in the scene (not imported: this module stays light).
+_ONN_DENSE_MAX = 1500
+
+
+def _dn_dense(s: InputSize) -> float:
+    side = _dn(s)
+    return side if side <= _ONN_DENSE_MAX else 0.0
+
+
+def _mq_dense(s: InputSize) -> float:
+    return float(s.edges + s.cycles) if s.edges <= _ONN_DENSE_MAX else 0.0
+
+
+# Sparse route measured (certify --workers 1, geometric scenes of bench_certify_scale.py, d = 3): peak
+# private memory 24 / 76 MB (T2.sensitivity, the largest T2) and 25 / 92 MB (T5.exact_penalty, the
+# largest T5) at 2,953 / 10,025 edges, i.e. 2-3 serialized copies of the input on top of the base;
+# wall 2-10 s at 1e4 edges on a loaded 2-core machine (linear_s).
+_CONNECTION = CostModel("the dense connection KKT matrix of side d n = {side} and its SVD up to 1,500 unknowns (0: "
+                        "above, the sparse route: exact kernel vectors, one sparse LU of K, Lanczos; linear in the "
+                        "scene)", _dn_dense, dense_copies=8, copies_of_input=2.0, linear_s=2.5e-5)
 # dense_copies 40: T6.continuity.rank_change and T6.hierarchy.attained passed 1 GiB at m = 1,006
 # (2m = 2,012), i.e. over 33 float64 copies of a 2m x 2m matrix (bench_certify_scale.py)
 _HIERARCHY = CostModel("dense level matrices over the 2m unknowns of the paper's hierarchy, their SVD and "
                        "nullspaces (2m = {side})", _2m, dense_copies=40, applies=lambda s: s.edges > 0 and s.connected)
-_PENALTY = CostModel("the dense KKT matrix [[P, C^T], [C, 0]] of side m + q and eigh of its Schur complement "
-                     "(m + q = {side})", _mq, dense_copies=6, applies=lambda s: s.cycles > 0)
+_PENALTY = CostModel("the dense KKT matrix [[P, C^T], [C, 0]] of side m + q = {side} and eigh of its Schur complement "
+                     "up to 1,500 edges (0: above, the sparse route: exact structural rank of C, sparse Cholesky of C "
+                     "W^-1 C' + nu I; linear in the scene)", _mq_dense, dense_copies=6, copies_of_input=3.0,
+                     linear_s=1e-5, applies=lambda s: s.cycles > 0)
 _SPECTRAL = CostModel("dense n x n Laplacians before and after the perturbation and their eigenvalues (n = {side})",
                       _n, dense_copies=6)
 _HEAT = CostModel("the dense n x n heat kernel exp(-t L) of the node Laplacian (n = {side})", _n,
