@@ -186,53 +186,161 @@ def bare_graph_diagrams(edges: np.ndarray, values: np.ndarray, n: int) -> list[n
     return [np.array(h0, dtype=float).reshape(-1, 2), np.array(h1, dtype=float).reshape(-1, 2)]
 
 
-def _draw(inp: NoiseInput, n: int, start: int) -> _Samples:
-    """``n`` draws of ``(d_PH, xi_t)``. Diagrams of each draw by :func:`bare_graph_diagrams`, d_PH =
-    max_k d_B by hera (gudhi, exact: e=0; infinite bars matched to infinite bars): 20x faster than
-    the library's route, which the first draw is checked against (a disagreement is an error)."""
-    from gudhi import bottleneck_distance
+def simple_graph(edges: np.ndarray) -> bool:
+    """Whether ``edges`` has no self-loop and no parallel edge (what :func:`bare_graph_values` needs)."""
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if e.size == 0:
+        return True
+    lo, hi = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
+    if np.any(lo == hi):
+        return False
+    key = lo * (int(hi.max()) + 1) + hi
+    return bool(np.unique(key).size == key.size)
 
+
+def bare_graph_values(edges: np.ndarray, values: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """The diagrams of :func:`bare_graph_diagrams` as value multisets, for a simple graph, without a Python
+    loop: ``(h0_deaths, h1_births, components)``, both sorted. Kruskal's forest with the stable order of
+    ``values`` is the unique minimum spanning forest of the edge *ranks* (distinct integers 1..m), found by
+    ``scipy.sparse.csgraph.minimum_spanning_tree``; its edges' values are the H0 deaths, the other edges'
+    values the H1 births (an edge closes a cycle exactly when it is not in that forest)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    v = np.asarray(values, dtype=float)
+    m = e.shape[0]
+    order = np.argsort(v, kind="stable")
+    rank = np.empty(m, dtype=np.float64)
+    rank[order] = np.arange(1, m + 1, dtype=np.float64)
+    lo, hi = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
+    G = sp.csr_array((rank, (lo, hi)), shape=(n, n))
+    T = sp.coo_array(minimum_spanning_tree(G))
+    in_tree = np.zeros(m, dtype=bool)
+    in_tree[order[T.data.astype(np.int64) - 1]] = True
+    components = int(connected_components(G, directed=False)[0]) if n else 0
+    return np.sort(v[in_tree]), np.sort(v[~in_tree]), components
+
+
+def _values_diagrams(values: tuple[np.ndarray, np.ndarray, int]) -> list[np.ndarray]:
+    """The (birth, death) diagrams H0, H1 of :func:`bare_graph_values`' multisets."""
+    h0, h1, comps = values
+    d0 = np.column_stack([np.zeros(h0.size + comps), np.concatenate([h0, np.full(comps, math.inf)])])
+    d1 = np.column_stack([h1, np.full(h1.size, math.inf)])
+    return [d0, d1]
+
+
+#: Largest diagrams (points in all) for which the first draw is also matched by hera (``delta=0``), an
+#: independent matcher (it took 51 s on the 20,000-point H0 diagrams of a 10^5-edge graph).
+_HERA_CHECK_POINTS = 2000
+
+
+def _draw(inp: NoiseInput, n: int, start: int) -> _Samples:
+    """``n`` draws of ``(d_PH, xi_t)``. The diagrams of each draw come from the minimum spanning forest of
+    the edge ranks (:func:`bare_graph_values`, a simple graph) or Kruskal's union-find in Python
+    (:func:`bare_graph_diagrams`, parallel edges or self-loops); d_PH = max_k d_B by
+    :func:`onnverify.topology.diagram_distance.bottleneck` (exact: sorted matching of the infinite bars, and
+    the line algorithm for H0, whose finite points all have birth 0). ``gudhi.bottleneck_distance(e=0)``
+    is not used: in gudhi 3.13.0 it over-estimates (3.766 against the exact 2.523 on four H0 points; fixed
+    upstream in GUDHI/gudhi-devel#1367). The first draw is checked against the library's own diagrams and
+    distance (``onnverify.topology``) and, up to :data:`_HERA_CHECK_POINTS` points, against hera's exact
+    matcher; a disagreement is an error, never a sample."""
     from onnverify.topology import diagrams, from_values, ph_distance
+    from onnverify.topology.diagram_distance import bottleneck
 
     f = from_values(inp.edges, inp.f, inp.n_nodes)  # validates f as a filtration of the graph
-    lib_f = diagrams(f)
-    df = bare_graph_diagrams(inp.edges, inp.f, inp.n_nodes)
+    fast = simple_graph(inp.edges)
+
+    def graph_diagrams(values: np.ndarray) -> list[np.ndarray]:
+        if fast:
+            return _values_diagrams(bare_graph_values(inp.edges, values, inp.n_nodes))
+        return bare_graph_diagrams(inp.edges, values, inp.n_nodes)
+
+    df = graph_diagrams(inp.f)
     rng = np.random.default_rng([inp.seed, start])
     m = inp.edges.shape[0]
     d, xi = np.empty(n), np.empty(n)
     for k in range(n):
         g = np.maximum(inp.f + rng.normal(0.0, inp.sigma, m), 0.0)
-        dg = bare_graph_diagrams(inp.edges, g, inp.n_nodes)
-        d[k] = max((bottleneck_distance(a, b, e=0) for a, b in zip(df, dg)), default=0.0)
+        dg = graph_diagrams(g)
+        d[k] = max((bottleneck(a, b) for a, b in zip(df, dg)), default=0.0)
         xi[k] = float(np.abs(g - inp.f).max(initial=0.0))
         if k == 0:
-            ref = ph_distance(lib_f, diagrams(dataclasses.replace(f, values=g)))
-            if abs(ref - d[0]) > 1e-12 * max(1.0, ref):
-                raise ArithmeticError(f"d_PH of the first draw: {d[0]!r} here, {ref!r} by onnverify.topology")
+            _check_first_draw(d[0], f, g, df, dg, diagrams, ph_distance)
     return _Samples(d, xi)
+
+
+def _check_first_draw(d0: float, f: Any, g: np.ndarray, df: list[np.ndarray], dg: list[np.ndarray],
+                      diagrams: Any, ph_distance: Any) -> None:
+    """Raise ArithmeticError when the first draw's d_PH disagrees with the library's diagrams and
+    distance, or (small diagrams) with hera's exact matcher on the finite points."""
+    ref = ph_distance(diagrams(f), diagrams(dataclasses.replace(f, values=g)))
+    if abs(ref - d0) > 1e-12 * max(1.0, ref):
+        raise ArithmeticError(f"d_PH of the first draw: {d0!r} here, {ref!r} by onnverify.topology")
+    from gudhi.hera import bottleneck_distance
+
+    finite = [(a[np.isfinite(a[:, 1])], b[np.isfinite(b[:, 1])]) for a, b in zip(df, dg)]
+    if sum(fa.shape[0] + fb.shape[0] for fa, fb in finite) > _HERA_CHECK_POINTS:
+        return
+    parts = []
+    for (a, b), (fa, fb) in zip(zip(df, dg), finite):
+        ia, ib = np.sort(a[np.isinf(a[:, 1]), 0]), np.sort(b[np.isinf(b[:, 1]), 0])
+        parts.append(math.inf if ia.size != ib.size else float(np.max(np.abs(ia - ib), initial=0.0)))
+        fa, fb = fa[fa[:, 1] > fa[:, 0]], fb[fb[:, 1] > fb[:, 0]]  # hera refuses points on the diagonal
+        if fa.size and fb.size:
+            parts.append(float(bottleneck_distance(fa, fb, delta=0)))
+        elif fa.size or fb.size:
+            rest = fa if fa.size else fb
+            parts.append(float(((rest[:, 1] - rest[:, 0]) / 2).max()))
+    hera = max(parts, default=0.0)
+    if abs(hera - d0) > 1e-12 * max(1.0, d0):
+        raise ArithmeticError(f"d_PH of the first draw: {d0!r} here, {hera!r} by hera's exact matcher")
 
 
 def tail_xi(f: np.ndarray, sigma: float, t: float) -> float:
     """``P(xi_t > t)`` in closed form for ``g = max(f + x, 0)``, ``x`` i.i.d. N(0, sigma^2): edge e exceeds t
     when ``x > t``, or ``x < -t`` with ``f_e > t`` (clipped at 0, it moves by f_e); the edges are independent."""
+    return _tail_sorted(np.sort(np.asarray(f, dtype=float)), sigma, t)
+
+
+def _tail_sorted(f_sorted: np.ndarray, sigma: float, t: float) -> float:
+    """:func:`tail_xi` on sorted ``f``: the ``k`` edges with ``f_e > t`` (one binary search) exceed ``t``
+    with probability ``2q``, the others with ``q = P(x > t)``: O(log m) per evaluation instead of O(m)."""
     if t < 0:
         return 1.0
-    q = 0.5 * math.erfc(t / (sigma * math.sqrt(2))) * (1.0 + (np.asarray(f) > t))
-    return float(-np.expm1(np.sum(np.log1p(-np.minimum(q, 1.0)))))
+    m = f_sorted.size
+    return _tail_counts(t, m - int(np.searchsorted(f_sorted, t, side="right")), m, sigma)
+
+
+def _tail_counts(t: float, k: int, m: int, sigma: float) -> float:
+    """``P(xi_t > t) = 1 - (1 - q)^(m - k) (1 - 2q)^k`` with ``q = P(x > t) = erfc(t / (sigma sqrt 2)) / 2``,
+    for ``t >= 0`` with ``k`` of the ``m`` edges above ``t``."""
+    q = 0.5 * math.erfc(t / (sigma * math.sqrt(2)))
+    log_p = 0.0
+    if m - k:
+        log_p += (m - k) * math.log1p(-q) if q < 1.0 else -math.inf
+    if k:
+        log_p += k * math.log1p(-2.0 * q) if 2.0 * q < 1.0 else -math.inf
+    return float(-math.expm1(log_p))
 
 
 def mean_xi(f: np.ndarray, sigma: float) -> tuple[float, float]:
     """``E[xi_t] = int_0^inf P(xi_t > t) dt`` by adaptive quadrature (breakpoints at the jumps t = f_e),
-    and the quadrature's error estimate."""
+    and the quadrature's error estimate. Between two breakpoints the number of edges above ``t`` is
+    constant (:func:`_tail_counts`), so each evaluation is O(1)."""
     from scipy.integrate import quad
 
-    top = float(np.max(f, initial=0.0))
+    fs = np.sort(np.asarray(f, dtype=float))
+    m = fs.size
+    top = float(fs[-1]) if m else 0.0
     total, err = 0.0, 0.0
-    cuts = sorted({0.0, *(float(x) for x in np.asarray(f) if x > 0)})
-    for a, b in zip(cuts, cuts[1:]):
-        v, e = quad(lambda t: tail_xi(f, sigma, t), a, b, limit=200)
+    cuts = np.unique(np.concatenate([[0.0], fs[fs > 0]]))
+    # on (cuts[j], cuts[j + 1]) the edges above t are those with f_e >= cuts[j + 1]
+    above = m - np.searchsorted(fs, cuts[1:], side="left")
+    for a, b, k in zip(cuts[:-1].tolist(), cuts[1:].tolist(), above.tolist()):
+        v, e = quad(_tail_counts, a, b, args=(k, m, sigma), limit=200)
         total, err = total + v, err + e
-    v, e = quad(lambda t: tail_xi(f, sigma, t), top, top + 40 * sigma, limit=200)
+    v, e = quad(_tail_counts, top, top + 40 * sigma, args=(0, m, sigma), limit=200)
     return total + v, err + e + 1e-300
 
 
