@@ -60,7 +60,9 @@ STREAM_MAX_FILE_BYTES = 8 * MAX_FILE_BYTES
 _STARTS = frozenset({"start_map", "start_array"})
 _BOM = b"\xef\xbb\xbf"
 _CHUNK = 1 << 22
-_SURROGATE = re.compile(rb"\\u[dD][89a-fA-F]")
+# a \uD800-\uDBFF escape not followed by a \uDC00-\uDFFF one, or the second without the first
+_SURROGATE = re.compile(rb"\\u[dD][89abAB][0-9a-fA-F]{2}(?!\\u[dD][c-fC-F])"
+                        rb"|(?<!\\u[dD][89abAB][0-9a-fA-F]{2})\\u[dD][c-fC-F]")
 _MAX_BAD_ROWS = 1000  # as many failing rows as validate_document's errors can hold
 
 
@@ -70,18 +72,20 @@ class _NotPlainJSON(Exception):
 
 def _check_utf8(p: Path, where: str) -> bool:
     """The in-memory reader's UTF-8 verdict on the whole file, in chunks of 4 MiB; returns
-    whether the text has a ``\\uD800``-``\\uDFFF`` escape (yajl writes a lone one as ``?``,
-    Python keeps it: such a file goes to the in-memory reader)."""
+    whether the text has an unpaired ``\\uD800``-``\\uDFFF`` escape (yajl writes a lone high
+    one as ``?``, Python keeps it: such a file goes to the in-memory reader)."""
     decoder = codecs.getincrementaldecoder("utf-8")()
     offset = 0
     surrogate = False
-    tail = b""
+    carry = b""  # the last 18 bytes: 12 not yet examined (an escape and its pair) and 6 before
     with p.open("rb") as f:
         while True:
             chunk = f.read(_CHUNK)
-            if not surrogate and _SURROGATE.search(tail + chunk):
-                surrogate = True
-            tail = chunk[-5:]
+            if not surrogate:
+                window = carry + chunk
+                found = _SURROGATE.search(window, max(len(carry) - 12, 0))
+                surrogate = found is not None and (not chunk or found.start() < len(window) - 12)
+                carry = window[-18:]
             try:
                 decoder.decode(chunk, final=not chunk)
             except UnicodeDecodeError as err:
@@ -521,7 +525,7 @@ def read_scene_stream(path: str | Path) -> Any:
                 f.seek(0)
             try:
                 scan.run(ijson.basic_parse(f, use_float=True, buf_size=1 << 20))
-            except (_NotPlainJSON, ijson.JSONError, RecursionError) as err:
+            except (_NotPlainJSON, ijson.JSONError, UnicodeDecodeError, RecursionError) as err:
                 reason = str(err).splitlines()[0] if str(err) else "a duplicate key or nesting deeper than allowed"
                 return _in_memory(p, where, reason)
     except OSError as err:
