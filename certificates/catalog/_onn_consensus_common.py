@@ -552,6 +552,8 @@ class _Analysis:
         scale = max(1.0, self.lambda_max_H)
         if self.sparse:
             lo, hi = self.interval("lambda_min_energy")
+            # lambda_min(W + B1 B1') >= min(w) exactly: B1 B1' is positive semidefinite by construction
+            lo = max(lo, self.mu_task)
             if self.mu > 0 and lo > 1e-12 * scale and self.mu <= lo * (1 + 1e-12):
                 e_ok: bool | None = True
             elif self.mu <= 0 or hi <= 1e-12 * scale or self.mu > hi * (1 + 1e-12):
