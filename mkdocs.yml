@@ -74,6 +74,7 @@ nav:
       - Differentiable layers: differentiable.md
   - The paper's findings: findings.md
   - Benchmarks: benchmarks.md
+  - Scaling: scaling.md
   - Reliability: reliability.md
   - Architecture: architecture.md
   - API reference:

@@ -34,8 +34,8 @@ not the previous operation's; imports and a warm-up on a 6 x 6 grid happen befor
 Memory, per operation: ``rss_rise_mb`` (the peak resident set during the operation, ``VmHWM``
 after resetting it through ``/proc/self/clear_refs``, minus the resident set at its start:
 includes what C libraries allocate, misses memory the allocator reuses from freed heap) and
-``traced_peak_mb`` (the ``tracemalloc`` peak over a second, untimed run: every NumPy array,
-none of the C libraries' own buffers); both are lower bounds, and the figure plots their maximum
+``traced_peak_mb`` (the ``tracemalloc`` peak over a second, untimed run, made where the first took
+under 10 s: every NumPy array, none of the C libraries' own buffers); both are lower bounds, and the figure plots their maximum
 (``op_mb``). ``child_peak_rss_mb`` is the ``ru_maxrss`` of the whole child (interpreter, imports,
 scene, operation). For ``certify``, ``op_mb`` is the larger of the parent's rise and the largest
 claim process's peak RSS (``RUSAGE_CHILDREN``).
@@ -506,7 +506,9 @@ def measure(args: argparse.Namespace, runner: Any = None) -> dict:
             limit = args.certify_time_limit_s if certify_op else args.op_time_limit_s
             task = {"op": op, "data": str(Path(tmp) / f"scene_{m}.npz"), "repeats": args.repeats,
                     "workers": args.certify_workers, "certify_memory_gb": args.certify_memory_gb,
-                    "claim_time_limit_s": args.op_time_limit_s, "trace_below_s": limit / 3.0}
+                    "claim_time_limit_s": args.op_time_limit_s,
+                    # the traced second run only where it is cheap (the RSS rise covers large arrays)
+                    "trace_below_s": min(limit / 3.0, 10.0)}
             load_before = os.getloadavg()[0]
             res = runner(task, time_limit_s=limit, memory_gb=args.op_memory_gb,
                             setup_limit_s=args.setup_time_limit_s)
@@ -548,8 +550,9 @@ def slopes(data: dict) -> dict[str, dict]:
     for op in OPS:
         x, t = _ran(data, op, "wall_s")
         xm, mem = _ran(data, op, "op_mb")
+        xc, cpu = _ran(data, op, "cpu_s")
         big = x >= 1e4
-        out[op] = {"sizes": len(x), "time": slope(x, t),
+        out[op] = {"sizes": len(x), "time": slope(x, t), "cpu": None if op == "certify" else slope(xc, cpu),
                    "time_large": slope(x[big], t[big]) if big.sum() >= 2 else None, "memory": slope(xm, mem)}
     return out
 
@@ -566,7 +569,7 @@ def figures(data: dict, fig_dir: Path) -> dict[str, Path]:
     markers = "osD^vP*X"
     for key, name, ylabel in (("wall_s", "scaling_time.png", "wall time of the operation [s]"),
                               ("op_mb", "scaling_memory.png", "peak memory of the operation [MB]")):
-        fig, ax = plt.subplots(figsize=(7.5, 5.0), dpi=110)
+        fig, ax = plt.subplots(figsize=(9.5, 5.0), dpi=110)
         xs_all, ys_all = [], []
         for k, op in enumerate(OPS):
             x, y = _ran(data, op, key)
@@ -587,9 +590,11 @@ def figures(data: dict, fig_dir: Path) -> dict[str, Path]:
         ax.set_xlabel("edges m of the scene [-]")
         ax.set_ylabel(ylabel)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         m = data["machine"]
-        ax.set_title(f"{m['cpu']}, commit {m['commit']}", fontsize=8)
+        loads = [r["load_before"] for r in data["runs"] if "load_before" in r]
+        ax.set_title(f"{m['cpu']} ({m['cores']} cores), commit {m['commit']}, {data['started_utc'][:10]}"
+                     + (f", 1-min load {min(loads):.1f} to {max(loads):.1f}" if loads else ""), fontsize=8)
         fig.tight_layout()
         paths[key] = fig_dir / name
         fig.savefig(paths[key])
@@ -664,25 +669,30 @@ def page(data: dict) -> str:
         "Memory is the operation's own, a lower bound: the larger of the rise of the resident set over",
         "the timed run (`VmHWM` reset at its start, minus the resident set then; counts what C libraries",
         "allocate, misses heap the allocator reuses) and the `tracemalloc` peak of a second, untimed run",
-        "(every NumPy array, none of the C libraries' own buffers). For certify it is the larger of the",
+        "where the first took under 10 s (every NumPy array, none of the C libraries' own buffers). For certify it is the larger of the",
         "parent's rise and the largest claim process's peak RSS. The table also gives the whole process's",
         "peak RSS (`ru_maxrss`: interpreter, imports, scene and operation). A black x marks a size",
         "stopped at a limit.",
         "",
         "## Fitted exponents",
         "",
-        "Slope of `log10` time (memory) against `log10 m`, least squares over the sizes that ran (`np.polyfit`);",
-        "at small sizes fixed costs flatten it, so the slope over `m >= 10^4` is given beside it.",
+        "Slope of `log10` wall time (memory) against `log10 m`, least squares over the sizes that ran",
+        "(`np.polyfit`); at small sizes fixed costs flatten it, so the slope over `m >= 10^4` is given",
+        "beside it, and the slope of the CPU time, which the load of other jobs inflates less (for",
+        "certify the CPU column is the parent's only, its claims run in worker processes). Certify's",
+        "exponents mix different work: at larger sizes more claims stop at their budget (INCONCLUSIVE,",
+        "counted in its check column) instead of running.",
         "",
-        "| operation | sizes | time exponent | time exponent, m >= 10^4 | memory exponent | stopped at |",
-        "|---|---|---|---|---|---|",
+        "| operation | sizes | time exponent | time exponent, m >= 10^4 | CPU time exponent | memory exponent "
+        "| stopped at |",
+        "|---|---|---|---|---|---|---|",
     ]
     for op, label in OPS.items():
         stop = next((f"{r['status']} at {r['edges']}" for r in runs if r["op"] == op
                      and r["status"] not in ("ok", "inaccurate", "skipped")), "")
         s = sl[op]
         lines.append(f"| {label} | {s['sizes']} | {_fmt(s['time'], '.2f')} | {_fmt(s['time_large'], '.2f')} | "
-                     f"{_fmt(s['memory'], '.2f')} | {stop} |")
+                     f"{_fmt(s.get('cpu'), '.2f')} | {_fmt(s['memory'], '.2f')} | {stop} |")
     lines += [
         "",
         "## Numbers",
@@ -716,7 +726,9 @@ def page(data: dict) -> str:
         "## Regenerate",
         "",
         "```bash",
-        f"python benchmarks/bench_scaling.py --sizes {sizes_cmd} --certify-sizes {cert_cmd} --out docs",
+        f"python benchmarks/bench_scaling.py --sizes {sizes_cmd} --certify-sizes {cert_cmd} \\",
+        f"    --op-time-limit-s {st['op_time_limit_s']:g} --certify-time-limit-s {st['certify_time_limit_s']:g} "
+        f"--op-memory-gb {st['op_memory_gb']:g} --out docs",
         "python benchmarks/bench_scaling.py --from-json docs/data/scaling.json --out docs   # re-render only",
         "```",
         "",
