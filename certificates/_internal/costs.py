@@ -221,8 +221,22 @@ def _zero(s: InputSize) -> float:
     return 0.0
 
 
-_CONSENSUS = CostModel("dense m x m matrices P, H, Pi and eigh of the consensus operator (m = {side})",
-                       _m, dense_copies=10)
+def _m_consensus_dense(s: InputSize) -> float:
+    """``m``, saturated at 1,500 edges, where T1.* leave the dense route (``SPARSE_ABOVE`` of
+    certificates.catalog._onn_consensus_common) for the sparse one."""
+    return min(_m(s), float(_ONN_DENSE_MAX))
+
+
+# T1.* sparse route (certified Lanczos + Cholesky enclosures, LOBPCG witness for alpha_tight), measured
+# with certify --workers 1 on bench_certify_scale.py's geometric scenes (OPENBLAS_NUM_THREADS=1, loaded
+# 2-core machine): peak private memory 27-29 / 58-102 MB (peak RSS 121-133 / 172-209 MB), wall 3-7 /
+# 8-20 s per claim at 2,953 / 10,025 edges (T1.averaged.corrected the slowest, T1.rate the largest).
+# Time: flops_power 1.5 from the 100-edge reference (whose T1.averaged time is its exact recheck, run
+# only up to 120 edges; dense T1.rate 0.43 s -> ~2 s at 600 edges), saturating with the side.
+_CONSENSUS = CostModel("dense m x m matrices P, H, Pi and eigh of the consensus operator, up to 1,500 edges (m = "
+                       "{side}; above, a sparse route linear in the scene: certified Lanczos + Cholesky bounds, the "
+                       "layer's iteration; the dense side saturates there)", _m_consensus_dense, dense_copies=10,
+                       flops_power=1.5, linear_s=2.0e-5)
 _CONSENSUS_RUN = CostModel("a dense m x m iteration matrix and its spectrum (m = {side})", _m,
                            dense_copies=4)
 #: Where the dense route of T5.* and T2.* ends (``SPARSE_ABOVE`` of certificates.catalog.onn_penalty,

@@ -198,12 +198,19 @@ def test_estimates_are_finite_positive_and_grow_with_the_scene(size, grow):
         assert small.time_class in ("seconds", "minutes", "hours", "days")
 
 
-def test_consensus_model_is_quadratic_in_memory_and_cubic_in_time():
-    a = costs.estimate("T1.rate", costs.InputSize(nodes=1000, edges=3000, cycles=2001))
-    b = costs.estimate("T1.rate", costs.InputSize(nodes=10000, edges=30000, cycles=20001))
+def test_consensus_model_is_quadratic_up_to_1500_edges_and_linear_above():
+    # T1.* hold dense m x m matrices up to 1,500 edges and run a sparse route above (certified
+    # Lanczos + Cholesky enclosures), whose memory grows with the serialized scene only.
+    a = costs.estimate("T1.rate", costs.InputSize(nodes=100, edges=300, cycles=201))
+    b = costs.estimate("T1.rate", costs.InputSize(nodes=500, edges=1500, cycles=1001))
     dense = costs.MODELS["T1.rate"].dense_copies * 8.0
-    assert b.memory_bytes - a.memory_bytes >= dense * (30000**2 - 3000**2)
-    assert b.time_s / a.time_s > 500  # ~ 10^3, less the linear terms
+    assert b.memory_bytes - a.memory_bytes >= dense * (1500**2 - 300**2)
+    c = costs.estimate("T1.rate", costs.InputSize(nodes=1000, edges=3000, cycles=2001))
+    d = costs.estimate("T1.rate", costs.InputSize(nodes=10000, edges=30000, cycles=20001))
+    numbers = (costs.InputSize(nodes=10000, edges=30000, cycles=20001).scene_numbers
+               - costs.InputSize(nodes=1000, edges=3000, cycles=2001).scene_numbers)
+    assert 0 < d.memory_bytes - c.memory_bytes <= 2 * 60.0 * numbers
+    assert d.memory_bytes < 2**30 and d.time_s < 10 * c.time_s
 
 
 def test_certificates_api_exports_the_default_time_limit():
