@@ -12,8 +12,18 @@ component; the edge list is generated once per size, outside the timing):
 * ``scene``: ``Scene(node_ids, edges, x_hat, edge_weights)`` and its ``C`` (what a user pays);
 * ``cpl``: ``build_projection(scene)`` + ``solve(..., backend="structured")`` (residuals
   recomputed from the QP included), on a scene built beforehand;
-* ``laplacian``: one QDLDL factorization + solve of the scene's grounded weighted Laplacian
-  (the reference the issue's goals are stated against);
+* ``laplacian``: one factorization + solve of the scene's grounded weighted Laplacian with the
+  best factorization available (CHOLMOD when ``sksparse.cholmod`` imports, else QDLDL; the
+  table names it), the reference the issue's goals are stated against: ``lap f+s`` with the
+  matrix given, ``lap a+f+s`` with its assembly ``B1r' W B1r`` included;
+* ``piqp``: PIQP cold on the same CPL QP (the one ``build_projection`` makes), in a child of
+  its own under an address-space limit (``--piqp-memory-gb``): the span is the QP's data in
+  PIQP's form (``triu(P)``, ``C`` as CSC), ``setup`` and ``solve``; its answer is then judged
+  by ``solvers.compute_residuals`` on the QP at the same tier as the CPL (``default``), outside
+  the span (which favours PIQP). Settings: PIQP's defaults except ``verbose=False`` and the
+  tolerances :func:`solvers.backends.piqp_.native_settings` maps the tier to
+  (``eps_abs = eps_rel = eps_duality_gap_abs = eps_duality_gap_rel = 1e-7``,
+  ``check_duality_gap=True``, ``max_iter=500``);
 * ``qp200``: ``solvers.QP(P, q, A, b)`` at n = 200 (sparse ``P = M M' + 0.01 I``) against one
   native OSQP setup + solve of the same problem.
 
@@ -122,6 +132,11 @@ def child(task: dict) -> dict:
         s.C
         return s
 
+    if task["what"] == "piqp":
+        scene = build()
+        scene.forest, scene.B1  # noqa: B018 - as for the CPL
+        piqp_cold(warm, {})  # PIQP's first-call costs stay out too
+        return piqp_cold(scene, out)
     out["cycles"] = _median(cycles, reps)
     out["nnz_C"] = int(cycles()[0].nnz)
     out["scene"] = _median(build, reps)
@@ -134,27 +149,77 @@ def child(task: dict) -> dict:
         return r
 
     out["cpl"] = _median(cpl, reps)
-    import qdldl
     import scipy.sparse as sp
 
     roots = scene.forest.roots
     kept = np.ones(n, dtype=bool)
     kept[roots] = False
     B = sp.csc_array(scene.B1[:, np.flatnonzero(kept)])
+    factor_solve, out["factorization"] = best_factorization()
 
-    def laplacian():
-        L = sp.csc_array(B.T @ (sp.diags_array(w) @ B))
-        return qdldl.Solver(L).solve(B.T @ (w * x_hat))
+    def assemble():
+        return sp.csc_array(B.T @ (sp.diags_array(w) @ B)), B.T @ (w * x_hat)
 
-    out["laplacian"] = _median(laplacian, reps)
+    out["laplacian"] = _median(lambda: factor_solve(*assemble()), reps)
+    L, rhs = assemble()
+    out["laplacian_fs"] = _median(lambda: factor_solve(L, rhs), reps)
     return out
 
 
-def run_child(tree: Path, task: dict) -> dict:
+def best_factorization():
+    """``(factor_solve(L, rhs), name)``: CHOLMOD when scikit-sparse imports, else QDLDL."""
+    try:
+        from sksparse import cholmod
+    except ImportError:
+        import qdldl
+
+        return (lambda L, rhs: qdldl.Solver(L).solve(rhs)), "qdldl"
+    return (lambda L, rhs: cholmod.cholesky(L).solve_A(rhs)), "cholmod"
+
+
+def piqp_cold(scene, out: dict) -> dict:
+    """PIQP setup + solve on the CPL QP of ``scene`` (span and settings: the module docstring)."""
+    import piqp
+    import scipy.sparse as sp
+
+    import onnverify as ov
+    from solvers import compute_residuals
+    from solvers.backends.piqp_ import native_settings
+    from solvers.tolerance import resolve_tolerance
+
+    tol = resolve_tolerance("default")
+    qp = ov.build_projection(scene).qp
+    P, q, C, b = qp.P, np.asarray(qp.q), scene.C, np.asarray(qp.b)
+    t0 = time.perf_counter()
+    solver = piqp.SparseSolver()
+    for key, value in native_settings(tol, None).items():
+        setattr(solver.settings, key, value)
+    solver.setup(sp.csc_matrix(sp.triu(P, format="csc")), q, sp.csc_matrix(C.tocsc()), b)
+    status = solver.solve()
+    out["piqp"] = time.perf_counter() - t0
+    res = compute_residuals(qp, np.asarray(solver.result.x), np.asarray(solver.result.y))
+    out["piqp_status"] = str(status)
+    out["piqp_accurate"] = bool(res.is_accurate(tol))
+    out["piqp_worst"] = res.worst(tol)[0]
+    return out
+
+
+def run_child(tree: Path, task: dict, memory_gb: float | None = None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, str(HERE), "--child", json.dumps(task)]
-    res = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tempfile.gettempdir())
+
+    def limit() -> None:
+        import resource
+
+        cap = int(memory_gb * 2**30)
+        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tempfile.gettempdir(),
+                         preexec_fn=limit if memory_gb else None)
     if res.returncode != 0:
+        if memory_gb:  # the limited PIQP child: recorded as a failed run, not a crash
+            return {"failed": f"exit {res.returncode} under a {memory_gb:g} GB address-space limit: "
+                              + (res.stderr.strip().splitlines() or ["?"])[-1][:120]}
         raise RuntimeError(f"child failed on {tree}: {res.stderr[-2000:]}")
     return json.loads(res.stdout.strip().splitlines()[-1])
 
@@ -164,6 +229,9 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 100000])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--baseline", type=Path, default=None, help="source tree of the 'before' commit")
+    ap.add_argument("--piqp-memory-gb", type=float, default=3.0,
+                    help="address-space limit of the PIQP child (default 3 GB)")
+    ap.add_argument("--no-piqp", action="store_true", help="skip the PIQP column")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
@@ -186,28 +254,43 @@ def main() -> None:
                     samples[name].append(run_child(tree, {"what": "scene", "edges": path, "repeats": 1}))
             res = {name: {k: (statistics.median(x[k] for x in runs) if isinstance(runs[0][k], float) else runs[0][k])
                           for k in runs[0]} for name, runs in samples.items()}
+            if not args.no_piqp:  # once per size, on the current tree (PIQP does not change)
+                res["after"]["piqp_run"] = run_child(CURRENT, {"what": "piqp", "edges": path, "repeats": 1},
+                                                     memory_gb=args.piqp_memory_gb)
             rows.append(res)
             print(f"m={res['after']['m']}: " + "; ".join(
-                f"{k} " + ", ".join(f"{q}={res[k][q]:.4g}s" for q in ("cycles", "scene", "cpl", "laplacian"))
-                for k in res), flush=True)
+                f"{k} " + ", ".join(f"{q}={res[k][q]:.4g}s" for q in ("cycles", "scene", "cpl", "laplacian",
+                                                                        "laplacian_fs"))
+                for k in res) + f"; piqp {res['after'].get('piqp_run')}", flush=True)
         qp_runs: dict[str, list[dict]] = {name: [] for name, _ in trees}
         for _ in range(3):
             for name, tree in trees:
                 qp_runs[name].append(run_child(tree, {"what": "qp200", "repeats": 100}))
         qp = {name: {k: statistics.median(x[k] for x in runs) for k in ("qp_build", "osqp_native")}
               for name, runs in qp_runs.items()}
+    fact = rows[0]["after"]["factorization"] if rows else "?"
+    print(f"\nLaplacian reference: {fact}; f+s = factor + solve of the assembled grounded Laplacian, "
+          "a+f+s = with its assembly B1r' W B1r")
     print("\n| m | n | nnz(C) | tree | cycles [s] | scene build [s] | CPL build+solve [s] | "
-          "Laplacian factor+solve [s] | scene / CPL | scene / Laplacian | CPL / Laplacian |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          f"{fact} f+s [s] | {fact} a+f+s [s] | PIQP cold [s] | scene / f+s | scene / a+f+s | "
+          "CPL / f+s | CPL / a+f+s | PIQP / CPL |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for res in rows:
         for name, r in res.items():
+            pq = r.get("piqp_run") or {}
+            if "piqp" in pq:
+                piqp_t = f"{pq['piqp']:.4g}" + ("" if pq["piqp_accurate"] else f" (inaccurate: {pq['piqp_worst']})")
+                piqp_ratio = f"{pq['piqp'] / r['cpl']:.1f}"
+            else:
+                piqp_t, piqp_ratio = (pq.get("failed", "-") if pq else "-"), "-"
             print(f"| {r['m']} | {r['n']} | {r['nnz_C']} | {name} | {r['cycles']:.4g} | {r['scene']:.4g} | "
-                  f"{r['cpl']:.4g} | {r['laplacian']:.4g} | {r['scene'] / r['cpl']:.2f} | "
-                  f"{r['scene'] / r['laplacian']:.2f} | {r['cpl'] / r['laplacian']:.2f} |")
+                  f"{r['cpl']:.4g} | {r['laplacian_fs']:.4g} | {r['laplacian']:.4g} | {piqp_t} | "
+                  f"{r['scene'] / r['laplacian_fs']:.2f} | {r['scene'] / r['laplacian']:.2f} | "
+                  f"{r['cpl'] / r['laplacian_fs']:.2f} | {r['cpl'] / r['laplacian']:.2f} | {piqp_ratio} |")
         if "before" in res:
             b, a = res["before"], res["after"]
             print(f"| {a['m']} | | | before/after | {b['cycles'] / a['cycles']:.2f}x | "
-                  f"{b['scene'] / a['scene']:.2f}x | {b['cpl'] / a['cpl']:.2f}x | | | | |")
+                  f"{b['scene'] / a['scene']:.2f}x | {b['cpl'] / a['cpl']:.2f}x | | | | | | | | |")
     print("\n| tree | QP(P, q, A, b) at n = 200 [ms] | native OSQP setup+solve [ms] | QP build / OSQP |")
     print("|---|---|---|---|")
     for name, r in qp.items():

@@ -1,0 +1,169 @@
+"""The cheap paths of QP construction and of the residual check (issue 17) give what the general
+paths give: a frozen canonical CSR constraint matrix kept unconverted, the symmetric ``P`` that
+skips the averaging, and the fundamental cycles walked in row order."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from solvers import QP, compute_residuals
+from solvers.errors import NonFiniteError, NotSymmetricError, ShapeError
+
+
+def _frozen_csr(M: sp.spmatrix) -> sp.csr_matrix:
+    C = sp.csr_matrix(M)
+    C.sum_duplicates()
+    C.eliminate_zeros()
+    C.data.setflags(write=False)
+    return C
+
+
+@st.composite
+def _problems(draw):
+    seed = draw(st.integers(0, 2**31 - 1))
+    n = draw(st.integers(1, 12))
+    m = draw(st.integers(1, 8))
+    rng = np.random.default_rng(seed)
+    A = sp.random(m, n, density=draw(st.sampled_from([0.2, 0.5, 1.0])), random_state=seed,
+                  data_rvs=lambda k: rng.uniform(-2.0, 2.0, k) + np.sign(rng.standard_normal(k)))
+    M = rng.standard_normal((n, n))
+    return M @ M.T + 0.1 * np.eye(n), rng.standard_normal(n), A, rng.standard_normal(m), rng
+
+
+@settings(max_examples=40)
+@given(_problems())
+def test_a_frozen_csr_gives_the_qp_and_residuals_of_dense_and_coo_input(problem):
+    P, q, A, b, rng = problem
+    frozen = _frozen_csr(A)
+    fast = QP(P=P, q=q, A=frozen, b=b)
+    refs = [QP(P=P, q=q, A=A.toarray(), b=b), QP(P=P, q=q, A=sp.coo_matrix(A), b=b)]
+    x, y = rng.standard_normal(P.shape[0]), rng.standard_normal(A.shape[0])
+    got = compute_residuals(fast, x, y)
+    # the check works on the CSR as given: no CSC form made, nothing copied
+    held = fast._rows("A")
+    assert fast.__dict__["_A"] is None and held.format == "csr"
+    assert frozen.nnz == 0 or np.shares_memory(held.data, frozen.data)
+    for ref in refs:
+        want = compute_residuals(ref, x, y)
+        for name in ("primal", "stationarity", "dual_sign", "complementarity", "gap"):
+            for kind in ("abs", "rel"):
+                a, w = getattr(got, f"{name}_{kind}"), getattr(want, f"{name}_{kind}")
+                assert abs(a - w) <= 1e-12 * max(1.0, abs(w)), (name, kind, a, w)
+        assert fast.n_eq == ref.n_eq and fast.A.format == "csc"
+        assert (fast.A != ref.A).nnz == 0 and fast.A.has_canonical_format
+        np.testing.assert_array_equal(fast.P.toarray(), ref.P.toarray())
+    # the CSC form, once made, is the QP's own (a native solver may need writable arrays)
+    assert (frozen.nnz == 0 or not np.shares_memory(fast.A.data, frozen.data)) and fast.A is fast.A
+
+
+def test_a_frozen_csr_as_g_and_its_residuals():
+    rng = np.random.default_rng(7)
+    G = sp.random(6, 5, density=0.5, random_state=3, data_rvs=lambda k: rng.uniform(0.5, 2.0, k))
+    h = rng.standard_normal(6)
+    fast = QP(P=np.eye(5), q=np.ones(5), G=_frozen_csr(G), h=h)
+    ref = QP(P=np.eye(5), q=np.ones(5), G=G.toarray(), h=h)
+    x, z = rng.standard_normal(5), np.abs(rng.standard_normal(6))
+    assert compute_residuals(fast, x, z=z) == compute_residuals(ref, x, z=z)
+    assert fast.__dict__["_G"] is None and fast.n_ineq == 6 and (fast.G != ref.G).nnz == 0
+
+
+@pytest.mark.parametrize("bad, error, text", [
+    (np.nan, NonFiniteError, "A: expected finite entries, found 1 NaN"),
+    (np.inf, NonFiniteError, "A: expected finite entries, found 1 NaN or infinite"),
+])
+def test_a_frozen_csr_with_a_bad_entry_is_refused_by_name(bad, error, text):
+    A = sp.random(4, 5, density=0.6, random_state=1).tocsr()
+    A.data[2] = bad
+    A.data.setflags(write=False)
+    with pytest.raises(error, match=text):
+        QP(P=np.eye(5), q=np.zeros(5), A=A, b=np.zeros(4))
+
+
+def test_a_frozen_csr_of_the_wrong_width_is_refused_by_name():
+    A = _frozen_csr(sp.random(4, 6, density=0.6, random_state=1))
+    with pytest.raises(ShapeError, match=r"A: expected 5 columns \(the size of P\), got shape \(4, 6\)"):
+        QP(P=np.eye(5), q=np.zeros(5), A=A, b=np.zeros(4))
+
+
+@settings(max_examples=40)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 15), st.sampled_from([0.0, 1e-13, 1e-3]))
+def test_symmetric_p_fast_paths_match_the_averaged_p(seed, n, skew):
+    rng = np.random.default_rng(seed)
+    M = sp.random(n, n, density=0.3, random_state=seed)
+    S = (M @ M.T + sp.eye(n)).tocsc()
+    E = sp.random(n, n, density=0.3, random_state=seed + 1) * skew
+    P = (S + E).tocsc()
+    asym = float(abs(P - P.T).max()) if n > 1 else 0.0
+    if asym > 1e-10 * max(1.0, float(abs(P).max())):
+        with pytest.raises(NotSymmetricError, match="P: expected a symmetric matrix"):
+            QP(P=P, q=np.zeros(n))
+        return
+    got = QP(P=P, q=np.zeros(n)).P
+    want = ((P + P.T) * 0.5).tocsc()
+    np.testing.assert_array_equal(got.toarray(), want.toarray())
+    assert got.has_canonical_format
+
+
+def test_a_diagonal_p_is_kept_and_decided_exactly():
+    w = np.array([0.5, 2.0, 1.0])
+    qp = QP(P=sp.diags_array(w).tocsc(), q=np.zeros(3))
+    np.testing.assert_array_equal(qp.P.toarray(), np.diag(w))
+    assert qp.convexity.method == "diagonal" and qp.convexity.lambda_min_lower == 0.5
+    with pytest.raises(NotSymmetricError):  # one stored off-diagonal entry is not diagonal
+        QP(P=sp.csc_matrix(np.array([[1.0, 0.5], [0.0, 1.0]])), q=np.zeros(2))
+
+
+def _reference_cycles(edges: np.ndarray, n: int, forest) -> np.ndarray:
+    """Dense ``C`` by walking each fundamental cycle in Python, one node at a time."""
+    nontree = np.flatnonzero(~forest.is_tree_edge)
+    C = np.zeros((nontree.size, edges.shape[0]))
+    for row, e in enumerate(nontree):
+        u, v = (int(k) for k in edges[e])
+        C[row, e] = 1.0
+        a, b, side = v, u, []
+        while forest.depth[a] > forest.depth[b]:
+            side.append((a, 1.0))
+            a = forest.parent[a]
+        while forest.depth[b] > forest.depth[a]:
+            side.append((b, -1.0))
+            b = forest.parent[b]
+        while a != b:
+            side += [(a, 1.0), (b, -1.0)]
+            a, b = forest.parent[a], forest.parent[b]
+        for x, walked in side:
+            pe = forest.parent_edge[x]
+            C[row, pe] += walked * (1.0 if edges[pe, 0] == x else -1.0)
+    return C
+
+
+@settings(max_examples=60)
+@given(st.integers(1, 25), st.integers(0, 60), st.integers(0, 2**31 - 1))
+def test_fundamental_cycles_equal_a_node_by_node_walk(n, m, seed):
+    from onnverify import cochains
+
+    rng = np.random.default_rng(seed)
+    edges = rng.integers(0, n, size=(m, 2))  # parallel edges, self-loops and several components
+    forest = cochains.spanning_forest(edges, n)
+    C, nontree = cochains.fundamental_cycles(edges, n, forest)
+    assert C.has_canonical_format and C.shape == (nontree.size, m)
+    np.testing.assert_array_equal(nontree, np.flatnonzero(~forest.is_tree_edge))
+    np.testing.assert_array_equal(C.toarray(), _reference_cycles(edges, n, forest))
+    assert not np.any((C @ cochains.incidence(edges, n)).toarray())
+
+
+def test_the_structured_cpl_never_converts_or_copies_the_scenes_c():
+    import onnverify as ov
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 120, seed=2)
+    program = ov.build_projection(scene)
+    result = ov.solve(program, backend="structured")
+    assert result.accurate
+    assert program.qp.__dict__["_A"] is None  # no CSC of C was made
+    assert np.shares_memory(program.qp._rows("A").data, scene.C.data)
+    # a backend that needs the CSC form gets it, and the same answer
+    assert ov.solve(program, backend="direct").accurate and program.qp.A.format == "csc"
