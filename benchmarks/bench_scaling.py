@@ -35,8 +35,8 @@ Memory, per operation: ``rss_rise_mb`` (the peak resident set during the operati
 after resetting it through ``/proc/self/clear_refs``, minus the resident set at its start:
 includes what C libraries allocate, misses memory the allocator reuses from freed heap) and
 ``traced_peak_mb`` (the ``tracemalloc`` peak over a second, untimed run, made where the first took
-under 10 s: every NumPy array, none of the C libraries' own buffers); both are lower bounds, and the figure plots their maximum
-(``op_mb``). ``child_peak_rss_mb`` is the ``ru_maxrss`` of the whole child (interpreter, imports,
+under 10 s: every NumPy array, none of the C libraries' own buffers); both are lower bounds, and
+the figure plots their maximum (``op_mb``). ``child_peak_rss_mb`` is the ``ru_maxrss`` of the whole child (interpreter, imports,
 scene, operation). For ``certify``, ``op_mb`` is the larger of the parent's rise and the largest
 claim process's peak RSS (``RUSAGE_CHILDREN``).
 
@@ -669,8 +669,8 @@ def page(data: dict) -> str:
         "Memory is the operation's own, a lower bound: the larger of the rise of the resident set over",
         "the timed run (`VmHWM` reset at its start, minus the resident set then; counts what C libraries",
         "allocate, misses heap the allocator reuses) and the `tracemalloc` peak of a second, untimed run",
-        "where the first took under 10 s (every NumPy array, none of the C libraries' own buffers). For certify it is the larger of the",
-        "parent's rise and the largest claim process's peak RSS. The table also gives the whole process's",
+        "where the first took under 10 s (every NumPy array, none of the C libraries' own buffers).",
+        "For certify it is the larger of the parent's rise and the largest claim process's peak RSS. The table also gives the whole process's",
         "peak RSS (`ru_maxrss`: interpreter, imports, scene and operation). A black x marks a size",
         "stopped at a limit.",
         "",
@@ -683,16 +683,19 @@ def page(data: dict) -> str:
         "exponents mix different work: at larger sizes more claims stop at their budget (INCONCLUSIVE,",
         "counted in its check column) instead of running.",
         "",
+        "The last column compares each operation with the CPL measured in the same run at the largest",
+        "size where both ran (a ratio, less sensitive to the load than seconds).",
+        "",
         "| operation | sizes | time exponent | time exponent, m >= 10^4 | CPU time exponent | memory exponent "
-        "| stopped at |",
-        "|---|---|---|---|---|---|---|",
+        "| stopped at | wall / CPL's |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for op, label in OPS.items():
         stop = next((f"{r['status']} at {r['edges']}" for r in runs if r["op"] == op
                      and r["status"] not in ("ok", "inaccurate", "skipped")), "")
         s = sl[op]
         lines.append(f"| {label} | {s['sizes']} | {_fmt(s['time'], '.2f')} | {_fmt(s['time_large'], '.2f')} | "
-                     f"{_fmt(s.get('cpu'), '.2f')} | {_fmt(s['memory'], '.2f')} | {stop} |")
+                     f"{_fmt(s.get('cpu'), '.2f')} | {_fmt(s['memory'], '.2f')} | {stop} | {_vs_cpl(data, op)} |")
     lines += [
         "",
         "## Numbers",
@@ -738,6 +741,17 @@ def page(data: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _vs_cpl(data: dict, op: str) -> str:
+    """``t_op / t_CPL`` at the largest size where both ran to the end."""
+    x, t = _ran(data, op, "wall_s")
+    xc, tc = _ran(data, "cpl", "wall_s")
+    common = sorted(set(x) & set(xc))
+    if op == "cpl" or not common:
+        return "-"
+    m = common[-1]
+    return f"{float(t[x == m][0] / tc[xc == m][0]):.3g}x at m = {int(m)}"
 
 
 def _used_solvers(data: dict) -> set[str]:
