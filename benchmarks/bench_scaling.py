@@ -36,8 +36,8 @@ after resetting it through ``/proc/self/clear_refs``, minus the resident set at 
 includes what C libraries allocate, misses memory the allocator reuses from freed heap) and
 ``traced_peak_mb`` (the ``tracemalloc`` peak over a second, untimed run, made where the first took
 under 10 s: every NumPy array, none of the C libraries' own buffers); both are lower bounds, and
-the figure plots their maximum (``op_mb``). ``child_peak_rss_mb`` is the ``ru_maxrss`` of the whole child (interpreter, imports,
-scene, operation). For ``certify``, ``op_mb`` is the larger of the parent's rise and the largest
+the figure plots their maximum (``op_mb``). ``child_peak_rss_mb`` is the ``ru_maxrss`` of the
+whole child (interpreter, imports, scene, operation). For ``certify``, ``op_mb`` is the larger of the parent's rise and the largest
 claim process's peak RSS (``RUSAGE_CHILDREN``).
 
 An operation that passes ``--op-time-limit-s`` (``--certify-time-limit-s`` for certify) or whose
@@ -670,9 +670,9 @@ def page(data: dict) -> str:
         "the timed run (`VmHWM` reset at its start, minus the resident set then; counts what C libraries",
         "allocate, misses heap the allocator reuses) and the `tracemalloc` peak of a second, untimed run",
         "where the first took under 10 s (every NumPy array, none of the C libraries' own buffers).",
-        "For certify it is the larger of the parent's rise and the largest claim process's peak RSS. The table also gives the whole process's",
-        "peak RSS (`ru_maxrss`: interpreter, imports, scene and operation). A black x marks a size",
-        "stopped at a limit.",
+        "For certify it is the larger of the parent's rise and the largest claim process's peak RSS.",
+        "The table also gives the whole process's peak RSS (`ru_maxrss`: interpreter, imports, scene",
+        "and operation). A black x marks a size stopped at a limit.",
         "",
         "## Fitted exponents",
         "",
