@@ -37,8 +37,8 @@ includes what C libraries allocate, misses memory the allocator reuses from free
 ``traced_peak_mb`` (the ``tracemalloc`` peak over a second, untimed run, made where the first took
 under 10 s: every NumPy array, none of the C libraries' own buffers); both are lower bounds, and
 the figure plots their maximum (``op_mb``). ``child_peak_rss_mb`` is the ``ru_maxrss`` of the
-whole child (interpreter, imports, scene, operation). For ``certify``, ``op_mb`` is the larger of the parent's rise and the largest
-claim process's peak RSS (``RUSAGE_CHILDREN``).
+whole child (interpreter, imports, scene, operation). For ``certify``, ``op_mb`` is the larger of
+the parent's rise and the largest claim process's peak RSS (``RUSAGE_CHILDREN``).
 
 An operation that passes ``--op-time-limit-s`` (``--certify-time-limit-s`` for certify) or whose
 process tree passes ``--op-memory-gb`` (sampled every 50 ms) is killed and recorded as such, and
