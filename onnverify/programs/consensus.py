@@ -34,7 +34,9 @@ class ConsensusProgram(EqualityProgramMixin):
         qp: ``P = Q + L1``, ``q = c``, ``A = C``, ``b = tau``.
         L: smoothness constant of ``L`` (``lambda_max(Q)``).
         mu: strong-convexity constant of ``L`` (``lambda_min(Q)``).
-        norm_L1: ``||L1||_2`` (a :class:`onnverify.cochains.NormEstimate`).
+        norm_L1: ``||L1||_2`` (a :class:`onnverify.cochains.NormEstimate`), the scene's, computed on
+            first use: solving needs no eigenvalue, and Lanczos on a 3e4-edge scene's Laplacian is
+            most of a consensus build that pays for it (4.6 of 5.7 s, ``benchmarks/bench_scaling.py``).
     """
 
     scene: Any
@@ -44,8 +46,12 @@ class ConsensusProgram(EqualityProgramMixin):
     affine: AffineSet
     L: float
     mu: float
-    norm_L1: Any
     kind: str = "consensus"
+
+    @property
+    def norm_L1(self) -> Any:
+        """``||L1||_2`` of the scene (cached by the scene)."""
+        return self.scene.norm_L1
 
     def energy(self, x: np.ndarray) -> float:
         """``E(x) = L(x) + 1/2 <x, L1 x>`` (eq:consensus_energy), constants of ``L`` included."""
@@ -85,7 +91,7 @@ def build_consensus(scene, *, task: QuadraticTask | None = None) -> ConsensusPro
     L, mu, _ = task.curvature()
     return ConsensusProgram(
         scene=scene, task=task, qp=qp, analysis=analysis, affine=AffineSet(scene, analysis),
-        L=L, mu=mu, norm_L1=scene.norm_L1,
+        L=L, mu=mu,
     )
 
 
