@@ -75,6 +75,20 @@ class _Product:
         _matvec(*self.args, v, out)
 
 
+_F64 = np.dtype(float)
+
+#: vectors up to this many entries (``m + q``) use BLAS for dot products
+BLAS_MAX_ENTRIES = 8192
+
+
+def _blas_dot(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a @ b)
+
+
+def _einsum_dot(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.einsum("i,i->", a, b))
+
+
 def _rel(value: float, scale: float) -> float:
     """``value / scale`` (``scale = max(1, largest term)``, NaN when a term is) as
     :func:`solvers.compute_residuals` divides: NaN for a NaN value or a non-finite scale, inf
@@ -157,11 +171,18 @@ class FrameKernel:
         self.Z = _Product(Z)
         self.energy = None if energy is None else _Product(energy)
         self.check_op = _Product(sp.bmat([[None, sp.csr_array(C.T)], [C, None]], format="csr"))
+        # BLAS for the dot products only below OpenBLAS's threading thresholds (ddot threads
+        # from 10,000 entries): threaded BLAS on a loaded machine turned one dot of 1.6e5
+        # entries into 29 ms (28 us single-threaded); numpy's own loops above that
+        self._blas = m + q <= BLAS_MAX_ENTRIES
+        self._dot = _blas_dot if self._blas else _einsum_dot
+        self._phi_shape = (k,)
         self._local = threading.local()
 
     def __getstate__(self) -> dict:
         state = {k: getattr(self, k) for k in ("m", "k", "q", "closing", "lu_M", "w", "solve",
-                                               "P", "rhs_op", "Z", "energy", "check_op")}
+                                               "P", "rhs_op", "Z", "energy", "check_op",
+                                               "_blas", "_dot", "_phi_shape")}
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -186,7 +207,7 @@ class FrameKernel:
         np.multiply(self.w, x_hat, out=a)
         tau_b[...] = tau
         data = ws.tau_a
-        if not math.isfinite(float(data @ data)):
+        if not math.isfinite(self._dot(data, data)):
             return None
         ws.zeroed[...] = 0.0
         rhs = ws.rhs
@@ -197,6 +218,8 @@ class FrameKernel:
             x0c = self.lu_M.solve(tau_b)
             self.rhs_op.add_to(np.concatenate((x0c, a)), rhs)
         phi = self.solve(rhs)
+        if phi.shape != self._phi_shape or phi.dtype != _F64:
+            phi = self._checked(phi)  # the compiled product below reads exactly k doubles
         x[self.closing] = x0c
         _matvec(*self.Z.args, phi, x)
         if self.P is None:
@@ -212,6 +235,16 @@ class FrameKernel:
         values, objective = self._judge(ws, x_hat)
         xy = ws.xy.copy()
         return xy[: self.m], xy[self.m:], values, objective
+
+    def _checked(self, phi) -> np.ndarray:
+        """``phi`` as a contiguous float64 vector of length ``k``, or a named error."""
+        from onnverify.errors import ShapeError
+
+        phi = np.ascontiguousarray(phi, dtype=float).reshape(-1)
+        if phi.shape != self._phi_shape:
+            raise ShapeError(f"factor: the kept factorization answered {phi.size} values for a "
+                             f"system of {self.k} unknowns", field="factor")
+        return phi
 
     def workspace(self) -> _Workspace:
         """This thread's :class:`_Workspace`."""
@@ -246,7 +279,11 @@ class FrameKernel:
         out = ws.check_out
         _matvec(*self.check_op.args, ws.xy, out)
         np.subtract(x, x_hat, out=ws.r)
-        (ty, _), (ax, _), (xpx, _), (_, hr) = (ws.rows @ ws.cols).tolist()
+        if self._blas:
+            (ty, _), (ax, _), (xpx, _), (_, hr) = (ws.rows @ ws.cols).tolist()
+        else:
+            ty, ax, xpx = np.einsum("ij,j->i", ws.rows[:3], ws.xy).tolist()
+            hr = float(np.einsum("i,i->", h, ws.r))
         np.subtract(ws.cty, h, out=h)  # stationarity Px + c + C'y (-h = Px + c exactly)
         np.subtract(ws.cx, tau_b, out=ws.prim)
         np.abs(ws.judged, out=ws.norms)
@@ -256,11 +293,11 @@ class FrameKernel:
             objective = -0.5 * hr  # W r = -h here
         else:
             r = ws.r
-            objective = 0.5 * float(r @ (self.w * r))
+            objective = 0.5 * self._dot(r, self.w * r)
         if self.energy is not None:
             ex = np.zeros(self.energy.shape[0])
             self.energy.add_to(x, ex)
-            objective += 0.5 * float(ex @ ex)
+            objective += 0.5 * self._dot(ex, ex)
         # compute_residuals' scaling: |value| / max(1, largest term); NaN-propagating maxima
         # (the norms are >= 0, so a sum is NaN exactly when one of them is)
         gap_abs = abs(xpx - ax + ty)

@@ -265,13 +265,10 @@ class _PreparedEquality:
         from onnverify._internal.program_factor import _LDLFactor
 
         inner = self._inner_factor()
-        if type(inner) is _LDLFactor and hasattr(inner, "_solver"):
-            # QDLDL's own 1-D solve, without the wrapper's checks: the kernel passes a fresh
-            # float64 vector, and QDLDL returns one
-            solve = inner._solver.solve
-        else:
-            def solve(rhs: np.ndarray, _solve=inner.solve) -> np.ndarray:
-                return np.asarray(_solve(rhs), dtype=float).reshape(-1)
+        # QDLDL's own 1-D solve, without the wrapper's checks (the kernel passes a contiguous
+        # float64 vector and checks what comes back); any other factor's solve as it is
+        solve = (inner._solver.solve if type(inner) is _LDLFactor and hasattr(inner, "_solver")
+                 else inner.solve)
         energy = None if self._diagonal else sp.csr_array(self.scene.B1.T)
         return FrameKernel(self._Z, self.C, self._closing, self._affine.analysis.lu_M,
                            self.weights, None if self._diagonal else self.P, solve, energy)
@@ -421,7 +418,8 @@ class _PreparedEquality:
                 (names the frame and entry).
         """
         t0 = time.perf_counter()
-        tol, bounds = self._tolerance(tolerance)
+        cached = self._tolerances.get(tolerance) if type(tolerance) is str else None
+        tol, bounds = cached if cached is not None else self._tolerance(tolerance)
         kernel = self._kernel
         if kernel is not None and type(x_hat) is np.ndarray and x_hat.dtype == _F64:
             shape_m, shape_q = self._shapes
@@ -435,7 +433,11 @@ class _PreparedEquality:
                     # the judgement of ProgramResiduals.is_accurate; a finite stationarity
                     # and gap imply finite x and y (W > 0, and every row of C is nonzero), and
                     # a NaN anywhere fails its comparison
-                    accurate = all(values[k] <= bound for k, bound in bounds)
+                    accurate = True
+                    for key, bound in bounds:
+                        if not values[key] <= bound:
+                            accurate = False
+                            break
                     details = self._details.copy()
                     details["frame"] = 0
                     return _result_record(
@@ -447,6 +449,10 @@ class _PreparedEquality:
         Xhat = _frames(x_hat, "x_hat", self.m, None)
         B = Xhat.shape[0]
         T = _frames(self.tau if tau is None else tau, "tau", self.q, B)
+        if kernel is not None and not single:
+            batch = self._kernel_batch(Xhat, T, tol, bounds, t0)
+            if batch is not None:
+                return batch
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             X, Y = self._solve_frames(Xhat, T)
         details = self._details.copy()
@@ -471,6 +477,29 @@ class _PreparedEquality:
                               residuals=residuals, objective=self._objectives(X, Xhat),
                               tolerance=tol, solve_time_s=elapsed, details=details)
         return batch
+
+    def _kernel_batch(self, Xhat: np.ndarray, T: np.ndarray, tol, bounds, t0: float):
+        """A validated batch solved frame by frame by the kernel (faster than the column-block
+        path at every size measured: per-column triangular solves do not batch, and the
+        kernel's residual check is fused), or ``None`` when a frame's data overflow."""
+        B = Xhat.shape[0]
+        X = np.empty((B, self.m))
+        Y = np.empty((B, self.q))
+        objective = np.empty(B)
+        accurate = np.empty(B, dtype=bool)
+        res = []
+        Xhat = np.ascontiguousarray(Xhat)
+        frame = self._kernel.frame
+        for f in range(B):
+            out = frame(Xhat[f], np.ascontiguousarray(T[f]))
+            if out is None:
+                return None
+            X[f], Y[f], values, objective[f] = out
+            accurate[f] = all(values[k] <= bound for k, bound in bounds)
+            res.append(_residuals_record(values))
+        return PreparedBatch(program=self, x=X, multipliers=Y, accurate=accurate,
+                             residuals=tuple(res), objective=objective, tolerance=tol,
+                             solve_time_s=time.perf_counter() - t0, details=self._details.copy())
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(edges={self.m}, constraints={self.q}, route={self.route!r}, "

@@ -94,6 +94,17 @@ def test_batch_equals_frame_by_frame(prepare, scene, seed, count):
         np.testing.assert_allclose(batch.x[k], one.x, rtol=0, atol=1e-12)
         np.testing.assert_allclose(batch.multipliers[k], one.multipliers, rtol=0, atol=1e-12)
         assert batch[k].residuals.primal_rel == pytest.approx(one.residuals.primal_rel, abs=1e-15)
+    # the column-block path (used where there is no one-frame kernel) agrees with the kernel
+    generic = prepare(scene)
+    generic._kernel = None
+    columns = generic.solve(X, T)
+    assert columns.accurate.all()
+    np.testing.assert_allclose(columns.x, batch.x, rtol=0, atol=1e-10 * (1 + np.abs(batch.x).max()))
+    np.testing.assert_allclose(columns.multipliers, batch.multipliers, rtol=0,
+                               atol=1e-10 * (1 + np.abs(batch.multipliers).max()))
+    np.testing.assert_allclose(columns.objective, batch.objective, rtol=1e-10, atol=1e-10)
+    one = generic.solve(X[0], T[0])
+    assert one.residuals.primal_rel == pytest.approx(batch[0].residuals.primal_rel, abs=1e-13)
     # one tau for every frame, and the scene's own tau by default
     shared = prepared.solve(X, T[0])
     np.testing.assert_allclose(shared.x[-1], prepared.solve(X[-1], T[0]).x, atol=1e-12)
@@ -117,6 +128,11 @@ def test_schur_route_when_C_does_not_span_the_cycle_space():
     assert consensus.route == "kkt"
     frame = consensus.solve(X[0], T[0])
     np.testing.assert_allclose(frame.x, _cold(build_consensus, sub, X[0], T[0]).x, atol=1e-10)
+    for p in (prepared, consensus):  # batches on the column-block path
+        batch = p.solve(X, T)
+        assert batch.accurate.all()
+        for k in range(len(X)):
+            np.testing.assert_allclose(batch.x[k], p.solve(X[k], T[k]).x, atol=1e-12)
 
 
 def _lie(prepared, monkeypatch, lie):
@@ -172,6 +188,22 @@ def test_a_factor_answering_nan_or_inf_is_inaccurate_not_an_exception(bad_value,
     assert not frame.accurate and not frame.residuals.is_accurate("low")
     assert not np.isfinite(frame.residuals.stationarity_rel)
     assert not batch.accurate.any()
+
+
+def test_a_factor_answer_of_another_shape_is_coerced_or_named(monkeypatch):
+    # the kernel's compiled products read exactly k doubles: what the factor returns is checked
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 60, seed=2)
+    prepared = prepare_projection(scene)
+    x_hat, tau = (a[0] for a in _frames(scene, 1, 1))
+    ref = prepared.solve(x_hat, tau)
+    honest = prepared._kernel.solve
+    monkeypatch.setattr(prepared._kernel, "solve", lambda rhs: honest(rhs)[:, None].astype(np.float32))
+    np.testing.assert_allclose(prepared.solve(x_hat, tau).x, ref.x, rtol=1e-5, atol=1e-5)
+    monkeypatch.setattr(prepared._kernel, "solve", lambda rhs: honest(rhs)[:-1])
+    with pytest.raises(ShapeError, match="factor"):
+        prepared.solve(x_hat, tau)
 
 
 def test_the_factor_of_other_weights_is_caught():
