@@ -35,8 +35,10 @@ __all__ = ["Residuals", "compute_residuals"]
 
 
 def _inf(v: np.ndarray) -> float:
-    # .max() propagates NaN, which then fails every tolerance
-    return float(np.abs(v).max()) if v.size else 0.0
+    # max(max v, -min v): no temporary |v|; .max()/.min() propagate NaN, which then fails every
+    # tolerance (np.maximum keeps it)
+    # (+ 0.0: a norm of zeros is +0.0, never the -0.0 that -min can give)
+    return float(np.maximum(v.max(), -v.min())) + 0.0 if v.size else 0.0
 
 
 def _max(*values: float) -> float:
@@ -143,11 +145,15 @@ def compute_residuals(
     x = _point(x, qp.n, "x")
     y = np.zeros(qp.n_eq) if y is None else _point(y, qp.n_eq, "y")
     z = np.zeros(qp.n_ineq) if z is None else _point(z, qp.n_ineq, "z")
-    z_box = np.zeros(qp.n) if z_box is None else _point(z_box, qp.n, "z_box")
+    # without z_box (the equality-only programs) its zero terms are constants, not passes over n
+    box = None if z_box is None else _point(z_box, qp.n, "z_box")
     with np.errstate(invalid="ignore", over="ignore"):
         Px = qp.P @ x
-        s = Px + qp.q + z_box
-        stat_terms = [_inf(Px), _inf(qp.q), _inf(z_box)]
+        s = Px + qp.q
+        if box is not None:
+            s += box
+        box_inf = 0.0 if box is None else _inf(box)
+        stat_terms = [_inf(Px), _inf(qp.q), box_inf]
         primal = [0.0]
         primal_terms = [_inf(x)]
         sign = [0.0]
@@ -182,9 +188,10 @@ def compute_residuals(
             comp.append(_inf(np.maximum(z[h_fin], 0.0) * (qp.h[h_fin] - Gx[h_fin])))
             gap_terms.append(dot(qp.h[h_fin], z[h_fin]))
 
-        z_u = np.maximum(z_box, 0.0)
-        z_l = np.maximum(-z_box, 0.0)
         if qp.has_bounds:
+            z_box = np.zeros(qp.n) if box is None else box
+            z_u = np.maximum(z_box, 0.0)
+            z_l = np.maximum(-z_box, 0.0)
             lb_fin = np.isfinite(qp.lb)
             ub_fin = np.isfinite(qp.ub)
             primal.append(_inf(np.maximum(qp.lb - x, 0.0) + np.maximum(x - qp.ub, 0.0)))
@@ -193,14 +200,14 @@ def compute_residuals(
                      _inf(z_l[lb_fin] * (x[lb_fin] - qp.lb[lb_fin]))]
             gap_terms += [dot(qp.ub[ub_fin], z_u[ub_fin]), -dot(qp.lb[lb_fin], z_l[lb_fin])]
         else:
-            sign.append(_inf(z_box))  # no bound at all: every bound multiplier must be zero
+            sign.append(box_inf)  # no bound at all: every bound multiplier must be zero
 
         primal_abs = _max(*primal)
         primal_scale = _max(*primal_terms)
         stat_abs = _inf(s)
         stat_scale = _max(*stat_terms)
         sign_abs = _max(*sign)
-        sign_scale = _max(_inf(z), _inf(z_box))
+        sign_scale = _max(_inf(z), box_inf)
         comp_abs = _max(*comp)
         # duality gap: cost minus the Lagrangian dual value at (x, y, z, z_box), i.e.
         # x'Px + q'x + b'y + h'z + ub'z_u - lb'z_l

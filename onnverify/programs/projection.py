@@ -74,11 +74,22 @@ def build_projection(scene, *, weights: np.ndarray | None = None) -> ProjectionP
     analysis = analyze_constraints(scene, program="build_projection")
     from onnverify.programs._base import edge_products, task_for
 
+    w = np.asarray(w, dtype=float)
+    x_hat = np.asarray(scene.x_hat)
     if weights is None:
-        task_for(scene, None)  # names the edge whose fidelity term w*x_hat^2/2 overflows
+        with np.errstate(over="ignore", invalid="ignore"):
+            fidelity = float(np.sum(0.5 * x_hat * (w * x_hat)))
+        if not np.isfinite(fidelity):
+            task_for(scene, None)  # names the edge whose fidelity term w*x_hat^2/2 overflows
 
-    qp = QP(P=sp.diags_array(w).tocsc(), q=edge_products(np.asarray(w), np.asarray(scene.x_hat), "signal",
-                                                         "-weight*signal"), A=scene.C, b=scene.tau)
+    # W as a canonical diagonal CSC straight from the weights (no DIA -> CSR -> CSC round trip);
+    # writable (the QP then copies it: native solvers such as ProxSuite refuse read-only
+    # buffers). C goes in as the scene's frozen CSR: adopted, never converted on the
+    # structured path.
+    n = w.size
+    P = sp.csc_matrix((w, np.arange(n), np.arange(n + 1)), shape=(n, n), copy=True)
+    P.has_canonical_format = True
+    qp = QP(P=P, q=edge_products(w, x_hat, "signal", "-weight*signal"), A=scene.C, b=scene.tau)
     return ProjectionProgram(
         scene=scene, weights=np.asarray(w), qp=qp, analysis=analysis, affine=AffineSet(scene, analysis)
     )

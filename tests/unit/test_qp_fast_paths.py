@@ -56,6 +56,18 @@ def test_a_frozen_csr_gives_the_qp_and_residuals_of_dense_and_coo_input(problem)
         assert fast.n_eq == ref.n_eq and fast.A.format == "csc"
         assert (fast.A != ref.A).nnz == 0 and fast.A.has_canonical_format
         np.testing.assert_array_equal(fast.P.toarray(), ref.P.toarray())
+    # and the formulas of the equality-only case, written out densely (|v|_inf as np.abs(v).max())
+    Ad, Pd = A.toarray(), np.asarray(P)
+    Ax, Px, ATy = Ad @ x, Pd @ x, Ad.T @ y
+    inf = lambda v: float(np.abs(v).max()) if v.size else 0.0  # noqa: E731
+    gap_terms = [x @ Px, q @ x, b @ y]
+    want = {"primal": (inf(Ax - b), max(inf(x), inf(Ax), inf(b))),
+            "stationarity": (inf(Px + q + ATy), max(inf(Px), inf(q), inf(ATy))),
+            "dual_sign": (0.0, 0.0), "complementarity": (0.0, max(abs(t) for t in gap_terms)),
+            "gap": (abs(sum(gap_terms)), max(abs(t) for t in gap_terms))}
+    for name, (value, scale) in want.items():
+        assert abs(getattr(got, f"{name}_abs") - value) <= 1e-12 * max(1.0, scale), name
+        assert abs(getattr(got, f"{name}_rel") - value / max(1.0, scale)) <= 1e-12, name
     # the CSC form, once made, is the QP's own (a native solver may need writable arrays)
     assert (frozen.nnz == 0 or not np.shares_memory(fast.A.data, frozen.data)) and fast.A is fast.A
 
