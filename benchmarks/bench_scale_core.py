@@ -29,7 +29,7 @@ component; the edge list is generated once per size, outside the timing):
 
 Run:  python benchmarks/bench_scale_core.py --baseline /tmp/base --sizes 10000 100000 1000000
 Medians over ``--repeats`` alternating rounds (one round above 2e5 edges, where a child holds
-about 2 GB); wall clock seconds. Single-threaded BLAS.
+about 2 GB); seconds on the clock ``--clock`` picks (wall by default). Single-threaded BLAS.
 """
 
 from __future__ import annotations
@@ -73,21 +73,30 @@ def geometric_edges(m_target: int, seed: int) -> np.ndarray:
     return pairs[(pairs >= 0).all(axis=1)]
 
 
+#: the clock of every timing: wall (``time.perf_counter``) or this process's CPU time
+#: (``time.process_time``, ``--clock cpu``: on a machine shared with other jobs, where the wall
+#: clock measures the queue; everything timed here is single-threaded, PIQP included, whose
+#: CPU/wall ratio the table prints)
+CLOCK = time.perf_counter
+
+
 def _median(fn, repeats: int) -> float:
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(CLOCK() - t0)
     return statistics.median(times)
 
 
 def child(task: dict) -> dict:
     """Run one measurement in this process (imports from whatever tree is first on sys.path)."""
+    global CLOCK
     import onnverify as ov
     from onnverify import cochains
     from onnverify.scene import Scene
 
+    CLOCK = time.process_time if task.get("clock") == "cpu" else time.perf_counter
     out: dict = {"tree": str(Path(ov.__file__).resolve().parents[1])}
     reps = task["repeats"]
     if task["what"] == "qp200":
@@ -190,13 +199,15 @@ def piqp_cold(scene, out: dict) -> dict:
     tol = resolve_tolerance("default")
     qp = ov.build_projection(scene).qp
     P, q, C, b = qp.P, np.asarray(qp.q), scene.C, np.asarray(qp.b)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     solver = piqp.SparseSolver()
     for key, value in native_settings(tol, None).items():
         setattr(solver.settings, key, value)
     solver.setup(sp.csc_matrix(sp.triu(P, format="csc")), q, sp.csc_matrix(C.tocsc()), b)
     status = solver.solve()
-    out["piqp"] = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    out["piqp"] = cpu if CLOCK is time.process_time else wall
+    out["piqp_cpu_per_wall"] = cpu / wall
     res = compute_residuals(qp, np.asarray(solver.result.x), np.asarray(solver.result.y))
     out["piqp_status"] = str(status)
     out["piqp_accurate"] = bool(res.is_accurate(tol))
@@ -204,7 +215,8 @@ def piqp_cold(scene, out: dict) -> dict:
     return out
 
 
-def run_child(tree: Path, task: dict, memory_gb: float | None = None) -> dict:
+def run_child(tree: Path, task: dict, memory_gb: float | None = None,
+              timeout_s: float | None = None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, str(HERE), "--child", json.dumps(task)]
 
@@ -214,8 +226,11 @@ def run_child(tree: Path, task: dict, memory_gb: float | None = None) -> dict:
         cap = int(memory_gb * 2**30)
         resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
 
-    res = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tempfile.gettempdir(),
-                         preexec_fn=limit if memory_gb else None)
+    try:
+        res = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tempfile.gettempdir(),
+                             preexec_fn=limit if memory_gb else None, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return {"failed": f"no answer within {timeout_s:g} s"}
     if res.returncode != 0:
         if memory_gb:  # the limited PIQP child: recorded as a failed run, not a crash
             return {"failed": f"exit {res.returncode} under a {memory_gb:g} GB address-space limit: "
@@ -231,7 +246,11 @@ def main() -> None:
     ap.add_argument("--baseline", type=Path, default=None, help="source tree of the 'before' commit")
     ap.add_argument("--piqp-memory-gb", type=float, default=3.0,
                     help="address-space limit of the PIQP child (default 3 GB)")
+    ap.add_argument("--piqp-timeout-s", type=float, default=900.0,
+                    help="wall-clock limit of the PIQP child (default 900 s)")
     ap.add_argument("--no-piqp", action="store_true", help="skip the PIQP column")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="wall clock (default) or the child's CPU time (a loaded machine)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
@@ -251,12 +270,15 @@ def main() -> None:
             samples: dict[str, list[dict]] = {name: [] for name, _ in trees}
             for _ in range(rounds):
                 for name, tree in trees:
-                    samples[name].append(run_child(tree, {"what": "scene", "edges": path, "repeats": 1}))
+                    samples[name].append(run_child(tree, {"what": "scene", "edges": path, "repeats": 1,
+                                                                 "clock": args.clock}))
             res = {name: {k: (statistics.median(x[k] for x in runs) if isinstance(runs[0][k], float) else runs[0][k])
                           for k in runs[0]} for name, runs in samples.items()}
             if not args.no_piqp:  # once per size, on the current tree (PIQP does not change)
-                res["after"]["piqp_run"] = run_child(CURRENT, {"what": "piqp", "edges": path, "repeats": 1},
-                                                     memory_gb=args.piqp_memory_gb)
+                res["after"]["piqp_run"] = run_child(CURRENT, {"what": "piqp", "edges": path, "repeats": 1,
+                                                               "clock": args.clock},
+                                                     memory_gb=args.piqp_memory_gb,
+                                                     timeout_s=args.piqp_timeout_s)
             rows.append(res)
             print(f"m={res['after']['m']}: " + "; ".join(
                 f"{k} " + ", ".join(f"{q}={res[k][q]:.4g}s" for q in ("cycles", "scene", "cpl", "laplacian",
@@ -265,11 +287,11 @@ def main() -> None:
         qp_runs: dict[str, list[dict]] = {name: [] for name, _ in trees}
         for _ in range(3):
             for name, tree in trees:
-                qp_runs[name].append(run_child(tree, {"what": "qp200", "repeats": 100}))
+                qp_runs[name].append(run_child(tree, {"what": "qp200", "repeats": 100, "clock": args.clock}))
         qp = {name: {k: statistics.median(x[k] for x in runs) for k in ("qp_build", "osqp_native")}
               for name, runs in qp_runs.items()}
     fact = rows[0]["after"]["factorization"] if rows else "?"
-    print(f"\nLaplacian reference: {fact}; f+s = factor + solve of the assembled grounded Laplacian, "
+    print(f"\nClock: {args.clock}. Laplacian reference: {fact}; f+s = factor + solve of the assembled grounded Laplacian, "
           "a+f+s = with its assembly B1r' W B1r")
     print("\n| m | n | nnz(C) | tree | cycles [s] | scene build [s] | CPL build+solve [s] | "
           f"{fact} f+s [s] | {fact} a+f+s [s] | PIQP cold [s] | scene / f+s | scene / a+f+s | "
@@ -279,7 +301,8 @@ def main() -> None:
         for name, r in res.items():
             pq = r.get("piqp_run") or {}
             if "piqp" in pq:
-                piqp_t = f"{pq['piqp']:.4g}" + ("" if pq["piqp_accurate"] else f" (inaccurate: {pq['piqp_worst']})")
+                piqp_t = (f"{pq['piqp']:.4g} (cpu/wall {pq['piqp_cpu_per_wall']:.2f})"
+                          + ("" if pq["piqp_accurate"] else f" (inaccurate: {pq['piqp_worst']})"))
                 piqp_ratio = f"{pq['piqp'] / r['cpl']:.1f}"
             else:
                 piqp_t, piqp_ratio = (pq.get("failed", "-") if pq else "-"), "-"
