@@ -37,14 +37,16 @@ def symmetric(M) -> sp.csr_array:
 
 def check(A, B=None, *, require=False, **kw):
     dense = sla.eigh(A.toarray(), None if B is None else B.toarray(), eigvals_only=True)
+    # the dense reference has its own backward error, ~ n u ||A||_2 (a zero eigenvalue comes out as 1e-17)
+    slack = 8 * A.shape[0] * 2.0**-53 * max(abs(dense[0]), abs(dense[-1]))
     for which, exact in (("min", dense[0]), ("max", dense[-1])):
         b = sb.eigenvalue_bounds(A, B=B, which=which, **kw)
         assert b.certified or not require, b
         if b.certified:
-            assert b.lo <= exact <= b.hi, (which, b, exact)
+            assert b.lo - slack <= exact <= b.hi + slack, (which, b, exact)
             assert b.lo <= b.ritz + 1e-9 * max(1, abs(b.ritz)) and b.ritz - 1e-9 * max(1, abs(b.ritz)) <= b.hi
         else:  # never a wrong certified interval; the inner end is still a valid bound
-            assert (b.lo <= exact) if which == "max" else (exact <= b.hi)
+            assert (b.lo - slack <= exact) if which == "max" else (exact <= b.hi + slack)
     return dense
 
 
