@@ -158,22 +158,6 @@ class SpanningForest:
         return int(self.roots.size)
 
 
-def _edge_lookup(edges: np.ndarray, n_nodes: int):
-    """Return ``find(u, v) -> edge index`` for unordered pairs (vectorized)."""
-    lo = np.minimum(edges[:, 0], edges[:, 1])
-    hi = np.maximum(edges[:, 0], edges[:, 1])
-    keys = lo * n_nodes + hi
-    order = np.argsort(keys, kind="stable")
-    sorted_keys = keys[order]
-
-    def find(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        k = np.minimum(u, v) * n_nodes + np.maximum(u, v)
-        pos = np.searchsorted(sorted_keys, k)
-        return order[pos]
-
-    return find
-
-
 def _bfs_levels(pred_pos: np.ndarray, n_visited: int) -> np.ndarray:
     """Return the BFS level of every position of a BFS order, given ``pred_pos[i]``, the
     position of the parent of the node at position ``i + 1`` (nondecreasing: BFS discovers
@@ -201,13 +185,25 @@ def spanning_forest(edges: np.ndarray, n_nodes: int) -> SpanningForest:
     m = edges.shape[0]
     adj = sp.csr_array((np.ones(m), (edges[:, 0], edges[:, 1])), shape=(n_nodes, n_nodes))
     adj = sp.csr_array(adj + adj.T)
+    parent = np.full(n_nodes, -1, dtype=np.int64)
+    depth = np.zeros(n_nodes, dtype=np.int64)
+    if n_nodes:
+        # One BFS from node 0 first: when it reaches every node (a connected scene, the usual
+        # case) it is the forest, the one the virtual-node BFS below gives, without the
+        # components pass (a transpose and a second sweep: 0.23 of 0.6 s at 1e6 edges).
+        order, pred = csgraph.breadth_first_order(adj, 0, directed=True, return_predecessors=True)
+        if order.size == n_nodes:
+            pos = np.empty(n_nodes, dtype=np.int64)
+            pos[order] = np.arange(n_nodes)
+            depth[order] = _bfs_levels(pos[pred[order[1:]]], n_nodes)
+            parent[order[1:]] = pred[order[1:]]
+            return _forest_of(edges, parent, depth, np.zeros(1, dtype=np.int64),
+                              np.zeros(n_nodes, dtype=np.int32))
     _, labels = csgraph.connected_components(adj, directed=False)
     # connected_components numbers components in order of their smallest node, so the first
     # occurrence of each label is that component's smallest node, in label order.
     _, roots = np.unique(labels, return_index=True)
     roots = roots.astype(np.int64)
-    parent = np.full(n_nodes, -1, dtype=np.int64)
-    depth = np.zeros(n_nodes, dtype=np.int64)
     if n_nodes:
         # Append the virtual node n_nodes at the end of each root's row (after its neighbours,
         # so the scan order of real neighbours is unchanged) and give it the roots as its row.
@@ -238,12 +234,26 @@ def spanning_forest(edges: np.ndarray, n_nodes: int) -> SpanningForest:
         p = pred[members].astype(np.int64)
         p[p == n_nodes] = -1
         parent[members] = p
+    return _forest_of(edges, parent, depth, roots, labels)
+
+
+def _forest_of(edges: np.ndarray, parent: np.ndarray, depth: np.ndarray, roots: np.ndarray,
+               labels: np.ndarray) -> SpanningForest:
+    """The :class:`SpanningForest` of the BFS ``parent`` array: each node's parent edge is the
+    lowest-indexed edge joining it to its parent, found in one scan of the edge list (an edge
+    ``(s, t)`` is a candidate for ``s`` when ``parent[s] == t``, for ``t`` when ``parent[t] == s``;
+    a sort of all ``m`` edge keys did the same in 4x the time)."""
+    n_nodes, m = parent.size, edges.shape[0]
     parent_edge = np.full(n_nodes, -1, dtype=np.int64)
     has_parent = parent >= 0
     if m:
-        find = _edge_lookup(edges, n_nodes)
-        idx = np.flatnonzero(has_parent)
-        parent_edge[idx] = find(idx, parent[idx])
+        s, t = edges[:, 0], edges[:, 1]
+        up_s = parent[s] == t
+        hit = np.flatnonzero(up_s | (parent[t] == s))
+        child = np.where(up_s[hit], s[hit], t[hit])
+        # repeated children (parallel edges): numpy assigns in order, so the last write wins;
+        # reversed, that is the lowest edge index
+        parent_edge[child[::-1]] = hit[::-1]
     is_tree = np.zeros(m, dtype=bool)
     is_tree[parent_edge[has_parent]] = True
     return SpanningForest(

@@ -179,3 +179,57 @@ def test_the_structured_cpl_never_converts_or_copies_the_scenes_c():
     assert np.shares_memory(program.qp._rows("A").data, scene.C.data)
     # a backend that needs the CSC form gets it, and the same answer
     assert ov.solve(program, backend="direct").accurate and program.qp.A.format == "csc"
+
+
+def _reference_forest(edges: np.ndarray, n: int):
+    """BFS from the smallest node of each component, neighbours in ascending order, each node's
+    parent edge the lowest-indexed edge to its parent (the documented forest), in Python."""
+    from collections import deque
+
+    nbrs = [set() for _ in range(n)]
+    for s, t in edges:
+        if s != t:
+            nbrs[s].add(int(t))
+            nbrs[t].add(int(s))
+    parent, depth = np.full(n, -1), np.zeros(n, dtype=int)
+    seen = np.zeros(n, dtype=bool)
+    for root in range(n):
+        if seen[root]:
+            continue
+        seen[root] = True
+        queue = deque([root])
+        while queue:
+            a = queue.popleft()
+            for b in sorted(nbrs[a]):
+                if not seen[b]:
+                    seen[b], parent[b], depth[b] = True, a, depth[a] + 1
+                    queue.append(b)
+    pedge = np.full(n, -1)
+    for e in range(len(edges) - 1, -1, -1):
+        s, t = (int(k) for k in edges[e])
+        if parent[s] == t:
+            pedge[s] = e
+        elif parent[t] == s:
+            pedge[t] = e
+    return parent, depth, pedge
+
+
+@settings(max_examples=60)
+@given(st.integers(1, 25), st.integers(0, 70), st.integers(0, 2**31 - 1), st.booleans())
+def test_spanning_forest_is_the_documented_bfs_forest(n, m, seed, connect):
+    from onnverify import cochains
+
+    rng = np.random.default_rng(seed)
+    edges = rng.integers(0, n, size=(m, 2))
+    if connect:  # a path first: the one-BFS fast path; otherwise often several components
+        edges = np.concatenate([np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)[rng.permutation(n - 1)],
+                                edges])
+    forest = cochains.spanning_forest(edges, n)
+    parent, depth, pedge = _reference_forest(edges, n)
+    np.testing.assert_array_equal(forest.parent, parent)
+    np.testing.assert_array_equal(forest.depth, depth)
+    np.testing.assert_array_equal(forest.parent_edge, pedge)
+    np.testing.assert_array_equal(forest.labels, cochains.components(edges, n))
+    np.testing.assert_array_equal(forest.roots, [np.flatnonzero(forest.labels == c)[0]
+                                                 for c in range(forest.labels.max() + 1)])
+    assert forest.is_tree_edge.sum() == n - forest.n_components
