@@ -229,8 +229,8 @@ def _m_consensus_dense(s: InputSize) -> float:
 
 # T1.* sparse route (certified Lanczos + Cholesky enclosures, LOBPCG witness for alpha_tight), measured
 # with certify --workers 1 on bench_certify_scale.py's geometric scenes (OPENBLAS_NUM_THREADS=1, loaded
-# 2-core machine): peak private memory 27-29 / 58-102 MB (peak RSS 121-133 / 172-209 MB), wall 3-7 /
-# 8-20 s per claim at 2,953 / 10,025 edges (T1.averaged.corrected the slowest, T1.rate the largest).
+# 2-core machine; benchmarks/bench_t1_sparse.py, two runs): peak private memory 27-61 / 58-108 MB (peak
+# RSS 121-150 / 172-217 MB), wall 3-10 / 8-22 s, CPU 0.5-1.5 / 1.6-3.4 s per claim at 2,953 / 10,025 edges.
 # Time: flops_power 1.5 from the 100-edge reference (whose T1.averaged time is its exact recheck, run
 # only up to 120 edges; dense T1.rate 0.43 s -> ~2 s at 600 edges), saturating with the side.
 _CONSENSUS = CostModel("dense m x m matrices P, H, Pi and eigh of the consensus operator, up to 1,500 edges (m = "
