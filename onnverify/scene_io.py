@@ -462,10 +462,11 @@ def read_scene(path: str | Path, *, stream: bool | None = None):
         path: the scene file.
         stream: ``True`` parses the nodes, edges and constraint rows one at a time into
             columns (:mod:`onnverify._internal.jsonstream`: memory about a tenth of the
-            in-memory path's, files up to 4 GiB); ``False`` parses the whole document first
-            (files up to 512 MiB); ``None`` (default) streams files larger than
-            ``STREAM_THRESHOLD_BYTES`` (4 MiB, about 10^4 edges). Both accept the same files,
-            build equal scenes and raise the same errors.
+            in-memory path's at 10^6 edges, files up to 4 GiB); ``False`` parses the whole
+            document first (files up to 512 MiB); ``None`` (default) streams files larger
+            than ``STREAM_THRESHOLD_BYTES`` (1 MiB, about 3,000 edges, where streaming
+            becomes cheaper in time and memory). Both accept the same files, build equal
+            scenes and raise the same errors.
 
     Returns:
         The :class:`~onnverify.Scene`.

@@ -8,7 +8,9 @@ enough to raise RecursionError, and any size. Here each of those is a
 field is read. A format with a JSON Schema (:mod:`onnverify._internal.schema`: scene, design,
 semantic map, scene sequence) is then validated against it (types, required and unknown keys,
 bounds; a bool is not a number), the error naming the JSON path; what depends on several fields
-stays with each format's ``from_dict``.
+stays with each format's ``from_dict``. Large scene files are read by
+:mod:`onnverify._internal.jsonstream` instead (the same rules and messages, one node or edge at
+a time, up to 8x :data:`MAX_FILE_BYTES`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ from onnverify.errors import SceneFileError
 
 __all__ = ["MAX_DEPTH", "MAX_FILE_BYTES", "MAX_INT_DIGITS", "load_json_file", "loads_strict"]
 
-#: Largest file read, in bytes (a scene of 10^6 edges is about 200 MB of JSON).
+#: Largest file read whole, in bytes (a scene of 10^6 edges with 3-d states and offsets is about
+#: 370 MB of indented JSON; the streaming scene reader takes files up to 8x this).
 MAX_FILE_BYTES = 512 * 2**20
 #: Deepest nesting of arrays and objects (scene files need 4).
 MAX_DEPTH = 64

@@ -49,9 +49,11 @@ from onnverify.errors import SceneFileError
 __all__ = ["STREAM_MAX_FILE_BYTES", "STREAM_THRESHOLD_BYTES", "read_scene_stream"]
 
 #: Above this size :func:`onnverify.scene_io.read_scene` streams by default. Measured with
-#: benchmarks/bench_loader.py: from about 10^4 edges (3.7 MB) streaming takes less time than
-#: the in-memory path as well as less memory; below it both take milliseconds.
-STREAM_THRESHOLD_BYTES = 4 * 2**20
+#: benchmarks/bench_loader.py (2 loaded cores, medians of 5 fresh processes): at 10^3 edges
+#: (0.4 MB) streaming takes 1.05x the in-memory time for the same peak memory, at 3x10^3
+#: (1.1 MB) 0.82x the time and 0.98x the memory, at 10^4 (3.7 MB) 0.63x and 0.83x, at 10^6
+#: 0.55x and 0.35x: from about 1 MiB it is cheaper in both.
+STREAM_THRESHOLD_BYTES = 2**20
 #: Largest file the streaming reader reads: 8x the in-memory cap. A 10^7-edge scene is about
 #: 3.7 GB of indented JSON and its columns about 1 GB; the cap stops a mistaken path (a disk
 #: image, a log) from being parsed for minutes, not a real scene.

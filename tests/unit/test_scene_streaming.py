@@ -25,8 +25,8 @@ from onnverify.scene_io import read_scene, scene_to_dict, write_scene
 
 from test_loader_fuzz import _REPLACEMENTS, _SCENE, _mutated, _paths
 
-_SETTINGS = settings(max_examples=40, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                             HealthCheck.too_slow])
+# the profile's example count (dev 40, ci 25; HYPOTHESIS_PROFILE=thorough: 500)
+_SETTINGS = settings(suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 
 def _outcome(path, stream: bool):
