@@ -10,7 +10,9 @@ dense ``m x m`` matrices (``P``, ``H``, the projector ``Pi`` and the eigenvector
 ``eigh``) and pay ``O(m^3)`` for the eigen decompositions; the connection claims (T2.*) a dense
 KKT matrix of side ``N = d n`` and its SVD up to 1,500 unknowns and a sparse route, linear in the
 scene, above (T5.* likewise above 1,500 edges); NS.surgery an exact positive-definiteness test of a
-dense ``n x n`` matrix in rationals. Every claim also carries its serialized input in its
+dense ``n x n`` matrix in rationals up to 400 nodes and a certified sparse one above (the
+scene claims' models, :data:`MEASURED`, are fitted to measured peaks).
+Every claim also carries its serialized input in its
 certificate (for :func:`certificates.replay`), about :data:`_ENCODED_BYTES` per number.
 
 The dense-array counts come from reading each claim's code; the time of each claim on the
@@ -166,6 +168,12 @@ class CostModel:
             perturbed or second scene of a pair or sequence).
         linear_s: seconds per scene number for the claims linear in the input (sampling,
             persistence), on top of the dense part.
+        alloc: bytes the claim allocates beyond the dense ``side x side`` copies, as a formula
+            in the sizes (sparse matrices, a dense ``q x m`` block, the dense part of a route
+            capped at a size limit); ``None``: nothing beyond them.
+        time_side: the side the time law ``ref_s (side / ref side) ** flops_power`` reads
+            (``None``: :attr:`side`), for a claim whose memory side is capped while its time
+            keeps growing.
         applies: whether the claim applies to an input of this size, by the same test as its
             ``from_user`` (read only for a claim refused up front, which is not built).
         reads: what the claim's ``from_user`` reads: ``"scene"``, ``"design"`` or ``"any"``;
@@ -183,15 +191,19 @@ class CostModel:
     linear_s: float = 2.0e-6
     applies: Callable[[InputSize], bool] = lambda s: s.edges > 0
     reads: str = "scene"
+    alloc: Callable[[InputSize], float] | None = None
+    time_side: Callable[[InputSize], float] | None = None
 
     def estimate(self, claim_id: str, size: InputSize, *, modelled: bool = True) -> ClaimCost:
         """:class:`ClaimCost` of claim ``claim_id`` on an input of ``size``."""
         side = float(self.side(size))
         dense = self.dense_copies * side * side * self.entry_bytes
         encoded = self.copies_of_input * size.scene_numbers * _ENCODED_BYTES
-        memory = _BASE_BYTES + dense + encoded
-        ref_side = max(float(self.side(REFERENCE_SIZE)), 1.0)
-        time_s = (0.05 + self.ref_s * (max(side, 1.0) / ref_side) ** self.flops_power
+        extra = 0.0 if self.alloc is None else float(self.alloc(size))
+        memory = _BASE_BYTES + dense + encoded + extra
+        t_side = self.side if self.time_side is None else self.time_side
+        ref_side = max(float(t_side(REFERENCE_SIZE)), 1.0)
+        time_s = (0.05 + self.ref_s * (max(float(t_side(size)), 1.0) / ref_side) ** self.flops_power
                   + self.linear_s * size.scene_numbers)
         dominant = self.dominant.format(side=f"{int(side):,}")
         return ClaimCost(claim_id, memory, time_s, dominant, modelled)
@@ -221,6 +233,109 @@ def _zero(s: InputSize) -> float:
     return 0.0
 
 
+def _capped(limit: float, of: Callable[[InputSize], float]) -> Callable[[InputSize], float]:
+    """The side ``of(s)`` while it is at most ``limit`` (a claim's dense route), 0 above (its
+    sparse route, whose memory the model's ``alloc`` gives)."""
+    return lambda s: float(of(s)) if of(s) <= limit else 0.0
+
+
+def _continued(limit: float, of: Callable[[InputSize], float], power: float) -> Callable[[InputSize], float]:
+    """A time side equal to ``of(s)`` up to ``limit`` and continued above so that ``side ** power``
+    grows linearly in ``of(s)`` (the sparse route's time, from the dense route's at the limit)."""
+    return lambda s: float(of(s)) if of(s) <= limit else limit * (float(of(s)) / limit) ** (1.0 / power)
+
+
+#: Where the claims of this block change from a dense to a sparse route (edges, or nodes for
+#: NS.surgery's exact recheck): ``_onn_common.DENSE_MAX`` (T3.tracking, T7.adaptation, PH.rate,
+#: T6.*), ``topology.HEAT_DENSE_MAX``, ``context.COMPOSITE_DENSE_MAX``,
+#: ``_topology_graph.EXACT_LAMBDA_MAX`` and onnverify's ``algebraic_connectivity`` (dense
+#: ``eigvalsh`` up to 2,000 nodes). Not imported: this module stays light.
+_DENSE_EDGES = 1500
+_EXACT_LAMBDA_NODES = 400
+_EIGVALSH_NODES = 2000
+
+#: The scene claims other than T1.*, T2.*, T5.*: what each allocates, read from its code and
+#: fitted to its peak private memory and CPU time measured by ``certify --workers 1`` on the
+#: geometric scenes of ``benchmarks/bench_certify_scale.py`` (d = 3) at 303 / 1,006 / 2,953 /
+#: 10,025 edges (n = 100 / 300 / 981 / 3,249), each claim alone (``claims=[id]``) on a loaded
+#: 2-core machine; every model stays above the measured peak (``tests/unit/test_cost_models.py``)
+#: by 2-3x where the dense part dominates. ``ref_s`` is set from the measured CPU seconds and
+#: exponent, doubled, at :data:`REFERENCE_SIZE`.
+MEASURED: Mapping[str, CostModel] = {
+    # measured 8.5 / 8.6 / 35.7 MB at n = 100 / 300 / 981: 3.6 float64 n x n copies at the peak;
+    # CPU 0.31 -> 8.1 s from n = 300 to 981 (exponent 2.8)
+    "SP.weyl": CostModel("dense n x n Laplacians L, L~ and L~ - L and their eigvalsh (n = {side}), the exact "
+                         "characteristic-polynomial recheck only inside the tolerance band", _n, dense_copies=6,
+                         flops_power=3.0, ref_s=2.0 * 8.1 * (33 / 981) ** 3),
+    # measured 9.9 / 10.5 / 11.5 MB at 303 / 1,006 / 2,953 edges: linear
+    "PH.multiscale": CostModel("the edge filtrations of the pair and their diagrams at 4 pointwise-smoothed scales "
+                               "(linear in m = {side})", _m, alloc=lambda s: 2.0e3 * s.edges, flops_power=1.0,
+                               ref_s=0.02),
+    # dense: 18.6 / 89.6 MB at 303 / 1,006 edges (10 m x m copies: expm of the line-graph Laplacian per
+    # scale); sparse above 1,500 edges: 16.6 / 65.7 MB at 2,953 / 10,025 edges (expm_multiply), CPU 0.49 ->
+    # 5.0 s (exponent 1.9)
+    "PH.multiscale.heat": CostModel(
+        "dense m x m heat kernels exp(-sigma L_line) of the line graph up to 1,500 edges (m = {side}; 0 above: "
+        "order preservation decided from L_line's sign pattern, the smoothing by expm_multiply, ~10 kB per edge)",
+        _capped(_DENSE_EDGES, _m), dense_copies=12, alloc=lambda s: 1.0e4 * s.edges, flops_power=2.0,
+        time_side=_m, ref_s=2.0 * 5.0 * (100 / 10025) ** 2),
+    # dense up to 1,500 edges: 15.1 / 49.3 MB at 303 / 1,006 edges (H = W + L1 + 2 C'C, L1 and the two dense
+    # q x m blocks of context_distance: ~5 m x m copies); sparse above: 23.6 / 91.3 MB at 2,953 / 10,025
+    # edges (sparse C, one sparse LU of H: ~8 kB per edge); CPU 0.30 / 0.41 s (dense), 0.13 / 0.78 s (sparse)
+    "T7.context": CostModel(
+        "two scenes; up to 1,500 edges the dense m x m matrices H = W + L1 + 2 C'C, L1 and the q x m blocks of "
+        "context_distance (m = {side}; 0 above: sparse C, one sparse LU solve of H, ~16 kB per edge)",
+        _capped(_DENSE_EDGES, _m), dense_copies=8, copies_of_input=2,
+        alloc=lambda s: 1.6e4 * s.edges if s.edges > _DENSE_EDGES else 0.0, flops_power=1.5,
+        time_side=_continued(_DENSE_EDGES, _m, 1.5), ref_s=0.2),
+    # the input densifies C (LossBoundInput) and serializes it: 15.3 / 67.9 MB at q m = 62k / 711k entries
+    # (~81 B per entry of the dense q x m block)
+    "PH.loss_bound": CostModel(
+        "the dense q x m constraint block of its input and its serialized copy (~120 B per entry, q m = {side} "
+        "entries), two filtrations and their diagrams", lambda s: float(s.cycles) * s.edges,
+        alloc=lambda s: 120.0 * s.cycles * s.edges, flops_power=1.0, ref_s=0.1),
+    # up to 1,500 edges: 15.4 / >53 MB at 303 / 1,006 edges (dense transitions, ||phi_k||_2, the ball
+    # recheck of the transition entries); CPU 2.6 s at 303 edges, over 30 s at 1,006 (exponent >= 2.1);
+    # above 1,500 edges the input is refused (OverBudgetError naming the size): 6.4 MB
+    "T3.tracking": CostModel(
+        "a 3-scene sequence whose transition maps are densified to m x m with their 2-norms, up to 1,500 edges "
+        "(m = {side}; 0 above: the claim refuses the input, naming its size)", _capped(_DENSE_EDGES, _m),
+        dense_copies=8, copies_of_input=3, flops_power=3.0, time_side=_capped(_DENSE_EDGES, _m),
+        ref_s=2.0 * 2.6 * (100 / 303) ** 3),
+    # up to 1,500 edges (check_size): 21 / 46 MB at 303 / 1,006 edges, CPU 1.95 -> 20 s (exponent 1.9);
+    # 13 MB above (refused)
+    "PH.rate": CostModel(
+        "the consensus program's dense m x m iteration matrix and its exact contraction rate, up to 1,500 edges "
+        "(m = {side}; 0 above: OverBudgetError naming the size)", _capped(_DENSE_EDGES, _m), dense_copies=6,
+        flops_power=2.0, time_side=_capped(_DENSE_EDGES, _m), ref_s=2.0 * 1.95 * (100 / 303) ** 2),
+    # the paper hierarchy is built (dense level matrices over 2m unknowns and their zero perturbations,
+    # serialized) before the size check: 205-261 MB at 303 edges, over 1 GiB at 1,006
+    "T6.hierarchy": CostModel(
+        "the paper's hierarchy built with dense level matrices over the 2m unknowns, their perturbations and "
+        "serialized copies, then SVDs and nullspaces (dense up to 1,500 unknowns, 2m = {side})", _2m,
+        dense_copies=90, flops_power=3.0, ref_s=2.0 * 42.7 * (200 / 606) ** 3,
+        applies=lambda s: s.edges > 0 and s.connected),
+    # linear: 9.0-9.4 MB at 303 edges
+    "FR.loss_formula": CostModel("Forman curvature edge by edge (linear in m = {side})", _m,
+                                 alloc=lambda s: 2.0e3 * s.edges, flops_power=1.1, ref_s=0.3),
+    "PH.bottleneck": CostModel("the edge filtration and its persistence diagram (linear in m = {side})", _m,
+                               alloc=lambda s: 2.0e3 * s.edges, flops_power=1.1, ref_s=0.26),
+    "PH.probabilistic": CostModel("persistence of 500-4,000 sampled noisy filtrations (linear in m = {side}, times "
+                                  "the samples)", _m, alloc=lambda s: 2.0e3 * s.edges, flops_power=1.1, ref_s=8.8),
+    # dense rational recheck of lambda_2 up to 400 nodes: 16.7 / 95 MB at n = 100 / 300 (~1 kB per entry of
+    # the n x n rational matrices: Fractions, fmpq_mat, arb_mat); above, the sparse certified pencil test
+    "NS.surgery": CostModel(
+        "the clique complex and its diagrams before and after surgery; up to 400 nodes the exact lambda_2 "
+        "recheck on dense n x n rational and ball matrices (n = {side}; 0 above: a certified sparse LDL' of a "
+        "tree-projected pencil), algebraic_connectivity's dense n x n eigvalsh up to 2,000 nodes",
+        _capped(_EXACT_LAMBDA_NODES, _n), dense_copies=1, entry_bytes=1500.0,
+        alloc=lambda s: 4 * 8.0 * min(s.nodes, _EIGVALSH_NODES) ** 2 + 3.0e4 * s.edges, flops_power=3.0,
+        time_side=_continued(_EXACT_LAMBDA_NODES, _n, 3.0), ref_s=2.0 * 3.4 * (33 / 100) ** 3),
+}
+MEASURED = {**MEASURED, "NS.surgery.cut_only": replace(MEASURED["NS.surgery"], ref_s=2.0 * 0.44 * (33 / 100) ** 3)}
+
+
+
 def _m_consensus_dense(s: InputSize) -> float:
     """``m``, saturated at 1,500 edges, where T1.* leave the dense route (``SPARSE_ABOVE`` of
     certificates.catalog._onn_consensus_common) for the sparse one."""
@@ -237,8 +352,7 @@ _CONSENSUS = CostModel("dense m x m matrices P, H, Pi and eigh of the consensus 
                        "{side}; above, a sparse route linear in the scene: certified Lanczos + Cholesky bounds, the "
                        "layer's iteration; the dense side saturates there)", _m_consensus_dense, dense_copies=10,
                        flops_power=1.5, linear_s=2.0e-5)
-_CONSENSUS_RUN = CostModel("a dense m x m iteration matrix and its spectrum (m = {side})", _m,
-                           dense_copies=4)
+_CONSENSUS_RUN = MEASURED["PH.rate"]
 #: Where the dense route of T5.* and T2.* ends (``SPARSE_ABOVE`` of certificates.catalog.onn_penalty,
 #: edges, and of onn_connection, KKT unknowns ``d n + r``; both ``_onn_common.DENSE_MAX``): above it
 #: they run sparse, in memory linear in the scene (not imported: this module stays light).
@@ -261,30 +375,20 @@ def _mq_dense(s: InputSize) -> float:
 _CONNECTION = CostModel("the dense connection KKT matrix of side d n = {side} and its SVD up to 1,500 unknowns (0: "
                         "above, the sparse route: exact kernel vectors, one sparse LU of K, Lanczos; linear in the "
                         "scene)", _dn_dense, dense_copies=8, copies_of_input=2.0, linear_s=2.5e-5)
-# dense_copies 40: T6.continuity.rank_change and T6.hierarchy.attained passed 1 GiB at m = 1,006
-# (2m = 2,012), i.e. over 33 float64 copies of a 2m x 2m matrix (bench_certify_scale.py)
-_HIERARCHY = CostModel("dense level matrices over the 2m unknowns of the paper's hierarchy, their SVD and "
-                       "nullspaces (2m = {side})", _2m, dense_copies=40, applies=lambda s: s.edges > 0 and s.connected)
+_HIERARCHY = MEASURED["T6.hierarchy"]
 _PENALTY = CostModel("the dense KKT matrix [[P, C^T], [C, 0]] of side m + q = {side} and eigh of its Schur complement "
                      "up to 1,500 edges (0: above, the sparse route: exact structural rank of C, sparse Cholesky of C "
                      "W^-1 C' + nu I; linear in the scene)", _mq_dense, dense_copies=6, copies_of_input=3.0,
                      linear_s=1e-5, applies=lambda s: s.cycles > 0)
-_SPECTRAL = CostModel("dense n x n Laplacians before and after the perturbation and their eigenvalues (n = {side})",
-                      _n, dense_copies=6)
-_HEAT = CostModel("the dense n x n heat kernel exp(-t L) of the node Laplacian (n = {side})", _n,
-                  dense_copies=6)
-_PERSISTENCE = CostModel("the edge filtration and its persistence diagram (linear in m = {side})", _m, flops_power=1.1)
-_SAMPLED = CostModel("persistence of 500-4,000 sampled noisy filtrations (linear in m = {side}, times the samples)",
-                     _m, flops_power=1.1)
-_SURGERY = CostModel("an exact positive-definiteness test of a dense n x n matrix in rationals (n = {side})", _n,
-                     dense_copies=3, entry_bytes=150.0, flops_power=3.7)
-_CUT = CostModel("lambda_2 of the dense n x n Laplacian, rechecked in exact arithmetic (n = {side})", _n,
-                 dense_copies=3, entry_bytes=150.0)
-_GRAPH = CostModel("Forman curvature edge by edge (linear in m = {side})", _m, flops_power=1.1)
-_PAIR = CostModel("a second scene and the dense q x m constraint block (m = {side})", _m,
-                  dense_copies=2, copies_of_input=2)
-_SEQUENCE = CostModel("a scene sequence whose transitions are densified to m x m (m = {side})", _m,
-                      dense_copies=4, copies_of_input=3)
+_SPECTRAL = MEASURED["SP.weyl"]
+_HEAT = MEASURED["PH.multiscale.heat"]
+_PERSISTENCE = MEASURED["PH.bottleneck"]
+_SAMPLED = MEASURED["PH.probabilistic"]
+_SURGERY = MEASURED["NS.surgery"]
+_CUT = MEASURED["NS.surgery.cut_only"]
+_GRAPH = MEASURED["FR.loss_formula"]
+_PAIR = MEASURED["T7.context"]
+_SEQUENCE = MEASURED["T3.tracking"]
 _DESIGN = CostModel("a loop design: frequency grids independent of the scene", _zero, copies_of_input=0,
                     applies=lambda s: s.design, reads="design")
 
@@ -313,7 +417,7 @@ _KINDS: Mapping[str, CostModel] = {
                                    "T6.hierarchy.attained")},
     **{cid: _PENALTY for cid in ("T5.exact_penalty", "T5.infeasible", "T5.infeasible.least_violation")},
     **{cid: _SPECTRAL for cid in ("SP.weyl", "SP.weyl.absolute", "SP.weyl.corrected")},
-    "PH.multiscale": _HEAT,
+    "PH.multiscale": MEASURED["PH.multiscale"],
     "PH.multiscale.heat": _HEAT,
     "PH.bottleneck": _PERSISTENCE,
     **{cid: _SAMPLED for cid in ("PH.probabilistic", "PH.probabilistic.corrected", "PH.probabilistic.labelled")},
@@ -321,7 +425,7 @@ _KINDS: Mapping[str, CostModel] = {
     "NS.surgery.cut_only": _CUT,
     "FR.loss_formula": _GRAPH,
     "FR.unit_weights": _GRAPH,
-    "PH.loss_bound": _PAIR,
+    "PH.loss_bound": MEASURED["PH.loss_bound"],
     "T7.context": _PAIR,
     "T3.tracking": _SEQUENCE,
     "T7.adaptation": _SEQUENCE,
@@ -333,7 +437,8 @@ _KINDS: Mapping[str, CostModel] = {
 }
 
 #: The model of every registered claim, by claim id.
-MODELS: Mapping[str, CostModel] = {cid: replace(model, ref_s=2.0 * _REF_S.get(cid, 0.0)) for cid, model in _KINDS.items()}
+MODELS: Mapping[str, CostModel] = {cid: model if any(model is v for v in MEASURED.values()) else
+                                   replace(model, ref_s=2.0 * _REF_S.get(cid, 0.0)) for cid, model in _KINDS.items()}
 
 
 #: The model of a claim id not in :data:`MODELS`: its serialized input, twice.

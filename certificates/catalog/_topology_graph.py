@@ -33,6 +33,88 @@ def _persistent_cycles(edges: np.ndarray, states: np.ndarray, we: np.ndarray, wv
 
 _ORDER = {Verdict.REFUTED: 0, Verdict.INCONCLUSIVE: 1, Verdict.HOLDS: 2}
 
+#: Above this many nodes the lambda_2 recheck of NS.surgery is the sparse one
+#: (:func:`lambda2_above_sparse`, :func:`lambda2_at_most_sparse`): the dense rational test builds
+#: ``n^2`` rationals and an ``n x n`` ball product (``O(n^3)``; 0.2 s at ``n = 100``, minutes at
+#: ``n = 1,000``, 2 GB of rationals at ``n = 3,249``).
+EXACT_LAMBDA_MAX = 400
+
+
+def _incidence(edges: np.ndarray, n: int) -> Any:
+    """The signed ``m x n`` incidence matrix ``B`` (``+1`` at the tail, ``-1`` at the head), so that
+    the weighted Laplacian is ``L = B' diag(w) B``."""
+    import scipy.sparse as sp
+
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    m = e.shape[0]
+    rows = np.repeat(np.arange(m), 2)
+    vals = np.tile([1.0, -1.0], m)
+    return sp.csr_array((vals, (rows, e.ravel())), shape=(m, n))
+
+
+def lambda2_above_sparse(edges: np.ndarray, w: np.ndarray, n: int, t: float) -> bool:
+    """Prove ``lambda_2(L) > t`` for the weighted Laplacian ``L = B' diag(w) B`` of a connected graph
+    (``False``: not proved, never "proved false").
+
+    With ``Q`` the ``n x (n-1)`` incidence of a spanning tree (columns ``e_i - e_parent(i)``),
+    ``range(Q) = 1^perp`` when the graph is connected, so ``lambda_2 = min_{y != 0} y'Q'LQy / y'Q'Qy``
+    and ``lambda_2 > t`` iff the sparse pencil ``Q'LQ - t Q'Q`` is positive definite, which
+    :func:`certificates._internal.spectral_bounds.certify_positive_definite` proves (a certified
+    sparse ``LDL'`` on the exact float entries of the factors ``Q, B, w``). ``O(nnz)`` memory."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import breadth_first_order
+
+    from certificates._internal.spectral_bounds import SparseOperator, certify_positive_definite
+
+    if n < 2:
+        return False
+    B = _incidence(edges, n)
+    adj = sp.csr_array(abs(B).T @ abs(B))
+    order, pred = breadth_first_order(adj, 0, directed=False, return_predecessors=True)
+    if order.size != n:
+        return False  # disconnected: lambda_2 = 0
+    child = np.array([i for i in range(n) if i != 0], dtype=np.int64)
+    cols = np.arange(n - 1)
+    Q = sp.csr_array((np.concatenate([np.ones(n - 1), -np.ones(n - 1)]),
+                      (np.concatenate([child, pred[child]]), np.concatenate([cols, cols]))), shape=(n, n - 1))
+    W = sp.diags_array(np.asarray(w, dtype=float))
+    A = SparseOperator(((Q.T, B.T, W, B, Q),))
+    G = SparseOperator(((Q.T, Q),))
+    return bool(certify_positive_definite(A, shift=float(t), B=G).proved)
+
+
+def lambda2_at_most_sparse(edges: np.ndarray, w: np.ndarray, n: int, t: float) -> bool:
+    """Prove ``lambda_2(L) <= t`` exactly (``False``: not proved): a float Fiedler vector ``v``
+    (shift-invert Lanczos), centred in rationals, with ``v'Lv <= t v'v`` in rationals; by
+    Courant-Fischer ``lambda_2 = min_{v perp 1} v'Lv / v'v``. ``v'Lv = sum_e w_e (v_i - v_j)^2`` does
+    not change under the centring, and ``||v - mean||^2 = sum v_i^2 - (sum v_i)^2 / n``: ``O(m)``
+    rational operations on the exact binary64 entries."""
+    import scipy.sparse.linalg as spla
+
+    if n < 2:
+        return False
+    B = _incidence(edges, n)
+    wf = np.asarray(w, dtype=float)
+    L = (B.T @ (wf[:, None] * B)).tocsc() if B.shape[0] else None
+    if L is None:
+        v = np.arange(n, dtype=float)  # no edges: lambda_2 = 0
+    else:
+        scale = max(float(abs(L.diagonal()).max(initial=0.0)), 1.0)
+        try:
+            vals, vecs = spla.eigsh(L, k=2, sigma=-1e-3 * scale, which="LM", tol=1e-10)
+        except (RuntimeError, ValueError, spla.ArpackError):
+            return False
+        v = vecs[:, int(np.argmax(vals))]
+    q = [Fraction(float(x)) for x in v]
+    total, sq = sum(q, Fraction(0)), sum((x * x for x in q), Fraction(0))
+    norm2 = sq - total * total / n
+    if norm2 <= 0:
+        return False
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    quad = sum((Fraction(float(we)) * (q[i] - q[j]) ** 2 for (i, j), we in zip(e.tolist(), wf.tolist())),
+               Fraction(0))
+    return bool(quad <= Fraction(float(t)) * norm2)
+
 
 def _interval_definiteness(M: Any) -> bool | None:
     """Decide positive definiteness of the rational symmetric ``M`` (a ``flint.fmpq_mat``) from a
@@ -189,6 +271,15 @@ class NSSurgery(tc.TopologyClaim):
             # eigenvalue 1, the others lambda_i - t); decided exactly for a rational t between the two.
             if n < 2:
                 return None, Rigor.EXACT
+            if n > EXACT_LAMBDA_MAX:
+                # the sparse certified pencil test and a rational Fiedler vector (O(nnz), not n^2 rationals)
+                t_f = (lam_new + lam_old) / 2
+                if not lam_new < t_f < lam_old:
+                    return None, Rigor.VERIFIED_FLOAT
+                if lambda2_above_sparse(inp.edges, we, n, t_f) and lambda2_at_most_sparse(r.edges, r.edge_weights,
+                                                                                          n, t_f):
+                    return True, Rigor.VERIFIED_FLOAT  # lambda_2(G') <= t < lambda_2(G)
+                return None, Rigor.VERIFIED_FLOAT
             t = (Fraction(lam_new) + Fraction(lam_old)) / 2
 
             def above(edges: np.ndarray, w: np.ndarray) -> bool:

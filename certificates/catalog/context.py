@@ -43,6 +43,11 @@ LIT_ADAPT_LIPSCHITZ = LiteralAssumption("constraint_evolution_lipschitz", LIPSCH
 LIT_ADAPT_ENVELOPE = LiteralAssumption("robustness_envelope", ENVELOPE_STATEMENT, _VIA)
 
 
+#: Above this many edges the composite loss and its minimum (T7.context) use the scene's sparse
+#: ``L1`` and ``C`` (one sparse solve) instead of dense ``m x m`` matrices.
+COMPOSITE_DENSE_MAX = 1500
+
+
 def _with_undecided(numeric: Decision, assumptions: list[Assumption]) -> Decision:
     """The verdict once the assumptions are applied: an unmet one wins (decide's rule 1), an
     undecidable one makes it INCONCLUSIVE but the reason keeps what the numbers alone say."""
@@ -102,6 +107,11 @@ class Adaptation(_TrackingBase):
 
     def canonical_input(self) -> TrackingInput:
         return TrackingInput(adaptation_sequence())
+
+    def from_user(self, scene: Any = None, design: Any = None) -> TrackingInput | None:
+        from certificates.catalog.tracking import sequence_input_from_user
+
+        return sequence_input_from_user(scene)
 
     assumption_statements = ("||C_dot||_F <= L_C, ||tau_dot|| <= L_tau (L_context >= max(L_C, L_tau))",
                              "the robustness envelope (undecidable unless its numbers are given)", "iterates feasible")
@@ -243,10 +253,15 @@ def composite_loss(scene: Any, x: Any) -> float:
     x = np.asarray(x, dtype=float)
     w = np.asarray(scene.edge_weights, dtype=float)
     r = x - np.asarray(scene.x_hat, dtype=float)
-    L1 = onn.dense(scene.L1)
-    C = onn.dense(scene.C).reshape(-1, scene.n_edges)
+    if scene.n_edges > COMPOSITE_DENSE_MAX:  # the sparse L1 and C themselves: O(nnz), no m x m copy
+        import scipy.sparse as sp
+
+        L1, C = sp.csr_array(scene.L1), sp.csr_array(scene.C, shape=(scene.n_constraints, scene.n_edges))
+    else:
+        L1 = onn.dense(scene.L1)
+        C = onn.dense(scene.C).reshape(-1, scene.n_edges)
     res = C @ x - np.asarray(scene.tau, dtype=float)
-    return 0.5 * float(r @ (w * r)) + 0.5 * float(x @ L1 @ x) + _connection_loss(scene) + float(res @ res)
+    return 0.5 * float(r @ (w * r)) + 0.5 * float(x @ (L1 @ x)) + _connection_loss(scene) + float(res @ res)
 
 
 def _connection_loss(scene: Any) -> float:
@@ -263,6 +278,23 @@ def _connection_loss(scene: Any) -> float:
 def _composite_minimum(scene: Any) -> tuple[float, np.ndarray]:
     """min_x L_total(x): the quadratic's stationary point, (W + L1 + 2 C'C) x = W x_hat + 2 C' tau."""
     w = np.asarray(scene.edge_weights, dtype=float)
+    if scene.n_edges > COMPOSITE_DENSE_MAX:
+        # H is sparse (nnz(L1) + nnz(C'C) + m) and positive definite (W > 0): one sparse LU solve, judged by
+        # its residual (a solve that does not reach it raises, and the claim is INCONCLUSIVE)
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as spla
+
+        from onnverify.errors import SingularSystemError
+
+        Cs = sp.csc_array(scene.C, shape=(scene.n_constraints, scene.n_edges))
+        H = sp.csc_array(sp.diags_array(w) + sp.csr_array(scene.L1) + 2.0 * (Cs.T @ Cs))
+        g = w * np.asarray(scene.x_hat, dtype=float) + 2.0 * (Cs.T @ np.asarray(scene.tau, dtype=float))
+        x = spla.spsolve(H, g)
+        res = float(np.linalg.norm(H @ x - g))
+        if not np.all(np.isfinite(x)) or res > 1e-8 * max(1.0, float(np.linalg.norm(g))):
+            raise SingularSystemError(f"scene_t: min_x L_total: the sparse solve of (W + L1 + 2 C'C) x = g left a "
+                                      f"residual {res:.3g}", field="scene_t", residual=res)
+        return composite_loss(scene, x), x
     C = onn.dense(scene.C).reshape(-1, scene.n_edges)
     H = np.diag(w) + onn.dense(scene.L1) + 2 * C.T @ C
     g = w * np.asarray(scene.x_hat, dtype=float) + 2 * C.T @ np.asarray(scene.tau, dtype=float)
@@ -400,7 +432,8 @@ class Context(Claim):
         inp = input
         envelope = envelope_assumption(inp.envelope, LIT_CTX_ENVELOPE.source)
         try:
-            cd = context_distance(inp.scene_t, inp.scene_t_delta)
+            cd = (_context_distance_sparse(inp.scene_t, inp.scene_t_delta) if inp.scene_t.n_edges > COMPOSITE_DENSE_MAX
+                  else context_distance(inp.scene_t, inp.scene_t_delta))
         except ShapeError as err:
             same = Assumption("same_constraint_space", "C(t), C(t+delta) over the same edges, tau of one length "
                               "(the Frobenius term of eq:contextual_distance is defined)", False, str(err))
@@ -539,6 +572,49 @@ class Context(Claim):
                          "sub-Gaussian threshold or the Gaussian quantile", ""),
         )
         return Evidence(decision, bound_lo, D, tuple(quantities), tuple(assumptions), constants=constants)
+
+
+def _context_distance_sparse(a: Any, b: Any) -> Any:
+    """:func:`onnverify.topology.context_distance` of two scenes with the constraint matrices kept
+    sparse (``O(nnz(C))``; the library's densifies both ``q x m`` blocks): ``d_PH`` of the two
+    filtrations, ``||C_a - C_b P S||_F`` with ``P`` the permutation and ``S`` the signs that take
+    b's edges to a's order (exact), ``||tau_a - tau_b||``. Raises
+    :class:`onnverify.errors.ShapeError` where the library does (other edge sets, shapes)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from onnverify.errors import ShapeError
+    from onnverify.topology.context import ContextDistance
+
+    ea, eb = np.asarray(a.edges, dtype=np.int64).reshape(-1, 2), np.asarray(b.edges, dtype=np.int64).reshape(-1, 2)
+    if ea.shape != eb.shape:
+        raise ShapeError(f"scene_b.edges: {eb.shape[0]} edges, scene_a has {ea.shape[0]}; ||C1 - C2||_F needs the "
+                         "same edge set", field="scene_b.edges")
+    n = int(max(a.n_nodes, b.n_nodes))
+    key_a = ea.min(axis=1) * n + ea.max(axis=1)
+    key_b = eb.min(axis=1) * n + eb.max(axis=1)
+    order = np.argsort(key_b, kind="stable")
+    where = np.searchsorted(key_b[order], key_a)
+    found = (where < key_b.size) & (key_b[order][np.minimum(where, key_b.size - 1)] == key_a)
+    if not np.all(found):
+        k = int(np.flatnonzero(~found)[0])
+        raise ShapeError(f"scene_b.edges: no edge ({ea[k, 0]}, {ea[k, 1]}) (scene_a.edges[{k}]); ||C1 - C2||_F needs "
+                         "the same edge set", field="scene_b.edges", index=k)
+    perm = order[where]
+    sign = np.where(eb[perm, 0] == ea[:, 0], 1.0, -1.0)
+    Ca = sp.csr_array(a.C, shape=(a.n_constraints, a.n_edges))
+    Cb = sp.csr_array(b.C, shape=(b.n_constraints, b.n_edges))
+    if Cb.shape != Ca.shape:
+        raise ShapeError(f"scene_b.C: shape {Cb.shape} differs from scene_a.C {Ca.shape}", field="scene_b.C")
+    ta, tb = np.asarray(a.tau, dtype=float).ravel(), np.asarray(b.tau, dtype=float).ravel()
+    if ta.shape != tb.shape:
+        raise ShapeError(f"scene_b.tau: length {tb.size} differs from scene_a.tau {ta.size}", field="scene_b.tau")
+    aligned = sp.csr_array(Cb[:, perm] @ sp.diags_array(sign))
+    c_fro = float(spla.norm(Ca - aligned, "fro")) if Ca.shape[0] else 0.0
+    tau_norm = float(np.linalg.norm(ta - tb))
+    d_ph = _d_ph(a, b)
+    return ContextDistance(total=d_ph + c_fro + tau_norm, d_ph=d_ph, c_frobenius=c_fro, tau_norm=tau_norm,
+                           scene_a=a, scene_b=b)
 
 
 def _aligned_c(a: Any, b: Any) -> np.ndarray:

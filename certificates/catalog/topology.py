@@ -208,6 +208,11 @@ MULTISCALE_LITERALS = (
 )
 
 
+#: Up to this many edges PH.multiscale.heat checks order preservation on the dense kernels
+#: exp(-sigma L_line) (``m x m``, ``O(m^3)`` each); above, exactly from the sign pattern of L_line.
+HEAT_DENSE_MAX = 1500
+
+
 def _phi(kind: str, values: np.ndarray, sigma: float, edges: np.ndarray) -> np.ndarray:
     from onnverify.topology import smooth
 
@@ -228,14 +233,24 @@ def _multiscale_assumptions(inp: MultiscaleInput) -> list[Any]:
         images = [np.abs(_phi(inp.kind, x, s, p.edges)) for s in scales]
         mono_w = "|Phi_sigma(x)| does not grow with sigma on the input's values (read: more smoothing = smaller values)"
     else:
-        from scipy.linalg import expm
-
         from onnverify.topology.multiscale import line_graph_laplacian
 
         lap = line_graph_laplacian(p.edges)
-        lap = lap.toarray() if hasattr(lap, "toarray") else np.asarray(lap)
-        order = all(np.all(expm(-s * lap) >= -1e-15) for s in scales)
-        order_w = "the heat kernel exp(-sigma L_line) has entries >= 0 (order preserving as an operator)"
+        if lap.shape[0] <= HEAT_DENSE_MAX:
+            from scipy.linalg import expm
+
+            dense = lap.toarray() if hasattr(lap, "toarray") else np.asarray(lap)
+            order = all(np.all(expm(-s * dense) >= -1e-15) for s in scales)
+            order_w = "the heat kernel exp(-sigma L_line) has entries >= 0 (order preserving as an operator)"
+        else:
+            # -L_line is a Metzler matrix (off-diagonal entries >= 0), so exp(-sigma L_line) >= 0 entrywise for
+            # every sigma >= 0 (exp(-sigma L) = e^{-sigma c} exp(sigma (c I - L)), c I - L >= 0): decided exactly
+            # on the sparse matrix's entries instead of forming m x m kernels
+            off = lap.tocoo()
+            metzler = bool(np.all(off.data[off.row != off.col] <= 0))
+            order = metzler and all(s >= 0 for s in scales)
+            order_w = ("the heat kernel exp(-sigma L_line) has entries >= 0 (order preserving as an operator): "
+                       "L_line's off-diagonal entries are <= 0 and every sigma >= 0 (Metzler exponential, exact)")
         images = [np.array([np.ptp(_phi(inp.kind, p.f, s, p.edges))]) for s in scales]
         mono_w = "the spread max - min of Phi_sigma(f) does not grow with sigma"
     mono = all(np.all(b <= a + 1e-12 * max(1.0, float(np.abs(a).max(initial=0.0)))) for a, b in zip(images, images[1:]))

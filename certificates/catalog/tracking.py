@@ -58,6 +58,20 @@ def _tightest_mu(total: float, L_phi: float, M: float, T: float) -> float | None
     return float(brentq(lambda mu: _tracking_bound(L_phi, M, mu, T) - total, lo, hi, xtol=1e-15 * hi, rtol=1e-13))
 
 
+def sequence_input_from_user(scene: Any) -> TrackingInput | None:
+    """The run along ``dc.perturbed_sequence(scene)`` (T3.tracking, T7.adaptation), or ``None`` for
+    a scene without one (no scene, no edges, disconnected). A connected scene above
+    ``DENSE_MAX`` edges raises :class:`onnverify.errors.OverBudgetError` naming its size and the
+    limit (its certificate is INCONCLUSIVE, never silently "not applicable"): the run's transition
+    maps and ``L_phi = max_k ||phi_k||_2`` are dense ``m x m``."""
+    from certificates.catalog import _onn_common as onn
+
+    if scene is not None and getattr(scene, "n_edges", 0) and getattr(scene, "is_connected", False):
+        onn.check_size(int(scene.n_edges), "scene.edges (dense m x m transition maps and their 2-norms)")
+    seq = dc.perturbed_sequence(scene)
+    return None if seq is None else TrackingInput(seq)
+
+
 # ---------------------------------------------------------------------------- T3.tracking
 
 
@@ -90,6 +104,9 @@ class Tracking(_TrackingBase):
     search_space = ("onnverify.strategies.scene_sequences (up to 4 scenes of up to 6 nodes), 1-8 layer steps per "
                     "interval, the run started at scene 0's x_hat or at its fixed point, mu unspecified (quantified) "
                     "or a user value in [0.05, 5]")
+
+    def from_user(self, scene: Any = None, design: Any = None) -> TrackingInput | None:
+        return sequence_input_from_user(scene)
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
         inp = self._check(input)
