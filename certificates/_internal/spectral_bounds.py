@@ -277,7 +277,7 @@ def certify_positive_definite(A: Any, *, shift: float = 0.0, B: Any = None, sign
         R = sp.csr_array(Sp - LD @ L.T)
         c = _max_row_nnz(L)
         # |L| D |L'| row sums, through vectors (nonnegative)
-        ldl_rows = _up(float(np.max(absL @ (d * (absL.T @ np.ones(n))))), 2 * c + 2)
+        ldl_rows = _up(float(np.max(absL @ (d * (absL.T @ np.ones(n))))), 2 * n + 2)  # column counts <= n
         s_rows = _norm2_majorant(abs(Sp), symmetric=True)
         r_bound = (_norm2_majorant(abs(R)) + gamma(c + 2) * (ldl_rows + s_rows)) * (1 + 8 * _U)
         total = r_bound + e_form

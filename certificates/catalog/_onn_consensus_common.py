@@ -303,8 +303,11 @@ class _Analysis:
         def f(Lt: float) -> float:
             return 1.0 - 2.0 * self.mu / Lt + eta * self.mu
 
-        slop = 8 * _U * (1.0 + abs(2.0 * self.mu / lo if lo > 0 else math.inf) + abs(eta * self.mu))
-        return (f(lo) - slop if lo > 0 else -math.inf), (f(hi) + slop if hi > 0 else math.inf)
+        if not (lo > 0 and math.isfinite(hi)):
+            return -math.inf, math.inf
+        slop = 8 * _U * (1.0 + abs(2.0 * self.mu / lo) + abs(eta * self.mu))
+        ends = (f(lo), f(hi))  # monotone in L + ||L1|| (increasing for mu > 0)
+        return min(ends) - slop, max(ends) + slop
 
     @cached_property
     def alpha_witness(self) -> dict[str, Any]:
