@@ -75,7 +75,9 @@ class ConnectionInput:
 #: Inputs with more than this many KKT unknowns ``n d + r`` take the sparse route in T2.unique and
 #: T2.sensitivity(.corrected) (exact kernel bounds, sparse factorizations and Lanczos instead of
 #: dense SVDs and inverses); at or below it the dense route runs unchanged (the audit's inputs).
-SPARSE_ABOVE = common.DENSE_MAX
+#: 400, where the layer's connection diagnostics go sparse too: the dense route is numerical above
+#: 120 unknowns (the sparse one exact up to 30,000) and took over 120 s (T2.sensitivity) at 1,452.
+SPARSE_ABOVE = 400
 #: Eigenvalues of ``K`` nearest 0 computed (shift-invert) on the sparse route: they give
 #: ``sigma_min(K)`` and enclose ``||K^-1||_F`` (the others are at least the largest of them).
 SPARSE_SMALL_EIGS = 20
@@ -689,7 +691,7 @@ def sparse_kernel_dim(L: Any, d: int, *, gap: float = 1e3) -> dict[str, Any]:
 
 def sparse_kkt_spectrum(K: Any, N: int, *, n_small: int = SPARSE_SMALL_EIGS) -> dict[str, Any]:
     """What T2.sensitivity needs of the sparse symmetric KKT matrix ``K`` (side ``N + r``), from one
-    sparse LU (:func:`onnverify._internal.program_factor.symmetric_factor`) and Lanczos (ARPACK):
+    sparse LU (SuperLU, symmetric mode) and Lanczos (ARPACK):
 
     * ``sigma_max``, ``sigma_min``: the largest and smallest ``|eigenvalue|`` (``K`` symmetric), each
       with its Ritz residual ``||K u - theta u||`` (an eigenvalue lies within it of ``theta``), so
@@ -705,12 +707,11 @@ def sparse_kkt_spectrum(K: Any, N: int, *, n_small: int = SPARSE_SMALL_EIGS) -> 
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from onnverify._internal.program_factor import symmetric_factor
-
     K = sp.csc_array(K, dtype=float)
     side = K.shape[0]
     try:
-        F = symmetric_factor(K)
+        # SuperLU in symmetric mode, threshold pivoting 0.1 (the layer's settings for KKT matrices)
+        F = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options={"SymmetricMode": True})
     except RuntimeError as err:
         return {"singular": True, "why": f"sparse LU of K: {err}"}
     inv = spla.LinearOperator((side, side), matvec=F.solve, rmatvec=F.solve, dtype=float)

@@ -107,7 +107,9 @@ def dense_penalty_solve(P: np.ndarray, c: np.ndarray, C: np.ndarray, tau: np.nda
 #: (:func:`structural_rank`), the multiplier and the penalty minimizers from sparse Cholesky
 #: factorizations of ``C W^-1 C' + nu I`` (:func:`sparse_penalty_solve`). At or below it the
 #: dense route runs unchanged (the audit's inputs). User programs always take the dense route.
-SPARSE_ABOVE = common.DENSE_MAX
+#: 400: the dense route took 12 s of CPU (60 s wall on a loaded machine) per claim at 1,450 edges
+#: against 0.3-1 s for the sparse one at 10,025 (certify, geometric scenes).
+SPARSE_ABOVE = 400
 #: The rows of ``C`` without a private column (the rank *core*) are reduced exactly in rationals
 #: (FLINT) up to this many entries of the core; beyond, rank(C) is left undecided (INCONCLUSIVE).
 CORE_EXACT_MAX = 2_000_000
@@ -200,8 +202,13 @@ def sparse_penalty_solve(w: np.ndarray, c: np.ndarray, C: Any, tau: np.ndarray, 
         ``(x, lambda, nu, iterations)`` with ``x = -W^-1 (c + C' lambda)``.
     """
     import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
 
-    from onnverify._internal.program_factor import spd_factor
+    def spd_factor(M: Any) -> Any:
+        # SuperLU in symmetric mode with diagonal pivots and a minimum-degree ordering of M' + M (an
+        # SPD matrix: no pivoting needed), a factorization independent of the layer's QDLDL
+        return spla.splu(sp.csc_array(M), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                         options={"SymmetricMode": True})
 
     C = sp.csr_array(C, dtype=float)
     inv_w = 1.0 / np.asarray(w, dtype=float)

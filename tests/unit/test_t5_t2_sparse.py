@@ -254,3 +254,44 @@ def test_t2_gauge_invariance_runs_above_the_dense_limit(monkeypatch: pytest.Monk
     scene = _connection_scene(n=40, m=90)
     ev = claim.evaluate(ConnectionInput(scene), backend="direct", tolerance="default")
     assert ev.decision.verdict is Verdict.REFUTED and ev.decision.rigor.value == "exact"
+
+
+# ---------------------------------------------------------------------------- cost models
+
+
+def test_cost_models_switch_at_the_claims_thresholds_and_stay_linear_above() -> None:
+    from certificates._internal import costs
+
+    assert costs._T2_T5_DENSE_MAX == op.SPARSE_ABOVE == oc.SPARSE_ABOVE
+    big = costs.InputSize(nodes=3249, edges=10025, cycles=6777, state_dim=3, nnz_c=53879)
+    for cid in ("T5.exact_penalty", "T5.infeasible", "T5.infeasible.least_violation", "T2.gauge_invariance",
+                "T2.kernel_dim", "T2.sensitivity", "T2.sensitivity.corrected", "T2.unique"):
+        est = costs.estimate(cid, big)
+        assert 92 * 2**20 < est.memory_bytes < 2**30, cid  # above the measured 92 MB, far below 1 GiB
+        assert "sparse route" in est.dominant, cid
+
+
+def _can_fork() -> bool:
+    import os
+
+    return hasattr(os, "fork") and os.path.exists("/proc/self/status")
+
+
+@pytest.mark.skipif(not _can_fork(), reason="peak private memory is measured where os.fork and /proc exist")
+def test_measured_peak_memory_of_the_sparse_routes_is_below_the_estimate() -> None:
+    from certificates.certification import certify
+
+    scene = _connection_scene(n=150, m=450, seed=4)
+    rng = np.random.default_rng(4)
+    scene = scene.with_(x_hat=rng.standard_normal(scene.n_edges), tau=0.1 * rng.standard_normal(scene.n_constraints))
+    cset = certify(scene, claims=["T2.sensitivity", "T2.unique", "T5.exact_penalty"], max_workers=1, progress=False,
+                   max_memory_gb=4.0, time_limit_s=300.0)
+    marker = {"T2.sensitivity": "kappa_F(K)_upper", "T2.unique": "kkt_nullity_lower", "T5.exact_penalty": "rho_below"}
+    assert sorted(cset.claim_ids) == sorted(marker)
+    for cert in cset:
+        assert marker[cert.claim] in {q.name for q in cert.quantities}, cert.claim  # the sparse route ran
+        if cert.claim == "T5.exact_penalty":
+            assert any("sparse dual root" in s.backend for s in cert.solutions)
+        peak = (cert.cost or {}).get("peak_private_mb")
+        if peak is not None:
+            assert peak <= cert.cost["estimate"]["memory_mb"], (cert.claim, peak, cert.cost["estimate"])
