@@ -8,8 +8,8 @@ sizes of the scene: ``n`` nodes, ``m`` edges, ``q`` fundamental cycles (rows of 
 ``d`` the state dimension and ``nnz(C)``. For example the consensus claims (T1.*) hold several
 dense ``m x m`` matrices (``P``, ``H``, the projector ``Pi`` and the eigenvectors of
 ``eigh``) and pay ``O(m^3)`` for the eigen decompositions; the connection claims (T2.*) a dense
-KKT matrix of side ``N = d n`` and its SVD up to 1,500 unknowns and a sparse route, linear in the
-scene, above (T5.* likewise above 1,500 edges); NS.surgery an exact positive-definiteness test of a
+KKT matrix of side ``N = d n`` and its SVD up to 400 unknowns and a sparse route, linear in the
+scene, above (T5.* likewise above 400 edges); NS.surgery an exact positive-definiteness test of a
 dense ``n x n`` matrix in rationals up to 400 nodes and a certified sparse one above (the
 scene claims' models, :data:`MEASURED`, are fitted to measured peaks).
 Every claim also carries its serialized input in its
@@ -353,32 +353,38 @@ _CONSENSUS = CostModel("dense m x m matrices P, H, Pi and eigh of the consensus 
                        "layer's iteration; the dense side saturates there)", _m_consensus_dense, dense_copies=10,
                        flops_power=1.5, linear_s=2.0e-5)
 _CONSENSUS_RUN = MEASURED["PH.rate"]
-#: Where the dense route of T5.* and T2.* ends (``SPARSE_ABOVE`` of certificates.catalog.onn_penalty,
-#: edges, and of onn_connection, KKT unknowns ``d n + r``; both ``_onn_common.DENSE_MAX``): above it
-#: they run sparse, in memory linear in the scene (not imported: this module stays light).
+#: ``_onn_common.DENSE_MAX``, the ONN certificates' dense size limit (not imported: this module stays light).
 _ONN_DENSE_MAX = 1500
+#: Where the dense route of T5.* and T2.* ends (``SPARSE_ABOVE`` of certificates.catalog.onn_penalty,
+#: edges, and of onn_connection, KKT unknowns ``d n + r``): above it they run sparse, in memory
+#: linear in the scene.
+_T2_T5_DENSE_MAX = 400
 
 
 def _dn_dense(s: InputSize) -> float:
-    side = _dn(s)
-    return side if side <= _ONN_DENSE_MAX else 0.0
+    """``d n + d``, saturated where the dense route ends (estimates stay monotone upper bounds)."""
+    return min(_dn(s), float(_T2_T5_DENSE_MAX))
 
 
 def _mq_dense(s: InputSize) -> float:
-    return float(s.edges + s.cycles) if s.edges <= _ONN_DENSE_MAX else 0.0
+    """``m + q``, saturated at ``2 x 400`` (``q < m <= 400`` on the dense route)."""
+    return min(_mq(s), 2.0 * _T2_T5_DENSE_MAX)
 
 
 # Sparse route measured (certify --workers 1, geometric scenes of bench_certify_scale.py, d = 3): peak
 # private memory 24 / 76 MB (T2.sensitivity, the largest T2) and 25 / 92 MB (T5.exact_penalty, the
 # largest T5) at 2,953 / 10,025 edges, i.e. 2-3 serialized copies of the input on top of the base;
-# wall 2-10 s at 1e4 edges on a loaded 2-core machine (linear_s).
-_CONNECTION = CostModel("the dense connection KKT matrix of side d n = {side} and its SVD up to 1,500 unknowns (0: "
-                        "above, the sparse route: exact kernel vectors, one sparse LU of K, Lanczos; linear in the "
-                        "scene)", _dn_dense, dense_copies=8, copies_of_input=2.0, linear_s=2.5e-5)
+# wall 2-10 s at 1e4 edges on a loaded 2-core machine (linear_s). Dense route: CPU time grows like side^1.8
+# (T5.exact_penalty, 0.1 s at m + q = 168, 12 s at 2,419) and side^0.8 (T2.unique), so flops_power 2.
+_CONNECTION = CostModel("the dense connection KKT matrix of side d n = {side} and its SVD, up to 400 unknowns "
+                        "(above, a sparse route linear in the scene: exact kernel vectors, one sparse LU of K, "
+                        "Lanczos; the dense side saturates there)", _dn_dense, dense_copies=8, copies_of_input=2.0,
+                        flops_power=2.0, linear_s=2.5e-5)
 _HIERARCHY = MEASURED["T6.hierarchy"]
-_PENALTY = CostModel("the dense KKT matrix [[P, C^T], [C, 0]] of side m + q = {side} and eigh of its Schur complement "
-                     "up to 1,500 edges (0: above, the sparse route: exact structural rank of C, sparse Cholesky of C "
-                     "W^-1 C' + nu I; linear in the scene)", _mq_dense, dense_copies=6, copies_of_input=3.0,
+_PENALTY = CostModel("the dense KKT matrix [[P, C^T], [C, 0]] of side m + q = {side} and eigh of its Schur complement, "
+                     "up to 400 edges (above, a sparse route linear in the scene: exact structural rank of C, "
+                     "a sparse symmetric LU of C W^-1 C' + nu I; the dense side saturates there)", _mq_dense,
+                     dense_copies=6, copies_of_input=3.0, flops_power=2.0,
                      linear_s=1e-5, applies=lambda s: s.cycles > 0)
 _SPECTRAL = MEASURED["SP.weyl"]
 _HEAT = MEASURED["PH.multiscale.heat"]

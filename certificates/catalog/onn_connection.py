@@ -903,7 +903,9 @@ class Unique(_T2Base):
     reading = ("Under the stated assumptions, nullity(K) == 0 for K = [[L_conn, A'], [A, 0]]; K is recomputed in "
                "rationals from the scene (T_ij, w_ij, A) and its rank taken exactly (FLINT) wherever the size "
                "allows, so HOLDS and REFUTED are exact; above that size the numerical rank (singular values with a "
-               "clear gap) decides. With A of full row rank, nullity(K) = dim(ker L_conn ∩ ker A), reported from "
+               "clear gap) decides, and above 400 unknowns (n d + r) exact bounds without K: nullity(K) = dim(ker D "
+               "∩ ker A) + r - rank(A), from the rational kernel vectors F of T2.kernel_dim (k - rank(A F), exact "
+               "when k meets n d - rank_p(D)) and the exact rank of A. With A of full row rank, nullity(K) = dim(ker L_conn ∩ ker A), reported from "
                "the exact rank of [D; A]. Full row rank with r >= d does not imply ker L_conn ∩ ker A = {0}: an "
                "anchor f_1 - f_2 = 0 on a graph with trivial holonomy (ker L_conn = the constants) leaves the whole "
                "gauge free.")
@@ -1086,7 +1088,10 @@ class Sensitivity(_T2Base):
                "carries the unit of w times that of f, so ||df||/||db|| has the inverse unit of w while kappa is a "
                "pure number (the scale dependence is that inconsistency). Of 'the assumptions of Theorems 1-7' "
                "(thm:system_performance), Theorem 2's are the ones on "
-               "L_conn, A and b; the others constrain objects (energy, loop, sequences) that do not enter item 2.")
+               "L_conn, A and b; the others constrain objects (energy, loop, sequences) that do not enter item 2. "
+               "Above 400 unknowns (n d + r): K invertible from T2.unique's exact nullity bounds; sigma_max, sigma_min "
+               "and ||(K^-1)_ff|| by Lanczos on one sparse LU of K, ||K^-1||_1 by Higham's estimator, kappa_F enclosed "
+               "from the 20 eigenvalues nearest 0 (a ratio inside the enclosure is INCONCLUSIVE, naming it).")
     assumption_statements = ("G is connected", "A has full row rank r", "r >= d (proof)", "w_ij > 0",
                              "K invertible (else kappa is infinite and the bound empty)")
     literal_assumptions = (LIT_CONNECTED, LIT_FULL_ROW_RANK, LIT_R_GE_D, LIT_WEIGHTS)

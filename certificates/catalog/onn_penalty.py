@@ -104,7 +104,7 @@ def dense_penalty_solve(P: np.ndarray, c: np.ndarray, C: np.ndarray, tau: np.nda
 
 #: Scenes with more than this many edges (the unknowns ``m`` of Theorem 5's task) take the sparse
 #: route: ``P = W`` kept as its diagonal, ``C`` sparse, rank(C) decided exactly from its structure
-#: (:func:`structural_rank`), the multiplier and the penalty minimizers from sparse Cholesky
+#: (:func:`structural_rank`), the multiplier and the penalty minimizers from sparse symmetric
 #: factorizations of ``C W^-1 C' + nu I`` (:func:`sparse_penalty_solve`). At or below it the
 #: dense route runs unchanged (the audit's inputs). User programs always take the dense route.
 #: 400: the dense route took 12 s of CPU (60 s wall on a loaded machine) per claim at 1,450 edges
@@ -397,7 +397,7 @@ class _Data:
                 raise OverBudgetError("C: rank-deficient with consistent tau: the minimum-norm multiplier is not "
                                       "computed on the sparse route", field="C")
             x, y, nu, it = sparse_penalty_solve(self.w, self.c, self.C, self.tau, rho, nu_lower=nu_lower)
-            record = _penalty_record(label, "sparse dual root (certificates: Cholesky of C W^-1 C' + nu I)",
+            record = _penalty_record(label, "sparse dual root (certificates: SuperLU of C W^-1 C' + nu I)",
                                      self.w * x, self.c, self.C, self.tau, x, y, nu, rho, tolerance, it)
             return x, record
         if self.inp.scene is not None:
@@ -542,7 +542,9 @@ class ExactPenalty(_T5Base):
                "exactly over the rationals where it is close), else rho*_tight (1 + margin), the minimizer x_rho of "
                "E_rho (onnverify.build_penalty on a scene, the dense dual root on a program) equals x_c: measured "
                "||x_rho - x_c|| / max(1, ||x_c||) == 0. Also reported: at rho*_tight (1 - margin) the minimizer is "
-               "infeasible (the threshold is tight).")
+               "infeasible (the threshold is tight). Scenes over 400 edges: rank(C) = q exactly from C's structure "
+               "(private columns, an exact rational core), lambda_min(P) = min w, and the penalty below rho* by the "
+               "same dual root on a sparse factorization of C W^-1 C' + nu I, residuals recomputed.")
     assumption_statements = ("rank(C) = q", "LICQ with a finite threshold", "P positive definite")
 
     def canonical_input(self) -> PenaltyInput:
