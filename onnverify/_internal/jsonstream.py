@@ -30,7 +30,8 @@ accepts, builds the same :class:`~onnverify.Scene`, and raises the same error (c
    duplicate edges, tau length, closing edges) through the same ``scene_io`` helpers.
 
 Memory: the columns (about 60 bytes an edge with 3-d offsets and no transforms, plus the id
-strings) and one item at a time, against about 10 times the file size for the in-memory path.
+strings) and one item at a time, against about 5 times the file size for the in-memory path
+(benchmarks/bench_loader.py: 1.8 GB against 0.67 GB, the scene included, at 10^6 edges).
 """
 
 from __future__ import annotations

@@ -291,3 +291,28 @@ def test_the_streaming_size_cap(tmp_path, monkeypatch):
         read_scene(path, stream=True)
     with pytest.raises(SceneFileError, match="no such scene file"):
         read_scene(tmp_path / "missing.json", stream=True)
+
+
+def test_bad_constraint_rows_explained_as_in_memory(tmp_path, monkeypatch):
+    """Several failing rows: jsonschema's best match over all of them (the shallower path, rows[3].tau,
+    though rows[1] fails first), found from the stand-in document without the in-memory reader."""
+    spy = _Spy(monkeypatch)
+    doc = copy.deepcopy(_SCENE)
+    rows = [{"terms": [[0, 1.0]], "tau": 0.0} for _ in range(5)]
+    rows[1]["terms"][0][1] = "x"
+    rows[3]["tau"] = None
+    doc["constraints"] = {"kind": "explicit", "rows": rows}
+    outcome = _both(tmp_path, json.dumps(doc), spy)
+    assert outcome[3] == "constraints.rows[3].tau" and spy.calls == 0
+    doc["constraints"] = {"rows": rows}  # rows without kind explicit: not allowed, whatever they hold
+    outcome = _both(tmp_path, json.dumps(doc), spy)
+    assert outcome[3] == "constraints.rows" and spy.calls == 0
+
+
+def test_over_the_in_memory_cap_yajl_words_the_error(tmp_path, monkeypatch):
+    path = tmp_path / "s.json"
+    path.write_text(_TEXT[:-40])
+    monkeypatch.setattr(jsonstream, "MAX_FILE_BYTES", 100)
+    with pytest.raises(SceneFileError, match=r"not plain JSON \(parse error: premature EOF\)") as info:
+        read_scene(path, stream=True)
+    assert info.value.field == "$"
