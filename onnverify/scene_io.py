@@ -495,7 +495,8 @@ def write_scene(scene, path: str | Path) -> Path:
 
     The bytes are those of ``json.dumps(scene_to_dict(scene), indent=2)`` plus a newline, but
     the nodes, edges and constraint rows are formatted and written a block at a time, so the
-    document is never held as dicts (a 10^6-edge scene: a few MB beyond the scene itself).
+    document is never held as dicts (at 10^5 edges it adds a tenth of the memory that building
+    the document first did, in half the time: benchmarks/bench_loader.py).
     """
     path = Path(path)
     with path.open("w", encoding="utf-8", newline="\n") as f:
