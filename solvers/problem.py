@@ -150,6 +150,12 @@ def _as_csc_rows(value: Any, field: str) -> tuple[sp.csc_matrix | None, sp.csr_m
             return _adopt(value, sp.csc_matrix), None
         if _frozen_canonical(value, "csr") and _finite_nonzero(value.data):
             return None, _adopt(value, sp.csr_matrix)
+        if (value.format == "csc" and value.dtype == np.float64 and value.has_canonical_format
+                and _finite_nonzero(value.data)):  # writable, already clean: one plain copy
+            mat = sp.csc_matrix((value.data.copy(), value.indices.copy(), value.indptr.copy()),
+                                shape=value.shape)
+            mat.has_canonical_format = True
+            return mat, None
         if value.format == "csc" or value.dtype != np.float64:
             mat = sp.csc_matrix(value, dtype=float, copy=True)
         else:
@@ -221,6 +227,10 @@ def _symmetric(P: sp.csc_matrix) -> sp.csc_matrix:
     """
     if _is_diagonal(P):
         return P
+    if P.shape[0] <= 300:  # small: the dense comparison is cheaper than a sparse transpose
+        D = P.toarray()
+        if np.array_equal(D, D.T):
+            return P
     T = P.T.tocsc()  # canonical: CSR -> CSC conversion sorts
     if (np.array_equal(P.indptr, T.indptr) and np.array_equal(P.indices, T.indices)
             and np.array_equal(P.data, T.data)):

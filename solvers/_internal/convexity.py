@@ -95,7 +95,8 @@ class NotPSD(Exception):
 
 
 def _scale(P: sp.csc_matrix) -> float:
-    return float(np.abs(P.data).max(initial=0.0))
+    d = P.data  # max |P_ij| without a temporary |data|
+    return float(max(d.max(), -d.min())) + 0.0 if d.size else 0.0
 
 
 def rayleigh_upper(P: sp.csc_matrix, v: np.ndarray) -> float:
@@ -181,17 +182,26 @@ def _envelope(P: sp.csc_matrix) -> int:
     return int((np.arange(P.shape[0]) - first).sum())
 
 
-def _dense_factor(P: sp.csc_matrix, shift: float, tau: float) -> tuple[bool, float, np.ndarray | None]:
-    """Cholesky of ``P + shift I``: ``(success, ||E|| bound, witness or None)``."""
+def _dense_factor(P: sp.csc_matrix, shift: float, tau: float,
+                  need: float | None = None) -> tuple[bool, float, np.ndarray | None]:
+    """Cholesky of ``P + shift I``: ``(success, ||E|| bound, witness or None)``; the O(n) bound
+    is returned when it is at most ``need`` (default ``tau / 2``, what the PSD test needs)."""
     import scipy.linalg.lapack as lapack
 
     n = P.shape[0]
     B = P.toarray()
     B[np.diag_indices(n)] += shift
+    trace = float(np.trace(B))
     L, info = lapack.dpotrf(B, lower=1, clean=1, overwrite_a=1)
     if info == 0:
-        absL = np.abs(L)
-        bound = _gamma(n + 2) * float((absL @ (absL.T @ np.ones(n))).max(initial=0.0))
+        # ||E||_2 <= gamma || |L||L'| ||_2 <= gamma ||L||_F^2, and ||L||_F^2 = trace(LL') =
+        # trace(B + E) <= trace(B) / (1 - gamma) (|E_ii| <= gamma ||L_i||^2): O(n), enough
+        # whenever n max|P_ij| is not too large; else the O(n^2) row sums of |L||L'| below
+        g = _gamma(n + 2)
+        bound = g * trace * (1 + _gamma(n + 1)) / (1 - g)
+        if bound * (1 + _gamma(2 * n)) + _U * abs(shift) > (tau / 2 if need is None else need):
+            absL = np.abs(L)
+            bound = min(bound, g * float((absL @ (absL.T @ np.ones(n))).max(initial=0.0)))
         return True, bound * (1 + _gamma(2 * n)) + _U * abs(shift), None
     if info < 0:  # pragma: no cover - an argument error of ours
         raise RuntimeError(f"dpotrf: illegal argument {-info}")
@@ -260,16 +270,17 @@ def _lanczos(P: sp.csc_matrix, tau: float) -> tuple[NotPSD | None, str]:
     return found, f"Lanczos: an eigenvalue in [{theta[0] - residual:.3g}, {theta[0] + residual:.3g}]"
 
 
-def _factor(P: sp.csc_matrix, shift: float, tau: float) -> tuple[str, bool, float, np.ndarray | None]:
+def _factor(P: sp.csc_matrix, shift: float, tau: float,
+            need: float | None = None) -> tuple[str, bool, float, np.ndarray | None]:
     n = P.shape[0]
     if _is_dense_route(P):
-        ok, err, v = _dense_factor(P, shift, tau)
+        ok, err, v = _dense_factor(P, shift, tau, need)
         return "cholesky", ok, err, v
     if _envelope(P) <= FILL_BUDGET:
         ok, err, v = _sparse_factor(P, shift)
         return "ldl", ok, err, v
     if n <= DENSE_MAX_N:
-        ok, err, v = _dense_factor(P, shift, tau)
+        ok, err, v = _dense_factor(P, shift, tau, need)
         return "cholesky", ok, err, v
     return "none", False, np.inf, None
 
@@ -369,7 +380,7 @@ def positive_definiteness(P: sp.csc_matrix, convexity: Convexity) -> tuple[bool,
     norm_inf = float(np.asarray(abs(P).sum(axis=1)).max())
     s = 8 * _gamma(min(n, int(np.diff(P.tocsr().indptr).max()) * 4) + 2) * norm_inf
     for _ in range(2):
-        _, ok, err, _ = _factor(P, -s, PSD_TOLERANCE * scale)
+        _, ok, err, _ = _factor(P, -s, PSD_TOLERANCE * scale, need=0.0)  # the sharpest bound
         if ok and err < s:
             return True, s - err
         if not (ok and np.isfinite(err)):
