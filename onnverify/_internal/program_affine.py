@@ -51,7 +51,9 @@ class AffineSet:
             self.keep_index[self.keep] = np.arange(self.keep.size)
             self.edges = np.asarray(scene.edges, dtype=np.int64)
             self.small_world = is_small_world(scene.forest.depth, scene.n_nodes)
-            self.B1r = sp.csc_array(scene.B1[:, self.keep])
+            # columns selected on the CSC form (whole columns copied; on the CSR, a search of
+            # every row for them cost as much as the conversion itself)
+            self.B1r = sp.csc_array(sp.csc_array(scene.B1)[:, self.keep])
             self.closing = analysis.closing_edges
             self.x0 = np.zeros(self.m)
             if self.closing.size:
