@@ -101,16 +101,17 @@ def main() -> None:
         return statistics.median(r[key] for r in runs) if runs else None
 
     lines = [
-        "| edges | file MB | read in memory: s, peak MB | read streaming: s, peak MB | streaming / in memory: time, memory |"
-        " write (dict + json.dumps): s, peak MB | write_scene (streaming): s, peak MB | streaming / dict: time, memory |",
+        "| edges | file MB | read in memory: s, peak MB | read streaming: s, peak MB"
+        " | streaming / in memory: time, memory | write (dict + json.dumps): s, peak MB"
+        " | write_scene (streaming): s, peak MB | streaming / dict: time, memory |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for m in sizes:
         edges = rows[m]["read-stream"][0]["edges"]
         rs, rm = (med(m, "read-stream", "seconds"), med(m, "read-stream", "peak_mb")), (
             med(m, "read-memory", "seconds"), med(m, "read-memory", "peak_mb"))
-        ws = (med(m, "write-stream", "seconds"), med(m, "write-stream", "peak_mb"), med(m, "write-stream", "before_mb"))
-        wd = (med(m, "write-dict", "seconds"), med(m, "write-dict", "peak_mb"), med(m, "write-dict", "before_mb"))
+        ws, wd = ([med(m, task, key) for key in ("seconds", "peak_mb", "before_mb")]
+                  for task in ("write-stream", "write-dict"))
         # memory ratios over what the operation adds to the process (import floor / built scene)
         read_mem = (rs[1] - floor) / max(rm[1] - floor, 1e-9)
         dict_cells = ("(not run: > 3 GB)", "")
@@ -118,13 +119,14 @@ def main() -> None:
             write_mem = (ws[1] - ws[2]) / max(wd[1] - wd[2], 1e-9)
             dict_cells = (f"{wd[0]:.2f} s, {wd[1]:.0f} MB", f"{ws[0] / wd[0]:.2f}x, {write_mem:.2f}x")
         lines.append(
-            f"| {edges:,} | {rows[m]['bytes'] / 1e6:.1f} | {rm[0]:.2f} s, {rm[1]:.0f} MB | {rs[0]:.2f} s, {rs[1]:.0f} MB |"
-            f" {rs[0] / rm[0]:.2f}x, {read_mem:.2f}x | {dict_cells[0]} | {ws[0]:.2f} s, {ws[1]:.0f} MB | {dict_cells[1]} |"
+            f"| {edges:,} | {rows[m]['bytes'] / 1e6:.1f} | {rm[0]:.2f} s, {rm[1]:.0f} MB"
+            f" | {rs[0]:.2f} s, {rs[1]:.0f} MB | {rs[0] / rm[0]:.2f}x, {read_mem:.2f}x | {dict_cells[0]}"
+            f" | {ws[0]:.2f} s, {ws[1]:.0f} MB | {dict_cells[1]} |"
         )
     note = (f"Peak RSS includes the interpreter and imports ({floor:.0f} MB) and, for the writers, the scene "
             "being written; the memory ratios are over what the read or the write adds to that. "
-            f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-            f"{args.repeat} round(s), medians.")
+            f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+            f"Python {platform.python_version()}, {args.repeat} round(s), medians.")
     if not args.markdown:
         print(__doc__.splitlines()[0])
     print("\n".join(lines))

@@ -578,7 +578,8 @@ def _scene_pieces(scene):
     yield entry("edges")
     yield from _array_pieces(edges(), 1)
     if scene.state_blocks:
-        yield entry("state_blocks") + _dump([{"name": b, "size": stop - start} for b, start, stop in scene.state_blocks], 1)
+        blocks = [{"name": b, "size": stop - start} for b, start, stop in scene.state_blocks]
+        yield entry("state_blocks") + _dump(blocks, 1)
     yield entry("constraints")
     if scene.constraints_kind == "fundamental":
         yield _dump({"kind": "fundamental", "tau": [float(v) for v in scene.tau],

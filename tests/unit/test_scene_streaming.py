@@ -250,7 +250,8 @@ def test_cross_field_errors_are_the_in_memory_ones(tmp_path, monkeypatch):
     doc["constraints"] = {"kind": "explicit", "rows": [{"terms": [[0, 1.0], [99, 1.0]], "tau": 0.0}]}
     cases.append(doc)
     doc = copy.deepcopy(_SCENE)
-    doc["constraints"] = {"kind": "explicit", "rows": [{"terms": [[0, 1.0]], "tau": 0.0}, {"terms": [[1.0, 1.0]], "tau": 0}]}
+    doc["constraints"] = {"kind": "explicit",
+                          "rows": [{"terms": [[0, 1.0]], "tau": 0.0}, {"terms": [[1.0, 1.0]], "tau": 0}]}
     cases.append(doc)
     doc = copy.deepcopy(_SCENE)
     doc["anchors"] = {"kind": "nodes", "nodes": ["nobody"]}
