@@ -154,14 +154,14 @@ class _Osqp:
         return out.x, out.y, int(out.info.iter)
 
 
-def _calibrate(contender, grid, judge, X, T) -> dict:
+def _calibrate(contender, grid, judge, X, T, passes: int) -> dict:
     """The fastest setting of ``grid`` whose answers on the calibration frames all pass."""
     best = None
     for config in grid:
         contender.setup(config)
         ok = True
         elapsed = float("inf")
-        for _ in range(3):  # the least of three passes (CPU time): load does not pick
+        for _ in range(passes):  # the least of the passes (CPU time): load does not pick
             c0 = time.process_time()
             for k in range(CALIBRATION_FRAMES):
                 x, y, _ = contender.frame(X[k], T[k])
@@ -229,7 +229,7 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
     configs = {}
     for cls, grid in ((_Piqp, PIQP_GRID), (_Osqp, OSQP_GRID)):
         c = cls(P, scene.C, w, x_hat0, tau0)
-        configs[c.name] = _calibrate(c, grid, judge, Xc, Tc)
+        configs[c.name] = _calibrate(c, grid, judge, Xc, Tc, 3 if m < 20000 else 1)
         competitors[c.name] = c
 
     first = prepared.solve(X[0], T[0])

@@ -85,8 +85,13 @@ def _blas_dot(a: np.ndarray, b: np.ndarray) -> float:
     return float(a @ b)
 
 
-def _einsum_dot(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.einsum("i,i->", a, b))
+def _chunked_dot(a: np.ndarray, b: np.ndarray) -> float:
+    """``a'b`` by BLAS on chunks of ``BLAS_MAX_ENTRIES`` entries, each below OpenBLAS's threading
+    threshold (numpy's einsum, which never threads, was 3-4x slower than single-threaded BLAS)."""
+    n = BLAS_MAX_ENTRIES
+    if a.size <= n:
+        return float(a @ b)
+    return math.fsum(float(a[i:i + n] @ b[i:i + n]) for i in range(0, a.size, n))
 
 
 def _rel(value: float, scale: float) -> float:
@@ -171,11 +176,11 @@ class FrameKernel:
         self.Z = _Product(Z)
         self.energy = None if energy is None else _Product(energy)
         self.check_op = _Product(sp.bmat([[None, sp.csr_array(C.T)], [C, None]], format="csr"))
-        # BLAS for the dot products only below OpenBLAS's threading thresholds (ddot threads
-        # from 10,000 entries): threaded BLAS on a loaded machine turned one dot of 1.6e5
-        # entries into 29 ms (28 us single-threaded); numpy's own loops above that
+        # BLAS dot products on at most BLAS_MAX_ENTRIES entries at a time (below OpenBLAS's
+        # threading threshold): a threaded dot of 1.6e5 entries took 29 ms on the loaded
+        # 2-core machine, 28 us single-threaded
         self._blas = m + q <= BLAS_MAX_ENTRIES
-        self._dot = _blas_dot if self._blas else _einsum_dot
+        self._dot = _blas_dot if self._blas else _chunked_dot
         self._phi_shape = (k,)
         self._local = threading.local()
 
@@ -282,8 +287,8 @@ class FrameKernel:
         if self._blas:
             (ty, _), (ax, _), (xpx, _), (_, hr) = (ws.rows @ ws.cols).tolist()
         else:
-            ty, ax, xpx = np.einsum("ij,j->i", ws.rows[:3], ws.xy).tolist()
-            hr = float(np.einsum("i,i->", h, ws.r))
+            dot = _chunked_dot
+            ty, ax, xpx, hr = dot(tau_b, ws.y), dot(ws.a, x), dot(ws.px, x), dot(h, ws.r)
         np.subtract(ws.cty, h, out=h)  # stationarity Px + c + C'y (-h = Px + c exactly)
         np.subtract(ws.cx, tau_b, out=ws.prim)
         np.abs(ws.judged, out=ws.norms)

@@ -19,6 +19,13 @@ relative, infinity norms, scaled exactly as :func:`solvers.compute_residuals` sc
 recomputed from the frame's own data, never taken from the factorization: a frame the factor
 answered badly is reported ``accurate=False``, not hidden.
 
+On the Laplacian route a frame (and each frame of a batch) runs through
+:class:`onnverify._internal.frame_kernel.FrameKernel`: the same arithmetic in about twenty
+compiled calls (stacked CSR products into one per-thread work buffer, the eight residual norms
+in one reduction), so that a 1e3-edge frame costs about twice its bare arithmetic (the factor's
+triangular solves and three sparse products) rather than ten times
+(``benchmarks/bench_per_frame.py``). A frame is safe to solve from several threads at once.
+
 The weights are part of the factorization: to change them, prepare again (the prepared object
 copies them, so later edits of the caller's array change nothing).
 """

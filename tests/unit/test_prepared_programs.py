@@ -288,6 +288,28 @@ def test_every_input_type_takes_the_same_path_to_the_same_answer():
     np.testing.assert_array_equal(ref.x, x_before)
 
 
+@pytest.mark.parametrize("prepare", [prepare_projection, prepare_consensus], ids=["projection", "consensus"])
+def test_the_chunked_dot_products_of_large_scenes_agree(prepare, monkeypatch):
+    # above BLAS_MAX_ENTRIES entries the kernel's dot products run chunk by chunk; force that
+    # path on a small scene and compare with the one-call path
+    import onnverify._internal.frame_kernel as fk
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 120, seed=6)
+    X, T = _frames(scene, 4, 2)
+    whole = prepare(scene)
+    monkeypatch.setattr(fk, "BLAS_MAX_ENTRIES", 37)
+    chunked = prepare(scene)
+    assert whole._kernel._blas and not chunked._kernel._blas
+    for x_hat, tau in zip(X, T):
+        a, b = whole.solve(x_hat, tau), chunked.solve(x_hat, tau)
+        np.testing.assert_array_equal(a.x, b.x)
+        assert b.objective == pytest.approx(a.objective, rel=1e-12)
+        for key in ("primal_rel", "stationarity_rel", "gap_rel"):
+            assert b.residuals[key] == pytest.approx(a.residuals[key], rel=1e-9, abs=1e-15)
+        assert b.accurate
+
+
 def test_frames_from_several_threads_are_independent():
     from concurrent.futures import ThreadPoolExecutor
 
