@@ -100,7 +100,10 @@ class SPDSolver:
         singular_message, field: what the error says and names.
 
     Attributes:
-        method: ``"qdldl"`` (the factorization), ``"pcg"``, or ``"pcg, then qdldl"``.
+        method: the factorization that answers (``"cholmod"``, ``"qdldl"`` or ``"superlu"``,
+            see :func:`~onnverify._internal.program_factor.spd_factor`), ``"pcg"``, or
+            ``"pcg, then <factorization>"`` once CG missed its target.
+        factorization: the factorization alone, ``"none"`` while CG has answered every solve.
         iterations: CG iterations spent (0 when only the factorization ran).
     """
 
@@ -120,8 +123,7 @@ class SPDSolver:
             self._diagonal = np.asarray(diagonal, dtype=float)
         else:
             self.iterative = False
-            self.method = "qdldl"
-            self._exact()
+            self.method = self._exact().method
 
     def _exact(self):
         if self._factor is None:
@@ -142,13 +144,19 @@ class SPDSolver:
         self.iterations += iterations
         if phi is not None:
             return phi
-        self.method = "pcg, then qdldl"
-        return self._exact().solve(rhs)
+        factor = self._exact()
+        self.method = f"pcg, then {factor.method}"
+        return factor.solve(rhs)
 
     def fall_back(self) -> None:
         """Answer every later ``solve`` by the factorization (the caller found CG inaccurate)."""
         if self.method == "pcg":
-            self.method = "pcg, then qdldl"
+            self.method = f"pcg, then {self._exact().method}"
+
+    @property
+    def factorization(self) -> str:
+        """The factorization built (``"cholmod"``, ``"qdldl"``, ``"superlu"``), or ``"none"``."""
+        return "none" if self._factor is None else str(self._factor.method)
 
 
 class LaplacianSolver(SPDSolver):

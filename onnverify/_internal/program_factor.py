@@ -7,21 +7,87 @@ costs 30x (7.3 s against 0.23 s for the same ordering with ``SymmetricMode``), m
 degree ordering of ``A' + A`` and ``SymmetricMode``, diagonal pivots preferred.
 
 Symmetric positive definite matrices (grounded graph Laplacians, reduced Hessians, ``C W^-1 C'``)
-go to QDLDL first (the LDL' factorization with AMD ordering that OSQP uses, already a dependency
-through ``solvers.direct``): on grounded Laplacians of random geometric graphs it is 1.4-1.75x
-faster than SuperLU in symmetric mode (1.6 ms vs 2.2 ms at 5e3 edges, 43 ms vs 75 ms at 1.1e5
-edges, single-threaded). SuperLU remains the fallback when QDLDL meets a zero pivot.
+go to :func:`spd_factor`: CHOLMOD (scikit-sparse, the optional ``cholmod`` extra, on the system
+SuiteSparse) from ``CHOLMOD_MIN_UNKNOWNS`` unknowns on when it is installed, QDLDL otherwise (the
+LDL' factorization with AMD ordering that OSQP uses, already a dependency through
+``solvers.direct``; on grounded Laplacians of random geometric graphs it is 1.4-1.75x faster than
+SuperLU in symmetric mode). SuperLU remains the fallback on a zero (QDLDL) or non-positive
+(CHOLMOD) pivot. ``$ONNVERIFY_FACTORIZATION`` (``auto``, ``cholmod``, ``qdldl``, ``superlu``)
+forces the first choice.
+
+The rule is measured by ``benchmarks/bench_factorization.py`` (grounded weighted Laplacians,
+``spd_factor(U, upper=True, method=...)`` + one solve; medians of process CPU time, alternating
+rounds, single-threaded BLAS, 2 shared cores; CHOLMOD in its ``auto`` mode with its default
+ordering, AMD then METIS when AMD fills in badly), as the ratio CHOLMOD / QDLDL, with Debian 12's
+SuiteSparse 5.12 on the reference (netlib) BLAS, and [with OpenBLAS 0.3.21 as the BLAS]:
+
+=========== ======= ========= ========= ============== =========== ===========
+graph        edges  unknowns   nnz(L)  QDLDL f+s ms    f+s ratio   re-solve
+=========== ======= ========= ========= ============== =========== ===========
+geometric     910       201     1.5e3        0.27          1.41        1.11
+geometric    3001       628     6.9e3        1.02          1.22        0.80
+geometric    5010      1051     1.3e4        1.74          1.18        0.75
+geometric   10334      2104     2.8e4        3.50      1.18 [1.11]  0.73 [0.66]
+geometric   20928      4209     6.3e4        8.93          0.91        0.69
+geometric   31349      6313     9.7e4        16.3      0.86 [0.95]  0.82 [0.83]
+geometric  104260     21047     3.8e5        79.3      0.82 [0.83]  1.24 [0.91]
+geometric  314805     63147     1.8e6         366          1.10        2.14
+geometric 1047849    210492     6.7e6        2210      0.87 [0.84]  1.26 [1.54]
+scale-free    975       199     4.2e3        0.86          0.99        0.91
+scale-free   2975       599     4.5e4        3.54          1.89        2.26
+scale-free   4975       999     1.0e5        9.54          1.64        2.32
+scale-free   9975      1999     3.4e5        65.6      1.26 [0.42]  2.06 [0.61]
+scale-free  19975      3999     1.2e6        1001          0.64        1.52
+scale-free  29975      5999     2.5e6        4471      0.65 [0.09]  1.02 [0.64]
+=========== ======= ========= ========= ============== =========== ===========
+
+(f+s: factor + one solve; re-solve: one more solve with the factor; each ratio from one run, the
+2e4-edge rows and the bracketed OpenBLAS ones from a second and a third; 16 right-hand sides at once
+cost CHOLMOD 0.3-0.8x QDLDL's column-by-column solves at every size. Scale-free graphs above
+3e4 edges were not run: QDLDL needs 166 s at 1e5 edges, CHOLMOD extrapolated past the 20 s
+budget.) CHOLMOD loses up to about 2e3 unknowns (its setup and, on the reference BLAS, its
+supernodal kernels) and wins from about 4e3 on both families (0.91 and 0.64 at 4.2e3 and 4.0e3
+unknowns): hence ``CHOLMOD_MIN_UNKNOWNS = 4000``; single ratios scatter by about 0.15 on the
+shared machine (1.10 at 6.3e4 unknowns). CHOLMOD's supernodal factorization
+calls the BLAS: with OpenBLAS it is 11x faster than QDLDL on the scale-free graph at 3e4 edges,
+against 1.5x on the reference BLAS. Its single-right-hand-side re-solve is slower than QDLDL's
+from 1e5 edges on (1.2-2.1x): a prepared program re-solving one frame at a time at that size
+may prefer ``ONNVERIFY_FACTORIZATION=qdldl``. METIS alone was 1.8-3.4x slower than the default
+ordering and the supernodal mode alone 0.9-1.8x, so neither is forced.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 
+FACTORIZATION_ENV = "ONNVERIFY_FACTORIZATION"
+"""The environment variable that forces the factorization of :func:`spd_factor` (``auto``,
+``cholmod``, ``qdldl`` or ``superlu``); unset or empty means ``auto``."""
+
+FACTORIZATIONS = ("auto", "cholmod", "qdldl", "superlu")
+
+# From this many unknowns on, CHOLMOD (when installed) factors faster than QDLDL: see the table
+# in the module docstring (benchmarks/bench_factorization.py).
+CHOLMOD_MIN_UNKNOWNS = 4000
+
+# CHOLMOD's own choice between simplicial and supernodal (supernodal, with BLAS, once the factor
+# is dense enough), and its default ordering: AMD, then METIS when AMD fills in badly.
+_CHOLMOD_MODE = "auto"
+_CHOLMOD_ORDERING = "default"
+
+_INSTALL_HINT = ("apt-get install libsuitesparse-dev && pip install 'onnverify[cholmod]' "
+                 "(scikit-sparse 0.4, for SuiteSparse 5)")
+
+
 class _LDLFactor:
     """``M = L D L'`` by QDLDL, with the ``solve(b)`` of a SuperLU object (1-D or 2-D ``b``)."""
+
+    method = "qdldl"
 
     def __init__(self, solver) -> None:
         self._solver = solver
@@ -34,29 +100,143 @@ class _LDLFactor:
         return np.column_stack([self._solver.solve(b[:, j]) for j in range(b.shape[1])])
 
 
-def spd_factor(M: sp.sparray, *, upper: bool = False):
-    """Factor a symmetric positive definite matrix: QDLDL, else SuperLU with diagonal pivots.
+class _CholmodFactor:
+    """``P M P' = L L'`` (or ``L D L'``) by CHOLMOD; ``solve(b)`` takes 1-D or 2-D ``b`` (all
+    columns in one call)."""
+
+    method = "cholmod"
+
+    def __init__(self, factor) -> None:
+        self._factor = factor
+
+    def solve(self, b: np.ndarray, trans: str = "N") -> np.ndarray:
+        return self._factor.solve_A(np.asarray(b, dtype=float))
+
+
+class _LUFactor:
+    """SuperLU's ``P_r M P_c = L U`` with diagonal pivots preferred (the fallback)."""
+
+    method = "superlu"
+
+    def __init__(self, lu) -> None:
+        self._lu = lu
+
+    def solve(self, b: np.ndarray, trans: str = "N") -> np.ndarray:
+        return self._lu.solve(np.asarray(b, dtype=float), trans=trans)
+
+
+def _cholmod_module():
+    """``sksparse.cholmod``, or ``None`` when scikit-sparse is not installed (imported on each
+    call, so that a test can hide it; only matrices of ``CHOLMOD_MIN_UNKNOWNS`` unknowns ask)."""
+    try:
+        from sksparse import cholmod
+    except ImportError:
+        return None
+    return cholmod
+
+
+def requested_factorization(method: str | None = None) -> str:
+    """The factorization asked for: ``method`` when given, else ``$ONNVERIFY_FACTORIZATION``,
+    else ``"auto"``.
+
+    Raises:
+        onnverify.errors.InvalidValueError: the value is not one of :data:`FACTORIZATIONS`.
+    """
+    from onnverify.errors import InvalidValueError
+
+    if method is None:
+        value = os.environ.get(FACTORIZATION_ENV, "").strip().lower() or "auto"
+        field = FACTORIZATION_ENV
+    else:
+        value, field = method, "method"
+    if value not in FACTORIZATIONS:
+        raise InvalidValueError(
+            f"{field}={value!r}: expected one of {', '.join(FACTORIZATIONS)}", field=field)
+    return value
+
+
+def choose_factorization(n_unknowns: int, method: str | None = None) -> str:
+    """The factorization :func:`spd_factor` uses first for an ``n_unknowns``-square SPD matrix:
+    ``"cholmod"`` when asked for, or (``auto``) when scikit-sparse imports and
+    ``n_unknowns >= CHOLMOD_MIN_UNKNOWNS``; ``"qdldl"`` or ``"superlu"`` when asked for;
+    ``"qdldl"`` otherwise.
+
+    Raises:
+        onnverify.errors.InvalidValueError: an unknown ``method`` or ``$ONNVERIFY_FACTORIZATION``,
+            or ``cholmod`` asked for where scikit-sparse is not installed.
+    """
+    choice = requested_factorization(method)
+    if choice == "cholmod":
+        if _cholmod_module() is None:
+            from onnverify.errors import InvalidValueError
+
+            field = FACTORIZATION_ENV if method is None else "method"
+            raise InvalidValueError(
+                f"{field}='cholmod': scikit-sparse (sksparse.cholmod) is not installed; install "
+                f"it with {_INSTALL_HINT}, or unset {FACTORIZATION_ENV}", field=field)
+        return "cholmod"
+    if choice == "auto":
+        if n_unknowns >= CHOLMOD_MIN_UNKNOWNS and _cholmod_module() is not None:
+            return "cholmod"
+        return "qdldl"
+    return choice
+
+
+def spd_factor(M: sp.sparray, *, upper: bool = False, method: str | None = None):
+    """Factor a symmetric positive definite matrix: CHOLMOD or QDLDL, else SuperLU.
+
+    The first factorization is :func:`choose_factorization`'s (CHOLMOD from
+    ``CHOLMOD_MIN_UNKNOWNS`` unknowns on when scikit-sparse is installed, QDLDL otherwise, or
+    what ``method`` / ``$ONNVERIFY_FACTORIZATION`` forces); a zero pivot (QDLDL) or a pivot that
+    is not positive (CHOLMOD) hands the matrix to SuperLU with diagonal pivots, which decides.
 
     Args:
         M: the matrix, or (``upper=True``) only its upper triangle in CSC form with summed
             duplicates (what :func:`grounded_laplacian_upper` builds); QDLDL then skips its
             own ``triu`` copy (0.5 ms of a 2.8 ms factorization at 3e3 nodes).
         upper: whether ``M`` holds just the upper triangle.
+        method: ``"auto"``, ``"cholmod"``, ``"qdldl"`` or ``"superlu"``; ``None`` (default)
+            reads ``$ONNVERIFY_FACTORIZATION``.
 
-    Raises ``RuntimeError`` when the matrix is singular to both (callers turn it into a
-    :class:`onnverify.errors.SingularSystemError` naming the matrix).
+    Returns:
+        An object with ``solve(b)`` (``b`` 1-D or 2-D, one column per right-hand side) and
+        ``method``: ``"cholmod"``, ``"qdldl"`` or ``"superlu"``, the factorization that answered.
+
+    Raises:
+        RuntimeError: the matrix is singular to every factorization tried (callers turn it into
+            a :class:`onnverify.errors.SingularSystemError` naming the matrix).
+        onnverify.errors.InvalidValueError: see :func:`choose_factorization`.
+        onnverify.errors.OverBudgetError: CHOLMOD ran out of memory or integer range.
     """
-    import qdldl
-
     M = sp.csc_array(M)
-    try:
-        return _LDLFactor(qdldl.Solver(M, upper=upper))
-    except RuntimeError:  # a zero pivot: let SuperLU decide (and raise if it is singular too)
-        pass
+    choice = choose_factorization(M.shape[0], method)
+    if choice == "cholmod":
+        cholmod = _cholmod_module()
+        # CHOLMOD reads the lower triangle (CSC): the upper one's transpose, an O(nnz) copy
+        # (1 ms of a 110 ms factorization at 1e5 edges)
+        lower = sp.csc_array(M.T) if upper else M
+        try:
+            return _CholmodFactor(cholmod.cholesky(lower, mode=_CHOLMOD_MODE,
+                                                   ordering_method=_CHOLMOD_ORDERING))
+        except cholmod.CholmodNotPositiveDefiniteError:
+            pass  # as QDLDL's zero pivot: SuperLU decides
+        except (cholmod.CholmodOutOfMemoryError, cholmod.CholmodTooLargeError) as err:
+            from onnverify.errors import OverBudgetError
+
+            raise OverBudgetError(
+                f"CHOLMOD cannot factor the {M.shape[0]}-square matrix with {M.nnz} entries: "
+                f"{err}; set {FACTORIZATION_ENV}=qdldl to try QDLDL", field="M") from err
+    elif choice == "qdldl":
+        import qdldl
+
+        try:
+            return _LDLFactor(qdldl.Solver(M, upper=upper))
+        except RuntimeError:  # a zero pivot: let SuperLU decide (and raise if it is singular too)
+            pass
     if upper:
         M = sp.csc_array(M + sp.triu(M, k=1).T)
-    return spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                     options={"SymmetricMode": True})
+    return _LUFactor(spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                               options={"SymmetricMode": True}))
 
 
 def grounded_laplacian_upper(edges: np.ndarray, keep_index: np.ndarray,

@@ -442,6 +442,10 @@ class EqualityProgramMixin(QPProgramMixin):
         if lap is not None:
             details["laplacian_solver"] = lap.method
             details["cg_iterations"] = lap.iterations
+        # the factorization that answered: spd_factor's choice (CHOLMOD or QDLDL, SuperLU on a
+        # zero pivot), "none" when CG alone did, SuperLU's LU on the KKT route
+        details["factorization"] = (lap.factorization if lap is not None
+                                    else "none" if self.affine.laplacian else "superlu")
         return qp_result(self, "structured", x, y, None, tol, solve_time_s=elapsed,
                          objective=self.objective(x), details=details, residuals=checked)
 
