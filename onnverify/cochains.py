@@ -201,9 +201,11 @@ def spanning_forest(edges: np.ndarray, n_nodes: int) -> SpanningForest:
                               np.zeros(n_nodes, dtype=np.int32))
     _, labels = csgraph.connected_components(adj, directed=False)
     # connected_components numbers components in order of their smallest node, so the first
-    # occurrence of each label is that component's smallest node, in label order.
-    _, roots = np.unique(labels, return_index=True)
-    roots = roots.astype(np.int64)
+    # occurrence of each label is that component's smallest node, in label order: the nodes
+    # whose label exceeds every label before them (a running maximum, not a sort)
+    new_label = np.ones(n_nodes, dtype=bool)
+    new_label[1:] = labels[1:] > np.maximum.accumulate(labels)[:-1]
+    roots = np.flatnonzero(new_label).astype(np.int64)
     if n_nodes:
         # Append the virtual node n_nodes at the end of each root's row (after its neighbours,
         # so the scan order of real neighbours is unchanged) and give it the roots as its row.
