@@ -38,6 +38,15 @@ _STATUS = {
 }
 
 
+def _writable(M):
+    """``M`` itself, or a copy when one of its arrays is read-only: ProxQP's sparse ``init`` refuses
+    read-only index or value arrays ("incompatible function arguments"), which a QP holding a frozen
+    matrix (a scene's ``C``) passes on."""
+    if M is None or all(a.flags.writeable for a in (M.data, M.indices, M.indptr)):
+        return M
+    return M.copy()
+
+
 def _finite(v: np.ndarray) -> np.ndarray:
     return np.clip(v, -_BIG, _BIG)
 
@@ -105,7 +114,8 @@ def solve_qp(
             solver = proxqp.sparse.QP(qp.n, qp.n_eq, p)
             _configure(solver.settings, proxqp, tolerance, max_iter, warm_start is not None,
                        options)
-            native_call(spec.name, solver.init, qp.P, qp.q, qp.A, qp.b, C, l, u)
+            P, A = derived(qp, "proxsuite_writable", lambda: (_writable(qp.P), _writable(qp.A)))
+            native_call(spec.name, solver.init, P, qp.q, A, qp.b, _writable(C), l, u)
     with stopwatch() as t_solve:
         if warm_start is not None:
             y0 = warm_start.y if warm_start.y is not None else np.zeros(qp.n_eq)

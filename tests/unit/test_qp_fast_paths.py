@@ -233,3 +233,21 @@ def test_spanning_forest_is_the_documented_bfs_forest(n, m, seed, connect):
     np.testing.assert_array_equal(forest.roots, [np.flatnonzero(forest.labels == c)[0]
                                                  for c in range(forest.labels.max() + 1)])
     assert forest.is_tree_edge.sum() == n - forest.n_components
+
+
+@pytest.mark.parametrize("backend", ["proxsuite", "proxsuite:dense", "osqp", "piqp", "clarabel"])
+def test_every_backend_solves_a_qp_holding_read_only_matrices(backend):
+    # a QP adopts a frozen CSR as given (a scene's C); ProxQP's sparse init refused read-only arrays
+    import solvers
+
+    rng = np.random.default_rng(4)
+    A = _frozen_csr(sp.random(3, 8, density=0.5, random_state=5) + sp.eye(3, 8))
+    P = sp.csc_matrix(sp.eye(8))
+    for a in (P.data, P.indices, P.indptr):
+        a.flags.writeable = False
+    qp = QP(P=P, q=rng.standard_normal(8), A=A, b=rng.standard_normal(3))
+    sol = solvers.solve(qp, backend=backend)
+    assert sol.accurate, (backend, sol.status, sol.residuals)
+    x_ref = np.linalg.solve(np.block([[np.eye(8), A.toarray().T], [A.toarray(), np.zeros((3, 3))]]),
+                            np.concatenate([-qp.q, qp.b]))[:8]
+    assert np.allclose(sol.x, x_ref, atol=1e-5)
