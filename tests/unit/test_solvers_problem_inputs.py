@@ -116,7 +116,7 @@ def test_every_integer_or_float_dtype_gives_the_float64_problem(dtype, field, sp
            or np.all(GOOD[field] >= 0))  # -1 as uint8 is 255: another problem
     data = dict(GOOD)
     value = GOOD[field].astype(dtype)
-    if sparse and value.ndim == 2:
+    if sparse and value.ndim == 2 and dtype is not np.float16:  # scipy.sparse has no float16
         value = sp.csc_matrix(value)
     data[field] = value
     got, ref = QP(**data), QP(**GOOD)
