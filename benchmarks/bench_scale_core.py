@@ -13,8 +13,8 @@ component; the edge list is generated once per size, outside the timing):
 * ``cpl``: ``build_projection(scene)`` + ``solve(..., backend="structured")`` (residuals
   recomputed from the QP included), on a scene built beforehand;
 * ``laplacian``: one factorization + solve of the scene's grounded weighted Laplacian with the
-  best factorization available (CHOLMOD when ``sksparse.cholmod`` imports, else QDLDL; the
-  table names it), the reference the issue's goals are stated against: ``lap f+s`` with the
+  best factorization available: QDLDL and, when ``sksparse.cholmod`` imports, CHOLMOD are both
+  timed and the faster one is the reference (the table names it), the reference the issue's goals are stated against: ``lap f+s`` with the
   matrix given, ``lap a+f+s`` with its assembly ``B1r' W B1r`` included;
 * ``piqp``: PIQP cold on the same CPL QP (the one ``build_projection`` makes), in a child of
   its own under an address-space limit (``--piqp-memory-gb``): the span is the QP's data in
@@ -164,26 +164,33 @@ def child(task: dict) -> dict:
     kept = np.ones(n, dtype=bool)
     kept[roots] = False
     B = sp.csc_array(scene.B1[:, np.flatnonzero(kept)])
-    factor_solve, out["factorization"] = best_factorization()
-
     def assemble():
         return sp.csc_array(B.T @ (sp.diags_array(w) @ B)), B.T @ (w * x_hat)
 
-    out["laplacian"] = _median(lambda: factor_solve(*assemble()), reps)
+    # the reference is the faster of the factorizations available, each measured here (QDLDL is
+    # faster than CHOLMOD below a few thousand unknowns, benchmarks/bench_factorization.py)
     L, rhs = assemble()
-    out["laplacian_fs"] = _median(lambda: factor_solve(L, rhs), reps)
+    best = None
+    for name, factor_solve in factorizations():
+        fs = _median(lambda: factor_solve(L, rhs), reps)
+        afs = _median(lambda: factor_solve(*assemble()), reps)
+        out[f"laplacian_fs_{name}"], out[f"laplacian_{name}"] = fs, afs
+        if best is None or fs < best[1]:
+            best = (name, fs, afs)
+    out["factorization"], out["laplacian_fs"], out["laplacian"] = best
     return out
 
 
-def best_factorization():
-    """``(factor_solve(L, rhs), name)``: CHOLMOD when scikit-sparse imports, else QDLDL."""
+def factorizations():
+    """``[(name, factor_solve(L, rhs))]``: QDLDL, and CHOLMOD when scikit-sparse imports."""
+    import qdldl
+
+    out = [("qdldl", lambda L, rhs: qdldl.Solver(L).solve(rhs))]
     try:
         from sksparse import cholmod
     except ImportError:
-        import qdldl
-
-        return (lambda L, rhs: qdldl.Solver(L).solve(rhs)), "qdldl"
-    return (lambda L, rhs: cholmod.cholesky(L).solve_A(rhs)), "cholmod"
+        return out
+    return out + [("cholmod", lambda L, rhs: cholmod.cholesky(L).solve_A(rhs))]
 
 
 def piqp_cold(scene, out: dict) -> dict:
