@@ -275,10 +275,10 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
                     iters[key].append(it)
 
     batch_times = []
-    for _ in range(3):  # the whole batch at once, median of three
-        t0 = time.perf_counter()
+    for _ in range(3):  # the whole batch at once, median of three (CPU time, as the frames)
+        c0 = time.process_time()
         batch = prepared.solve(X, T)
-        batch_times.append((time.perf_counter() - t0) / frames)
+        batch_times.append((time.process_time() - c0) / frames)
     floor_s = min(_floor_s(prepared, X[k], T[k]) for k in range(min(frames, 5)))
     med = {key: statistics.median(v) for key, v in times.items()}
     med_cpu = {key: statistics.median(v) for key, v in cpu.items()}
@@ -306,7 +306,7 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
 def table(rows: list[dict]) -> str:
     """The Markdown table of the results."""
     out = [
-        "| program | edges | prepared / frame | arithmetic floor (least) | batched / frame (wall) | PIQP update "
+        "| program | edges | prepared / frame | arithmetic floor (least) | batched / frame | PIQP update "
         "| OSQP warm | cold structured | PIQP / prepared (CPU; wall) | OSQP / prepared (CPU; wall) "
         "| cold / prepared (CPU) | accurate (ours, PIQP, OSQP, cold) "
         "| worst rel. residual (ours, PIQP, OSQP) | PIQP, OSQP settings (iterations) |",
@@ -314,7 +314,7 @@ def table(rows: list[dict]) -> str:
     ]
 
     def ms(v: float) -> str:
-        return f"{1e3 * v:.3g} ms"
+        return f"{1e3 * v:,.0f} ms" if v >= 1.0 else f"{1e3 * v:.3g} ms"
 
     for r in rows:
         t, ra, a, wr, it, n = (r["median_cpu_s"], r["ratio_vs_prepared"], r["accurate"],
