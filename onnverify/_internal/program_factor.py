@@ -230,13 +230,26 @@ def spd_factor(M: sp.sparray, *, upper: bool = False, method: str | None = None)
         import qdldl
 
         try:
-            return _LDLFactor(qdldl.Solver(M, upper=upper))
+            # the upper triangle by a mask on the CSC arrays: qdldl's own scipy triu costs a
+            # fixed 0.3 ms (as much as the factorization below 1e3 unknowns)
+            return _LDLFactor(qdldl.Solver(M if upper else _upper_triangle(M), upper=True))
         except RuntimeError:  # a zero pivot: let SuperLU decide (and raise if it is singular too)
             pass
     if upper:
         M = sp.csc_array(M + sp.triu(M, k=1).T)
     return _LUFactor(spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                options={"SymmetricMode": True}))
+
+
+def _upper_triangle(M: sp.csc_array) -> sp.csc_array:
+    """The entries ``(i, j)`` with ``i <= j`` of a CSC matrix, CSC with summed duplicates."""
+    if not M.has_canonical_format:  # QDLDL needs sorted, summed entries
+        M = M.copy()
+        M.sum_duplicates()
+    cols = np.repeat(np.arange(M.shape[1]), np.diff(M.indptr))
+    keep = M.indices <= cols
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols[keep], minlength=M.shape[1]))])
+    return sp.csc_array((M.data[keep], M.indices[keep], indptr), shape=M.shape)
 
 
 def grounded_laplacian_upper(edges: np.ndarray, keep_index: np.ndarray,

@@ -98,6 +98,18 @@ def test_every_factorization_gives_the_same_laplacian_solution(params):
         assert np.linalg.norm(X - ref) <= 1e-10 * np.linalg.norm(ref), method
 
 
+@given(st.integers(1, 30), st.integers(0, 200), st.integers(0, 2**32 - 1))
+def test_the_upper_triangle_handed_to_qdldl_is_triu_with_summed_duplicates(n, nnz, seed):
+    # CSC arrays written directly: rows unsorted and repeated within a column (not canonical)
+    rng = np.random.default_rng(seed)
+    counts = rng.multinomial(nnz, np.ones(n) / n)
+    indptr = np.r_[0, np.cumsum(counts)]
+    A = sp.csc_array((rng.standard_normal(nnz), rng.integers(0, n, nnz), indptr), shape=(n, n))
+    T = pf._upper_triangle(A)
+    assert T.has_canonical_format
+    np.testing.assert_allclose(T.toarray(), np.triu(A.toarray()), rtol=0, atol=1e-13 * max(1, nnz))
+
+
 @given(st.integers(3, 60), st.integers(1, 80), st.integers(0, 2**32 - 1))
 def test_every_factorization_gives_the_same_reduced_hessian_solution(n, chords, seed):
     # H = B1r' (Q + K K') B1r, the consensus program's reduced Hessian, formed and factored
