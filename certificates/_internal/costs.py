@@ -324,6 +324,8 @@ MEASURED: Mapping[str, CostModel] = {
                                   "the samples)", _m, alloc=lambda s: 2.0e3 * s.edges, flops_power=1.1, ref_s=8.8),
     # dense rational recheck of lambda_2 up to 400 nodes: 16.7 / 95 MB at n = 100 / 300 (~1 kB per entry of
     # the n x n rational matrices: Fractions, fmpq_mat, arb_mat); above, the sparse certified pencil test
+    # (0.34 of 6.8 CPU s at n = 981, where the rest is onnverify's dense eigvalsh and neck_surgery's per-cycle
+    # networkx rebuild; 53 MB at n = 3,249, past a 300 s wall limit on a loaded machine)
     "NS.surgery": CostModel(
         "the clique complex and its diagrams before and after surgery; up to 400 nodes the exact lambda_2 "
         "recheck on dense n x n rational and ball matrices (n = {side}; 0 above: a certified sparse LDL' of a "
