@@ -4,7 +4,9 @@
 hypothesis do what it does well: ``hypothesis.target(-slack)`` steers generation toward the
 largest violation, and a REFUTED certificate is raised as a failure so that hypothesis shrinks
 it to the simplest input that is still REFUTED. The run is deterministic for a given ``seed``
-(no example database, ``derandomize`` off, ``hypothesis.seed(seed)``).
+(no example database, ``derandomize`` off, ``hypothesis.seed(seed)``, and none of the numeric
+literals hypothesis would otherwise collect from every loaded module of this project: see
+:func:`_only_global_constants`).
 """
 
 from __future__ import annotations
@@ -71,6 +73,38 @@ def _live_count(description: str, tally: _Tally, *, enabled: bool) -> Iterator[N
             yield
         finally:
             tally.on_record = None
+
+
+@contextmanager
+def _only_global_constants() -> Iterator[None]:
+    """Keep hypothesis from drawing the literals of the loaded local modules during a search.
+
+    Recent hypothesis versions mix constants found in the source of every loaded "local" module
+    (this project's included) into generation. A seeded search then depends on the numbers written
+    anywhere in the code and on which modules happen to be imported: a new literal in the cost
+    models turned NS.surgery's seeded search from REFUTED to NOT REFUTED. Hypothesis' own global
+    constants stay; the local set is empty for the search and the constant cache is cleared on
+    both sides. A hypothesis without that mechanism is left as it is.
+    """
+    try:
+        from hypothesis.internal.conjecture import providers
+        from hypothesis.internal.conjecture.providers import Constants
+    except ImportError:  # pragma: no cover - an older hypothesis draws no local constants
+        yield
+        return
+    original = getattr(providers, "_get_local_constants", None)
+    cache = getattr(providers, "CONSTANTS_CACHE", None)
+    if original is None or cache is None:  # pragma: no cover - another hypothesis layout
+        yield
+        return
+    empty = Constants()
+    providers._get_local_constants = lambda: empty
+    cache.cache.clear()
+    try:
+        yield
+    finally:
+        providers._get_local_constants = original
+        cache.cache.clear()
 
 
 def _finite(value: Any) -> bool:
@@ -159,7 +193,7 @@ def search(
 
     found: Certificate | None = None
     try:
-        with _live_count(f"search {claim_id}", tally, enabled=progress):
+        with _live_count(f"search {claim_id}", tally, enabled=progress), _only_global_constants():
             probe()
     except _Counterexample as counterexample:
         found = counterexample.certificate

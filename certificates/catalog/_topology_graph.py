@@ -208,7 +208,8 @@ class NSSurgery(tc.TopologyClaim):
     input_cls = SurgeryInput
     literal_assumptions = NS_LITERALS
     search_space = ("connected graphs of 4-8 nodes with up to 12 extra edges, random positive weights and states, "
-                    "beta = 0.2, eps_neck in [0.1, 2]")
+                    "beta = 0.2, eps_neck in [0.1, 2]; half of them on a grid (states in {-1, 0, 1}, weights in "
+                    "{1, 2, 3, 4}, eps_neck a multiple of 1/2), where ties in f_t and in the weights occur")
     cut_only = False  # NS.surgery.cut_only: Phase 3 without its weight update
 
     def evaluate(self, input: Any, *, backend: str, tolerance: Any) -> Evidence:
@@ -362,10 +363,18 @@ class NSSurgery(tc.TopologyClaim):
 
         from onnverify import strategies as ost
 
-        return st.builds(lambda g, e: SurgeryInput(g.edges, g.n_nodes, g.states, e, g.edge_weights, g.node_weights,
-                                                   beta=0.2),
-                         ost.connected_weighted_graphs(min_nodes=4, max_nodes=8, max_extra_edges=12),
-                         st.floats(0.1, 2.0))
+        def build(g: Any, eps: float, tied: bool) -> SurgeryInput:
+            if not tied:
+                return SurgeryInput(g.edges, g.n_nodes, g.states, eps, g.edge_weights, g.node_weights, beta=0.2)
+            # half the draws on a grid: states in {-1, 0, 1}, weights in {1, 2, 3, 4}, eps_neck a multiple
+            # of 1/2. Ties in f_t and in the weights are where alg:neck_surgery's choices bite; found by
+            # hypothesis before only through the literals it collected from this project's modules
+            return SurgeryInput(g.edges, g.n_nodes, np.round(g.states), max(0.5, round(2 * eps) / 2),
+                                np.maximum(np.round(g.edge_weights), 1.0), np.maximum(np.round(g.node_weights), 1.0),
+                                beta=0.2)
+
+        return st.builds(build, ost.connected_weighted_graphs(min_nodes=4, max_nodes=8, max_extra_edges=12),
+                         st.floats(0.1, 2.0), st.booleans())
 
     def canonical_input(self) -> SurgeryInput:
         """The canonical scene graph (a square with a late diagonal, two triangles), eps_neck = 1."""
