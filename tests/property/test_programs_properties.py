@@ -124,10 +124,13 @@ def test_no_lower_level_improves_a_higher_one(n, k, data):
         Z = la.null_space(E, rcond=1e-9)
         if Z.shape[1] == 0:
             continue
-        candidates = [x_ws - E.T @ np.linalg.lstsq(E @ E.T, E @ (x_ws - hier.x), rcond=None)[0]]
+        # orthogonal projection onto S_{j-1} by the SVD basis Z (the normal equations E E' are
+        # singular to working precision when a row is tiny, e.g. [0, 1, 2^-24])
+        candidates = [hier.x + Z @ (Z.T @ (x_ws - hier.x))]
         candidates += [hier.x + Z @ np.array(data.draw(st.lists(st.floats(-3, 3), min_size=Z.shape[1], max_size=Z.shape[1])))]
         for y in candidates:
-            assert np.abs(E @ (y - hier.x)).max() < 1e-6
+            step = y - hier.x
+            assert np.abs(E @ step).max() <= 1e-6 * (1 + np.abs(E).max() * np.abs(step).max())
             assert levels[j].value(y) >= values[j] - 1e-7 * (1 + values[j])
 
 
