@@ -36,32 +36,16 @@ SCENE_CLAIMS = ("NS.surgery", "NS.surgery.cut_only", "SP.weyl", "SP.weyl.absolut
 
 
 def geometric_scene(edges: int, seed: int = 0) -> Scene:
-    """A connected random geometric scene of about ``edges`` edges (as benchmarks/bench_certify_scale.py)."""
-    from scipy.sparse import coo_array
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
+    """A connected random geometric scene of about ``edges`` edges: benchmarks/bench_certify_scale.py's own
+    generator (the scenes the models were fitted on), loaded from its file (benchmarks/ is no package)."""
+    import importlib.util
+    from pathlib import Path
 
-    rng = np.random.default_rng((seed, edges))
-    n = max(5, edges // 3)
-    points = rng.random((n, 2))
-    radius = math.sqrt(2.0 * edges / (math.pi * n * n))
-    for _ in range(6):
-        pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
-        graph = coo_array((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-        _, labels = connected_components(graph, directed=False)
-        keep = labels == np.bincount(labels).argmax()
-        inside = keep[pairs[:, 0]] & keep[pairs[:, 1]]
-        if abs(int(inside.sum()) - edges) <= 0.1 * edges:
-            break
-        radius *= math.sqrt(edges / max(int(inside.sum()), 1))
-    index = np.cumsum(keep) - 1
-    E = index[pairs[inside]].astype(np.int64)
-    n_kept, m = int(keep.sum()), E.shape[0]
-    ids = tuple(f"n{i}" for i in range(n_kept))
-    q = Scene(node_ids=ids, edges=E, name="probe").C.shape[0]
-    return Scene(node_ids=ids, edges=E, states=rng.standard_normal((n_kept, 3)), edge_weights=rng.uniform(0.5, 2.0, m),
-                 x_hat=rng.standard_normal(m), tau=0.1 * rng.standard_normal(q),
-                 offsets=0.1 * rng.standard_normal((m, 3)), name=f"geometric-{m}")
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_certify_scale.py"
+    spec = importlib.util.spec_from_file_location("_bench_certify_scale_for_costs", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.geometric_scene(edges, seed)
 
 
 def test_every_scene_claim_has_a_measured_model():
@@ -123,13 +107,9 @@ def test_a_claim_over_the_budget_is_refused_naming_size_estimate_and_budget():
 
 
 def _laplacian_lambda2(edges: np.ndarray, w: np.ndarray, n: int) -> float:
-    L = np.zeros((n, n))
-    for (i, j), x in zip(edges.tolist(), w.tolist()):
-        L[i, i] += x
-        L[j, j] += x
-        L[i, j] -= x
-        L[j, i] -= x
-    return float(np.linalg.eigvalsh(L)[1])
+    from certificates.catalog._topology_common import dense_laplacian
+
+    return float(np.linalg.eigvalsh(dense_laplacian(edges, w, n))[1])
 
 
 @pytest.mark.parametrize("n", [12, 60])
