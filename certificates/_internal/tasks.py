@@ -320,7 +320,13 @@ def refused_up_front(the_claim: Any, task: UserClaimTask) -> Certificate | None:
                                     stopped="estimate", isolated=False))
 
 
-def _over_memory_reason(the_claim: Any, task: UserClaimTask, used: str) -> str:
+def _over_memory_reason(the_claim: Any, task: UserClaimTask, used: str, err: BaseException | None = None) -> str:
+    from onnverify.errors import OverBudgetError
+
+    if isinstance(err, OverBudgetError):
+        # a size limit the claim's code states, not the memory budget of this run
+        return (f"{the_claim.id} not run on this input ({task.size.describe()}): {used} (a size limit of the claim, "
+                f"whatever --max-memory-gb)")
     return (f"{the_claim.id} stopped at the memory budget on this input ({task.size.describe()}): {used}, over the "
             f"{task.limits.memory_text()}; its cost model estimated {task.estimate.memory_bytes / _GIB:.3g} GiB "
             f"({task.estimate.dominant})")
@@ -343,13 +349,14 @@ def _claim_body(task: UserClaimTask) -> ClaimOutcome:
             return ClaimOutcome(task.claim_id, None)
         encoded = the_claim.encode(value)
     except MemoryError as err:
-        return inconclusive(_over_memory_reason(the_claim, task, f"building its input raised {_describe(err)}"))
+        return inconclusive(_over_memory_reason(the_claim, task, f"building its input raised {_describe(err)}", err))
     except Exception as err:  # noqa: BLE001 - reported as INCONCLUSIVE with the reason
         return inconclusive(f"its input could not be built from this scene/design: {type(err).__name__}: {err}")
     try:
         return ClaimOutcome(task.claim_id, check(task.claim_id, value, backend=task.backend, tolerance=task.tolerance))
     except MemoryError as err:
-        return inconclusive(_over_memory_reason(the_claim, task, f"its computation raised {_describe(err)}"), encoded)
+        return inconclusive(_over_memory_reason(the_claim, task, f"its computation raised {_describe(err)}", err),
+                            encoded)
     except Exception as err:  # noqa: BLE001 - a crashing claim is INCONCLUSIVE, never HOLDS
         return inconclusive(f"the claim's computation raised {_describe(err)}", encoded)
 

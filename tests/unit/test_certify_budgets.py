@@ -191,10 +191,14 @@ sizes = st.builds(costs.InputSize, nodes=st.integers(0, 10**6), edges=st.integer
 def test_estimates_are_finite_positive_and_grow_with_the_scene(size, grow):
     bigger = costs.InputSize(size.nodes * grow, size.edges * grow, size.cycles * grow, size.state_dim,
                              size.nnz_c * grow)
-    for claim_id in costs.MODELS:
+    for claim_id, model in costs.MODELS.items():
         small, large = costs.estimate(claim_id, size), costs.estimate(claim_id, bigger)
         assert 0 < small.memory_bytes < math.inf and 0 < small.time_s < math.inf
-        assert large.memory_bytes >= small.memory_bytes and large.time_s >= small.time_s
+        # estimates grow along one route; a claim whose dense route ends at a size limit (its dense side
+        # drops to 0 there: a sparse route or a refusal naming the size) may need less above the limit
+        if not (model.side(size) > 0 and model.side(bigger) == 0):
+            assert large.memory_bytes >= small.memory_bytes, claim_id
+            assert large.time_s >= small.time_s, claim_id
         assert small.time_class in ("seconds", "minutes", "hours", "days")
 
 

@@ -228,3 +228,14 @@ def test_sequence_claims_refuse_a_large_scene_by_name(monkeypatch, claim_id):
         claim(claim_id).from_user(scene)
     monkeypatch.setattr(onn, "DENSE_MAX", scene.n_edges)
     assert claim(claim_id).from_user(scene) is not None
+
+
+def test_a_size_limit_in_certify_is_not_reported_as_the_memory_budget(monkeypatch):
+    # OverBudgetError is a MemoryError: certify used to say "stopped at the memory budget" for it
+    scene = geometric_scene(60)
+    monkeypatch.setattr(onn, "DENSE_MAX", scene.n_edges - 1)
+    cset = certify(scene, claims=["T3.tracking"], max_workers=1, progress=False)
+    cert = cset.certificate("T3.tracking")
+    assert cert.verdict is Verdict.INCONCLUSIVE
+    assert "size limit of the claim" in cert.reason and f"{scene.n_edges} unknowns" in cert.reason
+    assert "memory budget" not in cert.reason
