@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 import certificates
+from certificates._internal import banded_spectra as bs
 from certificates.registry import Evidence
 from certificates.catalog import _topology_common as tc
 from certificates.catalog._topology_inputs import NORMS, PerturbationInput
@@ -32,7 +33,7 @@ from certificates.core import (
 from certificates.errors import ClaimInputError
 
 __all__ = ["SPWeyl", "SPWeylAbsolute", "SPWeylCorrected", "exact_laplacian", "exact_spectrum", "exact_weyl_violated",
-           "fmpq_matrix"]
+           "fmpq_matrix", "sparse_laplacian"]
 
 PRECISIONS = (128, 256, 512, 1024)
 
@@ -183,18 +184,76 @@ _NORM_TEXT = {
 }
 
 
-def _float_side(inp: PerturbationInput, laplacian: str) -> dict[str, Any]:
-    build = tc.dense_laplacian if laplacian == "combinatorial" else tc.normalized_laplacian
-    lap, lap_t = build(inp.edges, inp.weight, inp.n_nodes), build(inp.edges, inp.weight_new, inp.n_nodes)
-    ev, ev_t = np.linalg.eigvalsh(lap), np.linalg.eigvalsh(lap_t)
-    d_lap = float(np.abs(np.linalg.eigvalsh(lap_t - lap)).max(initial=0.0))
+def sparse_laplacian(edges: np.ndarray, w: np.ndarray, n: int, laplacian: str = "combinatorial") -> Any:
+    """``L = D - A`` (or ``I - D^-1/2 A D^-1/2``, 0 rows and columns at isolated vertices) as a
+    scipy.sparse CSR array: the entries of :func:`_topology_common.dense_laplacian` /
+    ``normalized_laplacian`` (sums of the same weights, in another order), exactly symmetric."""
+    import scipy.sparse as sp
+
+    keep = edges[:, 0] != edges[:, 1]  # a self-loop adds and removes the same weight: 0
+    i, j, x = edges[keep, 0], edges[keep, 1], np.asarray(w, dtype=float)[keep]
+    adj = sp.coo_array((np.concatenate([x, x]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)).tocsr()
+    adj.sum_duplicates()
+    deg = np.asarray(adj.sum(axis=1)).ravel()
+    lap = (sp.diags_array(deg) - adj).tocsr()
+    if laplacian == "combinatorial":
+        return lap
+    scale = np.where(deg > 0, 1.0 / np.sqrt(np.where(deg > 0, deg, 1.0)), 0.0)
+    coo = lap.tocoo()
+    out = sp.csr_array((scale[coo.row] * coo.data * scale[coo.col], (coo.row, coo.col)), shape=(n, n))
+    return ((out + out.T) / 2).tocsr()  # exactly symmetric
+
+
+def _sparse_plans(inp: PerturbationInput, laplacian: str) -> dict[str, Any]:
+    """L, L~ and L~ - L as sparse matrices with the plan of each spectrum (banded_spectra)."""
+    lap = sparse_laplacian(inp.edges, inp.weight, inp.n_nodes, laplacian)
+    lap_t = sparse_laplacian(inp.edges, inp.weight_new, inp.n_nodes, laplacian)
+    diff = (lap_t - lap).tocsr()
+    mats = {"L": lap, "L~": lap_t, "L~ - L": diff}
+    return {"mats": mats, "plans": {k: bs.plan_spectrum(m) for k, m in mats.items()}}
+
+
+def _check_spectra_budget(inp: PerturbationInput, plans: dict[str, dict[str, Any]]) -> None:
+    """OverBudgetError naming the size, the band and the estimate when the spectra of every
+    reading would take more than ``banded_spectra.SPECTRA_MAX_S`` estimated seconds."""
+    every = [p for side in plans.values() for p in side["plans"].values()]
+    total = sum(p.estimate_s for p in every)
+    if total > bs.SPECTRA_MAX_S:
+        from onnverify.errors import OverBudgetError
+
+        b = max(p.bandwidth for p in every)
+        raise OverBudgetError(
+            f"edges: {len(inp.edges):,} edges on {inp.n_nodes:,} nodes: the {len(every)} spectra (L, L~, L~ - L of the "
+            f"{' and '.join(plans)} Laplacian; L: {plans[next(iter(plans))]['plans']['L'].describe()}) are estimated "
+            f"at {total:.3g} s, over the SP.weyl claims' limit of {bs.SPECTRA_MAX_S:g} s (banded cost ~ n^2 (b + 1) "
+            f"with b = {b})", field="edges")
+
+
+def _float_side(inp: PerturbationInput, laplacian: str, sparse: dict[str, Any] | None = None) -> dict[str, Any]:
+    if sparse is None:  # the dense route (every input below banded_spectra.BANDED_MIN_NODES nodes)
+        build = tc.dense_laplacian if laplacian == "combinatorial" else tc.normalized_laplacian
+        lap, lap_t = build(inp.edges, inp.weight, inp.n_nodes), build(inp.edges, inp.weight_new, inp.n_nodes)
+        ev, ev_t = np.linalg.eigvalsh(lap), np.linalg.eigvalsh(lap_t)
+        d_lap = float(np.abs(np.linalg.eigvalsh(lap_t - lap)).max(initial=0.0))
+        route = {"spectra": f"dense eigvalsh (n = {inp.n_nodes:,})", "diff": f"dense eigvalsh (n = {inp.n_nodes:,})"}
+    else:  # banded / principal blocks, each spectrum checked against tr M and ||M||_F
+        mats, plans = sparse["mats"], sparse["plans"]
+        evs = {}
+        for key in ("L", "L~", "L~ - L"):
+            ev_k = bs.spectrum(plans[key], field=f"{key} ({laplacian})")
+            tol = 32 * max(inp.n_nodes, 1) * tc.EPS * max(1.0, float(np.abs(ev_k).max(initial=0.0)))
+            bs.check_spectrum(mats[key], ev_k, tol, field=f"{key} ({laplacian})")
+            evs[key] = ev_k
+        ev, ev_t = evs["L"], evs["L~"]
+        d_lap = float(np.abs(evs["L~ - L"]).max(initial=0.0))
+        route = {"spectra": plans["L"].describe(), "diff": plans["L~ - L"].describe()}
     n_l, n_lt = float(np.abs(ev).max(initial=0.0)), float(np.abs(ev_t).max(initial=0.0))
     dw = inp.weight_new - inp.weight
     norm_max = max(n_l, n_lt)
     eps = {"laplacian_2": d_lap, "relative": d_lap / norm_max if norm_max > 0 else 0.0,
            "weights_inf": float(np.abs(dw).max(initial=0.0)), "weights_2": float(np.linalg.norm(dw))}
     return {"ev": ev, "ev_t": ev_t, "d_lam": float(np.abs(ev_t - ev).max(initial=0.0)), "d_lap": d_lap,
-            "n_l": n_l, "n_lt": n_lt, "norm_max": norm_max, "eps": eps}
+            "n_l": n_l, "n_lt": n_lt, "norm_max": norm_max, "eps": eps, "route": route}
 
 
 def _exact_sides(inp: PerturbationInput, norm: str, bound_kind: str) -> tuple[bool | None, str]:
@@ -232,7 +291,12 @@ def _exact_sides(inp: PerturbationInput, norm: str, bound_kind: str) -> tuple[bo
 def _decide_reading(inp: PerturbationInput, laplacian: str, norm: str, side: dict[str, Any], bound_kind: str,
                     assumptions: list[Assumption]) -> tuple[Decision, float]:
     bound = side["d_lap"] if bound_kind == "weyl" else side["eps"][norm] * side["norm_max"]
-    # LAPACK's symmetric eigensolver is backward stable: each eigenvalue within ~ n u ||L||.
+    # LAPACK's symmetric eigensolvers are backward stable: each eigenvalue within p(n) u ||L||_2 (LAPACK
+    # Users' Guide, 3rd ed., sec. 4.7, https://netlib.org/lapack/lug/node89.html: xSYEVD, and the banded
+    # xSBEV/xSBEVD of the scene-scale route, with dsbev_2stage's orthogonal band reduction; see
+    # certificates._internal.banded_spectra), p(n) taken as 32 n. The principal-block spectrum of L~ - L
+    # is exact up to the block's own (smaller) bound, and every banded spectrum is checked against tr M
+    # and ||M||_F^2 before it is used.
     band = 32 * max(inp.n_nodes, 1) * tc.EPS * max(1.0, side["norm_max"], side["d_lap"])
     exact_ok = laplacian == "combinatorial" and inp.n_nodes <= 12
 
@@ -294,12 +358,21 @@ class _WeylBase(tc.TopologyClaim):
         for name in ("weight", "weight_new"):
             if not np.all(np.isfinite(getattr(inp, name))):
                 raise ClaimInputError(f"{name}: expected finite weights (0 = absent edge)", field=name)
+        if len(inp.edges) and (int(inp.edges.min()) < 0 or int(inp.edges.max()) >= inp.n_nodes):
+            raise ClaimInputError(f"edges: node indices must lie in [0, n_nodes) = [0, {inp.n_nodes}), got "
+                                  f"[{int(inp.edges.min())}, {int(inp.edges.max())}]", field="edges")
         assumptions = self._assumptions(inp)
         readings = self._readings(inp)
         if not all(a.holds for a in assumptions):
             decision = decide(measured=None, bound=None, band=0.0, rigor=Rigor.EXACT, assumptions=assumptions)
             return Evidence(decision, None, None, (), tuple(assumptions), constants=self._constants(inp, {}))
-        sides = {lap: _float_side(inp, lap) for lap in {r[0] for r in readings}}
+        laps = sorted({r[0] for r in readings})
+        if inp.n_nodes >= bs.BANDED_MIN_NODES:  # scene scale: sparse spectra (banded, principal blocks)
+            sparse = {lap: _sparse_plans(inp, lap) for lap in laps}
+            _check_spectra_budget(inp, sparse)
+            sides = {lap: _float_side(inp, lap, sparse[lap]) for lap in laps}
+        else:
+            sides = {lap: _float_side(inp, lap) for lap in laps}
         results: dict[tuple[str, str], tuple[Decision, float]] = {}
         for lap, nm in readings:
             results[(lap, nm)] = _decide_reading(inp, lap, nm, sides[lap], self.bound_kind, assumptions)
@@ -307,9 +380,11 @@ class _WeylBase(tc.TopologyClaim):
         first = readings[0]
         side = sides[first[0]]
         quantities = [
-            Quantity("max_i |lambda_i(L~) - lambda_i(L)|", side["d_lam"], self.units, f"{first[0]} Laplacian"),
+            Quantity("max_i |lambda_i(L~) - lambda_i(L)|", side["d_lam"], self.units,
+                     f"{first[0]} Laplacian; spectra of L, L~: {side['route']['spectra']}"),
             Quantity("||L||_2", side["n_l"], self.units, ""), Quantity("||L~||_2", side["n_lt"], self.units, ""),
-            Quantity("||L~ - L||_2", side["d_lap"], self.units, "Weyl's bound: |Delta lambda_i| <= ||L~ - L||_2"),
+            Quantity("||L~ - L||_2", side["d_lap"], self.units, f"Weyl's bound: |Delta lambda_i| <= ||L~ - L||_2; "
+                     f"spectrum of L~ - L: {side['route']['diff']}"),
         ]
         for (lap, nm), (dec, bnd) in results.items():
             quantities.append(Quantity(f"bound [{lap}, {nm}]", bnd, self.units, f"{_NORM_TEXT[nm]}: {dec.verdict}"))
