@@ -12,6 +12,8 @@ Schur route (any full-row-rank ``C``): ``x = v - W^{-1} C^T y``, ``(C W^{-1} C^T
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -51,13 +53,42 @@ class AffineSet:
             self.keep_index[self.keep] = np.arange(self.keep.size)
             self.edges = np.asarray(scene.edges, dtype=np.int64)
             self.small_world = is_small_world(scene.forest.depth, scene.n_nodes)
-            # columns selected on the CSC form (whole columns copied; on the CSR, a search of
-            # every row for them cost as much as the conversion itself)
-            self.B1r = sp.csc_array(sp.csc_array(scene.B1)[:, self.keep])
             self.closing = analysis.closing_edges
             self.x0 = np.zeros(self.m)
             if self.closing.size:
                 self.x0[self.closing] = self._M_solve(self.tau)
+
+    @cached_property
+    def B1r(self) -> sp.csc_array:
+        """``B1r``: the incidence ``B1`` without the forest roots' columns (``(m, k)``, CSC), built
+        on first use: the W-projection's products go through the edge list instead
+        (:meth:`incidence_products`), so a CPL solve never forms it (0.35 ms of a 6 ms solve at
+        1e4 edges); the consensus program's reduced Hessian and the prepared programs use it."""
+        # columns selected on the CSC form (whole columns copied; on the CSR, a search of
+        # every row for them cost as much as the conversion itself)
+        return sp.csc_array(sp.csc_array(self.scene.B1)[:, self.keep])
+
+    def incidence_products(self):
+        """``(Zt, Z)``: ``Zt(v) = B1r' v`` (``(m,) -> (k,)``) and ``Z(phi) = B1r phi``
+        (``(k,) -> (m,)``) from the edge list alone, without forming ``B1r``.
+
+        Row ``e = (s, t)`` of ``B1`` is ``-1`` at ``s`` and ``+1`` at ``t`` (a self-loop's two
+        entries cancel), so ``(B1 u)_e = u_t - u_s`` and ``(B1' v)_a`` sums ``v_e`` over the edges
+        entering ``a`` minus those leaving it; the roots' entries of ``u`` are zero (grounded).
+        """
+        s, t = self.edges[:, 0], self.edges[:, 1]
+        n, keep = self.scene.n_nodes, self.keep
+
+        def Zt(v: np.ndarray) -> np.ndarray:
+            return (np.bincount(t, weights=v, minlength=n)
+                    - np.bincount(s, weights=v, minlength=n))[keep]
+
+        def Z(phi: np.ndarray) -> np.ndarray:
+            u = np.zeros(n)
+            u[keep] = phi
+            return u[t] - u[s]
+
+        return Zt, Z
 
     # ---------------------------------------------------------------- closing-edge block M
     def _M_solve(self, rhs: np.ndarray, *, trans: bool = False) -> np.ndarray:
@@ -83,23 +114,37 @@ class AffineSet:
 
     # ---------------------------------------------------------------- minimization
     def minimizer(self, P: sp.sparray, c: np.ndarray, *, rtol: float | None = None,
-                  factors: tuple | None = None):
+                  factors: tuple | None = None, diagonal: np.ndarray | None = None):
         """Return ``solve``: ``solve(c) -> (x, y)`` minimizes ``1/2 x'Px + c'x`` over the set
         (``y``: multipliers of ``Cx = tau``, sign ``Px + c + C'y = 0``).
 
         ``rtol`` (relative residual of the reduced system) lets a small-world graph be solved
         by CG: the Laplacian of a diagonal ``P``, or, given ``factors = (Q, K)`` with
-        ``P = Q + K K'``, the reduced Hessian as an operator. ``solve.laplacian_solver`` is the
-        :class:`SPDSolver` used on the Laplacian route (``None`` on the KKT route).
+        ``P = Q + K K'``, the reduced Hessian as an operator. ``diagonal``: the diagonal of
+        ``P`` when the caller knows ``P`` is that diagonal matrix (the CPL's ``W``), which
+        spares reading it off ``P``. ``solve.laplacian_solver`` is the :class:`SPDSolver` used
+        on the Laplacian route (``None`` on the KKT route).
         """
-        P = sp.csc_array(P)
         if self.laplacian:
-            Z = self.B1r
-            w = _diagonal_of(P)
+            w = (np.asarray(diagonal, dtype=float) if diagonal is not None
+                 else _diagonal_of(sp.csc_array(P)))
             # (a singular system raises SingularSystemError naming P from the solver itself)
             if w is not None:  # P = W diagonal: B1r' W B1r straight from the edge list
                 fac = self._laplacian_factor(w, rtol, field="P")
-            elif Z.shape[1] == 0:
+                Zt, Zp = self.incidence_products()
+                wx0 = w * self.x0
+
+                def solve_diagonal(c_vec: np.ndarray):
+                    phi = fac.solve(-Zt(wx0 + c_vec)) if fac is not None else np.zeros(0)
+                    x = self.x0 + Zp(phi) if fac is not None else self.x0.copy()
+                    y = self.multiplier(w * x + c_vec)
+                    return x, y
+
+                solve_diagonal.laplacian_solver = fac if isinstance(fac, SPDSolver) else None
+                return solve_diagonal
+            P = sp.csc_array(P)
+            Z = self.B1r
+            if Z.shape[1] == 0:
                 fac = None
             else:
                 fac = reduced_hessian_solver(Z, P, factors, rtol=rtol, small_world=self.small_world)
@@ -135,14 +180,12 @@ class AffineSet:
         (``W = diag(weights)``, identity when ``None``) and its multiplier."""
         w = np.ones(self.m) if weights is None else np.asarray(weights, dtype=float)
         if self.laplacian:
-            Z = self.B1r
+            Zt, Zp = self.incidence_products()
             factor = self._laplacian_factor(w)
             fac = factor.solve if factor is not None else None
 
             def project(v: np.ndarray):
-                rhs = Z.T @ (w * (v - self.x0))
-                phi = fac(rhs) if fac is not None else np.zeros(0)
-                x = self.x0 + Z @ phi
+                x = self.x0 + Zp(fac(Zt(w * (v - self.x0)))) if fac is not None else self.x0.copy()
                 y = self.multiplier(w * (x - v))
                 return x, y
 

@@ -427,7 +427,8 @@ class EqualityProgramMixin(QPProgramMixin):
         t0 = time.perf_counter()
         q = np.asarray(self.qp.q)
         solve = self.affine.minimizer(self.qp.P, q, rtol=cg_target(tol),
-                                      factors=self._hessian_factors())
+                                      factors=self._hessian_factors(),
+                                      diagonal=self._hessian_diagonal())
         x, y = solve(q)
         lap = solve.laplacian_solver
         checked = None
@@ -448,6 +449,11 @@ class EqualityProgramMixin(QPProgramMixin):
                                     else "none" if self.affine.laplacian else "superlu")
         return qp_result(self, "structured", x, y, None, tol, solve_time_s=elapsed,
                          objective=self.objective(x), details=details, residuals=checked)
+
+    def _hessian_diagonal(self) -> np.ndarray | None:
+        """The diagonal of ``qp.P`` when the program knows ``qp.P`` is that diagonal matrix
+        (the CPL's ``W``), else ``None`` (then it is read off ``qp.P`` where needed)."""
+        return None
 
     def _hessian_factors(self):
         """``(Q, K)`` with ``qp.P = Q + K K'`` when the program knows them (consensus), so that

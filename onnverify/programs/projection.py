@@ -35,6 +35,10 @@ class ProjectionProgram(EqualityProgramMixin):
     affine: AffineSet
     kind: str = "projection"
 
+    def _hessian_diagonal(self) -> np.ndarray:
+        """``qp.P = W = diag(weights)`` (built so by :func:`build_projection`)."""
+        return self.weights
+
     def objective(self, x: np.ndarray) -> float:
         """``1/2 ||x - x_hat||_W^2``."""
         r = np.asarray(x) - self.scene.x_hat
