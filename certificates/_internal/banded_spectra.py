@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BANDED_MIN_NODES", "DENSE_MAX_NODES", "SPECTRA_MAX_S", "SpectrumCheckError", "SpectrumPlan",
+__all__ = ["BANDED_MIN_NODES", "DENSE_MAX_NODES", "FORCE_BANDED", "SPECTRA_MAX_S", "SpectrumCheckError", "SpectrumPlan",
            "banded_eigvalsh", "check_spectrum", "plan_spectrum", "spectrum"]
 
 #: Below this many nodes the claims keep their dense route (every audit and canonical input).
@@ -52,6 +52,8 @@ DENSE_S_PER_N3 = 2.0e-10
 BANDED_S_PER_N2B = {"dsbev_2stage": 1.5e-9, "dsbevd": 3.5e-9}
 #: Blocks this small always go to dense eigvalsh (nothing to gain from a band).
 _SMALL_BLOCK = 64
+#: Tests set this to send every block of two or more nodes to the band (``plan_spectrum``'s default).
+FORCE_BANDED = False
 
 
 class SpectrumCheckError(ArithmeticError):
@@ -200,12 +202,12 @@ def _band(sub: Any, b: int) -> np.ndarray:
     return ab
 
 
-def plan_spectrum(M: Any, *, driver: str | None = None, force_banded: bool = False) -> SpectrumPlan:
+def plan_spectrum(M: Any, *, driver: str | None = None, force_banded: bool | None = None) -> SpectrumPlan:
     """Split the sparse symmetric ``M`` into the components of its off-diagonal pattern, order each
     by reverse Cuthill-McKee and choose, per block, dense ``eigvalsh`` or a banded driver by the
     measured cost ``DENSE_S_PER_N3 k^3`` against ``BANDED_S_PER_N2B k^2 (b + 1)`` (dense never above
-    :data:`DENSE_MAX_NODES`); ``force_banded`` sends every block of two or more nodes to the band
-    (tests). ``M`` is read, never modified."""
+    :data:`DENSE_MAX_NODES`); ``force_banded`` (default :data:`FORCE_BANDED`) sends every block of
+    two or more nodes to the band (tests). ``M`` is read, never modified."""
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components, reverse_cuthill_mckee
 
@@ -222,6 +224,7 @@ def plan_spectrum(M: Any, *, driver: str | None = None, force_banded: bool = Fal
     single = counts[labels] == 1 if n else np.zeros(0, bool)
     driver = driver or _driver_name()
     per = BANDED_S_PER_N2B[driver]
+    force_banded = FORCE_BANDED if force_banded is None else force_banded
     order = np.argsort(labels, kind="stable")
     starts = np.concatenate([[0], np.cumsum(counts)])
     blocks, est, mem = [], 0.0, 0.0
