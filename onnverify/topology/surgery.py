@@ -27,10 +27,10 @@ The theorem's three properties (thm:neck_surgery) are claims, not guarantees of 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
-import networkx as nx
 import numpy as np
 
 from onnverify.errors import InvalidValueError
@@ -127,19 +127,209 @@ class SurgeryResult:
     source: Any = None
 
 
+def _node_csr(nodes: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(ptr, idx)`` with ``idx[ptr[v]:ptr[v + 1]]`` the positions ``k`` where ``nodes[k] == v``, ascending."""
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(nodes, minlength=n), out=ptr[1:])
+    return ptr, np.argsort(nodes, kind="stable")
+
+
+def _gather(ptr: np.ndarray, idx: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The positions listed for each of ``nodes`` (node after node, each list ascending) and, for
+    each, the rank in ``nodes`` of the node it was listed for."""
+    counts = ptr[nodes + 1] - ptr[nodes]
+    offsets = np.repeat(ptr[nodes] - (np.cumsum(counts) - counts), counts)
+    return idx[offsets + np.arange(offsets.size)], np.repeat(np.arange(nodes.size), counts)
+
+
+class _CurvatureVariance:
+    """``z -> L_ricci-internal`` of ``Ric_F`` at ``w(e) = exp(z_e)`` (eq:forman_ricci): the objective of
+    the Phase 3 weight update, bit for bit ``ricci_internal_loss(forman_ricci(edges, exp(z), ...))``.
+
+    L-BFGS-B without a gradient takes forward differences: ``m`` evaluations per gradient at
+    points that differ from the current iterate in one coordinate, each ``O(m)`` through
+    :func:`forman_ricci`'s validation and two ``bincount``s (``O(m^2)`` per gradient). A point that
+    differs from the last fully evaluated one (the base) in at most :attr:`PATCH_MAX` weights
+    ``K`` is evaluated by redoing only what ``K`` changes, with the same floating-point operations
+    in the same order: ``1 / sqrt(w)`` on ``K`` (correctly rounded, elementwise); ``s_v`` at the
+    ends of ``K`` as the same sequential ``bincount`` sums over the same edges in the same
+    (ascending) order; ``Ric_F`` on the edges at those ends by forman_ricci's elementwise
+    expression (in Python floats when ``|K| = 1``: the same IEEE operations); then the loss of the
+    whole vector with :func:`ricci_internal_loss`'s arithmetic (``np.exp`` runs on the whole ``z``,
+    as in the reference). ``O(m)`` numpy and ``O(degree)`` Python per difference instead of
+    ``O(m)`` Python-level validation. Every full evaluation is compared with :func:`forman_ricci`
+    and :func:`ricci_internal_loss` themselves: on any difference every later call is the
+    reference computation. The iterates, and so the updated weights, are those of the reference.
+    """
+
+    PATCH_MAX = 64
+
+    def __init__(self, edges: np.ndarray, node_w: np.ndarray, n: int) -> None:
+        self.edges, self.node_w, self.n = edges, node_w, n
+        self.i, self.j = edges[:, 0], edges[:, 1]
+        self.wi, self.wj = node_w[self.i], node_w[self.j]
+        self.by_i, self.by_j = _node_csr(self.i, n), _node_csr(self.j, n)
+        ptr, idx = _node_csr(np.concatenate([self.i, self.j]), n)
+        self.at_node = (ptr, idx % max(edges.shape[0], 1))  # the edges at each node
+        # the same lists as Python lists, for the one-weight differences of a gradient
+        per_node = [[idx[ptr[v]:ptr[v + 1]].tolist() for v in range(n)] for ptr, idx in (self.by_i, self.by_j)]
+        self.lists = (self.i.tolist(), self.j.tolist(), self.wi.tolist(), self.wj.tolist(), *per_node)
+        self.mirrored = True  # False once a full evaluation differed from forman_ricci's
+        self.base: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.base_lists: tuple[list[float], list[float], list[float]] | None = None
+
+    def reference(self, z: np.ndarray) -> float:
+        """The loss as the weight update wrote it first: forman_ricci, then ricci_internal_loss."""
+        return ricci_internal_loss(forman_ricci(self.edges, np.exp(z), self.node_w, n_nodes=self.n))
+
+    def _ric(self, sqrt_w: np.ndarray, s: np.ndarray, e: Any) -> np.ndarray:
+        i, j, wi, wj = self.i[e], self.j[e], self.wi[e], self.wj[e]
+        return 2.0 * (wi + wj) - sqrt_w * (wi * s[i] + wj * s[j])  # forman_ricci's expression
+
+    def __call__(self, z: np.ndarray) -> float:
+        if not self.mirrored:
+            return self.reference(z)
+        w = np.exp(z)
+        if self.base is not None and np.all(np.isfinite(w)):
+            changed = np.flatnonzero(w != self.base[0])
+            if changed.size <= self.PATCH_MAX:
+                return self._patched(w, changed)
+        value = self.reference(z)  # raises as forman_ricci does on a weight that is not finite and > 0
+        inv_sqrt = 1.0 / np.sqrt(w)
+        s_i = np.bincount(self.i, inv_sqrt, minlength=self.n)
+        s_j = np.bincount(self.j, inv_sqrt, minlength=self.n)
+        s = s_i + s_j
+        ric = self._ric(np.sqrt(w), s, slice(None))
+        d = ric - ric.mean()
+        if not (np.array_equal(ric, forman_ricci(self.edges, w, self.node_w, n_nodes=self.n))
+                and float(np.dot(d, d)) == value):
+            self.mirrored = False  # pragma: no cover - forman_ricci changed its arithmetic
+            return value
+        self.base = (w, inv_sqrt, s, ric)
+        self.base_lists = (inv_sqrt.tolist(), np.sqrt(w).tolist(), s.tolist())
+        return value
+
+    def _one_weight(self, w: np.ndarray, k: int) -> np.ndarray:
+        """``Ric_F`` when only ``w[k]`` differs from the base, in Python floats: the same IEEE
+        operations (``+ * /`` and ``sqrt`` are correctly rounded) in the same order as above."""
+        assert self.base is not None and self.base_lists is not None
+        i, j, wi, wj, by_i, by_j = self.lists
+        inv0, sqrt0, s0 = self.base_lists
+        wk = float(w[k])
+        inv_k, sqrt_k = 1.0 / math.sqrt(wk), math.sqrt(wk)
+        s: dict[int, float] = {}
+        for v in (i[k], j[k]):
+            s_i = 0.0
+            for p in by_i[v]:
+                s_i += inv_k if p == k else inv0[p]
+            s_j = 0.0
+            for p in by_j[v]:
+                s_j += inv_k if p == k else inv0[p]
+            s[v] = s_i + s_j
+        ric = self.base[3].copy()
+        for v in (i[k], j[k]):
+            for e in (*by_i[v], *by_j[v]):
+                a, b = i[e], j[e]
+                sq = sqrt_k if e == k else sqrt0[e]
+                ric[e] = 2.0 * (wi[e] + wj[e]) - sq * (wi[e] * s.get(a, s0[a]) + wj[e] * s.get(b, s0[b]))
+        return ric
+
+    def _patched(self, w: np.ndarray, changed: np.ndarray) -> float:
+        assert self.base is not None
+        _, inv0, s0, ric = self.base
+        if changed.size == 1:
+            ric = self._one_weight(w, int(changed[0]))
+        elif changed.size:
+            inv_sqrt = inv0.copy()
+            inv_sqrt[changed] = 1.0 / np.sqrt(w[changed])
+            ends = np.unique(np.concatenate([self.i[changed], self.j[changed]]))
+            # bincount adds each node's terms in the order given, from 0.0: as the full ones do
+            s_i, s_j = (np.bincount(rank, inv_sqrt[pos], minlength=ends.size)
+                        for pos, rank in (_gather(*self.by_i, ends), _gather(*self.by_j, ends)))
+            s = s0.copy()
+            s[ends] = s_i + s_j
+            near = np.unique(_gather(*self.at_node, ends)[0])
+            ric = ric.copy()
+            ric[near] = self._ric(np.sqrt(w[near]), s, near)
+        d = ric - ric.mean()  # ricci_internal_loss's arithmetic
+        return float(np.dot(d, d))
+
+
+def _adjacency(edges: np.ndarray, n: int) -> tuple[list[int], list[int], list[int]]:
+    """``(ptr, neighbour, edge)``: node ``v``'s neighbours ``neighbour[ptr[v]:ptr[v + 1]]`` through the
+    edges ``edge[...]``, in ascending edge index: the order of ``networkx.Graph.adj[v]`` when the
+    edges are added in index order (a simple graph: no self-loop, no duplicate)."""
+    m = edges.shape[0]
+    ends = np.concatenate([edges[:, 0], edges[:, 1]])
+    other = np.concatenate([edges[:, 1], edges[:, 0]])
+    eid = np.concatenate([np.arange(m), np.arange(m)])
+    order = np.lexsort((eid, ends))
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(ends, minlength=n), out=ptr[1:])
+    return ptr.tolist(), other[order].tolist(), eid[order].tolist()
+
+
+def _shortest_path(adjacency: tuple[list[int], list[int], list[int]], level: list[float], b: float, skip: int,
+                   source: int, target: int) -> list[int] | None:
+    """A shortest path ``source -> target`` in the sublevel graph ``{e : level[e] <= b, e != skip}``, or
+    ``None``: ``networkx.bidirectional_shortest_path`` (what ``nx.shortest_path`` runs unweighted) on
+    that graph, step for step, so the same path, ties included. Breadth-first from both ends
+    one whole level at a time, the smaller fringe first (the forward one on equal sizes), the
+    neighbours in adjacency order; it stops at the first neighbour already reached from the
+    other side and joins the two predecessor chains there."""
+    if source == target:
+        return [source]
+    ptr, nbr, eid = adjacency
+    pred: dict[int, int | None] = {source: None}
+    succ: dict[int, int | None] = {target: None}
+    forward, reverse = [source], [target]
+    meet = None
+    while forward and reverse and meet is None:
+        grow, seen, other = (pred, forward, succ) if len(forward) <= len(reverse) else (succ, reverse, pred)
+        fringe: list[int] = []
+        for v in seen:
+            for p in range(ptr[v], ptr[v + 1]):
+                k = eid[p]
+                if k == skip or not level[k] <= b:
+                    continue
+                x = nbr[p]
+                if x not in grow:
+                    fringe.append(x)
+                    grow[x] = v
+                if x in other:
+                    meet = x
+                    break
+            if meet is not None:
+                break
+        if grow is pred:
+            forward = fringe
+        else:
+            reverse = fringe
+    if meet is None:
+        return None
+    path: list[int] = []
+    w: int | None = meet
+    while w is not None:
+        path.append(w)
+        w = pred[w]
+    path.reverse()
+    w = succ[path[-1]]
+    while w is not None:
+        path.append(w)
+        w = succ[w]
+    return path
+
+
 def _reweight(edges: np.ndarray, w: np.ndarray, node_w: np.ndarray, n: int, ratio: float) -> tuple[np.ndarray, bool]:
     from scipy.optimize import minimize
 
     if edges.shape[0] == 0:
         return w, True
     log_w0 = np.log(w)
-
-    def loss(z: np.ndarray) -> float:
-        return ricci_internal_loss(forman_ricci(edges, np.exp(z), node_w, n_nodes=n))
-
+    loss = _CurvatureVariance(edges, node_w, n)  # the same floats as the reference, O(degree) per difference
     bounds = [(lw - np.log(ratio), lw + np.log(ratio)) for lw in log_w0]
     res = minimize(loss, log_w0, method="L-BFGS-B", bounds=bounds, options={"maxiter": 200})
-    if not np.all(np.isfinite(res.x)) or loss(res.x) > loss(log_w0):
+    if not np.all(np.isfinite(res.x)) or loss.reference(res.x) > loss.reference(log_w0):
         return w, False  # never return weights worse than the start
     return np.exp(res.x), bool(res.success)
 
@@ -172,6 +362,7 @@ def neck_surgery(edges: Any, states: Any = None, *, eps_neck: float, alpha: floa
     st = simplex_tree(f, 2)
     st.compute_persistence(persistence_dim_max=True)
     key = {(min(a, b), max(a, b)): k for k, (a, b) in enumerate(g.edges.tolist())}
+    adjacency, level = _adjacency(g.edges, g.n_nodes), f.values.tolist()
     threshold = float(ric.mean() + 2.0 * ric.std()) if ric.size else 0.0
     found: list[tuple[float, float, int, tuple[int, ...], float, bool]] = []
     for birth_s, death_s in st.persistence_pairs():
@@ -181,26 +372,23 @@ def neck_surgery(edges: Any, states: Any = None, *, eps_neck: float, alpha: floa
         if not (0 < d - b < eps_neck):
             continue
         e0 = key[(min(birth_s), max(birth_s))]
-        sub = nx.Graph()
-        sub.add_nodes_from(range(g.n_nodes))
         # every edge present at level b except the birth edge (gudhi breaks ties its own way)
-        before = np.flatnonzero(f.values <= b)
-        sub.add_edges_from(g.edges[before[before != e0]].tolist())
-        try:
-            path = nx.shortest_path(sub, int(g.edges[e0, 0]), int(g.edges[e0, 1]))
-        except nx.NetworkXNoPath:  # pragma: no cover - a birth edge always closes a cycle
+        path = _shortest_path(adjacency, level, b, e0, int(g.edges[e0, 0]), int(g.edges[e0, 1]))
+        if path is None:  # pragma: no cover - a birth edge always closes a cycle
             continue
         cyc = tuple(sorted({e0, *(key[(min(u, v), max(u, v))] for u, v in zip(path[:-1], path[1:]))}))
         ric_avg = float(np.abs(ric[list(cyc)]).mean())
         found.append((float(b), float(d), e0, cyc, ric_avg, ric_avg > threshold))
     found.sort(key=lambda c: (c[0], c[2]))
     removed: list[int] = []
+    cut_set: set[int] = set()
     cycles: list[NeckCycle] = []
     for b, d, e0, cyc, ric_avg, ok in found:
         cut = None
-        if ok and not set(cyc) & set(removed):
+        if ok and cut_set.isdisjoint(cyc):
             cut = max(cyc, key=lambda k: (abs(ric[k]), -k))
             removed.append(cut)
+            cut_set.add(cut)
         cycles.append(NeckCycle(b, d, d - b, e0, cyc, ric_avg, ok, cut))
     kept = np.setdiff1d(np.arange(g.n_edges), np.array(removed, dtype=np.int64))
     new_edges = g.edges[kept]
