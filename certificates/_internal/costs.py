@@ -254,6 +254,25 @@ _DENSE_EDGES = 1500
 _EXACT_LAMBDA_NODES = 400
 _EIGVALSH_NODES = 2000
 
+#: ``banded_spectra.BANDED_MIN_NODES``: from this many nodes the SP.weyl claims take their banded route.
+_BANDED_MIN_NODES = 500
+
+
+def _band_guess(s: InputSize) -> float:
+    """The RCM half-bandwidth the SP.weyl model assumes: 2.5 sqrt(n) (measured 1.8-2.1 sqrt(n) on the
+    geometric scenes at n = 300-9,780)."""
+    return 2.5 * math.sqrt(max(s.nodes, 0))
+
+
+def _spectra_us(s: InputSize) -> float:
+    """SP.weyl's eigenvalue work in microseconds: six dense spectra at 2e-10 s per n^3 below 500 nodes,
+    four banded ones at 1.5e-9 s per n^2 (b + 1) from 500 (the measured upper ends, banded_spectra)."""
+    n = float(max(s.nodes, 0))
+    if n < _BANDED_MIN_NODES:
+        return 1e6 * 6 * 2.0e-10 * n**3
+    return 1e6 * 4 * 1.5e-9 * n * n * (_band_guess(s) + 1.0)
+
+
 #: The scene claims other than T1.*, T2.*, T5.*: what each allocates, read from its code and
 #: fitted to its peak private memory and CPU time measured by ``certify --workers 1`` on the
 #: geometric scenes of ``benchmarks/bench_certify_scale.py`` (d = 3) at 303 / 1,006 / 2,953 /
@@ -262,11 +281,18 @@ _EIGVALSH_NODES = 2000
 #: by 2-3x where the dense part dominates. ``ref_s`` is set from the measured CPU seconds and
 #: exponent, doubled, at :data:`REFERENCE_SIZE`.
 MEASURED: Mapping[str, CostModel] = {
-    # measured 8.5 / 8.6 / 35.7 MB at n = 100 / 300 / 981: 3.6 float64 n x n copies at the peak;
-    # CPU 0.31 -> 8.1 s from n = 300 to 981 (exponent 2.8)
-    "SP.weyl": CostModel("dense n x n Laplacians L, L~ and L~ - L and their eigvalsh (n = {side}), the exact "
-                         "characteristic-polynomial recheck only inside the tolerance band", _n, dense_copies=6,
-                         flops_power=3.0, ref_s=2.0 * 8.1 * (33 / 981) ** 3),
+    # dense route below 500 nodes: 8.5 / 10.0-10.7 MB at n = 100 / 300 (3.6 float64 n x n copies at the peak);
+    # banded route (RCM + dsbev_2stage, L~ - L by its principal block) from 500 nodes: 13.9-35.8 / 26.7-29.0 MB
+    # at n = 981 / 3,249 (b = 65 / 107), CPU 0.23-0.29 / 2.1-3.9 s (the dense route there: 62 / 334-336 MB,
+    # 0.34-0.57 / 14.7-34.8 s). One model for the three claims: SP.weyl's four large spectra.
+    "SP.weyl": CostModel("below 500 nodes dense n x n Laplacians L, L~, L~ - L and their eigvalsh (dense side "
+                         "{side}), the exact characteristic-polynomial recheck only inside the tolerance band; from "
+                         "500 nodes banded spectra of sparse L, L~ (RCM order, LAPACK dsbev_2stage, ~48 n b bytes, "
+                         "b ~ 2.5 sqrt(n) as on planar scenes; a wider band is checked against the budget before it "
+                         "is allocated) and the principal block of L~ - L", _capped(_BANDED_MIN_NODES - 1, _n),
+                         dense_copies=6, alloc=lambda s: (8.0 * s.nodes * (6.0 * _band_guess(s) + 11.0) + 2.0e3 * s.edges
+                                                          if s.nodes >= _BANDED_MIN_NODES else 0.0),
+                         flops_power=1.0, time_side=lambda s: _spectra_us(s), ref_s=2.0e-6 * _spectra_us(REFERENCE_SIZE)),
     # measured 9.9 / 10.5 / 11.5 MB at 303 / 1,006 / 2,953 edges: linear
     "PH.multiscale": CostModel("the edge filtrations of the pair and their diagrams at 4 pointwise-smoothed scales "
                                "(linear in m = {side})", _m, alloc=lambda s: 2.0e3 * s.edges, flops_power=1.0,

@@ -222,3 +222,15 @@ def test_node_index_out_of_range_is_named():
     with pytest.raises(ClaimInputError, match=r"edges: node indices must lie in \[0, n_nodes\)"):
         claim("SP.weyl").evaluate(PerturbationInput(np.array([[0, 5]]), 3, [1.0], [2.0]), backend="direct",
                                   tolerance="default")
+
+
+def test_cost_model_follows_the_route():
+    from certificates._internal import costs
+
+    assert costs._BANDED_MIN_NODES == bs.BANDED_MIN_NODES  # copied, not imported
+    at = {n: costs.estimate("SP.weyl", costs.InputSize(nodes=n, edges=3 * n, cycles=2 * n, state_dim=3))
+          for n in (100, 499, 500, 3249)}
+    # the dense side ends at the switch: memory and time drop there, then grow like n b ~ n^1.5 and n^2 b
+    assert at[499].memory_bytes > at[500].memory_bytes and at[499].time_s > at[500].time_s
+    assert at[3249].memory_bytes - at[500].memory_bytes < 64 * 2**20  # no dense n x n copy at 3,249 nodes
+    assert "banded" in at[3249].dominant and "dsbev_2stage" in at[3249].dominant
