@@ -245,13 +245,9 @@ def plan_spectrum(M: Any, *, driver: str | None = None, force_banded: bool | Non
     return SpectrumPlan(n, diag[single], tuple(blocks), est, mem)
 
 
-def spectrum(plan: SpectrumPlan, *, field: str = "matrix") -> np.ndarray:
-    """Every eigenvalue, ascending, of the matrix ``plan`` was made from (after a memory check
-    against the budget: :class:`onnverify.errors.OverBudgetError` naming ``field``)."""
-    from onnverify._internal.budget import check_memory
-
-    check_memory(plan.memory_bytes, field=field, what=f"the spectrum of a {plan.n:,} x {plan.n:,} sparse matrix "
-                 f"({plan.describe()})")
+def spectrum(plan: SpectrumPlan) -> np.ndarray:
+    """Every eigenvalue, ascending, of the matrix ``plan`` was made from (its peak memory is
+    ``plan.memory_bytes``; under ``certify`` the claim's process limit stops it by name)."""
     parts = [np.asarray(plan.singles, dtype=float)]
     for blk in plan.blocks:
         if blk.route == "dense":

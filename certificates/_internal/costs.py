@@ -288,8 +288,8 @@ MEASURED: Mapping[str, CostModel] = {
     "SP.weyl": CostModel("below 500 nodes dense n x n Laplacians L, L~, L~ - L and their eigvalsh (dense side "
                          "{side}), the exact characteristic-polynomial recheck only inside the tolerance band; from "
                          "500 nodes banded spectra of sparse L, L~ (RCM order, LAPACK dsbev_2stage, ~48 n b bytes, "
-                         "b ~ 2.5 sqrt(n) as on planar scenes; a wider band is checked against the budget before it "
-                         "is allocated) and the principal block of L~ - L", _capped(_BANDED_MIN_NODES - 1, _n),
+                         "b ~ 2.5 sqrt(n) as on planar scenes; a wider band costs more, below 1 GB: the claims refuse "
+                         "over 150 estimated seconds) and the principal block of L~ - L", _capped(_BANDED_MIN_NODES - 1, _n),
                          dense_copies=6, alloc=lambda s: (8.0 * s.nodes * (6.0 * _band_guess(s) + 11.0) + 2.0e3 * s.edges
                                                           if s.nodes >= _BANDED_MIN_NODES else 0.0),
                          flops_power=1.0, time_side=lambda s: _spectra_us(s), ref_s=2.0e-6 * _spectra_us(REFERENCE_SIZE)),

@@ -240,7 +240,7 @@ def _float_side(inp: PerturbationInput, laplacian: str, sparse: dict[str, Any] |
         mats, plans = sparse["mats"], sparse["plans"]
         evs = {}
         for key in ("L", "L~", "L~ - L"):
-            ev_k = bs.spectrum(plans[key], field=f"{key} ({laplacian})")
+            ev_k = bs.spectrum(plans[key])
             tol = 32 * max(inp.n_nodes, 1) * tc.EPS * max(1.0, float(np.abs(ev_k).max(initial=0.0)))
             bs.check_spectrum(mats[key], ev_k, tol, field=f"{key} ({laplacian})")
             evs[key] = ev_k
