@@ -154,19 +154,40 @@ class CertificateSet:
         return replace(self, explanation=dict(data))
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON form written to ``report.json`` (schema :data:`REPORT_SCHEMA`)."""
-        return {
-            "schema": REPORT_SCHEMA,
-            "kind": self.kind,
-            "provenance": dict(self.provenance),
-            "summary": self.summary,
-            "not_applicable": list(self.not_applicable),
-            "elapsed_s": self.elapsed_s,
-            "certificates": [c.to_dict() for c in self.certificates],
-            "explanation": None if self.explanation is None else dict(self.explanation),
-            "findings_summary": self.findings_summary,
-            "findings": [f.to_dict() for f in self.findings],
-        }
+        """The JSON form written to ``report.json`` (schema :data:`REPORT_SCHEMA`).
+
+        An input larger than :data:`certificates._internal.inputs.INLINE_INPUT_BYTES` appears
+        once, under ``inputs[digest]`` (``{"data", "kind"}``); each certificate that uses it
+        (and a REFUTED one's ``counterexample``) carries ``{"kind", "digest", "bytes"}``. Smaller
+        inputs stay inline, with their digest."""
+        out: dict[str, Any] = {}
+        for key, value in self.json_items({}):
+            if key == "certificates":
+                value = list(value)
+            elif key == "inputs":
+                value = {digest: {"data": stored.data(), "kind": stored.kind} for digest, stored in value.items()}
+            out[key] = value
+        return out
+
+    def json_items(self, table: dict[str, Any]) -> Iterator[tuple[str, Any]]:
+        """The top-level ``(key, value)`` pairs of :meth:`to_dict`, in order, for a writer that
+        streams them: ``certificates`` is an iterator of certificate dicts that files each large
+        input into ``table`` (digest -> :class:`~certificates._internal.inputs.StoredInput`) as
+        it goes, and the last pair is ``("inputs", table)``, complete once ``certificates`` is
+        consumed."""
+        from certificates._internal.inputs import certificate_json
+
+        yield "schema", REPORT_SCHEMA
+        yield "kind", self.kind
+        yield "provenance", dict(self.provenance)
+        yield "summary", self.summary
+        yield "not_applicable", list(self.not_applicable)
+        yield "elapsed_s", self.elapsed_s
+        yield "certificates", (certificate_json(c, table) for c in self.certificates)
+        yield "explanation", None if self.explanation is None else dict(self.explanation)
+        yield "findings_summary", self.findings_summary
+        yield "findings", [f.to_dict() for f in self.findings]
+        yield "inputs", table
 
 
 def _file_provenance(prefix: str, value: Any) -> dict[str, Any]:

@@ -14,23 +14,23 @@ All text that comes from a claim or a user (ids, labels, readings, witnesses) is
 
 from __future__ import annotations
 
-import enum
+import io
 import json
 import math
 import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import Any, TextIO
 
 from certificates._internal.explanation import explanation_blocks
+from certificates._internal.inputs import INLINE_INPUT_BYTES, StoredInput, jsonable, resolve_inputs, store_input
 from certificates.certification import REPORT_SCHEMA, CertificateSet
 from certificates.core import Certificate
 from certificates.errors import CertificateError, ReportError
 from onnverify._internal.markdown import md_escape as _md_escape
 
-__all__ = ["FINDING_COLUMNS", "as_certificate_set", "finding_row", "render_html", "render_json", "render_markdown", "write_report", "write_report_set"]
+__all__ = ["FINDING_COLUMNS", "as_certificate_set", "finding_row", "read_report", "render_html", "render_json", "render_markdown",
+           "resolve_inputs", "write_json", "write_report", "write_report_set"]
 
 #: Background colours of the verdict badges (HTML) - colour-blind-distinguishable by lightness too.
 VERDICT_COLOURS: Mapping[str, str] = {
@@ -65,42 +65,79 @@ def as_certificate_set(value: CertificateSet | Certificate | Iterable[Certificat
     return CertificateSet(certificates=items, kind=kind)
 
 
-def _jsonable(value: Any) -> Any:
-    """A strict-JSON copy of ``value`` (numpy to Python, non-finite floats to strings)."""
-    if value is None or isinstance(value, (bool, str, int)):
-        return value
-    if isinstance(value, enum.Enum):
-        return _jsonable(value.value)
-    if isinstance(value, (float, np.floating)):
-        number = float(value)
-        if math.isfinite(number):
-            return number
-        return "nan" if math.isnan(number) else ("inf" if number > 0 else "-inf")
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, set, frozenset)):
-        return [_jsonable(v) for v in value]
-    # A value a claim forgot to encode: keep the report, say what it was.
-    return repr(value)
+_jsonable = jsonable  # a strict-JSON copy (numpy to Python, non-finite floats to strings)
 
 
 def report_dict(value: CertificateSet | Certificate | Iterable[Certificate]) -> dict[str, Any]:
-    """The JSON-compatible dict that :func:`render_json` writes."""
+    """The JSON-compatible dict that :func:`render_json` writes (every stored input decoded:
+    :func:`write_json` streams the same document without that)."""
     return _jsonable(as_certificate_set(value).to_dict())
+
+
+def _nested(value: Any, indent: str) -> str:
+    """``value`` as ``json.dumps(..., indent=2)`` writes it at the nesting depth of ``indent``
+    (JSON text has no raw newline inside a string, so indenting each line is exact)."""
+    return json.dumps(_jsonable(value), indent=2, allow_nan=False).replace("\n", "\n" + indent)
+
+
+def write_json(value: CertificateSet | Certificate | Iterable[Certificate], fh: TextIO) -> None:
+    """Write ``report.json`` to the text file ``fh`` piece by piece: the same text as
+    ``json.dumps(report_dict(value), indent=2) + "\n"``, but one certificate at a time, and each
+    large input copied once from its stored text into the ``inputs`` table (compact JSON, never
+    decoded), so that the document is never held whole in memory.
+
+    ``value`` is a :class:`CertificateSet`, one :class:`Certificate`, or an iterable of them.
+    """
+    cset = as_certificate_set(value)
+    table: dict[str, Any] = {}
+    fh.write("{")
+    for index, (key, item) in enumerate(cset.json_items(table)):
+        fh.write(("," if index else "") + "\n  " + json.dumps(key) + ": ")
+        if key == "certificates":
+            count = 0
+            for count, cert in enumerate(item, start=1):
+                fh.write(("[" if count == 1 else ",") + "\n    " + _nested(cert, "    "))
+            fh.write("\n  ]" if count else "[]")
+        elif key == "inputs":
+            for count, (digest, stored) in enumerate(item.items(), start=1):
+                fh.write(("{" if count == 1 else ",") + "\n    " + json.dumps(digest) + ": ")
+                stored.write_text(fh)
+            fh.write("\n  }" if item else "{}")
+        else:
+            fh.write(_nested(item, "  "))
+    fh.write("\n}\n")
 
 
 def render_json(value: CertificateSet | Certificate | Iterable[Certificate]) -> str:
     """``report.json``: the certificates with schema ``onnverify.report/1`` (strict JSON).
 
     ``value`` is a :class:`CertificateSet`, one :class:`Certificate`, or an iterable of them.
+    A large report is better streamed to its file with :func:`write_json`.
     """
-    return json.dumps(report_dict(value), indent=2, allow_nan=False) + "\n"
+    out = io.StringIO()
+    write_json(value, out)
+    return out.getvalue()
+
+
+def read_report(path: str | Path, *, verify: bool = True) -> dict[str, Any]:
+    """Load a ``report.json`` (or one certificate's JSON) with every certificate's ``input`` and
+    ``counterexample`` carrying its ``data`` inline, ready for :func:`certificates.replay`:
+    inputs stored once in the ``inputs`` table are looked up by digest (and, with ``verify``,
+    checked against it); a report written before the table existed reads as it is.
+
+    Raises:
+        certificates.errors.ReportError: the file cannot be read, is not JSON, or names an
+            input its table does not hold (or that does not match its digest).
+    """
+    try:
+        document = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ReportError(f"path={str(path)!r}: cannot read it ({err.strerror or err})", field="path") from err
+    except json.JSONDecodeError as err:
+        raise ReportError(f"path={str(path)!r}: not JSON ({err.msg} at line {err.lineno})", field="path") from err
+    if not isinstance(document, dict):
+        raise ReportError(f"path={str(path)!r}: expected a JSON object, got {type(document).__name__}", field="path")
+    return resolve_inputs(document, verify=verify)
 
 
 # --------------------------------------------------------------------------- text helpers
@@ -257,6 +294,29 @@ def cost_text(cost: Mapping[str, Any]) -> str:
     return text
 
 
+def input_text(value: Any) -> str:
+    """A certificate's input in words, never its data: kind, size of its canonical JSON and
+    SHA-256 digest, and where ``report.json`` holds it (``"consensus, 2.4 MB of JSON, sha256:
+    ab12cd34ef56..., in report.json's inputs table"``)."""
+    if value is None:
+        return "-"
+    stored = store_input(value)
+    if not isinstance(stored, StoredInput):
+        return f"{value.get('kind', '?')}: none (the input could not be built)" if isinstance(value, Mapping) else "-"
+    size = stored.size_bytes
+    amount = f"{size / 1e6:.3g} MB" if size >= 1e6 else (f"{size / 1e3:.3g} kB" if size >= 1e3 else f"{size} bytes")
+    where = "inline in report.json" if size <= INLINE_INPUT_BYTES else "in report.json's inputs table"
+    return f"{stored.kind}, {amount} of JSON, {stored.digest[:19]}..., {where}"
+
+
+def _counterexample_text(cert: Certificate, *, one_line: bool, limit: int) -> str:
+    """The counterexample for a report page: its JSON when small, else where report.json holds it."""
+    counter = cert.counterexample
+    if isinstance(counter, StoredInput) and counter.size_bytes > INLINE_INPUT_BYTES:
+        return f"{{\"kind\": {json.dumps(counter.kind)}, \"digest\": \"{counter.digest}\"}}: {input_text(counter)}"
+    return _compact_json(counter, one_line=one_line, limit=limit)
+
+
 def _md_certificate(cert: Certificate) -> list[str]:
     e = md_escape
     out = [f"## {e(cert.claim)}: {cert.verdict.value} ({cert.rigor.value})", ""]
@@ -271,6 +331,7 @@ def _md_certificate(cert: Certificate) -> list[str]:
     )
     if cert.cost is not None:
         out.append(f"- **Cost:** {e(cost_text(cert.cost))}")
+    out.append(f"- **Input:** {e(input_text(cert.input))}")
     out.append("")
     if cert.quantities:
         out += _md_table(
@@ -310,7 +371,7 @@ def _md_certificate(cert: Certificate) -> list[str]:
         )
         out.append("")
     if cert.counterexample is not None:
-        text = _compact_json(cert.counterexample, one_line=True, limit=_MAX_MARKDOWN_JSON_CHARS)
+        text = _counterexample_text(cert, one_line=True, limit=_MAX_MARKDOWN_JSON_CHARS)
         out += ["Counterexample (replay with `certificates.replay`):", "", *_fenced(text), ""]
     plots = cert.artifacts.get("plots") if isinstance(cert.artifacts, Mapping) else None
     if plots:
@@ -413,6 +474,8 @@ def _draw_all(certificates: Iterable[Certificate], max_workers: int | None) -> l
 def _certificate_view(cert: Certificate, index: int, plots: list[dict[str, Any]]) -> dict[str, Any]:
     artifacts = cert.artifacts if isinstance(cert.artifacts, Mapping) else {}
     other = {k: v for k, v in artifacts.items() if k not in ("plots", "search")}
+    counterexample = (None if cert.counterexample is None
+                      else _counterexample_text(cert, one_line=False, limit=_MAX_INLINE_JSON_CHARS))
     return {
         "anchor": f"claim-{index}",
         "claim": cert.claim,
@@ -445,8 +508,9 @@ def _certificate_view(cert: Certificate, index: int, plots: list[dict[str, Any]]
                        "accurate": s.accurate, "residuals": _residuals_text(s.residuals),
                        "iterations": "-" if s.iterations is None else str(s.iterations)} for s in cert.solutions],
         "tolerances": ", ".join(f"{k}={v}" for k, v in cert.tolerances.items()),
-        "counterexample": None if cert.counterexample is None else _compact_json(cert.counterexample),
-        "counterexample_open": cert.counterexample is not None and len(_compact_json(cert.counterexample)) < 1500,
+        "input": input_text(cert.input),
+        "counterexample": counterexample,
+        "counterexample_open": counterexample is not None and len(counterexample) < 1500,
         "search": ({k: fmt_number(v) if isinstance(v, float) or v is None else v for k, v in artifacts["search"].items()}
                    if isinstance(artifacts.get("search"), Mapping) else None),
         "plots": plots,
@@ -527,11 +591,12 @@ def write_report_set(
     import dataclasses
     import uuid
 
-    from certificates._internal.atomic import write_atomic_set
+    from certificates._internal.atomic import Streamed, write_atomic_set
 
     cset = as_certificate_set(value)
     run_id = uuid.uuid4().hex[:12]
     cset = dataclasses.replace(cset, provenance={**dict(cset.provenance), "run_id": run_id})
-    texts = {"json": lambda: render_json(cset), "md": lambda: render_markdown(cset),
+    # report.json is streamed into its file (at 10^5 edges the whole text would be gigabytes)
+    texts = {"json": Streamed(lambda fh: write_json(cset, fh)), "md": lambda: render_markdown(cset),
              "html": lambda: render_html(cset, max_workers=max_workers)}
     return write_atomic_set(directory, texts, run_id=run_id, force=force)

@@ -16,6 +16,7 @@ serialized), the JSON is saved to a fallback file in the system temporary direct
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import json
@@ -25,15 +26,35 @@ import sys
 import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 from certificates.errors import ReportError
 
-__all__ = ["REPORT_FILES", "write_atomic_set"]
+__all__ = ["REPORT_FILES", "Streamed", "write_atomic_set"]
 
 #: The files of a report directory, by format.
 REPORT_FILES: Mapping[str, str] = {"json": "report.json", "md": "report.md", "html": "report.html"}
 _LOCK_TIMEOUT_S = 120.0
 _RENAME_EXCHANGE = 2
+
+
+class Streamed:
+    """A file's text that ``write(fh)`` writes piece by piece into the open text file ``fh``,
+    instead of a function returning it whole (a large report.json); it is written straight into
+    the staging directory, so a failure midway still leaves the target as it was."""
+
+    def __init__(self, write: Callable[[Any], None]) -> None:
+        self.write = write
+
+
+_SERIALIZING = (ValueError, TypeError, RecursionError, OverflowError)
+
+
+class _Discard:
+    """A text sink that keeps nothing (the dry run of a :class:`Streamed` text)."""
+
+    def write(self, text: str) -> int:
+        return len(text)
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -74,28 +95,41 @@ def _previous_run(target: Path, *, force: bool) -> str | None:
         return "unknown" if entries else None
 
 
-def _fallback(rendered: Mapping[str, str], run_id: str) -> str | None:
+def _fallback(rendered: Mapping[str, str], run_id: str, streamed: Mapping[str, Streamed] | None = None) -> str | None:
     """Save what was rendered (JSON first) where it can still go; the path, or None."""
+    streamed = streamed or {}
     for key in ("json", "md", "html"):
-        if key not in rendered:
+        if key not in rendered and key not in streamed:
             continue
+        path = None
         try:
             fd, path = tempfile.mkstemp(prefix=f"onnverify-report-{run_id}-", suffix=f".{key}")
             with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(rendered[key])
+                if key in rendered:
+                    fh.write(rendered[key])
+                else:
+                    streamed[key].write(fh)
             return path
-        except OSError:
+        except (OSError, *_SERIALIZING):
+            if path is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(path)
             continue
     return None
 
 
-def _render(texts: Mapping[str, Callable[[], str]], run_id: str) -> dict[str, str]:
-    """Every text rendered before anything is written (a failure here writes nothing)."""
+def _render(texts: Mapping[str, Callable[[], str] | Streamed], run_id: str) -> dict[str, str]:
+    """Every text rendered before anything is written (a failure here writes nothing); a
+    :class:`Streamed` one is checked by a dry run here and written later, into the staging
+    directory."""
     rendered: dict[str, str] = {}
     for key in REPORT_FILES:
         try:
-            rendered[key] = texts[key]()
-        except (ValueError, TypeError, RecursionError, OverflowError) as err:
+            if isinstance(texts[key], Streamed):
+                texts[key].write(_Discard())  # a dry run: it fails here, in file order, or not at all
+            else:
+                rendered[key] = texts[key]()  # type: ignore[operator]
+        except _SERIALIZING as err:
             saved = _fallback(rendered, run_id) if rendered else None
             where = f"; what could be rendered was saved to {saved}" if saved else ""
             raise ReportError(f"report.{key}: the results cannot be serialized ({type(err).__name__}: "
@@ -103,10 +137,11 @@ def _render(texts: Mapping[str, Callable[[], str]], run_id: str) -> dict[str, st
     return rendered
 
 
-def write_atomic_set(directory: str | os.PathLike, texts: Mapping[str, Callable[[], str]], *, run_id: str,
+def write_atomic_set(directory: str | os.PathLike, texts: Mapping[str, Callable[[], str] | Streamed], *, run_id: str,
                      force: bool = False) -> tuple[dict[str, Path], str | None]:
-    """Write ``texts`` (format -> a function returning the file's text) as ``directory`` in one
-    atomic step; returns the paths by format and the run id of the report it replaced (or None)."""
+    """Write ``texts`` (format -> a function returning the file's text, or a :class:`Streamed`
+    writer of it) as ``directory`` in one atomic step; returns the paths by format and the run
+    id of the report it replaced (or None)."""
     if not str(directory).strip():
         raise ReportError("directory='': give the directory to write the report into", field="directory")
     target = Path(directory).absolute()
@@ -118,6 +153,7 @@ def write_atomic_set(directory: str | os.PathLike, texts: Mapping[str, Callable[
     import filelock
 
     rendered = _render(texts, run_id)
+    streamed = {key: value for key, value in texts.items() if isinstance(value, Streamed)}
     lock = filelock.FileLock(str(parent / f".{target.name}.lock"), timeout=_LOCK_TIMEOUT_S)
     staging: Path | None = None
     try:
@@ -129,7 +165,16 @@ def write_atomic_set(directory: str | os.PathLike, texts: Mapping[str, Callable[
             staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=parent))
             for key, name in REPORT_FILES.items():
                 with open(staging / name, "w", encoding="utf-8") as fh:
-                    fh.write(rendered[key])
+                    if key in streamed:
+                        try:
+                            streamed[key].write(fh)
+                        except _SERIALIZING as err:
+                            saved = _fallback(rendered, run_id)
+                            where = f"; what could be rendered was saved to {saved}" if saved else ""
+                            raise ReportError(f"report.{key}: the results cannot be serialized ({type(err).__name__}: "
+                                              f"{str(err)[:200]}){where}", field=f"report.{key}") from err
+                    else:
+                        fh.write(rendered[key])
                     fh.flush()
                     os.fsync(fh.fileno())
             os.chmod(staging, 0o755)
@@ -150,7 +195,7 @@ def write_atomic_set(directory: str | os.PathLike, texts: Mapping[str, Callable[
     except ReportError:
         raise
     except OSError as err:
-        saved = _fallback(rendered, run_id)
+        saved = _fallback(rendered, run_id, streamed)
         where = f"; the results were saved to {saved}" if saved else "; the results could not be saved anywhere"
         raise ReportError(f"directory={str(directory)!r}: writing the report failed ({type(err).__name__}: {err}){where}",
                           field="directory") from err

@@ -361,6 +361,25 @@ def _claim_body(task: UserClaimTask) -> ClaimOutcome:
         return inconclusive(f"the claim's computation raised {_describe(err)}", encoded)
 
 
+def _stored_outcome(outcome: ClaimOutcome) -> ClaimOutcome:
+    """The outcome with its certificate's input (and a REFUTED one's counterexample, the same
+    input) serialized once as a :class:`~certificates._internal.inputs.StoredInput`: done in
+    the claim's process, so that what travels back and what the parent keeps is one compressed
+    canonical text per distinct input, never the decoded lists (certificates of one run that
+    share an input then share one stored object)."""
+    from certificates._internal.inputs import store_input
+
+    cert = outcome.certificate
+    if cert is None:
+        return outcome
+    stored = store_input(cert.input)
+    counter = cert.counterexample
+    if counter is not None:
+        same = counter.get("kind") == cert.input.get("kind") and counter.get("data") is cert.input.get("data")
+        counter = stored if same else store_input(counter)
+    return ClaimOutcome(outcome.claim_id, replace(cert, input=stored, counterexample=counter))
+
+
 def _can_fork() -> bool:
     return hasattr(os, "fork") and sys.platform.startswith("linux") and os.path.exists("/proc/self/smaps_rollup")
 
@@ -434,7 +453,7 @@ def _supervised(body: Callable[[], Any], limits: Limits) -> tuple[str, Any, dict
         os.close(rfd)
         _child(wfd, body, limits)
     os.close(wfd)
-    chunks: list[bytes] = []
+    received = bytearray()  # the message grows in place: no list of chunks joined into a second copy
     peak_private = peak_rss = 0.0
     stopped: str | None = None
     finished = False
@@ -446,7 +465,8 @@ def _supervised(body: Callable[[], Any], limits: Limits) -> tuple[str, Any, dict
                 data = os.read(rfd, 1 << 20)
                 if not data:
                     break
-                chunks.append(data)
+                received += data
+                del data
             now = time.perf_counter()
             if now < next_look:
                 continue
@@ -473,16 +493,17 @@ def _supervised(body: Callable[[], Any], limits: Limits) -> tuple[str, Any, dict
             "peak_private_bytes": peak_private or None}
     if stopped is not None:
         return stopped, None, info
-    blob = b"".join(chunks)
     try:
-        child_maxrss, cpu_s, child_private = struct.unpack_from(_HEADER, blob)
-        kind, value = pickle.loads(blob[struct.calcsize(_HEADER):])
+        child_maxrss, cpu_s, child_private = struct.unpack_from(_HEADER, received)
+        with memoryview(received) as view:  # unpickled in place, not from a sliced copy
+            kind, value = pickle.loads(view[struct.calcsize(_HEADER):])
     except Exception:  # noqa: BLE001 - nothing (or a truncated message) came back
         if os.WIFSIGNALED(wait_status):
             number = os.WTERMSIG(wait_status)
             name = signal.Signals(number).name if number in signal.Signals._value2member_map_ else str(number)
             return "died", f"its process died with signal {name}", info
         return "died", f"its process exited with status {os.waitstatus_to_exitcode(wait_status)} and sent nothing back", info
+    del received  # the message, once decoded
     info["peak_rss_bytes"] = max(float(child_maxrss), peak_rss)
     info["cpu_s"] = float(cpu_s)
     info["peak_private_bytes"] = max(peak_private, float(child_private)) or None
@@ -536,13 +557,13 @@ def run_user_claim_task(task: UserClaimTask) -> ClaimOutcome:
         import resource
 
         start = time.perf_counter()
-        outcome = _claim_body(task)
+        outcome = _stored_outcome(_claim_body(task))
         info = {"wall_s": time.perf_counter() - start,
                 "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024.0, "peak_private_bytes": None}
         return with_cost(outcome, info, None, False)
 
     _warm()
-    kind, value, info = _supervised(lambda: _claim_body(task), task.limits)
+    kind, value, info = _supervised(lambda: _stored_outcome(_claim_body(task)), task.limits)
     size = task.size.describe()
     if kind == "ok":
         return with_cost(value, info, None, True)

@@ -46,6 +46,9 @@ def _load(path: str) -> list[tuple[str, dict[str, Any]]]:
         raise ReplayError(f"path={path!r}: not JSON ({err.msg} at line {err.lineno})", field="path") from err
     if not isinstance(data, dict):
         raise ReplayError(f"path={path!r}: expected a JSON object, got {type(data).__name__}", field="path")
+    from certificates.report import resolve_inputs
+
+    data = resolve_inputs(data)  # inputs stored once in the report's table, by digest, read back inline
     if "certificates" in data:
         out = [("certificate", c) for c in data.get("certificates") or []]
         out += [("finding witness", f["witness"]) for f in data.get("findings") or []

@@ -165,7 +165,9 @@ def test_cli_passes_the_budgets(tmp_path, monkeypatch):
     from onnverify.cli import main
 
     scene = _tiny_scene().to_file(tmp_path / "square.json")
-    monkeypatch.delenv("ONNVERIFY_MAX_MEMORY_GB", raising=False)
+    # set, then removed: monkeypatch records it and undoes what the CLI's option writes to os.environ
+    monkeypatch.setenv("ONNVERIFY_MAX_MEMORY_GB", "1")
+    monkeypatch.delenv("ONNVERIFY_MAX_MEMORY_GB")
     code = main(["certify", str(scene), "--claims", "SP.weyl", "--max-memory-gb", "0.001", "--time-limit-s", "5",
                  "--workers", "1", "--no-progress", "--report", str(tmp_path / "out")])
     assert code == 0
