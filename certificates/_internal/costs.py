@@ -273,6 +273,18 @@ def _spectra_us(s: InputSize) -> float:
     return 1e6 * 4 * 1.5e-9 * n * n * (_band_guess(s) + 1.0)
 
 
+def _surgery_us(s: InputSize, *, reweight: bool) -> float:
+    """NS.surgery's CPU microseconds (NS.surgery.cut_only without ``reweight``), fitted to certify
+    --workers 1 on the geometric scenes: 0.63 / 2.4 / 1.35 / 3.35 / 15.8 s at n = 100 / 393 / 981 / 3,249 /
+    9,780 (cut_only 0.14 / 1.7 / 0.47 / 1.23 / 3.77 s, 10.9 s at n = 32,875). The exact recheck up to 400
+    nodes (~n^2), the surgery and rechecks ~m, and the weight update's forward differences (m
+    evaluations of O(m) each per gradient: ~m^2)."""
+    n, m = float(max(s.nodes, 0)), float(max(s.edges, 0))
+    if reweight:
+        return 1e6 * (0.5 + (1.0e-5 * n * n if n <= _EXACT_LAMBDA_NODES else 0.0) + 2.3e-4 * m + 1.1e-8 * m * m)
+    return 1e6 * (0.1 + (9.5e-6 * n * n if n <= _EXACT_LAMBDA_NODES else 0.0) + 1.1e-4 * m)
+
+
 #: The scene claims other than T1.*, T2.*, T5.*: what each allocates, read from its code and
 #: fitted to its peak private memory and CPU time measured by ``certify --workers 1`` on the
 #: geometric scenes of ``benchmarks/bench_certify_scale.py`` (d = 3) at 303 / 1,006 / 2,953 /
@@ -349,18 +361,20 @@ MEASURED: Mapping[str, CostModel] = {
     "PH.probabilistic": CostModel("persistence of 500-4,000 sampled noisy filtrations (linear in m = {side}, times "
                                   "the samples)", _m, alloc=lambda s: 2.0e3 * s.edges, flops_power=1.1, ref_s=8.8),
     # dense rational recheck of lambda_2 up to 400 nodes: 16.7 / 95 MB at n = 100 / 300 (~1 kB per entry of
-    # the n x n rational matrices: Fractions, fmpq_mat, arb_mat); above, the sparse certified pencil test
-    # (0.34 of 6.8 CPU s at n = 981, where the rest is onnverify's dense eigvalsh and neck_surgery's per-cycle
-    # networkx rebuild; 53 MB at n = 3,249, past a 300 s wall limit on a loaded machine)
+    # the n x n rational matrices: Fractions, fmpq_mat, arb_mat); above, the sparse certified pencil test.
+    # Peak private memory with neck_surgery's CSR BFS and patched objective (claims alone): 56 / 59 / 106 MB
+    # at 2,953 / 10,025 / 29,158 edges, cut_only 208 MB at 98,682 (1.5-2.4 kB per edge); time: _surgery_us
     "NS.surgery": CostModel(
         "the clique complex and its diagrams before and after surgery; up to 400 nodes the exact lambda_2 "
         "recheck on dense n x n rational and ball matrices (n = {side}; 0 above: a certified sparse LDL' of a "
         "tree-projected pencil), algebraic_connectivity's dense n x n eigvalsh up to 2,000 nodes",
         _capped(_EXACT_LAMBDA_NODES, _n), dense_copies=1, entry_bytes=1500.0,
-        alloc=lambda s: 4 * 8.0 * min(s.nodes, _EIGVALSH_NODES) ** 2 + 3.0e4 * s.edges, flops_power=3.0,
-        time_side=_continued(_EXACT_LAMBDA_NODES, _n, 3.0), ref_s=2.0 * 3.4 * (33 / 100) ** 3),
+        alloc=lambda s: 4 * 8.0 * min(s.nodes, _EIGVALSH_NODES) ** 2 + 4.0e3 * s.edges, flops_power=1.0,
+        time_side=lambda s: _surgery_us(s, reweight=True), ref_s=2.0e-6 * _surgery_us(REFERENCE_SIZE, reweight=True)),
 }
-MEASURED = {**MEASURED, "NS.surgery.cut_only": replace(MEASURED["NS.surgery"], ref_s=2.0 * 0.44 * (33 / 100) ** 3)}
+MEASURED = {**MEASURED, "NS.surgery.cut_only": replace(
+    MEASURED["NS.surgery"], time_side=lambda s: _surgery_us(s, reweight=False),
+    ref_s=2.0e-6 * _surgery_us(REFERENCE_SIZE, reweight=False))}
 
 
 
