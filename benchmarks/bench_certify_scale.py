@@ -83,10 +83,14 @@ def one(edges: int, args: argparse.Namespace) -> dict:
     cset = certify(scene, max_workers=args.workers, progress=False, max_memory_gb=args.max_memory_gb,
                    time_limit_s=args.time_limit_s)
     certify_s = time.perf_counter() - start
+    peak_certify_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak_written_mb = report_mb = None
     written, error = False, None
     with tempfile.TemporaryDirectory() as tmp:
         try:
             paths, _ = write_report_set(cset, Path(tmp) / "report", max_workers=1)
+            peak_written_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+            report_mb = Path(paths["json"]).stat().st_size / 1e6
             report = json.loads(Path(paths["json"]).read_text())
             reported = {c["claim"] for c in report["certificates"]} | set(report["not_applicable"])
             written = reported == {c.id for c in claims()}
@@ -97,6 +101,10 @@ def one(edges: int, args: argparse.Namespace) -> dict:
         "edges": scene.n_edges, "nodes": scene.n_nodes, "cycles": scene.n_constraints,
         "build_s": build_s, "certify_s": certify_s, "report_complete": written, "report_error": error,
         "parent_peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        # the parent's peak once certify returned, and once the report was written (before the
+        # bench reads report.json back to check it: what `onnverify certify --report` costs)
+        "parent_peak_rss_mb_certify": peak_certify_mb, "parent_peak_rss_mb_written": peak_written_mb,
+        "report_json_mb": report_mb,
         "largest_child_peak_rss_mb": children,
         "summary": cset.summary, "not_applicable": list(cset.not_applicable),
         "claims": {c.claim: {"verdict": c.verdict.value, "reason": c.reason[:300], **(c.cost or {})} for c in cset},
@@ -120,6 +128,16 @@ def _slope(xs: list[float], ys: list[float]) -> float | None:
         return None
     a, b = np.array(pts).T
     return float(np.polyfit(a, b, 1)[0]) if np.ptp(a) > 0 else None
+
+
+def _parent_mb(run: dict) -> str:
+    """The parent's peak RSS, with (where measured) its peak when certify returned and when the
+    report was written, before the bench read report.json back."""
+    certify_mb, written_mb = run.get("parent_peak_rss_mb_certify"), run.get("parent_peak_rss_mb_written")
+    text = f"{run['parent_peak_rss_mb']:.0f}"
+    if certify_mb is not None and written_mb is not None:
+        text += f" (certify {certify_mb:.0f}, written {written_mb:.0f}; report.json {run.get('report_json_mb') or 0:.3g} MB)"
+    return text
 
 
 def table(runs: list[dict]) -> str:
@@ -159,7 +177,7 @@ def table(runs: list[dict]) -> str:
             continue
         verdicts = ", ".join(f"{n} {v}" for v, n in r["summary"].items() if n)
         lines.append(f"| {r['edges']} | {r['nodes']} | {r['cycles']} | {r['build_s']:.1f} | {r['certify_s']:.1f} | "
-                     f"{r['parent_peak_rss_mb']:.0f} | {r['largest_child_peak_rss_mb']:.0f} | "
+                     f"{_parent_mb(r)} | {r['largest_child_peak_rss_mb']:.0f} | "
                      f"{'yes' if r['report_complete'] else 'NO ' + str(r['report_error'])} | "
                      f"{verdicts}; {len(r['not_applicable'])} not applicable |")
     return "\n".join(lines)

@@ -414,7 +414,10 @@ class Certificate:
     """A claim checked on one input: the verdict and everything it rests on.
 
     ``input`` is the serialized input (``{"kind": ..., "data": ...}``, JSON-compatible) from which
-    :func:`certificates.replay` recomputes the certificate. ``artifacts`` holds plot data
+    :func:`certificates.replay` recomputes the certificate; ``certify`` stores it once per distinct
+    input (a :class:`~certificates._internal.inputs.StoredInput`: the same mapping, held as
+    compressed canonical JSON with its SHA-256 ``digest``, one object shared by every certificate
+    of the run with that digest). ``artifacts`` holds plot data
     (JSON-compatible arrays as lists) that reports draw from; ``counterexample`` is set for REFUTED.
 
     Attributes:

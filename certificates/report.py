@@ -4,8 +4,13 @@
   certificate as :meth:`certificates.Certificate.to_dict` (keys ``claim``, ``verdict``,
   ``rigor``, ``reading``, ``bound``, ``measured``, ``slack``, ``units``, ``assumptions``,
   ``input``, ``solutions``, ``elapsed_s``, ...); non-finite numbers become ``"inf"``,
-  ``"-inf"``, ``"nan"`` so that the file is strict JSON.
-- :func:`render_markdown`: a summary table, then one section per claim.
+  ``"-inf"``, ``"nan"`` so that the file is strict JSON. An input larger than 16 kB is written
+  once, in the top-level ``inputs`` table under its SHA-256 digest, and the certificates that use
+  it carry ``{"kind", "digest", "bytes"}`` (:mod:`certificates._internal.inputs`);
+  :func:`read_report` reads either form back with the data inline. :func:`write_json` streams
+  the file, one certificate at a time.
+- :func:`render_markdown`: a summary table, then one section per claim (an input is named by
+  kind, size and digest, never copied).
 - :func:`render_html`: a self-contained page (jinja2 with autoescaping, plots inline as
   base64 PNG, a Content-Security-Policy that forbids every network request, no script).
 
@@ -23,7 +28,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from certificates._internal.explanation import explanation_blocks
-from certificates._internal.inputs import INLINE_INPUT_BYTES, StoredInput, jsonable, resolve_inputs, store_input
+from certificates._internal import inputs as _inputs
+from certificates._internal.inputs import StoredInput, jsonable, resolve_inputs, store_input
 from certificates.certification import REPORT_SCHEMA, CertificateSet
 from certificates.core import Certificate
 from certificates.errors import CertificateError, ReportError
@@ -305,14 +311,14 @@ def input_text(value: Any) -> str:
         return f"{value.get('kind', '?')}: none (the input could not be built)" if isinstance(value, Mapping) else "-"
     size = stored.size_bytes
     amount = f"{size / 1e6:.3g} MB" if size >= 1e6 else (f"{size / 1e3:.3g} kB" if size >= 1e3 else f"{size} bytes")
-    where = "inline in report.json" if size <= INLINE_INPUT_BYTES else "in report.json's inputs table"
+    where = "inline in report.json" if size <= _inputs.INLINE_INPUT_BYTES else "in report.json's inputs table"
     return f"{stored.kind}, {amount} of JSON, {stored.digest[:19]}..., {where}"
 
 
 def _counterexample_text(cert: Certificate, *, one_line: bool, limit: int) -> str:
     """The counterexample for a report page: its JSON when small, else where report.json holds it."""
     counter = cert.counterexample
-    if isinstance(counter, StoredInput) and counter.size_bytes > INLINE_INPUT_BYTES:
+    if isinstance(counter, StoredInput) and counter.size_bytes > _inputs.INLINE_INPUT_BYTES:
         return f"{{\"kind\": {json.dumps(counter.kind)}, \"digest\": \"{counter.digest}\"}}: {input_text(counter)}"
     return _compact_json(counter, one_line=one_line, limit=limit)
 
