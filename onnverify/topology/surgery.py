@@ -190,10 +190,13 @@ class _CurvatureVariance:
         if not self.mirrored:
             return self.reference(z)
         w = np.exp(z)
-        if self.base is not None and np.all(np.isfinite(w)):
-            changed = np.flatnonzero(w != self.base[0])
-            if changed.size <= self.PATCH_MAX:
-                return self._patched(w, changed)
+        if self.base is not None:
+            changed = np.flatnonzero(w != self.base[0])  # a NaN differs too
+            fresh = w[changed]
+            if changed.size <= self.PATCH_MAX and np.all(np.isfinite(fresh) & (fresh > 0)):
+                value = self._patched(w, changed)
+                if math.isfinite(value):
+                    return value
         value = self.reference(z)  # raises as forman_ricci does on a weight that is not finite and > 0
         inv_sqrt = 1.0 / np.sqrt(w)
         s_i = np.bincount(self.i, inv_sqrt, minlength=self.n)

@@ -22,6 +22,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import onnverify.topology.surgery as surgery
+from onnverify.errors import InvalidValueError
 from onnverify.topology import forman_ricci, neck_surgery, ricci_internal_loss
 from onnverify.topology._internal.graph_input import resolve_graph
 from onnverify.topology.filtration import edge_filtration
@@ -199,6 +200,19 @@ def test_patched_objective_on_a_scene_sized_graph():
     z = z0.copy()
     z[:50] *= 0.9  # more than one weight: the vectorized patch
     assert loss(z) == loss.reference(z)
+
+
+@pytest.mark.parametrize("bad", [np.nan, -np.inf, np.inf])
+def test_patched_objective_raises_as_the_reference_on_a_bad_weight(bad):
+    edges = np.array([[0, 1], [1, 2], [2, 0], [2, 3]])
+    loss = surgery._CurvatureVariance(edges, np.ones(4), 4)
+    z = np.zeros(4)
+    loss(z)  # the base
+    z[1] = bad  # exp: NaN, 0 or inf, one weight from the base
+    with pytest.raises(InvalidValueError, match="edge_weight"):
+        loss.reference(z)
+    with pytest.raises(InvalidValueError, match="edge_weight"):
+        loss(z)
 
 
 def test_objective_falls_back_to_the_reference_when_forman_ricci_changes(monkeypatch):
