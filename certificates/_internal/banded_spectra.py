@@ -248,12 +248,17 @@ def plan_spectrum(M: Any, *, driver: str | None = None, force_banded: bool | Non
 def spectrum(plan: SpectrumPlan) -> np.ndarray:
     """Every eigenvalue, ascending, of the matrix ``plan`` was made from (its peak memory is
     ``plan.memory_bytes``; under ``certify`` the claim's process limit stops it by name)."""
+    from threadpoolctl import threadpool_limits
+
     parts = [np.asarray(plan.singles, dtype=float)]
     for blk in plan.blocks:
         if blk.route == "dense":
             parts.append(np.linalg.eigvalsh(blk.matrix.toarray()))
         else:
-            parts.append(banded_eigvalsh(_band(blk.matrix, blk.bandwidth), driver=blk.route))
+            # the band reduction calls BLAS on vectors of length ~b: OpenBLAS's threads only spin there
+            # (measured 48.9 against 3.9 CPU s for SP.weyl at 10^4 edges on a loaded 2-core machine)
+            with threadpool_limits(limits=1, user_api="blas"):
+                parts.append(banded_eigvalsh(_band(blk.matrix, blk.bandwidth), driver=blk.route))
     return np.sort(np.concatenate(parts)) if parts else np.zeros(0)
 
 
