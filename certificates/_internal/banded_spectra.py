@@ -45,7 +45,8 @@ __all__ = ["BANDED_MIN_NODES", "DENSE_MAX_NODES", "FORCE_BANDED", "SPECTRA_MAX_S
 BANDED_MIN_NODES = 500
 #: No block larger than this is sent to dense ``eigvalsh`` (8 n^2 bytes per copy; ~10 s at 4,000).
 DENSE_MAX_NODES = 4000
-#: The most estimated seconds one claim may spend on its spectra; above, a named OverBudgetError.
+#: The most estimated seconds one claim may spend on its spectra; above, the SP.weyl claims are
+#: INCONCLUSIVE naming the size, the band, the estimate and this limit.
 SPECTRA_MAX_S = 150.0
 #: Measured seconds per n^3 of dense eigvalsh and per n^2 (b + 1) of the banded drivers (upper ends).
 DENSE_S_PER_N3 = 2.0e-10

@@ -213,20 +213,21 @@ def _sparse_plans(inp: PerturbationInput, laplacian: str) -> dict[str, Any]:
     return {"mats": mats, "plans": {k: bs.plan_spectrum(m) for k, m in mats.items()}}
 
 
-def _check_spectra_budget(inp: PerturbationInput, plans: dict[str, dict[str, Any]]) -> None:
-    """OverBudgetError naming the size, the band and the estimate when the spectra of every
-    reading would take more than ``banded_spectra.SPECTRA_MAX_S`` estimated seconds."""
+def _spectra_over_budget(inp: PerturbationInput, plans: dict[str, dict[str, Any]]) -> tuple[str, list[Quantity]] | None:
+    """The reason (naming the size, the band, the estimate and the limit) and its quantities when the
+    spectra of every reading would take more than ``banded_spectra.SPECTRA_MAX_S`` estimated seconds;
+    ``None`` when they fit."""
     every = [p for side in plans.values() for p in side["plans"].values()]
     total = sum(p.estimate_s for p in every)
-    if total > bs.SPECTRA_MAX_S:
-        from onnverify.errors import OverBudgetError
-
-        b = max(p.bandwidth for p in every)
-        raise OverBudgetError(
-            f"edges: {len(inp.edges):,} edges on {inp.n_nodes:,} nodes: the {len(every)} spectra (L, L~, L~ - L of the "
-            f"{' and '.join(plans)} Laplacian; L: {plans[next(iter(plans))]['plans']['L'].describe()}) are estimated "
-            f"at {total:.3g} s, over the SP.weyl claims' limit of {bs.SPECTRA_MAX_S:g} s (banded cost ~ n^2 (b + 1) "
-            f"with b = {b})", field="edges")
+    if total <= bs.SPECTRA_MAX_S:
+        return None
+    b = max(p.bandwidth for p in every)
+    why = (f"not computed on this input ({len(inp.edges):,} edges, {inp.n_nodes:,} nodes): the {len(every)} spectra "
+           f"(L, L~, L~ - L of the {' and '.join(plans)} Laplacian; L: {plans[next(iter(plans))]['plans']['L'].describe()}) "
+           f"are estimated at {total:.3g} s, over the SP.weyl claims' size limit of {bs.SPECTRA_MAX_S:g} s (banded "
+           f"cost ~ n^2 (b + 1) with b = {b})")
+    return why, [Quantity("nodes", float(inp.n_nodes), "1", ""), Quantity("RCM half-bandwidth b", float(b), "1", ""),
+                 Quantity("estimated spectra time", total, "s", f"limit {bs.SPECTRA_MAX_S:g} s")]
 
 
 def _float_side(inp: PerturbationInput, laplacian: str, sparse: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -369,7 +370,11 @@ class _WeylBase(tc.TopologyClaim):
         laps = sorted({r[0] for r in readings})
         if inp.n_nodes >= bs.BANDED_MIN_NODES:  # scene scale: sparse spectra (banded, principal blocks)
             sparse = {lap: _sparse_plans(inp, lap) for lap in laps}
-            _check_spectra_budget(inp, sparse)
+            over = _spectra_over_budget(inp, sparse)
+            if over is not None:
+                decision = Decision(Verdict.INCONCLUSIVE, Rigor.NUMERICAL, None, over[0])
+                return Evidence(decision, None, None, tuple(over[1]), tuple(assumptions),
+                                constants=self._constants(inp, {}))
             sides = {lap: _float_side(inp, lap, sparse[lap]) for lap in laps}
         else:
             sides = {lap: _float_side(inp, lap) for lap in laps}

@@ -21,7 +21,6 @@ from certificates.catalog import _topology_common as tc
 from certificates.catalog import topology_spectral as ts
 from certificates.catalog._topology_inputs import PerturbationInput
 from certificates.registry import claim
-from onnverify.errors import OverBudgetError
 
 EPS = float(np.finfo(float).eps)
 DRIVERS = ["dsbevd"] + (["dsbev_2stage"] if bs._lapacke_dsbev_2stage() is not None else [])
@@ -212,8 +211,10 @@ def test_over_the_time_limit_is_refused_by_name(monkeypatch):
     inp = claim("SP.weyl").from_user(geometric_scene(300))
     _force_banded(monkeypatch)
     monkeypatch.setattr(bs, "SPECTRA_MAX_S", 1e-9)
-    with pytest.raises(OverBudgetError, match=f"{len(inp.edges):,} edges on {inp.n_nodes:,} nodes.*b = "):
-        claim("SP.weyl").evaluate(inp, backend="direct", tolerance="default")
+    ev = claim("SP.weyl").evaluate(inp, backend="direct", tolerance="default")
+    assert ev.decision.verdict is Verdict.INCONCLUSIVE
+    assert f"({len(inp.edges):,} edges, {inp.n_nodes:,} nodes)" in ev.decision.reason
+    assert "size limit of 1e-09 s" in ev.decision.reason and "b = " in ev.decision.reason
 
 
 def test_node_index_out_of_range_is_named():
