@@ -372,11 +372,14 @@ def _stored_outcome(outcome: ClaimOutcome) -> ClaimOutcome:
     cert = outcome.certificate
     if cert is None:
         return outcome
-    stored = store_input(cert.input)
-    counter = cert.counterexample
-    if counter is not None:
-        same = counter.get("kind") == cert.input.get("kind") and counter.get("data") is cert.input.get("data")
-        counter = stored if same else store_input(counter)
+    try:
+        stored = store_input(cert.input)
+        counter = cert.counterexample
+        if counter is not None:
+            same = counter.get("kind") == cert.input.get("kind") and counter.get("data") is cert.input.get("data")
+            counter = stored if same else store_input(counter)
+    except (ValueError, TypeError, RecursionError, OverflowError):
+        return outcome  # kept as the claim encoded it: storing an input never changes a verdict
     return ClaimOutcome(outcome.claim_id, replace(cert, input=stored, counterexample=counter))
 
 
