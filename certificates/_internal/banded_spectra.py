@@ -133,10 +133,8 @@ def _lapacke_dsbev_2stage() -> Any | None:
         import scipy.linalg.cython_lapack as cl
 
         lib = ctypes.CDLL(cl.__file__)
-        for name in ("scipy_LAPACKE_dsbev_2stage", "LAPACKE_dsbev_2stage"):
-            fn = getattr(lib, name, None)
-            if fn is not None:
-                break
+        # only scipy-openblas's LP64 name: a bare LAPACKE_* may be an ILP64 build (64-bit lapack_int)
+        fn = getattr(lib, "scipy_LAPACKE_dsbev_2stage", None)
         if fn is not None:
             dp = ctypes.POINTER(ctypes.c_double)
             fn.restype = ctypes.c_int

@@ -187,9 +187,18 @@ _NORM_TEXT = {
 def sparse_laplacian(edges: np.ndarray, w: np.ndarray, n: int, laplacian: str = "combinatorial") -> Any:
     """``L = D - A`` (or ``I - D^-1/2 A D^-1/2``, 0 rows and columns at isolated vertices) as a
     scipy.sparse CSR array: the entries of :func:`_topology_common.dense_laplacian` /
-    ``normalized_laplacian`` (sums of the same weights, in another order), exactly symmetric."""
+    ``normalized_laplacian`` (sums of the same weights, in another order), exactly symmetric.
+
+    Args:
+        edges: ``(m, 2)`` node indices in ``[0, n)``; a repeated edge adds its weights, a self-loop adds 0.
+        w: the ``m`` edge weights (0: an absent edge).
+        n: the number of nodes.
+        laplacian: ``"combinatorial"`` or ``"normalized"`` (ClaimInputError otherwise).
+    """
     import scipy.sparse as sp
 
+    if laplacian not in LAPLACIANS:
+        raise ClaimInputError(f"laplacian={laplacian!r}: expected 'combinatorial' or 'normalized'", field="laplacian")
     keep = edges[:, 0] != edges[:, 1]  # a self-loop adds and removes the same weight: 0
     i, j, x = edges[keep, 0], edges[keep, 1], np.asarray(w, dtype=float)[keep]
     adj = sp.coo_array((np.concatenate([x, x]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)).tocsr()

@@ -144,9 +144,13 @@ def test_a_wrong_spectrum_fails_the_trace_checks():
             bs.check_spectrum(M, bad, tol)
 
 
-def test_bad_driver_is_named():
+def test_bad_driver_and_laplacian_are_named():
+    from certificates.errors import ClaimInputError
+
     with pytest.raises(ValueError, match="driver='lapack'"):
         bs.banded_eigvalsh(np.ones((2, 3)), driver="lapack")
+    with pytest.raises(ClaimInputError, match="laplacian='signless'"):
+        ts.sparse_laplacian(np.array([[0, 1]]), np.ones(1), 2, "signless")
 
 
 # ------------------------------------------------------------------ the claims on either route
