@@ -6,6 +6,11 @@ is decided exactly, equality included: when the two sides cannot be separated at
 are shown to be the same algebraic number (a common root of the characteristic polynomial of the
 Kronecker difference ``B (x) I - I (x) A``, whose roots are the differences lambda_j(B) - lambda_k(A),
 and of ``p_D(x) p_D(-x)``, ``p_D`` that of ``D = B - A``), isolated by both.
+
+The float side of the claims takes dense ``eigvalsh`` of ``L``, ``L~`` and ``L~ - L`` below
+``banded_spectra.BANDED_MIN_NODES`` nodes; from there (scene scale) the sparse Laplacians' spectra in
+reverse Cuthill-McKee order by LAPACK's banded driver, ``L~ - L``'s from its nonzero principal block
+(:mod:`certificates._internal.banded_spectra`), the route named in the quantities.
 """
 
 from __future__ import annotations
