@@ -206,7 +206,7 @@ class _CurvatureVariance:
         d = ric - ric.mean()
         if not (np.array_equal(ric, forman_ricci(self.edges, w, self.node_w, n_nodes=self.n))
                 and float(np.dot(d, d)) == value):
-            self.mirrored = False  # pragma: no cover - forman_ricci changed its arithmetic
+            self.mirrored = False  # forman_ricci no longer computes as mirrored here
             return value
         self.base = (w, inv_sqrt, s, ric)
         self.base_lists = (inv_sqrt.tolist(), np.sqrt(w).tolist(), s.tolist())
