@@ -122,12 +122,16 @@ def _assert_same_result(new: SurgeryResult, old: SurgeryResult) -> None:
 @st.composite
 def tied_graphs(draw):
     """A simple graph in a random edge order with filtration values on a coarse grid (many ties):
-    a grid graph, a complete graph or a random edge set."""
-    kind = draw(st.sampled_from(["grid", "complete", "random"]))
-    if kind == "grid":
+    a grid graph (many equal-length paths), a triangulated grid, a complete graph or a random edge set."""
+    kind = draw(st.sampled_from(["grid", "triangulated", "complete", "random"]))
+    if kind in ("grid", "triangulated"):
         r, c = draw(st.integers(2, 4)), draw(st.integers(2, 4))
         pairs = [tuple(sorted(p)) for p in nx.convert_node_labels_to_integers(nx.grid_2d_graph(r, c)).edges()]
         n = r * c
+        if kind == "triangulated":  # one diagonal per square, either way: triangles, so finite H1 bars
+            for a, b in itertools.product(range(r - 1), range(c - 1)):
+                flip = draw(st.booleans())
+                pairs.append((a * c + b + flip, (a + 1) * c + b + 1 - flip))
     elif kind == "complete":
         n = draw(st.integers(3, 6))
         pairs = list(itertools.combinations(range(n), 2))
@@ -230,11 +234,12 @@ def test_objective_falls_back_to_the_reference_when_forman_ricci_changes(monkeyp
 
 
 @settings(max_examples=25)
-@given(tied_graphs(), st.integers(0, 2**32 - 1), st.sampled_from([0.5, 1.0, 2.0, 5.0]), st.booleans())
-def test_neck_surgery_equals_the_networkx_implementation(graph, seed, eps, reweight):
+@given(tied_graphs(), st.integers(0, 2**32 - 1), st.sampled_from([0.5, 1.0, 2.0, 5.0]), st.booleans(), st.booleans())
+def test_neck_surgery_equals_the_networkx_implementation(graph, seed, eps, reweight, tied):
     edges, n, _ = graph
     rng = np.random.default_rng(seed)
-    states = rng.integers(-1, 2, size=(n, 2)).astype(float)
+    # states on a grid (ties in f_t: equal births, equal-length paths) or continuous (more finite bars)
+    states = rng.integers(-1, 2, size=(n, 2)).astype(float) if tied else rng.standard_normal((n, 2))
     we = rng.integers(1, 4, size=len(edges)).astype(float)
     wv = rng.integers(1, 3, size=n).astype(float)
     kw = dict(eps_neck=eps, beta=0.2, edge_weight=we, node_weight=wv, n_nodes=n, reweight=reweight)
