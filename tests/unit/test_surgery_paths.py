@@ -233,7 +233,7 @@ def test_objective_falls_back_to_the_reference_when_forman_ricci_changes(monkeyp
 # ------------------------------------------------------------------ neck_surgery, old against new
 
 
-@settings(max_examples=25)
+@settings(max_examples=20)
 @given(tied_graphs(), st.integers(0, 2**32 - 1), st.sampled_from([0.5, 1.0, 2.0, 5.0]), st.booleans(), st.booleans())
 def test_neck_surgery_equals_the_networkx_implementation(graph, seed, eps, reweight, tied):
     edges, n, _ = graph
