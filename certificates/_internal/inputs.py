@@ -237,7 +237,7 @@ def resolve_inputs(document: Mapping[str, Any], *, verify: bool = True) -> dict[
 
     Raises:
         certificates.errors.ReportError: a certificate names a digest the table does not hold,
-            or (``verify``) a table entry's data does not hash to its digest.
+            or (``verify``) a table entry's or an inline input's data does not hash to its digest.
     """
     from certificates.errors import ReportError
 
@@ -261,8 +261,15 @@ def resolve_inputs(document: Mapping[str, Any], *, verify: bool = True) -> dict[
         return decoded[digest]
 
     def resolved(value: Any, where: str) -> Any:
-        if isinstance(value, Mapping) and "data" not in value and isinstance(value.get("digest"), str):
+        if not isinstance(value, Mapping) or not isinstance(value.get("digest"), str):
+            return value
+        if "data" not in value:
             return {**value, "data": entry_data(value["digest"], where)}
+        if verify and value["data"] is not None:  # an inline input with its digest: checked the same way
+            again = "sha256:" + hashlib.sha256(canonical_json(value.get("kind"), value["data"])).hexdigest()
+            if again != value["digest"]:
+                raise ReportError(f"{where}: its data hashes to {again}, not to its digest {value['digest']!r} "
+                                  "(the file was altered)", field=f"{where}.digest")
         return value
 
     def certificate(cert: Any, where: str) -> Any:

@@ -139,6 +139,14 @@ def test_a_missing_or_altered_stored_input_is_named(cset, table_always):
         resolve_inputs(missing)
 
 
+def test_an_altered_inline_input_is_named(cset):
+    inline = json.loads(render_json(cset))  # the square's inputs are small: inline, with their digests
+    assert inline["inputs"] == {}
+    inline["certificates"][0]["input"]["data"]["extra"] = 1
+    with pytest.raises(ReportError, match=r"certificates\[0\]\.input: its data hashes to sha256:.*not to its digest"):
+        resolve_inputs(inline)
+
+
 def test_the_streamed_report_is_the_whole_document(cset, table_always):
     text = render_json(cset)
     assert json.loads(text) == report_dict(cset)
