@@ -330,18 +330,19 @@ class QP:
             )
         lbv = _readonly(np.full(n, -np.inf)) if lb is None else _as_vector(lb, "lb", n)
         ubv = _readonly(np.full(n, np.inf)) if ub is None else _as_vector(ub, "ub", n)
-        if np.any(lbv == np.inf):
-            i = int(np.flatnonzero(lbv == np.inf)[0])
-            raise BoundsError(f"lb: expected finite or -inf, found lb[{i}] = +inf", field="lb")
-        if np.any(ubv == -np.inf):
-            i = int(np.flatnonzero(ubv == -np.inf)[0])
-            raise BoundsError(f"ub: expected finite or +inf, found ub[{i}] = -inf", field="ub")
-        if np.any(lbv > ubv):
-            i = int(np.flatnonzero(lbv > ubv)[0])
-            raise BoundsError(
-                f"lb, ub: expected lb <= ub, found lb[{i}] = {lbv[i]:.6g} > ub[{i}] = {ubv[i]:.6g}",
-                field="lb",
-            )
+        if lb is not None or ub is not None:  # without both, -inf <= x <= +inf holds
+            if np.any(lbv == np.inf):
+                i = int(np.flatnonzero(lbv == np.inf)[0])
+                raise BoundsError(f"lb: expected finite or -inf, found lb[{i}] = +inf", field="lb")
+            if np.any(ubv == -np.inf):
+                i = int(np.flatnonzero(ubv == -np.inf)[0])
+                raise BoundsError(f"ub: expected finite or +inf, found ub[{i}] = -inf", field="ub")
+            if np.any(lbv > ubv):
+                i = int(np.flatnonzero(lbv > ubv)[0])
+                raise BoundsError(
+                    f"lb, ub: expected lb <= ub, found lb[{i}] = {lbv[i]:.6g} > ub[{i}] = {ubv[i]:.6g}",
+                    field="lb",
+                )
         for name, value in (("P", Pm), ("q", qv), ("_A", Am), ("b", bv), ("_G", Gm), ("h", hv),
                             ("lb", lbv), ("ub", ubv), ("_A_rows", rows.get("A_rows")),
                             ("_G_rows", rows.get("G_rows"))):

@@ -30,10 +30,12 @@ import threading
 import numpy as np
 import scipy.sparse as sp
 
-try:  # the compiled kernel behind ``csr_array @ vector``; checked below, ``@`` otherwise
+try:  # the compiled kernels behind ``csr_array @ vector`` and ``csr_array.T @ vector``;
+    # checked below, ``@`` otherwise
+    from scipy.sparse._sparsetools import csc_matvec as _csc_matvec
     from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
-except ImportError:  # pragma: no cover - a scipy that moved it
-    _csr_matvec = None
+except ImportError:  # pragma: no cover - a scipy that moved them
+    _csr_matvec = _csc_matvec = None
 
 
 def _kernel_works() -> bool:
@@ -48,13 +50,64 @@ def _kernel_works() -> bool:
     return bool(out[0] == 0.0 and out[1] == -2.0)
 
 
+def _transposed_kernel_works() -> bool:
+    if _csc_matvec is None:
+        return False
+    A = sp.csr_array(np.array([[1.0, 2.0, 0.0], [0.0, 3.0, 4.0]]))  # A' v: the CSR read as CSC
+    out = np.ones(3)
+    try:
+        _csc_matvec(3, 2, A.indptr, A.indices, A.data, np.array([1.0, -1.0]), out)
+    except Exception:  # pragma: no cover - a changed signature
+        return False
+    return bool(out[0] == 2.0 and out[1] == 0.0 and out[2] == -3.0)
+
+
 def _matvec_scipy(n_row: int, n_col: int, indptr, indices, data, v: np.ndarray,
                   out: np.ndarray) -> None:  # pragma: no cover - only without the kernel
     out += sp.csr_array((data, indices, indptr), shape=(n_row, n_col)) @ v
 
 
+def _rmatvec_kernel(n_row: int, n_col: int, indptr, indices, data, v: np.ndarray,
+                    out: np.ndarray) -> None:
+    _csc_matvec(n_col, n_row, indptr, indices, data, v, out)
+
+
+def _rmatvec_scipy(n_row: int, n_col: int, indptr, indices, data, v: np.ndarray,
+                   out: np.ndarray) -> None:  # pragma: no cover - only without the kernel
+    out += sp.csr_array((data, indices, indptr), shape=(n_row, n_col)).T @ v
+
+
 #: ``matvec(n_row, n_col, indptr, indices, data, v, out)``: ``out += A v``
 _matvec = _csr_matvec if _kernel_works() else _matvec_scipy
+#: ``rmatvec(n_row, n_col, indptr, indices, data, v, out)``: ``out += A' v`` for the CSR ``A``
+#: (``n_row x n_col``) given by its arrays: the kernel ``A.T @ v`` ends in, on the same arrays
+_rmatvec = _rmatvec_kernel if _transposed_kernel_works() else _rmatvec_scipy
+
+
+def _sequential_kernel_works() -> bool:
+    """Whether the compiled CSR product, given one buffer as its input and (a view of it) as
+    its output, evaluates its rows in order, each row reading the values earlier rows wrote:
+    the loop ``for i: y[i] += sum_j A[i, j] x[j]`` with ``x`` and ``y`` the same memory, as
+    scipy's ``csr_matvec`` is written (no copy of a contiguous float64 input, no reordering).
+    Checked on a forward substitution with a dependency chain; :class:`FrameKernel` fuses its
+    frame into such a product only when this holds."""
+    if _csr_matvec is None:
+        return False
+    # buf = [b0, b1, b2 | z0, z1, z2]: z0 = b0, z1 = b1 - 2 z0, z2 = b2 + z0 - 3 z1
+    rows = np.array([0, 1, 1, 2, 2, 2])
+    cols = np.array([0, 1, 3, 2, 3, 4])
+    vals = np.array([1.0, 1.0, -2.0, 1.0, 1.0, -3.0])
+    A = sp.csr_array((vals, (rows, cols)), shape=(3, 6))
+    buf = np.array([1.0, 5.0, 7.0, 0.0, 0.0, 0.0])
+    try:
+        _csr_matvec(3, 6, A.indptr, A.indices, A.data, buf, buf[3:])
+    except Exception:  # pragma: no cover - a changed signature
+        return False
+    return bool(buf[3] == 1.0 and buf[4] == 3.0 and buf[5] == -1.0)
+
+
+#: whether one compiled product can run a frame's chain of sparse steps (see above)
+SEQUENTIAL_KERNEL = _sequential_kernel_works()
 
 
 class _Product:
@@ -150,10 +203,13 @@ class FrameKernel:
         solve: ``phi = solve(rhs)`` for 1-D ``rhs``, by the kept factorization of ``Z'PZ``.
         energy: ``E`` when the objective has a term ``1/2 ||E x||^2`` beyond the fidelity
             (consensus: ``E = B1'``, ``1/2 <x, L1 x>``), else ``None``.
+        ldl: ``(L, D, perm)`` of the factor ``solve`` answers with, ``(Z'PZ)[perm][:, perm] =
+            (I + L) D (I + L)'`` (QDLDL's ``factors()``), or ``None``: with it, and with
+            ``M`` the identity, a frame runs as one fused product (:class:`_FusedFrame`).
     """
 
     def __init__(self, Z, C, closing: np.ndarray, lu_M, weights: np.ndarray, P, solve,
-                 energy=None) -> None:
+                 energy=None, ldl=None) -> None:
         Z = sp.csr_array(Z, dtype=float)
         C = sp.csr_array(C, dtype=float)
         m, k = Z.shape
@@ -183,11 +239,27 @@ class FrameKernel:
         self._dot = _blas_dot if self._blas else _chunked_dot
         self._phi_shape = (k,)
         self._local = threading.local()
+        self._fused = None
+        self._fused_solve = None
+        if ldl is not None and lu_M is None and SEQUENTIAL_KERNEL:
+            try:
+                self._fused = _FusedFrame(self, ldl, self.rhs_op.A, self.check_op.A, Z, P)
+            except ValueError:  # pragma: no cover - factors not of this system
+                self._fused = None
+            else:
+                self._fused_solve = solve
+
+    @property
+    def fused(self) -> bool:
+        """Whether a frame runs as one fused product (the factor's entries inside it, and
+        :attr:`solve` still the factor's solve they were copied from)."""
+        return self._fused is not None and self.solve is self._fused_solve
 
     def __getstate__(self) -> dict:
         state = {k: getattr(self, k) for k in ("m", "k", "q", "closing", "lu_M", "w", "solve",
                                                "P", "rhs_op", "Z", "energy", "check_op",
-                                               "_blas", "_dot", "_phi_shape")}
+                                               "_blas", "_dot", "_phi_shape", "_fused",
+                                               "_fused_solve")}
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -204,6 +276,8 @@ class FrameKernel:
         (``+ 1/2 ||E x||^2`` with an ``energy``). ``x_hat`` (``(m,)``) and ``tau`` (``(q,)``)
         must be float64 vectors of those lengths (the caller checks).
         """
+        if self._fused is not None and self.solve is self._fused_solve:
+            return self._frame_fused(x_hat, tau)
         try:
             ws = self._local.ws
         except AttributeError:
@@ -238,6 +312,48 @@ class FrameKernel:
         else:
             y[...] = self.lu_M.solve(h[self.closing], trans="T")
         values, objective = self._judge(ws, x_hat)
+        xy = ws.xy.copy()
+        return xy[: self.m], xy[self.m:], values, objective
+
+    def _frame_fused(self, x_hat: np.ndarray, tau: np.ndarray):
+        """:meth:`frame` by the fused product: the same steps and residuals in a dozen calls."""
+        try:
+            ws = self._local.fws
+        except AttributeError:
+            ws = self._local.fws = _FusedWorkspace(self.m, self.q, self.k)
+        a, px, h, x, r, tau_b = ws.a, ws.px, ws.h, ws.x, ws.r, ws.tau
+        np.multiply(self.w, x_hat, out=a)
+        tau_b[...] = tau
+        ws.out[...] = 0.0
+        _csr_matvec(*self._fused.args, ws.buf, ws.out)  # z, u, x, y, C'y, Cx
+        if self.P is None:
+            np.multiply(self.w, x, out=px)
+        else:
+            px[...] = 0.0
+            self.P.add_to(x, px)
+        np.subtract(a, px, out=h)  # h = -(Px + c), c = -a
+        np.subtract(x, x_hat, out=r)
+        if self._blas:
+            (ax, _), (xpx, _), (_, hr), (ty, _) = (ws.rows @ ws.cols).tolist()
+        else:
+            dot = _chunked_dot
+            ty, ax, xpx, hr = dot(tau_b, ws.y), dot(a, x), dot(px, x), dot(h, r)
+        np.subtract(ws.cty, h, out=h)  # stationarity Px + c + C'y
+        np.subtract(ws.cx, tau_b, out=ws.prim)
+        np.abs(ws.buf, out=ws.norms)
+        (n_c, _, n_px, _, stat_abs, _, _, n_tau, _, _, n_x, _, _, _, n_cty, n_cx,
+         prim_abs) = np.maximum.reduceat(ws.norms, ws.offsets).tolist()
+        if n_tau - n_tau != 0.0 or n_c - n_c != 0.0:
+            return None  # a NaN or infinity in tau or W x_hat: the caller names it
+        if self.P is None:
+            objective = -0.5 * hr  # W r = -h here
+        else:
+            objective = 0.5 * self._dot(r, self.w * r)
+        if self.energy is not None:
+            ex = np.zeros(self.energy.shape[0])
+            self.energy.add_to(x, ex)
+            objective += 0.5 * self._dot(ex, ex)
+        values = _scaled(prim_abs, stat_abs, xpx, ax, ty, n_x, n_cx, n_tau, n_px, n_c, n_cty)
         xy = ws.xy.copy()
         return xy[: self.m], xy[self.m:], values, objective
 
@@ -303,18 +419,192 @@ class FrameKernel:
             ex = np.zeros(self.energy.shape[0])
             self.energy.add_to(x, ex)
             objective += 0.5 * self._dot(ex, ex)
-        # compute_residuals' scaling: |value| / max(1, largest term); NaN-propagating maxima
-        # (the norms are >= 0, so a sum is NaN exactly when one of them is)
-        gap_abs = abs(xpx - ax + ty)
-        p_scale, s_scale, g_scale = n_x + n_cx + n_tau, n_px + n_c + n_cty, abs(xpx) + abs(ax) + abs(ty)
-        p_scale = p_scale if p_scale != p_scale else max(n_x, n_cx, n_tau, 1.0)
-        s_scale = s_scale if s_scale != s_scale else max(n_px, n_c, n_cty, 1.0)
-        g_scale = g_scale if g_scale != g_scale else max(abs(xpx), abs(ax), abs(ty), 1.0)
-        values = {
-            "primal_abs": prim_abs, "primal_rel": _rel(prim_abs, p_scale),
-            "stationarity_abs": stat_abs, "stationarity_rel": _rel(stat_abs, s_scale),
-            "dual_sign_abs": 0.0, "dual_sign_rel": 0.0,
-            "complementarity_abs": 0.0, "complementarity_rel": 0.0,
-            "gap_abs": gap_abs, "gap_rel": _rel(gap_abs, g_scale),
-        }
-        return values, objective
+        return _scaled(prim_abs, stat_abs, xpx, ax, ty, n_x, n_cx, n_tau, n_px, n_c,
+                       n_cty), objective
+
+
+def _scaled(prim_abs: float, stat_abs: float, xpx: float, ax: float, ty: float, n_x: float,
+            n_cx: float, n_tau: float, n_px: float, n_c: float, n_cty: float) -> dict:
+    """The ten residuals of :func:`solvers.compute_residuals` from a frame's norms and dot
+    products (``x'Px``, ``a'x = -c'x``, ``tau'y``)."""
+    # compute_residuals' scaling: |value| / max(1, largest term); NaN-propagating maxima
+    # (the norms are >= 0, so a sum is NaN exactly when one of them is)
+    gap_abs = abs(xpx - ax + ty)
+    p_scale, s_scale, g_scale = n_x + n_cx + n_tau, n_px + n_c + n_cty, abs(xpx) + abs(ax) + abs(ty)
+    p_scale = p_scale if p_scale != p_scale else max(n_x, n_cx, n_tau, 1.0)
+    s_scale = s_scale if s_scale != s_scale else max(n_px, n_c, n_cty, 1.0)
+    g_scale = g_scale if g_scale != g_scale else max(abs(xpx), abs(ax), abs(ty), 1.0)
+    return {
+        "primal_abs": prim_abs, "primal_rel": _rel(prim_abs, p_scale),
+        "stationarity_abs": stat_abs, "stationarity_rel": _rel(stat_abs, s_scale),
+        "dual_sign_abs": 0.0, "dual_sign_rel": 0.0,
+        "complementarity_abs": 0.0, "complementarity_rel": 0.0,
+        "gap_abs": gap_abs, "gap_rel": _rel(gap_abs, g_scale),
+    }
+
+
+class _FusedWorkspace:
+    """One thread's buffer for :class:`_FusedFrame`. Segments, in order (``0_k``: zeros,
+    written once)::
+
+        a 0_q | Px 0_q | h 0_q | 0_m tau | z u | x y | r 0_q | C'y Cx | prim
+
+    ``a = W x_hat`` and ``tau`` are the fused product's inputs; ``z, u`` (the two triangular
+    solves), ``x, y, C'y, Cx`` its outputs, rows in that order (``r, 0_q`` pass through it
+    unchanged); the four rows ``[a 0], [Px 0], [h 0], [0 tau]`` times the two columns
+    ``[x; y], [r; 0]`` give ``a'x, x'Px, h'r, tau'y`` in one product; the infinity norms come
+    from one ``abs`` and one ``maximum.reduceat`` over everything."""
+
+    def __init__(self, m: int, q: int, k: int) -> None:
+        sizes = [m, q, m, q, m, q, m, q, k, k, m, q, m, q, m, q, q]
+        o = [int(v) for v in np.cumsum([0] + sizes)]
+        self.offsets = np.array(o[:-1], dtype=np.intp)
+        self.buf = buf = np.zeros(o[-1])
+        seg = [buf[o[i]:o[i + 1]] for i in range(len(sizes))]
+        self.a, self.px, self.h, self.tau = seg[0], seg[2], seg[4], seg[7]
+        self.x, self.y, self.r, self.cty, self.cx, self.prim = (seg[10], seg[11], seg[12],
+                                                                seg[14], seg[15], seg[16])
+        self.rows = buf[o[0]:o[8]].reshape(4, m + q)
+        self.cols = buf[o[10]:o[14]].reshape(2, m + q).T
+        self.out = buf[o[8]:o[16]]  # the fused product's rows: z ... Cx
+        self.xy = buf[o[10]:o[12]]
+        self.norms = np.empty(o[-1])
+        self.o = o
+
+
+class _FusedFrame:
+    """A frame's chain of sparse steps as one compiled product over the work buffer
+    (:data:`SEQUENTIAL_KERNEL`): its rows, in order, compute
+
+    * ``z = L^-1 (Pi rhs)``, ``rhs = [-(Z'P)[:, closing], Z'] [tau; a]`` (forward substitution
+      with the kept ``L D L'`` factor of ``Z'PZ`` under its permutation ``Pi``, the
+      right-hand side's operator folded into the rows),
+    * ``u = L'^-1 D^-1 z`` (backward substitution, rows in reverse order), ``phi = Pi' u``,
+    * ``x = Z phi + x0`` (``x0[closing] = tau``: ``M`` is the identity),
+    * ``y = (a - P x)[closing]``,
+    * ``C'y`` and ``Cx`` (the residual check's products),
+
+    each row reading what earlier rows wrote: about 2e4 multiply-adds at 1e3 edges, as the
+    separate products and the factor's own solve, in one call instead of six. The factor's
+    entries are copied into the product: :attr:`solve` is the factor object's solve they came
+    from, and a kernel whose ``solve`` was replaced answers by that instead."""
+
+    def __init__(self, kernel: FrameKernel, ldl, rhs_op, check_op, Z, P) -> None:
+        L, D, perm = ldl
+        m, q, k = kernel.m, kernel.q, kernel.k
+        L = sp.coo_array(sp.csc_array(L, dtype=float))
+        D = np.asarray(D, dtype=float)
+        perm = np.asarray(perm, dtype=np.int64)
+        if L.shape != (k, k) or D.shape != (k,) or perm.shape != (k,) or not np.all(L.row > L.col):
+            raise ValueError("not a strictly lower L, D, permutation of the kernel's size")
+        sizes = [m, q, m, q, m, q, m, q, k, k, m, q, m, q, m, q, q]  # as _FusedWorkspace
+        o = [int(v) for v in np.cumsum([0] + sizes)]
+        o_a, o_tau, o_z, o_u, o_x, o_y, o_cty, o_cx = o[0], o[7], o[8], o[9], o[10], o[11], o[14], o[15]
+        inv = np.empty(k, dtype=np.int64)
+        inv[perm] = np.arange(k)
+        rows, cols, vals, factor = [], [], [], []
+
+        def add(r, c, v, of_factor: bool = False) -> None:
+            rows.append(np.asarray(r, dtype=np.int64))
+            cols.append(np.asarray(c, dtype=np.int64))
+            vals.append(np.broadcast_to(np.asarray(v, dtype=float), np.shape(r)))
+            factor.append(np.full(np.shape(r), of_factor))
+
+        R = sp.csr_array(rhs_op)[perm].tocoo()  # its input: [tau; a]
+        add(o_z + R.row, np.where(R.col < q, o_tau + R.col, o_a + R.col - q), R.data)
+        add(o_z + L.row, o_z + L.col, -L.data, True)
+        add(o_u + (k - 1 - np.arange(k)), o_z + np.arange(k), 1.0 / D, True)
+        add(o_u + (k - 1 - L.col), o_u + (k - 1 - L.row), -L.data, True)
+        Zc = sp.coo_array(Z)
+        add(o_x + Zc.row, o_u + (k - 1 - inv[Zc.col]), Zc.data)
+        add(o_x + kernel.closing, o_tau + np.arange(q), 1.0)
+        add(o_y + np.arange(q), o_a + kernel.closing, 1.0)
+        Pc = sp.coo_array(sp.csr_array(P)[kernel.closing]) if P is not None else None
+        if Pc is None:
+            add(o_y + np.arange(q), o_x + kernel.closing, -kernel.w[kernel.closing])
+        else:
+            add(o_y + Pc.row, o_x + Pc.col, -Pc.data)
+        K = sp.coo_array(check_op)  # its input: [x; y], its output: [C'y; Cx]
+        add(o_cty + K.row, np.where(K.col < m, o_x + K.col, o_y + K.col - m), K.data)
+        row = np.concatenate(rows)
+        col = np.concatenate(cols)
+        # every row reads only the inputs (a, tau) or what an earlier row wrote
+        inputs = ((col >= o_a) & (col < o_a + m)) | ((col >= o_tau) & (col < o_tau + q))
+        if not bool(np.all(inputs | ((col >= o_z) & (col < row)))):  # pragma: no cover
+            raise ValueError("the fused frame reads a value before it is written")
+        # no (row, column) pair occurs twice, so the CSR holds every entry once; it is built on
+        # the entries' numbers to know where each lands
+        ids = sp.csr_array((np.arange(1, row.size + 1, dtype=float), (row - o_z, col)),
+                           shape=(o[16] - o_z, o[-1]))
+        ids.sum_duplicates()
+        order = ids.data.astype(np.int64) - 1
+        if order.size != row.size:  # pragma: no cover - a repeated entry
+            raise ValueError("the fused frame's entries are not distinct")
+        A = sp.csr_array((np.concatenate(vals)[order], ids.indices, ids.indptr), shape=ids.shape)
+        self.A = A
+        self.args = (A.shape[0], A.shape[1], A.indptr, A.indices, A.data)
+        #: positions in ``A.data`` of the factor's entries (``-L``, ``1/D``): the tests corrupt them
+        self.factor_slots = np.flatnonzero(np.concatenate(factor)[order])
+
+
+def _inf(v: np.ndarray) -> float:
+    """``||v||_inf`` as :func:`solvers.compute_residuals` takes it (NaN propagates)."""
+    return float(np.maximum(v.max(), -v.min())) + 0.0
+
+
+def equality_residuals(weights: np.ndarray, q: np.ndarray, C, tau: np.ndarray,
+                       x: np.ndarray, y: np.ndarray) -> dict[str, float]:
+    """The ten residuals of :func:`solvers.compute_residuals` for the CPL's QP
+    ``P = diag(weights)``, ``q``, ``A = C``, ``b = tau`` at ``(x, y)``, recomputed from those
+    data: bit for bit the numbers ``compute_residuals`` gives on that QP (the same products by
+    the same compiled kernels, the same sums), without building the :class:`solvers.QP` and
+    its transposed view of ``C``.
+
+    (One work buffer for all eight norms, as :class:`FrameKernel` keeps, is slower here: a
+    fresh buffer of ``5m + 3k`` doubles is above the allocator's threshold for new pages, and
+    touching them cost 0.3 ms at 1e4 edges, more than the norms themselves.)
+
+    Args:
+        weights: ``(m,)`` the diagonal of ``W``.
+        q: ``(m,)`` the linear term ``-W x_hat``.
+        C: ``(k, m)`` the constraint matrix, CSR (``k >= 1``).
+        tau: ``(k,)`` its right-hand side.
+        x: ``(m,)`` and ``y``: ``(k,)`` the candidate point and multipliers (float64, as the
+            structured solver makes them; not checked).
+    """
+    def dot(a: np.ndarray, b: np.ndarray) -> float:  # compute_residuals' (pairwise, no BLAS)
+        return float(np.multiply(a, b).sum())
+
+    with np.errstate(invalid="ignore", over="ignore"):
+        px = weights * x  # P x (a diagonal P: 0 + w x, the same products)
+        s = px + q
+        cty = np.zeros(x.shape[0])
+        cx = np.zeros(tau.shape[0])
+        args = (C.shape[0], C.shape[1], C.indptr, C.indices, C.data)
+        _rmatvec(*args, y, cty)
+        _matvec(*args, x, cx)
+        s += cty
+        n_px, n_q, n_cty, stat_abs = _inf(px), _inf(q), _inf(cty), _inf(s)
+        n_x, n_cx, n_tau = _inf(x), _inf(cx), _inf(tau)
+        cx -= tau
+        prim_abs = _inf(cx)
+        terms = (dot(x, px), dot(q, x), dot(tau, y))  # x'Px, q'x, b'y
+    gap_abs = abs(terms[0] + terms[1] + terms[2])
+    # compute_residuals' np.max of the terms (NaN-propagating; every norm is >= 0 or NaN)
+    primal_scale = float(np.max(np.array([n_x, n_cx, n_tau])))
+    stat_scale = float(np.max(np.array([n_px, n_q, 0.0, n_cty])))
+    gap_scale = float(np.max(np.abs(np.array(terms))))
+
+    def rel(value: float, scale: float) -> float:
+        if not math.isfinite(value):
+            return math.nan if math.isnan(value) else math.inf
+        return float(value / max(1.0, scale)) if math.isfinite(scale) else math.nan
+
+    prim_abs = float(np.max(np.array([0.0, prim_abs])))
+    return {
+        "primal_abs": prim_abs, "primal_rel": rel(prim_abs, primal_scale),
+        "stationarity_abs": stat_abs, "stationarity_rel": rel(stat_abs, stat_scale),
+        "dual_sign_abs": 0.0, "dual_sign_rel": 0.0,
+        "complementarity_abs": 0.0, "complementarity_rel": rel(0.0, gap_scale),
+        "gap_abs": gap_abs, "gap_rel": rel(gap_abs, gap_scale),
+    }

@@ -113,7 +113,7 @@ class AffineSet:
         return LaplacianSolver(U, rtol=rtol, small_world=self.small_world, field=field)
 
     # ---------------------------------------------------------------- minimization
-    def minimizer(self, P: sp.sparray, c: np.ndarray, *, rtol: float | None = None,
+    def minimizer(self, P: sp.sparray | None, c: np.ndarray, *, rtol: float | None = None,
                   factors: tuple | None = None, diagonal: np.ndarray | None = None):
         """Return ``solve``: ``solve(c) -> (x, y)`` minimizes ``1/2 x'Px + c'x`` over the set
         (``y``: multipliers of ``Cx = tau``, sign ``Px + c + C'y = 0``).

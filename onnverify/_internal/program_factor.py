@@ -268,9 +268,12 @@ def grounded_laplacian_upper(edges: np.ndarray, keep_index: np.ndarray,
             node is grounded (a forest root).
         weights: ``(m,)`` the diagonal of ``W``.
     """
+    nk = int(keep_index.max()) + 1 if keep_index.size else 0
+    grounded = np.flatnonzero(keep_index < 0)
+    if edges.shape[0] and grounded.size and not np.any(edges[:, 0] == edges[:, 1]):
+        return _grounded_upper_no_loops(edges, keep_index, weights, nk, grounded)
     s = keep_index[edges[:, 0]]
     t = keep_index[edges[:, 1]]
-    nk = int(keep_index.max()) + 1 if keep_index.size else 0
     proper = edges[:, 0] != edges[:, 1]
     off = proper & (s >= 0) & (t >= 0)
     ds = proper & (s >= 0)
@@ -284,6 +287,30 @@ def grounded_laplacian_upper(edges: np.ndarray, keep_index: np.ndarray,
     data = np.concatenate([-weights[off], diag])
     # the COO -> CSC conversion sums the entries of parallel edges (QDLDL needs them summed)
     return sp.csc_array((data, (rows, cols)), shape=(nk, nk))
+
+
+def _grounded_upper_no_loops(edges: np.ndarray, keep_index: np.ndarray, weights: np.ndarray,
+                             nk: int, grounded: np.ndarray) -> sp.csc_array:
+    """:func:`grounded_laplacian_upper` without self-loops, without a mask per edge: the
+    grounded nodes are numbered last (``nk, nk + 1, ...``), the whole Laplacian's upper triangle
+    is assembled, and its last columns are cut off. Every entry of a grounded node's row or
+    column lies in those columns (an entry ``(i, j)`` of the upper triangle has ``i <= j``), so
+    what remains is exactly the grounded Laplacian's."""
+    n_all = nk + grounded.size
+    index = keep_index.copy()
+    index[grounded] = np.arange(nk, n_all)
+    s = index[edges[:, 0]]
+    t = index[edges[:, 1]]
+    diag = np.bincount(s, weights=weights, minlength=n_all) + np.bincount(t, weights=weights,
+                                                                          minlength=n_all)
+    nodes = np.arange(n_all)
+    rows = np.concatenate([np.minimum(s, t), nodes])
+    cols = np.concatenate([np.maximum(s, t), nodes])
+    full = sp.csc_array((np.concatenate([-weights, diag]), (rows, cols)), shape=(n_all, n_all))
+    end = int(full.indptr[nk])
+    U = sp.csc_array((full.data[:end], full.indices[:end], full.indptr[: nk + 1]), shape=(nk, nk))
+    U.has_canonical_format = True  # a prefix of a canonical CSC (COO -> CSC sums and sorts)
+    return U
 
 
 def symmetric_factor(M: sp.sparray):

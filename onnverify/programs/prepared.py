@@ -277,8 +277,11 @@ class _PreparedEquality:
         solve = (inner._solver.solve if type(inner) is _LDLFactor and hasattr(inner, "_solver")
                  else inner.solve)
         energy = None if self._diagonal else sp.csr_array(self.scene.B1.T)
+        # QDLDL's L, D and permutation: the kernel then runs a frame as one fused product
+        ldl = (inner._solver.factors() if type(inner) is _LDLFactor and hasattr(inner, "_solver")
+               else None)
         return FrameKernel(self._Z, self.C, self._closing, self._affine.analysis.lu_M,
-                           self.weights, None if self._diagonal else self.P, solve, energy)
+                           self.weights, None if self._diagonal else self.P, solve, energy, ldl)
 
     @property
     def factorization(self) -> str:

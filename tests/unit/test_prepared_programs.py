@@ -388,3 +388,127 @@ def test_repr_and_types():
     assert isinstance(prepare_projection(scene), PreparedProjection)
     assert isinstance(prepare_consensus(scene), PreparedConsensus)
     assert "laplacian" in repr(prepare_projection(scene))
+
+
+# ---------------------------------------------------------------- the fused frame
+def _unfused(prepared):
+    """Replace the kernel's solve by a wrapper of itself: the kernel then runs the separate
+    steps (the fused product holds a copy of the factor, valid only for that very solve)."""
+    honest = prepared._kernel.solve
+    prepared._kernel.solve = lambda rhs: honest(rhs)
+    assert not prepared._kernel.fused
+    return prepared
+
+
+@pytest.mark.parametrize("prepare", [prepare_projection, prepare_consensus], ids=["projection", "consensus"])
+@settings(max_examples=12)
+@given(scene=scenes(min_nodes=3, max_nodes=12), seed=st.integers(0, 2**31 - 1))
+def test_the_fused_frame_is_the_frame_of_separate_steps(prepare, scene, seed):
+    fused = prepare(scene)
+    assert fused._kernel.fused  # QDLDL factor, M = I: one fused product per frame
+    plain = _unfused(prepare(scene))
+    for x_hat, tau in zip(*_frames(scene, seed, 3)):
+        a, b = fused.solve(x_hat, tau), plain.solve(x_hat, tau)
+        assert a.accurate and b.accurate
+        scale = 1.0 + np.abs(b.x).max() + np.abs(b.multipliers).max()
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(a.multipliers, b.multipliers, rtol=0, atol=1e-12 * scale)
+        assert a.objective == pytest.approx(b.objective, rel=1e-12, abs=1e-12)
+        for key in ("primal_rel", "stationarity_rel", "gap_rel"):
+            assert a.residuals[key] == pytest.approx(b.residuals[key], rel=1e-6, abs=1e-13)
+
+
+@pytest.mark.parametrize("prepare", [prepare_projection, prepare_consensus], ids=["projection", "consensus"])
+@pytest.mark.parametrize("corrupt", ["scaled", "nan", "inf"])
+def test_a_lying_fused_factor_is_reported_not_hidden(prepare, corrupt):
+    # the factor's entries inside the fused product, corrupted: every frame judged inaccurate
+    # by its recomputed residuals (no exception, no silent pass)
+    from onnverify.benchsets import generate_scene
+    from solvers.solution import NotAccurate
+
+    scene = generate_scene("geometric", 200, seed=8)
+    prepared = prepare(scene)
+    X, T = _frames(scene, 5, 3)
+    assert prepared._kernel.fused and prepared.solve(X[0], T[0]).accurate
+    fused = prepared._kernel._fused
+    slots = fused.factor_slots
+    if corrupt == "scaled":
+        fused.A.data[slots] *= 1.01
+    else:
+        fused.A.data[slots[len(slots) // 2]] = np.nan if corrupt == "nan" else np.inf
+    with np.errstate(invalid="ignore", over="ignore"):
+        frame = prepared.solve(X[0], T[0])
+        batch = prepared.solve(X, T)
+    assert not frame.accurate and not frame.residuals.is_accurate("low")
+    if corrupt == "scaled":
+        assert frame.residuals.stationarity_rel > 1e-6
+    else:
+        assert not np.isfinite(frame.residuals.stationarity_rel)
+    with pytest.raises(NotAccurate):
+        frame.check_accurate()
+    assert not batch.accurate.any()
+
+
+def test_a_fused_factor_of_other_weights_is_caught():
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 150, seed=4)
+    prepared = prepare_projection(scene)
+    stale = prepare_projection(scene, weights=1.5 * np.asarray(scene.edge_weights))
+    X, T = _frames(scene, 9, 2)
+    assert prepared.solve(X[0], T[0]).accurate
+    prepared._kernel._fused = stale._kernel._fused  # the product of another W's factor
+    assert prepared._kernel.fused
+    frame = prepared.solve(X[0], T[0])
+    assert not frame.accurate and frame.residuals.stationarity_rel > 1e-6
+
+
+def test_the_sequential_kernel_is_a_forward_substitution():
+    # the contract the fused frame relies on: one compiled CSR product over a buffer that is
+    # both its input and output evaluates rows in order, each seeing what earlier rows wrote
+    import onnverify._internal.frame_kernel as fk
+    from scipy.linalg import solve_triangular
+
+    assert fk.SEQUENTIAL_KERNEL and fk._sequential_kernel_works()
+    rng = np.random.default_rng(0)
+    n = 40
+    Lo = np.tril(rng.uniform(-1, 1, (n, n)) * (rng.random((n, n)) < 0.3), k=-1)
+    b = rng.standard_normal(n)
+    # rows z_i = b_i - sum_j Lo_ij z_j over buf = [b | z]
+    A = sp.hstack([sp.eye(n), -sp.csr_array(Lo)], format="csr")
+    buf = np.concatenate([b, np.zeros(n)])
+    fk._csr_matvec(n, 2 * n, A.indptr, A.indices, A.data, buf, buf[n:])
+    np.testing.assert_allclose(buf[n:], solve_triangular(np.eye(n) + Lo, b, lower=True),
+                               rtol=1e-12, atol=1e-12)
+
+
+def test_without_the_sequential_kernel_frames_run_step_by_step(monkeypatch):
+    import onnverify._internal.frame_kernel as fk
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 120, seed=2)
+    X, T = _frames(scene, 1, 2)
+    fused = prepare_projection(scene)
+    monkeypatch.setattr(fk, "SEQUENTIAL_KERNEL", False)
+    plain = prepare_projection(scene)
+    assert fused._kernel.fused and not plain._kernel.fused
+    for x_hat, tau in zip(X, T):
+        a, b = fused.solve(x_hat, tau), plain.solve(x_hat, tau)
+        assert a.accurate and b.accurate
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12 * (1 + np.abs(b.x).max()))
+
+
+def test_a_frame_with_huge_finite_data_is_judged_not_raised():
+    # finite inputs whose products overflow: the frame is answered and judged (the old
+    # finiteness test refused them to the general path, which judged them the same way)
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 80, seed=1)
+    prepared = prepare_projection(scene)
+    X, T = _frames(scene, 2, 1)
+    x_hat = X[0].copy()
+    x_hat[3] = 1e200
+    with np.errstate(invalid="ignore", over="ignore"):
+        frame = prepared.solve(x_hat, T[0])
+        general = _unfused(prepare_projection(scene)).solve(x_hat, T[0])
+    assert frame.accurate == general.accurate

@@ -251,3 +251,137 @@ def test_every_backend_solves_a_qp_holding_read_only_matrices(backend):
     x_ref = np.linalg.solve(np.block([[np.eye(8), A.toarray().T], [A.toarray(), np.zeros((3, 3))]]),
                             np.concatenate([-qp.q, qp.b]))[:8]
     assert np.allclose(sol.x, x_ref, atol=1e-5)
+
+
+# ---------------------------------------------------------------- the structured CPL, cold
+from onnverify.strategies.scene_strategies import scenes, scenes_with_cycle_constraints  # noqa: E402
+
+
+def _residual_values(res) -> dict:
+    return {k: float(getattr(res, k)) for k in (
+        "primal_abs", "primal_rel", "stationarity_abs", "stationarity_rel", "dual_sign_abs",
+        "dual_sign_rel", "complementarity_abs", "complementarity_rel", "gap_abs", "gap_rel")}
+
+
+def _same(a: float, b: float) -> bool:
+    return a == b or (np.isnan(a) and np.isnan(b))
+
+
+@settings(max_examples=40)
+@given(scene=scenes(min_nodes=3, max_nodes=12), seed=st.integers(0, 2**31 - 1),
+       spoil=st.sampled_from([None, "nan_x", "inf_y", "huge_x", "far"]))
+def test_equality_residuals_are_compute_residuals_bit_for_bit(scene, seed, spoil):
+    """The structured CPL's residual check (no QP built) gives exactly the numbers of
+    solvers.compute_residuals on the program's QP, at the answer and at any other point,
+    NaN and infinity included."""
+    import onnverify as ov
+    from onnverify._internal.frame_kernel import equality_residuals
+
+    program = ov.build_projection(scene)
+    result = ov.solve(program, backend="structured")
+    rng = np.random.default_rng(seed)
+    x, y = result.x.copy(), result.multipliers.copy()
+    if spoil == "nan_x":
+        x[rng.integers(x.size)] = np.nan
+    elif spoil == "inf_y":
+        y[rng.integers(y.size)] = -np.inf
+    elif spoil == "huge_x":
+        x[rng.integers(x.size)] = 1e300
+    elif spoil == "far":
+        x, y = x + rng.standard_normal(x.size), y + rng.standard_normal(y.size)
+    tau = np.asarray(scene.tau, dtype=float)
+    mine = equality_residuals(program.weights, program.linear, scene.C, tau, x, y)
+    ref = _residual_values(compute_residuals(program.qp, x, y))
+    assert all(_same(mine[k], ref[k]) for k in ref), (mine, ref)
+    if spoil is None:
+        assert _residual_values(result.residuals) == ref
+
+
+def test_the_transposed_kernel_is_scipys_transposed_product():
+    from onnverify._internal import frame_kernel as fk
+
+    rng = np.random.default_rng(3)
+    A = sp.random(40, 70, density=0.1, random_state=3, format="csr")
+    v = rng.standard_normal(40)
+    for rmatvec in (fk._rmatvec, fk._rmatvec_scipy):
+        out = np.zeros(70)
+        rmatvec(40, 70, A.indptr, A.indices, A.data, v, out)
+        np.testing.assert_allclose(out, A.T @ v, rtol=1e-14, atol=1e-14)
+    assert fk._rmatvec is fk._rmatvec_kernel  # this scipy has the compiled kernel
+
+
+@settings(max_examples=25)
+@given(scene=st.one_of(scenes(min_nodes=3, max_nodes=12),
+                       scenes_with_cycle_constraints(min_nodes=4, max_nodes=10)),
+       seed=st.integers(0, 2**31 - 1))
+def test_the_structured_cpl_builds_no_qp_and_answers_as_the_dense_closed_form(scene, seed):
+    """The Laplacian route works from W, x_hat, C and tau alone (``program.qp`` is built on
+    first use, then equal to the QP build_projection made eagerly before); its answer is the
+    dense closed form (a second computation, not written the same way) and its residuals
+    those of compute_residuals on that QP."""
+    import onnverify as ov
+
+    program = ov.build_projection(scene)
+    result = ov.solve(program, backend="structured")
+    laplacian = program.affine.laplacian  # C spans the cycle space (else one KKT solve)
+    assert ("qp" in program.__dict__) is not laplacian
+    assert result.accurate and result.details["route"] == ("laplacian" if laplacian else "kkt")
+    np.testing.assert_allclose(result.x, program.closed_form(), rtol=1e-9, atol=1e-9)
+    qp = program.qp
+    w = np.asarray(scene.edge_weights, dtype=float)
+    np.testing.assert_array_equal(qp.P.toarray(), np.diag(w))
+    np.testing.assert_array_equal(qp.q, -(w * np.asarray(scene.x_hat)))
+    np.testing.assert_array_equal(qp.b, scene.tau)
+    np.testing.assert_array_equal(qp._rows("A").toarray(), scene.C.toarray())
+    assert _residual_values(result.residuals) == _residual_values(
+        compute_residuals(qp, result.x, result.multipliers))
+    if not laplacian:
+        return
+    # the B1r-free products are B1r's
+    Zt, Z = program.affine.incidence_products()
+    B1r = program.affine.B1r
+    rng = np.random.default_rng(seed)
+    v, phi = rng.standard_normal(B1r.shape[0]), rng.standard_normal(B1r.shape[1])
+    np.testing.assert_allclose(Zt(v), B1r.T @ v, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Z(phi), B1r @ phi, rtol=1e-12, atol=1e-12)
+
+
+def test_a_lying_laplacian_factor_makes_the_cold_cpl_inaccurate(monkeypatch):
+    """Never trust the factor: a cold solve whose factorization answers wrongly is reported
+    inaccurate by the recomputed residuals."""
+    import onnverify as ov
+    from onnverify._internal import laplacian_solve
+    from onnverify.benchsets import generate_scene
+
+    scene = generate_scene("geometric", 300, seed=4)
+    good = ov.solve(ov.build_projection(scene), backend="structured")
+    assert good.accurate
+    real = laplacian_solve.SPDSolver.solve
+    monkeypatch.setattr(laplacian_solve.SPDSolver, "solve", lambda self, rhs: 1.001 * real(self, rhs))
+    bad = ov.solve(ov.build_projection(scene), backend="structured")
+    assert not bad.accurate and bad.residuals["stationarity_rel"] > 1e-6
+
+
+@settings(max_examples=40)
+@given(st.integers(2, 14), st.integers(0, 30), st.integers(1, 4), st.integers(0, 2**31 - 1))
+def test_the_loop_free_assembly_is_the_masked_one(n, extra, n_grounded, seed):
+    """Grounded nodes numbered last and cut off give the entries of the per-edge-mask assembly,
+    parallel edges summed, several grounded nodes."""
+    from onnverify._internal.program_factor import grounded_laplacian_upper
+
+    rng = np.random.default_rng(seed)
+    s = rng.integers(0, n, size=n - 1 + extra)
+    t = (s + rng.integers(1, n, size=s.size)) % n  # no self-loops
+    edges = np.column_stack([s, t]).astype(np.int64)
+    w = rng.uniform(0.1, 10.0, size=s.size)
+    grounded = rng.choice(n, size=min(n_grounded, n - 1), replace=False)
+    index = np.full(n, -1, dtype=np.int64)
+    keep = np.setdiff1d(np.arange(n), grounded)
+    index[keep] = np.arange(keep.size)
+    fast = grounded_laplacian_upper(edges, index, w)
+    loop = np.vstack([edges, [[0, 0]]])  # a self-loop takes the masked path; it adds nothing
+    masked = grounded_laplacian_upper(loop, index, np.append(w, 5.0))
+    assert fast.has_canonical_format and masked.has_canonical_format
+    np.testing.assert_array_equal(fast.indptr, masked.indptr)
+    np.testing.assert_array_equal(fast.indices, masked.indices)
+    np.testing.assert_allclose(fast.data, masked.data, rtol=1e-15, atol=0.0)
