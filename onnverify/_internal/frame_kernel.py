@@ -15,6 +15,12 @@ it took 110-300 us, almost all of it per-call overhead (scipy.sparse's ``@`` dis
 * the residual vectors are laid out in that buffer so that all eight infinity norms of
   :func:`solvers.compute_residuals` are one ``abs`` and one ``maximum.reduceat``.
 
+With the kept factor's ``L D L'`` at hand (QDLDL) and ``M`` the identity, the chain of sparse
+steps (right-hand side, both triangular solves, ``x``, ``y``, ``C'y``, ``Cx``) runs as one compiled
+CSR product over the work buffer, its rows in order (:class:`_FusedFrame`): at 1e3 edges a
+prepared frame then took 37 us against 53 us step by step in one process
+(``benchmarks/bench_per_frame.py``; loaded 2-core machine, medians of CPU time).
+
 The residuals are the same numbers :func:`solvers.compute_residuals` computes for the frame's QP
 ``min 1/2 x'Px - (W x_hat)'x  s.t.  Cx = tau`` (stationarity ``||Px + c + C'y||``, primal
 ``||Cx - tau||``, duality gap ``|x'Px + c'x + tau'y|``, each relative to the largest of its
@@ -204,8 +210,8 @@ class FrameKernel:
         energy: ``E`` when the objective has a term ``1/2 ||E x||^2`` beyond the fidelity
             (consensus: ``E = B1'``, ``1/2 <x, L1 x>``), else ``None``.
         ldl: ``(L, D, perm)`` of the factor ``solve`` answers with, ``(Z'PZ)[perm][:, perm] =
-            (I + L) D (I + L)'`` (QDLDL's ``factors()``), or ``None``: with it, and with
-            ``M`` the identity, a frame runs as one fused product (:class:`_FusedFrame`).
+            (I + L) D (I + L)'`` (QDLDL's ``factors()``), or ``None``: with it, ``M`` the
+            identity and ``P = W``, a frame runs as one fused product (:class:`_FusedFrame`).
     """
 
     def __init__(self, Z, C, closing: np.ndarray, lu_M, weights: np.ndarray, P, solve,
@@ -241,9 +247,12 @@ class FrameKernel:
         self._local = threading.local()
         self._fused = None
         self._fused_solve = None
-        if ldl is not None and lu_M is None and SEQUENTIAL_KERNEL:
+        # fused for the CPL (P = W) only: the consensus Hessian's rows at the closing edges
+        # (W + L1, about twenty entries each) would be multiplied twice, in the product for y
+        # and for Px, and its fused frame measured 1.2-1.35x slower at 1e4 edges
+        if ldl is not None and lu_M is None and P is None and SEQUENTIAL_KERNEL:
             try:
-                self._fused = _FusedFrame(self, ldl, self.rhs_op.A, self.check_op.A, Z, P)
+                self._fused = _FusedFrame(self, ldl, self.rhs_op.A, self.check_op.A, Z)
             except ValueError:  # pragma: no cover - factors not of this system
                 self._fused = None
             else:
@@ -326,11 +335,7 @@ class FrameKernel:
         tau_b[...] = tau
         ws.out[...] = 0.0
         _csr_matvec(*self._fused.args, ws.buf, ws.out)  # z, u, x, y, C'y, Cx
-        if self.P is None:
-            np.multiply(self.w, x, out=px)
-        else:
-            px[...] = 0.0
-            self.P.add_to(x, px)
+        np.multiply(self.w, x, out=px)  # P = W
         np.subtract(a, px, out=h)  # h = -(Px + c), c = -a
         np.subtract(x, x_hat, out=r)
         if self._blas:
@@ -345,14 +350,7 @@ class FrameKernel:
          prim_abs) = np.maximum.reduceat(ws.norms, ws.offsets).tolist()
         if n_tau - n_tau != 0.0 or n_c - n_c != 0.0:
             return None  # a NaN or infinity in tau or W x_hat: the caller names it
-        if self.P is None:
-            objective = -0.5 * hr  # W r = -h here
-        else:
-            objective = 0.5 * self._dot(r, self.w * r)
-        if self.energy is not None:
-            ex = np.zeros(self.energy.shape[0])
-            self.energy.add_to(x, ex)
-            objective += 0.5 * self._dot(ex, ex)
+        objective = -0.5 * hr  # W r = -h (P = W, no energy term)
         values = _scaled(prim_abs, stat_abs, xpx, ax, ty, n_x, n_cx, n_tau, n_px, n_c, n_cty)
         xy = ws.xy.copy()
         return xy[: self.m], xy[self.m:], values, objective
@@ -481,7 +479,7 @@ class _FusedFrame:
       right-hand side's operator folded into the rows),
     * ``u = L'^-1 D^-1 z`` (backward substitution, rows in reverse order), ``phi = Pi' u``,
     * ``x = Z phi + x0`` (``x0[closing] = tau``: ``M`` is the identity),
-    * ``y = (a - P x)[closing]``,
+    * ``y = (a - W x)[closing]`` (the CPL: ``P = W``),
     * ``C'y`` and ``Cx`` (the residual check's products),
 
     each row reading what earlier rows wrote: about 2e4 multiply-adds at 1e3 edges, as the
@@ -489,7 +487,7 @@ class _FusedFrame:
     entries are copied into the product: :attr:`solve` is the factor object's solve they came
     from, and a kernel whose ``solve`` was replaced answers by that instead."""
 
-    def __init__(self, kernel: FrameKernel, ldl, rhs_op, check_op, Z, P) -> None:
+    def __init__(self, kernel: FrameKernel, ldl, rhs_op, check_op, Z) -> None:
         L, D, perm = ldl
         m, q, k = kernel.m, kernel.q, kernel.k
         L = sp.coo_array(sp.csc_array(L, dtype=float))
@@ -518,12 +516,8 @@ class _FusedFrame:
         Zc = sp.coo_array(Z)
         add(o_x + Zc.row, o_u + (k - 1 - inv[Zc.col]), Zc.data)
         add(o_x + kernel.closing, o_tau + np.arange(q), 1.0)
-        add(o_y + np.arange(q), o_a + kernel.closing, 1.0)
-        Pc = sp.coo_array(sp.csr_array(P)[kernel.closing]) if P is not None else None
-        if Pc is None:
-            add(o_y + np.arange(q), o_x + kernel.closing, -kernel.w[kernel.closing])
-        else:
-            add(o_y + Pc.row, o_x + Pc.col, -Pc.data)
+        add(o_y + np.arange(q), o_a + kernel.closing, 1.0)  # y = a_c - w_c x_c (P = W)
+        add(o_y + np.arange(q), o_x + kernel.closing, -kernel.w[kernel.closing])
         K = sp.coo_array(check_op)  # its input: [x; y], its output: [C'y; Cx]
         add(o_cty + K.row, np.where(K.col < m, o_x + K.col, o_y + K.col - m), K.data)
         row = np.concatenate(rows)

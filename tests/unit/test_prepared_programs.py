@@ -400,12 +400,13 @@ def _unfused(prepared):
     return prepared
 
 
-@pytest.mark.parametrize("prepare", [prepare_projection, prepare_consensus], ids=["projection", "consensus"])
-@settings(max_examples=12)
+@settings(max_examples=15)
 @given(scene=scenes(min_nodes=3, max_nodes=12), seed=st.integers(0, 2**31 - 1))
-def test_the_fused_frame_is_the_frame_of_separate_steps(prepare, scene, seed):
+def test_the_fused_frame_is_the_frame_of_separate_steps(scene, seed):
+    prepare = prepare_projection
     fused = prepare(scene)
-    assert fused._kernel.fused  # QDLDL factor, M = I: one fused product per frame
+    assert fused._kernel.fused  # QDLDL factor, M = I, P = W: one fused product per frame
+    assert not prepare_consensus(scene)._kernel.fused  # (its Hessian's rows would run twice)
     plain = _unfused(prepare(scene))
     for x_hat, tau in zip(*_frames(scene, seed, 3)):
         a, b = fused.solve(x_hat, tau), plain.solve(x_hat, tau)
@@ -418,16 +419,15 @@ def test_the_fused_frame_is_the_frame_of_separate_steps(prepare, scene, seed):
             assert a.residuals[key] == pytest.approx(b.residuals[key], rel=1e-6, abs=1e-13)
 
 
-@pytest.mark.parametrize("prepare", [prepare_projection, prepare_consensus], ids=["projection", "consensus"])
 @pytest.mark.parametrize("corrupt", ["scaled", "nan", "inf"])
-def test_a_lying_fused_factor_is_reported_not_hidden(prepare, corrupt):
+def test_a_lying_fused_factor_is_reported_not_hidden(corrupt):
     # the factor's entries inside the fused product, corrupted: every frame judged inaccurate
     # by its recomputed residuals (no exception, no silent pass)
     from onnverify.benchsets import generate_scene
     from solvers.solution import NotAccurate
 
     scene = generate_scene("geometric", 200, seed=8)
-    prepared = prepare(scene)
+    prepared = prepare_projection(scene)
     X, T = _frames(scene, 5, 3)
     assert prepared._kernel.fused and prepared.solve(X[0], T[0]).accurate
     fused = prepared._kernel._fused
