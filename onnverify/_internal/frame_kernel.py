@@ -339,14 +339,15 @@ class FrameKernel:
         np.subtract(a, px, out=h)  # h = -(Px + c), c = -a
         np.subtract(x, x_hat, out=r)
         if self._blas:
-            (ax, _), (xpx, _), (_, hr), (ty, _) = (ws.rows @ ws.cols).tolist()
+            ax, xpx = (ws.a_px @ x).tolist()
+            hr, ty = float(h @ r), float(tau_b @ ws.y)
         else:
             dot = _chunked_dot
             ty, ax, xpx, hr = dot(tau_b, ws.y), dot(a, x), dot(px, x), dot(h, r)
         np.subtract(ws.cty, h, out=h)  # stationarity Px + c + C'y
         np.subtract(ws.cx, tau_b, out=ws.prim)
-        np.abs(ws.buf, out=ws.norms)
-        (n_c, _, n_px, _, stat_abs, _, _, n_tau, _, _, n_x, _, _, _, n_cty, n_cx,
+        np.abs(ws.judged, out=ws.norms)
+        (n_c, n_px, stat_abs, n_tau, _, _, n_x, _, n_cty, n_cx,
          prim_abs) = np.maximum.reduceat(ws.norms, ws.offsets).tolist()
         if n_tau - n_tau != 0.0 or n_c - n_c != 0.0:
             return None  # a NaN or infinity in tau or W x_hat: the caller names it
@@ -441,33 +442,34 @@ def _scaled(prim_abs: float, stat_abs: float, xpx: float, ax: float, ty: float, 
     }
 
 
+def _fused_layout(m: int, q: int, k: int) -> list[int]:
+    """Segment offsets of :class:`_FusedWorkspace` (the last is the buffer's length)."""
+    return [int(v) for v in np.cumsum([0, m, m, m, q, k, k, m, q, m, q, q, m])]
+
+
 class _FusedWorkspace:
-    """One thread's buffer for :class:`_FusedFrame`. Segments, in order (``0_k``: zeros,
-    written once)::
+    """One thread's buffer for :class:`_FusedFrame`. Segments, in order::
 
-        a 0_q | Px 0_q | h 0_q | 0_m tau | z u | x y | r 0_q | C'y Cx | prim
+        a | Px | h | tau | z u | x y | C'y Cx | prim | r
 
-    ``a = W x_hat`` and ``tau`` are the fused product's inputs; ``z, u`` (the two triangular
-    solves), ``x, y, C'y, Cx`` its outputs, rows in that order (``r, 0_q`` pass through it
-    unchanged); the four rows ``[a 0], [Px 0], [h 0], [0 tau]`` times the two columns
-    ``[x; y], [r; 0]`` give ``a'x, x'Px, h'r, tau'y`` in one product; the infinity norms come
-    from one ``abs`` and one ``maximum.reduceat`` over everything."""
+    ``a = W x_hat`` and ``tau`` are the fused product's inputs, written before it; ``z, u``
+    (the two triangular solves), ``x, y, C'y, Cx`` its outputs, rows in that order (the range
+    it writes, zeroed first); the infinity norms of everything up to ``prim`` come from one
+    ``abs`` and one ``maximum.reduceat`` (``z, u, y`` ride along: 2k + q extra entries, fewer
+    than the zero padding a single dot-product matrix needed)."""
 
     def __init__(self, m: int, q: int, k: int) -> None:
-        sizes = [m, q, m, q, m, q, m, q, k, k, m, q, m, q, m, q, q]
-        o = [int(v) for v in np.cumsum([0] + sizes)]
-        self.offsets = np.array(o[:-1], dtype=np.intp)
+        o = _fused_layout(m, q, k)
         self.buf = buf = np.zeros(o[-1])
-        seg = [buf[o[i]:o[i + 1]] for i in range(len(sizes))]
-        self.a, self.px, self.h, self.tau = seg[0], seg[2], seg[4], seg[7]
-        self.x, self.y, self.r, self.cty, self.cx, self.prim = (seg[10], seg[11], seg[12],
-                                                                seg[14], seg[15], seg[16])
-        self.rows = buf[o[0]:o[8]].reshape(4, m + q)
-        self.cols = buf[o[10]:o[14]].reshape(2, m + q).T
-        self.out = buf[o[8]:o[16]]  # the fused product's rows: z ... Cx
-        self.xy = buf[o[10]:o[12]]
-        self.norms = np.empty(o[-1])
-        self.o = o
+        seg = [buf[o[i]:o[i + 1]] for i in range(len(o) - 1)]
+        self.a, self.px, self.h, self.tau = seg[0], seg[1], seg[2], seg[3]
+        self.x, self.y, self.cty, self.cx, self.prim, self.r = seg[6:12]
+        self.a_px = buf[o[0]:o[2]].reshape(2, m)  # [a; Px] x gives a'x and x'Px in one call
+        self.out = buf[o[4]:o[10]]  # the fused product's rows: z ... Cx
+        self.xy = buf[o[6]:o[8]]
+        self.judged = buf[: o[11]]
+        self.norms = np.empty(o[11])
+        self.offsets = np.array(o[:11], dtype=np.intp)
 
 
 class _FusedFrame:
@@ -495,9 +497,8 @@ class _FusedFrame:
         perm = np.asarray(perm, dtype=np.int64)
         if L.shape != (k, k) or D.shape != (k,) or perm.shape != (k,) or not np.all(L.row > L.col):
             raise ValueError("not a strictly lower L, D, permutation of the kernel's size")
-        sizes = [m, q, m, q, m, q, m, q, k, k, m, q, m, q, m, q, q]  # as _FusedWorkspace
-        o = [int(v) for v in np.cumsum([0] + sizes)]
-        o_a, o_tau, o_z, o_u, o_x, o_y, o_cty, o_cx = o[0], o[7], o[8], o[9], o[10], o[11], o[14], o[15]
+        o = _fused_layout(m, q, k)
+        o_a, o_tau, o_z, o_u, o_x, o_y, o_cty, o_cx = o[0], o[3], o[4], o[5], o[6], o[7], o[8], o[9]
         inv = np.empty(k, dtype=np.int64)
         inv[perm] = np.arange(k)
         rows, cols, vals, factor = [], [], [], []
@@ -529,7 +530,7 @@ class _FusedFrame:
         # no (row, column) pair occurs twice, so the CSR holds every entry once; it is built on
         # the entries' numbers to know where each lands
         ids = sp.csr_array((np.arange(1, row.size + 1, dtype=float), (row - o_z, col)),
-                           shape=(o[16] - o_z, o[-1]))
+                           shape=(o[10] - o_z, o[-1]))
         ids.sum_duplicates()
         order = ids.data.astype(np.int64) - 1
         if order.size != row.size:  # pragma: no cover - a repeated entry
