@@ -139,6 +139,12 @@ _F64 = np.dtype(float)
 #: vectors up to this many entries (``m + q``) use BLAS for dot products
 BLAS_MAX_ENTRIES = 8192
 
+#: frames of at most this many entries (``m + q``) are fused (:class:`_FusedFrame`): there the
+#: calls it saves are a third of a frame (1e3 edges); above, a frame is its arithmetic, and
+#: the fused product's own copy of ``C`` and ``L`` (12 bytes an entry: 30 MB at 1e5 edges)
+#: would buy nothing
+FUSED_MAX_ENTRIES = 50_000
+
 
 def _blas_dot(a: np.ndarray, b: np.ndarray) -> float:
     return float(a @ b)
@@ -250,7 +256,8 @@ class FrameKernel:
         # fused for the CPL (P = W) only: the consensus Hessian's rows at the closing edges
         # (W + L1, about twenty entries each) would be multiplied twice, in the product for y
         # and for Px, and its fused frame measured 1.2-1.35x slower at 1e4 edges
-        if ldl is not None and lu_M is None and P is None and SEQUENTIAL_KERNEL:
+        if (ldl is not None and lu_M is None and P is None and SEQUENTIAL_KERNEL
+                and m + q <= FUSED_MAX_ENTRIES):
             try:
                 self._fused = _FusedFrame(self, ldl, self.rhs_op.A, self.check_op.A, Z)
             except ValueError:  # pragma: no cover - factors not of this system

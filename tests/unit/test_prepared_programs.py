@@ -482,14 +482,16 @@ def test_the_sequential_kernel_is_a_forward_substitution():
                                rtol=1e-12, atol=1e-12)
 
 
-def test_without_the_sequential_kernel_frames_run_step_by_step(monkeypatch):
+@pytest.mark.parametrize("flag, value", [("SEQUENTIAL_KERNEL", False), ("FUSED_MAX_ENTRIES", 100)])
+def test_without_the_sequential_kernel_or_above_the_size_frames_run_step_by_step(flag, value,
+                                                                                monkeypatch):
     import onnverify._internal.frame_kernel as fk
     from onnverify.benchsets import generate_scene
 
     scene = generate_scene("geometric", 120, seed=2)
     X, T = _frames(scene, 1, 2)
     fused = prepare_projection(scene)
-    monkeypatch.setattr(fk, "SEQUENTIAL_KERNEL", False)
+    monkeypatch.setattr(fk, flag, value)
     plain = prepare_projection(scene)
     assert fused._kernel.fused and not plain._kernel.fused
     for x_hat, tau in zip(X, T):
