@@ -15,7 +15,8 @@ process at each size, the cost model's estimate, and the log-log slope of time a
 against edges over the sizes where the claim ran to the end. The large scene (run once) must
 finish with every registered claim in the report (a verdict, INCONCLUSIVE with the budget
 named, or not applicable) and the whole run under the budget: the peak RSS of the parent and of
-its children is printed beside it. Times on a shared machine are noisy: compare exponents and
+its children is printed beside it (the parent's also when certify returned and when the report
+was written, before the bench reads report.json back to check it). Times on a shared machine are noisy: compare exponents and
 ratios, not seconds.
 """
 
