@@ -11,6 +11,8 @@ def first_refuted(claim_id, max_examples):
     only, derandomized: what a seeded search sees before it shrinks), or ``None``."""
     from hypothesis import Phase, given, settings
 
+    from certificates.counterexamples import _only_global_constants
+
     found = []
 
     @settings(max_examples=max_examples, database=None, deadline=None, phases=[Phase.generate], derandomize=True)
@@ -21,5 +23,8 @@ def first_refuted(claim_id, max_examples):
             if cert.verdict is Verdict.REFUTED:
                 found.append(cert)
 
-    probe()
+    # as certificates.counterexamples.search does: the draws must not depend on the literals of
+    # whichever project modules earlier tests happened to import
+    with _only_global_constants():
+        probe()
     return found[0] if found else None
