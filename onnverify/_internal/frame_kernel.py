@@ -264,6 +264,35 @@ class FrameKernel:
                 self._fused = None
             else:
                 self._fused_solve = solve
+                if not self._fused_agrees():
+                    self._fused = self._fused_solve = None
+
+    def _fused_agrees(self) -> bool:
+        """Whether the fused product, at this kernel's own size, gives the step-by-step frame's
+        ``x`` and ``y``, and its ``C'y`` and ``Cx`` (the residual check's inputs) equal separate
+        products of the ``x`` and ``y`` it wrote: the in-order evaluation :data:`SEQUENTIAL_KERNEL`
+        checks on three rows, checked again where it matters, once, on a seeded random frame
+        (a product that split its rows, e.g. over threads above some size, would read values not
+        yet written and fail here, and the kernel then runs step by step)."""
+        rng = np.random.default_rng(0)
+        x_hat, tau = rng.standard_normal(self.m), rng.standard_normal(self.q)
+        got = self._frame_fused(x_hat, tau)
+        ws = self._local.fws
+        cty_cx = self.check_op.A @ np.concatenate([ws.x, ws.y])
+        fused_cty_cx = np.concatenate([ws.cty, ws.cx])
+        fused, self._fused = self._fused, None
+        try:
+            want = self.frame(x_hat, tau)
+        finally:
+            self._fused = fused
+        if got is None or want is None:
+            return False
+
+        def close(a: np.ndarray, b: np.ndarray) -> bool:
+            scale = max(float(np.abs(a).max(initial=0.0)), float(np.abs(b).max(initial=0.0)), 1.0)
+            return bool(np.all(np.abs(a - b) <= 1e-8 * scale))
+
+        return close(got[0], want[0]) and close(got[1], want[1]) and close(fused_cty_cx, cty_cx)
 
     @property
     def fused(self) -> bool:

@@ -514,3 +514,30 @@ def test_a_frame_with_huge_finite_data_is_judged_not_raised():
         frame = prepared.solve(x_hat, T[0])
         general = _unfused(prepare_projection(scene)).solve(x_hat, T[0])
     assert frame.accurate == general.accurate
+
+
+def test_a_product_that_does_not_run_its_rows_in_order_is_caught_at_the_kernels_own_size(monkeypatch):
+    # SEQUENTIAL_KERNEL is checked on three rows at import; a product that split its rows above
+    # some size (threads) would read values not yet written. Each kernel checks its own fused
+    # product once against the separate steps and runs step by step when they differ.
+    import onnverify._internal.frame_kernel as fk
+    from onnverify.benchsets import generate_scene
+
+    real = fk._csr_matvec
+
+    def stale_rows(n_row, n_col, indptr, indices, data, x, y):
+        if np.shares_memory(x, y):  # the fused call: every row reads the buffer as it was
+            x = x.copy()
+        real(n_row, n_col, indptr, indices, data, x, y)
+
+    scene = generate_scene("geometric", 120, seed=2)
+    X, T = _frames(scene, 3, 2)
+    good = prepare_projection(scene)
+    want = [good.solve(x_hat, tau) for x_hat, tau in zip(X, T)]
+    monkeypatch.setattr(fk, "_csr_matvec", stale_rows)
+    checked = prepare_projection(scene)
+    assert good._kernel.fused and not checked._kernel.fused
+    for x_hat, tau, a in zip(X, T, want):
+        b = checked.solve(x_hat, tau)
+        assert a.accurate and b.accurate
+        np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12 * (1 + np.abs(a.x).max()))
