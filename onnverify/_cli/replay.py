@@ -9,10 +9,8 @@ some), and for an audit the REFUTED witnesses of its statement-level findings to
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
-from pathlib import Path
 from typing import Any
 
 #: Relative agreement asked of the replayed measured/bound numbers (they are recomputed, and a
@@ -36,19 +34,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _load(path: str) -> list[tuple[str, dict[str, Any]]]:
-    from certificates.errors import ReplayError
+    from certificates.errors import ReplayError, ReportError
+    from certificates.report import read_report
 
     try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ReplayError(f"path={path!r}: cannot read it ({err.strerror or err})", field="path") from err
-    except json.JSONDecodeError as err:
-        raise ReplayError(f"path={path!r}: not JSON ({err.msg} at line {err.lineno})", field="path") from err
-    if not isinstance(data, dict):
-        raise ReplayError(f"path={path!r}: expected a JSON object, got {type(data).__name__}", field="path")
-    from certificates.report import resolve_inputs
-
-    data = resolve_inputs(data)  # inputs stored once in the report's table, by digest, read back inline
+        # inputs stored once in the report's table, by digest, read back inline (digests checked)
+        data = read_report(path)
+    except ReportError as err:
+        raise ReplayError(str(err), field=err.field or "path") from err
     if "certificates" in data:
         out = [("certificate", c) for c in data.get("certificates") or []]
         out += [("finding witness", f["witness"]) for f in data.get("findings") or []

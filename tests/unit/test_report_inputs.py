@@ -213,3 +213,17 @@ def test_inputs_without_data_are_left_as_they_are():
     empty = {"kind": "scene", "data": None}
     assert store_input(empty) is empty
     assert inputs.input_entry(empty, {}) == empty
+
+
+@pytest.mark.parametrize("text, message", [(None, "cannot read it"), ("[1]", "expected a JSON object, got list"),
+                                           ("nope", "not JSON (Expecting value at line 1)")])
+def test_replay_names_a_file_it_cannot_read_as_read_report_does(tmp_path, capsys, text, message):
+    from onnverify.cli import main
+
+    path = tmp_path / "cert.json"
+    if text is not None:
+        path.write_text(text, encoding="utf-8")
+    with pytest.raises(ReportError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        read_report(path)
+    assert main(["replay", str(path)]) == 2
+    assert f"path={str(path)!r}: {message}" in capsys.readouterr().err
