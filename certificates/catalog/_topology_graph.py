@@ -274,13 +274,16 @@ class NSSurgery(tc.TopologyClaim):
                 return None, Rigor.EXACT
             if n > EXACT_LAMBDA_MAX:
                 # the sparse certified pencil test and a rational Fiedler vector (O(nnz), not n^2 rationals)
+                # A recheck that was carried out and proved nothing does not confirm the violation
+                # (False: INCONCLUSIVE), which is not "no recheck exists" (None: REFUTED at the float
+                # rigor, core.decide); both tests only ever prove, never "prove false".
                 t_f = (lam_new + lam_old) / 2
                 if not lam_new < t_f < lam_old:
-                    return None, Rigor.VERIFIED_FLOAT
+                    return False, Rigor.VERIFIED_FLOAT
                 if lambda2_above_sparse(inp.edges, we, n, t_f) and lambda2_at_most_sparse(r.edges, r.edge_weights,
                                                                                           n, t_f):
                     return True, Rigor.VERIFIED_FLOAT  # lambda_2(G') <= t < lambda_2(G)
-                return None, Rigor.VERIFIED_FLOAT
+                return False, Rigor.VERIFIED_FLOAT
             t = (Fraction(lam_new) + Fraction(lam_old)) / 2
 
             def above(edges: np.ndarray, w: np.ndarray) -> bool:
@@ -297,7 +300,7 @@ class NSSurgery(tc.TopologyClaim):
             new_above = above(r.edges, r.edge_weights)
             if old_above and not new_above:
                 return True, Rigor.EXACT  # lambda_2(G') <= t < lambda_2(G)
-            return None, Rigor.EXACT
+            return False, Rigor.EXACT  # the exact test at t does not confirm the float violation
 
         def recheck_cycles() -> tuple[bool | None, Rigor]:
             # Counts are robust when every bar's persistence is farther than twice the enclosure error of

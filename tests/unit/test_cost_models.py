@@ -156,6 +156,24 @@ def test_surgery_sparse_recheck_gives_the_dense_verdict(monkeypatch):
     assert "confirmed" in sparse.reason
 
 
+@pytest.mark.parametrize("route", ["sparse", "exact"])
+def test_a_surgery_recheck_that_proves_nothing_is_inconclusive_not_refuted(route, monkeypatch):
+    # the float lambda_2 says violated; a recheck that ran and could not confirm it leaves the
+    # claim undecided (a REFUTED "the recheck was not possible" appeared at 1e5 edges, where the
+    # certified sparse tests could not separate lambda_2 of G and G')
+    scene = geometric_scene(300)
+    c = claim("NS.surgery.cut_only")
+    inp = c.from_user(scene)
+    if route == "sparse":
+        monkeypatch.setattr(tg, "EXACT_LAMBDA_MAX", 0)
+        monkeypatch.setattr(tg, "lambda2_at_most_sparse", lambda *a, **k: False)
+    else:
+        monkeypatch.setattr(tg, "is_positive_definite", lambda *a, **k: True)  # lambda_2(G') > t "proved"
+    decision = c.evaluate(inp, backend="direct", tolerance="default").decision
+    assert decision.verdict is Verdict.INCONCLUSIVE
+    assert "does not confirm" in decision.reason and "not possible" not in decision.reason
+
+
 # ------------------------------------------------------------------ T7.context at scale
 
 
