@@ -391,6 +391,29 @@ def test_repr_and_types():
 
 
 # ---------------------------------------------------------------- the fused frame
+def qdldl_only(test):
+    """Run ``test`` with the QDLDL factorization forced: the fused frame is QDLDL's (its factor's
+    entries go into the product), and CI's second pass forces CHOLMOD for the whole file."""
+    import functools
+    import os
+
+    from onnverify._internal.program_factor import FACTORIZATION_ENV
+
+    @functools.wraps(test)
+    def run(*args, **kwargs):
+        old = os.environ.get(FACTORIZATION_ENV)
+        os.environ[FACTORIZATION_ENV] = "qdldl"
+        try:
+            return test(*args, **kwargs)
+        finally:
+            if old is None:
+                os.environ.pop(FACTORIZATION_ENV, None)
+            else:
+                os.environ[FACTORIZATION_ENV] = old
+
+    return run
+
+
 def _unfused(prepared):
     """Replace the kernel's solve by a wrapper of itself: the kernel then runs the separate
     steps (the fused product holds a copy of the factor, valid only for that very solve)."""
@@ -402,6 +425,7 @@ def _unfused(prepared):
 
 @settings(max_examples=15)
 @given(scene=scenes(min_nodes=3, max_nodes=12), seed=st.integers(0, 2**31 - 1))
+@qdldl_only
 def test_the_fused_frame_is_the_frame_of_separate_steps(scene, seed):
     prepare = prepare_projection
     fused = prepare(scene)
@@ -420,6 +444,7 @@ def test_the_fused_frame_is_the_frame_of_separate_steps(scene, seed):
 
 
 @pytest.mark.parametrize("corrupt", ["scaled", "nan", "inf"])
+@qdldl_only
 def test_a_lying_fused_factor_is_reported_not_hidden(corrupt):
     # the factor's entries inside the fused product, corrupted: every frame judged inaccurate
     # by its recomputed residuals (no exception, no silent pass)
@@ -449,6 +474,7 @@ def test_a_lying_fused_factor_is_reported_not_hidden(corrupt):
     assert not batch.accurate.any()
 
 
+@qdldl_only
 def test_a_fused_factor_of_other_weights_is_caught():
     from onnverify.benchsets import generate_scene
 
@@ -483,6 +509,7 @@ def test_the_sequential_kernel_is_a_forward_substitution():
 
 
 @pytest.mark.parametrize("flag, value", [("SEQUENTIAL_KERNEL", False), ("FUSED_MAX_ENTRIES", 100)])
+@qdldl_only
 def test_without_the_sequential_kernel_or_above_the_size_frames_run_step_by_step(flag, value,
                                                                                 monkeypatch):
     import onnverify._internal.frame_kernel as fk
@@ -516,6 +543,7 @@ def test_a_frame_with_huge_finite_data_is_judged_not_raised():
     assert frame.accurate == general.accurate
 
 
+@qdldl_only
 def test_a_product_that_does_not_run_its_rows_in_order_is_caught_at_the_kernels_own_size(monkeypatch):
     # SEQUENTIAL_KERNEL is checked on three rows at import; a product that split its rows above
     # some size (threads) would read values not yet written. Each kernel checks its own fused
