@@ -677,6 +677,164 @@ class _Analysis:
         lo, _ = common.ball_eig_bounds(self.H)
         return lo
 
+    # ------------------------------------------------------------------ verified-float rechecks
+    @cached_property
+    def verified_L_total(self) -> tuple[float, float, str]:
+        """A certified enclosure ``(lo, hi, how)`` of ``L + ||L1||`` without exact arithmetic (dense path
+        above the exact budget): the same constants as :meth:`ball_L_total` (``||L1|| = lambda_max`` of
+        ``L1`` with its upper triangle mirrored; ``L`` as supplied, ``max(w)`` on a scene, else
+        ``lambda_max(P)``), each eigenvalue enclosed by :func:`certificates._internal.spectral_bounds.eigenvalue_bounds`
+        (Lanczos + a-posteriori Cholesky residual bounds). ``(-inf, inf, reason)`` when one is not certified."""
+        from certificates._internal import spectral_bounds as sb
+
+        def lam_max(M: np.ndarray, name: str) -> tuple[float, float] | str:
+            S = np.triu(np.asarray(M, dtype=float))
+            S = sp_csr(S + np.triu(S, 1).T)  # exactly symmetric, as ball_eig_bounds reads it
+            if S.nnz == 0:
+                return 0.0, 0.0
+            b = sb.eigenvalue_bounds(S, which="max", rtol=SPARSE_RTOL)
+            return (b.lo, b.hi) if b.certified else f"lambda_max({name}) not certified ({b.method})"
+
+        n1 = lam_max(self.L1, "L1")
+        if self.inp.L is not None or self.w is not None:
+            L: tuple[float, float] | str = (self.L, self.L) if self.inp.L is not None else (float(self.w.max()),) * 2
+        else:
+            L = lam_max(self.P, "P")
+        for part in (n1, L):
+            if isinstance(part, str):
+                return -math.inf, math.inf, part
+        return _down(L[0] + n1[0]), _upw(L[1] + n1[1]), f"||L1|| in [{n1[0]:.17g}, {n1[1]:.17g}]"
+
+    def verified_alpha_at(self, witness: np.ndarray) -> dict[str, Any]:
+        """The averagedness test of ``T`` at the witness ``v`` in verified floating point (dense path),
+        on the exact operator: ``R = I - Pi(I - eta H)`` with ``Pi`` the exact orthogonal projector
+        onto ``ker C`` and ``H = P + L1`` (the exact sum of the input's floats).
+
+        With ``Q = I - Pi = C'G^-1 C``, ``G = CC'`` (``C`` of full row rank), ``Rv = Qv + eta Pi H v``
+        and ``Qv`` is orthogonal to ``Pi H v``, so
+
+            ``||Rv||^2 = ||Qv||^2 + eta^2 ||Pi H v||^2``,   ``2 <Rv, v> = 2 (||Qv||^2 + eta <Pi H v, v>)``.
+
+        ``Qv`` and ``Q Hv`` are computed as ``C'x`` with ``G x = Cv`` (resp. ``C Hv``) solved by one
+        sparse factorization of ``fl(CC')`` and one refinement step; nothing of the solve is
+        trusted but its residual ``r = b - C(C'x)``, enclosed with its rounding: since
+        ``||C'G^-1 y|| = (y'G^-1 y)^(1/2) <= ||y|| / lambda_min(G)^(1/2)``, every vector is
+        within a proved distance of the exact one, given a certified lower bound of
+        ``lambda_min(CC')`` (:func:`certificates._internal.spectral_bounds.eigenvalue_bounds` on the
+        product ``C C'``, formation error included). Products carry Higham's a-priori bounds
+        (``|fl(Ax) - Ax| <= gamma_k |A||x|``, ``k`` the largest row count), ``fl(P + L1)`` its
+        rounding; the final scalars are combined in ball arithmetic (python-flint ``arb``).
+
+        Returns ``{"ran", "num", "den", "lower", "upper", "lambda_min_CCt", "reason"}``: ``num`` and
+        ``den`` enclose ``||Rv||^2`` and ``2 <Rv, v>`` as ``(lo, hi)`` float pairs (``None`` when not
+        certified), ``lower``/``upper`` the ratio ``||Rv||^2 / (2 <Rv, v>)`` (``-inf``/``inf``
+        unless ``den`` is proved positive); ``ran`` is ``False`` only where the recheck cannot run
+        (sparse path, or ``C`` numerically rank deficient: no projector formula and no certified
+        rank in floating point). Cost: two sparse solves with ``CC'``, products with ``C`` and ``H``,
+        one certified ``lambda_min(CC')``.
+        """
+        v = np.asarray(witness, dtype=float).reshape(-1)
+        key = v.tobytes()
+        cache = self.__dict__.setdefault("_verified_alpha", {})
+        if key not in cache:
+            cache[key] = self._verified_alpha_at(v)
+        return cache[key]
+
+    def _verified_alpha_at(self, v: np.ndarray) -> dict[str, Any]:
+        import qdldl
+        import scipy.sparse as sp
+
+        from certificates._internal import spectral_bounds as sb
+
+        out: dict[str, Any] = {"ran": False, "num": None, "den": None, "lower": -math.inf, "upper": math.inf,
+                               "lambda_min_CCt": None, "reason": ""}
+        m, q = self.m, int(self.C.shape[0])
+        if self.sparse:
+            out["reason"] = "the sparse path certifies its own witness (alpha_witness)"
+            return out
+        if v.shape != (m,) or not np.all(np.isfinite(v)):
+            out["reason"] = f"witness: expected {m} finite numbers"
+            return out
+        if q and int(self.C_rank["rank"]) < q:
+            out["reason"] = (f"C has numerical rank {self.C_rank['rank']} < {q} rows: no projector formula "
+                             "C'(CC')^-1 C, and a rank is not certified in floating point")
+            return out
+        out["ran"] = True
+        g_ = sb.gamma
+        eta = float(self.eta)
+        Hs = sp_csr(self.H)
+        absH = abs(Hs)
+        k_h = max(_row_count(Hs), 1)
+        av = np.abs(v)
+        Hv = Hs @ v
+        # fl(P + L1) errs by u|.| entrywise, then the product by gamma_k |H||v|
+        e_Hv = g_(k_h + 3) * _norm_hi(absH @ av) * (1 + g_(k_h + 2))
+        if q:
+            Cs = sp_csr(self.C)
+            CT = sp_csr(Cs.T)
+            absC, absCT = abs(Cs), abs(CT)
+            k_c, k_ct = max(_row_count(Cs), 1), max(_row_count(CT), 1)
+            norm_C = math.sqrt(float(absC.sum(axis=1).max()) * float(absC.sum(axis=0).max())) * (1 + g_(m + q + 4))
+            lam = sb.eigenvalue_bounds(sb.SparseOperator(((Cs, CT),)), which="min", rtol=1e-6)
+            if not (lam.certified and lam.lo > 0):
+                out["reason"] = f"lambda_min(CC') not certified positive ({lam.method})"
+                return out
+            out["lambda_min_CCt"] = lam.lo
+            root_lmin = math.sqrt(lam.lo) * (1 - 4 * _U)
+            G = sp.csc_array(Cs @ CT)
+            try:
+                fac = qdldl.Solver(G)
+            except (RuntimeError, ValueError) as err:
+                out["reason"] = f"CC' could not be factored ({err})"
+                return out
+
+            def q_part(b: np.ndarray, e_b: float) -> tuple[np.ndarray, float]:
+                """``C'x ~ C'G^-1 b_exact`` (``||b - b_exact|| <= e_b``) and a bound on its distance."""
+                x = fac.solve(b)
+                x = x + fac.solve(b - Cs @ (CT @ x))  # one refinement step (only the residual below is trusted)
+                y = CT @ x
+                e_d = g_(k_ct + 2) * _norm_hi(absCT @ np.abs(x)) * (1 + g_(k_ct + 2))  # ||C'x - y||
+                r = b - Cs @ y
+                res = (_norm_hi(r) * (1 + 2 * _U) + g_(k_c + 3) * _norm_hi(np.abs(b) + absC @ np.abs(y))
+                       * (1 + g_(k_c + 2)) + norm_C * e_d) * (1 + 8 * _U)
+                return y, ((e_b + res) / root_lmin + e_d) * (1 + 8 * _U)
+
+            h = Cs @ v
+            e_h = g_(k_c + 2) * _norm_hi(absC @ av) * (1 + g_(k_c + 2))
+            qv, e_qv = q_part(h, e_h)
+            gH = Cs @ Hv
+            e_gH = (g_(k_c + 2) * _norm_hi(absC @ np.abs(Hv)) * (1 + g_(k_c + 2)) + norm_C * e_Hv) * (1 + 8 * _U)
+            qh, e_qh = q_part(gH, e_gH)
+        else:
+            qv, e_qv, qh, e_qh = np.zeros(m), 0.0, np.zeros(m), 0.0
+        ph = Hv - qh  # ~ Pi H v
+        e_ph = (e_Hv + e_qh + g_(2) * _norm_hi(ph)) * (1 + 8 * _U)
+        dot = float(ph @ v)
+        e_dot = (g_(m + 2) * float(np.abs(ph) @ av) * (1 + g_(m + 2)) + e_ph * _norm_hi(v)) * (1 + 8 * _U)
+
+        from fractions import Fraction
+
+        from certificates.exact import ball
+
+        def iv(lo: float, hi: float) -> Any:
+            return common.interval_ball(Fraction(lo), Fraction(hi))
+
+        def sq(x: np.ndarray, e: float) -> Any:  # ||x_exact||^2 with ||x - x_exact|| <= e
+            lo = max(_norm_lo(x) - e, 0.0) * (1 - 4 * _U)
+            return iv(lo, (_norm_hi(x) + e) * (1 + 4 * _U)) ** 2
+
+        eta_b = ball(eta)
+        num = sq(qv, e_qv) + eta_b * eta_b * sq(ph, e_ph)
+        den = 2 * (sq(qv, e_qv) + eta_b * iv(dot - e_dot, dot + e_dot))
+        out["num"] = (_ball_lo(num), _ball_hi(num))
+        out["den"] = (_ball_lo(den), _ball_hi(den))
+        if den > 0:  # arb: True only when the whole ball is positive
+            ratio = num / den
+            out["lower"], out["upper"] = _ball_lo(ratio), _ball_hi(ratio)
+        else:
+            out["reason"] = "<Rv, v> is not certified positive at the witness"
+        return out
+
 
 class _DenseConsensus:
     """Theorem 1's QP and iteration for a user's program (no scene): what onnverify.build_consensus
@@ -750,6 +908,40 @@ def _down(x: float) -> float:
 def _upw(x: float) -> float:
     """``x`` moved up to an upper bound of the exact value (see :func:`_down`)."""
     return float(x) + 8 * _U * abs(float(x)) + 1e-300
+
+
+def _norm_hi(x: np.ndarray) -> float:
+    """An upper bound of the exact 2-norm of the float vector ``x`` (its computed sum of squares inflated)."""
+    return math.sqrt(float(x @ x) * (1 + 2 * _gamma(x.size + 2))) * (1 + 2 * _U)
+
+
+def _norm_lo(x: np.ndarray) -> float:
+    """A lower bound of the exact 2-norm of the float vector ``x``."""
+    return math.sqrt(max(float(x @ x) * (1 - 2 * _gamma(x.size + 2)), 0.0)) * (1 - 2 * _U)
+
+
+def _gamma(k: int) -> float:
+    """Higham's ``gamma_k = k u / (1 - k u)``."""
+    return k * _U / (1 - k * _U) if k * _U < 0.5 else math.inf
+
+
+def _row_count(M: Any) -> int:
+    """The largest number of stored entries in a row of the CSR matrix ``M`` (0 when empty)."""
+    return int(np.max(np.diff(M.indptr))) if M.shape[0] else 0
+
+
+def _ball_lo(x: Any) -> float:
+    """A float lower bound of the arb ball ``x``."""
+    mid, rad = float(x.mid()), float(x.rad())
+    lo = mid - rad
+    return float(np.nextafter(lo - 2 * _U * abs(lo), -math.inf))
+
+
+def _ball_hi(x: Any) -> float:
+    """A float upper bound of the arb ball ``x``."""
+    mid, rad = float(x.mid()), float(x.rad())
+    hi = mid + rad
+    return float(np.nextafter(hi + 2 * _U * abs(hi), math.inf))
 
 
 def _abs_one_minus(eta: float, lo: float, hi: float) -> tuple[float, float]:

@@ -193,7 +193,10 @@ class Averaged(_T1Base):
                "alpha_tight <= alpha_claimed = (2 - eta(L + ||L1||))/2, and under the other convention (T = alpha I + "
                "(1 - alpha) N, i.e. BC-averaged with 1 - alpha) iff alpha_tight <= 1 - alpha_claimed. At eta = 1/(L + "
                "||L1||) both read alpha = 1/2. Each violation is confirmed exactly (the Rayleigh ratio of the witness "
-               "over Q, alpha_claimed in interval arithmetic). Also reported: the max over 64 sampled pairs, and the "
+               "over Q, alpha_claimed in interval arithmetic) up to the exact budget (120 unknowns); above it, in "
+               "verified floating point (the witness's ||Rv||^2 and 2<Rv, v> with the exact projector C'(CC')^-1 C "
+               "enclosed through solve residuals and a certified lambda_min(CC'), ||L1|| by a certified Lanczos "
+               "enclosure). Also reported: the max over 64 sampled pairs, and the "
                "class bound 2/(4 - eta(L + ||L1||)) (Combettes-Yamada).")
     assumption_statements = ("C is not empty", "E is mu-strongly convex", "L is L-smooth and mu-strongly convex",
                              "eta in (0, 2/(L + ||L1||))")
@@ -219,21 +222,23 @@ class Averaged(_T1Base):
             def recheck() -> tuple[bool | None, Rigor]:
                 from certificates.exact import recheck_violation
 
+                if not common.exact_allowed(an.m):
+                    return _verified_recheck(an, witness, bound)
                 if witness is None or not math.isfinite(alpha_tight):
                     return None, Rigor.EXACT
-                return recheck_violation(lambda: (_exact_alpha_at(an, witness), bound()), sense="<=")()
+                return recheck_violation(lambda: (_exact_alpha_at(an, witness), bound(an.ball_L_total())), sense="<=")()
 
             return recheck
 
-        def bc_bound() -> Any:
+        def bc_bound(L_total: Any) -> Any:
             from certificates.exact import ball
 
-            return 1 - ball(an.eta) * an.ball_L_total() / 2
+            return 1 - ball(an.eta) * L_total / 2
 
-        def other_bound() -> Any:
+        def other_bound(L_total: Any) -> Any:
             from certificates.exact import ball
 
-            return ball(an.eta) * an.ball_L_total() / 2
+            return ball(an.eta) * L_total / 2
 
         bc = decide(measured=alpha_tight, bound=alpha_claimed, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                     assumptions=assumptions, recheck=recheck_for(bc_bound))
@@ -280,8 +285,60 @@ class Averaged(_T1Base):
         decision = _both_conventions(bc, other)
         missing = [name for name, v in (("eta", input.eta), ("L", input.L)) if v is None]
         decision = _unstated(decision, missing, f"eta = {eta:.6g}, L = {an.L:.6g}")
+        quantities += _verified_quantities(an, witness)
         return Evidence(decision, alpha_claimed, alpha_tight, tuple(quantities), tuple(assumptions),
                         constants=tuple(constants))
+
+
+def _verified_recheck(an: Any, witness: Any, bound: Any) -> tuple[bool | None, Rigor]:
+    """The recheck of an apparent violation ``alpha_tight > bound`` above the exact budget (dense path):
+    the witness ``v`` violates ``||Rv||^2 <= 2 alpha <Rv, v>`` for every ``alpha`` in the certified
+    enclosure of the bound, in verified floating point (:meth:`_Analysis.verified_alpha_at`; the bound
+    from ``bound(L_total)`` on a ball enclosing ``L + ||L1||``, :attr:`_Analysis.verified_L_total`).
+
+    ``(True, VERIFIED_FLOAT)``: ``||Rv||^2 - 2 alpha <Rv, v> > 0`` is proved (with ``<Rv, v> <= 0``
+    this also covers a witness of a non-averaged T); ``(False, VERIFIED_FLOAT)``: it ran and the
+    enclosures do not prove it; ``(None, VERIFIED_FLOAT)``: it cannot run on this input."""
+    from fractions import Fraction
+
+    from certificates.exact import certified_sign
+
+    if witness is None:
+        return None, Rigor.VERIFIED_FLOAT
+    res = an.verified_alpha_at(witness)
+    if not res["ran"]:
+        return None, Rigor.VERIFIED_FLOAT
+    lt_lo, lt_hi, _ = an.verified_L_total
+    if res["num"] is None or not (math.isfinite(lt_lo) and math.isfinite(lt_hi)):
+        return False, Rigor.VERIFIED_FLOAT
+    (n_lo, n_hi), (d_lo, d_hi) = res["num"], res["den"]
+
+    def margin() -> Any:  # ||Rv||^2 - alpha 2<Rv, v>, on balls
+        iv = common.interval_ball
+        L_total = iv(Fraction(lt_lo), Fraction(lt_hi))
+        return iv(Fraction(n_lo), Fraction(n_hi)) - bound(L_total) * iv(Fraction(d_lo), Fraction(d_hi))
+
+    return certified_sign(margin) == 1, Rigor.VERIFIED_FLOAT
+
+
+def _verified_quantities(an: Any, witness: Any) -> list[Quantity]:
+    """The verified-float enclosures of the witness's averagedness test, where that recheck ran."""
+    if witness is None or common.exact_allowed(an.m):
+        return []
+    res = an.__dict__.get("_verified_alpha", {}).get(np.asarray(witness, dtype=float).tobytes())
+    if res is None or not res["ran"]:
+        return []
+    lt_lo, lt_hi, how = an.verified_L_total
+    fin = (lambda x: x if math.isfinite(x) else None)
+    return [
+        Quantity("alpha_witness_verified_lo", fin(res["lower"]), "1", "certified lower end of the witness's "
+                 "||Rv||^2 / (2 <Rv, v>) (exact projector, verified floating point)"),
+        Quantity("alpha_witness_verified_hi", fin(res["upper"]), "1", "certified upper end of the same ratio"),
+        Quantity("lambda_min_CCt_certified_lo", res["lambda_min_CCt"], "1",
+                 "certified lower bound of lambda_min(CC') used by the projector's error bound"),
+        Quantity("L_total_certified_lo", fin(lt_lo), "1", f"certified lower end of L + ||L1|| ({how})"),
+        Quantity("L_total_certified_hi", fin(lt_hi), "1", "certified upper end of L + ||L1||"),
+    ]
 
 
 def _averaged_sparse(an: Any, assumptions: list[Assumption], bound: float, *, corrected: bool = False,
@@ -753,6 +810,8 @@ class AveragedCorrected(Averaged):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import ball, recheck_violation
 
+            if not common.exact_allowed(an.m):
+                return _verified_recheck(an, witness, lambda L_total: 2 / (4 - ball(an.eta) * L_total))
             if witness is None or not math.isfinite(alpha_tight):
                 return None, Rigor.EXACT
 
@@ -764,7 +823,10 @@ class AveragedCorrected(Averaged):
         decision = decide(measured=alpha_tight, bound=bound, sense="<=", band=band_for(tolerance, 1.0),
                           rigor=Rigor.NUMERICAL, assumptions=evidence.assumptions, recheck=recheck)
         decision = _corrected_unstated(decision, an, input, ("L",))
-        return dataclasses.replace(evidence, decision=decision, bound=bound, constants=tuple(constants))
+        have = {x.name for x in evidence.quantities}
+        extra = tuple(x for x in _verified_quantities(an, witness) if x.name not in have)
+        return dataclasses.replace(evidence, decision=decision, bound=bound, constants=tuple(constants),
+                                   quantities=evidence.quantities + extra)
 
 
 def _corrected_rate_sparse(an: Any, assumptions: list[Assumption], solutions: Any, band: float) -> Decision:
