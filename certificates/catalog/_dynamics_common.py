@@ -233,14 +233,20 @@ def arb_apply(transition: Any, x: np.ndarray) -> list[Any]:
 
 
 def arb_diff_norm(a: Any, b: Any) -> Any:
-    """``||a - b||`` in ``arb`` for two sequences of numbers or balls."""
+    """``||a - b||`` in ``arb`` for two sequences of numbers or balls.
+
+    The sum of squares is clipped to its nonnegative part before the square root: a difference
+    whose ball contains 0 (a residual that is zero up to rounding, e.g. a feasible iterate) squares
+    to a ball reaching below 0, whose square root would be NaN and leave every comparison with it
+    undecided.
+    """
     import flint
 
     total = flint.arb(0)
     for u, v in zip(a, b):
         d = flint.arb(u) - flint.arb(v) if not isinstance(u, flint.arb) or not isinstance(v, flint.arb) else u - v
         total += d * d
-    return total.sqrt()
+    return total.nonnegative_part().sqrt()
 
 
 def perturbed_sequence(scene: Any, *, relative: float = 0.05, duration_s: float = 1.0) -> Any | None:

@@ -221,7 +221,9 @@ class Adaptation(_TrackingBase):
             right = residual(Ca, [flint.arb(float(v)) for v in run.x_minus[k]], np.asarray(a.tau)) + \
                 flint.arb(L_ctx) * (flint.arb(float(seq.times_s[k + 1])) - flint.arb(float(seq.times_s[k])))
             holds = compare(left, right, "<=")
-            return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
+            # a straddling enclosure ran and decided nothing: not confirmed (False, INCONCLUSIVE), never
+            # "no recheck exists" (None, REFUTED at the float rigor in core.decide)
+            return holds is False, Rigor.VERIFIED_FLOAT
 
         decided = [a for a in assumptions if a.holds is not None]
         numeric = decide(measured=measured, bound=0.0, sense="<=", band=band, rigor=Rigor.NUMERICAL,
@@ -532,7 +534,7 @@ class Context(Claim):
                 gau_b = 2 * (1 - 2 * eps).erfinv() * scale
                 rhs += sub_b.max(gau_b)
             holds = compare(lhs, rhs, "<=")
-            return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
+            return holds is False, Rigor.VERIFIED_FLOAT  # straddling: ran, not confirmed (see T7.adaptation)
 
         decided = [a for a in assumptions if a.holds is not None]
         numeric = None
@@ -542,6 +544,8 @@ class Context(Claim):
             if weakest.verdict is Verdict.REFUTED or weakest.verdict is Verdict.ASSUMPTIONS_UNMET:
                 numeric = weakest if weakest.verdict is not Verdict.REFUTED else dataclasses.replace(
                     weakest, reason=f"fails for every admissible value of the constants: {weakest.reason}")
+            elif weakest.verdict is Verdict.INCONCLUSIVE and weakest.slack is not None and weakest.slack < -band:
+                numeric = weakest  # the float fails even the weakest bound, the ball recheck does not confirm it
         if numeric is None:
             strongest = decide(measured=D, bound=bound_lo, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                                assumptions=decided)

@@ -188,7 +188,9 @@ class Rate(Claim):
                 peak = peak.max(flint.arb(j).sqrt() * rho_b ** (j - 1))
             rhs = dc.arb_diff_norm(its[1].tolist(), x_star.tolist()) * peak
             holds = compare(lhs, rhs, "<=")
-            return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
+            # a straddling enclosure ran and decided nothing: not confirmed (False, INCONCLUSIVE), never
+            # "no recheck exists" (None, REFUTED at the float rigor in core.decide)
+            return holds is False, Rigor.VERIFIED_FLOAT
 
         if self._linear:
             # the corrected (linear) rate: d_PH(k) <= ||x_1 - x*|| rho^{k-1}, on the iterates above rounding
@@ -213,7 +215,7 @@ class Rate(Claim):
                     dk = dk.max(ball(bottleneck_exact(a, b)))
                 rhs = dc.arb_diff_norm(its[1].tolist(), x_star.tolist()) * flint.arb(rho) ** (k - 1)
                 holds = compare(dk, rhs, "<=")
-                return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
+                return holds is False, Rigor.VERIFIED_FLOAT  # straddling: ran, not confirmed
 
             decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                               assumptions=assumptions, solutions=[record], recheck=recheck)

@@ -206,7 +206,9 @@ class Tracking(_TrackingBase):
                 mu_b = flint.arb(mu_used)
                 rhs = L_b * M_b * (1 - (-mu_b * T_b).exp()) / mu_b
             holds = compare(lhs, rhs, "<=")
-            return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
+            # a straddling enclosure ran and decided nothing: not confirmed (False, INCONCLUSIVE), never
+            # "no recheck exists" (None, REFUTED at the float rigor in core.decide)
+            return holds is False, Rigor.VERIFIED_FLOAT
 
         decision = decide(measured=total, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=run.records, recheck=recheck)
