@@ -349,6 +349,12 @@ class DelayBound(_DesignClaim):
                        assumptions=assumptions, recheck=recheck, decisive_recheck=True)
             bound, measured = 0.5, z
             units = "closed-loop RHP roots at the witness delay (0: the chart is stable on the whole range)"
+        undecided = "the exact recheck was not possible"
+        if d.verdict is Verdict.INCONCLUSIVE and memo and memo["r"]["violated"] is None and \
+                d.reason.endswith(undecided):
+            # the certified recheck ran and decided nothing: say what stopped it (decide's words say "not possible")
+            d = Decision(d.verdict, d.rigor, d.slack,
+                         f"{d.reason[: -len(undecided)]}the certified recheck is undecided: {memo['r']['why']}")
         if d.verdict is Verdict.HOLDS and d.rigor is not Rigor.EXACT:
             r = certified()
             if r["violated"] is False:
@@ -481,7 +487,9 @@ class RobustnessRadius(_DesignClaim):
         if not nominal_at_dt:
             # Delta G = 0 is inside every radius > 0: the nominal loop must itself be stable at dt
             def recheck0() -> tuple[bool | None, Rigor]:
-                return cc.unstable_witness(design, dt)[0] or None, Rigor.EXACT
+                # a root search that ran and enclosed none does not confirm the float chart (False:
+                # INCONCLUSIVE), which is not "no recheck exists" (None: REFUTED at the float rigor)
+                return cc.unstable_witness(design, dt)[0] is True, Rigor.EXACT
 
             d = decide(measured=r_claim if math.isfinite(r_claim) else 1e300, bound=0.0, sense="<=", band=0.0,
                        rigor=Rigor.NUMERICAL, assumptions=assumptions, recheck=recheck0)
@@ -498,7 +506,9 @@ class RobustnessRadius(_DesignClaim):
                 zero, _, g_b, k_b, h_b = _bound_balls(design)
                 if zero != (0, False) or any(v is None or (isinstance(v, float) and math.isinf(v)) for v in (k_b, h_b)) \
                         or g_b is None or not (isinstance(g_b, float) or g_b > 1):
-                    return None, Rigor.EXACT
+                    # the certified gamma, K_c, ||G||_inf (or the zero-delay stability) could not be
+                    # re-proved: the recheck ran and does not confirm (False), it is not absent (None)
+                    return False, Rigor.EXACT
                 r_ball = None if isinstance(g_b, float) else g_b.log() / (k_b * flint.arb(dt) * h_b)
             limit = r_claim if math.isfinite(r_claim) else 4 * r_true
             for factor in (1.001, 1.01, 1.05, 1.2, 1.5, 2.0, 3.0):
@@ -516,7 +526,7 @@ class RobustnessRadius(_DesignClaim):
                 ok, rigor, _ = cc.unstable_witness(perturbed, dt)
                 if ok:
                     return True, rigor
-            return None, Rigor.EXACT
+            return False, Rigor.EXACT  # no certified Delta G inside the radius destabilizes: not confirmed
 
         if math.isfinite(r_claim):
             d = decide(measured=r_claim, bound=r_true, sense="<=", band=band_for(tolerance, r_true, r_claim),
