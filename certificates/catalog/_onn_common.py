@@ -49,6 +49,31 @@ def exact_allowed(n: int) -> bool:
     return n <= EXACT_MAX
 
 
+def carried_out(result: tuple[bool | None, Any]) -> tuple[bool, Any]:
+    """The ``(confirmed, rigor)`` of a recheck that was carried out (its budget already passed).
+
+    Its ``None`` (from :func:`certificates.exact.recheck_violation`: a straddling ball, or an exact
+    step that failed, e.g. an exactly singular system) says the recheck decided nothing, so it does
+    not confirm the float violation: ``False`` (INCONCLUSIVE in :func:`certificates.decide`). Only a
+    recheck that does not exist on the input (over the exact budget) may answer ``None``, which
+    ``decide`` reads as "not possible" and reports REFUTED at the float rigor.
+    """
+    confirmed, rigor = result
+    return confirmed is True, rigor
+
+
+def name_missing_recheck(decision: Any, why: str) -> Any:
+    """``decision`` with :func:`certificates.decide`'s words for a recheck that answered ``None``
+    ("the recheck was not possible on this input") replaced by ``why``: the size and the budget
+    that rule the exact recheck out on this input. Any other decision is returned as it is."""
+    import dataclasses
+
+    tail = "the recheck was not possible on this input"
+    if not decision.reason.endswith(tail):
+        return decision
+    return dataclasses.replace(decision, reason=decision.reason[: -len(tail)] + why)
+
+
 def _to_fmpq_mat(M: Any) -> Any:
     from flint import fmpq, fmpq_mat
 

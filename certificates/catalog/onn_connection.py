@@ -1242,12 +1242,12 @@ class Sensitivity(_T2Base):
         scene = input.scene
 
         def recheck() -> tuple[bool | None, Rigor]:
-            from certificates.errors import ExactArithmeticError
             from certificates.exact import recheck_violation, solve, to_fractions
 
+            if not common.exact_allowed(an._size):
+                return None, Rigor.EXACT  # K is over the exact budget: no recheck exists at this size
+
             def compute() -> tuple[Any, Any]:
-                if not common.exact_allowed(an._size):
-                    raise ExactArithmeticError("K: too large for an exact recheck", field="K")
                 K = _exact_K(scene)  # every quantity recomputed from the scene, not from the float K
                 A = K[an.N:, : an.N]
                 rhs = np.concatenate([to_fractions(db), to_fractions(np.zeros(K.shape[0] - an.N))])
@@ -1256,10 +1256,13 @@ class Sensitivity(_T2Base):
                 ratio_sq = common.frac_dot(dx, dx) / common.frac_dot(dbf, dbf)
                 return ratio_sq, max(_exact_kappa_sq_upper(K, A).values())
 
-            return recheck_violation(compute, sense="<=")()
+            # carried out: K exactly singular or sigma_min not certified > 0 does not confirm (False)
+            return common.carried_out(recheck_violation(compute, sense="<=")())
 
         decision = decide(measured=measured, bound=k_max, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=records, recheck=recheck)
+        decision = common.name_missing_recheck(decision, f"no exact recheck: K has {an._size} rows, over the exact "
+                                                         f"budget of {common.EXACT_MAX}")
         # a reading is failed when the ratio exceeds its upper end (sparse: kappa_F is an enclosure)
         failing = [name for name, value in readings_upper.items() if measured is not None and measured > value]
         if decision.verdict is Verdict.HOLDS and measured is not None:
@@ -1401,7 +1404,8 @@ class GaugeInvariance(_T2Base):
                 phi_ge = Fraction(int(total_g.p), int(total_g.q)) / 2
                 return abs(phi_ge - phi_e), to_fraction(band) * max(Fraction(1), abs(phi_e))
 
-            return recheck_violation(compute, sense="<=")()
+            # no size budget (linear in m): an exactly singular g_i ran and does not confirm (False)
+            return common.carried_out(recheck_violation(compute, sense="<=")())
 
         decision = decide(measured=measured, bound=0.0, sense="==", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, recheck=recheck)

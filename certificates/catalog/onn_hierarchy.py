@@ -531,6 +531,9 @@ def _continuity_core(input: HierarchyInput, assumptions: list[Assumption], decid
     def recheck() -> tuple[bool | None, Rigor]:
         from certificates.exact import recheck_violation, to_fraction
 
+        if not common.exact_allowed(input.n_vars):
+            return None, Rigor.EXACT  # over the exact budget (exact_lexicographic): no recheck at this size
+
         def dist_sq(dlt: float) -> Any:
             x0e, _ = exact_lexicographic(input)
             x1e, _ = exact_lexicographic(input.perturbed(dlt))
@@ -548,10 +551,13 @@ def _continuity_core(input: HierarchyInput, assumptions: list[Assumption], decid
             d_min, d_max = to_fraction(deltas[-1]), to_fraction(deltas[0])
             return dist_sq(deltas[-1]) * d_max**2, to_fraction(bound) ** 2 * dist_sq(deltas[0]) * d_min**2
 
-        return recheck_violation(compute, sense="<=")()
+        # carried out: an exact step that fails decided nothing and does not confirm (False)
+        return common.carried_out(recheck_violation(compute, sense="<=")())
 
     decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
                       assumptions=decide_on, solutions=records, recheck=recheck)
+    decision = common.name_missing_recheck(decision, f"no exact recheck: {input.n_vars} unknowns, over the exact "
+                                                     f"budget of {common.EXACT_MAX}")
     return Evidence(decision, bound, measured, tuple(quantities), tuple(assumptions), tuple(records), artifacts,
                     constants=tuple(constants))
 

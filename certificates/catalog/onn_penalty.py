@@ -421,6 +421,12 @@ class _Data:
         return x, record
 
 
+def _sparse_no_recheck(m: int) -> str:
+    """Why a float violation on the sparse route stays at float rigor (its reason's last words)."""
+    return (f"no exact recheck: the scene's {m} edges take the sparse route (over {SPARSE_ABOVE}), whose exact "
+            "system is over the exact budget")
+
+
 def _exact_multiplier_norm_sq(data: _Data) -> Fraction:
     """||lambda*||^2 exactly: the KKT system [[P, C'], [C, 0]] [x; y] = [-c; tau] over Q."""
     from certificates.exact import solve, to_fractions
@@ -634,11 +640,15 @@ class ExactPenalty(_T5Base):
 
             # At a valid rho (>= ||lambda*||, exactly) x_c is the minimizer: a float disagreement
             # is then the solver's, not the theorem's (the recheck does not confirm it).
-            return recheck_violation(lambda: (to_fraction(rho_check) ** 2, _exact_multiplier_norm_sq(data)),
-                                     sense=">=")()
+            if data.sparse:
+                return None, Rigor.EXACT  # the sparse route is over the exact KKT budget: no recheck here
+            # carried out: an exactly singular KKT system decided nothing and does not confirm (False)
+            return common.carried_out(recheck_violation(
+                lambda: (to_fraction(rho_check) ** 2, _exact_multiplier_norm_sq(data)), sense=">=")())
 
         decision = decide(measured=measured, bound=0.0, sense="==", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=records, recheck=recheck)
+        decision = common.name_missing_recheck(decision, _sparse_no_recheck(data.n))
         return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions), tuple(records),
                         constants=tuple(constants))
 
@@ -834,6 +844,9 @@ class InfeasibleLeastViolation(_T5Base):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import recheck_violation, to_fractions
 
+            if data.sparse:
+                return None, Rigor.EXACT  # the sparse route is over the exact budget: no recheck here
+
             def compute() -> tuple[Any, Any]:
                 x, g = _exact_least_violation(data)
                 r = common.fmat_mul(to_fractions(data.C), x) - to_fractions(data.tau)
@@ -843,10 +856,13 @@ class InfeasibleLeastViolation(_T5Base):
                     raise ExactArithmeticError("tau: exactly in range(C)", field="tau")
                 return common.frac_dot(g, g), 0
 
-            return recheck_violation(compute, sense="==")()
+            # carried out: tau exactly in range(C) (the float infeasibility is not real) or a failed exact
+            # step decided nothing and does not confirm (False)
+            return common.carried_out(recheck_violation(compute, sense="==")())
 
         decision = decide(measured=measured, bound=0.0, sense="==", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=decide_on, solutions=records, recheck=recheck)
+        decision = common.name_missing_recheck(decision, _sparse_no_recheck(data.n))
         return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions), tuple(records), artifacts)
 
 
