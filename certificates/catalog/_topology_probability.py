@@ -64,16 +64,17 @@ def _confidence_evidence(inp: ConfidenceInput, arguments: list[Fraction], label:
     bound = float(half_unit)
 
     def recheck() -> tuple[bool | None, Rigor]:
-        # every quantity again from the input's decimals: ln, sqrt and the gap in 200-bit balls
-        violated = False
+        # every quantity again from the input's decimals: ln, sqrt and the gap in 200-bit balls; one gap
+        # proved above half a unit refutes, whatever another level's enclosure says
+        undecided = False
         for arg, stated in zip(arguments, inp.stated):
             with flint.ctx.workprec(200):
                 gap = abs((2 * tc.arb_of(arg).log()).sqrt() - tc.arb_of(stated))
                 if gap > tc.arb_of(half_unit):
-                    violated = True
-                elif not (gap < tc.arb_of(half_unit)):
-                    return None, Rigor.EXACT  # ln of a rational is transcendental: never exactly half a unit
-        return violated, Rigor.EXACT
+                    return True, Rigor.EXACT
+                if not (gap < tc.arb_of(half_unit)):
+                    undecided = True  # ln of a rational is transcendental: never exactly half a unit
+        return (None if undecided else False), Rigor.EXACT
 
     decision = decide(measured=measured, bound=bound, sense="<=", band=64 * tc.EPS * 4, rigor=Rigor.VERIFIED_FLOAT,
                       assumptions=[level], recheck=recheck, decisive_recheck=True)

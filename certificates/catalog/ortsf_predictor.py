@@ -335,7 +335,21 @@ def decide_exactly(error: Any, bound: Any) -> tuple[bool | None, Rigor]:
     return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
 
 
+def _undecided_in_balls(decision: Decision) -> Decision:
+    """``decision`` with the reason of a ball decision undecided at every precision of
+    :data:`_BALL_PRECISIONS` said as such (:func:`certificates.decide` words a decisive recheck's
+    ``None`` "not possible"; here it ran, and the error may equal the bound)."""
+    tail = "; the exact recheck was not possible"
+    if decision.verdict is not Verdict.INCONCLUSIVE or not decision.reason.endswith(tail):
+        return decision
+    return Decision(decision.verdict, decision.rigor, decision.slack,
+                    f"{decision.reason[: -len(tail)]}; ball arithmetic could not separate the error from the bound "
+                    f"at up to {max(_BALL_PRECISIONS)} bits (they may be equal)")
+
+
 def _with_precision(compute: Any) -> tuple[bool | None, Rigor]:
+    """The ``(violated, rigor)`` of ``compute()`` at the first precision of :data:`_BALL_PRECISIONS`
+    where its balls decide; ``None`` where none does (a decisive recheck: INCONCLUSIVE)."""
     import flint
 
     saved = flint.ctx.prec
@@ -528,8 +542,8 @@ class PredictionError(Claim):
 
         decision = decide(measured=error, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, recheck=recheck, decisive_recheck=True)
-        return Evidence(_upgrade(decision, recheck), bound, error, tuple(quantities), tuple(assumptions), (),
-                        parts["artifacts"], constants=constants)
+        return Evidence(_undecided_in_balls(_upgrade(decision, recheck)), bound, error, tuple(quantities),
+                        tuple(assumptions), (), parts["artifacts"], constants=constants)
 
 
 @certificates.register
@@ -584,5 +598,6 @@ class PredictionErrorCorrected(PredictionError):
         band = band_for(tolerance, error, bound, scale)
         decision = decide(measured=error, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, recheck=recheck, decisive_recheck=True)
-        return dataclasses.replace(evidence, decision=_upgrade(decision, recheck), bound=bound, quantities=quantities,
+        return dataclasses.replace(evidence, decision=_undecided_in_balls(_upgrade(decision, recheck)), bound=bound,
+                                   quantities=quantities,
                                    assumptions=assumptions, constants=constants)

@@ -476,7 +476,7 @@ class PHLossBound(tc.TopologyClaim):
         def recheck() -> tuple[bool | None, Rigor]:
             exact = tc.exact_db(da, db)
             if exact is None:
-                return None, Rigor.VERIFIED_FLOAT
+                return None, Rigor.VERIFIED_FLOAT  # a diagram over the rational matcher's budget: no recheck here
             we = np.ones(len(inp.edges)) if inp.edge_weight is None else inp.edge_weight
             wv = np.ones(inp.n_nodes) if inp.node_weight is None else inp.node_weight
             with flint.ctx.workprec(128):
@@ -503,6 +503,12 @@ class PHLossBound(tc.TopologyClaim):
         band = band_for(tolerance, d_ph, bound)
         decision = decide(measured=d_ph, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, recheck=recheck)
+        tail = "the recheck was not possible on this input"
+        if decision.reason.endswith(tail):
+            points = max((len(x) for x in (*da, *db)), default=0)
+            decision = Decision(decision.verdict, decision.rigor, decision.slack, decision.reason[: -len(tail)] +
+                                f"no exact recheck: a diagram has {points} points, over the rational matcher's budget "
+                                f"of {tc.EXACT_MAX_POINTS}")
         tight = d_ph / (a + b) if a + b > 0 else (0.0 if d_ph == 0 else inf)
         if given:
             constants = (FreeConstant("C1", "user", c1, "1", "C1 > 0"), FreeConstant("C2", "user", c2, "1", "C2 > 0"))
