@@ -183,8 +183,13 @@ def spanning_forest(edges: np.ndarray, n_nodes: int) -> SpanningForest:
     """
     edges = _check_edges(edges, n_nodes)
     m = edges.shape[0]
-    adj = sp.csr_array((np.ones(m), (edges[:, 0], edges[:, 1])), shape=(n_nodes, n_nodes))
-    adj = sp.csr_array(adj + adj.T)
+    # The symmetric adjacency, its rows sorted (the BFS scans neighbours in ascending order),
+    # from both orientations at once: one COO -> CSR conversion and row sort instead of a
+    # conversion, a transpose and a sorted merge (A + A^T).
+    both = np.empty((2, 2 * m), dtype=edges.dtype)
+    both[0, :m], both[0, m:] = edges[:, 0], edges[:, 1]
+    both[1, :m], both[1, m:] = edges[:, 1], edges[:, 0]
+    adj = sp.csr_array((np.ones(2 * m), (both[0], both[1])), shape=(n_nodes, n_nodes))
     parent = np.full(n_nodes, -1, dtype=np.int64)
     depth = np.zeros(n_nodes, dtype=np.int64)
     if n_nodes:
@@ -268,27 +273,35 @@ def _forest_of(edges: np.ndarray, parent: np.ndarray, depth: np.ndarray, roots: 
     )
 
 
-def _lowest_common_ancestors(forest: SpanningForest, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Return the lowest common ancestor in ``forest`` of each pair ``(a[i], b[i])`` (same tree),
-    by binary lifting: ``O(n log depth)`` for the ancestor tables, ``O(q log depth)`` queries."""
-    depth = forest.depth
-    up = np.where(forest.parent >= 0, forest.parent, np.arange(depth.size))
-    levels = max(1, int(depth.max(initial=0)).bit_length())
+def _walk_order(lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(order, live)`` for walkers of the given path ``lengths``: ``order`` sorts them
+    longest first (stable, so equal lengths keep their order) and ``live[k]`` is the number of
+    walkers still walking at step ``k`` (length ``> k``): at every step the walkers still
+    walking are a prefix ``order[:live[k]]``, a slice, not a mask."""
+    longest = int(lengths.max(initial=0))
+    key = -lengths.astype(np.int16) if longest < np.iinfo(np.int16).max else -lengths
+    order = np.argsort(key, kind="stable")  # a radix sort for int16 keys
+    live = lengths.size - np.cumsum(np.bincount(lengths, minlength=longest)[:longest])
+    return order, live
+
+
+def _climb_to_children_of_lca(up: np.ndarray, depth: np.ndarray, a: np.ndarray,
+                              b: np.ndarray) -> None:
+    """Binary lifting, in place: for pairs of distinct nodes ``(a[i], b[i])`` of one tree at
+    the same depth, move both up to the children of their lowest common ancestor (whose parent
+    ``up[a[i]] == up[b[i]]`` is it). ``O((n + q) log depth)``; the ancestor table goes only as
+    deep as the deepest pair needs."""
+    if not a.size:
+        return
+    levels = max(1, int(depth[a].max()).bit_length())
     table = [up]
     for _ in range(1, levels):
         table.append(table[-1][table[-1]])
-    swap = depth[a] < depth[b]
-    a, b = np.where(swap, b, a), np.where(swap, a, b)
-    lift = depth[a] - depth[b]
-    for k in range(levels):
-        bit = ((lift >> k) & 1).astype(bool)
-        a = np.where(bit, table[k][a], a)
     for k in reversed(range(levels)):
         ta, tb = table[k][a], table[k][b]
         differ = ta != tb
-        a = np.where(differ, ta, a)
-        b = np.where(differ, tb, b)
-    return np.where(a == b, a, up[a])
+        np.copyto(a, ta, where=differ)
+        np.copyto(b, tb, where=differ)
 
 
 def fundamental_cycles(
@@ -303,63 +316,93 @@ def fundamental_cycles(
     ``w`` and down from ``w`` to ``u``, each tree edge signed by whether the walk follows its
     orientation. ``C`` is in canonical CSR form (sorted column indices, no duplicates).
 
-    Cost ``O(nnz(C) + (n + q) log depth)``: the lowest common ancestors come first (binary
-    lifting), which gives every row's length and so the CSR row pointers; then the ``2q`` tree
-    paths are walked together, longest first, so that the paths still walking at step ``k`` are
-    a prefix of the walkers and each entry of ``C`` is written once, in place.
+    Cost ``O(nnz(C) + (n + q) log depth)``, in three vectorized passes over the ``q`` cycles:
+    the deeper endpoint of each closing edge walks up to the depth of the other (lengths known
+    from the depths alone); binary lifting takes the two nodes at equal depth to the children
+    of their common ancestor, which gives every row's length and so the CSR row pointers; then
+    both walk up to the ancestor. Walkers go longest first, so the ones still walking at a
+    step are a prefix (a slice, not a mask), and each step is one gather of parents and one
+    write of the nodes walked; the edge indices and signs come after, in one gather each from
+    the node walked, and each row is sorted once.
     """
     edges = _check_edges(edges, n_nodes)
     if forest is None:
         forest = spanning_forest(edges, n_nodes)
     nontree = forest.nontree_edges
-    q, m = nontree.size, edges.shape[0]
+    q, m, n = nontree.size, edges.shape[0], n_nodes
     parent, pedge, depth = forest.parent, forest.parent_edge, forest.depth
-    # up_sign[x]: coefficient of x's parent edge in a walk from x up to its parent.
     has_parent = pedge >= 0
-    up_sign = np.zeros(n_nodes)
+    up = np.where(has_parent, parent, np.arange(n))  # a root is its own parent
+    # up_sign[x]: coefficient of x's parent edge in a walk from x up to its parent.
+    up_sign = np.zeros(n)
     up_sign[has_parent] = np.where(
         edges[pedge[has_parent], 0] == np.flatnonzero(has_parent), 1.0, -1.0
     )
+    # Walk nodes: x is node x walked up (the v side, signs as walked), n + x is x walked on the
+    # u side (walked down, signs flipped), 2n + l the closing edge of row l (coefficient +1).
+    up2 = np.concatenate([up, up + n])
     u = edges[nontree, 0]
     v = edges[nontree, 1]
-    if q:
-        top = depth[_lowest_common_ancestors(forest, u, v)]
-    else:
-        top = np.zeros(0, dtype=np.int64)
-    steps_v, steps_u = depth[v] - top, depth[u] - top
+    u_deeper = depth[u] > depth[v]
+    deep = np.where(u_deeper, u + n, v)
+    shallow = np.where(u_deeper, v, u + n)
+    lift = np.abs(depth[u] - depth[v])
+    # 1. the deeper end walks up `lift` steps to `deep` (still unknown row positions: the nodes
+    #    walked go to a buffer, step by step, and are placed once the rows are laid out)
+    order1, live1 = _walk_order(lift)
+    cur = deep[order1]
+    lifted = np.empty(int(lift.sum()), dtype=np.int64)
+    at = 0
+    for c in live1.tolist():
+        block = lifted[at:at + c]
+        block[...] = cur[:c]
+        cur[:c] = up2[block]
+        at += c
+    deep[order1] = cur
+    # 2. the two ends at equal depth climb to the children of their common ancestor: its
+    #    distance `climb` from them gives each row's length 1 + lift + 2 climb
+    a, b = deep - n * u_deeper, shallow - n * ~u_deeper
+    apart = np.flatnonzero(a != b)
+    ca, cb = a[apart], b[apart]
+    _climb_to_children_of_lca(up, depth, ca, cb)
+    climb = np.zeros(q, dtype=np.int64)
+    climb[apart] = depth[a[apart]] - depth[ca] + 1
     indptr = np.zeros(q + 1, dtype=np.int64)
-    np.cumsum(1 + steps_v + steps_u, out=indptr[1:])
+    np.cumsum(1 + lift + 2 * climb, out=indptr[1:])
     nnz = int(indptr[-1])
+    row_start = indptr[:-1]
+    walked = np.empty(nnz, dtype=np.int64)  # the walk node of every entry of C, row by row
+    walked[row_start] = 2 * n + np.arange(q)
+    # the lift's nodes, block k of the buffer being step k, to positions row_start + 1 + k
+    first = row_start[order1] + 1
+    at = 0
+    for k, c in enumerate(live1.tolist()):
+        walked[first[:c] + k] = lifted[at:at + c]
+        at += c
+    del lifted
+    # 3. both ends walk up `climb` steps, written in place: the deeper side after the lift,
+    #    the other after it
+    order3, live3 = _walk_order(np.repeat(climb, 2))
+    side_start = np.empty(2 * q, dtype=np.int64)
+    side_start[0::2] = row_start + 1 + lift
+    side_start[1::2] = side_start[0::2] + climb
+    side_node = np.empty(2 * q, dtype=np.int64)
+    side_node[0::2] = deep
+    side_node[1::2] = shallow
+    at = side_start[order3]
+    cur = side_node[order3]
+    for c in live3.tolist():
+        walked[at[:c]] = cur[:c]
+        cur = up2[cur[:c]]
+        at[:c] += 1
     # int32 indices whenever they fit (scipy's own choice; an int64 C is copied down to int32
     # by every scipy constructor that later wraps its arrays).
     index_dtype = np.int32 if max(nnz, m) < np.iinfo(np.int32).max else np.int64
-    indptr = indptr.astype(index_dtype, copy=False)
-    indices = np.empty(nnz, dtype=index_dtype)
-    indices[indptr[:-1]] = nontree
-    data = np.empty(nnz)
-    data[indptr[:-1]] = 1.0
-    # Walkers: v -> w (signs as walked up), then u -> w (walked down, so signs flip), kept in
-    # the order of their first position (row by row), so that each step writes C's arrays in
-    # ascending order, a sweep (walkers ordered by length instead scatter every step over all
-    # of C: 2.5 of 4 s at 1e6 edges). Finished walkers drop out by a boolean mask.
-    node = np.stack([v, u], axis=1).reshape(-1).astype(index_dtype, copy=False)
-    steps = np.stack([steps_v, steps_u], axis=1).reshape(-1)
-    pos = np.stack([indptr[:-1] + 1, indptr[:-1] + 1 + steps_v], axis=1).reshape(-1)
-    flip = np.tile(np.array([1.0, -1.0]), q)
-    live = steps > 0
-    node, steps, pos, flip = node[live], steps[live], pos[live].astype(index_dtype), flip[live]
-    pedge_i = pedge.astype(index_dtype, copy=False)
-    parent_i = parent.astype(index_dtype, copy=False)
-    while node.size:
-        indices[pos] = pedge_i[node]
-        data[pos] = flip * up_sign[node]
-        node = parent_i[node]
-        pos += 1
-        steps -= 1
-        live = steps > 0
-        if not live.all():
-            node, steps, pos, flip = node[live], steps[live], pos[live], flip[live]
-    C = sp.csr_array((data, indices, indptr), shape=(q, m))
+    column = np.concatenate([pedge, pedge, nontree]).astype(index_dtype, copy=False)
+    sign = np.concatenate([up_sign, -up_sign, np.ones(q)])
+    C = sp.csr_array(
+        (sign[walked], column[walked], indptr.astype(index_dtype, copy=False)), shape=(q, m)
+    )
     C.sort_indices()
     return C, nontree
 
