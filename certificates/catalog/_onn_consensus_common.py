@@ -811,6 +811,10 @@ class _Analysis:
         e_ph = (e_Hv + e_qh + g_(2) * _norm_hi(ph)) * (1 + 8 * _U)
         dot = float(ph @ v)
         e_dot = (g_(m + 2) * float(np.abs(ph) @ av) * (1 + g_(m + 2)) + e_ph * _norm_hi(v)) * (1 + 8 * _U)
+        scalars = (e_qv, e_qh, e_ph, dot, e_dot, _norm_hi(qv), _norm_hi(ph))
+        if not all(math.isfinite(t) for t in scalars):
+            out["reason"] = "a solve with CC' or a product overflowed (non-finite values)"
+            return out
 
         from fractions import Fraction
 
@@ -825,7 +829,8 @@ class _Analysis:
 
         eta_b = ball(eta)
         num = sq(qv, e_qv) + eta_b * eta_b * sq(ph, e_ph)
-        den = 2 * (sq(qv, e_qv) + eta_b * iv(dot - e_dot, dot + e_dot))
+        dot_q, e_dot_q = Fraction(dot), Fraction(e_dot)  # exact ends: no rounding of dot +- e_dot
+        den = 2 * (sq(qv, e_qv) + eta_b * common.interval_ball(dot_q - e_dot_q, dot_q + e_dot_q))
         out["num"] = (_ball_lo(num), _ball_hi(num))
         out["den"] = (_ball_lo(den), _ball_hi(den))
         if den > 0:  # arb: True only when the whole ball is positive

@@ -10,6 +10,8 @@ exact ``(CC')^-1``) and a closed form (unit weights: the cycle space is fixed by
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -19,7 +21,7 @@ from certificates import Rigor, Verdict
 from certificates.catalog import _onn_common as common
 from certificates.catalog import _onn_consensus_common as cc
 from certificates.catalog import onn_consensus as oc
-from certificates.catalog.onn_consensus import ConsensusInput, averaged_scene, consensus_analysis
+from certificates.catalog.onn_consensus import ConsensusInput, consensus_analysis
 from certificates.errors import ExactArithmeticError
 from certificates.exact import ball, recheck_violation
 from onnverify.benchsets import generate_scene
