@@ -186,7 +186,7 @@ def spanning_forest(edges: np.ndarray, n_nodes: int) -> SpanningForest:
     # The symmetric adjacency, its rows sorted (the BFS scans neighbours in ascending order),
     # from both orientations at once: one COO -> CSR conversion and row sort instead of a
     # conversion, a transpose and a sorted merge (A + A^T).
-    both = np.empty((2, 2 * m), dtype=edges.dtype)
+    both = np.empty((2, 2 * m), dtype=np.int32 if n_nodes < np.iinfo(np.int32).max else np.int64)
     both[0, :m], both[0, m:] = edges[:, 0], edges[:, 1]
     both[1, :m], both[1, m:] = edges[:, 1], edges[:, 0]
     adj = sp.csr_array((np.ones(2 * m), (both[0], both[1])), shape=(n_nodes, n_nodes))
@@ -286,13 +286,13 @@ def _walk_order(lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _climb_to_children_of_lca(up: np.ndarray, depth: np.ndarray, a: np.ndarray,
-                              b: np.ndarray) -> None:
-    """Binary lifting, in place: for pairs of distinct nodes ``(a[i], b[i])`` of one tree at
-    the same depth, move both up to the children of their lowest common ancestor (whose parent
-    ``up[a[i]] == up[b[i]]`` is it). ``O((n + q) log depth)``; the ancestor table goes only as
-    deep as the deepest pair needs."""
+                              b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Binary lifting: for pairs of distinct nodes ``(a[i], b[i])`` of one tree at the same
+    depth, return the two children of their lowest common ancestor on the way up from them
+    (the ancestor is their parent ``up[.]``). ``O((n + q) log depth)``; the ancestor table goes
+    only as deep as the deepest pair needs."""
     if not a.size:
-        return
+        return a, b
     levels = max(1, int(depth[a].max()).bit_length())
     table = [up]
     for _ in range(1, levels):
@@ -300,8 +300,9 @@ def _climb_to_children_of_lca(up: np.ndarray, depth: np.ndarray, a: np.ndarray,
     for k in reversed(range(levels)):
         ta, tb = table[k][a], table[k][b]
         differ = ta != tb
-        np.copyto(a, ta, where=differ)
-        np.copyto(b, tb, where=differ)
+        a = np.where(differ, ta, a)
+        b = np.where(differ, tb, b)
+    return a, b
 
 
 def fundamental_cycles(
@@ -322,8 +323,9 @@ def fundamental_cycles(
     of their common ancestor, which gives every row's length and so the CSR row pointers; then
     both walk up to the ancestor. Walkers go longest first, so the ones still walking at a
     step are a prefix (a slice, not a mask), and each step is one gather of parents and one
-    write of the nodes walked; the edge indices and signs come after, in one gather each from
-    the node walked, and each row is sorted once.
+    write of the nodes walked. Rows are laid out grouped by length; one gather turns the nodes
+    walked into sort keys (column and sign), numpy sorts each group's ``(rows x length)``
+    block along its rows, and one scatter puts the sorted rows in their places in ``C``.
     """
     edges = _check_edges(edges, n_nodes)
     if forest is None:
@@ -363,15 +365,27 @@ def fundamental_cycles(
     #    distance `climb` from them gives each row's length 1 + lift + 2 climb
     a, b = deep - n * u_deeper, shallow - n * ~u_deeper
     apart = np.flatnonzero(a != b)
-    ca, cb = a[apart], b[apart]
-    _climb_to_children_of_lca(up, depth, ca, cb)
+    ca, _ = _climb_to_children_of_lca(up, depth, a[apart], b[apart])
     climb = np.zeros(q, dtype=np.int64)
     climb[apart] = depth[a[apart]] - depth[ca] + 1
+    del a, b, ca, apart, u, v
+    length = 1 + lift + 2 * climb
     indptr = np.zeros(q + 1, dtype=np.int64)
-    np.cumsum(1 + lift + 2 * climb, out=indptr[1:])
+    np.cumsum(length, out=indptr[1:])
     nnz = int(indptr[-1])
-    row_start = indptr[:-1]
-    walked = np.empty(nnz, dtype=np.int64)  # the walk node of every entry of C, row by row
+    # The walks write a layout grouped by row length (rows in the order `by_length`), so that
+    # the rows of one length are one contiguous (rows x length) block, which numpy sorts along
+    # its rows in one call (about a quarter of the time of scipy's row-by-row sort_indices at
+    # 1e5 edges) before the block goes to its rows of C.
+    by_length, _ = _walk_order(length)
+    grouped_length = length[by_length]
+    grouped_start = np.zeros(q + 1, dtype=np.int64)
+    np.cumsum(grouped_length, out=grouped_start[1:])
+    row_start = np.empty(q, dtype=np.int64)
+    row_start[by_length] = grouped_start[:-1]
+    # the walk node of every entry of C, then (below) its position in C; int64, numpy's index
+    # type (int32 index arrays cost 1.1x the whole construction in casts at 1e5 edges)
+    walked = np.empty(nnz, dtype=np.int64)
     walked[row_start] = 2 * n + np.arange(q)
     # the lift's nodes, block k of the buffer being step k, to positions row_start + 1 + k
     first = row_start[order1] + 1
@@ -391,19 +405,44 @@ def fundamental_cycles(
     side_node[1::2] = shallow
     at = side_start[order3]
     cur = side_node[order3]
+    del side_start, side_node, order3, first, deep, shallow
     for c in live3.tolist():
         walked[at[:c]] = cur[:c]
         cur = up2[cur[:c]]
         at[:c] += 1
+    # what the walks needed goes before the largest temporaries below (peak memory)
+    del at, cur, row_start, lift, climb, length, order1, live1, live3
+    # An entry's sort key is its column, doubled, plus 1 where its coefficient is -1: the
+    # columns of a row are distinct, so sorting the keys sorts the row, sign and all.
+    key_dtype = np.int32 if 2 * m + 1 < np.iinfo(np.int32).max else np.int64
+    key = np.concatenate([2 * pedge + (up_sign < 0), 2 * pedge + (up_sign > 0), 2 * nontree])
+    grouped = key.astype(key_dtype, copy=False)[walked]
+    # each block sorted in place; `walked` (no longer needed) becomes the position in C of
+    # each grouped entry: its row's start in C plus its place in the row
+    dest = walked
+    bounds = (np.flatnonzero(np.diff(grouped_length)) + 1).tolist()
+    for lo, hi in zip([0, *bounds], [*bounds, q]) if q else ():
+        width = int(grouped_length[lo])
+        span = slice(grouped_start[lo], grouped_start[hi])
+        grouped[span].reshape(hi - lo, width).sort(axis=1)
+        np.add(indptr[by_length[lo:hi], None], np.arange(width),
+               out=dest[span].reshape(hi - lo, width))
+    keys = np.empty(nnz, dtype=key_dtype)  # in the rows of C
+    keys[dest] = grouped
+    del dest, walked, grouped
+    data = np.empty(nnz)
+    np.bitwise_and(keys, 1, out=data, casting="unsafe")  # 0 for +1, 1 for -1
+    data *= -2.0
+    data += 1.0
+    np.right_shift(keys, 1, out=keys)
     # int32 indices whenever they fit (scipy's own choice; an int64 C is copied down to int32
     # by every scipy constructor that later wraps its arrays).
     index_dtype = np.int32 if max(nnz, m) < np.iinfo(np.int32).max else np.int64
-    column = np.concatenate([pedge, pedge, nontree]).astype(index_dtype, copy=False)
-    sign = np.concatenate([up_sign, -up_sign, np.ones(q)])
     C = sp.csr_array(
-        (sign[walked], column[walked], indptr.astype(index_dtype, copy=False)), shape=(q, m)
+        (data, keys.astype(index_dtype, copy=False), indptr.astype(index_dtype, copy=False)),
+        shape=(q, m),
     )
-    C.sort_indices()
+    C.sort_indices()  # a check: sorted already, so this only scans the rows once
     return C, nontree
 
 
