@@ -13,8 +13,9 @@ component; the edge list is generated once per size, outside the timing):
 * ``cpl``: ``build_projection(scene)`` + ``solve(..., backend="structured")`` (residuals
   recomputed from the QP included), on a scene built beforehand;
 * ``laplacian``: one factorization + solve of the scene's grounded weighted Laplacian with the
-  best factorization available: QDLDL and, when ``sksparse.cholmod`` imports, CHOLMOD are both
-  timed and the faster one is the reference (the table names it), the reference the issue's goals are stated against: ``lap f+s`` with the
+  best factorization available: QDLDL and, when ``sksparse.cholmod`` imports, CHOLMOD (its
+  automatic mode and its simplicial one) are all timed and the fastest is the reference (the
+  table names it), the reference the issue's goals are stated against: ``lap f+s`` with the
   matrix given, ``lap a+f+s`` with its assembly ``B1r' W B1r`` included;
 * ``piqp``: PIQP cold on the same CPL QP (the one ``build_projection`` makes), in a child of
   its own under an address-space limit (``--piqp-memory-gb``): the span is the QP's data in
@@ -28,6 +29,9 @@ component; the edge list is generated once per size, outside the timing):
   native OSQP setup + solve of the same problem.
 
 Run:  python benchmarks/bench_scale_core.py --baseline /tmp/base --sizes 10000 100000 1000000
+      python benchmarks/bench_scale_core.py --cold-factorizations --sizes 1000 3000 5000 10000 ...
+      (the rule of the structured CPL's cold factor+solve: QDLDL against CHOLMOD's simplicial and
+      automatic modes on geometric and grid graphs, this tree only)
 Medians over ``--repeats`` alternating rounds (one round above 2e5 edges, where a child holds
 about 2 GB); seconds on the clock ``--clock`` picks (wall by default). Single-threaded BLAS.
 """
@@ -164,8 +168,8 @@ def child(task: dict) -> dict:
     kept = np.ones(n, dtype=bool)
     kept[roots] = False
     B = sp.csc_array(scene.B1[:, np.flatnonzero(kept)])
-    def assemble():
-        return sp.csc_array(B.T @ (sp.diags_array(w) @ B)), B.T @ (w * x_hat)
+    def assemble():  # a csc_matrix: scikit-sparse converts anything else (with a warning)
+        return sp.csc_matrix(B.T @ (sp.diags_array(w) @ B)), B.T @ (w * x_hat)
 
     # the reference is the faster of the factorizations available, each measured here (QDLDL is
     # faster than CHOLMOD below a few thousand unknowns, benchmarks/bench_factorization.py)
@@ -182,7 +186,9 @@ def child(task: dict) -> dict:
 
 
 def factorizations():
-    """``[(name, factor_solve(L, rhs))]``: QDLDL, and CHOLMOD when scikit-sparse imports."""
+    """``[(name, factor_solve(L, rhs))]``: QDLDL, and CHOLMOD when scikit-sparse imports, in its
+    automatic mode and in its simplicial one (what the structured CPL takes on graphs with small
+    separators, ``onnverify._internal.program_factor.CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS``)."""
     import qdldl
 
     out = [("qdldl", lambda L, rhs: qdldl.Solver(L).solve(rhs))]
@@ -190,7 +196,65 @@ def factorizations():
         from sksparse import cholmod
     except ImportError:
         return out
-    return out + [("cholmod", lambda L, rhs: cholmod.cholesky(L).solve_A(rhs))]
+    return out + [("cholmod", lambda L, rhs: cholmod.cholesky(L).solve_A(rhs)),
+                  ("cholmod_simplicial",
+                   lambda L, rhs: cholmod.cholesky(L, mode="simplicial").solve_A(rhs))]
+
+
+def grid_edges(m_target: int) -> np.ndarray:
+    """Edges of a square grid graph with about ``m_target`` edges."""
+    k = int(np.sqrt(m_target / 2)) + 1
+    idx = np.arange(k * k).reshape(k, k)
+    return np.vstack([np.column_stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()]),
+                      np.column_stack([idx[:-1].ravel(), idx[1:].ravel()])]).astype(np.int64)
+
+
+def cold_factorizations(sizes: list[int], max_rounds: int) -> None:
+    """The rule of ``choose_factorization(..., cold=True)`` and ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS``:
+    the grounded Laplacian (node 0 grounded, weights uniform in [0.5, 2]) assembled and factored
+    once + one solve, as the structured CPL does: QDLDL on ``grounded_laplacian_upper``, CHOLMOD
+    (simplicial and automatic mode) on ``grounded_laplacian_lower``, rounds alternating, medians
+    of process CPU time, ratios to QDLDL from the same run."""
+    from onnverify._internal.program_factor import (
+        grounded_laplacian_lower,
+        grounded_laplacian_upper,
+        spd_factor,
+    )
+
+    print("| graph | edges | unknowns | rounds | QDLDL a+f+s CPU ms | CHOLMOD simplicial / QDLDL | "
+          "CHOLMOD auto / QDLDL |")
+    print("|---|---|---|---|---|---|---|")
+    for family in ("geometric", "grid"):
+        for m in sizes:
+            E = geometric_edges(m, seed=m) if family == "geometric" else grid_edges(m)
+            n = int(E.max()) + 1
+            w = np.random.default_rng(m).uniform(0.5, 2.0, len(E))
+            ki = np.arange(n, dtype=np.int64) - 1
+            b = np.ones(n - 1)
+            runs = {
+                "qdldl": lambda: spd_factor(grounded_laplacian_upper(E, ki, w), upper=True,
+                                            method="qdldl").solve(b),
+                "simplicial": lambda: spd_factor(grounded_laplacian_lower(E, ki, w), lower=True,
+                                                 method="cholmod", cholmod_mode="simplicial").solve(b),
+                "auto": lambda: spd_factor(grounded_laplacian_lower(E, ki, w), lower=True,
+                                           method="cholmod", cholmod_mode="auto").solve(b),
+            }
+            first = 0.0
+            for fn in runs.values():
+                t0 = time.process_time()
+                fn()
+                first = max(first, time.process_time() - t0)
+            rounds = int(min(max_rounds, max(3, 2.0 / max(first, 1e-6))))
+            times: dict[str, list[float]] = {k: [] for k in runs}
+            for _ in range(rounds):
+                for k, fn in runs.items():
+                    t0 = time.process_time()
+                    fn()
+                    times[k].append(time.process_time() - t0)
+            med = {k: statistics.median(v) for k, v in times.items()}
+            print(f"| {family} | {len(E)} | {n - 1} | {rounds} | {1e3 * med['qdldl']:.3g} | "
+                  f"{med['simplicial'] / med['qdldl']:.2f} | {med['auto'] / med['qdldl']:.2f} |",
+                  flush=True)
 
 
 def piqp_cold(scene, out: dict) -> dict:
@@ -258,10 +322,16 @@ def main() -> None:
     ap.add_argument("--no-piqp", action="store_true", help="skip the PIQP column")
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="wall clock (default) or the child's CPU time (a loaded machine)")
+    ap.add_argument("--cold-factorizations", action="store_true",
+                    help="only the cold factor+solve rule (QDLDL against CHOLMOD's modes on "
+                         "geometric and grid graphs of --sizes edges, this tree)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
         print(json.dumps(child(json.loads(args.child))))
+        return
+    if args.cold_factorizations:
+        cold_factorizations(args.sizes, max(3, args.repeats))
         return
     trees = [("after", CURRENT)] + ([("before", args.baseline.resolve())] if args.baseline else [])
     rows = []

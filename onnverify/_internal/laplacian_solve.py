@@ -160,24 +160,30 @@ class SPDSolver:
 
 
 class LaplacianSolver(SPDSolver):
-    """:class:`SPDSolver` of the grounded Laplacian from its upper triangle ``U``.
+    """:class:`SPDSolver` of the grounded Laplacian from one triangle of it.
 
     Args:
-        U: upper triangle of the grounded Laplacian (CSC, summed duplicates).
+        U: upper triangle of the grounded Laplacian (CSC, summed duplicates), or with
+            ``lower=True`` its lower triangle (canonical CSC).
         rtol: CG's target; ``None`` (default) always factorizes.
         small_world: whether the graph is a small-world one (see :func:`is_small_world`); CG is
             tried first only then, and from ``LAPLACIAN_CG_MIN_NODES`` unknowns on.
         field: the input a singular Laplacian is blamed on (its weights).
+        lower: whether ``U`` is the lower triangle.
+        method: the factorization (see :func:`~onnverify._internal.program_factor.spd_factor`;
+            ``None``: its automatic choice); ``cholmod_mode``: CHOLMOD's mode there.
     """
 
     def __init__(self, U: sp.csc_array, *, rtol: float | None = None, small_world: bool = False,
-                 field: str = "weights") -> None:
+                 field: str = "weights", lower: bool = False, method: str | None = None,
+                 cholmod_mode: str | None = None) -> None:
         operator = diagonal = None
         if rtol is not None and small_world and U.shape[0] + 1 >= LAPLACIAN_CG_MIN_NODES:
-            operator = sp.csr_array(U + sp.triu(U, k=1).T)
+            operator = sp.csr_array(U + (sp.tril(U, k=-1) if lower else sp.triu(U, k=1)).T)
             diagonal = operator.diagonal()
-        super().__init__(lambda: spd_factor(U, upper=True), operator=operator, diagonal=diagonal,
-                         rtol=rtol, field=field,
+        super().__init__(lambda: spd_factor(U, upper=not lower, lower=lower, method=method,
+                                            cholmod_mode=cholmod_mode),
+                         operator=operator, diagonal=diagonal, rtol=rtol, field=field,
                          singular_message=f"{field}: the grounded Laplacian B1r' W B1r is singular "
                                           "(a weight that is not positive?)")
 

@@ -25,6 +25,9 @@ from onnverify._internal.laplacian_solve import (
     reduced_hessian_solver,
 )
 from onnverify._internal.program_factor import (
+    CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS,
+    choose_factorization,
+    grounded_laplacian_lower,
     grounded_laplacian_upper,
     spd_factor,
     symmetric_factor,
@@ -104,17 +107,32 @@ class AffineSet:
         y, *_ = spla.lsqr(self.C.T, -g, atol=1e-14, btol=1e-14, iter_lim=10 * self.m)[:1]
         return y
 
-    def _laplacian_factor(self, w: np.ndarray, rtol: float | None = None, *, field: str = "weights"):
+    def _laplacian_factor(self, w: np.ndarray, rtol: float | None = None, *, field: str = "weights",
+                          cold: bool = False):
         """A :class:`LaplacianSolver` of the grounded Laplacian ``B1r' diag(w) B1r`` (``None``
-        when it is empty); ``rtol`` lets it use CG on small-world graphs."""
-        if self.keep.size == 0:
+        when it is empty); ``rtol`` lets it use CG on small-world graphs.
+
+        The factorization is :func:`~onnverify._internal.program_factor.choose_factorization`'s,
+        with its rule for one factor+solve when ``cold`` (the structured solve) and the graph is
+        not small-world (CHOLMOD's simplicial mode up to ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS``),
+        and the Laplacian is assembled as the triangle it reads: the lower one for CHOLMOD, the
+        upper one for QDLDL (and SuperLU)."""
+        k = self.keep.size
+        if k == 0:
             return None
-        U = grounded_laplacian_upper(self.edges, self.keep_index, np.asarray(w, dtype=float))
-        return LaplacianSolver(U, rtol=rtol, small_world=self.small_world, field=field)
+        cold = cold and not self.small_world
+        method = choose_factorization(k, cold=cold)
+        lower = method == "cholmod"
+        assemble = grounded_laplacian_lower if lower else grounded_laplacian_upper
+        T = assemble(self.edges, self.keep_index, np.asarray(w, dtype=float))
+        mode = "simplicial" if cold and k <= CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS else None
+        return LaplacianSolver(T, rtol=rtol, small_world=self.small_world, field=field,
+                               lower=lower, method=method, cholmod_mode=mode)
 
     # ---------------------------------------------------------------- minimization
     def minimizer(self, P: sp.sparray | None, c: np.ndarray, *, rtol: float | None = None,
-                  factors: tuple | None = None, diagonal: np.ndarray | None = None):
+                  factors: tuple | None = None, diagonal: np.ndarray | None = None,
+                  cold: bool = False):
         """Return ``solve``: ``solve(c) -> (x, y)`` minimizes ``1/2 x'Px + c'x`` over the set
         (``y``: multipliers of ``Cx = tau``, sign ``Px + c + C'y = 0``).
 
@@ -122,7 +140,9 @@ class AffineSet:
         by CG: the Laplacian of a diagonal ``P``, or, given ``factors = (Q, K)`` with
         ``P = Q + K K'``, the reduced Hessian as an operator. ``diagonal``: the diagonal of
         ``P`` when the caller knows ``P`` is that diagonal matrix (the CPL's ``W``), which
-        spares reading it off ``P``. ``solve.laplacian_solver`` is the :class:`SPDSolver` used
+        spares reading it off ``P``. ``cold``: the caller solves once (the structured solve), so
+        the grounded Laplacian's factorization is chosen for one factor+solve (see
+        :meth:`_laplacian_factor`). ``solve.laplacian_solver`` is the :class:`SPDSolver` used
         on the Laplacian route (``None`` on the KKT route).
         """
         if self.laplacian:
@@ -130,7 +150,7 @@ class AffineSet:
                  else _diagonal_of(sp.csc_array(P)))
             # (a singular system raises SingularSystemError naming P from the solver itself)
             if w is not None:  # P = W diagonal: B1r' W B1r straight from the edge list
-                fac = self._laplacian_factor(w, rtol, field="P")
+                fac = self._laplacian_factor(w, rtol, field="P", cold=cold)
                 Zt, Zp = self.incidence_products()
                 wx0 = w * self.x0
 

@@ -54,6 +54,41 @@ against 1.5x on the reference BLAS. Its single-right-hand-side re-solve is slowe
 from 1e5 edges on (1.2-2.1x): a prepared program re-solving one frame at a time at that size
 may prefer ``ONNVERIFY_FACTORIZATION=qdldl``. METIS alone was 1.8-3.4x slower than the default
 ordering and the supernodal mode alone 0.9-1.8x, so neither is forced.
+
+The table above hands CHOLMOD the upper triangle, which it must first transpose (and, as a
+``csc_array``, scikit-sparse converts it again, with a warning): 0.3 ms of a 3 ms factor+solve at
+2e3 unknowns. The structured CPL's one factor+solve assembles instead the triangle its
+factorization reads (:func:`grounded_laplacian_lower` for CHOLMOD), and on graphs with small
+separators (not small-world) takes CHOLMOD from ``CHOLMOD_MIN_UNKNOWNS_COLD`` unknowns on, in
+its simplicial mode up to ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS``; measured by
+``benchmarks/bench_scale_core.py --cold-factorizations`` (assembly + factor + solve, CPU medians,
+alternating rounds, the reference BLAS, 2 shared cores: single ratios scatter by about 0.07; on
+geometric scenes CHOLMOD's automatic mode is the simplicial one up to 1e5 edges, so there the two
+columns differ by that noise alone):
+
+=========== ======= ========= ============== ====================== =================
+graph        edges  unknowns  QDLDL a+f+s ms CHOLMOD simplicial      CHOLMOD auto
+=========== ======= ========= ============== ====================== =================
+geometric     926       209        0.37           1.05                   0.99
+geometric    1964       418        0.68           0.95                   0.94
+geometric    5003      1049        1.81           1.03                   0.96
+geometric   10267      2103        3.38           0.90                   0.84
+geometric   20656      4207        7.09           0.82                   0.81
+geometric  104543     21048        59.4           0.74                   0.67
+geometric  313697     63140         280           0.71                   0.80
+grid         1012       528        0.78           1.04                   0.87
+grid         1984      1023        1.23           0.89                   0.80
+grid         5100      2600        2.92           0.86                   0.89
+grid         9940      5040        5.27           0.89                   2.05
+grid        40044     20163          31           0.94                   1.63
+grid        99904     50175         118           0.97                   1.41
+grid       300312    150543         778           1.12                   1.10
+=========== ======= ========= ============== ====================== =================
+
+(CHOLMOD's automatic mode turns supernodal once flops / nnz(L) >= 40, where the reference BLAS
+makes it up to 2x slower than QDLDL: grids from 5e3 unknowns. At 1e6 edges, one run: geometric
+simplicial 1.28 s, automatic 1.38 s; grid simplicial 7.3 s, automatic (supernodal) 4.7 s, hence
+the automatic mode above ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS``.)
 """
 
 from __future__ import annotations
@@ -74,6 +109,21 @@ FACTORIZATIONS = ("auto", "cholmod", "qdldl", "superlu")
 # From this many unknowns on, CHOLMOD (when installed) factors faster than QDLDL: see the table
 # in the module docstring (benchmarks/bench_factorization.py).
 CHOLMOD_MIN_UNKNOWNS = 4000
+
+# ... and from this many on for a cold factor+solve (``choose_factorization(..., cold=True)``) of
+# a grounded Laplacian with small separators (a graph that is not small-world: geometric scenes,
+# grids), assembled as the triangle the chosen factorization reads (the lower one for CHOLMOD: no
+# transposed copy, no conversion by scikit-sparse), CHOLMOD in its simplicial mode up to
+# ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS`` (see the second table of the module docstring). A factor
+# kept across frames stays on ``CHOLMOD_MIN_UNKNOWNS``: there QDLDL's factor also runs the
+# prepared program's fused frame; small-world graphs too (their factors fill in: CHOLMOD's
+# supernodal mode wins only from about 4e3 unknowns, the first table's scale-free rows).
+CHOLMOD_MIN_UNKNOWNS_COLD = 1000
+
+# Up to this many unknowns the cold factor+solve above takes CHOLMOD's simplicial mode: with the
+# reference BLAS its automatic choice (supernodal once flops / nnz(L) >= 40) was 1.1-2.2x slower
+# on grids from 5e3 unknowns and on geometric scenes at 6e4; above, the automatic choice.
+CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS = 200_000
 
 # CHOLMOD's own choice between simplicial and supernodal (supernodal, with BLAS, once the factor
 # is dense enough), and its default ordering: AMD, then METIS when AMD fills in badly.
@@ -155,10 +205,12 @@ def requested_factorization(method: str | None = None) -> str:
     return value
 
 
-def choose_factorization(n_unknowns: int, method: str | None = None) -> str:
+def choose_factorization(n_unknowns: int, method: str | None = None, *, cold: bool = False) -> str:
     """The factorization :func:`spd_factor` uses first for an ``n_unknowns``-square SPD matrix:
     ``"cholmod"`` when asked for, or (``auto``) when scikit-sparse imports and
-    ``n_unknowns >= CHOLMOD_MIN_UNKNOWNS``; ``"qdldl"`` or ``"superlu"`` when asked for;
+    ``n_unknowns >= CHOLMOD_MIN_UNKNOWNS`` (``CHOLMOD_MIN_UNKNOWNS_COLD`` when ``cold``: one
+    factor+solve of a matrix the caller assembles as the triangle the choice reads, see
+    :func:`grounded_laplacian_lower`); ``"qdldl"`` or ``"superlu"`` when asked for;
     ``"qdldl"`` otherwise.
 
     Raises:
@@ -176,13 +228,15 @@ def choose_factorization(n_unknowns: int, method: str | None = None) -> str:
                 f"it with {_INSTALL_HINT}, or unset {FACTORIZATION_ENV}", field=field)
         return "cholmod"
     if choice == "auto":
-        if n_unknowns >= CHOLMOD_MIN_UNKNOWNS and _cholmod_module() is not None:
+        least = CHOLMOD_MIN_UNKNOWNS_COLD if cold else CHOLMOD_MIN_UNKNOWNS
+        if n_unknowns >= least and _cholmod_module() is not None:
             return "cholmod"
         return "qdldl"
     return choice
 
 
-def spd_factor(M: sp.sparray, *, upper: bool = False, method: str | None = None):
+def spd_factor(M: sp.sparray, *, upper: bool = False, lower: bool = False,
+               method: str | None = None, cholmod_mode: str | None = None):
     """Factor a symmetric positive definite matrix: CHOLMOD or QDLDL, else SuperLU.
 
     The first factorization is :func:`choose_factorization`'s (CHOLMOD from
@@ -193,8 +247,13 @@ def spd_factor(M: sp.sparray, *, upper: bool = False, method: str | None = None)
     Args:
         M: the matrix, or (``upper=True``) only its upper triangle in CSC form with summed
             duplicates (what :func:`grounded_laplacian_upper` builds); QDLDL then skips its
-            own ``triu`` copy (0.5 ms of a 2.8 ms factorization at 3e3 nodes).
+            own ``triu`` copy (0.5 ms of a 2.8 ms factorization at 3e3 nodes); or
+            (``lower=True``) only its lower triangle, canonical CSC (what
+            :func:`grounded_laplacian_lower` builds), which CHOLMOD reads as it is.
         upper: whether ``M`` holds just the upper triangle.
+        lower: whether ``M`` holds just the lower triangle (not with ``upper``).
+        cholmod_mode: CHOLMOD's ``mode`` (``"auto"``, ``"simplicial"``, ``"supernodal"``) when
+            CHOLMOD factors; ``None``: ``"auto"``.
         method: ``"auto"``, ``"cholmod"``, ``"qdldl"`` or ``"superlu"``; ``None`` (default)
             reads ``$ONNVERIFY_FACTORIZATION``.
 
@@ -208,15 +267,18 @@ def spd_factor(M: sp.sparray, *, upper: bool = False, method: str | None = None)
         onnverify.errors.InvalidValueError: see :func:`choose_factorization`.
         onnverify.errors.OverBudgetError: CHOLMOD ran out of memory or integer range.
     """
+    if upper and lower:
+        raise ValueError("spd_factor: upper and lower are exclusive")  # a caller's bug
     M = sp.csc_array(M)
     choice = choose_factorization(M.shape[0], method)
     if choice == "cholmod":
         cholmod = _cholmod_module()
-        # CHOLMOD reads the lower triangle (CSC): the upper one's transpose, an O(nnz) copy
-        # (1 ms of a 110 ms factorization at 1e5 edges)
-        lower = sp.csc_array(M.T) if upper else M
+        # CHOLMOD reads the lower triangle (CSC): as it is, or the upper one's transpose, an
+        # O(nnz) copy (1 ms of a 110 ms factorization at 1e5 edges)
+        tri = M if not upper else sp.csc_array(M.T)
         try:
-            return _CholmodFactor(cholmod.cholesky(lower, mode=_CHOLMOD_MODE,
+            return _CholmodFactor(cholmod.cholesky(_csc_matrix(tri),
+                                                   mode=cholmod_mode or _CHOLMOD_MODE,
                                                    ordering_method=_CHOLMOD_ORDERING))
         except cholmod.CholmodNotPositiveDefiniteError:
             pass  # as QDLDL's zero pivot: SuperLU decides
@@ -229,16 +291,28 @@ def spd_factor(M: sp.sparray, *, upper: bool = False, method: str | None = None)
     elif choice == "qdldl":
         import qdldl
 
+        # the upper triangle by a mask on the CSC arrays: qdldl's own scipy triu costs a
+        # fixed 0.3 ms (as much as the factorization below 1e3 unknowns)
+        tri = M if upper else sp.csc_array(M.T) if lower else _upper_triangle(M)
         try:
-            # the upper triangle by a mask on the CSC arrays: qdldl's own scipy triu costs a
-            # fixed 0.3 ms (as much as the factorization below 1e3 unknowns)
-            return _LDLFactor(qdldl.Solver(M if upper else _upper_triangle(M), upper=True))
+            return _LDLFactor(qdldl.Solver(tri, upper=True))
         except RuntimeError:  # a zero pivot: let SuperLU decide (and raise if it is singular too)
             pass
     if upper:
         M = sp.csc_array(M + sp.triu(M, k=1).T)
+    elif lower:
+        M = sp.csc_array(M + sp.tril(M, k=-1).T)
     return _LUFactor(spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                options={"SymmetricMode": True}))
+
+
+def _csc_matrix(M: sp.csc_array) -> sp.csc_matrix:
+    """``M`` as a ``csc_matrix`` over the same arrays: scikit-sparse converts anything else
+    (``tocsc`` and a ``CholmodTypeConversionWarning`` on every call)."""
+    out = sp.csc_matrix((M.data, M.indices, M.indptr), shape=M.shape, copy=False)
+    if M.has_canonical_format:
+        out.has_canonical_format = True
+    return out
 
 
 def _upper_triangle(M: sp.csc_array) -> sp.csc_array:
@@ -268,10 +342,23 @@ def grounded_laplacian_upper(edges: np.ndarray, keep_index: np.ndarray,
             node is grounded (a forest root).
         weights: ``(m,)`` the diagonal of ``W``.
     """
+    return _grounded_triangle(edges, keep_index, weights, lower=False)
+
+
+def grounded_laplacian_lower(edges: np.ndarray, keep_index: np.ndarray,
+                             weights: np.ndarray) -> sp.csc_array:
+    """Return the lower triangle (CSC, canonical) of the grounded weighted Laplacian
+    ``B1r' W B1r``: the transpose of :func:`grounded_laplacian_upper`'s, assembled as such from
+    the edge list (what CHOLMOD reads, without the transposed copy; arguments as there)."""
+    return _grounded_triangle(edges, keep_index, weights, lower=True)
+
+
+def _grounded_triangle(edges: np.ndarray, keep_index: np.ndarray, weights: np.ndarray, *,
+                       lower: bool) -> sp.csc_array:
     nk = int(keep_index.max()) + 1 if keep_index.size else 0
     grounded = np.flatnonzero(keep_index < 0)
     if edges.shape[0] and grounded.size and not np.any(edges[:, 0] == edges[:, 1]):
-        return _grounded_upper_no_loops(edges, keep_index, weights, nk, grounded)
+        return _grounded_no_loops(edges, keep_index, weights, nk, grounded, lower)
     s = keep_index[edges[:, 0]]
     t = keep_index[edges[:, 1]]
     proper = edges[:, 0] != edges[:, 1]
@@ -281,36 +368,52 @@ def grounded_laplacian_upper(edges: np.ndarray, keep_index: np.ndarray,
     diag = (np.bincount(s[ds], weights=weights[ds], minlength=nk)
             + np.bincount(t[dt], weights=weights[dt], minlength=nk))
     so, to = s[off], t[off]
+    lo, hi = np.minimum(so, to), np.maximum(so, to)
     diag_idx = np.arange(nk)
-    rows = np.concatenate([np.minimum(so, to), diag_idx])
-    cols = np.concatenate([np.maximum(so, to), diag_idx])
+    rows = np.concatenate([hi if lower else lo, diag_idx])
+    cols = np.concatenate([lo if lower else hi, diag_idx])
     data = np.concatenate([-weights[off], diag])
     # the COO -> CSC conversion sums the entries of parallel edges (QDLDL needs them summed)
     return sp.csc_array((data, (rows, cols)), shape=(nk, nk))
 
 
-def _grounded_upper_no_loops(edges: np.ndarray, keep_index: np.ndarray, weights: np.ndarray,
-                             nk: int, grounded: np.ndarray) -> sp.csc_array:
-    """:func:`grounded_laplacian_upper` without self-loops, without a mask per edge: the
-    grounded nodes are numbered last (``nk, nk + 1, ...``), the whole Laplacian's upper triangle
-    is assembled, and its last columns are cut off. Every entry of a grounded node's row or
-    column lies in those columns (an entry ``(i, j)`` of the upper triangle has ``i <= j``), so
-    what remains is exactly the grounded Laplacian's."""
-    n_all = nk + grounded.size
-    index = keep_index.copy()
-    index[grounded] = np.arange(nk, n_all)
+def _grounded_no_loops(edges: np.ndarray, keep_index: np.ndarray, weights: np.ndarray,
+                       nk: int, grounded: np.ndarray, lower: bool) -> sp.csc_array:
+    """:func:`_grounded_triangle` without self-loops, without a mask per edge: the whole
+    Laplacian's triangle is assembled with the grounded nodes numbered so that every entry of
+    their rows and columns lies in columns that are then cut off, and what remains is exactly
+    the grounded Laplacian's. Upper triangle (an entry ``(i, j)`` has ``i <= j``): the grounded
+    nodes numbered last (``nk, nk + 1, ...``), the last columns cut. Lower (``i >= j``): numbered
+    first (``0 .. g - 1``), the first ``g`` columns cut and the rows shifted by ``g``."""
+    g = grounded.size
+    n_all = nk + g
+    # 32-bit node numbers where they fit (the CSC's own index type then: no 64-bit copies)
+    itype = np.int32 if n_all + edges.shape[0] < np.iinfo(np.int32).max else np.int64
+    if lower:
+        index = (keep_index + g).astype(itype)
+        index[grounded] = np.arange(g)
+    else:
+        index = keep_index.astype(itype)
+        index[grounded] = np.arange(nk, n_all)
     s = index[edges[:, 0]]
     t = index[edges[:, 1]]
     diag = np.bincount(s, weights=weights, minlength=n_all) + np.bincount(t, weights=weights,
                                                                           minlength=n_all)
-    nodes = np.arange(n_all)
-    rows = np.concatenate([np.minimum(s, t), nodes])
-    cols = np.concatenate([np.maximum(s, t), nodes])
+    nodes = np.arange(n_all, dtype=itype)
+    lo, hi = np.minimum(s, t), np.maximum(s, t)
+    rows = np.concatenate([hi if lower else lo, nodes])
+    cols = np.concatenate([lo if lower else hi, nodes])
     full = sp.csc_array((np.concatenate([-weights, diag]), (rows, cols)), shape=(n_all, n_all))
-    end = int(full.indptr[nk])
-    U = sp.csc_array((full.data[:end], full.indices[:end], full.indptr[: nk + 1]), shape=(nk, nk))
-    U.has_canonical_format = True  # a prefix of a canonical CSC (COO -> CSC sums and sorts)
-    return U
+    if lower:
+        begin = int(full.indptr[g])
+        T = sp.csc_array((full.data[begin:], full.indices[begin:] - g, full.indptr[g:] - begin),
+                         shape=(nk, nk))
+    else:
+        end = int(full.indptr[nk])
+        T = sp.csc_array((full.data[:end], full.indices[:end], full.indptr[: nk + 1]),
+                         shape=(nk, nk))
+    T.has_canonical_format = True  # a block of a canonical CSC (COO -> CSC sums and sorts)
+    return T
 
 
 def symmetric_factor(M: sp.sparray):

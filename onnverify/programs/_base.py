@@ -417,7 +417,13 @@ class EqualityProgramMixin(QPProgramMixin):
         """Our own method: the grounded-Laplacian route when ``C`` spans the cycle space, else
         one KKT factorization. On small-world graphs the Laplacian system is first tried by CG
         to ``1e-3`` of the tier; the answer is accepted only when the residuals recomputed from
-        ``qp`` meet the tier, otherwise the factorization answers (both inside the timing)."""
+        the program's data meet the tier, otherwise the factorization answers (both inside the
+        timing).
+
+        The hooks: :meth:`_linear_term` and :meth:`_hessian` (``q`` and ``P``, by default
+        ``qp.q`` and ``qp.P``), :meth:`_hessian_diagonal` and :meth:`_hessian_factors` (what the
+        program knows of ``P``), and :meth:`_data_residuals` (the residuals from the program's
+        data without its QP, or ``None``: then they are recomputed on ``qp``)."""
         import time
 
         from onnverify._internal.laplacian_solve import cg_target
@@ -425,19 +431,20 @@ class EqualityProgramMixin(QPProgramMixin):
 
         tol = resolve_tolerance(tolerance)
         t0 = time.perf_counter()
-        q = np.asarray(self.qp.q)
-        solve = self.affine.minimizer(self.qp.P, q, rtol=cg_target(tol),
+        q = self._linear_term()
+        solve = self.affine.minimizer(self._hessian(), q, rtol=cg_target(tol),
                                       factors=self._hessian_factors(),
-                                      diagonal=self._hessian_diagonal())
+                                      diagonal=self._hessian_diagonal(), cold=True)
         x, y = solve(q)
+        checked = self._data_residuals(q, x, y)
         lap = solve.laplacian_solver
-        checked = None
         if lap is not None and lap.method == "pcg":
-            checked = compute_residuals(self.qp, x, y)
+            if checked is None:
+                checked = compute_residuals(self.qp, x, y)
             if not checked.is_accurate(tol):
-                lap.fall_back()
+                lap.fall_back()  # CG missed the tier: the factorization answers (inside the timing)
                 x, y = solve(q)
-                checked = None
+                checked = self._data_residuals(q, x, y)
         elapsed = time.perf_counter() - t0
         details = {"route": "laplacian" if self.affine.laplacian else "kkt"}
         if lap is not None:
@@ -449,6 +456,21 @@ class EqualityProgramMixin(QPProgramMixin):
                                     else "none" if self.affine.laplacian else "superlu")
         return qp_result(self, "structured", x, y, None, tol, solve_time_s=elapsed,
                          objective=self.objective(x), details=details, residuals=checked)
+
+    def _linear_term(self) -> np.ndarray:
+        """``q`` of the program's QP (by default read off :attr:`qp`)."""
+        return np.asarray(self.qp.q)
+
+    def _hessian(self) -> sp.sparray | None:
+        """``P`` of the program's QP (by default :attr:`qp`'s); ``None`` where the minimizer
+        needs only :meth:`_hessian_diagonal`."""
+        return self.qp.P
+
+    def _data_residuals(self, q: np.ndarray, x: np.ndarray, y: np.ndarray):
+        """The :class:`solvers.Residuals` of ``(x, y)`` recomputed from the program's own data
+        (the numbers :func:`solvers.compute_residuals` gives on :attr:`qp`) where the program
+        can do so without building its QP, else ``None``."""
+        return None
 
     def _hessian_diagonal(self) -> np.ndarray | None:
         """The diagonal of ``qp.P`` when the program knows ``qp.P`` is that diagonal matrix

@@ -67,43 +67,28 @@ class ProjectionProgram(EqualityProgramMixin):
         """``qp.P = W = diag(weights)`` (built so by :func:`build_projection`)."""
         return self.weights
 
-    def _structured(self, tolerance):
-        """The structured CPL (see :meth:`EqualityProgramMixin._structured`): on the Laplacian
-        route from the program's data alone, without building :attr:`qp`, its residuals
-        recomputed by :func:`~onnverify._internal.frame_kernel.equality_residuals` (the numbers
-        :func:`solvers.compute_residuals` gives on :attr:`qp`, bit for bit); the other routes
-        as every equality program."""
-        scene = self.scene
-        if not self.affine.laplacian or scene.C.shape[0] == 0:
-            return super()._structured(tolerance)
-        import time
+    def _linear_term(self) -> np.ndarray:
+        """``q = -W x_hat`` without building :attr:`qp`."""
+        return self._q()
 
+    def _hessian(self) -> sp.sparray | None:
+        """``None`` on the Laplacian route (the minimizer needs only ``W``'s diagonal), else
+        :attr:`qp`'s ``P = W``."""
+        return None if self.affine.laplacian else self.qp.P
+
+    def _data_residuals(self, q: np.ndarray, x: np.ndarray, y: np.ndarray):
+        """On the Laplacian route with at least one constraint, the residuals from ``W``, ``q``,
+        ``C`` and ``tau`` without building :attr:`qp`, by
+        :func:`~onnverify._internal.frame_kernel.equality_residuals` (the numbers
+        :func:`solvers.compute_residuals` gives on :attr:`qp`, bit for bit); else ``None``."""
+        C = self.scene.C
+        if not self.affine.laplacian or C.shape[0] == 0:
+            return None
         from onnverify._internal.frame_kernel import equality_residuals
-        from onnverify._internal.laplacian_solve import cg_target
-        from onnverify.programs._base import qp_result, resolve_tolerance
         from solvers import Residuals
 
-        tol = resolve_tolerance(tolerance)
-        t0 = time.perf_counter()
-        w, C = self.weights, scene.C
-        tau = np.asarray(scene.tau, dtype=float)
-        q = self._q()
-        solve = self.affine.minimizer(None, q, rtol=cg_target(tol), diagonal=w)
-        x, y = solve(q)
-        res = Residuals(**equality_residuals(w, q, C, tau, x, y))
-        lap = solve.laplacian_solver
-        if lap is not None and lap.method == "pcg" and not res.is_accurate(tol):
-            lap.fall_back()  # CG missed the tier: the factorization answers (inside the timing)
-            x, y = solve(q)
-            res = Residuals(**equality_residuals(w, q, C, tau, x, y))
-        elapsed = time.perf_counter() - t0
-        details = {"route": "laplacian"}
-        if lap is not None:
-            details["laplacian_solver"] = lap.method
-            details["cg_iterations"] = lap.iterations
-        details["factorization"] = lap.factorization if lap is not None else "none"
-        return qp_result(self, "structured", x, y, None, tol, solve_time_s=elapsed,
-                         objective=self.objective(x), details=details, residuals=res)
+        tau = np.asarray(self.scene.tau, dtype=float)
+        return Residuals(**equality_residuals(self.weights, q, C, tau, x, y))
 
     def objective(self, x: np.ndarray) -> float:
         """``1/2 ||x - x_hat||_W^2``."""
@@ -137,22 +122,28 @@ def build_projection(scene, *, weights: np.ndarray | None = None) -> ProjectionP
     from onnverify._internal.scene_validate import as_float_array, check_positive
 
     scene.require_connected(program="build_projection")
-    w = scene.edge_weights if weights is None else as_float_array(weights, "weights", (scene.n_edges,))
-    check_positive(w, "weights")
+    if weights is None:  # the scene's own, checked finite and positive when it was built
+        w = np.asarray(scene.edge_weights, dtype=float)
+    else:
+        w = as_float_array(weights, "weights", (scene.n_edges,))
+        check_positive(w, "weights")
     analysis = analyze_constraints(scene, program="build_projection")
     from onnverify.programs._base import edge_products, task_for
 
     w = np.asarray(w, dtype=float)
     x_hat = np.asarray(scene.x_hat)
+    # the QP (P = W, q, A = C, b = tau) is built on first use of program.qp: the structured
+    # solver works from the same data without it (0.45 ms of a 1e4-edge CPL)
     if weights is None:
         with np.errstate(over="ignore", invalid="ignore"):
             fidelity = float(np.sum(0.5 * x_hat * (w * x_hat)))
         if not np.isfinite(fidelity):
             task_for(scene, None)  # names the edge whose fidelity term w*x_hat^2/2 overflows
-
-    # the QP (P = W, q, A = C, b = tau) is built on first use of program.qp: the structured
-    # solver works from the same data without it (0.45 ms of a 1e4-edge CPL)
-    q = edge_products(w, x_hat, "signal", "-weight*signal")
+        # every term w x^2 / 2 >= 0 is finite, hence every w x (|w x| <= w below |x| = 1, <= w x^2
+        # above): edge_products' overflow check would find nothing
+        q = -(w * x_hat)
+    else:
+        q = edge_products(w, x_hat, "signal", "-weight*signal")
     return ProjectionProgram(
         scene=scene, weights=np.asarray(w), analysis=analysis, affine=AffineSet(scene, analysis),
         linear=q,
