@@ -16,10 +16,14 @@ it took 110-300 us, almost all of it per-call overhead (scipy.sparse's ``@`` dis
   :func:`solvers.compute_residuals` are one ``abs`` and one ``maximum.reduceat``.
 
 With the kept factor's ``L D L'`` at hand (QDLDL) and ``M`` the identity, the chain of sparse
-steps (right-hand side, both triangular solves, ``x``, ``y``, ``C'y``, ``Cx``) runs as one compiled
-CSR product over the work buffer, its rows in order (:class:`_FusedFrame`): at 1e3 edges a
-prepared frame then took 37 us against 53 us step by step in one process
-(``benchmarks/bench_per_frame.py``; loaded 2-core machine, medians of CPU time).
+steps (right-hand side, both triangular solves, ``x``) runs as one compiled CSR product over the
+work buffer, its rows in order, and ``C'y``, ``Cx`` as a second one (:class:`_FusedFrame`); with
+the residual vectors, dot products and norms around them a frame is sixteen compiled calls. At
+1e3 edges the two products are about 11 us of a ~25 us frame (half its instructions); the rest
+is the fixed cost of each numpy call (0.3-0.5 us) and the passes over the ~8e3 entries the
+residuals read (``benchmarks/bench_per_frame.py``). Each row sums its terms in the order the
+single product of the previous version did, so a frame's ``x``, ``y``, residuals and objective
+are those it gave, bit for bit.
 
 The residuals are the same numbers :func:`solvers.compute_residuals` computes for the frame's QP
 ``min 1/2 x'Px - (W x_hat)'x  s.t.  Cx = tau`` (stationarity ``||Px + c + C'y||``, primal
@@ -114,6 +118,11 @@ def _sequential_kernel_works() -> bool:
 
 #: whether one compiled product can run a frame's chain of sparse steps (see above)
 SEQUENTIAL_KERNEL = _sequential_kernel_works()
+
+# the ufuncs of a fused frame, called with a positional output (a module global and no
+# keyword to parse: 0.1 us of the 0.5 us a call of a 1e3-entry vector costs)
+_multiply, _subtract, _absolute = np.multiply, np.subtract, np.absolute
+_maximum_reduceat = np.maximum.reduceat
 
 
 class _Product:
@@ -268,9 +277,9 @@ class FrameKernel:
                     self._fused = self._fused_solve = None
 
     def _fused_agrees(self) -> bool:
-        """Whether the fused product, at this kernel's own size, gives the step-by-step frame's
-        ``x`` and ``y``, and its ``C'y`` and ``Cx`` (the residual check's inputs) equal separate
-        products of the ``x`` and ``y`` it wrote: the in-order evaluation :data:`SEQUENTIAL_KERNEL`
+        """Whether the fused products, at this kernel's own size, give the step-by-step frame's
+        ``x`` and ``y``, and their ``C'y`` and ``Cx`` (the residual check's inputs) equal separate
+        products of the ``x`` and ``y`` they wrote: the in-order evaluation :data:`SEQUENTIAL_KERNEL`
         checks on three rows, checked again where it matters, once, on a seeded random frame
         (a product that split its rows, e.g. over threads above some size, would read values not
         yet written and fail here, and the kernel then runs step by step)."""
@@ -278,7 +287,7 @@ class FrameKernel:
         x_hat, tau = rng.standard_normal(self.m), rng.standard_normal(self.q)
         got = self._frame_fused(x_hat, tau)
         ws = self._local.fws
-        cty_cx = self.check_op.A @ np.concatenate([ws.x, ws.y])
+        cty_cx = self.check_op.A @ np.concatenate([ws.x, ws.h[self.closing]])
         fused_cty_cx = np.concatenate([ws.cty, ws.cx])
         fused, self._fused = self._fused, None
         try:
@@ -361,36 +370,39 @@ class FrameKernel:
         return xy[: self.m], xy[self.m:], values, objective
 
     def _frame_fused(self, x_hat: np.ndarray, tau: np.ndarray):
-        """:meth:`frame` by the fused product: the same steps and residuals in a dozen calls."""
+        """:meth:`frame` by the fused products (:class:`_FusedFrame`), in sixteen compiled calls:
+        the step-by-step frame's steps (its numbers to rounding: the triangular solves sum in
+        another order) and its residual formulas."""
         try:
             ws = self._local.fws
         except AttributeError:
             ws = self._local.fws = _FusedWorkspace(self.m, self.q, self.k)
-        a, px, h, x, r, tau_b = ws.a, ws.px, ws.h, ws.x, ws.r, ws.tau
-        np.multiply(self.w, x_hat, out=a)
+        (buf, out, out_solve, out_check, x, a, px, tau_b, h, r, a_px, tau_h, prim_stat, judged,
+         norms, offsets) = ws.views
+        fused, w = self._fused, self.w
+        _multiply(w, x_hat, a)
         tau_b[...] = tau
-        ws.out[...] = 0.0
-        _csr_matvec(*self._fused.args, ws.buf, ws.out)  # z, u, x, y, C'y, Cx
-        np.multiply(self.w, x, out=px)  # P = W
-        np.subtract(a, px, out=h)  # h = -(Px + c), c = -a
-        np.subtract(x, x_hat, out=r)
+        out.fill(0.0)
+        _csr_matvec(*fused.args, buf, out_solve)  # z, u, x
+        _multiply(w, x, px)  # P = W
+        _subtract(a, px, h)  # h = -(Px + c), c = -a; y = h[closing] (M = I)
+        _csr_matvec(*fused.check_args, buf, out_check)  # Cx, C'y (y read in h)
+        _subtract(x, x_hat, r)
+        _subtract(out_check, tau_h, prim_stat)  # Cx - tau, C'y - h = Px + c + C'y
+        y = h.take(self.closing)
         if self._blas:
-            ax, xpx = (ws.a_px @ x).tolist()
-            hr, ty = float(h @ r), float(tau_b @ ws.y)
+            ax, xpx = a_px.dot(x).tolist()
+            hr, ty = float(h.dot(r)), float(tau_b.dot(y))
         else:
             dot = _chunked_dot
-            ty, ax, xpx, hr = dot(tau_b, ws.y), dot(a, x), dot(px, x), dot(h, r)
-        np.subtract(ws.cty, h, out=h)  # stationarity Px + c + C'y
-        np.subtract(ws.cx, tau_b, out=ws.prim)
-        np.abs(ws.judged, out=ws.norms)
-        (n_c, n_px, stat_abs, n_tau, _, _, n_x, _, n_cty, n_cx,
-         prim_abs) = np.maximum.reduceat(ws.norms, ws.offsets).tolist()
+            ty, ax, xpx, hr = dot(tau_b, y), dot(a, x), dot(px, x), dot(h, r)
+        _absolute(judged, norms)
+        (n_x, n_cx, n_cty, prim_abs, stat_abs, n_c, n_px,
+         n_tau) = _maximum_reduceat(norms, offsets).tolist()
         if n_tau - n_tau != 0.0 or n_c - n_c != 0.0:
             return None  # a NaN or infinity in tau or W x_hat: the caller names it
-        objective = -0.5 * hr  # W r = -h (P = W, no energy term)
         values = _scaled(prim_abs, stat_abs, xpx, ax, ty, n_x, n_cx, n_tau, n_px, n_c, n_cty)
-        xy = ws.xy.copy()
-        return xy[: self.m], xy[self.m:], values, objective
+        return x.copy(), y, values, -0.5 * hr  # W r = -h (P = W, no energy term)
 
     def _checked(self, phi) -> np.ndarray:
         """``phi`` as a contiguous float64 vector of length ``k``, or a named error."""
@@ -461,69 +473,116 @@ class FrameKernel:
 def _scaled(prim_abs: float, stat_abs: float, xpx: float, ax: float, ty: float, n_x: float,
             n_cx: float, n_tau: float, n_px: float, n_c: float, n_cty: float) -> dict:
     """The ten residuals of :func:`solvers.compute_residuals` from a frame's norms and dot
-    products (``x'Px``, ``a'x = -c'x``, ``tau'y``)."""
-    # compute_residuals' scaling: |value| / max(1, largest term); NaN-propagating maxima
-    # (the norms are >= 0, so a sum is NaN exactly when one of them is)
+    products (``x'Px``, ``a'x = -c'x``, ``tau'y``).
+
+    compute_residuals' scaling: ``|value| / max(1, largest term)`` with NaN-propagating maxima
+    (NaN when a term is NaN), and :func:`_rel`'s division; written out (no ``max``, no calls:
+    a fifth of a microsecond a frame). The norms are ``>= 0``, so a sum of them is NaN exactly
+    when one of them is; the comparisons below see no NaN."""
     gap_abs = abs(xpx - ax + ty)
-    p_scale, s_scale, g_scale = n_x + n_cx + n_tau, n_px + n_c + n_cty, abs(xpx) + abs(ax) + abs(ty)
-    p_scale = p_scale if p_scale != p_scale else max(n_x, n_cx, n_tau, 1.0)
-    s_scale = s_scale if s_scale != s_scale else max(n_px, n_c, n_cty, 1.0)
-    g_scale = g_scale if g_scale != g_scale else max(abs(xpx), abs(ax), abs(ty), 1.0)
+    t_px, t_ax, t_ty = abs(xpx), abs(ax), abs(ty)
+    nan = math.nan
+    p = n_x + n_cx + n_tau
+    if p == p:
+        p = n_x if n_x >= n_cx else n_cx
+        if n_tau > p:
+            p = n_tau
+        if p < 1.0:
+            p = 1.0
+    s = n_px + n_c + n_cty
+    if s == s:
+        s = n_px if n_px >= n_c else n_c
+        if n_cty > s:
+            s = n_cty
+        if s < 1.0:
+            s = 1.0
+    g = t_px + t_ax + t_ty
+    if g == g:
+        g = t_px if t_px >= t_ax else t_ax
+        if t_ty > g:
+            g = t_ty
+        if g < 1.0:
+            g = 1.0
+    # _rel: NaN for a NaN value or a non-finite scale, inf for an infinite value
+    if prim_abs - prim_abs == 0.0:
+        p_rel = prim_abs / p if p - p == 0.0 else nan
+    else:
+        p_rel = nan if prim_abs != prim_abs else math.inf
+    if stat_abs - stat_abs == 0.0:
+        s_rel = stat_abs / s if s - s == 0.0 else nan
+    else:
+        s_rel = nan if stat_abs != stat_abs else math.inf
+    if gap_abs - gap_abs == 0.0:
+        g_rel = gap_abs / g if g - g == 0.0 else nan
+    else:
+        g_rel = nan if gap_abs != gap_abs else math.inf
     return {
-        "primal_abs": prim_abs, "primal_rel": _rel(prim_abs, p_scale),
-        "stationarity_abs": stat_abs, "stationarity_rel": _rel(stat_abs, s_scale),
+        "primal_abs": prim_abs, "primal_rel": p_rel,
+        "stationarity_abs": stat_abs, "stationarity_rel": s_rel,
         "dual_sign_abs": 0.0, "dual_sign_rel": 0.0,
         "complementarity_abs": 0.0, "complementarity_rel": 0.0,
-        "gap_abs": gap_abs, "gap_rel": _rel(gap_abs, g_scale),
+        "gap_abs": gap_abs, "gap_rel": g_rel,
     }
 
 
 def _fused_layout(m: int, q: int, k: int) -> list[int]:
     """Segment offsets of :class:`_FusedWorkspace` (the last is the buffer's length)."""
-    return [int(v) for v in np.cumsum([0, m, m, m, q, k, k, m, q, m, q, q, m])]
+    return [int(v) for v in np.cumsum([0, k, k, m, q, m, q, m, m, m, q, m, m])]
 
 
 class _FusedWorkspace:
     """One thread's buffer for :class:`_FusedFrame`. Segments, in order::
 
-        a | Px | h | tau | z u | x y | C'y Cx | prim | r
+        z u x | Cx C'y | prim stat | a Px | tau | h | r
 
-    ``a = W x_hat`` and ``tau`` are the fused product's inputs, written before it; ``z, u``
-    (the two triangular solves), ``x, y, C'y, Cx`` its outputs, rows in that order (the range
-    it writes, zeroed first); the infinity norms of everything up to ``prim`` come from one
-    ``abs`` and one ``maximum.reduceat`` (``z, u, y`` ride along: 2k + q extra entries, fewer
-    than the zero padding a single dot-product matrix needed)."""
+    The solve product reads ``a = W x_hat`` and ``tau`` and writes ``z, u`` (the two triangular
+    solves) and ``x``, rows in that order; the check product reads ``x`` and ``y = h[closing]``
+    (``h = a - Px``, read where it lies) and writes ``Cx, C'y``; both ranges are zeroed first
+    (the products accumulate). ``[prim; stat] = [Cx; C'y] - [tau; h]`` is one subtraction, and
+    the infinity norms of ``x, Cx, C'y``, both residual vectors, ``a, Px`` and ``tau`` (every
+    norm the residuals need, nothing else) one ``abs`` and one ``maximum.reduceat`` over the
+    contiguous range from ``x`` to ``tau``."""
 
     def __init__(self, m: int, q: int, k: int) -> None:
         o = _fused_layout(m, q, k)
         self.buf = buf = np.zeros(o[-1])
         seg = [buf[o[i]:o[i + 1]] for i in range(len(o) - 1)]
-        self.a, self.px, self.h, self.tau = seg[0], seg[1], seg[2], seg[3]
-        self.x, self.y, self.cty, self.cx, self.prim, self.r = seg[6:12]
-        self.a_px = buf[o[0]:o[2]].reshape(2, m)  # [a; Px] x gives a'x and x'Px in one call
-        self.out = buf[o[4]:o[10]]  # the fused product's rows: z ... Cx
-        self.xy = buf[o[6]:o[8]]
-        self.judged = buf[: o[11]]
-        self.norms = np.empty(o[11])
-        self.offsets = np.array(o[:11], dtype=np.intp)
+        self.z, self.u, self.x, self.cx, self.cty, self.prim, self.stat = seg[:7]
+        self.a, self.px, self.tau, self.h, self.r = seg[7:]
+        self.out = buf[o[0]:o[5]]  # both products' rows: z ... C'y
+        self.out_solve = buf[o[0]:o[3]]  # z, u, x
+        self.out_check = self.check_out = buf[o[3]:o[5]]  # Cx, C'y
+        self.prim_stat = buf[o[5]:o[7]]
+        self.tau_h = buf[o[9]:o[11]]
+        self.a_px = buf[o[7]:o[9]].reshape(2, m)  # [a; Px] x gives a'x and x'Px in one call
+        self.judged = buf[o[2]:o[10]]  # x ... tau
+        self.norms = np.empty(o[10] - o[2])
+        self.offsets = np.array(o[2:10], dtype=np.intp) - o[2]
+        #: what a frame reads, in one tuple (one attribute lookup instead of sixteen)
+        self.views = (buf, self.out, self.out_solve, self.out_check, self.x, self.a, self.px,
+                      self.tau, self.h, self.r, self.a_px, self.tau_h, self.prim_stat,
+                      self.judged, self.norms, self.offsets)
 
 
 class _FusedFrame:
-    """A frame's chain of sparse steps as one compiled product over the work buffer
-    (:data:`SEQUENTIAL_KERNEL`): its rows, in order, compute
+    """A frame's chain of sparse steps as two compiled products over the work buffer
+    (:data:`SEQUENTIAL_KERNEL`). The rows of the first, in order, compute
 
     * ``z = L^-1 (Pi rhs)``, ``rhs = [-(Z'P)[:, closing], Z'] [tau; a]`` (forward substitution
       with the kept ``L D L'`` factor of ``Z'PZ`` under its permutation ``Pi``, the
       right-hand side's operator folded into the rows),
     * ``u = L'^-1 D^-1 z`` (backward substitution, rows in reverse order), ``phi = Pi' u``,
     * ``x = Z phi + x0`` (``x0[closing] = tau``: ``M`` is the identity),
-    * ``y = (a - W x)[closing]`` (the CPL: ``P = W``),
-    * ``C'y`` and ``Cx`` (the residual check's products),
 
-    each row reading what earlier rows wrote: about 2e4 multiply-adds at 1e3 edges, as the
-    separate products and the factor's own solve, in one call instead of six. The factor's
-    entries are copied into the product: :attr:`solve` is the factor object's solve they came
-    from, and a kernel whose ``solve`` was replaced answers by that instead."""
+    each row reading what earlier rows wrote; then ``h = a - W x`` (which the residuals need
+    anyway; ``y = h[closing]``, the CPL's ``y = -(Px + c)[closing]`` with ``P = W``), and the
+    second product gives ``Cx`` and ``C'y`` (the residual check's), reading ``y`` inside ``h``.
+    About 2e4 multiply-adds at 1e3 edges, as the separate products and the factor's own solve,
+    in two calls instead of six. Each row sums its terms in the order the single fused product
+    of earlier versions did (right-hand side, then ``z``, ``u``, ``x``, ``y``), so that a frame's
+    numbers are those it gave. The factor's entries are copied into the product: :attr:`solve`
+    is the factor object's solve they came from, and a kernel whose ``solve`` was replaced
+    answers by that instead."""
 
     def __init__(self, kernel: FrameKernel, ldl, rhs_op, check_op, Z) -> None:
         L, D, perm = ldl
@@ -534,48 +593,70 @@ class _FusedFrame:
         if L.shape != (k, k) or D.shape != (k,) or perm.shape != (k,) or not np.all(L.row > L.col):
             raise ValueError("not a strictly lower L, D, permutation of the kernel's size")
         o = _fused_layout(m, q, k)
-        o_a, o_tau, o_z, o_u, o_x, o_y, o_cty, o_cx = o[0], o[3], o[4], o[5], o[6], o[7], o[8], o[9]
+        closing = kernel.closing
+        # where each segment starts; "y" is h at the closing edges
+        at = {"z": o[0], "u": o[1], "x": o[2], "cx": o[3], "cty": o[4], "a": o[7], "tau": o[9],
+              "h": o[10]}
+        # the order of the terms within a row (the order of their sums)
+        rank = {"a": 0, "tau": 1, "z": 2, "u": 3, "x": 4, "h": 5}
         inv = np.empty(k, dtype=np.int64)
         inv[perm] = np.arange(k)
-        rows, cols, vals, factor = [], [], [], []
+        rows, cols, keys, vals, factor = [], [], [], [], []
 
-        def add(r, c, v, of_factor: bool = False) -> None:
-            rows.append(np.asarray(r, dtype=np.int64))
-            cols.append(np.asarray(c, dtype=np.int64))
+        def add(out: str, r, seg: str, c, v, of_factor: bool = False) -> None:
+            c = np.asarray(c, dtype=np.int64)
+            rows.append(at[out] + np.asarray(r, dtype=np.int64))
+            cols.append((at[seg] + closing[c]) if seg == "h" else (at[seg] + c))
+            keys.append(rank[seg] * (m + q + k) + c)
             vals.append(np.broadcast_to(np.asarray(v, dtype=float), np.shape(r)))
             factor.append(np.full(np.shape(r), of_factor))
 
         R = sp.csr_array(rhs_op)[perm].tocoo()  # its input: [tau; a]
-        add(o_z + R.row, np.where(R.col < q, o_tau + R.col, o_a + R.col - q), R.data)
-        add(o_z + L.row, o_z + L.col, -L.data, True)
-        add(o_u + (k - 1 - np.arange(k)), o_z + np.arange(k), 1.0 / D, True)
-        add(o_u + (k - 1 - L.col), o_u + (k - 1 - L.row), -L.data, True)
+        low = R.col < q
+        add("z", R.row[low], "tau", R.col[low], R.data[low])
+        add("z", R.row[~low], "a", R.col[~low] - q, R.data[~low])
+        add("z", L.row, "z", L.col, -L.data, True)
+        add("u", k - 1 - np.arange(k), "z", np.arange(k), 1.0 / D, True)
+        add("u", k - 1 - L.col, "u", k - 1 - L.row, -L.data, True)
         Zc = sp.coo_array(Z)
-        add(o_x + Zc.row, o_u + (k - 1 - inv[Zc.col]), Zc.data)
-        add(o_x + kernel.closing, o_tau + np.arange(q), 1.0)
-        add(o_y + np.arange(q), o_a + kernel.closing, 1.0)  # y = a_c - w_c x_c (P = W)
-        add(o_y + np.arange(q), o_x + kernel.closing, -kernel.w[kernel.closing])
-        K = sp.coo_array(check_op)  # its input: [x; y], its output: [C'y; Cx]
-        add(o_cty + K.row, np.where(K.col < m, o_x + K.col, o_y + K.col - m), K.data)
-        row = np.concatenate(rows)
-        col = np.concatenate(cols)
+        add("x", Zc.row, "u", k - 1 - inv[Zc.col], Zc.data)
+        add("x", closing, "tau", np.arange(q), 1.0)
+        row, col = np.concatenate(rows), np.concatenate(cols)
         # every row reads only the inputs (a, tau) or what an earlier row wrote
+        o_a, o_tau = at["a"], at["tau"]
         inputs = ((col >= o_a) & (col < o_a + m)) | ((col >= o_tau) & (col < o_tau + q))
-        if not bool(np.all(inputs | ((col >= o_z) & (col < row)))):  # pragma: no cover
+        if not bool(np.all(inputs | (col < row))):  # pragma: no cover
             raise ValueError("the fused frame reads a value before it is written")
-        # no (row, column) pair occurs twice, so the CSR holds every entry once; it is built on
-        # the entries' numbers to know where each lands
-        ids = sp.csr_array((np.arange(1, row.size + 1, dtype=float), (row - o_z, col)),
-                           shape=(o[10] - o_z, o[-1]))
-        ids.sum_duplicates()
-        order = ids.data.astype(np.int64) - 1
-        if order.size != row.size:  # pragma: no cover - a repeated entry
-            raise ValueError("the fused frame's entries are not distinct")
-        A = sp.csr_array((np.concatenate(vals)[order], ids.indices, ids.indptr), shape=ids.shape)
+        A, order = _csr_of(row, col, np.concatenate(keys), np.concatenate(vals), (o[3], o[-1]))
         self.A = A
         self.args = (A.shape[0], A.shape[1], A.indptr, A.indices, A.data)
         #: positions in ``A.data`` of the factor's entries (``-L``, ``1/D``): the tests corrupt them
         self.factor_slots = np.flatnonzero(np.concatenate(factor)[order])
+        rows.clear(), cols.clear(), keys.clear(), vals.clear()
+        K = sp.coo_array(check_op)  # rows [C'y; Cx] of its input [x; y]
+        top, left = K.row < m, K.col < m
+        add("cty", K.row[top], "h", K.col[top] - m, K.data[top])  # C'y
+        add("cx", K.row[~top] - m, "x", K.col[~top], K.data[~top])  # Cx
+        if not bool(np.all(~top | ~left) and np.all(top | left)):  # pragma: no cover
+            raise ValueError("the check product is not [[0, C'], [C, 0]]")
+        self.check, _ = _csr_of(np.concatenate(rows) - o[3], np.concatenate(cols),
+                                np.concatenate(keys), np.concatenate(vals), (m + q, o[-1]))
+        self.check_args = (m + q, o[-1], self.check.indptr, self.check.indices, self.check.data)
+
+
+def _csr_of(row: np.ndarray, col: np.ndarray, key: np.ndarray, val: np.ndarray,
+            shape: tuple[int, int]):
+    """``(A, order)``: the CSR of the distinct entries ``(row, col, val)``, each row's terms in
+    the order of ``key`` (the order the compiled product sums them in), and where each entry
+    landed (``A.data = val[order]``); a repeated ``(row, col)`` (which a CSR would sum) is an
+    error."""
+    by_col = np.lexsort((col, row))
+    if bool(np.any((np.diff(row[by_col]) == 0) & (np.diff(col[by_col]) == 0))):  # pragma: no cover
+        raise ValueError("the fused frame's entries are not distinct")
+    order = np.lexsort((key, row))
+    indptr = np.zeros(shape[0] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(row, minlength=shape[0]), out=indptr[1:])
+    return sp.csr_array((val[order], col[order], indptr), shape=shape), order
 
 
 def _inf(v: np.ndarray) -> float:

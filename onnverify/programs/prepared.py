@@ -65,6 +65,9 @@ _FAST_RESULT = (tuple(f.name for f in fields(ProgramResult)) == _RESULT_FIELDS
                 and getattr(ProgramResult, "__slots__", None) is None)
 _FAST_RESIDUALS = ProgramResiduals.__slots__ == ("_values", "_bounds", "qp")
 _BOUNDS = dict(_QP_BOUNDS)
+_new = object.__new__
+_set_attribute = object.__setattr__
+_perf_counter = time.perf_counter
 
 
 def _residuals_record(values: dict[str, float]) -> ProgramResiduals:
@@ -254,6 +257,10 @@ class _PreparedEquality:
         self.prepare_time_s = time.perf_counter() - t0
         self._details["prepare_time_s"] = self.prepare_time_s
         self._shapes = ((self.m,), (self.q,))
+        # what every frame's ProgramResult shares (see _frame_result)
+        self._frame_details = {**self._details, "frame": 0}
+        self._result_template = dict.fromkeys(_RESULT_FIELDS)
+        self._result_template["backend"] = "prepared"
 
     def _inner_factor(self):
         """The factorization object itself (inside the :class:`SPDSolver` wrapper, if any)."""
@@ -428,7 +435,7 @@ class _PreparedEquality:
             InvalidValueError: a NaN, an infinity or a non-number in ``x_hat`` or ``tau``
                 (names the frame and entry).
         """
-        t0 = time.perf_counter()
+        t0 = _perf_counter()
         cached = self._tolerances.get(tolerance) if type(tolerance) is str else None
         tol, bounds = cached if cached is not None else self._tolerance(tolerance)
         kernel = self._kernel
@@ -449,13 +456,7 @@ class _PreparedEquality:
                         if not values[key] <= bound:
                             accurate = False
                             break
-                    details = self._details.copy()
-                    details["frame"] = 0
-                    return _result_record(
-                        program=self, backend="prepared", x=x, f=None, solution=None,
-                        accurate=accurate, residuals=_residuals_record(values),
-                        objective=objective, tolerance=tol, multipliers=y,
-                        solve_time_s=time.perf_counter() - t0, details=details)
+                    return self._frame_result(x, y, values, objective, accurate, tol, t0)
         single = np.ndim(x_hat) == 1
         Xhat = _frames(x_hat, "x_hat", self.m, None)
         B = Xhat.shape[0]
@@ -488,6 +489,36 @@ class _PreparedEquality:
                               residuals=residuals, objective=self._objectives(X, Xhat),
                               tolerance=tol, solve_time_s=elapsed, details=details)
         return batch
+
+    def _frame_result(self, x: np.ndarray, y: np.ndarray, values: dict, objective: float,
+                      accurate: bool, tol, t0: float) -> ProgramResult:
+        """The kernel's frame as the :class:`ProgramResult` ``_result_record`` builds (the same
+        fields and values), from a per-object template: a copy of a 12-entry dict and nine
+        stores, the residuals' record by its slots (a fifth of what the keyword call cost)."""
+        if not (_FAST_RESULT and _FAST_RESIDUALS):
+            details = self._details.copy()
+            details["frame"] = 0
+            return _result_record(
+                program=self, backend="prepared", x=x, f=None, solution=None, accurate=accurate,
+                residuals=_residuals_record(values), objective=objective, tolerance=tol,
+                multipliers=y, solve_time_s=_perf_counter() - t0, details=details)
+        residuals = _new(ProgramResiduals)
+        residuals._values = values
+        residuals._bounds = _BOUNDS
+        residuals.qp = None
+        d = self._result_template.copy()
+        d["program"] = self
+        d["x"] = x
+        d["accurate"] = accurate
+        d["residuals"] = residuals
+        d["objective"] = objective
+        d["tolerance"] = tol
+        d["multipliers"] = y
+        d["details"] = self._frame_details.copy()
+        record = _new(ProgramResult)
+        d["solve_time_s"] = _perf_counter() - t0
+        _set_attribute(record, "__dict__", d)
+        return record
 
     def _kernel_batch(self, Xhat: np.ndarray, T: np.ndarray, tol, bounds, t0: float):
         """A validated batch solved frame by frame by the kernel (faster than the column-block
