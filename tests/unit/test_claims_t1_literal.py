@@ -76,8 +76,18 @@ def test_property_contraction_factor_by_powers_of_the_map(inp):
         return
     M = an.Z.T @ (np.eye(an.m) - an.eta * an.H) @ an.Z
     k = 200
-    power = np.linalg.matrix_power(M, k)
-    est = np.linalg.norm(power, 2) ** (1.0 / k)
+    # ||M^k|| as a product of per-step norms: M^k itself underflows to 0 for rho ~ 0.02 at k = 200
+    # (0.02^200 ~ 1e-340), which made the estimate 0 on such draws
+    log_norm, P = 0.0, np.eye(M.shape[0])
+    for _ in range(k):
+        P = P @ M
+        s = np.linalg.norm(P, 2)
+        if s == 0.0:
+            log_norm = -np.inf
+            break
+        log_norm += np.log(s)
+        P /= s
+    est = float(np.exp(log_norm / k))
     assert est == pytest.approx(an.rho_true(), abs=5e-2 * max(an.rho_true(), 1e-3) + 1e-12)
 
 
