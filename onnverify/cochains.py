@@ -373,58 +373,72 @@ def fundamental_cycles(
     indptr = np.zeros(q + 1, dtype=np.int64)
     np.cumsum(length, out=indptr[1:])
     nnz = int(indptr[-1])
-    # The walks write a layout grouped by row length (rows in the order `by_length`), so that
-    # the rows of one length are one contiguous (rows x length) block, which numpy sorts along
-    # its rows in one call (about a quarter of the time of scipy's row-by-row sort_indices at
-    # 1e5 edges) before the block goes to its rows of C.
+    # The walks write a layout grouped by row length (rows in the order `by_length`): the rows
+    # of one length form one block, stored place-major (entry p of the block's i-th row at
+    # p * rows + i), so that at each step the walkers of a block write runs of consecutive
+    # entries, not one entry per row (the whole construction 0.88x at 1e6 edges). numpy sorts each
+    # block, turned row-major, along its rows in one call (about a quarter of the time of
+    # scipy's row-by-row sort_indices at 1e5 edges) before it goes to its rows of C.
     by_length, _ = _walk_order(length)
     grouped_length = length[by_length]
     grouped_start = np.zeros(q + 1, dtype=np.int64)
     np.cumsum(grouped_length, out=grouped_start[1:])
-    row_start = np.empty(q, dtype=np.int64)
-    row_start[by_length] = grouped_start[:-1]
+    bounds = (np.flatnonzero(np.diff(grouped_length)) + 1).tolist()
+    blocks = list(zip([0, *bounds], [*bounds, q])) if q else []
+    block_lo = np.zeros(q, dtype=np.int64)
+    block_lo[bounds] = np.diff([0, *bounds])
+    np.cumsum(block_lo, out=block_lo)  # the first row (in by_length order) of each row's block
+    row_stride = np.empty(q, dtype=np.int64)  # rows in the block: the stride between places
+    row_base = np.empty(q, dtype=np.int64)  # place 0 of the row
+    rows_in_block = np.diff([0, *bounds, q]).astype(np.int64) if q else np.zeros(0, np.int64)
+    row_stride[by_length] = np.repeat(rows_in_block, rows_in_block)
+    row_base[by_length] = grouped_start[block_lo] + np.arange(q) - block_lo
     # the walk node of every entry of C, then (below) its position in C; int64, numpy's index
     # type (int32 index arrays cost 1.1x the whole construction in casts at 1e5 edges)
     walked = np.empty(nnz, dtype=np.int64)
-    walked[row_start] = 2 * n + np.arange(q)
-    # the lift's nodes, block k of the buffer being step k, to positions row_start + 1 + k
-    first = row_start[order1] + 1
-    at = 0
-    for k, c in enumerate(live1.tolist()):
-        walked[first[:c] + k] = lifted[at:at + c]
-        at += c
+    walked[row_base] = 2 * n + np.arange(q)
+    # the lift's nodes, block k of the buffer being step k, to places 1 + k of their rows
+    at = (row_base + row_stride)[order1]
+    stride = row_stride[order1]
+    taken = 0
+    for c in live1.tolist():
+        walked[at[:c]] = lifted[taken:taken + c]
+        at[:c] += stride[:c]
+        taken += c
     del lifted
     # 3. both ends walk up `climb` steps, written in place: the deeper side after the lift,
     #    the other after it
     order3, live3 = _walk_order(np.repeat(climb, 2))
     side_start = np.empty(2 * q, dtype=np.int64)
-    side_start[0::2] = row_start + 1 + lift
-    side_start[1::2] = side_start[0::2] + climb
+    side_start[0::2] = row_base + (1 + lift) * row_stride
+    side_start[1::2] = side_start[0::2] + climb * row_stride
     side_node = np.empty(2 * q, dtype=np.int64)
     side_node[0::2] = deep
     side_node[1::2] = shallow
     at = side_start[order3]
     cur = side_node[order3]
-    del side_start, side_node, order3, first, deep, shallow
+    stride = np.repeat(row_stride, 2)[order3]
+    del side_start, side_node, order3, deep, shallow
     for c in live3.tolist():
         walked[at[:c]] = cur[:c]
         cur = up2[cur[:c]]
-        at[:c] += 1
+        at[:c] += stride[:c]
     # what the walks needed goes before the largest temporaries below (peak memory)
-    del at, cur, row_start, lift, climb, length, order1, live1, live3
+    del at, cur, stride, row_base, row_stride, block_lo, lift, climb, length, order1, live1, live3
     # An entry's sort key is its column, doubled, plus 1 where its coefficient is -1: the
     # columns of a row are distinct, so sorting the keys sorts the row, sign and all.
     key_dtype = np.int32 if 2 * m + 1 < np.iinfo(np.int32).max else np.int64
     key = np.concatenate([2 * pedge + (up_sign < 0), 2 * pedge + (up_sign > 0), 2 * nontree])
     grouped = key.astype(key_dtype, copy=False)[walked]
-    # each block sorted in place; `walked` (no longer needed) becomes the position in C of
-    # each grouped entry: its row's start in C plus its place in the row
+    # each block made row-major and sorted; `walked` (no longer needed) becomes the position
+    # in C of each grouped entry: its row's start in C plus its place in the row
     dest = walked
-    bounds = (np.flatnonzero(np.diff(grouped_length)) + 1).tolist()
-    for lo, hi in zip([0, *bounds], [*bounds, q]) if q else ():
+    for lo, hi in blocks:
         width = int(grouped_length[lo])
         span = slice(grouped_start[lo], grouped_start[hi])
-        grouped[span].reshape(hi - lo, width).sort(axis=1)
+        rows = grouped[span].reshape(width, hi - lo).T.copy()
+        rows.sort(axis=1)
+        grouped[span] = rows.reshape(-1)
         np.add(indptr[by_length[lo:hi], None], np.arange(width),
                out=dest[span].reshape(hi - lo, width))
     keys = np.empty(nnz, dtype=key_dtype)  # in the rows of C
