@@ -345,10 +345,12 @@ def fundamental_cycles(
     up2 = np.concatenate([up, up + n])
     u = edges[nontree, 0]
     v = edges[nontree, 1]
-    u_deeper = depth[u] > depth[v]
+    depth_u, depth_v = depth[u], depth[v]
+    u_deeper = depth_u > depth_v
     deep = np.where(u_deeper, u + n, v)
     shallow = np.where(u_deeper, v, u + n)
-    lift = np.abs(depth[u] - depth[v])
+    lift = np.abs(depth_u - depth_v)
+    del depth_u, depth_v
     # 1. the deeper end walks up `lift` steps to `deep` (still unknown row positions: the nodes
     #    walked go to a buffer, step by step, and are placed once the rows are laid out)
     order1, live1 = _walk_order(lift)
@@ -364,11 +366,14 @@ def fundamental_cycles(
     # 2. the two ends at equal depth climb to the children of their common ancestor: its
     #    distance `climb` from them gives each row's length 1 + lift + 2 climb
     a, b = deep - n * u_deeper, shallow - n * ~u_deeper
-    apart = np.flatnonzero(a != b)
-    ca, _ = _climb_to_children_of_lca(up, depth, a[apart], b[apart])
-    climb = np.zeros(q, dtype=np.int64)
-    climb[apart] = depth[a[apart]] - depth[ca] + 1
-    del a, b, ca, apart, u, v
+    # most closing edges close a triangle (40% at 1e5 edges): one step up meets for them, and
+    # binary lifting runs on the others only, from that step
+    up_a, up_b = up[a], up[b]
+    climb = (a != b).astype(np.int64)
+    far = np.flatnonzero(up_a != up_b)
+    ca, _ = _climb_to_children_of_lca(up, depth, up_a[far], up_b[far])
+    climb[far] = depth[a[far]] - depth[ca] + 1
+    del a, b, up_a, up_b, ca, far, u, v
     length = 1 + lift + 2 * climb
     indptr = np.zeros(q + 1, dtype=np.int64)
     np.cumsum(length, out=indptr[1:])
