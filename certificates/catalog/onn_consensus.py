@@ -114,7 +114,7 @@ class FixedPoint(_T1Base):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import recheck_violation, solve, to_fractions
 
-            if an.sparse:  # an exact KKT solve of side m + q is out of reach
+            if an.sparse or not common.exact_allowed(an.m):  # an exact KKT solve of side m + q is out of reach
                 return None, Rigor.EXACT
 
             def compute() -> tuple[Any, Any]:
@@ -128,10 +128,11 @@ class FixedPoint(_T1Base):
                 scale_f = max(1.0, float(np.linalg.norm(x_qp)))
                 return common.frac_dot(diff, diff), to_fractions(band * scale_f) ** 2
 
-            return recheck_violation(compute, sense="<=")()
+            return common.carried_out(recheck_violation(compute, sense="<=")())
 
         decision = decide(measured=measured, bound=0.0, sense="==", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, solutions=solutions, recheck=recheck)
+        decision = common.name_missing_recheck(decision, _no_exact_recheck(an))
         constants = t1_constants(an, need=("eta", "L"), tightest=("L",), functions={
             "eta": "x* is a fixed point for every eta (Z' grad E(x*) = 0 does not involve eta); the iteration is run "
                    f"at eta = {an.eta:.6g}",
@@ -139,6 +140,13 @@ class FixedPoint(_T1Base):
                  "admissible L"})
         return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions), tuple(solutions), artifacts,
                         constants=tuple(constants))
+
+
+def _no_exact_recheck(an: Any) -> str:
+    """The reason a T1 violation found in floats is not rechecked exactly on this input."""
+    if an.m > common.EXACT_MAX:
+        return f"no exact recheck: {an.m} unknowns, over the exact budget of {common.EXACT_MAX}"
+    return "the recheck was not possible on this input"
 
 
 # ---------------------------------------------------------------------------- T1.averaged
@@ -226,7 +234,8 @@ class Averaged(_T1Base):
                     return _verified_recheck(an, witness, bound)
                 if witness is None or not math.isfinite(alpha_tight):
                     return None, Rigor.EXACT
-                return recheck_violation(lambda: (_exact_alpha_at(an, witness), bound(an.ball_L_total())), sense="<=")()
+                return common.carried_out(recheck_violation(
+                    lambda: (_exact_alpha_at(an, witness), bound(an.ball_L_total())), sense="<=")())
 
             return recheck
 
@@ -527,7 +536,7 @@ class Rate(_T1Base):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import ball, recheck_violation, to_fractions
 
-            if an.ker_dim == 0:
+            if an.ker_dim == 0 or not common.exact_allowed(an.m):
                 return None, Rigor.EXACT
             direction = an.worst_direction()
 
@@ -541,7 +550,7 @@ class Rate(_T1Base):
                 rho_sq = 1 - (2 - eta_b * Lt) * an.ball_mu() / Lt
                 return ratio_sq, rho_sq
 
-            return recheck_violation(compute, sense="<=")()
+            return common.carried_out(recheck_violation(compute, sense="<=")())
 
         if an.sparse:
             sq_lo, sq_hi = an.rho_claimed_sq_interval()
@@ -552,6 +561,7 @@ class Rate(_T1Base):
         else:
             decision = decide(measured=rho_true, bound=rho_claimed, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                               assumptions=assumptions, solutions=solutions, recheck=recheck)
+            decision = common.name_missing_recheck(decision, _no_exact_recheck(an))
         decision = self._over_unstated(decision, an, input)
         return Evidence(decision, rho_claimed, rho_true, tuple(quantities), tuple(assumptions), tuple(solutions),
                         artifacts, constants=tuple(constants))
@@ -665,7 +675,7 @@ class StepRange(_T1Base):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import recheck_violation
 
-            if an.ker_dim == 0:
+            if an.ker_dim == 0 or not common.exact_allowed(an.m):
                 return None, Rigor.EXACT
             direction = an.worst_direction(worst)
 
@@ -676,7 +686,7 @@ class StepRange(_T1Base):
                 Mx = M @ x
                 return common.frac_dot(Mx, Mx) / common.frac_dot(x, x), 1
 
-            return recheck_violation(compute, sense="<=")()
+            return common.carried_out(recheck_violation(compute, sense="<=")())
 
         if an.sparse:
             ivs = [an.rho_true_interval(e) for e in etas]
@@ -690,6 +700,7 @@ class StepRange(_T1Base):
         else:
             decision = decide(measured=measured, bound=1.0, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
                               assumptions=assumptions, solutions=solutions, recheck=recheck)
+            decision = common.name_missing_recheck(decision, _no_exact_recheck(an))
         return Evidence(decision, 1.0, measured, tuple(quantities), tuple(assumptions), tuple(solutions), artifacts,
                         constants=tuple(self._constants(an)))
 
@@ -738,7 +749,7 @@ class RateCorrected(Rate):
         def recheck() -> tuple[bool | None, Rigor]:
             from certificates.exact import ball, recheck_violation
 
-            if an.ker_dim == 0:
+            if an.ker_dim == 0 or not common.exact_allowed(an.m):
                 return None, Rigor.EXACT
             direction = an.worst_direction()
 
@@ -818,7 +829,7 @@ class AveragedCorrected(Averaged):
             def compute() -> tuple[Any, Any]:
                 return _exact_alpha_at(an, witness), 2 / (4 - ball(an.eta) * an.ball_L_total())
 
-            return recheck_violation(compute, sense="<=")()
+            return common.carried_out(recheck_violation(compute, sense="<=")())
 
         decision = decide(measured=alpha_tight, bound=bound, sense="<=", band=band_for(tolerance, 1.0),
                           rigor=Rigor.NUMERICAL, assumptions=evidence.assumptions, recheck=recheck)
