@@ -269,7 +269,8 @@ def spd_factor(M: sp.sparray, *, upper: bool = False, lower: bool = False,
     """
     if upper and lower:
         raise ValueError("spd_factor: upper and lower are exclusive")  # a caller's bug
-    M = sp.csc_array(M)
+    if type(M) is not sp.csc_array:  # (a csc_array is used as it is: no second wrapper)
+        M = sp.csc_array(M)
     choice = choose_factorization(M.shape[0], method)
     if choice == "cholmod":
         cholmod = _cholmod_module()
@@ -374,7 +375,7 @@ def _grounded_triangle(edges: np.ndarray, keep_index: np.ndarray, weights: np.nd
     cols = np.concatenate([lo if lower else hi, diag_idx])
     data = np.concatenate([-weights[off], diag])
     # the COO -> CSC conversion sums the entries of parallel edges (QDLDL needs them summed)
-    return sp.csc_array((data, (rows, cols)), shape=(nk, nk))
+    return canonical_csc(rows, cols, data, nk)
 
 
 def _grounded_no_loops(edges: np.ndarray, keep_index: np.ndarray, weights: np.ndarray,
@@ -403,7 +404,7 @@ def _grounded_no_loops(edges: np.ndarray, keep_index: np.ndarray, weights: np.nd
     lo, hi = np.minimum(s, t), np.maximum(s, t)
     rows = np.concatenate([hi if lower else lo, nodes])
     cols = np.concatenate([lo if lower else hi, nodes])
-    full = sp.csc_array((np.concatenate([-weights, diag]), (rows, cols)), shape=(n_all, n_all))
+    full = canonical_csc(rows, cols, np.concatenate([-weights, diag]), n_all)
     if lower:
         begin = int(full.indptr[g])
         T = sp.csc_array((full.data[begin:], full.indices[begin:] - g, full.indptr[g:] - begin),
@@ -412,8 +413,77 @@ def _grounded_no_loops(edges: np.ndarray, keep_index: np.ndarray, weights: np.nd
         end = int(full.indptr[nk])
         T = sp.csc_array((full.data[:end], full.indices[:end], full.indptr[: nk + 1]),
                          shape=(nk, nk))
-    T.has_canonical_format = True  # a block of a canonical CSC (COO -> CSC sums and sorts)
+    T.has_canonical_format = True  # a block of a canonical CSC
     return T
+
+
+def _counting_csc(rows: np.ndarray, cols: np.ndarray, data: np.ndarray, n: int):
+    """:func:`canonical_csc` by scipy's compiled kernels: a stable counting pass by row
+    (COO -> CSR, entries of a row in input order), a second one by column (CSR -> CSC, entries
+    of a column in row order: sorted), then the sums of repeated entries (adjacent now)."""
+    nnz = rows.size
+    itype = np.int32 if max(n, nnz) < np.iinfo(np.int32).max else np.int64
+    rows = rows.astype(itype, copy=False)
+    cols = cols.astype(itype, copy=False)
+    data = np.ascontiguousarray(data, dtype=float)
+    rp, ri, rx = np.empty(n + 1, itype), np.empty(nnz, itype), np.empty(nnz)
+    _coo_tocsr(n, n, nnz, rows, cols, data, rp, ri, rx)
+    cp, ci, cx = np.empty(n + 1, itype), np.empty(nnz, itype), np.empty(nnz)
+    _csr_tocsc(n, n, rp, ri, rx, cp, ci, cx)
+    _csr_sum_duplicates(n, n, cp, ci, cx)  # (on the CSC arrays: columns for rows)
+    end = int(cp[-1])
+    M = sp.csc_array((cx[:end], ci[:end], cp), shape=(n, n))
+    M.has_canonical_format = True
+    return M
+
+
+def _counting_works() -> bool:
+    """Whether :func:`_counting_csc` gives scipy's own canonical CSC on a small case with
+    repeated and unsorted entries (a scipy that renamed or changed its kernels: the public
+    conversion serves)."""
+    if _coo_tocsr is None:
+        return False
+    rows = np.array([2, 0, 1, 2, 0, 2, 1])
+    cols = np.array([0, 0, 1, 0, 2, 2, 1])
+    data = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0])
+    try:
+        got = _counting_csc(rows, cols, data, 3)
+    except Exception:  # pragma: no cover - a changed signature
+        return False
+    want = sp.csc_array((data, (rows, cols)), shape=(3, 3))
+    want.sum_duplicates()
+    return bool(np.array_equal(got.indptr, want.indptr) and np.array_equal(got.indices, want.indices)
+                and np.array_equal(got.data, want.data))
+
+
+def canonical_csc(rows: np.ndarray, cols: np.ndarray, data: np.ndarray, n: int) -> sp.csc_array:
+    """The ``n x n`` CSC of the COO entries ``(rows, cols, data)``, canonical (rows sorted within
+    each column, repeated entries summed): ``csc_array((data, (rows, cols)))``'s matrix, built by
+    two counting passes (:func:`_counting_csc`) instead of scipy's sort of every column (0.1 ms
+    of a 0.3 ms Laplacian assembly at 1e4 edges), or by scipy where its kernels are not as
+    checked at import.
+
+    Args:
+        rows, cols: ``(nnz,)`` integer indices in ``[0, n)``.
+        data: ``(nnz,)`` the values.
+        n: the order of the matrix.
+    """
+    if _COUNTING:
+        return _counting_csc(rows, cols, data, n)
+    M = sp.csc_array((data, (rows, cols)), shape=(n, n))
+    M.sum_duplicates()
+    return M
+
+
+try:  # the compiled kernels behind scipy's COO -> CSR -> CSC conversions; checked below
+    from scipy.sparse._sparsetools import coo_tocsr as _coo_tocsr
+    from scipy.sparse._sparsetools import csr_sum_duplicates as _csr_sum_duplicates
+    from scipy.sparse._sparsetools import csr_tocsc as _csr_tocsc
+except ImportError:  # pragma: no cover - a scipy that moved them
+    _coo_tocsr = _csr_tocsc = _csr_sum_duplicates = None
+
+#: whether :func:`canonical_csc` takes the two counting passes (checked once, at import)
+_COUNTING = _counting_works()
 
 
 def symmetric_factor(M: sp.sparray):

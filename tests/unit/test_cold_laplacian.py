@@ -253,3 +253,36 @@ def test_the_default_weights_give_the_linear_term_edge_products_gives():
         program._q(), edge_products(scene.edge_weights, scene.x_hat, "signal", "-weight*signal"))
     np.testing.assert_array_equal(program._q(), ov.build_projection(
         scene, weights=np.array(scene.edge_weights))._q())
+
+
+@given(st.integers(1, 30), st.integers(0, 200), st.integers(0, 2**32 - 1))
+def test_the_counting_conversion_is_scipys_canonical_csc(n, nnz, seed):
+    rng = np.random.default_rng(seed)
+    rows, cols = rng.integers(0, n, nnz), rng.integers(0, n, nnz)  # unsorted, repeated
+    data = rng.standard_normal(nnz)
+    want = sp.csc_array((data, (rows, cols)), shape=(n, n))
+    want.sum_duplicates()
+    assert pf._COUNTING  # this scipy's kernels passed the import check
+    got = pf.canonical_csc(rows, cols, data, n)
+    assert got.has_canonical_format and got.shape == (n, n)
+    np.testing.assert_array_equal(got.indptr, want.indptr)
+    np.testing.assert_array_equal(got.indices, want.indices)
+    # repeated entries summed (scipy's sort may add them in another order: to rounding)
+    np.testing.assert_allclose(got.data, want.data, rtol=1e-13, atol=1e-13)
+
+
+@given(_graphs())
+def test_without_the_counting_kernels_the_assembly_is_the_same(g):
+    n, edges, keep_index, w = g
+    fast = (grounded_laplacian_lower(edges, keep_index, w), grounded_laplacian_upper(edges, keep_index, w))
+    mp = pytest.MonkeyPatch()
+    try:
+        mp.setattr(pf, "_COUNTING", False)  # scipy's own conversion
+        slow = (grounded_laplacian_lower(edges, keep_index, w), grounded_laplacian_upper(edges, keep_index, w))
+    finally:
+        mp.undo()
+    for a, b in zip(fast, slow):
+        assert b.has_canonical_format
+        np.testing.assert_array_equal(a.indptr, b.indptr)
+        np.testing.assert_array_equal(a.indices, b.indices)
+        np.testing.assert_allclose(a.data, b.data, rtol=1e-13, atol=1e-13 * w.max())
