@@ -32,10 +32,14 @@ caches, as in a control loop that calls one solver), in an order rotated per rou
 the median over all its frames of the process CPU time (``time.process_time``: on a shared,
 loaded machine wall time also counts the waits of a preempted process, which hit a 0.6 ms frame
 far more often than a 40 us one), the wall-time ratio beside it, and ratios against
-``prepared`` from the same run. The
-``arithmetic floor`` is the least time of the frame's unavoidable arithmetic alone (one
-triangular-solve pair of the kept factor and the three sparse products), measured on the same
-frames: what a frame would cost with no Python at all around it.
+``prepared`` from the same run; then, per round, the same frames once more back to back with no
+timer between them (one ``process_time`` pair per block: a per-frame timer costs every frame
+one ~0.6 us system call, a few percent of a 30 us frame and nothing of a 0.3 ms one), reported
+as the median over rounds of the mean ("CPU back to back"). The ``arithmetic floor`` is the
+least time of the frame's unavoidable arithmetic alone (for the fused CPL frame its two compiled
+products and the zeroing of their output; otherwise one triangular-solve pair of the kept factor
+and the three sparse products), measured on the same frames: what a frame would cost with no
+Python at all around it.
 
 Run:  python benchmarks/bench_per_frame.py --sizes 1000 10000 100000
 """
@@ -175,19 +179,31 @@ def _calibrate(contender, grid, judge, X, T, passes: int) -> dict:
 
 
 def _floor_s(prepared, x_hat, tau) -> float:
-    """Least time of a frame's unavoidable arithmetic: the kept factor's triangular solves and
-    the three sparse products, with nothing around them."""
+    """Least time of a frame's unavoidable arithmetic: for a fused kernel its two compiled
+    products (the factor's triangular solves, ``x``, ``C'y``, ``Cx``) and the zeroing of their
+    output; otherwise the kept factor's triangular solves and the three sparse products, with
+    nothing around them."""
     kernel = prepared._kernel
     if kernel is None:
         return float("nan")
-    from onnverify._internal.frame_kernel import _matvec
+    from onnverify._internal.frame_kernel import _csr_matvec, _matvec
 
+    best = float("inf")
+    if kernel.fused:
+        kernel.frame(x_hat, tau)  # this thread's work buffer, holding the frame's a and tau
+        ws, fused = kernel._local.fws, kernel._fused
+        for _ in range(50):
+            t0 = time.perf_counter()
+            ws.out.fill(0.0)
+            _csr_matvec(*fused.args, ws.buf, ws.out_solve)
+            _csr_matvec(*fused.check_args, ws.buf, ws.out_check)
+            best = min(best, time.perf_counter() - t0)
+        return best
     v_rhs = np.concatenate([tau, prepared.weights * x_hat])
     rhs = np.zeros(kernel.k)
     x = np.zeros(kernel.m)
     xy = np.concatenate([x_hat, np.zeros(kernel.q)])
     out = np.zeros(kernel.m + kernel.q)
-    best = float("inf")
     for _ in range(50):
         t0 = time.perf_counter()
         _matvec(*kernel.rhs_op.args, v_rhs, rhs)
@@ -274,6 +290,19 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
                 if it is not None:
                     iters[key].append(it)
 
+    # the same frames back to back with no timer between them (a control loop's view: the
+    # per-frame timers above cost each frame one process_time call, ~0.6 us, which is a few
+    # percent of a 30 us frame and nothing of a 0.3 ms one); median over rounds of the mean
+    block = {key: [] for key in names}
+    for rnd in range(rounds):
+        order = names[rnd % len(names):] + names[: rnd % len(names)]
+        for key in order:
+            fn = runs[key]
+            c0 = time.process_time()
+            for k in range(frames):
+                fn(k)
+            block[key].append((time.process_time() - c0) / frames)
+
     batch_times = []
     for _ in range(3):  # the whole batch at once, median of three (CPU time, as the frames)
         c0 = time.process_time()
@@ -290,6 +319,10 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
         "batch_accurate": int(batch.accurate.sum()),
         "arithmetic_floor_s": floor_s,
         "median_cpu_s": med_cpu,
+        "block_cpu_s": {key: statistics.median(v) for key, v in block.items()},
+        "block_cpu_ratio_vs_prepared": {
+            key: statistics.median(block[key]) / statistics.median(block["prepared"])
+            for key in ("piqp", "osqp", "cold")},
         "ratio_vs_prepared": {key: med[key] / med["prepared"] for key in ("piqp", "osqp", "cold")},
         "cpu_ratio_vs_prepared": {key: med_cpu[key] / med_cpu["prepared"]
                                   for key in ("piqp", "osqp", "cold")},
@@ -307,7 +340,8 @@ def table(rows: list[dict]) -> str:
     """The Markdown table of the results."""
     out = [
         "| program | edges | prepared / frame | arithmetic floor (least) | batched / frame | PIQP update "
-        "| OSQP warm | cold structured | PIQP / prepared (CPU; wall) | OSQP / prepared (CPU; wall) "
+        "| OSQP warm | cold structured | PIQP / prepared (CPU; wall; CPU back to back) "
+        "| OSQP / prepared (CPU; wall; CPU back to back) "
         "| cold / prepared (CPU) | accurate (ours, PIQP, OSQP, cold) "
         "| worst rel. residual (ours, PIQP, OSQP) | PIQP, OSQP settings (iterations) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---|",
@@ -319,12 +353,13 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         t, ra, a, wr, it, n = (r["median_cpu_s"], r["ratio_vs_prepared"], r["accurate"],
                                r["worst_rel_residual"], r["median_iterations"], r["judged"])
-        rc = r["cpu_ratio_vs_prepared"]
+        rc, rb = r["cpu_ratio_vs_prepared"], r["block_cpu_ratio_vs_prepared"]
         s = r["settings"]
         out.append(
             f"| {r['program']} | {r['edges']:,} | {ms(t['prepared'])} | {ms(r['arithmetic_floor_s'])} "
             f"| {ms(r['batched_frame_s'])} | {ms(t['piqp'])} | {ms(t['osqp'])} | {ms(t['cold'])} "
-            f"| {rc['piqp']:.1f}x; {ra['piqp']:.1f}x | {rc['osqp']:.1f}x; {ra['osqp']:.1f}x "
+            f"| {rc['piqp']:.1f}x; {ra['piqp']:.1f}x; {rb['piqp']:.1f}x "
+            f"| {rc['osqp']:.1f}x; {ra['osqp']:.1f}x; {rb['osqp']:.1f}x "
             f"| {rc['cold']:.1f}x "
             f"| {a['prepared']}/{n['prepared']}, {a['piqp']}/{n['piqp']}, {a['osqp']}/{n['osqp']}, "
             f"{a['cold']}/{n['cold']} "
