@@ -2,10 +2,11 @@
 
 Two methods, chosen by the graph:
 
-* **QDLDL** (LDL' with AMD ordering): exact, and cheap where elimination fills in little, i.e.
-  on graphs with small separators, the spatial scene graphs (random geometric graphs, grids).
-  At 1e4 edges a geometric scene's factor has 17k entries and costs 2.3 ms, most of it the AMD
-  ordering.
+* **a sparse factorization** (QDLDL's LDL' or CHOLMOD's, both with AMD ordering, chosen by
+  :func:`~onnverify._internal.program_factor.choose_factorization`): exact, and cheap where
+  elimination fills in little, i.e. on graphs with small separators, the spatial scene graphs
+  (random geometric graphs, grids). At 1e4 edges a geometric scene's factor has 26-28k entries
+  and one factor+solve costs 2-3 ms, about half of it the AMD ordering.
 * **Jacobi-preconditioned conjugate gradients** (``scipy.sparse.linalg.cg``): on graphs with
   hubs and a small diameter (Barabasi-Albert "scale-free" scenes) elimination fills in badly
   (230k factor entries and 63 ms at 1e4 edges) while ``D^-1/2 L0 D^-1/2`` is well conditioned:
