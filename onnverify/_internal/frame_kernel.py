@@ -654,9 +654,15 @@ def _csr_of(row: np.ndarray, col: np.ndarray, key: np.ndarray, val: np.ndarray,
     if bool(np.any((np.diff(row[by_col]) == 0) & (np.diff(col[by_col]) == 0))):  # pragma: no cover
         raise ValueError("the fused frame's entries are not distinct")
     order = np.lexsort((key, row))
-    indptr = np.zeros(shape[0] + 1, dtype=np.int64)
+    # 32-bit indices where they fit (a fused frame's: FUSED_MAX_ENTRIES): a quarter less memory
+    # for the product to stream, the same sums
+    index = np.int32 if max(shape[1], row.size) < 2**31 - 1 else np.int64
+    indptr = np.zeros(shape[0] + 1, dtype=index)
     np.cumsum(np.bincount(row, minlength=shape[0]), out=indptr[1:])
-    return sp.csr_array((val[order], col[order], indptr), shape=shape), order
+    A = sp.csr_array((val[order], col[order].astype(index), indptr), shape=shape)
+    if A.indptr.dtype != A.indices.dtype:  # pragma: no cover - scipy chose otherwise
+        A.indptr = A.indptr.astype(A.indices.dtype)
+    return A, order
 
 
 def _inf(v: np.ndarray) -> float:
