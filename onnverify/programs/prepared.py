@@ -22,9 +22,10 @@ answered badly is reported ``accurate=False``, not hidden.
 On the Laplacian route a frame (and each frame of a batch) runs through
 :class:`onnverify._internal.frame_kernel.FrameKernel`: the same arithmetic in about twenty
 compiled calls (stacked CSR products into one per-thread work buffer, the eight residual norms
-in one reduction), or (the CPL with a QDLDL factor and ``M`` the identity) in about a dozen: its
-sparse steps (right-hand side, both triangular solves with the factor's entries, ``x``, ``y``,
-``C'y``, ``Cx``) fused into one compiled product whose rows read what earlier rows wrote
+in one reduction), or (the CPL with a QDLDL factor and ``M`` the identity) in sixteen: its
+sparse steps (right-hand side, both triangular solves with the factor's entries, ``x``) fused
+into one compiled product whose rows read what earlier rows wrote, ``C'y`` and ``Cx`` in a
+second, and the frame's :class:`ProgramResult` built from a template
 (``benchmarks/bench_per_frame.py``). A frame is safe to solve from several threads at once.
 
 The weights are part of the factorization: to change them, prepare again (the prepared object
