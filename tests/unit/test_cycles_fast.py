@@ -3,8 +3,9 @@
 Stored scenes (``closing_edges``) and every verdict depend on ``C`` bit for bit: the same forest
 (parents, parent edges, depths, roots, labels), the same closing edges, the same rows in the
 same order with the same signs and the same index dtype. The construction of issue 17 (lift
-walk, binary-lifting climb, prefix walks, one row sort; a symmetric adjacency in one COO
-conversion) is checked here against the implementation it replaced, kept below verbatim as
+walk; one step, then binary lifting, for the climb; prefix walks into place-major blocks of
+rows of one length, each block sorted by numpy; a symmetric adjacency in one COO conversion)
+is checked here against the implementation it replaced, kept below verbatim as
 ``_reference_*`` (commit be81200), on random multigraphs (parallel edges, self-loops, isolated
 nodes), random forests, graphs of several components, the scenes the ``Scene`` accepts, the
 benchmark's random geometric graphs at 1e4 edges and a cycle longer than the int16 walk keys.
@@ -326,8 +327,9 @@ def test_the_benchmark_graph_at_1e4_edges_matches_the_reference(seed):
     assert C.shape[0] == len(edges) - n + 1 > 7000
     # and as the bench builds it: a Scene with weights and a signal, through its own C
     rng = np.random.default_rng(seed)
-    scene = Scene(node_ids=tuple(map(str, range(n))), edges=edges, x_hat=rng.normal(size=len(edges)),
-                  edge_weights=rng.uniform(0.5, 2.0, len(edges)), name="bench")
+    scene = Scene(node_ids=tuple(map(str, range(n))), edges=edges,
+                  x_hat=rng.normal(size=len(edges)), edge_weights=rng.uniform(0.5, 2.0, len(edges)),
+                  name="bench")
     for name in ("indptr", "indices", "data"):
         _assert_identical_arrays(getattr(scene.C, name), getattr(C, name), f"scene.C.{name}")
 
