@@ -319,13 +319,14 @@ def fundamental_cycles(
 
     Cost ``O(nnz(C) + (n + q) log depth)``, in three vectorized passes over the ``q`` cycles:
     the deeper endpoint of each closing edge walks up to the depth of the other (lengths known
-    from the depths alone); binary lifting takes the two nodes at equal depth to the children
-    of their common ancestor, which gives every row's length and so the CSR row pointers; then
-    both walk up to the ancestor. Walkers go longest first, so the ones still walking at a
-    step are a prefix (a slice, not a mask), and each step is one gather of parents and one
-    write of the nodes walked. Rows are laid out grouped by length; one gather turns the nodes
-    walked into sort keys (column and sign), numpy sorts each group's ``(rows x length)``
-    block along its rows, and one scatter puts the sorted rows in their places in ``C``.
+    from the depths alone); one step up, then binary lifting for the pairs that step does not
+    join, takes the two nodes at equal depth to the children of their common ancestor, which
+    gives every row's length and so the CSR row pointers; then both walk up to the ancestor.
+    Walkers go longest first, so the ones still walking at a step are a prefix (a slice, not a
+    mask), and each step is one gather of parents and one write of the nodes walked. Rows are
+    laid out in blocks of one length; one gather turns the nodes walked into sort keys (column
+    and sign), numpy sorts each ``(rows x length)`` block along its rows, and one scatter puts
+    the sorted rows in their places in ``C``.
     """
     edges = _check_edges(edges, n_nodes)
     if forest is None:
@@ -381,9 +382,9 @@ def fundamental_cycles(
     # The walks write a layout grouped by row length (rows in the order `by_length`): the rows
     # of one length form one block, stored place-major (entry p of the block's i-th row at
     # p * rows + i), so that at each step the walkers of a block write runs of consecutive
-    # entries, not one entry per row (the whole construction 0.88x at 1e6 edges). numpy sorts each
-    # block, turned row-major, along its rows in one call (about a quarter of the time of
-    # scipy's row-by-row sort_indices at 1e5 edges) before it goes to its rows of C.
+    # entries, not one entry per row (the whole construction 0.88x at 1e6 edges). numpy sorts
+    # each block, turned row-major, along its rows in one call (about a quarter of the time
+    # of scipy's row-by-row sort_indices at 1e5 edges) before it goes to its rows of C.
     by_length, _ = _walk_order(length)
     grouped_length = length[by_length]
     grouped_start = np.zeros(q + 1, dtype=np.int64)
