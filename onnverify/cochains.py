@@ -414,16 +414,17 @@ def fundamental_cycles(
     del lifted
     # 3. both ends walk up `climb` steps, written in place: the deeper side after the lift,
     #    the other after it
-    order3, live3 = _walk_order(np.repeat(climb, 2))
+    # walkers: the deeper sides, then the other sides, each in the rows' block order, so that
+    # the walkers of one block and side are consecutive and write one run per step (0.87x
+    # the construction at 1e6 edges against walkers in row order, sides interleaved)
     side_start = np.empty(2 * q, dtype=np.int64)
-    side_start[0::2] = row_base + (1 + lift) * row_stride
-    side_start[1::2] = side_start[0::2] + climb * row_stride
-    side_node = np.empty(2 * q, dtype=np.int64)
-    side_node[0::2] = deep
-    side_node[1::2] = shallow
+    side_start[:q] = (row_base + (1 + lift) * row_stride)[by_length]
+    side_start[q:] = side_start[:q] + (climb * row_stride)[by_length]
+    side_node = np.concatenate([deep[by_length], shallow[by_length]])
+    order3, live3 = _walk_order(np.tile(climb[by_length], 2))
     at = side_start[order3]
     cur = side_node[order3]
-    stride = np.repeat(row_stride, 2)[order3]
+    stride = np.tile(row_stride[by_length], 2)[order3]
     del side_start, side_node, order3, deep, shallow
     for c in live3.tolist():
         walked[at[:c]] = cur[:c]
