@@ -130,7 +130,6 @@ def resolve_edges(edges: Any, node_ids: tuple[str, ...]) -> np.ndarray:
     Accepts an int array of indices or a sequence of ``(source_id, target_id)`` pairs; rejects
     unknown ids, self-loops and duplicate (unordered) pairs, naming the edge.
     """
-    index = {nid: i for i, nid in enumerate(node_ids)}
     n = len(node_ids)
     if isinstance(edges, np.ndarray) and edges.dtype.kind in "iu":
         arr = edges.astype(np.int64)
@@ -146,6 +145,7 @@ def resolve_edges(edges: Any, node_ids: tuple[str, ...]) -> np.ndarray:
                 field=f"edges[{k}].{end}",
             )
     else:
+        index = {nid: i for i, nid in enumerate(node_ids)}
         rows = []
         for k, pair in enumerate(edges):
             if len(pair) != 2:
@@ -197,10 +197,12 @@ def resolve_edges(edges: Any, node_ids: tuple[str, ...]) -> np.ndarray:
 
 
 def check_node_ids(node_ids: Any) -> tuple[str, ...]:
-    ids = tuple(str(x) for x in node_ids)
+    ids = tuple(map(str, node_ids))
     if not ids:
         raise SceneError("node_ids: a scene needs at least one node", field="node_ids")
-    seen: dict[str, int] = {}
+    if len(set(ids)) == len(ids):
+        return ids
+    seen: dict[str, int] = {}  # a duplicate exists: name the first one
     for i, nid in enumerate(ids):
         if nid in seen:
             raise SceneError(
