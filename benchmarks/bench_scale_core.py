@@ -149,7 +149,23 @@ def child(task: dict) -> dict:
         scene = build()
         scene.forest, scene.B1  # noqa: B018 - as for the CPL
         piqp_cold(warm, {})  # PIQP's first-call costs stay out too
-        return piqp_cold(scene, out)
+        if reps <= 1:
+            return piqp_cold(scene, out)
+        # PIQP and the CPL alternately in this child, so their ratio comes from the same moments
+        # (a single PIQP sample moved the 1e4 ratio between 6x and 12x on this shared machine)
+        ratios, piqps, cpls = [], [], []
+        for _ in range(reps):
+            piqps.append(piqp_cold(scene, dict(out)))
+            c0 = CLOCK()
+            r = ov.solve(ov.build_projection(scene), backend="structured")
+            cpls.append(CLOCK() - c0)
+            assert r.accurate, r.residuals
+            ratios.append(piqps[-1]["piqp"] / cpls[-1])
+        out.update(piqps[int(np.argsort([x["piqp"] for x in piqps])[len(piqps) // 2])])
+        out["piqp"] = statistics.median(x["piqp"] for x in piqps)
+        out["piqp_over_cpl_interleaved"] = statistics.median(ratios)
+        out["piqp_over_cpl_interleaved_range"] = [min(ratios), max(ratios)]
+        return out
     out["cycles"] = _median(cycles, reps)
     out["nnz_C"] = int(cycles()[0].nnz)
     out["scene"] = _median(build, reps)
@@ -174,14 +190,20 @@ def child(task: dict) -> dict:
     # the reference is the faster of the factorizations available, each measured here (QDLDL is
     # faster than CHOLMOD below a few thousand unknowns, benchmarks/bench_factorization.py)
     L, rhs = assemble()
-    best = None
+    # each reference is the fastest factorization for its own span: the bare factor+solve and the
+    # one with the assembly may be won by different factorizations (CHOLMOD reads one triangle,
+    # and this scipy assembly hands it the full matrix)
+    best_fs = best_afs = None
     for name, factor_solve in factorizations():
         fs = _median(lambda: factor_solve(L, rhs), reps)
         afs = _median(lambda: factor_solve(*assemble()), reps)
         out[f"laplacian_fs_{name}"], out[f"laplacian_{name}"] = fs, afs
-        if best is None or fs < best[1]:
-            best = (name, fs, afs)
-    out["factorization"], out["laplacian_fs"], out["laplacian"] = best
+        if best_fs is None or fs < best_fs[1]:
+            best_fs = (name, fs)
+        if best_afs is None or afs < best_afs[1]:
+            best_afs = (name, afs)
+    out["factorization"], out["laplacian_fs"] = best_fs
+    out["factorization_afs"], out["laplacian"] = best_afs
     return out
 
 
@@ -352,7 +374,8 @@ def main() -> None:
             res = {name: {k: (statistics.median(x[k] for x in runs) if isinstance(runs[0][k], float) else runs[0][k])
                           for k in runs[0]} for name, runs in samples.items()}
             if not args.no_piqp:  # once per size, on the current tree (PIQP does not change)
-                res["after"]["piqp_run"] = run_child(CURRENT, {"what": "piqp", "edges": path, "repeats": 1,
+                res["after"]["piqp_run"] = run_child(CURRENT, {"what": "piqp", "edges": path,
+                                                               "repeats": args.repeats if m <= 200_000 else 1,
                                                                "clock": args.clock},
                                                      memory_gb=args.piqp_memory_gb,
                                                      timeout_s=args.piqp_timeout_s)
@@ -368,10 +391,13 @@ def main() -> None:
         qp = {name: {k: statistics.median(x[k] for x in runs) for k in ("qp_build", "osqp_native")}
               for name, runs in qp_runs.items()}
     fact = rows[0]["after"]["factorization"] if rows else "?"
-    print(f"\nClock: {args.clock}. Laplacian reference: {fact}; f+s = factor + solve of the assembled grounded Laplacian, "
-          "a+f+s = with its assembly B1r' W B1r")
+    fact_afs = rows[0]["after"].get("factorization_afs", fact) if rows else "?"
+    names = {f"{k}={r[k].get('factorization')}/{r[k].get('factorization_afs')}" for r in rows for k in r}
+    print(f"\nClock: {args.clock}. Laplacian references, each the fastest factorization timed for its span "
+          f"(f+s/a+f+s, per size and tree: {', '.join(sorted(names))}): f+s = factor + solve of the assembled "
+          "grounded Laplacian, a+f+s = with its assembly B1r' W B1r")
     print("\n| m | n | nnz(C) | tree | cycles [s] | scene build [s] | CPL build+solve [s] | "
-          f"{fact} f+s [s] | {fact} a+f+s [s] | PIQP cold [s] | scene / f+s | scene / a+f+s | "
+          f"{fact} f+s [s] | {fact_afs} a+f+s [s] | PIQP cold [s] | scene / f+s | scene / a+f+s | "
           "CPL / f+s | CPL / a+f+s | PIQP / CPL |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for res in rows:
@@ -381,6 +407,9 @@ def main() -> None:
                 piqp_t = (f"{pq['piqp']:.4g} (cpu/wall {pq['piqp_cpu_per_wall']:.2f})"
                           + ("" if pq["piqp_accurate"] else f" (inaccurate: {pq['piqp_worst']})"))
                 piqp_ratio = f"{pq['piqp'] / r['cpl']:.1f}"
+                if "piqp_over_cpl_interleaved" in pq:
+                    lo, hi = pq["piqp_over_cpl_interleaved_range"]
+                    piqp_ratio += f" (interleaved {pq['piqp_over_cpl_interleaved']:.1f}, {lo:.1f}-{hi:.1f})"
             else:
                 piqp_t, piqp_ratio = (pq.get("failed", "-") if pq else "-"), "-"
             print(f"| {r['m']} | {r['n']} | {r['nnz_C']} | {name} | {r['cycles']:.4g} | {r['scene']:.4g} | "
