@@ -301,21 +301,22 @@ def test_the_scene_builds_the_reference_forest_and_cycles(graph):
 
 
 def _bench_geometric_edges(m_target: int, seed: int) -> np.ndarray:
-    """benchmarks/bench_scale_core.py's generator (random geometric graph, largest component)."""
-    from scipy.spatial import cKDTree
+    """benchmarks/bench_scale_core.py's generator (random geometric graph, largest component),
+    loaded from its file (the test runs from any directory)."""
+    import importlib.util
+    import os
+    from pathlib import Path
 
-    rng = np.random.default_rng(seed)
-    n = max(20, int(m_target / 4.75))
-    pts = rng.random((n, 2))
-    pairs = cKDTree(pts).query_pairs(np.sqrt(10.0 / (np.pi * n)), output_type="ndarray")
-    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].astype(np.int64)
-    adj = sp.coo_array((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = csgraph.connected_components(adj, directed=False)
-    keep = np.flatnonzero(labels == np.argmax(np.bincount(labels)))
-    remap = -np.ones(n, dtype=np.int64)
-    remap[keep] = np.arange(keep.size)
-    pairs = remap[pairs]
-    return pairs[(pairs >= 0).all(axis=1)]
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_scale_core.py"
+    spec = importlib.util.spec_from_file_location("_bench_scale_core", path)
+    module = importlib.util.module_from_spec(spec)
+    environ = dict(os.environ)
+    try:
+        spec.loader.exec_module(module)
+    finally:  # the bench sets BLAS thread variables at import: not for the rest of the session
+        os.environ.clear()
+        os.environ.update(environ)
+    return module.geometric_edges(m_target, seed)
 
 
 @pytest.mark.parametrize("seed", [10000, 1])
