@@ -69,9 +69,21 @@ _TIMING_FIELDS = {"setup_time_s", "solve_time_s", "overhead_s", "build_time_s", 
 
 def _without_timings(runs):
     return [
-        tuple((k, v) for k, v in vars(r).items() if k not in _TIMING_FIELDS and v == v)
+        tuple((k, _Float(v) if isinstance(v, float) else v) for k, v in vars(r).items()
+              if k not in _TIMING_FIELDS and v == v)
         for r in runs
     ]
+
+
+class _Float(float):
+    """A float that equals another to rounding (rel 1e-12): a residual recomputed in another process
+    can differ in its last bits (BLAS kernels pick their summation order by the arrays' alignment),
+    and a row's floats were seen differing by ~1e-16 between the serial and the pooled run."""
+
+    def __eq__(self, other):
+        return isinstance(other, float) and abs(self - other) <= 1e-12 * max(abs(self), abs(other)) + 1e-15
+
+    __hash__ = float.__hash__
 
 
 @pytest.mark.backend("osqp")
