@@ -130,6 +130,14 @@ def child(task: dict) -> dict:
                     + [(i * k + j, (i + 1) * k + j) for i in range(k - 1) for j in range(k)])
     warm = Scene(node_ids=tuple(map(str, range(k * k))), edges=grid, x_hat=np.ones(len(grid)), name="warm-up")
     ov.solve(ov.build_projection(warm), backend="structured")
+    # and on a 33 x 33 grid (1,089 unknowns): the CPL's one factor+solve takes CHOLMOD from 1,000
+    # unknowns, whose import and first call the 6 x 6 grid (QDLDL) does not warm
+    k2 = 33
+    grid2 = np.array([(i * k2 + j, i * k2 + j + 1) for i in range(k2) for j in range(k2 - 1)]
+                     + [(i * k2 + j, (i + 1) * k2 + j) for i in range(k2 - 1) for j in range(k2)])
+    warm2 = Scene(node_ids=tuple(map(str, range(k2 * k2))), edges=grid2, x_hat=np.ones(len(grid2)),
+                  name="warm-up, CHOLMOD size")
+    ov.solve(ov.build_projection(warm2), backend="structured")
     data = np.load(task["edges"])
     E, x_hat, w = data["edges"], data["x_hat"], data["w"]
     n = int(E.max()) + 1
