@@ -311,6 +311,7 @@ def decide(
     solutions: Sequence[SolveRecord] = (),
     recheck: Callable[[], tuple[bool | None, Rigor]] | None = None,
     decisive_recheck: bool = False,
+    no_recheck: str = "the recheck was not possible on this input",
 ) -> Decision:
     """Apply the verdict rules to ``measured (sense) bound``.
 
@@ -318,8 +319,10 @@ def decide(
     inequality whose margin is within it is INCONCLUSIVE, an equality within it HOLDS.
     ``recheck`` is called only for an apparent violation; it recomputes the comparison at the
     highest rigor the input allows and returns ``(violation_confirmed, rigor_used)``, with
-    ``None`` for "could not recheck". Without a ``recheck`` a violation outside the band is
-    REFUTED at the float ``rigor`` given, never stronger.
+    ``None`` for "no recheck exists on this input" (then the violation is REFUTED at the float
+    ``rigor``, and ``no_recheck`` says why in its reason, e.g. the size and the exact budget); a
+    recheck that ran and decided nothing answers ``False``. Without a ``recheck`` a violation
+    outside the band is REFUTED at the float ``rigor`` given, never stronger.
 
     ``decisive_recheck=True`` declares the recheck an exact decision procedure for the
     comparison on this input (rational arithmetic on the input's exact values), not merely a
@@ -393,7 +396,7 @@ def decide(
             f"float computation says violated by {-slack:.3g} but the {recheck_rigor} recheck does not confirm it",
         )
     return Decision(
-        Verdict.REFUTED, rigor, slack, f"violated by {-slack:.6g}; the recheck was not possible on this input"
+        Verdict.REFUTED, rigor, slack, f"violated by {-slack:.6g}; {no_recheck}"
     )
 
 

@@ -62,18 +62,6 @@ def carried_out(result: tuple[bool | None, Any]) -> tuple[bool, Any]:
     return confirmed is True, rigor
 
 
-def name_missing_recheck(decision: Any, why: str) -> Any:
-    """``decision`` with :func:`certificates.decide`'s words for a recheck that answered ``None``
-    ("the recheck was not possible on this input") replaced by ``why``: the size and the budget
-    that rule the exact recheck out on this input. Any other decision is returned as it is."""
-    import dataclasses
-
-    tail = "the recheck was not possible on this input"
-    if not decision.reason.endswith(tail):
-        return decision
-    return dataclasses.replace(decision, reason=decision.reason[: -len(tail)] + why)
-
-
 def _to_fmpq_mat(M: Any) -> Any:
     from flint import fmpq, fmpq_mat
 

@@ -1260,9 +1260,9 @@ class Sensitivity(_T2Base):
             return common.carried_out(recheck_violation(compute, sense="<=")())
 
         decision = decide(measured=measured, bound=k_max, sense="<=", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=assumptions, solutions=records, recheck=recheck)
-        decision = common.name_missing_recheck(decision, f"no exact recheck: K has {an._size} rows, over the exact "
-                                                         f"budget of {common.EXACT_MAX}")
+                          assumptions=assumptions, solutions=records, recheck=recheck,
+                          no_recheck=f"no exact recheck: K has {an._size} rows, over the exact budget of "
+                                     f"{common.EXACT_MAX}")
         # a reading is failed when the ratio exceeds its upper end (sparse: kappa_F is an enclosure)
         failing = [name for name, value in readings_upper.items() if measured is not None and measured > value]
         if decision.verdict is Verdict.HOLDS and measured is not None:

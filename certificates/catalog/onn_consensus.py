@@ -131,8 +131,8 @@ class FixedPoint(_T1Base):
             return common.carried_out(recheck_violation(compute, sense="<=")())
 
         decision = decide(measured=measured, bound=0.0, sense="==", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=assumptions, solutions=solutions, recheck=recheck)
-        decision = common.name_missing_recheck(decision, _no_exact_recheck(an))
+                          assumptions=assumptions, solutions=solutions, recheck=recheck,
+                          no_recheck=_no_exact_recheck(an))
         constants = t1_constants(an, need=("eta", "L"), tightest=("L",), functions={
             "eta": "x* is a fixed point for every eta (Z' grad E(x*) = 0 does not involve eta); the iteration is run "
                    f"at eta = {an.eta:.6g}",
@@ -146,7 +146,7 @@ def _no_exact_recheck(an: Any) -> str:
     """The reason a T1 violation found in floats is not rechecked exactly on this input."""
     if an.m > common.EXACT_MAX:
         return f"no exact recheck: {an.m} unknowns, over the exact budget of {common.EXACT_MAX}"
-    return "the recheck was not possible on this input"
+    return "the recheck was not possible on this input"  # ker C = {0} or the sparse path: decide's words
 
 
 # ---------------------------------------------------------------------------- T1.averaged
@@ -560,8 +560,8 @@ class Rate(_T1Base):
                 band=band, rigor=Rigor.VERIFIED_FLOAT, assumptions=assumptions, solutions=solutions, what="rho_true")
         else:
             decision = decide(measured=rho_true, bound=rho_claimed, sense="<=", band=band, rigor=Rigor.NUMERICAL,
-                              assumptions=assumptions, solutions=solutions, recheck=recheck)
-            decision = common.name_missing_recheck(decision, _no_exact_recheck(an))
+                              assumptions=assumptions, solutions=solutions, recheck=recheck,
+                              no_recheck=_no_exact_recheck(an))
         decision = self._over_unstated(decision, an, input)
         return Evidence(decision, rho_claimed, rho_true, tuple(quantities), tuple(assumptions), tuple(solutions),
                         artifacts, constants=tuple(constants))
@@ -699,8 +699,8 @@ class StepRange(_T1Base):
                                         assumptions=assumptions, solutions=solutions, what="max_j rho_true(eta_j)")
         else:
             decision = decide(measured=measured, bound=1.0, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
-                              assumptions=assumptions, solutions=solutions, recheck=recheck)
-            decision = common.name_missing_recheck(decision, _no_exact_recheck(an))
+                              assumptions=assumptions, solutions=solutions, recheck=recheck,
+                              no_recheck=_no_exact_recheck(an))
         return Evidence(decision, 1.0, measured, tuple(quantities), tuple(assumptions), tuple(solutions), artifacts,
                         constants=tuple(self._constants(an)))
 

@@ -555,9 +555,9 @@ def _continuity_core(input: HierarchyInput, assumptions: list[Assumption], decid
         return common.carried_out(recheck_violation(compute, sense="<=")())
 
     decision = decide(measured=measured, bound=bound, sense="<=", band=band, rigor=Rigor.EMPIRICAL,
-                      assumptions=decide_on, solutions=records, recheck=recheck)
-    decision = common.name_missing_recheck(decision, f"no exact recheck: {input.n_vars} unknowns, over the exact "
-                                                     f"budget of {common.EXACT_MAX}")
+                      assumptions=decide_on, solutions=records, recheck=recheck,
+                      no_recheck=f"no exact recheck: {input.n_vars} unknowns, over the exact budget of "
+                                 f"{common.EXACT_MAX}")
     return Evidence(decision, bound, measured, tuple(quantities), tuple(assumptions), tuple(records), artifacts,
                     constants=tuple(constants))
 

@@ -647,8 +647,8 @@ class ExactPenalty(_T5Base):
                 lambda: (to_fraction(rho_check) ** 2, _exact_multiplier_norm_sq(data)), sense=">=")())
 
         decision = decide(measured=measured, bound=0.0, sense="==", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=assumptions, solutions=records, recheck=recheck)
-        decision = common.name_missing_recheck(decision, _sparse_no_recheck(data.n))
+                          assumptions=assumptions, solutions=records, recheck=recheck,
+                          no_recheck=_sparse_no_recheck(data.n))
         return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions), tuple(records),
                         constants=tuple(constants))
 
@@ -861,8 +861,8 @@ class InfeasibleLeastViolation(_T5Base):
             return common.carried_out(recheck_violation(compute, sense="==")())
 
         decision = decide(measured=measured, bound=0.0, sense="==", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=decide_on, solutions=records, recheck=recheck)
-        decision = common.name_missing_recheck(decision, _sparse_no_recheck(data.n))
+                          assumptions=decide_on, solutions=records, recheck=recheck,
+                          no_recheck=_sparse_no_recheck(data.n))
         return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions), tuple(records), artifacts)
 
 

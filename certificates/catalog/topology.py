@@ -501,14 +501,11 @@ class PHLossBound(tc.TopologyClaim):
             return tc.arb_forman(inp.edges, we, wv, inp.n_nodes)
 
         band = band_for(tolerance, d_ph, bound)
+        points = max((len(x) for x in (*da, *db)), default=0)
         decision = decide(measured=d_ph, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
-                          assumptions=assumptions, recheck=recheck)
-        tail = "the recheck was not possible on this input"
-        if decision.reason.endswith(tail):
-            points = max((len(x) for x in (*da, *db)), default=0)
-            decision = Decision(decision.verdict, decision.rigor, decision.slack, decision.reason[: -len(tail)] +
-                                f"no exact recheck: a diagram has {points} points, over the rational matcher's budget "
-                                f"of {tc.EXACT_MAX_POINTS}")
+                          assumptions=assumptions, recheck=recheck,
+                          no_recheck=f"no exact recheck: a diagram has {points} points, over the rational matcher's "
+                                     f"budget of {tc.EXACT_MAX_POINTS}")
         tight = d_ph / (a + b) if a + b > 0 else (0.0 if d_ph == 0 else inf)
         if given:
             constants = (FreeConstant("C1", "user", c1, "1", "C1 > 0"), FreeConstant("C2", "user", c2, "1", "C2 > 0"))

@@ -167,3 +167,15 @@ def test_an_inconclusive_never_carries_rigor_exact():
     assert Decision(Verdict.INCONCLUSIVE, Rigor.EXACT, None, "x").rigor is Rigor.NUMERICAL
     assert Decision(Verdict.REFUTED, Rigor.EXACT, -1.0, "x").rigor is Rigor.EXACT
     assert Decision(Verdict.HOLDS, Rigor.EXACT, 1.0, "x").rigor is Rigor.EXACT
+
+
+def test_a_recheck_that_does_not_exist_here_names_why_in_the_reason():
+    from certificates.core import Rigor, Verdict, decide
+
+    d = decide(measured=2.0, bound=1.0, sense="<=", band=1e-9, rigor=Rigor.NUMERICAL,
+               recheck=lambda: (None, Rigor.EXACT), no_recheck="no exact recheck: 500 unknowns, over the budget of 120")
+    assert d.verdict is Verdict.REFUTED and d.rigor is Rigor.NUMERICAL
+    assert d.reason == "violated by 1; no exact recheck: 500 unknowns, over the budget of 120"
+    ran = decide(measured=2.0, bound=1.0, sense="<=", band=1e-9, rigor=Rigor.NUMERICAL,
+                 recheck=lambda: (False, Rigor.EXACT), no_recheck="never used")
+    assert ran.verdict is Verdict.INCONCLUSIVE and "never used" not in ran.reason
