@@ -917,17 +917,16 @@ def _upw(x: float) -> float:
 
 def _norm_hi(x: np.ndarray) -> float:
     """An upper bound of the exact 2-norm of the float vector ``x`` (its computed sum of squares inflated)."""
-    return math.sqrt(float(x @ x) * (1 + 2 * _gamma(x.size + 2))) * (1 + 2 * _U)
+    from certificates._internal.spectral_bounds import gamma
+
+    return math.sqrt(float(x @ x) * (1 + 2 * gamma(x.size + 2))) * (1 + 2 * _U)
 
 
 def _norm_lo(x: np.ndarray) -> float:
     """A lower bound of the exact 2-norm of the float vector ``x``."""
-    return math.sqrt(max(float(x @ x) * (1 - 2 * _gamma(x.size + 2)), 0.0)) * (1 - 2 * _U)
+    from certificates._internal.spectral_bounds import gamma
 
-
-def _gamma(k: int) -> float:
-    """Higham's ``gamma_k = k u / (1 - k u)``."""
-    return k * _U / (1 - k * _U) if k * _U < 0.5 else math.inf
+    return math.sqrt(max(float(x @ x) * (1 - 2 * gamma(x.size + 2)), 0.0)) * (1 - 2 * _U)
 
 
 def _row_count(M: Any) -> int:
