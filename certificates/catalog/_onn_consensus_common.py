@@ -734,11 +734,16 @@ class _Analysis:
         one certified ``lambda_min(CC')``.
         """
         v = np.asarray(witness, dtype=float).reshape(-1)
-        key = v.tobytes()
         cache = self.__dict__.setdefault("_verified_alpha", {})
-        if key not in cache:
-            cache[key] = self._verified_alpha_at(v)
-        return cache[key]
+        if v.tobytes() not in cache:
+            cache[v.tobytes()] = self._verified_alpha_at(v)
+        return cache[v.tobytes()]
+
+    def verified_alpha_computed(self, witness: np.ndarray) -> dict[str, Any] | None:
+        """What :meth:`verified_alpha_at` returned for ``witness`` if a recheck already asked for it,
+        else ``None`` (nothing is computed here)."""
+        key = np.asarray(witness, dtype=float).reshape(-1).tobytes()
+        return self.__dict__.get("_verified_alpha", {}).get(key)
 
     def _verified_alpha_at(self, v: np.ndarray) -> dict[str, Any]:
         import qdldl

@@ -334,7 +334,7 @@ def _verified_quantities(an: Any, witness: Any) -> list[Quantity]:
     """The verified-float enclosures of the witness's averagedness test, where that recheck ran."""
     if witness is None or common.exact_allowed(an.m):
         return []
-    res = an.__dict__.get("_verified_alpha", {}).get(np.asarray(witness, dtype=float).tobytes())
+    res = an.verified_alpha_computed(witness)
     if res is None or not res["ran"]:
         return []
     lt_lo, lt_hi, how = an.verified_L_total
