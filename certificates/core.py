@@ -35,6 +35,7 @@ __all__ = [
     "SolveRecord",
     "Verdict",
     "decide",
+    "recheck_outcome",
 ]
 
 
@@ -300,6 +301,20 @@ class Decision:
 Sense = Literal["<=", ">=", "=="]
 
 
+#: what a recheck returns: ``(outcome, rigor)`` or ``(outcome, rigor, why)`` (see :func:`decide`)
+RecheckResult = tuple[bool | None, Rigor] | tuple[bool | None, Rigor, str]
+
+
+def recheck_outcome(result: RecheckResult) -> tuple[bool | None, Rigor, str | None]:
+    """``(outcome, rigor, why)`` of a recheck's answer in either form (``why`` is ``None`` when the
+    recheck gave no words for an outcome of ``None``)."""
+    if len(result) == 3:
+        outcome, rigor, why = result  # type: ignore[misc]
+        return outcome, rigor, (why or None) if outcome is None else None
+    outcome, rigor = result  # type: ignore[misc]
+    return outcome, rigor, None
+
+
 def decide(
     *,
     measured: float | None,
@@ -309,7 +324,7 @@ def decide(
     rigor: Rigor,
     assumptions: Sequence[Assumption] = (),
     solutions: Sequence[SolveRecord] = (),
-    recheck: Callable[[], tuple[bool | None, Rigor]] | None = None,
+    recheck: Callable[[], RecheckResult] | None = None,
     decisive_recheck: bool = False,
     no_recheck: str = "the recheck was not possible on this input",
 ) -> Decision:
@@ -321,7 +336,10 @@ def decide(
     highest rigor the input allows and returns ``(violation_confirmed, rigor_used)``, with
     ``None`` for "no recheck exists on this input" (then the violation is REFUTED at the float
     ``rigor``, and ``no_recheck`` says why in its reason, e.g. the size and the exact budget); a
-    recheck that ran and decided nothing answers ``False``. Without a ``recheck`` a violation
+    recheck that ran and decided nothing answers ``False``. A recheck may add a third element,
+    ``(outcome, rigor, why)``: the words for its ``None`` (what stopped it on this input), which
+    then replace ``no_recheck`` or a decisive recheck's "the exact recheck was not possible"
+    (:func:`recheck_outcome` reads both forms). Without a ``recheck`` a violation
     outside the band is REFUTED at the float ``rigor`` given, never stronger.
 
     ``decisive_recheck=True`` declares the recheck an exact decision procedure for the
@@ -383,7 +401,7 @@ def decide(
         )
     if decisive_recheck:
         return _decisive(recheck, slack, f"float computation says violated by {-slack:.3g}")
-    confirmed, recheck_rigor = recheck()
+    confirmed, recheck_rigor, why = recheck_outcome(recheck())
     if confirmed is True:
         return Decision(
             Verdict.REFUTED, recheck_rigor, slack, f"violated by {-slack:.6g}; confirmed at rigor {recheck_rigor}"
@@ -396,20 +414,21 @@ def decide(
             f"float computation says violated by {-slack:.3g} but the {recheck_rigor} recheck does not confirm it",
         )
     return Decision(
-        Verdict.REFUTED, rigor, slack, f"violated by {-slack:.6g}; {no_recheck}"
+        Verdict.REFUTED, rigor, slack, f"violated by {-slack:.6g}; {why or no_recheck}"
     )
 
 
 def _decisive(
-    recheck: Callable[[], tuple[bool | None, Rigor]], slack: float, context: str
+    recheck: Callable[[], RecheckResult], slack: float, context: str
 ) -> Decision:
     """The verdict of an exact decision procedure (see ``decisive_recheck`` in :func:`decide`)."""
-    violated, recheck_rigor = recheck()
+    violated, recheck_rigor, why = recheck_outcome(recheck())
     if violated is True:
         return Decision(Verdict.REFUTED, recheck_rigor, slack, f"{context}; violated in {recheck_rigor} arithmetic")
     if violated is False:
         return Decision(Verdict.HOLDS, recheck_rigor, slack, f"{context}; holds in {recheck_rigor} arithmetic")
-    return Decision(Verdict.INCONCLUSIVE, recheck_rigor, slack, f"{context}; the exact recheck was not possible")
+    return Decision(Verdict.INCONCLUSIVE, recheck_rigor, slack,
+                    f"{context}; {why or 'the exact recheck was not possible'}")
 
 
 @dataclass(frozen=True)

@@ -96,6 +96,14 @@ def exact_db(da: Any, db: Any) -> Fraction | float | None:
     return max((bottleneck_exact(a, b) for a, b in zip(da, db)), default=Fraction(0))
 
 
+def exact_db_too_large(*pairs: tuple[Any, Any]) -> str:
+    """Why :func:`exact_db` answered ``None`` on some of these ``(da, db)`` pairs of diagrams (one
+    per dimension each): the largest diagram's size against the rational matcher's budget."""
+    largest = max((len(x) for da, db in pairs for x in (*da, *db)), default=0)
+    return (f"no exact recheck: a diagram of {largest} points, over the rational matcher's budget of "
+            f"{EXACT_MAX_POINTS}")
+
+
 def db_band(*values: np.ndarray) -> float:
     # Diagram coordinates are copies of input values; hera's matching adds a few ulps of the
     # values' magnitude (measured: within 1 ulp of the rational matcher). 64 ulps of the scale.

@@ -28,7 +28,18 @@ import certificates
 from certificates.registry import Evidence
 from certificates.catalog import _topology_common as tc
 from certificates.catalog._topology_inputs import ConfidenceInput, NoiseInput
-from certificates.core import Assumption, Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
+from certificates.core import (
+    Assumption,
+    Decision,
+    FreeConstant,
+    LiteralAssumption,
+    Quantity,
+    RecheckResult,
+    Rigor,
+    Verdict,
+    decide,
+    recheck_outcome,
+)
 from certificates.errors import ClaimInputError
 
 # ------------------------------------------------------------------ PH.confidence_constants
@@ -63,7 +74,7 @@ def _confidence_evidence(inp: ConfidenceInput, arguments: list[Fraction], label:
     measured = max(gaps)
     bound = float(half_unit)
 
-    def recheck() -> tuple[bool | None, Rigor]:
+    def recheck() -> RecheckResult:
         # every quantity again from the input's decimals: ln, sqrt and the gap in 200-bit balls; one gap
         # proved above half a unit refutes, whatever another level's enclosure says
         undecided = False
@@ -74,18 +85,21 @@ def _confidence_evidence(inp: ConfidenceInput, arguments: list[Fraction], label:
                     return True, Rigor.EXACT
                 if not (gap < tc.arb_of(half_unit)):
                     undecided = True  # ln of a rational is transcendental: never exactly half a unit
-        return (None if undecided else False), Rigor.EXACT
+        if undecided:
+            return (None, Rigor.EXACT, "200-bit ball arithmetic could not separate a level's gap from half a unit "
+                    "(and proved none above it)")
+        return False, Rigor.EXACT
 
     decision = decide(measured=measured, bound=bound, sense="<=", band=64 * tc.EPS * 4, rigor=Rigor.VERIFIED_FLOAT,
                       assumptions=[level], recheck=recheck, decisive_recheck=True)
     if decision.verdict is Verdict.HOLDS and decision.rigor is not Rigor.EXACT:
         # the statement is this arithmetic: decide it in balls too, so that HOLDS is a proof
-        violated, rigor = recheck()
+        violated, rigor, why = recheck_outcome(recheck())
         if violated is False:
             decision = Decision(Verdict.HOLDS, rigor, decision.slack, f"{decision.reason}; every gap < half a unit in "
                                 "200-bit ball arithmetic")
         elif violated is None:
-            decision = Decision(Verdict.INCONCLUSIVE, Rigor.VERIFIED_FLOAT, decision.slack, "ball arithmetic undecided")
+            decision = Decision(Verdict.INCONCLUSIVE, Rigor.VERIFIED_FLOAT, decision.slack, why or "ball arithmetic undecided")
     return Evidence(decision, bound, measured, tuple(quantities), (level,),
                     units="L_c sigma (|computed - stated|, bound: half a unit of the last stated decimal)")
 

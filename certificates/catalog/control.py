@@ -38,7 +38,17 @@ from hypothesis import strategies as st
 import certificates
 from certificates.registry import Claim, Evidence, band_for
 from certificates.catalog import _control_common as cc
-from certificates.core import Assumption, Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
+from certificates.core import (
+    Assumption,
+    Decision,
+    FreeConstant,
+    LiteralAssumption,
+    Quantity,
+    RecheckResult,
+    Rigor,
+    Verdict,
+    decide,
+)
 from certificates.errors import ClaimInputError
 
 __all__ = ["DelayExample", "PAPER_DELAY_EXAMPLE"]
@@ -330,8 +340,10 @@ class DelayBound(_DesignClaim):
                 memo["r"] = _t4_certified(design, witness)
             return memo["r"]
 
-        def recheck() -> tuple[bool | None, Rigor]:
-            return certified()["violated"], Rigor.EXACT
+        def recheck() -> RecheckResult:
+            r = certified()
+            # the certified recheck ran; its None is undecided, and r["why"] says what stopped it
+            return r["violated"], Rigor.EXACT, f"the certified recheck is undecided: {r['why']}"
 
         in_range = dt_max > first_switch  # a non-stable delay lies in [0, dt_max)
         if not agree or (unstable is not None) != in_range:
@@ -349,12 +361,6 @@ class DelayBound(_DesignClaim):
                        assumptions=assumptions, recheck=recheck, decisive_recheck=True)
             bound, measured = 0.5, z
             units = "closed-loop RHP roots at the witness delay (0: the chart is stable on the whole range)"
-        undecided = "the exact recheck was not possible"
-        if d.verdict is Verdict.INCONCLUSIVE and memo and memo["r"]["violated"] is None and \
-                d.reason.endswith(undecided):
-            # the certified recheck ran and decided nothing: say what stopped it (decide's words say "not possible")
-            d = Decision(d.verdict, d.rigor, d.slack,
-                         f"{d.reason[: -len(undecided)]}the certified recheck is undecided: {memo['r']['why']}")
         if d.verdict is Verdict.HOLDS and d.rigor is not Rigor.EXACT:
             r = certified()
             if r["violated"] is False:

@@ -15,7 +15,16 @@ import numpy as np
 
 import certificates
 from certificates.registry import Evidence, band_for, tolerance_value
-from certificates.core import Assumption, Decision, FreeConstant, Quantity, Rigor, Verdict, decide
+from certificates.core import (
+    Assumption,
+    Decision,
+    FreeConstant,
+    Quantity,
+    RecheckResult,
+    Rigor,
+    Verdict,
+    decide,
+)
 from certificates.catalog import _onn_common as common
 from certificates.catalog import _onn_consensus_common as cc
 from certificates.catalog._onn_consensus_common import (
@@ -746,11 +755,13 @@ class RateCorrected(Rate):
         bound = max(abs(1 - an.eta * an.mu), abs(1 - an.eta * an.L_total))
         assumptions = [a for a in evidence.assumptions if a.name != "claimed_rate_defined"]
 
-        def recheck() -> tuple[bool | None, Rigor]:
+        def recheck() -> RecheckResult:
             from certificates.exact import ball, recheck_violation
 
-            if an.ker_dim == 0 or not common.exact_allowed(an.m):
-                return None, Rigor.EXACT
+            if an.ker_dim == 0:
+                return None, Rigor.EXACT, "ker C = {0}: no direction to recheck"
+            if not common.exact_allowed(an.m):
+                return None, Rigor.EXACT, _no_exact_recheck(an)
             direction = an.worst_direction()
 
             def compute() -> tuple[Any, Any]:
@@ -766,7 +777,10 @@ class RateCorrected(Rate):
             violated, rigor = recheck_violation(compute, sense="<=")()
             # One direction not violating proves nothing about the others: only a confirmed
             # violation decides.
-            return (True, rigor) if violated is True else (None, rigor)
+            if violated is True:
+                return True, rigor
+            return (None, rigor, f"the {rigor} recheck of the worst direction found does not confirm a violation, "
+                    "and one direction proves nothing about the others")
 
         if an.sparse:
             decision = _corrected_rate_sparse(an, assumptions, evidence.solutions, band_for(tolerance, 1.0))

@@ -34,7 +34,18 @@ from certificates.registry import Claim, Evidence, band_for, tolerance_value
 from certificates.catalog import _dynamics_common as dc
 from certificates.catalog import _onn_common as onn
 from certificates.catalog._ortsf_traces import Trace, _fmpq, _trace
-from certificates.core import Assumption, Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
+from certificates.core import (
+    Assumption,
+    Decision,
+    FreeConstant,
+    LiteralAssumption,
+    Quantity,
+    RecheckResult,
+    Rigor,
+    Verdict,
+    decide,
+    recheck_outcome,
+)
 from certificates.errors import ClaimInputError
 
 __all__ = ["PredictionInput", "PredictorInput", "Trace"]
@@ -281,7 +292,8 @@ class PredictorLipschitz(Claim):
             norm_sq = exact_lipschitz_squared(d, h, inp.norm)
             out_sq, hist_sq = _rational_witness(d, h, inp.norm)
             if out_sq != norm_sq * hist_sq:
-                return None, Rigor.EXACT
+                return (None, Rigor.EXACT, "the closed-form ||P||^2 and its rational attaining pair disagree, so "
+                        "neither decides")
             bound = 1 + Fraction(d) * Fraction(inp.L_phi)
             return norm_sq > bound * bound, Rigor.EXACT
 
@@ -296,7 +308,7 @@ def _upgrade(decision: Decision, recheck: Any) -> Decision:
     INCONCLUSIVE when the exact procedure disagrees with the float computation."""
     if decision.verdict is not Verdict.HOLDS or decision.rigor is Rigor.EXACT:
         return decision
-    violated, rigor = recheck()
+    violated, rigor, _ = recheck_outcome(recheck())
     if violated is False:
         return Decision(Verdict.HOLDS, rigor, decision.slack, f"{decision.reason}; holds in {rigor} arithmetic")
     if violated is True:
@@ -335,21 +347,10 @@ def decide_exactly(error: Any, bound: Any) -> tuple[bool | None, Rigor]:
     return (None if holds is None else not holds), Rigor.VERIFIED_FLOAT
 
 
-def _undecided_in_balls(decision: Decision) -> Decision:
-    """``decision`` with the reason of a ball decision undecided at every precision of
-    :data:`_BALL_PRECISIONS` said as such (:func:`certificates.decide` words a decisive recheck's
-    ``None`` "not possible"; here it ran, and the error may equal the bound)."""
-    tail = "; the exact recheck was not possible"
-    if decision.verdict is not Verdict.INCONCLUSIVE or not decision.reason.endswith(tail):
-        return decision
-    return Decision(decision.verdict, decision.rigor, decision.slack,
-                    f"{decision.reason[: -len(tail)]}; ball arithmetic could not separate the error from the bound "
-                    f"at up to {max(_BALL_PRECISIONS)} bits (they may be equal)")
-
-
-def _with_precision(compute: Any) -> tuple[bool | None, Rigor]:
+def _with_precision(compute: Any) -> RecheckResult:
     """The ``(violated, rigor)`` of ``compute()`` at the first precision of :data:`_BALL_PRECISIONS`
-    where its balls decide; ``None`` where none does (a decisive recheck: INCONCLUSIVE)."""
+    where its balls decide; ``None`` where none does (a decisive recheck: INCONCLUSIVE), with the
+    words for it: the recheck ran, and the error may equal the bound."""
     import flint
 
     saved = flint.ctx.prec
@@ -359,7 +360,8 @@ def _with_precision(compute: Any) -> tuple[bool | None, Rigor]:
             violated, rigor = compute()
             if violated is not None:
                 return violated, rigor
-        return None, Rigor.VERIFIED_FLOAT
+        return (None, Rigor.VERIFIED_FLOAT, "ball arithmetic could not separate the error from the bound at up "
+                f"to {max(_BALL_PRECISIONS)} bits (they may be equal)")
     finally:
         flint.ctx.prec = saved
 
@@ -526,7 +528,7 @@ class PredictionError(Claim):
         scale = max(abs(parts["actual"]), abs(parts["predicted"]))
         band = band_for(tolerance, error, bound, scale)
 
-        def recheck() -> tuple[bool | None, Rigor]:
+        def recheck() -> RecheckResult:
             def compute() -> tuple[bool | None, Rigor]:
                 R = inp.trace
                 a, b = Fraction(inp.t_s) - Fraction(h), Fraction(inp.t_s) + Fraction(d)
@@ -542,7 +544,7 @@ class PredictionError(Claim):
 
         decision = decide(measured=error, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, recheck=recheck, decisive_recheck=True)
-        return Evidence(_undecided_in_balls(_upgrade(decision, recheck)), bound, error, tuple(quantities),
+        return Evidence(_upgrade(decision, recheck), bound, error, tuple(quantities),
                         tuple(assumptions), (), parts["artifacts"], constants=constants)
 
 
@@ -581,7 +583,7 @@ class PredictionErrorCorrected(PredictionError):
         constants = (FreeConstant("K", "tightest", K, "trace units/s^2",
                                   admissible="K >= sup |R''| on the window; the bound grows with K"),)
 
-        def recheck() -> tuple[bool | None, Rigor]:
+        def recheck() -> RecheckResult:
             def compute() -> tuple[bool | None, Rigor]:
                 a, b = Fraction(t) - Fraction(h), Fraction(t) + Fraction(d)
                 K_exact = R.enclose_max_abs_derivative(a, b, order=2)
@@ -598,6 +600,6 @@ class PredictionErrorCorrected(PredictionError):
         band = band_for(tolerance, error, bound, scale)
         decision = decide(measured=error, bound=bound, sense="<=", band=band, rigor=Rigor.NUMERICAL,
                           assumptions=assumptions, recheck=recheck, decisive_recheck=True)
-        return dataclasses.replace(evidence, decision=_undecided_in_balls(_upgrade(decision, recheck)), bound=bound,
+        return dataclasses.replace(evidence, decision=_upgrade(decision, recheck), bound=bound,
                                    quantities=quantities,
                                    assumptions=assumptions, constants=constants)

@@ -34,7 +34,17 @@ from certificates.catalog._topology_inputs import (
     SurgeryInput,
     perturbed_states,
 )
-from certificates.core import Decision, FreeConstant, LiteralAssumption, Quantity, Rigor, Verdict, decide
+from certificates.core import (
+    Decision,
+    FreeConstant,
+    LiteralAssumption,
+    Quantity,
+    RecheckResult,
+    Rigor,
+    Verdict,
+    decide,
+    recheck_outcome,
+)
 
 __all__ = [
     "ConfidenceInput",
@@ -76,7 +86,7 @@ def _proof_grade(decision: Decision, recheck: Any, *, rounded: bool = False) -> 
     and verified-float for the operator (their rounding is ulps, far inside the slack)."""
     if decision.verdict is not Verdict.HOLDS or decision.rigor is Rigor.EXACT:
         return decision
-    violated, rigor = recheck()
+    violated, rigor, _ = recheck_outcome(recheck())
     if violated is False:
         if rounded:
             return Decision(Verdict.HOLDS, Rigor.VERIFIED_FLOAT, decision.slack, f"{decision.reason}; holds in exact "
@@ -150,10 +160,10 @@ class PHBottleneck(tc.TopologyClaim):
                      "attained by a constant shift of the edge values)"),
         ]
 
-        def recheck() -> tuple[bool | None, Rigor]:
+        def recheck() -> RecheckResult:
             exact = tc.exact_db(da, db)
             if exact is None:
-                return None, Rigor.EXACT
+                return None, Rigor.EXACT, tc.exact_db_too_large((da, db))
             return bool(exact > tc.exact_sup(ff, gg)), Rigor.EXACT
 
         assumptions = _filtration_assumptions(inp, ff, gg)
@@ -319,10 +329,10 @@ class PHMultiscale(tc.TopologyClaim):
                        Quantity("worst_case_ratio", 1.0, "1", "sup over all pairs and 1-Lipschitz Phi of sup_sigma d_B / "
                                 "||f - g||_inf (closed form: Phi_0 = Id and a constant shift attain it)")]
 
-        def recheck() -> tuple[bool | None, Rigor]:
+        def recheck() -> RecheckResult:
             exact = [tc.exact_db(a, b) for a, b in smoothed]
             if any(e is None for e in exact):
-                return None, Rigor.EXACT
+                return None, Rigor.EXACT, tc.exact_db_too_large(*smoothed)
             return bool(max(exact) > tc.exact_sup(ff, gg)), Rigor.EXACT
 
         band = tc.db_band(p.f, p.g) * 4

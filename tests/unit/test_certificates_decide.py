@@ -179,3 +179,33 @@ def test_a_recheck_that_does_not_exist_here_names_why_in_the_reason():
     ran = decide(measured=2.0, bound=1.0, sense="<=", band=1e-9, rigor=Rigor.NUMERICAL,
                  recheck=lambda: (False, Rigor.EXACT), no_recheck="never used")
     assert ran.verdict is Verdict.INCONCLUSIVE and "never used" not in ran.reason
+
+
+def test_a_recheck_names_what_stopped_it_in_its_third_element():
+    """``(None, rigor, why)``: the recheck's own words replace decide's generic ones, for a
+    confirming recheck (no recheck here: REFUTED at the float rigor) and for a decisive one
+    (undecided: INCONCLUSIVE); with any other outcome the words are not used."""
+    from certificates.core import Rigor, Verdict, decide, recheck_outcome
+
+    why = "a diagram of 90 points, over the budget of 80"
+    d = decide(measured=2.0, bound=1.0, sense="<=", band=1e-9, rigor=Rigor.NUMERICAL,
+               recheck=lambda: (None, Rigor.EXACT, why), no_recheck="generic words")
+    assert d.verdict is Verdict.REFUTED and d.rigor is Rigor.NUMERICAL
+    assert d.reason == f"violated by 1; {why}"
+    for measured in (2.0, 1.0):  # a violation, and an equality inside the band
+        d = decide(measured=measured, bound=1.0, sense="<=", band=1e-9, rigor=Rigor.NUMERICAL,
+                   recheck=lambda: (None, Rigor.EXACT, why), decisive_recheck=True)
+        assert d.verdict is Verdict.INCONCLUSIVE and d.reason.endswith(f"; {why}"), d.reason
+        assert "not possible" not in d.reason
+    plain = decide(measured=2.0, bound=1.0, sense="<=", band=1e-9, rigor=Rigor.NUMERICAL,
+                   recheck=lambda: (None, Rigor.EXACT), decisive_recheck=True)
+    assert plain.reason.endswith("the exact recheck was not possible")
+    confirmed = decide(measured=2.0, bound=1.0, sense="<=", band=1e-9, rigor=Rigor.NUMERICAL,
+                       recheck=lambda: (True, Rigor.EXACT, why))
+    assert confirmed.verdict is Verdict.REFUTED and confirmed.rigor is Rigor.EXACT and why not in confirmed.reason
+    holds = decide(measured=1.0, bound=1.0, sense="<=", band=1e-9, rigor=Rigor.NUMERICAL,
+                   recheck=lambda: (False, Rigor.EXACT, why), decisive_recheck=True)
+    assert holds.verdict is Verdict.HOLDS and why not in holds.reason
+    assert recheck_outcome((None, Rigor.EXACT)) == (None, Rigor.EXACT, None)
+    assert recheck_outcome((False, Rigor.EXACT, why)) == (False, Rigor.EXACT, None)
+    assert recheck_outcome((None, Rigor.EXACT, "")) == (None, Rigor.EXACT, None)

@@ -248,3 +248,31 @@ def test_delay_bound_undecided_certified_recheck_names_what_stopped_it(monkeypat
     assert cert.verdict is Verdict.INCONCLUSIVE
     assert "the certified recheck is undecided: no root enclosed (forced)" in cert.reason
     assert "not possible" not in cert.reason
+
+
+# ------------------------------------------------------------------ decisive rechecks name what stopped them
+
+
+def test_bottleneck_equality_over_the_matcher_budget_names_size_and_budget(monkeypatch):
+    """d_B = ||f - g||_inf exactly (a constant shift): inside the band, the decisive rational matcher
+    decides HOLDS exactly; over its budget the certificate is INCONCLUSIVE and says why."""
+    import dataclasses
+
+    inp = certificates.claim("PH.bottleneck").canonical_input()
+    shift = dataclasses.replace(inp, g=np.asarray(inp.f, dtype=float) + 0.5)
+    exact_cert = certificates.check("PH.bottleneck", shift)
+    assert exact_cert.verdict is Verdict.HOLDS and exact_cert.rigor is Rigor.EXACT
+    monkeypatch.setattr(tc, "EXACT_MAX_POINTS", 0)
+    cert = certificates.check("PH.bottleneck", shift)
+    assert cert.verdict is Verdict.INCONCLUSIVE, cert.reason
+    assert "over the rational matcher's budget of 0" in cert.reason and "not possible" not in cert.reason
+
+
+def test_confidence_constants_undecided_balls_say_so(monkeypatch):
+    """Every level's gap straddles half a unit (no gap proved above it): INCONCLUSIVE, in the
+    recheck's words."""
+    monkeypatch.setattr(tc, "arb_of", lambda value: flint.arb(float(value), 10.0))
+    cert = canonical("PH.confidence_constants")
+    assert cert.verdict is Verdict.INCONCLUSIVE, cert.reason
+    assert "could not separate a level's gap from half a unit" in cert.reason
+    assert "not possible" not in cert.reason
