@@ -24,6 +24,7 @@ from certificates.core import (
     FreeConstant,
     LiteralAssumption,
     Quantity,
+    RecheckResult,
     Rigor,
     SolveRecord,
     Verdict,
@@ -349,14 +350,41 @@ def _lexicographic_uniqueness(input: HierarchyInput, assumptions: list[Assumptio
         records.append(common.own_record("null space: layer vs stacked rank", "cross-check", accurate=False,
                                          residuals={"layer": float(layer_dims[-1]), "stacked": float(nullity)}))
 
-    def recheck() -> tuple[bool | None, Rigor]:
+    exact: dict[str, int] = {}
+
+    def recheck() -> RecheckResult:
         from certificates.exact import rank, recheck_violation
 
-        return recheck_violation(lambda: (N - rank(stack), 0), sense="==")()
+        if not common.exact_allowed(max(stack.shape)):
+            return (None, Rigor.EXACT, f"no exact recheck: [E; A_1; ...; A_k] is {stack.shape[0]} x {N}, over the "
+                    f"exact budget of {common.EXACT_MAX}")
+
+        def compute() -> tuple[int, int]:
+            exact["nullity"] = N - rank(stack)
+            return exact["nullity"], 0
+
+        # carried out: an exact step that fails decided nothing and does not confirm (False)
+        return common.carried_out(recheck_violation(compute, sense="==")())
 
     decision = decide(measured=float(nullity), bound=0.0, sense="==", band=0.5, rigor=Rigor.NUMERICAL,
                       assumptions=decide_on, solutions=records, recheck=recheck)
-    return Evidence(decision, 0.0, float(nullity), tuple(quantities), tuple(assumptions), tuple(records))
+    measured = float(nullity)
+    if "nullity" in exact:
+        # the exact rank decided: its nullity is the measured value (the float rank's tolerance can
+        # count a tiny but nonzero row as zero, e.g. a subnormal entry)
+        quantities.append(Quantity("exact_final_nullspace_dim", float(exact["nullity"]), "1",
+                                   "N - rank of [E; A_1; ...; A_k] in exact rational arithmetic"))
+        if exact["nullity"] != nullity:
+            e = exact["nullity"]
+            measured = float(e)
+            float_words = f"the float rank said {nullity}: its tolerance counts a tiny nonzero row as zero"
+            if decision.verdict is Verdict.REFUTED and decision.rigor is Rigor.EXACT:
+                decision = Decision(decision.verdict, decision.rigor, -measured,
+                                    f"nullity {e} != 0 in exact rational arithmetic ({float_words})")
+            else:  # e == 0: unique for the data, but the layer solved with the float rank's null space
+                decision = Decision(decision.verdict, decision.rigor, 0.0 if e == 0 else -measured,
+                                    f"{decision.reason}: the exact nullity is {e} ({float_words})")
+    return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions), tuple(records))
 
 
 def literal_hierarchy() -> HierarchyInput:

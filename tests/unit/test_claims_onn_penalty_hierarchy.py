@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 
 import certificates
-from certificates import Verdict
+from certificates import Rigor, Verdict
 from certificates.catalog.onn_consensus import canonical_scene
 from certificates.catalog.onn_hierarchy import (
     HierarchyInput,
@@ -247,7 +247,28 @@ def test_property_hierarchy_nullity_matches_exact_and_layer(inp):
     _, dim = exact_lexicographic(inp)
     if cert.verdict in (Verdict.HOLDS, Verdict.REFUTED):
         assert cert.measured == dim
-        assert cert.quantity("layer_final_nullspace_dim").value == dim
+        layer = cert.quantity("layer_final_nullspace_dim").value
+        if layer != dim:  # the float rank's tolerance (a subnormal row): the exact rank decided, and says so
+            assert cert.verdict is Verdict.REFUTED and cert.rigor is Rigor.EXACT
+            assert cert.quantity("exact_final_nullspace_dim").value == dim
+            assert f"the float rank said {layer:g}" in cert.reason
+
+
+def test_hierarchy_nullity_of_a_subnormal_row_is_the_exact_one():
+    """A = [[0, 2^-149]]: the float rank counts the row as zero (nullity 2), the exact rank does not
+    (nullity 1). Found by the property above; the certificate showed the float nullity at rigor exact."""
+    A = np.array([[0.0, 1.40129846e-45]])
+    inp = HierarchyInput((("L1", A, np.zeros(1)),), perturbation=((np.zeros((1, 2)), np.zeros(1)),), delta=0.1)
+    cert = certificates.check("T6.hierarchy.attained", inp)
+    assert cert.verdict is Verdict.REFUTED and cert.rigor is Rigor.EXACT
+    assert cert.measured == 1.0 == exact_lexicographic(inp)[1] and cert.slack == -1.0
+    assert "nullity 1 != 0 in exact rational arithmetic" in cert.reason and "float rank said 2" in cert.reason
+    # two subnormal pivots: exactly full rank (unique), the float rank says nullity 2: not confirmed
+    tiny = HierarchyInput((("L1", 1e-300 * np.eye(2), np.zeros(2)),), perturbation=((np.zeros((2, 2)), np.zeros(2)),),
+                          delta=0.1)
+    cert = certificates.check("T6.hierarchy.attained", tiny)
+    assert cert.verdict is Verdict.INCONCLUSIVE and cert.measured == 0.0
+    assert "the exact nullity is 0" in cert.reason
 
 
 def test_infeasible_wrong_least_violation_point_is_inconclusive(monkeypatch):
