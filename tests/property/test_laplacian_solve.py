@@ -59,6 +59,24 @@ def _graph(kind: str, n: int, seed: int) -> np.ndarray:
     return np.array(list(G.edges), dtype=np.int64)
 
 
+
+def _is_factorization(method: str, *, after_cg: bool = False) -> bool:
+    """Whether ``method`` names a factorization (after a CG attempt: ``"pcg, then ..."``): the one
+    ``$ONNVERIFY_FACTORIZATION`` forces (CI's second pass forces CHOLMOD), else QDLDL or CHOLMOD
+    (the size rule's choices; CHOLMOD only where scikit-sparse is installed)."""
+    import os
+
+    from onnverify._internal.program_factor import FACTORIZATION_ENV, _cholmod_module
+
+    if after_cg:
+        head, _, method = method.partition(", then ")
+        if head != "pcg":
+            return False
+    forced = os.environ.get(FACTORIZATION_ENV, "").strip().lower()
+    if forced and forced != "auto":
+        return method == forced
+    return method == "qdldl" or (method == "cholmod" and _cholmod_module() is not None)
+
 @given(st.sampled_from(["scale_free", "geometric"]), st.integers(640, 1200), st.integers(0, 2**16),
        st.floats(0.0, 8.0), st.sampled_from([1e-6, 1e-9, 1e-12]))
 def test_cg_reaches_its_target_or_the_factorization_answers(kind, n, seed, spread, rtol):
@@ -74,9 +92,9 @@ def test_cg_reaches_its_target_or_the_factorization_answers(kind, n, seed, sprea
     from onnverify._internal.laplacian_solve import LAPLACIAN_CG_MIN_NODES
 
     if U.shape[0] + 1 < LAPLACIAN_CG_MIN_NODES:  # a geometric graph's largest component
-        assert solver.method == "qdldl" and solver.iterations == 0
+        assert _is_factorization(solver.method) and solver.iterations == 0
     else:
-        assert solver.method in ("pcg", "pcg, then qdldl")
+        assert solver.method == "pcg" or _is_factorization(solver.method, after_cg=True)
     relres = np.linalg.norm(L @ phi - r) / np.linalg.norm(r)
     if solver.method == "pcg":
         assert solver.iterations > 0
@@ -84,7 +102,7 @@ def test_cg_reaches_its_target_or_the_factorization_answers(kind, n, seed, sprea
     else:  # the factorization's answer: accurate to rounding
         assert relres <= 1e-10 * max(1.0, float(np.linalg.cond(L.toarray())) * 1e-6)
     exact = LaplacianSolver(U).solve(r)
-    assert LaplacianSolver(U).method == "qdldl"
+    assert _is_factorization(LaplacianSolver(U).method)
     scale = np.abs(exact).max()
     if solver.method != "pcg":
         np.testing.assert_allclose(phi, exact, atol=1e-8 * scale)
@@ -131,7 +149,7 @@ def test_structured_cpl_falls_back_to_the_factorization_when_cg_misses_the_tier(
     rng = np.random.default_rng(3)
     program = ov.build_projection(scene.with_(edge_weights=10.0 ** rng.uniform(-3, 3, scene.n_edges)))
     r = ov.solve(program, backend="structured", tolerance="high")
-    assert r.details["laplacian_solver"] == "pcg, then qdldl"
+    assert _is_factorization(r.details["laplacian_solver"], after_cg=True)
     assert 0 < r.details["cg_iterations"] <= budget
     assert r.accurate
     ref = ov.solve(program, backend="direct", tolerance="high")
@@ -151,14 +169,14 @@ def test_an_inaccurate_cg_answer_is_replaced_by_the_factorizations(monkeypatch):
     monkeypatch.setattr(ls.LaplacianSolver, "__init__", loose)
     program = ov.build_projection(generate_scene("scale_free", 3000, seed=5))
     r = ov.solve(program, backend="structured", tolerance="high")
-    assert r.details["laplacian_solver"] == "pcg, then qdldl"
+    assert _is_factorization(r.details["laplacian_solver"], after_cg=True)
     assert r.accurate
 
 
 def test_geometric_scenes_factorize():
     program = ov.build_projection(generate_scene("geometric", 2000, seed=4))
     r = ov.solve(program, backend="structured", tolerance="high")
-    assert r.accurate and r.details["laplacian_solver"] == "qdldl" and r.details["cg_iterations"] == 0
+    assert r.accurate and _is_factorization(r.details["laplacian_solver"]) and r.details["cg_iterations"] == 0
 
 
 # ---------------------------------------------------------------- CCL: CG on pinned anchors
@@ -230,7 +248,7 @@ def test_structured_consensus_falls_back_to_factorizing_the_reduced_hessian(monk
     monkeypatch.setattr(ls, "_CG_MAX_ITER", 3)
     program = ov.build_consensus(generate_scene("scale_free", 3000, seed=8))
     r = ov.solve(program, backend="structured", tolerance="high")
-    assert r.accurate and r.details["laplacian_solver"] == "pcg, then qdldl"
+    assert r.accurate and _is_factorization(r.details["laplacian_solver"], after_cg=True)
     ref = ov.solve(program, backend="direct", tolerance="high")
     np.testing.assert_allclose(r.x, ref.x, atol=1e-7 * (1.0 + np.abs(ref.x).max()))
 
@@ -261,7 +279,7 @@ def test_penalty_multiplier_by_cg_equals_the_factorizations_on_a_scale_free_scen
     analysis = analyze_constraints(scene, program="build_penalty", check_rank=False)
     solve = AffineSet(scene, analysis).minimizer(sp.csc_array(program.task.Q), program.task.c)
     x_exact, lam_exact = solve(program.task.c)
-    assert solve.laplacian_solver.method == "qdldl"
+    assert _is_factorization(solve.laplacian_solver.method)
     np.testing.assert_allclose(lam_cg, lam_exact, rtol=0, atol=1e-10 * np.abs(lam_exact).max())
     assert program.rho_star == pytest.approx(float(np.linalg.norm(lam_exact)), rel=1e-11)
     above = ov.build_penalty(scene, rho=1.01 * program.rho_star)
@@ -277,7 +295,7 @@ def test_small_scale_free_scenes_factorize_their_laplacian_but_cg_their_reduced_
     assert 64 <= scene.n_nodes < LAPLACIAN_CG_MIN_NODES
     assert is_small_world(scene.forest.depth, scene.n_nodes)
     cpl = ov.solve(ov.build_projection(scene), backend="structured", tolerance="high")
-    assert cpl.accurate and cpl.details["laplacian_solver"] == "qdldl"
+    assert cpl.accurate and _is_factorization(cpl.details["laplacian_solver"])
     consensus = ov.solve(ov.build_consensus(scene), backend="structured", tolerance="high")
     assert consensus.accurate and consensus.details["laplacian_solver"] == "pcg"
 
