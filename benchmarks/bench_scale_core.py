@@ -32,6 +32,8 @@ Run:  python benchmarks/bench_scale_core.py --baseline /tmp/base --sizes 10000 1
       python benchmarks/bench_scale_core.py --cold-factorizations --sizes 1000 3000 5000 10000 ...
       (the rule of the structured CPL's cold factor+solve: QDLDL against CHOLMOD's simplicial and
       automatic modes on geometric and grid graphs, this tree only)
+      python benchmarks/bench_scale_core.py --kept-factorizations --sizes 10000 40000 200000
+      (the CHOLMOD mode of a factor kept across frames: factor once, then single re-solves)
 Medians over ``--repeats`` alternating rounds (one round above 2e5 edges, where a child holds
 about 2 GB); seconds on the clock ``--clock`` picks (wall by default). Single-threaded BLAS.
 """
@@ -287,6 +289,58 @@ def cold_factorizations(sizes: list[int], max_rounds: int) -> None:
                   flush=True)
 
 
+def kept_factorizations(sizes: list[int], max_rounds: int, solves: int = 21) -> None:
+    """The CHOLMOD mode of a factor kept across frames (a prepared program's, :meth:`AffineSet.
+    _laplacian_factor` without ``cold``): the grounded Laplacian as in :func:`cold_factorizations`
+    factored once (``factor``) and then re-solved (``solve``: the median of ``solves``
+    single-right-hand-side solves with the kept factor, what each frame pays), QDLDL against
+    CHOLMOD simplicial and automatic, rounds alternating, medians of process CPU time, ratios to
+    QDLDL from the same run."""
+    from onnverify._internal.program_factor import (
+        grounded_laplacian_lower,
+        grounded_laplacian_upper,
+        spd_factor,
+    )
+
+    print("| graph | edges | unknowns | rounds | QDLDL factor / solve CPU ms | CHOLMOD simplicial / QDLDL "
+          "(factor; solve) | CHOLMOD auto / QDLDL (factor; solve) |")
+    print("|---|---|---|---|---|---|---|")
+    for family in ("geometric", "grid"):
+        for m in sizes:
+            E = geometric_edges(m, seed=m) if family == "geometric" else grid_edges(m)
+            n = int(E.max()) + 1
+            w = np.random.default_rng(m).uniform(0.5, 2.0, len(E))
+            ki = np.arange(n, dtype=np.int64) - 1
+            b = np.random.default_rng(m + 1).standard_normal(n - 1)
+            U, Lo = grounded_laplacian_upper(E, ki, w), grounded_laplacian_lower(E, ki, w)
+            makers = {
+                "qdldl": lambda: spd_factor(U, upper=True, method="qdldl"),
+                "simplicial": lambda: spd_factor(Lo, lower=True, method="cholmod", cholmod_mode="simplicial"),
+                "auto": lambda: spd_factor(Lo, lower=True, method="cholmod", cholmod_mode="auto"),
+            }
+            t0 = time.process_time()
+            makers["qdldl"]()
+            rounds = int(min(max_rounds, max(3, 1.0 / max(time.process_time() - t0, 1e-6))))
+            factor: dict[str, list[float]] = {k: [] for k in makers}
+            solve: dict[str, list[float]] = {k: [] for k in makers}
+            for _ in range(rounds):
+                for k, make in makers.items():
+                    t0 = time.process_time()
+                    f = make()
+                    factor[k].append(time.process_time() - t0)
+                    each = []
+                    for _ in range(solves):
+                        t0 = time.process_time()
+                        f.solve(b)
+                        each.append(time.process_time() - t0)
+                    solve[k].append(statistics.median(each))
+            fm = {k: statistics.median(v) for k, v in factor.items()}
+            sm = {k: statistics.median(v) for k, v in solve.items()}
+            print(f"| {family} | {len(E)} | {n - 1} | {rounds} | {1e3 * fm['qdldl']:.3g} / {1e3 * sm['qdldl']:.3g} | "
+                  f"{fm['simplicial'] / fm['qdldl']:.2f}; {sm['simplicial'] / sm['qdldl']:.2f} | "
+                  f"{fm['auto'] / fm['qdldl']:.2f}; {sm['auto'] / sm['qdldl']:.2f} |", flush=True)
+
+
 def piqp_cold(scene, out: dict) -> dict:
     """PIQP setup + solve on the CPL QP of ``scene`` (span and settings: the module docstring)."""
     import piqp
@@ -355,6 +409,9 @@ def main() -> None:
     ap.add_argument("--cold-factorizations", action="store_true",
                     help="only the cold factor+solve rule (QDLDL against CHOLMOD's modes on "
                          "geometric and grid graphs of --sizes edges, this tree)")
+    ap.add_argument("--kept-factorizations", action="store_true",
+                    help="only the kept factor's CHOLMOD mode (factor once, then single re-solves: "
+                         "QDLDL against CHOLMOD's modes on geometric and grid graphs, this tree)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
@@ -362,6 +419,9 @@ def main() -> None:
         return
     if args.cold_factorizations:
         cold_factorizations(args.sizes, max(3, args.repeats))
+        return
+    if args.kept_factorizations:
+        kept_factorizations(args.sizes, max(3, args.repeats))
         return
     trees = [("after", CURRENT)] + ([("before", args.baseline.resolve())] if args.baseline else [])
     rows = []

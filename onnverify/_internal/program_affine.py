@@ -114,7 +114,8 @@ class AffineSet:
 
         The factorization is :func:`~onnverify._internal.program_factor.choose_factorization`'s,
         with its rule for one factor+solve when ``cold`` (the structured solve) and the graph is
-        not small-world (CHOLMOD's simplicial mode up to ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS``),
+        not small-world; CHOLMOD runs in its simplicial mode up to ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS``
+        on a graph that is not small-world, cold or kept (a prepared program's factor),
         and the Laplacian is assembled as the triangle it reads: the lower one for CHOLMOD, the
         upper one for QDLDL (and SuperLU)."""
         k = self.keep.size
@@ -125,7 +126,11 @@ class AffineSet:
         lower = method == "cholmod"
         assemble = grounded_laplacian_lower if lower else grounded_laplacian_upper
         T = assemble(self.edges, self.keep_index, np.asarray(w, dtype=float))
-        mode = "simplicial" if cold and k <= CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS else None
+        # simplicial on graphs with small separators, cold or kept: CHOLMOD's automatic choice
+        # goes supernodal on grids from 5e3 unknowns, where the reference BLAS makes both its
+        # factor (1.7-1.9x) and its re-solves (1.6-3x) slower than the simplicial mode's
+        # (benchmarks/bench_scale_core.py --cold-factorizations; --kept-factorizations)
+        mode = "simplicial" if not self.small_world and k <= CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS else None
         return LaplacianSolver(T, rtol=rtol, small_world=self.small_world, field=field,
                                lower=lower, method=method, cholmod_mode=mode)
 

@@ -89,6 +89,21 @@ grid       300312    150543         778           1.12                   1.10
 makes it up to 2x slower than QDLDL: grids from 5e3 unknowns. At 1e6 edges, one run: geometric
 simplicial 1.28 s, automatic 1.38 s; grid simplicial 7.3 s, automatic (supernodal) 4.7 s, hence
 the automatic mode above ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS``.)
+
+A factor kept across frames (a prepared program's, from ``CHOLMOD_MIN_UNKNOWNS`` unknowns) is
+also CHOLMOD's simplicial mode on such graphs: measured by ``benchmarks/bench_scale_core.py
+--kept-factorizations`` (factor once, then the median of 21 single-right-hand-side re-solves,
+ratios to QDLDL, CPU medians of 3-5 alternating rounds, one run):
+
+=========== ======= ========= ==================== ==================== ====================
+graph        edges  unknowns  QDLDL factor/solve   simplicial f; solve  auto f; solve
+=========== ======= ========= ==================== ==================== ====================
+geometric    41411      8418    15.3 / 0.317 ms        0.80; 0.88           0.80; 0.89
+geometric   208534     42094     125 / 2.63 ms         0.56; 0.72           0.88; 2.52
+grid          9940      5040     4.2 / 0.133 ms        0.92; 0.64           2.28; 1.96
+grid         40044     20163    31.4 / 0.956 ms        1.08; 0.70           1.91; 2.90
+grid        200344    100488     344 / 14 ms           1.20; 0.85           1.60; 1.66
+=========== ======= ========= ==================== ==================== ====================
 """
 
 from __future__ import annotations
@@ -115,7 +130,8 @@ CHOLMOD_MIN_UNKNOWNS = 4000
 # grids), assembled as the triangle the chosen factorization reads (the lower one for CHOLMOD: no
 # transposed copy, no conversion by scikit-sparse), CHOLMOD in its simplicial mode up to
 # ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS`` (see the second table of the module docstring). A factor
-# kept across frames stays on ``CHOLMOD_MIN_UNKNOWNS``: there QDLDL's factor also runs the
+# kept across frames stays on ``CHOLMOD_MIN_UNKNOWNS`` (in the simplicial mode too on these
+# graphs: the third table): there QDLDL's factor also runs the
 # prepared program's fused frame; small-world graphs too (their factors fill in: CHOLMOD's
 # supernodal mode wins only from about 4e3 unknowns, the first table's scale-free rows).
 CHOLMOD_MIN_UNKNOWNS_COLD = 1000

@@ -194,6 +194,30 @@ def test_a_prepared_program_keeps_the_kept_rule(grid_scene, monkeypatch):
     assert prepare_projection(grid_scene).factorization == "qdldl"
 
 
+def test_a_prepared_program_on_a_grid_keeps_a_simplicial_cholmod_factor(monkeypatch):
+    """From CHOLMOD_MIN_UNKNOWNS a prepared CPL's kept factor is CHOLMOD's, in its simplicial mode on
+    a graph that is not small-world: the automatic mode goes supernodal on grids from 5e3 unknowns,
+    1.6-3x slower per re-solve on the reference BLAS (bench_scale_core.py --kept-factorizations);
+    its frames agree with QDLDL's."""
+    from onnverify.programs import prepare_projection
+
+    modes = _recorded_cholmod_modes(monkeypatch)
+    monkeypatch.delenv(ENV, raising=False)
+    scene = generate_scene("grid", 10000, seed=0)
+    assert scene.n_nodes - 1 >= pf.CHOLMOD_MIN_UNKNOWNS
+    prepared = prepare_projection(scene)
+    assert prepared.factorization == "cholmod" and modes == [("simplicial", scene.n_nodes - 1)]
+    rng = np.random.default_rng(0)
+    x_hat = np.asarray(scene.x_hat) + 0.1 * rng.standard_normal(scene.n_edges)
+    frame = prepared.solve(x_hat)
+    monkeypatch.setenv(ENV, "qdldl")
+    reference = prepare_projection(scene)
+    assert reference.factorization == "qdldl"
+    other = reference.solve(x_hat)
+    assert frame.accurate and other.accurate
+    np.testing.assert_allclose(frame.x, other.x, rtol=0, atol=1e-10 * (1.0 + np.abs(other.x).max()))
+
+
 def test_small_world_graphs_stay_on_the_kept_rule_when_cold(monkeypatch):
     import onnverify._internal.laplacian_solve as ls
 
