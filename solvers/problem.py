@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from solvers._internal.convexity import Convexity, NotPSD, check_convexity
+from solvers._internal.convexity import Convexity, NotPSD, check_convexity, gram_convexity
 from solvers.errors import (
     BoundsError,
     MissingDataError,
@@ -247,6 +247,32 @@ def _symmetric(P: sp.csc_matrix) -> sp.csc_matrix:
     return ((P + T) * 0.5).tocsc()
 
 
+def _gram_psd(P: sp.csc_matrix, factors: Any) -> Convexity | None:
+    """:func:`solvers._internal.convexity.gram_convexity` for ``psd_factors = (Q, K)``."""
+    if not isinstance(factors, (tuple, list)) or len(factors) != 2:
+        raise ShapeError(f"psd_factors: expected a pair (Q, K) with P = Q + K K', got "
+                         f"{type(factors).__name__}", field="psd_factors")
+    n = P.shape[0]
+    parts = []
+    for name, M in zip("QK", factors):
+        try:
+            M = sp.csc_matrix(M, dtype=float) if sp.issparse(M) else sp.csc_matrix(np.asarray(M, dtype=float))
+        except (TypeError, ValueError) as err:
+            raise ProblemError(f"psd_factors: {name}: expected a matrix of real numbers, got "
+                               f"{type(factors[len(parts)]).__name__}", field="psd_factors") from err
+        if not np.all(np.isfinite(M.data)):
+            raise NonFiniteError(f"psd_factors: {name}: expected finite entries", field="psd_factors")
+        parts.append(M)
+    Q, K = parts
+    if Q.shape != (n, n):
+        raise ShapeError(f"psd_factors: Q is {Q.shape[0]} x {Q.shape[1]}, expected {n} x {n} (the size of P)",
+                         field="psd_factors")
+    if K.shape[0] != n:
+        raise ShapeError(f"psd_factors: K has {K.shape[0]} rows, expected {n} (the size of P)",
+                         field="psd_factors")
+    return gram_convexity(P, Q, K)
+
+
 def _check_psd(P: sp.csc_matrix) -> Convexity:
     """Certified decision that ``P`` is PSD (``solvers._internal.convexity``), for any ``n``."""
     try:
@@ -275,6 +301,11 @@ class QP:
         G, h: inequality constraints ``G x <= h`` (``G`` of shape ``(p, n)``); both or
             neither. ``h`` may hold ``+inf`` (that row is inactive), never ``-inf``.
         lb, ub: bounds; ``-inf``/``+inf`` (or ``None``) where a variable is unbounded.
+        psd_factors: ``(Q, K)`` when the caller built ``P = Q + K K'`` (``Q`` PSD, e.g. a
+            diagonal): ``P`` is then certified PSD from ``lambda_min(Q)`` and the recomputed
+            ``||P - Q - K K'||`` without a factorization of ``P`` (``convexity.method ==
+            "gram"``); a decomposition that does not certify decides nothing, and ``P`` is
+            checked as without it.
 
     Every array must hold real numbers: integer or floating dtypes, dense or scipy.sparse.
 
@@ -302,6 +333,8 @@ class QP:
         h: Any = None,
         lb: Any = None,
         ub: Any = None,
+        *,
+        psd_factors: tuple[Any, Any] | None = None,
     ) -> None:
         if P is None:
             raise MissingDataError("P: expected an (n, n) matrix, got None", field="P")
@@ -312,7 +345,9 @@ class QP:
         if n == 0:
             raise ShapeError("P: expected at least one variable, got shape (0, 0)", field="P")
         Pm = _symmetric(Pm)
-        convexity = _check_psd(Pm)
+        convexity = _gram_psd(Pm, psd_factors) if psd_factors is not None else None
+        if convexity is None:
+            convexity = _check_psd(Pm)
         qv = _as_vector(q, "q", n)
         if not np.all(np.isfinite(qv)):
             raise NonFiniteError("q: expected finite entries, found inf", field="q")

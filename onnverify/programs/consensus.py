@@ -87,7 +87,9 @@ def build_consensus(scene, *, task: QuadraticTask | None = None) -> ConsensusPro
     task = task_for(scene, task)
     analysis = analyze_constraints(scene, program="build_consensus")
     P = sp.csc_array(task.Q + scene.L1)
-    qp = QP(P=P, q=task.c, A=scene.C, b=scene.tau)
+    # L1 = B1 B1': P is PSD from Q's certificate and the recomputed difference, without the
+    # general check's factorization or Lanczos (5 s of a 5.4 s build at 1e5 edges)
+    qp = QP(P=P, q=task.c, A=scene.C, b=scene.tau, psd_factors=(task.Q, scene.B1))
     L, mu, _ = task.curvature()
     return ConsensusProgram(
         scene=scene, task=task, qp=qp, analysis=analysis, affine=AffineSet(scene, analysis),

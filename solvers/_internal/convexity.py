@@ -27,6 +27,15 @@ Routes, cheapest first (each is exact or carries a rounding-error bound):
    accepted as *not certified* (``Convexity.certified is False``), which is recorded, never
    silent.
 
+A caller that built ``P = Q + K K'`` may pass the two parts (:func:`gram_convexity`, the
+``psd_factors`` of :class:`solvers.QP`): ``lambda_min(P) >= lambda_min(Q) - ||P - Q - K K'||_2``
+(Weyl's inequality, ``K K'`` being PSD), with ``Q`` decided by the routes above (a diagonal ``Q``
+by route 1) and the difference recomputed from the three matrices, its rounding bounded. No
+factorization of ``P``: the consensus Hessian ``W + B1 B1'`` of a 1e5-edge scene fails
+Gershgorin, its RCM envelope exceeds ``FILL_BUDGET``, and route 5's Lanczos took 5 s. A
+decomposition that does not certify (a wrong ``K``, a ``Q`` that is not PSD) decides nothing:
+the routes above then decide ``P`` itself.
+
 Positive definiteness (``lambda_min > 0``, certified) is decided on demand the same way on
 ``P - s I`` (:func:`positive_definiteness`): a strictly convex QP cannot be unbounded below,
 so a DUAL_INFEASIBLE claim on it is refused without looking at the certificate.
@@ -39,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Convexity", "NotPSD", "check_convexity", "positive_definiteness"]
+__all__ = ["Convexity", "NotPSD", "check_convexity", "gram_convexity", "positive_definiteness"]
 
 #: ``tau / max|P_ij|``: the relative tolerance of the decision.
 PSD_TOLERANCE = 1e-9
@@ -68,7 +77,8 @@ class Convexity:
 
     Attributes:
         method: ``"diagonal"``, ``"gershgorin"``, ``"cholesky"`` (dense), ``"ldl"`` (sparse
-            QDLDL), ``"eigh"`` or ``"lanczos"`` (fallbacks).
+            QDLDL), ``"gram"`` (a given ``P = Q + K K'``), ``"eigh"`` or ``"lanczos"``
+            (fallbacks).
         lambda_min_lower: certified lower bound on the smallest eigenvalue of ``P`` (``None``
             when not certified).
         tolerance: ``tau``, the absolute tolerance of the decision.
@@ -316,6 +326,66 @@ def check_convexity(P: sp.csc_matrix) -> Convexity:
         return _decide(P)
     except NotPSD as found:
         raise _sharpen(P, found, tau) from None
+
+
+def _max_abs_sum(A, axis: int) -> float:
+    """The largest row (``axis=1``) or column (``axis=0``) sum of the nonnegative sparse ``A``."""
+    return float(np.asarray(A.sum(axis=axis)).max(initial=0.0)) if A.nnz else 0.0
+
+
+def gram_convexity(P: sp.csc_matrix, Q, K) -> Convexity | None:
+    """A certificate that ``P`` is PSD from a claimed decomposition ``P = Q + K K'``, or ``None``
+    when it does not certify ``lambda_min(P) >= -tau`` (see the module docstring).
+
+    ``lambda_min(P) >= lambda_min(Q) - ||E||_2``, ``E = P - Q - K K'`` (Weyl; ``K K' >= 0``), where
+    ``lambda_min(Q)`` is :func:`check_convexity`'s certified bound and ``||E||_2 <= sqrt(||E||_1
+    ||E||_inf)`` for the computed ``E``, plus its rounding: each entry of ``fl(K K')`` is a dot
+    product of at most ``d`` terms (``d`` the most entries in a row of ``K``), so ``|fl(K K') - K K'|
+    <= gamma_d |K||K|'``, and the two subtractions add ``u`` of their terms; ``|| |K||K|' ||_2 <=
+    || |K| ||_inf || |K| ||_1``.
+
+    Args:
+        P: the symmetric matrix (as :class:`solvers.QP` holds it).
+        Q: ``(n, n)`` the claimed PSD part (any scipy.sparse format or dense).
+        K: ``(n, r)`` the claimed Gram factor.
+    """
+    n = P.shape[0]
+    try:
+        Qm = sp.csc_matrix(Q, dtype=float)
+        Km = sp.csr_matrix(K, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if Qm.shape != (n, n) or Km.shape[0] != n or Km.shape[1] == 0:
+        return None
+    if not (np.all(np.isfinite(Qm.data)) and np.all(np.isfinite(Km.data))):
+        return None
+    if Qm.nnz and abs(Qm - Qm.T).max() != 0:  # the routes for Q assume a symmetric matrix
+        return None
+    try:
+        cq = check_convexity(Qm)
+    except NotPSD:
+        return None
+    if not cq.certified or cq.lambda_min_lower is None:
+        return None
+    tau = PSD_TOLERANCE * _scale(P)
+    absK = abs(Km)
+    d = int(np.diff(Km.indptr).max(initial=0))
+    E = sp.csr_matrix(P - Qm - (Km @ Km.T))
+    absE = abs(E)
+    e_inf, e_one = _max_abs_sum(absE, 1), _max_abs_sum(absE, 0)
+    norm_P, norm_Q = _max_abs_sum(abs(P), 1), _max_abs_sum(abs(Qm), 1)
+    kk = _max_abs_sum(absK, 1) * _max_abs_sum(absK, 0)
+    rows = int(max(np.diff(absE.indptr).max(initial=0), 1))
+    # rounding: of E's entries (gamma_{d+2} of their terms) and of the norms' own sums
+    err = _gamma(d + 2) * (norm_P + norm_Q + kk) * (1 + _gamma(n + 2))
+    e_norm = float(np.sqrt(e_one * e_inf)) * (1 + _gamma(rows + 2)) * (1 + 4 * _U)
+    lam = cq.lambda_min_lower
+    lower = lam - e_norm - err - 4 * _U * (abs(lam) + e_norm + err)  # the two subtractions' rounding
+    if not (lower >= -tau):
+        return None
+    return Convexity("gram", float(lower), tau, True,
+                     f"P = Q + K K' (K: {n} x {Km.shape[1]}): lambda_min(Q) >= {cq.lambda_min_lower:.6g} "
+                     f"({cq.method}), ||P - Q - K K'||_2 <= {e_norm + err:.3g}")
 
 
 def _is_dense_route(P: sp.csc_matrix) -> bool:
