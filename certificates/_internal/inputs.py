@@ -193,7 +193,9 @@ def live_stored_inputs() -> dict[str, int]:
 
     counts: dict[str, int] = {}
     for obj in gc.get_objects():
-        if isinstance(obj, StoredInput):
+        # by the object's type, not isinstance: isinstance reads __class__, which a weakref
+        # proxy to a dead object answers with ReferenceError
+        if issubclass(type(obj), StoredInput):
             counts[obj.digest] = counts.get(obj.digest, 0) + 1
     return counts
 

@@ -227,3 +227,19 @@ def test_replay_names_a_file_it_cannot_read_as_read_report_does(tmp_path, capsys
         read_report(path)
     assert main(["replay", str(path)]) == 2
     assert f"path={str(path)!r}: {message}" in capsys.readouterr().err
+
+
+def test_counting_live_inputs_survives_a_dead_weak_proxy():
+    """gc.get_objects() can hand back a weakref proxy whose object is gone (another test's, in
+    the same worker): reading its class raises ReferenceError, which failed CI once."""
+    import weakref
+
+    class Gone:
+        pass
+
+    obj = Gone()
+    proxy = weakref.proxy(obj)
+    del obj
+    stored = StoredInput.of("number", {"x": [3.0]})
+    assert live_stored_inputs()[stored.digest] == 1
+    assert proxy is not None
