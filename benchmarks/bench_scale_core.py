@@ -241,6 +241,17 @@ def grid_edges(m_target: int) -> np.ndarray:
                       np.column_stack([idx[:-1].ravel(), idx[1:].ravel()])]).astype(np.int64)
 
 
+def _factorization_cases(sizes: list[int]):
+    """``(family, m, E, n, w, keep_index)`` for the factorization rules: geometric and grid graphs
+    of ``m`` edges, node 0 grounded, weights uniform in [0.5, 2]."""
+    for family in ("geometric", "grid"):
+        for m in sizes:
+            E = geometric_edges(m, seed=m) if family == "geometric" else grid_edges(m)
+            n = int(E.max()) + 1
+            yield (family, m, E, n, np.random.default_rng(m).uniform(0.5, 2.0, len(E)),
+                   np.arange(n, dtype=np.int64) - 1)
+
+
 def cold_factorizations(sizes: list[int], max_rounds: int) -> None:
     """The rule of ``choose_factorization(..., cold=True)`` and ``CHOLMOD_SIMPLICIAL_MAX_UNKNOWNS``:
     the grounded Laplacian (node 0 grounded, weights uniform in [0.5, 2]) assembled and factored
@@ -256,37 +267,32 @@ def cold_factorizations(sizes: list[int], max_rounds: int) -> None:
     print("| graph | edges | unknowns | rounds | QDLDL a+f+s CPU ms | CHOLMOD simplicial / QDLDL | "
           "CHOLMOD auto / QDLDL |")
     print("|---|---|---|---|---|---|---|")
-    for family in ("geometric", "grid"):
-        for m in sizes:
-            E = geometric_edges(m, seed=m) if family == "geometric" else grid_edges(m)
-            n = int(E.max()) + 1
-            w = np.random.default_rng(m).uniform(0.5, 2.0, len(E))
-            ki = np.arange(n, dtype=np.int64) - 1
-            b = np.ones(n - 1)
-            runs = {
-                "qdldl": lambda: spd_factor(grounded_laplacian_upper(E, ki, w), upper=True,
-                                            method="qdldl").solve(b),
-                "simplicial": lambda: spd_factor(grounded_laplacian_lower(E, ki, w), lower=True,
-                                                 method="cholmod", cholmod_mode="simplicial").solve(b),
-                "auto": lambda: spd_factor(grounded_laplacian_lower(E, ki, w), lower=True,
-                                           method="cholmod", cholmod_mode="auto").solve(b),
-            }
-            first = 0.0
-            for fn in runs.values():
+    for family, m, E, n, w, ki in _factorization_cases(sizes):
+        b = np.ones(n - 1)
+        runs = {
+            "qdldl": lambda: spd_factor(grounded_laplacian_upper(E, ki, w), upper=True,
+                                        method="qdldl").solve(b),
+            "simplicial": lambda: spd_factor(grounded_laplacian_lower(E, ki, w), lower=True,
+                                             method="cholmod", cholmod_mode="simplicial").solve(b),
+            "auto": lambda: spd_factor(grounded_laplacian_lower(E, ki, w), lower=True,
+                                       method="cholmod", cholmod_mode="auto").solve(b),
+        }
+        first = 0.0
+        for fn in runs.values():
+            t0 = time.process_time()
+            fn()
+            first = max(first, time.process_time() - t0)
+        rounds = int(min(max_rounds, max(3, 2.0 / max(first, 1e-6))))
+        times: dict[str, list[float]] = {k: [] for k in runs}
+        for _ in range(rounds):
+            for k, fn in runs.items():
                 t0 = time.process_time()
                 fn()
-                first = max(first, time.process_time() - t0)
-            rounds = int(min(max_rounds, max(3, 2.0 / max(first, 1e-6))))
-            times: dict[str, list[float]] = {k: [] for k in runs}
-            for _ in range(rounds):
-                for k, fn in runs.items():
-                    t0 = time.process_time()
-                    fn()
-                    times[k].append(time.process_time() - t0)
-            med = {k: statistics.median(v) for k, v in times.items()}
-            print(f"| {family} | {len(E)} | {n - 1} | {rounds} | {1e3 * med['qdldl']:.3g} | "
-                  f"{med['simplicial'] / med['qdldl']:.2f} | {med['auto'] / med['qdldl']:.2f} |",
-                  flush=True)
+                times[k].append(time.process_time() - t0)
+        med = {k: statistics.median(v) for k, v in times.items()}
+        print(f"| {family} | {len(E)} | {n - 1} | {rounds} | {1e3 * med['qdldl']:.3g} | "
+              f"{med['simplicial'] / med['qdldl']:.2f} | {med['auto'] / med['qdldl']:.2f} |",
+              flush=True)
 
 
 def kept_factorizations(sizes: list[int], max_rounds: int, solves: int = 21) -> None:
@@ -305,40 +311,35 @@ def kept_factorizations(sizes: list[int], max_rounds: int, solves: int = 21) -> 
     print("| graph | edges | unknowns | rounds | QDLDL factor / solve CPU ms | CHOLMOD simplicial / QDLDL "
           "(factor; solve) | CHOLMOD auto / QDLDL (factor; solve) |")
     print("|---|---|---|---|---|---|---|")
-    for family in ("geometric", "grid"):
-        for m in sizes:
-            E = geometric_edges(m, seed=m) if family == "geometric" else grid_edges(m)
-            n = int(E.max()) + 1
-            w = np.random.default_rng(m).uniform(0.5, 2.0, len(E))
-            ki = np.arange(n, dtype=np.int64) - 1
-            b = np.random.default_rng(m + 1).standard_normal(n - 1)
-            U, Lo = grounded_laplacian_upper(E, ki, w), grounded_laplacian_lower(E, ki, w)
-            makers = {
-                "qdldl": lambda: spd_factor(U, upper=True, method="qdldl"),
-                "simplicial": lambda: spd_factor(Lo, lower=True, method="cholmod", cholmod_mode="simplicial"),
-                "auto": lambda: spd_factor(Lo, lower=True, method="cholmod", cholmod_mode="auto"),
-            }
-            t0 = time.process_time()
-            makers["qdldl"]()
-            rounds = int(min(max_rounds, max(3, 1.0 / max(time.process_time() - t0, 1e-6))))
-            factor: dict[str, list[float]] = {k: [] for k in makers}
-            solve: dict[str, list[float]] = {k: [] for k in makers}
-            for _ in range(rounds):
-                for k, make in makers.items():
+    for family, m, E, n, w, ki in _factorization_cases(sizes):
+        b = np.random.default_rng(m + 1).standard_normal(n - 1)
+        U, Lo = grounded_laplacian_upper(E, ki, w), grounded_laplacian_lower(E, ki, w)
+        makers = {
+            "qdldl": lambda: spd_factor(U, upper=True, method="qdldl"),
+            "simplicial": lambda: spd_factor(Lo, lower=True, method="cholmod", cholmod_mode="simplicial"),
+            "auto": lambda: spd_factor(Lo, lower=True, method="cholmod", cholmod_mode="auto"),
+        }
+        t0 = time.process_time()
+        makers["qdldl"]()
+        rounds = int(min(max_rounds, max(3, 1.0 / max(time.process_time() - t0, 1e-6))))
+        factor: dict[str, list[float]] = {k: [] for k in makers}
+        solve: dict[str, list[float]] = {k: [] for k in makers}
+        for _ in range(rounds):
+            for k, make in makers.items():
+                t0 = time.process_time()
+                f = make()
+                factor[k].append(time.process_time() - t0)
+                each = []
+                for _ in range(solves):
                     t0 = time.process_time()
-                    f = make()
-                    factor[k].append(time.process_time() - t0)
-                    each = []
-                    for _ in range(solves):
-                        t0 = time.process_time()
-                        f.solve(b)
-                        each.append(time.process_time() - t0)
-                    solve[k].append(statistics.median(each))
-            fm = {k: statistics.median(v) for k, v in factor.items()}
-            sm = {k: statistics.median(v) for k, v in solve.items()}
-            print(f"| {family} | {len(E)} | {n - 1} | {rounds} | {1e3 * fm['qdldl']:.3g} / {1e3 * sm['qdldl']:.3g} | "
-                  f"{fm['simplicial'] / fm['qdldl']:.2f}; {sm['simplicial'] / sm['qdldl']:.2f} | "
-                  f"{fm['auto'] / fm['qdldl']:.2f}; {sm['auto'] / sm['qdldl']:.2f} |", flush=True)
+                    f.solve(b)
+                    each.append(time.process_time() - t0)
+                solve[k].append(statistics.median(each))
+        fm = {k: statistics.median(v) for k, v in factor.items()}
+        sm = {k: statistics.median(v) for k, v in solve.items()}
+        print(f"| {family} | {len(E)} | {n - 1} | {rounds} | {1e3 * fm['qdldl']:.3g} / {1e3 * sm['qdldl']:.3g} | "
+              f"{fm['simplicial'] / fm['qdldl']:.2f}; {sm['simplicial'] / sm['qdldl']:.2f} | "
+              f"{fm['auto'] / fm['qdldl']:.2f}; {sm['auto'] / sm['qdldl']:.2f} |", flush=True)
 
 
 def piqp_cold(scene, out: dict) -> dict:
