@@ -254,12 +254,13 @@ def _gram_psd(P: sp.csc_matrix, factors: Any) -> Convexity | None:
                          f"{type(factors).__name__}", field="psd_factors")
     n = P.shape[0]
     parts = []
-    for name, M in zip("QK", factors):
+    for name, given in zip("QK", factors):
         try:
-            M = sp.csc_matrix(M, dtype=float) if sp.issparse(M) else sp.csc_matrix(np.asarray(M, dtype=float))
+            M = (sp.csc_matrix(given, dtype=float) if sp.issparse(given)
+                 else sp.csc_matrix(np.asarray(given, dtype=float)))
         except (TypeError, ValueError) as err:
             raise ProblemError(f"psd_factors: {name}: expected a matrix of real numbers, got "
-                               f"{type(factors[len(parts)]).__name__}", field="psd_factors") from err
+                               f"{type(given).__name__}", field="psd_factors") from err
         if not np.all(np.isfinite(M.data)):
             raise NonFiniteError(f"psd_factors: {name}: expected finite entries", field="psd_factors")
         parts.append(M)

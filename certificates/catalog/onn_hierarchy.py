@@ -378,11 +378,11 @@ def _lexicographic_uniqueness(input: HierarchyInput, assumptions: list[Assumptio
             e = exact["nullity"]
             measured = float(e)
             float_words = f"the float rank said {nullity}: its tolerance counts a tiny nonzero row as zero"
-            if decision.verdict is Verdict.REFUTED and decision.rigor is Rigor.EXACT:
+            if e:  # the recheck confirmed: REFUTED at rigor exact, slack -|e - 0|
                 decision = Decision(decision.verdict, decision.rigor, -measured,
                                     f"nullity {e} != 0 in exact rational arithmetic ({float_words})")
-            else:  # e == 0: unique for the data, but the layer solved with the float rank's null space
-                decision = Decision(decision.verdict, decision.rigor, 0.0 if e == 0 else -measured,
+            else:  # unique for the data, but the layer solved with the float rank's null space
+                decision = Decision(decision.verdict, decision.rigor, 0.0,
                                     f"{decision.reason}: the exact nullity is {e} ({float_words})")
     return Evidence(decision, 0.0, measured, tuple(quantities), tuple(assumptions), tuple(records))
 
