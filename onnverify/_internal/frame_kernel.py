@@ -119,9 +119,30 @@ def _sequential_kernel_works() -> bool:
 #: whether one compiled product can run a frame's chain of sparse steps (see above)
 SEQUENTIAL_KERNEL = _sequential_kernel_works()
 
+#: ``ONNVERIFY_FRAME_KERNEL=numpy`` runs the fused frame in numpy calls even where the compiled
+#: frame (``onnverify._internal._cframe``, built at install where a C compiler is found) imports
+FRAME_KERNEL_ENV = "ONNVERIFY_FRAME_KERNEL"
+
+try:  # the optional compiled frame (setup.py): the fused frame's steps in one call
+    from onnverify._internal._cframe import FusedFrame as _CompiledFrame
+except ImportError:  # no compiler at install: the numpy calls serve
+    _CompiledFrame = None
+
+
+def _compiled_wanted() -> bool:
+    import os
+
+    value = os.environ.get(FRAME_KERNEL_ENV, "").strip().lower()
+    if value not in ("", "compiled", "numpy"):
+        from onnverify.errors import InvalidValueError
+
+        raise InvalidValueError(f"{FRAME_KERNEL_ENV}: expected 'compiled' or 'numpy', got {value!r}",
+                                field=FRAME_KERNEL_ENV)
+    return _CompiledFrame is not None and value != "numpy"
+
 # the ufuncs of a fused frame, called with a positional output (a module global and no
 # keyword to parse: 0.1 us of the 0.5 us a call of a 1e3-entry vector costs)
-_multiply, _subtract, _absolute = np.multiply, np.subtract, np.absolute
+_multiply, _subtract, _absolute, _empty = np.multiply, np.subtract, np.absolute, np.empty
 _maximum_reduceat = np.maximum.reduceat
 
 
@@ -265,15 +286,19 @@ class FrameKernel:
         # fused for the CPL (P = W) only: the consensus Hessian's rows at the closing edges
         # (W + L1, about twenty entries each) would be multiplied twice, in the product for y
         # and for Px, and its fused frame measured 1.2-1.35x slower at 1e4 edges
+        compiled = _compiled_wanted()  # (a malformed switch is named here, not swallowed below)
         if (ldl is not None and lu_M is None and P is None and SEQUENTIAL_KERNEL
                 and m + q <= FUSED_MAX_ENTRIES):
             try:
-                self._fused = _FusedFrame(self, ldl, self.rhs_op.A, self.check_op.A, Z)
+                self._fused = _FusedFrame(self, ldl, self.rhs_op.A, self.check_op.A, Z, compiled)
             except ValueError:  # pragma: no cover - factors not of this system
                 self._fused = None
             else:
                 self._fused_solve = solve
-                if not self._fused_agrees():
+                # the compiled frame, then the fused numpy calls, each checked on a frame
+                if self._fused.compiled is not None and not self._fused_agrees():
+                    self._fused.compiled = None  # pragma: no cover - a miscompiled module
+                if self._fused.compiled is None and not self._fused_agrees():
                     self._fused = self._fused_solve = None
 
     def _fused_agrees(self) -> bool:
@@ -308,6 +333,14 @@ class FrameKernel:
         """Whether a frame runs as one fused product (the factor's entries inside it, and
         :attr:`solve` still the factor's solve they were copied from)."""
         return self._fused is not None and self.solve is self._fused_solve
+
+    @property
+    def implementation(self) -> str:
+        """How a frame runs: ``"compiled"`` (the fused frame in one call of the optional C
+        module), ``"fused"`` (the fused products in numpy calls) or ``"stepwise"``."""
+        if not self.fused:
+            return "stepwise"
+        return "compiled" if self._fused.compiled is not None else "fused"
 
     def __getstate__(self) -> dict:
         state = {k: getattr(self, k) for k in ("m", "k", "q", "closing", "lu_M", "w", "solve",
@@ -377,6 +410,14 @@ class FrameKernel:
             ws = self._local.fws
         except AttributeError:
             ws = self._local.fws = _FusedWorkspace(self.m, self.q, self.k)
+        compiled = self._fused.compiled
+        if compiled is not None:  # the same steps in one compiled call
+            x, y = _empty(self.m), _empty(self.q)
+            got = compiled.run(ws.buf, self.w, x_hat, tau, x, y)
+            if got is not NotImplemented:  # (a strided x_hat or tau: the numpy calls below)
+                if got is None:
+                    return None  # a NaN or infinity in tau or W x_hat: the caller names it
+                return x, y, _scaled(*got[:11]), -0.5 * got[11]
         (buf, out, out_solve, out_check, x, a, px, tau_b, h, r, a_px, tau_h, prim_stat, judged,
          norms, offsets) = ws.views
         fused, w = self._fused, self.w
@@ -584,7 +625,7 @@ class _FusedFrame:
     is the factor object's solve they came from, and a kernel whose ``solve`` was replaced
     answers by that instead."""
 
-    def __init__(self, kernel: FrameKernel, ldl, rhs_op, check_op, Z) -> None:
+    def __init__(self, kernel: FrameKernel, ldl, rhs_op, check_op, Z, compiled: bool) -> None:
         L, D, perm = ldl
         m, q, k = kernel.m, kernel.q, kernel.k
         L = sp.coo_array(sp.csc_array(L, dtype=float))
@@ -594,6 +635,7 @@ class _FusedFrame:
             raise ValueError("not a strictly lower L, D, permutation of the kernel's size")
         o = _fused_layout(m, q, k)
         closing = kernel.closing
+        self.m, self.q, self.k = m, q, k
         # where each segment starts; "y" is h at the closing edges
         at = {"z": o[0], "u": o[1], "x": o[2], "cx": o[3], "cty": o[4], "a": o[7], "tau": o[9],
               "h": o[10]}
@@ -642,6 +684,30 @@ class _FusedFrame:
         self.check, _ = _csr_of(np.concatenate(rows) - o[3], np.concatenate(cols),
                                 np.concatenate(keys), np.concatenate(vals), (m + q, o[-1]))
         self.check_args = (m + q, o[-1], self.check.indptr, self.check.indices, self.check.data)
+        self._closing = np.ascontiguousarray(closing, dtype=np.int64)
+        self._offsets = np.array(o, dtype=np.int64)
+        #: the compiled frame over these products (``compiled``: whether it is wanted), or None
+        self.compiled = self._compile() if compiled else None
+
+    def _compile(self):
+        """The compiled frame (``onnverify._internal._cframe.FusedFrame``) over these products'
+        arrays (it copies and checks their indices and reads their values where they lie), or
+        ``None`` when it refuses them (indices wider than 32 bits, a layout it does not know)."""
+        try:
+            return _CompiledFrame(self.m, self.q, self.k, self._offsets, self.A.indptr,
+                                  self.A.indices, self.A.data, self.check.indptr,
+                                  self.check.indices, self.check.data, self._closing)
+        except (ValueError, TypeError, BufferError):
+            return None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["compiled"] = state["compiled"] is not None  # rebuilt where it is unpickled
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.compiled = self._compile() if state["compiled"] and _compiled_wanted() else None
 
 
 def _csr_of(row: np.ndarray, col: np.ndarray, key: np.ndarray, val: np.ndarray,

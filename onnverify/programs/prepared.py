@@ -254,6 +254,8 @@ class _PreparedEquality:
         self._kernel = self._frame_kernel()
         self._tolerances: dict[str, tuple] = {}
         self._details = {"route": self.route, "factorization": self.factorization,
+                         "frame_kernel": ("none" if self._kernel is None
+                                          else self._kernel.implementation),
                          "prepare_time_s": 0.0}
         self.prepare_time_s = time.perf_counter() - t0
         self._details["prepare_time_s"] = self.prepare_time_s

@@ -25,12 +25,25 @@ from onnverify.strategies.scene_strategies import scenes
 EPS = np.finfo(float).eps
 
 
-@pytest.fixture(autouse=True)
-def _qdldl(monkeypatch):
-    # the fused frame holds QDLDL's factor (CI's second pass forces CHOLMOD for whole files)
+@pytest.fixture(autouse=True, params=["compiled", "numpy"])
+def _qdldl(monkeypatch, request):
+    # the fused frame holds QDLDL's factor (CI's second pass forces CHOLMOD for whole files);
+    # every test runs on the compiled frame and on the fused numpy calls
+    from onnverify._internal import frame_kernel
     from onnverify._internal.program_factor import FACTORIZATION_ENV
 
+    if request.param == "compiled" and frame_kernel._CompiledFrame is None:
+        pytest.skip("the compiled frame was not built (no C compiler at install)")
     monkeypatch.setenv(FACTORIZATION_ENV, "qdldl")
+    monkeypatch.setenv(frame_kernel.FRAME_KERNEL_ENV, request.param)
+
+
+def _compiled() -> bool:
+    import os
+
+    from onnverify._internal.frame_kernel import FRAME_KERNEL_ENV
+
+    return os.environ[FRAME_KERNEL_ENV] == "compiled"
 
 
 def _frames(scene, seed: int, count: int):
@@ -51,6 +64,7 @@ def test_fused_residuals_are_the_step_by_step_judgement_of_the_same_answer(scene
     prepared = prepare_projection(scene)
     kernel = prepared._kernel
     assert kernel.fused
+    assert kernel.implementation == ("compiled" if _compiled() else "fused")
     w, C = prepared.weights, scene.C.toarray()
     for x_hat, tau in zip(*_frames(scene, seed, 3)):
         frame = prepared.solve(x_hat, tau)

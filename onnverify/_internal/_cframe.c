@@ -1,0 +1,458 @@
+/* The prepared CPL frame of onnverify._internal.frame_kernel._FusedFrame in one compiled call.
+ *
+ * FrameKernel._frame_fused runs a frame as sixteen numpy/scipy calls over one work buffer: two
+ * compiled CSR products (the factor's triangular solves and x; then Cx and C'y for the residual
+ * check) and a dozen elementwise operations, dot products and norms around them.  At 1e3 edges
+ * the two products are ~14 us of arithmetic and the calls around them cost as much again, in
+ * per-call overhead.  This module does the same steps in one C function, on the same buffer
+ * layout (_fused_layout), with the same CSR matrices (their index arrays copied and checked
+ * here once; their values read where Python keeps them) and the calling kernel's own weights
+ * (passed at each call, as the numpy frame reads them: the residuals are judged on the frame's
+ * own problem data, whatever product object the kernel holds):
+ *
+ *   a = w * x_hat;  tau_b = tau
+ *   buf[i] = sum_jj A[jj] buf[Aj[jj]]          rows of A in order (z, u, x): each row reads
+ *                                              the inputs or what an earlier row wrote
+ *   px = w * x;  h = a - px
+ *   buf[o3 + i] = sum_jj K[jj] buf[Kj[jj]]     the check rows: Cx, C'y (reading x and h)
+ *   r = x - x_hat;  prim = Cx - tau_b;  stat = C'y - h;  y = h[closing]
+ *   a'x, (Px)'x, h'r, tau'y;  the infinity norms of x, Cx, C'y, prim, stat, a, Px, tau
+ *
+ * Each product row sums its terms in the order scipy's csr_matvec does (from 0.0, entries in
+ * storage order), and each elementwise step is the same IEEE operation numpy performs, so x, y,
+ * both residual vectors and every norm are the numbers the numpy frame gives, bit for bit (the
+ * module is compiled without floating-point contraction: see setup.py).  The four dot products
+ * are summed in another order than BLAS's, so they (and the duality gap) agree to rounding.
+ * Norms propagate NaN as numpy's maximum does.
+ *
+ * Safety: the index arrays are copied at construction and every index checked against the
+ * buffer; every per-frame buffer is checked for type, layout and length on each call (a
+ * mismatch answers NotImplemented, and the caller takes the numpy path).  The GIL is released
+ * during the arithmetic.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+#define N_SEGMENTS 12 /* z u x cx cty prim stat a px tau h r */
+
+typedef struct {
+    Py_ssize_t n_rows;
+    int32_t *indptr;  /* owned copies, checked */
+    int32_t *indices;
+    PyObject *data;   /* the float64 values, read at each call (kept where Python keeps them) */
+    Py_ssize_t nnz;
+} csr_t;
+
+typedef struct {
+    PyObject_HEAD
+    Py_ssize_t m, q, k;
+    Py_ssize_t o[N_SEGMENTS + 1];
+    csr_t solve, check;
+    int64_t *closing;   /* owned copy, checked: (q,) in [0, m) */
+} FusedFrame;
+
+static void csr_clear(csr_t *c) {
+    PyMem_Free(c->indptr);
+    PyMem_Free(c->indices);
+    c->indptr = c->indices = NULL;
+    Py_CLEAR(c->data);
+}
+
+static void FusedFrame_dealloc(FusedFrame *self) {
+    csr_clear(&self->solve);
+    csr_clear(&self->check);
+    PyMem_Free(self->closing);
+    self->closing = NULL;
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+/* A read-only C-contiguous buffer of `count` items of format `fmt` ("d", "i" or "q"); -1 with
+ * an exception set otherwise. */
+static int get_vector(PyObject *obj, Py_buffer *view, const char *fmt, Py_ssize_t itemsize,
+                      Py_ssize_t count, int writable, const char *name) {
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, view, flags) < 0) return -1;
+    const char *f = view->format ? view->format : "B";
+    if (f[0] == '=' || f[0] == '<' || f[0] == '@') f++;
+    int ok = view->itemsize == itemsize && view->len == count * itemsize && f[1] == '\0' &&
+             (f[0] == fmt[0] || (fmt[0] == 'q' && (f[0] == 'l' && sizeof(long) == 8)) ||
+              (fmt[0] == 'i' && (f[0] == 'l' && sizeof(long) == 4)));
+    if (!ok) {
+        PyBuffer_Release(view);
+        PyErr_Format(PyExc_ValueError, "%s: expected %zd contiguous items of format '%s'", name,
+                     count, fmt);
+        return -1;
+    }
+    return 0;
+}
+
+/* Copy and check one CSR: rows write buf[row_offset + i], every column index lies in
+ * [0, n_cols). */
+static int csr_init(csr_t *c, PyObject *indptr, PyObject *indices, PyObject *data,
+                    Py_ssize_t n_rows, Py_ssize_t n_cols, const char *name) {
+    Py_buffer vp, vi, vd;
+    if (get_vector(indptr, &vp, "i", 4, n_rows + 1, 0, name) < 0) return -1;
+    const int32_t *p = (const int32_t *)vp.buf;
+    Py_ssize_t nnz = p[n_rows];
+    if (p[0] != 0 || nnz < 0) {
+        PyBuffer_Release(&vp);
+        PyErr_Format(PyExc_ValueError, "%s: indptr must start at 0", name);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < n_rows; i++) {
+        if (p[i + 1] < p[i]) {
+            PyBuffer_Release(&vp);
+            PyErr_Format(PyExc_ValueError, "%s: indptr must not decrease", name);
+            return -1;
+        }
+    }
+    if (get_vector(indices, &vi, "i", 4, nnz, 0, name) < 0) {
+        PyBuffer_Release(&vp);
+        return -1;
+    }
+    if (get_vector(data, &vd, "d", 8, nnz, 0, name) < 0) {
+        PyBuffer_Release(&vp);
+        PyBuffer_Release(&vi);
+        return -1;
+    }
+    PyBuffer_Release(&vd);
+    const int32_t *ix = (const int32_t *)vi.buf;
+    for (Py_ssize_t j = 0; j < nnz; j++) {
+        if (ix[j] < 0 || ix[j] >= n_cols) {
+            PyBuffer_Release(&vp);
+            PyBuffer_Release(&vi);
+            PyErr_Format(PyExc_ValueError, "%s: column index out of range", name);
+            return -1;
+        }
+    }
+    c->indptr = PyMem_Malloc((size_t)(n_rows + 1) * sizeof(int32_t));
+    c->indices = PyMem_Malloc((size_t)(nnz > 0 ? nnz : 1) * sizeof(int32_t));
+    if (!c->indptr || !c->indices) {
+        PyBuffer_Release(&vp);
+        PyBuffer_Release(&vi);
+        PyErr_NoMemory();
+        return -1;
+    }
+    memcpy(c->indptr, p, (size_t)(n_rows + 1) * sizeof(int32_t));
+    memcpy(c->indices, ix, (size_t)nnz * sizeof(int32_t));
+    PyBuffer_Release(&vp);
+    PyBuffer_Release(&vi);
+    c->n_rows = n_rows;
+    c->nnz = nnz;
+    Py_INCREF(data);
+    c->data = data;
+    return 0;
+}
+
+static int FusedFrame_init(FusedFrame *self, PyObject *args, PyObject *kwds) {
+    static char *kwlist[] = {"m", "q", "k", "offsets", "solve_indptr", "solve_indices",
+                             "solve_data", "check_indptr", "check_indices", "check_data",
+                             "closing", NULL};
+    Py_ssize_t m, q, k;
+    PyObject *offsets, *sp, *si, *sd, *cp, *ci, *cd, *closing;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "nnnOOOOOOOO", kwlist, &m, &q, &k, &offsets,
+                                     &sp, &si, &sd, &cp, &ci, &cd, &closing))
+        return -1;
+    if (self->closing || self->solve.indptr || self->check.indptr) {
+        PyErr_SetString(PyExc_RuntimeError, "FusedFrame is initialized once");
+        return -1;
+    }
+    if (m < 1 || q < 1 || k < 1) {
+        PyErr_SetString(PyExc_ValueError, "m, q and k must be positive");
+        return -1;
+    }
+    self->m = m, self->q = q, self->k = k;
+    /* the layout of _fused_layout: z u x cx cty prim stat a px tau h r */
+    Py_ssize_t sizes[N_SEGMENTS] = {k, k, m, q, m, q, m, m, m, q, m, m};
+    self->o[0] = 0;
+    for (int s = 0; s < N_SEGMENTS; s++) self->o[s + 1] = self->o[s] + sizes[s];
+    Py_buffer vo;
+    if (get_vector(offsets, &vo, "q", 8, N_SEGMENTS + 1, 0, "offsets") < 0) return -1;
+    int same = memcmp(vo.buf, self->o, sizeof(self->o)) == 0;
+    PyBuffer_Release(&vo);
+    if (!same) {
+        PyErr_SetString(PyExc_ValueError, "offsets: not the fused frame's layout");
+        return -1;
+    }
+    Py_ssize_t n_buf = self->o[N_SEGMENTS];
+    /* the solve rows write z, u, x (buf[0 .. o3)); the check rows write Cx, C'y */
+    if (csr_init(&self->solve, sp, si, sd, self->o[3], n_buf, "solve") < 0) return -1;
+    if (csr_init(&self->check, cp, ci, cd, self->o[5] - self->o[3], n_buf, "check") < 0) return -1;
+    /* each solve row reads only the inputs (a, tau) or a row written before it; each check
+     * row reads only x or h (what the numpy frame's products read) */
+    for (Py_ssize_t i = 0; i < self->solve.n_rows; i++) {
+        for (int32_t jj = self->solve.indptr[i]; jj < self->solve.indptr[i + 1]; jj++) {
+            Py_ssize_t c = self->solve.indices[jj];
+            int input = (c >= self->o[7] && c < self->o[8]) || (c >= self->o[9] && c < self->o[10]);
+            if (!input && c >= i) {
+                PyErr_SetString(PyExc_ValueError, "solve: a row reads a value before it is written");
+                return -1;
+            }
+        }
+    }
+    for (Py_ssize_t jj = 0; jj < self->check.nnz; jj++) {
+        Py_ssize_t c = self->check.indices[jj];
+        if (!((c >= self->o[2] && c < self->o[3]) || (c >= self->o[10] && c < self->o[11]))) {
+            PyErr_SetString(PyExc_ValueError, "check: a row reads outside x and h");
+            return -1;
+        }
+    }
+    Py_buffer vc;
+    if (get_vector(closing, &vc, "q", 8, q, 0, "closing") < 0) return -1;
+    self->closing = PyMem_Malloc((size_t)q * sizeof(int64_t));
+    if (!self->closing) {
+        PyBuffer_Release(&vc);
+        PyErr_NoMemory();
+        return -1;
+    }
+    memcpy(self->closing, vc.buf, (size_t)q * sizeof(int64_t));
+    PyBuffer_Release(&vc);
+    for (Py_ssize_t i = 0; i < q; i++) {
+        if (self->closing[i] < 0 || self->closing[i] >= m) {
+            PyErr_SetString(PyExc_ValueError, "closing: an edge index out of range");
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static inline void csr_rows(const csr_t *c, const double *restrict val, double *buf,
+                            double *out) {
+    const int32_t *p = c->indptr, *ix = c->indices;
+    for (Py_ssize_t i = 0; i < c->n_rows; i++) {
+        double s = 0.0;
+        for (int32_t jj = p[i]; jj < p[i + 1]; jj++) s += val[jj] * buf[ix[jj]];
+        out[i] = s;
+    }
+}
+
+/* A running infinity norm: the largest |v| (exact in any order) and whether a NaN was seen
+ * (numpy's maximum propagates it); two of each, for the even and odd entries of a loop
+ * unrolled by two, so that neither chain waits on the other. */
+typedef struct {
+    double m0, m1;
+    int nan;
+} norm_t;
+
+#define NORM_INIT {0.0, 0.0, 0}
+#define NORM_ADD(n, v, lane)                  \
+    do {                                      \
+        double a_ = fabs(v);                  \
+        n.m##lane = a_ > n.m##lane ? a_ : n.m##lane; \
+        n.nan |= a_ != a_;                    \
+    } while (0)
+
+static inline double norm_value(norm_t n) {
+    return n.nan ? (double)NAN : (n.m0 > n.m1 ? n.m0 : n.m1);
+}
+
+/* run(buf, weights, x_hat, tau, x_out, y_out) -> 12 floats, None, or NotImplemented */
+static PyObject *FusedFrame_run(FusedFrame *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 6) {
+        PyErr_SetString(PyExc_TypeError, "run(buf, weights, x_hat, tau, x_out, y_out)");
+        return NULL;
+    }
+    const Py_ssize_t m = self->m, q = self->q;
+    const Py_ssize_t *o = self->o;
+    Py_buffer vb, vx, vt, vxo, vyo, vw, vs, vc;
+    Py_buffer *held[8];
+    int n_held = 0;
+    struct {
+        PyObject *obj;
+        Py_buffer *view;
+        Py_ssize_t count;
+        int writable;
+    } spec[8] = {{args[0], &vb, o[N_SEGMENTS], 1}, {args[1], &vw, m, 0}, {args[2], &vx, m, 0},
+                 {args[3], &vt, q, 0},           {args[4], &vxo, m, 1}, {args[5], &vyo, q, 1},
+                 {self->solve.data, &vs, self->solve.nnz, 0},
+                 {self->check.data, &vc, self->check.nnz, 0}};
+    for (int s = 0; s < 8; s++) {
+        if (get_vector(spec[s].obj, spec[s].view, "d", 8, spec[s].count, spec[s].writable,
+                       "frame") < 0) {
+            for (int h = 0; h < n_held; h++) PyBuffer_Release(held[h]);
+            if (s < 6) { /* a frame's own array of another layout: the caller's numpy path */
+                PyErr_Clear();
+                Py_RETURN_NOTIMPLEMENTED;
+            }
+            return NULL;
+        }
+        held[n_held++] = spec[s].view;
+    }
+    double *buf = (double *)vb.buf, *xo = (double *)vxo.buf, *yo = (double *)vyo.buf;
+    const double *xh = (const double *)vx.buf, *tau = (const double *)vt.buf;
+    const double *w = (const double *)vw.buf;
+    int overlap = 0;
+    /* the outputs must not be the inputs or the buffer (the caller makes them fresh) */
+    const char *lo[3] = {(const char *)buf, (const char *)xh, (const char *)tau};
+    const Py_ssize_t ln[3] = {vb.len, vx.len, vt.len};
+    const char *outs[2] = {(const char *)xo, (const char *)yo};
+    const Py_ssize_t outn[2] = {vxo.len, vyo.len};
+    for (int a = 0; a < 2; a++) {
+        for (int b = 0; b < 3; b++)
+            if (outs[a] < lo[b] + ln[b] && lo[b] < outs[a] + outn[a]) overlap = 1;
+    }
+    if (outs[0] < outs[1] + outn[1] && outs[1] < outs[0] + outn[0]) overlap = 1;
+    if ((const char *)xh < (const char *)buf + vb.len && (const char *)buf < (const char *)xh + vx.len)
+        overlap = 1;
+    if ((const char *)tau < (const char *)buf + vb.len && (const char *)buf < (const char *)tau + vt.len)
+        overlap = 1;
+    if (overlap) {
+        for (int h = 0; h < n_held; h++) PyBuffer_Release(held[h]);
+        Py_RETURN_NOTIMPLEMENTED;
+    }
+    double res[12];
+    const double *sval = (const double *)vs.buf, *cval = (const double *)vc.buf;
+    const int64_t *closing = self->closing;
+    Py_BEGIN_ALLOW_THREADS
+    double *x = buf + o[2], *cx = buf + o[3], *cty = buf + o[4], *prim = buf + o[5];
+    double *stat = buf + o[6], *a = buf + o[7], *px = buf + o[8], *tb = buf + o[9];
+    double *h = buf + o[10], *r = buf + o[11];
+    norm_t n_x = NORM_INIT, n_cx = NORM_INIT, n_cty = NORM_INIT, n_prim = NORM_INIT;
+    norm_t n_stat = NORM_INIT, n_a = NORM_INIT, n_px = NORM_INIT, n_tau = NORM_INIT;
+    double xpx0 = 0.0, xpx1 = 0.0, ax0 = 0.0, ax1 = 0.0, hr0 = 0.0, hr1 = 0.0;
+    double ty0 = 0.0, ty1 = 0.0;
+    Py_ssize_t i;
+    for (i = 0; i + 2 <= m; i += 2) {
+        a[i] = w[i] * xh[i];
+        a[i + 1] = w[i + 1] * xh[i + 1];
+        NORM_ADD(n_a, a[i], 0);
+        NORM_ADD(n_a, a[i + 1], 1);
+    }
+    for (; i < m; i++) {
+        a[i] = w[i] * xh[i];
+        NORM_ADD(n_a, a[i], 0);
+    }
+    for (i = 0; i < q; i++) {
+        tb[i] = tau[i];
+        NORM_ADD(n_tau, tau[i], 0);
+    }
+    res[7] = norm_value(n_tau);
+    res[9] = norm_value(n_a); /* ||c|| */
+    if (res[7] - res[7] == 0.0 && res[9] - res[9] == 0.0) { /* else None: the caller names it */
+        csr_rows(&self->solve, sval, buf, buf);             /* z, u, x */
+        for (i = 0; i < m; i++) {
+            px[i] = w[i] * x[i]; /* P = W */
+            h[i] = a[i] - px[i]; /* h = -(Px + c), c = -a */
+        }
+        csr_rows(&self->check, cval, buf, buf + o[3]); /* Cx, C'y (y = h[closing]) */
+        for (i = 0; i + 2 <= m; i += 2) {
+            double x0 = x[i], x1 = x[i + 1];
+            r[i] = x0 - xh[i];
+            r[i + 1] = x1 - xh[i + 1];
+            stat[i] = cty[i] - h[i]; /* Px + c + C'y */
+            stat[i + 1] = cty[i + 1] - h[i + 1];
+            xo[i] = x0;
+            xo[i + 1] = x1;
+            NORM_ADD(n_x, x0, 0);
+            NORM_ADD(n_x, x1, 1);
+            NORM_ADD(n_px, px[i], 0);
+            NORM_ADD(n_px, px[i + 1], 1);
+            NORM_ADD(n_cty, cty[i], 0);
+            NORM_ADD(n_cty, cty[i + 1], 1);
+            NORM_ADD(n_stat, stat[i], 0);
+            NORM_ADD(n_stat, stat[i + 1], 1);
+            xpx0 += px[i] * x0;
+            xpx1 += px[i + 1] * x1;
+            ax0 += a[i] * x0;
+            ax1 += a[i + 1] * x1;
+            hr0 += h[i] * r[i];
+            hr1 += h[i + 1] * r[i + 1];
+        }
+        for (; i < m; i++) {
+            r[i] = x[i] - xh[i];
+            stat[i] = cty[i] - h[i];
+            xo[i] = x[i];
+            NORM_ADD(n_x, x[i], 0);
+            NORM_ADD(n_px, px[i], 0);
+            NORM_ADD(n_cty, cty[i], 0);
+            NORM_ADD(n_stat, stat[i], 0);
+            xpx0 += px[i] * x[i];
+            ax0 += a[i] * x[i];
+            hr0 += h[i] * r[i];
+        }
+        for (i = 0; i + 2 <= q; i += 2) {
+            prim[i] = cx[i] - tb[i];
+            prim[i + 1] = cx[i + 1] - tb[i + 1];
+            yo[i] = h[closing[i]];
+            yo[i + 1] = h[closing[i + 1]];
+            NORM_ADD(n_cx, cx[i], 0);
+            NORM_ADD(n_cx, cx[i + 1], 1);
+            NORM_ADD(n_prim, prim[i], 0);
+            NORM_ADD(n_prim, prim[i + 1], 1);
+            ty0 += tb[i] * yo[i];
+            ty1 += tb[i + 1] * yo[i + 1];
+        }
+        for (; i < q; i++) {
+            prim[i] = cx[i] - tb[i];
+            yo[i] = h[closing[i]];
+            NORM_ADD(n_cx, cx[i], 0);
+            NORM_ADD(n_prim, prim[i], 0);
+            ty0 += tb[i] * yo[i];
+        }
+        res[0] = norm_value(n_prim); /* primal_abs */
+        res[1] = norm_value(n_stat); /* stationarity_abs */
+        res[2] = xpx0 + xpx1;        /* x'Px */
+        res[3] = ax0 + ax1;          /* a'x = -c'x */
+        res[4] = ty0 + ty1;          /* tau'y */
+        res[5] = norm_value(n_x);
+        res[6] = norm_value(n_cx);
+        res[8] = norm_value(n_px);
+        res[10] = norm_value(n_cty);
+        res[11] = hr0 + hr1; /* h'r = -r'W r */
+    }
+    Py_END_ALLOW_THREADS
+    for (int s = 0; s < n_held; s++) PyBuffer_Release(held[s]);
+    if (res[7] - res[7] != 0.0 || res[9] - res[9] != 0.0) Py_RETURN_NONE;
+    PyObject *out = PyTuple_New(12);
+    if (!out) return NULL;
+    for (int s = 0; s < 12; s++) {
+        PyObject *v = PyFloat_FromDouble(res[s]);
+        if (!v) {
+            Py_DECREF(out);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(out, s, v);
+    }
+    return out;
+}
+
+static PyMethodDef FusedFrame_methods[] = {
+    {"run", (PyCFunction)(void (*)(void))FusedFrame_run, METH_FASTCALL,
+     "run(buf, weights, x_hat, tau, x_out, y_out) -> (primal_abs, stationarity_abs, x'Px, a'x, tau'y,\n"
+     "||x||, ||Cx||, ||tau||, ||Px||, ||c||, ||C'y||, h'r), writing x and y; None when tau or\n"
+     "W x_hat is not finite; NotImplemented when an array is not a contiguous float64 vector\n"
+     "of its length (or overlaps another)."},
+    {NULL, NULL, 0, NULL}};
+
+static PyTypeObject FusedFrameType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "onnverify._internal._cframe.FusedFrame",
+    .tp_basicsize = sizeof(FusedFrame),
+    .tp_dealloc = (destructor)FusedFrame_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "The fused CPL frame's arithmetic (see the module's docstring).",
+    .tp_methods = FusedFrame_methods,
+    .tp_init = (initproc)FusedFrame_init,
+    .tp_new = PyType_GenericNew,
+};
+
+static struct PyModuleDef cframe_module = {
+    PyModuleDef_HEAD_INIT, "_cframe",
+    "The prepared CPL frame in one compiled call (optional: onnverify runs the same frame in\n"
+    "numpy calls without it).",
+    -1, NULL};
+
+PyMODINIT_FUNC PyInit__cframe(void) {
+    if (PyType_Ready(&FusedFrameType) < 0) return NULL;
+    PyObject *mod = PyModule_Create(&cframe_module);
+    if (!mod) return NULL;
+    Py_INCREF(&FusedFrameType);
+    if (PyModule_AddObject(mod, "FusedFrame", (PyObject *)&FusedFrameType) < 0) {
+        Py_DECREF(&FusedFrameType);
+        Py_DECREF(mod);
+        return NULL;
+    }
+    return mod;
+}

@@ -1,0 +1,328 @@
+"""The compiled CPL frame (``onnverify._internal._cframe``, issue 17's per-frame goal at 1e3 edges).
+
+It runs the fused frame's steps in one C call. Each test checks it against a second computation
+written another way: the fused numpy calls on the same kernel, which must give the same ``x``,
+``y``, residual vectors and norms bit for bit and the same dot products to rounding, on random
+scenes and on frames whose products overflow; its guards, by arrays it must refuse; its fallback,
+by a compiled frame that lies."""
+
+from __future__ import annotations
+
+import math
+import pickle
+import shutil
+import sysconfig
+import threading
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from onnverify._internal import frame_kernel as fk
+from onnverify.errors import InvalidValueError
+from onnverify.programs.prepared import prepare_projection
+from onnverify.strategies.scene_strategies import scenes
+
+EPS = np.finfo(float).eps
+needs_compiled = pytest.mark.skipif(fk._CompiledFrame is None,
+                                    reason="the compiled frame was not built (no C compiler)")
+
+
+@pytest.fixture(autouse=True)
+def _qdldl(monkeypatch):
+    # the fused frame holds QDLDL's factor (CI's second pass forces CHOLMOD for whole files)
+    from onnverify._internal.program_factor import FACTORIZATION_ENV
+
+    monkeypatch.setenv(FACTORIZATION_ENV, "qdldl")
+    monkeypatch.delenv(fk.FRAME_KERNEL_ENV, raising=False)
+
+
+def _frames(scene, seed: int, count: int, spread: float = 3.0):
+    rng = np.random.default_rng(seed)
+    return (rng.uniform(-spread, spread, size=(count, scene.n_edges)),
+            rng.uniform(-spread, spread, size=(count, scene.C.shape[0])))
+
+
+def _geometric(edges: int, seed: int):
+    from onnverify.benchsets import generate_scene
+
+    return generate_scene("geometric", edges, seed=seed)
+
+
+def _pair(scene, monkeypatch):
+    """The same scene prepared twice: on the compiled frame and on the fused numpy calls."""
+    compiled = prepare_projection(scene)
+    monkeypatch.setenv(fk.FRAME_KERNEL_ENV, "numpy")
+    numpy_ = prepare_projection(scene)
+    monkeypatch.delenv(fk.FRAME_KERNEL_ENV)
+    assert compiled._kernel.implementation == "compiled"
+    assert numpy_._kernel.implementation == "fused"
+    return compiled, numpy_
+
+
+def _same(a, b) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or a == b
+
+
+def _assert_same_frame(a, b, scale: float) -> None:
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.multipliers, b.multipliers)
+    for key in ("primal_abs", "primal_rel", "stationarity_abs", "stationarity_rel",
+                "dual_sign_abs", "complementarity_abs"):
+        assert _same(a.residuals[key], b.residuals[key]), key
+    # the four dot products are summed in another order than BLAS's: the gap to rounding
+    for key in ("gap_abs", "gap_rel"):
+        u, v = a.residuals[key], b.residuals[key]
+        assert _same(u, v) or abs(u - v) <= 8 * EPS * scale, key
+    assert _same(a.objective, b.objective) or abs(a.objective - b.objective) <= 8 * EPS * scale
+    assert a.accurate == b.accurate
+
+
+def test_the_compiled_frame_is_built_where_a_compiler_is():
+    # setup.py's extension is optional; where the interpreter's compiler exists it must build, so
+    # that CI tests the compiled frame rather than silently skipping it
+    cc = (sysconfig.get_config_var("CC") or "").split()
+    if not cc or shutil.which(cc[0]) is None:
+        pytest.skip("no C compiler for this interpreter")
+    assert fk._CompiledFrame is not None
+
+
+@needs_compiled
+@settings(max_examples=25, deadline=None)
+@given(scene=scenes(min_nodes=3, max_nodes=14), seed=st.integers(0, 2**31 - 1),
+       spread=st.sampled_from([1e-3, 3.0, 1e6]))
+def test_the_compiled_frame_is_the_fused_numpy_frame(scene, seed, spread):
+    import os
+
+    old = os.environ.pop(fk.FRAME_KERNEL_ENV, None)
+    try:
+        compiled = prepare_projection(scene)
+        os.environ[fk.FRAME_KERNEL_ENV] = "numpy"
+        numpy_ = prepare_projection(scene)
+    finally:
+        os.environ.pop(fk.FRAME_KERNEL_ENV, None)
+        if old is not None:
+            os.environ[fk.FRAME_KERNEL_ENV] = old
+    assert compiled._kernel.implementation == "compiled"
+    assert numpy_._kernel.implementation == "fused"
+    w = compiled.weights
+    for x_hat, tau in zip(*_frames(scene, seed, 3, spread)):
+        a, b = compiled.solve(x_hat, tau), numpy_.solve(x_hat, tau)
+        x, y = a.x, a.multipliers
+        scale = 1.0 + abs(x @ (w * x)) + abs((w * x_hat) @ x) + abs(tau @ y)
+        _assert_same_frame(a, b, scale)
+
+
+@needs_compiled
+def test_at_the_benchmarks_size_the_compiled_frame_is_the_numpy_frame(monkeypatch):
+    scene = _geometric(1000, 0)
+    compiled, numpy_ = _pair(scene, monkeypatch)
+    w = compiled.weights
+    X, T = _frames(scene, 1, 4)
+    for x_hat, tau in zip(X, T):
+        a, b = compiled.solve(x_hat, tau), numpy_.solve(x_hat, tau)
+        assert a.accurate
+        r = a.x - x_hat
+        scale = 1.0 + float(np.abs(w * a.x * a.x).sum() + np.abs(w * x_hat * a.x).sum()
+                            + np.abs(tau * a.multipliers).sum())
+        _assert_same_frame(a, b, scale)
+        assert a.objective == pytest.approx(0.5 * float(np.sum(w * r * r)), rel=1e-12)
+    assert compiled.solve(X[0], T[0]).details["frame_kernel"] == "compiled"
+    assert numpy_.solve(X[0], T[0]).details["frame_kernel"] == "fused"
+
+
+@needs_compiled
+@pytest.mark.parametrize("where", ["x_hat", "tau"])
+def test_frames_whose_products_overflow_are_judged_alike(where, monkeypatch):
+    # finite data whose products overflow to inf and NaN inside the frame: the norms' NaN and
+    # infinities, and so the verdict on the frame, are the numpy frame's
+    scene = _geometric(120, 5)
+    compiled, numpy_ = _pair(scene, monkeypatch)
+    X, T = _frames(scene, 3, 2)
+    for value in (1e200, 1.7e308, -1e300):
+        x_hat, tau = X[0].copy(), T[0].copy()
+        (x_hat if where == "x_hat" else tau)[4] = value
+        with np.errstate(all="ignore"):
+            a, b = compiled.solve(x_hat, tau), numpy_.solve(x_hat, tau)
+        np.testing.assert_array_equal(a.x, b.x)
+        np.testing.assert_array_equal(a.multipliers, b.multipliers)
+        for key in ("primal_abs", "primal_rel", "stationarity_abs", "stationarity_rel"):
+            assert _same(a.residuals[key], b.residuals[key]), (value, key)
+        for key in ("gap_abs", "gap_rel"):
+            assert math.isfinite(a.residuals[key]) == math.isfinite(b.residuals[key]), key
+        assert a.accurate == b.accurate
+
+
+@needs_compiled
+def test_a_nan_frame_is_refused_and_named_on_the_compiled_path():
+    scene = _geometric(100, 1)
+    prepared = prepare_projection(scene)
+    assert prepared._kernel.implementation == "compiled"
+    X, T = _frames(scene, 2, 1)
+    x_hat = X[0].copy()
+    x_hat[7] = np.nan
+    assert prepared._kernel.frame(x_hat, T[0]) is None  # the kernel refuses ...
+    with pytest.raises(InvalidValueError, match=r"x_hat\[0, 7\]"):  # ... the caller names it
+        prepared.solve(x_hat, T[0])
+    good = prepared.solve(X[0], T[0])
+    assert good.accurate and np.isfinite(good.x).all()
+
+
+@needs_compiled
+def test_run_refuses_arrays_of_another_layout_and_the_numpy_calls_answer():
+    scene = _geometric(100, 6)
+    prepared = prepare_projection(scene)
+    kernel = prepared._kernel
+    X, T = _frames(scene, 7, 1)
+    want = prepared.solve(X[0], T[0])
+    ws = kernel._local.fws
+    compiled = kernel._fused.compiled
+    m, q = kernel.m, kernel.q
+    x, y = np.empty(m), np.empty(q)
+    run = compiled.run
+    assert run(ws.buf, kernel.w, X[0], T[0], x, y) is not NotImplemented
+    np.testing.assert_array_equal(x, want.x)
+    strided = np.repeat(X[0], 2)[::2]
+    bad_calls = [
+        (ws.buf[:-1], kernel.w, X[0], T[0], x, y),  # a short buffer
+        (ws.buf, kernel.w[:-1], X[0], T[0], x, y),  # weights of another length
+        (ws.buf, kernel.w, strided, T[0], x, y),  # a strided x_hat
+        (ws.buf, kernel.w, X[0].astype(np.float32), T[0], x, y),  # another dtype
+        (ws.buf, kernel.w, X[0], T[0][:-1], x, y),  # a short tau
+        (ws.buf, kernel.w, X[0], T[0], ws.buf[:m], y),  # x written into the buffer
+        (ws.buf, kernel.w, X[0], T[0], x, x[:q]),  # y written over x
+        (ws.buf, kernel.w, ws.buf[-m:], T[0], x, y),  # x_hat inside the buffer
+    ]
+    readonly = np.empty(m)
+    readonly.setflags(write=False)
+    bad_calls.append((ws.buf, kernel.w, X[0], T[0], readonly, y))
+    for args in bad_calls:
+        assert run(*args) is NotImplemented
+    with pytest.raises(TypeError):
+        run(ws.buf, X[0], T[0], x, y)
+    # the solve still answers a strided frame, by the numpy calls, with the same numbers
+    np.testing.assert_array_equal(prepared.solve(strided, T[0]).x, want.x)
+
+
+def _compiled_args(kernel):
+    f = kernel._fused
+    return dict(m=kernel.m, q=kernel.q, k=kernel.k, offsets=f._offsets,
+                solve_indptr=f.A.indptr, solve_indices=f.A.indices, solve_data=f.A.data,
+                check_indptr=f.check.indptr, check_indices=f.check.indices,
+                check_data=f.check.data, closing=f._closing)
+
+
+@needs_compiled
+def test_the_compiled_frame_refuses_products_it_could_not_run_safely():
+    kernel = prepare_projection(_geometric(100, 2))._kernel
+    good = _compiled_args(kernel)
+    fk._CompiledFrame(**good)  # accepted as built
+
+    def changed(**kw):
+        return {**good, **kw}
+
+    out_of_range = good["solve_indices"].copy()
+    out_of_range[0] = len(kernel._local.fws.buf) if hasattr(kernel._local, "fws") else 10**8
+    early = good["solve_indices"].copy()
+    row0 = slice(good["solve_indptr"][0], good["solve_indptr"][1])
+    early[row0] = 5  # row 0 reads z[5], written after it
+    check_reads = good["check_indices"].copy()
+    check_reads[0] = 0  # a check row reads z, not x or h
+    decreasing = good["solve_indptr"].copy()
+    decreasing[1], decreasing[2] = decreasing[2], decreasing[1]
+    closing = good["closing"].copy()
+    closing[0] = kernel.m
+    offsets = good["offsets"].copy()
+    offsets[3] += 1
+    cases = {
+        "solve: column index out of range": changed(solve_indices=out_of_range),
+        "solve: a row reads a value before it is written": changed(solve_indices=early),
+        "check: a row reads outside x and h": changed(check_indices=check_reads),
+        "solve: indptr must not decrease": changed(solve_indptr=decreasing),
+        "closing: an edge index out of range": changed(closing=closing),
+        "offsets: not the fused frame's layout": changed(offsets=offsets),
+        "solve: expected": changed(solve_indices=good["solve_indices"].astype(np.int64)),
+        "m, q and k must be positive": changed(k=0),
+    }
+    for message, args in cases.items():
+        with pytest.raises(ValueError, match=message.split(": ", 1)[0]):
+            fk._CompiledFrame(**args)
+    frame = fk._CompiledFrame(**good)
+    with pytest.raises(RuntimeError, match="once"):
+        frame.__init__(**good)
+
+
+@needs_compiled
+def test_a_compiled_frame_that_disagrees_is_dropped_for_the_numpy_calls(monkeypatch):
+    real = fk._CompiledFrame
+
+    class Lying:
+        def __init__(self, *args, **kwargs):
+            self._real = real(*args, **kwargs)
+
+        def run(self, buf, w, x_hat, tau, x, y):
+            got = self._real.run(buf, w, x_hat, tau, x, y)
+            x[0] += 1e-3  # a wrong x, residuals computed for the right one
+            return got
+
+    scene = _geometric(120, 2)
+    honest = prepare_projection(scene)
+    monkeypatch.setattr(fk, "_CompiledFrame", Lying)
+    checked = prepare_projection(scene)
+    assert honest._kernel.implementation == "compiled"
+    assert checked._kernel.implementation == "fused"
+    X, T = _frames(scene, 4, 2)
+    for x_hat, tau in zip(X, T):
+        np.testing.assert_array_equal(checked.solve(x_hat, tau).x, honest.solve(x_hat, tau).x)
+
+
+def test_the_environment_switch_is_checked_and_obeyed(monkeypatch):
+    scene = _geometric(80, 3)
+    monkeypatch.setenv(fk.FRAME_KERNEL_ENV, "numpy")
+    assert prepare_projection(scene)._kernel.implementation == "fused"
+    monkeypatch.setenv(fk.FRAME_KERNEL_ENV, "fortran")
+    with pytest.raises(InvalidValueError, match=fk.FRAME_KERNEL_ENV):
+        prepare_projection(scene)
+
+
+@needs_compiled
+def test_an_unpickled_fused_frame_rebuilds_its_compiled_frame():
+    # (a prepared program does not pickle: its factor does not; its fused frame does, and the
+    # compiled object, which holds C memory, is rebuilt from the arrays on the other side)
+    scene = _geometric(150, 8)
+    prepared = prepare_projection(scene)
+    kernel = prepared._kernel
+    fused = kernel._fused
+    copy = pickle.loads(pickle.dumps(fused))
+    assert copy.compiled is not None and copy.compiled is not fused.compiled
+    X, T = _frames(scene, 9, 1)
+    want = prepared.solve(X[0], T[0])
+    ws = kernel._local.fws
+    x, y = np.empty(kernel.m), np.empty(kernel.q)
+    got = copy.compiled.run(ws.buf, kernel.w, X[0], T[0], x, y)
+    np.testing.assert_array_equal(x, want.x)
+    np.testing.assert_array_equal(y, want.multipliers)
+    assert got[0] == want.residuals["primal_abs"] and got[1] == want.residuals["stationarity_abs"]
+
+
+@needs_compiled
+def test_frames_from_several_threads_are_the_frames_solved_alone():
+    # the compiled frame releases the GIL; each thread has its own work buffer
+    scene = _geometric(400, 11)
+    prepared = prepare_projection(scene)
+    X, T = _frames(scene, 12, 16)
+    alone = [prepared.solve(x_hat, tau).x for x_hat, tau in zip(X, T)]
+    got: dict[int, list] = {}
+
+    def work(t: int) -> None:
+        got[t] = [prepared.solve(X[f], T[f]).x for f in range(len(X)) for _ in range(5)]
+
+    threads = [threading.Thread(target=work, args=(t,)) for t in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for t in range(4):
+        for i, x in enumerate(got[t]):
+            np.testing.assert_array_equal(x, alone[i // 5])
