@@ -1,4 +1,4 @@
-"""The one compiled part of onnverify: the prepared CPL frame (``onnverify._internal._cframe``).
+"""The one compiled part of onnverify: the prepared CPL frame (``onnverify._internal._compiled``).
 
 It is optional. Where no C compiler is available the build warns and goes on, and the frame runs
 in numpy calls instead (the same numbers; ``docs/benchmarks.md``, the per-frame path). Everything
@@ -26,7 +26,7 @@ class _build_ext(build_ext):
 
 
 setup(
-    ext_modules=[Extension("onnverify._internal._cframe", ["onnverify/_internal/_cframe.c"],
+    ext_modules=[Extension("onnverify._internal._compiled", ["onnverify/_internal/_compiled.c"],
                            optional=True)],
     cmdclass={"build_ext": _build_ext},
 )

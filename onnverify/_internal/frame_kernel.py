@@ -119,26 +119,16 @@ def _sequential_kernel_works() -> bool:
 #: whether one compiled product can run a frame's chain of sparse steps (see above)
 SEQUENTIAL_KERNEL = _sequential_kernel_works()
 
-#: ``ONNVERIFY_FRAME_KERNEL=numpy`` runs the fused frame in numpy calls even where the compiled
-#: frame (``onnverify._internal._cframe``, built at install where a C compiler is found) imports
-FRAME_KERNEL_ENV = "ONNVERIFY_FRAME_KERNEL"
+from onnverify._internal import compiled as _compiled  # noqa: E402 - the optional C kernels
 
-try:  # the optional compiled frame (setup.py): the fused frame's steps in one call
-    from onnverify._internal._cframe import FusedFrame as _CompiledFrame
-except ImportError:  # no compiler at install: the numpy calls serve
-    _CompiledFrame = None
+#: ``ONNVERIFY_KERNELS=numpy`` runs the fused frame in numpy calls even where the compiled frame
+#: imports (:mod:`onnverify._internal.compiled`)
+FRAME_KERNEL_ENV = _compiled.KERNELS_ENV
+_CompiledFrame = _compiled.module.FusedFrame if _compiled.module is not None else None
 
 
 def _compiled_wanted() -> bool:
-    import os
-
-    value = os.environ.get(FRAME_KERNEL_ENV, "").strip().lower()
-    if value not in ("", "compiled", "numpy"):
-        from onnverify.errors import InvalidValueError
-
-        raise InvalidValueError(f"{FRAME_KERNEL_ENV}: expected 'compiled' or 'numpy', got {value!r}",
-                                field=FRAME_KERNEL_ENV)
-    return _CompiledFrame is not None and value != "numpy"
+    return _compiled.wanted() and _CompiledFrame is not None
 
 # the ufuncs of a fused frame, called with a positional output (a module global and no
 # keyword to parse: 0.1 us of the 0.5 us a call of a 1e3-entry vector costs)
@@ -690,7 +680,7 @@ class _FusedFrame:
         self.compiled = self._compile() if compiled else None
 
     def _compile(self):
-        """The compiled frame (``onnverify._internal._cframe.FusedFrame``) over these products'
+        """The compiled frame (``onnverify._internal._compiled.FusedFrame``) over these products'
         arrays (it copies and checks their indices and reads their values where they lie), or
         ``None`` when it refuses them (indices wider than 32 bits, a layout it does not know)."""
         try:
@@ -742,7 +732,9 @@ def equality_residuals(weights: np.ndarray, q: np.ndarray, C, tau: np.ndarray,
     ``P = diag(weights)``, ``q``, ``A = C``, ``b = tau`` at ``(x, y)``, recomputed from those
     data: bit for bit the numbers ``compute_residuals`` gives on that QP (the same products by
     the same compiled kernels, the same sums), without building the :class:`solvers.QP` and
-    its transposed view of ``C``.
+    its transposed view of ``C``. Where the optional compiled module is built
+    (:mod:`onnverify._internal.compiled`), its ``equality_check`` makes the products and norms in
+    one pass over ``C``, with the same sums in the same order; the dot products stay numpy's.
 
     (One work buffer for all eight norms, as :class:`FrameKernel` keeps, is slower here: a
     fresh buffer of ``5m + 3k`` doubles is above the allocator's threshold for new pages, and
@@ -760,18 +752,29 @@ def equality_residuals(weights: np.ndarray, q: np.ndarray, C, tau: np.ndarray,
         return float(np.multiply(a, b).sum())
 
     with np.errstate(invalid="ignore", over="ignore"):
-        px = weights * x  # P x (a diagonal P: 0 + w x, the same products)
-        s = px + q
-        cty = np.zeros(x.shape[0])
-        cx = np.zeros(tau.shape[0])
-        args = (C.shape[0], C.shape[1], C.indptr, C.indices, C.data)
-        _rmatvec(*args, y, cty)
-        _matvec(*args, x, cx)
-        s += cty
-        n_px, n_q, n_cty, stat_abs = _inf(px), _inf(q), _inf(cty), _inf(s)
-        n_x, n_cx, n_tau = _inf(x), _inf(cx), _inf(tau)
-        cx -= tau
-        prim_abs = _inf(cx)
+        if _compiled.wanted() and C.indptr.dtype == C.indices.dtype:
+            # the same products and norms in one compiled pass over C (bit for bit)
+            m, k = x.shape[0], tau.shape[0]
+            px, cty, cx = _empty(m), _empty(m), _empty(k)
+            (n_px, n_q, n_cty, stat_abs, n_x, n_cx, n_tau,
+             prim_abs) = _compiled.module.equality_check(
+                np.ascontiguousarray(weights, dtype=float), np.ascontiguousarray(q, dtype=float),
+                C.indptr, C.indices, np.ascontiguousarray(C.data, dtype=float),
+                np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(x, dtype=float),
+                np.ascontiguousarray(y, dtype=float), px, cty, cx)
+        else:
+            px = weights * x  # P x (a diagonal P: 0 + w x, the same products)
+            s = px + q
+            cty = np.zeros(x.shape[0])
+            cx = np.zeros(tau.shape[0])
+            args = (C.shape[0], C.shape[1], C.indptr, C.indices, C.data)
+            _rmatvec(*args, y, cty)
+            _matvec(*args, x, cx)
+            s += cty
+            n_px, n_q, n_cty, stat_abs = _inf(px), _inf(q), _inf(cty), _inf(s)
+            n_x, n_cx, n_tau = _inf(x), _inf(cx), _inf(tau)
+            cx -= tau
+            prim_abs = _inf(cx)
         terms = (dot(x, px), dot(q, x), dot(tau, y))  # x'Px, q'x, b'y
     gap_abs = abs(terms[0] + terms[1] + terms[2])
     # compute_residuals' np.max of the terms (NaN-propagating; every norm is >= 0 or NaN)

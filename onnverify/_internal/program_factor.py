@@ -114,6 +114,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from onnverify._internal import compiled as _compiled
+
 
 FACTORIZATION_ENV = "ONNVERIFY_FACTORIZATION"
 """The environment variable that forces the factorization of :func:`spd_factor` (``auto``,
@@ -373,6 +375,33 @@ def grounded_laplacian_lower(edges: np.ndarray, keep_index: np.ndarray,
 def _grounded_triangle(edges: np.ndarray, keep_index: np.ndarray, weights: np.ndarray, *,
                        lower: bool) -> sp.csc_array:
     nk = int(keep_index.max()) + 1 if keep_index.size else 0
+    if nk and edges.shape[0] + nk < _INT32_MAX and _compiled.wanted():
+        return _compiled_triangle(edges, keep_index, weights, nk, lower)
+    return _numpy_triangle(edges, keep_index, weights, nk, lower)
+
+
+_INT32_MAX = int(np.iinfo(np.int32).max)
+
+
+def _compiled_triangle(edges: np.ndarray, keep_index: np.ndarray, weights: np.ndarray, nk: int,
+                       lower: bool) -> sp.csc_array:
+    """:func:`_numpy_triangle`'s matrix by the compiled kernel (one pass over the edges to count,
+    one to place, the same two stable counting sorts and left-to-right sums of parallel edges:
+    the same CSC, bit for bit; ``onnverify._internal._compiled.grounded_triangle``)."""
+    m = edges.shape[0]
+    indptr = np.empty(nk + 1, dtype=np.int32)
+    indices = np.empty(m + nk, dtype=np.int32)
+    data = np.empty(m + nk)
+    nnz = _compiled.module.grounded_triangle(
+        np.ascontiguousarray(edges, dtype=np.int64), np.ascontiguousarray(keep_index, dtype=np.int64),
+        np.ascontiguousarray(weights, dtype=float), nk, lower, indptr, indices, data)
+    T = sp.csc_array((data[:nnz], indices[:nnz], indptr), shape=(nk, nk))
+    T.has_canonical_format = True
+    return T
+
+
+def _numpy_triangle(edges: np.ndarray, keep_index: np.ndarray, weights: np.ndarray, nk: int,
+                    lower: bool) -> sp.csc_array:
     grounded = np.flatnonzero(keep_index < 0)
     if edges.shape[0] and grounded.size and not np.any(edges[:, 0] == edges[:, 1]):
         return _grounded_no_loops(edges, keep_index, weights, nk, grounded, lower)

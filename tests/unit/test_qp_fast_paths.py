@@ -267,15 +267,34 @@ def _same(a: float, b: float) -> bool:
     return a == b or (np.isnan(a) and np.isnan(b))
 
 
+@pytest.mark.parametrize("kernels", ["compiled", "numpy"])
 @settings(max_examples=40)
 @given(scene=scenes(min_nodes=3, max_nodes=12), seed=st.integers(0, 2**31 - 1),
        spoil=st.sampled_from([None, "nan_x", "inf_y", "huge_x", "far"]))
-def test_equality_residuals_are_compute_residuals_bit_for_bit(scene, seed, spoil):
+def test_equality_residuals_are_compute_residuals_bit_for_bit(kernels, scene, seed, spoil):
     """The structured CPL's residual check (no QP built) gives exactly the numbers of
     solvers.compute_residuals on the program's QP, at the answer and at any other point,
-    NaN and infinity included."""
+    NaN and infinity included: by the optional compiled pass over C and by numpy's calls."""
+    import os
+
     import onnverify as ov
+    from onnverify._internal import compiled
     from onnverify._internal.frame_kernel import equality_residuals
+
+    if kernels == "compiled" and compiled.module is None:
+        pytest.skip("the compiled kernels were not built (no C compiler at install)")
+    old = os.environ.get(compiled.KERNELS_ENV)
+    os.environ[compiled.KERNELS_ENV] = kernels
+    try:
+        _check_equality_residuals(ov, equality_residuals, scene, seed, spoil)
+    finally:
+        if old is None:
+            os.environ.pop(compiled.KERNELS_ENV, None)
+        else:
+            os.environ[compiled.KERNELS_ENV] = old
+
+
+def _check_equality_residuals(ov, equality_residuals, scene, seed, spoil):
 
     program = ov.build_projection(scene)
     result = ov.solve(program, backend="structured")

@@ -419,6 +419,331 @@ static PyObject *FusedFrame_run(FusedFrame *self, PyObject *const *args, Py_ssiz
     return out;
 }
 
+/* ------------------------------------------------------------------ the grounded Laplacian
+ *
+ * grounded_triangle(edges, keep_index, weights, nk, lower, indptr, indices, data) -> nnz
+ *
+ * One triangle of the grounded weighted Laplacian B1r' W B1r, canonical CSC (rows sorted in each
+ * column, parallel edges summed), assembled from the edge list into the caller's arrays
+ * (indptr: int32 (nk + 1,); indices: int32 and data: float64, each at least m + nk long):
+ * program_factor._grounded_triangle's matrix, bit for bit.  That one builds the COO list
+ * [off-diagonals in edge order; diagonal], sorts it by two stable counting passes (by row, then
+ * by column) and sums repeated entries left to right; this does the same passes on the same
+ * list, without the list: the diagonal is the two per-endpoint sums of the weights in edge order
+ * (numpy's two bincounts, then their sum), an off-diagonal entry is -w_e at
+ * (max, min) of its kept endpoints (lower) or (min, max) (upper), self-loops contribute nothing,
+ * an edge with a grounded endpoint (keep_index < 0) only its kept endpoint's diagonal.
+ * edges: int64 (m, 2), node numbers in [0, len(keep_index)); keep_index: int64, each in
+ * [-1, nk).  A value out of range is a ValueError; nothing is written past the arrays' ends. */
+static PyObject *grounded_triangle(PyObject *mod, PyObject *args) {
+    PyObject *edges, *keep, *weights, *o_ptr, *o_idx, *o_val;
+    Py_ssize_t nk;
+    int lower;
+    if (!PyArg_ParseTuple(args, "OOOnpOOO", &edges, &keep, &weights, &nk, &lower, &o_ptr, &o_idx,
+                          &o_val))
+        return NULL;
+    Py_buffer ve, vk, vw, vp, vi, vv;
+    if (PyObject_GetBuffer(keep, &vk, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
+    Py_ssize_t n = vk.len / 8;
+    PyBuffer_Release(&vk);
+    if (PyObject_GetBuffer(weights, &vw, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
+    Py_ssize_t m = vw.len / 8;
+    PyBuffer_Release(&vw);
+    if (nk < 0 || nk + m >= INT32_MAX) {
+        PyErr_SetString(PyExc_ValueError, "grounded_triangle: nk out of range for 32-bit indices");
+        return NULL;
+    }
+    if (get_vector(edges, &ve, "q", 8, 2 * m, 0, "edges") < 0) return NULL;
+    if (get_vector(keep, &vk, "q", 8, n, 0, "keep_index") < 0) goto fail_e;
+    if (get_vector(weights, &vw, "d", 8, m, 0, "weights") < 0) goto fail_k;
+    if (get_vector(o_ptr, &vp, "i", 4, nk + 1, 1, "indptr") < 0) goto fail_w;
+    if (PyObject_GetBuffer(o_idx, &vi, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
+        goto fail_p;
+    if (PyObject_GetBuffer(o_val, &vv, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
+        goto fail_i;
+    if (vi.itemsize != 4 || vi.len < (m + nk) * 4 || vv.itemsize != 8 || vv.len < (m + nk) * 8) {
+        PyErr_SetString(PyExc_ValueError, "grounded_triangle: output arrays too short");
+        goto fail_v;
+    }
+    const int64_t *E = (const int64_t *)ve.buf, *K = (const int64_t *)vk.buf;
+    const double *w = (const double *)vw.buf;
+    int32_t *indptr = (int32_t *)vp.buf, *indices = (int32_t *)vi.buf;
+    double *data = (double *)vv.buf;
+    for (Py_ssize_t e = 0; e < 2 * m; e++) {
+        if (E[e] < 0 || E[e] >= n) {
+            PyErr_SetString(PyExc_ValueError, "edges: a node number out of range");
+            goto fail_v;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (K[i] < -1 || K[i] >= nk) {
+            PyErr_SetString(PyExc_ValueError, "keep_index: a value outside [-1, nk)");
+            goto fail_v;
+        }
+    }
+    /* work: d1, d2 (nk doubles); row counts and cursors (nk + 1 int32); the row-major list
+     * (m int32 columns, m doubles); column cursors (nk int32) */
+    double *d1 = PyMem_Calloc((size_t)nk + 1, sizeof(double));
+    double *d2 = PyMem_Calloc((size_t)nk + 1, sizeof(double));
+    int32_t *rp = PyMem_Calloc((size_t)nk + 2, sizeof(int32_t));
+    int32_t *cur = PyMem_Calloc((size_t)nk + 1, sizeof(int32_t));
+    int32_t *rc = PyMem_Malloc(((size_t)m + 1) * sizeof(int32_t));
+    double *rv = PyMem_Malloc(((size_t)m + 1) * sizeof(double));
+    if (!d1 || !d2 || !rp || !cur || !rc || !rv) {
+        PyErr_NoMemory();
+        goto fail_work;
+    }
+    Py_ssize_t nnz;
+    Py_BEGIN_ALLOW_THREADS
+    /* the diagonal (the two bincounts) and the off-diagonal entries per row */
+    for (Py_ssize_t e = 0; e < m; e++) {
+        int64_t u = E[2 * e], v = E[2 * e + 1];
+        if (u == v) continue; /* a self-loop: a zero column of B1 */
+        int64_t s = K[u], t = K[v];
+        if (s >= 0) d1[s] += w[e];
+        if (t >= 0) d2[t] += w[e];
+        if (s >= 0 && t >= 0) rp[(lower ? (s > t ? s : t) : (s < t ? s : t)) + 1]++;
+    }
+    for (Py_ssize_t i = 0; i < nk; i++) rp[i + 1] += rp[i];
+    for (Py_ssize_t i = 0; i < nk; i++) cur[i] = rp[i];
+    /* the row-major list, each row's entries in edge order (COO -> CSR, stable) */
+    for (Py_ssize_t e = 0; e < m; e++) {
+        int64_t u = E[2 * e], v = E[2 * e + 1];
+        if (u == v) continue;
+        int64_t s = K[u], t = K[v];
+        if (s < 0 || t < 0) continue;
+        int64_t lo = s < t ? s : t, hi = s < t ? t : s;
+        int64_t r = lower ? hi : lo, c = lower ? lo : hi;
+        int32_t pos = cur[r]++;
+        rc[pos] = (int32_t)c;
+        rv[pos] = -w[e];
+    }
+    /* column counts: the off-diagonal entries and one diagonal entry each */
+    for (Py_ssize_t j = 0; j <= nk; j++) indptr[j] = 0;
+    for (Py_ssize_t p = 0; p < rp[nk]; p++) indptr[rc[p] + 1]++;
+    for (Py_ssize_t j = 0; j < nk; j++) indptr[j + 1] += indptr[j] + 1;
+    /* CSR -> CSC, rows in order (stable): in a column, rows ascending, repeats in edge order;
+     * the diagonal is a column's first row (lower) or its last (upper) */
+    for (Py_ssize_t j = 0; j < nk; j++) {
+        cur[j] = indptr[j];
+        if (lower) {
+            indices[cur[j]] = (int32_t)j;
+            data[cur[j]++] = d1[j] + d2[j];
+        }
+    }
+    for (Py_ssize_t r = 0; r < nk; r++) {
+        if (!lower) { /* (r, r) closes column r: every other row of it is smaller */
+            indices[cur[r]] = (int32_t)r;
+            data[cur[r]++] = d1[r] + d2[r];
+        }
+        for (int32_t p = rp[r]; p < rp[r + 1]; p++) {
+            int32_t c = rc[p], pos = cur[c]++;
+            indices[pos] = (int32_t)r;
+            data[pos] = rv[p];
+        }
+    }
+    /* the repeated entries (parallel edges), summed left to right, compacted in place */
+    nnz = 0;
+    Py_ssize_t start = 0;
+    for (Py_ssize_t j = 0; j < nk; j++) {
+        Py_ssize_t end = indptr[j + 1], jj = start;
+        while (jj < end) {
+            int32_t row = indices[jj];
+            double x = data[jj++];
+            while (jj < end && indices[jj] == row) x += data[jj++];
+            indices[nnz] = row;
+            data[nnz++] = x;
+        }
+        start = end;
+        indptr[j + 1] = (int32_t)nnz;
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_Free(d1), PyMem_Free(d2), PyMem_Free(rp), PyMem_Free(cur), PyMem_Free(rc), PyMem_Free(rv);
+    PyBuffer_Release(&vv), PyBuffer_Release(&vi), PyBuffer_Release(&vp);
+    PyBuffer_Release(&vw), PyBuffer_Release(&vk), PyBuffer_Release(&ve);
+    return PyLong_FromSsize_t(nnz);
+fail_work:
+    PyMem_Free(d1), PyMem_Free(d2), PyMem_Free(rp), PyMem_Free(cur), PyMem_Free(rc), PyMem_Free(rv);
+fail_v:
+    PyBuffer_Release(&vv);
+fail_i:
+    PyBuffer_Release(&vi);
+fail_p:
+    PyBuffer_Release(&vp);
+fail_w:
+    PyBuffer_Release(&vw);
+fail_k:
+    PyBuffer_Release(&vk);
+fail_e:
+    PyBuffer_Release(&ve);
+    return NULL;
+}
+
+/* ------------------------------------------------------------------ a CPL answer's residuals
+ *
+ * equality_check(weights, q, indptr, indices, data, tau, x, y, px, cty, cx) -> 8 floats
+ *
+ * The products and infinity norms of frame_kernel.equality_residuals (the residuals of
+ * solvers.compute_residuals for min 1/2 x'Wx + q'x s.t. Cx = tau, at (x, y)), in one pass over
+ * C (CSR: indptr, indices of int32 or int64, data float64; k rows, m columns):
+ *   px = w * x;  cty = C'y;  cx = Cx;  s = (px + q) + cty;  then cx - tau,
+ * returning (||px||, ||q||, ||C'y||, ||s||, ||x||, ||Cx||, ||tau||, ||Cx - tau||) with NaN
+ * propagating, and writing px, cty and cx (Cx, not Cx - tau) into the caller's arrays.  Cx sums
+ * each row from 0.0 in storage order (scipy's csr_matvec), C'y accumulates row by row in storage
+ * order (scipy's csc_matvec on the same arrays, which the numpy path calls): the same numbers,
+ * bit for bit.  The three dot products stay with the caller (numpy's pairwise sums). */
+#define EQ_CHECK_LOOP(IDX)                                                        \
+    do {                                                                          \
+        const IDX *p = (const IDX *)vp.buf, *ix = (const IDX *)vi.buf;            \
+        for (Py_ssize_t j = 0; j < k; j++) {                                      \
+            double sx = 0.0, yj = y[j];                                           \
+            for (IDX jj = p[j]; jj < p[j + 1]; jj++) {                            \
+                IDX c = ix[jj];                                                   \
+                double v = val[jj];                                               \
+                sx += v * x[c];                                                   \
+                cty[c] += v * yj;                                                 \
+            }                                                                     \
+            cx[j] = sx;                                                           \
+        }                                                                         \
+    } while (0)
+
+static int check_csr(const Py_buffer *vp, const Py_buffer *vi, Py_ssize_t k, Py_ssize_t m,
+                     int wide) {
+    Py_ssize_t nnz = vi->len / vi->itemsize;
+    for (Py_ssize_t j = 0; j <= k; j++) {
+        int64_t a = wide ? ((const int64_t *)vp->buf)[j] : ((const int32_t *)vp->buf)[j];
+        if (a < 0 || a > nnz || (j == 0 && a != 0)) return -1;
+        if (j > 0) {
+            int64_t b = wide ? ((const int64_t *)vp->buf)[j - 1] : ((const int32_t *)vp->buf)[j - 1];
+            if (a < b) return -1;
+        }
+    }
+    int64_t end = wide ? ((const int64_t *)vp->buf)[k] : ((const int32_t *)vp->buf)[k];
+    if (end != nnz) return -1;
+    for (Py_ssize_t jj = 0; jj < nnz; jj++) {
+        int64_t c = wide ? ((const int64_t *)vi->buf)[jj] : ((const int32_t *)vi->buf)[jj];
+        if (c < 0 || c >= m) return -1;
+    }
+    return 0;
+}
+
+static PyObject *equality_check(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 11) {
+        PyErr_SetString(PyExc_TypeError,
+                        "equality_check(weights, q, indptr, indices, data, tau, x, y, px, cty, cx)");
+        return NULL;
+    }
+    Py_buffer vw, vq, vp, vi, vd, vt, vx, vy, vpx, vcty, vcx;
+    Py_buffer *held[11];
+    int n_held = 0;
+    PyObject *result = NULL;
+    /* sizes from weights (m) and tau (k) */
+    if (PyObject_GetBuffer(args[0], &vw, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
+    Py_ssize_t m = vw.len / 8;
+    PyBuffer_Release(&vw);
+    if (PyObject_GetBuffer(args[5], &vt, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
+    Py_ssize_t k = vt.len / 8;
+    PyBuffer_Release(&vt);
+    if (PyObject_GetBuffer(args[2], &vp, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
+    int wide = vp.itemsize == 8;
+    PyBuffer_Release(&vp);
+    const char *ifmt = wide ? "q" : "i";
+    Py_ssize_t isz = wide ? 8 : 4;
+    if (PyObject_GetBuffer(args[3], &vi, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
+    Py_ssize_t nnz = vi.itemsize ? vi.len / vi.itemsize : 0;
+    PyBuffer_Release(&vi);
+    struct {
+        PyObject *obj;
+        Py_buffer *view;
+        const char *fmt;
+        Py_ssize_t size, count;
+        int writable;
+        const char *name;
+    } spec[11] = {{args[0], &vw, "d", 8, m, 0, "weights"},   {args[1], &vq, "d", 8, m, 0, "q"},
+                  {args[2], &vp, ifmt, isz, k + 1, 0, "indptr"},
+                  {args[3], &vi, ifmt, isz, nnz, 0, "indices"},
+                  {args[4], &vd, "d", 8, nnz, 0, "data"},    {args[5], &vt, "d", 8, k, 0, "tau"},
+                  {args[6], &vx, "d", 8, m, 0, "x"},         {args[7], &vy, "d", 8, k, 0, "y"},
+                  {args[8], &vpx, "d", 8, m, 1, "px"},       {args[9], &vcty, "d", 8, m, 1, "cty"},
+                  {args[10], &vcx, "d", 8, k, 1, "cx"}};
+    for (int s = 0; s < 11; s++) {
+        if (get_vector(spec[s].obj, spec[s].view, spec[s].fmt, spec[s].size, spec[s].count,
+                       spec[s].writable, spec[s].name) < 0)
+            goto done;
+        held[n_held++] = spec[s].view;
+    }
+    if (check_csr(&vp, &vi, k, m, wide) < 0) {
+        PyErr_SetString(PyExc_ValueError, "equality_check: C is not a valid CSR of k x m");
+        goto done;
+    }
+    /* the outputs must be distinct from each other and from the inputs */
+    for (int a = 8; a < 11; a++) {
+        for (int b = 0; b < 11; b++) {
+            if (a == b) continue;
+            const char *pa = spec[a].view->buf, *pb = spec[b].view->buf;
+            if (pa < pb + spec[b].view->len && pb < pa + spec[a].view->len) {
+                PyErr_SetString(PyExc_ValueError, "equality_check: an output overlaps another array");
+                goto done;
+            }
+        }
+    }
+    {
+        const double *w = vw.buf, *q = vq.buf, *val = vd.buf, *tau = vt.buf, *x = vx.buf;
+        const double *y = vy.buf;
+        double *px = vpx.buf, *cty = vcty.buf, *cx = vcx.buf;
+        double res[8];
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t i = 0; i < m; i++) {
+            px[i] = w[i] * x[i];
+            cty[i] = 0.0;
+        }
+        if (wide) EQ_CHECK_LOOP(int64_t);
+        else EQ_CHECK_LOOP(int32_t);
+        norm_t n_px = NORM_INIT, n_q = NORM_INIT, n_cty = NORM_INIT, n_s = NORM_INIT;
+        norm_t n_x = NORM_INIT, n_cx = NORM_INIT, n_tau = NORM_INIT, n_prim = NORM_INIT;
+        for (Py_ssize_t i = 0; i < m; i++) {
+            double si = (px[i] + q[i]) + cty[i];
+            NORM_ADD(n_px, px[i], 0);
+            NORM_ADD(n_q, q[i], 0);
+            NORM_ADD(n_cty, cty[i], 1);
+            NORM_ADD(n_s, si, 1);
+            NORM_ADD(n_x, x[i], 0);
+        }
+        for (Py_ssize_t j = 0; j < k; j++) {
+            NORM_ADD(n_cx, cx[j], 0);
+            NORM_ADD(n_tau, tau[j], 1);
+            NORM_ADD(n_prim, cx[j] - tau[j], 0);
+        }
+        res[0] = norm_value(n_px), res[1] = norm_value(n_q), res[2] = norm_value(n_cty);
+        res[3] = norm_value(n_s), res[4] = norm_value(n_x), res[5] = norm_value(n_cx);
+        res[6] = norm_value(n_tau), res[7] = norm_value(n_prim);
+        Py_END_ALLOW_THREADS
+        result = PyTuple_New(8);
+        if (result) {
+            for (int s = 0; s < 8; s++) {
+                PyObject *v = PyFloat_FromDouble(res[s]);
+                if (!v) {
+                    Py_CLEAR(result);
+                    break;
+                }
+                PyTuple_SET_ITEM(result, s, v);
+            }
+        }
+    }
+done:
+    for (int h = 0; h < n_held; h++) PyBuffer_Release(held[h]);
+    return result;
+}
+
+static PyMethodDef module_methods[] = {
+    {"equality_check", (PyCFunction)(void (*)(void))equality_check, METH_FASTCALL,
+     "equality_check(weights, q, indptr, indices, data, tau, x, y, px, cty, cx) -> (||Px||,\n"
+     "||q||, ||C'y||, ||Px + q + C'y||, ||x||, ||Cx||, ||tau||, ||Cx - tau||), writing Px, C'y, Cx."},
+    {"grounded_triangle", grounded_triangle, METH_VARARGS,
+     "grounded_triangle(edges, keep_index, weights, nk, lower, indptr, indices, data) -> nnz:\n"
+     "one triangle of the grounded weighted Laplacian, canonical CSC, into the given arrays."},
+    {NULL, NULL, 0, NULL}};
+
 static PyMethodDef FusedFrame_methods[] = {
     {"run", (PyCFunction)(void (*)(void))FusedFrame_run, METH_FASTCALL,
      "run(buf, weights, x_hat, tau, x_out, y_out) -> (primal_abs, stationarity_abs, x'Px, a'x, tau'y,\n"
@@ -428,7 +753,7 @@ static PyMethodDef FusedFrame_methods[] = {
     {NULL, NULL, 0, NULL}};
 
 static PyTypeObject FusedFrameType = {
-    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "onnverify._internal._cframe.FusedFrame",
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "onnverify._internal._compiled.FusedFrame",
     .tp_basicsize = sizeof(FusedFrame),
     .tp_dealloc = (destructor)FusedFrame_dealloc,
     .tp_flags = Py_TPFLAGS_DEFAULT,
@@ -438,15 +763,15 @@ static PyTypeObject FusedFrameType = {
     .tp_new = PyType_GenericNew,
 };
 
-static struct PyModuleDef cframe_module = {
-    PyModuleDef_HEAD_INIT, "_cframe",
+static struct PyModuleDef compiled_module = {
+    PyModuleDef_HEAD_INIT, "_compiled",
     "The prepared CPL frame in one compiled call (optional: onnverify runs the same frame in\n"
     "numpy calls without it).",
-    -1, NULL};
+    -1, module_methods};
 
-PyMODINIT_FUNC PyInit__cframe(void) {
+PyMODINIT_FUNC PyInit__compiled(void) {
     if (PyType_Ready(&FusedFrameType) < 0) return NULL;
-    PyObject *mod = PyModule_Create(&cframe_module);
+    PyObject *mod = PyModule_Create(&compiled_module);
     if (!mod) return NULL;
     Py_INCREF(&FusedFrameType);
     if (PyModule_AddObject(mod, "FusedFrame", (PyObject *)&FusedFrameType) < 0) {

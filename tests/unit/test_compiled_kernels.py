@@ -1,10 +1,14 @@
-"""The compiled CPL frame (``onnverify._internal._cframe``, issue 17's per-frame goal at 1e3 edges).
+"""The optional compiled kernels (``onnverify._internal._compiled``, issue 17's per-frame and cold
+CPL goals).
 
-It runs the fused frame's steps in one C call. Each test checks it against a second computation
-written another way: the fused numpy calls on the same kernel, which must give the same ``x``,
-``y``, residual vectors and norms bit for bit and the same dot products to rounding, on random
-scenes and on frames whose products overflow; its guards, by arrays it must refuse; its fallback,
-by a compiled frame that lies."""
+The prepared CPL frame runs the fused frame's steps in one C call; the grounded Laplacian's
+triangle is assembled from the edge list in C; the structured CPL's residual check makes its
+products and norms in one pass over ``C`` (its bit-for-bit test against
+``solvers.compute_residuals`` runs on both paths: tests/unit/test_qp_fast_paths.py). Each test
+checks a kernel against a second computation written another way: the numpy path it replaces,
+which must give the same numbers bit for bit (the frame's four dot products to rounding), on
+random inputs, multigraphs and overflowing data; its guards, by arrays it must refuse; the
+frame's fallback, by a compiled frame that lies."""
 
 from __future__ import annotations
 
@@ -326,3 +330,121 @@ def test_frames_from_several_threads_are_the_frames_solved_alone():
     for t in range(4):
         for i, x in enumerate(got[t]):
             np.testing.assert_array_equal(x, alone[i // 5])
+
+
+# ---------------------------------------------------------------- the grounded Laplacian
+needs_module = pytest.mark.skipif(fk._compiled.module is None,
+                                  reason="the compiled kernels were not built (no C compiler)")
+
+
+@st.composite
+def _multigraphs(draw):
+    """An edge list with self-loops, parallel edges and isolated nodes allowed, some nodes
+    grounded (``keep_index = -1``), the kept ones numbered in any order, and any weights."""
+    n = draw(st.integers(1, 25))
+    m = draw(st.integers(0, 60))
+    edges = np.array(draw(st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)),
+                                   min_size=m, max_size=m)), dtype=np.int64).reshape(m, 2)
+    grounded = draw(st.sets(st.integers(0, n - 1), max_size=max(0, n - 1)))
+    kept = [i for i in range(n) if i not in grounded]
+    order = draw(st.permutations(kept))
+    keep = np.full(n, -1, dtype=np.int64)
+    keep[np.array(kept, dtype=np.int64)] = np.array(order, dtype=np.int64).argsort() if kept else []
+    weights = np.array(draw(st.lists(st.floats(1e-3, 1e3), min_size=m, max_size=m)), dtype=float)
+    return edges, keep, weights
+
+
+@needs_module
+@settings(max_examples=200)
+@given(graph=_multigraphs(), lower=st.booleans())
+def test_the_compiled_triangle_is_the_numpy_triangle_bit_for_bit(graph, lower):
+    from onnverify._internal import program_factor as pf
+
+    edges, keep, weights = graph
+    nk = int(keep.max()) + 1
+    got = pf._compiled_triangle(edges, keep, weights, nk, lower)
+    want = pf._numpy_triangle(edges, keep, weights, nk, lower)
+    assert got.shape == want.shape == (nk, nk) and got.has_canonical_format
+    np.testing.assert_array_equal(got.indptr, want.indptr)
+    np.testing.assert_array_equal(got.indices, want.indices)
+    np.testing.assert_array_equal(got.data, want.data)
+    # and the matrix is the grounded Laplacian B1r' W B1r (dense, from the incidence matrix)
+    B = np.zeros((edges.shape[0], keep.size))
+    for e, (s, t) in enumerate(edges):
+        if s != t:
+            B[e, s], B[e, t] = -1.0, 1.0
+    L = (B.T * weights) @ B
+    order = np.flatnonzero(keep >= 0)[np.argsort(keep[keep >= 0])]
+    L = L[np.ix_(order, order)]
+    tri = np.tril(L) if lower else np.triu(L)
+    np.testing.assert_allclose(got.toarray(), tri, rtol=1e-12, atol=1e-12 * (1 + np.abs(L).max()))
+
+
+@needs_module
+def test_the_compiled_triangle_serves_the_structured_cpl_and_numpy_agrees(monkeypatch):
+    from onnverify._internal import program_factor as pf
+
+    scene = _geometric(2000, 4)
+    affine = __import__("onnverify").build_projection(scene).affine
+    w = np.asarray(scene.edge_weights, dtype=float)
+    for lower in (True, False):
+        a = pf._grounded_triangle(affine.edges, affine.keep_index, w, lower=lower)
+        monkeypatch.setenv(fk.FRAME_KERNEL_ENV, "numpy")
+        b = pf._grounded_triangle(affine.edges, affine.keep_index, w, lower=lower)
+        monkeypatch.delenv(fk.FRAME_KERNEL_ENV)
+        assert a.indices.dtype == np.int32
+        for part in ("indptr", "indices", "data"):
+            np.testing.assert_array_equal(getattr(a, part), getattr(b, part))
+
+
+@needs_module
+def test_the_compiled_triangle_refuses_what_it_cannot_index():
+    kernel = fk._compiled.module.grounded_triangle
+    edges = np.array([[0, 1], [1, 2]], dtype=np.int64)
+    keep = np.array([-1, 0, 1], dtype=np.int64)
+    w = np.ones(2)
+
+    def outs(nk=2, extra=0):
+        return (np.empty(nk + 1, np.int32), np.empty(2 + nk + extra, np.int32),
+                np.empty(2 + nk + extra))
+
+    assert kernel(edges, keep, w, 2, True, *outs()) == 3  # diag (1, 1), (2, 1), diag (2, 2)
+    with pytest.raises(ValueError, match="node number out of range"):
+        kernel(np.array([[0, 3], [1, 2]], dtype=np.int64), keep, w, 2, True, *outs())
+    with pytest.raises(ValueError, match="keep_index"):
+        kernel(edges, np.array([-1, 0, 2], dtype=np.int64), w, 2, True, *outs())
+    with pytest.raises(ValueError, match="too short"):
+        kernel(edges, keep, w, 2, True, np.empty(3, np.int32), np.empty(3, np.int32), np.empty(3))
+    with pytest.raises(ValueError, match="indptr"):
+        kernel(edges, keep, w, 2, True, np.empty(2, np.int32), *outs()[1:])
+    with pytest.raises(ValueError, match="edges"):
+        kernel(edges.astype(np.int32), keep, w, 2, True, *outs())
+
+
+# ---------------------------------------------------------------- the residual check's pass
+@needs_module
+def test_the_compiled_residual_pass_refuses_a_malformed_c_or_overlapping_outputs():
+    import scipy.sparse as sp
+
+    check = fk._compiled.module.equality_check
+    C = sp.csr_array(np.array([[1.0, -1.0, 0.0], [0.0, 1.0, 1.0]]))
+    w, q, tau = np.ones(3), np.zeros(3), np.zeros(2)
+    x, y = np.arange(3.0), np.ones(2)
+    px, cty, cx = np.empty(3), np.empty(3), np.empty(2)
+    got = check(w, q, C.indptr, C.indices, C.data, tau, x, y, px, cty, cx)
+    np.testing.assert_array_equal(cx, C @ x)
+    np.testing.assert_array_equal(cty, C.T @ y)
+    assert got[5] == np.abs(C @ x).max() and got[7] == np.abs(C @ x - tau).max()
+    bad = C.indices.copy()
+    bad[0] = 3
+    with pytest.raises(ValueError, match="not a valid CSR"):
+        check(w, q, C.indptr, bad, C.data, tau, x, y, px, cty, cx)
+    with pytest.raises(ValueError, match="overlaps"):
+        check(w, q, C.indptr, C.indices, C.data, tau, x, y, px, px, cx)
+    with pytest.raises(ValueError, match="x"):
+        check(w, q, C.indptr, C.indices, C.data, tau, x[:2], y, px, cty, cx)
+    with pytest.raises(TypeError):
+        check(w, q)
+    wide = check(w, q, C.indptr.astype(np.int64), C.indices.astype(np.int64), C.data, tau, x, y,
+                 px, cty, cx)
+    assert wide == got
