@@ -333,6 +333,10 @@ def fundamental_cycles(
         forest = spanning_forest(edges, n_nodes)
     nontree = forest.nontree_edges
     q, m, n = nontree.size, edges.shape[0], n_nodes
+    from onnverify._internal import compiled
+
+    if q and compiled.wanted():
+        return _compiled_cycles(compiled.module, edges, forest, nontree), nontree
     parent, pedge, depth = forest.parent, forest.parent_edge, forest.depth
     has_parent = pedge >= 0
     up = np.where(has_parent, parent, np.arange(n))  # a root is its own parent
@@ -465,6 +469,31 @@ def fundamental_cycles(
     )
     C.sort_indices()  # a check: sorted already, so this only scans the rows once
     return C, nontree
+
+
+def _compiled_cycles(module, edges: np.ndarray, forest: SpanningForest,
+                     nontree: np.ndarray) -> sp.csr_array:
+    """:func:`fundamental_cycles`' ``C`` by the optional compiled kernels
+    (:mod:`onnverify._internal.compiled`): each row walked from the non-tree edge's ends up to
+    their common ancestor, once to count and once to write, its keys (column and sign, as the
+    numpy construction makes them) sorted in place; the same CSR, bit for bit, in about a fifth
+    of the time at 1e5 edges (``benchmarks/bench_scale_core.py``). The forest is checked by the
+    kernel (a parent one level up and joined by its parent edge), so that every walk ends."""
+    as64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    arrays = (as64(edges), as64(nontree), as64(forest.parent), as64(forest.parent_edge),
+              as64(forest.depth))
+    q, m = nontree.size, edges.shape[0]
+    lengths = np.empty(q, dtype=np.int64)
+    nnz = module.cycle_lengths(*arrays, lengths)
+    indptr = np.zeros(q + 1, dtype=np.int64)
+    np.cumsum(lengths, out=indptr[1:])
+    index_dtype = np.int32 if max(nnz, m) < np.iinfo(np.int32).max else np.int64
+    indices = np.empty(nnz, dtype=index_dtype)
+    data = np.empty(nnz)
+    module.cycle_fill(*arrays, indptr, indices, data)
+    C = sp.csr_array((data, indices, indptr.astype(index_dtype, copy=False)), shape=(q, m))
+    C.has_sorted_indices = True  # each row sorted by the kernel
+    return C
 
 
 @dataclass(frozen=True, eq=False)

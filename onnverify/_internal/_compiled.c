@@ -735,7 +735,301 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ fundamental cycles
+ *
+ * cycle_lengths(edges, nontree, parent, parent_edge, depth, lengths) -> nnz
+ * cycle_fill(edges, nontree, parent, parent_edge, depth, indptr, indices, data)
+ *
+ * cochains.fundamental_cycles' matrix C row by row.  Row l is the cycle closed by the non-tree
+ * edge e = (u, v) = edges[nontree[l]]: +1 on e, then the tree path from v up to the lowest common
+ * ancestor and down to u, each tree edge (the parent edge of a node x walked) signed +1 where the
+ * walk follows its orientation: from v's side a step from x up to its parent follows the edge
+ * when edges[parent_edge[x], 0] == x; from u's side (walked down) when it does not.  Each entry
+ * is the key 2 * column + (sign < 0), and a row's keys are sorted (its columns are distinct, so
+ * this sorts the columns, sign and all): the numpy construction's keys and order, so the same
+ * CSR, bit for bit.  The first call gives each row's length (1 + the two walks), the second
+ * writes the rows into the caller's arrays (indptr of the lengths; indices int32 or int64).
+ * The forest is checked first (every parent one level up, every parent edge joining the two),
+ * so that each walk ends; a non-tree edge whose ends reach different roots is a ValueError. */
+typedef struct {
+    const int64_t *E, *nontree, *parent, *pedge, *depth;
+    Py_ssize_t m, q, n;
+} forest_t;
+
+static int forest_views(PyObject *const *args, Py_buffer *views, forest_t *f) {
+    /* edges (m, 2), nontree (q,), parent, parent_edge, depth (n,): int64 */
+    Py_buffer *ve = &views[0], *vn = &views[1], *vp = &views[2], *vpe = &views[3], *vd = &views[4];
+    if (PyObject_GetBuffer(args[0], ve, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return -1;
+    f->m = ve->len / 16;
+    PyBuffer_Release(ve);
+    if (PyObject_GetBuffer(args[1], vn, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return -1;
+    f->q = vn->len / 8;
+    PyBuffer_Release(vn);
+    if (PyObject_GetBuffer(args[2], vp, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return -1;
+    f->n = vp->len / 8;
+    PyBuffer_Release(vp);
+    if (get_vector(args[0], ve, "q", 8, 2 * f->m, 0, "edges") < 0) return -1;
+    if (get_vector(args[1], vn, "q", 8, f->q, 0, "nontree") < 0) goto f1;
+    if (get_vector(args[2], vp, "q", 8, f->n, 0, "parent") < 0) goto f2;
+    if (get_vector(args[3], vpe, "q", 8, f->n, 0, "parent_edge") < 0) goto f3;
+    if (get_vector(args[4], vd, "q", 8, f->n, 0, "depth") < 0) goto f4;
+    f->E = ve->buf, f->nontree = vn->buf, f->parent = vp->buf, f->pedge = vpe->buf;
+    f->depth = vd->buf;
+    for (Py_ssize_t e = 0; e < 2 * f->m; e++) {
+        if (f->E[e] < 0 || f->E[e] >= f->n) {
+            PyErr_SetString(PyExc_ValueError, "edges: a node number out of range");
+            goto f5;
+        }
+    }
+    for (Py_ssize_t x = 0; x < f->n; x++) {
+        int64_t pe = f->pedge[x], px = f->parent[x];
+        if (pe < 0) {
+            if (f->depth[x] != 0) {
+                PyErr_SetString(PyExc_ValueError, "depth: a root not at depth 0");
+                goto f5;
+            }
+            continue;
+        }
+        if (pe >= f->m || px < 0 || px >= f->n || f->depth[px] != f->depth[x] - 1 ||
+            !((f->E[2 * pe] == x && f->E[2 * pe + 1] == px) ||
+              (f->E[2 * pe + 1] == x && f->E[2 * pe] == px))) {
+            PyErr_SetString(PyExc_ValueError,
+                            "parent: not a forest (a parent not one level up or not joined by the parent edge)");
+            goto f5;
+        }
+    }
+    for (Py_ssize_t l = 0; l < f->q; l++) {
+        if (f->nontree[l] < 0 || f->nontree[l] >= f->m) {
+            PyErr_SetString(PyExc_ValueError, "nontree: an edge index out of range");
+            goto f5;
+        }
+    }
+    return 0;
+f5:
+    PyBuffer_Release(vd);
+f4:
+    PyBuffer_Release(vpe);
+f3:
+    PyBuffer_Release(vp);
+f2:
+    PyBuffer_Release(vn);
+f1:
+    PyBuffer_Release(ve);
+    return -1;
+}
+
+static void forest_release(Py_buffer *views) {
+    for (int i = 0; i < 5; i++) PyBuffer_Release(&views[i]);
+}
+
+/* a node's step up: its parent and the key of its parent edge walked from v's side (u's side
+ * flips the sign bit); one record per node, so a step reads one cache line */
+typedef struct {
+    int64_t parent, key, depth;
+} step_t;
+
+/* the steps of every node (key -1 at a root), or NULL with MemoryError set */
+static step_t *forest_steps(const forest_t *f) {
+    step_t *st = PyMem_Malloc(((size_t)f->n + 1) * sizeof(step_t));
+    if (!st) {
+        PyErr_NoMemory();
+        return NULL;
+    }
+    for (Py_ssize_t x = 0; x < f->n; x++) {
+        int64_t pe = f->pedge[x];
+        st[x].parent = pe < 0 ? x : f->parent[x];
+        st[x].key = pe < 0 ? -1 : 2 * pe + (f->E[2 * pe] == x ? 0 : 1);
+        st[x].depth = f->depth[x];
+    }
+    return st;
+}
+
+/* the walk of row l: calls EMIT(key) for each entry (closing edge first, then the walks);
+ * sets `bad` when the ends meet no common ancestor */
+#define CYCLE_WALK(f, st, l, EMIT, bad)                                               \
+    do {                                                                              \
+        int64_t e_ = (f)->nontree[l];                                                 \
+        int64_t b_ = (f)->E[2 * e_], a_ = (f)->E[2 * e_ + 1]; /* a: v's side, b: u's */ \
+        EMIT(2 * e_);                                                                 \
+        while (st[a_].depth > st[b_].depth) {                                         \
+            EMIT(st[a_].key);                                                         \
+            a_ = st[a_].parent;                                                       \
+        }                                                                             \
+        while (st[b_].depth > st[a_].depth) {                                         \
+            EMIT(st[b_].key ^ 1);                                                     \
+            b_ = st[b_].parent;                                                       \
+        }                                                                             \
+        while (a_ != b_) {                                                            \
+            if (st[a_].key < 0) { /* two roots: the ends are in different trees */    \
+                bad = 1;                                                              \
+                break;                                                                \
+            }                                                                         \
+            EMIT(st[a_].key);                                                         \
+            EMIT(st[b_].key ^ 1);                                                     \
+            a_ = st[a_].parent;                                                       \
+            b_ = st[b_].parent;                                                       \
+        }                                                                             \
+    } while (0)
+
+static PyObject *cycle_lengths(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 6) {
+        PyErr_SetString(PyExc_TypeError,
+                        "cycle_lengths(edges, nontree, parent, parent_edge, depth, lengths)");
+        return NULL;
+    }
+    Py_buffer views[5], vl;
+    forest_t f;
+    if (forest_views(args, views, &f) < 0) return NULL;
+    if (get_vector(args[5], &vl, "q", 8, f.q, 1, "lengths") < 0) {
+        forest_release(views);
+        return NULL;
+    }
+    int64_t *len = vl.buf, total = 0;
+    int bad = 0;
+    step_t *st = forest_steps(&f);
+    if (!st) {
+        PyBuffer_Release(&vl);
+        forest_release(views);
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t l = 0; l < f.q && !bad; l++) {
+        int64_t c = 0;
+#define COUNT(key) ((void)(key), c++)
+        CYCLE_WALK(&f, st, l, COUNT, bad);
+#undef COUNT
+        len[l] = c;
+        total += c;
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_Free(st);
+    PyBuffer_Release(&vl);
+    forest_release(views);
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "nontree: an edge whose ends lie in different trees");
+        return NULL;
+    }
+    return PyLong_FromLongLong(total);
+}
+
+static PyObject *cycle_fill(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 8) {
+        PyErr_SetString(PyExc_TypeError,
+                        "cycle_fill(edges, nontree, parent, parent_edge, depth, indptr, indices, data)");
+        return NULL;
+    }
+    Py_buffer views[5], vp, vi, vd;
+    forest_t f;
+    if (forest_views(args, views, &f) < 0) return NULL;
+    if (get_vector(args[5], &vp, "q", 8, f.q + 1, 0, "indptr") < 0) {
+        forest_release(views);
+        return NULL;
+    }
+    const int64_t *indptr = vp.buf;
+    int64_t nnz = indptr[f.q];
+    int ok = indptr[0] == 0;
+    for (Py_ssize_t l = 0; l < f.q && ok; l++) ok = indptr[l + 1] >= indptr[l];
+    if (!ok) {
+        PyBuffer_Release(&vp);
+        forest_release(views);
+        PyErr_SetString(PyExc_ValueError, "indptr: not a row pointer");
+        return NULL;
+    }
+    if (PyObject_GetBuffer(args[6], &vi, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0) {
+        PyBuffer_Release(&vp);
+        forest_release(views);
+        return NULL;
+    }
+    int wide = vi.itemsize == 8;
+    if (!(vi.itemsize == 4 || wide) || vi.len != nnz * vi.itemsize ||
+        get_vector(args[7], &vd, "d", 8, nnz, 1, "data") < 0) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_ValueError, "indices: expected nnz int32 or int64 entries");
+        PyBuffer_Release(&vi);
+        PyBuffer_Release(&vp);
+        forest_release(views);
+        return NULL;
+    }
+    /* the rows' keys as walked (row-major, unsorted), then sorted by two stable counting
+     * passes (by column, rows in order; back to the rows, columns in order): O(nnz + m), where
+     * a comparison sort of each row cost 38 ms at 1e5 edges (half the entries lie in rows
+     * longer than 32) */
+    int64_t *walked = PyMem_Malloc(((size_t)nnz + 1) * sizeof(int64_t));
+    int64_t *by_col = PyMem_Malloc(((size_t)nnz + 1) * sizeof(int64_t));
+    int64_t *col_at = PyMem_Calloc((size_t)f.m + 2, sizeof(int64_t));
+    int64_t *row_at = PyMem_Malloc(((size_t)f.q + 1) * sizeof(int64_t));
+    step_t *st = forest_steps(&f);
+    if (!walked || !by_col || !col_at || !row_at || !st) {
+        PyMem_Free(walked), PyMem_Free(by_col), PyMem_Free(col_at), PyMem_Free(row_at);
+        PyMem_Free(st);
+        PyBuffer_Release(&vd);
+        PyBuffer_Release(&vi);
+        PyBuffer_Release(&vp);
+        forest_release(views);
+        return PyErr_Occurred() ? NULL : PyErr_NoMemory();
+    }
+    int bad = 0;
+    double *data = vd.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t l = 0; l < f.q && !bad; l++) {
+        int64_t c = 0, want = indptr[l + 1] - indptr[l], *row = walked + indptr[l];
+#define STORE(key)                      \
+        do {                            \
+            if (c < want) row[c] = (key); \
+            c++;                        \
+        } while (0)
+        CYCLE_WALK(&f, st, l, STORE, bad);
+#undef STORE
+        if (c != want) { /* not the lengths cycle_lengths gave */
+            bad = 2;
+            break;
+        }
+        for (int64_t p = 0; p < c; p++) col_at[(row[p] >> 1) + 1]++;
+    }
+    if (!bad) {
+        for (Py_ssize_t j = 0; j < f.m; j++) col_at[j + 1] += col_at[j];
+        /* by column: (row << 1) | sign, rows ascending within a column */
+        for (Py_ssize_t l = 0; l < f.q; l++) {
+            for (int64_t p = indptr[l]; p < indptr[l + 1]; p++) {
+                int64_t key = walked[p];
+                by_col[col_at[key >> 1]++] = ((int64_t)l << 1) | (key & 1);
+            }
+        }
+        /* back to the rows, columns ascending (col_at[j] is now column j's end) */
+        for (Py_ssize_t l = 0; l < f.q; l++) row_at[l] = indptr[l];
+        int64_t begin = 0;
+        for (Py_ssize_t j = 0; j < f.m; j++) {
+            for (int64_t p = begin; p < col_at[j]; p++) {
+                int64_t l = by_col[p] >> 1, at = row_at[l]++;
+                if (wide) ((int64_t *)vi.buf)[at] = j;
+                else ((int32_t *)vi.buf)[at] = (int32_t)j;
+                data[at] = (by_col[p] & 1) ? -1.0 : 1.0;
+            }
+            begin = col_at[j];
+        }
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_Free(walked), PyMem_Free(by_col), PyMem_Free(col_at), PyMem_Free(row_at);
+    PyMem_Free(st);
+    PyBuffer_Release(&vd);
+    PyBuffer_Release(&vi);
+    PyBuffer_Release(&vp);
+    forest_release(views);
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, bad == 1 ? "nontree: an edge whose ends lie in different trees"
+                                                   : "indptr: not the cycles' lengths");
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef module_methods[] = {
+    {"cycle_lengths", (PyCFunction)(void (*)(void))cycle_lengths, METH_FASTCALL,
+     "cycle_lengths(edges, nontree, parent, parent_edge, depth, lengths) -> nnz: the length of\n"
+     "each fundamental cycle's row (written into lengths)."},
+    {"cycle_fill", (PyCFunction)(void (*)(void))cycle_fill, METH_FASTCALL,
+     "cycle_fill(edges, nontree, parent, parent_edge, depth, indptr, indices, data): the rows\n"
+     "of the fundamental-cycle matrix, sorted, into the given CSR arrays."},
     {"equality_check", (PyCFunction)(void (*)(void))equality_check, METH_FASTCALL,
      "equality_check(weights, q, indptr, indices, data, tau, x, y, px, cty, cx) -> (||Px||,\n"
      "||q||, ||C'y||, ||Px + q + C'y||, ||x||, ||Cx||, ||tau||, ||Cx - tau||), writing Px, C'y, Cx."},

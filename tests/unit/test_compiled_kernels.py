@@ -448,3 +448,91 @@ def test_the_compiled_residual_pass_refuses_a_malformed_c_or_overlapping_outputs
     wide = check(w, q, C.indptr.astype(np.int64), C.indices.astype(np.int64), C.data, tau, x, y,
                  px, cty, cx)
     assert wide == got
+
+
+# ---------------------------------------------------------------- fundamental cycles
+def _cycles_both(edges: np.ndarray, n: int):
+    import os
+
+    from onnverify import cochains
+
+    forest = cochains.spanning_forest(edges, n)
+    old = os.environ.get(fk.FRAME_KERNEL_ENV)
+    try:
+        os.environ[fk.FRAME_KERNEL_ENV] = "compiled"
+        got = cochains.fundamental_cycles(edges, n, forest)
+        os.environ[fk.FRAME_KERNEL_ENV] = "numpy"
+        want = cochains.fundamental_cycles(edges, n, forest)
+    finally:
+        os.environ.pop(fk.FRAME_KERNEL_ENV, None)
+        if old is not None:
+            os.environ[fk.FRAME_KERNEL_ENV] = old
+    return got, want, forest
+
+
+@needs_module
+@settings(max_examples=200)
+@given(n=st.integers(1, 30), data=st.data())
+def test_the_compiled_cycles_are_the_numpy_cycles_bit_for_bit(n, data):
+    # multigraphs: self-loops, parallel edges, several components
+    pairs = data.draw(st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)),
+                               max_size=70))
+    edges = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+    (C, nontree), (C_ref, nontree_ref), _ = _cycles_both(edges, n)
+    np.testing.assert_array_equal(nontree, nontree_ref)
+    assert C.shape == C_ref.shape
+    for part in ("indptr", "indices", "data"):
+        a, b = getattr(C, part), getattr(C_ref, part)
+        assert a.dtype == b.dtype, part
+        np.testing.assert_array_equal(a, b)
+    assert C.has_sorted_indices
+    # and each row is a cycle: C B1' = 0 (a closed walk crosses each node in and out)
+    if C.shape[0] and edges.shape[0]:
+        B = np.zeros((edges.shape[0], n))
+        for e, (s, t) in enumerate(edges):
+            if s != t:
+                B[e, s], B[e, t] = -1.0, 1.0
+        np.testing.assert_array_equal(C.toarray() @ B, 0.0)
+
+
+@needs_module
+def test_the_compiled_cycles_at_scale_are_the_numpy_cycles():
+    scene = _geometric(20000, 3)
+    edges = np.asarray(scene.edges, dtype=np.int64)
+    (C, _), (C_ref, _), _ = _cycles_both(edges, int(edges.max()) + 1)
+    assert C.nnz == C_ref.nnz > 100_000
+    for part in ("indptr", "indices", "data"):
+        np.testing.assert_array_equal(getattr(C, part), getattr(C_ref, part))
+
+
+@needs_module
+def test_the_compiled_cycles_refuse_a_malformed_forest():
+    from onnverify import cochains
+
+    module = fk._compiled.module
+    edges = np.array([[0, 1], [1, 2], [2, 0], [3, 4]], dtype=np.int64)
+    forest = cochains.spanning_forest(edges, 5)
+    nontree = forest.nontree_edges
+    arrays = [edges, nontree, forest.parent.copy(), forest.parent_edge.copy(), forest.depth.copy()]
+    lengths = np.empty(nontree.size, dtype=np.int64)
+    assert module.cycle_lengths(*arrays, lengths) == 3  # the triangle
+    deep = [a.copy() for a in arrays]
+    deep[4][2] = 5  # node 2 not one level below its parent
+    with pytest.raises(ValueError, match="not a forest"):
+        module.cycle_lengths(*deep, lengths)
+    wrong_edge = [a.copy() for a in arrays]
+    wrong_edge[3][1] = 3  # node 1's parent edge does not join it to its parent
+    with pytest.raises(ValueError, match="not a forest"):
+        module.cycle_lengths(*wrong_edge, lengths)
+    # a "non-tree" edge whose ends lie in two trees of the forest
+    apart_edges = np.array([[0, 1], [1, 2], [2, 0], [0, 3]], dtype=np.int64)
+    f2 = cochains.spanning_forest(np.array([[0, 1], [1, 2], [2, 0]], dtype=np.int64), 4)
+    with pytest.raises(ValueError, match="different trees"):
+        module.cycle_lengths(apart_edges, np.array([3], dtype=np.int64), f2.parent, f2.parent_edge,
+                             f2.depth, np.empty(1, dtype=np.int64))
+    with pytest.raises(ValueError, match="nontree"):
+        module.cycle_lengths(edges, np.array([7], dtype=np.int64), *arrays[2:],
+                             np.empty(1, dtype=np.int64))
+    indptr = np.array([0, 2], dtype=np.int64)  # the triangle's row has 3 entries
+    with pytest.raises(ValueError, match="lengths"):
+        module.cycle_fill(*arrays, indptr, np.empty(2, np.int32), np.empty(2))
