@@ -8,6 +8,10 @@ the same span, data in, judged solution out:
 
 * ``prepared``: ``prepare_projection(scene)`` / ``prepare_consensus(scene)`` once (its time
   reported apart), then ``prepared.solve(x_hat, tau)``, which recomputes the frame's residuals;
+  the table names the frame's kernel (``compiled``: the optional C module; ``fused``: the same
+  steps in numpy calls; ``stepwise``);
+* ``numpy``: the same, prepared with ``ONNVERIFY_KERNELS=numpy`` (the compiled kernels off),
+  reported as its ratio to ``prepared``;
 * ``piqp``: ``piqp.SparseSolver`` set up once, then ``c = -W x_hat``, ``update(c=c, b=tau)``,
   ``solve()`` (PIQP's vector update: no new symbolic analysis; its interior-point iteration
   refactors its own regularized KKT matrix), then its ``(x, y)`` judged;
@@ -237,6 +241,18 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
     t0 = time.perf_counter()
     prepared = prepare(scene)
     prepare_s = time.perf_counter() - t0
+    # the same program with the compiled kernels switched off (the numpy calls of the frame),
+    # timed beside it: what the optional C module buys, in the same run
+    from onnverify._internal.compiled import KERNELS_ENV
+
+    old = os.environ.get(KERNELS_ENV)
+    os.environ[KERNELS_ENV] = "numpy"
+    try:
+        prepared_numpy = prepare(scene)
+    finally:
+        os.environ.pop(KERNELS_ENV, None)
+        if old is not None:
+            os.environ[KERNELS_ENV] = old
     judge = _Judge(prepared)
     P = sp.csc_array(prepared.P)
     x_hat0, tau0 = np.asarray(scene.x_hat, dtype=float), np.asarray(scene.tau, dtype=float)
@@ -256,6 +272,10 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
         r = prepared.solve(X[k], T[k])
         return r.accurate, _worst(r.residuals), None
 
+    def run_prepared_numpy(k):
+        r = prepared_numpy.solve(X[k], T[k])
+        return r.accurate, _worst(r.residuals), None
+
     def make_run(c):
         def run(k):
             x, y, iters = c.frame(X[k], T[k])
@@ -267,8 +287,9 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
         r = build(cold_scenes[k]).solve()
         return r.accurate, _worst(r.residuals), None
 
-    runs = {"prepared": run_prepared, "piqp": make_run(competitors["piqp"]),
-            "osqp": make_run(competitors["osqp"]), "cold": run_cold}
+    runs = {"prepared": run_prepared, "numpy": run_prepared_numpy,
+            "piqp": make_run(competitors["piqp"]), "osqp": make_run(competitors["osqp"]),
+            "cold": run_cold}
     names = list(runs)
     times = {key: [] for key in names}
     cpu = {key: [] for key in names}
@@ -322,10 +343,11 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
         "block_cpu_s": {key: statistics.median(v) for key, v in block.items()},
         "block_cpu_ratio_vs_prepared": {
             key: statistics.median(block[key]) / statistics.median(block["prepared"])
-            for key in ("piqp", "osqp", "cold")},
-        "ratio_vs_prepared": {key: med[key] / med["prepared"] for key in ("piqp", "osqp", "cold")},
+            for key in ("numpy", "piqp", "osqp", "cold")},
+        "ratio_vs_prepared": {key: med[key] / med["prepared"]
+                              for key in ("numpy", "piqp", "osqp", "cold")},
         "cpu_ratio_vs_prepared": {key: med_cpu[key] / med_cpu["prepared"]
-                                  for key in ("piqp", "osqp", "cold")},
+                                  for key in ("numpy", "piqp", "osqp", "cold")},
         "accurate": {key: int(sum(v)) for key, v in acc.items()},
         "judged": {key: len(v) for key, v in acc.items()},
         "worst_rel_residual": {key: float(np.nanmax(v)) if not np.all(np.isnan(v)) else float("nan")
@@ -333,18 +355,21 @@ def run_size(edges: int, frames: int, rounds: int, seed: int, program: str) -> d
         "median_iterations": {key: statistics.median(v) for key, v in iters.items()},
         "settings": configs,
         "route": prepared.route, "factorization": prepared.factorization,
+        "frame_kernel": prepared._details["frame_kernel"],
+        "frame_kernel_numpy": prepared_numpy._details["frame_kernel"],
     }
 
 
 def table(rows: list[dict]) -> str:
     """The Markdown table of the results."""
     out = [
-        "| program | edges | prepared / frame | arithmetic floor (least) | batched / frame | PIQP update "
+        "| program | edges | prepared / frame (kernel) | numpy kernels / prepared (CPU; back to back) "
+        "| arithmetic floor (least) | batched / frame | PIQP update "
         "| OSQP warm | cold structured | PIQP / prepared (CPU; wall; CPU back to back) "
         "| OSQP / prepared (CPU; wall; CPU back to back) "
         "| cold / prepared (CPU) | accurate (ours, PIQP, OSQP, cold) "
         "| worst rel. residual (ours, PIQP, OSQP) | PIQP, OSQP settings (iterations) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---|",
     ]
 
     def ms(v: float) -> str:
@@ -356,7 +381,9 @@ def table(rows: list[dict]) -> str:
         rc, rb = r["cpu_ratio_vs_prepared"], r["block_cpu_ratio_vs_prepared"]
         s = r["settings"]
         out.append(
-            f"| {r['program']} | {r['edges']:,} | {ms(t['prepared'])} | {ms(r['arithmetic_floor_s'])} "
+            f"| {r['program']} | {r['edges']:,} | {ms(t['prepared'])} ({r['frame_kernel']}) "
+            f"| {rc['numpy']:.2f}x; {rb['numpy']:.2f}x ({r['frame_kernel_numpy']}) "
+            f"| {ms(r['arithmetic_floor_s'])} "
             f"| {ms(r['batched_frame_s'])} | {ms(t['piqp'])} | {ms(t['osqp'])} | {ms(t['cold'])} "
             f"| {rc['piqp']:.1f}x; {ra['piqp']:.1f}x; {rb['piqp']:.1f}x "
             f"| {rc['osqp']:.1f}x; {ra['osqp']:.1f}x; {rb['osqp']:.1f}x "

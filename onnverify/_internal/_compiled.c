@@ -912,6 +912,52 @@ static PyObject *cycle_lengths(PyObject *mod, PyObject *const *args, Py_ssize_t 
     return PyLong_FromLongLong(total);
 }
 
+#define SORT_RUN 16
+
+static void insertion_sort(int64_t *k, Py_ssize_t n) {
+    for (Py_ssize_t i = 1; i < n; i++) {
+        int64_t v = k[i];
+        Py_ssize_t j = i;
+        while (j > 0 && k[j - 1] > v) {
+            k[j] = k[j - 1];
+            j--;
+        }
+        k[j] = v;
+    }
+}
+
+/* ascending, in place (tmp: n scratch keys): insertion sort on runs of SORT_RUN keys, then
+ * bottom-up merges without branches on the keys (a conditional move per key), so that a row
+ * of ~180 keys costs a few thousand cycles and not insertion sort's ~n^2 / 4 shifts */
+static void sort_keys(int64_t *k, int64_t *tmp, Py_ssize_t n) {
+    if (n <= SORT_RUN) {
+        insertion_sort(k, n);
+        return;
+    }
+    for (Py_ssize_t i = 0; i < n; i += SORT_RUN)
+        insertion_sort(k + i, (n - i < SORT_RUN) ? n - i : SORT_RUN);
+    int64_t *src = k, *dst = tmp;
+    for (Py_ssize_t width = SORT_RUN; width < n; width *= 2) {
+        for (Py_ssize_t lo = 0; lo < n; lo += 2 * width) {
+            Py_ssize_t mid = lo + width < n ? lo + width : n;
+            Py_ssize_t hi = lo + 2 * width < n ? lo + 2 * width : n;
+            Py_ssize_t i = lo, j = mid, o = lo;
+            while (i < mid && j < hi) {
+                int64_t a = src[i], b = src[j];
+                int take_b = b < a; /* stable: equal keys keep their order (keys are distinct) */
+                dst[o++] = take_b ? b : a;
+                j += take_b;
+                i += 1 - take_b;
+            }
+            while (i < mid) dst[o++] = src[i++];
+            while (j < hi) dst[o++] = src[j++];
+        }
+        int64_t *t = src;
+        src = dst, dst = t;
+    }
+    if (src != k) memcpy(k, src, (size_t)n * sizeof(int64_t));
+}
+
 static PyObject *cycle_fill(PyObject *mod, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 8) {
         PyErr_SetString(PyExc_TypeError,
@@ -950,18 +996,17 @@ static PyObject *cycle_fill(PyObject *mod, PyObject *const *args, Py_ssize_t nar
         forest_release(views);
         return NULL;
     }
-    /* the rows' keys as walked (row-major, unsorted), then sorted by two stable counting
-     * passes (by column, rows in order; back to the rows, columns in order): O(nnz + m), where
-     * a comparison sort of each row cost 38 ms at 1e5 edges (half the entries lie in rows
-     * longer than 32) */
-    int64_t *walked = PyMem_Malloc(((size_t)nnz + 1) * sizeof(int64_t));
-    int64_t *by_col = PyMem_Malloc(((size_t)nnz + 1) * sizeof(int64_t));
-    int64_t *col_at = PyMem_Calloc((size_t)f.m + 2, sizeof(int64_t));
-    int64_t *row_at = PyMem_Malloc(((size_t)f.q + 1) * sizeof(int64_t));
-    step_t *st = forest_steps(&f);
-    if (!walked || !by_col || !col_at || !row_at || !st) {
-        PyMem_Free(walked), PyMem_Free(by_col), PyMem_Free(col_at), PyMem_Free(row_at);
-        PyMem_Free(st);
+    /* each row's keys walked into a scratch row, sorted there (sort_keys), then written; at 1e5
+     * edges half the entries lie in rows longer than 32 (up to ~180): there a heapsort's
+     * unpredictable branches cost 38 ms of the fill, insertion sort's shifts 23 ms, two global
+     * counting passes' cache misses 50 ms */
+    int64_t longest = 0;
+    for (Py_ssize_t l = 0; l < f.q; l++)
+        if (indptr[l + 1] - indptr[l] > longest) longest = indptr[l + 1] - indptr[l];
+    int64_t *keys = PyMem_Malloc(2 * ((size_t)longest + 1) * sizeof(int64_t));
+    step_t *st = keys ? forest_steps(&f) : NULL;
+    if (!keys || !st) {
+        PyMem_Free(keys);
         PyBuffer_Release(&vd);
         PyBuffer_Release(&vi);
         PyBuffer_Release(&vp);
@@ -972,10 +1017,10 @@ static PyObject *cycle_fill(PyObject *mod, PyObject *const *args, Py_ssize_t nar
     double *data = vd.buf;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t l = 0; l < f.q && !bad; l++) {
-        int64_t c = 0, want = indptr[l + 1] - indptr[l], *row = walked + indptr[l];
+        int64_t c = 0, want = indptr[l + 1] - indptr[l];
 #define STORE(key)                      \
         do {                            \
-            if (c < want) row[c] = (key); \
+            if (c < want) keys[c] = (key); \
             c++;                        \
         } while (0)
         CYCLE_WALK(&f, st, l, STORE, bad);
@@ -984,33 +1029,18 @@ static PyObject *cycle_fill(PyObject *mod, PyObject *const *args, Py_ssize_t nar
             bad = 2;
             break;
         }
-        for (int64_t p = 0; p < c; p++) col_at[(row[p] >> 1) + 1]++;
-    }
-    if (!bad) {
-        for (Py_ssize_t j = 0; j < f.m; j++) col_at[j + 1] += col_at[j];
-        /* by column: (row << 1) | sign, rows ascending within a column */
-        for (Py_ssize_t l = 0; l < f.q; l++) {
-            for (int64_t p = indptr[l]; p < indptr[l + 1]; p++) {
-                int64_t key = walked[p];
-                by_col[col_at[key >> 1]++] = ((int64_t)l << 1) | (key & 1);
-            }
-        }
-        /* back to the rows, columns ascending (col_at[j] is now column j's end) */
-        for (Py_ssize_t l = 0; l < f.q; l++) row_at[l] = indptr[l];
-        int64_t begin = 0;
-        for (Py_ssize_t j = 0; j < f.m; j++) {
-            for (int64_t p = begin; p < col_at[j]; p++) {
-                int64_t l = by_col[p] >> 1, at = row_at[l]++;
-                if (wide) ((int64_t *)vi.buf)[at] = j;
-                else ((int32_t *)vi.buf)[at] = (int32_t)j;
-                data[at] = (by_col[p] & 1) ? -1.0 : 1.0;
-            }
-            begin = col_at[j];
+        sort_keys(keys, keys + longest + 1, c);
+        int64_t at = indptr[l];
+        for (int64_t p = 0; p < c; p++) {
+            int64_t key = keys[p];
+            if (wide) ((int64_t *)vi.buf)[at + p] = key >> 1;
+            else ((int32_t *)vi.buf)[at + p] = (int32_t)(key >> 1);
+            data[at + p] = (key & 1) ? -1.0 : 1.0;
         }
     }
     Py_END_ALLOW_THREADS
-    PyMem_Free(walked), PyMem_Free(by_col), PyMem_Free(col_at), PyMem_Free(row_at);
     PyMem_Free(st);
+    PyMem_Free(keys);
     PyBuffer_Release(&vd);
     PyBuffer_Release(&vi);
     PyBuffer_Release(&vp);
