@@ -25,6 +25,13 @@ residuals read (``benchmarks/bench_per_frame.py``). Each row sums its terms in t
 single product of the previous version did, so a frame's ``x``, ``y``, residuals and objective
 are those it gave, bit for bit.
 
+Where the optional compiled module is built (:mod:`onnverify._internal.compiled`), the fused
+frame's sixteen calls are one (``_compiled.FusedFrame.run``): the same products, elementwise steps
+and norms on the same buffer, so ``x``, ``y``, both residual vectors and the norms are the numpy
+frame's bit for bit, the four dot products to rounding (summed in another order than BLAS's).
+Each kernel checks its compiled frame once against the step-by-step frame, as it checks the fused
+one, and runs the numpy calls when they differ.
+
 The residuals are the same numbers :func:`solvers.compute_residuals` computes for the frame's QP
 ``min 1/2 x'Px - (W x_hat)'x  s.t.  Cx = tau`` (stationarity ``||Px + c + C'y||``, primal
 ``||Cx - tau||``, duality gap ``|x'Px + c'x + tau'y|``, each relative to the largest of its

@@ -26,7 +26,10 @@ in one reduction), or (the CPL with a QDLDL factor and ``M`` the identity) in si
 sparse steps (right-hand side, both triangular solves with the factor's entries, ``x``) fused
 into one compiled product whose rows read what earlier rows wrote, ``C'y`` and ``Cx`` in a
 second, and the frame's :class:`ProgramResult` built from a template
-(``benchmarks/bench_per_frame.py``). A frame is safe to solve from several threads at once.
+(``benchmarks/bench_per_frame.py``); where the optional compiled module is built
+(:mod:`onnverify._internal.compiled`), those steps run in one compiled call, with the same
+numbers (``details["frame_kernel"]`` says which). A frame is safe to solve from several threads
+at once.
 
 The weights are part of the factorization: to change them, prepare again (the prepared object
 copies them, so later edits of the caller's array change nothing).
