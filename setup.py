@@ -1,8 +1,10 @@
-"""The one compiled part of onnverify: the prepared CPL frame (``onnverify._internal._compiled``).
+"""The one compiled part of onnverify: four kernels of the structured CPL
+(``onnverify._internal._compiled``; the prepared frame, the grounded Laplacian's assembly, the
+residual check's pass over ``C``, the fundamental cycles).
 
-It is optional. Where no C compiler is available the build warns and goes on, and the frame runs
-in numpy calls instead (the same numbers; ``docs/benchmarks.md``, the per-frame path). Everything
-else about the package is declared in ``pyproject.toml``.
+It is optional. Where no C compiler is available the build warns and goes on, and the numpy
+paths answer instead, with the same numbers (``docs/benchmarks.md``, "Compiled kernels").
+Everything else about the package is declared in ``pyproject.toml``.
 """
 
 from setuptools import Extension, setup
@@ -11,7 +13,7 @@ from setuptools.command.build_ext import build_ext
 
 class _build_ext(build_ext):
     """Compile without floating-point contraction (no fused multiply-add: each product and sum
-    rounded as numpy rounds it, so the compiled frame gives the numpy frame's numbers) and
+    rounded as numpy rounds it, so the kernels give the numpy paths' numbers) and
     without fast-math, on compilers that take GCC's flags."""
 
     def build_extensions(self) -> None:

@@ -265,13 +265,15 @@ static PyObject *FusedFrame_run(FusedFrame *self, PyObject *const *args, Py_ssiz
         Py_buffer *view;
         Py_ssize_t count;
         int writable;
-    } spec[8] = {{args[0], &vb, o[N_SEGMENTS], 1}, {args[1], &vw, m, 0}, {args[2], &vx, m, 0},
-                 {args[3], &vt, q, 0},           {args[4], &vxo, m, 1}, {args[5], &vyo, q, 1},
-                 {self->solve.data, &vs, self->solve.nnz, 0},
-                 {self->check.data, &vc, self->check.nnz, 0}};
+        const char *name;
+    } spec[8] = {{args[0], &vb, o[N_SEGMENTS], 1, "buf"}, {args[1], &vw, m, 0, "weights"},
+                 {args[2], &vx, m, 0, "x_hat"},          {args[3], &vt, q, 0, "tau"},
+                 {args[4], &vxo, m, 1, "x_out"},         {args[5], &vyo, q, 1, "y_out"},
+                 {self->solve.data, &vs, self->solve.nnz, 0, "solve_data"},
+                 {self->check.data, &vc, self->check.nnz, 0, "check_data"}};
     for (int s = 0; s < 8; s++) {
         if (get_vector(spec[s].obj, spec[s].view, "d", 8, spec[s].count, spec[s].writable,
-                       "frame") < 0) {
+                       spec[s].name) < 0) {
             for (int h = 0; h < n_held; h++) PyBuffer_Release(held[h]);
             if (s < 6) { /* a frame's own array of another layout: the caller's numpy path */
                 PyErr_Clear();
@@ -462,7 +464,7 @@ static PyObject *grounded_triangle(PyObject *mod, PyObject *args) {
     if (PyObject_GetBuffer(o_val, &vv, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
         goto fail_i;
     if (vi.itemsize != 4 || vi.len < (m + nk) * 4 || vv.itemsize != 8 || vv.len < (m + nk) * 8) {
-        PyErr_SetString(PyExc_ValueError, "grounded_triangle: output arrays too short");
+        PyErr_SetString(PyExc_ValueError, "indices, data: each must hold at least m + nk entries (int32, float64)");
         goto fail_v;
     }
     const int64_t *E = (const int64_t *)ve.buf, *K = (const int64_t *)vk.buf;

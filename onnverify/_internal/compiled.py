@@ -1,14 +1,18 @@
 """The optional compiled kernels (``onnverify._internal._compiled``, built by ``setup.py`` where a C
 compiler is found at install) and the switch that turns them off.
 
-Two kernels, each the same arithmetic as a numpy path that stays in the package and answers
-where the module did not build:
+Four kernels of the structured CPL, each the arithmetic of a numpy path that stays in the
+package and answers where the module did not build, with the same numbers bit for bit (the
+frame's four dot products to rounding):
 
 * ``FusedFrame``: the prepared CPL frame of :class:`onnverify._internal.frame_kernel.FrameKernel`
   in one call instead of sixteen numpy calls;
 * ``grounded_triangle``: one triangle of the grounded Laplacian ``B1r' W B1r`` from the edge
-  list, the matrix :func:`onnverify._internal.program_factor.grounded_laplacian_lower` builds by
-  numpy calls, bit for bit.
+  list (:func:`onnverify._internal.program_factor.grounded_laplacian_lower` / ``_upper``);
+* ``equality_check``: the products and norms of the structured CPL's residual check
+  (:func:`onnverify._internal.frame_kernel.equality_residuals`) in one pass over ``C``;
+* ``cycle_lengths`` / ``cycle_fill``: the fundamental-cycle matrix
+  (:func:`onnverify.cochains.fundamental_cycles`).
 
 ``ONNVERIFY_KERNELS=numpy`` runs the numpy paths even where the module imports (to compare, or
 to rule the compiled code out); ``compiled`` (or unset) uses the module where it exists.

@@ -47,6 +47,8 @@ import threading
 import numpy as np
 import scipy.sparse as sp
 
+from onnverify._internal import compiled as _compiled  # the optional C kernels
+
 try:  # the compiled kernels behind ``csr_array @ vector`` and ``csr_array.T @ vector``;
     # checked below, ``@`` otherwise
     from scipy.sparse._sparsetools import csc_matvec as _csc_matvec
@@ -126,11 +128,8 @@ def _sequential_kernel_works() -> bool:
 #: whether one compiled product can run a frame's chain of sparse steps (see above)
 SEQUENTIAL_KERNEL = _sequential_kernel_works()
 
-from onnverify._internal import compiled as _compiled  # noqa: E402 - the optional C kernels
-
-#: ``ONNVERIFY_KERNELS=numpy`` runs the fused frame in numpy calls even where the compiled frame
-#: imports (:mod:`onnverify._internal.compiled`)
-FRAME_KERNEL_ENV = _compiled.KERNELS_ENV
+#: the compiled frame where the optional module is built (:mod:`onnverify._internal.compiled`;
+#: ``ONNVERIFY_KERNELS=numpy`` runs the numpy calls instead)
 _CompiledFrame = _compiled.module.FusedFrame if _compiled.module is not None else None
 
 

@@ -39,7 +39,7 @@ def _qdldl(monkeypatch):
     from onnverify._internal.program_factor import FACTORIZATION_ENV
 
     monkeypatch.setenv(FACTORIZATION_ENV, "qdldl")
-    monkeypatch.delenv(fk.FRAME_KERNEL_ENV, raising=False)
+    monkeypatch.delenv(fk._compiled.KERNELS_ENV, raising=False)
 
 
 def _frames(scene, seed: int, count: int, spread: float = 3.0):
@@ -57,9 +57,9 @@ def _geometric(edges: int, seed: int):
 def _pair(scene, monkeypatch):
     """The same scene prepared twice: on the compiled frame and on the fused numpy calls."""
     compiled = prepare_projection(scene)
-    monkeypatch.setenv(fk.FRAME_KERNEL_ENV, "numpy")
+    monkeypatch.setenv(fk._compiled.KERNELS_ENV, "numpy")
     numpy_ = prepare_projection(scene)
-    monkeypatch.delenv(fk.FRAME_KERNEL_ENV)
+    monkeypatch.delenv(fk._compiled.KERNELS_ENV)
     assert compiled._kernel.implementation == "compiled"
     assert numpy_._kernel.implementation == "fused"
     return compiled, numpy_
@@ -99,15 +99,15 @@ def test_the_compiled_frame_is_built_where_a_compiler_is():
 def test_the_compiled_frame_is_the_fused_numpy_frame(scene, seed, spread):
     import os
 
-    old = os.environ.pop(fk.FRAME_KERNEL_ENV, None)
+    old = os.environ.pop(fk._compiled.KERNELS_ENV, None)
     try:
         compiled = prepare_projection(scene)
-        os.environ[fk.FRAME_KERNEL_ENV] = "numpy"
+        os.environ[fk._compiled.KERNELS_ENV] = "numpy"
         numpy_ = prepare_projection(scene)
     finally:
-        os.environ.pop(fk.FRAME_KERNEL_ENV, None)
+        os.environ.pop(fk._compiled.KERNELS_ENV, None)
         if old is not None:
-            os.environ[fk.FRAME_KERNEL_ENV] = old
+            os.environ[fk._compiled.KERNELS_ENV] = old
     assert compiled._kernel.implementation == "compiled"
     assert numpy_._kernel.implementation == "fused"
     w = compiled.weights
@@ -227,7 +227,7 @@ def test_the_compiled_frame_refuses_products_it_could_not_run_safely():
         return {**good, **kw}
 
     out_of_range = good["solve_indices"].copy()
-    out_of_range[0] = len(kernel._local.fws.buf) if hasattr(kernel._local, "fws") else 10**8
+    out_of_range[0] = int(good["offsets"][-1])  # the buffer's length: one past its end
     early = good["solve_indices"].copy()
     row0 = slice(good["solve_indptr"][0], good["solve_indptr"][1])
     early[row0] = 5  # row 0 reads z[5], written after it
@@ -283,10 +283,10 @@ def test_a_compiled_frame_that_disagrees_is_dropped_for_the_numpy_calls(monkeypa
 
 def test_the_environment_switch_is_checked_and_obeyed(monkeypatch):
     scene = _geometric(80, 3)
-    monkeypatch.setenv(fk.FRAME_KERNEL_ENV, "numpy")
+    monkeypatch.setenv(fk._compiled.KERNELS_ENV, "numpy")
     assert prepare_projection(scene)._kernel.implementation == "fused"
-    monkeypatch.setenv(fk.FRAME_KERNEL_ENV, "fortran")
-    with pytest.raises(InvalidValueError, match=fk.FRAME_KERNEL_ENV):
+    monkeypatch.setenv(fk._compiled.KERNELS_ENV, "fortran")
+    with pytest.raises(InvalidValueError, match=fk._compiled.KERNELS_ENV):
         prepare_projection(scene)
 
 
@@ -389,9 +389,9 @@ def test_the_compiled_triangle_serves_the_structured_cpl_and_numpy_agrees(monkey
     w = np.asarray(scene.edge_weights, dtype=float)
     for lower in (True, False):
         a = pf._grounded_triangle(affine.edges, affine.keep_index, w, lower=lower)
-        monkeypatch.setenv(fk.FRAME_KERNEL_ENV, "numpy")
+        monkeypatch.setenv(fk._compiled.KERNELS_ENV, "numpy")
         b = pf._grounded_triangle(affine.edges, affine.keep_index, w, lower=lower)
-        monkeypatch.delenv(fk.FRAME_KERNEL_ENV)
+        monkeypatch.delenv(fk._compiled.KERNELS_ENV)
         assert a.indices.dtype == np.int32
         for part in ("indptr", "indices", "data"):
             np.testing.assert_array_equal(getattr(a, part), getattr(b, part))
@@ -413,7 +413,7 @@ def test_the_compiled_triangle_refuses_what_it_cannot_index():
         kernel(np.array([[0, 3], [1, 2]], dtype=np.int64), keep, w, 2, True, *outs())
     with pytest.raises(ValueError, match="keep_index"):
         kernel(edges, np.array([-1, 0, 2], dtype=np.int64), w, 2, True, *outs())
-    with pytest.raises(ValueError, match="too short"):
+    with pytest.raises(ValueError, match="indices, data"):
         kernel(edges, keep, w, 2, True, np.empty(3, np.int32), np.empty(3, np.int32), np.empty(3))
     with pytest.raises(ValueError, match="indptr"):
         kernel(edges, keep, w, 2, True, np.empty(2, np.int32), *outs()[1:])
@@ -457,16 +457,16 @@ def _cycles_both(edges: np.ndarray, n: int):
     from onnverify import cochains
 
     forest = cochains.spanning_forest(edges, n)
-    old = os.environ.get(fk.FRAME_KERNEL_ENV)
+    old = os.environ.get(fk._compiled.KERNELS_ENV)
     try:
-        os.environ[fk.FRAME_KERNEL_ENV] = "compiled"
+        os.environ[fk._compiled.KERNELS_ENV] = "compiled"
         got = cochains.fundamental_cycles(edges, n, forest)
-        os.environ[fk.FRAME_KERNEL_ENV] = "numpy"
+        os.environ[fk._compiled.KERNELS_ENV] = "numpy"
         want = cochains.fundamental_cycles(edges, n, forest)
     finally:
-        os.environ.pop(fk.FRAME_KERNEL_ENV, None)
+        os.environ.pop(fk._compiled.KERNELS_ENV, None)
         if old is not None:
-            os.environ[fk.FRAME_KERNEL_ENV] = old
+            os.environ[fk._compiled.KERNELS_ENV] = old
     return got, want, forest
 
 

@@ -35,15 +35,15 @@ def _qdldl(monkeypatch, request):
     if request.param == "compiled" and frame_kernel._CompiledFrame is None:
         pytest.skip("the compiled frame was not built (no C compiler at install)")
     monkeypatch.setenv(FACTORIZATION_ENV, "qdldl")
-    monkeypatch.setenv(frame_kernel.FRAME_KERNEL_ENV, request.param)
+    monkeypatch.setenv(frame_kernel._compiled.KERNELS_ENV, request.param)
 
 
 def _compiled() -> bool:
     import os
 
-    from onnverify._internal.frame_kernel import FRAME_KERNEL_ENV
+    from onnverify._internal.compiled import KERNELS_ENV
 
-    return os.environ[FRAME_KERNEL_ENV] == "compiled"
+    return os.environ[KERNELS_ENV] == "compiled"
 
 
 def _frames(scene, seed: int, count: int):

@@ -551,7 +551,7 @@ def test_a_product_that_does_not_run_its_rows_in_order_is_caught_at_the_kernels_
     import onnverify._internal.frame_kernel as fk
     from onnverify.benchsets import generate_scene
 
-    monkeypatch.setenv(fk.FRAME_KERNEL_ENV, "numpy")  # the fused numpy calls (the compiled
+    monkeypatch.setenv(fk._compiled.KERNELS_ENV, "numpy")  # the fused numpy calls (the compiled
     # frame's own check: tests/unit/test_compiled_frame.py)
     real = fk._csr_matvec
 
